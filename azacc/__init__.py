@@ -1,0 +1,24 @@
+"""azacc: a differentiable JAX model of the accuracy of radar azimuth-bias estimation.
+
+After D. A. Bedin, "Analysis of the estimation accuracy of azimuth systematic errors for a system
+of radars". See the README for units and conventions.
+"""
+
+import importlib.metadata
+
+from . import scenarios as scenarios
+from ._covariance import bias_covariance as bias_covariance
+from ._covariance import bias_covariance_schedule as bias_covariance_schedule
+from ._criteria import J as J
+from ._criteria import J_k as J_k
+from ._criteria import background as background
+from ._criteria import background_k as background_k
+from ._grid import GridMap as GridMap
+from ._grid import evaluate_grid as evaluate_grid
+from ._scenario import ScenarioError as ScenarioError
+from ._scenario import load_scenario as load_scenario
+from ._scene import Scene as Scene
+from ._units import from_rad as from_rad
+from ._units import to_rad as to_rad
+
+__version__ = importlib.metadata.version("azacc")

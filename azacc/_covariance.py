@@ -1,0 +1,282 @@
+"""Covariance of the azimuth-bias estimates, P_λλ (MODEL.md, eqs. (5), (6) and (8)).
+
+Two paths:
+
+- the closed form (8) for balanced schedules (eq. 7), O(M) per point with no M×M inverse. Its
+  kernels work on flat arrays of points and loop over radars, accumulating a few per-point
+  scalars; XLA fuses the whole loop into one pass over memory. (Arrays shaped (points, radars)
+  and reduced over the radar axis are an order of magnitude slower.)
+- the general eq. (5)/(6) for an explicit schedule, where the velocity is estimated too.
+
+Both are plain functions of the scene and the points, so they compose with `jax.jit`,
+`jax.vmap` and `jax.grad` in every argument.
+
+Degenerate geometry never yields NaN: at a point on top of a radar (r_k = 0) or where the
+range-only position information K is singular (all radars collinear with the point), every
+variance is +inf. K counts as singular when det K ≤ 16 ε (tr K)², ε the dtype's machine epsilon:
+below that the computed determinant is rounding noise.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._custom_types import Array, ArrayLike, Float, Int
+from ._dtypes import common_float_dtype
+from ._scene import Scene
+
+# Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
+_UNROLL_MAX = 32
+_SINGULAR_RTOL = 16
+
+
+def _as_points(scene: Scene, points) -> Array:
+    points = jnp.asarray(points)
+    if points.ndim < 1 or points.shape[-1] != 2:
+        raise ValueError(
+            f"points must have shape (..., 2) with (x, y) in km on the last axis, got {points.shape}"
+        )
+    return points.astype(common_float_dtype(scene.positions, points))
+
+
+def _radar_loop(scene: Scene, body, init):
+    """Fold `body(k, carry)` over the radars k = 0..M-1."""
+    m = scene.num_radars
+    if m <= _UNROLL_MAX:
+        carry = init
+        for k in range(m):
+            carry = body(k, carry)
+        return carry
+    return jax.lax.fori_loop(0, m, body, init)
+
+
+def _radar_map(scene: Scene, f):
+    """Stack `f(k)` over the radars k = 0..M-1 on a leading axis."""
+    m = scene.num_radars
+    if m <= _UNROLL_MAX:
+        return jnp.stack([f(k) for k in range(m)])
+    return jax.vmap(f)(jnp.arange(m))
+
+
+def _offsets(scene: Scene, k, x, y):
+    """Offsets of the points from radar k, their squared range, and a safe reciprocal."""
+    dx = x - scene.positions[k, 0]
+    dy = y - scene.positions[k, 1]
+    r2 = dx * dx + dy * dy
+    at_radar = r2 == 0
+    inv_r2 = 1 / jnp.where(at_radar, 1, r2)  # double-where: finite gradients elsewhere
+    return dx, dy, inv_r2, at_radar
+
+
+def _range_weights(scene: Scene):
+    return scene.n / scene.sigma_range**2
+
+
+def _singular(kxx, kxy, kyy, at_radar):
+    """Where P_λλ is infinite, and det K made safe to divide by."""
+    det = kxx * kyy - kxy * kxy
+    eps = jnp.finfo(det.dtype).eps
+    singular = at_radar | (det <= _SINGULAR_RTOL * eps * (kxx + kyy) ** 2)
+    return singular, jnp.where(singular, 1, det)
+
+
+def _position_information(scene: Scene, x, y):
+    """K of eq. (8), the information on the position carried by the ranges, per point."""
+    w = _range_weights(scene)
+
+    def body(k, carry):
+        kxx, kxy, kyy, at = carry
+        dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
+        a = w[k] * inv_r2
+        return kxx + a * dx * dx, kxy + a * dx * dy, kyy + a * dy * dy, at | at_k
+
+    zero = jnp.zeros_like(x)
+    return _radar_loop(scene, body, (zero, zero, zero, jnp.zeros(x.shape, bool)))
+
+
+def background_variance(scene: Scene) -> Float[Array, " radars"]:
+    """σ_A,k² / n_k, the floor of each bias variance (the diagonal of F_λλ⁻¹, eq. 6), rad²."""
+    return scene.sigma_azimuth**2 / scene.n
+
+
+def trace_flat(scene: Scene, x, y):
+    """tr P_λλ at flat points x, y by eq. (8) in one pass over the radars.
+
+    With b_k = e_2k / r_k = (dy, −dx)/r², Σ_k b_kᵀ adj(K) b_k = K_yy G_yy + 2 K_xy G_xy + K_xx G_xx,
+    where G = Σ_k (dx, dy)(dx, dy)ᵀ / r⁴; so K and G accumulate together.
+    """
+    w = _range_weights(scene)
+
+    def body(k, carry):
+        kxx, kxy, kyy, gxx, gxy, gyy, at = carry
+        dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
+        a = w[k] * inv_r2
+        g = inv_r2 * inv_r2
+        xx, xy, yy = dx * dx, dx * dy, dy * dy
+        return (kxx + a * xx, kxy + a * xy, kyy + a * yy,
+                gxx + g * xx, gxy + g * xy, gyy + g * yy, at | at_k)  # fmt: skip
+
+    zero = jnp.zeros_like(x)
+    init = (zero,) * 6 + (jnp.zeros(x.shape, bool),)
+    kxx, kxy, kyy, gxx, gxy, gyy, at = _radar_loop(scene, body, init)
+    singular, det = _singular(kxx, kxy, kyy, at)
+    geometric = (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det
+    trace = jnp.sum(background_variance(scene)) + geometric
+    return jnp.where(singular, jnp.inf, trace)
+
+
+def diagonal_flat(scene: Scene, x, y):
+    """The diagonal of P_λλ at flat points x, y by eq. (8), shape x.shape + (M,)."""
+    kxx, kxy, kyy, at = _position_information(scene, x, y)
+    singular, det = _singular(kxx, kxy, kyy, at)
+    floor = background_variance(scene)
+
+    def variance(k):
+        dx, dy, inv_r2, _ = _offsets(scene, k, x, y)
+        q = (kyy * dy * dy + 2 * kxy * dx * dy + kxx * dx * dx) * (inv_r2 * inv_r2)
+        return floor[k] + q / det
+
+    return jnp.where(singular[:, None], jnp.inf, _radar_map(scene, variance).T)
+
+
+def _flatten(scene: Scene, points):
+    points = _as_points(scene, points)
+    flat = points.reshape(-1, 2)
+    return points.shape[:-1], flat[:, 0], flat[:, 1]
+
+
+def bias_covariance(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*batch radars radars"]:
+    """Covariance P_λλ of the GLS bias estimates for balanced schedules, eq. (8).
+
+    P_λλ(x*) = diag(σ_A,k² / n_k) + B K⁻¹ Bᵀ, with K = Σ_k (n_k / σ_r,k²) e_1k e_1kᵀ and row k of
+    B equal to e_2kᵀ / r_k. Valid when all radars' mean measurement instants coincide (eq. 7).
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `points`: observation-zone centres x*, shape (..., 2), km.
+
+    **Returns:**
+
+    P_λλ, shape `points.shape[:-1] + (M, M)`, rad². +inf everywhere at degenerate points (on a
+    radar, or K singular).
+    """
+    batch, x, y = _flatten(scene, points)
+    kxx, kxy, kyy, at = _position_information(scene, x, y)
+    singular, det = _singular(kxx, kxy, kyy, at)
+    dx = x[:, None] - scene.positions[:, 0]
+    dy = y[:, None] - scene.positions[:, 1]
+    r2 = dx * dx + dy * dy
+    inv_r2 = 1 / jnp.where(r2 == 0, 1, r2)
+    bx, by = dy * inv_r2, -dx * inv_r2  # rows of B: e_2k / r_k
+    # B adj(K) Bᵀ / det K, adj(K) = [[K_yy, −K_xy], [−K_xy, K_xx]]
+    kyy_, kxy_, kxx_ = (v[:, None, None] for v in (kyy, kxy, kxx))
+    bxk, byk = bx[:, :, None], by[:, :, None]
+    bxl, byl = bx[:, None, :], by[:, None, :]
+    geometric = kyy_ * bxk * bxl - kxy_ * (bxk * byl + byk * bxl) + kxx_ * byk * byl
+    cov = jnp.diag(background_variance(scene)) + geometric / det[:, None, None]
+    cov = jnp.where(singular[:, None, None], jnp.inf, cov)
+    m = scene.num_radars
+    return cov.reshape(batch + (m, m))
+
+
+def _schedule_moments(scene: Scene, times, radar):
+    """Per-radar count, first and second moment of the (centred) measurement instants."""
+    m = scene.num_radars
+    t = times - jnp.mean(times)  # a shift of time origin only reparametrises x_0
+    ones = jnp.ones_like(t)
+    s0 = jax.ops.segment_sum(ones, radar, num_segments=m)
+    s1 = jax.ops.segment_sum(t, radar, num_segments=m)
+    s2 = jax.ops.segment_sum(t * t, radar, num_segments=m)
+    return s0, s1, s2
+
+
+def _check_schedule(scene: Scene, times, radar):
+    """Shapes always; values when concrete (ValueError), else at run time (eqx.error_if)."""
+    times = jnp.asarray(times)
+    radar = jnp.asarray(radar)
+    if times.ndim != 1 or radar.shape != times.shape:
+        raise ValueError(
+            f"times and radar must be 1-D arrays of equal length (one entry per measurement), "
+            f"got shapes {times.shape} and {radar.shape}"
+        )
+    if not jnp.issubdtype(radar.dtype, jnp.integer):
+        raise ValueError(f"radar must hold integer radar indices, got dtype {radar.dtype}")
+    if not isinstance(radar, jax.core.Tracer):
+        r = np.asarray(radar)
+        bad = np.flatnonzero((r < 0) | (r >= scene.num_radars))
+        if bad.size:
+            raise ValueError(
+                f"radar[{bad[0]}] = {r[bad[0]]} is not a radar index; allowed 0..{scene.num_radars - 1}"
+            )
+    if not isinstance(times, jax.core.Tracer) and not np.isfinite(np.asarray(times)).all():
+        raise ValueError("times must be finite (seconds)")
+    m = scene.num_radars
+    radar = eqx.error_if(radar, (radar < 0) | (radar >= m), "radar indices must lie in 0..M-1")
+    return times.astype(common_float_dtype(scene.positions, times)), radar
+
+
+def _schedule_covariance_one(scene: Scene, point, s0, s1, s2):
+    """P_λλ at one point for a general schedule, by the Schur complement (6) of eq. (5)."""
+    m = scene.num_radars
+    d = point - scene.positions  # (M, 2)
+    r2 = jnp.sum(d * d, axis=-1)
+    at_radar = r2 == 0
+    r = jnp.sqrt(jnp.where(at_radar, 1, r2))
+    e1 = d / r[:, None]
+    e2 = jnp.stack([e1[:, 1], -e1[:, 0]], axis=-1)  # e_1 turned clockwise by 90°
+    # (D_k D_kᵀ)⁻¹ = e1 e1ᵀ / σ_r² + e2 e2ᵀ / (r σ_A)²
+    w = (e1[:, :, None] * e1[:, None, :] / scene.sigma_range[:, None, None] ** 2
+         + e2[:, :, None] * e2[:, None, :] / (r * scene.sigma_azimuth)[:, None, None] ** 2)  # fmt: skip
+    # Bias column of C_i for radar k: r_k e_2k (azimuth bias). Further bias kinds add columns here.
+    wc = jnp.einsum("kab,kb->ka", w, r[:, None] * e2)  # (M, 2)
+    moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)  # (M, 2, 2)
+    f_tt = jnp.einsum("kij,kab->iajb", moments, w).reshape(4, 4)  # θ = (x0, y0, vx, vy)
+    f_tl = jnp.concatenate([s0[:, None] * wc, s1[:, None] * wc], axis=1).T  # (4, M)
+    f_ll = jnp.diag(s0 / scene.sigma_azimuth**2)
+    schur = f_ll - f_tl.T @ jnp.linalg.solve(f_tt, f_tl)
+    cov = jnp.linalg.inv(schur)
+    bad = jnp.any(at_radar) | ~jnp.all(jnp.isfinite(cov)) | jnp.any(jnp.diag(cov) <= 0)
+    return jnp.where(bad, jnp.inf, cov)
+
+
+def bias_covariance_schedule(
+    scene: Scene,
+    points: Float[ArrayLike, "*batch 2"],
+    times: Float[ArrayLike, " measurements"],
+    radar: Int[ArrayLike, " measurements"],
+) -> Float[Array, "*batch radars radars"]:
+    """Covariance P_λλ of the GLS bias estimates for an explicit schedule, eqs. (5)–(6).
+
+    No balance assumption: the straight-line position and velocity are estimated with the biases
+    and eliminated by the Schur complement (6). For schedules satisfying eq. (7) this equals
+    `bias_covariance`.
+
+    **Arguments:**
+
+    - `scene`: the radars. `scene.n` is not used: the counts come from the schedule.
+    - `points`: observation-zone centres x*, shape (..., 2), km.
+    - `times`: measurement instants t_i, shape (N,), s.
+    - `radar`: index k(i) of the radar making measurement i, shape (N,), integers in 0..M-1.
+
+    **Returns:**
+
+    P_λλ, shape `points.shape[:-1] + (M, M)`, rad². +inf at degenerate points (on a radar, a
+    radar without measurements, or an unidentifiable geometry).
+    """
+    points = _as_points(scene, points)
+    times, radar = _check_schedule(scene, times, radar)
+    return _bias_covariance_schedule(scene, points, times, radar)
+
+
+@eqx.filter_jit
+def _bias_covariance_schedule(scene, points, times, radar):
+    s0, s1, s2 = _schedule_moments(scene, times, radar)
+    flat = points.reshape(-1, 2)
+    cov = jax.vmap(_schedule_covariance_one, in_axes=(None, 0, None, None, None))(scene, flat, s0, s1, s2)
+    m = scene.num_radars
+    return cov.reshape(points.shape[:-1] + (m, m))
+
+
+bias_covariance = eqx.filter_jit(bias_covariance)

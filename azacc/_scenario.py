@@ -1,0 +1,134 @@
+"""Scenario files: TOML with one `[[radar]]` table per radar, read into a `Scene`.
+
+    name = "My network"            # optional
+    description = "..."            # optional
+
+    [[radar]]
+    name = "A"
+    x_km = 0.0                     # east of the tangent point
+    y_km = 0.0                     # north
+    sigma_range_m = 45.0           # random range error, 1σ
+    sigma_azimuth_deg = 0.05       # random azimuth error, 1σ
+    n = 60                         # measurements in the observation window
+
+Errors name the file, the radar and the key, so that a person can fix the file from the message
+alone.
+"""
+
+import dataclasses
+import math
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from ._scene import Scene
+from ._units import to_rad
+
+_TOP_KEYS = {"name", "description", "radar"}
+# key: (what it must be, whether it must be > 0)
+_RADAR_KEYS = {
+    "name": ("a non-empty string", False),
+    "x_km": ("a number (km east)", False),
+    "y_km": ("a number (km north)", False),
+    "sigma_range_m": ("a number > 0 (metres)", True),
+    "sigma_azimuth_deg": ("a number > 0 (degrees)", True),
+    "n": ("a number > 0 (measurements in the window)", True),
+}
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be read; the message names the file, radar and key."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Scenario:
+    """A scene with the title and description of the file it came from."""
+
+    scene: Scene
+    name: str
+    description: str = ""
+    path: Path | None = None
+
+
+def _number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def parse_scenario(data: dict, source: str) -> Scenario:
+    """Build a `Scenario` from TOML data already parsed; `source` names it in error messages."""
+    unknown = sorted(set(data) - _TOP_KEYS)
+    if unknown:
+        raise ScenarioError(
+            f"{source}: unknown top-level key {unknown[0]!r}; allowed: {', '.join(sorted(_TOP_KEYS))}"
+        )
+    for key in ("name", "description"):
+        if key in data and not isinstance(data[key], str):
+            raise ScenarioError(f"{source}: key {key!r} must be a string")
+    radars = data.get("radar")
+    if radars is None:
+        raise ScenarioError(f"{source}: no [[radar]] tables; a scenario needs at least two radars")
+    if not isinstance(radars, list) or not all(isinstance(r, dict) for r in radars):
+        raise ScenarioError(f"{source}: 'radar' must be an array of tables, written [[radar]]")
+    if len(radars) < 2:
+        raise ScenarioError(
+            f"{source}: {len(radars)} [[radar]] table(s); biases need at least two radars"
+        )
+    names: dict[str, int] = {}
+    for i, radar in enumerate(radars, start=1):
+        label = f"radar #{i}" + (f" ({radar['name']!r})" if isinstance(radar.get("name"), str) else "")
+        unknown = sorted(set(radar) - set(_RADAR_KEYS))
+        if unknown:
+            raise ScenarioError(
+                f"{source}: {label}: unknown key {unknown[0]!r}; allowed: {', '.join(_RADAR_KEYS)}"
+            )
+        for key, (rule, positive) in _RADAR_KEYS.items():
+            if key not in radar:
+                raise ScenarioError(f"{source}: {label}: missing key {key!r} ({rule})")
+            value = radar[key]
+            if key == "name":
+                ok = isinstance(value, str) and value.strip() != ""
+            else:
+                ok = _number(value) and (value > 0 or not positive)
+            if not ok:
+                raise ScenarioError(f"{source}: {label}: key {key!r} must be {rule}, got {value!r}")
+        if radar["name"] in names:
+            raise ScenarioError(
+                f"{source}: {label}: duplicate radar name {radar['name']!r} "
+                f"(also radar #{names[radar['name']]})"
+            )
+        names[radar["name"]] = i
+    scene = Scene(
+        positions=np.array([[r["x_km"], r["y_km"]] for r in radars], dtype=np.float64),
+        sigma_range=np.array([r["sigma_range_m"] for r in radars], dtype=np.float64) / 1000,
+        sigma_azimuth=to_rad(np.array([r["sigma_azimuth_deg"] for r in radars], dtype=np.float64), "deg"),
+        n=np.array([r["n"] for r in radars], dtype=np.float64),
+        names=[r["name"] for r in radars],
+    )
+    return Scenario(scene, data.get("name", Path(source).stem), data.get("description", ""))
+
+
+def read_scenario(path: str | Path) -> Scenario:
+    """Read a scenario TOML file into a `Scenario` (scene, name, description)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as f:
+            data = tomllib.load(f)
+    except FileNotFoundError:
+        raise ScenarioError(f"{path}: no such scenario file") from None
+    except IsADirectoryError:
+        raise ScenarioError(f"{path}: is a directory, not a scenario file") from None
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from None
+    except UnicodeDecodeError:
+        raise ScenarioError(f"{path}: not a text (UTF-8 TOML) file") from None
+    return dataclasses.replace(parse_scenario(data, str(path)), path=path)
+
+
+def load_scenario(path: str | Path) -> Scene:
+    """The `Scene` described by the scenario TOML file at `path`.
+
+    Positions are converted to km, `sigma_range_m` to km and `sigma_azimuth_deg` to rad. A bad file
+    raises `ScenarioError` (a `ValueError`) naming the file, the radar and the key.
+    """
+    return read_scenario(path).scene

@@ -1,0 +1,138 @@
+"""The scene: all radars of a network as one pytree of stacked arrays."""
+
+from collections.abc import Sequence
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._custom_types import Array, ArrayLike, Float
+from ._dtypes import common_float_dtype
+
+
+def _is_concrete(x) -> bool:
+    return not isinstance(x, jax.core.Tracer)
+
+
+class Scene(eqx.Module):
+    """M radars on the tangent plane, stacked on a leading axis.
+
+    A `Scene` is a pytree: every numeric field is a leaf, so `jax.grad` of any criterion with
+    respect to a scene gives a scene of gradients, and scenes stack for `jax.vmap`.
+
+    **Arguments:**
+
+    - `positions`: radar sites, shape (M, 2), km; x east, y north on the tangent plane.
+    - `sigma_range`: standard deviation of each radar's random range error, shape (M,), km.
+    - `sigma_azimuth`: standard deviation of each radar's random azimuth error, shape (M,), rad.
+    - `n`: number of measurements each radar makes in the observation window, shape (M,).
+      Real values are allowed (an expected count, e.g. window / scan period × P_detect).
+    - `names`: one distinct name per radar (static). Default: "R1", "R2", ….
+
+    Shapes, M ≥ 2 and names are checked at construction. Values (finite, σ > 0, n > 0) are
+    checked when they are concrete; inside `jax.jit`/`jax.grad` tracing they cannot be, and it is
+    the caller's job to pass valid values there.
+
+    Fields for further error kinds (range offset, range gain, time offset) and coverage will be
+    added as keyword arguments with defaults, so code written against this signature keeps
+    working.
+    """
+
+    positions: Float[Array, "radars 2"]
+    sigma_range: Float[Array, " radars"]
+    sigma_azimuth: Float[Array, " radars"]
+    n: Float[Array, " radars"]
+    names: tuple[str, ...] = eqx.field(static=True)
+
+    def __init__(
+        self,
+        positions: Float[ArrayLike, "radars 2"],
+        sigma_range: Float[ArrayLike, " radars"],
+        sigma_azimuth: Float[ArrayLike, " radars"],
+        n: Float[ArrayLike, " radars"],
+        names: Sequence[str] | None = None,
+    ):
+        dtype = common_float_dtype(positions, sigma_range, sigma_azimuth, n)
+        self.positions = jnp.asarray(positions).astype(dtype)
+        self.sigma_range = jnp.asarray(sigma_range).astype(dtype)
+        self.sigma_azimuth = jnp.asarray(sigma_azimuth).astype(dtype)
+        self.n = jnp.asarray(n).astype(dtype)
+        if self.positions.ndim != 2 or self.positions.shape[-1] != 2:
+            raise ValueError(
+                f"Scene: positions must have shape (M, 2) (x, y in km per radar), "
+                f"got shape {self.positions.shape}"
+            )
+        m = self.positions.shape[0]
+        if names is None:
+            names = tuple(f"R{k + 1}" for k in range(m))
+        self.names = tuple(str(s) for s in names)
+
+    def __check_init__(self):
+        m = self.positions.shape[0]
+        if m < 2:
+            raise ValueError(
+                f"Scene: at least two radars are needed to estimate azimuth biases, got {m}"
+            )
+        for field in ("sigma_range", "sigma_azimuth", "n"):
+            shape = getattr(self, field).shape
+            if shape != (m,):
+                raise ValueError(
+                    f"Scene: {field} must have shape ({m},), one value per radar, got {shape}"
+                )
+        if len(self.names) != m:
+            raise ValueError(f"Scene: names must hold {m} names, one per radar, got {len(self.names)}")
+        seen = {}
+        for k, name in enumerate(self.names):
+            if not name:
+                raise ValueError(f"Scene: radar {k} has an empty name")
+            if name in seen:
+                raise ValueError(
+                    f"Scene: radar name {name!r} is used twice (radars {seen[name]} and {k})"
+                )
+            seen[name] = k
+        self._check_values()
+
+    def _check_values(self):
+        checks = (
+            ("positions", "finite (km)", lambda v: np.isfinite(v).all(axis=-1)),
+            ("sigma_range", "finite and > 0 (km)", lambda v: np.isfinite(v) & (v > 0)),
+            ("sigma_azimuth", "finite and > 0 (rad)", lambda v: np.isfinite(v) & (v > 0)),
+            ("n", "finite and > 0 (measurements)", lambda v: np.isfinite(v) & (v > 0)),
+        )
+        for field, rule, ok in checks:
+            value = getattr(self, field)
+            if not _is_concrete(value):
+                continue
+            value = np.asarray(value)
+            bad = np.flatnonzero(~ok(value))
+            if bad.size:
+                k = int(bad[0])
+                raise ValueError(
+                    f"Scene: {field} of radar {self.names[k]!r} (index {k}) must be {rule}, "
+                    f"got {value[k].tolist()}"
+                )
+
+    @property
+    def num_radars(self) -> int:
+        """M, the number of radars."""
+        return self.positions.shape[0]
+
+    @property
+    def dtype(self) -> np.dtype:
+        """The floating dtype of the scene's arrays."""
+        return self.positions.dtype
+
+    def index(self, radar: int | str) -> int:
+        """The index of `radar`, given by name or index; a clear `ValueError` if there is none."""
+        if isinstance(radar, str):
+            try:
+                return self.names.index(radar)
+            except ValueError:
+                raise ValueError(
+                    f"unknown radar {radar!r}; the scene has {', '.join(map(repr, self.names))}"
+                ) from None
+        k = int(radar)
+        if not -self.num_radars <= k < self.num_radars:
+            raise ValueError(f"radar index {k} out of range for a scene of {self.num_radars} radars")
+        return k % self.num_radars

@@ -14,7 +14,9 @@ Both are plain functions of the scene and the points, so they compose with `jax.
 Degenerate geometry never yields NaN: at a point on top of a radar (r_k = 0) or where the
 range-only position information K is singular (all radars collinear with the point), every
 variance is +inf. K counts as singular when det K ≤ 16 ε (tr K)², ε the dtype's machine epsilon:
-below that the computed determinant is rounding noise.
+below that the computed determinant is rounding noise. In the general path the test is on the
+Schur complement normalised by F_λλ: singular when less than a fraction 16 M ε of some bias's
+information survives the estimation of the trajectory.
 """
 
 import equinox as eqx
@@ -234,10 +236,16 @@ def _schedule_covariance_one(scene: Scene, point, s0, s1, s2):
     moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)  # (M, 2, 2)
     f_tt = jnp.einsum("kij,kab->iajb", moments, w).reshape(4, 4)  # θ = (x0, y0, vx, vy)
     f_tl = jnp.concatenate([s0[:, None] * wc, s1[:, None] * wc], axis=1).T  # (4, M)
-    f_ll = jnp.diag(s0 / scene.sigma_azimuth**2)
-    schur = f_ll - f_tl.T @ jnp.linalg.solve(f_tt, f_tl)
-    cov = jnp.linalg.inv(schur)
-    bad = jnp.any(at_radar) | ~jnp.all(jnp.isfinite(cov)) | jnp.any(jnp.diag(cov) <= 0)
+    # Work with S' = F_λλ^(-1/2) S F_λλ^(-1/2), whose eigenvalues in [0, 1] are the fractions of
+    # each bias direction's information left after the trajectory is estimated.
+    f_ll = s0 / scene.sigma_azimuth**2
+    scale = 1 / jnp.sqrt(jnp.where(s0 > 0, f_ll, 1))
+    g = f_tl * scale[None, :]
+    schur = jnp.eye(m, dtype=g.dtype) - g.T @ jnp.linalg.solve(f_tt, g)
+    eps = jnp.finfo(schur.dtype).eps
+    lowest = jnp.linalg.eigvalsh(jax.lax.stop_gradient(schur))[0]
+    cov = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(schur), jnp.diag(scale)) * scale[:, None]
+    bad = jnp.any(at_radar) | jnp.any(s0 <= 0) | (lowest <= _SINGULAR_RTOL * m * eps) | ~jnp.all(jnp.isfinite(cov))
     return jnp.where(bad, jnp.inf, cov)
 
 

@@ -123,6 +123,15 @@ class Scene(eqx.Module):
         """The floating dtype of the scene's arrays."""
         return self.positions.dtype
 
+    def replace(self, **changes) -> "Scene":
+        """A new scene with some fields changed, e.g. `scene.replace(n=2 * scene.n)`; validated."""
+        fields = {k: getattr(self, k) for k in ("positions", "sigma_range", "sigma_azimuth", "n", "names")}
+        unknown = set(changes) - set(fields)
+        if unknown:
+            raise ValueError(f"Scene.replace: unknown field {sorted(unknown)[0]!r}; fields: {', '.join(fields)}")
+        fields.update(changes)
+        return Scene(**fields)
+
     def index(self, radar: int | str) -> int:
         """The index of `radar`, given by name or index; a clear `ValueError` if there is none."""
         if isinstance(radar, str):

@@ -1,0 +1,78 @@
+"""Independent references for the tests: plain NumPy, written from the paper, not from azacc."""
+
+import numpy as np
+
+import azacc
+
+
+def random_scene(rng, m: int, spread_km: float = 300.0) -> azacc.Scene:
+    """M radars with realistic accuracies (MODEL.md, last section) scattered over a square."""
+    return azacc.Scene(
+        positions=rng.uniform(-spread_km, spread_km, (m, 2)),
+        sigma_range=rng.uniform(0.03, 0.15, m),  # km
+        sigma_azimuth=np.radians(rng.uniform(0.03, 0.2, m)),
+        n=rng.integers(10, 61, m).astype(float),
+    )
+
+
+def random_points(rng, scene: azacc.Scene, count: int, min_distance_km: float = 5.0) -> np.ndarray:
+    """Points over the scene's extent, at least `min_distance_km` from every radar."""
+    pos = np.asarray(scene.positions)
+    lo, hi = pos.min(0) - 100, pos.max(0) + 100
+    points = []
+    while len(points) < count:
+        p = rng.uniform(lo, hi)
+        if np.min(np.hypot(*(pos - p).T)) > min_distance_km:
+            points.append(p)
+    return np.array(points)
+
+
+def balanced_schedule(rng, n, centre_s: float = 500.0):
+    """Each radar k measures n_k times, periodically with its own period and phase, all centred on
+    the same instant: the balance condition (7) holds exactly."""
+    times, radar = [], []
+    for k, count in enumerate(np.asarray(n).astype(int)):
+        period = rng.uniform(4.0, 12.0)
+        times.append(centre_s + period * (np.arange(count) - (count - 1) / 2))
+        radar.append(np.full(count, k))
+    return np.concatenate(times), np.concatenate(radar)
+
+
+def gls_matrices(scene: azacc.Scene, point, times, radar):
+    """C_i, and (D_k D_kᵀ)⁻¹ for every measurement i, as eq. (4) writes them, frozen at x* (eq. 2)."""
+    pos = np.asarray(scene.positions)
+    m = pos.shape[0]
+    cs, ws = [], []
+    for t, k in zip(times, radar):
+        d = np.asarray(point) - pos[k]
+        r = np.hypot(*d)
+        e1 = d / r
+        e2 = np.array([e1[1], -e1[0]])  # e_1 turned clockwise
+        c = np.zeros((2, 4 + m))
+        c[:, :2] = np.eye(2)
+        c[:, 2:4] = t * np.eye(2)
+        c[:, 4 + k] = r * e2
+        dk = np.column_stack([e1 * float(scene.sigma_range[k]), e2 * r * float(scene.sigma_azimuth[k])])
+        cs.append(c)
+        ws.append(np.linalg.inv(dk @ dk.T))
+    return np.array(cs), np.array(ws)
+
+
+def eq5_bias_covariance(scene: azacc.Scene, point, times, radar) -> np.ndarray:
+    """P_λλ by eq. (5) summed measurement by measurement: P = (Σ C_iᵀ (D D ᵀ)⁻¹ C_i)⁻¹."""
+    cs, ws = gls_matrices(scene, point, times, radar)
+    info = np.einsum("nai,nab,nbj->ij", cs, ws, cs)
+    return np.linalg.inv(info)[4:, 4:]
+
+
+def central_difference(f, x: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:
+    """Central finite-difference gradient of the scalar f at x (any shape)."""
+    x = np.asarray(x, dtype=np.float64)
+    grad = np.zeros_like(x)
+    for idx in np.ndindex(x.shape):
+        h = rel_step * max(abs(x[idx]), 1.0)
+        up, down = x.copy(), x.copy()
+        up[idx] += h
+        down[idx] -= h
+        grad[idx] = (float(f(up)) - float(f(down))) / (2 * h)
+    return grad

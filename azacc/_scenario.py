@@ -76,7 +76,8 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         )
     names: dict[str, int] = {}
     for i, radar in enumerate(radars, start=1):
-        label = f"radar #{i}" + (f" ({radar['name']!r})" if isinstance(radar.get("name"), str) else "")
+        named = isinstance(radar.get("name"), str) and radar["name"].strip()
+        label = f"radar #{i}" + (f" ({radar['name']!r})" if named else "")
         unknown = sorted(set(radar) - set(_RADAR_KEYS))
         if unknown:
             raise ScenarioError(

@@ -1,0 +1,119 @@
+"""`azacc map`: the default map, a user scenario, and one clear line for every bad input."""
+
+import re
+import shutil
+import subprocess
+import sys
+
+import matplotlib.image
+import numpy as np
+import pytest
+
+import azacc
+from azacc.cli import main
+
+from .test_scenario import two_radars
+
+
+def _png_shape(path):
+    return matplotlib.image.imread(path).shape
+
+
+def test_default_map_reproduces_the_paper_region(tmp_path):
+    # The installed console script, in a fresh process, as a user runs it.
+    exe = shutil.which("azacc") or pytest.fail("the azacc console script is not installed")
+    run = subprocess.run([exe, "map"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr
+    height, width, _ = _png_shape(tmp_path / "azacc_map.png")
+    assert height > 500 and width > 500
+    out = run.stdout
+    assert "Novosibirsk: J over x -100..300 km, y -100..500 km, step 1 km (241,001 points" in out
+    scene = azacc.scenarios.novosibirsk()
+    x, y = np.arange(-100, 301.0), np.arange(-100, 501.0)
+    grid = azacc.evaluate_grid(scene, x, y, per_radar=False)
+    bx, by, best = grid.best()
+    assert f"min J: {np.degrees(best):.4g} deg at ({bx:g}, {by:g}) km" in out
+    assert f"max J: {np.degrees(grid.J[np.isfinite(grid.J)].max()):.4g} deg" in out
+    assert f"background floor: {np.degrees(float(azacc.background(scene))):.4g} deg" in out
+    assert "4 point(s) with J = inf" in out  # the grid passes exactly through the four radars
+
+
+def test_user_scenario_j_k_units_and_saved_grid(tmp_path, capsys):
+    path = tmp_path / "net.toml"
+    path.write_text(two_radars() + '\n[[radar]]\nname = "C"\nx_km = 40.0\ny_km = 80.0\n'
+                    'sigma_range_m = 60.0\nsigma_azimuth_deg = 0.08\nn = 30\n')  # fmt: skip
+    out_png, out_grid = tmp_path / "m.png", tmp_path / "m.npz"
+    code = main(["map", "--scenario", str(path), "--criterion", "J_k=C", "--unit", "arcmin",
+                 "--region", "-50", "150", "-40", "120", "--step", "2.5",
+                 "--out", str(out_png), "--save-grid", str(out_grid)])  # fmt: skip
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "Test: J_k (radar C) over x -50..150 km, y -40..120 km, step 2.5 km (5,265 points" in out
+    assert _png_shape(out_png)[0] > 300
+    with np.load(out_grid) as f:
+        assert f["J"].shape == (65, 81) and f["J_k"].shape == (65, 81, 3) and str(f["unit"]) == "arcmin"
+        assert f["x_km"][0] == -50 and f["x_km"][-1] == 150 and f["y_km"][-1] == 120
+        reported = float(re.search(r"min J_k \(radar C\): ([0-9.e+-]+) arcmin", out).group(1))
+        assert reported == pytest.approx(f["J_k"][..., 2].min(), rel=1e-3)
+
+
+def test_scenarios_lists_the_builtin(capsys):
+    assert main(["scenarios"]) == 0
+    assert capsys.readouterr().out.startswith("novosibirsk: 4 radars (A, B, C, D)")
+
+
+BAD_FILES = {
+    "missing key": (two_radars(sigma_range_m=None), "radar #2 ('B'): missing key 'sigma_range_m'"),
+    "wrong type": (two_radars(n='"ten"'), "radar #2 ('B'): key 'n' must be a number > 0"),
+    "non-positive sigma": (two_radars(sigma_azimuth_deg=-0.1), "key 'sigma_azimuth_deg' must be a number > 0"),
+    "duplicate name": (two_radars(name='"A"'), "duplicate radar name 'A'"),
+    "one radar": ('name = "x"\n' + two_radars().split("[[radar]]")[1].join(["[[radar]]", ""]), "biases need at least two radars"),
+    "not toml": ("[[radar]\n", "not valid TOML"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_FILES))
+def test_bad_scenario_file_one_line_exit_2(tmp_path, capsys, case):
+    text, message = BAD_FILES[case]
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    assert main(["map", "--scenario", str(path), "--out", str(tmp_path / "x.png")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"azacc map: error: {path}") and message in err
+    assert not (tmp_path / "x.png").exists()
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--scenario", "/nonexistent/s.toml"], "no such scenario file"),
+        (["--criterion", "J_k=Z"], "unknown radar 'Z'; the scenario has A, B, C, D"),
+        (["--criterion", "K"], "--criterion must be J or J_k=NAME"),
+        (["--region", "10", "0", "0", "10"], "xmin must be below xmax"),
+        (["--step", "0"], "--step must be a positive number"),
+        (["--step", "1000"], "leaves fewer than two grid lines"),
+        (["--out", "map.jpg"], "--out must name a .png file"),
+        (["--save-grid", "g.csv"], "--save-grid must end in .npz or .nc"),
+    ],
+)
+def test_bad_options_one_line_exit_2(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    assert main(["map", *args]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err
+
+
+def test_degenerate_map_is_a_clear_error(tmp_path, capsys):
+    # Two co-sited radars: seen from any point their range directions coincide, K is singular
+    # everywhere and the two biases cannot be told apart.
+    path = tmp_path / "cosited.toml"
+    path.write_text(two_radars(x_km=0.0))
+    code = main(["map", "--scenario", str(path), "--out", str(tmp_path / "l.png")])
+    assert code == 2
+    assert "infinite everywhere" in capsys.readouterr().err
+
+
+def test_module_entry_point_help():
+    run = subprocess.run([sys.executable, "-m", "azacc.cli", "map", "--help"], capture_output=True, text=True)
+    assert run.returncode == 0 and "--criterion" in run.stdout and "--save-grid" in run.stdout

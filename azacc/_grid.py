@@ -98,18 +98,26 @@ def _write_netcdf(path, data, names, positions, unit):
             var.units = units
 
 
-@eqx.filter_jit
-def _tile(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, per_radar: bool):
-    # c0, r0 are arrays (traced), width, rows Python ints (static): one compile for all tiles.
+def _tile_points(xpad, ypad, c0, r0, width: int, rows: int):
     xs = jax.lax.dynamic_slice_in_dim(xpad, c0, width)
     ys = jax.lax.dynamic_slice_in_dim(ypad, r0, rows)
-    px = jnp.broadcast_to(xs[None, :], (ys.size, xs.size)).reshape(-1)
-    py = jnp.broadcast_to(ys[:, None], (ys.size, xs.size)).reshape(-1)
-    shape = (ys.size, xs.size)
-    if per_radar:
-        var = diagonal_flat(scene, px, py)
-        return jnp.sqrt(jnp.sum(var, axis=-1)).reshape(shape), jnp.sqrt(var).reshape(shape + (-1,))
-    return jnp.sqrt(trace_flat(scene, px, py)).reshape(shape), None
+    px = jnp.broadcast_to(xs[None, :], (rows, width)).reshape(-1)
+    py = jnp.broadcast_to(ys[:, None], (rows, width)).reshape(-1)
+    return px, py
+
+
+# One jitted function per output: XLA:CPU runs a single-output fusion several times faster than
+# one with two outputs, so J and J_k are separate calls (J costs a tenth of J_k).
+# c0, r0 are arrays (traced), width, rows Python ints (static): one compile for all tiles.
+@eqx.filter_jit
+def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int):
+    return jnp.sqrt(trace_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows))).reshape(rows, width)
+
+
+@eqx.filter_jit
+def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int):
+    variances = diagonal_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows))
+    return jnp.sqrt(variances).reshape(rows, width, scene.num_radars)
 
 
 def evaluate_grid(
@@ -161,7 +169,8 @@ def evaluate_grid(
     tiles = [(r0, c0) for r0 in range(0, y.size, rows) for c0 in range(0, x.size, width)]
 
     def launch(r0, c0):
-        return _tile(scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows, per_radar)
+        args = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
+        return _tile_J(*args), (_tile_J_k(*args) if per_radar else None)
 
     pending = launch(*tiles[0])
     for i, (r0, c0) in enumerate(tiles):

@@ -84,6 +84,11 @@ def _run_map(args) -> int:
     # Bias variances sit five orders of magnitude below the range terms: float64 keeps every
     # digit of the map (float32 agrees to about 1e-4 relative).
     jax.config.update("jax_enable_x64", True)
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, never a window
+    import matplotlib.pyplot as plt
+
     from ._criteria import background, background_k
     from ._grid import DEFAULT_TILE_POINTS, evaluate_grid
     from ._units import from_rad
@@ -128,6 +133,8 @@ def _run_map(args) -> int:
         fig.savefig(out, dpi=120)
     except OSError as e:
         raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
+    finally:
+        plt.close(fig)
     if args.save_grid:
         try:
             grid.save(args.save_grid, unit=unit)

@@ -1,9 +1,10 @@
 """Maps of J and J_k with matplotlib. Imported on demand: the numerical core never imports it.
 
-Figures are built with the object-oriented API (`matplotlib.figure.Figure`), never through pyplot's
-global state, so they work in any backend and save to PNG without a display.
+A new figure is made with pyplot, so that it shows inline in notebooks and with `plt.show()`;
+pass `ax` to draw into a figure of your own.
 """
 
+import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
@@ -52,8 +53,7 @@ def plot_map(
     The matplotlib `Figure`.
     """
     if ax is None:
-        fig = Figure(figsize=(7.5, 8.0), layout="constrained")
-        ax = fig.add_subplot()
+        fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
     else:
         fig = ax.figure
     name = grid.names[radar] if isinstance(radar, int) else radar
@@ -68,10 +68,8 @@ def plot_map(
         grid.x, grid.y, np.ma.masked_invalid(values), levels=np.linspace(low, high, levels + 1),
         cmap="viridis", extend="max",
     )  # fmt: skip
-    cbar = fig.colorbar(contours, ax=ax, shrink=0.85)
-    cbar.locator = MaxNLocator(8)
-    cbar.formatter = FormatStrFormatter("%.4g")
-    cbar.update_ticks()
+    ticks = [t for t in MaxNLocator(7).tick_values(low, high) if low <= t <= high]
+    cbar = fig.colorbar(contours, ax=ax, shrink=0.85, ticks=ticks, format=FormatStrFormatter("%.4g"))
     cbar.set_label(f"{criterion_label(name)}, {unit}")
     ax.plot(grid.positions[:, 0], grid.positions[:, 1], "^", color="red", mec="black", ms=9, label="radar")
     span = max(grid.x[-1] - grid.x[0], grid.y[-1] - grid.y[0])
@@ -86,7 +84,7 @@ def plot_map(
     handles, labels = ax.get_legend_handles_labels()
     if not finite.all():
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))
-    ax.legend(handles=handles, loc="upper right", framealpha=0.85)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=len(handles), frameon=False)
     ax.set_xlim(grid.x[0], grid.x[-1])
     ax.set_ylim(grid.y[0], grid.y[-1])
     ax.set_aspect("equal")

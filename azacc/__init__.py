@@ -13,11 +13,19 @@ from ._criteria import J as J
 from ._criteria import J_k as J_k
 from ._criteria import background as background
 from ._criteria import background_k as background_k
+from ._design import SitesResult as SitesResult
+from ._design import ZoneResult as ZoneResult
+from ._design import optimise_sites as optimise_sites
+from ._design import optimise_zone as optimise_zone
+from ._design import site_landscape as site_landscape
 from ._grid import GridMap as GridMap
 from ._grid import evaluate_grid as evaluate_grid
 from ._scenario import ScenarioError as ScenarioError
 from ._scenario import load_scenario as load_scenario
+from ._objectives import region_objective as region_objective
 from ._scene import Scene as Scene
+from ._sensitivity import Sensitivities as Sensitivities
+from ._sensitivity import sensitivities as sensitivities
 from ._units import from_rad as from_rad
 from ._units import to_rad as to_rad
 

@@ -11,6 +11,24 @@
     sigma_azimuth_deg = 0.05       # random azimuth error, 1σ
     n = 60                         # measurements in the observation window
 
+Two optional tables configure the commands:
+
+    [map]                          # azacc map
+    region = [-100, 300, -100, 500]   # xmin, xmax, ymin, ymax, km
+    step_km = 1.0
+
+    [study]                        # azacc optimise / azacc sensitivities
+    criterion = "J"                # or "J_k=NAME"
+    bounds = [-100, 300, -100, 500]   # where zones or sites may lie, km
+    region = [50, 250, 100, 400]   # region of interest, km
+    region_step_km = 4.0
+    movable = ["E"]
+    aggregate = "mean"             # or "max"
+    min_separation_km = 20.0
+    allowed_polygon = [[0, 0], [100, 0], [50, 80]]   # km
+    starts = 32
+    max_steps = 200
+
 Errors name the file, the radar and the key, so that a person can fix the file from the message
 alone.
 """
@@ -25,7 +43,7 @@ import numpy as np
 from ._scene import Scene
 from ._units import to_rad
 
-_TOP_KEYS = {"name", "description", "radar"}
+_TOP_KEYS = {"name", "description", "radar", "map", "study"}
 # key: (what it must be, whether it must be > 0)
 _RADAR_KEYS = {
     "name": ("a non-empty string", False),
@@ -43,12 +61,69 @@ class ScenarioError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class Scenario:
-    """A scene with the title and description of the file it came from."""
+    """A scene with the title, description and command settings of the file it came from."""
 
     scene: Scene
     name: str
     description: str = ""
     path: Path | None = None
+    map: dict = dataclasses.field(default_factory=dict)
+    study: dict = dataclasses.field(default_factory=dict)
+
+
+def _is_box(v) -> bool:
+    return isinstance(v, list) and len(v) == 4 and all(_number(x) for x in v) and v[0] < v[1] and v[2] < v[3]
+
+
+def _is_positive(v) -> bool:
+    return _number(v) and v > 0
+
+
+def _is_count(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 1
+
+
+def _is_polygon(v) -> bool:
+    return (isinstance(v, list) and len(v) >= 3
+            and all(isinstance(p, list) and len(p) == 2 and all(_number(x) for x in p) for p in v))  # fmt: skip
+
+
+_BOX = "four numbers [xmin, xmax, ymin, ymax] km with xmin < xmax and ymin < ymax"
+_MAP_KEYS = {
+    "region": (_is_box, _BOX),
+    "step_km": (_is_positive, "a number > 0 (km)"),
+}
+_STUDY_KEYS = {
+    "criterion": (lambda v: isinstance(v, str) and (v == "J" or v.startswith("J_k=")), '"J" or "J_k=NAME"'),
+    "bounds": (_is_box, _BOX),
+    "region": (_is_box, _BOX),
+    "region_step_km": (_is_positive, "a number > 0 (km)"),
+    "movable": (lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v), "a list of radar names"),
+    "aggregate": (lambda v: v in ("mean", "max"), '"mean" or "max"'),
+    "min_separation_km": (lambda v: _number(v) and v >= 0, "a number ≥ 0 (km)"),
+    "allowed_polygon": (_is_polygon, "a list of at least three [x, y] km vertices"),
+    "starts": (_is_count, "an integer ≥ 1"),
+    "max_steps": (_is_count, "an integer ≥ 1"),
+}
+
+
+def _parse_table(data: dict, table: str, keys: dict, source: str, names) -> dict:
+    values = data.get(table, {})
+    if not isinstance(values, dict):
+        raise ScenarioError(f"{source}: '{table}' must be a table, written [{table}]")
+    for key, value in values.items():
+        if key not in keys:
+            raise ScenarioError(f"{source}: [{table}]: unknown key {key!r}; allowed: {', '.join(keys)}")
+        ok, rule = keys[key]
+        if not ok(value):
+            raise ScenarioError(f"{source}: [{table}]: key {key!r} must be {rule}, got {value!r}")
+    named = list(values.get("movable", []))
+    if values.get("criterion", "J").startswith("J_k="):
+        named.append(values["criterion"].removeprefix("J_k="))
+    for name in named:
+        if name not in names:
+            raise ScenarioError(f"{source}: [{table}]: unknown radar {name!r}; the radars are {', '.join(names)}")
+    return dict(values)
 
 
 def _number(value) -> bool:
@@ -106,7 +181,11 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         n=np.array([r["n"] for r in radars], dtype=np.float64),
         names=[r["name"] for r in radars],
     )
-    return Scenario(scene, data.get("name", Path(source).stem), data.get("description", ""))
+    return Scenario(
+        scene, data.get("name", Path(source).stem), data.get("description", ""),
+        map=_parse_table(data, "map", _MAP_KEYS, source, scene.names),
+        study=_parse_table(data, "study", _STUDY_KEYS, source, scene.names),
+    )  # fmt: skip
 
 
 def read_scenario(path: str | Path) -> Scenario:

@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 
 _DEFAULT_SCENARIO = "novosibirsk"
-_DEFAULT_REGION = (-100.0, 300.0, -100.0, 500.0)  # the paper's Fig. 2
 
 
 class CLIError(Exception):
@@ -35,11 +34,54 @@ def _parser() -> argparse.ArgumentParser:
                    help="J (all biases) or J_k=NAME (the bias of radar NAME); default J")  # fmt: skip
     m.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
     m.add_argument("--region", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
-                   default=_DEFAULT_REGION, help="map extent, km (default: -100 300 -100 500)")  # fmt: skip
-    m.add_argument("--step", type=float, default=1.0, metavar="KM", help="grid spacing, km (default: 1)")
+                   help="map extent, km (default: the scenario's [map] region, else the radars' extent "
+                   "padded; the built-in scenario's is the paper's -100 300 -100 500)")  # fmt: skip
+    m.add_argument("--step", type=float, metavar="KM",
+                   help="grid spacing, km (default: [map] step_km, else about 1/500 of the extent)")
     m.add_argument("--save-grid", metavar="FILE", help="also write the numbers: FILE.npz (NumPy) or FILE.nc (NetCDF, xarray)")
     sub.add_parser("scenarios", help="list the built-in scenarios")
+
+    opt = sub.add_parser("optimise", help="optimise observation zones or radar sites",
+                         description="Gradient-based design with many starts (BFGS, optimistix).")  # fmt: skip
+    osub = opt.add_subparsers(dest="target", metavar="TARGET")
+    zone = osub.add_parser("zone", help="the point of a box where J (or J_k) is smallest",
+                           description="Find where J, or one radar's J_k, is smallest inside a box.")  # fmt: skip
+    sites = osub.add_parser("sites", help="move radars so that J over a region is smallest",
+                            description="Move the movable radars inside a box to minimise the mean or "
+                            "worst-case J over a region of interest. To site a new radar, add it to "
+                            "the scenario file and name it in --movable.")  # fmt: skip
+    sens = sub.add_parser("sensitivities", help="which radar upgrade lowers J over a region most",
+                          description="Derivatives of the mean or worst-case J over a region with "
+                          "respect to every radar's σ_range, σ_azimuth, n and position.")  # fmt: skip
+    for p in (zone, sites, sens):
+        p.add_argument("--scenario", metavar="FILE.toml", help="scenario file (default: built-in Novosibirsk)")
+        p.add_argument("--criterion", metavar="J|J_k=NAME", help="J (default) or J_k=NAME; or [study] criterion")
+        p.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
+    for p in (zone, sites):
+        p.add_argument("--bounds", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+                       help="box the zone or sites must lie in, km (default: [study] bounds)")  # fmt: skip
+        p.add_argument("--starts", type=int, metavar="N", help="number of starts (default: 16 zone, 32 sites)")
+        p.add_argument("--max-steps", type=int, metavar="N", help="BFGS steps per start (default: 100 zone, 200 sites)")
+        p.add_argument("--seed", type=int, help="random starts from this seed (default: deterministic Halton starts)")
+    for p in (sites, sens):
+        p.add_argument("--region", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+                       help="region of interest, km (default: [study] region)")  # fmt: skip
+        p.add_argument("--region-step", type=float, metavar="KM", help="grid spacing of the region, km (default: [study] region_step_km, or 1/50 of the region)")
+        p.add_argument("--aggregate", choices=["mean", "max"], help="mean (default) or worst-case J over the region")
+    zone.add_argument("--out", metavar="FILE.png", default="azacc_zone.png", help="PNG to write (default: %(default)s)")
+    sites.add_argument("--out", metavar="FILE.png", default="azacc_sites.png", help="PNG to write (default: %(default)s)")
+    sites.add_argument("--movable", nargs="+", metavar="NAME", help="radars that may move (default: [study] movable)")
+    sites.add_argument("--min-separation", type=float, metavar="KM", help="least distance from a moved radar to any other, km")
+    sites.add_argument("--allowed-polygon", nargs="+", type=float, metavar="X Y",
+                       help="vertices x1 y1 x2 y2 ... (km) of a polygon the moved radars must stay in")  # fmt: skip
     return parser
+
+
+def _nice_step(width: float, height: float) -> float:
+    """1, 2 or 5 × 10^k km, giving about 500 grid lines along the longer side."""
+    raw = max(width, height) / 500
+    power = 10 ** np.floor(np.log10(raw))
+    return float(power * min((m for m in (1, 2, 5, 10) if m * power >= raw), default=10))
 
 
 def _axis(lo: float, hi: float, step: float, name: str) -> np.ndarray:
@@ -69,9 +111,32 @@ def _radar_of(criterion: str, names: tuple[str, ...]) -> str | None:
     raise CLIError(f"--criterion must be J or J_k=NAME, got {criterion!r}")
 
 
-def _progress(done: int, total: int) -> None:
-    end = "\n" if done == total else "\r"
-    print(f"  evaluated {done:,} of {total:,} points ({100 * done / total:.0f} %)", end=end, file=sys.stderr, flush=True)
+class _Progress:
+    """A one-line progress report on a terminal's stderr (nothing when stderr is not a terminal)."""
+
+    def __init__(self, describe):
+        self.describe = describe
+        self.shown = False
+
+    def __call__(self, *state) -> None:
+        if sys.stderr.isatty():
+            print(f"\r  {self.describe(*state)}", end="", file=sys.stderr, flush=True)
+            self.shown = True
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.shown:
+            print(file=sys.stderr)
+
+
+def _grid_progress():
+    return _Progress(lambda done, total: f"evaluated {done:,} of {total:,} points ({100 * done / total:.0f} %)")
+
+
+def _step_progress():
+    return _Progress(lambda steps, total, best: f"step {steps} of at most {total}: best objective {best:.6g} × floor")
 
 
 def _fmt(value: float, unit: str) -> str:
@@ -79,41 +144,29 @@ def _fmt(value: float, unit: str) -> str:
 
 
 def _run_map(args) -> int:
-    import jax
-
-    # Bias variances sit five orders of magnitude below the range terms: float64 keeps every
-    # digit of the map (float32 agrees to about 1e-4 relative).
-    jax.config.update("jax_enable_x64", True)
-    import matplotlib
-
-    matplotlib.use("Agg")  # files only, never a window
-    import matplotlib.pyplot as plt
-
+    _setup_x64()
     from ._criteria import background, background_k
-    from ._grid import DEFAULT_TILE_POINTS, evaluate_grid
+    from ._grid import evaluate_grid
     from ._units import from_rad
     from .plotting import criterion_label, plot_map
 
     scenario = _load(args.scenario)
     scene = scenario.scene
     radar = _radar_of(args.criterion, scene.names)
-    if not (np.isfinite(args.step) and args.step > 0):
-        raise CLIError(f"--step must be a positive number of km, got {args.step:g}")
-    xmin, xmax, ymin, ymax = args.region
-    x = _axis(xmin, xmax, args.step, "x")
-    y = _axis(ymin, ymax, args.step, "y")
-    out = Path(args.out)
-    if out.suffix.lower() != ".png":
-        raise CLIError(f"--out must name a .png file, got {out}")
+    xmin, xmax, ymin, ymax = args.region if args.region is not None else _default_box(scenario)
+    step = args.step if args.step is not None else scenario.map.get("step_km", _nice_step(xmax - xmin, ymax - ymin))
+    if not (np.isfinite(step) and step > 0):
+        raise CLIError(f"--step must be a positive number of km, got {step:g}")
+    x = _axis(xmin, xmax, step, "x")
+    y = _axis(ymin, ymax, step, "y")
+    out = _png(args.out)
     if args.save_grid and Path(args.save_grid).suffix not in (".npz", ".nc"):
         raise CLIError(f"--save-grid must end in .npz or .nc, got {args.save_grid}")
 
     total = x.size * y.size
     start = time.perf_counter()
-    grid = evaluate_grid(
-        scene, x, y, per_radar=radar is not None or bool(args.save_grid),
-        progress=_progress if total > 4 * DEFAULT_TILE_POINTS else None,
-    )  # fmt: skip
+    with _grid_progress() as progress:
+        grid = evaluate_grid(scene, x, y, per_radar=radar is not None or bool(args.save_grid), progress=progress)
     elapsed = time.perf_counter() - start
     values = grid.criterion(radar)
     finite = np.isfinite(values)
@@ -128,13 +181,7 @@ def _run_map(args) -> int:
     zone = finite & (values <= 1.01 * best)
 
     title = f"{label}, {scenario.name}: balanced schedules, eq. (8)"
-    fig = plot_map(grid, radar, unit=unit, title=title)
-    try:
-        fig.savefig(out, dpi=120)
-    except OSError as e:
-        raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
-    finally:
-        plt.close(fig)
+    _save(plot_map(grid, radar, unit=unit, title=title), out, "--out")
     if args.save_grid:
         try:
             grid.save(args.save_grid, unit=unit)
@@ -142,7 +189,7 @@ def _run_map(args) -> int:
             raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
 
     print(f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
-          f"step {args.step:g} km ({total:,} points, {elapsed:.2f} s)")  # fmt: skip
+          f"step {step:g} km ({total:,} points, {elapsed:.2f} s)")  # fmt: skip
     print(f"  min {label}: {_fmt(from_rad(best, unit), unit)} at ({bx:g}, {by:g}) km")
     print(f"  max {label}: {_fmt(from_rad(worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
     print(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
@@ -152,6 +199,225 @@ def _run_map(args) -> int:
         print(f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar or collinear geometry), drawn grey")
     print(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
     return 0
+
+
+def _setup_x64():
+    import jax
+
+    # J varies by a few per cent across a map and the design objectives by less: float64 keeps
+    # every digit (float32's error bound is in the README).
+    jax.config.update("jax_enable_x64", True)
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, never a window
+
+
+def _pick(option, study: dict, key: str, default=None):
+    return option if option is not None else study.get(key, default)
+
+
+def _box(values, name: str) -> tuple[float, float, float, float]:
+    b = tuple(float(v) for v in values)
+    if not all(np.isfinite(b)) or not (b[0] < b[1] and b[2] < b[3]):
+        raise CLIError(f"{name}: need xmin < xmax and ymin < ymax, got {' '.join(f'{v:g}' for v in b)}")
+    return b
+
+
+def _default_box(scenario) -> tuple[float, float, float, float]:
+    """The [map] region, else the radars' extent padded by a quarter (at least 50 km), rounded."""
+    if "region" in scenario.map:
+        return tuple(float(v) for v in scenario.map["region"])
+    pos = np.asarray(scenario.scene.positions)
+    lo, hi = pos.min(0), pos.max(0)
+    pad = max(50.0, 0.25 * float(np.max(hi - lo)))
+    lo, hi = np.floor((lo - pad) / 10) * 10, np.ceil((hi + pad) / 10) * 10
+    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+
+
+def _criterion(args, scenario) -> str | None:
+    return _radar_of(_pick(args.criterion, scenario.study, "criterion", "J"), scenario.scene.names)
+
+
+def _region(args, scenario, default_box):
+    box = _box(_pick(args.region, scenario.study, "region", default_box), "--region")
+    step = _pick(args.region_step, scenario.study, "region_step_km", max(box[1] - box[0], box[3] - box[2]) / 50)
+    if not (np.isfinite(step) and step > 0):
+        raise CLIError(f"--region-step must be a positive number of km, got {step:g}")
+    x = _axis(box[0], box[1], step, "x")
+    y = _axis(box[2], box[3], step, "y")
+    return box, np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)
+
+
+def _count(value, name: str) -> int:
+    if value < 1:
+        raise CLIError(f"{name} must be at least 1, got {value}")
+    return int(value)
+
+
+def _key(seed):
+    import jax
+
+    return None if seed is None else jax.random.key(seed)
+
+
+def _save(fig, path: Path, option: str) -> None:
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.savefig(path, dpi=120)
+    except OSError as e:
+        raise CLIError(f"{option}: cannot write {path}: {e.strerror}") from None
+    finally:
+        plt.close(fig)
+
+
+def _png(path: str) -> Path:
+    out = Path(path)
+    if out.suffix.lower() != ".png":
+        raise CLIError(f"--out must name a .png file, got {out}")
+    return out
+
+
+def _run_zone(args) -> int:
+    _setup_x64()
+    from ._criteria import background, background_k
+    from ._design import optimise_zone
+    from ._grid import evaluate_grid
+    from ._units import from_rad
+    from .plotting import criterion_label, plot_convergence, plot_design
+
+    scenario = _load(args.scenario)
+    scene, study = scenario.scene, scenario.study
+    radar = _criterion(args, scenario)
+    bounds = _box(_pick(args.bounds, study, "bounds", _default_box(scenario)), "--bounds")
+    starts = _count(_pick(args.starts, study, "starts", 16), "--starts")
+    max_steps = _count(_pick(args.max_steps, study, "max_steps", 100), "--max-steps")
+    out = _png(args.out)
+    with _step_progress() as progress:
+        result = optimise_zone(scene, bounds, radar, starts=starts, key=_key(args.seed), max_steps=max_steps,
+                               progress=progress)  # fmt: skip
+    label = criterion_label(radar)
+    unit = args.unit
+    floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
+    step = max(bounds[1] - bounds[0], bounds[3] - bounds[2]) / 300
+    grid = evaluate_grid(scene, _axis(bounds[0], bounds[1], step, "x"), _axis(bounds[2], bounds[3], step, "y"),
+                         per_radar=radar is not None)  # fmt: skip
+    fig = plot_design(grid, unit=unit, radar=radar, zone_points=result.points,
+                      title=f"Best zone for {label}, {scenario.name}")  # fmt: skip
+    fig.axes[0].plot(*result.point, "*", color="yellow", mec="black", ms=20, zorder=5)
+    _save(fig, out, "--out")
+    conv = out.with_name(out.stem + "_convergence.png")
+    _save(plot_convergence(result.history, label=label, best=int(np.argmin(result.values))), conv, "--out")
+    x, y = result.point
+    print(f"{scenario.name}: best zone for {label} in x {bounds[0]:g}..{bounds[1]:g} km, y {bounds[2]:g}..{bounds[3]:g} km "
+          f"({starts} starts, converged {int(result.successes.sum())}/{starts}, {result.seconds:.2f} s)")  # fmt: skip
+    print(f"  best point: ({x:.1f}, {y:.1f}) km, {label} = {_fmt(from_rad(result.value, unit), unit)} "
+          f"({100 * (result.value / floor - 1):.2f} % above the floor {_fmt(from_rad(floor, unit), unit)}; "
+          f"{result.steps} steps, {'converged' if result.success else 'NOT converged'})")  # fmt: skip
+    print(f"  map written to {out}, convergence to {conv}")
+    return 0
+
+
+def _run_sites(args) -> int:
+    _setup_x64()
+    from ._design import optimise_sites, site_landscape
+    from ._grid import GridMap, evaluate_grid
+    from ._units import from_rad
+    from .plotting import criterion_label, plot_convergence, plot_design
+
+    scenario = _load(args.scenario)
+    scene, study = scenario.scene, scenario.study
+    radar = _criterion(args, scenario)
+    movable = _pick(args.movable, study, "movable", [])
+    if not movable:
+        raise CLIError("nothing is movable: name the radars that may move with --movable NAME (or [study] movable)")
+    for name in movable:
+        if name not in scene.names:
+            raise CLIError(f"--movable: unknown radar {name!r}; the scenario has {', '.join(scene.names)}")
+    default = _default_box(scenario)
+    bounds = _box(_pick(args.bounds, study, "bounds", default), "--bounds")
+    region_box, region = _region(args, scenario, default)
+    aggregate = _pick(args.aggregate, study, "aggregate", "mean")
+    min_sep = float(_pick(args.min_separation, study, "min_separation_km", 0.0))
+    if not (np.isfinite(min_sep) and min_sep >= 0):
+        raise CLIError(f"--min-separation must be a distance ≥ 0 km, got {min_sep:g}")
+    polygon = _pick(args.allowed_polygon, study, "allowed_polygon")
+    if polygon is not None:
+        polygon = np.asarray(polygon, dtype=float).reshape(-1, 2) if len(np.ravel(polygon)) % 2 == 0 else None
+        if polygon is None or len(polygon) < 3:
+            raise CLIError("--allowed-polygon needs at least three vertices given as x y pairs (km)")
+    starts = _count(_pick(args.starts, study, "starts", 32), "--starts")
+    max_steps = _count(_pick(args.max_steps, study, "max_steps", 200), "--max-steps")
+    out = _png(args.out)
+    try:
+        with _step_progress() as progress:
+            result = optimise_sites(scene, movable, bounds, region, aggregate=aggregate, radar=radar,
+                                    min_separation=min_sep, allowed=polygon, starts=starts, key=_key(args.seed),
+                                    max_steps=max_steps, progress=progress)  # fmt: skip
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    unit = args.unit
+    label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {criterion_label(radar)}"
+    old = np.asarray(scene.positions)[list(result.movable)]
+    new = np.asarray(result.scene.positions)[list(result.movable)]
+    extent = (min(bounds[0], region_box[0]), max(bounds[1], region_box[1]),
+              min(bounds[2], region_box[2]), max(bounds[3], region_box[3]))  # fmt: skip
+    if len(result.movable) == 1:
+        # One movable radar: the map shows the objective itself against that radar's site.
+        xs, ys = np.linspace(bounds[0], bounds[1], 81), np.linspace(bounds[2], bounds[3], 81)
+        values = site_landscape(scene, result.movable[0], xs, ys, region, aggregate=aggregate, radar=radar)
+        grid = GridMap(xs, ys, values, None, result.scene.names, np.asarray(result.scene.positions))
+        map_label = f"{label} over the region vs site of {scene.names[result.movable[0]]}"
+        map_radar = None
+    else:
+        step = max(extent[1] - extent[0], extent[3] - extent[2]) / 300
+        grid = evaluate_grid(result.scene, _axis(extent[0], extent[1], step, "x"), _axis(extent[2], extent[3], step, "y"),
+                             per_radar=radar is not None)  # fmt: skip
+        map_label, map_radar = None, radar
+    fig = plot_design(grid, unit=unit, radar=map_radar, label=map_label, old_sites=old, new_sites=new,
+                      region_box=region_box, bounds=bounds, polygon=polygon,
+                      title=f"Sites for {label}, {scenario.name}")  # fmt: skip
+    _save(fig, out, "--out")
+    conv = out.with_name(out.stem + "_convergence.png")
+    _save(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
+
+    print(f"{scenario.name}: sites for {label} over x {region_box[0]:g}..{region_box[1]:g} km, "
+          f"y {region_box[2]:g}..{region_box[3]:g} km ({len(region):,} points); {starts} starts")  # fmt: skip
+    print(f"  {'radar':<8}{'from (x, y) km':>20}{'to (x, y) km':>22}{'moved':>11}")
+    for k, (a, b) in zip(result.movable, zip(old, new)):
+        print(f"  {scene.names[k]:<8}{f'({a[0]:.1f}, {a[1]:.1f})':>20}{f'({b[0]:.1f}, {b[1]:.1f})':>22}"
+              f"{np.hypot(*(b - a)):>8.1f} km")  # fmt: skip
+    if np.isfinite(result.initial_value):
+        change = f"({100 * (result.value / result.initial_value - 1):+.2f} %)"
+    else:
+        change = "(at the initial sites a radar stands on a region point or the geometry is degenerate)"
+    print(f"  {label}: {_fmt(from_rad(result.initial_value, unit), unit)} -> "
+          f"{_fmt(from_rad(result.value, unit), unit)} {change}")  # fmt: skip
+    print(f"  starts converged {int(result.successes.sum())}/{starts}, feasible {int(result.feasible.sum())}/{starts}; "
+          f"reported start {'converged' if result.success else 'did NOT converge'}; {result.seconds:.2f} s")  # fmt: skip
+    print(f"  map written to {out}, convergence to {conv}")
+    return 0
+
+
+def _run_sensitivities(args) -> int:
+    _setup_x64()
+    from ._sensitivity import sensitivities
+
+    scenario = _load(args.scenario)
+    radar = _criterion(args, scenario)
+    region_box, region = _region(args, scenario, _default_box(scenario))
+    aggregate = _pick(args.aggregate, scenario.study, "aggregate", "mean")
+    result = sensitivities(scenario.scene, region, aggregate=aggregate, radar=radar)
+    print(f"{scenario.name}: region x {region_box[0]:g}..{region_box[1]:g} km, y {region_box[2]:g}..{region_box[3]:g} km "
+          f"({len(region):,} points)")  # fmt: skip
+    print(result.table(args.unit))
+    return 0
+
+
+def _run_optimise(args) -> int:
+    if args.target is None:
+        raise CLIError("say what to optimise: azacc optimise zone, or azacc optimise sites")
+    return {"zone": _run_zone, "sites": _run_sites}[args.target](args)
 
 
 def _run_scenarios(args) -> int:
@@ -172,9 +438,12 @@ def main(argv: list[str] | None = None) -> int:
     from ._scenario import ScenarioError
 
     try:
-        return {"map": _run_map, "scenarios": _run_scenarios}[args.command](args)
+        commands = {"map": _run_map, "scenarios": _run_scenarios, "optimise": _run_optimise,
+                    "sensitivities": _run_sensitivities}  # fmt: skip
+        return commands[args.command](args)
     except (CLIError, ScenarioError) as e:
-        print(f"azacc {args.command}: error: {e}", file=sys.stderr)
+        command = " ".join(filter(None, [args.command, getattr(args, "target", None)]))
+        print(f"azacc {command}: error: {e}", file=sys.stderr)
         return 2
 
 

@@ -6,6 +6,7 @@ pass `ax` to draw into a figure of your own.
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib import patheffects
 from matplotlib.axes import Axes
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 from matplotlib.figure import Figure
@@ -14,7 +15,7 @@ from matplotlib.patches import Patch
 from ._grid import GridMap
 from ._units import from_rad
 
-__all__ = ["plot_map", "criterion_label"]
+__all__ = ["plot_map", "plot_convergence", "plot_design", "criterion_label"]
 
 
 def criterion_label(radar: str | None) -> str:
@@ -30,6 +31,7 @@ def plot_map(
     title: str | None = None,
     levels: int = 20,
     upper_percentile: float = 90.0,
+    label: str | None = None,
     ax: Axes | None = None,
 ) -> Figure:
     """Filled contours of J (or J_k of `radar`) with the radars marked and named.
@@ -46,6 +48,7 @@ def plot_map(
     - `title`: the axes title (default: the criterion's name).
     - `levels`: number of colour levels.
     - `upper_percentile`: percentile of the finite values at the top of the colour scale.
+    - `label`: the quantity's name on the colour bar (default: the criterion's).
     - `ax`: axes to draw into; a new figure by default.
 
     **Returns:**
@@ -70,7 +73,7 @@ def plot_map(
     )  # fmt: skip
     ticks = [t for t in MaxNLocator(7).tick_values(low, high) if low <= t <= high]
     cbar = fig.colorbar(contours, ax=ax, shrink=0.85, ticks=ticks, format=FormatStrFormatter("%.4g"))
-    cbar.set_label(f"{criterion_label(name)}, {unit}")
+    cbar.set_label(f"{label or criterion_label(name)}, {unit}")
     ax.plot(grid.positions[:, 0], grid.positions[:, 1], "^", color="red", mec="black", ms=9, label="radar")
     span = max(grid.x[-1] - grid.x[0], grid.y[-1] - grid.y[0])
     for k, ((px, py), radar_name) in enumerate(zip(grid.positions, grid.names)):
@@ -92,3 +95,87 @@ def plot_map(
     ax.set_ylabel("y (north), km")
     ax.set_title(title if title is not None else criterion_label(name))
     return fig
+
+
+def plot_design(
+    grid: GridMap,
+    *,
+    unit: str = "deg",
+    radar: str | int | None = None,
+    label: str | None = None,
+    title: str | None = None,
+    old_sites=None,
+    new_sites=None,
+    region_box=None,
+    bounds=None,
+    polygon=None,
+    zone_points=None,
+    ax: Axes | None = None,
+) -> Figure:
+    """A map (`plot_map`) with a design drawn on it: moved sites with arrows, boxes, a polygon.
+
+    **Arguments:** as `plot_map`, and
+
+    - `old_sites`, `new_sites`: (K, 2) km, radars before and after optimisation (arrows between).
+    - `region_box`: (xmin, xmax, ymin, ymax) km of the region of interest (solid outline).
+    - `bounds`: (xmin, xmax, ymin, ymax) km where sites or zones may lie (dashed outline).
+    - `polygon`: (V, 2) km allowed polygon (dotted outline).
+    - `zone_points`: (S, 2) km, the points the starts of a zone optimisation converged to.
+    """
+    fig = plot_map(grid, radar, unit=unit, title=title, label=label, ax=ax)
+    ax = fig.axes[0] if ax is None else ax
+
+    def outline(box, **style):
+        x0, x1, y0, y1 = box
+        ax.plot([x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], **style)
+
+    if region_box is not None:
+        halo = [patheffects.withStroke(linewidth=4, foreground="black")]
+        outline(region_box, color="white", lw=2, path_effects=halo, label="region of interest")
+    if bounds is not None:
+        outline(bounds, color="orange", lw=1.5, ls="--", label="allowed box")
+    if polygon is not None:
+        poly = np.vstack([polygon, polygon[:1]])
+        ax.plot(poly[:, 0], poly[:, 1], color="cyan", lw=1.5, ls=":", label="allowed polygon")
+    if zone_points is not None:
+        ax.plot(*np.asarray(zone_points).T, "o", ms=4, mfc="none", mec="white", label="ends of starts")
+    if old_sites is not None and new_sites is not None:
+        old, new = np.asarray(old_sites), np.asarray(new_sites)
+        ax.plot(*old.T, "^", ms=10, mfc="none", mec="red", mew=2, label="old site")
+        for (x0, y0), (x1, y1) in zip(old, new):
+            if np.hypot(x1 - x0, y1 - y0) > 0:
+                ax.annotate("", (x1, y1), (x0, y0), arrowprops=dict(arrowstyle="-|>", color="red", lw=2))
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles=handles, labels=labels, loc="upper center", bbox_to_anchor=(0.5, -0.07),
+              ncols=min(4, len(handles)), frameon=False)  # fmt: skip
+    return fig
+
+
+def plot_convergence(history, *, label: str = "objective", best: int | None = None, ax: Axes | None = None) -> Figure:
+    """Convergence of a multi-start optimisation: each start's excess over the best final value.
+
+    **Arguments:**
+
+    - `history`: (steps + 1, starts) objective after each step (any unit).
+    - `label`: the objective's name; `best`: the index of the reported start (drawn bold).
+    - `ax`: axes to draw into; a new figure by default.
+    """
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
+    else:
+        fig = ax.figure
+    history = np.asarray(history, dtype=np.float64)
+    finite = np.isfinite(history)
+    target = np.min(history[finite]) if finite.any() else 1.0
+    excess = np.clip((history - target) / abs(target), 1e-16, None)
+    steps = np.arange(history.shape[0])
+    ax.semilogy(steps, excess, color="0.6", lw=0.8)
+    if best is not None:
+        ax.semilogy(steps, excess[:, best], color="C3", lw=2.5, label="reported start")
+        ax.legend()
+    ax.set_xlabel("step")
+    ax.set_ylabel(f"({label} − best) / best")
+    ax.set_title(f"Convergence of {history.shape[1]} starts")
+    ax.grid(True, which="major", alpha=0.3)
+    return fig
+

@@ -65,14 +65,30 @@ def eq5_bias_covariance(scene: azacc.Scene, point, times, radar) -> np.ndarray:
     return np.linalg.inv(info)[4:, 4:]
 
 
-def central_difference(f, x: np.ndarray, rel_step: float = 1e-6) -> np.ndarray:
-    """Central finite-difference gradient of the scalar f at x (any shape)."""
+def central_difference(f, x: np.ndarray, rel_step: float = 1e-6, with_noise: bool = False):
+    """Central finite-difference gradient of the scalar f at x (any shape).
+
+    With `with_noise`, also the rounding noise of each component, 4 ε |f(x)| / h: the two
+    evaluations carry an error of about ε |f| each, divided by 2h. (The truncation error,
+    h² f‴ / 6, is far below it for the smooth functions tested here.)
+    """
     x = np.asarray(x, dtype=np.float64)
     grad = np.zeros_like(x)
+    noise = np.zeros_like(x)
+    fx = abs(float(f(x)))
     for idx in np.ndindex(x.shape):
         h = rel_step * max(abs(x[idx]), 1.0)
         up, down = x.copy(), x.copy()
         up[idx] += h
         down[idx] -= h
         grad[idx] = (float(f(up)) - float(f(down))) / (2 * h)
-    return grad
+        noise[idx] = 4 * np.finfo(np.float64).eps * fx / h
+    return (grad, noise) if with_noise else grad
+
+
+def assert_gradient_matches(grad, f, x, rtol: float = 1e-6):
+    """`grad` equals the central difference of f at x within rtol plus the difference's own noise."""
+    fd, noise = central_difference(f, x, with_noise=True)
+    err = np.abs(np.asarray(grad) - fd)
+    bound = rtol * np.abs(fd) + noise
+    assert np.all(err <= bound), f"gradient mismatch: worst error / bound = {np.max(err / bound):.3g}"

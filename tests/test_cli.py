@@ -117,3 +117,76 @@ def test_degenerate_map_is_a_clear_error(tmp_path, capsys):
 def test_module_entry_point_help():
     run = subprocess.run([sys.executable, "-m", "azacc.cli", "map", "--help"], capture_output=True, text=True)
     assert run.returncode == 0 and "--criterion" in run.stdout and "--save-grid" in run.stdout
+
+
+FIVE = (two_radars() + '\n[[radar]]\nname = "C"\nx_km = 40.0\ny_km = 120.0\nsigma_range_m = 60.0\n'
+        'sigma_azimuth_deg = 0.08\nn = 30\n\n[[radar]]\nname = "E"\nx_km = 61.0\ny_km = 41.0\n'
+        'sigma_range_m = 70.0\nsigma_azimuth_deg = 0.08\nn = 30\n\n[study]\nbounds = [-50.0, 150.0, -50.0, 150.0]\n'
+        'region = [20.0, 80.0, 30.0, 90.0]\nregion_step_km = 10.0\nmovable = ["E"]\nstarts = 8\n')  # fmt: skip
+
+
+def test_optimise_zone_writes_map_convergence_and_summary(tmp_path, capsys):
+    out = tmp_path / "zone.png"
+    assert main(["optimise", "zone", "--criterion", "J_k=C", "--bounds", "-100", "300", "-100", "500",
+                 "--starts", "9", "--out", str(out)]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert _png_shape(out)[0] > 300 and _png_shape(tmp_path / "zone_convergence.png")[0] > 200
+    best = azacc.optimise_zone(azacc.scenarios.novosibirsk(), (-100, 300, -100, 500), "C", starts=9)
+    assert f"best point: ({best.point[0]:.1f}, {best.point[1]:.1f}) km, J_k (radar C) = {np.degrees(best.value):.4g} deg" in text
+    assert "(9 starts, converged 9/9" in text
+
+
+def test_optimise_sites_from_the_study_table(tmp_path, capsys):
+    path = tmp_path / "five.toml"
+    path.write_text(FIVE)
+    out = tmp_path / "sites.png"
+    assert main(["optimise", "sites", "--scenario", str(path), "--out", str(out), "--unit", "arcmin"]) == 0
+    text = capsys.readouterr().out
+    assert "Test: sites for mean J over x 20..80 km, y 30..90 km (49 points); 8 starts" in text
+    scenario = azacc._scenario.read_scenario(path)
+    region = np.stack(np.meshgrid(np.arange(20, 81.0, 10), np.arange(30, 91.0, 10)), -1).reshape(-1, 2)
+    result = azacc.optimise_sites(scenario.scene, "E", (-50, 150, -50, 150), region, starts=8)
+    site = np.asarray(result.scene.positions)[3]
+    assert f"({site[0]:.1f}, {site[1]:.1f})" in text
+    assert re.search(r"mean J: [0-9.]+ arcmin -> [0-9.]+ arcmin \(-[0-9.]+ %\)", text)
+    assert _png_shape(out)[0] > 300 and (tmp_path / "sites_convergence.png").exists()
+
+
+def test_sensitivities_command(capsys):
+    assert main(["sensitivities", "--region", "50", "250", "100", "400", "--region-step", "20"]) == 0
+    text = capsys.readouterr().out
+    assert "Novosibirsk: region x 50..250 km, y 100..400 km (176 points)" in text
+    assert "Best single upgrade: halving σ_azimuth of radar B" in text
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["optimise", "sites"], "nothing is movable"),
+        (["optimise", "sites", "--movable", "Z"], "--movable: unknown radar 'Z'"),
+        (["optimise", "sites", "--movable", "D", "--region", "5", "5", "0", "10"], "--region: need xmin < xmax"),
+        (["optimise", "sites", "--movable", "D", "--bounds", "300", "0", "0", "10"], "--bounds: need xmin < xmax"),
+        (["optimise", "zone", "--bounds", "0", "10", "10", "0"], "--bounds: need xmin < xmax"),
+        (["optimise", "zone", "--criterion", "J_k=Q"], "unknown radar 'Q'"),
+        (["optimise", "zone", "--starts", "0"], "--starts must be at least 1"),
+        (["optimise", "sites", "--movable", "D", "--region-step", "-1"], "--region-step must be a positive"),
+        (["optimise", "sites", "--movable", "D", "--allowed-polygon", "0", "0", "1"], "at least three vertices"),
+        (["optimise", "sites", "--movable", "D", "--min-separation", "-5"], "--min-separation"),
+        (["optimise"], "say what to optimise"),
+    ],
+)
+def test_bad_design_options_one_line_exit_2(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and "Traceback" not in err
+
+
+def test_bad_study_table_names_the_key(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(FIVE.replace("starts = 8", "starts = 0"))
+    assert main(["optimise", "sites", "--scenario", str(path)]) == 2
+    assert "[study]: key 'starts' must be an integer ≥ 1, got 0" in capsys.readouterr().err
+    path.write_text(FIVE.replace('movable = ["E"]', 'movable = ["X"]'))
+    assert main(["optimise", "sites", "--scenario", str(path)]) == 2
+    assert "[study]: unknown radar 'X'" in capsys.readouterr().err

@@ -7,7 +7,7 @@ import pytest
 
 import azacc
 
-from .helpers import central_difference, random_points, random_scene
+from .helpers import assert_gradient_matches, random_points, random_scene
 
 
 def _rotation(angle):
@@ -63,8 +63,7 @@ def test_gradient_of_J_matches_finite_differences(rng, field):
         return jnp.sum(azacc.J(scene.replace(**{field: value}), points))
 
     grad = jax.grad(objective)(jnp.asarray(getattr(scene, field)))
-    fd = central_difference(objective, np.asarray(getattr(scene, field)))
-    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
+    assert_gradient_matches(grad, objective, np.asarray(getattr(scene, field)))
 
 
 def test_gradient_of_J_k_and_covariance_wrt_points(rng):
@@ -81,8 +80,7 @@ def test_gradient_of_J_k_and_covariance_wrt_points(rng):
 
     for f in (objective_jk, objective_schedule):
         grad = jax.grad(f)(jnp.asarray(points))
-        fd = central_difference(f, points)
-        np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-9 * np.abs(fd).max())
+        assert_gradient_matches(grad, f, points)
 
 
 def test_grad_of_whole_scene_is_a_scene(rng):

@@ -1,0 +1,96 @@
+"""Constraints for the design optimisers: boxes, separations, allowed polygons.
+
+Boxes are enforced exactly by the smooth reparametrisation x = c + h sin(u): every u is feasible,
+and an optimum on the boundary is a stationary point at finite u (|sin u| = 1), which a
+quasi-Newton method reaches quickly (a sigmoid would push u to infinity instead). Separations and
+polygons are enforced by quadratic penalties during the optimisation and checked exactly after it.
+"""
+
+import jax.numpy as jnp
+import numpy as np
+
+
+def check_bounds(bounds, name: str = "bounds") -> np.ndarray:
+    """(xmin, xmax, ymin, ymax) km as an array, with xmin < xmax and ymin < ymax."""
+    b = np.asarray(bounds, dtype=np.float64)
+    if b.shape != (4,) or not np.isfinite(b).all():
+        raise ValueError(f"{name} must be four finite numbers (xmin, xmax, ymin, ymax) km; got {bounds!r}")
+    if not (b[0] < b[1] and b[2] < b[3]):
+        raise ValueError(f"{name} must have xmin < xmax and ymin < ymax; got {tuple(b.tolist())}")
+    return b
+
+
+def box_to_unconstrained(points, bounds):
+    centre, half = _centre_half(bounds)
+    return jnp.arcsin(jnp.clip((points - centre) / half, -1, 1))
+
+
+def unconstrained_to_box(u, bounds):
+    centre, half = _centre_half(bounds)
+    return centre + half * jnp.sin(u)
+
+
+def _centre_half(bounds):
+    b = jnp.asarray(bounds)
+    lo, hi = b[jnp.array([0, 2])], b[jnp.array([1, 3])]
+    return (lo + hi) / 2, (hi - lo) / 2
+
+
+def check_polygon(vertices) -> np.ndarray:
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.isfinite(v).all():
+        raise ValueError(f"an allowed polygon needs at least three finite (x, y) km vertices; got shape {v.shape}")
+    return v
+
+
+def polygon_signed_distance(points, vertices):
+    """Distance from `points` (..., 2) to the polygon's boundary, negative inside, km.
+
+    The polygon is closed implicitly (last vertex to first) and may be concave; inside is decided
+    by the even-odd rule.
+    """
+    a = vertices
+    b = jnp.roll(vertices, -1, axis=0)
+    p = points[..., None, :]
+    ab = b - a
+    t = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.sum(ab * ab, -1), 0, 1)
+    nearest = a + t[..., None] * ab
+    d2 = jnp.sum((p - nearest) ** 2, -1)
+    dist = jnp.sqrt(jnp.min(d2, axis=-1) + 1e-30)
+    # Even-odd rule: count edges crossed by a ray towards +x.
+    py = points[..., None, 1]
+    px = points[..., None, 0]
+    straddles = (a[:, 1] > py) != (b[:, 1] > py)
+    x_cross = a[:, 0] + (py - a[:, 1]) * ab[:, 0] / jnp.where(ab[:, 1] == 0, 1, ab[:, 1])
+    inside = jnp.sum(straddles & (px < x_cross), -1) % 2 == 1
+    return jnp.where(inside, -dist, dist)
+
+
+def separation_violation(positions, movable, min_separation):
+    """Σ over pairs involving a movable radar of max(0, d_min − d)², km²."""
+    m = positions.shape[0]
+    i, j = np.triu_indices(m, 1)
+    involved = np.isin(i, movable) | np.isin(j, movable)
+    i, j = i[involved], j[involved]
+    if i.size == 0:
+        return jnp.zeros((), positions.dtype)
+    d = jnp.sqrt(jnp.sum((positions[i] - positions[j]) ** 2, -1) + 1e-30)
+    return jnp.sum(jnp.maximum(min_separation - d, 0) ** 2)
+
+
+def halton(count: int, dims: int, skip: int = 1) -> np.ndarray:
+    """The first `count` points of the Halton sequence in [0, 1)^dims (deterministic starts)."""
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89]
+    if dims > len(primes):
+        raise ValueError(f"at most {len(primes)} dimensions of Halton starts; got {dims}")
+    out = np.zeros((count, dims))
+    for d in range(dims):
+        base = primes[d]
+        for n in range(count):
+            f, r, k = 1.0, 0.0, n + skip
+            while k > 0:
+                f /= base
+                r += f * (k % base)
+                k //= base
+            out[n, d] = r
+    return out

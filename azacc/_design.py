@@ -1,0 +1,403 @@
+"""Differentiable design: the best observation zone, and the best radar sites.
+
+Both optimisers minimise a smooth objective from many starts at once (`_optimise`), keep boxes by
+reparametrisation and other constraints by penalties (`_constraints`), and report the best start
+that satisfies every constraint exactly. Objectives are divided by the criterion's background
+floor, a fixed scale that no design changes, so that the solver's tolerances are relative.
+"""
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._constraints import (
+    box_to_unconstrained,
+    check_bounds,
+    check_polygon,
+    halton,
+    polygon_signed_distance,
+    separation_violation,
+    unconstrained_to_box,
+)
+from ._objectives import (
+    DEFAULT_P,
+    aggregate_values,
+    check_aggregate,
+    check_region,
+    criterion_floor,
+    criterion_values,
+)
+from ._optimise import ProgressFn, multistart_minimise
+from ._scene import Scene
+
+# Quadratic penalty weight, per km² of constraint violation, on the objective normalised to ~1.
+_PENALTY = 1e3
+# Tolerances of the exact feasibility check after optimisation, km.
+_FEASIBILITY_TOL_KM = 1e-3
+
+
+@dataclasses.dataclass(frozen=True)
+class ZoneResult:
+    """Outcome of `optimise_zone`.
+
+    - `point`: (2,) km, the best point found; `value`: the criterion there, rad.
+    - `success`: whether the best start converged; `steps`: its step count.
+    - `points`, `values`, `successes`, `steps_per_start`: the same for every start.
+    - `history`: (steps + 1, starts) criterion after each step, rad.
+    - `radar`: None for J, else the index of the radar whose J_k was minimised.
+    """
+
+    point: np.ndarray
+    value: float
+    success: bool
+    steps: int
+    points: np.ndarray
+    values: np.ndarray
+    successes: np.ndarray
+    steps_per_start: np.ndarray
+    history: np.ndarray
+    radar: int | None
+    seconds: float
+
+
+@dataclasses.dataclass(frozen=True)
+class SitesResult:
+    """Outcome of `optimise_sites`.
+
+    - `scene`: the optimised Scene (movable radars moved); `value`: its aggregate, rad (the true
+      maximum for aggregate="max").
+    - `initial_value`: the aggregate of the input scene, rad.
+    - `success`: the best start converged and satisfies every constraint.
+    - `movable`: indices of the moved radars; `sites`: (starts, movable, 2) km, each start's result.
+    - `values`, `successes`, `feasible`, `steps`: per start (values are true aggregates, rad).
+    - `history`: (steps + 1, starts) optimised objective (surrogate plus penalties), rad.
+    - `best_start`: the index of the reported start.
+    """
+
+    scene: Scene
+    value: float
+    initial_value: float
+    success: bool
+    movable: tuple[int, ...]
+    sites: np.ndarray
+    values: np.ndarray
+    successes: np.ndarray
+    feasible: np.ndarray
+    steps: np.ndarray
+    history: np.ndarray
+    best_start: int
+    seconds: float
+
+
+def _radar_index(scene: Scene, radar) -> int | None:
+    return None if radar is None else scene.index(radar)
+
+
+def _lattice_starts(bounds, count: int, key) -> np.ndarray:
+    """`count` starts in the box: Halton points (deterministic) or uniform draws from `key`."""
+    if key is None:
+        unit = halton(count, 2)
+    else:
+        unit = np.asarray(jax.random.uniform(key, (count, 2)))
+    lo, hi = bounds[[0, 2]], bounds[[1, 3]]
+    return lo + (hi - lo) * unit
+
+
+def optimise_zone(
+    scene: Scene,
+    bounds,
+    radar: int | str | None = None,
+    *,
+    starts: int = 16,
+    key: jax.Array | None = None,
+    max_steps: int = 100,
+    progress: ProgressFn | None = None,
+) -> ZoneResult:
+    """The point of a box where J (or one radar's J_k) is smallest: where to observe.
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `bounds`: (xmin, xmax, ymin, ymax), km.
+    - `radar`: None to minimise J (all biases); a radar's index or name for its J_k (for
+      example, where a calibration flight for that radar should fly).
+    - `starts`: number of starts (Halton points of the box, or uniform draws from `key`).
+    - `key`: a `jax.random` key for random starts; None for deterministic ones.
+    - `max_steps`: BFGS steps per start.
+    - `progress`: called as `progress(steps, max_steps, best_normalised_value)`.
+
+    **Returns:**
+
+    A `ZoneResult`.
+    """
+    started = time.perf_counter()
+    b = check_bounds(bounds)
+    k = _radar_index(scene, radar)
+    if starts < 1:
+        raise ValueError(f"starts must be ≥ 1; got {starts}")
+    dtype = scene.dtype
+    problem = _ZoneProblem(scene, jnp.asarray(b, dtype), criterion_floor(scene, k), k)
+    x0 = jnp.asarray(_lattice_starts(b, starts, key), dtype)
+    solved = multistart_minimise(_zone_fn, box_to_unconstrained(x0, problem.bounds), problem,
+                                 max_steps=max_steps, progress=progress)  # fmt: skip
+    bj = problem.bounds
+    floor = problem.floor
+    points = np.asarray(unconstrained_to_box(solved.y, bj))
+    values = np.asarray(criterion_values(scene, jnp.asarray(points), k))
+    best = int(np.nanargmin(np.where(np.isfinite(values), values, np.inf)))
+    return ZoneResult(
+        point=points[best], value=float(values[best]), success=bool(solved.success[best]),
+        steps=int(solved.steps[best]), points=points, values=values,
+        successes=np.asarray(solved.success), steps_per_start=np.asarray(solved.steps),
+        history=solved.history * float(floor), radar=k, seconds=time.perf_counter() - started,
+    )  # fmt: skip
+
+
+def _movable_indices(scene: Scene, movable) -> tuple[int, ...]:
+    if isinstance(movable, (str, int, np.integer)):
+        movable = [movable]
+    indices = tuple(sorted({scene.index(r) for r in movable}))
+    if not indices:
+        raise ValueError("nothing is movable: name at least one radar in movable")
+    return indices
+
+
+def sites_objective(
+    scene: Scene,
+    region,
+    weights=None,
+    *,
+    aggregate: str = "mean",
+    radar: int | None = None,
+    smooth: bool = False,
+    p: float = DEFAULT_P,
+):
+    """The aggregate that `optimise_sites` minimises (smooth=True) and reports (smooth=False)."""
+    return aggregate_values(criterion_values(scene, region, radar), weights, aggregate, smooth=smooth, p=p)
+
+
+def optimise_sites(
+    scene: Scene,
+    movable,
+    bounds,
+    region,
+    weights=None,
+    aggregate: str = "mean",
+    *,
+    radar: int | str | None = None,
+    min_separation: float = 0.0,
+    allowed=None,
+    starts: int = 32,
+    key: jax.Array | None = None,
+    max_steps: int = 200,
+    p: float = DEFAULT_P,
+    progress: ProgressFn | None = None,
+) -> SitesResult:
+    """Move some radars inside a box so that the aggregate of J over a region is smallest.
+
+    To site a *new* radar, append it to the scene (any position) and name it in `movable`.
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `movable`: index or name of a radar, or a sequence of them: the radars that may move.
+    - `bounds`: (xmin, xmax, ymin, ymax) km, the box every movable radar stays in.
+    - `region`: points of the region of interest, (P, 2) km; `weights`: traffic weights (P,).
+    - `aggregate`: "mean" or "max" (optimised through the smooth power mean of order `p`, see
+      `region_objective`; the true maximum is reported).
+    - `radar`: None to aggregate J; a radar's index or name to aggregate its J_k instead.
+    - `min_separation`: least distance between a movable radar and any other radar, km.
+    - `allowed`: vertices (V, 2) km of a polygon the movable radars must stay in (land, an
+      airport's grounds), or None.
+    - `starts`, `key`: number of starts; Halton points of the box (and the scene's own sites as
+      the first start when they are feasible) or, with a `jax.random` key, uniform draws.
+    - `max_steps`: BFGS steps per start. `progress`: as for `optimise_zone`.
+
+    **Returns:**
+
+    A `SitesResult`.
+    """
+    started = time.perf_counter()
+    idx = _movable_indices(scene, movable)
+    b = check_bounds(bounds)
+    region, weights = check_region(region, weights)
+    check_aggregate(aggregate)
+    k = _radar_index(scene, radar)
+    if not (np.isfinite(min_separation) and min_separation >= 0):
+        raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation}")
+    polygon = None if allowed is None else check_polygon(allowed)
+    if starts < 1:
+        raise ValueError(f"starts must be ≥ 1; got {starts}")
+    dtype = scene.dtype
+    problem = _SitesProblem(
+        scene=scene, region=region.astype(dtype), weights=weights, bounds=jnp.asarray(b, dtype),
+        polygon=None if polygon is None else jnp.asarray(polygon, dtype),
+        floor=criterion_floor(scene, k), idx=idx, aggregate=aggregate, radar=k, p=float(p),
+        min_separation=float(min_separation),
+    )  # fmt: skip
+    x0 = _site_starts(scene, idx, b, polygon, starts, key)
+    u0 = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
+    solved = multistart_minimise(_sites_fn, u0, problem, max_steps=max_steps, progress=progress)
+    sites = np.asarray(unconstrained_to_box(solved.y, problem.bounds))  # (S, n_mov, 2)
+    values = np.asarray(_sites_report(solved.y, problem))
+    floor = problem.floor
+    feasible = np.array([_feasible(scene, idx, s, min_separation, polygon) for s in sites])
+    ranked = np.where(feasible & np.isfinite(values), values, np.inf)
+    best = int(np.argmin(ranked))
+    positions = np.asarray(scene.positions).copy()
+    positions[list(idx)] = sites[best]
+    best_scene = scene.replace(positions=positions)
+    initial = float(sites_objective(scene, region, weights, aggregate=aggregate, radar=k))
+    return SitesResult(
+        scene=best_scene, value=float(values[best]), initial_value=initial,
+        success=bool(solved.success[best] and feasible[best]), movable=idx, sites=sites,
+        values=values, successes=np.asarray(solved.success), feasible=feasible,
+        steps=np.asarray(solved.steps), history=solved.history * float(floor), best_start=best,
+        seconds=time.perf_counter() - started,
+    )  # fmt: skip
+
+
+class _ZoneProblem(eqx.Module):
+    scene: Scene
+    bounds: jax.Array
+    floor: jax.Array
+    radar: int | None = eqx.field(static=True)
+
+
+def _zone_fn(u, problem: _ZoneProblem):
+    point = unconstrained_to_box(u, problem.bounds)
+    return criterion_values(problem.scene, point, problem.radar) / problem.floor
+
+
+class _SitesProblem(eqx.Module):
+    scene: Scene
+    region: jax.Array
+    weights: jax.Array | None
+    bounds: jax.Array
+    polygon: jax.Array | None
+    floor: jax.Array
+    idx: tuple[int, ...] = eqx.field(static=True)
+    aggregate: str = eqx.field(static=True)
+    radar: int | None = eqx.field(static=True)
+    p: float = eqx.field(static=True)
+    min_separation: float = eqx.field(static=True)
+
+    def place(self, u) -> Scene:
+        positions = self.scene.positions.at[jnp.asarray(self.idx)].set(unconstrained_to_box(u, self.bounds))
+        return self.scene.replace(positions=positions)
+
+    def aggregate_of(self, scene: Scene, smooth: bool):
+        return sites_objective(scene, self.region, self.weights, aggregate=self.aggregate, radar=self.radar,
+                               smooth=smooth, p=self.p)  # fmt: skip
+
+    def penalties(self, positions):
+        total = jnp.zeros((), positions.dtype)
+        if self.min_separation > 0:
+            total = total + separation_violation(positions, self.idx, self.min_separation)
+        if self.polygon is not None:
+            outside = jnp.maximum(polygon_signed_distance(positions[jnp.asarray(self.idx)], self.polygon), 0)
+            total = total + jnp.sum(outside**2)
+        return total
+
+
+def _sites_fn(u, problem: _SitesProblem):
+    moved = problem.place(u)
+    smooth = problem.aggregate == "max"
+    return problem.aggregate_of(moved, smooth) / problem.floor + _PENALTY * problem.penalties(moved.positions)
+
+
+@eqx.filter_jit
+def _sites_report(u, problem: _SitesProblem):
+    """The true aggregate (no surrogate, no penalty) at every start's sites."""
+    return jax.vmap(lambda v: problem.aggregate_of(problem.place(v), smooth=False))(u)
+
+
+def _site_starts(scene: Scene, idx, bounds, polygon, starts: int, key) -> np.ndarray:
+    """(starts, len(idx), 2) feasible starting sites: the scene's own first, then quasi-random."""
+    n_mov = len(idx)
+    lo, hi = bounds[[0, 2]], bounds[[1, 3]]
+    own = np.asarray(scene.positions)[list(idx)]
+    candidates = []
+    if np.all((own >= lo) & (own <= hi)) and (polygon is None or _inside(own, polygon).all()):
+        candidates.append(own)
+    draws = 8 * starts + 64
+    if key is None:
+        unit = halton(draws, 2 * n_mov).reshape(draws, n_mov, 2)
+    else:
+        unit = np.asarray(jax.random.uniform(key, (draws, n_mov, 2)))
+    for s in lo + (hi - lo) * unit:
+        if len(candidates) >= starts:
+            break
+        if polygon is None or _inside(s, polygon).all():
+            candidates.append(s)
+    if not candidates:
+        raise ValueError("no start lies in both the bounds and the allowed polygon: do they overlap?")
+    return np.stack(candidates)
+
+
+def _inside(points, polygon) -> np.ndarray:
+    return np.asarray(polygon_signed_distance(jnp.asarray(points), jnp.asarray(polygon))) <= _FEASIBILITY_TOL_KM
+
+
+def _feasible(scene: Scene, idx, sites, min_separation, polygon) -> bool:
+    positions = np.asarray(scene.positions).copy()
+    positions[list(idx)] = sites
+    if min_separation > 0:
+        for i in idx:
+            d = np.hypot(*(positions - positions[i]).T)
+            d[i] = np.inf
+            if d.min() < min_separation - _FEASIBILITY_TOL_KM:
+                return False
+    return polygon is None or bool(_inside(sites, polygon).all())
+
+
+@eqx.filter_jit
+def _landscape(problem: _SitesProblem, candidates):
+    def one(site):
+        return problem.aggregate_of(problem.place(box_to_unconstrained(site[None], problem.bounds)), smooth=False)
+
+    return jax.lax.map(one, candidates, batch_size=256)
+
+
+def site_landscape(
+    scene: Scene,
+    movable: int | str,
+    x,
+    y,
+    region,
+    weights=None,
+    aggregate: str = "mean",
+    *,
+    radar: int | str | None = None,
+) -> np.ndarray:
+    """The aggregate over `region` with one radar moved to every node of the mesh of `x`, `y`.
+
+    This is exhaustive search: what `optimise_sites` avoids, and what checks it.
+
+    **Arguments:** as `optimise_sites`, with `x` (nx,) and `y` (ny,) km the candidate sites of the
+    radar `movable`.
+
+    **Returns:**
+
+    (ny, nx) aggregate values, rad (the true maximum for aggregate="max").
+    """
+    (idx,) = _movable_indices(scene, movable)
+    region, weights = check_region(region, weights)
+    check_aggregate(aggregate)
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    bounds = np.array([x.min(), x.max(), y.min(), y.max()])
+    if not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
+        bounds = bounds + np.array([-1, 1, -1, 1])  # a single line of candidates: any enclosing box
+    dtype = scene.dtype
+    k = _radar_index(scene, radar)
+    problem = _SitesProblem(
+        scene=scene, region=region.astype(dtype), weights=weights, bounds=jnp.asarray(bounds, dtype),
+        polygon=None, floor=criterion_floor(scene, k), idx=(idx,), aggregate=aggregate, radar=k,
+        p=DEFAULT_P, min_separation=0.0,
+    )  # fmt: skip
+    candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
+    return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

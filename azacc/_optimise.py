@@ -1,0 +1,108 @@
+"""Many starts at once: an optimistix minimiser stepped under `jax.vmap`, with a history.
+
+`optimistix.minimise` runs one solve to completion inside a while loop. The design optimisers want
+more: the objective's history for a convergence plot, and progress on long runs. So this driver
+calls the solver's own `init`, `step` and `terminate` (the same three calls `optimistix.minimise`
+makes), vmapped over the starts, in jit-compiled segments of a few steps; finished starts are
+frozen. Failures never raise inside vmap: they are reported per start (optimistix's `throw=False`
+convention).
+"""
+
+from collections.abc import Callable
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optimistix as optx
+
+ProgressFn = Callable[[int, int, float], None]
+
+
+class MultiStartResult(eqx.Module):
+    """Per-start outcome of `multistart_minimise` (leading axis: starts)."""
+
+    y: jax.Array  # final iterate of each start
+    value: jax.Array  # objective at y
+    success: jax.Array  # converged by the solver's own criterion
+    steps: jax.Array  # steps taken
+    history: np.ndarray  # (steps + 1, starts) objective after each step
+
+
+def default_solver(rtol: float = 1e-7, atol: float = 1e-9) -> optx.AbstractMinimiser:
+    return optx.BFGS(rtol=rtol, atol=atol)
+
+
+_TAGS: frozenset = frozenset()
+_OPTIONS: dict = {}
+
+
+def _with_aux(fn):
+    return lambda y, args: (fn(y, args), None)
+
+
+# `fn`, `solver` and `segment` are static (hashed): with a module-level `fn`, repeated solves
+# reuse the compiled segment; everything that varies between solves travels in `args`.
+@eqx.filter_jit
+def _init(fn, solver, y0, args):
+    f_struct = jax.ShapeDtypeStruct((), y0.dtype)
+
+    def one(y):
+        state = solver.init(_with_aux(fn), y, args, _OPTIONS, f_struct, None, _TAGS)
+        false = jnp.array(False)
+        return y, state, false, false, jnp.array(0), fn(y, args)
+
+    return jax.vmap(one)(y0)
+
+
+@eqx.filter_jit
+def _run_segment(fn, solver, carry, args, segment: int):
+    fn_aux = _with_aux(fn)
+
+    def step_one(carry):
+        y, state, done, _, steps, _ = carry
+        new_y, new_state, _ = solver.step(fn_aux, y, args, _OPTIONS, state, _TAGS)
+        terminate, result = solver.terminate(fn_aux, new_y, args, _OPTIONS, new_state, _TAGS)
+        ok = result == optx.RESULTS.successful
+        # The quasi-Newton state holds f at the accepted iterate; other solvers pay one evaluation.
+        new_f = new_state.f_info.f if hasattr(new_state, "f_info") else fn(new_y, args)
+        new = (new_y, new_state, terminate | ~ok, terminate & ok, steps + 1, new_f)
+        return jax.tree.map(lambda a, b: jnp.where(done, a, b), carry, new)
+
+    def body(c, _):
+        c = jax.vmap(step_one)(c)
+        return c, c[-1]
+
+    return jax.lax.scan(body, carry, None, length=segment)
+
+
+def multistart_minimise(
+    fn: Callable,
+    y0: jax.Array,
+    args,
+    *,
+    solver: optx.AbstractMinimiser | None = None,
+    max_steps: int = 200,
+    segment: int = 10,
+    progress: ProgressFn | None = None,
+) -> MultiStartResult:
+    """Minimise the scalar `fn(y, args)` from every start in `y0` (leading axis: starts).
+
+    Pass a module-level `fn` and put all data in `args`, so that later solves reuse the
+    compilation. `max_steps` is rounded up to a whole number of segments; progress is reported
+    after each segment as `progress(steps_done, max_steps, best_value)`.
+    """
+    solver = default_solver() if solver is None else solver
+    max_steps = -(-max_steps // segment) * segment  # whole segments: one compiled shape
+    carry = _init(fn, solver, y0, args)
+    history = [np.asarray(carry[-1])]
+    done_steps = 0
+    while done_steps < max_steps and not bool(np.all(carry[2])):
+        carry, fs = _run_segment(fn, solver, carry, args, segment)
+        history.extend(np.asarray(fs))
+        done_steps += segment
+        if progress is not None:
+            progress(done_steps, max_steps, float(np.nanmin(np.asarray(carry[-1]))))
+    y, _, _, converged, steps, f = carry
+    # Converged: terminated by the solver's own criterion, successfully, at a finite value.
+    return MultiStartResult(y, f, converged & jnp.isfinite(f), steps, np.stack(history))

@@ -1,0 +1,114 @@
+"""Sensitivities: which radar upgrade or move pays off most for a region of interest."""
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from ._objectives import check_aggregate, check_region
+from ._design import sites_objective
+from ._scene import Scene
+from ._units import from_rad, to_rad
+
+
+@dataclasses.dataclass(frozen=True)
+class Sensitivities:
+    """The aggregate of J over a region and its derivatives with respect to every radar field.
+
+    - `value`: the aggregate, rad; `gradient`: a `Scene` of derivatives (rad per km for positions
+      and sigma_range, rad per rad for sigma_azimuth, rad per measurement for n).
+    - `halve_sigma_azimuth`, `halve_sigma_range`, `double_n`: (M,) the aggregate recomputed (not
+      linearised) with that change to one radar at a time, rad.
+    """
+
+    names: tuple[str, ...]
+    label: str
+    value: float
+    gradient: Scene
+    halve_sigma_azimuth: np.ndarray
+    halve_sigma_range: np.ndarray
+    double_n: np.ndarray
+
+    def table(self, unit: str = "arcmin") -> str:
+        """A table a person can read, in `unit` ("deg", "arcmin", "mrad" or "rad")."""
+        g = self.gradient
+        d_sr = from_rad(np.asarray(g.sigma_range) * 0.01, unit)  # per 10 m
+        d_sa = from_rad(np.asarray(g.sigma_azimuth) * to_rad(0.01, "deg"), unit)  # per 0.01°
+        d_n = from_rad(np.asarray(g.n), unit)
+        d_pos = np.asarray(g.positions)
+        slope = from_rad(np.hypot(d_pos[:, 0], d_pos[:, 1]), unit)
+        # Moving against the gradient lowers the aggregate; bearing clockwise from north.
+        bearing = np.degrees(np.arctan2(-d_pos[:, 0], -d_pos[:, 1])) % 360
+
+        def pct(v):
+            return [f"{100 * (x / self.value - 1):+.2f} %" for x in v]
+
+        head = (f"{self.label} = {from_rad(self.value, unit):.5g} {unit}. Effect on it of a change to one radar:\n"
+                f"{'radar':<8}{'σ_range +10 m':>14}{'σ_az +0.01°':>13}{'n +1':>12}{'move 1 km':>11}"
+                f"{'toward':>8}{'halve σ_az':>12}{'halve σ_r':>11}{'double n':>10}")  # fmt: skip
+        rows = [head]
+        for k, name in enumerate(self.names):
+            rows.append(
+                f"{name:<8}{d_sr[k]:>+14.3g}{d_sa[k]:>+13.3g}{d_n[k]:>+12.3g}{-slope[k]:>+11.3g}{bearing[k]:>7.0f}°"
+                f"{pct(self.halve_sigma_azimuth)[k]:>12}{pct(self.halve_sigma_range)[k]:>11}{pct(self.double_n)[k]:>10}"
+            )  # fmt: skip
+        rows.append(f"(first four columns: change in {unit}, linearised; last three: recomputed, relative)")
+        best = self.best_upgrade()
+        rows.append(f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %.")
+        return "\n".join(rows)
+
+    def best_upgrade(self) -> tuple[str, str, float]:
+        """(what, radar name, % decrease) of the most effective of the recomputed upgrades."""
+        options = {"halving σ_azimuth": self.halve_sigma_azimuth, "halving σ_range": self.halve_sigma_range,
+                   "doubling n": self.double_n}  # fmt: skip
+        what, values = min(options.items(), key=lambda kv: kv[1].min())
+        k = int(np.argmin(values))
+        return what, self.names[k], 100 * (1 - values[k] / self.value)
+
+
+def sensitivities(
+    scene: Scene,
+    region,
+    weights=None,
+    aggregate: str = "mean",
+    *,
+    radar: int | str | None = None,
+) -> Sensitivities:
+    """Gradient of the aggregate of J (or J_k) over a region with respect to every radar field.
+
+    **Arguments:**
+
+    - `scene`: the radars; `region`: (P, 2) km; `weights`: (P,) traffic weights or None.
+    - `aggregate`: "mean" or "max" (the true maximum; its gradient is that at the worst point).
+    - `radar`: None for J, or a radar's index or name for its J_k.
+
+    **Returns:**
+
+    `Sensitivities`, with `.table()` for people and `.gradient` (a `Scene`) for programs.
+    """
+    region, weights = check_region(region, weights)
+    check_aggregate(aggregate)
+    k = None if radar is None else scene.index(radar)
+
+    @jax.jit
+    def f(s):
+        return sites_objective(s, region, weights, aggregate=aggregate, radar=k)
+
+    value, gradient = jax.value_and_grad(f)(scene)
+    m = scene.num_radars
+
+    def what_if(field, factor):
+        out = np.empty(m)
+        base = np.asarray(getattr(scene, field))
+        for j in range(m):
+            changed = base.copy()
+            changed[j] *= factor
+            out[j] = float(f(scene.replace(**{field: changed})))
+        return out
+
+    label = ("mean" if aggregate == "mean" else "worst-case") + (" J" if k is None else f" J_k ({scene.names[k]})")
+    return Sensitivities(
+        names=scene.names, label=label, value=float(value), gradient=gradient,
+        halve_sigma_azimuth=what_if("sigma_azimuth", 0.5), halve_sigma_range=what_if("sigma_range", 0.5),
+        double_n=what_if("n", 2.0),
+    )  # fmt: skip

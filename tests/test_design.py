@@ -1,0 +1,194 @@
+"""Design: objectives, optimise_zone and optimise_sites against exhaustive search, sensitivities."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import azacc
+
+from .helpers import assert_gradient_matches, central_difference
+
+BOX = (-100.0, 300.0, -100.0, 500.0)
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return azacc.scenarios.novosibirsk()
+
+
+@pytest.fixture(scope="module")
+def five(scene):
+    """The paper's radars and a fifth, E, to be sited."""
+    return azacc.Scene(
+        np.vstack([scene.positions, [[150.0, 250.0]]]), np.append(scene.sigma_range, 0.07),
+        np.append(scene.sigma_azimuth, np.radians(0.08)), np.append(scene.n, 30.0), names=[*scene.names, "E"],
+    )  # fmt: skip
+
+
+def _region(x0, x1, y0, y1, n):
+    return np.stack(np.meshgrid(np.linspace(x0, x1, n), np.linspace(y0, y1, n)), -1).reshape(-1, 2)
+
+
+def test_region_objective_aggregates(scene):
+    region = _region(50, 250, 100, 400, 12)
+    weights = np.random.default_rng(1).uniform(0, 2, len(region))
+    j = np.asarray(azacc.J(scene, region))
+    assert float(azacc.region_objective(scene, region)) == pytest.approx(j.mean(), rel=1e-13)
+    assert float(azacc.region_objective(scene, region, weights)) == pytest.approx(np.sum(weights * j) / weights.sum(), rel=1e-13)
+    assert float(azacc.region_objective(scene, region, aggregate="max")) == j.max()
+    smooth = float(azacc.region_objective(scene, region, weights, aggregate="max", smooth=True))
+    w = weights / weights.sum()
+    assert smooth == pytest.approx(np.sum(w * j**64) ** (1 / 64), rel=1e-12)
+    assert j.max() * w.max() ** (1 / 64) <= smooth <= j.max()
+    jk = np.asarray(azacc.J_k(scene, region))[:, 2]
+    assert float(azacc.region_objective(scene, region, radar="C")) == pytest.approx(jk.mean(), rel=1e-13)
+
+
+def test_region_objective_gradient_matches_finite_differences(scene):
+    region = _region(50, 250, 100, 400, 6)
+
+    for aggregate, smooth in (("mean", False), ("max", True)):
+        def f(positions):
+            return azacc.region_objective(scene.replace(positions=positions), region, aggregate=aggregate, smooth=smooth)
+
+        grad = jax.grad(f)(jnp.asarray(scene.positions))
+        assert_gradient_matches(grad, f, np.asarray(scene.positions))
+
+
+@pytest.mark.parametrize("radar", [None, "A", "C"])
+def test_optimise_zone_matches_brute_force(scene, radar):
+    result = azacc.optimise_zone(scene, BOX, radar)
+    x, y = np.arange(BOX[0], BOX[1] + 0.5, 1.0), np.arange(BOX[2], BOX[3] + 0.5, 1.0)
+    grid = azacc.evaluate_grid(scene, x, y)
+    brute = grid.best(radar)[2]
+    # The continuous optimum can only beat the 1 km grid's best, and not by much.
+    assert brute * (1 - 1e-4) <= result.value <= brute * (1 + 1e-9)
+    assert BOX[0] <= result.point[0] <= BOX[1] and BOX[2] <= result.point[1] <= BOX[3]
+    k = None if radar is None else scene.index(radar)
+    recomputed = azacc.J(scene, result.point) if k is None else azacc.J_k(scene, result.point)[k]
+    assert result.value == pytest.approx(float(recomputed), rel=1e-14)
+    assert result.success and result.steps > 0 and result.history.shape[1] == 16
+
+
+def test_optimise_zone_finds_a_boundary_optimum(scene):
+    # Radar A's own J_k is best far from A: in this box, on its north-east corner region.
+    box = (0.0, 50.0, 0.0, 50.0)
+    result = azacc.optimise_zone(scene, box, "A")
+    grid = azacc.evaluate_grid(scene, np.linspace(0, 50, 201), np.linspace(0, 50, 201))
+    assert result.value <= grid.best("A")[2] * (1 + 1e-9)
+    assert np.isclose(result.point, [box[1], box[3]]).any()
+
+
+def test_optimise_sites_one_new_radar_matches_brute_force(five):
+    region = _region(50, 250, 100, 400, 15)
+    result = azacc.optimise_sites(five, "E", BOX, region, starts=16)
+    xs, ys = np.linspace(BOX[0], BOX[1], 161), np.linspace(BOX[2], BOX[3], 241)
+    brute = azacc.site_landscape(five, "E", xs, ys, region).min()
+    recomputed = float(azacc.region_objective(result.scene, region))
+    assert recomputed == pytest.approx(result.value, rel=1e-13)
+    assert recomputed <= brute * 1.005
+    assert result.value <= result.initial_value
+    np.testing.assert_array_equal(np.asarray(result.scene.positions)[:4], np.asarray(five.positions)[:4])
+    assert result.success and result.sites.shape == (16, 1, 2) and result.history.shape[1] == 16
+
+
+def test_optimise_sites_worst_case_matches_brute_force(five):
+    region = _region(50, 250, 100, 400, 8)
+    result = azacc.optimise_sites(five, ["E"], BOX, region, aggregate="max", starts=16)
+    xs, ys = np.linspace(BOX[0], BOX[1], 161), np.linspace(BOX[2], BOX[3], 241)
+    brute = azacc.site_landscape(five, "E", xs, ys, region, aggregate="max").min()
+    assert result.value == pytest.approx(float(azacc.region_objective(result.scene, region, aggregate="max")), rel=1e-13)
+    assert result.value <= brute * 1.005
+
+
+def test_optimise_two_sites_matches_brute_force(scene):
+    # Move C and D together: a 4-D search, brute force on a 21 × 21 grid per radar (194,481 pairs).
+    region = _region(50, 250, 100, 400, 6)
+    box = (0.0, 300.0, 0.0, 400.0)
+    result = azacc.optimise_sites(scene, ["C", "D"], box, region, starts=24)
+    xs, ys = np.linspace(box[0], box[1], 21), np.linspace(box[2], box[3], 21)
+    cands = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+
+    @jax.jit
+    def objective(pair):
+        positions = scene.positions.at[2].set(pair[0]).at[3].set(pair[1])
+        return azacc.region_objective(scene.replace(positions=positions), region)
+
+    pairs = np.stack(np.broadcast_arrays(cands[:, None], cands[None, :]), 2).reshape(-1, 2, 2)
+    brute = float(jnp.min(jax.lax.map(objective, jnp.asarray(pairs), batch_size=4096)))
+    assert result.value <= brute * 1.005
+
+
+def test_constraints_separation_and_polygon(five):
+    region = _region(50, 250, 100, 400, 8)
+    free = azacc.optimise_sites(five, "E", BOX, region, starts=8)
+    # A polygon that excludes the free optimum (on the west edge) and a separation from D.
+    polygon = np.array([[100.0, -50.0], [300.0, -50.0], [300.0, 450.0], [100.0, 450.0]])
+    result = azacc.optimise_sites(five, "E", BOX, region, allowed=polygon, min_separation=30.0, starts=8)
+    site = np.asarray(result.scene.positions)[4]
+    assert 100 - 1e-3 <= site[0] <= 300 and -50 <= site[1] <= 450
+    assert np.min(np.hypot(*(np.asarray(five.positions)[:4] - site).T)) >= 30 - 1e-3
+    assert result.value >= free.value and result.feasible[result.best_start]
+    # Brute force over the allowed candidates.
+    xs, ys = np.linspace(100, 300, 81), np.linspace(-50, 450, 201)
+    land = azacc.site_landscape(five, "E", xs, ys, region)
+    cx, cy = np.meshgrid(xs, ys)
+    d = np.min(np.hypot(cx[..., None] - np.asarray(five.positions)[:4, 0], cy[..., None] - np.asarray(five.positions)[:4, 1]), -1)
+    assert result.value <= land[d >= 30].min() * 1.005
+
+
+def test_separation_keeps_moved_radars_apart(scene):
+    region = _region(50, 250, 100, 400, 6)
+    result = azacc.optimise_sites(scene, ["C", "D"], (-100.0, 0.0, 0.0, 500.0), region, min_separation=80.0, starts=8)
+    c, d = np.asarray(result.scene.positions)[2:]
+    assert np.hypot(*(c - d)) >= 80 - 1e-3
+
+
+def test_random_starts_need_an_explicit_key(five):
+    region = _region(50, 250, 100, 400, 6)
+    a = azacc.optimise_sites(five, "E", BOX, region, starts=4, key=jax.random.key(0))
+    b = azacc.optimise_sites(five, "E", BOX, region, starts=4, key=jax.random.key(0))
+    np.testing.assert_array_equal(a.sites, b.sites)
+    c = azacc.optimise_sites(five, "E", BOX, region, starts=4)
+    assert not np.array_equal(a.sites, c.sites)
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(movable=[]), "nothing is movable"),
+        (dict(movable="Z"), "unknown radar 'Z'"),
+        (dict(bounds=(10, 0, 0, 10)), "xmin < xmax"),
+        (dict(region=np.zeros((0, 2))), "non-empty array of points"),
+        (dict(weights=np.zeros(36)), "not all zero"),
+        (dict(aggregate="median"), "aggregate must be one of mean, max"),
+        (dict(min_separation=-1.0), "min_separation"),
+        (dict(allowed=[[0, 0], [1, 1]]), "at least three"),
+        (dict(allowed=[[1000, 1000], [1001, 1000], [1000, 1001]]), "no start lies in both"),
+    ],
+)
+def test_optimise_sites_bad_input(five, kwargs, match):
+    args = dict(movable="E", bounds=BOX, region=_region(50, 250, 100, 400, 6))
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        azacc.optimise_sites(five, **args)
+
+
+def test_sensitivities_agree_with_finite_differences_and_recomputation(scene):
+    region = _region(50, 250, 100, 400, 10)
+    sens = azacc.sensitivities(scene, region)
+    assert sens.value == pytest.approx(float(azacc.region_objective(scene, region)), rel=1e-14)
+
+    def f(sigma_azimuth):
+        return azacc.region_objective(scene.replace(sigma_azimuth=sigma_azimuth), region)
+
+    fd = central_difference(f, np.asarray(scene.sigma_azimuth))
+    np.testing.assert_allclose(sens.gradient.sigma_azimuth, fd, rtol=1e-6)
+    halved = np.asarray(scene.sigma_azimuth).copy()
+    halved[1] /= 2
+    assert sens.halve_sigma_azimuth[1] == pytest.approx(float(f(halved)), rel=1e-14)
+    table = sens.table("arcmin")
+    assert table.splitlines()[0].startswith("mean J = ") and len(table.splitlines()) == 1 + 1 + 4 + 2
+    what, name, pct = sens.best_upgrade()
+    assert what == "halving σ_azimuth" and name == "B" and pct == pytest.approx(100 * (1 - sens.halve_sigma_azimuth[1] / sens.value))

@@ -49,6 +49,7 @@ class ZoneResult:
     - `points`, `values`, `successes`, `steps_per_start`: the same for every start.
     - `history`: (steps + 1, starts) criterion after each step, rad.
     - `radar`: None for J, else the index of the radar whose J_k was minimised.
+    - `best_start`: the index of the reported start.
     """
 
     point: np.ndarray
@@ -61,6 +62,7 @@ class ZoneResult:
     steps_per_start: np.ndarray
     history: np.ndarray
     radar: int | None
+    best_start: int
     seconds: float
 
 
@@ -153,7 +155,7 @@ def optimise_zone(
         point=points[best], value=float(values[best]), success=bool(solved.success[best]),
         steps=int(solved.steps[best]), points=points, values=values,
         successes=np.asarray(solved.success), steps_per_start=np.asarray(solved.steps),
-        history=solved.history * float(floor), radar=k, seconds=time.perf_counter() - started,
+        history=solved.history * float(floor), radar=k, best_start=best, seconds=time.perf_counter() - started,
     )  # fmt: skip
 
 

@@ -307,7 +307,7 @@ def _run_zone(args) -> int:
     fig.axes[0].plot(*result.point, "*", color="yellow", mec="black", ms=20, zorder=5)
     _save(fig, out, "--out")
     conv = out.with_name(out.stem + "_convergence.png")
-    _save(plot_convergence(result.history, label=label, best=int(np.argmin(result.values))), conv, "--out")
+    _save(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
     x, y = result.point
     print(f"{scenario.name}: best zone for {label} in x {bounds[0]:g}..{bounds[1]:g} km, y {bounds[2]:g}..{bounds[3]:g} km "
           f"({starts} starts, converged {int(result.successes.sum())}/{starts}, {result.seconds:.2f} s)")  # fmt: skip

@@ -17,7 +17,6 @@ block_until_ready, and a trace counter guards against retracing. Times are media
 
 import argparse
 import platform
-import statistics
 import time
 
 import jax
@@ -28,6 +27,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import azacc  # noqa: E402
+from _timing import median_time  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 
 TRACES = {}
 
@@ -38,15 +38,6 @@ def counted(name, f):
         return f(*args)
 
     return jax.jit(wrapper)
-
-
-def median_time(f, repeats):
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        jax.block_until_ready(f())
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
 
 
 def numpy_closed_form(positions, sigma_range, sigma_azimuth, n, x, y):
@@ -139,36 +130,36 @@ def main():
         scene = jax.tree.map(lambda a: a.astype(dtype), scene64)
         name = np.dtype(dtype).name
         azacc.evaluate_grid(scene, x, y)  # compile both tile kernels for this grid's tile shape
-        t = median_time(lambda: azacc.evaluate_grid(scene, x, y, per_radar=False).J, args.repeats)
+        t, _ = median_time(lambda: azacc.evaluate_grid(scene, x, y, per_radar=False).J, args.repeats)
         rows.append((f"azacc.evaluate_grid (J only), eq. (8)", name, total / t))
-        t = median_time(lambda: azacc.evaluate_grid(scene, x, y).J, args.repeats)
+        t, _ = median_time(lambda: azacc.evaluate_grid(scene, x, y).J, args.repeats)
         rows.append((f"azacc.evaluate_grid (J and J_k), eq. (8)", name, total / t))
         points = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
         f = counted(f"J-{name}", lambda s, p: azacc.J(s, p))
         f(scene, points).block_until_ready()
-        t = median_time(lambda: f(scene, points), args.repeats)
+        t, _ = median_time(lambda: f(scene, points), args.repeats)
         rows.append(("jax.jit(azacc.J) on a (P, 2) array", name, total / t))
         g = counted(f"layout-{name}", jax_points_by_radars)
         g(scene, points).block_until_ready()
-        t = median_time(lambda: g(scene, points), args.repeats)
+        t, _ = median_time(lambda: g(scene, points), args.repeats)
         rows.append(("JAX, (points, radars) layout", name, total / t))
 
     pos, sr, sa, n = (np.asarray(a) for a in (scene64.positions, scene64.sigma_range, scene64.sigma_azimuth, scene64.n))
     mx, my = (a.ravel() for a in np.meshgrid(x, y))
-    t = median_time(lambda: numpy_closed_form(pos, sr, sa, n, mx, my), args.repeats)
+    t, _ = median_time(lambda: numpy_closed_form(pos, sr, sa, n, mx, my), args.repeats)
     rows.append(("NumPy, closed form (8) vectorised", "float64", total / t))
 
     times, radar = schedule()
     sub = 200
     idx = np.random.default_rng(0).choice(total, sub, replace=False)
     sub_points = np.column_stack([mx[idx], my[idx]])
-    t = median_time(lambda: [eq5_numpy_point(pos, sr, sa, p, times, radar) for p in sub_points], 3)
+    t, _ = median_time(lambda: [eq5_numpy_point(pos, sr, sa, p, times, radar) for p in sub_points], 3)
     rows.append(("NumPy loop, eq. (5) per point, N = 40", "float64", sub / t))
     sub_jax = 200_000
     pts = jnp.asarray(np.column_stack([mx[:sub_jax], my[:sub_jax]]))
     h = counted("eq5", lambda s, p: eq5_jax(s, p, jnp.asarray(times), jnp.asarray(radar)))
     h(scene64, pts).block_until_ready()
-    t = median_time(lambda: h(scene64, pts), 3)
+    t, _ = median_time(lambda: h(scene64, pts), 3)
     rows.append(("JAX jit+vmap, eq. (5) per point, N = 40", "float64", sub_jax / t))
 
     retraced = {k: v for k, v in TRACES.items() if v != 1}

@@ -23,7 +23,6 @@ square of the 2-D case.
 
 import argparse
 import platform
-import statistics
 import time
 
 import jax
@@ -34,6 +33,7 @@ import numpy as np  # noqa: E402
 import scipy.optimize  # noqa: E402
 
 import azacc  # noqa: E402
+from _timing import median_time  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
 from azacc._constraints import halton  # noqa: E402
 
 BOX = (-100.0, 300.0, -100.0, 500.0)
@@ -65,15 +65,6 @@ def numpy_mean_j(positions, sigma_range, sigma_azimuth, n, region):
         gxx += g * dx * dx; gxy += g * dx * dy; gyy += g * dy * dy  # noqa: E702
     det = kxx * kyy - kxy * kxy
     return np.mean(np.sqrt(np.sum(sigma_azimuth**2 / n) + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det))
-
-
-def median_time(f, repeats):
-    times, out = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        out = f()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), out
 
 
 def pair_table(starts: int, repeats: int):
@@ -179,8 +170,10 @@ def main():
         print(f"| {name:<46} | {t:>8.3g} | {np.degrees(value) * 60:>14.7f} | {excess:>+14.2e} | "
               f"({where[0]:6.1f}, {where[1]:6.1f}) | {note}")  # fmt: skip
     if matched:
+        ratio = matched[1] / t_opt
+        verdict = f"the optimiser is {ratio:.1f}× faster" if ratio >= 1 else f"brute force is {1 / ratio:.1f}× faster"
         print(f"\nMatched accuracy (0.1 % of the objective): brute force {matched[0]}×{matched[0]} takes "
-              f"{matched[1]:.3g} s, optimise_sites {t_opt:.3g} s: {matched[1] / t_opt:.1f}× ")  # fmt: skip
+              f"{matched[1]:.3g} s, optimise_sites {t_opt:.3g} s: {verdict}")  # fmt: skip
     print(f"SciPy from the same starts: {t_sp:.3g} s, {t_sp / t_opt:.1f}× the optimiser's time")
     if not args.no_pair:
         pair_table(2 * args.starts, max(1, args.repeats // 2))

@@ -1,0 +1,16 @@
+"""Timing shared by the benchmark scripts."""
+
+import statistics
+import time
+
+import jax
+
+
+def median_time(f, repeats: int):
+    """(median wall time in s over `repeats` calls of f, the last result); waits for JAX results."""
+    times, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = jax.block_until_ready(f())
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), out

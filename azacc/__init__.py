@@ -18,15 +18,28 @@ from ._design import ZoneResult as ZoneResult
 from ._design import optimise_sites as optimise_sites
 from ._design import optimise_zone as optimise_zone
 from ._design import site_landscape as site_landscape
+from ._estimate import BiasEstimate as BiasEstimate
+from ._estimate import SegmentEstimate as SegmentEstimate
+from ._estimate import estimate_biases as estimate_biases
+from ._estimate import estimate_segment as estimate_segment
 from ._grid import GridMap as GridMap
 from ._grid import evaluate_grid as evaluate_grid
 from ._scenario import ScenarioError as ScenarioError
 from ._scenario import load_scenario as load_scenario
 from ._objectives import region_objective as region_objective
+from ._plots import PlotFileError as PlotFileError
+from ._plots import Plots as Plots
+from ._plots import read_plots as read_plots
 from ._scene import Scene as Scene
 from ._sensitivity import Sensitivities as Sensitivities
 from ._sensitivity import sensitivities as sensitivities
+from ._simulate import Sensors as Sensors
+from ._simulate import Truth as Truth
+from ._simulate import simulate as simulate
+from ._tracks import Track as Track
 from ._units import from_rad as from_rad
 from ._units import to_rad as to_rad
+from ._validate import Validation as Validation
+from ._validate import validate as validate
 
 __version__ = importlib.metadata.version("azacc")

@@ -1,0 +1,132 @@
+"""Radar plots: the table of measurements, and its CSV file format.
+
+CSV columns: `time_s, radar, range_m, azimuth_deg` and optionally `aircraft`. `radar` holds the
+radar's name from the scenario file; azimuths are clockwise from north and are wrapped into
+[0°, 360°); `aircraft` is any identifier (a number or a call sign).
+"""
+
+import csv
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+REQUIRED = ("time_s", "radar", "range_m", "azimuth_deg")
+OPTIONAL = ("aircraft",)
+
+
+class PlotFileError(ValueError):
+    """A plot file that cannot be read; the message names the file, the row or the column."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Plots:
+    """Measurements, one row each (NumPy arrays of equal length).
+
+    - `time`: s; `radar`: radar index into `names`; `range`: km; `azimuth`: rad, clockwise from
+      north in [0, 2π); `aircraft`: integer id into `aircraft_ids`.
+    - `row`: the line of each plot in the file it was read from (None for simulated plots).
+    """
+
+    time: np.ndarray
+    radar: np.ndarray
+    range: np.ndarray
+    azimuth: np.ndarray
+    aircraft: np.ndarray
+    names: tuple[str, ...]
+    aircraft_ids: tuple[str, ...]
+    row: np.ndarray | None = None
+
+    def __len__(self) -> int:
+        return self.time.size
+
+    def select(self, mask) -> "Plots":
+        """The rows where `mask` is true."""
+        return dataclasses.replace(self, time=self.time[mask], radar=self.radar[mask], range=self.range[mask],
+                                   azimuth=self.azimuth[mask], aircraft=self.aircraft[mask],
+                                   row=None if self.row is None else self.row[mask])  # fmt: skip
+
+    def marks(self, positions) -> np.ndarray:
+        """The plotted marks (N, 2) km: each radar's site plus the measured range along the measured azimuth."""
+        p = np.asarray(positions)[self.radar]
+        return p + self.range[:, None] * np.stack([np.sin(self.azimuth), np.cos(self.azimuth)], -1)
+
+    def to_csv(self, path: str | Path) -> Path:
+        """Write the plots in the CSV format above (range in m, azimuth in degrees)."""
+        path = Path(path)
+        with path.open("w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow([*REQUIRED, "aircraft"])
+            for t, k, r, a, ac in zip(self.time, self.radar, self.range, self.azimuth, self.aircraft):
+                w.writerow([f"{t:.3f}", self.names[k], f"{1000 * r:.2f}", f"{math.degrees(a):.6f}", self.aircraft_ids[ac]])
+        return path
+
+
+def read_plots(path: str | Path, names) -> Plots:
+    """Read a plot CSV file; `names` are the scenario's radar names (the `radar` column's values).
+
+    Raises `PlotFileError` naming the row (as numbered in the file, header = 1) or the column for
+    an unknown radar, a missing column, a non-numeric or NaN cell, a negative range, or a radar of
+    the scenario without plots.
+    """
+    path = Path(path)
+    names = tuple(names)
+    try:
+        f = path.open(newline="")
+    except FileNotFoundError:
+        raise PlotFileError(f"{path}: no such plot file") from None
+    with f:
+        reader = csv.reader(f)
+        try:
+            header = [h.strip() for h in next(reader)]
+        except StopIteration:
+            raise PlotFileError(f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]") from None
+        except UnicodeDecodeError:
+            raise PlotFileError(f"{path}: not a text (UTF-8 CSV) file") from None
+        for col in REQUIRED:
+            if col not in header:
+                raise PlotFileError(f"{path}: missing column {col!r}; the header has {', '.join(header)}")
+        unknown = [h for h in header if h not in REQUIRED + OPTIONAL]
+        if unknown:
+            raise PlotFileError(f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}")
+        col = {h: header.index(h) for h in header}
+        index = {n: k for k, n in enumerate(names)}
+        times, radars, ranges, azimuths, aircraft, lines = [], [], [], [], [], []
+        aircraft_ids: dict[str, int] = {}
+        for line, row in enumerate(reader, start=2):
+            if not row or all(not c.strip() for c in row):
+                continue
+            if len(row) != len(header):
+                raise PlotFileError(f"{path}, row {line}: {len(row)} cells, the header has {len(header)}")
+            values = {}
+            for name in ("time_s", "range_m", "azimuth_deg"):
+                cell = row[col[name]].strip()
+                try:
+                    v = float(cell)
+                except ValueError:
+                    raise PlotFileError(f"{path}, row {line}: column {name!r} is not a number: {cell!r}") from None
+                if not math.isfinite(v):
+                    raise PlotFileError(f"{path}, row {line}: column {name!r} must be finite, got {cell!r}")
+                values[name] = v
+            if values["range_m"] < 0:
+                raise PlotFileError(f"{path}, row {line}: range_m must be ≥ 0, got {values['range_m']:g}")
+            radar = row[col["radar"]].strip()
+            if radar not in index:
+                raise PlotFileError(f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}")
+            ac = row[col["aircraft"]].strip() if "aircraft" in col else "1"
+            times.append(values["time_s"])
+            radars.append(index[radar])
+            ranges.append(values["range_m"] / 1000)
+            azimuths.append(math.radians(values["azimuth_deg"]) % (2 * math.pi))
+            aircraft.append(aircraft_ids.setdefault(ac, len(aircraft_ids)))
+            lines.append(line)
+    if not times:
+        raise PlotFileError(f"{path}: no plots after the header")
+    radars = np.asarray(radars)
+    for k, name in enumerate(names):
+        if not np.any(radars == k):
+            raise PlotFileError(f"{path}: radar {name!r} has no plots, so its bias cannot be estimated; "
+                                "add its plots or remove it from the scenario")  # fmt: skip
+    return Plots(np.asarray(times), radars, np.asarray(ranges), np.asarray(azimuths), np.asarray(aircraft),
+                 names, tuple(aircraft_ids), np.asarray(lines))  # fmt: skip

@@ -1,0 +1,202 @@
+"""Monte Carlo evidence that estimators reach J: RMSE of simulated estimates against J and J_k."""
+
+import dataclasses
+import math
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import jax.random as jr
+import numpy as np
+import optimistix as optx
+
+from ._covariance import bias_covariance, bias_covariance_schedule
+from ._estimate import DEFAULT_DELTA, DEFAULT_EPSILON, gls_segment, polar_residuals, small_region
+from ._scene import Scene
+from ._simulate import Sensors, detection_times
+from ._tracks import Track
+
+
+@dataclasses.dataclass(frozen=True)
+class Validation:
+    """Monte Carlo RMSE of the bias estimates at each zone, against the model.
+
+    Per zone (leading axis Z): `rmse` (Z,) rad of the whole bias vector and `rmse_k` (Z, M) per
+    radar; `J_schedule`, `J_k_schedule` from eq. (5) for the simulated instants (no balance
+    assumption) and `J`, `J_k` from the closed form (8) with the simulated counts; `ratio` =
+    rmse / J_schedule with its statistical standard error `ratio_se` (from Var|e|² = 2 tr P² for
+    Gaussian errors); `epsilon`, `delta`, `small_region` of each segment; `n_plots`.
+    """
+
+    zones: np.ndarray
+    estimator: str
+    trials: int
+    rmse: np.ndarray
+    rmse_k: np.ndarray
+    J_schedule: np.ndarray
+    J_k_schedule: np.ndarray
+    J: np.ndarray
+    J_k: np.ndarray
+    ratio: np.ndarray
+    ratio_k: np.ndarray
+    ratio_se: np.ndarray
+    epsilon: np.ndarray
+    delta: np.ndarray
+    small_region: np.ndarray
+    n_plots: np.ndarray
+
+    def table(self) -> str:
+        rows = [f"{'zone (x, y) km':>18} {'plots':>6} {'ε':>7} {'δ':>7} {'J, mdeg':>9} {'RMSE, mdeg':>11} "
+                f"{'RMSE/J':>7} {'± 1σ':>6}  small region"]  # fmt: skip
+        for z in range(len(self.zones)):
+            x, y = self.zones[z]
+            rows.append(f"{f'({x:.0f}, {y:.0f})':>18} {self.n_plots[z]:>6} {self.epsilon[z]:>7.3f} {self.delta[z]:>7.3f} "
+                        f"{1e3 * math.degrees(self.J_schedule[z]):>9.2f} {1e3 * math.degrees(self.rmse[z]):>11.2f} "
+                        f"{self.ratio[z]:>7.3f} {self.ratio_se[z]:>6.3f}  {'yes' if self.small_region[z] else 'NO'}")  # fmt: skip
+        return "\n".join(rows)
+
+
+def _segment_track(zone, duration, speed, heading_deg, turn_deg) -> Track:
+    """A segment of `duration` s centred on `zone`, with an optional turn of `turn_deg` midway."""
+    h = math.radians(heading_deg)
+    v1 = speed * np.array([math.sin(h), math.cos(h)])
+    if turn_deg == 0:
+        return Track.straight(np.asarray(zone) - v1 * duration / 2, v1, duration)
+    h2 = h + math.radians(turn_deg)
+    v2 = speed * np.array([math.sin(h2), math.cos(h2)])
+    return Track.from_legs(np.asarray(zone) - v1 * duration / 2, [v1, v2], [duration / 2, duration / 2])
+
+
+def _measure(key, scene: Scene, true, radar, biases):
+    """Polar plots of eq. (1) for true positions (N, 2): ranges and azimuths, one trial."""
+    w = jr.normal(key, true.shape, true.dtype)
+    d = true - scene.positions[radar]
+    rng = jnp.sqrt(jnp.sum(d * d, -1)) + scene.sigma_range[radar] * w[:, 0]
+    az = jnp.arctan2(d[:, 0], d[:, 1]) + biases[radar] + scene.sigma_azimuth[radar] * w[:, 1]
+    return rng, az
+
+
+@eqx.filter_jit
+def _trials_segment(keys, scene, true, tau, radar, biases, centre):
+    def one(key):
+        rng, az = _measure(key, scene, true, radar, biases)
+        marks = scene.positions[radar] + rng[:, None] * jnp.stack([jnp.sin(az), jnp.cos(az)], -1)
+        y, _ = gls_segment(scene, marks, tau, radar, centre)
+        return y[4:] - biases
+
+    return jax.vmap(one)(keys)
+
+
+class _Leg(eqx.Module):
+    scene: Scene
+    tau: jax.Array
+    radar: jax.Array
+    rng: jax.Array
+    az: jax.Array
+
+
+def _leg_residuals(y, p: _Leg):
+    legs, b = y
+    res = polar_residuals(p.scene, legs, b * 1e-3, p.tau, jnp.zeros_like(p.radar), p.radar, p.rng, p.az)
+    return res.reshape(-1)
+
+
+@eqx.filter_jit
+def _trials_track(keys, scene, true, tau, radar, biases, state0):
+    solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
+
+    def one(key):
+        rng, az = _measure(key, scene, true, radar, biases)
+        problem = _Leg(scene, tau, radar, rng, az)
+        y0 = (state0[None], jnp.zeros_like(biases))
+        sol = optx.least_squares(_leg_residuals, solver, y0, problem, max_steps=50, throw=False)
+        return sol.value[1] * 1e-3 - biases
+
+    return jax.vmap(one)(keys)
+
+
+def validate(
+    scene: Scene,
+    zones,
+    *,
+    key: jax.Array,
+    trials: int = 2000,
+    estimator: str = "segment",
+    duration: float = 60.0,
+    speed: float = 0.25,
+    heading_deg: float = 45.0,
+    turn_deg: float = 0.0,
+    sensors: Sensors | None = None,
+    biases=None,
+) -> Validation:
+    """Monte Carlo: simulate a segment through each zone, estimate the biases, compare with J.
+
+    **Arguments:**
+
+    - `scene`: the radars (sites, σ's); `zones`: (Z, 2) km, the segments' centres.
+    - `key`: `jax.random` key; `trials`: Monte Carlo trials per zone.
+    - `estimator`: "segment" (GLS of eq. 5 linearised at the zone) or "track" (nonlinear least
+      squares on the raw polar plots, one straight leg).
+    - `duration` s, `speed` km/s, `heading_deg` (clockwise from north): the segment; `turn_deg`:
+      a turn midway (the estimators still assume a straight segment: a departure from the model).
+    - `sensors`: scan periods and phases (default 5 s, phase 0; every scan detects).
+    - `biases`: the true biases (M,) rad (default 0.1° for every radar).
+
+    **Returns:**
+
+    A `Validation`; `.table()` prints it.
+    """
+    if estimator not in ("segment", "track"):
+        raise ValueError(f"estimator must be 'segment' or 'track'; got {estimator!r}")
+    zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))
+    sensors = Sensors.make(scene) if sensors is None else sensors
+    m = scene.num_radars
+    biases = np.full(m, math.radians(0.1)) if biases is None else np.asarray(biases, dtype=np.float64)
+    dtype = scene.dtype
+    pos = np.asarray(scene.positions, dtype=np.float64)
+    out = {k: [] for k in ("rmse", "rmse_k", "Js", "Jks", "J", "Jk", "se", "eps", "delta", "n")}
+    for z, zone in enumerate(zones):
+        track = _segment_track(zone, duration, speed, heading_deg, turn_deg)
+        times, radar = [], []
+        for k in range(m):
+            t = detection_times(track, pos[k], sensors.scan_period[k], sensors.phase[k], -np.inf, np.inf)
+            times.append(t)
+            radar.append(np.full(t.size, k))
+        times, radar = np.concatenate(times), np.concatenate(radar)
+        true = track.position(times)
+        tau = times - times.mean()
+        cov = np.asarray(bias_covariance_schedule(scene, zone, times, radar))
+        counts = np.bincount(radar, minlength=m).astype(float)
+        closed = np.asarray(bias_covariance(scene.replace(n=counts), zone))
+        keys = jr.split(jr.fold_in(key, z), trials)
+        args = (keys, scene, jnp.asarray(true, dtype), jnp.asarray(tau, dtype), jnp.asarray(radar),
+                jnp.asarray(biases, dtype))  # fmt: skip
+        if estimator == "segment":
+            err = _trials_segment(*args, jnp.asarray(zone, dtype))
+        else:
+            a = np.column_stack([np.ones_like(tau), tau])
+            coef = np.linalg.lstsq(a, true, rcond=None)[0]
+            state0 = jnp.asarray([coef[0, 0], coef[0, 1], coef[1, 0], coef[1, 1]], dtype)
+            err = _trials_track(*args, state0)
+        err = np.asarray(err)
+        out["rmse"].append(np.sqrt(np.mean(np.sum(err**2, -1))))
+        out["rmse_k"].append(np.sqrt(np.mean(err**2, 0)))
+        out["Js"].append(np.sqrt(np.trace(cov)))
+        out["Jks"].append(np.sqrt(np.diag(cov)))
+        out["J"].append(np.sqrt(np.trace(closed)))
+        out["Jk"].append(np.sqrt(np.diag(closed)))
+        # ratio² = mean|e|² / tr P has standard error sqrt(2 tr P²) / (tr P √R); the ratio half of it.
+        out["se"].append(0.5 * np.sqrt(2 * np.trace(cov @ cov)) / np.trace(cov) / math.sqrt(trials))
+        eps, delta = small_region(scene, true, zone)
+        out["eps"].append(eps)
+        out["delta"].append(delta)
+        out["n"].append(times.size)
+    rmse, rmse_k = np.array(out["rmse"]), np.array(out["rmse_k"])
+    js, jks = np.array(out["Js"]), np.array(out["Jks"])
+    eps, delta = np.array(out["eps"]), np.array(out["delta"])
+    return Validation(
+        zones=zones, estimator=estimator, trials=trials, rmse=rmse, rmse_k=rmse_k, J_schedule=js, J_k_schedule=jks,
+        J=np.array(out["J"]), J_k=np.array(out["Jk"]), ratio=rmse / js, ratio_k=rmse_k / jks,
+        ratio_se=np.array(out["se"]), epsilon=eps, delta=delta,
+        small_region=(eps < DEFAULT_EPSILON) & (delta < DEFAULT_DELTA) & (turn_deg == 0), n_plots=np.array(out["n"]),
+    )  # fmt: skip

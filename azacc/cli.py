@@ -74,6 +74,35 @@ def _parser() -> argparse.ArgumentParser:
     sites.add_argument("--min-separation", type=float, metavar="KM", help="least distance from a moved radar to any other, km")
     sites.add_argument("--allowed-polygon", nargs="+", type=float, metavar="X Y",
                        help="vertices x1 y1 x2 y2 ... (km) of a polygon the moved radars must stay in")  # fmt: skip
+    simp = sub.add_parser("simulate", help="simulate radar plots of random straight traffic to a CSV file",
+                          description="Simulate plots (eq. 1, rotating radars) of random straight tracks "
+                          "through a region and write them as CSV (time_s, radar, range_m, azimuth_deg, "
+                          "aircraft), with the truth beside it as JSON.")  # fmt: skip
+    simp.add_argument("--scenario", metavar="FILE.toml", help="scenario file (default: built-in Novosibirsk)")
+    simp.add_argument("--out", metavar="PLOTS.csv", default="azacc_plots.csv", help="CSV to write (default: %(default)s)")
+    simp.add_argument("--seed", type=int, default=0, help="random seed (default: 0); the run is reproducible")
+    simp.add_argument("--aircraft", type=int, default=10, help="number of aircraft (default: 10)")
+    simp.add_argument("--duration", type=float, default=600.0, metavar="S", help="flight time of each aircraft, s (default: 600)")
+    simp.add_argument("--speed", type=float, default=0.23, metavar="KM_S", help="ground speed, km/s (default: 0.23)")
+    simp.add_argument("--region", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+                      help="where tracks start, km (default: [study] region, else the map region)")  # fmt: skip
+    simp.add_argument("--scan-period", type=float, default=5.0, metavar="S", help="scan period of every radar, s (default: 5)")
+    simp.add_argument("--p-detect", type=float, default=0.9, help="detection probability (default: 0.9)")
+    simp.add_argument("--max-range", type=float, default=float("inf"), metavar="KM", help="instrumented range, km (default: unlimited)")
+    simp.add_argument("--bias", action="append", default=[], metavar="NAME=DEG",
+                      help="true bias of a radar, degrees (repeatable); others are drawn from N(0, 0.1°)")  # fmt: skip
+    simp.add_argument("--outliers", type=float, default=0.0, metavar="P", help="probability that a plot is a gross error (default: 0)")
+
+    est = sub.add_parser("estimate", help="estimate the radars' biases from a plot CSV file",
+                         description="Estimate every radar's azimuth bias from plots by nonlinear least "
+                         "squares over straight legs (optimistix Levenberg-Marquardt), with outlier gating.")  # fmt: skip
+    est.add_argument("plots", metavar="PLOTS.csv", help="plot file: time_s, radar, range_m, azimuth_deg[, aircraft]")
+    est.add_argument("--scenario", metavar="FILE.toml", help="scenario file naming the radars (default: built-in Novosibirsk)")
+    est.add_argument("--json", action="store_true", help='print {"biases": {"NAME": {"bias_deg": ..., "std_deg": ...}}}')
+    est.add_argument("--leg-duration", type=float, metavar="S",
+                     help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)")  # fmt: skip
+    est.add_argument("--gate", type=float, default=1e-4, metavar="P",
+                     help="reject a plot whose residual a good plot would exceed with probability P (default: 1e-4)")  # fmt: skip
     return parser
 
 
@@ -414,6 +443,115 @@ def _run_sensitivities(args) -> int:
     return 0
 
 
+def _run_simulate(args) -> int:
+    import json
+    import math
+
+    _setup_x64()
+    import jax
+
+    from ._simulate import Sensors, simulate
+    from ._tracks import Track
+
+    scenario = _load(args.scenario)
+    scene = scenario.scene
+    if args.aircraft < 1:
+        raise CLIError(f"--aircraft must be at least 1, got {args.aircraft}")
+    for name, value in (("--duration", args.duration), ("--speed", args.speed), ("--scan-period", args.scan_period)):
+        if not (np.isfinite(value) and value > 0):
+            raise CLIError(f"{name} must be a positive number, got {value:g}")
+    if not 0 < args.p_detect <= 1:
+        raise CLIError(f"--p-detect must lie in (0, 1], got {args.p_detect:g}")
+    if not args.max_range > 0:
+        raise CLIError(f"--max-range must be > 0 km, got {args.max_range:g}")
+    if not 0 <= args.outliers < 1:
+        raise CLIError(f"--outliers must lie in [0, 1), got {args.outliers:g}")
+    out = Path(args.out)
+    if out.suffix.lower() != ".csv":
+        raise CLIError(f"--out must name a .csv file, got {out}")
+    key = jax.random.key(args.seed)
+    k_bias, k_tracks, k_sim = jax.random.split(key, 3)
+    biases = np.radians(0.1) * np.asarray(jax.random.normal(k_bias, (scene.num_radars,)))
+    for item in args.bias:
+        name, sep, value = item.partition("=")
+        if not sep or name not in scene.names:
+            raise CLIError(f"--bias {item!r}: expected NAME=DEG with NAME one of {', '.join(scene.names)}")
+        try:
+            biases[scene.index(name)] = math.radians(float(value))
+        except ValueError:
+            raise CLIError(f"--bias {item!r}: {value!r} is not a number of degrees") from None
+    box = _box(args.region if args.region is not None else scenario.study.get("region", _default_box(scenario)), "--region")
+    draws = np.asarray(jax.random.uniform(k_tracks, (args.aircraft, 3)))
+    tracks = []
+    for u in draws:
+        start = np.array([box[0] + u[0] * (box[1] - box[0]), box[2] + u[1] * (box[3] - box[2])])
+        heading = 2 * math.pi * u[2]
+        tracks.append(Track.straight(start, args.speed * np.array([math.sin(heading), math.cos(heading)]), args.duration))
+    # Radars do not start their scans together: spread the phases over one period.
+    sensors = Sensors.make(scene, scan_period=args.scan_period, phase=args.scan_period * np.arange(scene.num_radars) / scene.num_radars,
+                           p_detect=args.p_detect, max_range=args.max_range)  # fmt: skip
+    plots, truth = simulate(k_sim, scene, tracks, biases, sensors, outlier_probability=args.outliers)
+    counts = np.bincount(plots.radar, minlength=scene.num_radars)
+    try:
+        plots.to_csv(out)
+        truth_path = out.with_suffix(".truth.json")
+        truth_path.write_text(json.dumps({
+            "seed": args.seed,
+            "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, biases)},
+            "outlier_rows": (np.flatnonzero(truth.outlier) + 2).tolist(),
+            "tracks": [{"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
+                       for i, t in enumerate(tracks)],
+        }, indent=1))  # fmt: skip
+    except OSError as e:
+        raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
+    print(f"{scenario.name}: {len(plots):,} plots of {args.aircraft} aircraft over {args.duration:g} s (seed {args.seed})")
+    print(f"  {'radar':<8}{'plots':>7}{'true bias, deg':>16}")
+    for k, name in enumerate(scene.names):
+        print(f"  {name:<8}{counts[k]:>7}{math.degrees(biases[k]):>+16.4f}")
+    if args.outliers > 0:
+        print(f"  {int(truth.outlier.sum())} gross outliers")
+    print(f"  plots written to {out}, truth to {truth_path}")
+    return 0
+
+
+def _run_estimate(args) -> int:
+    import json
+    import math
+
+    _setup_x64()
+    from ._estimate import estimate_biases
+    from ._plots import PlotFileError, read_plots
+
+    scenario = _load(args.scenario)
+    scene = scenario.scene
+    if args.leg_duration is not None and not (np.isfinite(args.leg_duration) and args.leg_duration > 0):
+        raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
+    if not 0 < args.gate < 1:
+        raise CLIError(f"--gate must lie in (0, 1), got {args.gate:g}")
+    try:
+        plots = read_plots(args.plots, scene.names)
+    except PlotFileError as e:
+        raise CLIError(str(e)) from None
+    result = estimate_biases(plots, scene, leg_duration=args.leg_duration, gate_probability=args.gate)
+    if args.json:
+        print(json.dumps({"biases": {n: {"bias_deg": math.degrees(b), "std_deg": math.degrees(s)}
+                                     for n, b, s in zip(scene.names, result.biases, result.std)}}))  # fmt: skip
+        return 0
+    counts = np.bincount(plots.radar, minlength=scene.num_radars)
+    print(f"{scenario.name}: biases from {len(plots):,} plots of {len(plots.aircraft_ids)} aircraft "
+          f"({int(result.plot_leg.max()) + 1} straight legs)")  # fmt: skip
+    print(f"  {'radar':<8}{'bias, deg':>11}{'± 1σ, deg':>11}{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}")
+    for k, name in enumerate(scene.names):
+        print(f"  {name:<8}{math.degrees(result.biases[k]):>+11.4f}{math.degrees(result.std[k]):>11.4f}{counts[k]:>7}"
+              f"{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")  # fmt: skip
+    rows = plots.row[result.outliers] if plots.row is not None else result.outliers
+    shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
+    print(f"  outliers rejected: {rows.size}" + (f" (rows {shown})" if rows.size else ""))
+    print(f"  χ²/dof = {result.chi2 / max(result.dof, 1):.3f} (RMS columns: normalised residuals, ≈ 1 when the σ's are right); "
+          f"{'converged' if result.converged else 'NOT converged'} in {result.steps} steps, {result.rounds} round(s)")  # fmt: skip
+    return 0
+
+
 def _run_optimise(args) -> int:
     if args.target is None:
         raise CLIError("say what to optimise: azacc optimise zone, or azacc optimise sites")
@@ -439,7 +577,7 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         commands = {"map": _run_map, "scenarios": _run_scenarios, "optimise": _run_optimise,
-                    "sensitivities": _run_sensitivities}  # fmt: skip
+                    "sensitivities": _run_sensitivities, "simulate": _run_simulate, "estimate": _run_estimate}  # fmt: skip
         return commands[args.command](args)
     except (CLIError, ScenarioError) as e:
         command = " ".join(filter(None, [args.command, getattr(args, "target", None)]))

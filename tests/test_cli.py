@@ -190,3 +190,67 @@ def test_bad_study_table_names_the_key(tmp_path, capsys):
     path.write_text(FIVE.replace('movable = ["E"]', 'movable = ["X"]'))
     assert main(["optimise", "sites", "--scenario", str(path)]) == 2
     assert "[study]: unknown radar 'X'" in capsys.readouterr().err
+
+
+def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
+    import json
+
+    plots = tmp_path / "plots.csv"
+    assert main(["simulate", "--out", str(plots), "--seed", "3", "--aircraft", "4", "--duration", "300",
+                 "--bias", "A=0.1", "--bias", "C=-0.05", "--outliers", "0.01"]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert re.search(r"Novosibirsk: [0-9,]+ plots of 4 aircraft over 300 s \(seed 3\)", text)
+    truth = json.loads((tmp_path / "plots.truth.json").read_text())
+    assert truth["biases_deg"]["A"] == pytest.approx(0.1) and truth["biases_deg"]["C"] == pytest.approx(-0.05)
+    assert main(["estimate", str(plots), "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {"biases"} and set(result["biases"]) == {"A", "B", "C", "D"}
+    for name, b in result["biases"].items():
+        assert set(b) == {"bias_deg", "std_deg"}
+        assert abs(b["bias_deg"] - truth["biases_deg"][name]) < 4.5 * b["std_deg"]
+    assert main(["estimate", str(plots)]) == 0
+    table = capsys.readouterr().out
+    assert "outliers rejected:" in table and "bias, deg" in table
+    rejected = re.search(r"outliers rejected: (\d+)", table).group(1)
+    assert int(rejected) >= len(truth["outlier_rows"])
+
+
+BAD_PLOTS = {
+    "unknown radar": ("time_s,radar,range_m,azimuth_deg\n0,A,1000,10\n1,Q,1000,10\n", "row 3: unknown radar 'Q'"),
+    "missing column": ("time_s,radar,range_m\n0,A,1000\n", "missing column 'azimuth_deg'"),
+    "non-numeric": ("time_s,radar,range_m,azimuth_deg\nnoon,A,1000,10\n", "row 2: column 'time_s' is not a number: 'noon'"),
+    "NaN": ("time_s,radar,range_m,azimuth_deg\n0,A,NaN,10\n", "row 2: column 'range_m' must be finite"),
+    "negative range": ("time_s,radar,range_m,azimuth_deg\n0,A,-1,10\n", "row 2: range_m must be ≥ 0"),
+    "radar without plots": ("time_s,radar,range_m,azimuth_deg\n0,A,1000,10\n0,B,1000,10\n0,C,1000,10\n",
+                            "radar 'D' has no plots"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_PLOTS))
+def test_bad_plot_file_one_line_exit_2(tmp_path, capsys, case):
+    text, message = BAD_PLOTS[case]
+    path = tmp_path / "bad.csv"
+    path.write_text(text)
+    assert main(["estimate", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert err.startswith(f"azacc estimate: error: {path}") and message in err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["simulate", "--aircraft", "0"], "--aircraft must be at least 1"),
+        (["simulate", "--p-detect", "1.5"], "--p-detect must lie in (0, 1]"),
+        (["simulate", "--bias", "Z=1"], "expected NAME=DEG with NAME one of A, B, C, D"),
+        (["simulate", "--bias", "A=big"], "'big' is not a number of degrees"),
+        (["simulate", "--out", "p.txt"], "--out must name a .csv file"),
+        (["estimate", "nofile.csv"], "no such plot file"),
+        (["estimate", "p.csv", "--gate", "2"], "--gate must lie in (0, 1)"),
+    ],
+)
+def test_bad_simulate_and_estimate_options(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err

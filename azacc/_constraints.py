@@ -37,9 +37,14 @@ def _centre_half(bounds):
 
 
 def check_polygon(vertices) -> np.ndarray:
+    """Vertices (V, 2) km; a repeated closing vertex and repeated consecutive vertices are dropped."""
     v = np.asarray(vertices, dtype=np.float64)
-    if v.ndim != 2 or v.shape[1] != 2 or v.shape[0] < 3 or not np.isfinite(v).all():
+    if v.ndim != 2 or v.shape[1] != 2 or not np.isfinite(v).all():
         raise ValueError(f"an allowed polygon needs at least three finite (x, y) km vertices; got shape {v.shape}")
+    keep = np.any(v != np.roll(v, 1, axis=0), axis=1)
+    v = v[keep] if keep.any() else v[:1]
+    if v.shape[0] < 3:
+        raise ValueError(f"an allowed polygon needs at least three distinct (x, y) km vertices; got {v.shape[0]}")
     return v
 
 
@@ -53,7 +58,8 @@ def polygon_signed_distance(points, vertices):
     b = jnp.roll(vertices, -1, axis=0)
     p = points[..., None, :]
     ab = b - a
-    t = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.sum(ab * ab, -1), 0, 1)
+    length2 = jnp.sum(ab * ab, -1)
+    t = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.where(length2 > 0, length2, 1), 0, 1)
     nearest = a + t[..., None] * ab
     d2 = jnp.sum((p - nearest) ** 2, -1)
     dist = jnp.sqrt(jnp.min(d2, axis=-1) + 1e-30)

@@ -11,7 +11,8 @@ Two paths:
 Both are plain functions of the scene and the points, so they compose with `jax.jit`,
 `jax.vmap` and `jax.grad` in every argument.
 
-Degenerate geometry never yields NaN: at a point on top of a radar (r_k = 0) or where the
+Degenerate geometry never yields NaN: at a point on top of a radar (closer than 16 ε (|p_k| + 1 km),
+where the offset is rounding noise of the coordinates) or where the
 range-only position information K is singular (all radars collinear with the point), every
 variance is +inf. K counts as singular when det K ≤ 16 ε (tr K)², ε the dtype's machine epsilon:
 below that the computed determinant is rounding noise. In the general path the test is on the
@@ -25,7 +26,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, ArrayLike, Float, Int
-from ._dtypes import common_float_dtype
 from ._scene import Scene
 
 # Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
@@ -34,12 +34,13 @@ _SINGULAR_RTOL = 16
 
 
 def _as_points(scene: Scene, points) -> Array:
+    """Points as an array in the scene's dtype: the scene's precision is the computation's."""
     points = jnp.asarray(points)
     if points.ndim < 1 or points.shape[-1] != 2:
         raise ValueError(
             f"points must have shape (..., 2) with (x, y) in km on the last axis, got {points.shape}"
         )
-    return points.astype(common_float_dtype(scene.positions, points))
+    return points.astype(scene.dtype)
 
 
 def _radar_loop(scene: Scene, body, init):
@@ -61,12 +62,23 @@ def _radar_map(scene: Scene, f):
     return jax.vmap(f)(jnp.arange(m))
 
 
+def _on_radar_r2(scene: Scene, k):
+    """Squared range below which a point counts as on radar k: (16 ε (|p_k| + 1 km))².
+
+    Below it the offset from the radar is rounding noise of the coordinates, and 1/r⁴ would
+    overflow float32.
+    """
+    p = scene.positions[k]
+    tol = _SINGULAR_RTOL * jnp.finfo(p.dtype).eps * (jnp.abs(p[0]) + jnp.abs(p[1]) + 1)
+    return jax.lax.stop_gradient(tol * tol)
+
+
 def _offsets(scene: Scene, k, x, y):
-    """Offsets of the points from radar k, their squared range, and a safe reciprocal."""
+    """Offsets of the points from radar k, the reciprocal squared range (safe), and 'on radar k'."""
     dx = x - scene.positions[k, 0]
     dy = y - scene.positions[k, 1]
     r2 = dx * dx + dy * dy
-    at_radar = r2 == 0
+    at_radar = r2 <= _on_radar_r2(scene, k)
     inv_r2 = 1 / jnp.where(at_radar, 1, r2)  # double-where: finite gradients elsewhere
     return dx, dy, inv_r2, at_radar
 
@@ -114,10 +126,10 @@ def trace_flat(scene: Scene, x, y):
         kxx, kxy, kyy, gxx, gxy, gyy, at = carry
         dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
         a = w[k] * inv_r2
-        g = inv_r2 * inv_r2
         xx, xy, yy = dx * dx, dx * dy, dy * dy
+        ux, uy = dx * inv_r2, dy * inv_r2  # (dx, dy) / r²: G's terms without forming 1/r⁴
         return (kxx + a * xx, kxy + a * xy, kyy + a * yy,
-                gxx + g * xx, gxy + g * xy, gyy + g * yy, at | at_k)  # fmt: skip
+                gxx + ux * ux, gxy + ux * uy, gyy + uy * uy, at | at_k)  # fmt: skip
 
     zero = jnp.zeros_like(x)
     init = (zero,) * 6 + (jnp.zeros(x.shape, bool),)
@@ -136,7 +148,8 @@ def diagonal_flat(scene: Scene, x, y):
 
     def variance(k):
         dx, dy, inv_r2, _ = _offsets(scene, k, x, y)
-        q = (kyy * dy * dy + 2 * kxy * dx * dy + kxx * dx * dx) * (inv_r2 * inv_r2)
+        ux, uy = dx * inv_r2, dy * inv_r2
+        q = kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux
         return floor[k] + q / det
 
     return jnp.where(singular[:, None], jnp.inf, _radar_map(scene, variance).T)
@@ -170,7 +183,8 @@ def bias_covariance(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float
     dx = x[:, None] - scene.positions[:, 0]
     dy = y[:, None] - scene.positions[:, 1]
     r2 = dx * dx + dy * dy
-    inv_r2 = 1 / jnp.where(r2 == 0, 1, r2)
+    on_radar = jnp.stack([_on_radar_r2(scene, k) for k in range(scene.num_radars)])
+    inv_r2 = 1 / jnp.where(r2 <= on_radar, 1, r2)
     bx, by = dy * inv_r2, -dx * inv_r2  # rows of B: e_2k / r_k
     # B adj(K) Bᵀ / det K, adj(K) = [[K_yy, −K_xy], [−K_xy, K_xx]]
     kyy_, kxy_, kxx_ = (v[:, None, None] for v in (kyy, kxy, kxx))
@@ -216,21 +230,30 @@ def _check_schedule(scene: Scene, times, radar):
         raise ValueError("times must be finite (seconds)")
     m = scene.num_radars
     radar = eqx.error_if(radar, (radar < 0) | (radar >= m), "radar indices must lie in 0..M-1")
-    return times.astype(common_float_dtype(scene.positions, times)), radar
+    return times.astype(scene.dtype), radar
+
+
+def frozen_geometry(scene: Scene, point):
+    """r_k, e_1k, e_2k at one point (eq. 2) and the weights (D_k D_kᵀ)⁻¹ of eq. (5); and 'on a radar'.
+
+    e_2k is e_1k turned clockwise by 90°: the direction of increasing azimuth.
+    """
+    d = point - scene.positions  # (M, 2)
+    r2 = jnp.sum(d * d, axis=-1)
+    at_radar = r2 <= jnp.stack([_on_radar_r2(scene, k) for k in range(scene.num_radars)])
+    r = jnp.sqrt(jnp.where(at_radar, 1, r2))
+    e1 = d / r[:, None]
+    e2 = jnp.stack([e1[:, 1], -e1[:, 0]], axis=-1)
+    # (D_k D_kᵀ)⁻¹ = e1 e1ᵀ / σ_r² + e2 e2ᵀ / (r σ_A)²
+    w = (e1[:, :, None] * e1[:, None, :] / scene.sigma_range[:, None, None] ** 2
+         + e2[:, :, None] * e2[:, None, :] / (r * scene.sigma_azimuth)[:, None, None] ** 2)  # fmt: skip
+    return r, e1, e2, w, jnp.any(at_radar)
 
 
 def _schedule_covariance_one(scene: Scene, point, s0, s1, s2):
     """P_λλ at one point for a general schedule, by the Schur complement (6) of eq. (5)."""
     m = scene.num_radars
-    d = point - scene.positions  # (M, 2)
-    r2 = jnp.sum(d * d, axis=-1)
-    at_radar = r2 == 0
-    r = jnp.sqrt(jnp.where(at_radar, 1, r2))
-    e1 = d / r[:, None]
-    e2 = jnp.stack([e1[:, 1], -e1[:, 0]], axis=-1)  # e_1 turned clockwise by 90°
-    # (D_k D_kᵀ)⁻¹ = e1 e1ᵀ / σ_r² + e2 e2ᵀ / (r σ_A)²
-    w = (e1[:, :, None] * e1[:, None, :] / scene.sigma_range[:, None, None] ** 2
-         + e2[:, :, None] * e2[:, None, :] / (r * scene.sigma_azimuth)[:, None, None] ** 2)  # fmt: skip
+    r, e1, e2, w, at_radar = frozen_geometry(scene, point)
     # Bias column of C_i for radar k: r_k e_2k (azimuth bias). Further bias kinds add columns here.
     wc = jnp.einsum("kab,kb->ka", w, r[:, None] * e2)  # (M, 2)
     moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)  # (M, 2, 2)
@@ -245,7 +268,7 @@ def _schedule_covariance_one(scene: Scene, point, s0, s1, s2):
     eps = jnp.finfo(schur.dtype).eps
     lowest = jnp.linalg.eigvalsh(jax.lax.stop_gradient(schur))[0]
     cov = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(schur), jnp.diag(scale)) * scale[:, None]
-    bad = jnp.any(at_radar) | jnp.any(s0 <= 0) | (lowest <= _SINGULAR_RTOL * m * eps) | ~jnp.all(jnp.isfinite(cov))
+    bad = at_radar | jnp.any(s0 <= 0) | (lowest <= _SINGULAR_RTOL * m * eps) | ~jnp.all(jnp.isfinite(cov))
     return jnp.where(bad, jnp.inf, cov)
 
 

@@ -150,7 +150,7 @@ def optimise_zone(
     floor = problem.floor
     points = np.asarray(unconstrained_to_box(solved.y, bj))
     values = np.asarray(criterion_values(scene, jnp.asarray(points), k))
-    best = int(np.nanargmin(np.where(np.isfinite(values), values, np.inf)))
+    best = int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
     return ZoneResult(
         point=points[best], value=float(values[best]), success=bool(solved.success[best]),
         steps=int(solved.steps[best]), points=points, values=values,
@@ -241,7 +241,7 @@ def optimise_sites(
         floor=criterion_floor(scene, k), idx=idx, aggregate=aggregate, radar=k, p=float(p),
         min_separation=float(min_separation),
     )  # fmt: skip
-    x0 = _site_starts(scene, idx, b, polygon, starts, key)
+    x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     u0 = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
     solved = multistart_minimise(_sites_fn, u0, problem, max_steps=max_steps, progress=progress)
     sites = np.asarray(unconstrained_to_box(solved.y, problem.bounds))  # (S, n_mov, 2)
@@ -289,8 +289,10 @@ class _SitesProblem(eqx.Module):
     min_separation: float = eqx.field(static=True)
 
     def place(self, u) -> Scene:
-        positions = self.scene.positions.at[jnp.asarray(self.idx)].set(unconstrained_to_box(u, self.bounds))
-        return self.scene.replace(positions=positions)
+        return self.place_sites(unconstrained_to_box(u, self.bounds))
+
+    def place_sites(self, sites) -> Scene:
+        return self.scene.replace(positions=self.scene.positions.at[jnp.asarray(self.idx)].set(sites))
 
     def aggregate_of(self, scene: Scene, smooth: bool):
         return sites_objective(scene, self.region, self.weights, aggregate=self.aggregate, radar=self.radar,
@@ -318,13 +320,14 @@ def _sites_report(u, problem: _SitesProblem):
     return jax.vmap(lambda v: problem.aggregate_of(problem.place(v), smooth=False))(u)
 
 
-def _site_starts(scene: Scene, idx, bounds, polygon, starts: int, key) -> np.ndarray:
-    """(starts, len(idx), 2) feasible starting sites: the scene's own first, then quasi-random."""
+def _site_starts(scene: Scene, idx, bounds, polygon, min_separation: float, starts: int, key) -> np.ndarray:
+    """(starts, len(idx), 2) starting sites in the box and polygon: the scene's own first when
+    they satisfy every constraint, then quasi-random ones (the penalties handle separation)."""
     n_mov = len(idx)
     lo, hi = bounds[[0, 2]], bounds[[1, 3]]
     own = np.asarray(scene.positions)[list(idx)]
     candidates = []
-    if np.all((own >= lo) & (own <= hi)) and (polygon is None or _inside(own, polygon).all()):
+    if np.all((own >= lo) & (own <= hi)) and _feasible(scene, idx, own, min_separation, polygon):
         candidates.append(own)
     draws = 8 * starts + 64
     if key is None:
@@ -360,7 +363,7 @@ def _feasible(scene: Scene, idx, sites, min_separation, polygon) -> bool:
 @eqx.filter_jit
 def _landscape(problem: _SitesProblem, candidates):
     def one(site):
-        return problem.aggregate_of(problem.place(box_to_unconstrained(site[None], problem.bounds)), smooth=False)
+        return problem.aggregate_of(problem.place_sites(site[None]), smooth=False)
 
     return jax.lax.map(one, candidates, batch_size=256)
 
@@ -391,9 +394,7 @@ def site_landscape(
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
-    bounds = np.array([x.min(), x.max(), y.min(), y.max()])
-    if not (bounds[0] < bounds[1] and bounds[2] < bounds[3]):
-        bounds = bounds + np.array([-1, 1, -1, 1])  # a single line of candidates: any enclosing box
+    bounds = np.array([x.min(), x.max(), y.min(), y.max()])  # unused by place_sites
     dtype = scene.dtype
     k = _radar_index(scene, radar)
     problem = _SitesProblem(

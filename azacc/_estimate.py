@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._covariance import frozen_geometry
 from ._plots import Plots
 from ._scene import Scene
 
@@ -46,23 +47,14 @@ class SegmentEstimate:
     small_region: bool
 
 
-def _frozen_geometry(scene: Scene, centre):
-    d = centre - scene.positions
-    r = jnp.sqrt(jnp.sum(d * d, -1))
-    e1 = d / r[:, None]
-    e2 = jnp.stack([e1[:, 1], -e1[:, 0]], -1)  # clockwise: the direction of increasing azimuth
-    return r, e1, e2
-
-
 def gls_segment(scene: Scene, marks, tau, radar, centre):
     """ŷ = (x0, v, λ) and P by eq. (5), with e_1k, e_2k, r_k frozen at `centre` (eqs. 2, 4).
 
     Plain JAX: vmaps over trials (marks) for Monte Carlo.
     """
     m = scene.num_radars
-    r, e1, e2 = _frozen_geometry(scene, centre)
-    w = (e1[:, :, None] * e1[:, None, :] / scene.sigma_range[:, None, None] ** 2
-         + e2[:, :, None] * e2[:, None, :] / (r * scene.sigma_azimuth)[:, None, None] ** 2)[radar]  # fmt: skip
+    r, _, e2, w, _ = frozen_geometry(scene, centre)
+    w = w[radar]
     eye = jnp.broadcast_to(jnp.eye(2, dtype=marks.dtype), (tau.size, 2, 2))
     bias_col = (r[radar, None] * e2[radar])[:, :, None] * jax.nn.one_hot(radar, m, dtype=marks.dtype)[:, None, :]
     c = jnp.concatenate([eye, tau[:, None, None] * eye, bias_col], -1)  # C_i, (N, 2, 4 + M)
@@ -108,6 +100,9 @@ def estimate_segment(
     """
     if len(plots) < 4 + scene.num_radars:
         raise ValueError(f"{len(plots)} plots cannot determine 4 track parameters and {scene.num_radars} biases")
+    silent = [n for k, n in enumerate(scene.names) if not np.any(plots.radar == k)]
+    if silent:
+        raise ValueError(f"radar {silent[0]!r} has no plots in this segment, so its bias cannot be estimated")
     dtype = scene.dtype
     marks = plots.marks(scene.positions)
     centre = marks.mean(0) if centre is None else np.asarray(centre, dtype=np.float64)
@@ -115,6 +110,9 @@ def estimate_segment(
     y, cov = _gls_segment_jit(scene, jnp.asarray(marks, dtype), jnp.asarray(plots.time - t_ref, dtype),
                               jnp.asarray(plots.radar), jnp.asarray(centre, dtype))  # fmt: skip
     y, cov = np.asarray(y), np.asarray(cov)
+    if not np.all(np.isfinite(cov)):
+        raise ValueError("the segment's information matrix is singular: the radars are collinear with it "
+                         "or a radar's plots cannot separate its bias from the track")  # fmt: skip
     eps, delta = small_region(scene, marks, centre)
     return SegmentEstimate(
         names=scene.names, biases=y[4:], covariance=cov[4:, 4:], std=np.sqrt(np.diag(cov)[4:]),
@@ -209,26 +207,50 @@ class BiasEstimate:
     rounds: int
 
 
+_MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
+
+
 def _legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
-    """Leg index of every plot: per aircraft, consecutive pieces of at most `leg_duration` s."""
+    """Leg index of every plot: per aircraft, consecutive pieces of at most `leg_duration` s.
+
+    A piece with fewer than four plots cannot fix a straight leg; it joins the leg before it (or,
+    for an aircraft's first piece, the one after).
+    """
     leg = np.empty(len(plots), dtype=int)
     count = 0
     for ac in np.unique(plots.aircraft):
         rows = np.flatnonzero(plots.aircraft == ac)
+        if rows.size < _MIN_LEG_PLOTS:
+            raise ValueError(f"aircraft {plots.aircraft_ids[ac]!r} has {rows.size} plots; "
+                             f"a straight leg needs at least {_MIN_LEG_PLOTS}")  # fmt: skip
         t = plots.time[rows]
         piece = np.zeros(rows.size, int) if leg_duration is None else np.floor((t - t.min()) / leg_duration).astype(int)
-        _, piece = np.unique(piece, return_inverse=True)
-        sizes = np.bincount(piece)
-        # A piece with fewer than 4 plots cannot fix a straight leg: merge it with the previous one.
-        for j in range(1, sizes.size):
-            if sizes[j] < 4:
-                piece[piece == j] = j - 1
-                sizes[j - 1] += sizes[j]
-                sizes[j] = 0
-        _, piece = np.unique(piece, return_inverse=True)
-        leg[rows] = count + piece
-        count += piece.max() + 1
+        groups: list[list[int]] = []
+        sizes: list[int] = []
+        for j in np.unique(piece):
+            n = int(np.sum(piece == j))
+            if groups and (n < _MIN_LEG_PLOTS or sizes[-1] < _MIN_LEG_PLOTS):
+                groups[-1].append(j)
+                sizes[-1] += n
+            else:
+                groups.append([j])
+                sizes.append(n)
+        if len(groups) > 1 and sizes[-1] < _MIN_LEG_PLOTS:
+            groups[-2].extend(groups.pop())
+        label = np.empty(piece.max() + 1, int)
+        for g, members in enumerate(groups):
+            label[members] = g
+        leg[rows] = count + label[piece]
+        count += len(groups)
     return leg
+
+
+def _unidentifiable(info: np.ndarray, m: int) -> list[int]:
+    """Radars whose bias lies (in part) in the null space of the Gauss–Newton information."""
+    scale = np.sqrt(np.clip(np.diag(info), 1e-300, None))
+    eigval, eigvec = np.linalg.eigh(info / np.outer(scale, scale))
+    null = eigvec[:, eigval <= 1e-10 * eigval.max()]
+    return [k for k in range(m) if null.size and np.max(np.abs(null[-m + k])) > 1e-3]
 
 
 def estimate_biases(
@@ -266,6 +288,9 @@ def estimate_biases(
     if not 0 < gate_probability < 1:
         raise ValueError("gate_probability must lie in (0, 1)")
     m = scene.num_radars
+    silent = [scene.names[k] for k in range(m) if not np.any(plots.radar == k)]
+    if silent:
+        raise ValueError(f"radar {silent[0]!r} has no plots, so its bias cannot be estimated")
     dtype = scene.dtype
     leg = _legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
@@ -289,11 +314,20 @@ def estimate_biases(
         y, ok, steps, jac, res = _solve_tracks(y, problem, max_steps)
         res = np.asarray(res)
         new_weight = (np.sum(res**2, -1) <= gate).astype(float)
-        if np.array_equal(new_weight, weight):
+        # Stop when the rejected set is stable, or out of rounds: `weight` is always the set fitted.
+        if np.array_equal(new_weight, weight) or rounds == max_rounds:
             break
         weight = new_weight
     info = np.asarray(jac).T @ np.asarray(jac)
-    cov = np.linalg.pinv(info) if not np.all(np.isfinite(info)) else np.linalg.inv(info)
+    if not np.all(np.isfinite(info)):
+        raise ValueError("the fit diverged (non-finite Jacobian); check the scenario's radar sites and the plots' units")
+    bad = _unidentifiable(info, m)
+    if bad:
+        raise ValueError(
+            f"the bias of radar {', '.join(repr(scene.names[k]) for k in bad)} cannot be told apart from the tracks: "
+            "a bias is identifiable only from aircraft that other radars see too"
+        )
+    cov = np.linalg.inv(info)
     bias_cov = cov[-m:, -m:] * _B_SCALE**2
     legs, biases = (np.asarray(a) for a in _unpack(y))
     used = weight > 0

@@ -10,7 +10,6 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._covariance import diagonal_flat, trace_flat
-from ._dtypes import common_float_dtype
 from ._scene import Scene
 from ._units import from_rad
 
@@ -42,8 +41,11 @@ class GridMap:
             return self.J
         if self.J_k is None:
             raise ValueError("this map holds J only; evaluate it with per_radar=True for J_k")
-        k = self.names.index(radar) if isinstance(radar, str) else int(radar)
-        return self.J_k[..., k]
+        if isinstance(radar, str):
+            if radar not in self.names:
+                raise ValueError(f"unknown radar {radar!r}; the map has {', '.join(map(repr, self.names))}")
+            return self.J_k[..., self.names.index(radar)]
+        return self.J_k[..., int(radar)]
 
     def best(self, radar: int | str | None = None) -> tuple[float, float, float]:
         """(x km, y km, value rad) of the grid point where the criterion is smallest."""
@@ -155,7 +157,7 @@ def evaluate_grid(
         raise ValueError("x and y must be finite (km)")
     if tile_points < 1:
         raise ValueError(f"tile_points must be ≥ 1, got {tile_points}")
-    dtype = common_float_dtype(scene.positions, x, y)
+    dtype = scene.dtype
     width = min(x.size, tile_points)
     rows = min(y.size, max(1, tile_points // width))
     nxt, nyt = -(-x.size // width), -(-y.size // rows)

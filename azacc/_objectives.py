@@ -9,8 +9,9 @@ from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
 
 AGGREGATES = ("mean", "max")
-# Exponent of the smooth worst case (a weighted power mean). For a worst case shared by a fraction
-# f of the traffic weight it is f^(1/p) of the true maximum: 0.93 at f = 1 % for p = 64.
+# Exponent of the smooth worst case (a weighted power mean). It lies between w̃*^(1/p) times the
+# true maximum and the maximum, w̃* the normalised weight of the worst point (or of all points
+# within a whisker of it): 0.93 at w̃* = 1 % for p = 64.
 DEFAULT_P = 64.0
 
 
@@ -53,9 +54,13 @@ def aggregate_values(values, weights=None, aggregate: str = "mean", *, smooth: b
         return jnp.sum(w * values)
     if not smooth:
         return jnp.max(jnp.where(w > 0, values, -jnp.inf))
-    # (Σ w v^p)^(1/p) in the log domain: no overflow for any p.
-    logs = jnp.where(w > 0, p * jnp.log(values), -jnp.inf)
-    return jnp.exp(logsumexp(logs, b=w) / p)
+    # (Σ w v^p)^(1/p) in the log domain: no overflow for any p. An infinite value (a point on a
+    # radar) makes it infinite; the double where keeps the gradient finite.
+    used = w > 0
+    infinite = jnp.any(used & ~jnp.isfinite(values))
+    safe = jnp.where(used & jnp.isfinite(values), values, 1)
+    logs = jnp.where(used, p * jnp.log(safe), -jnp.inf)
+    return jnp.where(infinite, jnp.inf, jnp.exp(logsumexp(logs, b=w) / p))
 
 
 def region_objective(
@@ -78,8 +83,9 @@ def region_objective(
     - `aggregate`: "mean" (weighted mean) or "max" (worst case over points of non-zero weight).
     - `radar`: None for J, or a radar's index or name for its J_k.
     - `smooth`: with "max", use the smooth surrogate (Σ w̃ J^p)^(1/p), w̃ = w / Σ w, which is
-      differentiable everywhere and lies below the true maximum by at most a factor w̃_max^(1/p)
-      (see `DEFAULT_P`). The optimisers use it; report the true maximum.
+      differentiable everywhere and lies between w̃*^(1/p) times the true maximum and the
+      maximum, w̃* the normalised weight of the worst point (see `DEFAULT_P`). The optimisers use
+      it; report the true maximum.
     - `p`: order of the smooth worst case (default 64).
 
     **Returns:**

@@ -73,54 +73,62 @@ def read_plots(path: str | Path, names) -> Plots:
     path = Path(path)
     names = tuple(names)
     try:
-        f = path.open(newline="")
+        f = path.open(newline="", encoding="utf-8-sig")  # -sig: files saved by spreadsheets start with a BOM
     except FileNotFoundError:
         raise PlotFileError(f"{path}: no such plot file") from None
-    with f:
-        reader = csv.reader(f)
-        try:
-            header = [h.strip() for h in next(reader)]
-        except StopIteration:
-            raise PlotFileError(f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]") from None
-        except UnicodeDecodeError:
-            raise PlotFileError(f"{path}: not a text (UTF-8 CSV) file") from None
-        for col in REQUIRED:
-            if col not in header:
-                raise PlotFileError(f"{path}: missing column {col!r}; the header has {', '.join(header)}")
-        unknown = [h for h in header if h not in REQUIRED + OPTIONAL]
-        if unknown:
-            raise PlotFileError(f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}")
-        col = {h: header.index(h) for h in header}
-        index = {n: k for k, n in enumerate(names)}
-        times, radars, ranges, azimuths, aircraft, lines = [], [], [], [], [], []
-        aircraft_ids: dict[str, int] = {}
-        for line, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) != len(header):
-                raise PlotFileError(f"{path}, row {line}: {len(row)} cells, the header has {len(header)}")
-            values = {}
-            for name in ("time_s", "range_m", "azimuth_deg"):
-                cell = row[col[name]].strip()
-                try:
-                    v = float(cell)
-                except ValueError:
-                    raise PlotFileError(f"{path}, row {line}: column {name!r} is not a number: {cell!r}") from None
-                if not math.isfinite(v):
-                    raise PlotFileError(f"{path}, row {line}: column {name!r} must be finite, got {cell!r}")
-                values[name] = v
-            if values["range_m"] < 0:
-                raise PlotFileError(f"{path}, row {line}: range_m must be ≥ 0, got {values['range_m']:g}")
-            radar = row[col["radar"]].strip()
-            if radar not in index:
-                raise PlotFileError(f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}")
-            ac = row[col["aircraft"]].strip() if "aircraft" in col else "1"
-            times.append(values["time_s"])
-            radars.append(index[radar])
-            ranges.append(values["range_m"] / 1000)
-            azimuths.append(math.radians(values["azimuth_deg"]) % (2 * math.pi))
-            aircraft.append(aircraft_ids.setdefault(ac, len(aircraft_ids)))
-            lines.append(line)
+    except IsADirectoryError:
+        raise PlotFileError(f"{path}: is a directory, not a plot file") from None
+    except OSError as e:
+        raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
+    try:
+        with f:
+            return _parse(path, csv.reader(f), names)
+    except UnicodeDecodeError:
+        raise PlotFileError(f"{path}: not a text (UTF-8 CSV) file") from None
+
+
+def _parse(path: Path, reader, names) -> Plots:
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise PlotFileError(f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]") from None
+    for col in REQUIRED:
+        if col not in header:
+            raise PlotFileError(f"{path}: missing column {col!r}; the header has {', '.join(header)}")
+    unknown = [h for h in header if h not in REQUIRED + OPTIONAL]
+    if unknown:
+        raise PlotFileError(f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}")
+    col = {h: header.index(h) for h in header}
+    index = {n: k for k, n in enumerate(names)}
+    times, radars, ranges, azimuths, aircraft, lines = [], [], [], [], [], []
+    aircraft_ids: dict[str, int] = {}
+    for line, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise PlotFileError(f"{path}, row {line}: {len(row)} cells, the header has {len(header)}")
+        values = {}
+        for name in ("time_s", "range_m", "azimuth_deg"):
+            cell = row[col[name]].strip()
+            try:
+                v = float(cell)
+            except ValueError:
+                raise PlotFileError(f"{path}, row {line}: column {name!r} is not a number: {cell!r}") from None
+            if not math.isfinite(v):
+                raise PlotFileError(f"{path}, row {line}: column {name!r} must be finite, got {cell!r}")
+            values[name] = v
+        if values["range_m"] < 0:
+            raise PlotFileError(f"{path}, row {line}: range_m must be ≥ 0, got {values['range_m']:g}")
+        radar = row[col["radar"]].strip()
+        if radar not in index:
+            raise PlotFileError(f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}")
+        ac = row[col["aircraft"]].strip() if "aircraft" in col else "1"
+        times.append(values["time_s"])
+        radars.append(index[radar])
+        ranges.append(values["range_m"] / 1000)
+        azimuths.append(math.radians(values["azimuth_deg"]) % (2 * math.pi))
+        aircraft.append(aircraft_ids.setdefault(ac, len(aircraft_ids)))
+        lines.append(line)
     if not times:
         raise PlotFileError(f"{path}: no plots after the header")
     radars = np.asarray(radars)

@@ -87,6 +87,7 @@ def sensitivities(
     `Sensitivities`, with `.table()` for people and `.gradient` (a `Scene`) for programs.
     """
     region, weights = check_region(region, weights)
+    region = region.astype(scene.dtype)
     check_aggregate(aggregate)
     k = None if radar is None else scene.index(radar)
 

@@ -71,14 +71,25 @@ def azimuth_of(d) -> np.ndarray:
 
 
 def detection_times(track: Track, site, period: float, phase: float, t_start: float, t_end: float) -> np.ndarray:
-    """Instants at which a clockwise-sweeping radar at `site` sees the aircraft, within both spans."""
+    """Instants at which a clockwise-sweeping radar at `site` sees the aircraft, within both spans.
+
+    The beam has swept g(t) = (t − φ)/T − α(t)/2π times past the target, α the target's azimuth
+    unwrapped along the track; detections are the instants where g is an integer. Unwrapping
+    keeps a target that crosses north from being seen twice, or missed, in one scan. (g
+    increases as long as the beam outruns the target's angular motion, i.e. beyond a few hundred
+    metres from the radar.)
+    """
     lo, hi = max(track.start, t_start), min(track.end, t_end)
     if hi < lo:
         return np.zeros(0)
-    j = np.arange(math.floor((lo - phase) / period) - 1, math.ceil((hi - phase) / period) + 1)
-    t = phase + j * period
-    for _ in range(4):  # fixed point of t = φ + T (j + a(x(t)) / 2π); the target barely moves in a sweep
-        a = azimuth_of(track.position(np.clip(t, track.start, track.end)) - site)
+    ts = np.linspace(lo, hi, max(2, math.ceil((hi - lo) / (period / 8)) + 1))
+    alpha = np.unwrap(azimuth_of(track.position(ts) - site))
+    g = (ts - phase) / period - alpha / TWO_PI
+    j = np.arange(math.ceil(g[0]), math.floor(g[-1]) + 1)
+    t = np.interp(j, g, ts)
+    for _ in range(3):  # refine on the exact azimuth, on the branch of the unwrapped samples
+        exact = azimuth_of(track.position(t) - site)
+        a = exact + TWO_PI * np.round((np.interp(t, ts, alpha) - exact) / TWO_PI)
         t = phase + period * (j + a / TWO_PI)
     return t[(t >= lo) & (t <= hi)]
 

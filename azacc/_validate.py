@@ -11,7 +11,16 @@ import numpy as np
 import optimistix as optx
 
 from ._covariance import bias_covariance, bias_covariance_schedule
-from ._estimate import DEFAULT_DELTA, DEFAULT_EPSILON, gls_segment, polar_residuals, small_region
+from ._estimate import (  # the track estimator's residuals, reused as they are
+    _B_SCALE,
+    _V_SCALE,
+    DEFAULT_DELTA,
+    DEFAULT_EPSILON,
+    _track_residuals,
+    _TrackProblem,
+    gls_segment,
+    small_region,
+)
 from ._scene import Scene
 from ._simulate import Sensors, detection_times
 from ._tracks import Track
@@ -25,7 +34,8 @@ class Validation:
     radar; `J_schedule`, `J_k_schedule` from eq. (5) for the simulated instants (no balance
     assumption) and `J`, `J_k` from the closed form (8) with the simulated counts; `ratio` =
     rmse / J_schedule with its statistical standard error `ratio_se` (from Var|e|² = 2 tr P² for
-    Gaussian errors); `epsilon`, `delta`, `small_region` of each segment; `n_plots`.
+    Gaussian errors); `epsilon`, `delta`, `small_region` of each segment; `n_plots`; `failed`,
+    trials whose nonlinear fit did not converge (left out of the RMSE).
     """
 
     zones: np.ndarray
@@ -44,6 +54,7 @@ class Validation:
     delta: np.ndarray
     small_region: np.ndarray
     n_plots: np.ndarray
+    failed: np.ndarray
 
     def table(self) -> str:
         rows = [f"{'zone (x, y) km':>18} {'plots':>6} {'ε':>7} {'δ':>7} {'J, mdeg':>9} {'RMSE, mdeg':>11} "
@@ -87,30 +98,18 @@ def _trials_segment(keys, scene, true, tau, radar, biases, centre):
     return jax.vmap(one)(keys)
 
 
-class _Leg(eqx.Module):
-    scene: Scene
-    tau: jax.Array
-    radar: jax.Array
-    rng: jax.Array
-    az: jax.Array
-
-
-def _leg_residuals(y, p: _Leg):
-    legs, b = y
-    res = polar_residuals(p.scene, legs, b * 1e-3, p.tau, jnp.zeros_like(p.radar), p.radar, p.rng, p.az)
-    return res.reshape(-1)
-
-
 @eqx.filter_jit
 def _trials_track(keys, scene, true, tau, radar, biases, state0):
+    """Nonlinear least squares on the raw polar plots of one straight leg, per trial."""
     solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
+    ones = jnp.ones(tau.shape, tau.dtype)
+    y0 = (jnp.concatenate([state0[:2], state0[2:] * _V_SCALE])[None], jnp.zeros_like(biases))
 
     def one(key):
         rng, az = _measure(key, scene, true, radar, biases)
-        problem = _Leg(scene, tau, radar, rng, az)
-        y0 = (state0[None], jnp.zeros_like(biases))
-        sol = optx.least_squares(_leg_residuals, solver, y0, problem, max_steps=50, throw=False)
-        return sol.value[1] * 1e-3 - biases
+        problem = _TrackProblem(scene, tau, jnp.zeros_like(radar), radar, rng, az, ones)
+        sol = optx.least_squares(_track_residuals, solver, y0, problem, max_steps=50, throw=False)
+        return sol.value[1] * _B_SCALE - biases, sol.result == optx.RESULTS.successful
 
     return jax.vmap(one)(keys)
 
@@ -139,7 +138,8 @@ def validate(
       squares on the raw polar plots, one straight leg).
     - `duration` s, `speed` km/s, `heading_deg` (clockwise from north): the segment; `turn_deg`:
       a turn midway (the estimators still assume a straight segment: a departure from the model).
-    - `sensors`: scan periods and phases (default 5 s, phase 0; every scan detects).
+    - `sensors`: scan periods and phases (default 5 s, phase 0). Every scan detects: `p_detect`
+      and `max_range` are not used, so that all trials share one schedule and one J.
     - `biases`: the true biases (M,) rad (default 0.1° for every radar).
 
     **Returns:**
@@ -154,7 +154,7 @@ def validate(
     biases = np.full(m, math.radians(0.1)) if biases is None else np.asarray(biases, dtype=np.float64)
     dtype = scene.dtype
     pos = np.asarray(scene.positions, dtype=np.float64)
-    out = {k: [] for k in ("rmse", "rmse_k", "Js", "Jks", "J", "Jk", "se", "eps", "delta", "n")}
+    out = {k: [] for k in ("rmse", "rmse_k", "Js", "Jks", "J", "Jk", "se", "eps", "delta", "n", "failed")}
     for z, zone in enumerate(zones):
         track = _segment_track(zone, duration, speed, heading_deg, turn_deg)
         times, radar = [], []
@@ -163,6 +163,9 @@ def validate(
             times.append(t)
             radar.append(np.full(t.size, k))
         times, radar = np.concatenate(times), np.concatenate(radar)
+        silent = [scene.names[k] for k in range(m) if not np.any(radar == k)]
+        if silent:
+            raise ValueError(f"radar {silent[0]!r} never sees the segment at zone {tuple(zone)}: lengthen it")
         true = track.position(times)
         tau = times - times.mean()
         cov = np.asarray(bias_covariance_schedule(scene, zone, times, radar))
@@ -172,13 +175,15 @@ def validate(
         args = (keys, scene, jnp.asarray(true, dtype), jnp.asarray(tau, dtype), jnp.asarray(radar),
                 jnp.asarray(biases, dtype))  # fmt: skip
         if estimator == "segment":
-            err = _trials_segment(*args, jnp.asarray(zone, dtype))
+            err = np.asarray(_trials_segment(*args, jnp.asarray(zone, dtype)))
+            failed = 0
         else:
             a = np.column_stack([np.ones_like(tau), tau])
             coef = np.linalg.lstsq(a, true, rcond=None)[0]
             state0 = jnp.asarray([coef[0, 0], coef[0, 1], coef[1, 0], coef[1, 1]], dtype)
-            err = _trials_track(*args, state0)
-        err = np.asarray(err)
+            err, ok = (np.asarray(v) for v in _trials_track(*args, state0))
+            err, failed = err[ok], int(np.sum(~ok))
+        out["failed"].append(failed)
         out["rmse"].append(np.sqrt(np.mean(np.sum(err**2, -1))))
         out["rmse_k"].append(np.sqrt(np.mean(err**2, 0)))
         out["Js"].append(np.sqrt(np.trace(cov)))
@@ -186,7 +191,7 @@ def validate(
         out["J"].append(np.sqrt(np.trace(closed)))
         out["Jk"].append(np.sqrt(np.diag(closed)))
         # ratio² = mean|e|² / tr P has standard error sqrt(2 tr P²) / (tr P √R); the ratio half of it.
-        out["se"].append(0.5 * np.sqrt(2 * np.trace(cov @ cov)) / np.trace(cov) / math.sqrt(trials))
+        out["se"].append(0.5 * np.sqrt(2 * np.trace(cov @ cov)) / np.trace(cov) / math.sqrt(len(err)))
         eps, delta = small_region(scene, true, zone)
         out["eps"].append(eps)
         out["delta"].append(delta)
@@ -199,4 +204,5 @@ def validate(
         J=np.array(out["J"]), J_k=np.array(out["Jk"]), ratio=rmse / js, ratio_k=rmse_k / jks,
         ratio_se=np.array(out["se"]), epsilon=eps, delta=delta,
         small_region=(eps < DEFAULT_EPSILON) & (delta < DEFAULT_DELTA) & (turn_deg == 0), n_plots=np.array(out["n"]),
+        failed=np.array(out["failed"]),
     )  # fmt: skip

@@ -246,10 +246,12 @@ def _pick(option, study: dict, key: str, default=None):
 
 
 def _box(values, name: str) -> tuple[float, float, float, float]:
-    b = tuple(float(v) for v in values)
-    if not all(np.isfinite(b)) or not (b[0] < b[1] and b[2] < b[3]):
-        raise CLIError(f"{name}: need xmin < xmax and ymin < ymax, got {' '.join(f'{v:g}' for v in b)}")
-    return b
+    from ._constraints import check_bounds
+
+    try:
+        return tuple(float(v) for v in check_bounds(values, name))
+    except ValueError as e:
+        raise CLIError(str(e)) from None
 
 
 def _default_box(scenario) -> tuple[float, float, float, float]:
@@ -378,13 +380,10 @@ def _run_sites(args) -> int:
     starts = _count(_pick(args.starts, study, "starts", 32), "--starts")
     max_steps = _count(_pick(args.max_steps, study, "max_steps", 200), "--max-steps")
     out = _png(args.out)
-    try:
-        with _step_progress() as progress:
-            result = optimise_sites(scene, movable, bounds, region, aggregate=aggregate, radar=radar,
-                                    min_separation=min_sep, allowed=polygon, starts=starts, key=_key(args.seed),
-                                    max_steps=max_steps, progress=progress)  # fmt: skip
-    except ValueError as e:
-        raise CLIError(str(e)) from None
+    with _step_progress() as progress:
+        result = optimise_sites(scene, movable, bounds, region, aggregate=aggregate, radar=radar,
+                                min_separation=min_sep, allowed=polygon, starts=starts, key=_key(args.seed),
+                                max_steps=max_steps, progress=progress)  # fmt: skip
     unit = args.unit
     label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {criterion_label(radar)}"
     old = np.asarray(scene.positions)[list(result.movable)]
@@ -477,9 +476,12 @@ def _run_simulate(args) -> int:
         if not sep or name not in scene.names:
             raise CLIError(f"--bias {item!r}: expected NAME=DEG with NAME one of {', '.join(scene.names)}")
         try:
-            biases[scene.index(name)] = math.radians(float(value))
+            degrees = float(value)
         except ValueError:
             raise CLIError(f"--bias {item!r}: {value!r} is not a number of degrees") from None
+        if not math.isfinite(degrees):
+            raise CLIError(f"--bias {item!r}: the bias must be a finite number of degrees")
+        biases[scene.index(name)] = math.radians(degrees)
     box = _box(args.region if args.region is not None else scenario.study.get("region", _default_box(scenario)), "--region")
     draws = np.asarray(jax.random.uniform(k_tracks, (args.aircraft, 3)))
     tracks = []
@@ -520,7 +522,7 @@ def _run_estimate(args) -> int:
 
     _setup_x64()
     from ._estimate import estimate_biases
-    from ._plots import PlotFileError, read_plots
+    from ._plots import read_plots
 
     scenario = _load(args.scenario)
     scene = scenario.scene
@@ -528,10 +530,7 @@ def _run_estimate(args) -> int:
         raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
     if not 0 < args.gate < 1:
         raise CLIError(f"--gate must lie in (0, 1), got {args.gate:g}")
-    try:
-        plots = read_plots(args.plots, scene.names)
-    except PlotFileError as e:
-        raise CLIError(str(e)) from None
+    plots = read_plots(args.plots, scene.names)
     result = estimate_biases(plots, scene, leg_duration=args.leg_duration, gate_probability=args.gate)
     if args.json:
         print(json.dumps({"biases": {n: {"bias_deg": math.degrees(b), "std_deg": math.degrees(s)}
@@ -573,15 +572,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
-    from ._scenario import ScenarioError
+    import os
 
     try:
         commands = {"map": _run_map, "scenarios": _run_scenarios, "optimise": _run_optimise,
                     "sensitivities": _run_sensitivities, "simulate": _run_simulate, "estimate": _run_estimate}  # fmt: skip
         return commands[args.command](args)
-    except (CLIError, ScenarioError) as e:
+    except (CLIError, ValueError, OSError) as e:
+        # CLIError, ScenarioError, PlotFileError and the library's ValueErrors all say what to fix.
+        # AZACC_DEBUG=1 shows the traceback instead.
+        if os.environ.get("AZACC_DEBUG"):
+            raise
         command = " ".join(filter(None, [args.command, getattr(args, "target", None)]))
-        print(f"azacc {command}: error: {e}", file=sys.stderr)
+        message = f"{e.filename}: {e.strerror}" if isinstance(e, OSError) and e.filename else str(e)
+        print(f"azacc {command}: error: {message}", file=sys.stderr)
         return 2
 
 

@@ -164,9 +164,9 @@ def test_sensitivities_command(capsys):
     [
         (["optimise", "sites"], "nothing is movable"),
         (["optimise", "sites", "--movable", "Z"], "--movable: unknown radar 'Z'"),
-        (["optimise", "sites", "--movable", "D", "--region", "5", "5", "0", "10"], "--region: need xmin < xmax"),
-        (["optimise", "sites", "--movable", "D", "--bounds", "300", "0", "0", "10"], "--bounds: need xmin < xmax"),
-        (["optimise", "zone", "--bounds", "0", "10", "10", "0"], "--bounds: need xmin < xmax"),
+        (["optimise", "sites", "--movable", "D", "--region", "5", "5", "0", "10"], "--region must have xmin < xmax"),
+        (["optimise", "sites", "--movable", "D", "--bounds", "300", "0", "0", "10"], "--bounds must have xmin < xmax"),
+        (["optimise", "zone", "--bounds", "0", "10", "10", "0"], "--bounds must have xmin < xmax"),
         (["optimise", "zone", "--criterion", "J_k=Q"], "unknown radar 'Q'"),
         (["optimise", "zone", "--starts", "0"], "--starts must be at least 1"),
         (["optimise", "sites", "--movable", "D", "--region-step", "-1"], "--region-step must be a positive"),
@@ -247,6 +247,8 @@ def test_bad_plot_file_one_line_exit_2(tmp_path, capsys, case):
         (["simulate", "--out", "p.txt"], "--out must name a .csv file"),
         (["estimate", "nofile.csv"], "no such plot file"),
         (["estimate", "p.csv", "--gate", "2"], "--gate must lie in (0, 1)"),
+        (["simulate", "--bias", "A=nan"], "the bias must be a finite number"),
+        (["estimate", "."], "is a directory, not a plot file"),
     ],
 )
 def test_bad_simulate_and_estimate_options(tmp_path, monkeypatch, capsys, args, message):

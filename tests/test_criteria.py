@@ -147,16 +147,58 @@ def test_float32_within_documented_tolerance_of_float64(seed):
 
 
 def test_float32_on_the_paper_map():
-    # Well-conditioned everywhere but at the radars: float32 agrees to 1e-6 (measured 5e-7).
     scene = azacc.scenarios.novosibirsk()
     x, y = np.arange(-100, 301, 4.0), np.arange(-100, 501, 4.0)
     points = np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)
     points = points[np.all(np.abs(points[:, None] - np.asarray(scene.positions)).sum(-1) > 0, axis=1)]
     scene32 = jax.tree.map(lambda a: a.astype(jnp.float32), scene)
-    np.testing.assert_allclose(azacc.J(scene32, points.astype(np.float32)), azacc.J(scene, points), rtol=1e-6)
+    err = np.abs(np.asarray(azacc.J(scene32, points.astype(np.float32)), np.float64) / azacc.J(scene, points) - 1)
+    assert np.all(err <= (scene.num_radars + 1) * FLOAT32_EPS * _kappa(scene, points))
 
 
-def test_dtype_follows_inputs_without_x64_switch():
+def test_the_scene_dtype_rules_mixed_inputs():
+    # A float32 scene with float64 points computes in float32 (no promotion error).
+    scene = azacc.scenarios.novosibirsk()
+    scene32 = jax.tree.map(lambda a: a.astype(jnp.float32), scene)
+    points = np.array([[100.0, 100.0], [200.0, 300.0]])
+    for f in (azacc.J, azacc.J_k, azacc.bias_covariance):
+        out = f(scene32, points)
+        assert out.dtype == jnp.float32
+        np.testing.assert_allclose(out, f(scene, points), rtol=1e-5)
+    times, radar = np.arange(20.0), np.arange(20) % 4
+    assert azacc.bias_covariance_schedule(scene32, points, times, radar).dtype == jnp.float32
+    assert azacc.evaluate_grid(scene32, np.linspace(0, 10, 3), np.linspace(0, 10, 3)).J.dtype == np.float32
+
+
+def test_without_x64_everything_is_float32():
+    # The tests switch x64 on; a user's default session does not. Run one in a fresh process.
+    import subprocess
+    import sys
+
+    code = (
+        "import numpy as np, azacc\n"
+        "s = azacc.scenarios.novosibirsk()\n"
+        "assert s.dtype == np.float32, s.dtype\n"
+        "j = azacc.J(s, np.array([[100.0, 100.0]]))\n"
+        "assert j.dtype == np.float32 and np.isfinite(j).all()\n"
+        "assert azacc.Scene([[0, 0], [1, 0]], [0.1, 0.1], [1e-3, 1e-3], [10, 10]).n.dtype == np.float32\n"
+        "import jax; assert not jax.config.jax_enable_x64\n"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+
+
+def test_float32_near_a_radar_is_inf_or_finite_never_nan():
+    scene32 = jax.tree.map(lambda a: a.astype(jnp.float32), azacc.scenarios.novosibirsk())
+    offsets = np.array([0.0, 1e-12, 1e-10, 1e-6, 1e-4, 1e-2], np.float32)
+    points = np.stack([225.0 + offsets, np.full_like(offsets, 33.0)], -1).astype(np.float32)
+    for f in (azacc.J, azacc.J_k, azacc.bias_covariance):
+        out = np.asarray(f(scene32, points))
+        assert not np.isnan(out).any()
+    assert np.isposinf(np.asarray(azacc.J(scene32, points))[:3]).all()
+
+
+def test_dtype_follows_inputs():
     scene = azacc.Scene(np.float32([[0, 0], [1, 0]]), np.float32([0.1, 0.1]),
                         np.float32([1e-3, 1e-3]), np.float32([10, 10]))  # fmt: skip
     assert scene.dtype == np.float32

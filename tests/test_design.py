@@ -40,7 +40,7 @@ def test_region_objective_aggregates(scene):
     smooth = float(azacc.region_objective(scene, region, weights, aggregate="max", smooth=True))
     w = weights / weights.sum()
     assert smooth == pytest.approx(np.sum(w * j**64) ** (1 / 64), rel=1e-12)
-    assert j.max() * w.max() ** (1 / 64) <= smooth <= j.max()
+    assert j.max() * w[np.argmax(j)] ** (1 / 64) <= smooth <= j.max()
     jk = np.asarray(azacc.J_k(scene, region))[:, 2]
     assert float(azacc.region_objective(scene, region, radar="C")) == pytest.approx(jk.mean(), rel=1e-13)
 
@@ -77,7 +77,22 @@ def test_optimise_zone_finds_a_boundary_optimum(scene):
     result = azacc.optimise_zone(scene, box, "A")
     grid = azacc.evaluate_grid(scene, np.linspace(0, 50, 201), np.linspace(0, 50, 201))
     assert result.value <= grid.best("A")[2] * (1 + 1e-9)
-    assert np.isclose(result.point, [box[1], box[3]]).any()
+    assert np.isclose(result.point, [box[1], box[3]]).all()
+
+
+def test_smooth_worst_case_with_an_infinite_point_has_finite_gradient(scene):
+    region = np.vstack([_region(50, 250, 100, 400, 4), np.asarray(scene.positions)[:1]])  # a point on A
+    f = lambda pos: azacc.region_objective(scene.replace(positions=pos), region, aggregate="max", smooth=True)
+    assert np.isposinf(float(f(scene.positions)))
+    assert np.all(np.isfinite(jax.grad(f)(jnp.asarray(scene.positions))))
+
+
+def test_closed_polygon_is_accepted(five):
+    region = _region(50, 250, 100, 400, 6)
+    square = [[100.0, -50.0], [300.0, -50.0], [300.0, 450.0], [100.0, 450.0]]
+    a = azacc.optimise_sites(five, "E", BOX, region, allowed=square, starts=4)
+    b = azacc.optimise_sites(five, "E", BOX, region, allowed=square + square[:1], starts=4)
+    np.testing.assert_allclose(a.sites, b.sites)
 
 
 def test_optimise_sites_one_new_radar_matches_brute_force(five):

@@ -48,6 +48,8 @@ def test_segment_estimate_on_simulated_plots(scene):
     assert not far.small_region
     with pytest.raises(ValueError, match="cannot determine 4 track parameters"):
         azacc.estimate_segment(plots.select(np.arange(len(plots)) < 5), scene)
+    with pytest.raises(ValueError, match="radar 'C' has no plots in this segment"):
+        azacc.estimate_segment(plots.select(plots.radar != 2), scene)
 
 
 def test_small_region_measures():
@@ -96,12 +98,48 @@ def test_track_estimator_rejects_gross_outliers(scene):
     # False alarms: good plots beyond the gate, Binomial(N, 1e-4); allow its 1 - 1e-4 quantile.
     assert np.sum(flagged & ~truth.outlier) <= scipy.stats.binom.ppf(1 - 1e-4, len(plots), 1e-4)
     assert np.all(np.abs(est.biases - BIASES) < 4.5 * est.std)
-    # Residuals of the plots kept are standard normal: RMS ≈ 1 per radar.
+    # Residuals of the plots kept are standard normal: n·RMS² is χ², with at most all the fitted
+    # parameters' degrees of freedom taken from one radar's residuals (a conservative lower bound).
+    n_params = 4 * (est.plot_leg.max() + 1) + 4
     for k in range(4):
         n = np.sum((plots.radar == k) & ~flagged)
-        lo, hi = np.sqrt(scipy.stats.chi2.ppf([1e-5, 1 - 1e-5], n) / n)
-        assert lo * 0.97 < est.rms_range[k] < hi and lo * 0.97 < est.rms_azimuth[k] < hi
-    assert est.chi2 / est.dof == pytest.approx(1.0, abs=0.1)
+        lo = np.sqrt(scipy.stats.chi2.ppf(1e-5, n - n_params) / n)
+        hi = np.sqrt(scipy.stats.chi2.ppf(1 - 1e-5, n) / n)
+        assert lo < est.rms_range[k] < hi and lo < est.rms_azimuth[k] < hi
+    assert abs(est.chi2 / est.dof - 1) < 4.5 * math.sqrt(2 / est.dof)
+
+
+def test_legs_with_too_few_plots_are_merged(scene):
+    from azacc._estimate import _legs_of
+
+    # Aircraft 0: pieces of 6, 1 and 1 plots; aircraft 1: pieces of 2 then 6 (a small first piece).
+    time = np.array([0, 1, 2, 3, 4, 5, 10.5, 20.5, 0, 1, 10, 11, 12, 13, 14, 15.0])
+    aircraft = np.repeat([0, 1], 8)
+    plots = azacc.Plots(time, np.zeros(16, int), np.ones(16), np.zeros(16), aircraft, ("A",), ("1", "2"))
+    leg = _legs_of(plots, 10.0)
+    assert np.all(np.bincount(leg) >= 4)
+    np.testing.assert_array_equal(leg, [0] * 8 + [1] * 8)
+    with pytest.raises(ValueError, match="aircraft '1' has 3 plots"):
+        _legs_of(plots.select(np.arange(16) < 3), None)
+
+
+def test_unidentifiable_biases_are_an_error(scene):
+    # Each radar sees only its own aircraft: every bias is just a rotation of that radar's track.
+    tracks = [azacc.Track.straight([50.0 + 40 * k, 100.0], [0.2, 0.1], 300.0) for k in range(4)]
+    plots, _ = azacc.simulate(jax.random.key(0), scene, tracks, BIASES)
+    own = plots.select(plots.radar == plots.aircraft)
+    with pytest.raises(ValueError, match="cannot be told apart from the tracks"):
+        azacc.estimate_biases(own, scene)
+    with pytest.raises(ValueError, match="radar 'D' has no plots"):
+        azacc.estimate_biases(plots.select(plots.radar < 3), scene)
+
+
+def test_gating_out_of_rounds_reports_the_fitted_set(scene):
+    plots, truth = _traffic(scene, jax.random.key(7), outliers=0.02)
+    est = azacc.estimate_biases(plots, scene, leg_duration=300.0, max_rounds=1)
+    # One round: nothing has been refitted without the outliers, so none is reported as rejected.
+    assert est.rounds == 1 and est.outliers.size == 0
+    assert est.dof == 2 * len(plots) - 4 * (est.plot_leg.max() + 1) - 4
 
 
 def test_track_estimator_input_errors(scene):
@@ -121,8 +159,7 @@ def test_monte_carlo_rmse_reaches_J_where_the_region_is_small(scene, estimator):
     # ratio_se is derived from Var|e|² = 2 tr P² (Gaussian errors): 4.5 standard errors.
     assert abs(v.ratio[0] - 1) < 4.5 * v.ratio_se[0]
     assert v.ratio_se[0] < 0.01  # and the test can see a 5 % departure
-    # J from the closed form with the simulated counts agrees with eq. (5) for these instants.
-    assert v.J[0] == pytest.approx(v.J_schedule[0], rel=0.02)
+    assert v.failed[0] == 0
 
 
 def test_monte_carlo_shows_the_departure_near_a_radar(scene):

@@ -14,9 +14,8 @@ def test_notebook_executes(path, tmp_path):
     notebook = jupytext.read(path)
     client = nbclient.NotebookClient(notebook, timeout=600, kernel_name="python3",
                                      resources={"metadata": {"path": str(tmp_path)}})  # fmt: skip
-    client.execute()
-    errors = [o for c in notebook.cells if c.cell_type == "code" for o in c.get("outputs", []) if o.output_type == "error"]
-    assert not errors
+    client.execute()  # raises CellExecutionError, with the cell and its traceback, if a cell fails
+    assert any(o.get("output_type") in ("stream", "display_data") for c in notebook.cells for o in c.get("outputs", []))
 
 
 def test_there_is_a_notebook():

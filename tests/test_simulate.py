@@ -102,3 +102,15 @@ def test_bad_simulation_input(scene):
         azacc.Sensors.make(scene, scan_period=0.0)
     with pytest.raises(ValueError, match="outlier_probability"):
         azacc.simulate(KEY, scene, track, 0.0, outlier_probability=1.5)
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0])
+def test_a_target_crossing_north_is_seen_once_a_scan(direction):
+    # East-west flight north of the radar: the azimuth passes through 0°/360°.
+    track = azacc.Track.straight([-30.0 * direction, 50.0], [0.25 * direction, 0.0], 240.0)
+    t = detection_times(track, np.zeros(2), 5.0, 0.7, -np.inf, np.inf)
+    gaps = np.diff(t)
+    assert np.all(np.abs(gaps - 5.0) < 0.1)  # no duplicate (gap 0), no missed scan (gap 10)
+    beam = ((t - 0.7) / 5.0) % 1 * 2 * math.pi
+    diff = (beam - azimuth_of(track.position(t)) + math.pi) % (2 * math.pi) - math.pi
+    np.testing.assert_allclose(diff, 0, atol=1e-9)

@@ -11,6 +11,11 @@
     sigma_azimuth_deg = 0.05       # random azimuth error, 1σ
     n = 60                         # measurements in the observation window
 
+A radar may instead be placed by `lat_deg`, `lon_deg` (WGS84) and `height_m`; the plane is then
+the stereographic plane tangent at the `[plane]` table's `lat_deg`, `lon_deg`, or by default at
+the sites' centroid. Instead of `n`, `scan_period_s`, `window_s` and `p_detect` (default 1) give
+n = window_s / scan_period_s × p_detect.
+
 Two optional tables configure the commands:
 
     [map]                          # azacc map
@@ -40,18 +45,30 @@ from pathlib import Path
 
 import numpy as np
 
+from ._geodesy import TangentPlane
 from ._scene import Scene
 from ._units import to_rad
 
-_TOP_KEYS = {"name", "description", "radar", "map", "study"}
-# key: (what it must be, whether it must be > 0)
+_TOP_KEYS = {"name", "description", "radar", "map", "study", "plane"}
+# key: (rule, check); every radar needs the required keys, one way to place it and one to count.
 _RADAR_KEYS = {
-    "name": ("a non-empty string", False),
-    "x_km": ("a number (km east)", False),
-    "y_km": ("a number (km north)", False),
-    "sigma_range_m": ("a number > 0 (metres)", True),
-    "sigma_azimuth_deg": ("a number > 0 (degrees)", True),
-    "n": ("a number > 0 (measurements in the window)", True),
+    "name": ("a non-empty string", lambda v: isinstance(v, str) and v.strip() != ""),
+    "x_km": ("a number (km east)", lambda v: _number(v)),
+    "y_km": ("a number (km north)", lambda v: _number(v)),
+    "lat_deg": ("a number in [-90, 90] (degrees north, WGS84)", lambda v: _number(v) and -90 <= v <= 90),
+    "lon_deg": ("a number in [-180, 360] (degrees east, WGS84)", lambda v: _number(v) and -180 <= v <= 360),
+    "height_m": ("a number ≥ 0 (antenna height, metres)", lambda v: _number(v) and v >= 0),
+    "sigma_range_m": ("a number > 0 (metres)", lambda v: _number(v) and v > 0),
+    "sigma_azimuth_deg": ("a number > 0 (degrees)", lambda v: _number(v) and v > 0),
+    "n": ("a number > 0 (measurements in the window)", lambda v: _number(v) and v > 0),
+    "scan_period_s": ("a number > 0 (seconds)", lambda v: _number(v) and v > 0),
+    "window_s": ("a number > 0 (seconds)", lambda v: _number(v) and v > 0),
+    "p_detect": ("a number in (0, 1]", lambda v: _number(v) and 0 < v <= 1),
+}
+_REQUIRED = ("name", "sigma_range_m", "sigma_azimuth_deg")
+_PLANE_KEYS = {
+    "lat_deg": ("a number in [-90, 90] (degrees)", lambda v: _number(v) and -90 <= v <= 90),
+    "lon_deg": ("a number in [-180, 360] (degrees)", lambda v: _number(v) and -180 <= v <= 360),
 }
 
 
@@ -69,6 +86,8 @@ class Scenario:
     path: Path | None = None
     map: dict = dataclasses.field(default_factory=dict)
     study: dict = dataclasses.field(default_factory=dict)
+    plane: TangentPlane | None = None  # the tangent plane, for geodetic scenarios
+    heights_m: np.ndarray | None = None  # antenna heights, m (for coverage)
 
 
 def _is_box(v) -> bool:
@@ -153,39 +172,85 @@ def parse_scenario(data: dict, source: str) -> Scenario:
     for i, radar in enumerate(radars, start=1):
         named = isinstance(radar.get("name"), str) and radar["name"].strip()
         label = f"radar #{i}" + (f" ({radar['name']!r})" if named else "")
-        unknown = sorted(set(radar) - set(_RADAR_KEYS))
-        if unknown:
-            raise ScenarioError(
-                f"{source}: {label}: unknown key {unknown[0]!r}; allowed: {', '.join(_RADAR_KEYS)}"
-            )
-        for key, (rule, positive) in _RADAR_KEYS.items():
-            if key not in radar:
-                raise ScenarioError(f"{source}: {label}: missing key {key!r} ({rule})")
-            value = radar[key]
-            if key == "name":
-                ok = isinstance(value, str) and value.strip() != ""
-            else:
-                ok = _number(value) and (value > 0 or not positive)
-            if not ok:
-                raise ScenarioError(f"{source}: {label}: key {key!r} must be {rule}, got {value!r}")
+        _check_radar(radar, f"{source}: {label}")
         if radar["name"] in names:
             raise ScenarioError(
                 f"{source}: {label}: duplicate radar name {radar['name']!r} "
                 f"(also radar #{names[radar['name']]})"
             )
         names[radar["name"]] = i
+    plane = _plane(data, radars, source)
+    positions = np.array([
+        [r["x_km"], r["y_km"]] if "x_km" in r else plane.to_plane(r["lat_deg"], r["lon_deg"]) for r in radars
+    ], dtype=np.float64)  # fmt: skip
+    counts = [r["n"] if "n" in r else r["window_s"] / r["scan_period_s"] * r.get("p_detect", 1.0) for r in radars]
     scene = Scene(
-        positions=np.array([[r["x_km"], r["y_km"]] for r in radars], dtype=np.float64),
+        positions=positions,
         sigma_range=np.array([r["sigma_range_m"] for r in radars], dtype=np.float64) / 1000,
         sigma_azimuth=to_rad(np.array([r["sigma_azimuth_deg"] for r in radars], dtype=np.float64), "deg"),
-        n=np.array([r["n"] for r in radars], dtype=np.float64),
+        n=np.array(counts, dtype=np.float64),
         names=[r["name"] for r in radars],
     )
     return Scenario(
         scene, data.get("name", Path(source).stem), data.get("description", ""),
         map=_parse_table(data, "map", _MAP_KEYS, source, scene.names),
         study=_parse_table(data, "study", _STUDY_KEYS, source, scene.names),
+        plane=plane, heights_m=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64),
     )  # fmt: skip
+
+
+def _check_radar(radar: dict, where: str) -> None:
+    unknown = sorted(set(radar) - set(_RADAR_KEYS))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(_RADAR_KEYS)}")
+    for key in _REQUIRED:
+        if key not in radar:
+            raise ScenarioError(f"{where}: missing key {key!r} ({_RADAR_KEYS[key][0]})")
+    for key, value in radar.items():
+        rule, ok = _RADAR_KEYS[key]
+        if not ok(value):
+            raise ScenarioError(f"{where}: key {key!r} must be {rule}, got {value!r}")
+    planar, geodetic = {"x_km", "y_km"} & set(radar), {"lat_deg", "lon_deg"} & set(radar)
+    if planar and geodetic:
+        raise ScenarioError(f"{where}: give either x_km and y_km, or lat_deg and lon_deg, not both")
+    for pair in (("x_km", "y_km"), ("lat_deg", "lon_deg")):
+        given = [k for k in pair if k in radar]
+        if len(given) == 1:
+            missing = pair[1 - pair.index(given[0])]
+            raise ScenarioError(f"{where}: key {given[0]!r} needs {missing!r} too")
+    if not planar and not geodetic:
+        raise ScenarioError(f"{where}: missing position: give x_km and y_km (km on the plane), "
+                            "or lat_deg and lon_deg (WGS84)")  # fmt: skip
+    timing = {"scan_period_s", "window_s", "p_detect"} & set(radar)
+    if "n" in radar and timing:
+        raise ScenarioError(f"{where}: give either n, or scan_period_s and window_s (and p_detect), not both")
+    if "n" not in radar and not {"scan_period_s", "window_s"} <= timing:
+        raise ScenarioError(f"{where}: missing key 'n' (measurements in the window), or give "
+                            "scan_period_s and window_s (and p_detect) to count them")  # fmt: skip
+
+
+def _plane(data: dict, radars: list, source: str):
+    """The tangent plane: the [plane] table, else the centroid of the geodetic sites; None if none."""
+    table = data.get("plane")
+    if table is not None:
+        if not isinstance(table, dict):
+            raise ScenarioError(f"{source}: 'plane' must be a table, written [plane]")
+        for key, value in table.items():
+            if key not in _PLANE_KEYS:
+                raise ScenarioError(f"{source}: [plane]: unknown key {key!r}; allowed: {', '.join(_PLANE_KEYS)}")
+            rule, ok = _PLANE_KEYS[key]
+            if not ok(value):
+                raise ScenarioError(f"{source}: [plane]: key {key!r} must be {rule}, got {value!r}")
+        if set(table) != set(_PLANE_KEYS):
+            raise ScenarioError(f"{source}: [plane] needs both lat_deg and lon_deg (the tangent point)")
+        return TangentPlane(float(table["lat_deg"]), float(table["lon_deg"]))
+    geodetic = [r for r in radars if "lat_deg" in r]
+    if not geodetic:
+        return None
+    if len(geodetic) < len(radars):
+        raise ScenarioError(f"{source}: radars given in x_km, y_km and others in lat_deg, lon_deg need a "
+                            "[plane] table naming the tangent point that x_km, y_km refer to")  # fmt: skip
+    return TangentPlane.centred_on([r["lat_deg"] for r in geodetic], [r["lon_deg"] for r in geodetic])
 
 
 def read_scenario(path: str | Path) -> Scenario:

@@ -28,7 +28,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Map J (or J_k of one radar) over a region, write a PNG and print a summary. "
         "With no options: the paper's Fig. 2 (Novosibirsk scenario).",
     )
-    m.add_argument("--scenario", metavar="FILE.toml", help="scenario file (default: built-in Novosibirsk)")
+    m.add_argument("--scenario", metavar="FILE.toml", help="scenario file, or a built-in scenario's name (default: novosibirsk)")
     m.add_argument("--out", metavar="FILE.png", default="azacc_map.png", help="PNG to write (default: %(default)s)")
     m.add_argument("--criterion", default="J", metavar="J|J_k=NAME",
                    help="J (all biases) or J_k=NAME (the bias of radar NAME); default J")  # fmt: skip
@@ -54,7 +54,7 @@ def _parser() -> argparse.ArgumentParser:
                           description="Derivatives of the mean or worst-case J over a region with "
                           "respect to every radar's σ_range, σ_azimuth, n and position.")  # fmt: skip
     for p in (zone, sites, sens):
-        p.add_argument("--scenario", metavar="FILE.toml", help="scenario file (default: built-in Novosibirsk)")
+        p.add_argument("--scenario", metavar="FILE.toml", help="scenario file, or a built-in scenario's name (default: novosibirsk)")
         p.add_argument("--criterion", metavar="J|J_k=NAME", help="J (default) or J_k=NAME; or [study] criterion")
         p.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
     for p in (zone, sites):
@@ -78,7 +78,7 @@ def _parser() -> argparse.ArgumentParser:
                           description="Simulate plots (eq. 1, rotating radars) of random straight tracks "
                           "through a region and write them as CSV (time_s, radar, range_m, azimuth_deg, "
                           "aircraft), with the truth beside it as JSON.")  # fmt: skip
-    simp.add_argument("--scenario", metavar="FILE.toml", help="scenario file (default: built-in Novosibirsk)")
+    simp.add_argument("--scenario", metavar="FILE.toml", help="scenario file, or a built-in scenario's name (default: novosibirsk)")
     simp.add_argument("--out", metavar="PLOTS.csv", default="azacc_plots.csv", help="CSV to write (default: %(default)s)")
     simp.add_argument("--seed", type=int, default=0, help="random seed (default: 0); the run is reproducible")
     simp.add_argument("--aircraft", type=int, default=10, help="number of aircraft (default: 10)")
@@ -123,10 +123,15 @@ def _axis(lo: float, hi: float, step: float, name: str) -> np.ndarray:
 
 
 def _load(path: str | None):
+    """A scenario file, or a built-in scenario by name (`azacc scenarios` lists them)."""
     from . import scenarios
     from ._scenario import read_scenario
 
-    return scenarios.builtin(_DEFAULT_SCENARIO) if path is None else read_scenario(path)
+    if path is None:
+        return scenarios.builtin(_DEFAULT_SCENARIO)
+    if not Path(path).exists() and path in scenarios.names():
+        return scenarios.builtin(path)
+    return read_scenario(path)
 
 
 def _radar_of(criterion: str, names: tuple[str, ...]) -> str | None:

@@ -20,6 +20,8 @@ Schur complement normalised by F_λλ: singular when less than a fraction 16 M �
 information survives the estimation of the trajectory.
 """
 
+from typing import NamedTuple
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -95,14 +97,58 @@ def _singular(kxx, kxy, kyy, at_radar):
     return singular, jnp.where(singular, 1, det)
 
 
-def _position_information(scene: Scene, x, y):
-    """K of eq. (8), the information on the position carried by the ranges, per point."""
+# Effective Earth radius for the radar horizon: 4/3 of 6371 km (standard refraction).
+EARTH_RADIUS_KM = 6371.0
+REFRACTION_K = 4.0 / 3.0
+
+
+class Coverage(NamedTuple):
+    """Where the radars see: target `altitude` (km above the surface; None: no horizon limit),
+    and the `transition` width (km) of a smooth visibility edge (0: sharp)."""
+
+    altitude: float | None = None
+    transition: float = 0.0
+
+
+def horizon_range(scene: Scene, altitude) -> Array:
+    """Radar horizon, (M,) km: √(2kRh_radar) + √(2kRh_target), k = 4/3, R = 6371 km."""
+    two_kr = 2 * REFRACTION_K * EARTH_RADIUS_KM
+    return jnp.sqrt(two_kr * scene.height) + jnp.sqrt(two_kr * jnp.asarray(altitude, scene.dtype))
+
+
+def _visibility(scene: Scene, k, r2, cover: Coverage | None):
+    """v_k ∈ [0, 1] at squared ranges r2, or None where every radar sees everywhere.
+
+    Radar k sees a point at range r when min_range ≤ r ≤ min(max_range, horizon). Sharp by
+    default; with `transition` w > 0 each edge is a logistic step of width w (km), so that
+    gradients exist for the optimisers.
+    """
+    if cover is None or (not scene.coverage and cover.altitude is None):
+        return None
+    limit = scene.max_range[k]
+    if cover.altitude is not None:
+        limit = jnp.minimum(limit, horizon_range(scene, cover.altitude)[k])
+    lo = scene.min_range[k]
+    if cover.transition == 0:
+        return ((r2 <= limit * limit) & (r2 >= lo * lo)).astype(r2.dtype)
+    r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
+    w = cover.transition
+    near = jnp.where(lo > 0, jax.nn.sigmoid((r - lo) / w), 1)
+    far = jnp.where(jnp.isfinite(limit), jax.nn.sigmoid((jnp.where(jnp.isfinite(limit), limit, 0) - r) / w), 1)
+    return near * far
+
+
+def _position_information(scene: Scene, x, y, cover: Coverage | None = None):
+    """K of eq. (8), the information on the position carried by the ranges of the radars that see
+    each point (weights v_k n_k / σ_r,k²)."""
     w = _range_weights(scene)
 
     def body(k, carry):
         kxx, kxy, kyy, at = carry
         dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
-        a = w[k] * inv_r2
+        v = _visibility(scene, k, dx * dx + dy * dy, cover)
+        a = w[k] * inv_r2 if v is None else v * w[k] * inv_r2
+        at_k = at_k if v is None else at_k & (v > 0)
         return kxx + a * dx * dx, kxy + a * dx * dy, kyy + a * dy * dy, at | at_k
 
     zero = jnp.zeros_like(x)
@@ -114,35 +160,43 @@ def background_variance(scene: Scene) -> Float[Array, " radars"]:
     return scene.sigma_azimuth**2 / scene.n
 
 
-def trace_flat(scene: Scene, x, y):
-    """tr P_λλ at flat points x, y by eq. (8) in one pass over the radars.
+def trace_flat(scene: Scene, x, y, cover: Coverage | None = None):
+    """J² at flat points x, y by eq. (8) in one pass over the radars.
 
     With b_k = e_2k / r_k = (dy, −dx)/r², Σ_k b_kᵀ adj(K) b_k = K_yy G_yy + 2 K_xy G_xy + K_xx G_xx,
-    where G = Σ_k (dx, dy)(dx, dy)ᵀ / r⁴; so K and G accumulate together.
+    where G = Σ_k (dx, dy)(dx, dy)ᵀ / r⁴; so K and G accumulate together. With coverage, J² sums
+    over the radars that see the point: Σ_k v_k² P_kk = Σ_k v_k σ_A,k²/n_k + v_k² b_kᵀ K⁻¹ b_k.
     """
     w = _range_weights(scene)
+    floor = background_variance(scene)
 
     def body(k, carry):
-        kxx, kxy, kyy, gxx, gxy, gyy, at = carry
+        kxx, kxy, kyy, gxx, gxy, gyy, fl, at = carry
         dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
-        a = w[k] * inv_r2
         xx, xy, yy = dx * dx, dx * dy, dy * dy
         ux, uy = dx * inv_r2, dy * inv_r2  # (dx, dy) / r²: G's terms without forming 1/r⁴
+        v = _visibility(scene, k, xx + yy, cover)
+        if v is None:
+            a, g, fl = w[k] * inv_r2, 1, fl + floor[k]
+        else:
+            a, g, fl, at_k = v * w[k] * inv_r2, v * v, fl + v * floor[k], at_k & (v > 0)
         return (kxx + a * xx, kxy + a * xy, kyy + a * yy,
-                gxx + ux * ux, gxy + ux * uy, gyy + uy * uy, at | at_k)  # fmt: skip
+                gxx + g * ux * ux, gxy + g * ux * uy, gyy + g * uy * uy, fl, at | at_k)  # fmt: skip
 
     zero = jnp.zeros_like(x)
-    init = (zero,) * 6 + (jnp.zeros(x.shape, bool),)
-    kxx, kxy, kyy, gxx, gxy, gyy, at = _radar_loop(scene, body, init)
+    init = (zero,) * 7 + (jnp.zeros(x.shape, bool),)
+    kxx, kxy, kyy, gxx, gxy, gyy, fl, at = _radar_loop(scene, body, init)
     singular, det = _singular(kxx, kxy, kyy, at)
-    geometric = (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det
-    trace = jnp.sum(background_variance(scene)) + geometric
+    trace = fl + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det
     return jnp.where(singular, jnp.inf, trace)
 
 
-def diagonal_flat(scene: Scene, x, y):
-    """The diagonal of P_λλ at flat points x, y by eq. (8), shape x.shape + (M,)."""
-    kxx, kxy, kyy, at = _position_information(scene, x, y)
+def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None):
+    """The diagonal of P_λλ at flat points x, y by eq. (8), shape x.shape + (M,).
+
+    With coverage, P_kk = σ_A,k² / (v_k n_k) + b_kᵀ K⁻¹ b_k: +inf where radar k does not see.
+    """
+    kxx, kxy, kyy, at = _position_information(scene, x, y, cover)
     singular, det = _singular(kxx, kxy, kyy, at)
     floor = background_variance(scene)
 
@@ -150,7 +204,10 @@ def diagonal_flat(scene: Scene, x, y):
         dx, dy, inv_r2, _ = _offsets(scene, k, x, y)
         ux, uy = dx * inv_r2, dy * inv_r2
         q = kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux
-        return floor[k] + q / det
+        v = _visibility(scene, k, dx * dx + dy * dy, cover)
+        if v is None:
+            return floor[k] + q / det
+        return jnp.where(v > 0, floor[k] / jnp.where(v > 0, v, 1) + q / det, jnp.inf)
 
     return jnp.where(singular[:, None], jnp.inf, _radar_map(scene, variance).T)
 
@@ -161,7 +218,9 @@ def _flatten(scene: Scene, points):
     return points.shape[:-1], flat[:, 0], flat[:, 1]
 
 
-def bias_covariance(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*batch radars radars"]:
+def bias_covariance(
+    scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, transition: float = 0.0
+) -> Float[Array, "*batch radars radars"]:
     """Covariance P_λλ of the GLS bias estimates for balanced schedules, eq. (8).
 
     P_λλ(x*) = diag(σ_A,k² / n_k) + B K⁻¹ Bᵀ, with K = Σ_k (n_k / σ_r,k²) e_1k e_1kᵀ and row k of
@@ -171,14 +230,17 @@ def bias_covariance(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float
 
     - `scene`: the radars.
     - `points`: observation-zone centres x*, shape (..., 2), km.
+    - `altitude`, `transition`: coverage (see `J`).
 
     **Returns:**
 
     P_λλ, shape `points.shape[:-1] + (M, M)`, rad². +inf everywhere at degenerate points (on a
-    radar, or K singular).
+    radar, or K singular); with coverage, row and column k of a radar that does not see the point
+    are 0 but for P_kk = +inf.
     """
     batch, x, y = _flatten(scene, points)
-    kxx, kxy, kyy, at = _position_information(scene, x, y)
+    cover = Coverage(altitude, transition)
+    kxx, kxy, kyy, at = _position_information(scene, x, y, cover)
     singular, det = _singular(kxx, kxy, kyy, at)
     dx = x[:, None] - scene.positions[:, 0]
     dy = y[:, None] - scene.positions[:, 1]
@@ -192,6 +254,14 @@ def bias_covariance(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float
     bxl, byl = bx[:, None, :], by[:, None, :]
     geometric = kyy_ * bxk * bxl - kxy_ * (bxk * byl + byk * bxl) + kxx_ * byk * byl
     cov = jnp.diag(background_variance(scene)) + geometric / det[:, None, None]
+    vis = [_visibility(scene, k, r2[:, k], cover) for k in range(scene.num_radars)]
+    if vis[0] is not None:
+        vis = jnp.stack(vis, -1)
+        seen = vis > 0
+        both = seen[:, :, None] & seen[:, None, :]
+        floor = jnp.diag(background_variance(scene)) / jnp.where(seen, vis, 1)[:, :, None]
+        cov = jnp.where(both, floor + geometric / det[:, None, None], 0)
+        cov = jnp.where(jnp.eye(scene.num_radars, dtype=bool) & ~seen[:, :, None], jnp.inf, cov)
     cov = jnp.where(singular[:, None, None], jnp.inf, cov)
     m = scene.num_radars
     return cov.reshape(batch + (m, m))

@@ -3,31 +3,38 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._covariance import _flatten, background_variance, diagonal_flat, trace_flat
+from ._covariance import Coverage, _flatten, background_variance, diagonal_flat, trace_flat
 from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
 
 
 @eqx.filter_jit
-def J(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*batch"]:
+def J(scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, transition: float = 0.0) -> Float[Array, "*batch"]:
     """Overall accuracy of all bias estimates, J(x*) = sqrt(tr P_λλ(x*)), for balanced schedules.
 
     **Arguments:**
 
     - `scene`: the radars.
     - `points`: observation-zone centres x*, shape (..., 2), km.
+    - `altitude`: the target's altitude, km, for the radar horizon; None for no horizon limit.
+    - `transition`: width of the visibility edges, km; 0 (default) for sharp coverage.
 
     **Returns:**
 
-    J, shape `points.shape[:-1]`, rad. +inf at degenerate points (on a radar, or all radars
-    collinear with the point).
+    J, shape `points.shape[:-1]`, rad. +inf at degenerate points (on a radar, all radars
+    collinear with the point, fewer than two radars see it). With coverage (the scene's
+    max_range, min_range, or an altitude) only the radars that see the point count: J² is the sum
+    of their bias variances, Σ_k v_k² P_kk with visibility v_k ∈ {0, 1} (∈ [0, 1] with a
+    transition).
     """
     batch, x, y = _flatten(scene, points)
-    return jnp.sqrt(trace_flat(scene, x, y)).reshape(batch)
+    return jnp.sqrt(trace_flat(scene, x, y, Coverage(altitude, transition))).reshape(batch)
 
 
 @eqx.filter_jit
-def J_k(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*batch radars"]:
+def J_k(
+    scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, transition: float = 0.0
+) -> Float[Array, "*batch radars"]:
     """Accuracy of each radar's bias estimate, J_k(x*) = sqrt(P_λλ,kk(x*)), balanced schedules.
 
     **Arguments:**
@@ -37,10 +44,12 @@ def J_k(scene: Scene, points: Float[ArrayLike, "*batch 2"]) -> Float[Array, "*ba
 
     **Returns:**
 
-    J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k². +inf at degenerate points.
+    J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k² without coverage. +inf at
+    degenerate points, and where radar k does not see the point. `altitude`, `transition`: as `J`.
     """
     batch, x, y = _flatten(scene, points)
-    return jnp.sqrt(diagonal_flat(scene, x, y)).reshape(batch + (scene.num_radars,))
+    variances = diagonal_flat(scene, x, y, Coverage(altitude, transition))
+    return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
 
 
 @eqx.filter_jit

@@ -31,6 +31,7 @@ from ._objectives import (
     criterion_floor,
     criterion_values,
 )
+from ._covariance import Coverage
 from ._optimise import ProgressFn, multistart_minimise
 from ._scene import Scene
 
@@ -117,6 +118,8 @@ def optimise_zone(
     starts: int = 16,
     key: jax.Array | None = None,
     max_steps: int = 100,
+    altitude=None,
+    transition: float | None = None,
     progress: ProgressFn | None = None,
 ) -> ZoneResult:
     """The point of a box where J (or one radar's J_k) is smallest: where to observe.
@@ -130,6 +133,9 @@ def optimise_zone(
     - `starts`: number of starts (Halton points of the box, or uniform draws from `key`).
     - `key`: a `jax.random` key for random starts; None for deterministic ones.
     - `max_steps`: BFGS steps per start.
+    - `altitude`, `transition`: coverage (see `J`). With coverage the optimiser works on smooth
+      visibility edges of width `transition` (default `DEFAULT_TRANSITION_KM`) so that gradients
+      exist; values are reported with sharp coverage.
     - `progress`: called as `progress(steps, max_steps, best_normalised_value)`.
 
     **Returns:**
@@ -142,14 +148,15 @@ def optimise_zone(
     if starts < 1:
         raise ValueError(f"starts must be ≥ 1; got {starts}")
     dtype = scene.dtype
-    problem = _ZoneProblem(scene, jnp.asarray(b, dtype), criterion_floor(scene, k), k)
+    smooth_cover, _ = _covers(scene, altitude, transition)
+    problem = _ZoneProblem(scene, jnp.asarray(b, dtype), criterion_floor(scene, k), k, smooth_cover)
     x0 = jnp.asarray(_lattice_starts(b, starts, key), dtype)
     solved = multistart_minimise(_zone_fn, box_to_unconstrained(x0, problem.bounds), problem,
                                  max_steps=max_steps, progress=progress)  # fmt: skip
     bj = problem.bounds
     floor = problem.floor
     points = np.asarray(unconstrained_to_box(solved.y, bj))
-    values = np.asarray(criterion_values(scene, jnp.asarray(points), k))
+    values = np.asarray(criterion_values(scene, jnp.asarray(points), k, Coverage(altitude, 0.0)))
     best = int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
     return ZoneResult(
         point=points[best], value=float(values[best]), success=bool(solved.success[best]),
@@ -157,6 +164,19 @@ def optimise_zone(
         successes=np.asarray(solved.success), steps_per_start=np.asarray(solved.steps),
         history=solved.history * float(floor), radar=k, best_start=best, seconds=time.perf_counter() - started,
     )  # fmt: skip
+
+
+# Width of the smooth visibility edges on which the optimisers work when there is coverage, km.
+DEFAULT_TRANSITION_KM = 2.0
+
+
+def _covers(scene: Scene, altitude, transition) -> tuple[Coverage, Coverage]:
+    """(coverage to optimise on, coverage to report with)."""
+    if transition is None:
+        transition = DEFAULT_TRANSITION_KM if (scene.coverage or altitude is not None) else 0.0
+    if not (transition >= 0 and np.isfinite(transition)):
+        raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
+    return Coverage(altitude, float(transition)), Coverage(altitude, 0.0)
 
 
 def _movable_indices(scene: Scene, movable) -> tuple[int, ...]:
@@ -177,9 +197,10 @@ def sites_objective(
     radar: int | None = None,
     smooth: bool = False,
     p: float = DEFAULT_P,
+    cover: Coverage | None = None,
 ):
     """The aggregate that `optimise_sites` minimises (smooth=True) and reports (smooth=False)."""
-    return aggregate_values(criterion_values(scene, region, radar), weights, aggregate, smooth=smooth, p=p)
+    return aggregate_values(criterion_values(scene, region, radar, cover), weights, aggregate, smooth=smooth, p=p)
 
 
 def optimise_sites(
@@ -197,6 +218,8 @@ def optimise_sites(
     key: jax.Array | None = None,
     max_steps: int = 200,
     p: float = DEFAULT_P,
+    altitude=None,
+    transition: float | None = None,
     progress: ProgressFn | None = None,
 ) -> SitesResult:
     """Move some radars inside a box so that the aggregate of J over a region is smallest.
@@ -217,7 +240,8 @@ def optimise_sites(
       airport's grounds), or None.
     - `starts`, `key`: number of starts; Halton points of the box (and the scene's own sites as
       the first start when they are feasible) or, with a `jax.random` key, uniform draws.
-    - `max_steps`: BFGS steps per start. `progress`: as for `optimise_zone`.
+    - `max_steps`: BFGS steps per start. `altitude`, `transition`, `progress`: as for
+      `optimise_zone`.
 
     **Returns:**
 
@@ -234,12 +258,13 @@ def optimise_sites(
     polygon = None if allowed is None else check_polygon(allowed)
     if starts < 1:
         raise ValueError(f"starts must be ≥ 1; got {starts}")
+    smooth_cover, report_cover = _covers(scene, altitude, transition)
     dtype = scene.dtype
     problem = _SitesProblem(
         scene=scene, region=region.astype(dtype), weights=weights, bounds=jnp.asarray(b, dtype),
         polygon=None if polygon is None else jnp.asarray(polygon, dtype),
         floor=criterion_floor(scene, k), idx=idx, aggregate=aggregate, radar=k, p=float(p),
-        min_separation=float(min_separation),
+        min_separation=float(min_separation), cover=report_cover, smooth_cover=smooth_cover,
     )  # fmt: skip
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     u0 = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
@@ -253,7 +278,7 @@ def optimise_sites(
     positions = np.asarray(scene.positions).copy()
     positions[list(idx)] = sites[best]
     best_scene = scene.replace(positions=positions)
-    initial = float(sites_objective(scene, region, weights, aggregate=aggregate, radar=k))
+    initial = float(sites_objective(scene, region, weights, aggregate=aggregate, radar=k, cover=report_cover))
     return SitesResult(
         scene=best_scene, value=float(values[best]), initial_value=initial,
         success=bool(solved.success[best] and feasible[best]), movable=idx, sites=sites,
@@ -268,11 +293,12 @@ class _ZoneProblem(eqx.Module):
     bounds: jax.Array
     floor: jax.Array
     radar: int | None = eqx.field(static=True)
+    cover: Coverage = eqx.field(static=True, default=Coverage())
 
 
 def _zone_fn(u, problem: _ZoneProblem):
     point = unconstrained_to_box(u, problem.bounds)
-    return criterion_values(problem.scene, point, problem.radar) / problem.floor
+    return criterion_values(problem.scene, point, problem.radar, problem.cover) / problem.floor
 
 
 class _SitesProblem(eqx.Module):
@@ -287,6 +313,8 @@ class _SitesProblem(eqx.Module):
     radar: int | None = eqx.field(static=True)
     p: float = eqx.field(static=True)
     min_separation: float = eqx.field(static=True)
+    cover: Coverage = eqx.field(static=True, default=Coverage())  # reports: sharp coverage
+    smooth_cover: Coverage = eqx.field(static=True, default=Coverage())  # optimisation
 
     def place(self, u) -> Scene:
         return self.place_sites(unconstrained_to_box(u, self.bounds))
@@ -295,8 +323,10 @@ class _SitesProblem(eqx.Module):
         return self.scene.replace(positions=self.scene.positions.at[jnp.asarray(self.idx)].set(sites))
 
     def aggregate_of(self, scene: Scene, smooth: bool):
+        """The smooth surrogate on smooth coverage (smooth=True) or the reported aggregate."""
         return sites_objective(scene, self.region, self.weights, aggregate=self.aggregate, radar=self.radar,
-                               smooth=smooth, p=self.p)  # fmt: skip
+                               smooth=smooth and self.aggregate == "max", p=self.p,
+                               cover=self.smooth_cover if smooth else self.cover)  # fmt: skip
 
     def penalties(self, positions):
         total = jnp.zeros((), positions.dtype)
@@ -310,8 +340,7 @@ class _SitesProblem(eqx.Module):
 
 def _sites_fn(u, problem: _SitesProblem):
     moved = problem.place(u)
-    smooth = problem.aggregate == "max"
-    return problem.aggregate_of(moved, smooth) / problem.floor + _PENALTY * problem.penalties(moved.positions)
+    return problem.aggregate_of(moved, smooth=True) / problem.floor + _PENALTY * problem.penalties(moved.positions)
 
 
 @eqx.filter_jit
@@ -378,6 +407,7 @@ def site_landscape(
     aggregate: str = "mean",
     *,
     radar: int | str | None = None,
+    altitude=None,
 ) -> np.ndarray:
     """The aggregate over `region` with one radar moved to every node of the mesh of `x`, `y`.
 
@@ -400,7 +430,7 @@ def site_landscape(
     problem = _SitesProblem(
         scene=scene, region=region.astype(dtype), weights=weights, bounds=jnp.asarray(bounds, dtype),
         polygon=None, floor=criterion_floor(scene, k), idx=(idx,), aggregate=aggregate, radar=k,
-        p=DEFAULT_P, min_separation=0.0,
+        p=DEFAULT_P, min_separation=0.0, cover=Coverage(altitude, 0.0),
     )  # fmt: skip
     candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
     return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

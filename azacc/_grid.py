@@ -9,7 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import diagonal_flat, trace_flat
+from ._covariance import Coverage, _visibility, diagonal_flat, trace_flat
 from ._scene import Scene
 from ._units import from_rad
 
@@ -26,6 +26,7 @@ class GridMap:
     - `J`: (ny, nx) rad.
     - `J_k`: (ny, nx, M) rad, or None when not computed.
     - `names`: the radars' names; `positions`: (M, 2) km.
+    - `visible`: (ny, nx) number of radars that see each point, or None without coverage.
     """
 
     x: np.ndarray
@@ -34,6 +35,7 @@ class GridMap:
     J_k: np.ndarray | None
     names: tuple[str, ...]
     positions: np.ndarray
+    visible: np.ndarray | None = None
 
     def criterion(self, radar: int | str | None = None) -> np.ndarray:
         """J (radar=None) or J_k of one radar (index or name), shape (ny, nx), rad."""
@@ -112,14 +114,22 @@ def _tile_points(xpad, ypad, c0, r0, width: int, rows: int):
 # one with two outputs, so J and J_k are separate calls (J costs a tenth of J_k).
 # c0, r0 are arrays (traced), width, rows Python ints (static): one compile for all tiles.
 @eqx.filter_jit
-def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int):
-    return jnp.sqrt(trace_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows))).reshape(rows, width)
+def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
+    return jnp.sqrt(trace_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows), cover)).reshape(rows, width)
 
 
 @eqx.filter_jit
-def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int):
-    variances = diagonal_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows))
+def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
+    variances = diagonal_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows), cover)
     return jnp.sqrt(variances).reshape(rows, width, scene.num_radars)
+
+
+@eqx.filter_jit
+def _tile_visible(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
+    px, py = _tile_points(xpad, ypad, c0, r0, width, rows)
+    seen = [_visibility(scene, k, (px - scene.positions[k, 0]) ** 2 + (py - scene.positions[k, 1]) ** 2, cover) > 0
+            for k in range(scene.num_radars)]  # fmt: skip
+    return sum(s.astype(jnp.int32) for s in seen).reshape(rows, width)
 
 
 def evaluate_grid(
@@ -129,6 +139,8 @@ def evaluate_grid(
     *,
     per_radar: bool = True,
     tile_points: int = DEFAULT_TILE_POINTS,
+    altitude=None,
+    transition: float = 0.0,
     progress: Callable[[int, int], None] | None = None,
 ) -> GridMap:
     """J and J_k (balanced schedules, eq. 8) on the mesh of the axes `x` and `y`.
@@ -143,6 +155,7 @@ def evaluate_grid(
     - `x`: (nx,) km, east; `y`: (ny,) km, north.
     - `per_radar`: also compute J_k (default True); False is faster and M+1 times smaller.
     - `tile_points`: points per tile (default 2**20).
+    - `altitude`, `transition`: coverage, as for `J` (altitude in km).
     - `progress`: called as `progress(points_done, points_total)` after each tile.
 
     **Returns:**
@@ -167,12 +180,16 @@ def evaluate_grid(
     m = scene.num_radars
     out_j = np.empty((y.size, x.size), dtype)
     out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
+    cover = Coverage(altitude, transition)
+    with_coverage = scene.coverage or altitude is not None
+    out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
     tiles = [(r0, c0) for r0 in range(0, y.size, rows) for c0 in range(0, x.size, width)]
 
     def launch(r0, c0):
-        args = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
-        return _tile_J(*args), (_tile_J_k(*args) if per_radar else None)
+        args = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows, cover)
+        return (_tile_J(*args), _tile_J_k(*args) if per_radar else None,
+                _tile_visible(*args) if with_coverage else None)  # fmt: skip
 
     pending = launch(*tiles[0])
     for i, (r0, c0) in enumerate(tiles):
@@ -183,7 +200,9 @@ def evaluate_grid(
         out_j[r0 : r0 + nr, c0 : c0 + nc] = np.asarray(result[0])[:nr, :nc]
         if per_radar:
             out_k[r0 : r0 + nr, c0 : c0 + nc] = np.asarray(result[1])[:nr, :nc]
+        if with_coverage:
+            out_v[r0 : r0 + nr, c0 : c0 + nc] = np.asarray(result[2])[:nr, :nc]
         done += nr * nc
         if progress is not None:
             progress(done, total)
-    return GridMap(x, y, out_j, out_k, scene.names, np.asarray(scene.positions))
+    return GridMap(x, y, out_j, out_k, scene.names, np.asarray(scene.positions), out_v)

@@ -4,6 +4,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import logsumexp
 
+from ._covariance import Coverage
 from ._criteria import J, J_k, background, background_k
 from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
@@ -36,9 +37,12 @@ def check_aggregate(aggregate: str) -> str:
     return aggregate
 
 
-def criterion_values(scene: Scene, points, radar: int | None) -> Array:
+def criterion_values(scene: Scene, points, radar: int | None, cover: Coverage | None = None) -> Array:
     """J (radar=None) or J_k of radar index `radar` at `points`, rad."""
-    return J(scene, points) if radar is None else J_k(scene, points)[..., radar]
+    cover = Coverage() if cover is None else cover
+    if radar is None:
+        return J(scene, points, altitude=cover.altitude, transition=cover.transition)
+    return J_k(scene, points, altitude=cover.altitude, transition=cover.transition)[..., radar]
 
 
 def criterion_floor(scene: Scene, radar: int | None) -> Array:
@@ -72,6 +76,8 @@ def region_objective(
     radar: int | str | None = None,
     smooth: bool = False,
     p: float = DEFAULT_P,
+    altitude=None,
+    transition: float = 0.0,
 ) -> Float[Array, ""]:
     """The aggregate of J (or J_k of one radar) over a region of interest.
 
@@ -87,6 +93,7 @@ def region_objective(
       maximum, w̃* the normalised weight of the worst point (see `DEFAULT_P`). The optimisers use
       it; report the true maximum.
     - `p`: order of the smooth worst case (default 64).
+    - `altitude`, `transition`: coverage, as for `J`.
 
     **Returns:**
 
@@ -95,4 +102,5 @@ def region_objective(
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
     k = None if radar is None else scene.index(radar)
-    return aggregate_values(criterion_values(scene, region, k), weights, aggregate, smooth=smooth, p=p)
+    values = criterion_values(scene, region, k, Coverage(altitude, transition))
+    return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)

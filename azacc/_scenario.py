@@ -64,6 +64,8 @@ _RADAR_KEYS = {
     "scan_period_s": ("a number > 0 (seconds)", lambda v: _number(v) and v > 0),
     "window_s": ("a number > 0 (seconds)", lambda v: _number(v) and v > 0),
     "p_detect": ("a number in (0, 1]", lambda v: _number(v) and 0 < v <= 1),
+    "max_range_km": ("a number > 0 (instrumented range, km)", lambda v: _number(v) and v > 0),
+    "min_range_km": ("a number ≥ 0 (blind zone, km)", lambda v: _number(v) and v >= 0),
 }
 _REQUIRED = ("name", "sigma_range_m", "sigma_azimuth_deg")
 _PLANE_KEYS = {
@@ -184,7 +186,13 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         [r["x_km"], r["y_km"]] if "x_km" in r else plane.to_plane(r["lat_deg"], r["lon_deg"]) for r in radars
     ], dtype=np.float64)  # fmt: skip
     counts = [r["n"] if "n" in r else r["window_s"] / r["scan_period_s"] * r.get("p_detect", 1.0) for r in radars]
+    coverage = {}
+    if any("max_range_km" in r or "min_range_km" in r for r in radars):
+        coverage = dict(max_range=np.array([r.get("max_range_km", np.inf) for r in radars], dtype=np.float64),
+                        min_range=np.array([r.get("min_range_km", 0.0) for r in radars], dtype=np.float64))  # fmt: skip
     scene = Scene(
+        height=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64) / 1000,
+        **coverage,
         positions=positions,
         sigma_range=np.array([r["sigma_range_m"] for r in radars], dtype=np.float64) / 1000,
         sigma_azimuth=to_rad(np.array([r["sigma_azimuth_deg"] for r in radars], dtype=np.float64), "deg"),
@@ -224,6 +232,9 @@ def _check_radar(radar: dict, where: str) -> None:
     timing = {"scan_period_s", "window_s", "p_detect"} & set(radar)
     if "n" in radar and timing:
         raise ScenarioError(f"{where}: give either n, or scan_period_s and window_s (and p_detect), not both")
+    if radar.get("max_range_km", math.inf) <= radar.get("min_range_km", 0.0):
+        raise ScenarioError(f"{where}: max_range_km {radar['max_range_km']:g} must be above min_range_km "
+                            f"{radar.get('min_range_km', 0.0):g}")  # fmt: skip
     if "n" not in radar and not {"scan_period_s", "window_s"} <= timing:
         raise ScenarioError(f"{where}: missing key 'n' (measurements in the window), or give "
                             "scan_period_s and window_s (and p_detect) to count them")  # fmt: skip

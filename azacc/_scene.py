@@ -34,16 +34,26 @@ class Scene(eqx.Module):
     checked when they are concrete; inside `jax.jit`/`jax.grad` tracing they cannot be, and it is
     the caller's job to pass valid values there.
 
-    Fields for further error kinds (range offset, range gain, time offset) and coverage will be
-    added as keyword arguments with defaults, so code written against this signature keeps
-    working.
+    Coverage (keyword-only; a scene without them sees everywhere):
+
+    - `max_range`: instrumented range, (M,) km (default unlimited).
+    - `min_range`: blind zone / cone of silence, (M,) km (default 0).
+    - `height`: antenna height above the surface, (M,) km (default 0): with a target altitude,
+      the radar horizon √(2kRh_radar) + √(2kRh_target) also limits the range (k = 4/3).
+
+    Further error kinds (range offset, range gain, time offset) will be added the same way, as
+    keyword arguments with defaults, so code written against this signature keeps working.
     """
 
     positions: Float[Array, "radars 2"]
     sigma_range: Float[Array, " radars"]
     sigma_azimuth: Float[Array, " radars"]
     n: Float[Array, " radars"]
+    max_range: Float[Array, " radars"]
+    min_range: Float[Array, " radars"]
+    height: Float[Array, " radars"]
     names: tuple[str, ...] = eqx.field(static=True)
+    coverage: bool = eqx.field(static=True)  # whether max_range or min_range were given
 
     def __init__(
         self,
@@ -52,12 +62,21 @@ class Scene(eqx.Module):
         sigma_azimuth: Float[ArrayLike, " radars"],
         n: Float[ArrayLike, " radars"],
         names: Sequence[str] | None = None,
+        *,
+        max_range: Float[ArrayLike, " radars"] | None = None,
+        min_range: Float[ArrayLike, " radars"] | None = None,
+        height: Float[ArrayLike, " radars"] | None = None,
     ):
         dtype = common_float_dtype(positions, sigma_range, sigma_azimuth, n)
         self.positions = jnp.asarray(positions).astype(dtype)
         self.sigma_range = jnp.asarray(sigma_range).astype(dtype)
         self.sigma_azimuth = jnp.asarray(sigma_azimuth).astype(dtype)
         self.n = jnp.asarray(n).astype(dtype)
+        m = self.positions.shape[0] if self.positions.ndim == 2 else 0
+        self.coverage = max_range is not None or min_range is not None
+        self.max_range = jnp.broadcast_to(jnp.asarray(jnp.inf if max_range is None else max_range).astype(dtype), (m,))
+        self.min_range = jnp.broadcast_to(jnp.asarray(0.0 if min_range is None else min_range).astype(dtype), (m,))
+        self.height = jnp.broadcast_to(jnp.asarray(0.0 if height is None else height).astype(dtype), (m,))
         if self.positions.ndim != 2 or self.positions.shape[-1] != 2:
             raise ValueError(
                 f"Scene: positions must have shape (M, 2) (x, y in km per radar), "
@@ -99,6 +118,9 @@ class Scene(eqx.Module):
             ("sigma_range", "finite and > 0 (km)", lambda v: np.isfinite(v) & (v > 0)),
             ("sigma_azimuth", "finite and > 0 (rad)", lambda v: np.isfinite(v) & (v > 0)),
             ("n", "finite and > 0 (measurements)", lambda v: np.isfinite(v) & (v > 0)),
+            ("max_range", "> 0 km", lambda v: v > 0),
+            ("min_range", "finite and ≥ 0 km", lambda v: np.isfinite(v) & (v >= 0)),
+            ("height", "finite and ≥ 0 km", lambda v: np.isfinite(v) & (v >= 0)),
         )
         for field, rule, ok in checks:
             value = getattr(self, field)
@@ -112,6 +134,12 @@ class Scene(eqx.Module):
                     f"Scene: {field} of radar {self.names[k]!r} (index {k}) must be {rule}, "
                     f"got {value[k].tolist()}"
                 )
+        if _is_concrete(self.max_range) and _is_concrete(self.min_range):
+            bad = np.flatnonzero(np.asarray(self.max_range) <= np.asarray(self.min_range))
+            if bad.size:
+                k = int(bad[0])
+                raise ValueError(f"Scene: radar {self.names[k]!r} (index {k}): max_range "
+                                 f"{float(self.max_range[k]):g} km is not above min_range {float(self.min_range[k]):g} km")  # fmt: skip
 
     @property
     def num_radars(self) -> int:
@@ -125,10 +153,13 @@ class Scene(eqx.Module):
 
     def replace(self, **changes) -> "Scene":
         """A new scene with some fields changed, e.g. `scene.replace(n=2 * scene.n)`; validated."""
-        fields = {k: getattr(self, k) for k in ("positions", "sigma_range", "sigma_azimuth", "n", "names")}
-        unknown = set(changes) - set(fields)
+        fields = {k: getattr(self, k) for k in ("positions", "sigma_range", "sigma_azimuth", "n", "names", "height")}
+        if self.coverage:
+            fields.update(max_range=self.max_range, min_range=self.min_range)
+        allowed = set(fields) | {"max_range", "min_range"}
+        unknown = set(changes) - allowed
         if unknown:
-            raise ValueError(f"Scene.replace: unknown field {sorted(unknown)[0]!r}; fields: {', '.join(fields)}")
+            raise ValueError(f"Scene.replace: unknown field {sorted(unknown)[0]!r}; fields: {', '.join(sorted(allowed))}")
         fields.update(changes)
         return Scene(**fields)
 

@@ -6,6 +6,7 @@ import jax
 import numpy as np
 
 from ._objectives import check_aggregate, check_region
+from ._covariance import Coverage
 from ._design import sites_objective
 from ._scene import Scene
 from ._units import from_rad, to_rad
@@ -73,6 +74,8 @@ def sensitivities(
     aggregate: str = "mean",
     *,
     radar: int | str | None = None,
+    altitude=None,
+    transition: float = 0.0,
 ) -> Sensitivities:
     """Gradient of the aggregate of J (or J_k) over a region with respect to every radar field.
 
@@ -81,6 +84,8 @@ def sensitivities(
     - `scene`: the radars; `region`: (P, 2) km; `weights`: (P,) traffic weights or None.
     - `aggregate`: "mean" or "max" (the true maximum; its gradient is that at the worst point).
     - `radar`: None for J, or a radar's index or name for its J_k.
+    - `altitude`, `transition`: coverage, as for `J`; a transition width > 0 gives derivatives
+      with respect to the coverage limits too.
 
     **Returns:**
 
@@ -93,7 +98,7 @@ def sensitivities(
 
     @jax.jit
     def f(s):
-        return sites_objective(s, region, weights, aggregate=aggregate, radar=k)
+        return sites_objective(s, region, weights, aggregate=aggregate, radar=k, cover=Coverage(altitude, transition))
 
     value, gradient = jax.value_and_grad(f)(scene)
     m = scene.num_radars

@@ -38,6 +38,8 @@ def _parser() -> argparse.ArgumentParser:
                    "padded; the built-in scenario's is the paper's -100 300 -100 500)")  # fmt: skip
     m.add_argument("--step", type=float, metavar="KM",
                    help="grid spacing, km (default: [map] step_km, else about 1/500 of the extent)")
+    m.add_argument("--flight-level", type=float, metavar="FL",
+                   help="target flight level (hundreds of feet) for the radar horizon; default: no horizon limit")
     m.add_argument("--save-grid", metavar="FILE", help="also write the numbers: FILE.npz (NumPy) or FILE.nc (NetCDF, xarray)")
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
@@ -199,8 +201,14 @@ def _run_map(args) -> int:
 
     total = x.size * y.size
     start = time.perf_counter()
+    altitude = None
+    if args.flight_level is not None:
+        if not (np.isfinite(args.flight_level) and args.flight_level >= 0):
+            raise CLIError(f"--flight-level must be ≥ 0, got {args.flight_level:g}")
+        altitude = args.flight_level * 100 * 0.3048 / 1000  # FL: hundreds of feet; km
     with _grid_progress() as progress:
-        grid = evaluate_grid(scene, x, y, per_radar=radar is not None or bool(args.save_grid), progress=progress)
+        grid = evaluate_grid(scene, x, y, per_radar=radar is not None or bool(args.save_grid), altitude=altitude,
+                             progress=progress)  # fmt: skip
     elapsed = time.perf_counter() - start
     values = grid.criterion(radar)
     finite = np.isfinite(values)
@@ -215,6 +223,8 @@ def _run_map(args) -> int:
     zone = finite & (values <= 1.01 * best)
 
     title = f"{label}, {scenario.name}: balanced schedules, eq. (8)"
+    if args.flight_level is not None:
+        title += f", FL{args.flight_level:g}"
     _save(plot_map(grid, radar, unit=unit, title=title), out, "--out")
     if args.save_grid:
         try:
@@ -227,10 +237,19 @@ def _run_map(args) -> int:
     print(f"  min {label}: {_fmt(from_rad(best, unit), unit)} at ({bx:g}, {by:g}) km")
     print(f"  max {label}: {_fmt(from_rad(worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
     print(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
-    print(f"  background floor: {_fmt(from_rad(floor, unit), unit)} "
-          f"(min is {100 * (best / floor - 1):.2f} % above it)")  # fmt: skip
+    if grid.visible is None:
+        print(f"  background floor: {_fmt(from_rad(floor, unit), unit)} "
+              f"(min is {100 * (best / floor - 1):.2f} % above it)")  # fmt: skip
+    else:
+        print(f"  background floor of all radars: {_fmt(from_rad(floor, unit), unit)} (with coverage J counts "
+              "only the radars that see a point, so it may lie below)")  # fmt: skip
+    if grid.visible is not None:
+        few = grid.visible < 2
+        print(f"  seen by fewer than two radars (no estimate, hatched): {100 * few.mean():.1f} % of the map")
+        finite = finite | few
     if not finite.all():
-        print(f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar or collinear geometry), drawn grey")
+        print(f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
+              "or the radar does not see them), drawn grey")  # fmt: skip
     print(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
     return 0
 

@@ -85,7 +85,11 @@ def plot_map(
     bx, by, _ = grid.best(radar)
     ax.plot([bx], [by], "*", color="white", mec="black", ms=16, label="best point")
     handles, labels = ax.get_legend_handles_labels()
-    if not finite.all():
+    few = None if grid.visible is None else grid.visible < 2
+    if few is not None and few.any():
+        ax.contourf(grid.x, grid.y, few.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"])
+        handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label="seen by < 2 radars"))
+    if not (finite | (few if few is not None else False)).all():
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))
     ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=len(handles), frameon=False)
     ax.set_xlim(grid.x[0], grid.x[-1])

@@ -1,0 +1,132 @@
+"""Coverage: maximum and minimum range, the radar horizon; J over the radars that see a point."""
+
+import math
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import azacc
+
+from .helpers import assert_gradient_matches, random_points, random_scene
+
+
+def _covered(rng, m=5):
+    base = random_scene(rng, m)
+    return base.replace(max_range=rng.uniform(150, 500, m), min_range=rng.uniform(0, 20, m),
+                        height=rng.uniform(0.01, 0.05, m))  # fmt: skip
+
+
+def _sub_scene(scene, keep):
+    return azacc.Scene(np.asarray(scene.positions)[keep], np.asarray(scene.sigma_range)[keep],
+                       np.asarray(scene.sigma_azimuth)[keep], np.asarray(scene.n)[keep])  # fmt: skip
+
+
+@pytest.mark.parametrize("altitude", [None, 3.0])
+def test_J_counts_exactly_the_radars_that_see(altitude):
+    rng = np.random.default_rng(11)
+    scene = _covered(rng)
+    points = random_points(rng, scene, 60)
+    j = np.asarray(azacc.J(scene, points, altitude=altitude))
+    jk = np.asarray(azacc.J_k(scene, points, altitude=altitude))
+    pos = np.asarray(scene.positions)
+    limit = np.asarray(scene.max_range)
+    if altitude is not None:
+        limit = np.minimum(limit, np.sqrt(2 * 4 / 3 * 6371 * np.asarray(scene.height)) + math.sqrt(2 * 4 / 3 * 6371 * altitude))
+    checked = 0
+    for p, jp, jkp in zip(points, j, jk):
+        r = np.hypot(*(pos - p).T)
+        keep = (r <= limit) & (r >= np.asarray(scene.min_range))
+        assert np.all(np.isposinf(jkp[~keep]))
+        if keep.sum() < 2:
+            assert np.isposinf(jp)
+            continue
+        sub = _sub_scene(scene, keep)  # the independent reference: a scene of the visible radars only
+        np.testing.assert_allclose(jp, azacc.J(sub, p), rtol=1e-12)
+        np.testing.assert_allclose(jkp[keep], azacc.J_k(sub, p), rtol=1e-12)
+        checked += 1
+    assert checked > 10
+
+
+def test_horizon_formula():
+    scene = azacc.Scene([[0.0, 0.0], [50.0, 0.0]], [0.1, 0.1], [1e-3, 1e-3], [10, 10], height=[0.02, 0.02])
+    d = math.sqrt(2 * (4 / 3) * 6371 * 0.02) + math.sqrt(2 * (4 / 3) * 6371 * 3.0)
+    np.testing.assert_allclose(azacc._covariance.horizon_range(scene, 3.0), [d, d], rtol=1e-14)
+    inside, outside = np.array([25.0, d * 0.99]), np.array([25.0, d * 1.01])
+    assert np.isfinite(azacc.J(scene, inside, altitude=3.0)) and np.isposinf(azacc.J(scene, outside, altitude=3.0))
+    assert np.isfinite(azacc.J(scene, outside))  # no altitude: no horizon
+
+
+def test_smooth_visibility_is_differentiable_and_tends_to_sharp():
+    rng = np.random.default_rng(3)
+    scene = _covered(rng, 4)
+    points = random_points(rng, scene, 30)
+    sharp = np.asarray(azacc.J(scene, points))
+    finite = np.isfinite(sharp)
+    narrow = np.asarray(azacc.J(scene, points, transition=1e-4))
+    np.testing.assert_allclose(narrow[finite], sharp[finite], rtol=1e-6)
+
+    def f(max_range):
+        return jnp.sum(jnp.where(finite, azacc.J(scene.replace(max_range=max_range), points, transition=20.0), 0))
+
+    grad = jax.grad(f)(jnp.asarray(scene.max_range))
+    assert np.all(np.isfinite(grad)) and np.any(grad != 0)
+    assert_gradient_matches(grad, f, np.asarray(scene.max_range))
+
+
+def test_covariance_rows_of_unseen_radars():
+    scene = azacc.Scene([[0.0, 0.0], [100.0, 0.0], [50.0, 80.0]], [0.1] * 3, [1e-3] * 3, [10.0] * 3,
+                        max_range=[1000.0, 1000.0, 30.0])  # fmt: skip
+    cov = np.asarray(azacc.bias_covariance(scene, np.array([50.0, 10.0])))
+    assert np.isposinf(cov[2, 2]) and np.all(cov[2, :2] == 0) and np.all(np.isfinite(cov[:2, :2]))
+    ref = np.asarray(azacc.bias_covariance(_sub_scene(scene, [0, 1]), np.array([50.0, 10.0])))
+    np.testing.assert_allclose(cov[:2, :2], ref, rtol=1e-12)
+
+
+def test_grid_counts_visible_radars_and_scene_checks():
+    scene = azacc.Scene([[0.0, 0.0], [100.0, 0.0]], [0.1, 0.1], [1e-3, 1e-3], [10, 10], max_range=[80.0, 80.0])
+    grid = azacc.evaluate_grid(scene, np.linspace(-100, 200, 31), np.linspace(-50, 50, 11))
+    d0 = np.hypot(*np.meshgrid(grid.x - 0, grid.y))
+    d1 = np.hypot(*np.meshgrid(grid.x - 100, grid.y))
+    np.testing.assert_array_equal(grid.visible, (d0 <= 80).astype(int) + (d1 <= 80))
+    assert np.all(np.isposinf(grid.J[grid.visible < 2]))
+    with pytest.raises(ValueError, match="max_range 5 km is not above min_range 10 km"):
+        scene.replace(max_range=[80.0, 5.0], min_range=[0.0, 10.0])
+    assert azacc.evaluate_grid(scene.replace(max_range=[1e9, 1e9]), [1.0, 2.0], [1.0, 2.0]).visible is not None
+    assert azacc.evaluate_grid(azacc.scenarios.novosibirsk(), [1.0, 2.0], [1.0, 2.0]).visible is None
+
+
+def test_optimiser_on_the_geodetic_scenario_with_coverage():
+    scenario = azacc.scenarios.builtin("west_siberia")
+    scene = scenario.scene
+    region = np.stack(np.meshgrid(np.linspace(0, 150, 12), np.linspace(0, 120, 12)), -1).reshape(-1, 2)
+    box = (-100.0, 250.0, -100.0, 400.0)  # holds KLP's own site, the first start
+    result = azacc.optimise_sites(scene, "KLP", box, region, altitude=3.0, starts=12)
+    assert np.isfinite(result.value) and result.value <= result.initial_value
+    xs, ys = np.linspace(*box[:2], 71), np.linspace(*box[2:], 71)
+    brute = azacc.site_landscape(scene, "KLP", xs, ys, region, altitude=3.0)
+    assert result.value <= np.min(brute) * 1.005
+    recomputed = float(azacc.region_objective(result.scene, region, altitude=3.0))
+    assert recomputed == pytest.approx(result.value, rel=1e-12)
+
+
+def test_scenario_coverage_keys(tmp_path):
+    from .test_scenario import two_radars, write
+
+    text = two_radars().replace('n = 20\n', 'n = 20\nmax_range_km = 250.0\nmin_range_km = 2.0\n', 1)
+    scene = azacc.load_scenario(write(tmp_path, text))
+    assert scene.coverage and float(scene.max_range[0]) == 250 and np.isposinf(float(scene.max_range[1]))
+    bad = two_radars().replace('n = 20\n', 'n = 20\nmax_range_km = 5.0\nmin_range_km = 10.0\n', 1)
+    with pytest.raises(azacc.ScenarioError, match="max_range_km 5 must be above min_range_km 10"):
+        azacc.load_scenario(write(tmp_path, bad))
+
+
+def test_cli_flight_level(tmp_path, capsys):
+    from azacc.cli import main
+
+    assert main(["map", "--scenario", "west_siberia", "--flight-level", "100", "--step", "10",
+                 "--out", str(tmp_path / "fl.png")]) == 0  # fmt: skip
+    out = capsys.readouterr().out
+    assert "seen by fewer than two radars (no estimate, hatched):" in out
+    assert main(["map", "--flight-level", "-5", "--out", str(tmp_path / "x.png")]) == 2

@@ -303,14 +303,17 @@ def _check_schedule(scene: Scene, times, radar):
     return times.astype(scene.dtype), radar
 
 
-def frozen_geometry(scene: Scene, point):
-    """r_k, e_1k, e_2k at one point (eq. 2) and the weights (D_k D_kᵀ)⁻¹ of eq. (5); and 'on a radar'.
+def frozen_geometry(scene: Scene, point, seen=None):
+    """r_k, e_1k, e_2k at one point (eq. 2) and the weights (D_k D_kᵀ)⁻¹ of eq. (5); and 'on a
+    radar' (one of the radars in `seen`, default all).
 
     e_2k is e_1k turned clockwise by 90°: the direction of increasing azimuth.
     """
     d = point - scene.positions  # (M, 2)
     r2 = jnp.sum(d * d, axis=-1)
     at_radar = r2 <= jnp.stack([_on_radar_r2(scene, k) for k in range(scene.num_radars)])
+    if seen is not None:
+        at_radar = at_radar & seen
     r = jnp.sqrt(jnp.where(at_radar, 1, r2))
     e1 = d / r[:, None]
     e2 = jnp.stack([e1[:, 1], -e1[:, 0]], axis=-1)
@@ -320,10 +323,14 @@ def frozen_geometry(scene: Scene, point):
     return r, e1, e2, w, jnp.any(at_radar)
 
 
-def _schedule_covariance_one(scene: Scene, point, s0, s1, s2):
-    """P_λλ at one point for a general schedule, by the Schur complement (6) of eq. (5)."""
+def _schedule_covariance_one(scene: Scene, point, s0, s1, s2, seen=None):
+    """P_λλ at one point for a general schedule, by the Schur complement (6) of eq. (5).
+
+    With `seen` (M,) bool, only those radars measure (the others have s0 = 0): their rows and
+    columns are +inf, and the seen block is P_λλ of the radars that see the point.
+    """
     m = scene.num_radars
-    r, e1, e2, w, at_radar = frozen_geometry(scene, point)
+    r, e1, e2, w, at_radar = frozen_geometry(scene, point, seen)
     # Bias column of C_i for radar k: r_k e_2k (azimuth bias). Further bias kinds add columns here.
     wc = jnp.einsum("kab,kb->ka", w, r[:, None] * e2)  # (M, 2)
     moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)  # (M, 2, 2)
@@ -336,9 +343,15 @@ def _schedule_covariance_one(scene: Scene, point, s0, s1, s2):
     g = f_tl * scale[None, :]
     schur = jnp.eye(m, dtype=g.dtype) - g.T @ jnp.linalg.solve(f_tt, g)
     eps = jnp.finfo(schur.dtype).eps
-    lowest = jnp.linalg.eigvalsh(jax.lax.stop_gradient(schur))[0]
-    cov = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(schur), jnp.diag(scale)) * scale[:, None]
-    bad = at_radar | jnp.any(s0 <= 0) | (lowest <= _SINGULAR_RTOL * m * eps) | ~jnp.all(jnp.isfinite(cov))
+    inverse = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(schur), jnp.eye(m, dtype=g.dtype))
+    cov = inverse * scale[:, None] * scale[None, :]
+    # 1 / tr(S'^-1) lies in [λ_min / M, λ_min] of S': a bound on how close S' is to singular that
+    # needs no eigendecomposition (a batched eigh also hangs XLA:CPU intermittently, jax 0.10).
+    lowest = 1 / jax.lax.stop_gradient(jnp.trace(inverse))
+    missing = jnp.any(s0 <= 0) if seen is None else jnp.sum(seen) < 2
+    bad = at_radar | missing | ~(lowest > _SINGULAR_RTOL * eps) | ~jnp.all(jnp.isfinite(cov))
+    if seen is not None:
+        cov = jnp.where(seen[:, None] & seen[None, :], cov, jnp.inf)
     return jnp.where(bad, jnp.inf, cov)
 
 
@@ -381,3 +394,85 @@ def _bias_covariance_schedule(scene, points, times, radar):
 
 
 bias_covariance = eqx.filter_jit(bias_covariance)
+
+
+def _scan_moments(scene: Scene, point, scan_period, window, phase, p_detect):
+    """Expected count, first and second moment of radar k's detection instants at `point`.
+
+    Radar k sweeps clockwise with period T_k from phase φ_k: over [0, window] it scans
+    N_k = ⌊window / T_k⌋ times and sees the target at t_kj = φ_k + T_k (j + a_k / 2π), a_k the
+    target's azimuth from it, each time with probability P_d,k. Times are taken from the window's
+    middle, which only reparametrises x_0 and keeps the moments well conditioned.
+    """
+    d = point - scene.positions
+    azimuth = jnp.remainder(jnp.arctan2(d[:, 0], d[:, 1]), 2 * jnp.pi)
+    n = jnp.floor(window / scan_period)
+    c = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
+    t = scan_period
+    s0 = p_detect * n
+    s1 = p_detect * (n * c + t * n * (n - 1) / 2)
+    s2 = p_detect * (n * c * c + c * t * n * (n - 1) + t * t * (n - 1) * n * (2 * n - 1) / 6)
+    return s0, s1, s2
+
+
+def bias_covariance_scans(
+    scene: Scene,
+    points: Float[ArrayLike, "*batch 2"],
+    scan_period: Float[ArrayLike, " radars"],
+    window: float,
+    *,
+    phase: Float[ArrayLike, " radars"] = 0.0,
+    p_detect: Float[ArrayLike, " radars"] = 1.0,
+    altitude=None,
+) -> Float[Array, "*batch radars radars"]:
+    """P_λλ for rotating radars over an observation window: the real schedule, eq. (5)/(6).
+
+    Radars with different scan periods and phases see the target at instants whose means differ
+    (and depend on the target's azimuth), so the balance condition (7) holds only approximately;
+    this evaluates eq. (5) with the actual instants, in closed form per point (no N×N work).
+
+    **Arguments:**
+
+    - `scene`: the radars (`n` is not used: counts follow from the scans).
+    - `points`: observation-zone centres, (..., 2) km.
+    - `scan_period`: (M,) s; `window`: the observation window, s; `phase`: (M,) s, the instant
+      each radar's beam points north; `p_detect`: (M,) detection probabilities (expected
+      information).
+    - `altitude`: the target's altitude, km, for the radar horizon (with the scene's range
+      limits): only the radars that see a point measure there; the rows and columns of the
+      others are +inf, and the rest is P_λλ of the radars that see it (sharp edges).
+
+    **Returns:**
+
+    P_λλ, shape `points.shape[:-1] + (M, M)`, rad²; +inf at degenerate points and where fewer
+    than two radars see the point.
+    """
+    points = _as_points(scene, points)
+    m = scene.num_radars
+    dtype = scene.dtype
+    args = [jnp.broadcast_to(jnp.asarray(v).astype(dtype), (m,)) for v in (scan_period, phase, p_detect)]
+    if not isinstance(args[0], jax.core.Tracer):
+        if np.any(np.asarray(args[0]) <= 0) or not np.all(np.asarray(args[2]) > 0) or not window > 0:
+            raise ValueError("scan periods and the window must be > 0 s, detection probabilities in (0, 1]")
+        if np.any(np.floor(window / np.asarray(args[0])) < 1):
+            raise ValueError("the window must hold at least one scan of every radar")
+    return _bias_covariance_scans(scene, points, args[0], jnp.asarray(window, dtype), args[1], args[2],
+                                  Coverage(altitude))  # fmt: skip
+
+
+@eqx.filter_jit
+def _bias_covariance_scans(scene, points, scan_period, window, phase, p_detect, cover=None):
+    m = scene.num_radars
+    with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
+
+    def one(point):
+        if not with_coverage:
+            s0, s1, s2 = _scan_moments(scene, point, scan_period, window, phase, p_detect)
+            return _schedule_covariance_one(scene, point, s0, s1, s2)
+        d = point - scene.positions
+        r2 = jnp.sum(d * d, -1)
+        seen = jnp.stack([_visibility(scene, k, r2[k], cover._replace(transition=0.0)) for k in range(m)]) > 0
+        s0, s1, s2 = _scan_moments(scene, point, scan_period, window, phase, jnp.where(seen, p_detect, 0))
+        return _schedule_covariance_one(scene, point, s0, s1, s2, seen)
+
+    return jax.vmap(one)(points.reshape(-1, 2)).reshape(points.shape[:-1] + (m, m))

@@ -11,6 +11,7 @@ import numpy as np
 import optimistix as optx
 
 from ._covariance import frozen_geometry
+from ._earth import slant_range
 from ._plots import Plots
 from ._scene import Scene
 
@@ -104,7 +105,7 @@ def estimate_segment(
     if silent:
         raise ValueError(f"radar {silent[0]!r} has no plots in this segment, so its bias cannot be estimated")
     dtype = scene.dtype
-    marks = plots.marks(scene.positions)
+    marks = plots.marks(scene.positions, scene.height)  # slant ranges (with altitudes) to the plane
     centre = marks.mean(0) if centre is None else np.asarray(centre, dtype=np.float64)
     t_ref = float(plots.time.mean())
     y, cov = _gls_segment_jit(scene, jnp.asarray(marks, dtype), jnp.asarray(plots.time - t_ref, dtype),
@@ -130,11 +131,14 @@ _V_SCALE = 100.0  # velocities are solved for in km per 100 s, biases in mrad: a
 _B_SCALE = 1e-3
 
 
-def polar_residuals(scene: Scene, legs, biases, tau, leg, radar, rng, azimuth):
-    """Normalised residuals (N, 2) of range and azimuth for straight legs x = x0 + v τ (eq. 1)."""
+def polar_residuals(scene: Scene, legs, biases, tau, leg, radar, rng, azimuth, altitude=None):
+    """Normalised residuals (N, 2) of range and azimuth for straight legs x = x0 + v τ (eq. 1);
+    with the plots' `altitude` (N,) km, `rng` are slant ranges (over the curved Earth)."""
     x = legs[leg, :2] + legs[leg, 2:] * tau[:, None]
     d = x - scene.positions[radar]
     predicted_range = jnp.sqrt(jnp.sum(d * d, -1))
+    if altitude is not None:
+        predicted_range = slant_range(predicted_range, scene.height[radar], altitude)
     predicted_azimuth = jnp.arctan2(d[:, 0], d[:, 1]) + biases[radar]
     da = jnp.remainder(azimuth - predicted_azimuth + math.pi, 2 * math.pi) - math.pi
     return jnp.stack([(rng - predicted_range) / scene.sigma_range[radar], da / scene.sigma_azimuth[radar]], -1)
@@ -148,6 +152,7 @@ class _TrackProblem(eqx.Module):
     range: jax.Array
     azimuth: jax.Array
     weight: jax.Array  # 1 for plots in use, 0 for rejected outliers
+    altitude: jax.Array | None = None  # per plot, km, when `range` holds slant ranges
 
 
 def _unpack(y):
@@ -157,7 +162,7 @@ def _unpack(y):
 
 def _track_residuals(y, p: _TrackProblem):
     legs, biases = _unpack(y)
-    res = polar_residuals(p.scene, legs, biases, p.tau, p.leg, p.radar, p.range, p.azimuth)
+    res = polar_residuals(p.scene, legs, biases, p.tau, p.leg, p.radar, p.range, p.azimuth, p.altitude)
     return (res * p.weight[:, None]).reshape(-1)
 
 
@@ -168,7 +173,7 @@ def _solve_tracks(y0, problem: _TrackProblem, max_steps: int):
     jac = jax.jacfwd(lambda y: _track_residuals(y, problem))(sol.value)
     flat = jnp.concatenate([jac[0].reshape(jac[0].shape[0], -1), jac[1]], -1)
     res = polar_residuals(problem.scene, *_unpack(sol.value), problem.tau, problem.leg, problem.radar,
-                          problem.range, problem.azimuth)  # fmt: skip
+                          problem.range, problem.azimuth, problem.altitude)  # fmt: skip
     return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], flat, res
 
 
@@ -297,7 +302,7 @@ def estimate_biases(
     t_ref = np.array([plots.time[leg == j].mean() for j in range(n_legs)])
     tau = plots.time - t_ref[leg]
     # Start from straight lines fitted to the plotted marks, biases zero.
-    marks = plots.marks(scene.positions)
+    marks = plots.marks(scene.positions, scene.height)
     legs0 = np.zeros((n_legs, 4))
     for j in range(n_legs):
         rows = leg == j
@@ -306,11 +311,12 @@ def estimate_biases(
         legs0[j] = [coef[0, 0], coef[0, 1], coef[1, 0] * _V_SCALE, coef[1, 1] * _V_SCALE]
     y = (jnp.asarray(legs0, dtype), jnp.zeros(m, dtype))
     arr = {name: jnp.asarray(v, dtype) for name, v in (("tau", tau), ("range", plots.range), ("azimuth", plots.azimuth))}
+    altitude = None if plots.altitude is None else jnp.asarray(plots.altitude, dtype)
     weight = np.ones(len(plots))
     gate = -2 * math.log(gate_probability)
     for rounds in range(1, max_rounds + 1):
         problem = _TrackProblem(scene, arr["tau"], jnp.asarray(leg), jnp.asarray(plots.radar),
-                                arr["range"], arr["azimuth"], jnp.asarray(weight, dtype))  # fmt: skip
+                                arr["range"], arr["azimuth"], jnp.asarray(weight, dtype), altitude)  # fmt: skip
         y, ok, steps, jac, res = _solve_tracks(y, problem, max_steps)
         res = np.asarray(res)
         new_weight = (np.sum(res**2, -1) <= gate).astype(float)

@@ -9,11 +9,23 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import Coverage, _visibility, diagonal_flat, trace_flat
+from typing import NamedTuple
+
+from ._covariance import Coverage, _bias_covariance_scans, _visibility, diagonal_flat, trace_flat
 from ._scene import Scene
 from ._units import from_rad
 
 DEFAULT_TILE_POINTS = 1 << 20
+
+
+class Scans(NamedTuple):
+    """Rotating radars over an observation window (see `bias_covariance_scans`): scan periods (M,)
+    s, the window s, phases (M,) s and detection probabilities (M,)."""
+
+    scan_period: object
+    window: float
+    phase: object = 0.0
+    p_detect: object = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -125,6 +137,16 @@ def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
 
 
 @eqx.filter_jit
+def _tile_scans(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover):
+    px, py = _tile_points(xpad, ypad, c0, r0, width, rows)
+    cov = _bias_covariance_scans(scene, jnp.stack([px, py], -1), *scans, cover)
+    var = jnp.diagonal(cov, axis1=-2, axis2=-1)
+    seen = jnp.isfinite(var)
+    j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)
+    return jnp.sqrt(j2).reshape(rows, width), jnp.sqrt(var).reshape(rows, width, scene.num_radars)
+
+
+@eqx.filter_jit
 def _tile_visible(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows)
     seen = [_visibility(scene, k, (px - scene.positions[k, 0]) ** 2 + (py - scene.positions[k, 1]) ** 2, cover) > 0
@@ -141,6 +163,7 @@ def evaluate_grid(
     tile_points: int = DEFAULT_TILE_POINTS,
     altitude=None,
     transition: float = 0.0,
+    scans: Scans | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> GridMap:
     """J and J_k (balanced schedules, eq. 8) on the mesh of the axes `x` and `y`.
@@ -156,6 +179,8 @@ def evaluate_grid(
     - `per_radar`: also compute J_k (default True); False is faster and M+1 times smaller.
     - `tile_points`: points per tile (default 2**20).
     - `altitude`, `transition`: coverage, as for `J` (altitude in km).
+    - `scans`: evaluate eq. (5) for the real schedule of rotating radars (`Scans`) instead of the
+      balanced closed form (8); ~200× slower (batched small solves); sharp coverage edges.
     - `progress`: called as `progress(points_done, points_total)` after each tile.
 
     **Returns:**
@@ -182,12 +207,22 @@ def evaluate_grid(
     out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
+    if scans is not None:
+        if with_coverage and transition != 0:
+            raise ValueError("real-schedule maps (scans) take sharp coverage edges only: transition must be 0")
+        period, phase, p_detect = (jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
+                                   for v in (scans.scan_period, scans.phase, scans.p_detect))  # fmt: skip
+        scans = (period, jnp.asarray(scans.window, dtype), phase, p_detect)
     out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
     tiles = [(r0, c0) for r0 in range(0, y.size, rows) for c0 in range(0, x.size, width)]
 
     def launch(r0, c0):
-        args = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows, cover)
+        base = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
+        if scans is not None:
+            j, jk = _tile_scans(*base, scans, cover)
+            return j, jk if per_radar else None, _tile_visible(*base, cover) if with_coverage else None
+        args = base + (cover,)
         return (_tile_J(*args), _tile_J_k(*args) if per_radar else None,
                 _tile_visible(*args) if with_coverage else None)  # fmt: skip
 

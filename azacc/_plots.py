@@ -1,8 +1,11 @@
 """Radar plots: the table of measurements, and its CSV file format.
 
-CSV columns: `time_s, radar, range_m, azimuth_deg` and optionally `aircraft`. `radar` holds the
-radar's name from the scenario file; azimuths are clockwise from north and are wrapped into
-[0°, 360°); `aircraft` is any identifier (a number or a call sign).
+CSV columns: `time_s, radar, range_m, azimuth_deg` and optionally `aircraft` and `altitude_m`.
+`radar` holds the radar's name from the scenario file; azimuths are clockwise from north and are
+wrapped into [0°, 360°); `aircraft` is any identifier (a number or a call sign). Without
+`altitude_m` the ranges are ground ranges on the plane; with it (the target's altitude, from Mode
+C for example) they are the radar's slant ranges, and the estimators convert with the Earth's
+curvature (`azacc.slant_range`).
 """
 
 import csv
@@ -13,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 REQUIRED = ("time_s", "radar", "range_m", "azimuth_deg")
-OPTIONAL = ("aircraft",)
+OPTIONAL = ("aircraft", "altitude_m")
 
 
 class PlotFileError(ValueError):
@@ -27,6 +30,8 @@ class Plots:
     - `time`: s; `radar`: radar index into `names`; `range`: km; `azimuth`: rad, clockwise from
       north in [0, 2π); `aircraft`: integer id into `aircraft_ids`.
     - `row`: the line of each plot in the file it was read from (None for simulated plots).
+    - `altitude`: the target's altitude at each plot, km, when `range` holds slant ranges; None
+      when `range` is the ground range on the plane.
     """
 
     time: np.ndarray
@@ -37,6 +42,7 @@ class Plots:
     names: tuple[str, ...]
     aircraft_ids: tuple[str, ...]
     row: np.ndarray | None = None
+    altitude: np.ndarray | None = None
 
     def __len__(self) -> int:
         return self.time.size
@@ -45,21 +51,36 @@ class Plots:
         """The rows where `mask` is true."""
         return dataclasses.replace(self, time=self.time[mask], radar=self.radar[mask], range=self.range[mask],
                                    azimuth=self.azimuth[mask], aircraft=self.aircraft[mask],
-                                   row=None if self.row is None else self.row[mask])  # fmt: skip
+                                   row=None if self.row is None else self.row[mask],
+                                   altitude=None if self.altitude is None else self.altitude[mask])  # fmt: skip
 
-    def marks(self, positions) -> np.ndarray:
-        """The plotted marks (N, 2) km: each radar's site plus the measured range along the measured azimuth."""
+    def ground_ranges(self, heights) -> np.ndarray:
+        """The ranges on the plane, km: `range` itself, or its slant ranges converted with the
+        radars' antenna `heights` (M,) km and the plots' altitudes."""
+        if self.altitude is None:
+            return self.range
+        from ._earth import ground_range
+
+        return np.asarray(ground_range(self.range, np.asarray(heights, np.float64)[self.radar], self.altitude))
+
+    def marks(self, positions, heights=None) -> np.ndarray:
+        """The plotted marks (N, 2) km: each radar's site plus the measured (ground) range along
+        the measured azimuth; slant ranges are converted with the antenna `heights` (M,) km."""
         p = np.asarray(positions)[self.radar]
-        return p + self.range[:, None] * np.stack([np.sin(self.azimuth), np.cos(self.azimuth)], -1)
+        heights = np.zeros(len(self.names)) if heights is None else heights
+        ground = self.ground_ranges(heights)
+        return p + ground[:, None] * np.stack([np.sin(self.azimuth), np.cos(self.azimuth)], -1)
 
     def to_csv(self, path: str | Path) -> Path:
         """Write the plots in the CSV format above (range in m, azimuth in degrees)."""
         path = Path(path)
         with path.open("w", newline="") as f:
             w = csv.writer(f)
-            w.writerow([*REQUIRED, "aircraft"])
-            for t, k, r, a, ac in zip(self.time, self.radar, self.range, self.azimuth, self.aircraft):
-                w.writerow([f"{t:.3f}", self.names[k], f"{1000 * r:.2f}", f"{math.degrees(a):.6f}", self.aircraft_ids[ac]])
+            w.writerow([*REQUIRED, "aircraft"] + (["altitude_m"] if self.altitude is not None else []))
+            for i, (t, k, r, a, ac) in enumerate(zip(self.time, self.radar, self.range, self.azimuth, self.aircraft)):
+                extra = [] if self.altitude is None else [f"{1000 * self.altitude[i]:.1f}"]
+                w.writerow([f"{t:.3f}", self.names[k], f"{1000 * r:.2f}", f"{math.degrees(a):.6f}", self.aircraft_ids[ac],
+                            *extra])  # fmt: skip
         return path
 
 
@@ -100,7 +121,7 @@ def _parse(path: Path, reader, names) -> Plots:
         raise PlotFileError(f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}")
     col = {h: header.index(h) for h in header}
     index = {n: k for k, n in enumerate(names)}
-    times, radars, ranges, azimuths, aircraft, lines = [], [], [], [], [], []
+    times, radars, ranges, azimuths, aircraft, lines, altitudes = [], [], [], [], [], [], []
     aircraft_ids: dict[str, int] = {}
     for line, row in enumerate(reader, start=2):
         if not row or all(not c.strip() for c in row):
@@ -108,7 +129,7 @@ def _parse(path: Path, reader, names) -> Plots:
         if len(row) != len(header):
             raise PlotFileError(f"{path}, row {line}: {len(row)} cells, the header has {len(header)}")
         values = {}
-        for name in ("time_s", "range_m", "azimuth_deg"):
+        for name in ("time_s", "range_m", "azimuth_deg") + (("altitude_m",) if "altitude_m" in col else ()):
             cell = row[col[name]].strip()
             try:
                 v = float(cell)
@@ -119,6 +140,8 @@ def _parse(path: Path, reader, names) -> Plots:
             values[name] = v
         if values["range_m"] < 0:
             raise PlotFileError(f"{path}, row {line}: range_m must be ≥ 0, got {values['range_m']:g}")
+        if values.get("altitude_m", 0.0) < 0:
+            raise PlotFileError(f"{path}, row {line}: altitude_m must be ≥ 0, got {values['altitude_m']:g}")
         radar = row[col["radar"]].strip()
         if radar not in index:
             raise PlotFileError(f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}")
@@ -129,6 +152,7 @@ def _parse(path: Path, reader, names) -> Plots:
         azimuths.append(math.radians(values["azimuth_deg"]) % (2 * math.pi))
         aircraft.append(aircraft_ids.setdefault(ac, len(aircraft_ids)))
         lines.append(line)
+        altitudes.append(values.get("altitude_m", 0.0) / 1000)
     if not times:
         raise PlotFileError(f"{path}: no plots after the header")
     radars = np.asarray(radars)
@@ -137,4 +161,5 @@ def _parse(path: Path, reader, names) -> Plots:
             raise PlotFileError(f"{path}: radar {name!r} has no plots, so its bias cannot be estimated; "
                                 "add its plots or remove it from the scenario")  # fmt: skip
     return Plots(np.asarray(times), radars, np.asarray(ranges), np.asarray(azimuths), np.asarray(aircraft),
-                 names, tuple(aircraft_ids), np.asarray(lines))  # fmt: skip
+                 names, tuple(aircraft_ids), np.asarray(lines),
+                 np.asarray(altitudes) if "altitude_m" in col else None)  # fmt: skip

@@ -64,6 +64,7 @@ _RADAR_KEYS = {
     "scan_period_s": ("a number > 0 (seconds)", lambda v: _number(v) and v > 0),
     "window_s": ("a number > 0 (seconds)", lambda v: _number(v) and v > 0),
     "p_detect": ("a number in (0, 1]", lambda v: _number(v) and 0 < v <= 1),
+    "phase_s": ("a number (s: when the beam points north)", lambda v: _number(v)),
     "max_range_km": ("a number > 0 (instrumented range, km)", lambda v: _number(v) and v > 0),
     "min_range_km": ("a number ≥ 0 (blind zone, km)", lambda v: _number(v) and v >= 0),
 }
@@ -90,6 +91,14 @@ class Scenario:
     study: dict = dataclasses.field(default_factory=dict)
     plane: TangentPlane | None = None  # the tangent plane, for geodetic scenarios
     heights_m: np.ndarray | None = None  # antenna heights, m (for coverage)
+    scans: object = None  # Scans, when every radar gives scan_period_s and one window_s
+
+    def require_scans(self):
+        """The scenario's `Scans`, or a clear error saying which keys are missing."""
+        if self.scans is None:
+            raise ScenarioError(f"{self.path or self.name}: a real schedule needs scan_period_s and window_s for "
+                                "every radar, with the same window_s")  # fmt: skip
+        return self.scans
 
 
 def _is_box(v) -> bool:
@@ -204,7 +213,21 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         map=_parse_table(data, "map", _MAP_KEYS, source, scene.names),
         study=_parse_table(data, "study", _STUDY_KEYS, source, scene.names),
         plane=plane, heights_m=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64),
+        scans=_scans(radars),
     )  # fmt: skip
+
+
+def _scans(radars):
+    from ._grid import Scans
+
+    if not all("scan_period_s" in r and "window_s" in r for r in radars):
+        return None
+    windows = {r["window_s"] for r in radars}
+    if len(windows) != 1:
+        return None
+    return Scans(np.array([r["scan_period_s"] for r in radars], float), float(windows.pop()),
+                 np.array([r.get("phase_s", 0.0) for r in radars], float),
+                 np.array([r.get("p_detect", 1.0) for r in radars], float))  # fmt: skip
 
 
 def _check_radar(radar: dict, where: str) -> None:
@@ -230,6 +253,8 @@ def _check_radar(radar: dict, where: str) -> None:
         raise ScenarioError(f"{where}: missing position: give x_km and y_km (km on the plane), "
                             "or lat_deg and lon_deg (WGS84)")  # fmt: skip
     timing = {"scan_period_s", "window_s", "p_detect"} & set(radar)
+    if "phase_s" in radar and "scan_period_s" not in radar:
+        raise ScenarioError(f"{where}: key 'phase_s' needs 'scan_period_s' too")
     if "n" in radar and timing:
         raise ScenarioError(f"{where}: give either n, or scan_period_s and window_s (and p_detect), not both")
     if radar.get("max_range_km", math.inf) <= radar.get("min_range_km", 0.0):

@@ -18,6 +18,7 @@ import jax
 import jax.random as jr
 import numpy as np
 
+from ._earth import slant_range
 from ._plots import Plots
 from ._scene import Scene
 from ._tracks import Track
@@ -106,6 +107,7 @@ def simulate(
     outlier_probability: float = 0.0,
     outlier_range_km: float = 2.0,
     outlier_azimuth_deg: float = 2.0,
+    altitude=None,
 ) -> tuple[Plots, Truth]:
     """Simulate the plots of every radar of `scene` on every track.
 
@@ -121,6 +123,9 @@ def simulate(
     - `t_start`, `t_end`: only plots within this window, s.
     - `outlier_probability`: chance that a plot is a gross error, offset by 1–2 × `outlier_range_km`
       in range and 1–2 × `outlier_azimuth_deg` in azimuth, random signs.
+    - `altitude`: the aircraft's altitude, km (one value, or one per track): the radars then
+      measure slant ranges from their antenna heights (`scene.height`) over the curved Earth
+      (`azacc.slant_range`), and the plots carry the altitude. None: ranges on the plane.
 
     **Returns:**
 
@@ -157,7 +162,15 @@ def simulate(
     w = np.asarray(jr.normal(kr, (n, 2)))
     sr = np.asarray(scene.sigma_range, dtype=np.float64)[k]
     sa = np.asarray(scene.sigma_azimuth, dtype=np.float64)[k]
-    rng = true_range + sr * w[:, 0]
+    if altitude is not None:
+        alt = np.broadcast_to(np.asarray(altitude, np.float64), (len(tracks),))
+        if not (np.isfinite(alt).all() and (alt >= 0).all()):
+            raise ValueError("altitude must be finite and ≥ 0 km")
+        alt = alt[ac]
+        measured = np.asarray(slant_range(true_range, np.asarray(scene.height, np.float64)[k], alt))
+    else:
+        measured = true_range
+    rng = measured + sr * w[:, 0]
     az = azimuth_of(d) + biases[k] + sa * w[:, 1]
     outlier = np.asarray(jr.uniform(ko, (n,))) < outlier_probability
     mag = 1 + np.asarray(jr.uniform(ka, (n, 2)))
@@ -171,5 +184,5 @@ def simulate(
         return a[keep][order]
 
     plots = Plots(pick(t), pick(k), np.maximum(pick(rng), 0.0), pick(az) % TWO_PI, pick(ac), scene.names,
-                  tuple(str(i + 1) for i in range(len(tracks))))  # fmt: skip
+                  tuple(str(i + 1) for i in range(len(tracks))), altitude=None if altitude is None else pick(alt))  # fmt: skip
     return plots, Truth(biases.copy(), pick(true), pick(outlier), tracks)

@@ -1,5 +1,6 @@
 """The `azacc` command line. It sits at the edge: it imports the core, never the reverse."""
 
+import dataclasses
 import argparse
 import sys
 import time
@@ -38,6 +39,11 @@ def _parser() -> argparse.ArgumentParser:
                    "padded; the built-in scenario's is the paper's -100 300 -100 500)")  # fmt: skip
     m.add_argument("--step", type=float, metavar="KM",
                    help="grid spacing, km (default: [map] step_km, else about 1/500 of the extent)")
+    m.add_argument("--schedule", choices=["balanced", "exact"], default="balanced",
+                   help="balanced: the closed form (8); exact: eq. (5) for the radars' real scan instants "
+                   "(needs scan_period_s and window_s in the scenario)")  # fmt: skip
+    m.add_argument("--graticule", action=argparse.BooleanOptionalAction, default=True,
+                   help="draw latitude/longitude lines on maps of geodetic scenarios (default: on)")
     m.add_argument("--flight-level", type=float, metavar="FL",
                    help="target flight level (hundreds of feet) for the radar horizon; default: no horizon limit")
     m.add_argument("--save-grid", metavar="FILE", help="also write the numbers: FILE.npz (NumPy) or FILE.nc (NetCDF, xarray)")
@@ -94,6 +100,9 @@ def _parser() -> argparse.ArgumentParser:
     simp.add_argument("--bias", action="append", default=[], metavar="NAME=DEG",
                       help="true bias of a radar, degrees (repeatable); others are drawn from N(0, 0.1°)")  # fmt: skip
     simp.add_argument("--outliers", type=float, default=0.0, metavar="P", help="probability that a plot is a gross error (default: 0)")
+    simp.add_argument("--flight-level", type=float, metavar="FL",
+                      help="aircraft flight level: the radars then measure slant ranges over the curved Earth, and "
+                      "the CSV gets an altitude_m column (default: ground ranges on the plane)")  # fmt: skip
 
     est = sub.add_parser("estimate", help="estimate the radars' biases from a plot CSV file",
                          description="Estimate every radar's azimuth bias from plots by nonlinear least "
@@ -101,6 +110,9 @@ def _parser() -> argparse.ArgumentParser:
     est.add_argument("plots", metavar="PLOTS.csv", help="plot file: time_s, radar, range_m, azimuth_deg[, aircraft]")
     est.add_argument("--scenario", metavar="FILE.toml", help="scenario file naming the radars (default: built-in Novosibirsk)")
     est.add_argument("--json", action="store_true", help='print {"biases": {"NAME": {"bias_deg": ..., "std_deg": ...}}}')
+    est.add_argument("--flight-level", type=float, metavar="FL",
+                     help="the ranges are slant ranges of aircraft at this flight level (for files without an "
+                     "altitude_m column)")  # fmt: skip
     est.add_argument("--leg-duration", type=float, metavar="S",
                      help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)")  # fmt: skip
     est.add_argument("--gate", type=float, default=1e-4, metavar="P",
@@ -179,6 +191,15 @@ def _fmt(value: float, unit: str) -> str:
     return f"{value:.4g} {unit}"
 
 
+def _altitude_km(flight_level: float | None) -> float | None:
+    """--flight-level (hundreds of feet) in km, or None."""
+    if flight_level is None:
+        return None
+    if not (np.isfinite(flight_level) and flight_level >= 0):
+        raise CLIError(f"--flight-level must be ≥ 0, got {flight_level:g}")
+    return flight_level * 100 * 0.3048 / 1000
+
+
 def _run_map(args) -> int:
     _setup_x64()
     from ._criteria import background, background_k
@@ -201,14 +222,11 @@ def _run_map(args) -> int:
 
     total = x.size * y.size
     start = time.perf_counter()
-    altitude = None
-    if args.flight_level is not None:
-        if not (np.isfinite(args.flight_level) and args.flight_level >= 0):
-            raise CLIError(f"--flight-level must be ≥ 0, got {args.flight_level:g}")
-        altitude = args.flight_level * 100 * 0.3048 / 1000  # FL: hundreds of feet; km
+    altitude = _altitude_km(args.flight_level)
+    scans = scenario.require_scans() if args.schedule == "exact" else None
     with _grid_progress() as progress:
         grid = evaluate_grid(scene, x, y, per_radar=radar is not None or bool(args.save_grid), altitude=altitude,
-                             progress=progress)  # fmt: skip
+                             scans=scans, progress=progress)  # fmt: skip
     elapsed = time.perf_counter() - start
     values = grid.criterion(radar)
     finite = np.isfinite(values)
@@ -222,10 +240,11 @@ def _run_map(args) -> int:
     worst = float(values[iy, ix])
     zone = finite & (values <= 1.01 * best)
 
-    title = f"{label}, {scenario.name}: balanced schedules, eq. (8)"
+    title = f"{label}, {scenario.name}: " + ("real scan schedule, eq. (5)" if scans else "balanced schedules, eq. (8)")
     if args.flight_level is not None:
         title += f", FL{args.flight_level:g}"
-    _save(plot_map(grid, radar, unit=unit, title=title), out, "--out")
+    graticule = args.graticule and scenario.plane is not None
+    _save(plot_map(grid, radar, unit=unit, title=title, plane=scenario.plane if graticule else None), out, "--out")
     if args.save_grid:
         try:
             grid.save(args.save_grid, unit=unit)
@@ -237,6 +256,18 @@ def _run_map(args) -> int:
     print(f"  min {label}: {_fmt(from_rad(best, unit), unit)} at ({bx:g}, {by:g}) km")
     print(f"  max {label}: {_fmt(from_rad(worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
     print(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
+    if scans is not None:
+        from .plotting import plot_difference
+
+        closed_grid = evaluate_grid(scene, x, y, per_radar=radar is not None, altitude=altitude)
+        closed = closed_grid.criterion(radar)
+        both = finite & np.isfinite(closed)
+        diff = np.abs(values[both] / closed[both] - 1)
+        diff_out = out.with_name(out.stem + "_difference.png")
+        _save(plot_difference(grid, closed_grid, radar, title=f"{label}, {scenario.name}: real schedule (5) "
+                              "against balanced (8)"), diff_out, "--out")  # fmt: skip
+        print(f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
+              f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}")  # fmt: skip
     if grid.visible is None:
         print(f"  background floor: {_fmt(from_rad(floor, unit), unit)} "
               f"(min is {100 * (best / floor - 1):.2f} % above it)")  # fmt: skip
@@ -260,9 +291,30 @@ def _setup_x64():
     # J varies by a few per cent across a map and the design objectives by less: float64 keeps
     # every digit (float32's error bound is in the README).
     jax.config.update("jax_enable_x64", True)
+    _compilation_cache(jax)
     import matplotlib
 
     matplotlib.use("Agg")  # files only, never a window
+
+
+def _compilation_cache(jax) -> None:
+    """JAX's persistent compilation cache for the command line: the second run of a command
+    skips XLA compilation. In $AZACC_COMPILATION_CACHE (a directory; "0" switches it off), else
+    in the user's cache directory ($XDG_CACHE_HOME or ~/.cache)/azacc/jax."""
+    import os
+
+    where = os.environ.get("AZACC_COMPILATION_CACHE")
+    if where == "0":
+        return
+    if where is None:
+        where = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "azacc" / "jax")
+    try:
+        Path(where).mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # a read-only home: run without the cache
+    jax.config.update("jax_compilation_cache_dir", where)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
 
 
 def _pick(option, study: dict, key: str, default=None):
@@ -516,7 +568,8 @@ def _run_simulate(args) -> int:
     # Radars do not start their scans together: spread the phases over one period.
     sensors = Sensors.make(scene, scan_period=args.scan_period, phase=args.scan_period * np.arange(scene.num_radars) / scene.num_radars,
                            p_detect=args.p_detect, max_range=args.max_range)  # fmt: skip
-    plots, truth = simulate(k_sim, scene, tracks, biases, sensors, outlier_probability=args.outliers)
+    altitude = _altitude_km(args.flight_level)
+    plots, truth = simulate(k_sim, scene, tracks, biases, sensors, outlier_probability=args.outliers, altitude=altitude)
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
     try:
         plots.to_csv(out)
@@ -555,6 +608,11 @@ def _run_estimate(args) -> int:
     if not 0 < args.gate < 1:
         raise CLIError(f"--gate must lie in (0, 1), got {args.gate:g}")
     plots = read_plots(args.plots, scene.names)
+    altitude = _altitude_km(args.flight_level)
+    if altitude is not None:
+        if plots.altitude is not None:
+            raise CLIError(f"{args.plots} has an altitude_m column: drop --flight-level (or the column)")
+        plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
     result = estimate_biases(plots, scene, leg_duration=args.leg_duration, gate_probability=args.gate)
     if args.json:
         print(json.dumps({"biases": {n: {"bias_deg": math.degrees(b), "std_deg": math.degrees(s)}

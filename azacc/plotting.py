@@ -15,7 +15,7 @@ from matplotlib.patches import Patch
 from ._grid import GridMap
 from ._units import from_rad
 
-__all__ = ["plot_map", "plot_convergence", "plot_design", "criterion_label"]
+__all__ = ["plot_map", "plot_difference", "plot_convergence", "plot_design", "criterion_label", "draw_graticule"]
 
 
 def criterion_label(radar: str | None) -> str:
@@ -32,6 +32,7 @@ def plot_map(
     levels: int = 20,
     upper_percentile: float = 90.0,
     label: str | None = None,
+    plane=None,
     ax: Axes | None = None,
 ) -> Figure:
     """Filled contours of J (or J_k of `radar`) with the radars marked and named.
@@ -49,6 +50,8 @@ def plot_map(
     - `levels`: number of colour levels.
     - `upper_percentile`: percentile of the finite values at the top of the colour scale.
     - `label`: the quantity's name on the colour bar (default: the criterion's).
+    - `plane`: a `TangentPlane` (geodetic scenarios): draws a latitude/longitude graticule over
+      the km axes (`draw_graticule`).
     - `ax`: axes to draw into; a new figure by default.
 
     **Returns:**
@@ -91,13 +94,100 @@ def plot_map(
         handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label="seen by < 2 radars"))
     if not (finite | (few if few is not None else False)).all():
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=len(handles), frameon=False)
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=len(handles) if len(handles) <= 3 else 2,  # fmt: skip
+              frameon=False)
     ax.set_xlim(grid.x[0], grid.x[-1])
     ax.set_ylim(grid.y[0], grid.y[-1])
     ax.set_aspect("equal")
     ax.set_xlabel("x (east), km")
     ax.set_ylabel("y (north), km")
     ax.set_title(title if title is not None else criterion_label(name))
+    if plane is not None:
+        draw_graticule(ax, plane)
+    return fig
+
+
+def _graticule_step(span_deg: float) -> float:
+    for step in (0.1, 0.2, 0.25, 0.5, 1, 2, 5, 10, 15, 30):
+        if span_deg / step <= 8:
+            return step
+    return 30.0
+
+
+def draw_graticule(ax: Axes, plane, *, color: str = "white") -> None:
+    """Parallels and meridians of the WGS84 ellipsoid, projected on the tangent `plane`, over the
+    km axes of `ax` (labelled at the axes' edges). A round step gives about 4–8 lines each way."""
+    x0, x1 = ax.get_xlim()
+    y0, y1 = ax.get_ylim()
+    edge = np.linspace(0, 1, 41)
+    frame = np.concatenate([np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y0)], -1),
+                            np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y1)], -1),
+                            np.stack([np.full_like(edge, x0), y0 + (y1 - y0) * edge], -1),
+                            np.stack([np.full_like(edge, x1), y0 + (y1 - y0) * edge], -1),
+                            [[(x0 + x1) / 2, (y0 + y1) / 2]]])  # fmt: skip
+    lat, lon = plane.to_geodetic(frame)
+    lat_lo, lat_hi, lon_lo, lon_hi = lat.min(), lat.max(), lon.min(), lon.max()
+    style = dict(color=color, lw=0.6, alpha=0.7, ls="--")
+    fine = np.linspace(0, 1, 200)
+    step = _graticule_step(lat_hi - lat_lo)
+    for value in np.arange(np.ceil(lat_lo / step) * step, lat_hi, step):
+        line = plane.to_plane(np.full_like(fine, value), lon_lo + (lon_hi - lon_lo) * fine)
+        ax.plot(line[:, 0], line[:, 1], **style)
+        inside = (line[:, 0] >= x0) & (line[:, 0] <= x1) & (line[:, 1] >= y0) & (line[:, 1] <= y1)
+        if inside.any():
+            i = np.flatnonzero(inside)[0]
+            ax.annotate(f"{value:g}°N" if value >= 0 else f"{-value:g}°S", line[i], fontsize=8, color=color,
+                        xytext=(3, 3), textcoords="offset points")  # fmt: skip
+    step = _graticule_step(lon_hi - lon_lo)
+    for value in np.arange(np.ceil(lon_lo / step) * step, lon_hi, step):
+        line = plane.to_plane(lat_lo + (lat_hi - lat_lo) * fine, np.full_like(fine, value))
+        ax.plot(line[:, 0], line[:, 1], **style)
+        inside = (line[:, 0] >= x0) & (line[:, 0] <= x1) & (line[:, 1] >= y0) & (line[:, 1] <= y1)
+        if inside.any():
+            i = np.flatnonzero(inside)[0]
+            east = ((value + 180) % 360) - 180
+            ax.annotate(f"{east:g}°E" if east >= 0 else f"{-east:g}°W", line[i], fontsize=8, color=color,
+                        xytext=(3, 3), textcoords="offset points")  # fmt: skip
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+
+
+def plot_difference(
+    exact: GridMap,
+    reference: GridMap,
+    radar: str | int | None = None,
+    *,
+    title: str | None = None,
+    ax: Axes | None = None,
+) -> Figure:
+    """Relative difference exact / reference − 1 of J (or J_k), in %, on a diverging colour scale
+    symmetric about 0: for example the real scan schedule (eq. 5) against the balanced closed
+    form (8). Points where either is infinite are grey."""
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
+    else:
+        fig = ax.figure
+    a, b = exact.criterion(radar), reference.criterion(radar)
+    both = np.isfinite(a) & np.isfinite(b)
+    if not both.any():
+        raise ValueError("the criterion is infinite over the whole map in one of the grids")
+    diff = np.where(both, 100 * (a / np.where(both, b, 1) - 1), np.nan)
+    top = max(float(np.nanpercentile(np.abs(diff), 99.5)), 1e-12)
+    ax.set_facecolor("0.75")
+    mesh = ax.pcolormesh(exact.x, exact.y, np.ma.masked_invalid(diff), cmap="RdBu_r", vmin=-top, vmax=top,
+                         shading="nearest")  # fmt: skip
+    name = exact.names[radar] if isinstance(radar, int) else radar
+    cbar = fig.colorbar(mesh, ax=ax, shrink=0.85, extend="both")
+    cbar.set_label(f"{criterion_label(name)}: exact / closed form − 1, %")
+    ax.plot(exact.positions[:, 0], exact.positions[:, 1], "^", color="red", mec="black", ms=9)
+    for (px, py), radar_name in zip(exact.positions, exact.names):
+        ax.annotate(radar_name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold")
+    ax.set_xlim(exact.x[0], exact.x[-1])
+    ax.set_ylim(exact.y[0], exact.y[-1])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (east), km")
+    ax.set_ylabel("y (north), km")
+    ax.set_title(title if title is not None else f"{criterion_label(name)}: real schedule against balanced")
     return fig
 
 

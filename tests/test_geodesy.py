@@ -120,3 +120,46 @@ def test_cli_maps_the_geodetic_scenario(tmp_path):
     path.write_text(_geo(count="scan_period_s = 5.0\nwindow_s = 300.0\np_detect = 0.9"))
     assert main(["map", "--scenario", str(path), "--out", str(tmp_path / "g.png"), "--step", "5"]) == 0
     assert math.isfinite(float(azacc.J(read_scenario(path).scene, np.array([10.0, 10.0]))))
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        (_geo(b="lat_deg = 95.0\nlon_deg = 84.0"), "key 'lat_deg' must be a number in"),
+        (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nx_km = 3.0\ny_km = 1.0"), "not both"),
+        (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nmax_range_km = 10.0\nmin_range_km = 20.0"), "max_range_km"),
+        (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nheight_m = -3.0"), "key 'height_m' must be a number ≥ 0"),
+        (_geo(count="scan_period_s = 5.0\nwindow_s = 300.0\np_detect = 0.0"), "key 'p_detect' must be a number in"),
+    ],
+)
+def test_cli_bad_geodetic_files_exit_2_with_one_line(tmp_path, capsys, text, match):
+    from azacc.cli import main
+
+    path = write(tmp_path, text)
+    assert main(["map", "--scenario", str(path), "--out", str(tmp_path / "m.png")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert match in err and str(path) in err and "\n" not in err and "Traceback" not in err
+
+
+def test_graticule_draws_parallels_and_meridians_through_the_sites():
+    import matplotlib.pyplot as plt
+
+    from azacc.plotting import plot_map
+
+    scenario = azacc.scenarios.builtin("west_siberia")
+    x, y = np.linspace(-250, 350, 61), np.linspace(-250, 450, 71)
+    grid = azacc.evaluate_grid(scenario.scene, x, y, per_radar=False)
+    fig = plot_map(grid, plane=scenario.plane)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.texts]
+    assert "55°N" in labels and "84°E" in labels
+    # The 55°N parallel passes within the projection's accuracy of a point at 55°N.
+    lat55 = [line for line in ax.lines if len(line.get_xdata()) == 200]
+    point = np.asarray(scenario.plane.to_plane(55.0, 84.0)).reshape(2)
+    gaps = []
+    for line in lat55:
+        xs, ys = line.get_xdata(), line.get_ydata()
+        spacing = np.max(np.hypot(np.diff(xs), np.diff(ys)))
+        gaps.append(np.min(np.hypot(xs - point[0], ys - point[1])) / spacing)
+    assert min(gaps) <= 0.5 + 1e-9  # within half a vertex spacing: the point lies on the drawn parallel
+    plt.close(fig)

@@ -2,49 +2,125 @@
 
 After D. A. Bedin, "Analysis of the estimation accuracy of azimuth systematic errors for a system
 of radars". See the README for units and conventions.
+
+The public names are loaded on first use (PEP 562 module `__getattr__`): `import azacc` is
+cheap, and a command that maps J never imports the optimisers or the estimators.
 """
 
+import importlib
 import importlib.metadata
+from typing import TYPE_CHECKING
 
-from . import scenarios as scenarios
-from ._covariance import bias_covariance as bias_covariance
-from ._covariance import bias_covariance_scans as bias_covariance_scans
-from ._covariance import bias_covariance_schedule as bias_covariance_schedule
-from ._criteria import J as J
-from ._criteria import J_k as J_k
-from ._criteria import background as background
-from ._criteria import background_k as background_k
-from ._covariance import horizon_range as horizon_range
-from ._design import SitesResult as SitesResult
-from ._design import ZoneResult as ZoneResult
-from ._design import optimise_sites as optimise_sites
-from ._design import optimise_zone as optimise_zone
-from ._design import site_landscape as site_landscape
-from ._earth import ground_range as ground_range
-from ._earth import slant_range as slant_range
-from ._estimate import BiasEstimate as BiasEstimate
-from ._estimate import SegmentEstimate as SegmentEstimate
-from ._estimate import estimate_biases as estimate_biases
-from ._estimate import estimate_segment as estimate_segment
-from ._grid import GridMap as GridMap
-from ._grid import Scans as Scans
-from ._grid import evaluate_grid as evaluate_grid
-from ._scenario import ScenarioError as ScenarioError
-from ._scenario import load_scenario as load_scenario
-from ._objectives import region_objective as region_objective
-from ._plots import PlotFileError as PlotFileError
-from ._plots import Plots as Plots
-from ._plots import read_plots as read_plots
-from ._scene import Scene as Scene
-from ._sensitivity import Sensitivities as Sensitivities
-from ._sensitivity import sensitivities as sensitivities
-from ._simulate import Sensors as Sensors
-from ._simulate import Truth as Truth
-from ._simulate import simulate as simulate
-from ._tracks import Track as Track
-from ._units import from_rad as from_rad
-from ._units import to_rad as to_rad
-from ._validate import Validation as Validation
-from ._validate import validate as validate
+# public name -> the module that defines it
+_EXPORTS = {
+    "background": "._criteria",
+    "background_k": "._criteria",
+    "bias_covariance": "._covariance",
+    "bias_covariance_scans": "._covariance",
+    "bias_covariance_schedule": "._covariance",
+    "BiasEstimate": "._estimate",
+    "estimate_biases": "._estimate",
+    "estimate_segment": "._estimate",
+    "evaluate_grid": "._grid",
+    "from_rad": "._units",
+    "GridMap": "._grid",
+    "ground_range": "._earth",
+    "horizon_range": "._covariance",
+    "J": "._criteria",
+    "J_k": "._criteria",
+    "load_scenario": "._scenario",
+    "optimise_sites": "._design",
+    "optimise_zone": "._design",
+    "PlotFileError": "._plots",
+    "Plots": "._plots",
+    "read_plots": "._plots",
+    "region_objective": "._objectives",
+    "Scans": "._grid",
+    "ScenarioError": "._scenario",
+    "scenarios": ".scenarios",
+    "Scene": "._scene",
+    "SegmentEstimate": "._estimate",
+    "Sensitivities": "._sensitivity",
+    "sensitivities": "._sensitivity",
+    "Sensors": "._simulate",
+    "simulate": "._simulate",
+    "site_landscape": "._design",
+    "SitesResult": "._design",
+    "slant_range": "._earth",
+    "stack_scenes": "._sweep",
+    "stream_grid": "._store",
+    "StreamedGrid": "._store",
+    "Sweep": "._sweep",
+    "sweep": "._sweep",
+    "to_rad": "._units",
+    "Track": "._tracks",
+    "Truth": "._simulate",
+    "validate": "._validate",
+    "Validation": "._validate",
+    "ZoneResult": "._design",
+}
 
+__all__ = sorted(_EXPORTS)
 __version__ = importlib.metadata.version("azacc")
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'azacc' has no attribute {name!r}")
+    loaded = importlib.import_module(module, __name__)
+    value = loaded if module == "." + name else getattr(loaded, name)
+    globals()[name] = value  # later lookups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))
+
+
+if TYPE_CHECKING:
+    from . import scenarios as scenarios
+    from ._covariance import bias_covariance as bias_covariance
+    from ._covariance import bias_covariance_scans as bias_covariance_scans
+    from ._covariance import bias_covariance_schedule as bias_covariance_schedule
+    from ._criteria import J as J
+    from ._criteria import J_k as J_k
+    from ._criteria import background as background
+    from ._criteria import background_k as background_k
+    from ._covariance import horizon_range as horizon_range
+    from ._design import SitesResult as SitesResult
+    from ._design import ZoneResult as ZoneResult
+    from ._design import optimise_sites as optimise_sites
+    from ._design import optimise_zone as optimise_zone
+    from ._design import site_landscape as site_landscape
+    from ._earth import ground_range as ground_range
+    from ._earth import slant_range as slant_range
+    from ._estimate import BiasEstimate as BiasEstimate
+    from ._estimate import SegmentEstimate as SegmentEstimate
+    from ._estimate import estimate_biases as estimate_biases
+    from ._estimate import estimate_segment as estimate_segment
+    from ._grid import GridMap as GridMap
+    from ._grid import Scans as Scans
+    from ._grid import evaluate_grid as evaluate_grid
+    from ._scenario import ScenarioError as ScenarioError
+    from ._scenario import load_scenario as load_scenario
+    from ._objectives import region_objective as region_objective
+    from ._plots import PlotFileError as PlotFileError
+    from ._plots import Plots as Plots
+    from ._plots import read_plots as read_plots
+    from ._scene import Scene as Scene
+    from ._store import StreamedGrid as StreamedGrid
+    from ._store import stream_grid as stream_grid
+    from ._sensitivity import Sensitivities as Sensitivities
+    from ._sensitivity import sensitivities as sensitivities
+    from ._simulate import Sensors as Sensors
+    from ._simulate import Truth as Truth
+    from ._simulate import simulate as simulate
+    from ._sweep import Sweep as Sweep
+    from ._sweep import stack_scenes as stack_scenes
+    from ._sweep import sweep as sweep
+    from ._tracks import Track as Track
+    from ._units import from_rad as from_rad
+    from ._units import to_rad as to_rad
+    from ._validate import Validation as Validation
+    from ._validate import validate as validate

@@ -121,6 +121,7 @@ def optimise_zone(
     altitude=None,
     transition: float | None = None,
     progress: ProgressFn | None = None,
+    devices=None,
 ) -> ZoneResult:
     """The point of a box where J (or one radar's J_k) is smallest: where to observe.
 
@@ -137,6 +138,7 @@ def optimise_zone(
       visibility edges of width `transition` (default `DEFAULT_TRANSITION_KM`) so that gradients
       exist; values are reported with sharp coverage.
     - `progress`: called as `progress(steps, max_steps, best_normalised_value)`.
+    - `devices`: split the starts over these devices (`jax.sharding`; default: `jax.local_devices()`).
 
     **Returns:**
 
@@ -152,7 +154,7 @@ def optimise_zone(
     problem = _ZoneProblem(scene, jnp.asarray(b, dtype), criterion_floor(scene, k), k, smooth_cover)
     x0 = jnp.asarray(_lattice_starts(b, starts, key), dtype)
     solved = multistart_minimise(_zone_fn, box_to_unconstrained(x0, problem.bounds), problem,
-                                 max_steps=max_steps, progress=progress)  # fmt: skip
+                                 max_steps=max_steps, progress=progress, devices=devices)  # fmt: skip
     bj = problem.bounds
     floor = problem.floor
     points = np.asarray(unconstrained_to_box(solved.y, bj))
@@ -221,6 +223,7 @@ def optimise_sites(
     altitude=None,
     transition: float | None = None,
     progress: ProgressFn | None = None,
+    devices=None,
 ) -> SitesResult:
     """Move some radars inside a box so that the aggregate of J over a region is smallest.
 
@@ -242,6 +245,7 @@ def optimise_sites(
       the first start when they are feasible) or, with a `jax.random` key, uniform draws.
     - `max_steps`: BFGS steps per start. `altitude`, `transition`, `progress`: as for
       `optimise_zone`.
+    - `devices`: split the starts over these devices (default: `jax.local_devices()`).
 
     **Returns:**
 
@@ -268,7 +272,7 @@ def optimise_sites(
     )  # fmt: skip
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     u0 = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
-    solved = multistart_minimise(_sites_fn, u0, problem, max_steps=max_steps, progress=progress)
+    solved = multistart_minimise(_sites_fn, u0, problem, max_steps=max_steps, progress=progress, devices=devices)
     sites = np.asarray(unconstrained_to_box(solved.y, problem.bounds))  # (S, n_mov, 2)
     values = np.asarray(_sites_report(solved.y, problem))
     floor = problem.floor

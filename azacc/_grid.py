@@ -1,18 +1,20 @@
 """J and J_k over the mesh of two coordinate axes, evaluated tile by tile in bounded memory."""
 
 import dataclasses
+import math
 from collections.abc import Callable
 from pathlib import Path
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from typing import NamedTuple
-
-from ._covariance import Coverage, _bias_covariance_scans, _visibility, diagonal_flat, trace_flat
+from ._covariance import (Coverage, _bias_covariance_scans, _radar_loop, _visibility, diagonal_flat, horizon_range,
+                          trace_flat)  # fmt: skip
 from ._scene import Scene
+from ._sharding import batch_sharding, constrain, shard_count
 from ._units import from_rad
 
 DEFAULT_TILE_POINTS = 1 << 20
@@ -114,31 +116,46 @@ def _write_netcdf(path, data, names, positions, unit):
             var.units = units
 
 
-def _tile_points(xpad, ypad, c0, r0, width: int, rows: int):
+def _tile_points(xpad, ypad, c0, r0, width: int, rows: int, sharding):
     xs = jax.lax.dynamic_slice_in_dim(xpad, c0, width)
     ys = jax.lax.dynamic_slice_in_dim(ypad, r0, rows)
     px = jnp.broadcast_to(xs[None, :], (rows, width)).reshape(-1)
     py = jnp.broadcast_to(ys[:, None], (rows, width)).reshape(-1)
-    return px, py
+    return constrain(px, sharding), constrain(py, sharding)
+
+
+def _tile_scene(scene: Scene, view):
+    """The radars of `view` = (index (B,), active (B,)): the tile's radars in view, padded to B with
+    inactive copies that see nothing (min_range = inf). None: the whole scene."""
+    if view is None:
+        return scene
+    idx, active = view
+    pick = lambda a: a[idx]  # noqa: E731
+    return Scene(pick(scene.positions), pick(scene.sigma_range), pick(scene.sigma_azimuth), pick(scene.n),
+                 names=tuple(f"_{i}" for i in range(idx.shape[0])), max_range=pick(scene.max_range),
+                 min_range=jnp.where(active, pick(scene.min_range), jnp.inf), height=pick(scene.height))  # fmt: skip
 
 
 # One jitted function per output: XLA:CPU runs a single-output fusion several times faster than
 # one with two outputs, so J and J_k are separate calls (J costs a tenth of J_k).
-# c0, r0 are arrays (traced), width, rows Python ints (static): one compile for all tiles.
+# c0, r0 and the view are arrays (traced), width, rows Python ints and the sharding static: one
+# compile for all tiles.
 @eqx.filter_jit
-def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
-    return jnp.sqrt(trace_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows), cover)).reshape(rows, width)
-
-
-@eqx.filter_jit
-def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
-    variances = diagonal_flat(scene, *_tile_points(xpad, ypad, c0, r0, width, rows), cover)
-    return jnp.sqrt(variances).reshape(rows, width, scene.num_radars)
+def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding):
+    points = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
+    return jnp.sqrt(trace_flat(_tile_scene(scene, view), *points, cover)).reshape(rows, width)
 
 
 @eqx.filter_jit
-def _tile_scans(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover):
-    px, py = _tile_points(xpad, ypad, c0, r0, width, rows)
+def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding):
+    sub = _tile_scene(scene, view)
+    variances = diagonal_flat(sub, *_tile_points(xpad, ypad, c0, r0, width, rows, sharding), cover)
+    return jnp.sqrt(variances).reshape(rows, width, sub.num_radars)
+
+
+@eqx.filter_jit
+def _tile_scans(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover, sharding):
+    px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
     cov = _bias_covariance_scans(scene, jnp.stack([px, py], -1), *scans, cover)
     var = jnp.diagonal(cov, axis1=-2, axis2=-1)
     seen = jnp.isfinite(var)
@@ -147,11 +164,156 @@ def _tile_scans(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, 
 
 
 @eqx.filter_jit
-def _tile_visible(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover):
-    px, py = _tile_points(xpad, ypad, c0, r0, width, rows)
-    seen = [_visibility(scene, k, (px - scene.positions[k, 0]) ** 2 + (py - scene.positions[k, 1]) ** 2, cover) > 0
-            for k in range(scene.num_radars)]  # fmt: skip
-    return sum(s.astype(jnp.int32) for s in seen).reshape(rows, width)
+def _tile_visible(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding):
+    px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
+    sub = _tile_scene(scene, view)
+
+    def body(k, count):
+        r2 = (px - sub.positions[k, 0]) ** 2 + (py - sub.positions[k, 1]) ** 2
+        # "Sees" means inside the nominal edges: v ≥ 1/2 (with a smooth edge v never reaches 0).
+        return count + (_visibility(sub, k, r2, cover) >= 0.5).astype(jnp.int32)
+
+    return _radar_loop(sub, body, jnp.zeros(px.shape, jnp.int32)).reshape(rows, width)
+
+
+def reach(scene: Scene, cover: Coverage) -> np.ndarray:
+    """How far each radar can see, (M,) km (inf: unlimited): its maximum range, the radar horizon
+    at the cover's altitude, plus 40 transition widths (where a smooth edge has fallen below
+    e⁻⁴⁰, under float64 rounding)."""
+    limit = np.asarray(scene.max_range, np.float64)
+    if cover.altitude is not None:
+        limit = np.minimum(limit, np.asarray(horizon_range(scene, cover.altitude), np.float64))
+    return limit + 40 * cover.transition
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """How a grid is cut: tiles of `rows` × `width` points, the radars each tile needs (`views`,
+    (T, B) indices and activity, or None for all), and the device sharding of a tile."""
+
+    tiles: list
+    width: int
+    rows: int
+    views: tuple | None
+    sharding: object
+
+
+def _plan(scene: Scene, x, y, tile_points: int, cover: Coverage, cull: bool, devices) -> _Plan:
+    n_dev = shard_count(batch_sharding(devices))
+    far = reach(scene, cover)
+    if cull:
+        side = max(1, math.isqrt(tile_points))  # square tiles: small boxes see few radars
+        finite = far[np.isfinite(far)]
+        spacing = max(np.ptp(x) / max(x.size - 1, 1), np.ptp(y) / max(y.size - 1, 1))
+        if finite.size and spacing > 0:
+            # About half a typical reach across: a tile then sees the radars around it, not a region's.
+            side = min(side, max(64, int(np.median(finite) / 2 / spacing)))
+        width, rows = min(x.size, side), min(y.size, max(1, tile_points // min(x.size, side)))
+    else:
+        width = min(x.size, tile_points)
+        rows = min(y.size, max(1, tile_points // width))
+    if n_dev > 1 and (rows * width) % n_dev:
+        rows = -(-rows // n_dev) * n_dev  # the padded rows are discarded
+    sharding = batch_sharding(devices) if n_dev > 1 and (rows * width) % n_dev == 0 else None
+    tiles = [(r0, c0) for r0 in range(0, y.size, rows) for c0 in range(0, x.size, width)]
+    views = None
+    m = scene.num_radars
+    if cull and np.isfinite(far).any():
+        pos = np.asarray(scene.positions, np.float64)
+        seen = []
+        for r0, c0 in tiles:
+            x0, x1 = x[c0], x[min(c0 + width, x.size) - 1]
+            y0, y1 = y[r0], y[min(r0 + rows, y.size) - 1]
+            dx = np.maximum(np.maximum(x0 - pos[:, 0], pos[:, 0] - x1), 0)
+            dy = np.maximum(np.maximum(y0 - pos[:, 1], pos[:, 1] - y1), 0)
+            seen.append(np.flatnonzero(np.hypot(dx, dy) <= far))
+        most = max(2, max(len(s) for s in seen))
+        size = 1 << (most - 1).bit_length()  # a power of two: few shapes, one compile per map
+        if size < m:
+            index = np.zeros((len(tiles), size), np.int32)
+            active = np.zeros((len(tiles), size), bool)
+            for t, s in enumerate(seen):
+                index[t, : len(s)], active[t, : len(s)] = s, True
+            views = (index, active)
+    return _Plan(tiles, width, rows, views, sharding)
+
+
+def _evaluate_tiles(scene: Scene, x, y, *, per_radar: bool, tile_points: int, cover: Coverage, scans,
+                    cull: bool, devices, part: tuple[int, int] | None = None):  # fmt: skip
+    """Yield (r0, c0, J, J_k or None, visible or None) for each tile, NumPy, cut to the grid.
+
+    The next tile is dispatched before the current one is copied back, so that the device never
+    waits for the host. `part = (i, count)` takes every count-th tile from the i-th (one process
+    of several)."""
+    dtype = scene.dtype
+    m = scene.num_radars
+    with_coverage = scene.coverage or cover.altitude is not None
+    plan = _plan(scene, x, y, tile_points, cover, cull and with_coverage and scans is None, devices)
+    width, rows = plan.width, plan.rows
+    nxt, nyt = -(-x.size // width), -(-y.size // rows)
+    # Pad the axes to whole tiles (edge values, discarded) so that every tile has one shape: one compile.
+    xpad = jnp.asarray(np.pad(x, (0, nxt * width - x.size), mode="edge"), dtype)
+    ypad = jnp.asarray(np.pad(y, (0, nyt * rows - y.size), mode="edge"), dtype)
+    order = list(range(len(plan.tiles)))
+    if part is not None:
+        order = order[part[0] :: part[1]]
+    if not order:
+        return
+
+    def launch(t):
+        r0, c0 = plan.tiles[t]
+        base = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
+        if scans is not None:
+            j, jk = _tile_scans(*base, scans, cover, plan.sharding)
+            vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
+            return j, jk if per_radar else None, vis
+        view = None if plan.views is None else (jnp.asarray(plan.views[0][t]), jnp.asarray(plan.views[1][t]))
+        args = base + (cover, view, plan.sharding)
+        return (_tile_J(*args), _tile_J_k(*args) if per_radar else None,
+                _tile_visible(*args) if with_coverage else None)  # fmt: skip
+
+    pending = launch(order[0])
+    for i, t in enumerate(order):
+        result = pending
+        if i + 1 < len(order):
+            pending = launch(order[i + 1])
+        r0, c0 = plan.tiles[t]
+        nr, nc = min(rows, y.size - r0), min(width, x.size - c0)
+        j = np.asarray(result[0])[:nr, :nc]
+        jk = None
+        if per_radar:
+            part_k = np.asarray(result[1])[:nr, :nc]
+            if plan.views is None:
+                jk = part_k
+            else:  # back to all M radars: those out of view of the whole tile see none of it
+                index, active = plan.views[0][t], plan.views[1][t]
+                jk = np.full((nr, nc, m), np.inf, dtype)
+                jk[..., index[active]] = part_k[..., active]
+        vis = np.asarray(result[2])[:nr, :nc] if with_coverage else None
+        yield r0, c0, j, jk, vis
+
+
+def _check_axes(x, y, tile_points):
+    x = np.asarray(x, np.float64)
+    y = np.asarray(y, np.float64)
+    if x.ndim != 1 or y.ndim != 1 or x.size == 0 or y.size == 0:
+        raise ValueError(f"x and y must be non-empty 1-D axes (km), got shapes {x.shape} and {y.shape}")
+    if not (np.isfinite(x).all() and np.isfinite(y).all()):
+        raise ValueError("x and y must be finite (km)")
+    if tile_points < 1:
+        raise ValueError(f"tile_points must be ≥ 1, got {tile_points}")
+    return x, y
+
+
+def _prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, transition: float):
+    if scans is None:
+        return None
+    if with_coverage and transition != 0:
+        raise ValueError("real-schedule maps (scans) take sharp coverage edges only: transition must be 0")
+    dtype = scene.dtype
+    period, phase, p_detect = (jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
+                               for v in (scans.scan_period, scans.phase, scans.p_detect))  # fmt: skip
+    return (period, jnp.asarray(scans.window, dtype), phase, p_detect)
 
 
 def evaluate_grid(
@@ -164,79 +326,54 @@ def evaluate_grid(
     altitude=None,
     transition: float = 0.0,
     scans: Scans | None = None,
+    cull: bool = True,
+    devices=None,
     progress: Callable[[int, int], None] | None = None,
 ) -> GridMap:
     """J and J_k (balanced schedules, eq. 8) on the mesh of the axes `x` and `y`.
 
-    The grid is cut into tiles of about `tile_points` points, each one jit-compiled call, so device
-    memory stays bounded whatever the grid size; the host holds only the results (8 bytes a point
-    for J in float64, and 8·M more with `per_radar`).
+    The mesh is evaluated in tiles of about `tile_points` points, so device memory stays bounded
+    however large the grid; tiles are computed on the device while the previous one is copied
+    back. The result lives in host memory (8 bytes a point for J, 8 M more for J_k): for grids
+    beyond memory, `stream_grid` writes the tiles to a Zarr store instead.
 
     **Arguments:**
 
-    - `scene`: the radars.
-    - `x`: (nx,) km, east; `y`: (ny,) km, north.
+    - `scene`: the radars; `x`, `y`: 1-D axes, km.
     - `per_radar`: also compute J_k (default True); False is faster and M+1 times smaller.
     - `tile_points`: points per tile (default 2**20).
     - `altitude`, `transition`: coverage, as for `J` (altitude in km).
     - `scans`: evaluate eq. (5) for the real schedule of rotating radars (`Scans`) instead of the
       balanced closed form (8); ~200× slower (batched small solves); sharp coverage edges.
+    - `cull`: with coverage, each (square) tile considers only the radars that can see some of
+      it (within `reach`), so the cost grows with the radars in view, not with M; exact (radars
+      out of reach contribute nothing). False: every radar at every point.
+    - `devices`: split each tile's points over these devices with `jax.sharding` (default: all
+      of `jax.local_devices()`; one device: no sharding).
     - `progress`: called as `progress(points_done, points_total)` after each tile.
 
     **Returns:**
 
     A `GridMap` with J of shape (ny, nx) and J_k of shape (ny, nx, M), in rad.
     """
-    x = np.asarray(x)
-    y = np.asarray(y)
-    if x.ndim != 1 or y.ndim != 1 or x.size == 0 or y.size == 0:
-        raise ValueError(f"x and y must be non-empty 1-D axes (km), got shapes {x.shape} and {y.shape}")
-    if not (np.isfinite(x).all() and np.isfinite(y).all()):
-        raise ValueError("x and y must be finite (km)")
-    if tile_points < 1:
-        raise ValueError(f"tile_points must be ≥ 1, got {tile_points}")
+    x, y = _check_axes(x, y, tile_points)
     dtype = scene.dtype
-    width = min(x.size, tile_points)
-    rows = min(y.size, max(1, tile_points // width))
-    nxt, nyt = -(-x.size // width), -(-y.size // rows)
-    # Pad the axes to whole tiles (edge values, discarded) so that every tile has one shape: one compile.
-    xpad = jnp.asarray(np.pad(x, (0, nxt * width - x.size), mode="edge"), dtype)
-    ypad = jnp.asarray(np.pad(y, (0, nyt * rows - y.size), mode="edge"), dtype)
     m = scene.num_radars
-    out_j = np.empty((y.size, x.size), dtype)
-    out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
-    if scans is not None:
-        if with_coverage and transition != 0:
-            raise ValueError("real-schedule maps (scans) take sharp coverage edges only: transition must be 0")
-        period, phase, p_detect = (jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
-                                   for v in (scans.scan_period, scans.phase, scans.p_detect))  # fmt: skip
-        scans = (period, jnp.asarray(scans.window, dtype), phase, p_detect)
+    scans = _prepare_scans(scene, scans, with_coverage, transition)
+    out_j = np.empty((y.size, x.size), dtype)
+    out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
-    tiles = [(r0, c0) for r0 in range(0, y.size, rows) for c0 in range(0, x.size, width)]
-
-    def launch(r0, c0):
-        base = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
-        if scans is not None:
-            j, jk = _tile_scans(*base, scans, cover)
-            return j, jk if per_radar else None, _tile_visible(*base, cover) if with_coverage else None
-        args = base + (cover,)
-        return (_tile_J(*args), _tile_J_k(*args) if per_radar else None,
-                _tile_visible(*args) if with_coverage else None)  # fmt: skip
-
-    pending = launch(*tiles[0])
-    for i, (r0, c0) in enumerate(tiles):
-        result = pending
-        if i + 1 < len(tiles):
-            pending = launch(*tiles[i + 1])  # dispatched before this tile is copied back
-        nr, nc = min(rows, y.size - r0), min(width, x.size - c0)
-        out_j[r0 : r0 + nr, c0 : c0 + nc] = np.asarray(result[0])[:nr, :nc]
+    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, per_radar=per_radar, tile_points=tile_points, cover=cover,
+                                              scans=scans, cull=cull, devices=devices):  # fmt: skip
+        nr, nc = j.shape
+        out_j[r0 : r0 + nr, c0 : c0 + nc] = j
         if per_radar:
-            out_k[r0 : r0 + nr, c0 : c0 + nc] = np.asarray(result[1])[:nr, :nc]
+            out_k[r0 : r0 + nr, c0 : c0 + nc] = jk
         if with_coverage:
-            out_v[r0 : r0 + nr, c0 : c0 + nc] = np.asarray(result[2])[:nr, :nc]
+            out_v[r0 : r0 + nr, c0 : c0 + nc] = vis
         done += nr * nc
         if progress is not None:
             progress(done, total)

@@ -16,6 +16,8 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._sharding import batch_sharding, place
+
 ProgressFn = Callable[[int, int, float], None]
 
 
@@ -85,15 +87,19 @@ def multistart_minimise(
     max_steps: int = 200,
     segment: int = 10,
     progress: ProgressFn | None = None,
+    devices=None,
 ) -> MultiStartResult:
     """Minimise the scalar `fn(y, args)` from every start in `y0` (leading axis: starts).
 
     Pass a module-level `fn` and put all data in `args`, so that later solves reuse the
     compilation. `max_steps` is rounded up to a whole number of segments; progress is reported
-    after each segment as `progress(steps_done, max_steps, best_value)`.
+    after each segment as `progress(steps_done, max_steps, best_value)`. The starts are split
+    over `devices` (default: `jax.local_devices()`) when their number divides evenly; every
+    start runs the same steps either way, so the results do not depend on the split.
     """
     solver = default_solver() if solver is None else solver
     max_steps = -(-max_steps // segment) * segment  # whole segments: one compiled shape
+    y0 = place(jnp.asarray(y0), batch_sharding(devices))
     carry = _init(fn, solver, y0, args)
     history = [np.asarray(carry[-1])]
     done_steps = 0

@@ -69,9 +69,9 @@ _RADAR_KEYS = {
     "min_range_km": ("a number ≥ 0 (blind zone, km)", lambda v: _number(v) and v >= 0),
 }
 _REQUIRED = ("name", "sigma_range_m", "sigma_azimuth_deg")
-_PLANE_KEYS = {
-    "lat_deg": ("a number in [-90, 90] (degrees)", lambda v: _number(v) and -90 <= v <= 90),
-    "lon_deg": ("a number in [-180, 360] (degrees)", lambda v: _number(v) and -180 <= v <= 360),
+_PLANE_KEYS = {  # (check, rule), as for [map] and [study]
+    "lat_deg": (lambda v: _number(v) and -90 <= v <= 90, "a number in [-90, 90] (degrees)"),
+    "lon_deg": (lambda v: _number(v) and -180 <= v <= 360, "a number in [-180, 360] (degrees)"),
 }
 
 
@@ -267,16 +267,8 @@ def _check_radar(radar: dict, where: str) -> None:
 
 def _plane(data: dict, radars: list, source: str):
     """The tangent plane: the [plane] table, else the centroid of the geodetic sites; None if none."""
-    table = data.get("plane")
-    if table is not None:
-        if not isinstance(table, dict):
-            raise ScenarioError(f"{source}: 'plane' must be a table, written [plane]")
-        for key, value in table.items():
-            if key not in _PLANE_KEYS:
-                raise ScenarioError(f"{source}: [plane]: unknown key {key!r}; allowed: {', '.join(_PLANE_KEYS)}")
-            rule, ok = _PLANE_KEYS[key]
-            if not ok(value):
-                raise ScenarioError(f"{source}: [plane]: key {key!r} must be {rule}, got {value!r}")
+    if data.get("plane") is not None:
+        table = _parse_table(data, "plane", _PLANE_KEYS, source, ())
         if set(table) != set(_PLANE_KEYS):
             raise ScenarioError(f"{source}: [plane] needs both lat_deg and lon_deg (the tangent point)")
         return TangentPlane(float(table["lat_deg"]), float(table["lon_deg"]))

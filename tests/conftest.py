@@ -12,3 +12,10 @@ def rng():
     import numpy as np
 
     return np.random.default_rng(20261213)
+
+
+# The CLI keeps JAX's persistent compilation cache in ~/.cache/azacc; the tests run without it
+# (test_cli checks the cache itself, in a directory of its own).
+import os  # noqa: E402
+
+os.environ.setdefault("AZACC_COMPILATION_CACHE", "0")

@@ -1,0 +1,128 @@
+"""Grids larger than memory: tiles streamed to a Zarr store that xarray opens.
+
+`stream_grid` evaluates the same tiles as `evaluate_grid` and writes each one into a Zarr array
+as soon as it is back from the device, so host memory holds a tile or two, whatever the grid's
+size. The store's chunks are the tiles: processes of a multi-host run (`part=`) write disjoint
+chunks of one store. Needs the `zarr` package (`pip install 'azacc[zarr]'`).
+"""
+
+import dataclasses
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ._covariance import Coverage
+from ._grid import DEFAULT_TILE_POINTS, Scans, _check_axes, _evaluate_tiles, _plan, _prepare_scans
+from ._scene import Scene
+from ._units import from_rad
+
+
+@dataclasses.dataclass(frozen=True)
+class StreamedGrid:
+    """What `stream_grid` wrote: the store's `path`, the grid `shape` (ny, nx), the `unit` of the
+    criteria, the tiles this process wrote, and the best point among them (x km, y km, value in
+    `unit`). Open the numbers with `xarray.open_zarr(path)` (variables J, J_k, visible; coordinates
+    x, y in km, radar)."""
+
+    path: Path
+    shape: tuple[int, int]
+    unit: str
+    tiles_written: int
+    best: tuple[float, float, float]
+
+
+def _zarr():
+    try:
+        import zarr
+    except ImportError:
+        raise ValueError("streaming a grid needs the zarr package: pip install 'azacc[zarr]' (or pip install zarr)") from None
+    return zarr
+
+
+def stream_grid(
+    scene: Scene,
+    x,
+    y,
+    path: str | Path,
+    *,
+    per_radar: bool = False,
+    unit: str = "rad",
+    tile_points: int = DEFAULT_TILE_POINTS,
+    altitude=None,
+    transition: float = 0.0,
+    scans: Scans | None = None,
+    cull: bool = True,
+    devices=None,
+    part: tuple[int, int] | None = None,
+    create: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> StreamedGrid:
+    """Evaluate J (and J_k) on the mesh of `x`, `y` tile by tile into the Zarr store `path`.
+
+    Arguments as for `evaluate_grid`, plus:
+
+    - `path`: the store (a directory, conventionally `*.zarr`); replaced when `create`.
+    - `unit`: the unit the criteria are stored in (`"rad"`, `"deg"`, `"arcmin"`, `"mrad"`).
+    - `part`: `(i, count)`: write only every count-th tile from the i-th, for one of `count`
+      processes sharing the work (`jax.process_index()`, `jax.process_count()`).
+    - `create`: create the store (True; one process does this, before the others write with
+      False).
+
+    Peak host memory is about two tiles (2**20 points: some 40 MB with J_k for 4 radars).
+    """
+    zarr = _zarr()
+    x, y = _check_axes(x, y, tile_points)
+    if part is not None and not (isinstance(part, tuple) and len(part) == 2 and 0 <= part[0] < part[1]):
+        raise ValueError(f"part must be (index, count) with 0 ≤ index < count, got {part!r}")
+    path = Path(path)
+    m = scene.num_radars
+    cover = Coverage(altitude, transition)
+    with_coverage = scene.coverage or altitude is not None
+    prepared = _prepare_scans(scene, scans, with_coverage, transition)
+    culled = cull and with_coverage and scans is None
+    plan = _plan(scene, x, y, tile_points, cover, culled, devices)
+    chunks = (min(plan.rows, y.size), min(plan.width, x.size))
+    if create:
+        # Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every
+        # xarray and zarr reader opens without warnings.
+        root = zarr.open_group(str(path), mode="w", zarr_format=2)
+        root.attrs.update(title="azacc bias-estimation accuracy map", radar_names=list(scene.names), unit=unit)
+
+        def array(name, dims, shape, dtype, chunk=None, fill=None, units=None):
+            arr = root.create_array(name, shape=shape, chunks=chunk or shape, dtype=dtype, fill_value=fill)
+            arr.attrs["_ARRAY_DIMENSIONS"] = list(dims)
+            if units:
+                arr.attrs["units"] = units
+            return arr
+
+        array("x", ("x",), x.shape, "f8", units="km")[:] = x
+        array("y", ("y",), y.shape, "f8", units="km")[:] = y
+        array("J", ("y", "x"), (y.size, x.size), "f8", chunks, np.nan, unit)
+        if per_radar:
+            array("J_k", ("y", "x", "radar"), (y.size, x.size, m), "f8", chunks + (m,), np.nan, unit)
+            names = np.array(scene.names)
+            array("radar", ("radar",), names.shape, names.dtype)[:] = names
+        if with_coverage:
+            array("visible", ("y", "x"), (y.size, x.size), "i4", chunks, -1)
+        zarr.consolidate_metadata(str(path))
+    root = zarr.open_group(str(path), mode="r+")
+    total = x.size * y.size
+    done, count = 0, 0
+    best = (np.nan, np.nan, np.inf)
+    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, per_radar=per_radar, tile_points=tile_points, cover=cover,
+                                              scans=prepared, cull=cull, devices=devices, part=part):  # fmt: skip
+        nr, nc = j.shape
+        root["J"][r0 : r0 + nr, c0 : c0 + nc] = from_rad(j, unit)
+        if per_radar:
+            root["J_k"][r0 : r0 + nr, c0 : c0 + nc] = from_rad(jk, unit)
+        if with_coverage:
+            root["visible"][r0 : r0 + nr, c0 : c0 + nc] = vis
+        iy, ix = np.unravel_index(np.argmin(j), j.shape)
+        if j[iy, ix] < best[2]:
+            best = (float(x[c0 + ix]), float(y[r0 + iy]), float(j[iy, ix]))
+        done += nr * nc
+        count += 1
+        if progress is not None:
+            progress(done, total if part is None else -(-total // part[1]))
+    return StreamedGrid(path, (y.size, x.size), unit, count, (best[0], best[1], float(from_rad(best[2], unit))))

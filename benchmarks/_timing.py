@@ -21,3 +21,17 @@ def as_float32(scene):
     import jax.numpy as jnp
 
     return jax.tree.map(lambda a: a.astype(jnp.float32) if hasattr(a, "astype") else a, scene)
+
+
+def gradient_ratio(scene, region, repeats: int = 7):
+    """(forward s, gradient s) of the mean of J over `region`, the gradient with respect to every
+    field of the scene; both compiled first, medians of `repeats`."""
+    import azacc
+
+    fwd = jax.jit(lambda s: azacc.region_objective(s, region))
+    grad = jax.jit(jax.grad(lambda s: azacc.region_objective(s, region)))
+    jax.block_until_ready(fwd(scene))
+    jax.block_until_ready(grad(scene))
+    tf, _ = median_time(lambda: fwd(scene), repeats)
+    tg, _ = median_time(lambda: grad(scene), repeats)
+    return tf, tg

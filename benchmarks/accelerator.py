@@ -27,7 +27,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import azacc  # noqa: E402
-from _timing import as_float32, median_time  # noqa: E402
+from _timing import as_float32, gradient_ratio, median_time  # noqa: E402
 from suite import network  # noqa: E402
 
 
@@ -80,12 +80,7 @@ def main():
 
     print("\n3. Gradient / forward, mean J over 10⁶ points, M = 4, float64")
     region = jnp.asarray(np.random.default_rng(0).uniform(-100, 400, (int(1e6 * scale), 2)))
-    fwd = jax.jit(lambda s: azacc.region_objective(s, region))
-    grad = jax.jit(jax.grad(lambda s: azacc.region_objective(s, region)))
-    jax.block_until_ready(fwd(base))
-    jax.block_until_ready(grad(base))
-    tf, _ = median_time(lambda: fwd(base), 5)
-    tg, _ = median_time(lambda: grad(base), 5)
+    tf, tg = gradient_ratio(base, region, 5)
     print(f"forward {1e3 * tf:.2f} ms, gradient {1e3 * tg:.2f} ms, ratio {tg / tf:.2f}")
     results["gradient"] = dict(forward_s=tf, grad_s=tg, ratio=tg / tf)
 

@@ -39,7 +39,7 @@ import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
 import azacc  # noqa: E402
-from _timing import as_float32, median_time  # noqa: E402
+from _timing import as_float32, gradient_ratio, median_time  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 
@@ -113,12 +113,7 @@ def section_gradient(quick: bool, rows: list):
         rng = np.random.default_rng(1)
         lo, hi = np.asarray(scene.positions).min(0) - 50, np.asarray(scene.positions).max(0) + 50
         region = jnp.asarray(rng.uniform(lo, hi, (20_000 if quick else 100_000, 2)))
-        fwd = jax.jit(lambda s: azacc.region_objective(s, region))
-        grad = jax.jit(jax.grad(lambda s: azacc.region_objective(s, region)))
-        jax.block_until_ready(fwd(scene))
-        jax.block_until_ready(grad(scene))
-        tf, _ = median_time(lambda: fwd(scene), 7)
-        tg, _ = median_time(lambda: grad(scene), 7)
+        tf, tg = gradient_ratio(scene, region, 7)
         print(f"{m:>4} {region.shape[0]:>9,} {1e3 * tf:>12.2f} {1e3 * tg:>10.2f} {tg / tf:>7.2f}")
         out.append(dict(M=m, points=int(region.shape[0]), forward_s=tf, grad_s=tg, ratio=tg / tf))
     rows.append(("gradient", out))

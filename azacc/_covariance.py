@@ -415,6 +415,18 @@ def _scan_moments(scene: Scene, point, scan_period, window, phase, p_detect):
     return s0, s1, s2
 
 
+def check_scans(scan_period, window, p_detect) -> None:
+    """Scan periods and window > 0 s, the window holding a scan of every radar, P_d in (0, 1];
+    checked when the values are concrete (ValueError)."""
+    if any(isinstance(v, jax.core.Tracer) for v in (scan_period, window, p_detect)):
+        return
+    period, p_d = np.asarray(scan_period), np.asarray(p_detect)
+    if np.any(period <= 0) or not np.all((p_d > 0) & (p_d <= 1)) or not window > 0:
+        raise ValueError("scan periods and the window must be > 0 s, detection probabilities in (0, 1]")
+    if np.any(np.floor(window / period) < 1):
+        raise ValueError("the window must hold at least one scan of every radar")
+
+
 def bias_covariance_scans(
     scene: Scene,
     points: Float[ArrayLike, "*batch 2"],
@@ -451,11 +463,7 @@ def bias_covariance_scans(
     m = scene.num_radars
     dtype = scene.dtype
     args = [jnp.broadcast_to(jnp.asarray(v).astype(dtype), (m,)) for v in (scan_period, phase, p_detect)]
-    if not isinstance(args[0], jax.core.Tracer):
-        if np.any(np.asarray(args[0]) <= 0) or not np.all(np.asarray(args[2]) > 0) or not window > 0:
-            raise ValueError("scan periods and the window must be > 0 s, detection probabilities in (0, 1]")
-        if np.any(np.floor(window / np.asarray(args[0])) < 1):
-            raise ValueError("the window must hold at least one scan of every radar")
+    check_scans(args[0], window, args[2])
     return _bias_covariance_scans(scene, points, args[0], jnp.asarray(window, dtype), args[1], args[2],
                                   Coverage(altitude))  # fmt: skip
 

@@ -11,8 +11,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import (Coverage, _bias_covariance_scans, _radar_loop, _visibility, diagonal_flat, horizon_range,
-                          trace_flat)  # fmt: skip
+from ._covariance import (Coverage, _bias_covariance_scans, _radar_loop, _visibility, check_scans, diagonal_flat,
+                          horizon_range, trace_flat)  # fmt: skip
 from ._scene import Scene
 from ._sharding import batch_sharding, constrain, shard_count
 from ._units import from_rad
@@ -313,6 +313,7 @@ def _prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, tra
     dtype = scene.dtype
     period, phase, p_detect = (jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
                                for v in (scans.scan_period, scans.phase, scans.p_detect))  # fmt: skip
+    check_scans(period, scans.window, p_detect)
     return (period, jnp.asarray(scans.window, dtype), phase, p_detect)
 
 

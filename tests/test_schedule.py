@@ -113,6 +113,12 @@ def test_scans_reject_bad_timing(kwargs, match):
         azacc.bias_covariance_scans(scene, [50.0, 50.0], **kwargs)
 
 
+def test_grid_of_scans_rejects_bad_timing(rng):
+    scene = random_scene(rng, 3)
+    with pytest.raises(ValueError, match="at least one scan of every radar"):
+        azacc.evaluate_grid(scene, [0.0, 10.0], [0.0, 10.0], scans=azacc.Scans([5.0, 10.0, 500.0], 300.0))
+
+
 def test_cli_exact_schedule_on_the_geodetic_scenario(tmp_path, capsys):
     out = tmp_path / "ws.png"
     assert main(["map", "--scenario", "west_siberia", "--schedule", "exact", "--flight-level", "300",

@@ -35,7 +35,7 @@ _EXPORTS = {
     "Plots": "._plots",
     "read_plots": "._plots",
     "region_objective": "._objectives",
-    "Scans": "._grid",
+    "Scans": "._covariance",
     "ScenarioError": "._scenario",
     "scenarios": ".scenarios",
     "Scene": "._scene",
@@ -100,7 +100,7 @@ if TYPE_CHECKING:
     from ._estimate import estimate_biases as estimate_biases
     from ._estimate import estimate_segment as estimate_segment
     from ._grid import GridMap as GridMap
-    from ._grid import Scans as Scans
+    from ._covariance import Scans as Scans
     from ._grid import evaluate_grid as evaluate_grid
     from ._scenario import ScenarioError as ScenarioError
     from ._scenario import load_scenario as load_scenario

@@ -415,6 +415,16 @@ def _scan_moments(scene: Scene, point, scan_period, window, phase, p_detect):
     return s0, s1, s2
 
 
+class Scans(NamedTuple):
+    """Rotating radars over an observation window (see `bias_covariance_scans`): scan periods (M,)
+    s, the window s, phases (M,) s and detection probabilities (M,)."""
+
+    scan_period: object
+    window: float
+    phase: object = 0.0
+    p_detect: object = 1.0
+
+
 def check_scans(scan_period, window, p_detect) -> None:
     """Scan periods and window > 0 s, the window holding a scan of every radar, P_d in (0, 1];
     checked when the values are concrete (ValueError)."""

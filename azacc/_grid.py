@@ -4,30 +4,19 @@ import dataclasses
 import math
 from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import (Coverage, _bias_covariance_scans, _radar_loop, _visibility, check_scans, diagonal_flat,
-                          horizon_range, trace_flat)  # fmt: skip
+from ._covariance import (Coverage, Scans, _bias_covariance_scans, _radar_loop, _visibility, check_scans,
+                          diagonal_flat, horizon_range, trace_flat)  # fmt: skip
 from ._scene import Scene
 from ._sharding import batch_sharding, constrain, shard_count
 from ._units import from_rad
 
 DEFAULT_TILE_POINTS = 1 << 20
-
-
-class Scans(NamedTuple):
-    """Rotating radars over an observation window (see `bias_covariance_scans`): scan periods (M,)
-    s, the window s, phases (M,) s and detection probabilities (M,)."""
-
-    scan_period: object
-    window: float
-    phase: object = 0.0
-    p_detect: object = 1.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -238,9 +227,16 @@ def _plan(scene: Scene, x, y, tile_points: int, cover: Coverage, cull: bool, dev
     return _Plan(tiles, width, rows, views, sharding)
 
 
-def _evaluate_tiles(scene: Scene, x, y, *, per_radar: bool, tile_points: int, cover: Coverage, scans,
-                    cull: bool, devices, part: tuple[int, int] | None = None):  # fmt: skip
-    """Yield (r0, c0, J, J_k or None, visible or None) for each tile, NumPy, cut to the grid.
+def _grid_plan(scene: Scene, x, y, tile_points: int, cover: Coverage, scans, cull: bool, devices) -> _Plan:
+    """The plan of a map: radars-in-view tiles only with coverage and the closed form."""
+    with_coverage = scene.coverage or cover.altitude is not None
+    return _plan(scene, x, y, tile_points, cover, cull and with_coverage and scans is None, devices)
+
+
+def _evaluate_tiles(scene: Scene, x, y, plan: _Plan, *, per_radar: bool, cover: Coverage, scans,
+                    part: tuple[int, int] | None = None):  # fmt: skip
+    """Yield (r0, c0, J, J_k or None, visible or None) for each tile of `plan`, NumPy, cut to the
+    grid.
 
     The next tile is dispatched before the current one is copied back, so that the device never
     waits for the host. `part = (i, count)` takes every count-th tile from the i-th (one process
@@ -248,7 +244,6 @@ def _evaluate_tiles(scene: Scene, x, y, *, per_radar: bool, tile_points: int, co
     dtype = scene.dtype
     m = scene.num_radars
     with_coverage = scene.coverage or cover.altitude is not None
-    plan = _plan(scene, x, y, tile_points, cover, cull and with_coverage and scans is None, devices)
     width, rows = plan.width, plan.rows
     nxt, nyt = -(-x.size // width), -(-y.size // rows)
     # Pad the axes to whole tiles (edge values, discarded) so that every tile has one shape: one compile.
@@ -367,8 +362,8 @@ def evaluate_grid(
     out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
-    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, per_radar=per_radar, tile_points=tile_points, cover=cover,
-                                              scans=scans, cull=cull, devices=devices):  # fmt: skip
+    plan = _grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
+    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, plan, per_radar=per_radar, cover=cover, scans=scans):
         nr, nc = j.shape
         out_j[r0 : r0 + nr, c0 : c0 + nc] = j
         if per_radar:

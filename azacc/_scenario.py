@@ -218,7 +218,7 @@ def parse_scenario(data: dict, source: str) -> Scenario:
 
 
 def _scans(radars):
-    from ._grid import Scans
+    from ._covariance import Scans
 
     if not all("scan_period_s" in r and "window_s" in r for r in radars):
         return None

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ._covariance import Coverage
-from ._grid import DEFAULT_TILE_POINTS, Scans, _check_axes, _evaluate_tiles, _plan, _prepare_scans
+from ._covariance import Coverage, Scans
+from ._grid import DEFAULT_TILE_POINTS, _check_axes, _evaluate_tiles, _grid_plan, _prepare_scans
 from ._scene import Scene
 from ._units import from_rad
 
@@ -80,8 +80,7 @@ def stream_grid(
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
     prepared = _prepare_scans(scene, scans, with_coverage, transition)
-    culled = cull and with_coverage and scans is None
-    plan = _plan(scene, x, y, tile_points, cover, culled, devices)
+    plan = _grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
     chunks = (min(plan.rows, y.size), min(plan.width, x.size))
     if create:
         # Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every
@@ -110,8 +109,8 @@ def stream_grid(
     total = x.size * y.size
     done, count = 0, 0
     best = (np.nan, np.nan, np.inf)
-    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, per_radar=per_radar, tile_points=tile_points, cover=cover,
-                                              scans=prepared, cull=cull, devices=devices, part=part):  # fmt: skip
+    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, plan, per_radar=per_radar, cover=cover, scans=prepared,
+                                              part=part):  # fmt: skip
         nr, nc = j.shape
         root["J"][r0 : r0 + nr, c0 : c0 + nc] = from_rad(j, unit)
         if per_radar:

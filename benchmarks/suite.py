@@ -243,21 +243,19 @@ def plots(vs_m, vs_grid, out_dir: Path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
-    ms = [r["M"] for r in vs_m]
-    a.loglog(ms, [r["dense"] for r in vs_m], "o-", label="dense: every radar at every point")
-    a.loglog(ms, [r["tiled"] for r in vs_m], "s-", label="tiled: radars in view only")
-    a.set_xlabel("radars M (constant density)")
-    a.set_ylabel("points / s (J, float64)")
-    a.legend()
-    a.grid(True, which="both", alpha=0.3)
-    pts = [r["points"] for r in vs_grid]
-    b.loglog(pts, [r["f64"] for r in vs_grid], "o-", label="float64")
-    b.loglog(pts, [r["f32"] for r in vs_grid], "s-", label="float32")
-    b.set_xlabel("grid points")
-    b.set_ylabel("points / s (J, M = 4)")
-    b.legend()
-    b.grid(True, which="both", alpha=0.3)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
+    panels = (
+        (vs_m, "M", (("dense", "dense: every radar at every point"), ("tiled", "tiled: radars in view only")),
+         "radars M (constant density)", "points / s (J, float64)"),
+        (vs_grid, "points", (("f64", "float64"), ("f32", "float32")), "grid points", "points / s (J, M = 4)"),
+    )  # fmt: skip
+    for ax, (rows, key, series, xlabel, ylabel) in zip(axes, panels):
+        for (name, label), marker in zip(series, ("o-", "s-")):
+            ax.loglog([r[key] for r in rows], [r[name] for r in rows], marker, label=label)
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel(ylabel)
+        ax.legend()
+        ax.grid(True, which="both", alpha=0.3)
     fig.savefig(out_dir / "scaling.png", dpi=110)
 
 

@@ -146,7 +146,7 @@ def test_stream_grid_in_parts_fills_one_store(tmp_path, rng):
     path = tmp_path / "parts.zarr"
     first = azacc.stream_grid(scene, x, y, path, tile_points=500, part=(0, 3))
     rest = [azacc.stream_grid(scene, x, y, path, tile_points=500, part=(i, 3), create=False) for i in (1, 2)]
-    assert first.tiles_written + sum(r.tiles_written for r in rest) == -(-41 // 8) * 1  # 500 // 61 = 8 rows a tile
+    assert first.tiles_written + sum(r.tiles_written for r in rest) == 6  # 8 rows (500 // 61) a tile, 41 rows
     got = zarr.open_group(str(path), mode="r")["J"][:]
     np.testing.assert_allclose(got, azacc.evaluate_grid(scene, x, y, per_radar=False).J, rtol=1e-13)
     with pytest.raises(ValueError, match=r"part must be \(index, count\)"):

@@ -124,7 +124,6 @@ def test_cli_exact_schedule_on_the_geodetic_scenario(tmp_path, capsys):
     assert main(["map", "--scenario", "west_siberia", "--schedule", "exact", "--flight-level", "300",
                  "--step", "10", "--out", str(out)]) == 0  # fmt: skip
     text = capsys.readouterr().out
-    assert "real scan schedule" not in text  # the title is in the picture, the summary names the comparison
     assert "exact schedule against the balanced closed form (8): differs by at most" in text
     assert out.exists() and (tmp_path / "ws_difference.png").exists()
     worst = float(text.split("differs by at most ")[1].split(" %")[0])

@@ -15,7 +15,10 @@ from typing import TYPE_CHECKING
 _EXPORTS = {
     "background": "._criteria",
     "background_k": "._criteria",
-    "bias_covariance": "._covariance",
+    "bias_covariance": "._information",
+    "bias_information": "._information",
+    "pooled_covariance": "._information",
+    "Reference": "._sensors",
     "bias_covariance_scans": "._covariance",
     "bias_covariance_schedule": "._covariance",
     "BiasEstimate": "._estimate",
@@ -35,14 +38,14 @@ _EXPORTS = {
     "Plots": "._plots",
     "read_plots": "._plots",
     "region_objective": "._objectives",
-    "Scans": "._covariance",
+    "Scans": "._sensors",
     "ScenarioError": "._scenario",
     "scenarios": ".scenarios",
     "Scene": "._scene",
     "SegmentEstimate": "._estimate",
     "Sensitivities": "._sensitivity",
     "sensitivities": "._sensitivity",
-    "Sensors": "._simulate",
+    "Sensors": "._sensors",
     "simulate": "._simulate",
     "site_landscape": "._design",
     "SitesResult": "._design",
@@ -80,14 +83,13 @@ def __dir__():
 
 if TYPE_CHECKING:
     from . import scenarios as scenarios
-    from ._covariance import bias_covariance as bias_covariance
     from ._covariance import bias_covariance_scans as bias_covariance_scans
     from ._covariance import bias_covariance_schedule as bias_covariance_schedule
+    from ._covariance import horizon_range as horizon_range
     from ._criteria import J as J
     from ._criteria import J_k as J_k
     from ._criteria import background as background
     from ._criteria import background_k as background_k
-    from ._covariance import horizon_range as horizon_range
     from ._design import SitesResult as SitesResult
     from ._design import ZoneResult as ZoneResult
     from ._design import optimise_sites as optimise_sites
@@ -100,22 +102,26 @@ if TYPE_CHECKING:
     from ._estimate import estimate_biases as estimate_biases
     from ._estimate import estimate_segment as estimate_segment
     from ._grid import GridMap as GridMap
-    from ._covariance import Scans as Scans
     from ._grid import evaluate_grid as evaluate_grid
-    from ._scenario import ScenarioError as ScenarioError
-    from ._scenario import load_scenario as load_scenario
+    from ._information import bias_covariance as bias_covariance
+    from ._information import bias_information as bias_information
+    from ._information import pooled_covariance as pooled_covariance
     from ._objectives import region_objective as region_objective
     from ._plots import PlotFileError as PlotFileError
     from ._plots import Plots as Plots
     from ._plots import read_plots as read_plots
+    from ._scenario import ScenarioError as ScenarioError
+    from ._scenario import load_scenario as load_scenario
     from ._scene import Scene as Scene
-    from ._store import StreamedGrid as StreamedGrid
-    from ._store import stream_grid as stream_grid
     from ._sensitivity import Sensitivities as Sensitivities
     from ._sensitivity import sensitivities as sensitivities
-    from ._simulate import Sensors as Sensors
+    from ._sensors import Reference as Reference
+    from ._sensors import Scans as Scans
+    from ._sensors import Sensors as Sensors
     from ._simulate import Truth as Truth
     from ._simulate import simulate as simulate
+    from ._store import StreamedGrid as StreamedGrid
+    from ._store import stream_grid as stream_grid
     from ._sweep import Sweep as Sweep
     from ._sweep import stack_scenes as stack_scenes
     from ._sweep import sweep as sweep

@@ -40,11 +40,15 @@ def check_polygon(vertices) -> np.ndarray:
     """Vertices (V, 2) km; a repeated closing vertex and repeated consecutive vertices are dropped."""
     v = np.asarray(vertices, dtype=np.float64)
     if v.ndim != 2 or v.shape[1] != 2 or not np.isfinite(v).all():
-        raise ValueError(f"an allowed polygon needs at least three finite (x, y) km vertices; got shape {v.shape}")
+        raise ValueError(
+            f"an allowed polygon needs at least three finite (x, y) km vertices; got shape {v.shape}"
+        )
     keep = np.any(v != np.roll(v, 1, axis=0), axis=1)
     v = v[keep] if keep.any() else v[:1]
     if v.shape[0] < 3:
-        raise ValueError(f"an allowed polygon needs at least three distinct (x, y) km vertices; got {v.shape[0]}")
+        raise ValueError(
+            f"an allowed polygon needs at least three distinct (x, y) km vertices; got {v.shape[0]}"
+        )
     return v
 
 

@@ -28,7 +28,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, ArrayLike, Float, Int
+from ._earth import EARTH_RADIUS_KM, REFRACTION_K
 from ._scene import Scene
+from ._sensors import check_scans
 
 # Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
 _UNROLL_MAX = 32
@@ -97,11 +99,6 @@ def _singular(kxx, kxy, kyy, at_radar):
     return singular, jnp.where(singular, 1, det)
 
 
-# Effective Earth radius for the radar horizon: 4/3 of 6371 km (standard refraction).
-EARTH_RADIUS_KM = 6371.0
-REFRACTION_K = 4.0 / 3.0
-
-
 class Coverage(NamedTuple):
     """Where the radars see: target `altitude` (km above the surface; None: no horizon limit),
     and the `transition` width (km) of a smooth visibility edge (0: sharp)."""
@@ -134,7 +131,9 @@ def _visibility(scene: Scene, k, r2, cover: Coverage | None):
     r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
     w = cover.transition
     near = jnp.where(lo > 0, jax.nn.sigmoid((r - lo) / w), 1)
-    far = jnp.where(jnp.isfinite(limit), jax.nn.sigmoid((jnp.where(jnp.isfinite(limit), limit, 0) - r) / w), 1)
+    far = jnp.where(
+        jnp.isfinite(limit), jax.nn.sigmoid((jnp.where(jnp.isfinite(limit), limit, 0) - r) / w), 1
+    )
     return near * far
 
 
@@ -180,8 +179,16 @@ def trace_flat(scene: Scene, x, y, cover: Coverage | None = None):
             a, g, fl = w[k] * inv_r2, 1, fl + floor[k]
         else:
             a, g, fl, at_k = v * w[k] * inv_r2, v * v, fl + v * floor[k], at_k & (v > 0)
-        return (kxx + a * xx, kxy + a * xy, kyy + a * yy,
-                gxx + g * ux * ux, gxy + g * ux * uy, gyy + g * uy * uy, fl, at | at_k)  # fmt: skip
+        return (
+            kxx + a * xx,
+            kxy + a * xy,
+            kyy + a * yy,
+            gxx + g * ux * ux,
+            gxy + g * ux * uy,
+            gyy + g * uy * uy,
+            fl,
+            at | at_k,
+        )
 
     zero = jnp.zeros_like(x)
     init = (zero,) * 7 + (jnp.zeros(x.shape, bool),)
@@ -218,7 +225,7 @@ def _flatten(scene: Scene, points):
     return points.shape[:-1], flat[:, 0], flat[:, 1]
 
 
-def bias_covariance(
+def closed_form_covariance(
     scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, transition: float = 0.0
 ) -> Float[Array, "*batch radars radars"]:
     """Covariance P_λλ of the GLS bias estimates for balanced schedules, eq. (8).
@@ -318,8 +325,10 @@ def frozen_geometry(scene: Scene, point, seen=None):
     e1 = d / r[:, None]
     e2 = jnp.stack([e1[:, 1], -e1[:, 0]], axis=-1)
     # (D_k D_kᵀ)⁻¹ = e1 e1ᵀ / σ_r² + e2 e2ᵀ / (r σ_A)²
-    w = (e1[:, :, None] * e1[:, None, :] / scene.sigma_range[:, None, None] ** 2
-         + e2[:, :, None] * e2[:, None, :] / (r * scene.sigma_azimuth)[:, None, None] ** 2)  # fmt: skip
+    w = (
+        e1[:, :, None] * e1[:, None, :] / scene.sigma_range[:, None, None] ** 2
+        + e2[:, :, None] * e2[:, None, :] / (r * scene.sigma_azimuth)[:, None, None] ** 2
+    )
     return r, e1, e2, w, jnp.any(at_radar)
 
 
@@ -330,7 +339,7 @@ def _schedule_covariance_one(scene: Scene, point, s0, s1, s2, seen=None):
     columns are +inf, and the seen block is P_λλ of the radars that see the point.
     """
     m = scene.num_radars
-    r, e1, e2, w, at_radar = frozen_geometry(scene, point, seen)
+    r, _e1, e2, w, at_radar = frozen_geometry(scene, point, seen)
     # Bias column of C_i for radar k: r_k e_2k (azimuth bias). Further bias kinds add columns here.
     wc = jnp.einsum("kab,kb->ka", w, r[:, None] * e2)  # (M, 2)
     moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)  # (M, 2, 2)
@@ -393,7 +402,7 @@ def _bias_covariance_schedule(scene, points, times, radar):
     return cov.reshape(points.shape[:-1] + (m, m))
 
 
-bias_covariance = eqx.filter_jit(bias_covariance)
+closed_form_covariance = eqx.filter_jit(closed_form_covariance)
 
 
 def _scan_moments(scene: Scene, point, scan_period, window, phase, p_detect):
@@ -413,28 +422,6 @@ def _scan_moments(scene: Scene, point, scan_period, window, phase, p_detect):
     s1 = p_detect * (n * c + t * n * (n - 1) / 2)
     s2 = p_detect * (n * c * c + c * t * n * (n - 1) + t * t * (n - 1) * n * (2 * n - 1) / 6)
     return s0, s1, s2
-
-
-class Scans(NamedTuple):
-    """Rotating radars over an observation window (see `bias_covariance_scans`): scan periods (M,)
-    s, the window s, phases (M,) s and detection probabilities (M,)."""
-
-    scan_period: object
-    window: float
-    phase: object = 0.0
-    p_detect: object = 1.0
-
-
-def check_scans(scan_period, window, p_detect) -> None:
-    """Scan periods and window > 0 s, the window holding a scan of every radar, P_d in (0, 1];
-    checked when the values are concrete (ValueError)."""
-    if any(isinstance(v, jax.core.Tracer) for v in (scan_period, window, p_detect)):
-        return
-    period, p_d = np.asarray(scan_period), np.asarray(p_detect)
-    if np.any(period <= 0) or not np.all((p_d > 0) & (p_d <= 1)) or not window > 0:
-        raise ValueError("scan periods and the window must be > 0 s, detection probabilities in (0, 1]")
-    if np.any(np.floor(window / period) < 1):
-        raise ValueError("the window must hold at least one scan of every radar")
 
 
 def bias_covariance_scans(
@@ -474,8 +461,9 @@ def bias_covariance_scans(
     dtype = scene.dtype
     args = [jnp.broadcast_to(jnp.asarray(v).astype(dtype), (m,)) for v in (scan_period, phase, p_detect)]
     check_scans(args[0], window, args[2])
-    return _bias_covariance_scans(scene, points, args[0], jnp.asarray(window, dtype), args[1], args[2],
-                                  Coverage(altitude))  # fmt: skip
+    return _bias_covariance_scans(
+        scene, points, args[0], jnp.asarray(window, dtype), args[1], args[2], Coverage(altitude)
+    )
 
 
 @eqx.filter_jit

@@ -3,13 +3,38 @@
 import equinox as eqx
 import jax.numpy as jnp
 
+from ._biases import kind_index
 from ._covariance import Coverage, _flatten, background_variance, diagonal_flat, trace_flat
 from ._custom_types import Array, ArrayLike, Float
+from ._information import check_request, kind_trace, kind_variances
 from ._scene import Scene
+from ._sensors import Reference
+
+
+def _general(scene, points, biases, kind, velocity, reference, altitude, transition):
+    """(batch, variances (N, M) of the criterion's kind), or None for the closed form's path."""
+    kinds, velocity = check_request(scene, biases, velocity, reference)
+    j = kind_index(kinds, kind)
+    if kinds == ("azimuth",) and reference is None:
+        return None
+    batch, x, y = _flatten(scene, points)
+    if velocity is not None:
+        velocity = jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
+    return batch, kind_variances(scene, x, y, kinds, j, velocity, reference, Coverage(altitude, transition))
 
 
 @eqx.filter_jit
-def J(scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, transition: float = 0.0) -> Float[Array, "*batch"]:
+def J(
+    scene: Scene,
+    points: Float[ArrayLike, "*batch 2"],
+    *,
+    altitude=None,
+    transition: float = 0.0,
+    biases=("azimuth",),
+    kind: str | None = None,
+    velocity=None,
+    reference: Reference | None = None,
+) -> Float[Array, "*batch"]:
     """Overall accuracy of all bias estimates, J(x*) = sqrt(tr P_λλ(x*)), for balanced schedules.
 
     **Arguments:**
@@ -18,6 +43,10 @@ def J(scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, tran
     - `points`: observation-zone centres x*, shape (..., 2), km.
     - `altitude`: the target's altitude, km, for the radar horizon; None for no horizon limit.
     - `transition`: width of the visibility edges, km; 0 (default) for sharp coverage.
+    - `biases`, `velocity`, `reference`: the kinds estimated together, the aircraft's velocity
+      (km/s, for "time") and a reference sensor, as in `bias_covariance`.
+    - `kind`: the kind whose accuracy J measures, sqrt of the trace of its block of P, in its
+      library unit (rad, km, 1, s); default the first of `biases`.
 
     **Returns:**
 
@@ -27,13 +56,25 @@ def J(scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, tran
     of their bias variances, Σ_k v_k² P_kk with visibility v_k ∈ {0, 1} (∈ [0, 1] with a
     transition).
     """
+    general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
+    if general is not None:
+        batch, variances = general
+        return jnp.sqrt(kind_trace(variances)).reshape(batch)
     batch, x, y = _flatten(scene, points)
     return jnp.sqrt(trace_flat(scene, x, y, Coverage(altitude, transition))).reshape(batch)
 
 
 @eqx.filter_jit
 def J_k(
-    scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, transition: float = 0.0
+    scene: Scene,
+    points: Float[ArrayLike, "*batch 2"],
+    *,
+    altitude=None,
+    transition: float = 0.0,
+    biases=("azimuth",),
+    kind: str | None = None,
+    velocity=None,
+    reference: Reference | None = None,
 ) -> Float[Array, "*batch radars"]:
     """Accuracy of each radar's bias estimate, J_k(x*) = sqrt(P_λλ,kk(x*)), balanced schedules.
 
@@ -45,8 +86,13 @@ def J_k(
     **Returns:**
 
     J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k² without coverage. +inf at
-    degenerate points, and where radar k does not see the point. `altitude`, `transition`: as `J`.
+    degenerate points, and where radar k does not see the point. `altitude`, `transition`,
+    `biases`, `kind`, `velocity`, `reference`: as `J` (J_k of one kind, in its library unit).
     """
+    general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
+    if general is not None:
+        batch, variances = general
+        return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
     batch, x, y = _flatten(scene, points)
     variances = diagonal_flat(scene, x, y, Coverage(altitude, transition))
     return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))

@@ -23,6 +23,7 @@ from ._constraints import (
     separation_violation,
     unconstrained_to_box,
 )
+from ._covariance import Coverage
 from ._objectives import (
     DEFAULT_P,
     aggregate_values,
@@ -31,7 +32,6 @@ from ._objectives import (
     criterion_floor,
     criterion_values,
 )
-from ._covariance import Coverage
 from ._optimise import ProgressFn, multistart_minimise
 from ._scene import Scene
 
@@ -153,19 +153,33 @@ def optimise_zone(
     smooth_cover, _ = _covers(scene, altitude, transition)
     problem = _ZoneProblem(scene, jnp.asarray(b, dtype), criterion_floor(scene, k), k, smooth_cover)
     x0 = jnp.asarray(_lattice_starts(b, starts, key), dtype)
-    solved = multistart_minimise(_zone_fn, box_to_unconstrained(x0, problem.bounds), problem,
-                                 max_steps=max_steps, progress=progress, devices=devices)  # fmt: skip
+    solved = multistart_minimise(
+        _zone_fn,
+        box_to_unconstrained(x0, problem.bounds),
+        problem,
+        max_steps=max_steps,
+        progress=progress,
+        devices=devices,
+    )
     bj = problem.bounds
     floor = problem.floor
     points = np.asarray(unconstrained_to_box(solved.y, bj))
     values = np.asarray(criterion_values(scene, jnp.asarray(points), k, Coverage(altitude, 0.0)))
     best = int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
     return ZoneResult(
-        point=points[best], value=float(values[best]), success=bool(solved.success[best]),
-        steps=int(solved.steps[best]), points=points, values=values,
-        successes=np.asarray(solved.success), steps_per_start=np.asarray(solved.steps),
-        history=solved.history * float(floor), radar=k, best_start=best, seconds=time.perf_counter() - started,
-    )  # fmt: skip
+        point=points[best],
+        value=float(values[best]),
+        success=bool(solved.success[best]),
+        steps=int(solved.steps[best]),
+        points=points,
+        values=values,
+        successes=np.asarray(solved.success),
+        steps_per_start=np.asarray(solved.steps),
+        history=solved.history * float(floor),
+        radar=k,
+        best_start=best,
+        seconds=time.perf_counter() - started,
+    )
 
 
 # Width of the smooth visibility edges on which the optimisers work when there is coverage, km.
@@ -202,7 +216,9 @@ def sites_objective(
     cover: Coverage | None = None,
 ):
     """The aggregate that `optimise_sites` minimises (smooth=True) and reports (smooth=False)."""
-    return aggregate_values(criterion_values(scene, region, radar, cover), weights, aggregate, smooth=smooth, p=p)
+    return aggregate_values(
+        criterion_values(scene, region, radar, cover), weights, aggregate, smooth=smooth, p=p
+    )
 
 
 def optimise_sites(
@@ -265,14 +281,25 @@ def optimise_sites(
     smooth_cover, report_cover = _covers(scene, altitude, transition)
     dtype = scene.dtype
     problem = _SitesProblem(
-        scene=scene, region=region.astype(dtype), weights=weights, bounds=jnp.asarray(b, dtype),
+        scene=scene,
+        region=region.astype(dtype),
+        weights=weights,
+        bounds=jnp.asarray(b, dtype),
         polygon=None if polygon is None else jnp.asarray(polygon, dtype),
-        floor=criterion_floor(scene, k), idx=idx, aggregate=aggregate, radar=k, p=float(p),
-        min_separation=float(min_separation), cover=report_cover, smooth_cover=smooth_cover,
-    )  # fmt: skip
+        floor=criterion_floor(scene, k),
+        idx=idx,
+        aggregate=aggregate,
+        radar=k,
+        p=float(p),
+        min_separation=float(min_separation),
+        cover=report_cover,
+        smooth_cover=smooth_cover,
+    )
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     u0 = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
-    solved = multistart_minimise(_sites_fn, u0, problem, max_steps=max_steps, progress=progress, devices=devices)
+    solved = multistart_minimise(
+        _sites_fn, u0, problem, max_steps=max_steps, progress=progress, devices=devices
+    )
     sites = np.asarray(unconstrained_to_box(solved.y, problem.bounds))  # (S, n_mov, 2)
     values = np.asarray(_sites_report(solved.y, problem))
     floor = problem.floor
@@ -284,12 +311,20 @@ def optimise_sites(
     best_scene = scene.replace(positions=positions)
     initial = float(sites_objective(scene, region, weights, aggregate=aggregate, radar=k, cover=report_cover))
     return SitesResult(
-        scene=best_scene, value=float(values[best]), initial_value=initial,
-        success=bool(solved.success[best] and feasible[best]), movable=idx, sites=sites,
-        values=values, successes=np.asarray(solved.success), feasible=feasible,
-        steps=np.asarray(solved.steps), history=solved.history * float(floor), best_start=best,
+        scene=best_scene,
+        value=float(values[best]),
+        initial_value=initial,
+        success=bool(solved.success[best] and feasible[best]),
+        movable=idx,
+        sites=sites,
+        values=values,
+        successes=np.asarray(solved.success),
+        feasible=feasible,
+        steps=np.asarray(solved.steps),
+        history=solved.history * float(floor),
+        best_start=best,
         seconds=time.perf_counter() - started,
-    )  # fmt: skip
+    )
 
 
 class _ZoneProblem(eqx.Module):
@@ -328,9 +363,16 @@ class _SitesProblem(eqx.Module):
 
     def aggregate_of(self, scene: Scene, smooth: bool):
         """The smooth surrogate on smooth coverage (smooth=True) or the reported aggregate."""
-        return sites_objective(scene, self.region, self.weights, aggregate=self.aggregate, radar=self.radar,
-                               smooth=smooth and self.aggregate == "max", p=self.p,
-                               cover=self.smooth_cover if smooth else self.cover)  # fmt: skip
+        return sites_objective(
+            scene,
+            self.region,
+            self.weights,
+            aggregate=self.aggregate,
+            radar=self.radar,
+            smooth=smooth and self.aggregate == "max",
+            p=self.p,
+            cover=self.smooth_cover if smooth else self.cover,
+        )
 
     def penalties(self, positions):
         total = jnp.zeros((), positions.dtype)
@@ -344,7 +386,9 @@ class _SitesProblem(eqx.Module):
 
 def _sites_fn(u, problem: _SitesProblem):
     moved = problem.place(u)
-    return problem.aggregate_of(moved, smooth=True) / problem.floor + _PENALTY * problem.penalties(moved.positions)
+    return problem.aggregate_of(moved, smooth=True) / problem.floor + _PENALTY * problem.penalties(
+        moved.positions
+    )
 
 
 @eqx.filter_jit
@@ -378,7 +422,9 @@ def _site_starts(scene: Scene, idx, bounds, polygon, min_separation: float, star
 
 
 def _inside(points, polygon) -> np.ndarray:
-    return np.asarray(polygon_signed_distance(jnp.asarray(points), jnp.asarray(polygon))) <= _FEASIBILITY_TOL_KM
+    return (
+        np.asarray(polygon_signed_distance(jnp.asarray(points), jnp.asarray(polygon))) <= _FEASIBILITY_TOL_KM
+    )
 
 
 def _feasible(scene: Scene, idx, sites, min_separation, polygon) -> bool:
@@ -432,9 +478,18 @@ def site_landscape(
     dtype = scene.dtype
     k = _radar_index(scene, radar)
     problem = _SitesProblem(
-        scene=scene, region=region.astype(dtype), weights=weights, bounds=jnp.asarray(bounds, dtype),
-        polygon=None, floor=criterion_floor(scene, k), idx=(idx,), aggregate=aggregate, radar=k,
-        p=DEFAULT_P, min_separation=0.0, cover=Coverage(altitude, 0.0),
-    )  # fmt: skip
+        scene=scene,
+        region=region.astype(dtype),
+        weights=weights,
+        bounds=jnp.asarray(bounds, dtype),
+        polygon=None,
+        floor=criterion_floor(scene, k),
+        idx=(idx,),
+        aggregate=aggregate,
+        radar=k,
+        p=DEFAULT_P,
+        min_separation=0.0,
+        cover=Coverage(altitude, 0.0),
+    )
     candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
     return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

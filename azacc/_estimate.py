@@ -10,8 +10,10 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from ._biases import KINDS, bias_kinds, kind_index
 from ._covariance import frozen_geometry
-from ._earth import slant_range
+from ._identifiability import explain
+from ._measurement import polar, residuals, true_instant
 from ._plots import Plots
 from ._scene import Scene
 
@@ -57,7 +59,9 @@ def gls_segment(scene: Scene, marks, tau, radar, centre):
     r, _, e2, w, _ = frozen_geometry(scene, centre)
     w = w[radar]
     eye = jnp.broadcast_to(jnp.eye(2, dtype=marks.dtype), (tau.size, 2, 2))
-    bias_col = (r[radar, None] * e2[radar])[:, :, None] * jax.nn.one_hot(radar, m, dtype=marks.dtype)[:, None, :]
+    bias_col = (r[radar, None] * e2[radar])[:, :, None] * jax.nn.one_hot(radar, m, dtype=marks.dtype)[
+        :, None, :
+    ]
     c = jnp.concatenate([eye, tau[:, None, None] * eye, bias_col], -1)  # C_i, (N, 2, 4 + M)
     info = jnp.einsum("nai,nab,nbj->ij", c, w, c)
     rhs = jnp.einsum("nai,nab,nb->i", c, w, marks)
@@ -100,7 +104,9 @@ def estimate_segment(
     A `SegmentEstimate`.
     """
     if len(plots) < 4 + scene.num_radars:
-        raise ValueError(f"{len(plots)} plots cannot determine 4 track parameters and {scene.num_radars} biases")
+        raise ValueError(
+            f"{len(plots)} plots cannot determine 4 track parameters and {scene.num_radars} biases"
+        )
     silent = [n for k, n in enumerate(scene.names) if not np.any(plots.radar == k)]
     if silent:
         raise ValueError(f"radar {silent[0]!r} has no plots in this segment, so its bias cannot be estimated")
@@ -108,18 +114,33 @@ def estimate_segment(
     marks = plots.marks(scene.positions, scene.height)  # slant ranges (with altitudes) to the plane
     centre = marks.mean(0) if centre is None else np.asarray(centre, dtype=np.float64)
     t_ref = float(plots.time.mean())
-    y, cov = _gls_segment_jit(scene, jnp.asarray(marks, dtype), jnp.asarray(plots.time - t_ref, dtype),
-                              jnp.asarray(plots.radar), jnp.asarray(centre, dtype))  # fmt: skip
+    y, cov = _gls_segment_jit(
+        scene,
+        jnp.asarray(marks, dtype),
+        jnp.asarray(plots.time - t_ref, dtype),
+        jnp.asarray(plots.radar),
+        jnp.asarray(centre, dtype),
+    )
     y, cov = np.asarray(y), np.asarray(cov)
     if not np.all(np.isfinite(cov)):
-        raise ValueError("the segment's information matrix is singular: the radars are collinear with it "
-                         "or a radar's plots cannot separate its bias from the track")  # fmt: skip
+        raise ValueError(
+            "the segment's information matrix is singular: the radars are collinear with it "
+            "or a radar's plots cannot separate its bias from the track"
+        )
     eps, delta = small_region(scene, marks, centre)
     return SegmentEstimate(
-        names=scene.names, biases=y[4:], covariance=cov[4:, 4:], std=np.sqrt(np.diag(cov)[4:]),
-        state=y[:4], state_covariance=cov[:4, :4], t_ref=t_ref, centre=centre, epsilon=eps, delta=delta,
+        names=scene.names,
+        biases=y[4:],
+        covariance=cov[4:, 4:],
+        std=np.sqrt(np.diag(cov)[4:]),
+        state=y[:4],
+        state_covariance=cov[:4, :4],
+        t_ref=t_ref,
+        centre=centre,
+        epsilon=eps,
+        delta=delta,
         small_region=bool(eps < epsilon_max and delta < delta_max),
-    )  # fmt: skip
+    )
 
 
 _gls_segment_jit = eqx.filter_jit(gls_segment)
@@ -127,53 +148,63 @@ _gls_segment_jit = eqx.filter_jit(gls_segment)
 
 # --------------------------------------------------------------------------- whole tracks
 
-_V_SCALE = 100.0  # velocities are solved for in km per 100 s, biases in mrad: all O(1) unknowns
-_B_SCALE = 1e-3
+V_SCALE = 100.0  # velocities are solved for in km per 100 s, biases in their kinds' scales: O(1) unknowns
 
 
-def polar_residuals(scene: Scene, legs, biases, tau, leg, radar, rng, azimuth, altitude=None):
-    """Normalised residuals (N, 2) of range and azimuth for straight legs x = x0 + v τ (eq. 1);
-    with the plots' `altitude` (N,) km, `rng` are slant ranges (over the curved Earth)."""
-    x = legs[leg, :2] + legs[leg, 2:] * tau[:, None]
-    d = x - scene.positions[radar]
-    predicted_range = jnp.sqrt(jnp.sum(d * d, -1))
-    if altitude is not None:
-        predicted_range = slant_range(predicted_range, scene.height[radar], altitude)
-    predicted_azimuth = jnp.arctan2(d[:, 0], d[:, 1]) + biases[radar]
-    da = jnp.remainder(azimuth - predicted_azimuth + math.pi, 2 * math.pi) - math.pi
-    return jnp.stack([(rng - predicted_range) / scene.sigma_range[radar], da / scene.sigma_azimuth[radar]], -1)
+def bias_scales(kinds: tuple[str, ...], m: int) -> np.ndarray:
+    """The solver scale of every entry of a kind-major bias vector (qM,), library units."""
+    return np.repeat([KINDS[k].solver_scale for k in kinds], m)
 
 
-class _TrackProblem(eqx.Module):
+class TrackProblem(eqx.Module):
+    """Plots of straight legs x = x0 + v τ sharing the radars' biases (eq. 1): what the
+    Levenberg–Marquardt residuals need. `weight` is 1 for plots in use, 0 for rejected ones;
+    `altitude` (N,) km when `range` holds slant ranges."""
+
     scene: Scene
     tau: jax.Array
     leg: jax.Array
     radar: jax.Array
     range: jax.Array
     azimuth: jax.Array
-    weight: jax.Array  # 1 for plots in use, 0 for rejected outliers
-    altitude: jax.Array | None = None  # per plot, km, when `range` holds slant ranges
+    weight: jax.Array
+    scales: jax.Array  # (qM,) the bias unknowns are value / scale
+    kinds: tuple[str, ...] = eqx.field(static=True)
+    altitude: jax.Array | None = None
 
 
-def _unpack(y):
+def unpack(y, problem: TrackProblem):
+    """Legs (L, 4) km, km/s and the biases {kind: (M,)} in library units from the unknowns."""
     legs, b = y
-    return jnp.concatenate([legs[:, :2], legs[:, 2:] / _V_SCALE], -1), b * _B_SCALE
+    m = problem.scene.num_radars
+    b = b * problem.scales
+    values = {k: b[j * m : (j + 1) * m] for j, k in enumerate(problem.kinds)}
+    return jnp.concatenate([legs[:, :2], legs[:, 2:] / V_SCALE], -1), values
 
 
-def _track_residuals(y, p: _TrackProblem):
-    legs, biases = _unpack(y)
-    res = polar_residuals(p.scene, legs, biases, p.tau, p.leg, p.radar, p.range, p.azimuth, p.altitude)
-    return (res * p.weight[:, None]).reshape(-1)
+def plot_residuals(legs, values, p: TrackProblem):
+    """Normalised residuals (N, 2) of range and azimuth, eq. (1) through `_measurement`."""
+    tau = true_instant(p.tau, p.radar, values.get("time"))
+    x = legs[p.leg, :2] + legs[p.leg, 2:] * tau[:, None]
+    rng, az = polar(x, p.radar, p.scene.positions, p.scene.height, p.altitude, values)
+    return residuals(
+        p.range, p.azimuth, rng, az, p.scene.sigma_range[p.radar], p.scene.sigma_azimuth[p.radar]
+    )
+
+
+def track_residuals(y, p: TrackProblem):
+    """The weighted residuals as one vector: the least-squares function."""
+    legs, values = unpack(y, p)
+    return (plot_residuals(legs, values, p) * p.weight[:, None]).reshape(-1)
 
 
 @eqx.filter_jit
-def _solve_tracks(y0, problem: _TrackProblem, max_steps: int):
+def _solve_tracks(y0, problem: TrackProblem, max_steps: int):
     solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
-    sol = optx.least_squares(_track_residuals, solver, y0, problem, max_steps=max_steps, throw=False)
-    jac = jax.jacfwd(lambda y: _track_residuals(y, problem))(sol.value)
+    sol = optx.least_squares(track_residuals, solver, y0, problem, max_steps=max_steps, throw=False)
+    jac = jax.jacfwd(lambda y: track_residuals(y, problem))(sol.value)
     flat = jnp.concatenate([jac[0].reshape(jac[0].shape[0], -1), jac[1]], -1)
-    res = polar_residuals(problem.scene, *_unpack(sol.value), problem.tau, problem.leg, problem.radar,
-                          problem.range, problem.azimuth, problem.altitude)  # fmt: skip
+    res = plot_residuals(*unpack(sol.value, problem), problem)
     return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], flat, res
 
 
@@ -181,8 +212,11 @@ def _solve_tracks(y0, problem: _TrackProblem, max_steps: int):
 class BiasEstimate:
     """Biases estimated from plots by nonlinear least squares over straight legs.
 
-    - `biases` (M,) rad; `covariance` (M, M) rad², the bias block of the inverse Gauss–Newton
-      information; `std` (M,) rad.
+    - `kinds`: the kinds estimated; `biases` (qM,) kind-major (all radars' first kind, then the
+      next kind, …) in library units (rad, km, 1, s) — for azimuth alone, the (M,) azimuth biases;
+      `covariance` (qM, qM), the bias block of the inverse Gauss–Newton information (the
+      Cramér–Rao bound at the estimate); `std` (qM,). `value(kind)` and `std_of(kind)` give
+      one kind's (M,) entries.
     - `legs`: (L, 4) x0, y0 km and vx, vy km/s of each leg at its reference instant `leg_t_ref`;
       `leg_aircraft`: the aircraft of each leg; `plot_leg`: the leg of every plot.
     - `residuals`: (N, 2) normalised range and azimuth residuals of every plot.
@@ -210,6 +244,20 @@ class BiasEstimate:
     converged: bool
     steps: int
     rounds: int
+    kinds: tuple[str, ...] = ("azimuth",)
+
+    def _block(self, kind: str, vector):
+        m = len(self.names)
+        j = kind_index(self.kinds, kind)
+        return vector[j * m : (j + 1) * m]
+
+    def value(self, kind: str = "azimuth") -> np.ndarray:
+        """One kind's estimates (M,), library units."""
+        return self._block(kind, self.biases)
+
+    def std_of(self, kind: str = "azimuth") -> np.ndarray:
+        """One kind's standard deviations (M,), library units."""
+        return self._block(kind, self.std)
 
 
 _MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
@@ -226,10 +274,16 @@ def _legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
     for ac in np.unique(plots.aircraft):
         rows = np.flatnonzero(plots.aircraft == ac)
         if rows.size < _MIN_LEG_PLOTS:
-            raise ValueError(f"aircraft {plots.aircraft_ids[ac]!r} has {rows.size} plots; "
-                             f"a straight leg needs at least {_MIN_LEG_PLOTS}")  # fmt: skip
+            raise ValueError(
+                f"aircraft {plots.aircraft_ids[ac]!r} has {rows.size} plots; "
+                f"a straight leg needs at least {_MIN_LEG_PLOTS}"
+            )
         t = plots.time[rows]
-        piece = np.zeros(rows.size, int) if leg_duration is None else np.floor((t - t.min()) / leg_duration).astype(int)
+        piece = (
+            np.zeros(rows.size, int)
+            if leg_duration is None
+            else np.floor((t - t.min()) / leg_duration).astype(int)
+        )
         groups: list[list[int]] = []
         sizes: list[int] = []
         for j in np.unique(piece):
@@ -250,24 +304,26 @@ def _legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
     return leg
 
 
-def _unidentifiable(info: np.ndarray, m: int) -> list[int]:
-    """Radars whose bias lies (in part) in the null space of the Gauss–Newton information."""
-    scale = np.sqrt(np.clip(np.diag(info), 1e-300, None))
-    eigval, eigvec = np.linalg.eigh(info / np.outer(scale, scale))
-    null = eigvec[:, eigval <= 1e-10 * eigval.max()]
-    return [k for k in range(m) if null.size and np.max(np.abs(null[-m + k])) > 1e-3]
+def _bias_information(info: np.ndarray, qm: int):
+    """The biases' information with the legs eliminated (Schur complement), and the diagonal of
+    their information before the elimination (the scale of the identifiability test)."""
+    legs = info[:-qm, :-qm]
+    cross = info[:-qm, -qm:]
+    solved = np.linalg.lstsq(legs, cross, rcond=None)[0]
+    return info[-qm:, -qm:] - cross.T @ solved, np.diag(info)[-qm:].copy()
 
 
 def estimate_biases(
     plots: Plots,
     scene: Scene,
     *,
+    biases=("azimuth",),
     leg_duration: float | None = None,
     gate_probability: float = 1e-4,
     max_rounds: int = 5,
     max_steps: int = 100,
 ) -> BiasEstimate:
-    """Estimate the radars' azimuth biases from raw polar plots of whole tracks.
+    """Estimate the radars' biases from raw polar plots of whole tracks.
 
     Every aircraft flies straight legs with unknown start and velocity (one leg per aircraft, or
     legs of at most `leg_duration` s); all share the radar biases. Levenberg–Marquardt
@@ -278,6 +334,7 @@ def estimate_biases(
     **Arguments:**
 
     - `plots`: the plots (`read_plots` or `simulate`); `scene`: the radars (sites and σ's).
+    - `biases`: the kinds to estimate ("azimuth", "range", "gain", "time"; default azimuth).
     - `leg_duration`: cut each aircraft's track into legs of at most this many seconds (for
       turning traffic); None for one straight leg per aircraft.
     - `gate_probability`: a plot is rejected when its residual χ² (2 dof) would be exceeded with
@@ -286,13 +343,16 @@ def estimate_biases(
 
     **Returns:**
 
-    A `BiasEstimate`.
+    A `BiasEstimate`. A `ValueError` naming what cannot be told apart when the plots cannot
+    identify the kinds asked (e.g. a common time offset without a reference sensor).
     """
+    kinds = bias_kinds(biases)
     if tuple(plots.names) != tuple(scene.names):
         raise ValueError(f"the plots name radars {plots.names}, the scene {scene.names}")
     if not 0 < gate_probability < 1:
         raise ValueError("gate_probability must lie in (0, 1)")
     m = scene.num_radars
+    qm = len(kinds) * m
     silent = [scene.names[k] for k in range(m) if not np.any(plots.radar == k)]
     if silent:
         raise ValueError(f"radar {silent[0]!r} has no plots, so its bias cannot be estimated")
@@ -308,15 +368,29 @@ def estimate_biases(
         rows = leg == j
         a = np.column_stack([np.ones(rows.sum()), tau[rows]])
         coef = np.linalg.lstsq(a, marks[rows], rcond=None)[0]
-        legs0[j] = [coef[0, 0], coef[0, 1], coef[1, 0] * _V_SCALE, coef[1, 1] * _V_SCALE]
-    y = (jnp.asarray(legs0, dtype), jnp.zeros(m, dtype))
-    arr = {name: jnp.asarray(v, dtype) for name, v in (("tau", tau), ("range", plots.range), ("azimuth", plots.azimuth))}
+        legs0[j] = [coef[0, 0], coef[0, 1], coef[1, 0] * V_SCALE, coef[1, 1] * V_SCALE]
+    y = (jnp.asarray(legs0, dtype), jnp.zeros(qm, dtype))
+    arr = {
+        name: jnp.asarray(v, dtype)
+        for name, v in (("tau", tau), ("range", plots.range), ("azimuth", plots.azimuth))
+    }
     altitude = None if plots.altitude is None else jnp.asarray(plots.altitude, dtype)
+    scales = bias_scales(kinds, m)
     weight = np.ones(len(plots))
     gate = -2 * math.log(gate_probability)
     for rounds in range(1, max_rounds + 1):
-        problem = _TrackProblem(scene, arr["tau"], jnp.asarray(leg), jnp.asarray(plots.radar),
-                                arr["range"], arr["azimuth"], jnp.asarray(weight, dtype), altitude)  # fmt: skip
+        problem = TrackProblem(
+            scene,
+            arr["tau"],
+            jnp.asarray(leg),
+            jnp.asarray(plots.radar),
+            arr["range"],
+            arr["azimuth"],
+            jnp.asarray(weight, dtype),
+            jnp.asarray(scales, dtype),
+            kinds,
+            altitude,
+        )
         y, ok, steps, jac, res = _solve_tracks(y, problem, max_steps)
         res = np.asarray(res)
         new_weight = (np.sum(res**2, -1) <= gate).astype(float)
@@ -324,25 +398,41 @@ def estimate_biases(
         if np.array_equal(new_weight, weight) or rounds == max_rounds:
             break
         weight = new_weight
-    info = np.asarray(jac).T @ np.asarray(jac)
+    jac = np.asarray(jac, np.float64)
+    info = jac.T @ jac
     if not np.all(np.isfinite(info)):
-        raise ValueError("the fit diverged (non-finite Jacobian); check the scenario's radar sites and the plots' units")
-    bad = _unidentifiable(info, m)
-    if bad:
         raise ValueError(
-            f"the bias of radar {', '.join(repr(scene.names[k]) for k in bad)} cannot be told apart from the tracks: "
-            "a bias is identifiable only from aircraft that other radars see too"
+            "the fit diverged (non-finite Jacobian); check the scenario's radar sites and the plots' units"
         )
+    reasons, _, _ = explain(*_bias_information(info, qm), kinds, scene.names, rtol=1e-10)
+    if reasons:
+        raise ValueError("the biases cannot be estimated from these plots: " + "; ".join(reasons))
     cov = np.linalg.inv(info)
-    bias_cov = cov[-m:, -m:] * _B_SCALE**2
-    legs, biases = (np.asarray(a) for a in _unpack(y))
+    bias_cov = cov[-qm:, -qm:] * np.outer(scales, scales)
+    legs, values = unpack(y, problem)
+    legs = np.asarray(legs)
+    estimate = np.concatenate([np.asarray(values[k]) for k in kinds])
     used = weight > 0
     rms_r = np.array([np.sqrt(np.mean(res[used & (plots.radar == k), 0] ** 2)) for k in range(m)])
     rms_a = np.array([np.sqrt(np.mean(res[used & (plots.radar == k), 1] ** 2)) for k in range(m)])
     chi2 = float(np.sum(res[used] ** 2))
     return BiasEstimate(
-        names=scene.names, biases=biases, covariance=bias_cov, std=np.sqrt(np.diag(bias_cov)), legs=legs,
-        leg_t_ref=t_ref, leg_aircraft=np.array([plots.aircraft[leg == j][0] for j in range(n_legs)]),
-        plot_leg=leg, residuals=res, outliers=np.flatnonzero(~used), rms_range=rms_r, rms_azimuth=rms_a,
-        chi2=chi2, dof=int(2 * used.sum() - 4 * n_legs - m), converged=bool(ok), steps=int(steps), rounds=rounds,
-    )  # fmt: skip
+        names=scene.names,
+        biases=estimate,
+        covariance=bias_cov,
+        std=np.sqrt(np.diag(bias_cov)),
+        legs=legs,
+        leg_t_ref=t_ref,
+        leg_aircraft=np.array([plots.aircraft[leg == j][0] for j in range(n_legs)]),
+        plot_leg=leg,
+        residuals=res,
+        outliers=np.flatnonzero(~used),
+        rms_range=rms_r,
+        rms_azimuth=rms_a,
+        chi2=chi2,
+        dof=int(2 * used.sum() - 4 * n_legs - qm),
+        converged=bool(ok),
+        steps=int(steps),
+        rounds=rounds,
+        kinds=kinds,
+    )

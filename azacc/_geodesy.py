@@ -28,8 +28,10 @@ class TangentPlane:
     def _transformers(self):
         from pyproj import CRS, Transformer
 
-        plane = CRS.from_proj4(f"+proj=sterea +lat_0={self.lat_deg!r} +lon_0={self.lon_deg!r} +k=1 "
-                               "+x_0=0 +y_0=0 +ellps=WGS84 +units=km +no_defs")  # fmt: skip
+        plane = CRS.from_proj4(
+            f"+proj=sterea +lat_0={self.lat_deg!r} +lon_0={self.lon_deg!r} +k=1 "
+            "+x_0=0 +y_0=0 +ellps=WGS84 +units=km +no_defs"
+        )
         forward = Transformer.from_crs("EPSG:4326", plane, always_xy=True)
         return forward, Transformer.from_crs(plane, "EPSG:4326", always_xy=True)
 
@@ -49,4 +51,6 @@ class TangentPlane:
         """The plane tangent at the centroid of the given sites (mean of their unit vectors)."""
         lat, lon = np.radians(np.asarray(lat_deg, float)), np.radians(np.asarray(lon_deg, float))
         v = np.stack([np.cos(lat) * np.cos(lon), np.cos(lat) * np.sin(lon), np.sin(lat)], -1).mean(0)
-        return cls(math.degrees(math.atan2(v[2], math.hypot(v[0], v[1]))), math.degrees(math.atan2(v[1], v[0])))
+        return cls(
+            math.degrees(math.atan2(v[2], math.hypot(v[0], v[1]))), math.degrees(math.atan2(v[1], v[0]))
+        )

@@ -10,9 +10,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import (Coverage, Scans, _bias_covariance_scans, _radar_loop, _visibility, check_scans,
-                          diagonal_flat, horizon_range, trace_flat)  # fmt: skip
+from ._biases import KINDS, kind_index
+from ._covariance import (
+    Coverage,
+    _bias_covariance_scans,
+    _radar_loop,
+    _visibility,
+    diagonal_flat,
+    horizon_range,
+    trace_flat,
+)
+from ._information import check_request, kind_trace, kind_variances
 from ._scene import Scene
+from ._sensors import Scans, check_scans
 from ._sharding import batch_sharding, constrain, shard_count
 from ._units import from_rad
 
@@ -30,6 +40,8 @@ class GridMap:
     - `J_k`: (ny, nx, M) rad, or None when not computed.
     - `names`: the radars' names; `positions`: (M, 2) km.
     - `visible`: (ny, nx) number of radars that see each point, or None without coverage.
+    - `biases`: the kinds estimated together; `kind`: the kind J and J_k measure, in its library
+      unit (rad, km, 1, s).
     """
 
     x: np.ndarray
@@ -39,6 +51,8 @@ class GridMap:
     names: tuple[str, ...]
     positions: np.ndarray
     visible: np.ndarray | None = None
+    biases: tuple[str, ...] = ("azimuth",)
+    kind: str = "azimuth"
 
     def criterion(self, radar: int | str | None = None) -> np.ndarray:
         """J (radar=None) or J_k of one radar (index or name), shape (ny, nx), rad."""
@@ -58,25 +72,41 @@ class GridMap:
         iy, ix = np.unravel_index(np.argmin(values), values.shape)
         return float(self.x[ix]), float(self.y[iy]), float(values[iy, ix])
 
-    def save(self, path: str | Path, unit: str = "rad") -> Path:
+    def save(self, path: str | Path, unit: str | None = None) -> Path:
         """Write the map to `.npz` (NumPy) or `.nc` (NetCDF-3, opens with xarray; needs scipy).
 
-        Criteria are stored in `unit`; coordinates in km. Returns the path written.
+        Criteria are stored in `unit`: an angle unit for azimuth maps (default rad), the kind's
+        display unit otherwise (m, ppm, ms); coordinates in km. Returns the path written.
         """
         path = Path(path)
-        data = {"x_km": self.x, "y_km": self.y, "J": from_rad(self.J, unit)}
+        unit, convert = _unit_of(self.kind, unit)
+        data = {"x_km": self.x, "y_km": self.y, "J": convert(self.J)}
         if self.J_k is not None:
-            data["J_k"] = from_rad(self.J_k, unit)
+            data["J_k"] = convert(self.J_k)
         if path.suffix == ".npz":
             np.savez_compressed(
-                path, **data, radar_names=np.array(self.names), radar_positions_km=self.positions,
+                path,
+                **data,
+                radar_names=np.array(self.names),
+                radar_positions_km=self.positions,
                 unit=np.array(unit),
-            )  # fmt: skip
+            )
         elif path.suffix == ".nc":
             _write_netcdf(path, data, self.names, self.positions, unit)
         else:
             raise ValueError(f"{path}: unknown grid format {path.suffix!r}; use .npz or .nc")
         return path
+
+
+def _unit_of(kind: str, unit: str | None):
+    """(unit, conversion from library units) for a criterion of `kind`."""
+    if kind == "azimuth":
+        unit = "rad" if unit is None else unit
+        return unit, lambda v: from_rad(v, unit)
+    k = KINDS[kind]
+    if unit not in (None, k.display_unit):
+        raise ValueError(f"a map of {kind} biases is written in {k.display_unit}, not {unit!r}")
+    return k.display_unit, k.to_display
 
 
 def _write_netcdf(path, data, names, positions, unit):
@@ -120,9 +150,16 @@ def _tile_scene(scene: Scene, view):
         return scene
     idx, active = view
     pick = lambda a: a[idx]  # noqa: E731
-    return Scene(pick(scene.positions), pick(scene.sigma_range), pick(scene.sigma_azimuth), pick(scene.n),
-                 names=tuple(f"_{i}" for i in range(idx.shape[0])), max_range=pick(scene.max_range),
-                 min_range=jnp.where(active, pick(scene.min_range), jnp.inf), height=pick(scene.height))  # fmt: skip
+    return Scene(
+        pick(scene.positions),
+        pick(scene.sigma_range),
+        pick(scene.sigma_azimuth),
+        pick(scene.n),
+        names=tuple(f"_{i}" for i in range(idx.shape[0])),
+        max_range=pick(scene.max_range),
+        min_range=jnp.where(active, pick(scene.min_range), jnp.inf),
+        height=pick(scene.height),
+    )
 
 
 # One jitted function per output: XLA:CPU runs a single-output fusion several times faster than
@@ -140,6 +177,18 @@ def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, vi
     sub = _tile_scene(scene, view)
     variances = diagonal_flat(sub, *_tile_points(xpad, ypad, c0, r0, width, rows, sharding), cover)
     return jnp.sqrt(variances).reshape(rows, width, sub.num_radars)
+
+
+@eqx.filter_jit
+def _tile_general(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, general, cover, sharding):
+    """J and J_k of one kind for several kinds or a reference sensor: `general` = (kinds, index
+    of the criterion's kind, velocity (2,) or None, reference)."""
+    kinds, j, velocity, reference = general
+    px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
+    var = kind_variances(scene, px, py, kinds, j, velocity, reference, cover)
+    return jnp.sqrt(kind_trace(var)).reshape(rows, width), jnp.sqrt(var).reshape(
+        rows, width, scene.num_radars
+    )
 
 
 @eqx.filter_jit
@@ -233,8 +282,18 @@ def _grid_plan(scene: Scene, x, y, tile_points: int, cover: Coverage, scans, cul
     return _plan(scene, x, y, tile_points, cover, cull and with_coverage and scans is None, devices)
 
 
-def _evaluate_tiles(scene: Scene, x, y, plan: _Plan, *, per_radar: bool, cover: Coverage, scans,
-                    part: tuple[int, int] | None = None):  # fmt: skip
+def _evaluate_tiles(
+    scene: Scene,
+    x,
+    y,
+    plan: _Plan,
+    *,
+    per_radar: bool,
+    cover: Coverage,
+    scans,
+    part: tuple[int, int] | None = None,
+    general=None,
+):
     """Yield (r0, c0, J, J_k or None, visible or None) for each tile of `plan`, NumPy, cut to the
     grid.
 
@@ -258,14 +317,21 @@ def _evaluate_tiles(scene: Scene, x, y, plan: _Plan, *, per_radar: bool, cover: 
     def launch(t):
         r0, c0 = plan.tiles[t]
         base = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
+        if general is not None:
+            j, jk = _tile_general(*base, general, cover, plan.sharding)
+            vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
+            return j, jk if per_radar else None, vis
         if scans is not None:
             j, jk = _tile_scans(*base, scans, cover, plan.sharding)
             vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
             return j, jk if per_radar else None, vis
         view = None if plan.views is None else (jnp.asarray(plan.views[0][t]), jnp.asarray(plan.views[1][t]))
         args = base + (cover, view, plan.sharding)
-        return (_tile_J(*args), _tile_J_k(*args) if per_radar else None,
-                _tile_visible(*args) if with_coverage else None)  # fmt: skip
+        return (
+            _tile_J(*args),
+            _tile_J_k(*args) if per_radar else None,
+            _tile_visible(*args) if with_coverage else None,
+        )
 
     pending = launch(order[0])
     for i, t in enumerate(order):
@@ -306,8 +372,10 @@ def _prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, tra
     if with_coverage and transition != 0:
         raise ValueError("real-schedule maps (scans) take sharp coverage edges only: transition must be 0")
     dtype = scene.dtype
-    period, phase, p_detect = (jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
-                               for v in (scans.scan_period, scans.phase, scans.p_detect))  # fmt: skip
+    period, phase, p_detect = (
+        jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
+        for v in (scans.scan_period, scans.phase, scans.p_detect)
+    )
     check_scans(period, scans.window, p_detect)
     return (period, jnp.asarray(scans.window, dtype), phase, p_detect)
 
@@ -325,6 +393,10 @@ def evaluate_grid(
     cull: bool = True,
     devices=None,
     progress: Callable[[int, int], None] | None = None,
+    biases=("azimuth",),
+    kind: str | None = None,
+    velocity=None,
+    reference=None,
 ) -> GridMap:
     """J and J_k (balanced schedules, eq. 8) on the mesh of the axes `x` and `y`.
 
@@ -347,25 +419,45 @@ def evaluate_grid(
     - `devices`: split each tile's points over these devices with `jax.sharding` (default: all
       of `jax.local_devices()`; one device: no sharding).
     - `progress`: called as `progress(points_done, points_total)` after each tile.
+    - `biases`, `kind`, `velocity` (one (2,) km/s for the whole map), `reference`: map J and J_k
+      of one `kind` when several kinds are estimated together, or with a reference sensor (as
+      `J`). That general path solves a qM × qM system per point: its tiles hold
+      `tile_points / (qM)²` points, and it takes neither `scans` nor culling.
 
     **Returns:**
 
-    A `GridMap` with J of shape (ny, nx) and J_k of shape (ny, nx, M), in rad.
+    A `GridMap` with J of shape (ny, nx) and J_k of shape (ny, nx, M), in the kind's library
+    unit (rad for azimuth).
     """
     x, y = _check_axes(x, y, tile_points)
     dtype = scene.dtype
     m = scene.num_radars
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
+    kinds, velocity = check_request(scene, biases, velocity, reference)
+    j = kind_index(kinds, kind)
+    general = None
+    if kinds != ("azimuth",) or reference is not None:
+        if scans is not None:
+            raise ValueError(
+                "real-schedule maps (scans) take azimuth biases alone, without a reference sensor"
+            )
+        if velocity is not None and velocity.shape != (2,):
+            raise ValueError(f"a map takes one velocity (vx, vy) km/s, got shape {velocity.shape}")
+        general = (kinds, j, velocity, reference)
+        tile_points = max(1024, tile_points // (len(kinds) * m) ** 2)
+        cull = False
     scans = _prepare_scans(scene, scans, with_coverage, transition)
     out_j = np.empty((y.size, x.size), dtype)
     out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
     plan = _grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
-    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, plan, per_radar=per_radar, cover=cover, scans=scans):
-        nr, nc = j.shape
-        out_j[r0 : r0 + nr, c0 : c0 + nc] = j
+    for r0, c0, jt, jk, vis in _evaluate_tiles(
+        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=scans, general=general
+    ):
+        nr, nc = jt.shape
+        out_j[r0 : r0 + nr, c0 : c0 + nc] = jt
         if per_radar:
             out_k[r0 : r0 + nr, c0 : c0 + nc] = jk
         if with_coverage:
@@ -373,4 +465,4 @@ def evaluate_grid(
         done += nr * nc
         if progress is not None:
             progress(done, total)
-    return GridMap(x, y, out_j, out_k, scene.names, np.asarray(scene.positions), out_v)
+    return GridMap(x, y, out_j, out_k, scene.names, np.asarray(scene.positions), out_v, kinds, kinds[j])

@@ -20,11 +20,15 @@ def check_region(region, weights=None):
     """Validate a region (P, 2) km and optional weights (P,); returns them as arrays."""
     region = jnp.asarray(region)
     if region.ndim != 2 or region.shape[-1] != 2 or region.shape[0] == 0:
-        raise ValueError(f"region must be a non-empty array of points of shape (P, 2), km; got shape {region.shape}")
+        raise ValueError(
+            f"region must be a non-empty array of points of shape (P, 2), km; got shape {region.shape}"
+        )
     if weights is not None:
         weights = jnp.asarray(weights)
         if weights.shape != region.shape[:1]:
-            raise ValueError(f"weights must have shape ({region.shape[0]},), one per region point; got {weights.shape}")
+            raise ValueError(
+                f"weights must have shape ({region.shape[0]},), one per region point; got {weights.shape}"
+            )
         w = np.asarray(weights)
         if not (np.isfinite(w).all() and (w >= 0).all() and w.sum() > 0):
             raise ValueError("weights must be finite, ≥ 0 and not all zero")
@@ -50,7 +54,9 @@ def criterion_floor(scene: Scene, radar: int | None) -> Array:
     return background(scene) if radar is None else background_k(scene)[radar]
 
 
-def aggregate_values(values, weights=None, aggregate: str = "mean", *, smooth: bool = False, p: float = DEFAULT_P):
+def aggregate_values(
+    values, weights=None, aggregate: str = "mean", *, smooth: bool = False, p: float = DEFAULT_P
+):
     """Weighted mean, worst case, or smooth worst case (weighted power mean of order p) of `values`."""
     w = jnp.ones_like(values) if weights is None else jnp.asarray(weights).astype(values.dtype)
     w = w / jnp.sum(w)

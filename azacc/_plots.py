@@ -49,10 +49,16 @@ class Plots:
 
     def select(self, mask) -> "Plots":
         """The rows where `mask` is true."""
-        return dataclasses.replace(self, time=self.time[mask], radar=self.radar[mask], range=self.range[mask],
-                                   azimuth=self.azimuth[mask], aircraft=self.aircraft[mask],
-                                   row=None if self.row is None else self.row[mask],
-                                   altitude=None if self.altitude is None else self.altitude[mask])  # fmt: skip
+        return dataclasses.replace(
+            self,
+            time=self.time[mask],
+            radar=self.radar[mask],
+            range=self.range[mask],
+            azimuth=self.azimuth[mask],
+            aircraft=self.aircraft[mask],
+            row=None if self.row is None else self.row[mask],
+            altitude=None if self.altitude is None else self.altitude[mask],
+        )
 
     def ground_ranges(self, heights) -> np.ndarray:
         """The ranges on the plane, km: `range` itself, or its slant ranges converted with the
@@ -61,7 +67,9 @@ class Plots:
             return self.range
         from ._earth import ground_range
 
-        return np.asarray(ground_range(self.range, np.asarray(heights, np.float64)[self.radar], self.altitude))
+        return np.asarray(
+            ground_range(self.range, np.asarray(heights, np.float64)[self.radar], self.altitude)
+        )
 
     def marks(self, positions, heights=None) -> np.ndarray:
         """The plotted marks (N, 2) km: each radar's site plus the measured (ground) range along
@@ -77,10 +85,20 @@ class Plots:
         with path.open("w", newline="") as f:
             w = csv.writer(f)
             w.writerow([*REQUIRED, "aircraft"] + (["altitude_m"] if self.altitude is not None else []))
-            for i, (t, k, r, a, ac) in enumerate(zip(self.time, self.radar, self.range, self.azimuth, self.aircraft)):
+            for i, (t, k, r, a, ac) in enumerate(
+                zip(self.time, self.radar, self.range, self.azimuth, self.aircraft)
+            ):
                 extra = [] if self.altitude is None else [f"{1000 * self.altitude[i]:.1f}"]
-                w.writerow([f"{t:.3f}", self.names[k], f"{1000 * r:.2f}", f"{math.degrees(a):.6f}", self.aircraft_ids[ac],
-                            *extra])  # fmt: skip
+                w.writerow(
+                    [
+                        f"{t:.3f}",
+                        self.names[k],
+                        f"{1000 * r:.2f}",
+                        f"{math.degrees(a):.6f}",
+                        self.aircraft_ids[ac],
+                        *extra,
+                    ]
+                )
         return path
 
 
@@ -112,13 +130,17 @@ def _parse(path: Path, reader, names) -> Plots:
     try:
         header = [h.strip() for h in next(reader)]
     except StopIteration:
-        raise PlotFileError(f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]") from None
+        raise PlotFileError(
+            f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]"
+        ) from None
     for col in REQUIRED:
         if col not in header:
             raise PlotFileError(f"{path}: missing column {col!r}; the header has {', '.join(header)}")
     unknown = [h for h in header if h not in REQUIRED + OPTIONAL]
     if unknown:
-        raise PlotFileError(f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}")
+        raise PlotFileError(
+            f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}"
+        )
     col = {h: header.index(h) for h in header}
     index = {n: k for k, n in enumerate(names)}
     times, radars, ranges, azimuths, aircraft, lines, altitudes = [], [], [], [], [], [], []
@@ -134,7 +156,9 @@ def _parse(path: Path, reader, names) -> Plots:
             try:
                 v = float(cell)
             except ValueError:
-                raise PlotFileError(f"{path}, row {line}: column {name!r} is not a number: {cell!r}") from None
+                raise PlotFileError(
+                    f"{path}, row {line}: column {name!r} is not a number: {cell!r}"
+                ) from None
             if not math.isfinite(v):
                 raise PlotFileError(f"{path}, row {line}: column {name!r} must be finite, got {cell!r}")
             values[name] = v
@@ -144,7 +168,9 @@ def _parse(path: Path, reader, names) -> Plots:
             raise PlotFileError(f"{path}, row {line}: altitude_m must be ≥ 0, got {values['altitude_m']:g}")
         radar = row[col["radar"]].strip()
         if radar not in index:
-            raise PlotFileError(f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}")
+            raise PlotFileError(
+                f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}"
+            )
         ac = row[col["aircraft"]].strip() if "aircraft" in col else "1"
         times.append(values["time_s"])
         radars.append(index[radar])
@@ -158,8 +184,18 @@ def _parse(path: Path, reader, names) -> Plots:
     radars = np.asarray(radars)
     for k, name in enumerate(names):
         if not np.any(radars == k):
-            raise PlotFileError(f"{path}: radar {name!r} has no plots, so its bias cannot be estimated; "
-                                "add its plots or remove it from the scenario")  # fmt: skip
-    return Plots(np.asarray(times), radars, np.asarray(ranges), np.asarray(azimuths), np.asarray(aircraft),
-                 names, tuple(aircraft_ids), np.asarray(lines),
-                 np.asarray(altitudes) if "altitude_m" in col else None)  # fmt: skip
+            raise PlotFileError(
+                f"{path}: radar {name!r} has no plots, so its bias cannot be estimated; "
+                "add its plots or remove it from the scenario"
+            )
+    return Plots(
+        np.asarray(times),
+        radars,
+        np.asarray(ranges),
+        np.asarray(azimuths),
+        np.asarray(aircraft),
+        names,
+        tuple(aircraft_ids),
+        np.asarray(lines),
+        np.asarray(altitudes) if "altitude_m" in col else None,
+    )

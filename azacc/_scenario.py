@@ -22,8 +22,9 @@ Two optional tables configure the commands:
     region = [-100, 300, -100, 500]   # xmin, xmax, ymin, ymax, km
     step_km = 1.0
 
-    [study]                        # azacc optimise / azacc sensitivities
+    [study]                        # azacc optimise / azacc sensitivities / map / estimate
     criterion = "J"                # or "J_k=NAME"
+    biases = ["azimuth", "range"]  # the bias kinds estimated (default ["azimuth"])
     bounds = [-100, 300, -100, 500]   # where zones or sites may lie, km
     region = [50, 250, 100, 400]   # region of interest, km
     region_step_km = 4.0
@@ -33,6 +34,13 @@ Two optional tables configure the commands:
     allowed_polygon = [[0, 0], [100, 0], [50, 80]]   # km
     starts = 32
     max_steps = 200
+
+A reference sensor (ADS-B, multilateration) that reports the aircraft's position without bias:
+
+    [[reference]]
+    name = "ADS-B"                 # optional
+    sigma_position_m = 30.0        # position error, 1σ per axis
+    n = 60                         # reports in the window; or rate_hz = 1.0 (with window_s)
 
 Errors name the file, the radar and the key, so that a person can fix the file from the message
 alone.
@@ -45,11 +53,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ._biases import KINDS
 from ._geodesy import TangentPlane
 from ._scene import Scene
 from ._units import to_rad
 
-_TOP_KEYS = {"name", "description", "radar", "map", "study", "plane"}
+_TOP_KEYS = {"name", "description", "radar", "map", "study", "plane", "reference"}
 # key: (rule, check); every radar needs the required keys, one way to place it and one to count.
 _RADAR_KEYS = {
     "name": ("a non-empty string", lambda v: isinstance(v, str) and v.strip() != ""),
@@ -92,12 +101,21 @@ class Scenario:
     plane: TangentPlane | None = None  # the tangent plane, for geodetic scenarios
     heights_m: np.ndarray | None = None  # antenna heights, m (for coverage)
     scans: object = None  # Scans, when every radar gives scan_period_s and one window_s
+    sensors: object = None  # Scans of the radars that give scan_period_s (5 s for the others), no window
+    reference: object = None  # Reference, from the [[reference]] tables
+
+    @property
+    def biases(self) -> tuple[str, ...]:
+        """The [study] table's bias kinds (default azimuth only)."""
+        return tuple(self.study.get("biases", ("azimuth",)))
 
     def require_scans(self):
         """The scenario's `Scans`, or a clear error saying which keys are missing."""
         if self.scans is None:
-            raise ScenarioError(f"{self.path or self.name}: a real schedule needs scan_period_s and window_s for "
-                                "every radar, with the same window_s")  # fmt: skip
+            raise ScenarioError(
+                f"{self.path or self.name}: a real schedule needs scan_period_s and window_s for "
+                "every radar, with the same window_s"
+            )
         return self.scans
 
 
@@ -114,8 +132,11 @@ def _is_count(v) -> bool:
 
 
 def _is_polygon(v) -> bool:
-    return (isinstance(v, list) and len(v) >= 3
-            and all(isinstance(p, list) and len(p) == 2 and all(_number(x) for x in p) for p in v))  # fmt: skip
+    return (
+        isinstance(v, list)
+        and len(v) >= 3
+        and all(isinstance(p, list) and len(p) == 2 and all(_number(x) for x in p) for p in v)
+    )
 
 
 _BOX = "four numbers [xmin, xmax, ymin, ymax] km with xmin < xmax and ymin < ymax"
@@ -124,11 +145,21 @@ _MAP_KEYS = {
     "step_km": (_is_positive, "a number > 0 (km)"),
 }
 _STUDY_KEYS = {
-    "criterion": (lambda v: isinstance(v, str) and (v == "J" or v.startswith("J_k=")), '"J" or "J_k=NAME"'),
+    "criterion": (
+        lambda v: isinstance(v, str) and (v == "J" or v.startswith("J_k=")),
+        '"J" or "J_k=NAME"',
+    ),
+    "biases": (
+        lambda v: isinstance(v, list) and v and all(b in KINDS for b in v) and len(set(v)) == len(v),
+        f"a list of distinct bias kinds among {', '.join(map(repr, KINDS))}",
+    ),
     "bounds": (_is_box, _BOX),
     "region": (_is_box, _BOX),
     "region_step_km": (_is_positive, "a number > 0 (km)"),
-    "movable": (lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v), "a list of radar names"),
+    "movable": (
+        lambda v: isinstance(v, list) and all(isinstance(x, str) for x in v),
+        "a list of radar names",
+    ),
     "aggregate": (lambda v: v in ("mean", "max"), '"mean" or "max"'),
     "min_separation_km": (lambda v: _number(v) and v >= 0, "a number ≥ 0 (km)"),
     "allowed_polygon": (_is_polygon, "a list of at least three [x, y] km vertices"),
@@ -152,7 +183,9 @@ def _parse_table(data: dict, table: str, keys: dict, source: str, names) -> dict
         named.append(values["criterion"].removeprefix("J_k="))
     for name in named:
         if name not in names:
-            raise ScenarioError(f"{source}: [{table}]: unknown radar {name!r}; the radars are {', '.join(names)}")
+            raise ScenarioError(
+                f"{source}: [{table}]: unknown radar {name!r}; the radars are {', '.join(names)}"
+            )
     return dict(values)
 
 
@@ -176,9 +209,7 @@ def parse_scenario(data: dict, source: str) -> Scenario:
     if not isinstance(radars, list) or not all(isinstance(r, dict) for r in radars):
         raise ScenarioError(f"{source}: 'radar' must be an array of tables, written [[radar]]")
     if len(radars) < 2:
-        raise ScenarioError(
-            f"{source}: {len(radars)} [[radar]] table(s); biases need at least two radars"
-        )
+        raise ScenarioError(f"{source}: {len(radars)} [[radar]] table(s); biases need at least two radars")
     names: dict[str, int] = {}
     for i, radar in enumerate(radars, start=1):
         named = isinstance(radar.get("name"), str) and radar["name"].strip()
@@ -191,14 +222,22 @@ def parse_scenario(data: dict, source: str) -> Scenario:
             )
         names[radar["name"]] = i
     plane = _plane(data, radars, source)
-    positions = np.array([
-        [r["x_km"], r["y_km"]] if "x_km" in r else plane.to_plane(r["lat_deg"], r["lon_deg"]) for r in radars
-    ], dtype=np.float64)  # fmt: skip
-    counts = [r["n"] if "n" in r else r["window_s"] / r["scan_period_s"] * r.get("p_detect", 1.0) for r in radars]
+    positions = np.array(
+        [
+            [r["x_km"], r["y_km"]] if "x_km" in r else plane.to_plane(r["lat_deg"], r["lon_deg"])
+            for r in radars
+        ],
+        dtype=np.float64,
+    )
+    counts = [
+        r["n"] if "n" in r else r["window_s"] / r["scan_period_s"] * r.get("p_detect", 1.0) for r in radars
+    ]
     coverage = {}
     if any("max_range_km" in r or "min_range_km" in r for r in radars):
-        coverage = dict(max_range=np.array([r.get("max_range_km", np.inf) for r in radars], dtype=np.float64),
-                        min_range=np.array([r.get("min_range_km", 0.0) for r in radars], dtype=np.float64))  # fmt: skip
+        coverage = dict(
+            max_range=np.array([r.get("max_range_km", np.inf) for r in radars], dtype=np.float64),
+            min_range=np.array([r.get("min_range_km", 0.0) for r in radars], dtype=np.float64),
+        )
     scene = Scene(
         height=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64) / 1000,
         **coverage,
@@ -209,25 +248,94 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         names=[r["name"] for r in radars],
     )
     return Scenario(
-        scene, data.get("name", Path(source).stem), data.get("description", ""),
+        scene,
+        data.get("name", Path(source).stem),
+        data.get("description", ""),
         map=_parse_table(data, "map", _MAP_KEYS, source, scene.names),
         study=_parse_table(data, "study", _STUDY_KEYS, source, scene.names),
-        plane=plane, heights_m=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64),
+        plane=plane,
+        heights_m=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64),
         scans=_scans(radars),
-    )  # fmt: skip
+        sensors=_sensors(radars),
+        reference=_reference(data, source, radars),
+    )
+
+
+_REFERENCE_KEYS = {
+    "name": ("a string", lambda v: isinstance(v, str)),
+    "sigma_position_m": ("a number > 0 (metres, 1σ per axis)", lambda v: _number(v) and v > 0),
+    "n": ("a number > 0 (reports in the observation window)", lambda v: _number(v) and v > 0),
+    "rate_hz": ("a number > 0 (reports per second)", lambda v: _number(v) and v > 0),
+    "window_s": ("a number > 0 (seconds)", lambda v: _number(v) and v > 0),
+}
+
+
+def _reference(data: dict, source: str, radars: list):
+    """The [[reference]] tables as one `Reference` (their informations add), or None."""
+    from ._sensors import Reference
+
+    tables = data.get("reference")
+    if tables is None:
+        return None
+    if not isinstance(tables, list) or not all(isinstance(t, dict) for t in tables):
+        raise ScenarioError(f"{source}: 'reference' must be an array of tables, written [[reference]]")
+    weight = 0.0
+    for i, table in enumerate(tables, start=1):
+        where = f"{source}: reference #{i}"
+        for key, value in table.items():
+            if key not in _REFERENCE_KEYS:
+                raise ScenarioError(f"{where}: unknown key {key!r}; allowed: {', '.join(_REFERENCE_KEYS)}")
+            rule, ok = _REFERENCE_KEYS[key]
+            if not ok(value):
+                raise ScenarioError(f"{where}: key {key!r} must be {rule}, got {value!r}")
+        if "sigma_position_m" not in table:
+            raise ScenarioError(f"{where}: missing key 'sigma_position_m' (position error, metres)")
+        if "n" in table and "rate_hz" in table:
+            raise ScenarioError(f"{where}: give either n, or rate_hz (with a window), not both")
+        if "n" in table:
+            n = table["n"]
+        elif "rate_hz" in table:
+            windows = {r["window_s"] for r in radars if "window_s" in r}
+            window = table.get("window_s", windows.pop() if len(windows) == 1 else None)
+            if window is None:
+                raise ScenarioError(f"{where}: rate_hz needs window_s (the radars give no single window_s)")
+            n = table["rate_hz"] * window
+        else:
+            raise ScenarioError(f"{where}: missing key 'n' (reports in the window), or give rate_hz")
+        weight += n / (table["sigma_position_m"] / 1000) ** 2
+    if len(tables) == 1:
+        return Reference(tables[0]["sigma_position_m"] / 1000, n)
+    # Several: one sensor carrying their summed information n/σ² (σ 1 km, that many reports).
+    return Reference(1.0, weight)
+
+
+def _sensors(radars):
+    from ._sensors import Scans
+
+    if not any("scan_period_s" in r for r in radars):
+        return None
+    return Scans(
+        np.array([r.get("scan_period_s", 5.0) for r in radars], float),
+        None,
+        np.array([r.get("phase_s", 0.0) for r in radars], float),
+        np.array([r.get("p_detect", 1.0) for r in radars], float),
+    )
 
 
 def _scans(radars):
-    from ._covariance import Scans
+    from ._sensors import Scans
 
     if not all("scan_period_s" in r and "window_s" in r for r in radars):
         return None
     windows = {r["window_s"] for r in radars}
     if len(windows) != 1:
         return None
-    return Scans(np.array([r["scan_period_s"] for r in radars], float), float(windows.pop()),
-                 np.array([r.get("phase_s", 0.0) for r in radars], float),
-                 np.array([r.get("p_detect", 1.0) for r in radars], float))  # fmt: skip
+    return Scans(
+        np.array([r["scan_period_s"] for r in radars], float),
+        float(windows.pop()),
+        np.array([r.get("phase_s", 0.0) for r in radars], float),
+        np.array([r.get("p_detect", 1.0) for r in radars], float),
+    )
 
 
 def _check_radar(radar: dict, where: str) -> None:
@@ -250,19 +358,24 @@ def _check_radar(radar: dict, where: str) -> None:
             missing = pair[1 - pair.index(given[0])]
             raise ScenarioError(f"{where}: key {given[0]!r} needs {missing!r} too")
     if not planar and not geodetic:
-        raise ScenarioError(f"{where}: missing position: give x_km and y_km (km on the plane), "
-                            "or lat_deg and lon_deg (WGS84)")  # fmt: skip
+        raise ScenarioError(
+            f"{where}: missing position: give x_km and y_km (km on the plane), or lat_deg and lon_deg (WGS84)"
+        )
     timing = {"scan_period_s", "window_s", "p_detect"} & set(radar)
     if "phase_s" in radar and "scan_period_s" not in radar:
         raise ScenarioError(f"{where}: key 'phase_s' needs 'scan_period_s' too")
     if "n" in radar and timing:
         raise ScenarioError(f"{where}: give either n, or scan_period_s and window_s (and p_detect), not both")
     if radar.get("max_range_km", math.inf) <= radar.get("min_range_km", 0.0):
-        raise ScenarioError(f"{where}: max_range_km {radar['max_range_km']:g} must be above min_range_km "
-                            f"{radar.get('min_range_km', 0.0):g}")  # fmt: skip
+        raise ScenarioError(
+            f"{where}: max_range_km {radar['max_range_km']:g} must be above min_range_km "
+            f"{radar.get('min_range_km', 0.0):g}"
+        )
     if "n" not in radar and not {"scan_period_s", "window_s"} <= timing:
-        raise ScenarioError(f"{where}: missing key 'n' (measurements in the window), or give "
-                            "scan_period_s and window_s (and p_detect) to count them")  # fmt: skip
+        raise ScenarioError(
+            f"{where}: missing key 'n' (measurements in the window), or give "
+            "scan_period_s and window_s (and p_detect) to count them"
+        )
 
 
 def _plane(data: dict, radars: list, source: str):
@@ -276,8 +389,10 @@ def _plane(data: dict, radars: list, source: str):
     if not geodetic:
         return None
     if len(geodetic) < len(radars):
-        raise ScenarioError(f"{source}: radars given in x_km, y_km and others in lat_deg, lon_deg need a "
-                            "[plane] table naming the tangent point that x_km, y_km refer to")  # fmt: skip
+        raise ScenarioError(
+            f"{source}: radars given in x_km, y_km and others in lat_deg, lon_deg need a "
+            "[plane] table naming the tangent point that x_km, y_km refer to"
+        )
     return TangentPlane.centred_on([r["lat_deg"] for r in geodetic], [r["lon_deg"] for r in geodetic])
 
 

@@ -74,8 +74,12 @@ class Scene(eqx.Module):
         self.n = jnp.asarray(n).astype(dtype)
         m = self.positions.shape[0] if self.positions.ndim == 2 else 0
         self.coverage = max_range is not None or min_range is not None
-        self.max_range = jnp.broadcast_to(jnp.asarray(jnp.inf if max_range is None else max_range).astype(dtype), (m,))
-        self.min_range = jnp.broadcast_to(jnp.asarray(0.0 if min_range is None else min_range).astype(dtype), (m,))
+        self.max_range = jnp.broadcast_to(
+            jnp.asarray(jnp.inf if max_range is None else max_range).astype(dtype), (m,)
+        )
+        self.min_range = jnp.broadcast_to(
+            jnp.asarray(0.0 if min_range is None else min_range).astype(dtype), (m,)
+        )
         self.height = jnp.broadcast_to(jnp.asarray(0.0 if height is None else height).astype(dtype), (m,))
         if self.positions.ndim != 2 or self.positions.shape[-1] != 2:
             raise ValueError(
@@ -90,15 +94,11 @@ class Scene(eqx.Module):
     def __check_init__(self):
         m = self.positions.shape[0]
         if m < 2:
-            raise ValueError(
-                f"Scene: at least two radars are needed to estimate azimuth biases, got {m}"
-            )
+            raise ValueError(f"Scene: at least two radars are needed to estimate azimuth biases, got {m}")
         for field in ("sigma_range", "sigma_azimuth", "n"):
             shape = getattr(self, field).shape
             if shape != (m,):
-                raise ValueError(
-                    f"Scene: {field} must have shape ({m},), one value per radar, got {shape}"
-                )
+                raise ValueError(f"Scene: {field} must have shape ({m},), one value per radar, got {shape}")
         if len(self.names) != m:
             raise ValueError(f"Scene: names must hold {m} names, one per radar, got {len(self.names)}")
         seen = {}
@@ -106,9 +106,7 @@ class Scene(eqx.Module):
             if not name:
                 raise ValueError(f"Scene: radar {k} has an empty name")
             if name in seen:
-                raise ValueError(
-                    f"Scene: radar name {name!r} is used twice (radars {seen[name]} and {k})"
-                )
+                raise ValueError(f"Scene: radar name {name!r} is used twice (radars {seen[name]} and {k})")
             seen[name] = k
         self._check_values()
 
@@ -138,8 +136,10 @@ class Scene(eqx.Module):
             bad = np.flatnonzero(np.asarray(self.max_range) <= np.asarray(self.min_range))
             if bad.size:
                 k = int(bad[0])
-                raise ValueError(f"Scene: radar {self.names[k]!r} (index {k}): max_range "
-                                 f"{float(self.max_range[k]):g} km is not above min_range {float(self.min_range[k]):g} km")  # fmt: skip
+                raise ValueError(
+                    f"Scene: radar {self.names[k]!r} (index {k}): max_range "
+                    f"{float(self.max_range[k]):g} km is not above min_range {float(self.min_range[k]):g} km"
+                )
 
     @property
     def num_radars(self) -> int:
@@ -153,13 +153,17 @@ class Scene(eqx.Module):
 
     def replace(self, **changes) -> "Scene":
         """A new scene with some fields changed, e.g. `scene.replace(n=2 * scene.n)`; validated."""
-        fields = {k: getattr(self, k) for k in ("positions", "sigma_range", "sigma_azimuth", "n", "names", "height")}
+        fields = {
+            k: getattr(self, k) for k in ("positions", "sigma_range", "sigma_azimuth", "n", "names", "height")
+        }
         if self.coverage:
             fields.update(max_range=self.max_range, min_range=self.min_range)
         allowed = set(fields) | {"max_range", "min_range"}
         unknown = set(changes) - allowed
         if unknown:
-            raise ValueError(f"Scene.replace: unknown field {sorted(unknown)[0]!r}; fields: {', '.join(sorted(allowed))}")
+            raise ValueError(
+                f"Scene.replace: unknown field {sorted(unknown)[0]!r}; fields: {', '.join(sorted(allowed))}"
+            )
         fields.update(changes)
         return Scene(**fields)
 

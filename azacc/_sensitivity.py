@@ -5,9 +5,9 @@ import dataclasses
 import jax
 import numpy as np
 
-from ._objectives import check_aggregate, check_region
 from ._covariance import Coverage
 from ._design import sites_objective
+from ._objectives import check_aggregate, check_region
 from ._scene import Scene
 from ._units import from_rad, to_rad
 
@@ -44,24 +44,31 @@ class Sensitivities:
         def pct(v):
             return [f"{100 * (x / self.value - 1):+.2f} %" for x in v]
 
-        head = (f"{self.label} = {from_rad(self.value, unit):.5g} {unit}. Effect on it of a change to one radar:\n"
-                f"{'radar':<8}{'σ_range +10 m':>14}{'σ_az +0.01°':>13}{'n +1':>12}{'move 1 km':>11}"
-                f"{'toward':>8}{'halve σ_az':>12}{'halve σ_r':>11}{'double n':>10}")  # fmt: skip
+        head = (
+            f"{self.label} = {from_rad(self.value, unit):.5g} {unit}. Effect on it of a change to one radar:\n"
+            f"{'radar':<8}{'σ_range +10 m':>14}{'σ_az +0.01°':>13}{'n +1':>12}{'move 1 km':>11}"
+            f"{'toward':>8}{'halve σ_az':>12}{'halve σ_r':>11}{'double n':>10}"
+        )
         rows = [head]
         for k, name in enumerate(self.names):
             rows.append(
                 f"{name:<8}{d_sr[k]:>+14.3g}{d_sa[k]:>+13.3g}{d_n[k]:>+12.3g}{-slope[k]:>+11.3g}{bearing[k]:>7.0f}°"
                 f"{pct(self.halve_sigma_azimuth)[k]:>12}{pct(self.halve_sigma_range)[k]:>11}{pct(self.double_n)[k]:>10}"
-            )  # fmt: skip
+            )
         rows.append(f"(first four columns: change in {unit}, linearised; last three: recomputed, relative)")
         best = self.best_upgrade()
-        rows.append(f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %.")
+        rows.append(
+            f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %."
+        )
         return "\n".join(rows)
 
     def best_upgrade(self) -> tuple[str, str, float]:
         """(what, radar name, % decrease) of the most effective of the recomputed upgrades."""
-        options = {"halving σ_azimuth": self.halve_sigma_azimuth, "halving σ_range": self.halve_sigma_range,
-                   "doubling n": self.double_n}  # fmt: skip
+        options = {
+            "halving σ_azimuth": self.halve_sigma_azimuth,
+            "halving σ_range": self.halve_sigma_range,
+            "doubling n": self.double_n,
+        }
         what, values = min(options.items(), key=lambda kv: kv[1].min())
         k = int(np.argmin(values))
         return what, self.names[k], 100 * (1 - values[k] / self.value)
@@ -98,7 +105,9 @@ def sensitivities(
 
     @jax.jit
     def f(s):
-        return sites_objective(s, region, weights, aggregate=aggregate, radar=k, cover=Coverage(altitude, transition))
+        return sites_objective(
+            s, region, weights, aggregate=aggregate, radar=k, cover=Coverage(altitude, transition)
+        )
 
     value, gradient = jax.value_and_grad(f)(scene)
     m = scene.num_radars
@@ -112,9 +121,15 @@ def sensitivities(
             out[j] = float(f(scene.replace(**{field: changed})))
         return out
 
-    label = ("mean" if aggregate == "mean" else "worst-case") + (" J" if k is None else f" J_k ({scene.names[k]})")
+    label = ("mean" if aggregate == "mean" else "worst-case") + (
+        " J" if k is None else f" J_k ({scene.names[k]})"
+    )
     return Sensitivities(
-        names=scene.names, label=label, value=float(value), gradient=gradient,
-        halve_sigma_azimuth=what_if("sigma_azimuth", 0.5), halve_sigma_range=what_if("sigma_range", 0.5),
+        names=scene.names,
+        label=label,
+        value=float(value),
+        gradient=gradient,
+        halve_sigma_azimuth=what_if("sigma_azimuth", 0.5),
+        halve_sigma_range=what_if("sigma_range", 0.5),
         double_n=what_if("n", 2.0),
-    )  # fmt: skip
+    )

@@ -1,14 +1,11 @@
-"""Simulated radar plots: the nonlinear measurement equation (1) in polar form.
+"""Simulated radar plots: the nonlinear measurement equation (1) (`_measurement`), with every kind
+of bias, on rotating radars.
 
 Radar k rotates with period T_k; its beam points north at the instants φ_k + j T_k and sweeps
 clockwise, so it sees a target at azimuth a at φ_k + (j + a / 2π) T_k. It detects with
-probability P_d,k within its maximum range, and measures
-
-    range   ρ = |x − p_k| + σ_r,k w¹
-    azimuth a = azimuth(x − p_k) + Δ_k + σ_A,k w²   (clockwise from north, wrapped into [0, 2π))
-
-so a positive bias Δ_k means the radar reports azimuths larger (clockwise) than the truth. All
-randomness comes from the explicit `jax.random` key.
+probability P_d,k where it sees (the scene's minimum and maximum range, and the radar horizon
+at the aircraft's altitude), and reports eq. (1) plus random errors σ_r,k, σ_A,k, stamping the
+plot τ_k late. All randomness comes from the explicit `jax.random` key.
 """
 
 import dataclasses
@@ -18,52 +15,28 @@ import jax
 import jax.random as jr
 import numpy as np
 
-from ._earth import slant_range
+from ._biases import bias_values
+from ._earth import EARTH_RADIUS_KM, REFRACTION_K
+from ._measurement import polar
 from ._plots import Plots
 from ._scene import Scene
+from ._sensors import Scans
 from ._tracks import Track
 
 TWO_PI = 2 * math.pi
 
 
 @dataclasses.dataclass(frozen=True)
-class Sensors:
-    """How each radar samples: scan period (s), phase (s), detection probability, maximum range (km).
-
-    Scalars are broadcast to every radar.
-    """
-
-    scan_period: np.ndarray
-    phase: np.ndarray
-    p_detect: np.ndarray
-    max_range: np.ndarray
-
-    @classmethod
-    def make(cls, scene: Scene, scan_period=5.0, phase=0.0, p_detect=1.0, max_range=np.inf) -> "Sensors":
-        m = scene.num_radars
-        values = {}
-        for name, v in (("scan_period", scan_period), ("phase", phase), ("p_detect", p_detect), ("max_range", max_range)):
-            arr = np.broadcast_to(np.asarray(v, dtype=np.float64), (m,)).copy()
-            values[name] = arr
-        for k, name in enumerate(scene.names):
-            if not (np.isfinite(values["scan_period"][k]) and values["scan_period"][k] > 0):
-                raise ValueError(f"Sensors: scan_period of radar {name!r} must be > 0 s")
-            if not (0 < values["p_detect"][k] <= 1):
-                raise ValueError(f"Sensors: p_detect of radar {name!r} must lie in (0, 1]")
-            if not values["max_range"][k] > 0:
-                raise ValueError(f"Sensors: max_range of radar {name!r} must be > 0 km")
-        return cls(**values)
-
-
-@dataclasses.dataclass(frozen=True)
 class Truth:
-    """What the simulation knows: true biases (M,) rad; per plot the true position (N, 2) km,
-    whether it was made a gross outlier; and the tracks."""
+    """What the simulation knows: the true azimuth biases (M,) rad; per plot the true position
+    (N, 2) km at its true instant and whether it was made a gross outlier; the tracks; and
+    `kinds`, every kind's true biases {kind: (M,)} in library units (rad, km, 1, s)."""
 
     biases: np.ndarray
     positions: np.ndarray
     outlier: np.ndarray
     tracks: tuple[Track, ...]
+    kinds: dict = dataclasses.field(default_factory=dict)
 
 
 def azimuth_of(d) -> np.ndarray:
@@ -71,7 +44,9 @@ def azimuth_of(d) -> np.ndarray:
     return np.arctan2(d[..., 0], d[..., 1]) % TWO_PI
 
 
-def detection_times(track: Track, site, period: float, phase: float, t_start: float, t_end: float) -> np.ndarray:
+def detection_times(
+    track: Track, site, period: float, phase: float, t_start: float, t_end: float
+) -> np.ndarray:
     """Instants at which a clockwise-sweeping radar at `site` sees the aircraft, within both spans.
 
     The beam has swept g(t) = (t − φ)/T − α(t)/2π times past the target, α the target's azimuth
@@ -100,7 +75,7 @@ def simulate(
     scene: Scene,
     tracks,
     biases,
-    sensors: Sensors | None = None,
+    sensors: Scans | None = None,
     *,
     t_start: float = -np.inf,
     t_end: float = np.inf,
@@ -114,34 +89,35 @@ def simulate(
     **Arguments:**
 
     - `key`: a `jax.random` key; the only source of randomness.
-    - `scene`: the radars (positions, σ_range, σ_azimuth; `n` is not used: counts follow from
-      the scans).
+    - `scene`: the radars (positions, σ_range, σ_azimuth and coverage: minimum and maximum range,
+      antenna heights for the horizon; `n` is not used: counts follow from the scans).
     - `tracks`: a `Track` or a sequence of them (one per aircraft).
-    - `biases`: the radars' true azimuth biases Δ_k, (M,) rad.
-    - `sensors`: scan periods, phases, detection probabilities and maximum ranges (default: 5 s
-      scans, phase 0, always detected, unlimited range).
-    - `t_start`, `t_end`: only plots within this window, s.
+    - `biases`: the radars' true biases: an (M,) array of azimuth biases (rad), or a mapping
+      {kind: (M,) or scalar} of any of "azimuth" (rad), "range" (km), "gain" (1), "time" (s).
+    - `sensors`: the radars' `Scans` (scan periods, phases, detection probabilities; default 5 s
+      scans, phase 0, always detected).
+    - `t_start`, `t_end`: only plots detected within this window, s.
     - `outlier_probability`: chance that a plot is a gross error, offset by 1–2 × `outlier_range_km`
       in range and 1–2 × `outlier_azimuth_deg` in azimuth, random signs.
     - `altitude`: the aircraft's altitude, km (one value, or one per track): the radars then
       measure slant ranges from their antenna heights (`scene.height`) over the curved Earth
-      (`azacc.slant_range`), and the plots carry the altitude. None: ranges on the plane.
+      (`azacc.slant_range`), see only within the radar horizon, and the plots carry the
+      altitude. None: ranges on the plane, no horizon.
 
     **Returns:**
 
-    `(plots, truth)`, the plots sorted by time.
+    `(plots, truth)`, the plots sorted by their time stamps.
     """
     tracks = (tracks,) if isinstance(tracks, Track) else tuple(tracks)
-    sensors = Sensors.make(scene) if sensors is None else sensors
-    biases = np.broadcast_to(np.asarray(biases, dtype=np.float64), (scene.num_radars,))
-    if not np.isfinite(biases).all():
-        raise ValueError("biases must be finite (rad)")
+    m = scene.num_radars
+    sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(m)
+    values = bias_values(biases, m)
     if not 0 <= outlier_probability < 1:
         raise ValueError("outlier_probability must lie in [0, 1)")
     pos = np.asarray(scene.positions, dtype=np.float64)
     rows_t, rows_k, rows_a = [], [], []
     for ac, track in enumerate(tracks):
-        for k in range(scene.num_radars):
+        for k in range(m):
             t = detection_times(track, pos[k], sensors.scan_period[k], sensors.phase[k], t_start, t_end)
             rows_t.append(t)
             rows_k.append(np.full(t.size, k))
@@ -152,37 +128,51 @@ def simulate(
     true = np.empty((t.size, 2))
     for a, track in enumerate(tracks):
         true[ac == a] = track.position(t[ac == a])
-    d = true - pos[k]
-    true_range = np.hypot(d[:, 0], d[:, 1])
+    ground = np.hypot(*(true - pos[k]).T)
 
     kd, kr, ka, ko, ks = jr.split(key, 5)
     n = t.size
-    detected = np.asarray(jr.uniform(kd, (n,))) < sensors.p_detect[k]
-    visible = detected & (true_range <= sensors.max_range[k])
-    w = np.asarray(jr.normal(kr, (n, 2)))
-    sr = np.asarray(scene.sigma_range, dtype=np.float64)[k]
-    sa = np.asarray(scene.sigma_azimuth, dtype=np.float64)[k]
+    alt = None
+    limit = np.asarray(scene.max_range, np.float64)[k]
     if altitude is not None:
         alt = np.broadcast_to(np.asarray(altitude, np.float64), (len(tracks),))
         if not (np.isfinite(alt).all() and (alt >= 0).all()):
             raise ValueError("altitude must be finite and ≥ 0 km")
         alt = alt[ac]
-        measured = np.asarray(slant_range(true_range, np.asarray(scene.height, np.float64)[k], alt))
-    else:
-        measured = true_range
-    rng = measured + sr * w[:, 0]
-    az = azimuth_of(d) + biases[k] + sa * w[:, 1]
+        limit = np.minimum(limit, _horizon(np.asarray(scene.height, np.float64)[k], alt))
+    sees = (ground >= np.asarray(scene.min_range, np.float64)[k]) & (ground <= limit)
+    detected = np.asarray(jr.uniform(kd, (n,))) < sensors.p_detect[k]
+    heights = np.asarray(scene.height, np.float64)
+    rng, az = polar(true, k, pos, heights, alt, values)
+    w = np.asarray(jr.normal(kr, (n, 2)), np.float64)
+    rng = rng + np.asarray(scene.sigma_range, dtype=np.float64)[k] * w[:, 0]
+    az = az + np.asarray(scene.sigma_azimuth, dtype=np.float64)[k] * w[:, 1]
     outlier = np.asarray(jr.uniform(ko, (n,))) < outlier_probability
-    mag = 1 + np.asarray(jr.uniform(ka, (n, 2)))
+    mag = 1 + np.asarray(jr.uniform(ka, (n, 2)), np.float64)
     sign = np.where(np.asarray(jr.bernoulli(ks, 0.5, (n, 2))), 1.0, -1.0)
     rng = rng + outlier * sign[:, 0] * mag[:, 0] * outlier_range_km
     az = az + outlier * sign[:, 1] * mag[:, 1] * math.radians(outlier_azimuth_deg)
-    keep = visible
-    order = np.argsort(t[keep], kind="stable")
+    stamp = t + values["time"][k]  # a radar τ_k late stamps the plot of instant t as t + τ_k
+    keep = sees & detected
+    order = np.argsort(stamp[keep], kind="stable")
 
     def pick(a):
         return a[keep][order]
 
-    plots = Plots(pick(t), pick(k), np.maximum(pick(rng), 0.0), pick(az) % TWO_PI, pick(ac), scene.names,
-                  tuple(str(i + 1) for i in range(len(tracks))), altitude=None if altitude is None else pick(alt))  # fmt: skip
-    return plots, Truth(biases.copy(), pick(true), pick(outlier), tracks)
+    plots = Plots(
+        pick(stamp),
+        pick(k),
+        np.maximum(pick(rng), 0.0),
+        pick(az) % TWO_PI,
+        pick(ac),
+        scene.names,
+        tuple(str(i + 1) for i in range(len(tracks))),
+        altitude=None if altitude is None else pick(alt),
+    )
+    return plots, Truth(values["azimuth"].copy(), pick(true), pick(outlier), tracks, values)
+
+
+def _horizon(radar_height, altitude):
+    """Radar horizon, km, for antenna heights and target altitudes (km): as `horizon_range`."""
+    two_kr = 2 * REFRACTION_K * EARTH_RADIUS_KM
+    return np.sqrt(two_kr * radar_height) + np.sqrt(two_kr * altitude)

@@ -12,9 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ._covariance import Coverage, Scans
+from ._covariance import Coverage
 from ._grid import DEFAULT_TILE_POINTS, _check_axes, _evaluate_tiles, _grid_plan, _prepare_scans
 from ._scene import Scene
+from ._sensors import Scans
 from ._units import from_rad
 
 
@@ -36,7 +37,9 @@ def _zarr():
     try:
         import zarr
     except ImportError:
-        raise ValueError("streaming a grid needs the zarr package: pip install 'azacc[zarr]' (or pip install zarr)") from None
+        raise ValueError(
+            "streaming a grid needs the zarr package: pip install 'azacc[zarr]' (or pip install zarr)"
+        ) from None
     return zarr
 
 
@@ -86,7 +89,9 @@ def stream_grid(
         # Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every
         # xarray and zarr reader opens without warnings.
         root = zarr.open_group(str(path), mode="w", zarr_format=2)
-        root.attrs.update(title="azacc bias-estimation accuracy map", radar_names=list(scene.names), unit=unit)
+        root.attrs.update(
+            title="azacc bias-estimation accuracy map", radar_names=list(scene.names), unit=unit
+        )
 
         def array(name, dims, shape, dtype, chunk=None, fill=None, units=None):
             arr = root.create_array(name, shape=shape, chunks=chunk or shape, dtype=dtype, fill_value=fill)
@@ -109,8 +114,9 @@ def stream_grid(
     total = x.size * y.size
     done, count = 0, 0
     best = (np.nan, np.nan, np.inf)
-    for r0, c0, j, jk, vis in _evaluate_tiles(scene, x, y, plan, per_radar=per_radar, cover=cover, scans=prepared,
-                                              part=part):  # fmt: skip
+    for r0, c0, j, jk, vis in _evaluate_tiles(
+        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=prepared, part=part
+    ):
         nr, nc = j.shape
         root["J"][r0 : r0 + nr, c0 : c0 + nc] = from_rad(j, unit)
         if per_radar:
@@ -124,4 +130,6 @@ def stream_grid(
         count += 1
         if progress is not None:
             progress(done, total if part is None else -(-total // part[1]))
-    return StreamedGrid(path, (y.size, x.size), unit, count, (best[0], best[1], float(from_rad(best[2], unit))))
+    return StreamedGrid(
+        path, (y.size, x.size), unit, count, (best[0], best[1], float(from_rad(best[2], unit)))
+    )

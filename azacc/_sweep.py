@@ -42,8 +42,10 @@ def stack_scenes(scenes: Sequence[Scene]) -> Scene:
     first = scenes[0]
     for i, s in enumerate(scenes[1:], start=1):
         if s.num_radars != first.num_radars or s.names != first.names or s.coverage != first.coverage:
-            raise ValueError(f"stack_scenes: scene {i} differs from scene 0 in its radars (M, names or coverage); "
-                             "a batch needs the same radars with different values")  # fmt: skip
+            raise ValueError(
+                f"stack_scenes: scene {i} differs from scene 0 in its radars (M, names or coverage); "
+                "a batch needs the same radars with different values"
+            )
     return jax.tree.map(lambda *a: jnp.stack(a), *scenes)
 
 
@@ -124,7 +126,9 @@ def sweep(
     values = np.asarray(values, dtype=np.float64)
     want = (2,) if field == "position" else ()
     if values.ndim != 1 + len(want) or values.shape[1:] != want or values.shape[0] == 0:
-        raise ValueError(f"sweep: values of {field!r} must have shape (K{', 2' if want else ''}), got {values.shape}")
+        raise ValueError(
+            f"sweep: values of {field!r} must have shape (K{', 2' if want else ''}), got {values.shape}"
+        )
     if not np.isfinite(values).all() and field != "max_range":
         raise ValueError(f"sweep: values of {field!r} must be finite")
     if field in ("max_range", "min_range") and not scene.coverage:
@@ -134,6 +138,12 @@ def sweep(
     sharding = batch_sharding(devices)
     batch = place(jnp.asarray(values, scene.dtype), sharding)
     cover = Coverage(altitude, transition)
-    objective = np.asarray(_sweep(scene, attr, k, batch, region.astype(scene.dtype), weights, aggregate, cover))
-    baseline = float(region_objective(scene, region, weights, aggregate=aggregate, altitude=altitude, transition=transition))
+    objective = np.asarray(
+        _sweep(scene, attr, k, batch, region.astype(scene.dtype), weights, aggregate, cover)
+    )
+    baseline = float(
+        region_objective(
+            scene, region, weights, aggregate=aggregate, altitude=altitude, transition=transition
+        )
+    )
     return Sweep(field, scene.names[k], values, objective, baseline, aggregate)

@@ -17,7 +17,9 @@ class Track:
         times = np.asarray(times, dtype=np.float64)
         points = np.asarray(points, dtype=np.float64)
         if times.ndim != 1 or times.size < 2 or points.shape != (times.size, 2):
-            raise ValueError(f"a track needs K ≥ 2 times and (K, 2) points; got {times.shape} and {points.shape}")
+            raise ValueError(
+                f"a track needs K ≥ 2 times and (K, 2) points; got {times.shape} and {points.shape}"
+            )
         if not (np.isfinite(times).all() and np.isfinite(points).all()):
             raise ValueError("track times and points must be finite")
         if np.any(np.diff(times) <= 0):
@@ -62,8 +64,12 @@ class Track:
     def position(self, t) -> np.ndarray:
         """Positions at times `t` (any shape) within [start, end], km; shape t.shape + (2,)."""
         t = np.asarray(t, float)
-        return np.stack([np.interp(t, self.times, self.points[:, 0]), np.interp(t, self.times, self.points[:, 1])], -1)
+        return np.stack(
+            [np.interp(t, self.times, self.points[:, 0]), np.interp(t, self.times, self.points[:, 1])], -1
+        )
 
     def leg_of(self, t) -> np.ndarray:
         """Index of the leg flown at each time `t`."""
-        return np.clip(np.searchsorted(self.times, np.asarray(t, float), side="right") - 1, 0, len(self.times) - 2)
+        return np.clip(
+            np.searchsorted(self.times, np.asarray(t, float), side="right") - 1, 0, len(self.times) - 2
+        )

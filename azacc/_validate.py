@@ -10,19 +10,22 @@ import jax.random as jr
 import numpy as np
 import optimistix as optx
 
-from ._covariance import bias_covariance, bias_covariance_schedule
-from ._estimate import (  # the track estimator's residuals, reused as they are
-    _B_SCALE,
-    _V_SCALE,
+from ._covariance import bias_covariance_schedule
+from ._estimate import (
     DEFAULT_DELTA,
     DEFAULT_EPSILON,
-    _track_residuals,
-    _TrackProblem,
+    V_SCALE,
+    TrackProblem,
+    bias_scales,
     gls_segment,
     small_region,
+    track_residuals,
 )
+from ._information import bias_covariance
+from ._measurement import polar
 from ._scene import Scene
-from ._simulate import Sensors, detection_times
+from ._sensors import Scans
+from ._simulate import detection_times
 from ._tracks import Track
 
 
@@ -57,13 +60,17 @@ class Validation:
     failed: np.ndarray
 
     def table(self) -> str:
-        rows = [f"{'zone (x, y) km':>18} {'plots':>6} {'ε':>7} {'δ':>7} {'J, mdeg':>9} {'RMSE, mdeg':>11} "
-                f"{'RMSE/J':>7} {'± 1σ':>6}  small region"]  # fmt: skip
+        rows = [
+            f"{'zone (x, y) km':>18} {'plots':>6} {'ε':>7} {'δ':>7} {'J, mdeg':>9} {'RMSE, mdeg':>11} "
+            f"{'RMSE/J':>7} {'± 1σ':>6}  small region"
+        ]
         for z in range(len(self.zones)):
             x, y = self.zones[z]
-            rows.append(f"{f'({x:.0f}, {y:.0f})':>18} {self.n_plots[z]:>6} {self.epsilon[z]:>7.3f} {self.delta[z]:>7.3f} "
-                        f"{1e3 * math.degrees(self.J_schedule[z]):>9.2f} {1e3 * math.degrees(self.rmse[z]):>11.2f} "
-                        f"{self.ratio[z]:>7.3f} {self.ratio_se[z]:>6.3f}  {'yes' if self.small_region[z] else 'NO'}")  # fmt: skip
+            rows.append(
+                f"{f'({x:.0f}, {y:.0f})':>18} {self.n_plots[z]:>6} {self.epsilon[z]:>7.3f} {self.delta[z]:>7.3f} "
+                f"{1e3 * math.degrees(self.J_schedule[z]):>9.2f} {1e3 * math.degrees(self.rmse[z]):>11.2f} "
+                f"{self.ratio[z]:>7.3f} {self.ratio_se[z]:>6.3f}  {'yes' if self.small_region[z] else 'NO'}"
+            )
         return "\n".join(rows)
 
 
@@ -81,10 +88,8 @@ def _segment_track(zone, duration, speed, heading_deg, turn_deg) -> Track:
 def _measure(key, scene: Scene, true, radar, biases):
     """Polar plots of eq. (1) for true positions (N, 2): ranges and azimuths, one trial."""
     w = jr.normal(key, true.shape, true.dtype)
-    d = true - scene.positions[radar]
-    rng = jnp.sqrt(jnp.sum(d * d, -1)) + scene.sigma_range[radar] * w[:, 0]
-    az = jnp.arctan2(d[:, 0], d[:, 1]) + biases[radar] + scene.sigma_azimuth[radar] * w[:, 1]
-    return rng, az
+    rng, az = polar(true, radar, scene.positions, biases={"azimuth": biases})
+    return rng + scene.sigma_range[radar] * w[:, 0], az + scene.sigma_azimuth[radar] * w[:, 1]
 
 
 @eqx.filter_jit
@@ -103,13 +108,14 @@ def _trials_track(keys, scene, true, tau, radar, biases, state0):
     """Nonlinear least squares on the raw polar plots of one straight leg, per trial."""
     solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
     ones = jnp.ones(tau.shape, tau.dtype)
-    y0 = (jnp.concatenate([state0[:2], state0[2:] * _V_SCALE])[None], jnp.zeros_like(biases))
+    y0 = (jnp.concatenate([state0[:2], state0[2:] * V_SCALE])[None], jnp.zeros_like(biases))
+    scales = jnp.asarray(bias_scales(("azimuth",), biases.shape[0]), biases.dtype)
 
     def one(key):
         rng, az = _measure(key, scene, true, radar, biases)
-        problem = _TrackProblem(scene, tau, jnp.zeros_like(radar), radar, rng, az, ones)
-        sol = optx.least_squares(_track_residuals, solver, y0, problem, max_steps=50, throw=False)
-        return sol.value[1] * _B_SCALE - biases, sol.result == optx.RESULTS.successful
+        problem = TrackProblem(scene, tau, jnp.zeros_like(radar), radar, rng, az, ones, scales, ("azimuth",))
+        sol = optx.least_squares(track_residuals, solver, y0, problem, max_steps=50, throw=False)
+        return sol.value[1] * scales - biases, sol.result == optx.RESULTS.successful
 
     return jax.vmap(one)(keys)
 
@@ -125,7 +131,7 @@ def validate(
     speed: float = 0.25,
     heading_deg: float = 45.0,
     turn_deg: float = 0.0,
-    sensors: Sensors | None = None,
+    sensors: Scans | None = None,
     biases=None,
 ) -> Validation:
     """Monte Carlo: simulate a segment through each zone, estimate the biases, compare with J.
@@ -149,7 +155,7 @@ def validate(
     if estimator not in ("segment", "track"):
         raise ValueError(f"estimator must be 'segment' or 'track'; got {estimator!r}")
     zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))
-    sensors = Sensors.make(scene) if sensors is None else sensors
+    sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(scene.num_radars)
     m = scene.num_radars
     biases = np.full(m, math.radians(0.1)) if biases is None else np.asarray(biases, dtype=np.float64)
     dtype = scene.dtype
@@ -172,8 +178,14 @@ def validate(
         counts = np.bincount(radar, minlength=m).astype(float)
         closed = np.asarray(bias_covariance(scene.replace(n=counts), zone))
         keys = jr.split(jr.fold_in(key, z), trials)
-        args = (keys, scene, jnp.asarray(true, dtype), jnp.asarray(tau, dtype), jnp.asarray(radar),
-                jnp.asarray(biases, dtype))  # fmt: skip
+        args = (
+            keys,
+            scene,
+            jnp.asarray(true, dtype),
+            jnp.asarray(tau, dtype),
+            jnp.asarray(radar),
+            jnp.asarray(biases, dtype),
+        )
         if estimator == "segment":
             err = np.asarray(_trials_segment(*args, jnp.asarray(zone, dtype)))
             failed = 0
@@ -200,9 +212,21 @@ def validate(
     js, jks = np.array(out["Js"]), np.array(out["Jks"])
     eps, delta = np.array(out["eps"]), np.array(out["delta"])
     return Validation(
-        zones=zones, estimator=estimator, trials=trials, rmse=rmse, rmse_k=rmse_k, J_schedule=js, J_k_schedule=jks,
-        J=np.array(out["J"]), J_k=np.array(out["Jk"]), ratio=rmse / js, ratio_k=rmse_k / jks,
-        ratio_se=np.array(out["se"]), epsilon=eps, delta=delta,
-        small_region=(eps < DEFAULT_EPSILON) & (delta < DEFAULT_DELTA) & (turn_deg == 0), n_plots=np.array(out["n"]),
+        zones=zones,
+        estimator=estimator,
+        trials=trials,
+        rmse=rmse,
+        rmse_k=rmse_k,
+        J_schedule=js,
+        J_k_schedule=jks,
+        J=np.array(out["J"]),
+        J_k=np.array(out["Jk"]),
+        ratio=rmse / js,
+        ratio_k=rmse_k / jks,
+        ratio_se=np.array(out["se"]),
+        epsilon=eps,
+        delta=delta,
+        small_region=(eps < DEFAULT_EPSILON) & (delta < DEFAULT_DELTA) & (turn_deg == 0),
+        n_plots=np.array(out["n"]),
         failed=np.array(out["failed"]),
-    )  # fmt: skip
+    )

@@ -1,7 +1,7 @@
 """The `azacc` command line. It sits at the edge: it imports the core, never the reverse."""
 
-import dataclasses
 import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -29,95 +29,303 @@ def _parser() -> argparse.ArgumentParser:
         description="Map J (or J_k of one radar) over a region, write a PNG and print a summary. "
         "With no options: the paper's Fig. 2 (Novosibirsk scenario).",
     )
-    m.add_argument("--scenario", metavar="FILE.toml", help="scenario file, or a built-in scenario's name (default: novosibirsk)")
-    m.add_argument("--out", metavar="FILE.png", default="azacc_map.png", help="PNG to write (default: %(default)s)")
-    m.add_argument("--criterion", default="J", metavar="J|J_k=NAME",
-                   help="J (all biases) or J_k=NAME (the bias of radar NAME); default J")  # fmt: skip
+    m.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file, or a built-in scenario's name (default: novosibirsk)",
+    )
+    m.add_argument(
+        "--out", metavar="FILE.png", default="azacc_map.png", help="PNG to write (default: %(default)s)"
+    )
+    m.add_argument(
+        "--criterion",
+        default="J",
+        metavar="J[:KIND]|J_k[:KIND]=NAME",
+        help="J (all biases of a kind) or J_k=NAME (the bias of radar NAME); :KIND picks the kind "
+        "(default: the first of --biases), e.g. J:range or J_k:gain=A; default J",
+    )
     m.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
-    m.add_argument("--region", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
-                   help="map extent, km (default: the scenario's [map] region, else the radars' extent "
-                   "padded; the built-in scenario's is the paper's -100 300 -100 500)")  # fmt: skip
-    m.add_argument("--step", type=float, metavar="KM",
-                   help="grid spacing, km (default: [map] step_km, else about 1/500 of the extent)")
-    m.add_argument("--schedule", choices=["balanced", "exact"], default="balanced",
-                   help="balanced: the closed form (8); exact: eq. (5) for the radars' real scan instants "
-                   "(needs scan_period_s and window_s in the scenario)")  # fmt: skip
-    m.add_argument("--graticule", action=argparse.BooleanOptionalAction, default=True,
-                   help="draw latitude/longitude lines on maps of geodetic scenarios (default: on)")
-    m.add_argument("--flight-level", type=float, metavar="FL",
-                   help="target flight level (hundreds of feet) for the radar horizon; default: no horizon limit")
-    m.add_argument("--save-grid", metavar="FILE", help="also write the numbers: FILE.npz (NumPy) or FILE.nc (NetCDF, xarray)")
+    m.add_argument(
+        "--region",
+        nargs=4,
+        type=float,
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+        help="map extent, km (default: the scenario's [map] region, else the radars' extent "
+        "padded; the built-in scenario's is the paper's -100 300 -100 500)",
+    )
+    m.add_argument(
+        "--step",
+        type=float,
+        metavar="KM",
+        help="grid spacing, km (default: [map] step_km, else about 1/500 of the extent)",
+    )
+    m.add_argument(
+        "--schedule",
+        choices=["balanced", "exact"],
+        default="balanced",
+        help="balanced: the closed form (8); exact: eq. (5) for the radars' real scan instants "
+        "(needs scan_period_s and window_s in the scenario)",
+    )
+    m.add_argument(
+        "--graticule",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="draw latitude/longitude lines on maps of geodetic scenarios (default: on)",
+    )
+    m.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="target flight level (hundreds of feet) for the radar horizon; default: no horizon limit",
+    )
+    m.add_argument(
+        "--save-grid",
+        metavar="FILE",
+        help="also write the numbers: FILE.npz (NumPy) or FILE.nc (NetCDF, xarray)",
+    )
+    _kind_options(m)
     sub.add_parser("scenarios", help="list the built-in scenarios")
 
-    opt = sub.add_parser("optimise", help="optimise observation zones or radar sites",
-                         description="Gradient-based design with many starts (BFGS, optimistix).")  # fmt: skip
+    opt = sub.add_parser(
+        "optimise",
+        help="optimise observation zones or radar sites",
+        description="Gradient-based design with many starts (BFGS, optimistix).",
+    )
     osub = opt.add_subparsers(dest="target", metavar="TARGET")
-    zone = osub.add_parser("zone", help="the point of a box where J (or J_k) is smallest",
-                           description="Find where J, or one radar's J_k, is smallest inside a box.")  # fmt: skip
-    sites = osub.add_parser("sites", help="move radars so that J over a region is smallest",
-                            description="Move the movable radars inside a box to minimise the mean or "
-                            "worst-case J over a region of interest. To site a new radar, add it to "
-                            "the scenario file and name it in --movable.")  # fmt: skip
-    sens = sub.add_parser("sensitivities", help="which radar upgrade lowers J over a region most",
-                          description="Derivatives of the mean or worst-case J over a region with "
-                          "respect to every radar's σ_range, σ_azimuth, n and position.")  # fmt: skip
+    zone = osub.add_parser(
+        "zone",
+        help="the point of a box where J (or J_k) is smallest",
+        description="Find where J, or one radar's J_k, is smallest inside a box.",
+    )
+    sites = osub.add_parser(
+        "sites",
+        help="move radars so that J over a region is smallest",
+        description="Move the movable radars inside a box to minimise the mean or "
+        "worst-case J over a region of interest. To site a new radar, add it to "
+        "the scenario file and name it in --movable.",
+    )
+    sens = sub.add_parser(
+        "sensitivities",
+        help="which radar upgrade lowers J over a region most",
+        description="Derivatives of the mean or worst-case J over a region with "
+        "respect to every radar's σ_range, σ_azimuth, n and position.",
+    )
     for p in (zone, sites, sens):
-        p.add_argument("--scenario", metavar="FILE.toml", help="scenario file, or a built-in scenario's name (default: novosibirsk)")
-        p.add_argument("--criterion", metavar="J|J_k=NAME", help="J (default) or J_k=NAME; or [study] criterion")
+        p.add_argument(
+            "--scenario",
+            metavar="FILE.toml",
+            help="scenario file, or a built-in scenario's name (default: novosibirsk)",
+        )
+        p.add_argument(
+            "--criterion", metavar="J|J_k=NAME", help="J (default) or J_k=NAME; or [study] criterion"
+        )
         p.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
     for p in (zone, sites):
-        p.add_argument("--bounds", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
-                       help="box the zone or sites must lie in, km (default: [study] bounds)")  # fmt: skip
-        p.add_argument("--starts", type=int, metavar="N", help="number of starts (default: 16 zone, 32 sites)")
-        p.add_argument("--max-steps", type=int, metavar="N", help="BFGS steps per start (default: 100 zone, 200 sites)")
-        p.add_argument("--seed", type=int, help="random starts from this seed (default: deterministic Halton starts)")
+        p.add_argument(
+            "--bounds",
+            nargs=4,
+            type=float,
+            metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+            help="box the zone or sites must lie in, km (default: [study] bounds)",
+        )
+        p.add_argument(
+            "--starts", type=int, metavar="N", help="number of starts (default: 16 zone, 32 sites)"
+        )
+        p.add_argument(
+            "--max-steps", type=int, metavar="N", help="BFGS steps per start (default: 100 zone, 200 sites)"
+        )
+        p.add_argument(
+            "--seed", type=int, help="random starts from this seed (default: deterministic Halton starts)"
+        )
     for p in (sites, sens):
-        p.add_argument("--region", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
-                       help="region of interest, km (default: [study] region)")  # fmt: skip
-        p.add_argument("--region-step", type=float, metavar="KM", help="grid spacing of the region, km (default: [study] region_step_km, or 1/50 of the region)")
-        p.add_argument("--aggregate", choices=["mean", "max"], help="mean (default) or worst-case J over the region")
-    zone.add_argument("--out", metavar="FILE.png", default="azacc_zone.png", help="PNG to write (default: %(default)s)")
-    sites.add_argument("--out", metavar="FILE.png", default="azacc_sites.png", help="PNG to write (default: %(default)s)")
-    sites.add_argument("--movable", nargs="+", metavar="NAME", help="radars that may move (default: [study] movable)")
-    sites.add_argument("--min-separation", type=float, metavar="KM", help="least distance from a moved radar to any other, km")
-    sites.add_argument("--allowed-polygon", nargs="+", type=float, metavar="X Y",
-                       help="vertices x1 y1 x2 y2 ... (km) of a polygon the moved radars must stay in")  # fmt: skip
-    simp = sub.add_parser("simulate", help="simulate radar plots of random straight traffic to a CSV file",
-                          description="Simulate plots (eq. 1, rotating radars) of random straight tracks "
-                          "through a region and write them as CSV (time_s, radar, range_m, azimuth_deg, "
-                          "aircraft), with the truth beside it as JSON.")  # fmt: skip
-    simp.add_argument("--scenario", metavar="FILE.toml", help="scenario file, or a built-in scenario's name (default: novosibirsk)")
-    simp.add_argument("--out", metavar="PLOTS.csv", default="azacc_plots.csv", help="CSV to write (default: %(default)s)")
+        p.add_argument(
+            "--region",
+            nargs=4,
+            type=float,
+            metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+            help="region of interest, km (default: [study] region)",
+        )
+        p.add_argument(
+            "--region-step",
+            type=float,
+            metavar="KM",
+            help="grid spacing of the region, km (default: [study] region_step_km, or 1/50 of the region)",
+        )
+        p.add_argument(
+            "--aggregate", choices=["mean", "max"], help="mean (default) or worst-case J over the region"
+        )
+    zone.add_argument(
+        "--out", metavar="FILE.png", default="azacc_zone.png", help="PNG to write (default: %(default)s)"
+    )
+    sites.add_argument(
+        "--out", metavar="FILE.png", default="azacc_sites.png", help="PNG to write (default: %(default)s)"
+    )
+    sites.add_argument(
+        "--movable", nargs="+", metavar="NAME", help="radars that may move (default: [study] movable)"
+    )
+    sites.add_argument(
+        "--min-separation",
+        type=float,
+        metavar="KM",
+        help="least distance from a moved radar to any other, km",
+    )
+    sites.add_argument(
+        "--allowed-polygon",
+        nargs="+",
+        type=float,
+        metavar="X Y",
+        help="vertices x1 y1 x2 y2 ... (km) of a polygon the moved radars must stay in",
+    )
+    simp = sub.add_parser(
+        "simulate",
+        help="simulate radar plots of random straight traffic to a CSV file",
+        description="Simulate plots (eq. 1, rotating radars) of random straight tracks "
+        "through a region and write them as CSV (time_s, radar, range_m, azimuth_deg, "
+        "aircraft), with the truth beside it as JSON.",
+    )
+    simp.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file, or a built-in scenario's name (default: novosibirsk)",
+    )
+    simp.add_argument(
+        "--out", metavar="PLOTS.csv", default="azacc_plots.csv", help="CSV to write (default: %(default)s)"
+    )
     simp.add_argument("--seed", type=int, default=0, help="random seed (default: 0); the run is reproducible")
     simp.add_argument("--aircraft", type=int, default=10, help="number of aircraft (default: 10)")
-    simp.add_argument("--duration", type=float, default=600.0, metavar="S", help="flight time of each aircraft, s (default: 600)")
-    simp.add_argument("--speed", type=float, default=0.23, metavar="KM_S", help="ground speed, km/s (default: 0.23)")
-    simp.add_argument("--region", nargs=4, type=float, metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
-                      help="where tracks start, km (default: [study] region, else the map region)")  # fmt: skip
-    simp.add_argument("--scan-period", type=float, default=5.0, metavar="S", help="scan period of every radar, s (default: 5)")
-    simp.add_argument("--p-detect", type=float, default=0.9, help="detection probability (default: 0.9)")
-    simp.add_argument("--max-range", type=float, default=float("inf"), metavar="KM", help="instrumented range, km (default: unlimited)")
-    simp.add_argument("--bias", action="append", default=[], metavar="NAME=DEG",
-                      help="true bias of a radar, degrees (repeatable); others are drawn from N(0, 0.1°)")  # fmt: skip
-    simp.add_argument("--outliers", type=float, default=0.0, metavar="P", help="probability that a plot is a gross error (default: 0)")
-    simp.add_argument("--flight-level", type=float, metavar="FL",
-                      help="aircraft flight level: the radars then measure slant ranges over the curved Earth, and "
-                      "the CSV gets an altitude_m column (default: ground ranges on the plane)")  # fmt: skip
+    simp.add_argument(
+        "--duration",
+        type=float,
+        default=600.0,
+        metavar="S",
+        help="flight time of each aircraft, s (default: 600)",
+    )
+    simp.add_argument(
+        "--speed", type=float, default=0.23, metavar="KM_S", help="ground speed, km/s (default: 0.23)"
+    )
+    simp.add_argument(
+        "--region",
+        nargs=4,
+        type=float,
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+        help="where tracks start, km (default: [study] region, else the map region)",
+    )
+    simp.add_argument(
+        "--scan-period",
+        type=float,
+        metavar="S",
+        help="scan period of every radar, s (default: the scenario's scan_period_s, else 5)",
+    )
+    simp.add_argument(
+        "--p-detect",
+        type=float,
+        help="detection probability of every radar (default: the scenario's p_detect, else 0.9)",
+    )
+    simp.add_argument(
+        "--max-range",
+        type=float,
+        metavar="KM",
+        help="instrumented range of every radar, km (default: the scenario's max_range_km, else unlimited)",
+    )
+    for option, meta, what in (
+        ("--bias", "NAME=DEG", "azimuth bias, degrees (others are drawn from N(0, 0.1°))"),
+        ("--range-bias", "NAME=M", "range offset, metres (others 0)"),
+        ("--gain", "NAME=PPM", "range gain, parts per million (others 0)"),
+        ("--time-bias", "NAME=S", "time-stamp offset, seconds: the radar stamps its plots S late (others 0)"),
+    ):
+        simp.add_argument(option, action="append", default=[], metavar=meta, help=f"true {what}; repeatable")
+    simp.add_argument(
+        "--outliers",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="probability that a plot is a gross error (default: 0)",
+    )
+    simp.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="aircraft flight level: the radars then measure slant ranges over the curved Earth, and "
+        "the CSV gets an altitude_m column (default: ground ranges on the plane)",
+    )
 
-    est = sub.add_parser("estimate", help="estimate the radars' biases from a plot CSV file",
-                         description="Estimate every radar's azimuth bias from plots by nonlinear least "
-                         "squares over straight legs (optimistix Levenberg-Marquardt), with outlier gating.")  # fmt: skip
-    est.add_argument("plots", metavar="PLOTS.csv", help="plot file: time_s, radar, range_m, azimuth_deg[, aircraft]")
-    est.add_argument("--scenario", metavar="FILE.toml", help="scenario file naming the radars (default: built-in Novosibirsk)")
-    est.add_argument("--json", action="store_true", help='print {"biases": {"NAME": {"bias_deg": ..., "std_deg": ...}}}')
-    est.add_argument("--flight-level", type=float, metavar="FL",
-                     help="the ranges are slant ranges of aircraft at this flight level (for files without an "
-                     "altitude_m column)")  # fmt: skip
-    est.add_argument("--leg-duration", type=float, metavar="S",
-                     help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)")  # fmt: skip
-    est.add_argument("--gate", type=float, default=1e-4, metavar="P",
-                     help="reject a plot whose residual a good plot would exceed with probability P (default: 1e-4)")  # fmt: skip
+    est = sub.add_parser(
+        "estimate",
+        help="estimate the radars' biases from a plot CSV file",
+        description="Estimate every radar's biases (azimuth; with --biases also range offset, range "
+        "gain and time offset) from plots by nonlinear least squares over straight legs (optimistix "
+        "Levenberg-Marquardt), with outlier gating.",
+    )
+    est.add_argument(
+        "plots",
+        metavar="PLOTS.csv",
+        help="plot file: time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]",
+    )
+    est.add_argument(
+        "--biases",
+        metavar="KIND[,KIND...]",
+        help="bias kinds to estimate: azimuth, range, gain, time (default: [study] biases, else azimuth)",
+    )
+    est.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file naming the radars (default: built-in Novosibirsk)",
+    )
+    est.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"biases": {"NAME": {"bias_deg": ..., "std_deg": ..., "range_m": ..., "range_std_m": ...}}} '
+        "with the keys of the kinds estimated (gain_ppm, time_s …)",
+    )
+    est.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="the ranges are slant ranges of aircraft at this flight level (for files without an "
+        "altitude_m column)",
+    )
+    est.add_argument(
+        "--leg-duration",
+        type=float,
+        metavar="S",
+        help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)",
+    )
+    est.add_argument(
+        "--gate",
+        type=float,
+        default=1e-4,
+        metavar="P",
+        help="reject a plot whose residual a good plot would exceed with probability P (default: 1e-4)",
+    )
     return parser
+
+
+def _kind_options(p) -> None:
+    """--biases, --velocity and --no-reference: the registration model's options."""
+    p.add_argument(
+        "--biases",
+        metavar="KIND[,KIND...]",
+        help="bias kinds estimated together: azimuth, range, gain, time (default: [study] biases, else azimuth)",
+    )
+    p.add_argument(
+        "--velocity",
+        nargs=2,
+        type=float,
+        metavar=("VX", "VY"),
+        help='the aircraft\'s velocity, km/s (needed with the "time" kind)',
+    )
+    p.add_argument(
+        "--no-reference", action="store_true", help="ignore the scenario's [[reference]] sensor (ADS-B)"
+    )
+
+
+def _kinds_of(args, scenario) -> tuple[str, ...]:
+    from ._biases import bias_kinds
+
+    try:
+        return bias_kinds(args.biases if args.biases is not None else scenario.biases)
+    except ValueError as e:
+        raise CLIError(f"--biases: {e}") from None
 
 
 def _nice_step(width: float, height: float) -> float:
@@ -159,6 +367,18 @@ def _radar_of(criterion: str, names: tuple[str, ...]) -> str | None:
     raise CLIError(f"--criterion must be J or J_k=NAME, got {criterion!r}")
 
 
+def _criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...]) -> tuple[str | None, str]:
+    """(radar or None, kind) of --criterion J[:KIND] or J_k[:KIND]=NAME."""
+    head, sep, name = criterion.partition("=")
+    base, colon, kind = head.partition(":")
+    if base not in ("J", "J_k") or (base == "J") == bool(sep) or (colon and not kind):
+        raise CLIError(f"--criterion must be J[:KIND] or J_k[:KIND]=NAME, got {criterion!r}")
+    kind = kind or kinds[0]
+    if kind not in kinds:
+        raise CLIError(f"--criterion: kind {kind!r} is not among --biases ({', '.join(kinds)})")
+    return (_radar_of(f"J_k={name}", names) if sep else None), kind
+
+
 class _Progress:
     """A one-line progress report on a terminal's stderr (nothing when stderr is not a terminal)."""
 
@@ -180,11 +400,15 @@ class _Progress:
 
 
 def _grid_progress():
-    return _Progress(lambda done, total: f"evaluated {done:,} of {total:,} points ({100 * done / total:.0f} %)")
+    return _Progress(
+        lambda done, total: f"evaluated {done:,} of {total:,} points ({100 * done / total:.0f} %)"
+    )
 
 
 def _step_progress():
-    return _Progress(lambda steps, total, best: f"step {steps} of at most {total}: best objective {best:.6g} × floor")
+    return _Progress(
+        lambda steps, total, best: f"step {steps} of at most {total}: best objective {best:.6g} × floor"
+    )
 
 
 def _fmt(value: float, unit: str) -> str:
@@ -202,6 +426,7 @@ def _altitude_km(flight_level: float | None) -> float | None:
 
 def _run_map(args) -> int:
     _setup_x64()
+    from ._biases import display_unit, to_display
     from ._criteria import background, background_k
     from ._grid import evaluate_grid
     from ._units import from_rad
@@ -209,9 +434,16 @@ def _run_map(args) -> int:
 
     scenario = _load(args.scenario)
     scene = scenario.scene
-    radar = _radar_of(args.criterion, scene.names)
+    kinds = _kinds_of(args, scenario)
+    radar, kind = _criterion_of(args.criterion, scene.names, kinds)
+    reference = None if args.no_reference else scenario.reference
+    general = kinds != ("azimuth",) or reference is not None
     xmin, xmax, ymin, ymax = args.region if args.region is not None else _default_box(scenario)
-    step = args.step if args.step is not None else scenario.map.get("step_km", _nice_step(xmax - xmin, ymax - ymin))
+    step = (
+        args.step
+        if args.step is not None
+        else scenario.map.get("step_km", _nice_step(xmax - xmin, ymax - ymin))
+    )
     if not (np.isfinite(step) and step > 0):
         raise CLIError(f"--step must be a positive number of km, got {step:g}")
     x = _axis(xmin, xmax, step, "x")
@@ -225,36 +457,66 @@ def _run_map(args) -> int:
     altitude = _altitude_km(args.flight_level)
     scans = scenario.require_scans() if args.schedule == "exact" else None
     with _grid_progress() as progress:
-        grid = evaluate_grid(scene, x, y, per_radar=radar is not None or bool(args.save_grid), altitude=altitude,
-                             scans=scans, progress=progress)  # fmt: skip
+        grid = evaluate_grid(
+            scene,
+            x,
+            y,
+            per_radar=radar is not None or bool(args.save_grid),
+            altitude=altitude,
+            scans=scans,
+            progress=progress,
+            biases=kinds,
+            kind=kind,
+            velocity=args.velocity,
+            reference=reference,
+        )
     elapsed = time.perf_counter() - start
     values = grid.criterion(radar)
     finite = np.isfinite(values)
     if not finite.any():
-        raise CLIError("the criterion is infinite everywhere on this map: the radars and the region are degenerate (collinear)")
-    label = criterion_label(radar)
-    unit = args.unit
+        raise CLIError(
+            "the criterion is infinite everywhere on this map: the radars and the region are degenerate (collinear)"
+        )
+    label = criterion_label(radar, kind)
+    unit = display_unit(kind, args.unit)
     floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
     bx, by, best = grid.best(radar)
     iy, ix = np.unravel_index(np.argmax(np.where(finite, values, -np.inf)), values.shape)
     worst = float(values[iy, ix])
     zone = finite & (values <= 1.01 * best)
 
-    title = f"{label}, {scenario.name}: " + ("real scan schedule, eq. (5)" if scans else "balanced schedules, eq. (8)")
+    title = f"{label}, {scenario.name}: " + (
+        "real scan schedule, eq. (5)" if scans else "balanced schedules, eq. (8)"
+    )
     if args.flight_level is not None:
         title += f", FL{args.flight_level:g}"
     graticule = args.graticule and scenario.plane is not None
-    _save(plot_map(grid, radar, unit=unit, title=title, plane=scenario.plane if graticule else None), out, "--out")
+    _save(
+        plot_map(grid, radar, unit=unit, title=title, plane=scenario.plane if graticule else None),
+        out,
+        "--out",
+    )
     if args.save_grid:
         try:
             grid.save(args.save_grid, unit=unit)
         except OSError as e:
             raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
 
-    print(f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
-          f"step {step:g} km ({total:,} points, {elapsed:.2f} s)")  # fmt: skip
-    print(f"  min {label}: {_fmt(from_rad(best, unit), unit)} at ({bx:g}, {by:g}) km")
-    print(f"  max {label}: {_fmt(from_rad(worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
+    print(
+        f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
+        f"step {step:g} km ({total:,} points, {elapsed:.2f} s)"
+    )
+    print(f"  min {label}: {_fmt(to_display(kind, best, unit), unit)} at ({bx:g}, {by:g}) km")
+    print(f"  max {label}: {_fmt(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
+    if general:
+        print(
+            f"  biases estimated together: {', '.join(kinds)}"
+            + (
+                f"; reference sensor: σ {1000 * reference.sigma_position:g} m, {reference.n:g} reports"
+                if reference
+                else ""
+            )
+        )
     print(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
     if scans is not None:
         from .plotting import plot_difference
@@ -264,23 +526,41 @@ def _run_map(args) -> int:
         both = finite & np.isfinite(closed)
         diff = np.abs(values[both] / closed[both] - 1)
         diff_out = out.with_name(out.stem + "_difference.png")
-        _save(plot_difference(grid, closed_grid, radar, title=f"{label}, {scenario.name}: real schedule (5) "
-                              "against balanced (8)"), diff_out, "--out")  # fmt: skip
-        print(f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
-              f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}")  # fmt: skip
-    if grid.visible is None:
-        print(f"  background floor: {_fmt(from_rad(floor, unit), unit)} "
-              f"(min is {100 * (best / floor - 1):.2f} % above it)")  # fmt: skip
+        _save(
+            plot_difference(
+                grid,
+                closed_grid,
+                radar,
+                title=f"{label}, {scenario.name}: real schedule (5) against balanced (8)",
+            ),
+            diff_out,
+            "--out",
+        )
+        print(
+            f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
+            f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}"
+        )
+    if general:
+        pass  # the floor (8) is that of azimuth biases alone
+    elif grid.visible is None:
+        print(
+            f"  background floor: {_fmt(from_rad(floor, unit), unit)} "
+            f"(min is {100 * (best / floor - 1):.2f} % above it)"
+        )
     else:
-        print(f"  background floor of all radars: {_fmt(from_rad(floor, unit), unit)} (with coverage J counts "
-              "only the radars that see a point, so it may lie below)")  # fmt: skip
+        print(
+            f"  background floor of all radars: {_fmt(from_rad(floor, unit), unit)} (with coverage J counts "
+            "only the radars that see a point, so it may lie below)"
+        )
     if grid.visible is not None:
         few = grid.visible < 2
         print(f"  seen by fewer than two radars (no estimate, hatched): {100 * few.mean():.1f} % of the map")
         finite = finite | few
     if not finite.all():
-        print(f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
-              "or the radar does not see them), drawn grey")  # fmt: skip
+        print(
+            f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
+            "or the radar does not see them), drawn grey"
+        )
     print(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
     return 0
 
@@ -347,7 +627,9 @@ def _criterion(args, scenario) -> str | None:
 
 def _region(args, scenario, default_box):
     box = _box(_pick(args.region, scenario.study, "region", default_box), "--region")
-    step = _pick(args.region_step, scenario.study, "region_step_km", max(box[1] - box[0], box[3] - box[2]) / 50)
+    step = _pick(
+        args.region_step, scenario.study, "region_step_km", max(box[1] - box[0], box[3] - box[2]) / 50
+    )
     if not (np.isfinite(step) and step > 0):
         raise CLIError(f"--region-step must be a positive number of km, got {step:g}")
     x = _axis(box[0], box[1], step, "x")
@@ -401,26 +683,40 @@ def _run_zone(args) -> int:
     max_steps = _count(_pick(args.max_steps, study, "max_steps", 100), "--max-steps")
     out = _png(args.out)
     with _step_progress() as progress:
-        result = optimise_zone(scene, bounds, radar, starts=starts, key=_key(args.seed), max_steps=max_steps,
-                               progress=progress)  # fmt: skip
+        result = optimise_zone(
+            scene, bounds, radar, starts=starts, key=_key(args.seed), max_steps=max_steps, progress=progress
+        )
     label = criterion_label(radar)
     unit = args.unit
     floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
     step = max(bounds[1] - bounds[0], bounds[3] - bounds[2]) / 300
-    grid = evaluate_grid(scene, _axis(bounds[0], bounds[1], step, "x"), _axis(bounds[2], bounds[3], step, "y"),
-                         per_radar=radar is not None)  # fmt: skip
-    fig = plot_design(grid, unit=unit, radar=radar, zone_points=result.points,
-                      title=f"Best zone for {label}, {scenario.name}")  # fmt: skip
+    grid = evaluate_grid(
+        scene,
+        _axis(bounds[0], bounds[1], step, "x"),
+        _axis(bounds[2], bounds[3], step, "y"),
+        per_radar=radar is not None,
+    )
+    fig = plot_design(
+        grid,
+        unit=unit,
+        radar=radar,
+        zone_points=result.points,
+        title=f"Best zone for {label}, {scenario.name}",
+    )
     fig.axes[0].plot(*result.point, "*", color="yellow", mec="black", ms=20, zorder=5)
     _save(fig, out, "--out")
     conv = out.with_name(out.stem + "_convergence.png")
     _save(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
     x, y = result.point
-    print(f"{scenario.name}: best zone for {label} in x {bounds[0]:g}..{bounds[1]:g} km, y {bounds[2]:g}..{bounds[3]:g} km "
-          f"({starts} starts, converged {int(result.successes.sum())}/{starts}, {result.seconds:.2f} s)")  # fmt: skip
-    print(f"  best point: ({x:.1f}, {y:.1f}) km, {label} = {_fmt(from_rad(result.value, unit), unit)} "
-          f"({100 * (result.value / floor - 1):.2f} % above the floor {_fmt(from_rad(floor, unit), unit)}; "
-          f"{result.steps} steps, {'converged' if result.success else 'NOT converged'})")  # fmt: skip
+    print(
+        f"{scenario.name}: best zone for {label} in x {bounds[0]:g}..{bounds[1]:g} km, y {bounds[2]:g}..{bounds[3]:g} km "
+        f"({starts} starts, converged {int(result.successes.sum())}/{starts}, {result.seconds:.2f} s)"
+    )
+    print(
+        f"  best point: ({x:.1f}, {y:.1f}) km, {label} = {_fmt(from_rad(result.value, unit), unit)} "
+        f"({100 * (result.value / floor - 1):.2f} % above the floor {_fmt(from_rad(floor, unit), unit)}; "
+        f"{result.steps} steps, {'converged' if result.success else 'NOT converged'})"
+    )
     print(f"  map written to {out}, convergence to {conv}")
     return 0
 
@@ -437,7 +733,9 @@ def _run_sites(args) -> int:
     radar = _criterion(args, scenario)
     movable = _pick(args.movable, study, "movable", [])
     if not movable:
-        raise CLIError("nothing is movable: name the radars that may move with --movable NAME (or [study] movable)")
+        raise CLIError(
+            "nothing is movable: name the radars that may move with --movable NAME (or [study] movable)"
+        )
     for name in movable:
         if name not in scene.names:
             raise CLIError(f"--movable: unknown radar {name!r}; the scenario has {', '.join(scene.names)}")
@@ -457,15 +755,30 @@ def _run_sites(args) -> int:
     max_steps = _count(_pick(args.max_steps, study, "max_steps", 200), "--max-steps")
     out = _png(args.out)
     with _step_progress() as progress:
-        result = optimise_sites(scene, movable, bounds, region, aggregate=aggregate, radar=radar,
-                                min_separation=min_sep, allowed=polygon, starts=starts, key=_key(args.seed),
-                                max_steps=max_steps, progress=progress)  # fmt: skip
+        result = optimise_sites(
+            scene,
+            movable,
+            bounds,
+            region,
+            aggregate=aggregate,
+            radar=radar,
+            min_separation=min_sep,
+            allowed=polygon,
+            starts=starts,
+            key=_key(args.seed),
+            max_steps=max_steps,
+            progress=progress,
+        )
     unit = args.unit
     label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {criterion_label(radar)}"
     old = np.asarray(scene.positions)[list(result.movable)]
     new = np.asarray(result.scene.positions)[list(result.movable)]
-    extent = (min(bounds[0], region_box[0]), max(bounds[1], region_box[1]),
-              min(bounds[2], region_box[2]), max(bounds[3], region_box[3]))  # fmt: skip
+    extent = (
+        min(bounds[0], region_box[0]),
+        max(bounds[1], region_box[1]),
+        min(bounds[2], region_box[2]),
+        max(bounds[3], region_box[3]),
+    )
     if len(result.movable) == 1:
         # One movable radar: the map shows the objective itself against that radar's site.
         xs, ys = np.linspace(bounds[0], bounds[1], 81), np.linspace(bounds[2], bounds[3], 81)
@@ -475,30 +788,51 @@ def _run_sites(args) -> int:
         map_radar = None
     else:
         step = max(extent[1] - extent[0], extent[3] - extent[2]) / 300
-        grid = evaluate_grid(result.scene, _axis(extent[0], extent[1], step, "x"), _axis(extent[2], extent[3], step, "y"),
-                             per_radar=radar is not None)  # fmt: skip
+        grid = evaluate_grid(
+            result.scene,
+            _axis(extent[0], extent[1], step, "x"),
+            _axis(extent[2], extent[3], step, "y"),
+            per_radar=radar is not None,
+        )
         map_label, map_radar = None, radar
-    fig = plot_design(grid, unit=unit, radar=map_radar, label=map_label, old_sites=old, new_sites=new,
-                      region_box=region_box, bounds=bounds, polygon=polygon,
-                      title=f"Sites for {label}, {scenario.name}")  # fmt: skip
+    fig = plot_design(
+        grid,
+        unit=unit,
+        radar=map_radar,
+        label=map_label,
+        old_sites=old,
+        new_sites=new,
+        region_box=region_box,
+        bounds=bounds,
+        polygon=polygon,
+        title=f"Sites for {label}, {scenario.name}",
+    )
     _save(fig, out, "--out")
     conv = out.with_name(out.stem + "_convergence.png")
     _save(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
 
-    print(f"{scenario.name}: sites for {label} over x {region_box[0]:g}..{region_box[1]:g} km, "
-          f"y {region_box[2]:g}..{region_box[3]:g} km ({len(region):,} points); {starts} starts")  # fmt: skip
+    print(
+        f"{scenario.name}: sites for {label} over x {region_box[0]:g}..{region_box[1]:g} km, "
+        f"y {region_box[2]:g}..{region_box[3]:g} km ({len(region):,} points); {starts} starts"
+    )
     print(f"  {'radar':<8}{'from (x, y) km':>20}{'to (x, y) km':>22}{'moved':>11}")
     for k, (a, b) in zip(result.movable, zip(old, new)):
-        print(f"  {scene.names[k]:<8}{f'({a[0]:.1f}, {a[1]:.1f})':>20}{f'({b[0]:.1f}, {b[1]:.1f})':>22}"
-              f"{np.hypot(*(b - a)):>8.1f} km")  # fmt: skip
+        print(
+            f"  {scene.names[k]:<8}{f'({a[0]:.1f}, {a[1]:.1f})':>20}{f'({b[0]:.1f}, {b[1]:.1f})':>22}"
+            f"{np.hypot(*(b - a)):>8.1f} km"
+        )
     if np.isfinite(result.initial_value):
         change = f"({100 * (result.value / result.initial_value - 1):+.2f} %)"
     else:
         change = "(at the initial sites a radar stands on a region point or the geometry is degenerate)"
-    print(f"  {label}: {_fmt(from_rad(result.initial_value, unit), unit)} -> "
-          f"{_fmt(from_rad(result.value, unit), unit)} {change}")  # fmt: skip
-    print(f"  starts converged {int(result.successes.sum())}/{starts}, feasible {int(result.feasible.sum())}/{starts}; "
-          f"reported start {'converged' if result.success else 'did NOT converge'}; {result.seconds:.2f} s")  # fmt: skip
+    print(
+        f"  {label}: {_fmt(from_rad(result.initial_value, unit), unit)} -> "
+        f"{_fmt(from_rad(result.value, unit), unit)} {change}"
+    )
+    print(
+        f"  starts converged {int(result.successes.sum())}/{starts}, feasible {int(result.feasible.sum())}/{starts}; "
+        f"reported start {'converged' if result.success else 'did NOT converge'}; {result.seconds:.2f} s"
+    )
     print(f"  map written to {out}, convergence to {conv}")
     return 0
 
@@ -512,10 +846,68 @@ def _run_sensitivities(args) -> int:
     region_box, region = _region(args, scenario, _default_box(scenario))
     aggregate = _pick(args.aggregate, scenario.study, "aggregate", "mean")
     result = sensitivities(scenario.scene, region, aggregate=aggregate, radar=radar)
-    print(f"{scenario.name}: region x {region_box[0]:g}..{region_box[1]:g} km, y {region_box[2]:g}..{region_box[3]:g} km "
-          f"({len(region):,} points)")  # fmt: skip
+    print(
+        f"{scenario.name}: region x {region_box[0]:g}..{region_box[1]:g} km, y {region_box[2]:g}..{region_box[3]:g} km "
+        f"({len(region):,} points)"
+    )
     print(result.table(args.unit))
     return 0
+
+
+def _true_biases(args, scene, key) -> dict:
+    """{kind: (M,)} library units from --bias, --range-bias, --gain, --time-bias (azimuth
+    biases not given are drawn from N(0, 0.1°))."""
+    import math
+
+    import jax
+
+    from ._biases import KINDS
+
+    values = {kind: np.zeros(scene.num_radars) for kind in KINDS}
+    values["azimuth"] = np.radians(0.1) * np.asarray(jax.random.normal(key, (scene.num_radars,)), np.float64)
+    for option, kind, items in (
+        ("--bias", "azimuth", args.bias),
+        ("--range-bias", "range", args.range_bias),
+        ("--gain", "gain", args.gain),
+        ("--time-bias", "time", args.time_bias),
+    ):
+        unit = {"azimuth": "degrees", "range": "metres", "gain": "ppm", "time": "seconds"}[kind]
+        for item in items:
+            name, sep, text = item.partition("=")
+            if not sep or name not in scene.names:
+                raise CLIError(
+                    f"{option} {item!r}: expected NAME=VALUE ({unit}) with NAME one of {', '.join(scene.names)}"
+                )
+            try:
+                value = float(text)
+            except ValueError:
+                raise CLIError(f"{option} {item!r}: {text!r} is not a number of {unit}") from None
+            if not math.isfinite(value):
+                raise CLIError(f"{option} {item!r}: the value must be a finite number of {unit}")
+            k = scene.index(name)
+            values[kind][k] = value if kind == "time" else KINDS[kind].from_display(value)
+            if kind == "azimuth":
+                values[kind][k] = math.radians(value)
+    return values
+
+
+def _sensors_of(args, scenario):
+    """The radars' scans: the scenario's, with --scan-period and --p-detect overriding."""
+    from ._sensors import Scans
+
+    scene = scenario.scene
+    base = scenario.sensors
+    period = args.scan_period if args.scan_period is not None else (5.0 if base is None else base.scan_period)
+    p_detect = args.p_detect if args.p_detect is not None else (0.9 if base is None else base.p_detect)
+    if base is None or args.scan_period is not None:
+        # Radars do not start their scans together: spread the phases over one period.
+        phase = np.asarray(period) * np.arange(scene.num_radars) / scene.num_radars
+    else:
+        phase = base.phase
+    try:
+        return Scans.make(scene, scan_period=period, phase=phase, p_detect=p_detect)
+    except ValueError as e:
+        raise CLIError(f"--scan-period/--p-detect: {e}") from None
 
 
 def _run_simulate(args) -> int:
@@ -525,20 +917,21 @@ def _run_simulate(args) -> int:
     _setup_x64()
     import jax
 
-    from ._simulate import Sensors, simulate
+    from ._biases import KINDS
+    from ._simulate import simulate
     from ._tracks import Track
 
     scenario = _load(args.scenario)
     scene = scenario.scene
     if args.aircraft < 1:
         raise CLIError(f"--aircraft must be at least 1, got {args.aircraft}")
-    for name, value in (("--duration", args.duration), ("--speed", args.speed), ("--scan-period", args.scan_period)):
+    for name, value in (("--duration", args.duration), ("--speed", args.speed)):
         if not (np.isfinite(value) and value > 0):
             raise CLIError(f"{name} must be a positive number, got {value:g}")
-    if not 0 < args.p_detect <= 1:
-        raise CLIError(f"--p-detect must lie in (0, 1], got {args.p_detect:g}")
-    if not args.max_range > 0:
-        raise CLIError(f"--max-range must be > 0 km, got {args.max_range:g}")
+    if args.max_range is not None:
+        if not args.max_range > 0:
+            raise CLIError(f"--max-range must be > 0 km, got {args.max_range:g}")
+        scene = scene.replace(max_range=np.full(scene.num_radars, args.max_range))
     if not 0 <= args.outliers < 1:
         raise CLIError(f"--outliers must lie in [0, 1), got {args.outliers:g}")
     out = Path(args.out)
@@ -546,47 +939,67 @@ def _run_simulate(args) -> int:
         raise CLIError(f"--out must name a .csv file, got {out}")
     key = jax.random.key(args.seed)
     k_bias, k_tracks, k_sim = jax.random.split(key, 3)
-    biases = np.radians(0.1) * np.asarray(jax.random.normal(k_bias, (scene.num_radars,)))
-    for item in args.bias:
-        name, sep, value = item.partition("=")
-        if not sep or name not in scene.names:
-            raise CLIError(f"--bias {item!r}: expected NAME=DEG with NAME one of {', '.join(scene.names)}")
-        try:
-            degrees = float(value)
-        except ValueError:
-            raise CLIError(f"--bias {item!r}: {value!r} is not a number of degrees") from None
-        if not math.isfinite(degrees):
-            raise CLIError(f"--bias {item!r}: the bias must be a finite number of degrees")
-        biases[scene.index(name)] = math.radians(degrees)
-    box = _box(args.region if args.region is not None else scenario.study.get("region", _default_box(scenario)), "--region")
+    values = _true_biases(args, scene, k_bias)
+    box = _box(
+        args.region if args.region is not None else scenario.study.get("region", _default_box(scenario)),
+        "--region",
+    )
     draws = np.asarray(jax.random.uniform(k_tracks, (args.aircraft, 3)))
     tracks = []
     for u in draws:
         start = np.array([box[0] + u[0] * (box[1] - box[0]), box[2] + u[1] * (box[3] - box[2])])
         heading = 2 * math.pi * u[2]
-        tracks.append(Track.straight(start, args.speed * np.array([math.sin(heading), math.cos(heading)]), args.duration))
-    # Radars do not start their scans together: spread the phases over one period.
-    sensors = Sensors.make(scene, scan_period=args.scan_period, phase=args.scan_period * np.arange(scene.num_radars) / scene.num_radars,
-                           p_detect=args.p_detect, max_range=args.max_range)  # fmt: skip
+        tracks.append(
+            Track.straight(
+                start, args.speed * np.array([math.sin(heading), math.cos(heading)]), args.duration
+            )
+        )
+    sensors = _sensors_of(args, scenario)
     altitude = _altitude_km(args.flight_level)
-    plots, truth = simulate(k_sim, scene, tracks, biases, sensors, outlier_probability=args.outliers, altitude=altitude)
+    plots, truth = simulate(
+        k_sim, scene, tracks, values, sensors, outlier_probability=args.outliers, altitude=altitude
+    )
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
+    shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]
+
+    def edge(kind, v):
+        return math.degrees(v) if kind == "azimuth" else (v if kind == "time" else KINDS[kind].to_display(v))
+
+    keys = {"azimuth": "azimuth_deg", "range": "range_m", "gain": "gain_ppm", "time": "time_s"}
     try:
         plots.to_csv(out)
         truth_path = out.with_suffix(".truth.json")
-        truth_path.write_text(json.dumps({
-            "seed": args.seed,
-            "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, biases)},
-            "outlier_rows": (np.flatnonzero(truth.outlier) + 2).tolist(),
-            "tracks": [{"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
-                       for i, t in enumerate(tracks)],
-        }, indent=1))  # fmt: skip
+        truth_path.write_text(
+            json.dumps(
+                {
+                    "seed": args.seed,
+                    "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, values["azimuth"])},
+                    "biases": {
+                        n: {keys[kind]: float(edge(kind, values[kind][k])) for kind in KINDS}
+                        for k, n in enumerate(scene.names)
+                    },
+                    "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
+                    "outlier_rows": (np.flatnonzero(truth.outlier) + 2).tolist(),
+                    "tracks": [
+                        {"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
+                        for i, t in enumerate(tracks)
+                    ],
+                },
+                indent=1,
+            )
+        )
     except OSError as e:
         raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
-    print(f"{scenario.name}: {len(plots):,} plots of {args.aircraft} aircraft over {args.duration:g} s (seed {args.seed})")
-    print(f"  {'radar':<8}{'plots':>7}{'true bias, deg':>16}")
+    print(
+        f"{scenario.name}: {len(plots):,} plots of {args.aircraft} aircraft over {args.duration:g} s (seed {args.seed})"
+    )
+    heads = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
+    print(f"  {'radar':<8}{'plots':>7}{'scan, s':>9}" + "".join(f"{'true ' + heads[k]:>17}" for k in shown))
     for k, name in enumerate(scene.names):
-        print(f"  {name:<8}{counts[k]:>7}{math.degrees(biases[k]):>+16.4f}")
+        print(
+            f"  {name:<8}{counts[k]:>7}{sensors.scan_period[k]:>9.3g}"
+            + "".join(f"{edge(kind, values[kind][k]):>+17.4f}" for kind in shown)
+        )
     if args.outliers > 0:
         print(f"  {int(truth.outlier.sum())} gross outliers")
     print(f"  plots written to {out}, truth to {truth_path}")
@@ -613,23 +1026,54 @@ def _run_estimate(args) -> int:
         if plots.altitude is not None:
             raise CLIError(f"{args.plots} has an altitude_m column: drop --flight-level (or the column)")
         plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
-    result = estimate_biases(plots, scene, leg_duration=args.leg_duration, gate_probability=args.gate)
+    kinds = _kinds_of(args, scenario)
+    result = estimate_biases(
+        plots, scene, biases=kinds, leg_duration=args.leg_duration, gate_probability=args.gate
+    )
+    # Library units to the file format's: degrees, metres, ppm, seconds.
+    edge = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}
+    keys = {
+        "azimuth": ("bias_deg", "std_deg"),
+        "range": ("range_m", "range_std_m"),
+        "gain": ("gain_ppm", "gain_std_ppm"),
+        "time": ("time_s", "time_std_s"),
+    }
     if args.json:
-        print(json.dumps({"biases": {n: {"bias_deg": math.degrees(b), "std_deg": math.degrees(s)}
-                                     for n, b, s in zip(scene.names, result.biases, result.std)}}))  # fmt: skip
+        table = {n: {} for n in scene.names}
+        for kind in kinds:
+            for k, n in enumerate(scene.names):
+                table[n][keys[kind][0]] = edge[kind](float(result.value(kind)[k]))
+                table[n][keys[kind][1]] = edge[kind](float(result.std_of(kind)[k]))
+        print(
+            json.dumps(
+                {"biases": table, "kinds": list(kinds), "chi2_per_dof": result.chi2 / max(result.dof, 1)}
+            )
+        )
         return 0
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
-    print(f"{scenario.name}: biases from {len(plots):,} plots of {len(plots.aircraft_ids)} aircraft "
-          f"({int(result.plot_leg.max()) + 1} straight legs)")  # fmt: skip
-    print(f"  {'radar':<8}{'bias, deg':>11}{'± 1σ, deg':>11}{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}")
+    print(
+        f"{scenario.name}: biases from {len(plots):,} plots of {len(plots.aircraft_ids)} aircraft "
+        f"({int(result.plot_leg.max()) + 1} straight legs)"
+    )
+    heads = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
+    print(
+        f"  {'radar':<8}"
+        + "".join(f"{heads[kind]:>12}{'± 1σ':>9}" for kind in kinds)
+        + f"{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}"
+    )
     for k, name in enumerate(scene.names):
-        print(f"  {name:<8}{math.degrees(result.biases[k]):>+11.4f}{math.degrees(result.std[k]):>11.4f}{counts[k]:>7}"
-              f"{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")  # fmt: skip
+        cells = "".join(
+            f"{edge[kind](result.value(kind)[k]):>+12.4f}{edge[kind](result.std_of(kind)[k]):>9.4f}"
+            for kind in kinds
+        )
+        print(f"  {name:<8}{cells}{counts[k]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")
     rows = plots.row[result.outliers] if plots.row is not None else result.outliers
     shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
     print(f"  outliers rejected: {rows.size}" + (f" (rows {shown})" if rows.size else ""))
-    print(f"  χ²/dof = {result.chi2 / max(result.dof, 1):.3f} (RMS columns: normalised residuals, ≈ 1 when the σ's are right); "
-          f"{'converged' if result.converged else 'NOT converged'} in {result.steps} steps, {result.rounds} round(s)")  # fmt: skip
+    print(
+        f"  χ²/dof = {result.chi2 / max(result.dof, 1):.3f} (RMS columns: normalised residuals, ≈ 1 when the σ's are right); "
+        f"{'converged' if result.converged else 'NOT converged'} in {result.steps} steps, {result.rounds} round(s)"
+    )
     return 0
 
 
@@ -657,8 +1101,14 @@ def main(argv: list[str] | None = None) -> int:
     import os
 
     try:
-        commands = {"map": _run_map, "scenarios": _run_scenarios, "optimise": _run_optimise,
-                    "sensitivities": _run_sensitivities, "simulate": _run_simulate, "estimate": _run_estimate}  # fmt: skip
+        commands = {
+            "map": _run_map,
+            "scenarios": _run_scenarios,
+            "optimise": _run_optimise,
+            "sensitivities": _run_sensitivities,
+            "simulate": _run_simulate,
+            "estimate": _run_estimate,
+        }
         return commands[args.command](args)
     except (CLIError, ValueError, OSError) as e:
         # CLIError, ScenarioError, PlotFileError and the library's ValueErrors all say what to fix.

@@ -8,19 +8,28 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib import patheffects
 from matplotlib.axes import Axes
-from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch
+from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
+from ._biases import display_unit, to_display
 from ._grid import GridMap
-from ._units import from_rad
 
-__all__ = ["plot_map", "plot_difference", "plot_convergence", "plot_design", "criterion_label", "draw_graticule"]
+__all__ = [
+    "criterion_label",
+    "draw_graticule",
+    "plot_convergence",
+    "plot_design",
+    "plot_difference",
+    "plot_map",
+]
 
 
-def criterion_label(radar: str | None) -> str:
-    """"J" or "J_k (radar NAME)" for titles and colour bars."""
-    return "J" if radar is None else f"J_k (radar {radar})"
+def criterion_label(radar: str | None, kind: str = "azimuth") -> str:
+    """ "J" or "J_k (radar NAME)" for titles and colour bars; the kind named unless azimuth."""
+    if kind == "azimuth":
+        return "J" if radar is None else f"J_k (radar {radar})"
+    return f"J ({kind})" if radar is None else f"J_k (radar {radar}, {kind})"
 
 
 def plot_map(
@@ -45,7 +54,8 @@ def plot_map(
 
     - `grid`: a `GridMap` from `evaluate_grid`.
     - `radar`: None for J, or a radar's name or index for its J_k.
-    - `unit`: angle unit of the colour bar: "deg", "arcmin", "mrad" or "rad".
+    - `unit`: angle unit of the colour bar: "deg", "arcmin", "mrad" or "rad" (maps of other
+      kinds are drawn in their display unit: m, ppm, ms).
     - `title`: the axes title (default: the criterion's name).
     - `levels`: number of colour levels.
     - `upper_percentile`: percentile of the finite values at the top of the colour scale.
@@ -63,7 +73,8 @@ def plot_map(
     else:
         fig = ax.figure
     name = grid.names[radar] if isinstance(radar, int) else radar
-    values = from_rad(grid.criterion(radar), unit)
+    values = to_display(grid.kind, grid.criterion(radar), unit)
+    unit = display_unit(grid.kind, unit)
     finite = np.isfinite(values)
     if not finite.any():
         raise ValueError("the criterion is infinite over the whole map (degenerate geometry)")
@@ -71,31 +82,47 @@ def plot_map(
     high = max(np.percentile(values[finite], upper_percentile), low * (1 + 1e-6))
     ax.set_facecolor("0.75")
     contours = ax.contourf(
-        grid.x, grid.y, np.ma.masked_invalid(values), levels=np.linspace(low, high, levels + 1),
-        cmap="viridis", extend="max",
-    )  # fmt: skip
+        grid.x,
+        grid.y,
+        np.ma.masked_invalid(values),
+        levels=np.linspace(low, high, levels + 1),
+        cmap="viridis",
+        extend="max",
+    )
     ticks = [t for t in MaxNLocator(7).tick_values(low, high) if low <= t <= high]
     cbar = fig.colorbar(contours, ax=ax, shrink=0.85, ticks=ticks, format=FormatStrFormatter("%.4g"))
-    cbar.set_label(f"{label or criterion_label(name)}, {unit}")
+    cbar.set_label(f"{label or criterion_label(name, grid.kind)}, {unit}")
     ax.plot(grid.positions[:, 0], grid.positions[:, 1], "^", color="red", mec="black", ms=9, label="radar")
     span = max(grid.x[-1] - grid.x[0], grid.y[-1] - grid.y[0])
     for k, ((px, py), radar_name) in enumerate(zip(grid.positions, grid.names)):
         # Stack the labels of radars that share a site (closer than 3 % of the map) downwards.
         near = np.hypot(*(grid.positions[:k] - (px, py)).T) < 0.03 * span
-        ax.annotate(radar_name, (px, py), xytext=(6, 6 - 18 * int(near.sum())), textcoords="offset points",
-                    fontsize=11, fontweight="bold", color="white",
-                    bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0))  # fmt: skip
+        ax.annotate(
+            radar_name,
+            (px, py),
+            xytext=(6, 6 - 18 * int(near.sum())),
+            textcoords="offset points",
+            fontsize=11,
+            fontweight="bold",
+            color="white",
+            bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
+        )
     bx, by, _ = grid.best(radar)
     ax.plot([bx], [by], "*", color="white", mec="black", ms=16, label="best point")
-    handles, labels = ax.get_legend_handles_labels()
+    handles, _labels = ax.get_legend_handles_labels()
     few = None if grid.visible is None else grid.visible < 2
     if few is not None and few.any():
         ax.contourf(grid.x, grid.y, few.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"])
         handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label="seen by < 2 radars"))
     if not (finite | (few if few is not None else False)).all():
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))
-    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=len(handles) if len(handles) <= 3 else 2,  # fmt: skip
-              frameon=False)
+    ax.legend(
+        handles=handles,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.07),
+        ncols=len(handles) if len(handles) <= 3 else 2,
+        frameon=False,
+    )
     ax.set_xlim(grid.x[0], grid.x[-1])
     ax.set_ylim(grid.y[0], grid.y[-1])
     ax.set_aspect("equal")
@@ -120,11 +147,15 @@ def draw_graticule(ax: Axes, plane, *, color: str = "white") -> None:
     x0, x1 = ax.get_xlim()
     y0, y1 = ax.get_ylim()
     edge = np.linspace(0, 1, 41)
-    frame = np.concatenate([np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y0)], -1),
-                            np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y1)], -1),
-                            np.stack([np.full_like(edge, x0), y0 + (y1 - y0) * edge], -1),
-                            np.stack([np.full_like(edge, x1), y0 + (y1 - y0) * edge], -1),
-                            [[(x0 + x1) / 2, (y0 + y1) / 2]]])  # fmt: skip
+    frame = np.concatenate(
+        [
+            np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y0)], -1),
+            np.stack([x0 + (x1 - x0) * edge, np.full_like(edge, y1)], -1),
+            np.stack([np.full_like(edge, x0), y0 + (y1 - y0) * edge], -1),
+            np.stack([np.full_like(edge, x1), y0 + (y1 - y0) * edge], -1),
+            [[(x0 + x1) / 2, (y0 + y1) / 2]],
+        ]
+    )
     lat, lon = plane.to_geodetic(frame)
     lat_lo, lat_hi, lon_lo, lon_hi = lat.min(), lat.max(), lon.min(), lon.max()
     style = dict(color=color, lw=0.6, alpha=0.7, ls="--")
@@ -136,8 +167,14 @@ def draw_graticule(ax: Axes, plane, *, color: str = "white") -> None:
         inside = (line[:, 0] >= x0) & (line[:, 0] <= x1) & (line[:, 1] >= y0) & (line[:, 1] <= y1)
         if inside.any():
             i = np.flatnonzero(inside)[0]
-            ax.annotate(f"{value:g}°N" if value >= 0 else f"{-value:g}°S", line[i], fontsize=8, color=color,
-                        xytext=(3, 3), textcoords="offset points")  # fmt: skip
+            ax.annotate(
+                f"{value:g}°N" if value >= 0 else f"{-value:g}°S",
+                line[i],
+                fontsize=8,
+                color=color,
+                xytext=(3, 3),
+                textcoords="offset points",
+            )
     step = _graticule_step(lon_hi - lon_lo)
     for value in np.arange(np.ceil(lon_lo / step) * step, lon_hi, step):
         line = plane.to_plane(lat_lo + (lat_hi - lat_lo) * fine, np.full_like(fine, value))
@@ -146,8 +183,14 @@ def draw_graticule(ax: Axes, plane, *, color: str = "white") -> None:
         if inside.any():
             i = np.flatnonzero(inside)[0]
             east = ((value + 180) % 360) - 180
-            ax.annotate(f"{east:g}°E" if east >= 0 else f"{-east:g}°W", line[i], fontsize=8, color=color,
-                        xytext=(3, 3), textcoords="offset points")  # fmt: skip
+            ax.annotate(
+                f"{east:g}°E" if east >= 0 else f"{-east:g}°W",
+                line[i],
+                fontsize=8,
+                color=color,
+                xytext=(3, 3),
+                textcoords="offset points",
+            )
     ax.set_xlim(x0, x1)
     ax.set_ylim(y0, y1)
 
@@ -174,14 +217,17 @@ def plot_difference(
     diff = np.where(both, 100 * (a / np.where(both, b, 1) - 1), np.nan)
     top = max(float(np.nanpercentile(np.abs(diff), 99.5)), 1e-12)
     ax.set_facecolor("0.75")
-    mesh = ax.pcolormesh(exact.x, exact.y, np.ma.masked_invalid(diff), cmap="RdBu_r", vmin=-top, vmax=top,
-                         shading="nearest")  # fmt: skip
+    mesh = ax.pcolormesh(
+        exact.x, exact.y, np.ma.masked_invalid(diff), cmap="RdBu_r", vmin=-top, vmax=top, shading="nearest"
+    )
     name = exact.names[radar] if isinstance(radar, int) else radar
     cbar = fig.colorbar(mesh, ax=ax, shrink=0.85, extend="both")
     cbar.set_label(f"{criterion_label(name)}: exact / closed form − 1, %")
     ax.plot(exact.positions[:, 0], exact.positions[:, 1], "^", color="red", mec="black", ms=9)
     for (px, py), radar_name in zip(exact.positions, exact.names):
-        ax.annotate(radar_name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold")
+        ax.annotate(
+            radar_name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold"
+        )
     ax.set_xlim(exact.x[0], exact.x[-1])
     ax.set_ylim(exact.y[0], exact.y[-1])
     ax.set_aspect("equal")
@@ -240,12 +286,20 @@ def plot_design(
             if np.hypot(x1 - x0, y1 - y0) > 0:
                 ax.annotate("", (x1, y1), (x0, y0), arrowprops=dict(arrowstyle="-|>", color="red", lw=2))
     handles, labels = ax.get_legend_handles_labels()
-    ax.legend(handles=handles, labels=labels, loc="upper center", bbox_to_anchor=(0.5, -0.07),
-              ncols=min(4, len(handles)), frameon=False)  # fmt: skip
+    ax.legend(
+        handles=handles,
+        labels=labels,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.07),
+        ncols=min(4, len(handles)),
+        frameon=False,
+    )
     return fig
 
 
-def plot_convergence(history, *, label: str = "objective", best: int | None = None, ax: Axes | None = None) -> Figure:
+def plot_convergence(
+    history, *, label: str = "objective", best: int | None = None, ax: Axes | None = None
+) -> Figure:
     """Convergence of a multi-start optimisation: each start's excess over the best final value.
 
     **Arguments:**
@@ -272,4 +326,3 @@ def plot_convergence(history, *, label: str = "objective", best: int | None = No
     ax.set_title(f"Convergence of {history.shape[1]} starts")
     ax.grid(True, which="major", alpha=0.3)
     return fig
-

@@ -23,12 +23,12 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
+from _timing import as_float32, gradient_ratio, median_time
+from suite import network
 
-import azacc  # noqa: E402
-from _timing import as_float32, gradient_ratio, median_time  # noqa: E402
-from suite import network  # noqa: E402
+import azacc
 
 
 def main():
@@ -38,7 +38,9 @@ def main():
     args = p.parse_args()
     scale = 0.1 if args.quick else 1.0
     device = jax.devices()[0]
-    print(f"device: {device.device_kind} ({device.platform}), {jax.device_count()} device(s), jax {jax.__version__}")
+    print(
+        f"device: {device.device_kind} ({device.platform}), {jax.device_count()} device(s), jax {jax.__version__}"
+    )
     results = {"device": device.device_kind, "platform": device.platform}
     start = time.perf_counter()
 
@@ -86,10 +88,19 @@ def main():
 
     print("\n4. optimise_sites, 256 starts, 50 × 50 region")
     region = np.stack(np.meshgrid(np.linspace(50, 250, 50), np.linspace(0, 400, 50)), -1).reshape(-1, 2)
-    five = azacc.Scene(np.vstack([base.positions, [[100.0, 100.0]]]), np.append(base.sigma_range, 0.07),
-                       np.append(base.sigma_azimuth, np.radians(0.08)), np.append(base.n, 30.0),
-                       names=base.names + ("E",))  # fmt: skip
-    run = lambda: azacc.optimise_sites(five, ["E"], (-100, 300, -100, 500), region, starts=256, max_steps=100).value  # noqa: E731
+    five = azacc.Scene(
+        np.vstack([base.positions, [[100.0, 100.0]]]),
+        np.append(base.sigma_range, 0.07),
+        np.append(base.sigma_azimuth, np.radians(0.08)),
+        np.append(base.n, 30.0),
+        names=base.names + ("E",),
+    )
+
+    def run():
+        return azacc.optimise_sites(
+            five, ["E"], (-100, 300, -100, 500), region, starts=256, max_steps=100
+        ).value
+
     t0 = time.perf_counter()
     run()
     first = time.perf_counter() - t0

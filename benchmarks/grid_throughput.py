@@ -17,17 +17,16 @@ block_until_ready, and a trace counter guards against retracing. Times are media
 
 import argparse
 import platform
-import time
 
 import jax
 
 jax.config.update("jax_enable_x64", True)  # float64 rows; float32 rows cast explicitly
 
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
+from _timing import median_time
 
-import azacc  # noqa: E402
-from _timing import median_time  # noqa: E402  (benchmarks/ is on sys.path when run as a script)
+import azacc
 
 TRACES = {}
 
@@ -48,8 +47,12 @@ def numpy_closed_form(positions, sigma_range, sigma_azimuth, n, x, y):
         dx, dy = x - positions[k, 0], y - positions[k, 1]
         inv = 1 / (dx * dx + dy * dy)
         a, g = n[k] / sigma_range[k] ** 2 * inv, inv * inv
-        kxx += a * dx * dx; kxy += a * dx * dy; kyy += a * dy * dy  # noqa: E702
-        gxx += g * dx * dx; gxy += g * dx * dy; gyy += g * dy * dy  # noqa: E702
+        kxx += a * dx * dx
+        kxy += a * dx * dy
+        kyy += a * dy * dy
+        gxx += g * dx * dx
+        gxy += g * dx * dy
+        gyy += g * dy * dy
     det = kxx * kyy - kxy * kxy
     return np.sqrt(np.sum(sigma_azimuth**2 / n) + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det)
 
@@ -104,7 +107,9 @@ def eq5_jax(scene, points, times, radar):
         e1 = d / r[:, None]
         e2 = jnp.stack([e1[:, 1], -e1[:, 0]], -1)
         eye = jnp.broadcast_to(jnp.eye(2, dtype=points.dtype), (times.size, 2, 2))
-        c = jnp.concatenate([eye, times[:, None, None] * eye, (r[:, None] * e2)[:, :, None] * onehot[:, None, :]], -1)
+        c = jnp.concatenate(
+            [eye, times[:, None, None] * eye, (r[:, None] * e2)[:, :, None] * onehot[:, None, :]], -1
+        )
         sr, sa = scene.sigma_range[radar], scene.sigma_azimuth[radar]
         dmat = jnp.stack([e1 * sr[:, None], e2 * (r * sa)[:, None]], -1)
         w = jnp.linalg.inv(dmat @ jnp.swapaxes(dmat, -1, -2))
@@ -119,7 +124,7 @@ def main():
     parser.add_argument("--points", type=int, default=4_000_000)
     parser.add_argument("--repeats", type=int, default=5)
     args = parser.parse_args()
-    side = int(round(np.sqrt(args.points)))
+    side = round(np.sqrt(args.points))
     scene64 = azacc.scenarios.novosibirsk()
     x = np.linspace(-100, 300, side)
     y = np.linspace(-100, 500, side)
@@ -131,9 +136,9 @@ def main():
         name = np.dtype(dtype).name
         azacc.evaluate_grid(scene, x, y)  # compile both tile kernels for this grid's tile shape
         t, _ = median_time(lambda: azacc.evaluate_grid(scene, x, y, per_radar=False).J, args.repeats)
-        rows.append((f"azacc.evaluate_grid (J only), eq. (8)", name, total / t))
+        rows.append(("azacc.evaluate_grid (J only), eq. (8)", name, total / t))
         t, _ = median_time(lambda: azacc.evaluate_grid(scene, x, y).J, args.repeats)
-        rows.append((f"azacc.evaluate_grid (J and J_k), eq. (8)", name, total / t))
+        rows.append(("azacc.evaluate_grid (J and J_k), eq. (8)", name, total / t))
         points = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
         f = counted(f"J-{name}", lambda s, p: azacc.J(s, p))
         f(scene, points).block_until_ready()
@@ -144,7 +149,9 @@ def main():
         t, _ = median_time(lambda: g(scene, points), args.repeats)
         rows.append(("JAX, (points, radars) layout", name, total / t))
 
-    pos, sr, sa, n = (np.asarray(a) for a in (scene64.positions, scene64.sigma_range, scene64.sigma_azimuth, scene64.n))
+    pos, sr, sa, n = (
+        np.asarray(a) for a in (scene64.positions, scene64.sigma_range, scene64.sigma_azimuth, scene64.n)
+    )
     mx, my = (a.ravel() for a in np.meshgrid(x, y))
     t, _ = median_time(lambda: numpy_closed_form(pos, sr, sa, n, mx, my), args.repeats)
     rows.append(("NumPy, closed form (8) vectorised", "float64", total / t))
@@ -166,8 +173,10 @@ def main():
     assert not retraced, f"retraced: {retraced}"
 
     reference = next(r[2] for r in rows if r[0].startswith("NumPy, closed"))
-    print(f"# {platform.processor() or platform.machine()}, {jax.device_count()} JAX device(s) "
-          f"({jax.devices()[0].platform}), jax {jax.__version__}, grid {side}×{side} = {total:,} points, M = 4")  # fmt: skip
+    print(
+        f"# {platform.processor() or platform.machine()}, {jax.device_count()} JAX device(s) "
+        f"({jax.devices()[0].platform}), jax {jax.__version__}, grid {side}×{side} = {total:,} points, M = 4"
+    )
     print(f"| {'method':<45} | {'dtype':<7} | {'points/s':>10} | {'vs NumPy (8)':>12} |")
     print(f"|{'-' * 47}|{'-' * 9}|{'-' * 12}|{'-' * 14}|")
     for method, dtype, rate in rows:

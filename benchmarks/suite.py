@@ -35,11 +35,11 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import jax.numpy as jnp  # noqa: E402
-import numpy as np  # noqa: E402
+import jax.numpy as jnp
+import numpy as np
+from _timing import as_float32, gradient_ratio, median_time
 
-import azacc  # noqa: E402
-from _timing import as_float32, gradient_ratio, median_time  # noqa: E402
+import azacc
 
 HERE = Path(__file__).resolve().parent
 
@@ -49,22 +49,27 @@ def network(m: int, seed: int = 0, density_km2: float = 150.0**2) -> azacc.Scene
     rng = np.random.default_rng(seed)
     side = np.sqrt(m * density_km2)
     return azacc.Scene(
-        positions=rng.uniform(0, side, (m, 2)), sigma_range=rng.uniform(0.03, 0.15, m),
-        sigma_azimuth=np.radians(rng.uniform(0.03, 0.2, m)), n=rng.integers(10, 61, m).astype(float),
-        max_range=rng.uniform(150, 300, m), height=np.full(m, 0.02),
-    )  # fmt: skip
+        positions=rng.uniform(0, side, (m, 2)),
+        sigma_range=rng.uniform(0.03, 0.15, m),
+        sigma_azimuth=np.radians(rng.uniform(0.03, 0.2, m)),
+        n=rng.integers(10, 61, m).astype(float),
+        max_range=rng.uniform(150, 300, m),
+        height=np.full(m, 0.02),
+    )
 
 
 def axes_for(points: int, side: float):
-    n = int(round(np.sqrt(points)))
+    n = round(np.sqrt(points))
     return np.linspace(0, side, n), np.linspace(0, side, n)
 
 
 def section_radars(quick: bool, rows: list):
     print("\n1. Throughput against M (J only, float64, tiles of 2**16 points for the tiled rows)")
-    print(f"{'M':>5} {'points':>10} {'dense pts/s':>13} {'tiled pts/s':>13} {'radars/tile':>12} {'tiled/dense':>12}")
+    print(
+        f"{'M':>5} {'points':>10} {'dense pts/s':>13} {'tiled pts/s':>13} {'radars/tile':>12} {'tiled/dense':>12}"
+    )
     out = []
-    for m in ([2, 8, 32] if quick else [2, 4, 8, 16, 32, 64, 128, 256, 512]):
+    for m in [2, 8, 32] if quick else [2, 4, 8, 16, 32, 64, 128, 256, 512]:
         scene = network(m)
         side = float(np.sqrt(m) * 150)
         x, y = axes_for(2e5 if quick else 1e6, side)
@@ -77,7 +82,9 @@ def section_radars(quick: bool, rows: list):
             run[cull] = pts / t
         plan = azacc._grid._plan(scene, x, y, 1 << 16, azacc._covariance.Coverage(), True, None)
         in_view = m if plan.views is None else plan.views[0].shape[1]
-        print(f"{m:>5} {pts:>10,} {run[False]:>13.3g} {run[True]:>13.3g} {in_view:>12} {run[True] / run[False]:>12.2f}")
+        print(
+            f"{m:>5} {pts:>10,} {run[False]:>13.3g} {run[True]:>13.3g} {in_view:>12} {run[True] / run[False]:>12.2f}"
+        )
         out.append(dict(M=m, points=pts, dense=run[False], tiled=run[True], in_view=in_view))
     rows.append(("throughput_vs_M", out))
     return out
@@ -163,14 +170,25 @@ def section_memory(quick: bool, rows: list):
     n = 3000 if quick else 10_000
     print(f"{'mode':<30} {'points':>13} {'time, s':>8} {'peak RSS, MB':>13} {'store, MB':>10}")
     out = []
-    for mode, label in (("memory", "evaluate_grid, J in memory"), ("stream J", "stream_grid to Zarr, J"),
-                        ("stream J_k", "stream_grid to Zarr, J and J_k")):  # fmt: skip
+    for mode, label in (
+        ("memory", "evaluate_grid, J in memory"),
+        ("stream J", "stream_grid to Zarr, J"),
+        ("stream J_k", "stream_grid to Zarr, J and J_k"),
+    ):
         with tempfile.TemporaryDirectory() as tmp:
             store = Path(tmp) / "m.zarr"
-            run = subprocess.run([sys.executable, "-c", _MEMORY, str(n), mode, str(store)],
-                                 capture_output=True, text=True, check=True)  # fmt: skip
+            run = subprocess.run(
+                [sys.executable, "-c", _MEMORY, str(n), mode, str(store)],
+                capture_output=True,
+                text=True,
+                check=True,
+            )
             points, seconds, rss_mb = map(float, run.stdout.split())
-            size = sum(f.stat().st_size for f in store.rglob("*") if f.is_file()) / 2**20 if store.exists() else 0.0
+            size = (
+                sum(f.stat().st_size for f in store.rglob("*") if f.is_file()) / 2**20
+                if store.exists()
+                else 0.0
+            )
         print(f"{label:<30} {int(points):>13,} {seconds:>8.1f} {rss_mb:>13.0f} {size:>10.0f}")
         out.append(dict(mode=mode, points=int(points), seconds=seconds, peak_rss_mb=rss_mb, store_mb=size))
     print(f"(J alone is {n * n * 8 / 2**20:.0f} MB; J_k for 4 radars {4 * n * n * 8 / 2**20:.0f} MB more)")
@@ -206,12 +224,20 @@ print(json.dumps(out))
 def section_devices(quick: bool, rows: list):
     print("\n6. From 1 to 2 devices (two host devices on this machine's CPU cores, fresh process)")
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
-    run = subprocess.run([sys.executable, "-c", _DEVICES, "1" if quick else "0"], capture_output=True, text=True,
-                         env=env, check=True, cwd=HERE)  # fmt: skip
+    run = subprocess.run(
+        [sys.executable, "-c", _DEVICES, "1" if quick else "0"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=True,
+        cwd=HERE,
+    )
     res = json.loads(run.stdout.strip().splitlines()[-1])
     print(f"{'work':<34} {'1 device, s':>12} {'2 devices, s':>13} {'speed-up':>9}")
     for key, label in (("grid", "evaluate_grid, J only"), ("sites", "optimise_sites, 16 starts")):
-        print(f"{label:<34} {res[key + '_1']:>12.3f} {res[key + '_2']:>13.3f} {res[key + '_1'] / res[key + '_2']:>9.2f}")
+        print(
+            f"{label:<34} {res[key + '_1']:>12.3f} {res[key + '_2']:>13.3f} {res[key + '_1'] / res[key + '_2']:>9.2f}"
+        )
     rows.append(("devices", res))
     return res
 
@@ -222,14 +248,21 @@ def section_startup(rows: list):
     out = {}
     with tempfile.TemporaryDirectory() as tmp:
         cache = Path(tmp) / "cache"
-        for label, env in (("no cache", {"AZACC_COMPILATION_CACHE": "0"}),
-                           ("cache, cold", {"AZACC_COMPILATION_CACHE": str(cache)}),
-                           ("cache, warm", {"AZACC_COMPILATION_CACHE": str(cache)})):  # fmt: skip
+        for label, env in (
+            ("no cache", {"AZACC_COMPILATION_CACHE": "0"}),
+            ("cache, cold", {"AZACC_COMPILATION_CACHE": str(cache)}),
+            ("cache, warm", {"AZACC_COMPILATION_CACHE": str(cache)}),
+        ):
             times = []
             for _ in range(1 if label == "cache, cold" else 3):
                 t = time.perf_counter()
-                subprocess.run([exe, "map", "--out", str(Path(tmp) / "m.png")], check=True, capture_output=True,
-                               env=dict(os.environ, **env), cwd=tmp)  # fmt: skip
+                subprocess.run(
+                    [exe, "map", "--out", str(Path(tmp) / "m.png")],
+                    check=True,
+                    capture_output=True,
+                    env=dict(os.environ, **env),
+                    cwd=tmp,
+                )
                 times.append(time.perf_counter() - t)
             out[label] = float(np.median(times))
             print(f"  {label:<12} {out[label]:.2f} s (median of {len(times)})")
@@ -245,10 +278,15 @@ def plots(vs_m, vs_grid, out_dir: Path):
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
     panels = (
-        (vs_m, "M", (("dense", "dense: every radar at every point"), ("tiled", "tiled: radars in view only")),
-         "radars M (constant density)", "points / s (J, float64)"),
+        (
+            vs_m,
+            "M",
+            (("dense", "dense: every radar at every point"), ("tiled", "tiled: radars in view only")),
+            "radars M (constant density)",
+            "points / s (J, float64)",
+        ),
         (vs_grid, "points", (("f64", "float64"), ("f32", "float32")), "grid points", "points / s (J, M = 4)"),
-    )  # fmt: skip
+    )
     for ax, (rows, key, series, xlabel, ylabel) in zip(axes, panels):
         for (name, label), marker in zip(series, ("o-", "s-")):
             ax.loglog([r[key] for r in rows], [r[name] for r in rows], marker, label=label)
@@ -277,7 +315,9 @@ def main():
     section_devices(args.quick, rows)
     section_startup(rows)
     plots(vs_m, vs_grid, out_dir)
-    (out_dir / "suite.json").write_text(json.dumps({"machine": machine, "quick": args.quick, **dict(rows)}, indent=1))
+    (out_dir / "suite.json").write_text(
+        json.dumps({"machine": machine, "quick": args.quick, **dict(rows)}, indent=1)
+    )
     print(f"\nwritten: {out_dir / 'suite.json'}, {out_dir / 'scaling.png'}")
 
 

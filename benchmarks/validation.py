@@ -15,9 +15,9 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
-import numpy as np  # noqa: E402
+import numpy as np
 
-import azacc  # noqa: E402
+import azacc
 
 
 def main():
@@ -33,12 +33,16 @@ def main():
     zones = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
     start = time.perf_counter()
     v = azacc.validate(scene, zones, key=key, trials=args.trials, estimator=args.estimator, sensors=sensors)
-    print(f"# {args.estimator} estimator, {args.trials} trials per zone, 60 s segments ({time.perf_counter() - start:.1f} s)")
+    print(
+        f"# {args.estimator} estimator, {args.trials} trials per zone, 60 s segments ({time.perf_counter() - start:.1f} s)"
+    )
     print(v.table())
     held = v.small_region
-    print(f"\nsmall-region zones: {held.sum()} of {held.size}; RMSE/J in "
-          f"[{v.ratio[held].min():.3f}, {v.ratio[held].max():.3f}]; largest |ratio − 1| / σ = "
-          f"{np.max(np.abs(v.ratio[held] - 1) / v.ratio_se[held]):.2f}")  # fmt: skip
+    print(
+        f"\nsmall-region zones: {held.sum()} of {held.size}; RMSE/J in "
+        f"[{v.ratio[held].min():.3f}, {v.ratio[held].max():.3f}]; largest |ratio − 1| / σ = "
+        f"{np.max(np.abs(v.ratio[held] - 1) / v.ratio_se[held]):.2f}"
+    )
     print(f"all zones: RMSE/J in [{v.ratio.min():.3f}, {v.ratio.max():.3f}]")
 
     print("\n# departures from the model")
@@ -56,8 +60,10 @@ def main():
     for name, kw in cases:
         seg = azacc.validate(scene, key=key, trials=args.trials, sensors=sensors, **kw)
         trk = azacc.validate(scene, key=key, trials=args.trials, sensors=sensors, estimator="track", **kw)
-        print(f"{name:<26} {seg.epsilon[0]:>7.3f} {seg.delta[0]:>7.3f} {seg.ratio[0]:>8.3f} {seg.ratio_se[0]:>6.3f}  "
-              f"{trk.ratio[0]:>24.3f}")  # fmt: skip
+        print(
+            f"{name:<26} {seg.epsilon[0]:>7.3f} {seg.delta[0]:>7.3f} {seg.ratio[0]:>8.3f} {seg.ratio_se[0]:>6.3f}  "
+            f"{trk.ratio[0]:>24.3f}"
+        )
 
     if args.plot:
         import matplotlib

@@ -27,10 +27,12 @@ def work(args) -> None:
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    jax.distributed.initialize(coordinator_address=args.coordinator, num_processes=args.num_processes,
-                               process_id=args.process_id)  # fmt: skip
-    import azacc
+    jax.distributed.initialize(
+        coordinator_address=args.coordinator, num_processes=args.num_processes, process_id=args.process_id
+    )
     from jax.experimental import multihost_utils
+
+    import azacc
 
     scene = azacc.scenarios.novosibirsk()
     x, y = np.arange(-100, 300.01, args.step), np.arange(-100, 500.01, args.step)
@@ -39,7 +41,9 @@ def work(args) -> None:
         azacc.stream_grid(scene, x, y, args.store, tile_points=args.tile_points, part=(0, count), create=True)
     multihost_utils.sync_global_devices("store created")
     if me != 0:
-        azacc.stream_grid(scene, x, y, args.store, tile_points=args.tile_points, part=(me, count), create=False)
+        azacc.stream_grid(
+            scene, x, y, args.store, tile_points=args.tile_points, part=(me, count), create=False
+        )
     multihost_utils.sync_global_devices("tiles written")
     print(f"process {me}/{count}: done ({len(jax.local_devices())} local devices)", flush=True)
 
@@ -47,10 +51,27 @@ def work(args) -> None:
 def launch(args) -> int:
     """Start `--processes` local processes of this script and check the store they write."""
     port = 12355
-    procs = [subprocess.Popen([sys.executable, __file__, "--coordinator", f"localhost:{port}", "--num-processes",
-                               str(args.processes), "--process-id", str(i), "--store", args.store,
-                               "--step", str(args.step), "--tile-points", str(args.tile_points)])
-             for i in range(args.processes)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [
+                sys.executable,
+                __file__,
+                "--coordinator",
+                f"localhost:{port}",
+                "--num-processes",
+                str(args.processes),
+                "--process-id",
+                str(i),
+                "--store",
+                args.store,
+                "--step",
+                str(args.step),
+                "--tile-points",
+                str(args.tile_points),
+            ]
+        )
+        for i in range(args.processes)
+    ]
     codes = [p.wait(timeout=600) for p in procs]
     if any(codes):
         print(f"a process failed: exit codes {codes}")
@@ -68,7 +89,9 @@ def launch(args) -> int:
     got = zarr.open_group(args.store, mode="r")["J"][:]
     finite = np.isfinite(ref)
     diff = float(np.max(np.abs(got[finite] / ref[finite] - 1)))
-    print(f"{args.processes} processes wrote {got.size:,} points; max relative difference from one process: {diff:.1e}")
+    print(
+        f"{args.processes} processes wrote {got.size:,} points; max relative difference from one process: {diff:.1e}"
+    )
     return 0 if diff < 1e-12 else 1
 
 

@@ -87,8 +87,14 @@ c = ax.contourf(x, y, 100 * share, levels=100 * levels, extend="max", cmap="magm
 fig2.colorbar(c, ax=ax, label="trilateration share of J², %")
 ax.plot(*np.asarray(scene.positions).T, "^", color="cyan", mec="black")
 for (px, py), name in zip(np.asarray(scene.positions), scene.names):
-    ax.annotate(name, (px, py), xytext=(5, 5), textcoords="offset points", color="white",
-                bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0))
+    ax.annotate(
+        name,
+        (px, py),
+        xytext=(5, 5),
+        textcoords="offset points",
+        color="white",
+        bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
+    )
 ax.set_aspect("equal")
 ax.set_xlabel("x (east), km")
 ax.set_ylabel("y (north), km")

@@ -50,9 +50,11 @@ region = np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)
 
 result = azacc.optimise_sites(scene, "E", box, region, starts=16)
 site = np.asarray(result.scene.positions)[4]
-print(f"E goes to ({site[0]:.1f}, {site[1]:.1f}) km; mean J {np.degrees(result.initial_value) * 60:.4f} -> "
-      f"{np.degrees(result.value) * 60:.4f} arcmin; {int(result.successes.sum())}/16 starts converged "
-      f"in {result.seconds:.2f} s (compilation included)")
+print(
+    f"E goes to ({site[0]:.1f}, {site[1]:.1f}) km; mean J {np.degrees(result.initial_value) * 60:.4f} -> "
+    f"{np.degrees(result.value) * 60:.4f} arcmin; {int(result.successes.sum())}/16 starts converged "
+    f"in {result.seconds:.2f} s (compilation included)"
+)
 
 # %% [markdown]
 # ## Against exhaustive search
@@ -63,13 +65,23 @@ print(f"E goes to ({site[0]:.1f}, {site[1]:.1f}) km; mean J {np.degrees(result.i
 cx, cy = np.linspace(*box[:2], 161), np.linspace(*box[2:], 241)
 landscape = azacc.site_landscape(scene, "E", cx, cy, region)
 iy, ix = np.unravel_index(np.argmin(landscape), landscape.shape)
-print(f"brute force: ({cx[ix]:.1f}, {cy[iy]:.1f}) km, {np.degrees(landscape.min()) * 60:.6f} arcmin; "
-      f"optimiser {np.degrees(result.value) * 60:.6f} arcmin "
-      f"({100 * (result.value / landscape.min() - 1):+.4f} %)")
+print(
+    f"brute force: ({cx[ix]:.1f}, {cy[iy]:.1f}) km, {np.degrees(landscape.min()) * 60:.6f} arcmin; "
+    f"optimiser {np.degrees(result.value) * 60:.6f} arcmin "
+    f"({100 * (result.value / landscape.min() - 1):+.4f} %)"
+)
 
 grid = azacc.GridMap(cx, cy, landscape, None, result.scene.names, np.asarray(result.scene.positions))
-plot_design(grid, unit="arcmin", label="mean J over the region vs site of E", title="Where to put E",
-            old_sites=np.asarray(scene.positions)[4:], new_sites=site[None], region_box=region_box, bounds=box)
+plot_design(
+    grid,
+    unit="arcmin",
+    label="mean J over the region vs site of E",
+    title="Where to put E",
+    old_sites=np.asarray(scene.positions)[4:],
+    new_sites=site[None],
+    region_box=region_box,
+    bounds=box,
+)
 plt.show()
 
 # %% [markdown]
@@ -94,8 +106,10 @@ plt.show()
 land = np.array([[100.0, -100.0], [300.0, -100.0], [300.0, 500.0], [100.0, 500.0]])
 constrained = azacc.optimise_sites(scene, "E", box, region, allowed=land, min_separation=30.0, starts=16)
 s2 = np.asarray(constrained.scene.positions)[4]
-print(f"constrained: E at ({s2[0]:.1f}, {s2[1]:.1f}) km, mean J {np.degrees(constrained.value) * 60:.4f} arcmin "
-      f"({100 * (constrained.value / result.value - 1):+.2f} % against the free optimum)")
+print(
+    f"constrained: E at ({s2[0]:.1f}, {s2[1]:.1f}) km, mean J {np.degrees(constrained.value) * 60:.4f} arcmin "
+    f"({100 * (constrained.value / result.value - 1):+.2f} % against the free optimum)"
+)
 
 # %% [markdown]
 # ## Which upgrade pays off most?

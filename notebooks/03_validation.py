@@ -47,13 +47,17 @@ key = jax.random.key(2026)
 gx, gy = np.linspace(-50, 250, 5), np.linspace(-50, 450, 7)
 zones = np.stack(np.meshgrid(gx, gy), -1).reshape(-1, 2)
 v = azacc.validate(scene, zones, key=key, trials=500, sensors=sensors)
-print(f"RMSE / J over {len(zones)} zones: {v.ratio.min():.3f} .. {v.ratio.max():.3f} "
-      f"(statistical standard error about {np.median(v.ratio_se):.3f})")
+print(
+    f"RMSE / J over {len(zones)} zones: {v.ratio.min():.3f} .. {v.ratio.max():.3f} "
+    f"(statistical standard error about {np.median(v.ratio_se):.3f})"
+)
 
 fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 7), layout="constrained")
 grid = azacc.evaluate_grid(scene, np.arange(-100, 301, 2.0), np.arange(-100, 501, 2.0))
 plot_map(grid, unit="arcmin", ax=a1, title="J for balanced schedules (n from the paper's window)")
-sc = a2.scatter(zones[:, 0], zones[:, 1], c=v.ratio, cmap="coolwarm", vmin=0.9, vmax=1.1, s=260, edgecolor="k")
+sc = a2.scatter(
+    zones[:, 0], zones[:, 1], c=v.ratio, cmap="coolwarm", vmin=0.9, vmax=1.1, s=260, edgecolor="k"
+)
 fig.colorbar(sc, ax=a2, label="Monte Carlo RMSE / J", shrink=0.85)
 a2.plot(*np.asarray(scene.positions).T, "^", color="red", mec="black", ms=9)
 a2.set_xlim(-100, 300)
@@ -98,19 +102,29 @@ for name, kw in cases.items():
 # %%
 k_tracks, k_sim = jax.random.split(key)
 u = np.asarray(jax.random.uniform(k_tracks, (10, 3)))
-tracks = [azacc.Track.straight([50 + 200 * a, 100 + 300 * b], 0.23 * np.array([np.sin(6.283 * h), np.cos(6.283 * h)]), 600.0)
-          for a, b, h in u]
+tracks = [
+    azacc.Track.straight(
+        [50 + 200 * a, 100 + 300 * b], 0.23 * np.array([np.sin(6.283 * h), np.cos(6.283 * h)]), 600.0
+    )
+    for a, b, h in u
+]
 true_biases = np.radians([0.10, -0.06, 0.04, 0.15])
-sensors_traffic = azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10], phase=[0, 1.25, 2.5, 3.75], p_detect=0.9)
+sensors_traffic = azacc.Sensors.make(
+    scene, scan_period=[5, 5, 10, 10], phase=[0, 1.25, 2.5, 3.75], p_detect=0.9
+)
 plots, truth = azacc.simulate(k_sim, scene, tracks, true_biases, sensors_traffic, outlier_probability=0.005)
 est = azacc.estimate_biases(plots, scene)
 
-print(f"{len(plots)} plots, {truth.outlier.sum()} gross outliers, {est.outliers.size} rejected; "
-      f"χ²/dof = {est.chi2 / est.dof:.3f}, converged: {est.converged}")
+print(
+    f"{len(plots)} plots, {truth.outlier.sum()} gross outliers, {est.outliers.size} rejected; "
+    f"χ²/dof = {est.chi2 / est.dof:.3f}, converged: {est.converged}"
+)
 print(f"{'radar':<6} {'true, deg':>10} {'estimate, deg':>14} {'± 1σ':>8} {'error / σ':>10}")
 for k, name in enumerate(scene.names):
     b, s = np.degrees(est.biases[k]), np.degrees(est.std[k])
-    print(f"{name:<6} {np.degrees(true_biases[k]):>+10.4f} {b:>+14.4f} {s:>8.4f} {(est.biases[k] - true_biases[k]) / est.std[k]:>+10.2f}")
+    print(
+        f"{name:<6} {np.degrees(true_biases[k]):>+10.4f} {b:>+14.4f} {s:>8.4f} {(est.biases[k] - true_biases[k]) / est.std[k]:>+10.2f}"
+    )
 
 # %%
 fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5), layout="constrained")
@@ -125,7 +139,7 @@ a1.legend()
 a1.set_title("Simulated plots")
 a2.hist(est.residuals[kept].ravel(), bins=80, density=True, alpha=0.7, label="normalised residuals")
 xs = np.linspace(-4, 4, 200)
-a2.plot(xs, np.exp(-xs**2 / 2) / np.sqrt(2 * np.pi), "k", label="N(0, 1)")
+a2.plot(xs, np.exp(-(xs**2) / 2) / np.sqrt(2 * np.pi), "k", label="N(0, 1)")
 a2.legend()
 a2.set_title("Residuals of the plots kept")
 plt.show()

@@ -35,11 +35,14 @@ scenario = azacc.scenarios.builtin("west_siberia")
 scene, plane = scenario.scene, scenario.plane
 print(scenario.description)
 print(f"tangent point {plane.lat_deg}°N {plane.lon_deg}°E")
-for name, (x, y), h, rmax in zip(scene.names, np.asarray(scene.positions), np.asarray(scene.height),
-                                 np.asarray(scene.max_range)):  # fmt: skip
+for name, (x, y), h, rmax in zip(
+    scene.names, np.asarray(scene.positions), np.asarray(scene.height), np.asarray(scene.max_range)
+):
     lat, lon = plane.to_geodetic(np.array([x, y]))
-    print(f"  {name}: {float(lat):.2f}°N {float(lon):.2f}°E -> ({x:7.1f}, {y:7.1f}) km, antenna {1000 * h:.0f} m, "
-          f"range {rmax:.0f} km, n = {float(scene.n[scene.index(name)]):.0f}")
+    print(
+        f"  {name}: {float(lat):.2f}°N {float(lon):.2f}°E -> ({x:7.1f}, {y:7.1f}) km, antenna {1000 * h:.0f} m, "
+        f"range {rmax:.0f} km, n = {float(scene.n[scene.index(name)]):.0f}"
+    )
 
 # %% [markdown]
 # ## Coverage at two flight levels
@@ -57,9 +60,11 @@ grids = {fl: azacc.evaluate_grid(scene, x, y, altitude=alt) for fl, alt in fl_km
 for fl, alt in fl_km.items():
     horizon = np.asarray(azacc.horizon_range(scene, alt))
     g = grids[fl]
-    print(f"FL{fl}: horizon {horizon.min():.0f}–{horizon.max():.0f} km; seen by ≥ 2 radars over "
-          f"{100 * np.mean(g.visible >= 2):.1f} % of the map; median J there "
-          f"{np.degrees(np.median(g.J[g.visible >= 2])):.4f}°")
+    print(
+        f"FL{fl}: horizon {horizon.min():.0f}–{horizon.max():.0f} km; seen by ≥ 2 radars over "
+        f"{100 * np.mean(g.visible >= 2):.1f} % of the map; median J there "
+        f"{np.degrees(np.median(g.J[g.visible >= 2])):.4f}°"
+    )
 
 fig, axes = plt.subplots(1, 2, figsize=(14, 7.5), layout="constrained")
 for ax, (fl, g) in zip(axes, grids.items()):
@@ -82,8 +87,10 @@ exact = azacc.evaluate_grid(scene, x, y, altitude=fl_km[300], scans=scans)
 closed = grids[300]
 both = np.isfinite(exact.J) & np.isfinite(closed.J)
 diff = np.abs(exact.J[both] / closed.J[both] - 1)
-print(f"FL300, {scans.window:g} s window: |exact/closed − 1| median {100 * np.median(diff):.3f} %, "
-      f"99th percentile {100 * np.percentile(diff, 99):.3f} %, max {100 * diff.max():.3f} %")
+print(
+    f"FL300, {scans.window:g} s window: |exact/closed − 1| median {100 * np.median(diff):.3f} %, "
+    f"99th percentile {100 * np.percentile(diff, 99):.3f} %, max {100 * diff.max():.3f} %"
+)
 plot_difference(exact, closed, title="J at FL300: real schedule (5) against balanced (8)")
 plt.show()
 
@@ -96,7 +103,9 @@ plt.show()
 
 # %%
 pts = np.stack(np.meshgrid(np.linspace(-150, 250, 21), np.linspace(-150, 350, 26)), -1).reshape(-1, 2)
-plain = scene.replace(max_range=np.full(5, np.inf), min_range=np.zeros(5))  # all radars, for a clean comparison
+plain = scene.replace(
+    max_range=np.full(5, np.inf), min_range=np.zeros(5)
+)  # all radars, for a clean comparison
 period = np.asarray(scans.scan_period)
 rows = []
 for window in (60.0, 120.0, 300.0, 600.0, 1800.0):
@@ -126,7 +135,10 @@ for window, d in rows:
 ground = np.array([5.0, 20.0, 50.0, 100.0, 200.0, 400.0])
 for fl, alt in fl_km.items():
     slant = np.asarray(azacc.slant_range(ground, 0.025, alt))
-    print(f"FL{fl}: slant − ground at " + ", ".join(f"{g:g} km: {1000 * (s - g):.0f} m" for g, s in zip(ground, slant)))
+    print(
+        f"FL{fl}: slant − ground at "
+        + ", ".join(f"{g:g} km: {1000 * (s - g):.0f} m" for g, s in zip(ground, slant))
+    )
 
 # %% [markdown]
 # Hundreds of metres to kilometres: many times the range noise (45–120 m). Ignored, it bends every
@@ -140,8 +152,12 @@ for fl, alt in fl_km.items():
 # %%
 zone = azacc.optimise_zone(scene, (-250, 350, -250, 450), radar="KEM", altitude=fl_km[300], transition=2.0)
 lat, lon = plane.to_geodetic(zone.point)
-print(f"best zone for KEM at FL300: ({zone.point[0]:.1f}, {zone.point[1]:.1f}) km = "
-      f"{float(lat):.3f}°N {float(lon):.3f}°E, J_k = {np.degrees(zone.value):.4f}°")
+print(
+    f"best zone for KEM at FL300: ({zone.point[0]:.1f}, {zone.point[1]:.1f}) km = "
+    f"{float(lat):.3f}°N {float(lon):.3f}°E, J_k = {np.degrees(zone.value):.4f}°"
+)
 kem = azacc.evaluate_grid(scene, x, y, altitude=fl_km[300])
 finite = np.isfinite(kem.J_k[..., scene.index("KEM")])
-print(f"grid minimum of J_k(KEM): {np.degrees(kem.J_k[..., scene.index('KEM')][finite].min()):.4f}° (4 km grid)")
+print(
+    f"grid minimum of J_k(KEM): {np.degrees(kem.J_k[..., scene.index('KEM')][finite].min()):.4f}° (4 km grid)"
+)

@@ -16,6 +16,6 @@ def rng():
 
 # The CLI keeps JAX's persistent compilation cache in ~/.cache/azacc; the tests run without it
 # (test_cli checks the cache itself, in a directory of its own).
-import os  # noqa: E402
+import os
 
 os.environ.setdefault("AZACC_COMPILATION_CACHE", "0")

@@ -40,12 +40,33 @@ def test_default_map_reproduces_the_paper_region(tmp_path):
 
 def test_user_scenario_j_k_units_and_saved_grid(tmp_path, capsys):
     path = tmp_path / "net.toml"
-    path.write_text(two_radars() + '\n[[radar]]\nname = "C"\nx_km = 40.0\ny_km = 80.0\n'
-                    'sigma_range_m = 60.0\nsigma_azimuth_deg = 0.08\nn = 30\n')  # fmt: skip
+    path.write_text(
+        two_radars() + '\n[[radar]]\nname = "C"\nx_km = 40.0\ny_km = 80.0\n'
+        "sigma_range_m = 60.0\nsigma_azimuth_deg = 0.08\nn = 30\n"
+    )
     out_png, out_grid = tmp_path / "m.png", tmp_path / "m.npz"
-    code = main(["map", "--scenario", str(path), "--criterion", "J_k=C", "--unit", "arcmin",
-                 "--region", "-50", "150", "-40", "120", "--step", "2.5",
-                 "--out", str(out_png), "--save-grid", str(out_grid)])  # fmt: skip
+    code = main(
+        [
+            "map",
+            "--scenario",
+            str(path),
+            "--criterion",
+            "J_k=C",
+            "--unit",
+            "arcmin",
+            "--region",
+            "-50",
+            "150",
+            "-40",
+            "120",
+            "--step",
+            "2.5",
+            "--out",
+            str(out_png),
+            "--save-grid",
+            str(out_grid),
+        ]
+    )
     assert code == 0
     out = capsys.readouterr().out
     assert "Test: J_k (radar C) over x -50..150 km, y -40..120 km, step 2.5 km (5,265 points" in out
@@ -65,9 +86,15 @@ def test_scenarios_lists_the_builtin(capsys):
 BAD_FILES = {
     "missing key": (two_radars(sigma_range_m=None), "radar #2 ('B'): missing key 'sigma_range_m'"),
     "wrong type": (two_radars(n='"ten"'), "radar #2 ('B'): key 'n' must be a number > 0"),
-    "non-positive sigma": (two_radars(sigma_azimuth_deg=-0.1), "key 'sigma_azimuth_deg' must be a number > 0"),
+    "non-positive sigma": (
+        two_radars(sigma_azimuth_deg=-0.1),
+        "key 'sigma_azimuth_deg' must be a number > 0",
+    ),
     "duplicate name": (two_radars(name='"A"'), "duplicate radar name 'A'"),
-    "one radar": ('name = "x"\n' + two_radars().split("[[radar]]")[1].join(["[[radar]]", ""]), "biases need at least two radars"),
+    "one radar": (
+        'name = "x"\n' + two_radars().split("[[radar]]")[1].join(["[[radar]]", ""]),
+        "biases need at least two radars",
+    ),
     "not toml": ("[[radar]\n", "not valid TOML"),
 }
 
@@ -89,7 +116,9 @@ def test_bad_scenario_file_one_line_exit_2(tmp_path, capsys, case):
     [
         (["--scenario", "/nonexistent/s.toml"], "no such scenario file"),
         (["--criterion", "J_k=Z"], "unknown radar 'Z'; the scenario has A, B, C, D"),
-        (["--criterion", "K"], "--criterion must be J or J_k=NAME"),
+        (["--criterion", "K"], "--criterion must be J[:KIND] or J_k[:KIND]=NAME"),
+        (["--criterion", "J:range"], "kind 'range' is not among --biases"),
+        (["--biases", "azimuth,speed"], "unknown bias kind 'speed'"),
         (["--region", "10", "0", "0", "10"], "xmin must be below xmax"),
         (["--step", "0"], "--step must be a positive number"),
         (["--step", "1000"], "leaves fewer than two grid lines"),
@@ -119,20 +148,43 @@ def test_module_entry_point_help():
     assert run.returncode == 0 and "--criterion" in run.stdout and "--save-grid" in run.stdout
 
 
-FIVE = (two_radars() + '\n[[radar]]\nname = "C"\nx_km = 40.0\ny_km = 120.0\nsigma_range_m = 60.0\n'
-        'sigma_azimuth_deg = 0.08\nn = 30\n\n[[radar]]\nname = "E"\nx_km = 61.0\ny_km = 41.0\n'
-        'sigma_range_m = 70.0\nsigma_azimuth_deg = 0.08\nn = 30\n\n[study]\nbounds = [-50.0, 150.0, -50.0, 150.0]\n'
-        'region = [20.0, 80.0, 30.0, 90.0]\nregion_step_km = 10.0\nmovable = ["E"]\nstarts = 8\n')  # fmt: skip
+FIVE = (
+    two_radars() + '\n[[radar]]\nname = "C"\nx_km = 40.0\ny_km = 120.0\nsigma_range_m = 60.0\n'
+    'sigma_azimuth_deg = 0.08\nn = 30\n\n[[radar]]\nname = "E"\nx_km = 61.0\ny_km = 41.0\n'
+    "sigma_range_m = 70.0\nsigma_azimuth_deg = 0.08\nn = 30\n\n[study]\nbounds = [-50.0, 150.0, -50.0, 150.0]\n"
+    'region = [20.0, 80.0, 30.0, 90.0]\nregion_step_km = 10.0\nmovable = ["E"]\nstarts = 8\n'
+)
 
 
 def test_optimise_zone_writes_map_convergence_and_summary(tmp_path, capsys):
     out = tmp_path / "zone.png"
-    assert main(["optimise", "zone", "--criterion", "J_k=C", "--bounds", "-100", "300", "-100", "500",
-                 "--starts", "9", "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "optimise",
+                "zone",
+                "--criterion",
+                "J_k=C",
+                "--bounds",
+                "-100",
+                "300",
+                "-100",
+                "500",
+                "--starts",
+                "9",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert _png_shape(out)[0] > 300 and _png_shape(tmp_path / "zone_convergence.png")[0] > 200
     best = azacc.optimise_zone(azacc.scenarios.novosibirsk(), (-100, 300, -100, 500), "C", starts=9)
-    assert f"best point: ({best.point[0]:.1f}, {best.point[1]:.1f}) km, J_k (radar C) = {np.degrees(best.value):.4g} deg" in text
+    assert (
+        f"best point: ({best.point[0]:.1f}, {best.point[1]:.1f}) km, J_k (radar C) = {np.degrees(best.value):.4g} deg"
+        in text
+    )
     assert "(9 starts, converged 9/9" in text
 
 
@@ -164,13 +216,22 @@ def test_sensitivities_command(capsys):
     [
         (["optimise", "sites"], "nothing is movable"),
         (["optimise", "sites", "--movable", "Z"], "--movable: unknown radar 'Z'"),
-        (["optimise", "sites", "--movable", "D", "--region", "5", "5", "0", "10"], "--region must have xmin < xmax"),
-        (["optimise", "sites", "--movable", "D", "--bounds", "300", "0", "0", "10"], "--bounds must have xmin < xmax"),
+        (
+            ["optimise", "sites", "--movable", "D", "--region", "5", "5", "0", "10"],
+            "--region must have xmin < xmax",
+        ),
+        (
+            ["optimise", "sites", "--movable", "D", "--bounds", "300", "0", "0", "10"],
+            "--bounds must have xmin < xmax",
+        ),
         (["optimise", "zone", "--bounds", "0", "10", "10", "0"], "--bounds must have xmin < xmax"),
         (["optimise", "zone", "--criterion", "J_k=Q"], "unknown radar 'Q'"),
         (["optimise", "zone", "--starts", "0"], "--starts must be at least 1"),
         (["optimise", "sites", "--movable", "D", "--region-step", "-1"], "--region-step must be a positive"),
-        (["optimise", "sites", "--movable", "D", "--allowed-polygon", "0", "0", "1"], "at least three vertices"),
+        (
+            ["optimise", "sites", "--movable", "D", "--allowed-polygon", "0", "0", "1"],
+            "at least three vertices",
+        ),
         (["optimise", "sites", "--movable", "D", "--min-separation", "-5"], "--min-separation"),
         (["optimise"], "say what to optimise"),
     ],
@@ -196,15 +257,41 @@ def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
     import json
 
     plots = tmp_path / "plots.csv"
-    assert main(["simulate", "--out", str(plots), "--seed", "3", "--aircraft", "4", "--duration", "300",
-                 "--bias", "A=0.1", "--bias", "C=-0.05", "--outliers", "0.01"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "simulate",
+                "--out",
+                str(plots),
+                "--seed",
+                "3",
+                "--aircraft",
+                "4",
+                "--duration",
+                "300",
+                "--bias",
+                "A=0.1",
+                "--bias",
+                "C=-0.05",
+                "--outliers",
+                "0.01",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert re.search(r"Novosibirsk: [0-9,]+ plots of 4 aircraft over 300 s \(seed 3\)", text)
     truth = json.loads((tmp_path / "plots.truth.json").read_text())
     assert truth["biases_deg"]["A"] == pytest.approx(0.1) and truth["biases_deg"]["C"] == pytest.approx(-0.05)
     assert main(["estimate", str(plots), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"biases"} and set(result["biases"]) == {"A", "B", "C", "D"}
+    assert set(result) == {"biases", "kinds", "chi2_per_dof"} and set(result["biases"]) == {
+        "A",
+        "B",
+        "C",
+        "D",
+    }
+    assert result["kinds"] == ["azimuth"] and 0.8 < result["chi2_per_dof"] < 1.25
     for name, b in result["biases"].items():
         assert set(b) == {"bias_deg", "std_deg"}
         assert abs(b["bias_deg"] - truth["biases_deg"][name]) < 4.5 * b["std_deg"]
@@ -216,13 +303,21 @@ def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
 
 
 BAD_PLOTS = {
-    "unknown radar": ("time_s,radar,range_m,azimuth_deg\n0,A,1000,10\n1,Q,1000,10\n", "row 3: unknown radar 'Q'"),
+    "unknown radar": (
+        "time_s,radar,range_m,azimuth_deg\n0,A,1000,10\n1,Q,1000,10\n",
+        "row 3: unknown radar 'Q'",
+    ),
     "missing column": ("time_s,radar,range_m\n0,A,1000\n", "missing column 'azimuth_deg'"),
-    "non-numeric": ("time_s,radar,range_m,azimuth_deg\nnoon,A,1000,10\n", "row 2: column 'time_s' is not a number: 'noon'"),
+    "non-numeric": (
+        "time_s,radar,range_m,azimuth_deg\nnoon,A,1000,10\n",
+        "row 2: column 'time_s' is not a number: 'noon'",
+    ),
     "NaN": ("time_s,radar,range_m,azimuth_deg\n0,A,NaN,10\n", "row 2: column 'range_m' must be finite"),
     "negative range": ("time_s,radar,range_m,azimuth_deg\n0,A,-1,10\n", "row 2: range_m must be ≥ 0"),
-    "radar without plots": ("time_s,radar,range_m,azimuth_deg\n0,A,1000,10\n0,B,1000,10\n0,C,1000,10\n",
-                            "radar 'D' has no plots"),
+    "radar without plots": (
+        "time_s,radar,range_m,azimuth_deg\n0,A,1000,10\n0,B,1000,10\n0,C,1000,10\n",
+        "radar 'D' has no plots",
+    ),
 }
 
 
@@ -241,13 +336,13 @@ def test_bad_plot_file_one_line_exit_2(tmp_path, capsys, case):
     "args, message",
     [
         (["simulate", "--aircraft", "0"], "--aircraft must be at least 1"),
-        (["simulate", "--p-detect", "1.5"], "--p-detect must lie in (0, 1]"),
-        (["simulate", "--bias", "Z=1"], "expected NAME=DEG with NAME one of A, B, C, D"),
+        (["simulate", "--p-detect", "1.5"], "p_detect of radar 'A' must lie in (0, 1]"),
+        (["simulate", "--bias", "Z=1"], "expected NAME=VALUE (degrees) with NAME one of A, B, C, D"),
         (["simulate", "--bias", "A=big"], "'big' is not a number of degrees"),
         (["simulate", "--out", "p.txt"], "--out must name a .csv file"),
         (["estimate", "nofile.csv"], "no such plot file"),
         (["estimate", "p.csv", "--gate", "2"], "--gate must lie in (0, 1)"),
-        (["simulate", "--bias", "A=nan"], "the bias must be a finite number"),
+        (["simulate", "--bias", "A=nan"], "the value must be a finite number of degrees"),
         (["estimate", "."], "is a directory, not a plot file"),
     ],
 )

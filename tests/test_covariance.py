@@ -46,7 +46,9 @@ def test_schedule_path_equals_eq5_on_unbalanced_schedules(rng, m):
 def test_unbalanced_schedule_costs_accuracy(rng):
     # The same counts, but radar 0 measures early and radar 1 late: the velocity is no longer
     # decoupled, and the biases are estimated less well than the balanced closed form says.
-    scene = azacc.Scene([[0.0, 0.0], [200.0, 0.0], [60.0, 180.0]], [0.05] * 3, np.radians([0.1] * 3), [20, 20, 20])
+    scene = azacc.Scene(
+        [[0.0, 0.0], [200.0, 0.0], [60.0, 180.0]], [0.05] * 3, np.radians([0.1] * 3), [20, 20, 20]
+    )
     point = np.array([80.0, 60.0])
     times = np.concatenate([np.arange(20.0) * 5, 100 + np.arange(20.0) * 5, 50 + np.arange(20.0) * 5])
     radar = np.repeat(np.arange(3), 20)
@@ -66,7 +68,10 @@ def test_monte_carlo_gls_reaches_the_covariance():
     """
     rng = np.random.default_rng(7)
     scene = azacc.Scene(
-        [[0.0, 0.0], [150.0, 20.0], [40.0, 200.0]], [0.045, 0.12, 0.07], np.radians([0.05, 0.15, 0.08]), [24, 30, 18]
+        [[0.0, 0.0], [150.0, 20.0], [40.0, 200.0]],
+        [0.045, 0.12, 0.07],
+        np.radians([0.05, 0.15, 0.08]),
+        [24, 30, 18],
     )
     point = np.array([90.0, 110.0])
     times, radar = balanced_schedule(rng, scene.n)

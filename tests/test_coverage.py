@@ -14,13 +14,18 @@ from .helpers import assert_gradient_matches, random_points, random_scene
 
 def _covered(rng, m=5):
     base = random_scene(rng, m)
-    return base.replace(max_range=rng.uniform(150, 500, m), min_range=rng.uniform(0, 20, m),
-                        height=rng.uniform(0.01, 0.05, m))  # fmt: skip
+    return base.replace(
+        max_range=rng.uniform(150, 500, m), min_range=rng.uniform(0, 20, m), height=rng.uniform(0.01, 0.05, m)
+    )
 
 
 def _sub_scene(scene, keep):
-    return azacc.Scene(np.asarray(scene.positions)[keep], np.asarray(scene.sigma_range)[keep],
-                       np.asarray(scene.sigma_azimuth)[keep], np.asarray(scene.n)[keep])  # fmt: skip
+    return azacc.Scene(
+        np.asarray(scene.positions)[keep],
+        np.asarray(scene.sigma_range)[keep],
+        np.asarray(scene.sigma_azimuth)[keep],
+        np.asarray(scene.n)[keep],
+    )
 
 
 @pytest.mark.parametrize("altitude", [None, 3.0])
@@ -33,7 +38,10 @@ def test_J_counts_exactly_the_radars_that_see(altitude):
     pos = np.asarray(scene.positions)
     limit = np.asarray(scene.max_range)
     if altitude is not None:
-        limit = np.minimum(limit, np.sqrt(2 * 4 / 3 * 6371 * np.asarray(scene.height)) + math.sqrt(2 * 4 / 3 * 6371 * altitude))
+        limit = np.minimum(
+            limit,
+            np.sqrt(2 * 4 / 3 * 6371 * np.asarray(scene.height)) + math.sqrt(2 * 4 / 3 * 6371 * altitude),
+        )
     checked = 0
     for p, jp, jkp in zip(points, j, jk):
         r = np.hypot(*(pos - p).T)
@@ -54,7 +62,9 @@ def test_horizon_formula():
     d = math.sqrt(2 * (4 / 3) * 6371 * 0.02) + math.sqrt(2 * (4 / 3) * 6371 * 3.0)
     np.testing.assert_allclose(azacc._covariance.horizon_range(scene, 3.0), [d, d], rtol=1e-14)
     inside, outside = np.array([25.0, d * 0.99]), np.array([25.0, d * 1.01])
-    assert np.isfinite(azacc.J(scene, inside, altitude=3.0)) and np.isposinf(azacc.J(scene, outside, altitude=3.0))
+    assert np.isfinite(azacc.J(scene, inside, altitude=3.0)) and np.isposinf(
+        azacc.J(scene, outside, altitude=3.0)
+    )
     assert np.isfinite(azacc.J(scene, outside))  # no altitude: no horizon
 
 
@@ -68,7 +78,9 @@ def test_smooth_visibility_is_differentiable_and_tends_to_sharp():
     np.testing.assert_allclose(narrow[finite], sharp[finite], rtol=1e-6)
 
     def f(max_range):
-        return jnp.sum(jnp.where(finite, azacc.J(scene.replace(max_range=max_range), points, transition=20.0), 0))
+        return jnp.sum(
+            jnp.where(finite, azacc.J(scene.replace(max_range=max_range), points, transition=20.0), 0)
+        )
 
     grad = jax.grad(f)(jnp.asarray(scene.max_range))
     assert np.all(np.isfinite(grad)) and np.any(grad != 0)
@@ -76,8 +88,13 @@ def test_smooth_visibility_is_differentiable_and_tends_to_sharp():
 
 
 def test_covariance_rows_of_unseen_radars():
-    scene = azacc.Scene([[0.0, 0.0], [100.0, 0.0], [50.0, 80.0]], [0.1] * 3, [1e-3] * 3, [10.0] * 3,
-                        max_range=[1000.0, 1000.0, 30.0])  # fmt: skip
+    scene = azacc.Scene(
+        [[0.0, 0.0], [100.0, 0.0], [50.0, 80.0]],
+        [0.1] * 3,
+        [1e-3] * 3,
+        [10.0] * 3,
+        max_range=[1000.0, 1000.0, 30.0],
+    )
     cov = np.asarray(azacc.bias_covariance(scene, np.array([50.0, 10.0])))
     assert np.isposinf(cov[2, 2]) and np.all(cov[2, :2] == 0) and np.all(np.isfinite(cov[:2, :2]))
     ref = np.asarray(azacc.bias_covariance(_sub_scene(scene, [0, 1]), np.array([50.0, 10.0])))
@@ -85,7 +102,9 @@ def test_covariance_rows_of_unseen_radars():
 
 
 def test_grid_counts_visible_radars_and_scene_checks():
-    scene = azacc.Scene([[0.0, 0.0], [100.0, 0.0]], [0.1, 0.1], [1e-3, 1e-3], [10, 10], max_range=[80.0, 80.0])
+    scene = azacc.Scene(
+        [[0.0, 0.0], [100.0, 0.0]], [0.1, 0.1], [1e-3, 1e-3], [10, 10], max_range=[80.0, 80.0]
+    )
     grid = azacc.evaluate_grid(scene, np.linspace(-100, 200, 31), np.linspace(-50, 50, 11))
     d0 = np.hypot(*np.meshgrid(grid.x - 0, grid.y))
     d1 = np.hypot(*np.meshgrid(grid.x - 100, grid.y))
@@ -93,7 +112,9 @@ def test_grid_counts_visible_radars_and_scene_checks():
     assert np.all(np.isposinf(grid.J[grid.visible < 2]))
     with pytest.raises(ValueError, match="max_range 5 km is not above min_range 10 km"):
         scene.replace(max_range=[80.0, 5.0], min_range=[0.0, 10.0])
-    assert azacc.evaluate_grid(scene.replace(max_range=[1e9, 1e9]), [1.0, 2.0], [1.0, 2.0]).visible is not None
+    assert (
+        azacc.evaluate_grid(scene.replace(max_range=[1e9, 1e9]), [1.0, 2.0], [1.0, 2.0]).visible is not None
+    )
     assert azacc.evaluate_grid(azacc.scenarios.novosibirsk(), [1.0, 2.0], [1.0, 2.0]).visible is None
 
 
@@ -114,10 +135,10 @@ def test_optimiser_on_the_geodetic_scenario_with_coverage():
 def test_scenario_coverage_keys(tmp_path):
     from .test_scenario import two_radars, write
 
-    text = two_radars().replace('n = 20\n', 'n = 20\nmax_range_km = 250.0\nmin_range_km = 2.0\n', 1)
+    text = two_radars().replace("n = 20\n", "n = 20\nmax_range_km = 250.0\nmin_range_km = 2.0\n", 1)
     scene = azacc.load_scenario(write(tmp_path, text))
     assert scene.coverage and float(scene.max_range[0]) == 250 and np.isposinf(float(scene.max_range[1]))
-    bad = two_radars().replace('n = 20\n', 'n = 20\nmax_range_km = 5.0\nmin_range_km = 10.0\n', 1)
+    bad = two_radars().replace("n = 20\n", "n = 20\nmax_range_km = 5.0\nmin_range_km = 10.0\n", 1)
     with pytest.raises(azacc.ScenarioError, match="max_range_km 5 must be above min_range_km 10"):
         azacc.load_scenario(write(tmp_path, bad))
 
@@ -125,8 +146,22 @@ def test_scenario_coverage_keys(tmp_path):
 def test_cli_flight_level(tmp_path, capsys):
     from azacc.cli import main
 
-    assert main(["map", "--scenario", "west_siberia", "--flight-level", "100", "--step", "10",
-                 "--out", str(tmp_path / "fl.png")]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "map",
+                "--scenario",
+                "west_siberia",
+                "--flight-level",
+                "100",
+                "--step",
+                "10",
+                "--out",
+                str(tmp_path / "fl.png"),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     assert "seen by fewer than two radars (no estimate, hatched):" in out
     assert main(["map", "--flight-level", "-5", "--out", str(tmp_path / "x.png")]) == 2

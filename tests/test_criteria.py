@@ -33,14 +33,20 @@ def test_permuting_radars_permutes_J_k(rng):
     points = random_points(rng, scene, 30)
     perm = rng.permutation(6)
     permuted = azacc.Scene(
-        np.asarray(scene.positions)[perm], np.asarray(scene.sigma_range)[perm],
-        np.asarray(scene.sigma_azimuth)[perm], np.asarray(scene.n)[perm],
+        np.asarray(scene.positions)[perm],
+        np.asarray(scene.sigma_range)[perm],
+        np.asarray(scene.sigma_azimuth)[perm],
+        np.asarray(scene.n)[perm],
         names=[scene.names[k] for k in perm],
-    )  # fmt: skip
-    np.testing.assert_allclose(azacc.J_k(permuted, points), np.asarray(azacc.J_k(scene, points))[:, perm], rtol=1e-12)
+    )
+    np.testing.assert_allclose(
+        azacc.J_k(permuted, points), np.asarray(azacc.J_k(scene, points))[:, perm], rtol=1e-12
+    )
     np.testing.assert_allclose(azacc.J(permuted, points), azacc.J(scene, points), rtol=1e-12)
     cov = np.asarray(azacc.bias_covariance(scene, points))
-    np.testing.assert_allclose(azacc.bias_covariance(permuted, points), cov[:, perm][:, :, perm], rtol=1e-12, atol=1e-24)
+    np.testing.assert_allclose(
+        azacc.bias_covariance(permuted, points), cov[:, perm][:, :, perm], rtol=1e-12, atol=1e-24
+    )
 
 
 def test_output_shapes_follow_the_points(rng):
@@ -76,7 +82,9 @@ def test_gradient_of_J_k_and_covariance_wrt_points(rng):
 
     def objective_schedule(p):
         times, radar = np.linspace(0, 100, 40), np.arange(40) % 4
-        return jnp.sum(jnp.diagonal(azacc.bias_covariance_schedule(scene, p, times, radar), axis1=-2, axis2=-1))
+        return jnp.sum(
+            jnp.diagonal(azacc.bias_covariance_schedule(scene, p, times, radar), axis1=-2, axis2=-1)
+        )
 
     for f in (objective_jk, objective_schedule):
         grad = jax.grad(f)(jnp.asarray(points))
@@ -106,9 +114,13 @@ def test_jit_vmap_and_plain_calls_agree(rng):
     stacked = jax.vmap(lambda c: scene.replace(sigma_range=c * scene.sigma_range))(scales)
     batched = jax.vmap(azacc.J, in_axes=(0, None))(stacked, points)
     for c, row in zip(scales, batched):
-        np.testing.assert_allclose(row, azacc.J(scene.replace(sigma_range=c * scene.sigma_range), points), rtol=1e-14)
+        np.testing.assert_allclose(
+            row, azacc.J(scene.replace(sigma_range=c * scene.sigma_range), points), rtol=1e-14
+        )
     cov = np.asarray(azacc.bias_covariance(scene, points))
-    np.testing.assert_allclose(jax.vmap(azacc.bias_covariance, in_axes=(None, 0))(scene, points), cov, rtol=1e-14)
+    np.testing.assert_allclose(
+        jax.vmap(azacc.bias_covariance, in_axes=(None, 0))(scene, points), cov, rtol=1e-14
+    )
 
 
 # float32: K's entries are sums of M rounded terms, relative error ≲ (M + 1) ε each, and
@@ -152,7 +164,9 @@ def test_float32_on_the_paper_map():
     points = np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)
     points = points[np.all(np.abs(points[:, None] - np.asarray(scene.positions)).sum(-1) > 0, axis=1)]
     scene32 = jax.tree.map(lambda a: a.astype(jnp.float32), scene)
-    err = np.abs(np.asarray(azacc.J(scene32, points.astype(np.float32)), np.float64) / azacc.J(scene, points) - 1)
+    err = np.abs(
+        np.asarray(azacc.J(scene32, points.astype(np.float32)), np.float64) / azacc.J(scene, points) - 1
+    )
     assert np.all(err <= (scene.num_radars + 1) * FLOAT32_EPS * _kappa(scene, points))
 
 
@@ -199,8 +213,9 @@ def test_float32_near_a_radar_is_inf_or_finite_never_nan():
 
 
 def test_dtype_follows_inputs():
-    scene = azacc.Scene(np.float32([[0, 0], [1, 0]]), np.float32([0.1, 0.1]),
-                        np.float32([1e-3, 1e-3]), np.float32([10, 10]))  # fmt: skip
+    scene = azacc.Scene(
+        np.float32([[0, 0], [1, 0]]), np.float32([0.1, 0.1]), np.float32([1e-3, 1e-3]), np.float32([10, 10])
+    )
     assert scene.dtype == np.float32
     assert azacc.J(scene, np.float32([[0.5, 3.0]])).dtype == np.float32
     # Integer counts and positions become the default float.

@@ -21,9 +21,12 @@ def scene():
 def five(scene):
     """The paper's radars and a fifth, E, to be sited."""
     return azacc.Scene(
-        np.vstack([scene.positions, [[150.0, 250.0]]]), np.append(scene.sigma_range, 0.07),
-        np.append(scene.sigma_azimuth, np.radians(0.08)), np.append(scene.n, 30.0), names=[*scene.names, "E"],
-    )  # fmt: skip
+        np.vstack([scene.positions, [[150.0, 250.0]]]),
+        np.append(scene.sigma_range, 0.07),
+        np.append(scene.sigma_azimuth, np.radians(0.08)),
+        np.append(scene.n, 30.0),
+        names=[*scene.names, "E"],
+    )
 
 
 def _region(x0, x1, y0, y1, n):
@@ -35,7 +38,9 @@ def test_region_objective_aggregates(scene):
     weights = np.random.default_rng(1).uniform(0, 2, len(region))
     j = np.asarray(azacc.J(scene, region))
     assert float(azacc.region_objective(scene, region)) == pytest.approx(j.mean(), rel=1e-13)
-    assert float(azacc.region_objective(scene, region, weights)) == pytest.approx(np.sum(weights * j) / weights.sum(), rel=1e-13)
+    assert float(azacc.region_objective(scene, region, weights)) == pytest.approx(
+        np.sum(weights * j) / weights.sum(), rel=1e-13
+    )
     assert float(azacc.region_objective(scene, region, aggregate="max")) == j.max()
     smooth = float(azacc.region_objective(scene, region, weights, aggregate="max", smooth=True))
     w = weights / weights.sum()
@@ -49,8 +54,11 @@ def test_region_objective_gradient_matches_finite_differences(scene):
     region = _region(50, 250, 100, 400, 6)
 
     for aggregate, smooth in (("mean", False), ("max", True)):
+
         def f(positions):
-            return azacc.region_objective(scene.replace(positions=positions), region, aggregate=aggregate, smooth=smooth)
+            return azacc.region_objective(
+                scene.replace(positions=positions), region, aggregate=aggregate, smooth=smooth
+            )
 
         grad = jax.grad(f)(jnp.asarray(scene.positions))
         assert_gradient_matches(grad, f, np.asarray(scene.positions))
@@ -82,7 +90,10 @@ def test_optimise_zone_finds_a_boundary_optimum(scene):
 
 def test_smooth_worst_case_with_an_infinite_point_has_finite_gradient(scene):
     region = np.vstack([_region(50, 250, 100, 400, 4), np.asarray(scene.positions)[:1]])  # a point on A
-    f = lambda pos: azacc.region_objective(scene.replace(positions=pos), region, aggregate="max", smooth=True)
+
+    def f(pos):
+        return azacc.region_objective(scene.replace(positions=pos), region, aggregate="max", smooth=True)
+
     assert np.isposinf(float(f(scene.positions)))
     assert np.all(np.isfinite(jax.grad(f)(jnp.asarray(scene.positions))))
 
@@ -113,7 +124,9 @@ def test_optimise_sites_worst_case_matches_brute_force(five):
     result = azacc.optimise_sites(five, ["E"], BOX, region, aggregate="max", starts=16)
     xs, ys = np.linspace(BOX[0], BOX[1], 161), np.linspace(BOX[2], BOX[3], 241)
     brute = azacc.site_landscape(five, "E", xs, ys, region, aggregate="max").min()
-    assert result.value == pytest.approx(float(azacc.region_objective(result.scene, region, aggregate="max")), rel=1e-13)
+    assert result.value == pytest.approx(
+        float(azacc.region_objective(result.scene, region, aggregate="max")), rel=1e-13
+    )
     assert result.value <= brute * 1.005
 
 
@@ -149,13 +162,21 @@ def test_constraints_separation_and_polygon(five):
     xs, ys = np.linspace(100, 300, 81), np.linspace(-50, 450, 201)
     land = azacc.site_landscape(five, "E", xs, ys, region)
     cx, cy = np.meshgrid(xs, ys)
-    d = np.min(np.hypot(cx[..., None] - np.asarray(five.positions)[:4, 0], cy[..., None] - np.asarray(five.positions)[:4, 1]), -1)
+    d = np.min(
+        np.hypot(
+            cx[..., None] - np.asarray(five.positions)[:4, 0],
+            cy[..., None] - np.asarray(five.positions)[:4, 1],
+        ),
+        -1,
+    )
     assert result.value <= land[d >= 30].min() * 1.005
 
 
 def test_separation_keeps_moved_radars_apart(scene):
     region = _region(50, 250, 100, 400, 6)
-    result = azacc.optimise_sites(scene, ["C", "D"], (-100.0, 0.0, 0.0, 500.0), region, min_separation=80.0, starts=8)
+    result = azacc.optimise_sites(
+        scene, ["C", "D"], (-100.0, 0.0, 0.0, 500.0), region, min_separation=80.0, starts=8
+    )
     c, d = np.asarray(result.scene.positions)[2:]
     assert np.hypot(*(c - d)) >= 80 - 1e-3
 
@@ -206,4 +227,8 @@ def test_sensitivities_agree_with_finite_differences_and_recomputation(scene):
     table = sens.table("arcmin")
     assert table.splitlines()[0].startswith("mean J = ") and len(table.splitlines()) == 1 + 1 + 4 + 2
     what, name, pct = sens.best_upgrade()
-    assert what == "halving σ_azimuth" and name == "B" and pct == pytest.approx(100 * (1 - sens.halve_sigma_azimuth[1] / sens.value))
+    assert (
+        what == "halving σ_azimuth"
+        and name == "B"
+        and pct == pytest.approx(100 * (1 - sens.halve_sigma_azimuth[1] / sens.value))
+    )

@@ -27,7 +27,9 @@ def test_slant_range_against_the_law_of_cosines():
     np.testing.assert_allclose(azacc.slant_range(ground, h_r, h), expected, rtol=1e-9)
     # Straight above the radar: the height difference; flat Earth limit: Pythagoras.
     np.testing.assert_allclose(azacc.slant_range(0.0, 0.03, 9.0), 8.97, rtol=1e-12)
-    np.testing.assert_allclose(azacc.slant_range(30.0, 0.0, 10.0, earth_radius_km=1e13), math.hypot(30, 10), rtol=1e-9)
+    np.testing.assert_allclose(
+        azacc.slant_range(30.0, 0.0, 10.0, earth_radius_km=1e13), math.hypot(30, 10), rtol=1e-9
+    )
 
 
 def test_ground_range_inverts_slant_range_to_micrometres():
@@ -42,12 +44,25 @@ def test_slant_plots_estimate_biases_only_with_the_altitude():
     scene = azacc.scenarios.novosibirsk().replace(height=np.full(4, 0.03))
     altitude = 9.144  # FL300
     plots, truth = _traffic(scene, jax.random.key(5))
-    slant, _ = azacc.simulate(jax.random.key(5), scene, truth.tracks, BIASES,
-                              azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10], phase=[0, 1, 2, 3]), altitude=altitude)  # fmt: skip
+    slant, _ = azacc.simulate(
+        jax.random.key(5),
+        scene,
+        truth.tracks,
+        BIASES,
+        azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10], phase=[0, 1, 2, 3]),
+        altitude=altitude,
+    )
     assert slant.altitude is not None and np.all(slant.altitude == altitude)
-    # Same noise draws, ranges differ by the slant geometry only (up to ~2.9 km close in).
+    # Same noise draws, ranges differ by the slant geometry only (up to ~2.9 km close in); beyond
+    # the radar horizon (about 415 km for a 30 m antenna and FL300) the radars see nothing.
     ground = np.hypot(*(truth.positions - np.asarray(scene.positions)[plots.radar]).T)
-    np.testing.assert_allclose(slant.range - plots.range, azacc.slant_range(ground, 0.03, altitude) - ground, atol=1e-9)
+    seen = ground <= np.asarray(azacc.horizon_range(scene, altitude))[plots.radar]
+    assert 0 < np.sum(~seen) and len(slant) == np.sum(seen)
+    np.testing.assert_allclose(
+        slant.range - plots.range[seen],
+        azacc.slant_range(ground[seen], 0.03, altitude) - ground[seen],
+        atol=1e-9,
+    )
     est = azacc.estimate_biases(slant, scene, leg_duration=300.0)
     assert est.converged and est.outliers.size <= 2
     assert np.all(np.abs(est.biases - BIASES) < 4.5 * est.std)  # P(false failure) < 3e-5

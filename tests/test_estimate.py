@@ -31,14 +31,20 @@ def test_segment_gls_recovers_y_exactly_from_noise_free_eq_4(scene):
     y = np.concatenate([[150.0, 250.0, 0.2, 0.1], BIASES])
     cs, _ = gls_matrices(scene, centre, tau, radar)
     marks = np.einsum("nai,i->na", cs, y)
-    y_hat, cov = gls_segment(scene, jnp.asarray(marks), jnp.asarray(tau), jnp.asarray(radar), jnp.asarray(centre))
+    y_hat, cov = gls_segment(
+        scene, jnp.asarray(marks), jnp.asarray(tau), jnp.asarray(radar), jnp.asarray(centre)
+    )
     np.testing.assert_allclose(y_hat, y, rtol=1e-9, atol=1e-12)
-    np.testing.assert_allclose(cov[4:, 4:], azacc.bias_covariance_schedule(scene, centre, times, radar), rtol=1e-10)
+    np.testing.assert_allclose(
+        cov[4:, 4:], azacc.bias_covariance_schedule(scene, centre, times, radar), rtol=1e-10
+    )
 
 
 def test_segment_estimate_on_simulated_plots(scene):
     track = azacc.Track.straight([140.0, 245.0], [0.2, 0.1], 60.0)
-    plots, _ = azacc.simulate(jax.random.key(1), scene, track, BIASES, azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10]))
+    plots, _ = azacc.simulate(
+        jax.random.key(1), scene, track, BIASES, azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10])
+    )
     est = azacc.estimate_segment(plots, scene)
     cov = np.asarray(azacc.bias_covariance_schedule(scene, est.centre, plots.time, plots.radar))
     np.testing.assert_allclose(est.covariance, cov, rtol=1e-10)
@@ -57,10 +63,14 @@ def test_small_region_measures():
     eps, delta = small_region(scene, np.array([[100.0, 0.0], [110.0, 0.0]]), np.array([105.0, 0.0]))
     # Radar 1 at (0, 0): ranges 100 and 110 against 105. Radar 2 at (0, 100): directions change.
     r2 = np.hypot(105, 100)
-    assert eps == pytest.approx(max(5 / 105, abs(np.hypot(110, 100) - r2) / r2, abs(np.hypot(100, 100) - r2) / r2))
+    assert eps == pytest.approx(
+        max(5 / 105, abs(np.hypot(110, 100) - r2) / r2, abs(np.hypot(100, 100) - r2) / r2)
+    )
     e0 = np.array([105.0, -100.0]) / r2
-    expected_delta = max(np.linalg.norm(np.array([110.0, -100.0]) / np.hypot(110, 100) - e0),
-                         np.linalg.norm(np.array([100.0, -100.0]) / np.hypot(100, 100) - e0))  # fmt: skip
+    expected_delta = max(
+        np.linalg.norm(np.array([110.0, -100.0]) / np.hypot(110, 100) - e0),
+        np.linalg.norm(np.array([100.0, -100.0]) / np.hypot(100, 100) - e0),
+    )
     assert delta == pytest.approx(expected_delta)
 
 
@@ -128,14 +138,14 @@ def test_unidentifiable_biases_are_an_error(scene):
     tracks = [azacc.Track.straight([50.0 + 40 * k, 100.0], [0.2, 0.1], 300.0) for k in range(4)]
     plots, _ = azacc.simulate(jax.random.key(0), scene, tracks, BIASES)
     own = plots.select(plots.radar == plots.aircraft)
-    with pytest.raises(ValueError, match="cannot be told apart from the tracks"):
+    with pytest.raises(ValueError, match="radars .A., .B., .C., .D.: no bias can be told apart from the tracks"):
         azacc.estimate_biases(own, scene)
     with pytest.raises(ValueError, match="radar 'D' has no plots"):
         azacc.estimate_biases(plots.select(plots.radar < 3), scene)
 
 
 def test_gating_out_of_rounds_reports_the_fitted_set(scene):
-    plots, truth = _traffic(scene, jax.random.key(7), outliers=0.02)
+    plots, _truth = _traffic(scene, jax.random.key(7), outliers=0.02)
     est = azacc.estimate_biases(plots, scene, leg_duration=300.0, max_rounds=1)
     # One round: nothing has been refitted without the outliers, so none is reported as rejected.
     assert est.rounds == 1 and est.outliers.size == 0
@@ -154,7 +164,9 @@ def test_track_estimator_input_errors(scene):
 @pytest.mark.parametrize("estimator", ["segment", "track"])
 def test_monte_carlo_rmse_reaches_J_where_the_region_is_small(scene, estimator):
     sensors = azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10], phase=[0, 1, 2, 3])
-    v = azacc.validate(scene, [[150.0, 250.0]], key=jax.random.key(0), trials=4000, estimator=estimator, sensors=sensors)
+    v = azacc.validate(
+        scene, [[150.0, 250.0]], key=jax.random.key(0), trials=4000, estimator=estimator, sensors=sensors
+    )
     assert v.small_region[0]
     # ratio_se is derived from Var|e|² = 2 tr P² (Gaussian errors): 4.5 standard errors.
     assert abs(v.ratio[0] - 1) < 4.5 * v.ratio_se[0]

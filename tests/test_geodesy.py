@@ -51,7 +51,9 @@ def test_geodetic_scenario_and_counts_from_scans():
     assert (plane.lat_deg, plane.lon_deg) == (55.01, 82.65)
     np.testing.assert_allclose(scene.positions[0], [0, 0], atol=1e-9)
     np.testing.assert_allclose(scene.positions[2], plane.to_plane(55.27, 86.11), atol=1e-12)
-    assert float(scene.n[0]) == pytest.approx(300 / 5 * 0.97) and float(scene.n[3]) == pytest.approx(300 / 6 * 0.9)
+    assert float(scene.n[0]) == pytest.approx(300 / 5 * 0.97) and float(scene.n[3]) == pytest.approx(
+        300 / 6 * 0.9
+    )
     assert scenario.heights_m.tolist() == [30, 25, 25, 25, 20]
     # KEM is about 165 km east of NSK: the plane distance equals the geodesic to the scale error.
     d = Geod(ellps="WGS84").inv(82.65, 55.01, 86.11, 55.27)[2] / 1000
@@ -90,12 +92,24 @@ def test_default_plane_is_the_centroid(tmp_path):
 @pytest.mark.parametrize(
     "text, match",
     [
-        (_geo(b="lat_deg = 95.0\nlon_deg = 84.0"), r"radar #2 \('B'\): key 'lat_deg' must be a number in \[-90, 90\]"),
-        (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nx_km = 3.0\ny_km = 1.0"), "give either x_km and y_km, or lat_deg and lon_deg, not both"),
+        (
+            _geo(b="lat_deg = 95.0\nlon_deg = 84.0"),
+            r"radar #2 \('B'\): key 'lat_deg' must be a number in \[-90, 90\]",
+        ),
+        (
+            _geo(b="lat_deg = 56.0\nlon_deg = 84.0\nx_km = 3.0\ny_km = 1.0"),
+            "give either x_km and y_km, or lat_deg and lon_deg, not both",
+        ),
         (_geo(b="lat_deg = 56.0"), "key 'lat_deg' needs 'lon_deg' too"),
         (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nheight_m = -3.0"), r"key 'height_m' must be a number ≥ 0"),
-        (_geo(count="scan_period_s = 5.0\nwindow_s = 300.0\np_detect = 1.5"), r"key 'p_detect' must be a number in \(0, 1\]"),
-        (_geo(count="n = 3\nscan_period_s = 5.0\nwindow_s = 300.0"), "give either n, or scan_period_s and window_s"),
+        (
+            _geo(count="scan_period_s = 5.0\nwindow_s = 300.0\np_detect = 1.5"),
+            r"key 'p_detect' must be a number in \(0, 1\]",
+        ),
+        (
+            _geo(count="n = 3\nscan_period_s = 5.0\nwindow_s = 300.0"),
+            "give either n, or scan_period_s and window_s",
+        ),
         (_geo(count="scan_period_s = 5.0"), "missing key 'n'"),
         (_geo(b="x_km = 10.0\ny_km = 0.0"), r"need a \[plane\] table"),
         (_geo(b=""), "missing position"),
@@ -109,7 +123,9 @@ def test_bad_geodetic_files(tmp_path, text, match):
 
 
 def test_mixed_sites_with_a_plane(tmp_path):
-    scenario = read_scenario(write(tmp_path, _geo(b="x_km = 10.0\ny_km = 5.0", head="[plane]\nlat_deg = 55.0\nlon_deg = 83.0\n")))
+    scenario = read_scenario(
+        write(tmp_path, _geo(b="x_km = 10.0\ny_km = 5.0", head="[plane]\nlat_deg = 55.0\nlon_deg = 83.0\n"))
+    )
     np.testing.assert_allclose(scenario.scene.positions, [[0, 0], [10, 5]], atol=1e-9)
 
 
@@ -129,7 +145,10 @@ def test_cli_maps_the_geodetic_scenario(tmp_path):
         (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nx_km = 3.0\ny_km = 1.0"), "not both"),
         (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nmax_range_km = 10.0\nmin_range_km = 20.0"), "max_range_km"),
         (_geo(b="lat_deg = 56.0\nlon_deg = 84.0\nheight_m = -3.0"), "key 'height_m' must be a number ≥ 0"),
-        (_geo(count="scan_period_s = 5.0\nwindow_s = 300.0\np_detect = 0.0"), "key 'p_detect' must be a number in"),
+        (
+            _geo(count="scan_period_s = 5.0\nwindow_s = 300.0\np_detect = 0.0"),
+            "key 'p_detect' must be a number in",
+        ),
     ],
 )
 def test_cli_bad_geodetic_files_exit_2_with_one_line(tmp_path, capsys, text, match):

@@ -16,7 +16,9 @@ def scene():
 def test_grid_equals_J_on_the_mesh(scene, tile_points):
     x, y = np.linspace(-100, 300, 23), np.linspace(-100, 500, 17)
     calls = []
-    grid = azacc.evaluate_grid(scene, x, y, tile_points=tile_points, progress=lambda d, t: calls.append((d, t)))
+    grid = azacc.evaluate_grid(
+        scene, x, y, tile_points=tile_points, progress=lambda d, t: calls.append((d, t))
+    )
     mesh = np.stack(np.meshgrid(x, y), -1)
     np.testing.assert_allclose(grid.J, azacc.J(scene, mesh), rtol=1e-13)
     np.testing.assert_allclose(grid.J_k, azacc.J_k(scene, mesh), rtol=1e-13)
@@ -31,7 +33,9 @@ def test_best_point_and_criterion(scene):
     x, y = np.arange(-100, 301, 10.0), np.arange(-100, 501, 10.0)
     grid = azacc.evaluate_grid(scene, x, y)
     bx, by, value = grid.best()
-    assert value == pytest.approx(np.min(grid.J)) and value == pytest.approx(float(azacc.J(scene, np.array([bx, by]))))
+    assert value == pytest.approx(np.min(grid.J)) and value == pytest.approx(
+        float(azacc.J(scene, np.array([bx, by])))
+    )
     np.testing.assert_array_equal(grid.criterion("C"), grid.J_k[..., 2])
     with pytest.raises(ValueError, match="J only"):
         azacc.evaluate_grid(scene, x, y, per_radar=False).criterion("C")
@@ -58,5 +62,5 @@ def test_save_npz_and_netcdf_round_trip(scene, tmp_path):
         np.testing.assert_allclose(f.variables["J"][:], np.degrees(grid.J), rtol=1e-14)
         assert f.variables["J"].dimensions == ("y", "x") and f.variables["J"].units == b"deg"
         assert f.radar_names == b"A,B,C,D"
-    with pytest.raises(ValueError, match="use .npz or .nc"):
+    with pytest.raises(ValueError, match=r"use \.npz or \.nc"):
         grid.save(tmp_path / "g.csv")

@@ -1,7 +1,5 @@
 """Plot CSV files: round trip, wrapping, and one clear error for each bad file."""
 
-import math
-
 import jax
 import numpy as np
 import pytest
@@ -20,7 +18,9 @@ def write(tmp_path, text):
 
 def test_round_trip(tmp_path):
     scene = azacc.Scene([[0.0, 0.0], [100.0, 0.0]], [0.05, 0.05], [1e-3, 1e-3], [1, 1], names=NAMES)
-    plots, _ = azacc.simulate(jax.random.key(0), scene, azacc.Track.straight([20.0, 50.0], [0.2, 0.0], 100.0), 0.0)
+    plots, _ = azacc.simulate(
+        jax.random.key(0), scene, azacc.Track.straight([20.0, 50.0], [0.2, 0.0], 100.0), 0.0
+    )
     back = azacc.read_plots(plots.to_csv(tmp_path / "p.csv"), NAMES)
     np.testing.assert_allclose(back.time, plots.time, atol=5e-4)
     np.testing.assert_allclose(back.range, plots.range, atol=5e-6)  # written to 0.01 m
@@ -41,7 +41,10 @@ def test_azimuths_are_wrapped_and_aircraft_optional(tmp_path):
     "text, match",
     [
         (HEADER + "0,A,1000,10,x\n1,Z,1000,10,x\n", r"row 3: unknown radar 'Z'; the scenario has A, B"),
-        ("time_s,radar,azimuth_deg\n0,A,10\n", r"missing column 'range_m'; the header has time_s, radar, azimuth_deg"),
+        (
+            "time_s,radar,azimuth_deg\n0,A,10\n",
+            r"missing column 'range_m'; the header has time_s, radar, azimuth_deg",
+        ),
         (HEADER + "0,A,abc,10,x\n", r"row 2: column 'range_m' is not a number: 'abc'"),
         (HEADER + "0,A,1000,nan,x\n1,B,1,1,x\n", r"row 2: column 'azimuth_deg' must be finite, got 'nan'"),
         (HEADER + "0,A,-5,10,x\n", r"row 2: range_m must be ≥ 0, got -5"),

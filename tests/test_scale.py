@@ -20,10 +20,14 @@ from .helpers import random_points, random_scene
 def _network(rng, m=48, extent=1500.0):
     """A national-style network: M radars over a large square, each seeing 120–300 km."""
     return azacc.Scene(
-        positions=rng.uniform(0, extent, (m, 2)), sigma_range=rng.uniform(0.03, 0.15, m),
-        sigma_azimuth=np.radians(rng.uniform(0.03, 0.2, m)), n=rng.integers(10, 61, m).astype(float),
-        max_range=rng.uniform(120, 300, m), min_range=rng.uniform(0, 3, m), height=rng.uniform(0.01, 0.05, m),
-    )  # fmt: skip
+        positions=rng.uniform(0, extent, (m, 2)),
+        sigma_range=rng.uniform(0.03, 0.15, m),
+        sigma_azimuth=np.radians(rng.uniform(0.03, 0.2, m)),
+        n=rng.integers(10, 61, m).astype(float),
+        max_range=rng.uniform(120, 300, m),
+        min_range=rng.uniform(0, 3, m),
+        height=rng.uniform(0.01, 0.05, m),
+    )
 
 
 def _conditioning(scene, x, y, altitude, transition):
@@ -33,7 +37,9 @@ def _conditioning(scene, x, y, altitude, transition):
     w = np.asarray(scene.n) / np.asarray(scene.sigma_range) ** 2
     reach = np.asarray(scene.max_range)
     if altitude is not None:
-        reach = np.minimum(reach, np.sqrt(2 * 4 / 3 * 6371 * np.asarray(scene.height)) + np.sqrt(2 * 4 / 3 * 6371 * altitude))
+        reach = np.minimum(
+            reach, np.sqrt(2 * 4 / 3 * 6371 * np.asarray(scene.height)) + np.sqrt(2 * 4 / 3 * 6371 * altitude)
+        )
     kxx, kxy, kyy = (np.zeros_like(px) for _ in range(3))
     nominal = np.zeros(px.shape + (scene.num_radars,), bool)
     for k in range(scene.num_radars):
@@ -61,11 +67,14 @@ def test_stacked_scenes_vmap_like_a_loop(rng):
         azacc.stack_scenes([scenes[0], random_scene(rng, 3)])
 
 
-@pytest.mark.parametrize("field, values", [
-    ("sigma_azimuth", np.radians([0.02, 0.05, 0.1, 0.2])),
-    ("n", [5.0, 30.0, 120.0]),
-    ("position", [[100.0, 100.0], [250.0, -50.0], [0.0, 300.0]]),
-])  # fmt: skip
+@pytest.mark.parametrize(
+    "field, values",
+    [
+        ("sigma_azimuth", np.radians([0.02, 0.05, 0.1, 0.2])),
+        ("n", [5.0, 30.0, 120.0]),
+        ("position", [[100.0, 100.0], [250.0, -50.0], [0.0, 300.0]]),
+    ],
+)
 def test_sweep_equals_one_scene_at_a_time(rng, field, values):
     scene = random_scene(rng, 4)
     region = random_points(rng, scene, 40, min_distance_km=10)
@@ -101,7 +110,9 @@ def test_radars_in_view_tiles_equal_the_dense_evaluation(rng, altitude, transiti
     kw = dict(altitude=altitude, transition=transition, tile_points=16 * 16)
     culled = azacc.evaluate_grid(scene, x, y, cull=True, **kw)
     dense = azacc.evaluate_grid(scene, x, y, cull=False, **kw)
-    plan = azacc._grid._plan(scene, x, y, 16 * 16, azacc._covariance.Coverage(altitude, transition), True, None)
+    plan = azacc._grid._plan(
+        scene, x, y, 16 * 16, azacc._covariance.Coverage(altitude, transition), True, None
+    )
     assert plan.views is not None and plan.views[0].shape[1] < scene.num_radars / 2  # really fewer radars
     np.testing.assert_array_equal(culled.visible, dense.visible)
     # The two programs sum the same terms (out-of-view radars add exact zeros) but compile to
@@ -114,7 +125,10 @@ def test_radars_in_view_tiles_equal_the_dense_evaluation(rng, altitude, transiti
     # but astronomically large; the tiles drop such radars. Compare where two or more see.
     seen = dense.visible >= 2 if transition else np.ones(dense.J.shape, bool)
     seen_k = seen[..., None] & nominal if transition else np.ones(dense.J_k.shape, bool)
-    for a, b, tol, mask in ((culled.J, dense.J, bound, seen), (culled.J_k, dense.J_k, bound[..., None], seen_k)):
+    for a, b, tol, mask in (
+        (culled.J, dense.J, bound, seen),
+        (culled.J_k, dense.J_k, bound[..., None], seen_k),
+    ):
         np.testing.assert_array_equal(np.isinf(a)[mask], np.isinf(b)[mask])
         finite = np.isfinite(b) & mask
         assert np.all(np.abs(a[finite] / b[finite] - 1) <= np.broadcast_to(tol, b.shape)[finite])
@@ -126,8 +140,9 @@ def test_stream_grid_to_zarr_opens_in_xarray(tmp_path, rng):
     scene = _network(rng, m=12, extent=600.0)
     x, y = np.arange(0, 600.1, 7.0), np.arange(0, 600.1, 9.0)
     ref = azacc.evaluate_grid(scene, x, y, altitude=9.0, tile_points=2000)
-    out = azacc.stream_grid(scene, x, y, tmp_path / "map.zarr", per_radar=True, unit="deg", altitude=9.0,
-                            tile_points=2000)  # fmt: skip
+    out = azacc.stream_grid(
+        scene, x, y, tmp_path / "map.zarr", per_radar=True, unit="deg", altitude=9.0, tile_points=2000
+    )
     assert out.tiles_written >= 4  # 44 × 45-point tiles over 86 × 67 points
     ds = xr.open_zarr(out.path)
     np.testing.assert_allclose(ds["x"].values, x)
@@ -194,7 +209,9 @@ _SHARDED = textwrap.dedent(
 
 def test_sharded_over_four_host_devices_equals_one_device():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
-    run = subprocess.run([sys.executable, "-c", _SHARDED], capture_output=True, text=True, env=env, timeout=600)
+    run = subprocess.run(
+        [sys.executable, "-c", _SHARDED], capture_output=True, text=True, env=env, timeout=600
+    )
     assert run.returncode == 0, run.stderr[-3000:]
     out = json.loads(run.stdout.strip().splitlines()[-1])
     assert out["tile_devices"] == 4  # the tile really ran on four devices

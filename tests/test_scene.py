@@ -7,8 +7,12 @@ import pytest
 
 import azacc
 
-GOOD = dict(positions=[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]], sigma_range=[0.1] * 3,
-            sigma_azimuth=[1e-3] * 3, n=[10.0] * 3)  # fmt: skip
+GOOD = dict(
+    positions=[[0.0, 0.0], [10.0, 0.0], [0.0, 10.0]],
+    sigma_range=[0.1] * 3,
+    sigma_azimuth=[1e-3] * 3,
+    n=[10.0] * 3,
+)
 
 
 def _scene(**changes):
@@ -25,14 +29,23 @@ def test_defaults_and_fields():
 @pytest.mark.parametrize(
     "changes, match",
     [
-        (dict(positions=[[0.0, 0.0]], sigma_range=[0.1], sigma_azimuth=[1e-3], n=[1.0]), "at least two radars"),
+        (
+            dict(positions=[[0.0, 0.0]], sigma_range=[0.1], sigma_azimuth=[1e-3], n=[1.0]),
+            "at least two radars",
+        ),
         (dict(positions=[0.0, 1.0, 2.0]), r"positions must have shape \(M, 2\)"),
         (dict(sigma_range=[0.1, 0.1]), r"sigma_range must have shape \(3,\)"),
         (dict(n=[[10.0] * 3]), r"n must have shape \(3,\)"),
         (dict(sigma_range=[0.1, -0.1, 0.1]), r"sigma_range of radar 'R2' \(index 1\) must be finite and > 0"),
-        (dict(sigma_azimuth=[1e-3, 1e-3, 0.0]), r"sigma_azimuth of radar 'R3' \(index 2\) must be finite and > 0"),
+        (
+            dict(sigma_azimuth=[1e-3, 1e-3, 0.0]),
+            r"sigma_azimuth of radar 'R3' \(index 2\) must be finite and > 0",
+        ),
         (dict(n=[10.0, 0.0, 10.0]), r"n of radar 'R2' \(index 1\) must be finite and > 0"),
-        (dict(positions=[[0.0, np.nan], [10.0, 0.0], [0.0, 10.0]]), r"positions of radar 'R1' \(index 0\) must be finite"),
+        (
+            dict(positions=[[0.0, np.nan], [10.0, 0.0], [0.0, 10.0]]),
+            r"positions of radar 'R1' \(index 0\) must be finite",
+        ),
         (dict(n=[10.0, np.inf, 10.0]), r"n of radar 'R2'"),
         (dict(names=["a", "b"]), "names must hold 3 names"),
         (dict(names=["a", "b", "a"]), r"radar name 'a' is used twice \(radars 0 and 2\)"),

@@ -57,7 +57,9 @@ def test_scans_approach_the_closed_form_on_long_windows(rng):
     gaps = []
     for window in (300.0, 3000.0):
         balanced = scene.replace(n=np.floor(window / period))
-        exact = np.diagonal(azacc.bias_covariance_scans(scene, points, period, window, phase=[0.0, 1, 2, 3]), 0, -2, -1)
+        exact = np.diagonal(
+            azacc.bias_covariance_scans(scene, points, period, window, phase=[0.0, 1, 2, 3]), 0, -2, -1
+        )
         closed = np.diagonal(azacc.bias_covariance(balanced, points), 0, -2, -1)
         gaps.append(np.max(np.abs(exact / closed - 1)))
     assert gaps[0] > 0  # the real schedule is not balanced
@@ -93,7 +95,9 @@ def test_grid_of_scans_matches_pointwise(rng):
     x, y = np.linspace(-200, 200, 23), np.linspace(-150, 250, 17)
     grid = azacc.evaluate_grid(scene, x, y, scans=scans, tile_points=100)  # several tiles
     px, py = np.meshgrid(x, y)
-    cov = azacc.bias_covariance_scans(scene, np.stack([px, py], -1), scans.scan_period, 300.0, phase=scans.phase)
+    cov = azacc.bias_covariance_scans(
+        scene, np.stack([px, py], -1), scans.scan_period, 300.0, phase=scans.phase
+    )
     var = np.diagonal(cov, 0, -2, -1)
     np.testing.assert_allclose(grid.J, np.sqrt(var.sum(-1)), rtol=1e-12)
     np.testing.assert_allclose(grid.J_k, np.sqrt(var), rtol=1e-12)
@@ -103,7 +107,10 @@ def test_grid_of_scans_matches_pointwise(rng):
     "kwargs, match",
     [
         (dict(scan_period=[5.0, -1.0], window=300.0), "scan periods and the window must be > 0"),
-        (dict(scan_period=[5.0, 10.0], window=300.0, p_detect=[1.0, 0.0]), r"detection probabilities in \(0, 1\]"),
+        (
+            dict(scan_period=[5.0, 10.0], window=300.0, p_detect=[1.0, 0.0]),
+            r"detection probabilities in \(0, 1\]",
+        ),
         (dict(scan_period=[5.0, 400.0], window=300.0), "at least one scan of every radar"),
     ],
 )
@@ -121,8 +128,24 @@ def test_grid_of_scans_rejects_bad_timing(rng):
 
 def test_cli_exact_schedule_on_the_geodetic_scenario(tmp_path, capsys):
     out = tmp_path / "ws.png"
-    assert main(["map", "--scenario", "west_siberia", "--schedule", "exact", "--flight-level", "300",
-                 "--step", "10", "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "map",
+                "--scenario",
+                "west_siberia",
+                "--schedule",
+                "exact",
+                "--flight-level",
+                "300",
+                "--step",
+                "10",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "exact schedule against the balanced closed form (8): differs by at most" in text
     assert out.exists() and (tmp_path / "ws_difference.png").exists()

@@ -15,8 +15,13 @@ KEY = jax.random.key(3)
 
 @pytest.fixture(scope="module")
 def scene():
-    return azacc.Scene([[0.0, 0.0], [120.0, 10.0], [40.0, 150.0]], [0.05, 0.1, 0.07],
-                       np.radians([0.05, 0.12, 0.08]), [1, 1, 1], names=["A", "B", "C"])  # fmt: skip
+    return azacc.Scene(
+        [[0.0, 0.0], [120.0, 10.0], [40.0, 150.0]],
+        [0.05, 0.1, 0.07],
+        np.radians([0.05, 0.12, 0.08]),
+        [1, 1, 1],
+        names=["A", "B", "C"],
+    )
 
 
 def test_azimuth_is_clockwise_from_north():
@@ -67,8 +72,9 @@ def test_same_key_same_plots_other_key_other_plots(scene):
 
 def test_detection_probability_range_limit_and_outliers(scene):
     tracks = [azacc.Track.straight([-200.0, 300.0], [0.25, -0.25], 2400.0)]
-    sensors = azacc.Sensors.make(scene, scan_period=2.0, p_detect=[0.7, 1.0, 1.0], max_range=[np.inf, 150.0, np.inf])
-    plots, truth = azacc.simulate(KEY, scene, tracks, 0.0, sensors, outlier_probability=0.05)
+    sensors = azacc.Sensors.make(scene, scan_period=2.0, p_detect=[0.7, 1.0, 1.0])
+    limited = scene.replace(max_range=[np.inf, 150.0, np.inf])  # coverage is the scene's
+    plots, truth = azacc.simulate(KEY, limited, tracks, 0.0, sensors, outlier_probability=0.05)
     full, _ = azacc.simulate(KEY, scene, tracks, 0.0, azacc.Sensors.make(scene, scan_period=2.0))
     n_a, seen_a = np.sum(full.radar == 0), np.sum(plots.radar == 0)
     assert abs(seen_a - 0.7 * n_a) < 4.5 * math.sqrt(n_a * 0.7 * 0.3)  # binomial

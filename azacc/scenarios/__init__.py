@@ -5,7 +5,7 @@ from importlib.resources import as_file, files
 from .._scenario import Scenario, read_scenario
 from .._scene import Scene
 
-__all__ = ["novosibirsk", "builtin", "names"]
+__all__ = ["builtin", "names", "novosibirsk"]
 
 
 def names() -> list[str]:

@@ -1,0 +1,191 @@
+"""What cannot be told apart, and why, in a surveillance engineer's words.
+
+The null space of the scaled bias information (see `_information`) holds the combinations of
+biases that the plots cannot see. Each known degeneracy of radar registration is a family of such
+combinations; a null space that contains one is named by it:
+
+- a radar with no information (it sees no zone, or has no plots): all of its kinds;
+- one radar's range offset and gain (every zone it sees lies at one range from it);
+- a common time offset: the same τ for every radar moves every plot along its track;
+- a common translation: range offsets (with azimuth biases) that shift every radar's plots by one
+  vector, which the track's position absorbs.
+
+Whatever is left is reported as the parameters it involves.
+"""
+
+import dataclasses
+
+import numpy as np
+
+from ._biases import bias_kinds, parameter_names
+from ._covariance import Coverage, _as_points
+from ._information import SINGULAR_RTOL, check_request, pooled_information
+from ._scene import Scene
+from ._sensors import Reference
+
+
+@dataclasses.dataclass(frozen=True)
+class Identifiability:
+    """Whether a set of bias kinds can be estimated, and what cannot be told apart.
+
+    - `identifiable`: True when every bias is estimable.
+    - `reasons`: one sentence per degeneracy found (empty when identifiable).
+    - `parameters`: 'kind:radar' for each entry of the kind-major bias vector.
+    - `null_space`: (qM, d) orthonormal combinations of the scaled parameters that the plots
+      cannot see (d = 0 when identifiable).
+    - `smallest`: the smallest eigenvalue of the scaled information (the fraction of the
+      worst-determined combination's information that survives the track's estimation).
+    """
+
+    identifiable: bool
+    reasons: tuple[str, ...]
+    parameters: tuple[str, ...]
+    null_space: np.ndarray
+    smallest: float
+
+    def __str__(self) -> str:
+        if self.identifiable:
+            return "identifiable: every bias can be estimated"
+        return "not identifiable:\n" + "\n".join(f"  - {r}" for r in self.reasons)
+
+
+def _null_space(info: np.ndarray, scale: np.ndarray, tol: float):
+    d = 1 / np.sqrt(np.where(scale > 0, scale, 1))
+    s = info * np.outer(d, d)
+    s[scale <= 0, :] = 0
+    s[:, scale <= 0] = 0
+    eigval, eigvec = np.linalg.eigh((s + s.T) / 2)
+    return eigvec[:, eigval <= tol], float(eigval.min())
+
+
+def _supported_on(null: np.ndarray, mask: np.ndarray, tol: float = 1e-6) -> np.ndarray | None:
+    """A null-space vector with no weight outside `mask`, or None."""
+    if null.shape[1] == 0:
+        return None
+    outside = null[~mask]
+    if outside.size == 0:
+        return null[:, 0]
+    _, sv, vt = np.linalg.svd(outside, full_matrices=True)
+    sv = np.concatenate([sv, np.zeros(vt.shape[0] - sv.size)])
+    if sv.min() > tol:
+        return None
+    return null @ vt[np.argmin(sv)]
+
+
+def _in_span(null: np.ndarray, direction: np.ndarray, tol: float = 1e-6) -> bool:
+    direction = direction / np.linalg.norm(direction)
+    return bool(np.linalg.norm(direction - null @ (null.T @ direction)) < tol)
+
+
+def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray, float]:
+    """The reasons, the null space and the smallest scaled eigenvalue of a bias information
+    (qM, qM) with the diagonal `scale` (qM,) of the information before the tracks' elimination."""
+    info, scale = np.asarray(info, np.float64), np.asarray(scale, np.float64)
+    m, q = len(names), len(kinds)
+    tol = SINGULAR_RTOL * q * m * np.finfo(np.float64).eps if rtol is None else rtol
+    # Rounding of the dtype the information was computed in sets the noise floor.
+    null, smallest = _null_space(info, scale, max(tol, 1e3 * np.finfo(info.dtype).eps))
+    reasons = []
+    index = {(kind, k): j * m + k for j, kind in enumerate(kinds) for k in range(m)}
+    explained = []
+    blind = []
+    for k, name in enumerate(names):
+        own = np.zeros(q * m, bool)
+        own[[index[(kind, k)] for kind in kinds]] = True
+        if np.all(scale[own] <= 0) or all(_in_span(null, np.eye(q * m)[i]) for i in np.flatnonzero(own)):
+            blind.append(name)
+            explained += [np.eye(q * m)[i] for i in np.flatnonzero(own)]
+            continue
+        if "range" in kinds and "gain" in kinds:
+            pair = np.zeros(q * m, bool)
+            pair[[index[("range", k)], index[("gain", k)]]] = True
+            v = _supported_on(null, pair)
+            if v is not None:
+                reasons.append(
+                    f"radar {name!r}: its range offset and range gain cannot be told apart — every zone "
+                    "it sees lies at one range from it; add a zone at another range"
+                )
+                explained.append(v)
+    if blind:
+        who = f"radar {blind[0]!r}" if len(blind) == 1 else "radars " + ", ".join(map(repr, blind))
+        reasons.insert(
+            0,
+            f"{who}: no bias can be told apart from the tracks — "
+            + ("it sees" if len(blind) == 1 else "they see")
+            + " no zone, or no aircraft that another radar (or a reference sensor) sees too",
+        )
+    if "time" in kinds:
+        common = np.zeros(q * m)
+        common[[index[("time", k)] for k in range(m)]] = np.sqrt(np.where(scale > 0, scale, 0))[
+            [index[("time", k)] for k in range(m)]
+        ]
+        if np.any(common) and _in_span(null, common, 1e-4):
+            reasons.append(
+                "a common time offset: the same time offset of every radar moves all plots along the "
+                "track, which the track's timing absorbs — add a reference sensor (ADS-B)"
+            )
+            explained.append(common)
+    if "range" in kinds:
+        mask = np.zeros(q * m, bool)
+        for kind in ("range", "azimuth", "gain"):
+            if kind in kinds:
+                mask[[index[(kind, k)] for k in range(m)]] = True
+        v = _supported_on(null, mask)
+        if v is not None and not any(abs(v @ e) > 1 - 1e-6 for e in explained if np.linalg.norm(e) > 0):
+            reasons.append(
+                "a common translation: the range offsets of all radars (with their azimuth biases) shift "
+                "every plot by one vector, which the track's position absorbs — pool zones seen from "
+                "different directions, or add a reference sensor (ADS-B)"
+            )
+            explained.append(v)
+    if explained:
+        basis = np.linalg.qr(np.column_stack(explained))[0]
+        rest = null - basis @ (basis.T @ null)
+    else:
+        rest = null
+    u, sv, _ = np.linalg.svd(rest, full_matrices=False) if rest.size else (None, np.zeros(0), None)
+    params = parameter_names(tuple(kinds), tuple(names))
+    for i in np.flatnonzero(sv > 1e-6):
+        v = u[:, i]
+        top = np.argsort(-np.abs(v))[: min(4, v.size)]
+        top = [t for t in top if abs(v[t]) > 0.05 * np.abs(v).max()]
+        reasons.append(f"a combination of {', '.join(params[t] for t in top)} cannot be seen by the plots")
+    if null.shape[1] and not reasons:
+        reasons.append("the bias information is singular")
+    return reasons, null, smallest
+
+
+def identifiability(
+    scene: Scene,
+    zones,
+    biases=("azimuth",),
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    weights=None,
+    altitude=None,
+) -> Identifiability:
+    """Which biases zones flown by separate tracks can estimate, and what they cannot tell apart.
+
+    **Arguments:** as `pooled_covariance` (`zones` (Z, 2) km, or one zone (2,)).
+
+    **Returns:**
+
+    An `Identifiability`; `str()` of it reads as a report.
+    """
+    kinds, velocity = check_request(scene, bias_kinds(biases), velocity, reference)
+    zones = _as_points(scene, zones).reshape(-1, 2)
+    import jax.numpy as jnp
+
+    w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
+    info, scale, _, _ = pooled_information(scene, zones, kinds, velocity, reference, Coverage(altitude), w)
+    reasons, null, smallest = explain(
+        np.asarray(info),
+        np.asarray(scale),
+        kinds,
+        scene.names,
+        SINGULAR_RTOL * len(kinds) * scene.num_radars * float(np.finfo(np.asarray(info).dtype).eps),
+    )
+    return Identifiability(
+        not reasons, tuple(reasons), tuple(parameter_names(kinds, scene.names)), null, smallest
+    )

@@ -1,0 +1,301 @@
+"""Bias information of observation zones for any set of bias kinds, pooled zones, and the
+covariance with its identifiability test.
+
+At a zone x* with frozen geometry (r_k, e_1k, e_2k, W_k = (D_k D_kᵀ)⁻¹) radar k's plots move by
+C_k β, C_k the 2 × qM block of its columns (`_biases`). For balanced schedules (eq. 7) the
+velocity decouples from the biases, and eliminating the zone's track position x_0 by the Schur
+complement (eq. 6) leaves the bias information
+
+    I(x*) = F_ββ − G F⁻¹ Gᵀ,   F_ββ = Σ_k n_k C_kᵀ W_k C_k,   G = Σ_k n_k C_kᵀ W_k,
+    F = Σ_k n_k W_k + (n_ref / σ_ref²) I₂   (the reference sensor, if any).
+
+Zones flown by separate tracks add their informations; P = (Σ_z I(x_z))⁻¹. With azimuth biases
+alone and no reference this is the closed form (8), which `bias_covariance` keeps as its fast
+path (tested equal).
+
+Identifiability is decided on S = D I D with D = diag(F_ββ)^(-1/2), the information scaled by
+what each parameter would carry if the tracks were known: unit-free, its diagonal ≤ 1. The set
+counts as unidentifiable when 1 / tr(S⁻¹) — a lower bound on S's smallest eigenvalue within a
+factor qM, computed without an eigendecomposition — is at most 16 qM ε (ε the dtype's machine
+epsilon): below it, the computed eigenvalue is rounding noise. Then every entry of P is +inf.
+"""
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+
+from ._biases import KINDS, bias_kinds
+from ._covariance import Coverage, _as_points, _on_radar_r2, _visibility, closed_form_covariance
+from ._custom_types import Array, ArrayLike, Float
+from ._scene import Scene
+from ._sensors import Reference
+
+SINGULAR_RTOL = 16
+
+
+def check_request(scene: Scene, biases, velocity, reference):
+    """The kinds as a tuple, the velocity as an array (or None), the reference checked."""
+    kinds = bias_kinds(biases)
+    if any(KINDS[k].needs_velocity for k in kinds):
+        if velocity is None:
+            raise ValueError(
+                'bias kind "time" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s '
+                "(one for all zones, or one per zone)"
+            )
+    if velocity is not None:
+        velocity = jnp.asarray(velocity).astype(scene.dtype)
+        if velocity.ndim < 1 or velocity.shape[-1] != 2:
+            raise ValueError(f"velocity must have shape (..., 2), (vx, vy) in km/s, got {velocity.shape}")
+    if reference is not None and not isinstance(reference, Reference):
+        raise ValueError(f"reference must be an azacc.Reference, got {type(reference).__name__}")
+    if reference is not None:
+        Reference.checked(*reference)
+    return kinds, velocity
+
+
+def _frozen(scene: Scene, x, y):
+    """Batched frozen geometry at flat points: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2), on-radar."""
+    d = jnp.stack([x[:, None] - scene.positions[None, :, 0], y[:, None] - scene.positions[None, :, 1]], -1)
+    r2 = jnp.sum(d * d, -1)
+    on = jnp.stack([_on_radar_r2(scene, k) for k in range(scene.num_radars)])
+    at_radar = r2 <= on
+    r = jnp.sqrt(jnp.where(at_radar, 1, r2))
+    e1 = d / r[..., None]
+    e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
+    outer = lambda u: u[..., :, None] * u[..., None, :]  # noqa: E731
+    w = (
+        outer(e1) / scene.sigma_range[:, None, None] ** 2
+        + outer(e2) / (r * scene.sigma_azimuth)[..., None, None] ** 2
+    )
+    return r, e1, e2, w, r2, at_radar
+
+
+def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
+    """Per flat point: the bias information I (N, qM, qM), diag(F_ββ) (N, qM), which radars see
+    (N, M), and whether the point is on a radar that sees it (N,)."""
+    m, q = scene.num_radars, len(kinds)
+    n = x.shape[0]
+    r, e1, e2, w, r2, at_radar = _frozen(scene, x, y)
+    vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))[:, None, :]
+    cols = jnp.stack([KINDS[k].column(r, e1, e2, vel) for k in kinds], -1)  # (N, M, 2, q)
+    vis = [_visibility(scene, k, r2[:, k], cover) for k in range(m)]
+    counts = jnp.broadcast_to(scene.n, (n, m))
+    if vis[0] is not None:
+        vis = jnp.stack(vis, -1)
+        counts = counts * vis
+        seen = vis > 0
+    else:
+        seen = jnp.ones((n, m), bool)
+    wc = jnp.einsum("nmab,nmbq->nmaq", w, cols) * counts[..., None, None]  # n_k W_k C_k
+    a = jnp.einsum("nmaq,nmap->nmqp", cols, wc)  # n_k C_kᵀ W_k C_k
+    f_bb = jnp.einsum("nmjp,mk->njmpk", a, jnp.eye(m, dtype=a.dtype)).reshape(n, q * m, q * m)
+    g = jnp.transpose(wc, (0, 3, 1, 2)).reshape(n, q * m, 2)  # row j*M + k: (n_k W_k C_k[:, j])ᵀ
+    f = jnp.einsum("nm,nmab->nab", counts, w)
+    if reference is not None:
+        f = f + reference.weight() * jnp.eye(2, dtype=f.dtype)
+    det = f[:, 0, 0] * f[:, 1, 1] - f[:, 0, 1] * f[:, 1, 0]
+    ok = det > 0
+    det = jnp.where(ok, det, 1)
+    f_inv = jnp.stack(
+        [jnp.stack([f[:, 1, 1], -f[:, 0, 1]], -1), jnp.stack([-f[:, 1, 0], f[:, 0, 0]], -1)], -2
+    )
+    f_inv = jnp.where(ok[:, None, None], f_inv / det[:, None, None], 0)
+    info = f_bb - jnp.einsum("nia,nab,njb->nij", g, f_inv, g)
+    scale = jnp.diagonal(f_bb, axis1=-2, axis2=-1)
+    return info, scale, seen, jnp.any(at_radar & seen, -1)
+
+
+def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
+    """P = I⁻¹ with the identifiability test of this module's docstring, batched over a leading
+    axis. Radars that see nothing (`seen` (N, M) false) are left out: their variances are +inf,
+    their covariances 0, and the rest is P of the radars that see. +inf everywhere where the
+    rest is not identifiable or `degenerate`."""
+    _n, qm = scale.shape
+    q = qm // num_radars
+    unseen = ~jnp.tile(seen, (1, q))  # (N, qM), kind-major like the parameters
+    out = unseen[:, :, None] | unseen[:, None, :]
+    eye = jnp.eye(qm, dtype=info.dtype)
+    positive = scale > 0
+    d = 1 / jnp.sqrt(jnp.where(positive, scale, 1))
+    s = jnp.where(out, eye, info * d[:, :, None] * d[:, None, :])
+    factor = jax.scipy.linalg.cho_factor(s)
+    inverse = jax.vmap(lambda c: jax.scipy.linalg.cho_solve((c, False), jnp.eye(qm, dtype=info.dtype)))(
+        factor[0]
+    )
+    lowest = 1 / jax.lax.stop_gradient(jnp.trace(inverse, axis1=-2, axis2=-1))
+    eps = jnp.finfo(info.dtype).eps
+    no_information = jnp.any(~unseen & ~positive, -1)
+    bad = degenerate | no_information | ~(lowest > SINGULAR_RTOL * qm * eps)
+    bad = bad | ~jnp.all(jnp.isfinite(inverse), (-2, -1)) | jnp.all(unseen, -1)
+    cov = inverse * d[:, :, None] * d[:, None, :]
+    cov = jnp.where(out, jnp.where(eye > 0, jnp.inf, 0), cov)
+    return jnp.where(bad[:, None, None], jnp.inf, cov)
+
+
+def _flat_velocity(velocity, batch):
+    if velocity is None:
+        return None
+    return jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
+
+
+@eqx.filter_jit
+def _general_covariance(scene, points, kinds, velocity, reference, cover):
+    batch = points.shape[:-1]
+    flat = points.reshape(-1, 2)
+    info, scale, seen, at = zone_information(
+        scene, flat[:, 0], flat[:, 1], kinds, _flat_velocity(velocity, batch), reference, cover
+    )
+    cov = covariance_from_information(info, scale, seen, at, scene.num_radars)
+    qm = len(kinds) * scene.num_radars
+    return cov.reshape(batch + (qm, qm))
+
+
+@eqx.filter_jit
+def _information(scene, points, kinds, velocity, reference, cover):
+    batch = points.shape[:-1]
+    flat = points.reshape(-1, 2)
+    info, _, _, _ = zone_information(
+        scene, flat[:, 0], flat[:, 1], kinds, _flat_velocity(velocity, batch), reference, cover
+    )
+    qm = len(kinds) * scene.num_radars
+    return info.reshape(batch + (qm, qm))
+
+
+def bias_covariance(
+    scene: Scene,
+    points: Float[ArrayLike, "*batch 2"],
+    biases=("azimuth",),
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    altitude=None,
+    transition: float = 0.0,
+) -> Float[Array, "*batch qm qm"]:
+    """Covariance of the GLS bias estimates at observation zones, balanced schedules (eq. 7).
+
+    With azimuth biases alone and no reference sensor this is the closed form (8),
+    P_λλ = diag(σ_A,k² / n_k) + B K⁻¹ Bᵀ, O(M) per point; otherwise the inverse of the bias
+    information of eq. (5) with one column per (kind, radar) (see the module docstring).
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `points`: observation-zone centres x*, shape (..., 2), km.
+    - `biases`: the kinds estimated, a sequence of "azimuth", "range", "gain", "time" (or one
+      comma-separated string); default azimuth only.
+    - `velocity`: the aircraft's velocity, km/s, (2,) or broadcastable to `points`; needed for
+      "time" (a time offset moves a plot along the track), unused otherwise.
+    - `reference`: a `Reference` sensor (ADS-B) observing the same zones, or None.
+    - `altitude`, `transition`: coverage (see `J`).
+
+    **Returns:**
+
+    P, shape `points.shape[:-1] + (qM, qM)`, parameters kind-major (all radars' first kind,
+    then all radars' second kind, …), in rad, km, 1, s (and their products). +inf everywhere
+    where the biases are not identifiable (on a radar, collinear geometry, a degeneracy of the
+    kinds: see `identifiability`); with coverage, a radar that does not see the point has +inf
+    variances and zero covariances, and the rest is the covariance of the radars that see it.
+    """
+    kinds, velocity = check_request(scene, biases, velocity, reference)
+    if kinds == ("azimuth",) and reference is None:
+        return closed_form_covariance(scene, points, altitude=altitude, transition=transition)
+    points = _as_points(scene, points)
+    return _general_covariance(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
+
+
+def bias_information(
+    scene: Scene,
+    points: Float[ArrayLike, "*batch 2"],
+    biases=("azimuth",),
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    altitude=None,
+    transition: float = 0.0,
+) -> Float[Array, "*batch qm qm"]:
+    """The bias information I(x*) of a zone (its track eliminated), balanced schedules.
+
+    **Arguments:** as `bias_covariance`.
+
+    **Returns:**
+
+    I, shape `points.shape[:-1] + (qM, qM)`, kind-major, in the inverse squares of the kinds'
+    library units (1/rad², 1/km², 1, 1/s²). Informations of zones flown by separate tracks add.
+    """
+    kinds, velocity = check_request(scene, biases, velocity, reference)
+    points = _as_points(scene, points)
+    return _information(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
+
+
+def pooled_covariance(
+    scene: Scene,
+    zones: Float[ArrayLike, "zones 2"],
+    biases=("azimuth",),
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    weights=None,
+    altitude=None,
+    transition: float = 0.0,
+) -> Float[Array, "qm qm"]:
+    """Covariance of the bias estimates from several zones, each flown by its own track.
+
+    The zones' informations add: P = (Σ_z w_z I(x_z))⁻¹.
+
+    **Arguments:**
+
+    - `scene`, `biases`, `reference`, `altitude`, `transition`: as `bias_covariance`; the
+      reference sensor reports over every zone.
+    - `zones`: (Z, 2) km, the zones' centres.
+    - `velocity`: (2,) km/s for every zone, or (Z, 2) one per zone (needed for "time").
+    - `weights`: (Z,) count multipliers (a zone flown twice as long counts 2); default 1.
+
+    **Returns:**
+
+    P, (qM, qM), kind-major, library units. +inf everywhere where the set is not identifiable
+    (see `identifiability` for why); with coverage, a radar that sees no zone has +inf
+    variances and zero covariances.
+    """
+    kinds, velocity = check_request(scene, biases, velocity, reference)
+    zones = _as_points(scene, zones)
+    if zones.ndim != 2:
+        raise ValueError(f"zones must have shape (Z, 2) km, got {zones.shape}")
+    w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
+    if w.shape != (zones.shape[0],):
+        raise ValueError(f"weights must have shape ({zones.shape[0]},), one per zone, got {w.shape}")
+    return _pooled(scene, zones, kinds, velocity, reference, Coverage(altitude, transition), w)
+
+
+@eqx.filter_jit
+def _pooled(scene, zones, kinds, velocity, reference, cover, w):
+    info, scale, seen, at = pooled_information(scene, zones, kinds, velocity, reference, cover, w)
+    return covariance_from_information(info[None], scale[None], seen[None], at[None], scene.num_radars)[0]
+
+
+def pooled_information(scene, zones, kinds, velocity, reference, cover, w):
+    """Σ_z w_z I(x_z), Σ_z w_z diag F_ββ(x_z), radars seeing any zone, any zone on a radar."""
+    info, scale, seen, at = zone_information(
+        scene, zones[:, 0], zones[:, 1], kinds, _flat_velocity(velocity, zones.shape[:-1]), reference, cover
+    )
+    return (
+        jnp.einsum("z,zij->ij", w, info),
+        jnp.einsum("z,zi->i", w, scale),
+        jnp.any(seen & (w[:, None] > 0), 0),
+        jnp.any(at & (w > 0)),
+    )
+
+
+def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover):
+    """The variances (N, M) of kind `kinds[j]` of every radar at flat points x, y (general path)."""
+    info, scale, seen, at = zone_information(scene, x, y, kinds, velocity, reference, cover)
+    cov = covariance_from_information(info, scale, seen, at, scene.num_radars)
+    m = scene.num_radars
+    return jnp.diagonal(cov, axis1=-2, axis2=-1)[:, j * m : (j + 1) * m]
+
+
+def kind_trace(variances):
+    """J² of one kind from its variances (N, M): the sum over the radars with a finite variance
+    (those that see the point); +inf where none has."""
+    finite = jnp.isfinite(variances)
+    total = jnp.sum(jnp.where(finite, variances, 0), -1)
+    return jnp.where(jnp.any(finite, -1), total, jnp.inf)

@@ -1,0 +1,94 @@
+"""How the sensors sample: the radars' scans, and reference sensors (ADS-B, multilateration).
+
+One description serves the model (eq. (5) for real schedules), the simulator and the scenario
+reader. Where a radar sees (maximum and minimum range, antenna height for the horizon) belongs
+to the `Scene`, since the model's coverage uses it too.
+"""
+
+import math
+from typing import NamedTuple
+
+import jax
+import numpy as np
+
+
+class Scans(NamedTuple):
+    """Rotating radars: scan periods (M,) s, the observation window s (for the model's real
+    schedules; None where only the simulator uses the scans), phases (M,) s (when each beam
+    points north) and detection probabilities (M,). Scalars apply to every radar.
+
+    `Scans.make(scene, ...)` broadcasts and checks them; `Sensors` is the same class under the
+    simulator's former name.
+    """
+
+    scan_period: object
+    window: float | None = None
+    phase: object = 0.0
+    p_detect: object = 1.0
+
+    @classmethod
+    def make(cls, scene, scan_period=5.0, phase=0.0, p_detect=1.0, window=None) -> "Scans":
+        """Per-radar NumPy arrays of the settings for `scene`, checked: a clear `ValueError`
+        naming the radar."""
+        m = scene.num_radars
+        period, ph, p_d = (
+            np.broadcast_to(np.asarray(v, dtype=np.float64), (m,)).copy()
+            for v in (scan_period, phase, p_detect)
+        )
+        for k, name in enumerate(scene.names):
+            if not (np.isfinite(period[k]) and period[k] > 0):
+                raise ValueError(f"Scans: scan_period of radar {name!r} must be > 0 s, got {period[k]:g}")
+            if not (0 < p_d[k] <= 1):
+                raise ValueError(f"Scans: p_detect of radar {name!r} must lie in (0, 1], got {p_d[k]:g}")
+            if not np.isfinite(ph[k]):
+                raise ValueError(f"Scans: phase of radar {name!r} must be finite (s)")
+        if window is not None:
+            check_scans(period, window, p_d)
+        return cls(period, None if window is None else float(window), ph, p_d)
+
+    def per_radar(self, m: int) -> "Scans":
+        """The settings as (M,) float64 NumPy arrays (scalars broadcast)."""
+        period, phase, p_d = (
+            np.broadcast_to(np.asarray(v, dtype=np.float64), (m,))
+            for v in (self.scan_period, self.phase, self.p_detect)
+        )
+        return Scans(period, self.window, phase, p_d)
+
+
+Sensors = Scans
+
+
+def check_scans(scan_period, window, p_detect) -> None:
+    """Scan periods and window > 0 s, the window holding a scan of every radar, P_d in (0, 1];
+    checked when the values are concrete (ValueError)."""
+    if any(isinstance(v, jax.core.Tracer) for v in (scan_period, window, p_detect)):
+        return
+    period, p_d = np.asarray(scan_period), np.asarray(p_detect)
+    if window is None or np.any(period <= 0) or not np.all((p_d > 0) & (p_d <= 1)) or not window > 0:
+        raise ValueError("scan periods and the window must be > 0 s, detection probabilities in (0, 1]")
+    if np.any(np.floor(window / period) < 1):
+        raise ValueError("the window must hold at least one scan of every radar")
+
+
+class Reference(NamedTuple):
+    """A reference sensor (ADS-B, multilateration): it reports the aircraft's position with an
+    isotropic error `sigma_position` km (1σ per axis), `n` times over the observation window, and
+    carries no bias of its own. It fixes what the radars alone cannot: a common translation, a
+    common time offset."""
+
+    sigma_position: float
+    n: float
+
+    def weight(self) -> float:
+        """n / σ², the information on the position it adds, 1/km²."""
+        return self.n / self.sigma_position**2
+
+    @classmethod
+    def checked(cls, sigma_position, n) -> "Reference":
+        """A `Reference` with σ > 0 km and n > 0 (finite), or a clear ValueError."""
+        sigma_position, n = float(sigma_position), float(n)
+        if not (math.isfinite(sigma_position) and sigma_position > 0):
+            raise ValueError(f"Reference: sigma_position must be finite and > 0 km, got {sigma_position:g}")
+        if not (math.isfinite(n) and n > 0):
+            raise ValueError(f"Reference: n must be finite and > 0 (reports in the window), got {n:g}")
+        return cls(sigma_position, n)

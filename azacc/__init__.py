@@ -29,6 +29,10 @@ _EXPORTS = {
     "GridMap": "._grid",
     "ground_range": "._earth",
     "horizon_range": "._covariance",
+    "identifiability": "._identifiability",
+    "Identifiability": "._identifiability",
+    "BiasKind": "._biases",
+    "KINDS": "._biases",
     "J": "._criteria",
     "J_k": "._criteria",
     "load_scenario": "._scenario",
@@ -85,7 +89,11 @@ if TYPE_CHECKING:
     from . import scenarios as scenarios
     from ._covariance import bias_covariance_scans as bias_covariance_scans
     from ._covariance import bias_covariance_schedule as bias_covariance_schedule
+    from ._biases import KINDS as KINDS
+    from ._biases import BiasKind as BiasKind
     from ._covariance import horizon_range as horizon_range
+    from ._identifiability import Identifiability as Identifiability
+    from ._identifiability import identifiability as identifiability
     from ._criteria import J as J
     from ._criteria import J_k as J_k
     from ._criteria import background as background

@@ -49,6 +49,11 @@ class Identifiability:
         return "not identifiable:\n" + "\n".join(f"  - {r}" for r in self.reasons)
 
 
+def _and(words) -> str:
+    words = list(words)
+    return words[0] if len(words) == 1 else ", ".join(words[:-1]) + " and " + words[-1]
+
+
 def _null_space(info: np.ndarray, scale: np.ndarray, tol: float):
     d = 1 / np.sqrt(np.where(scale > 0, scale, 1))
     s = info * np.outer(d, d)
@@ -58,18 +63,16 @@ def _null_space(info: np.ndarray, scale: np.ndarray, tol: float):
     return eigvec[:, eigval <= tol], float(eigval.min())
 
 
-def _supported_on(null: np.ndarray, mask: np.ndarray, tol: float = 1e-6) -> np.ndarray | None:
-    """A null-space vector with no weight outside `mask`, or None."""
+def _supported_on(null: np.ndarray, mask: np.ndarray, tol: float = 1e-6) -> np.ndarray:
+    """An orthonormal basis (qM, d) of the null-space vectors with no weight outside `mask`."""
     if null.shape[1] == 0:
-        return None
+        return np.zeros((null.shape[0], 0))
     outside = null[~mask]
     if outside.size == 0:
-        return null[:, 0]
+        return null
     _, sv, vt = np.linalg.svd(outside, full_matrices=True)
     sv = np.concatenate([sv, np.zeros(vt.shape[0] - sv.size)])
-    if sv.min() > tol:
-        return None
-    return null @ vt[np.argmin(sv)]
+    return null @ vt[sv <= tol].T
 
 
 def _in_span(null: np.ndarray, direction: np.ndarray, tol: float = 1e-6) -> bool:
@@ -89,6 +92,7 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
     index = {(kind, k): j * m + k for j, kind in enumerate(kinds) for k in range(m)}
     explained = []
     blind = []
+    alike: dict[tuple[str, ...], list[str]] = {}  # kinds a radar cannot tell apart -> radars
     for k, name in enumerate(names):
         own = np.zeros(q * m, bool)
         own[[index[(kind, k)] for kind in kinds]] = True
@@ -96,24 +100,33 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
             blind.append(name)
             explained += [np.eye(q * m)[i] for i in np.flatnonzero(own)]
             continue
-        if "range" in kinds and "gain" in kinds:
-            pair = np.zeros(q * m, bool)
-            pair[[index[("range", k)], index[("gain", k)]]] = True
-            v = _supported_on(null, pair)
-            if v is not None:
-                reasons.append(
-                    f"radar {name!r}: its range offset and range gain cannot be told apart — every zone "
-                    "it sees lies at one range from it; add a zone at another range"
-                )
-                explained.append(v)
+        basis = _supported_on(null, own)
+        if basis.shape[1]:
+            weight = np.linalg.norm(basis, axis=1)
+            alike.setdefault(tuple(kind for kind in kinds if weight[index[(kind, k)]] > 1e-3), []).append(
+                name
+            )
+            explained += list(basis.T)
     if blind:
         who = f"radar {blind[0]!r}" if len(blind) == 1 else "radars " + ", ".join(map(repr, blind))
-        reasons.insert(
-            0,
+        reasons.append(
             f"{who}: no bias can be told apart from the tracks — "
             + ("it sees" if len(blind) == 1 else "they see")
-            + " no zone, or no aircraft that another radar (or a reference sensor) sees too",
+            + " no zone, or no aircraft that another radar (or a reference sensor) sees too"
         )
+    for group, who in alike.items():
+        who = f"radar {who[0]!r}" if len(who) == 1 else "radars " + ", ".join(map(repr, who))
+        if set(group) == {"range", "gain"}:
+            reasons.append(
+                f"{who}: range offset and range gain cannot be told apart — every zone seen lies at one "
+                "range from the radar; add a zone at another range"
+            )
+        else:
+            reasons.append(
+                f"{who}: the {_and(group)} biases cannot be told apart — they move the radar's plots "
+                "alike at every zone it sees; add zones at other ranges and directions"
+                + (", or on other headings" if "time" in group else "")
+            )
     if "time" in kinds:
         common = np.zeros(q * m)
         common[[index[("time", k)] for k in range(m)]] = np.sqrt(np.where(scale > 0, scale, 0))[
@@ -125,31 +138,31 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
                 "track, which the track's timing absorbs — add a reference sensor (ADS-B)"
             )
             explained.append(common)
-    if "range" in kinds:
-        mask = np.zeros(q * m, bool)
-        for kind in ("range", "azimuth", "gain"):
-            if kind in kinds:
-                mask[[index[(kind, k)] for k in range(m)]] = True
-        v = _supported_on(null, mask)
-        if v is not None and not any(abs(v @ e) > 1 - 1e-6 for e in explained if np.linalg.norm(e) > 0):
-            reasons.append(
-                "a common translation: the range offsets of all radars (with their azimuth biases) shift "
-                "every plot by one vector, which the track's position absorbs — pool zones seen from "
-                "different directions, or add a reference sensor (ADS-B)"
-            )
-            explained.append(v)
     if explained:
         basis = np.linalg.qr(np.column_stack(explained))[0]
         rest = null - basis @ (basis.T @ null)
     else:
         rest = null
     u, sv, _ = np.linalg.svd(rest, full_matrices=False) if rest.size else (None, np.zeros(0), None)
-    params = parameter_names(tuple(kinds), tuple(names))
-    for i in np.flatnonzero(sv > 1e-6):
-        v = u[:, i]
-        top = np.argsort(-np.abs(v))[: min(4, v.size)]
-        top = [t for t in top if abs(v[t]) > 0.05 * np.abs(v).max()]
-        reasons.append(f"a combination of {', '.join(params[t] for t in top)} cannot be seen by the plots")
+    rest = u[:, sv > 1e-6] if sv.size else np.zeros((q * m, 0))
+    if rest.shape[1]:
+        weight = np.linalg.norm(rest, axis=1).reshape(q, m)
+        involved = [kinds[j] for j in range(q) if weight[j].max() > 1e-3]
+        radars = int(np.sum(weight.max(0) > 1e-3))
+        if radars >= 2:
+            # What the track's position absorbs: shifts that move every radar's plots alike.
+            reasons.append(
+                f"a common translation ({rest.shape[1]} direction{'s' if rest.shape[1] > 1 else ''}): "
+                f"the {_and(involved)} biases of all radars can shift every plot by one vector, which "
+                "the track's position absorbs — pool zones seen from different directions (and ranges), or "
+                "add a reference sensor (ADS-B)"
+            )
+        else:
+            params = parameter_names(tuple(kinds), tuple(names))
+            top = [i for i in np.argsort(-weight.T.reshape(-1)) if weight.T.reshape(-1)[i] > 1e-3][:4]
+            reasons.append(
+                f"a combination of {', '.join(params[i] for i in top)} cannot be seen by the plots"
+            )
     if null.shape[1] and not reasons:
         reasons.append("the bias information is singular")
     return reasons, null, smallest

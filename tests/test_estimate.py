@@ -138,7 +138,9 @@ def test_unidentifiable_biases_are_an_error(scene):
     tracks = [azacc.Track.straight([50.0 + 40 * k, 100.0], [0.2, 0.1], 300.0) for k in range(4)]
     plots, _ = azacc.simulate(jax.random.key(0), scene, tracks, BIASES)
     own = plots.select(plots.radar == plots.aircraft)
-    with pytest.raises(ValueError, match="radars .A., .B., .C., .D.: no bias can be told apart from the tracks"):
+    with pytest.raises(
+        ValueError, match="radars 'A', 'B', 'C', 'D': no bias can be told apart from the tracks"
+    ):
         azacc.estimate_biases(own, scene)
     with pytest.raises(ValueError, match="radar 'D' has no plots"):
         azacc.estimate_biases(plots.select(plots.radar < 3), scene)

@@ -474,6 +474,17 @@ def _run_map(args) -> int:
     values = grid.criterion(radar)
     finite = np.isfinite(values)
     if not finite.any():
+        if general:
+            from ._identifiability import identifiability
+
+            centre = [(xmin + xmax) / 2, (ymin + ymax) / 2]
+            velocity = args.velocity
+            report = identifiability(scene, [centre], kinds, velocity, reference, altitude=altitude)
+            if not report.identifiable:
+                raise CLIError(
+                    f"{', '.join(kinds)} cannot be estimated from one zone anywhere on this map: "
+                    + "; ".join(report.reasons)
+                )
         raise CLIError(
             "the criterion is infinite everywhere on this map: the radars and the region are degenerate (collinear)"
         )

@@ -1,0 +1,124 @@
+"""The registration model at the edges: scenario files ([[reference]], [study] biases) and the
+command line (simulate every kind, estimate them, map one kind's criterion)."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import azacc
+from azacc._scenario import read_scenario
+from azacc.cli import main
+
+from .test_scenario import two_radars, write
+
+NOVOSIBIRSK = azacc.scenarios.__path__[0] + "/novosibirsk.toml"
+
+
+def _with_reference(tmp_path, extra="[[reference]]\nsigma_position_m = 30.0\nn = 60\n"):
+    text = Path(NOVOSIBIRSK).read_text()
+    return write(tmp_path, text + "\n" + extra, "ref.toml")
+
+
+def test_reference_and_study_biases_from_the_file(tmp_path):
+    scenario = read_scenario(_with_reference(tmp_path, "[[reference]]\nsigma_position_m = 30.0\nn = 60\n"))
+    assert scenario.reference == azacc.Reference(0.03, 60.0) and scenario.biases == ("azimuth",)
+    two = "[[reference]]\nsigma_position_m = 30.0\nn = 60\n[[reference]]\nsigma_position_m = 60.0\nn = 120\n"
+    ref = read_scenario(_with_reference(tmp_path, two)).reference
+    assert ref.weight() == pytest.approx(60 / 0.03**2 + 120 / 0.06**2)  # informations add
+    text = two_radars() + '[study]\nbiases = ["azimuth", "range"]\n'
+    assert read_scenario(write(tmp_path, text)).biases == ("azimuth", "range")
+    rate = two_radars() + "[[reference]]\nsigma_position_m = 50.0\nrate_hz = 1.0\nwindow_s = 90.0\n"
+    assert read_scenario(write(tmp_path, rate)).reference == azacc.Reference(0.05, 90.0)
+
+
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        ("[[reference]]\nn = 60\n", r"reference #1: missing key 'sigma_position_m'"),
+        ("[[reference]]\nsigma_position_m = -1\nn = 6\n", r"key 'sigma_position_m' must be a number > 0"),
+        ("[[reference]]\nsigma_position_m = 30\n", r"missing key 'n'"),
+        ("[[reference]]\nsigma_position_m = 30\nn = 6\ncolour = 1\n", r"unknown key 'colour'"),
+        ("[[reference]]\nsigma_position_m = 30\nrate_hz = 1\n", r"rate_hz needs window_s"),
+        ('[study]\nbiases = ["azimuth", "tilt"]\n', r"key 'biases' must be a list of distinct bias kinds"),
+        ('[study]\nbiases = ["range", "range"]\n', r"key 'biases' must be a list of distinct bias kinds"),
+    ],
+)
+def test_bad_registration_keys_name_the_key(tmp_path, extra, match):
+    with pytest.raises(azacc.ScenarioError, match=r"'reference' must be an array of tables"):
+        read_scenario(write(tmp_path, "reference = 3\n" + two_radars()))
+    path = write(tmp_path, two_radars() + extra)
+    with pytest.raises(azacc.ScenarioError, match=match):
+        read_scenario(path)
+
+
+def test_simulate_every_kind_then_estimate_them(tmp_path, capsys):
+    plots = tmp_path / "plots.csv"
+    args = ["simulate", "--out", str(plots), "--aircraft", "12", "--duration", "400", "--seed", "4"]
+    args += ["--range-bias", "A=150", "--gain", "B=100", "--bias", "C=0.05", "--time-bias", "D=0.2"]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "true range, m" in text and "true gain, ppm" in text and "true time, s" in text
+    truth = json.loads((tmp_path / "plots.truth.json").read_text())["biases"]
+    assert truth["A"]["range_m"] == pytest.approx(150) and truth["B"]["gain_ppm"] == pytest.approx(100)
+    assert truth["D"]["time_s"] == pytest.approx(0.2) and truth["C"]["azimuth_deg"] == pytest.approx(0.05)
+    assert main(["estimate", str(plots), "--biases", "azimuth,range,gain", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["kinds"] == ["azimuth", "range", "gain"]
+    for name, b in result["biases"].items():
+        assert set(b) == {"bias_deg", "std_deg", "range_m", "range_std_m", "gain_ppm", "gain_std_ppm"}
+        # Radar D's 0.2 s time offset is left out of the model: a 46 m shift along track at most,
+        # far below its plots' σ: still within 5σ.
+        assert abs(b["bias_deg"] - truth[name]["azimuth_deg"]) < 5 * b["std_deg"]
+        assert abs(b["range_m"] - truth[name]["range_m"]) < 5 * b["range_std_m"]
+        assert abs(b["gain_ppm"] - truth[name]["gain_ppm"]) < 5 * b["gain_std_ppm"]
+    assert main(["estimate", str(plots), "--biases", "azimuth,range,gain"]) == 0
+    table = capsys.readouterr().out
+    assert "range, m" in table and "gain, ppm" in table
+
+
+def test_unidentifiable_estimate_is_one_line_exit_2(tmp_path, capsys):
+    plots = tmp_path / "p.csv"
+    assert main(["simulate", "--out", str(plots), "--aircraft", "3", "--duration", "200"]) == 0
+    capsys.readouterr()
+    assert main(["estimate", str(plots), "--biases", "azimuth,time"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a common time offset" in err and "add a reference sensor" in err
+
+
+def test_map_of_a_range_criterion_with_a_reference(tmp_path, capsys):
+    scenario = _with_reference(tmp_path)
+    out = tmp_path / "range.png"
+    grid = tmp_path / "range.npz"
+    args = ["map", "--scenario", str(scenario), "--biases", "azimuth,range", "--criterion", "J:range"]
+    assert main([*args, "--step", "5", "--out", str(out), "--save-grid", str(grid)]) == 0
+    text = capsys.readouterr().out
+    assert "J (range)" in text and " m at (" in text and "reference sensor: σ 30 m, 60 reports" in text
+    saved = np.load(grid)
+    assert str(saved["unit"]) == "m"
+    scene = read_scenario(scenario).scene
+    x, y = saved["x_km"], saved["y_km"]
+    expect = azacc.J(
+        scene,
+        np.stack(np.meshgrid(x, y), -1),
+        biases=("azimuth", "range"),
+        kind="range",
+        reference=azacc.Reference(0.03, 60),
+    )
+    np.testing.assert_allclose(saved["J"], 1e3 * np.asarray(expect), rtol=1e-10)
+    # Without the reference, azimuth + range is a common translation at every point: a clear error.
+    assert main([*args, "--no-reference", "--step", "20", "--out", str(out)]) == 2
+    assert "common translation" in capsys.readouterr().err
+
+
+def test_time_criterion_needs_a_velocity(tmp_path, capsys):
+    scenario = _with_reference(tmp_path)
+    base = ["map", "--scenario", str(scenario), "--biases", "azimuth,time", "--step", "20"]
+    assert main([*base, "--out", str(tmp_path / "t.png")]) == 2
+    assert "velocity" in capsys.readouterr().err
+    assert (
+        main([*base, "--velocity", "0.2", "0", "--criterion", "J_k:time=A", "--out", str(tmp_path / "t.png")])
+        == 0
+    )
+    assert "J_k (radar A, time)" in capsys.readouterr().out

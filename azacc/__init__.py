@@ -23,7 +23,7 @@ _EXPORTS = {
     "bias_covariance_schedule": "._covariance",
     "BiasEstimate": "._estimate",
     "estimate_biases": "._estimate",
-    "estimate_segment": "._estimate",
+    "estimate_segment": "._segment",
     "evaluate_grid": "._grid",
     "from_rad": "._units",
     "GridMap": "._grid",
@@ -46,7 +46,7 @@ _EXPORTS = {
     "ScenarioError": "._scenario",
     "scenarios": ".scenarios",
     "Scene": "._scene",
-    "SegmentEstimate": "._estimate",
+    "SegmentEstimate": "._segment",
     "Sensitivities": "._sensitivity",
     "sensitivities": "._sensitivity",
     "Sensors": "._sensors",
@@ -87,13 +87,11 @@ def __dir__():
 
 if TYPE_CHECKING:
     from . import scenarios as scenarios
-    from ._covariance import bias_covariance_scans as bias_covariance_scans
-    from ._covariance import bias_covariance_schedule as bias_covariance_schedule
     from ._biases import KINDS as KINDS
     from ._biases import BiasKind as BiasKind
+    from ._covariance import bias_covariance_scans as bias_covariance_scans
+    from ._covariance import bias_covariance_schedule as bias_covariance_schedule
     from ._covariance import horizon_range as horizon_range
-    from ._identifiability import Identifiability as Identifiability
-    from ._identifiability import identifiability as identifiability
     from ._criteria import J as J
     from ._criteria import J_k as J_k
     from ._criteria import background as background
@@ -106,11 +104,11 @@ if TYPE_CHECKING:
     from ._earth import ground_range as ground_range
     from ._earth import slant_range as slant_range
     from ._estimate import BiasEstimate as BiasEstimate
-    from ._estimate import SegmentEstimate as SegmentEstimate
     from ._estimate import estimate_biases as estimate_biases
-    from ._estimate import estimate_segment as estimate_segment
     from ._grid import GridMap as GridMap
     from ._grid import evaluate_grid as evaluate_grid
+    from ._identifiability import Identifiability as Identifiability
+    from ._identifiability import identifiability as identifiability
     from ._information import bias_covariance as bias_covariance
     from ._information import bias_information as bias_information
     from ._information import pooled_covariance as pooled_covariance
@@ -121,6 +119,8 @@ if TYPE_CHECKING:
     from ._scenario import ScenarioError as ScenarioError
     from ._scenario import load_scenario as load_scenario
     from ._scene import Scene as Scene
+    from ._segment import SegmentEstimate as SegmentEstimate
+    from ._segment import estimate_segment as estimate_segment
     from ._sensitivity import Sensitivities as Sensitivities
     from ._sensitivity import sensitivities as sensitivities
     from ._sensors import Reference as Reference

@@ -1,152 +1,34 @@
-"""Estimating the biases from plots: the segment GLS of eq. (5), and nonlinear least squares
-over whole tracks."""
+"""Estimating the biases from plots of whole tracks: nonlinear least squares over straight legs,
+block-structured so that it scales to recordings, robust to gross plots.
+
+Unknowns: every leg's start and velocity (4 each) and the shared biases of the kinds asked (qM).
+Each plot's residual depends on its own leg and on the biases only, so the Gauss–Newton normal
+equations have an arrow structure: a 4 × 4 block per leg, the qM × qM bias block, and the
+couplings between them. Levenberg–Marquardt steps eliminate the legs by the Schur complement —
+O(plots) work and O(legs) memory a step, never a dense Jacobian. At the solution the reduced
+bias information is the inverse of the bias block of the inverse Gauss–Newton information: the
+Cramér–Rao bound.
+
+Robustness: each leg starts from a robust straight-line fit to the plotted marks (medians of the
+track's two halves, then Tukey-biweight reweighting), which leaves gross plots out before the
+first step; after the fit a χ² gate rejects what still does not fit, and refits, without ever
+letting the gate take more than half of a leg's plots.
+"""
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optimistix as optx
 
 from ._biases import KINDS, bias_kinds, kind_index
-from ._covariance import frozen_geometry
 from ._identifiability import explain
 from ._measurement import polar, residuals, true_instant
 from ._plots import Plots
 from ._scene import Scene
-
-# Small-region thresholds (MODEL.md): relative range change ε and direction change δ, per radar.
-DEFAULT_EPSILON = 0.05
-DEFAULT_DELTA = 0.05
-
-
-# --------------------------------------------------------------------------- segment, eq. (5)
-
-
-@dataclasses.dataclass(frozen=True)
-class SegmentEstimate:
-    """GLS of one short straight segment, eq. (5), linearised at `centre` (eq. 2).
-
-    - `biases` (M,) rad and their `covariance` (M, M) rad², P_λλ of eq. (5) for these instants;
-      `std` (M,) rad.
-    - `state`: (x0, y0, vx, vy) km, km/s at the plots' mean instant `t_ref` s; `state_covariance`.
-    - `epsilon`, `delta`: the largest relative range change and direction change from `centre`
-      over the plots, every radar; `small_region`: both below their thresholds, i.e. the
-      linearisation (and J) can be trusted for this segment.
-    """
-
-    names: tuple[str, ...]
-    biases: np.ndarray
-    covariance: np.ndarray
-    std: np.ndarray
-    state: np.ndarray
-    state_covariance: np.ndarray
-    t_ref: float
-    centre: np.ndarray
-    epsilon: float
-    delta: float
-    small_region: bool
-
-
-def gls_segment(scene: Scene, marks, tau, radar, centre):
-    """ŷ = (x0, v, λ) and P by eq. (5), with e_1k, e_2k, r_k frozen at `centre` (eqs. 2, 4).
-
-    Plain JAX: vmaps over trials (marks) for Monte Carlo.
-    """
-    m = scene.num_radars
-    r, _, e2, w, _ = frozen_geometry(scene, centre)
-    w = w[radar]
-    eye = jnp.broadcast_to(jnp.eye(2, dtype=marks.dtype), (tau.size, 2, 2))
-    bias_col = (r[radar, None] * e2[radar])[:, :, None] * jax.nn.one_hot(radar, m, dtype=marks.dtype)[
-        :, None, :
-    ]
-    c = jnp.concatenate([eye, tau[:, None, None] * eye, bias_col], -1)  # C_i, (N, 2, 4 + M)
-    info = jnp.einsum("nai,nab,nbj->ij", c, w, c)
-    rhs = jnp.einsum("nai,nab,nb->i", c, w, marks)
-    cov = jnp.linalg.inv(info)
-    return cov @ rhs, cov
-
-
-def small_region(scene: Scene, points, centre) -> tuple[float, float]:
-    """(ε, δ) of MODEL.md: the largest |r_k(x) − r_k(x*)| / r_k(x*) and |e_1k(x) − e_1k(x*)| over
-    the points x and every radar k."""
-    pos = np.asarray(scene.positions)
-    d0 = np.asarray(centre) - pos
-    r0 = np.hypot(*d0.T)
-    d = np.asarray(points)[:, None, :] - pos[None]
-    r = np.hypot(d[..., 0], d[..., 1])
-    eps = np.max(np.abs(r - r0) / r0)
-    delta = np.max(np.hypot(*(d / r[..., None] - d0 / r0[:, None]).transpose(2, 0, 1)))
-    return float(eps), float(delta)
-
-
-def estimate_segment(
-    plots: Plots,
-    scene: Scene,
-    *,
-    centre=None,
-    epsilon_max: float = DEFAULT_EPSILON,
-    delta_max: float = DEFAULT_DELTA,
-) -> SegmentEstimate:
-    """Estimate the biases from the plots of one short straight segment by GLS, eq. (5).
-
-    **Arguments:**
-
-    - `plots`: the segment's plots (one aircraft, straight and level).
-    - `scene`: the radars (positions and σ's; `n` is not used).
-    - `centre`: the linearisation point x*, km; default the mean of the plotted marks.
-    - `epsilon_max`, `delta_max`: thresholds of the small-region check.
-
-    **Returns:**
-
-    A `SegmentEstimate`.
-    """
-    if len(plots) < 4 + scene.num_radars:
-        raise ValueError(
-            f"{len(plots)} plots cannot determine 4 track parameters and {scene.num_radars} biases"
-        )
-    silent = [n for k, n in enumerate(scene.names) if not np.any(plots.radar == k)]
-    if silent:
-        raise ValueError(f"radar {silent[0]!r} has no plots in this segment, so its bias cannot be estimated")
-    dtype = scene.dtype
-    marks = plots.marks(scene.positions, scene.height)  # slant ranges (with altitudes) to the plane
-    centre = marks.mean(0) if centre is None else np.asarray(centre, dtype=np.float64)
-    t_ref = float(plots.time.mean())
-    y, cov = _gls_segment_jit(
-        scene,
-        jnp.asarray(marks, dtype),
-        jnp.asarray(plots.time - t_ref, dtype),
-        jnp.asarray(plots.radar),
-        jnp.asarray(centre, dtype),
-    )
-    y, cov = np.asarray(y), np.asarray(cov)
-    if not np.all(np.isfinite(cov)):
-        raise ValueError(
-            "the segment's information matrix is singular: the radars are collinear with it "
-            "or a radar's plots cannot separate its bias from the track"
-        )
-    eps, delta = small_region(scene, marks, centre)
-    return SegmentEstimate(
-        names=scene.names,
-        biases=y[4:],
-        covariance=cov[4:, 4:],
-        std=np.sqrt(np.diag(cov)[4:]),
-        state=y[:4],
-        state_covariance=cov[:4, :4],
-        t_ref=t_ref,
-        centre=centre,
-        epsilon=eps,
-        delta=delta,
-        small_region=bool(eps < epsilon_max and delta < delta_max),
-    )
-
-
-_gls_segment_jit = eqx.filter_jit(gls_segment)
-
-
-# --------------------------------------------------------------------------- whole tracks
 
 V_SCALE = 100.0  # velocities are solved for in km per 100 s, biases in their kinds' scales: O(1) unknowns
 
@@ -157,9 +39,9 @@ def bias_scales(kinds: tuple[str, ...], m: int) -> np.ndarray:
 
 
 class TrackProblem(eqx.Module):
-    """Plots of straight legs x = x0 + v τ sharing the radars' biases (eq. 1): what the
-    Levenberg–Marquardt residuals need. `weight` is 1 for plots in use, 0 for rejected ones;
-    `altitude` (N,) km when `range` holds slant ranges."""
+    """Plots of straight legs x = x0 + v τ sharing the radars' biases (eq. 1): what the residuals
+    need. `weight` is 1 for plots in use, 0 for rejected ones; `altitude` (N,) km when `range`
+    holds slant ranges; `scales` (qM,): the bias unknowns are value / scale."""
 
     scene: Scene
     tau: jax.Array
@@ -168,7 +50,7 @@ class TrackProblem(eqx.Module):
     range: jax.Array
     azimuth: jax.Array
     weight: jax.Array
-    scales: jax.Array  # (qM,) the bias unknowns are value / scale
+    scales: jax.Array
     kinds: tuple[str, ...] = eqx.field(static=True)
     altitude: jax.Array | None = None
 
@@ -179,33 +61,136 @@ def unpack(y, problem: TrackProblem):
     m = problem.scene.num_radars
     b = b * problem.scales
     values = {k: b[j * m : (j + 1) * m] for j, k in enumerate(problem.kinds)}
-    return jnp.concatenate([legs[:, :2], legs[:, 2:] / V_SCALE], -1), values
+    return jnp.concatenate([legs[..., :2], legs[..., 2:] / V_SCALE], -1), values
 
 
 def plot_residuals(legs, values, p: TrackProblem):
-    """Normalised residuals (N, 2) of range and azimuth, eq. (1) through `_measurement`."""
+    """Normalised residuals (N, 2) of range and azimuth, eq. (1) through `_measurement`; the
+    residuals of rejected plots (weight 0) are 0, however gross."""
     tau = true_instant(p.tau, p.radar, values.get("time"))
     x = legs[p.leg, :2] + legs[p.leg, 2:] * tau[:, None]
     rng, az = polar(x, p.radar, p.scene.positions, p.scene.height, p.altitude, values)
-    return residuals(
-        p.range, p.azimuth, rng, az, p.scene.sigma_range[p.radar], p.scene.sigma_azimuth[p.radar]
-    )
+    res = residuals(p.range, p.azimuth, rng, az, p.scene.sigma_range[p.radar], p.scene.sigma_azimuth[p.radar])
+    return jnp.where(p.weight[:, None] > 0, res, 0)
 
 
 def track_residuals(y, p: TrackProblem):
-    """The weighted residuals as one vector: the least-squares function."""
+    """The residuals as one vector: the least-squares function (used by `validate`)."""
     legs, values = unpack(y, p)
-    return (plot_residuals(legs, values, p) * p.weight[:, None]).reshape(-1)
+    return plot_residuals(legs, values, p).reshape(-1)
+
+
+def _normal_equations(y, p: TrackProblem, n_legs: int):
+    """Residuals (N, 2) and the arrow-structured Gauss–Newton system at y: per-leg A (L, 4, 4),
+    couplings B (L, 4, qM), bias block C (qM, qM), gradients g_l (L, 4) and g_b (qM,)."""
+    legs, b = y
+    r, jl, jb = _jacobians(legs, b, p)
+    w = p.weight
+    wl = jl * w[:, None, None]
+    a = jax.ops.segment_sum(jnp.einsum("nai,naj->nij", wl, jl), p.leg, num_segments=n_legs)
+    bb = jax.ops.segment_sum(jnp.einsum("nai,naj->nij", wl, jb), p.leg, num_segments=n_legs)
+    c = jnp.einsum("nai,naj->ij", jb * w[:, None, None], jb)
+    gl = jax.ops.segment_sum(jnp.einsum("nai,na->ni", wl, r), p.leg, num_segments=n_legs)
+    gb = jnp.einsum("nai,na->i", jb * w[:, None, None], r)
+    return r, a, bb, c, gl, gb
+
+
+def _jacobians(legs, b, p: TrackProblem):
+    """Per plot: residual (N, 2) and its Jacobians with respect to its leg (N, 2, 4) and the
+    biases (N, 2, qM), by forward-mode autodiff of the measurement equation."""
+
+    def one(leg_y, tau, radar, rng, az, weight, alt):
+        q = TrackProblem(
+            p.scene,
+            tau[None],
+            jnp.zeros((1,), jnp.int32),
+            radar[None],
+            rng[None],
+            az[None],
+            weight[None],
+            p.scales,
+            p.kinds,
+            None if alt is None else alt[None],
+        )
+
+        def f(leg_y, b):
+            return track_residuals((leg_y[None], b), q)
+
+        jl, jb = jax.jacfwd(f, argnums=(0, 1))(leg_y, b)
+        return f(leg_y, b), jl, jb
+
+    alt = p.altitude
+    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None if alt is None else 0))(
+        legs[p.leg], p.tau, p.radar, p.range, p.azimuth, p.weight, alt
+    )
+
+
+def _reduce(a, bb, c, gl, gb, mu):
+    """The damped step (δ legs, δ biases) by eliminating the legs, and the reduced bias matrix."""
+    ridge = (
+        jnp.finfo(a.dtype).eps * jnp.trace(a, axis1=-2, axis2=-1)[:, None, None] * jnp.eye(4, dtype=a.dtype)
+    )
+    a_d = a + mu * (a * jnp.eye(4, dtype=a.dtype)) + ridge
+    c_d = c + mu * jnp.diag(jnp.diag(c))
+    solve = jax.vmap(jnp.linalg.solve)
+    ainv_b = solve(a_d, bb)  # (L, 4, qM)
+    ainv_g = solve(a_d, gl[..., None])[..., 0]  # (L, 4)
+    s = c_d - jnp.einsum("lia,lib->ab", bb, ainv_b)
+    rhs = -gb + jnp.einsum("lia,li->a", bb, ainv_g)
+    d = 1 / jnp.sqrt(jnp.where(jnp.diag(s) > 0, jnp.diag(s), 1))
+    db = d * jnp.linalg.solve(s * d[:, None] * d[None, :], d * rhs)
+    dl = -ainv_g - jnp.einsum("lia,a->li", ainv_b, db)
+    return dl, db
+
+
+def _cost(y, p):
+    return jnp.sum(track_residuals(y, p) ** 2)
 
 
 @eqx.filter_jit
-def _solve_tracks(y0, problem: TrackProblem, max_steps: int):
-    solver = optx.LevenbergMarquardt(rtol=1e-10, atol=1e-12)
-    sol = optx.least_squares(track_residuals, solver, y0, problem, max_steps=max_steps, throw=False)
-    jac = jax.jacfwd(lambda y: track_residuals(y, problem))(sol.value)
-    flat = jnp.concatenate([jac[0].reshape(jac[0].shape[0], -1), jac[1]], -1)
-    res = plot_residuals(*unpack(sol.value, problem), problem)
-    return sol.value, sol.result == optx.RESULTS.successful, sol.stats["num_steps"], flat, res
+def _lm_step(y, mu, p: TrackProblem, n_legs: int):
+    """One Levenberg–Marquardt step: the new unknowns, cost, damping, and the step's size."""
+    r, a, bb, c, gl, gb = _normal_equations(y, p, n_legs)
+    cost = jnp.sum(r**2)
+    dl, db = _reduce(a, bb, c, gl, gb, mu)
+    trial = (y[0] + dl, y[1] + db)
+    new_cost = _cost(trial, p)
+    better = jnp.isfinite(new_cost) & (new_cost <= cost)
+    y = jax.tree_util.tree_map(lambda t, o: jnp.where(better, t, o), trial, y)
+    mu = jnp.where(better, mu / 3, mu * 4)
+    size = jnp.sqrt(jnp.sum(dl**2) + jnp.sum(db**2)) / (1 + jnp.sqrt(jnp.sum(y[0] ** 2) + jnp.sum(y[1] ** 2)))
+    return y, jnp.where(better, new_cost, cost), cost, mu, size
+
+
+@eqx.filter_jit
+def _information(y, p: TrackProblem, n_legs: int):
+    """The reduced bias information (undamped Schur complement) and the bias block's diagonal,
+    in the solver's scaled units, and the residuals."""
+    r, a, bb, c, _, _ = _normal_equations(y, p, n_legs)
+    ridge = (
+        jnp.finfo(a.dtype).eps * jnp.trace(a, axis1=-2, axis2=-1)[:, None, None] * jnp.eye(4, dtype=a.dtype)
+    )
+    ainv_b = jax.vmap(jnp.linalg.solve)(a + ridge, bb)
+    return c - jnp.einsum("lia,lib->ab", bb, ainv_b), jnp.diag(c), r
+
+
+def _solve(y, p: TrackProblem, n_legs: int, max_steps: int, progress, label):
+    """Levenberg–Marquardt until the cost stops falling: (y, converged, steps)."""
+    mu = jnp.asarray(1e-3, p.tau.dtype)
+    last = None
+    for step in range(1, max_steps + 1):
+        y, cost, before, mu, size = _lm_step(y, mu, p, n_legs)
+        cost, before, size = float(cost), float(before), float(size)
+        if progress is not None:
+            progress(label, step, cost)
+        if not math.isfinite(cost):
+            return y, False, step
+        if size < 1e-12 or (
+            last is not None and cost <= before and before - cost <= 1e-12 * max(before, 1e-300)
+        ):
+            return y, True, step
+        last = cost
+    return y, False, max_steps
 
 
 @dataclasses.dataclass(frozen=True)
@@ -220,8 +205,8 @@ class BiasEstimate:
     - `legs`: (L, 4) x0, y0 km and vx, vy km/s of each leg at its reference instant `leg_t_ref`;
       `leg_aircraft`: the aircraft of each leg; `plot_leg`: the leg of every plot.
     - `residuals`: (N, 2) normalised range and azimuth residuals of every plot.
-    - `outliers`: indices of the plots rejected by the gate (χ² with 2 degrees of freedom beyond
-      its 1 − `gate_probability` quantile).
+    - `outliers`: indices of the plots rejected (by the robust start or the χ² gate with 2
+      degrees of freedom beyond its 1 − `gate_probability` quantile).
     - `rms_range`, `rms_azimuth`: (M,) RMS normalised residuals per radar over the plots used
       (≈ 1 when the model and the σ's are right); `chi2`, `dof`: of the fit.
     - `converged`: the last solve converged; `steps`: its steps; `rounds`: solves (gating rounds).
@@ -260,57 +245,127 @@ class BiasEstimate:
         return self._block(kind, self.std)
 
 
-_MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
+MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
 
 
-def _legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
+def legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
     """Leg index of every plot: per aircraft, consecutive pieces of at most `leg_duration` s.
 
     A piece with fewer than four plots cannot fix a straight leg; it joins the leg before it (or,
     for an aircraft's first piece, the one after).
     """
     leg = np.empty(len(plots), dtype=int)
+    order = np.lexsort((plots.time, plots.aircraft))
+    aircraft = plots.aircraft[order]
+    starts = np.flatnonzero(np.r_[True, aircraft[1:] != aircraft[:-1]])
+    ends = np.r_[starts[1:], aircraft.size]
     count = 0
-    for ac in np.unique(plots.aircraft):
-        rows = np.flatnonzero(plots.aircraft == ac)
-        if rows.size < _MIN_LEG_PLOTS:
+    for lo, hi in zip(starts, ends):
+        rows = order[lo:hi]
+        if rows.size < MIN_LEG_PLOTS:
             raise ValueError(
-                f"aircraft {plots.aircraft_ids[ac]!r} has {rows.size} plots; "
-                f"a straight leg needs at least {_MIN_LEG_PLOTS}"
+                f"aircraft {plots.aircraft_ids[aircraft[lo]]!r} has {rows.size} plots; "
+                f"a straight leg needs at least {MIN_LEG_PLOTS}"
             )
         t = plots.time[rows]
-        piece = (
-            np.zeros(rows.size, int)
-            if leg_duration is None
-            else np.floor((t - t.min()) / leg_duration).astype(int)
-        )
-        groups: list[list[int]] = []
-        sizes: list[int] = []
-        for j in np.unique(piece):
-            n = int(np.sum(piece == j))
-            if groups and (n < _MIN_LEG_PLOTS or sizes[-1] < _MIN_LEG_PLOTS):
-                groups[-1].append(j)
-                sizes[-1] += n
+        if leg_duration is None:
+            leg[rows] = count
+            count += 1
+            continue
+        piece = np.floor((t - t[0]) / leg_duration).astype(np.int64)
+        pieces, sizes = np.unique(piece, return_counts=True)
+        groups = np.empty(pieces.size, int)
+        g, size = -1, 0
+        for i, n in enumerate(sizes):  # merge pieces too small to fix a leg into the one before
+            if g >= 0 and (n < MIN_LEG_PLOTS or size < MIN_LEG_PLOTS):
+                size += n
             else:
-                groups.append([j])
-                sizes.append(n)
-        if len(groups) > 1 and sizes[-1] < _MIN_LEG_PLOTS:
-            groups[-2].extend(groups.pop())
-        label = np.empty(piece.max() + 1, int)
-        for g, members in enumerate(groups):
-            label[members] = g
-        leg[rows] = count + label[piece]
-        count += len(groups)
+                g, size = g + 1, n
+            groups[i] = g
+        if g > 0 and size < MIN_LEG_PLOTS:
+            groups[groups == g] = g - 1
+        leg[rows] = count + groups[np.searchsorted(pieces, piece)]
+        count += int(groups.max()) + 1
     return leg
 
 
-def _bias_information(info: np.ndarray, qm: int):
-    """The biases' information with the legs eliminated (Schur complement), and the diagonal of
-    their information before the elimination (the scale of the identifiability test)."""
-    legs = info[:-qm, :-qm]
-    cross = info[:-qm, -qm:]
-    solved = np.linalg.lstsq(legs, cross, rcond=None)[0]
-    return info[-qm:, -qm:] - cross.T @ solved, np.diag(info)[-qm:].copy()
+def _group_median(values, group, n_groups):
+    """The median of `values` within each group (vectorised: one sort)."""
+    order = np.lexsort((values, group))
+    g = group[order]
+    counts = np.bincount(g, minlength=n_groups)
+    first = np.r_[0, np.cumsum(counts)[:-1]]
+    lo = first + (counts - 1) // 2
+    hi = first + counts // 2
+    v = values[order]
+    return 0.5 * (v[np.minimum(lo, v.size - 1)] + v[np.minimum(hi, v.size - 1)])
+
+
+def robust_lines(marks, tau, leg, n_legs: int, floor_km, iterations: int = 4):
+    """Straight lines (L, 4) = x0, y0, vx, vy through each leg's marks, robust to gross plots, and
+    the plots they leave out (bool (N,)).
+
+    Start: the medians of the leg's first and second halves in time (a gross plot cannot move a
+    median); then weighted least squares with Tukey's biweight, c = 4.685 robust standard
+    deviations of the distances to the line (1.4826 MAD, at least `floor_km` (N,)). Works on
+    any finite input: a gross mark gets weight 0 and never enters a sum.
+    """
+    mid = _group_median(tau, leg, n_legs)
+    late = tau > mid[leg]
+    # A leg whose instants all lie on one side of its median (ties) splits by index parity instead.
+    halves = [~late, late]
+    centres = []
+    for half in halves:
+        h_leg = np.where(half, leg, n_legs)  # the other half goes to a spare group
+        centres.append(
+            [
+                _group_median(np.where(half, v, 0.0), h_leg, n_legs + 1)[:n_legs]
+                for v in (tau, marks[:, 0], marks[:, 1])
+            ]
+        )
+    (t1, x1, y1), (t2, x2, y2) = centres
+    dt = np.where(np.abs(t2 - t1) > 0, t2 - t1, 1.0)
+    v = np.stack([(x2 - x1) / dt, (y2 - y1) / dt], -1)
+    x0 = np.stack([x1, y1], -1) - v * t1[:, None]
+    lines = np.concatenate([x0, v], -1)
+    keep = np.ones(leg.size, bool)
+    for _ in range(iterations):
+        pred = lines[leg, :2] + lines[leg, 2:] * tau[:, None]
+        dist = np.hypot(*(marks - pred).T)
+        scale = np.maximum(1.4826 * _group_median(dist, leg, n_legs)[leg], floor_km)
+        u = dist / (4.685 * scale)
+        w = np.where(u < 1, (1 - np.minimum(u, 1) ** 2) ** 2, 0.0)
+        keep = w > 0
+        safe = np.where(keep[:, None], marks, 0.0)
+        s = [np.bincount(leg, w * tau**p, minlength=n_legs) for p in range(3)]
+        sx = [np.bincount(leg, w * tau**p * safe[:, c], minlength=n_legs) for p in range(2) for c in range(2)]
+        det = s[0] * s[2] - s[1] ** 2
+        ok = det > 1e-12 * np.maximum(s[0] * s[2], 1e-300)
+        det = np.where(ok, det, 1.0)
+        vx = (s[0] * sx[2] - s[1] * sx[0]) / det
+        vy = (s[0] * sx[3] - s[1] * sx[1]) / det
+        px = (sx[0] - s[1] * vx) / np.where(s[0] > 0, s[0], 1)
+        py = (sx[1] - s[1] * vy) / np.where(s[0] > 0, s[0], 1)
+        lines = np.where(ok[:, None], np.stack([px, py, vx, vy], -1), lines)
+    return lines, ~keep
+
+
+def _bias_reasons(info, scale, kinds, names):
+    return explain(np.asarray(info, np.float64), np.asarray(scale, np.float64), kinds, names, rtol=1e-10)[0]
+
+
+def _gate(chi2, leg, n_legs, gate, max_fraction=0.5):
+    """Plots to keep: χ² within the gate, except that no leg loses more than `max_fraction` of
+    its plots (it keeps its best-fitting ones): a gate cannot eat a whole track."""
+    keep = chi2 <= gate
+    total = np.bincount(leg, minlength=n_legs)
+    kept = np.bincount(leg, keep.astype(int), minlength=n_legs)
+    short = np.flatnonzero(kept < np.ceil((1 - max_fraction) * total))
+    for j in short:
+        rows = np.flatnonzero(leg == j)
+        best = rows[np.argsort(chi2[rows])[: int(np.ceil((1 - max_fraction) * rows.size))]]
+        keep[best] = True
+    return keep
 
 
 def estimate_biases(
@@ -322,14 +377,15 @@ def estimate_biases(
     gate_probability: float = 1e-4,
     max_rounds: int = 5,
     max_steps: int = 100,
+    progress: Callable[[str, int, float], None] | None = None,
 ) -> BiasEstimate:
     """Estimate the radars' biases from raw polar plots of whole tracks.
 
     Every aircraft flies straight legs with unknown start and velocity (one leg per aircraft, or
-    legs of at most `leg_duration` s); all share the radar biases. Levenberg–Marquardt
-    (optimistix) fits the ranges and azimuths of eq. (1), normalised by each radar's σ's. Gross
-    outliers are rejected by a χ² gate and the fit repeated until the set of rejected plots no
-    longer changes.
+    legs of at most `leg_duration` s); all share the radar biases. Levenberg–Marquardt fits the
+    ranges and azimuths of eq. (1), normalised by each radar's σ's, eliminating the legs block by
+    block (O(plots) time, O(legs) memory). Gross plots are left out by a robust start and a χ²
+    gate, and the fit repeated until the set of rejected plots no longer changes.
 
     **Arguments:**
 
@@ -340,82 +396,100 @@ def estimate_biases(
     - `gate_probability`: a plot is rejected when its residual χ² (2 dof) would be exceeded with
       this probability by a good plot (default 1e-4: threshold 18.4).
     - `max_rounds`: most gating rounds; `max_steps`: most Levenberg–Marquardt steps per round.
+    - `progress`: called as `progress(stage, step, cost)` after every step.
 
     **Returns:**
 
     A `BiasEstimate`. A `ValueError` naming what cannot be told apart when the plots cannot
-    identify the kinds asked (e.g. a common time offset without a reference sensor).
+    identify the kinds asked (e.g. a common time offset without a reference sensor), or naming
+    the rows when the fit fails.
     """
     kinds = bias_kinds(biases)
     if tuple(plots.names) != tuple(scene.names):
         raise ValueError(f"the plots name radars {plots.names}, the scene {scene.names}")
     if not 0 < gate_probability < 1:
         raise ValueError("gate_probability must lie in (0, 1)")
+    if leg_duration is not None and not (math.isfinite(leg_duration) and leg_duration > 0):
+        raise ValueError(f"leg_duration must be a positive number of seconds, got {leg_duration:g}")
     m = scene.num_radars
     qm = len(kinds) * m
     silent = [scene.names[k] for k in range(m) if not np.any(plots.radar == k)]
     if silent:
         raise ValueError(f"radar {silent[0]!r} has no plots, so its bias cannot be estimated")
     dtype = scene.dtype
-    leg = _legs_of(plots, leg_duration)
+    leg = legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
-    t_ref = np.array([plots.time[leg == j].mean() for j in range(n_legs)])
+    counts = np.bincount(leg, minlength=n_legs)
+    t_ref = np.bincount(leg, plots.time, minlength=n_legs) / counts
     tau = plots.time - t_ref[leg]
-    # Start from straight lines fitted to the plotted marks, biases zero.
     marks = plots.marks(scene.positions, scene.height)
-    legs0 = np.zeros((n_legs, 4))
-    for j in range(n_legs):
-        rows = leg == j
-        a = np.column_stack([np.ones(rows.sum()), tau[rows]])
-        coef = np.linalg.lstsq(a, marks[rows], rcond=None)[0]
-        legs0[j] = [coef[0, 0], coef[0, 1], coef[1, 0] * V_SCALE, coef[1, 1] * V_SCALE]
+    floor = 3 * np.hypot(
+        np.asarray(scene.sigma_range)[plots.radar], plots.range * np.asarray(scene.sigma_azimuth)[plots.radar]
+    )
+    with np.errstate(over="ignore", invalid="ignore"):
+        lines, gross = robust_lines(
+            np.nan_to_num(marks, posinf=1e300, neginf=-1e300), tau, leg, n_legs, floor
+        )
+    legs0 = np.concatenate([lines[:, :2], lines[:, 2:] * V_SCALE], -1)
     y = (jnp.asarray(legs0, dtype), jnp.zeros(qm, dtype))
     arr = {
         name: jnp.asarray(v, dtype)
         for name, v in (("tau", tau), ("range", plots.range), ("azimuth", plots.azimuth))
     }
     altitude = None if plots.altitude is None else jnp.asarray(plots.altitude, dtype)
-    scales = bias_scales(kinds, m)
-    weight = np.ones(len(plots))
+    scales = jnp.asarray(bias_scales(kinds, m), dtype)
+
+    def problem(weight):
+        return TrackProblem(
+            scene, arr["tau"], jnp.asarray(leg), jnp.asarray(plots.radar), arr["range"], arr["azimuth"],
+            jnp.asarray(weight, dtype), scales, kinds, altitude,
+        )  # fmt: skip
+
+    weight = (~gross).astype(float)
+    info, scale, _ = _information(y, problem(weight), n_legs)
+    reasons = _bias_reasons(info, scale, kinds, scene.names)
+    if reasons:
+        raise ValueError("the biases cannot be estimated from these plots: " + "; ".join(reasons))
     gate = -2 * math.log(gate_probability)
+    every = problem(np.ones(len(plots)))
     for rounds in range(1, max_rounds + 1):
-        problem = TrackProblem(
-            scene,
-            arr["tau"],
-            jnp.asarray(leg),
-            jnp.asarray(plots.radar),
-            arr["range"],
-            arr["azimuth"],
-            jnp.asarray(weight, dtype),
-            jnp.asarray(scales, dtype),
-            kinds,
-            altitude,
-        )
-        y, ok, steps, jac, res = _solve_tracks(y, problem, max_steps)
-        res = np.asarray(res)
-        new_weight = (np.sum(res**2, -1) <= gate).astype(float)
+        y, ok, steps = _solve(y, problem(weight), n_legs, max_steps, progress, f"round {rounds}")
+        legs_now, values_now = unpack(y, every)
+        res = np.asarray(plot_residuals(legs_now, values_now, every))
+        with np.errstate(over="ignore"):
+            chi2 = np.sum(res.astype(np.float64) ** 2, -1)
+        chi2 = np.where(np.isfinite(chi2), chi2, np.inf)
+        new_weight = _gate(chi2, leg, n_legs, gate).astype(float)
         # Stop when the rejected set is stable, or out of rounds: `weight` is always the set fitted.
         if np.array_equal(new_weight, weight) or rounds == max_rounds:
             break
         weight = new_weight
-    jac = np.asarray(jac, np.float64)
-    info = jac.T @ jac
-    if not np.all(np.isfinite(info)):
+    info, scale, _ = _information(y, problem(weight), n_legs)
+    info, scale = np.asarray(info, np.float64), np.asarray(scale, np.float64)
+    if not (np.all(np.isfinite(info)) and np.all(np.isfinite(np.asarray(y[1])))):
+        worst = np.argsort(-np.where(weight > 0, chi2, -np.inf))[:5]
+        rows = plots.row[worst] if plots.row is not None else worst
         raise ValueError(
-            "the fit diverged (non-finite Jacobian); check the scenario's radar sites and the plots' units"
+            "the fit diverged; the plots that fit worst are rows "
+            + ", ".join(map(str, rows))
+            + " — check them, the scenario's radar sites and the plots' units"
         )
-    reasons, _, _ = explain(*_bias_information(info, qm), kinds, scene.names, rtol=1e-10)
+    reasons = _bias_reasons(info, scale, kinds, scene.names)
     if reasons:
         raise ValueError("the biases cannot be estimated from these plots: " + "; ".join(reasons))
-    cov = np.linalg.inv(info)
-    bias_cov = cov[-qm:, -qm:] * np.outer(scales, scales)
-    legs, values = unpack(y, problem)
+    d = 1 / np.sqrt(scale)
+    cov = d[:, None] * np.linalg.inv(info * d[:, None] * d[None, :]) * d[None, :]
+    bias_cov = cov * np.outer(np.asarray(scales, np.float64), np.asarray(scales, np.float64))
+    legs, values = unpack(y, every)
     legs = np.asarray(legs)
     estimate = np.concatenate([np.asarray(values[k]) for k in kinds])
     used = weight > 0
-    rms_r = np.array([np.sqrt(np.mean(res[used & (plots.radar == k), 0] ** 2)) for k in range(m)])
-    rms_a = np.array([np.sqrt(np.mean(res[used & (plots.radar == k), 1] ** 2)) for k in range(m)])
-    chi2 = float(np.sum(res[used] ** 2))
+    res_used = np.where(used[:, None], res, 0.0)
+    n_k = np.bincount(plots.radar, used, minlength=m)
+    rms_r = np.sqrt(np.bincount(plots.radar, res_used[:, 0] ** 2, minlength=m) / np.maximum(n_k, 1))
+    rms_a = np.sqrt(np.bincount(plots.radar, res_used[:, 1] ** 2, minlength=m) / np.maximum(n_k, 1))
+    chi2_total = float(np.sum(res_used**2))
+    first = np.r_[True, np.diff(np.sort(leg)) > 0]
     return BiasEstimate(
         names=scene.names,
         biases=estimate,
@@ -423,13 +497,13 @@ def estimate_biases(
         std=np.sqrt(np.diag(bias_cov)),
         legs=legs,
         leg_t_ref=t_ref,
-        leg_aircraft=np.array([plots.aircraft[leg == j][0] for j in range(n_legs)]),
+        leg_aircraft=plots.aircraft[np.argsort(leg, kind="stable")][first],
         plot_leg=leg,
         residuals=res,
         outliers=np.flatnonzero(~used),
         rms_range=rms_r,
         rms_azimuth=rms_a,
-        chi2=chi2,
+        chi2=chi2_total,
         dof=int(2 * used.sum() - 4 * n_legs - qm),
         converged=bool(ok),
         steps=int(steps),

@@ -11,19 +11,11 @@ import numpy as np
 import optimistix as optx
 
 from ._covariance import bias_covariance_schedule
-from ._estimate import (
-    DEFAULT_DELTA,
-    DEFAULT_EPSILON,
-    V_SCALE,
-    TrackProblem,
-    bias_scales,
-    gls_segment,
-    small_region,
-    track_residuals,
-)
+from ._estimate import V_SCALE, TrackProblem, bias_scales, track_residuals
 from ._information import bias_covariance
 from ._measurement import polar
 from ._scene import Scene
+from ._segment import DEFAULT_DELTA, DEFAULT_EPSILON, gls_segment, small_region
 from ._sensors import Scans
 from ._simulate import detection_times
 from ._tracks import Track

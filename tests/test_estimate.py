@@ -10,7 +10,7 @@ import pytest
 import scipy.stats
 
 import azacc
-from azacc._estimate import gls_segment, small_region
+from azacc._segment import gls_segment, small_region
 
 from .helpers import gls_matrices
 
@@ -120,17 +120,17 @@ def test_track_estimator_rejects_gross_outliers(scene):
 
 
 def test_legs_with_too_few_plots_are_merged(scene):
-    from azacc._estimate import _legs_of
+    from azacc._estimate import legs_of
 
     # Aircraft 0: pieces of 6, 1 and 1 plots; aircraft 1: pieces of 2 then 6 (a small first piece).
     time = np.array([0, 1, 2, 3, 4, 5, 10.5, 20.5, 0, 1, 10, 11, 12, 13, 14, 15.0])
     aircraft = np.repeat([0, 1], 8)
     plots = azacc.Plots(time, np.zeros(16, int), np.ones(16), np.zeros(16), aircraft, ("A",), ("1", "2"))
-    leg = _legs_of(plots, 10.0)
+    leg = legs_of(plots, 10.0)
     assert np.all(np.bincount(leg) >= 4)
     np.testing.assert_array_equal(leg, [0] * 8 + [1] * 8)
     with pytest.raises(ValueError, match="aircraft '1' has 3 plots"):
-        _legs_of(plots.select(np.arange(16) < 3), None)
+        legs_of(plots.select(np.arange(16) < 3), None)
 
 
 def test_unidentifiable_biases_are_an_error(scene):
@@ -147,11 +147,14 @@ def test_unidentifiable_biases_are_an_error(scene):
 
 
 def test_gating_out_of_rounds_reports_the_fitted_set(scene):
-    plots, _truth = _traffic(scene, jax.random.key(7), outliers=0.02)
+    plots, truth = _traffic(scene, jax.random.key(7), outliers=0.02)
     est = azacc.estimate_biases(plots, scene, leg_duration=300.0, max_rounds=1)
-    # One round: nothing has been refitted without the outliers, so none is reported as rejected.
-    assert est.rounds == 1 and est.outliers.size == 0
-    assert est.dof == 2 * len(plots) - 4 * (est.plot_leg.max() + 1) - 4
+    # One round: the plots reported rejected are those left out of the one fit — by the robust
+    # start alone (the gate's verdict is never applied without a refit); all of them gross.
+    assert est.rounds == 1 and 0 < est.outliers.size <= truth.outlier.sum()
+    assert np.all(truth.outlier[est.outliers])
+    used = len(plots) - est.outliers.size
+    assert est.dof == 2 * used - 4 * (est.plot_leg.max() + 1) - 4
 
 
 def test_track_estimator_input_errors(scene):

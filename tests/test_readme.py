@@ -51,7 +51,9 @@ def shell_script(language: str, code: str) -> str:
 
 BLOCKS = fenced_blocks(README.read_text(encoding="utf-8"))
 PYTHON = [(start, code) for language, start, code in BLOCKS if language == "python"]
-SHELL = [(start, shell_script(language, code)) for language, start, code in BLOCKS if language in SHELL_LANGUAGES]
+SHELL = [
+    (start, shell_script(language, code)) for language, start, code in BLOCKS if language in SHELL_LANGUAGES
+]
 
 
 def _label(kind: str, index: int, start: int, code: str) -> str:

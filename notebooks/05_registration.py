@@ -202,7 +202,7 @@ for grid in (grid_range, grid_gain):
 # residual against ADS-B: σ_b,k² = σ_r,k² / n_k + σ_ref² / n_ref, wherever the zone is. The gain is
 # the same residual read as a fraction of the range, σ_g,k = σ_b,k / r_k: it improves in proportion
 # to the range, and the best zone for the gains is the one farthest from all radars (here the
-# map's far corner).
+# map's far corner). (On the flat map the "best point" star marks rounding noise.)
 
 # %%
 sigma_b = np.sqrt(sigma_range**2 / n_plots + ADSB.sigma_position**2 / ADSB.n)
@@ -216,9 +216,8 @@ print("\nradar A's gain σ, ppm, against range along its north-east diagonal (σ
 for r in (50.0, 100.0, 200.0, 400.0):
     point = r * np.array([np.sin(np.pi / 4), np.cos(np.pi / 4)])
     j_k = azacc.J_k(scene, point, biases=("azimuth", "gain"), kind="gain", reference=ADSB)
-    print(
-        f"  r = {r:3.0f} km: {show('gain', j_k[0]):6.1f} ppm   (σ_b,A / r = {show('gain', sigma_b[0] / r):6.1f})"
-    )
+    expected = show("gain", sigma_b[0] / r)
+    print(f"  r = {r:3.0f} km: {show('gain', j_k[0]):6.1f} ppm   (σ_b,A / r = {expected:6.1f})")
 
 # %% [markdown]
 # ## 3. How many zones, and how far apart in range, a gain needs
@@ -436,9 +435,9 @@ plt.show()
 
 # %% [markdown]
 # The estimates sit within their σ's of the truth, and χ²/dof ≈ 1 says the fit explains the
-# plots. The midpoint guide is pessimistic, here by up to a sixth (least for the azimuths, which
-# need no range spread); zones every minute along the tracks predict the estimator's σ to about
-# 2 %.
+# plots. The midpoint guide is pessimistic, here by 4 to 17 % (most for the range offsets and
+# gains, which live on the range spread it discards); zones every minute along the tracks
+# predict the estimator's σ to about 2 %.
 #
 # ## Conclusion
 #

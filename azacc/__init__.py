@@ -46,6 +46,10 @@ _EXPORTS = {
     "ScenarioError": "._scenario",
     "scenarios": ".scenarios",
     "Scene": "._scene",
+    "PlausibilityWarning": "._scene",
+    "Scenario": "._scenario",
+    "read_scenario": "._scenario",
+    "TangentPlane": "._geodesy",
     "SegmentEstimate": "._segment",
     "Sensitivities": "._sensitivity",
     "sensitivities": "._sensitivity",
@@ -105,6 +109,7 @@ if TYPE_CHECKING:
     from ._earth import slant_range as slant_range
     from ._estimate import BiasEstimate as BiasEstimate
     from ._estimate import estimate_biases as estimate_biases
+    from ._geodesy import TangentPlane as TangentPlane
     from ._grid import GridMap as GridMap
     from ._grid import evaluate_grid as evaluate_grid
     from ._identifiability import Identifiability as Identifiability
@@ -116,8 +121,11 @@ if TYPE_CHECKING:
     from ._plots import PlotFileError as PlotFileError
     from ._plots import Plots as Plots
     from ._plots import read_plots as read_plots
+    from ._scenario import Scenario as Scenario
     from ._scenario import ScenarioError as ScenarioError
     from ._scenario import load_scenario as load_scenario
+    from ._scenario import read_scenario as read_scenario
+    from ._scene import PlausibilityWarning as PlausibilityWarning
     from ._scene import Scene as Scene
     from ._segment import SegmentEstimate as SegmentEstimate
     from ._segment import estimate_segment as estimate_segment

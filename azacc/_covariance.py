@@ -1,4 +1,4 @@
-"""Covariance of the azimuth-bias estimates, P_λλ (MODEL.md, eqs. (5), (6) and (8)).
+"""Covariance of the azimuth-bias estimates, P_λλ (docs/model.md, eqs. (5), (6) and (8)).
 
 Two paths:
 
@@ -37,7 +37,7 @@ _UNROLL_MAX = 32
 _SINGULAR_RTOL = 16
 
 
-def _as_points(scene: Scene, points) -> Array:
+def as_points(scene: Scene, points) -> Array:
     """Points as an array in the scene's dtype: the scene's precision is the computation's."""
     points = jnp.asarray(points)
     if points.ndim < 1 or points.shape[-1] != 2:
@@ -47,7 +47,7 @@ def _as_points(scene: Scene, points) -> Array:
     return points.astype(scene.dtype)
 
 
-def _radar_loop(scene: Scene, body, init):
+def radar_loop(scene: Scene, body, init):
     """Fold `body(k, carry)` over the radars k = 0..M-1."""
     m = scene.num_radars
     if m <= _UNROLL_MAX:
@@ -66,7 +66,7 @@ def _radar_map(scene: Scene, f):
     return jax.vmap(f)(jnp.arange(m))
 
 
-def _on_radar_r2(scene: Scene, k):
+def on_radar_r2(scene: Scene, k):
     """Squared range below which a point counts as on radar k: (16 ε (|p_k| + 1 km))².
 
     Below it the offset from the radar is rounding noise of the coordinates, and 1/r⁴ would
@@ -81,8 +81,13 @@ def _offsets(scene: Scene, k, x, y):
     """Offsets of the points from radar k, the reciprocal squared range (safe), and 'on radar k'."""
     dx = x - scene.positions[k, 0]
     dy = y - scene.positions[k, 1]
+    # A point so far that r² overflows is degenerate (every radar sees it along one line): it
+    # counts as on the radar, its offsets zeroed before any product so that no inf · 0 makes a
+    # NaN, in J or in its gradient.
+    far = ~jnp.isfinite(jax.lax.stop_gradient(dx * dx + dy * dy))
+    dx, dy = jnp.where(far, 0, dx), jnp.where(far, 0, dy)
     r2 = dx * dx + dy * dy
-    at_radar = r2 <= _on_radar_r2(scene, k)
+    at_radar = (r2 <= on_radar_r2(scene, k)) | far
     inv_r2 = 1 / jnp.where(at_radar, 1, r2)  # double-where: finite gradients elsewhere
     return dx, dy, inv_r2, at_radar
 
@@ -113,7 +118,7 @@ def horizon_range(scene: Scene, altitude) -> Array:
     return jnp.sqrt(two_kr * scene.height) + jnp.sqrt(two_kr * jnp.asarray(altitude, scene.dtype))
 
 
-def _visibility(scene: Scene, k, r2, cover: Coverage | None):
+def visibility(scene: Scene, k, r2, cover: Coverage | None):
     """v_k ∈ [0, 1] at squared ranges r2, or None where every radar sees everywhere.
 
     Radar k sees a point at range r when min_range ≤ r ≤ min(max_range, horizon). Sharp by
@@ -145,13 +150,13 @@ def _position_information(scene: Scene, x, y, cover: Coverage | None = None):
     def body(k, carry):
         kxx, kxy, kyy, at = carry
         dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
-        v = _visibility(scene, k, dx * dx + dy * dy, cover)
+        v = visibility(scene, k, dx * dx + dy * dy, cover)
         a = w[k] * inv_r2 if v is None else v * w[k] * inv_r2
         at_k = at_k if v is None else at_k & (v > 0)
         return kxx + a * dx * dx, kxy + a * dx * dy, kyy + a * dy * dy, at | at_k
 
     zero = jnp.zeros_like(x)
-    return _radar_loop(scene, body, (zero, zero, zero, jnp.zeros(x.shape, bool)))
+    return radar_loop(scene, body, (zero, zero, zero, jnp.zeros(x.shape, bool)))
 
 
 def background_variance(scene: Scene) -> Float[Array, " radars"]:
@@ -174,7 +179,7 @@ def trace_flat(scene: Scene, x, y, cover: Coverage | None = None):
         dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
         xx, xy, yy = dx * dx, dx * dy, dy * dy
         ux, uy = dx * inv_r2, dy * inv_r2  # (dx, dy) / r²: G's terms without forming 1/r⁴
-        v = _visibility(scene, k, xx + yy, cover)
+        v = visibility(scene, k, xx + yy, cover)
         if v is None:
             a, g, fl = w[k] * inv_r2, 1, fl + floor[k]
         else:
@@ -192,7 +197,7 @@ def trace_flat(scene: Scene, x, y, cover: Coverage | None = None):
 
     zero = jnp.zeros_like(x)
     init = (zero,) * 7 + (jnp.zeros(x.shape, bool),)
-    kxx, kxy, kyy, gxx, gxy, gyy, fl, at = _radar_loop(scene, body, init)
+    kxx, kxy, kyy, gxx, gxy, gyy, fl, at = radar_loop(scene, body, init)
     singular, det = _singular(kxx, kxy, kyy, at)
     trace = fl + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det
     return jnp.where(singular, jnp.inf, trace)
@@ -211,7 +216,7 @@ def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None):
         dx, dy, inv_r2, _ = _offsets(scene, k, x, y)
         ux, uy = dx * inv_r2, dy * inv_r2
         q = kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux
-        v = _visibility(scene, k, dx * dx + dy * dy, cover)
+        v = visibility(scene, k, dx * dx + dy * dy, cover)
         if v is None:
             return floor[k] + q / det
         return jnp.where(v > 0, floor[k] / jnp.where(v > 0, v, 1) + q / det, jnp.inf)
@@ -219,8 +224,8 @@ def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None):
     return jnp.where(singular[:, None], jnp.inf, _radar_map(scene, variance).T)
 
 
-def _flatten(scene: Scene, points):
-    points = _as_points(scene, points)
+def flatten_points(scene: Scene, points):
+    points = as_points(scene, points)
     flat = points.reshape(-1, 2)
     return points.shape[:-1], flat[:, 0], flat[:, 1]
 
@@ -245,14 +250,16 @@ def closed_form_covariance(
     radar, or K singular); with coverage, row and column k of a radar that does not see the point
     are 0 but for P_kk = +inf.
     """
-    batch, x, y = _flatten(scene, points)
+    batch, x, y = flatten_points(scene, points)
     cover = Coverage(altitude, transition)
     kxx, kxy, kyy, at = _position_information(scene, x, y, cover)
     singular, det = _singular(kxx, kxy, kyy, at)
     dx = x[:, None] - scene.positions[:, 0]
     dy = y[:, None] - scene.positions[:, 1]
+    far = ~jnp.isfinite(jax.lax.stop_gradient(dx * dx + dy * dy))  # degenerate, as in _offsets
+    dx, dy = jnp.where(far, 0, dx), jnp.where(far, 0, dy)
     r2 = dx * dx + dy * dy
-    on_radar = jnp.stack([_on_radar_r2(scene, k) for k in range(scene.num_radars)])
+    on_radar = jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
     inv_r2 = 1 / jnp.where(r2 <= on_radar, 1, r2)
     bx, by = dy * inv_r2, -dx * inv_r2  # rows of B: e_2k / r_k
     # B adj(K) Bᵀ / det K, adj(K) = [[K_yy, −K_xy], [−K_xy, K_xx]]
@@ -261,7 +268,7 @@ def closed_form_covariance(
     bxl, byl = bx[:, None, :], by[:, None, :]
     geometric = kyy_ * bxk * bxl - kxy_ * (bxk * byl + byk * bxl) + kxx_ * byk * byl
     cov = jnp.diag(background_variance(scene)) + geometric / det[:, None, None]
-    vis = [_visibility(scene, k, r2[:, k], cover) for k in range(scene.num_radars)]
+    vis = [visibility(scene, k, r2[:, k], cover) for k in range(scene.num_radars)]
     if vis[0] is not None:
         vis = jnp.stack(vis, -1)
         seen = vis > 0
@@ -318,7 +325,7 @@ def frozen_geometry(scene: Scene, point, seen=None):
     """
     d = point - scene.positions  # (M, 2)
     r2 = jnp.sum(d * d, axis=-1)
-    at_radar = r2 <= jnp.stack([_on_radar_r2(scene, k) for k in range(scene.num_radars)])
+    at_radar = r2 <= jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
     if seen is not None:
         at_radar = at_radar & seen
     r = jnp.sqrt(jnp.where(at_radar, 1, r2))
@@ -388,7 +395,7 @@ def bias_covariance_schedule(
     P_λλ, shape `points.shape[:-1] + (M, M)`, rad². +inf at degenerate points (on a radar, a
     radar without measurements, or an unidentifiable geometry).
     """
-    points = _as_points(scene, points)
+    points = as_points(scene, points)
     times, radar = _check_schedule(scene, times, radar)
     return _bias_covariance_schedule(scene, points, times, radar)
 
@@ -456,18 +463,18 @@ def bias_covariance_scans(
     P_λλ, shape `points.shape[:-1] + (M, M)`, rad²; +inf at degenerate points and where fewer
     than two radars see the point.
     """
-    points = _as_points(scene, points)
+    points = as_points(scene, points)
     m = scene.num_radars
     dtype = scene.dtype
     args = [jnp.broadcast_to(jnp.asarray(v).astype(dtype), (m,)) for v in (scan_period, phase, p_detect)]
     check_scans(args[0], window, args[2])
-    return _bias_covariance_scans(
+    return scans_covariance(
         scene, points, args[0], jnp.asarray(window, dtype), args[1], args[2], Coverage(altitude)
     )
 
 
 @eqx.filter_jit
-def _bias_covariance_scans(scene, points, scan_period, window, phase, p_detect, cover=None):
+def scans_covariance(scene, points, scan_period, window, phase, p_detect, cover=None):
     m = scene.num_radars
     with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
 
@@ -477,7 +484,7 @@ def _bias_covariance_scans(scene, points, scan_period, window, phase, p_detect, 
             return _schedule_covariance_one(scene, point, s0, s1, s2)
         d = point - scene.positions
         r2 = jnp.sum(d * d, -1)
-        seen = jnp.stack([_visibility(scene, k, r2[k], cover._replace(transition=0.0)) for k in range(m)]) > 0
+        seen = jnp.stack([visibility(scene, k, r2[k], cover._replace(transition=0.0)) for k in range(m)]) > 0
         s0, s1, s2 = _scan_moments(scene, point, scan_period, window, phase, jnp.where(seen, p_detect, 0))
         return _schedule_covariance_one(scene, point, s0, s1, s2, seen)
 

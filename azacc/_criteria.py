@@ -4,7 +4,7 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from ._biases import kind_index
-from ._covariance import Coverage, _flatten, background_variance, diagonal_flat, trace_flat
+from ._covariance import Coverage, background_variance, diagonal_flat, flatten_points, trace_flat
 from ._custom_types import Array, ArrayLike, Float
 from ._information import check_request, kind_trace, kind_variances
 from ._scene import Scene
@@ -17,7 +17,7 @@ def _general(scene, points, biases, kind, velocity, reference, altitude, transit
     j = kind_index(kinds, kind)
     if kinds == ("azimuth",) and reference is None:
         return None
-    batch, x, y = _flatten(scene, points)
+    batch, x, y = flatten_points(scene, points)
     if velocity is not None:
         velocity = jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
     return batch, kind_variances(scene, x, y, kinds, j, velocity, reference, Coverage(altitude, transition))
@@ -60,7 +60,7 @@ def J(
     if general is not None:
         batch, variances = general
         return jnp.sqrt(kind_trace(variances)).reshape(batch)
-    batch, x, y = _flatten(scene, points)
+    batch, x, y = flatten_points(scene, points)
     return jnp.sqrt(trace_flat(scene, x, y, Coverage(altitude, transition))).reshape(batch)
 
 
@@ -93,7 +93,7 @@ def J_k(
     if general is not None:
         batch, variances = general
         return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
-    batch, x, y = _flatten(scene, points)
+    batch, x, y = flatten_points(scene, points)
     variances = diagonal_flat(scene, x, y, Coverage(altitude, transition))
     return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
 

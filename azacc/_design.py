@@ -47,7 +47,8 @@ class ZoneResult:
 
     - `point`: (2,) km, the best point found; `value`: the criterion there, rad.
     - `success`: whether the best start converged; `steps`: its step count.
-    - `points`, `values`, `successes`, `steps_per_start`: the same for every start.
+    - `points`, `values`, `successes`, `steps_per_start`: the same for every start; `reasons`:
+      why each start ended ("converged", or the failure's reason).
     - `history`: (steps + 1, starts) criterion after each step, rad.
     - `radar`: None for J, else the index of the radar whose J_k was minimised.
     - `best_start`: the index of the reported start.
@@ -65,6 +66,7 @@ class ZoneResult:
     radar: int | None
     best_start: int
     seconds: float
+    reasons: tuple[str, ...] = ()  # per start: "converged", or why it failed (optimistix's message)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -76,7 +78,8 @@ class SitesResult:
     - `initial_value`: the aggregate of the input scene, rad.
     - `success`: the best start converged and satisfies every constraint.
     - `movable`: indices of the moved radars; `sites`: (starts, movable, 2) km, each start's result.
-    - `values`, `successes`, `feasible`, `steps`: per start (values are true aggregates, rad).
+    - `values`, `successes`, `feasible`, `steps`, `reasons`: per start (values are true
+      aggregates, rad; reasons: "converged", or why the start failed).
     - `history`: (steps + 1, starts) optimised objective (surrogate plus penalties), rad.
     - `best_start`: the index of the reported start.
     """
@@ -94,6 +97,7 @@ class SitesResult:
     history: np.ndarray
     best_start: int
     seconds: float
+    reasons: tuple[str, ...] = ()  # per start: "converged", or why it failed (optimistix's message)
 
 
 def _radar_index(scene: Scene, radar) -> int | None:
@@ -174,6 +178,7 @@ def optimise_zone(
         points=points,
         values=values,
         successes=np.asarray(solved.success),
+        reasons=solved.reasons,
         steps_per_start=np.asarray(solved.steps),
         history=solved.history * float(floor),
         radar=k,
@@ -319,6 +324,7 @@ def optimise_sites(
         sites=sites,
         values=values,
         successes=np.asarray(solved.success),
+        reasons=solved.reasons,
         feasible=feasible,
         steps=np.asarray(solved.steps),
         history=solved.history * float(floor),

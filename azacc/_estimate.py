@@ -210,6 +210,8 @@ class BiasEstimate:
     - `rms_range`, `rms_azimuth`: (M,) RMS normalised residuals per radar over the plots used
       (≈ 1 when the model and the σ's are right); `chi2`, `dof`: of the fit.
     - `converged`: the last solve converged; `steps`: its steps; `rounds`: solves (gating rounds).
+    - `warnings`: sentences on what the fit statistics say is wrong with the model (empty when
+      χ²/dof lies within its 99.9 % range for the plots' σ's).
     """
 
     names: tuple[str, ...]
@@ -230,6 +232,7 @@ class BiasEstimate:
     steps: int
     rounds: int
     kinds: tuple[str, ...] = ("azimuth",)
+    warnings: tuple[str, ...] = ()
 
     def _block(self, kind: str, vector):
         m = len(self.names)
@@ -490,6 +493,7 @@ def estimate_biases(
     rms_a = np.sqrt(np.bincount(plots.radar, res_used[:, 1] ** 2, minlength=m) / np.maximum(n_k, 1))
     chi2_total = float(np.sum(res_used**2))
     first = np.r_[True, np.diff(np.sort(leg)) > 0]
+    dof = int(2 * used.sum() - 4 * n_legs - qm)
     return BiasEstimate(
         names=scene.names,
         biases=estimate,
@@ -504,9 +508,26 @@ def estimate_biases(
         rms_range=rms_r,
         rms_azimuth=rms_a,
         chi2=chi2_total,
-        dof=int(2 * used.sum() - 4 * n_legs - qm),
+        dof=dof,
         converged=bool(ok),
         steps=int(steps),
         rounds=rounds,
         kinds=kinds,
+        warnings=_fit_warnings(chi2_total, dof, plots.altitude is None),
+    )
+
+
+def _fit_warnings(chi2: float, dof: int, ground_ranges: bool) -> tuple[str, ...]:
+    """What χ²/dof beyond its 99.9 % range (normal approximation, ±3.29 √(2 dof)) suggests."""
+    if dof < 1:
+        return ()
+    half = 3.29 * math.sqrt(2 * dof)
+    if dof - half <= chi2 <= dof + half:
+        return ()
+    causes = "σ's in the scenario that are not the radars', or turning aircraft (cut them into legs)"
+    if ground_ranges:
+        causes = "slant ranges read as ground ranges (give the altitude), " + causes
+    return (
+        f"χ²/dof = {chi2 / dof:.3f} lies outside {1 - half / dof:.3f}–{1 + half / dof:.3f}, the range "
+        f"the σ's allow for {dof:,} degrees of freedom: the model does not fit these plots — {causes}",
     )

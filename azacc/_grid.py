@@ -13,14 +13,15 @@ import numpy as np
 from ._biases import KINDS, kind_index
 from ._covariance import (
     Coverage,
-    _bias_covariance_scans,
-    _radar_loop,
-    _visibility,
     diagonal_flat,
     horizon_range,
+    radar_loop,
+    scans_covariance,
     trace_flat,
+    visibility,
 )
 from ._information import check_request, kind_trace, kind_variances
+from ._memory import check_memory
 from ._scene import Scene
 from ._sensors import Scans, check_scans
 from ._sharding import batch_sharding, constrain, shard_count
@@ -194,7 +195,7 @@ def _tile_general(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, gener
 @eqx.filter_jit
 def _tile_scans(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover, sharding):
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    cov = _bias_covariance_scans(scene, jnp.stack([px, py], -1), *scans, cover)
+    cov = scans_covariance(scene, jnp.stack([px, py], -1), *scans, cover)
     var = jnp.diagonal(cov, axis1=-2, axis2=-1)
     seen = jnp.isfinite(var)
     j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)
@@ -209,9 +210,9 @@ def _tile_visible(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover
     def body(k, count):
         r2 = (px - sub.positions[k, 0]) ** 2 + (py - sub.positions[k, 1]) ** 2
         # "Sees" means inside the nominal edges: v ≥ 1/2 (with a smooth edge v never reaches 0).
-        return count + (_visibility(sub, k, r2, cover) >= 0.5).astype(jnp.int32)
+        return count + (visibility(sub, k, r2, cover) >= 0.5).astype(jnp.int32)
 
-    return _radar_loop(sub, body, jnp.zeros(px.shape, jnp.int32)).reshape(rows, width)
+    return radar_loop(sub, body, jnp.zeros(px.shape, jnp.int32)).reshape(rows, width)
 
 
 def reach(scene: Scene, cover: Coverage) -> np.ndarray:
@@ -276,13 +277,13 @@ def _plan(scene: Scene, x, y, tile_points: int, cover: Coverage, cull: bool, dev
     return _Plan(tiles, width, rows, views, sharding)
 
 
-def _grid_plan(scene: Scene, x, y, tile_points: int, cover: Coverage, scans, cull: bool, devices) -> _Plan:
+def grid_plan(scene: Scene, x, y, tile_points: int, cover: Coverage, scans, cull: bool, devices) -> _Plan:
     """The plan of a map: radars-in-view tiles only with coverage and the closed form."""
     with_coverage = scene.coverage or cover.altitude is not None
     return _plan(scene, x, y, tile_points, cover, cull and with_coverage and scans is None, devices)
 
 
-def _evaluate_tiles(
+def evaluate_tiles(
     scene: Scene,
     x,
     y,
@@ -354,7 +355,7 @@ def _evaluate_tiles(
         yield r0, c0, j, jk, vis
 
 
-def _check_axes(x, y, tile_points):
+def check_axes(x, y, tile_points):
     x = np.asarray(x, np.float64)
     y = np.asarray(y, np.float64)
     if x.ndim != 1 or y.ndim != 1 or x.size == 0 or y.size == 0:
@@ -366,7 +367,7 @@ def _check_axes(x, y, tile_points):
     return x, y
 
 
-def _prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, transition: float):
+def prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, transition: float):
     if scans is None:
         return None
     if with_coverage and transition != 0:
@@ -429,7 +430,7 @@ def evaluate_grid(
     A `GridMap` with J of shape (ny, nx) and J_k of shape (ny, nx, M), in the kind's library
     unit (rad for azimuth).
     """
-    x, y = _check_axes(x, y, tile_points)
+    x, y = check_axes(x, y, tile_points)
     dtype = scene.dtype
     m = scene.num_radars
     cover = Coverage(altitude, transition)
@@ -447,13 +448,19 @@ def evaluate_grid(
         general = (kinds, j, velocity, reference)
         tile_points = max(1024, tile_points // (len(kinds) * m) ** 2)
         cull = False
-    scans = _prepare_scans(scene, scans, with_coverage, transition)
+    scans = prepare_scans(scene, scans, with_coverage, transition)
+    per_point = np.dtype(dtype).itemsize * (1 + (m if per_radar else 0)) + (4 if with_coverage else 0)
+    check_memory(
+        per_point * x.size * y.size,
+        f"a map of {x.size:,} × {y.size:,} points" + (f" with J_k of {m} radars" if per_radar else ""),
+        "use a coarser step or a smaller region, per_radar=False, or stream_grid (tiles to a Zarr store)",
+    )
     out_j = np.empty((y.size, x.size), dtype)
     out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
-    plan = _grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
-    for r0, c0, jt, jk, vis in _evaluate_tiles(
+    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
+    for r0, c0, jt, jk, vis in evaluate_tiles(
         scene, x, y, plan, per_radar=per_radar, cover=cover, scans=scans, general=general
     ):
         nr, nc = jt.shape

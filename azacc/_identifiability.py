@@ -18,7 +18,7 @@ import dataclasses
 import numpy as np
 
 from ._biases import bias_kinds, parameter_names
-from ._covariance import Coverage, _as_points
+from ._covariance import Coverage, as_points
 from ._information import SINGULAR_RTOL, check_request, pooled_information
 from ._scene import Scene
 from ._sensors import Reference
@@ -187,7 +187,7 @@ def identifiability(
     An `Identifiability`; `str()` of it reads as a report.
     """
     kinds, velocity = check_request(scene, bias_kinds(biases), velocity, reference)
-    zones = _as_points(scene, zones).reshape(-1, 2)
+    zones = as_points(scene, zones).reshape(-1, 2)
     import jax.numpy as jnp
 
     w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from ._biases import KINDS, bias_kinds
-from ._covariance import Coverage, _as_points, _on_radar_r2, _visibility, closed_form_covariance
+from ._covariance import Coverage, as_points, closed_form_covariance, on_radar_r2, visibility
 from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
 from ._sensors import Reference
@@ -56,9 +56,11 @@ def check_request(scene: Scene, biases, velocity, reference):
 def _frozen(scene: Scene, x, y):
     """Batched frozen geometry at flat points: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2), on-radar."""
     d = jnp.stack([x[:, None] - scene.positions[None, :, 0], y[:, None] - scene.positions[None, :, 1]], -1)
+    far = ~jnp.isfinite(jax.lax.stop_gradient(jnp.sum(d * d, -1)))  # r² overflows: degenerate, as in (8)
+    d = jnp.where(far[..., None], 0, d)
     r2 = jnp.sum(d * d, -1)
-    on = jnp.stack([_on_radar_r2(scene, k) for k in range(scene.num_radars)])
-    at_radar = r2 <= on
+    on = jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
+    at_radar = (r2 <= on) | far
     r = jnp.sqrt(jnp.where(at_radar, 1, r2))
     e1 = d / r[..., None]
     e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
@@ -78,7 +80,7 @@ def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Cove
     r, e1, e2, w, r2, at_radar = _frozen(scene, x, y)
     vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))[:, None, :]
     cols = jnp.stack([KINDS[k].column(r, e1, e2, vel) for k in kinds], -1)  # (N, M, 2, q)
-    vis = [_visibility(scene, k, r2[:, k], cover) for k in range(m)]
+    vis = [visibility(scene, k, r2[:, k], cover) for k in range(m)]
     counts = jnp.broadcast_to(scene.n, (n, m))
     if vis[0] is not None:
         vis = jnp.stack(vis, -1)
@@ -199,7 +201,7 @@ def bias_covariance(
     kinds, velocity = check_request(scene, biases, velocity, reference)
     if kinds == ("azimuth",) and reference is None:
         return closed_form_covariance(scene, points, altitude=altitude, transition=transition)
-    points = _as_points(scene, points)
+    points = as_points(scene, points)
     return _general_covariance(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
 
 
@@ -223,7 +225,7 @@ def bias_information(
     library units (1/rad², 1/km², 1, 1/s²). Informations of zones flown by separate tracks add.
     """
     kinds, velocity = check_request(scene, biases, velocity, reference)
-    points = _as_points(scene, points)
+    points = as_points(scene, points)
     return _information(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
 
 
@@ -257,7 +259,7 @@ def pooled_covariance(
     variances and zero covariances.
     """
     kinds, velocity = check_request(scene, biases, velocity, reference)
-    zones = _as_points(scene, zones)
+    zones = as_points(scene, zones)
     if zones.ndim != 2:
         raise ValueError(f"zones must have shape (Z, 2) km, got {zones.shape}")
     w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)

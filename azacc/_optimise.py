@@ -29,6 +29,7 @@ class MultiStartResult(eqx.Module):
     success: jax.Array  # converged by the solver's own criterion
     steps: jax.Array  # steps taken
     history: np.ndarray  # (steps + 1, starts) objective after each step
+    reasons: tuple[str, ...] = ()  # per start: "converged", or why not (optimistix's message)
 
 
 def default_solver(rtol: float = 1e-7, atol: float = 1e-9) -> optx.AbstractMinimiser:
@@ -52,7 +53,7 @@ def _init(fn, solver, y0, args):
     def one(y):
         state = solver.init(_with_aux(fn), y, args, _OPTIONS, f_struct, None, _TAGS)
         false = jnp.array(False)
-        return y, state, false, false, jnp.array(0), fn(y, args)
+        return y, state, false, false, jnp.array(0), fn(y, args), optx.RESULTS.successful
 
     return jax.vmap(one)(y0)
 
@@ -62,18 +63,19 @@ def _run_segment(fn, solver, carry, args, segment: int):
     fn_aux = _with_aux(fn)
 
     def step_one(carry):
-        y, state, done, _, steps, _ = carry
+        y, state, done, _, steps, _, _ = carry
         new_y, new_state, _ = solver.step(fn_aux, y, args, _OPTIONS, state, _TAGS)
         terminate, result = solver.terminate(fn_aux, new_y, args, _OPTIONS, new_state, _TAGS)
         ok = result == optx.RESULTS.successful
-        # The quasi-Newton state holds f at the accepted iterate; other solvers pay one evaluation.
+        # optimistix's quasi-Newton states hold f at the accepted iterate (`f_info.f`, pinned by
+        # tests/test_design.py); other solvers pay one evaluation.
         new_f = new_state.f_info.f if hasattr(new_state, "f_info") else fn(new_y, args)
-        new = (new_y, new_state, terminate | ~ok, terminate & ok, steps + 1, new_f)
+        new = (new_y, new_state, terminate | ~ok, terminate & ok, steps + 1, new_f, result)
         return jax.tree.map(lambda a, b: jnp.where(done, a, b), carry, new)
 
     def body(c, _):
         c = jax.vmap(step_one)(c)
-        return c, c[-1]
+        return c, c[5]
 
     return jax.lax.scan(body, carry, None, length=segment)
 
@@ -101,14 +103,50 @@ def multistart_minimise(
     max_steps = -(-max_steps // segment) * segment  # whole segments: one compiled shape
     y0 = place(jnp.asarray(y0), batch_sharding(devices))
     carry = _init(fn, solver, y0, args)
-    history = [np.asarray(carry[-1])]
+    history = [np.asarray(carry[5])]
     done_steps = 0
     while done_steps < max_steps and not bool(np.all(carry[2])):
         carry, fs = _run_segment(fn, solver, carry, args, segment)
         history.extend(np.asarray(fs))
         done_steps += segment
         if progress is not None:
-            progress(done_steps, max_steps, float(np.nanmin(np.asarray(carry[-1]))))
-    y, _, _, converged, steps, f = carry
+            progress(done_steps, max_steps, float(np.nanmin(np.asarray(carry[5]))))
+    y, _, done, converged, steps, f, result = carry
     # Converged: terminated by the solver's own criterion, successfully, at a finite value.
-    return MultiStartResult(y, f, converged & jnp.isfinite(f), steps, np.stack(history))
+    success = converged & jnp.isfinite(f)
+    return MultiStartResult(
+        y, f, success, steps, np.stack(history), _reasons(success, done, f, result, max_steps)
+    )
+
+
+# optimistix's outcomes, by their public names (`optx.RESULTS[item]` is the message).
+_OUTCOMES = (
+    "max_steps_reached",
+    "nonlinear_divergence",
+    "nonlinear_max_steps_reached",
+    "singular",
+    "breakdown",
+    "stagnation",
+    "nonfinite",
+    "nonfinite_input",
+)
+
+
+def _reasons(success, done, f, result, max_steps: int) -> tuple[str, ...]:
+    """Why each start ended, in words: failures keep their reason (optimistix's message)."""
+    success, done, f = np.asarray(success), np.asarray(done), np.asarray(f)
+    out = []
+    for i in range(success.size):
+        if success[i]:
+            out.append("converged")
+        elif not done[i]:
+            out.append(f"not converged within max_steps = {max_steps}")
+        elif not np.isfinite(f[i]):
+            out.append("the objective became infinite (a start where the criterion is infinite)")
+        else:
+            item = jax.tree.map(lambda a, i=i: a[i], result)
+            names = [
+                n for n in _OUTCOMES if hasattr(optx.RESULTS, n) and bool(item == getattr(optx.RESULTS, n))
+            ]
+            out.append(optx.RESULTS[getattr(optx.RESULTS, names[0])].split("\n")[0] if names else "failed")
+    return tuple(out)

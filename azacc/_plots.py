@@ -11,11 +11,13 @@ curvature (`azacc.slant_range`).
 import csv
 import dataclasses
 import math
+import re
 from pathlib import Path
 
 import numpy as np
 
 REQUIRED = ("time_s", "radar", "range_m", "azimuth_deg")
+_NUMBER = re.compile(r"^[+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
 OPTIONAL = ("aircraft", "altitude_m")
 
 
@@ -32,6 +34,8 @@ class Plots:
     - `row`: the line of each plot in the file it was read from (None for simulated plots).
     - `altitude`: the target's altitude at each plot, km, when `range` holds slant ranges; None
       when `range` is the ground range on the plane.
+    - `duplicates`: the rows of the file dropped because they repeat an earlier row exactly (a
+      plot counted twice would shrink the σ's and pull the biases), or None.
     """
 
     time: np.ndarray
@@ -43,6 +47,7 @@ class Plots:
     aircraft_ids: tuple[str, ...]
     row: np.ndarray | None = None
     altitude: np.ndarray | None = None
+    duplicates: np.ndarray | None = None  # rows of the file dropped as exact copies of earlier rows
 
     def __len__(self) -> int:
         return self.time.size
@@ -133,6 +138,12 @@ def _parse(path: Path, reader, names) -> Plots:
         raise PlotFileError(
             f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]"
         ) from None
+    for i, h in enumerate(header):
+        if h in header[:i]:
+            raise PlotFileError(
+                f"{path}: column {h!r} appears twice (columns {header.index(h) + 1} and {i + 1}); "
+                "each column must be named once"
+            )
     for col in REQUIRED:
         if col not in header:
             raise PlotFileError(f"{path}: missing column {col!r}; the header has {', '.join(header)}")
@@ -153,12 +164,9 @@ def _parse(path: Path, reader, names) -> Plots:
         values = {}
         for name in ("time_s", "range_m", "azimuth_deg") + (("altitude_m",) if "altitude_m" in col else ()):
             cell = row[col[name]].strip()
-            try:
-                v = float(cell)
-            except ValueError:
-                raise PlotFileError(
-                    f"{path}, row {line}: column {name!r} is not a number: {cell!r}"
-                ) from None
+            if not _NUMBER.match(cell):  # float() alone would take "1_000"
+                raise PlotFileError(f"{path}, row {line}: column {name!r} is not a number: {cell!r}")
+            v = float(cell)
             if not math.isfinite(v):
                 raise PlotFileError(f"{path}, row {line}: column {name!r} must be finite, got {cell!r}")
             values[name] = v
@@ -181,6 +189,14 @@ def _parse(path: Path, reader, names) -> Plots:
         altitudes.append(values.get("altitude_m", 0.0) / 1000)
     if not times:
         raise PlotFileError(f"{path}: no plots after the header")
+    keys = list(zip(times, radars, ranges, azimuths, aircraft, altitudes))
+    first: dict = {}
+    unique = np.array([first.setdefault(key, i) == i for i, key in enumerate(keys)])
+    duplicates = np.asarray(lines)[~unique]
+    if duplicates.size:
+        times, radars, ranges, azimuths, aircraft, lines, altitudes = (
+            list(np.asarray(v)[unique]) for v in (times, radars, ranges, azimuths, aircraft, lines, altitudes)
+        )
     radars = np.asarray(radars)
     for k, name in enumerate(names):
         if not np.any(radars == k):
@@ -198,4 +214,5 @@ def _parse(path: Path, reader, names) -> Plots:
         tuple(aircraft_ids),
         np.asarray(lines),
         np.asarray(altitudes) if "altitude_m" in col else None,
+        duplicates if duplicates.size else None,
     )

@@ -417,6 +417,8 @@ def load_scenario(path: str | Path) -> Scene:
     """The `Scene` described by the scenario TOML file at `path`.
 
     Positions are converted to km, `sigma_range_m` to km and `sigma_azimuth_deg` to rad. A bad file
-    raises `ScenarioError` (a `ValueError`) naming the file, the radar and the key.
+    raises `ScenarioError` (a `ValueError`) naming the file, the radar and the key. The scene only:
+    `read_scenario` gives the whole `Scenario` (tangent plane, scans, reference sensor, the [map]
+    and [study] tables).
     """
     return read_scenario(path).scene

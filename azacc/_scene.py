@@ -1,5 +1,6 @@
 """The scene: all radars of a network as one pytree of stacked arrays."""
 
+import warnings
 from collections.abc import Sequence
 
 import equinox as eqx
@@ -9,6 +10,14 @@ import numpy as np
 
 from ._custom_types import Array, ArrayLike, Float
 from ._dtypes import common_float_dtype
+
+# Beyond these a value is almost surely typed in the wrong unit (degrees as radians, metres as km).
+PLAUSIBLE_SIGMA_AZIMUTH_RAD = np.radians(2.0)
+PLAUSIBLE_SIGMA_RANGE_KM = 2.0
+
+
+class PlausibilityWarning(UserWarning):
+    """A value that no radar has: most likely a unit mistake (the message says which)."""
 
 
 def _is_concrete(x) -> bool:
@@ -103,8 +112,13 @@ class Scene(eqx.Module):
             raise ValueError(f"Scene: names must hold {m} names, one per radar, got {len(self.names)}")
         seen = {}
         for k, name in enumerate(self.names):
-            if not name:
+            if not name.strip():
                 raise ValueError(f"Scene: radar {k} has an empty name")
+            if name != name.strip():
+                raise ValueError(
+                    f"Scene: radar name {name!r} (index {k}) has leading or trailing spaces; "
+                    "files match names without them"
+                )
             if name in seen:
                 raise ValueError(f"Scene: radar name {name!r} is used twice (radars {seen[name]} and {k})")
             seen[name] = k
@@ -132,6 +146,7 @@ class Scene(eqx.Module):
                     f"Scene: {field} of radar {self.names[k]!r} (index {k}) must be {rule}, "
                     f"got {value[k].tolist()}"
                 )
+        self._check_scale()
         if _is_concrete(self.max_range) and _is_concrete(self.min_range):
             bad = np.flatnonzero(np.asarray(self.max_range) <= np.asarray(self.min_range))
             if bad.size:
@@ -139,6 +154,39 @@ class Scene(eqx.Module):
                 raise ValueError(
                     f"Scene: radar {self.names[k]!r} (index {k}): max_range "
                     f"{float(self.max_range[k]):g} km is not above min_range {float(self.min_range[k]):g} km"
+                )
+
+    def _check_scale(self):
+        """The information weights n/σ² must be finite in the scene's dtype (else every criterion
+        would be NaN or 0), and σ's far outside any radar's raise a `PlausibilityWarning`."""
+        fields = (self.sigma_range, self.sigma_azimuth, self.n)
+        if not all(_is_concrete(v) for v in fields):
+            return
+        sr, sa, n = (np.asarray(v, np.float64) for v in fields)
+        big = float(np.finfo(self.dtype).max)
+        for k, name in enumerate(self.names):
+            for what, sigma, unit in (("sigma_range", sr[k], "km"), ("sigma_azimuth", sa[k], "rad")):
+                with np.errstate(over="ignore", divide="ignore"):
+                    weight = n[k] / sigma**2
+                if not weight < big / 1e6:
+                    raise ValueError(
+                        f"Scene: radar {name!r}: n / {what}² = {n[k]:g} / ({sigma:g} {unit})² overflows "
+                        f"{np.dtype(self.dtype).name}; {what} or n is far outside any radar's"
+                    )
+            if sa[k] > PLAUSIBLE_SIGMA_AZIMUTH_RAD:
+                warnings.warn(
+                    f"Scene: sigma_azimuth of radar {name!r} is {sa[k]:g} rad = {np.degrees(sa[k]):.3g}°, "
+                    "beyond any surveillance radar's (~0.03–0.3°): were degrees given as radians? "
+                    "(use np.radians, or sigma_azimuth_deg in scenario files)",
+                    PlausibilityWarning,
+                    stacklevel=4,
+                )
+            if sr[k] > PLAUSIBLE_SIGMA_RANGE_KM:
+                warnings.warn(
+                    f"Scene: sigma_range of radar {name!r} is {sr[k]:g} km, beyond any surveillance "
+                    "radar's (~0.03–0.3 km): were metres given as km? (sigma_range_m in scenario files)",
+                    PlausibilityWarning,
+                    stacklevel=4,
                 )
 
     @property

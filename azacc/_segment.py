@@ -62,7 +62,7 @@ def gls_segment(scene: Scene, marks, tau, radar, centre):
 
 
 def small_region(scene: Scene, points, centre) -> tuple[float, float]:
-    """(ε, δ) of MODEL.md: the largest |r_k(x) − r_k(x*)| / r_k(x*) and |e_1k(x) − e_1k(x*)| over
+    """(ε, δ) of docs/model.md (section 2): the largest |r_k(x) − r_k(x*)| / r_k(x*) and |e_1k(x) − e_1k(x*)| over
     the points x and every radar k."""
     pos = np.asarray(scene.positions)
     d0 = np.asarray(centre) - pos

@@ -7,7 +7,7 @@ import numpy as np
 
 from ._covariance import Coverage
 from ._design import sites_objective
-from ._objectives import check_aggregate, check_region
+from ._objectives import check_aggregate, check_region, criterion_values
 from ._scene import Scene
 from ._units import from_rad, to_rad
 
@@ -110,6 +110,24 @@ def sensitivities(
         )
 
     value, gradient = jax.value_and_grad(f)(scene)
+    if not np.isfinite(float(value)):
+        j = np.asarray(criterion_values(scene, region, k, Coverage(altitude, transition)))
+        bad = np.flatnonzero(~np.isfinite(j))
+        pos = np.asarray(scene.positions)
+        near = [
+            f"({region[i, 0]:g}, {region[i, 1]:g}) km"
+            + (
+                f", on radar {scene.names[int(np.argmin(np.hypot(*(pos - np.asarray(region[i])).T)))]!r}"
+                if np.min(np.hypot(*(pos - np.asarray(region[i])).T)) < 1e-6
+                else ""
+            )
+            for i in bad[:3]
+        ]
+        raise ValueError(
+            f"the region's {aggregate} of J is infinite: J is infinite at {bad.size} of its points "
+            f"({'; '.join(near)}{' …' if bad.size > 3 else ''}) — on a radar, seen by fewer than two "
+            "radars, or collinear with them; move the region off those points"
+        )
     m = scene.num_radars
 
     def what_if(field, factor):

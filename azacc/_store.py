@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ._covariance import Coverage
-from ._grid import DEFAULT_TILE_POINTS, _check_axes, _evaluate_tiles, _grid_plan, _prepare_scans
+from ._grid import DEFAULT_TILE_POINTS, check_axes, evaluate_tiles, grid_plan, prepare_scans
 from ._scene import Scene
 from ._sensors import Scans
 from ._units import from_rad
@@ -75,15 +75,15 @@ def stream_grid(
     Peak host memory is about two tiles (2**20 points: some 40 MB with J_k for 4 radars).
     """
     zarr = _zarr()
-    x, y = _check_axes(x, y, tile_points)
+    x, y = check_axes(x, y, tile_points)
     if part is not None and not (isinstance(part, tuple) and len(part) == 2 and 0 <= part[0] < part[1]):
         raise ValueError(f"part must be (index, count) with 0 ≤ index < count, got {part!r}")
     path = Path(path)
     m = scene.num_radars
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
-    prepared = _prepare_scans(scene, scans, with_coverage, transition)
-    plan = _grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
+    prepared = prepare_scans(scene, scans, with_coverage, transition)
+    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
     chunks = (min(plan.rows, y.size), min(plan.width, x.size))
     if create:
         # Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every
@@ -114,7 +114,7 @@ def stream_grid(
     total = x.size * y.size
     done, count = 0, 0
     best = (np.nan, np.nan, np.inf)
-    for r0, c0, j, jk, vis in _evaluate_tiles(
+    for r0, c0, j, jk, vis in evaluate_tiles(
         scene, x, y, plan, per_radar=per_radar, cover=cover, scans=prepared, part=part
     ):
         nr, nc = j.shape

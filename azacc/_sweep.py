@@ -131,6 +131,20 @@ def sweep(
         )
     if not np.isfinite(values).all() and field != "max_range":
         raise ValueError(f"sweep: values of {field!r} must be finite")
+    # The same rules as the Scene's, for every value swept (vmap skips the Scene's checks).
+    rules = {
+        "sigma_range": (0.0, "> 0 km"),
+        "sigma_azimuth": (0.0, "> 0 rad"),
+        "n": (0.0, "> 0"),
+        "max_range": (0.0, "> 0 km"),
+        "min_range": (-1e-300, "≥ 0 km"),
+        "height": (-1e-300, "≥ 0 km"),
+    }
+    if field in rules:
+        low, rule = rules[field]
+        bad = np.flatnonzero(~(values > low))
+        if bad.size:
+            raise ValueError(f"sweep: value {bad[0]} of {field!r} is {values[bad[0]]:g}; it must be {rule}")
     if field in ("max_range", "min_range") and not scene.coverage:
         scene = scene.replace(max_range=scene.max_range)  # switch coverage on
     region, weights = check_region(region, weights)

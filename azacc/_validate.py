@@ -144,6 +144,8 @@ def validate(
 
     A `Validation`; `.table()` prints it.
     """
+    if not (isinstance(trials, int) and trials >= 2):
+        raise ValueError(f"validate: trials must be an integer ≥ 2 (an RMSE needs samples), got {trials!r}")
     if estimator not in ("segment", "track"):
         raise ValueError(f"estimator must be 'segment' or 'track'; got {estimator!r}")
     zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))

@@ -335,12 +335,29 @@ def _nice_step(width: float, height: float) -> float:
     return float(power * min((m for m in (1, 2, 5, 10) if m * power >= raw), default=10))
 
 
-def _axis(lo: float, hi: float, step: float, name: str) -> np.ndarray:
-    if not (np.isfinite(lo) and np.isfinite(hi)) or lo >= hi:
-        raise CLIError(f"--region: {name}min must be below {name}max, got {lo:g} and {hi:g}")
+# Grid lines along one axis beyond which a request is refused before anything is allocated.
+_MAX_AXIS_LINES = 1_000_000
+
+
+def _axis(
+    lo: float, hi: float, step: float, name: str, region="--region", step_option="--step"
+) -> np.ndarray:
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        raise CLIError(
+            f"{region}: the bounds must be finite numbers of km, got {name}min {lo:g}, {name}max {hi:g}"
+        )
+    if lo >= hi:
+        raise CLIError(f"{region}: {name}min must be below {name}max, got {lo:g} and {hi:g}")
+    if not (np.isfinite(step) and step > 0):
+        raise CLIError(f"{step_option} must be a positive number of km, got {step:g}")
     count = int(np.floor((hi - lo) / step + 1e-9)) + 1
     if count < 2:
-        raise CLIError(f"--step {step:g} km leaves fewer than two grid lines along {name}")
+        raise CLIError(f"{step_option} {step:g} km leaves fewer than two grid lines along {name}")
+    if count > _MAX_AXIS_LINES:
+        raise CLIError(
+            f"{step_option} {step:g} km gives {count:,} grid lines along {name} ({hi - lo:g} km): "
+            f"at most {_MAX_AXIS_LINES:,}; use a coarser {step_option} or a smaller {region}"
+        )
     return lo + step * np.arange(count)
 
 
@@ -643,8 +660,18 @@ def _region(args, scenario, default_box):
     )
     if not (np.isfinite(step) and step > 0):
         raise CLIError(f"--region-step must be a positive number of km, got {step:g}")
-    x = _axis(box[0], box[1], step, "x")
-    y = _axis(box[2], box[3], step, "y")
+    x = _axis(box[0], box[1], step, "x", step_option="--region-step")
+    y = _axis(box[2], box[3], step, "y", step_option="--region-step")
+    from ._memory import check_memory
+
+    try:  # the objective and its gradient hold a few dozen numbers per point and radar
+        check_memory(
+            x.size * y.size * scenario.scene.num_radars * 8 * 48,
+            f"a region of {x.size:,} × {y.size:,} points",
+            "use a coarser --region-step or a smaller --region",
+        )
+    except ValueError as e:
+        raise CLIError(str(e)) from None
     return box, np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)
 
 
@@ -1055,11 +1082,16 @@ def _run_estimate(args) -> int:
             for k, n in enumerate(scene.names):
                 table[n][keys[kind][0]] = edge[kind](float(result.value(kind)[k]))
                 table[n][keys[kind][1]] = edge[kind](float(result.std_of(kind)[k]))
-        print(
-            json.dumps(
-                {"biases": table, "kinds": list(kinds), "chi2_per_dof": result.chi2 / max(result.dof, 1)}
-            )
-        )
+        rows = plots.row[result.outliers] if plots.row is not None else result.outliers
+        summary = {
+            "biases": table,
+            "kinds": list(kinds),
+            "chi2_per_dof": result.chi2 / max(result.dof, 1),
+            "outlier_rows": [int(r) for r in rows],
+            "duplicate_rows": [] if plots.duplicates is None else [int(r) for r in plots.duplicates],
+            "warnings": list(result.warnings),
+        }
+        print(json.dumps(summary))
         return 0
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
     print(
@@ -1081,6 +1113,11 @@ def _run_estimate(args) -> int:
     rows = plots.row[result.outliers] if plots.row is not None else result.outliers
     shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
     print(f"  outliers rejected: {rows.size}" + (f" (rows {shown})" if rows.size else ""))
+    if plots.duplicates is not None:
+        shown = ", ".join(map(str, plots.duplicates[:10])) + (" …" if plots.duplicates.size > 10 else "")
+        print(f"  exact duplicate plots dropped: {plots.duplicates.size} (rows {shown})")
+    for warning in result.warnings:
+        print(f"  warning: {warning}")
     print(
         f"  χ²/dof = {result.chi2 / max(result.dof, 1):.3f} (RMS columns: normalised residuals, ≈ 1 when the σ's are right); "
         f"{'converged' if result.converged else 'NOT converged'} in {result.steps} steps, {result.rounds} round(s)"

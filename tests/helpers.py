@@ -6,7 +6,7 @@ import azacc
 
 
 def random_scene(rng, m: int, spread_km: float = 300.0) -> azacc.Scene:
-    """M radars with realistic accuracies (MODEL.md, last section) scattered over a square."""
+    """M radars with realistic accuracies (docs/model.md, section 9) scattered over a square."""
     return azacc.Scene(
         positions=rng.uniform(-spread_km, spread_km, (m, 2)),
         sigma_range=rng.uniform(0.03, 0.15, m),  # km

@@ -285,7 +285,14 @@ def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
     assert truth["biases_deg"]["A"] == pytest.approx(0.1) and truth["biases_deg"]["C"] == pytest.approx(-0.05)
     assert main(["estimate", str(plots), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"biases", "kinds", "chi2_per_dof"} and set(result["biases"]) == {
+    assert set(result) == {
+        "biases",
+        "kinds",
+        "chi2_per_dof",
+        "outlier_rows",
+        "duplicate_rows",
+        "warnings",
+    } and set(result["biases"]) == {
         "A",
         "B",
         "C",

@@ -232,3 +232,34 @@ def test_sensitivities_agree_with_finite_differences_and_recomputation(scene):
         and name == "B"
         and pct == pytest.approx(100 * (1 - sens.halve_sigma_azimuth[1] / sens.value))
     )
+
+
+def test_multistart_reads_the_solvers_value_and_keeps_failure_reasons(scene):
+    # The driver reads f at the accepted iterate from optimistix's BFGS state (`f_info.f`):
+    # pinned here against the objective itself, so that an optimistix change is caught.
+    import optimistix as optx
+
+    from azacc._optimise import multistart_minimise
+
+    def fn(y, args):
+        return jnp.sum((y - args) ** 2) + jnp.sum(y**4)
+
+    solver = optx.BFGS(rtol=1e-8, atol=1e-10)
+    state = solver.init(
+        lambda y, a: (fn(y, a), None),
+        jnp.ones(2),
+        jnp.zeros(2),
+        {},
+        jax.ShapeDtypeStruct((), jnp.float64),
+        None,
+        frozenset(),
+    )
+    y, state, _ = solver.step(
+        lambda y, a: (fn(y, a), None), jnp.ones(2), jnp.zeros(2), {}, state, frozenset()
+    )
+    assert float(state.f_info.f) == pytest.approx(float(fn(y, jnp.zeros(2))), rel=1e-12)
+    out = multistart_minimise(fn, jnp.array([[1.0, 2.0], [3.0, -1.0]]), jnp.array([0.5, 0.5]), max_steps=50)
+    assert out.reasons == ("converged", "converged")
+    np.testing.assert_allclose(out.value, [fn(v, jnp.array([0.5, 0.5])) for v in out.y], rtol=1e-12)
+    short = multistart_minimise(fn, jnp.array([[30.0, 20.0]]), jnp.array([0.5, 0.5]), max_steps=2, segment=1)
+    assert short.reasons == ("not converged within max_steps = 2",) and not bool(short.success[0])

@@ -26,7 +26,7 @@ def novosibirsk() -> Scene:
 
     Positions are the paper's: A (0, 0), B (1, −2), C (225, 33), D (25, 380) km. The paper gives
     neither the radars' accuracies nor their counts; these values are **assumptions**, chosen
-    within Eurocontrol's 1997 radar surveillance standard (MODEL.md):
+    within Eurocontrol's 1997 radar surveillance standard (docs/model.md, section 9):
 
     | radar | role (assumed)         | σ_range | σ_azimuth | n  |
     |-------|------------------------|---------|-----------|----|

@@ -1,0 +1,164 @@
+"""Hardening, by class of defect: no NaN from finite input, implausible values, oversized requests,
+duplicates and malformed numbers in plot files, failure reasons that survive."""
+
+import math
+import warnings
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import azacc
+from azacc.cli import main
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return azacc.scenarios.novosibirsk()
+
+
+@pytest.mark.parametrize("x", [1e155, 1e200, 1e300, np.inf, -np.inf])
+def test_far_points_are_infinite_never_nan(scene, x):
+    points = np.array([[x, 0.0], [0.0, x], [x, x], [100.0, 200.0]])
+    for criterion in (azacc.J(scene, points), azacc.J_k(scene, points)):
+        c = np.asarray(criterion)
+        assert not np.isnan(c).any() and np.all(np.isposinf(c[:3])) and np.all(np.isfinite(c[3]))
+    cov = np.asarray(azacc.bias_covariance(scene, points[:3]))
+    assert not np.isnan(cov).any()
+    general = np.asarray(
+        azacc.bias_covariance(scene, points, ("azimuth", "range"), reference=azacc.Reference(0.03, 60))
+    )
+    assert not np.isnan(general).any() and np.all(np.isinf(general[:3])) and np.all(np.isfinite(general[3]))
+    grad = jax.grad(
+        lambda p: jnp.sum(
+            jnp.where(
+                jnp.isfinite(azacc.J(scene.replace(positions=p), points)),
+                azacc.J(scene.replace(positions=p), points),
+                0,
+            )
+        )
+    )(scene.positions)
+    assert np.all(np.isfinite(np.asarray(grad)))
+
+
+def test_float32_far_point_is_infinite_not_nan():
+    scene32 = jax.tree.map(
+        lambda a: a.astype(jnp.float32) if hasattr(a, "astype") else a, azacc.scenarios.novosibirsk()
+    )
+    j = np.asarray(azacc.J(scene32, np.array([[1e20, 0.0], [100.0, 200.0]], np.float32)))
+    assert np.isposinf(j[0]) and np.isfinite(j[1])
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("sigma_range", [1e-160, 0.1, 0.07, 0.07], r"n / sigma_range² = .* overflows float64"),
+        ("n", [1e308, 60, 30, 30], r"n / sigma_range² = .* overflows float64"),
+    ],
+)
+def test_weights_that_overflow_are_an_error(scene, field, value, match):
+    with pytest.raises(ValueError, match=match):
+        scene.replace(**{field: value})
+
+
+@pytest.mark.parametrize(
+    "field, value, match",
+    [
+        ("sigma_azimuth", [0.05, 0.15, 0.08, 0.08], r"were degrees given as radians"),
+        ("sigma_range", [45.0, 120.0, 70.0, 70.0], r"were metres given as km"),
+    ],
+)
+def test_implausible_units_warn(scene, field, value, match):
+    with pytest.warns(azacc.PlausibilityWarning, match=match):
+        scene.replace(**{field: value})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        scene.replace(sigma_azimuth=np.radians([0.05, 0.15, 0.08, 0.08]))  # plausible: silent
+
+
+def test_names_differing_by_whitespace_are_refused(scene):
+    with pytest.raises(ValueError, match=r"radar name 'A ' \(index 0\) has leading or trailing spaces"):
+        scene.replace(names=["A ", "B", "C", "D"])
+
+
+def test_oversized_requests_are_refused_before_allocating(scene, tmp_path, capsys, monkeypatch):
+    with pytest.raises(ValueError, match=r"a map of 400,001 × 600,001 points .* needs .*TiB.*coarser step"):
+        azacc.evaluate_grid(scene, np.linspace(-100, 300, 400_001), np.linspace(-100, 500, 600_001))
+    monkeypatch.chdir(tmp_path)
+    assert main(["map", "--step", "0.001"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "a map of 400,001 × 600,001 points needs 1.75 TiB" in err
+    assert main(["map", "--step", "0.0001"]) == 2
+    assert "--step 0.0001 km gives 4,000,001 grid lines along x" in capsys.readouterr().err
+    assert main(["sensitivities", "--region", "50", "250", "100", "400", "--region-step", "0.001"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--region-step" in err and "--step " not in err
+    assert main(["map", "--region", "0", "nan", "0", "10"]) == 2
+    assert "must be finite" in capsys.readouterr().err
+
+
+def test_plot_files_duplicates_repeated_columns_and_odd_numbers(scene, tmp_path, capsys):
+    track = azacc.Track.straight([50.0, 100.0], [0.2, 0.15], 300.0)
+    plots, _ = azacc.simulate(
+        jax.random.key(0),
+        scene,
+        [track, azacc.Track.straight([200.0, 50.0], [-0.1, 0.2], 300.0)],
+        np.radians([0.1, -0.05, 0.08, 0.02]),
+    )
+    path = plots.to_csv(tmp_path / "p.csv")
+    lines = path.read_text().splitlines()
+    doubled = tmp_path / "doubled.csv"
+    doubled.write_text("\n".join([lines[0], *lines[1:], *lines[1:6]]) + "\n")
+    read = azacc.read_plots(doubled, scene.names)
+    assert len(read) == len(plots) and read.duplicates.tolist() == list(range(len(lines) + 1, len(lines) + 6))
+    assert azacc.read_plots(path, scene.names).duplicates is None
+    assert main(["estimate", str(doubled)]) == 0
+    assert "exact duplicate plots dropped: 5" in capsys.readouterr().out
+    repeated = tmp_path / "repeated.csv"
+    repeated.write_text(lines[0] + ",range_m\n" + "\n".join(line + ",1" for line in lines[1:]) + "\n")
+    with pytest.raises(azacc.PlotFileError, match=r"column 'range_m' appears twice \(columns 3 and 6\)"):
+        azacc.read_plots(repeated, scene.names)
+    odd = tmp_path / "odd.csv"
+    cells = lines[1].split(",")
+    cells[2] = "1_000"
+    odd.write_text("\n".join([lines[0], ",".join(cells), *lines[2:]]) + "\n")
+    with pytest.raises(azacc.PlotFileError, match=r"row 2: column 'range_m' is not a number: '1_000'"):
+        azacc.read_plots(odd, scene.names)
+
+
+def test_slant_ranges_read_as_ground_ranges_warn(scene):
+    scene30 = scene.replace(height=np.full(4, 0.03))
+    tracks = [
+        azacc.Track.straight([50.0 + 30 * i, 100.0 + 25 * i], [0.2, 0.1 - 0.03 * i], 400.0) for i in range(6)
+    ]
+    plots, _ = azacc.simulate(
+        jax.random.key(2), scene30, tracks, np.radians([0.1, -0.05, 0.08, 0.02]), altitude=9.144
+    )
+    good = azacc.estimate_biases(plots, scene30)
+    assert good.warnings == ()
+    import dataclasses
+
+    bad = azacc.estimate_biases(dataclasses.replace(plots, altitude=None), scene30)
+    assert bad.warnings and "slant ranges read as ground ranges" in bad.warnings[0]
+
+
+def test_sensitivities_over_a_radar_site_is_a_clear_error(scene, capsys):
+    region = np.array([[0.0, 0.0], [100.0, 100.0], [150.0, 250.0]])  # (0, 0) is radar A
+    with pytest.raises(ValueError, match=r"infinite at 1 of its points \(\(0, 0\) km, on radar 'A'\)"):
+        azacc.sensitivities(scene, region)
+
+
+def test_bad_sweeps_and_validations_are_errors_not_nan(scene):
+    region = np.array([[100.0, 100.0], [150.0, 250.0]])
+    with pytest.raises(ValueError, match=r"value 0 of 'n' is 0; it must be > 0"):
+        azacc.sweep(scene, region, "n", "C", [0.0, -1.0])
+    with pytest.raises(ValueError, match=r"trials must be an integer ≥ 2"):
+        azacc.validate(scene, [[100.0, 100.0]], key=jax.random.key(0), trials=0)
+
+
+def test_failure_reasons_survive(scene):
+    result = azacc.optimise_zone(scene, (-100, 300, -100, 500), starts=4, max_steps=2)
+    assert len(result.reasons) == 4 and all(isinstance(r, str) and r for r in result.reasons)
+    assert any(r.startswith("not converged within max_steps") for r in result.reasons)
+    assert math.isfinite(result.value)

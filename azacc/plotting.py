@@ -40,6 +40,7 @@ def plot_map(
     title: str | None = None,
     levels: int = 20,
     upper_percentile: float = 90.0,
+    vmax: float | None = None,
     label: str | None = None,
     plane=None,
     ax: Axes | None = None,
@@ -58,7 +59,9 @@ def plot_map(
       kinds are drawn in their display unit: m, ppm, ms).
     - `title`: the axes title (default: the criterion's name).
     - `levels`: number of colour levels.
-    - `upper_percentile`: percentile of the finite values at the top of the colour scale.
+    - `upper_percentile`: percentile of the finite values at the top of the colour scale
+      (higher values share the top colour; the colour bar says so).
+    - `vmax`: the top of the colour scale in the display unit, instead of the percentile.
     - `label`: the quantity's name on the colour bar (default: the criterion's).
     - `plane`: a `TangentPlane` (geodetic scenarios): draws a latitude/longitude graticule over
       the km axes (`draw_graticule`).
@@ -79,7 +82,18 @@ def plot_map(
     if not finite.any():
         raise ValueError("the criterion is infinite over the whole map (degenerate geometry)")
     low = values[finite].min()
-    high = max(np.percentile(values[finite], upper_percentile), low * (1 + 1e-6))
+    top = values[finite].max()
+    if vmax is not None:
+        if not (np.isfinite(vmax) and vmax > low):
+            raise ValueError(
+                f"vmax must be a number above the map's minimum {low:.4g} {display_unit(grid.kind, unit)}"
+            )
+        high, clipped = vmax, f"clipped at {vmax:.4g}"
+    else:
+        high = np.percentile(values[finite], upper_percentile)
+        clipped = f"clipped at its {upper_percentile:g}th percentile"
+    flat = high <= low * (1 + 1e-6) or top <= low * (1 + 1e-9)
+    high = max(high, low * (1 + 1e-6) + 1e-300)
     ax.set_facecolor("0.75")
     contours = ax.contourf(
         grid.x,
@@ -90,8 +104,13 @@ def plot_map(
         extend="max",
     )
     ticks = [t for t in MaxNLocator(7).tick_values(low, high) if low <= t <= high]
+    if flat or len({f"{t:.4g}" for t in ticks}) < len(ticks):
+        ticks = [low]  # a (nearly) constant map: one tick, not seven equal labels
     cbar = fig.colorbar(contours, ax=ax, shrink=0.85, ticks=ticks, format=FormatStrFormatter("%.4g"))
-    cbar.set_label(f"{label or criterion_label(name, grid.kind)}, {unit}")
+    text = f"{label or criterion_label(name, grid.kind)}, {unit}"
+    if top > high and not flat:
+        text += f" (scale {clipped}; max {top:.4g})"
+    cbar.set_label(text)
     ax.plot(grid.positions[:, 0], grid.positions[:, 1], "^", color="red", mec="black", ms=9, label="radar")
     span = max(grid.x[-1] - grid.x[0], grid.y[-1] - grid.y[0])
     for k, ((px, py), radar_name) in enumerate(zip(grid.positions, grid.names)):
@@ -108,13 +127,18 @@ def plot_map(
             bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
         )
     bx, by, _ = grid.best(radar)
-    ax.plot([bx], [by], "*", color="white", mec="black", ms=16, label="best point")
+    if not flat:  # on a constant map the "best" point is rounding noise
+        # Drawn above everything and unclipped, so that a best point on the map's edge shows whole.
+        ax.plot(
+            [bx], [by], "*", color="white", mec="black", ms=16, label="best point", clip_on=False, zorder=5
+        )
     handles, _labels = ax.get_legend_handles_labels()
     few = None if grid.visible is None else grid.visible < 2
     if few is not None and few.any():
         ax.contourf(grid.x, grid.y, few.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"])
         handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label="seen by < 2 radars"))
-    if not (finite | (few if few is not None else False)).all():
+    # A legend entry for infinite points only where they cover enough of the map to be seen.
+    if np.mean(~(finite | (few if few is not None else False))) > 1e-3:
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))
     ax.legend(
         handles=handles,

@@ -122,7 +122,7 @@ def test_bad_scenario_file_one_line_exit_2(tmp_path, capsys, case):
         (["--region", "10", "0", "0", "10"], "xmin must be below xmax"),
         (["--step", "0"], "--step must be a positive number"),
         (["--step", "1000"], "leaves fewer than two grid lines"),
-        (["--out", "map.jpg"], "--out must name a .png file"),
+        (["--out", "map.jpg"], "--out must name a .png, .svg or .pdf file"),
         (["--save-grid", "g.csv"], "--save-grid must end in .npz or .nc"),
     ],
 )

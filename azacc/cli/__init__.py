@@ -1,0 +1,68 @@
+"""The `azacc` command line, one module per command. It sits at the edge: it imports the core,
+never the reverse."""
+
+import argparse
+import sys
+
+from . import design, estimate, simulate
+from . import map as map_command
+from .common import CLIError
+
+__all__ = ["CLIError", "main"]
+
+
+def parser() -> argparse.ArgumentParser:
+    """The `azacc` argument parser, every subcommand's options included."""
+    from importlib.metadata import version
+
+    root = argparse.ArgumentParser(
+        prog="azacc",
+        description="Accuracy of radar bias estimation: where, and how well, radar biases can be "
+        "estimated (after D. A. Bedin).",
+    )
+    root.add_argument("--version", action="version", version=f"azacc {version('azacc')}")
+    sub = root.add_subparsers(dest="command", metavar="COMMAND")
+    map_command.add_parser(sub)
+    sub.add_parser("scenarios", help="list the built-in scenarios")
+    design.add_parser(sub)
+    simulate.add_parser(sub)
+    estimate.add_parser(sub)
+    return root
+
+
+def run_scenarios(args) -> int:
+    from .. import scenarios
+
+    for name in scenarios.names():
+        s = scenarios.builtin(name)
+        print(f"{name}: {s.scene.num_radars} radars ({', '.join(s.scene.names)}) — {s.description}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    root = parser()
+    args = root.parse_args(argv)
+    if args.command is None:
+        root.print_help()
+        return 2
+    import os
+
+    try:
+        commands = {
+            "map": map_command.run_map,
+            "scenarios": run_scenarios,
+            "optimise": design.run_optimise,
+            "sensitivities": design.run_sensitivities,
+            "simulate": simulate.run_simulate,
+            "estimate": estimate.run_estimate,
+        }
+        return commands[args.command](args)
+    except (CLIError, ValueError, OSError) as e:
+        # CLIError, ScenarioError, PlotFileError and the library's ValueErrors all say what to fix.
+        # AZACC_DEBUG=1 shows the traceback instead.
+        if os.environ.get("AZACC_DEBUG"):
+            raise
+        command = " ".join(filter(None, [args.command, getattr(args, "target", None)]))
+        message = f"{e.filename}: {e.strerror}" if isinstance(e, OSError) and e.filename else str(e)
+        print(f"azacc {command}: error: {message}", file=sys.stderr)
+        return 2

@@ -1,0 +1,302 @@
+"""What the commands share: scenarios and options parsed into the library's arguments, progress
+on a terminal, figures written, errors as one line (`CLIError`)."""
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+DEFAULT_SCENARIO = "novosibirsk"
+
+
+class CLIError(Exception):
+    """A user error: printed as one line, exit status 2."""
+
+
+def add_kind_options(p) -> None:
+    """--biases, --velocity and --no-reference: the registration model's options."""
+    p.add_argument(
+        "--biases",
+        metavar="KIND[,KIND...]",
+        help="bias kinds estimated together: azimuth, range, gain, time (default: [study] biases, else azimuth)",
+    )
+    p.add_argument(
+        "--velocity",
+        nargs=2,
+        type=float,
+        metavar=("VX", "VY"),
+        help='the aircraft\'s velocity, km/s (needed with the "time" kind)',
+    )
+    p.add_argument(
+        "--no-reference", action="store_true", help="ignore the scenario's [[reference]] sensor (ADS-B)"
+    )
+
+
+def kinds_of(args, scenario) -> tuple[str, ...]:
+    from .._biases import bias_kinds
+
+    try:
+        return bias_kinds(args.biases if args.biases is not None else scenario.biases)
+    except ValueError as e:
+        raise CLIError(f"--biases: {e}") from None
+
+
+def nice_step(width: float, height: float) -> float:
+    """1, 2 or 5 × 10^k km, giving about 500 grid lines along the longer side."""
+    raw = max(width, height) / 500
+    power = 10 ** np.floor(np.log10(raw))
+    return float(power * min((m for m in (1, 2, 5, 10) if m * power >= raw), default=10))
+
+
+# Grid lines along one axis beyond which a request is refused before anything is allocated.
+MAX_AXIS_LINES = 1_000_000
+
+
+def axis_lines(
+    lo: float, hi: float, step: float, name: str, region="--region", step_option="--step"
+) -> np.ndarray:
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        raise CLIError(
+            f"{region}: the bounds must be finite numbers of km, got {name}min {lo:g}, {name}max {hi:g}"
+        )
+    if lo >= hi:
+        raise CLIError(f"{region}: {name}min must be below {name}max, got {lo:g} and {hi:g}")
+    if not (np.isfinite(step) and step > 0):
+        raise CLIError(f"{step_option} must be a positive number of km, got {step:g}")
+    count = int(np.floor((hi - lo) / step + 1e-9)) + 1
+    if count < 2:
+        raise CLIError(f"{step_option} {step:g} km leaves fewer than two grid lines along {name}")
+    if count > MAX_AXIS_LINES:
+        raise CLIError(
+            f"{step_option} {step:g} km gives {count:,} grid lines along {name} ({hi - lo:g} km): "
+            f"at most {MAX_AXIS_LINES:,}; use a coarser {step_option} or a smaller {region}"
+        )
+    return lo + step * np.arange(count)
+
+
+def load_scenario_arg(path: str | None):
+    """A scenario file, or a built-in scenario by name (`azacc scenarios` lists them)."""
+    from .. import scenarios
+    from .._scenario import read_scenario
+
+    if path is None:
+        return scenarios.builtin(DEFAULT_SCENARIO)
+    if not Path(path).exists() and path in scenarios.names():
+        return scenarios.builtin(path)
+    return read_scenario(path)
+
+
+def radar_of(criterion: str, names: tuple[str, ...]) -> str | None:
+    if criterion == "J":
+        return None
+    if criterion.startswith("J_k="):
+        name = criterion.removeprefix("J_k=")
+        if name not in names:
+            raise CLIError(f"--criterion: unknown radar {name!r}; the scenario has {', '.join(names)}")
+        return name
+    raise CLIError(f"--criterion must be J or J_k=NAME, got {criterion!r}")
+
+
+def criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...]) -> tuple[str | None, str]:
+    """(radar or None, kind) of --criterion J[:KIND] or J_k[:KIND]=NAME."""
+    head, sep, name = criterion.partition("=")
+    base, colon, kind = head.partition(":")
+    if base not in ("J", "J_k") or (base == "J") == bool(sep) or (colon and not kind):
+        raise CLIError(f"--criterion must be J[:KIND] or J_k[:KIND]=NAME, got {criterion!r}")
+    kind = kind or kinds[0]
+    if kind not in kinds:
+        raise CLIError(f"--criterion: kind {kind!r} is not among --biases ({', '.join(kinds)})")
+    return (radar_of(f"J_k={name}", names) if sep else None), kind
+
+
+class Progress:
+    """Progress of a long command on stderr, with the time left when the work's fraction is known.
+
+    On a terminal one line is rewritten in place; elsewhere (a log, CI) a line is written at
+    most every `every` seconds, and nothing for work that ends sooner.
+    """
+
+    def __init__(self, describe, fraction=None, every: float = 10.0):
+        self.describe = describe
+        self.fraction = fraction
+        self.every = every
+        self.start = time.perf_counter()
+        self.last = self.start
+        self.shown = False
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, *state) -> None:
+        now = time.perf_counter()
+        text = self.describe(*state)
+        f = None if self.fraction is None else self.fraction(*state)
+        if f is not None and 0 < f < 1 and now - self.start > 1:
+            text += f", about {_duration((now - self.start) * (1 - f) / f)} left"
+        if self.tty:
+            print(f"\r  {text}\033[K", end="", file=sys.stderr, flush=True)
+            self.shown = True
+        elif now - self.last >= self.every:
+            print(f"  {text}", file=sys.stderr, flush=True)
+            self.last = now
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.shown:
+            print(file=sys.stderr)
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 90:
+        return f"{seconds:.0f} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def grid_progress():
+    return Progress(
+        lambda done, total: f"evaluated {done:,} of {total:,} points ({100 * done / total:.0f} %)",
+        lambda done, total: done / total,
+    )
+
+
+def step_progress():
+    return Progress(
+        lambda steps, total, best: f"step {steps} of at most {total}: best objective {best:.6g} × floor",
+        lambda steps, total, best: steps / total,
+    )
+
+
+def fit_progress():
+    return Progress(lambda stage, step, cost: f"fitting, {stage}, step {step}: χ² = {cost:.6g}")
+
+
+def format_value(value: float, unit: str) -> str:
+    return f"{value:.4g} {unit}"
+
+
+def altitude_km(flight_level: float | None) -> float | None:
+    """--flight-level (hundreds of feet) in km, or None."""
+    if flight_level is None:
+        return None
+    if not (np.isfinite(flight_level) and flight_level >= 0):
+        raise CLIError(f"--flight-level must be ≥ 0, got {flight_level:g}")
+    return flight_level * 100 * 0.3048 / 1000
+
+
+def setup_x64():
+    import jax
+
+    # J varies by a few per cent across a map and the design objectives by less: float64 keeps
+    # every digit (float32's error bound is in the README).
+    jax.config.update("jax_enable_x64", True)
+    compilation_cache(jax)
+    import matplotlib
+
+    matplotlib.use("Agg")  # files only, never a window
+
+
+def compilation_cache(jax) -> None:
+    """JAX's persistent compilation cache for the command line: the second run of a command
+    skips XLA compilation. In $AZACC_COMPILATION_CACHE (a directory; "0" switches it off), else
+    in the user's cache directory ($XDG_CACHE_HOME or ~/.cache)/azacc/jax."""
+    import os
+
+    where = os.environ.get("AZACC_COMPILATION_CACHE")
+    if where == "0":
+        return
+    if where is None:
+        where = str(Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "azacc" / "jax")
+    try:
+        Path(where).mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return  # a read-only home: run without the cache
+    jax.config.update("jax_compilation_cache_dir", where)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+
+
+def pick(option, study: dict, key: str, default=None):
+    return option if option is not None else study.get(key, default)
+
+
+def parse_box(values, name: str) -> tuple[float, float, float, float]:
+    from .._constraints import check_bounds
+
+    try:
+        return tuple(float(v) for v in check_bounds(values, name))
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+
+
+def default_box(scenario) -> tuple[float, float, float, float]:
+    """The [map] region, else the radars' extent padded by a quarter (at least 50 km), rounded."""
+    if "region" in scenario.map:
+        return tuple(float(v) for v in scenario.map["region"])
+    pos = np.asarray(scenario.scene.positions)
+    lo, hi = pos.min(0), pos.max(0)
+    pad = max(50.0, 0.25 * float(np.max(hi - lo)))
+    lo, hi = np.floor((lo - pad) / 10) * 10, np.ceil((hi + pad) / 10) * 10
+    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+
+
+def study_criterion(args, scenario) -> str | None:
+    return radar_of(pick(args.criterion, scenario.study, "criterion", "J"), scenario.scene.names)
+
+
+def region_axes(args, scenario, default_box):
+    box = parse_box(pick(args.region, scenario.study, "region", default_box), "--region")
+    step = pick(
+        args.region_step, scenario.study, "region_step_km", max(box[1] - box[0], box[3] - box[2]) / 50
+    )
+    if not (np.isfinite(step) and step > 0):
+        raise CLIError(f"--region-step must be a positive number of km, got {step:g}")
+    x = axis_lines(box[0], box[1], step, "x", step_option="--region-step")
+    y = axis_lines(box[2], box[3], step, "y", step_option="--region-step")
+    from .._memory import check_memory
+
+    try:  # the objective and its gradient hold a few dozen numbers per point and radar
+        check_memory(
+            x.size * y.size * scenario.scene.num_radars * 8 * 48,
+            f"a region of {x.size:,} × {y.size:,} points",
+            "use a coarser --region-step or a smaller --region",
+        )
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+    return box, np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)
+
+
+def count_option(value, name: str) -> int:
+    if value < 1:
+        raise CLIError(f"{name} must be at least 1, got {value}")
+    return int(value)
+
+
+def seed_key(seed):
+    import jax
+
+    return None if seed is None else jax.random.key(seed)
+
+
+def save_figure(fig, path: Path, option: str) -> None:
+    import matplotlib.pyplot as plt
+
+    try:
+        fig.savefig(path, dpi=120)
+    except OSError as e:
+        raise CLIError(f"{option}: cannot write {path}: {e.strerror}") from None
+    finally:
+        plt.close(fig)
+
+
+FIGURE_FORMATS = (".png", ".svg", ".pdf")
+
+
+def figure_path(path: str) -> Path:
+    """--out as a path, its format one matplotlib writes (PNG, or SVG/PDF for print and editing)."""
+    out = Path(path)
+    if out.suffix.lower() not in FIGURE_FORMATS:
+        raise CLIError(f"--out must name a .png, .svg or .pdf file, got {out}")
+    return out

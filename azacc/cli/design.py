@@ -1,0 +1,328 @@
+"""`azacc optimise zone|sites` and `azacc sensitivities`: the design commands."""
+
+import numpy as np
+
+from .common import (
+    CLIError,
+    axis_lines,
+    count_option,
+    default_box,
+    figure_path,
+    format_value,
+    load_scenario_arg,
+    parse_box,
+    pick,
+    region_axes,
+    save_figure,
+    seed_key,
+    setup_x64,
+    step_progress,
+    study_criterion,
+)
+
+
+def add_parser(sub) -> None:
+    """Add this command's options to the `azacc` parser."""
+    from .._units import ANGLE_UNITS
+
+    opt = sub.add_parser(
+        "optimise",
+        help="optimise observation zones or radar sites",
+        description="Gradient-based design with many starts (BFGS, optimistix).",
+    )
+    osub = opt.add_subparsers(dest="target", metavar="TARGET")
+    zone = osub.add_parser(
+        "zone",
+        help="the point of a box where J (or J_k) is smallest",
+        description="Find where J, or one radar's J_k, is smallest inside a box.",
+    )
+    sites = osub.add_parser(
+        "sites",
+        help="move radars so that J over a region is smallest",
+        description="Move the movable radars inside a box to minimise the mean or "
+        "worst-case J over a region of interest. To site a new radar, add it to "
+        "the scenario file and name it in --movable.",
+    )
+    sens = sub.add_parser(
+        "sensitivities",
+        help="which radar upgrade lowers J over a region most",
+        description="Derivatives of the mean or worst-case J over a region with "
+        "respect to every radar's σ_range, σ_azimuth, n and position.",
+    )
+    for p in (zone, sites, sens):
+        p.add_argument(
+            "--scenario",
+            metavar="FILE.toml",
+            help="scenario file, or a built-in scenario's name (default: novosibirsk)",
+        )
+        p.add_argument(
+            "--criterion", metavar="J|J_k=NAME", help="J (default) or J_k=NAME; or [study] criterion"
+        )
+        p.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
+    for p in (zone, sites):
+        p.add_argument(
+            "--bounds",
+            nargs=4,
+            type=float,
+            metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+            help="box the zone or sites must lie in, km (default: [study] bounds)",
+        )
+        p.add_argument(
+            "--starts",
+            type=int,
+            metavar="N",
+            help="number of starts (default: [study] starts, else 16 for a zone, 32 for sites)",
+        )
+        p.add_argument(
+            "--max-steps",
+            type=int,
+            metavar="N",
+            help="BFGS steps per start (default: [study] max_steps, else 100 for a zone, 200 for sites)",
+        )
+        p.add_argument(
+            "--seed", type=int, help="random starts from this seed (default: deterministic Halton starts)"
+        )
+    for p in (sites, sens):
+        p.add_argument(
+            "--region",
+            nargs=4,
+            type=float,
+            metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+            help="region of interest, km (default: [study] region)",
+        )
+        p.add_argument(
+            "--region-step",
+            type=float,
+            metavar="KM",
+            help="grid spacing of the region, km (default: [study] region_step_km, or 1/50 of the region)",
+        )
+        p.add_argument(
+            "--aggregate", choices=["mean", "max"], help="mean (default) or worst-case J over the region"
+        )
+    zone.add_argument(
+        "--out",
+        metavar="FILE",
+        default="azacc_zone.png",
+        help="figure to write: .png, .svg or .pdf (default: %(default)s)",
+    )
+    sites.add_argument(
+        "--out",
+        metavar="FILE",
+        default="azacc_sites.png",
+        help="figure to write: .png, .svg or .pdf (default: %(default)s)",
+    )
+    sites.add_argument(
+        "--movable", nargs="+", metavar="NAME", help="radars that may move (default: [study] movable)"
+    )
+    sites.add_argument(
+        "--min-separation",
+        type=float,
+        metavar="KM",
+        help="least distance from a moved radar to any other, km",
+    )
+    sites.add_argument(
+        "--allowed-polygon",
+        nargs="+",
+        type=float,
+        metavar="X Y",
+        help="vertices x1 y1 x2 y2 ... (km) of a polygon the moved radars must stay in",
+    )
+
+
+def run_zone(args) -> int:
+    setup_x64()
+    from .._criteria import background, background_k
+    from .._design import optimise_zone
+    from .._grid import evaluate_grid
+    from .._units import from_rad
+    from ..plotting import criterion_label, plot_convergence, plot_design
+
+    scenario = load_scenario_arg(args.scenario)
+    scene, study = scenario.scene, scenario.study
+    radar = study_criterion(args, scenario)
+    bounds = parse_box(pick(args.bounds, study, "bounds", default_box(scenario)), "--bounds")
+    starts = count_option(pick(args.starts, study, "starts", 16), "--starts")
+    max_steps = count_option(pick(args.max_steps, study, "max_steps", 100), "--max-steps")
+    out = figure_path(args.out)
+    with step_progress() as progress:
+        result = optimise_zone(
+            scene,
+            bounds,
+            radar,
+            starts=starts,
+            key=seed_key(args.seed),
+            max_steps=max_steps,
+            progress=progress,
+        )
+    label = criterion_label(radar)
+    unit = args.unit
+    floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
+    step = max(bounds[1] - bounds[0], bounds[3] - bounds[2]) / 300
+    grid = evaluate_grid(
+        scene,
+        axis_lines(bounds[0], bounds[1], step, "x"),
+        axis_lines(bounds[2], bounds[3], step, "y"),
+        per_radar=radar is not None,
+    )
+    fig = plot_design(
+        grid,
+        unit=unit,
+        radar=radar,
+        zone_points=result.points,
+        title=f"Best zone for {label}, {scenario.name}",
+    )
+    fig.axes[0].plot(*result.point, "*", color="yellow", mec="black", ms=20, zorder=5)
+    save_figure(fig, out, "--out")
+    conv = out.with_name(out.stem + "_convergence.png")
+    save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
+    x, y = result.point
+    print(
+        f"{scenario.name}: best zone for {label} in x {bounds[0]:g}..{bounds[1]:g} km, y {bounds[2]:g}..{bounds[3]:g} km "
+        f"({starts} starts, converged {int(result.successes.sum())}/{starts}, {result.seconds:.2f} s)"
+    )
+    print(
+        f"  best point: ({x:.1f}, {y:.1f}) km, {label} = {format_value(from_rad(result.value, unit), unit)} "
+        f"({100 * (result.value / floor - 1):.2f} % above the floor {format_value(from_rad(floor, unit), unit)}; "
+        f"{result.steps} steps, {'converged' if result.success else 'NOT converged'})"
+    )
+    print(f"  map written to {out}, convergence to {conv}")
+    return 0
+
+
+def run_sites(args) -> int:
+    setup_x64()
+    from .._design import optimise_sites, site_landscape
+    from .._grid import GridMap, evaluate_grid
+    from .._units import from_rad
+    from ..plotting import criterion_label, plot_convergence, plot_design
+
+    scenario = load_scenario_arg(args.scenario)
+    scene, study = scenario.scene, scenario.study
+    radar = study_criterion(args, scenario)
+    movable = pick(args.movable, study, "movable", [])
+    if not movable:
+        raise CLIError(
+            "nothing is movable: name the radars that may move with --movable NAME (or [study] movable)"
+        )
+    for name in movable:
+        if name not in scene.names:
+            raise CLIError(f"--movable: unknown radar {name!r}; the scenario has {', '.join(scene.names)}")
+    default = default_box(scenario)
+    bounds = parse_box(pick(args.bounds, study, "bounds", default), "--bounds")
+    region_box, region = region_axes(args, scenario, default)
+    aggregate = pick(args.aggregate, study, "aggregate", "mean")
+    min_sep = float(pick(args.min_separation, study, "min_separation_km", 0.0))
+    if not (np.isfinite(min_sep) and min_sep >= 0):
+        raise CLIError(f"--min-separation must be a distance ≥ 0 km, got {min_sep:g}")
+    polygon = pick(args.allowed_polygon, study, "allowed_polygon")
+    if polygon is not None:
+        polygon = np.asarray(polygon, dtype=float).reshape(-1, 2) if len(np.ravel(polygon)) % 2 == 0 else None
+        if polygon is None or len(polygon) < 3:
+            raise CLIError("--allowed-polygon needs at least three vertices given as x y pairs (km)")
+    starts = count_option(pick(args.starts, study, "starts", 32), "--starts")
+    max_steps = count_option(pick(args.max_steps, study, "max_steps", 200), "--max-steps")
+    out = figure_path(args.out)
+    with step_progress() as progress:
+        result = optimise_sites(
+            scene,
+            movable,
+            bounds,
+            region,
+            aggregate=aggregate,
+            radar=radar,
+            min_separation=min_sep,
+            allowed=polygon,
+            starts=starts,
+            key=seed_key(args.seed),
+            max_steps=max_steps,
+            progress=progress,
+        )
+    unit = args.unit
+    label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {criterion_label(radar)}"
+    old = np.asarray(scene.positions)[list(result.movable)]
+    new = np.asarray(result.scene.positions)[list(result.movable)]
+    extent = (
+        min(bounds[0], region_box[0]),
+        max(bounds[1], region_box[1]),
+        min(bounds[2], region_box[2]),
+        max(bounds[3], region_box[3]),
+    )
+    if len(result.movable) == 1:
+        # One movable radar: the map shows the objective itself against that radar's site.
+        xs, ys = np.linspace(bounds[0], bounds[1], 81), np.linspace(bounds[2], bounds[3], 81)
+        values = site_landscape(scene, result.movable[0], xs, ys, region, aggregate=aggregate, radar=radar)
+        grid = GridMap(xs, ys, values, None, result.scene.names, np.asarray(result.scene.positions))
+        map_label = f"{label} over the region vs site of {scene.names[result.movable[0]]}"
+        map_radar = None
+    else:
+        step = max(extent[1] - extent[0], extent[3] - extent[2]) / 300
+        grid = evaluate_grid(
+            result.scene,
+            axis_lines(extent[0], extent[1], step, "x"),
+            axis_lines(extent[2], extent[3], step, "y"),
+            per_radar=radar is not None,
+        )
+        map_label, map_radar = None, radar
+    fig = plot_design(
+        grid,
+        unit=unit,
+        radar=map_radar,
+        label=map_label,
+        old_sites=old,
+        new_sites=new,
+        region_box=region_box,
+        bounds=bounds,
+        polygon=polygon,
+        title=f"Sites for {label}, {scenario.name}",
+    )
+    save_figure(fig, out, "--out")
+    conv = out.with_name(out.stem + "_convergence.png")
+    save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
+
+    print(
+        f"{scenario.name}: sites for {label} over x {region_box[0]:g}..{region_box[1]:g} km, "
+        f"y {region_box[2]:g}..{region_box[3]:g} km ({len(region):,} points); {starts} starts"
+    )
+    print(f"  {'radar':<8}{'from (x, y) km':>20}{'to (x, y) km':>22}{'moved':>11}")
+    for k, (a, b) in zip(result.movable, zip(old, new)):
+        print(
+            f"  {scene.names[k]:<8}{f'({a[0]:.1f}, {a[1]:.1f})':>20}{f'({b[0]:.1f}, {b[1]:.1f})':>22}"
+            f"{np.hypot(*(b - a)):>8.1f} km"
+        )
+    if np.isfinite(result.initial_value):
+        change = f"({100 * (result.value / result.initial_value - 1):+.2f} %)"
+    else:
+        change = "(at the initial sites a radar stands on a region point or the geometry is degenerate)"
+    print(
+        f"  {label}: {format_value(from_rad(result.initial_value, unit), unit)} -> "
+        f"{format_value(from_rad(result.value, unit), unit)} {change}"
+    )
+    print(
+        f"  starts converged {int(result.successes.sum())}/{starts}, feasible {int(result.feasible.sum())}/{starts}; "
+        f"reported start {'converged' if result.success else 'did NOT converge'}; {result.seconds:.2f} s"
+    )
+    print(f"  map written to {out}, convergence to {conv}")
+    return 0
+
+
+def run_sensitivities(args) -> int:
+    setup_x64()
+    from .._sensitivity import sensitivities
+
+    scenario = load_scenario_arg(args.scenario)
+    radar = study_criterion(args, scenario)
+    region_box, region = region_axes(args, scenario, default_box(scenario))
+    aggregate = pick(args.aggregate, scenario.study, "aggregate", "mean")
+    result = sensitivities(scenario.scene, region, aggregate=aggregate, radar=radar)
+    print(
+        f"{scenario.name}: region x {region_box[0]:g}..{region_box[1]:g} km, y {region_box[2]:g}..{region_box[3]:g} km "
+        f"({len(region):,} points)"
+    )
+    print(result.table(args.unit))
+    return 0
+
+
+def run_optimise(args) -> int:
+    if args.target is None:
+        raise CLIError("say what to optimise: azacc optimise zone, or azacc optimise sites")
+    return {"zone": run_zone, "sites": run_sites}[args.target](args)

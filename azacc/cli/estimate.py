@@ -1,0 +1,154 @@
+"""`azacc estimate`: the radars' biases from a plot file."""
+
+import dataclasses
+
+import numpy as np
+
+from .common import (
+    CLIError,
+    altitude_km,
+    fit_progress,
+    kinds_of,
+    load_scenario_arg,
+    setup_x64,
+)
+
+
+def add_parser(sub) -> None:
+    """Add this command's options to the `azacc` parser."""
+
+    est = sub.add_parser(
+        "estimate",
+        help="estimate the radars' biases from a plot CSV file",
+        description="Estimate every radar's biases (azimuth; with --biases also range offset, range "
+        "gain and time offset) from plots by nonlinear least squares over straight legs (optimistix "
+        "Levenberg-Marquardt), with outlier gating.",
+    )
+    est.add_argument(
+        "plots",
+        metavar="PLOTS.csv",
+        help="plot file: time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]",
+    )
+    est.add_argument(
+        "--biases",
+        metavar="KIND[,KIND...]",
+        help="bias kinds to estimate: azimuth, range, gain, time (default: [study] biases, else azimuth)",
+    )
+    est.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file naming the radars (default: built-in Novosibirsk)",
+    )
+    est.add_argument(
+        "--json",
+        action="store_true",
+        help='print {"biases": {"NAME": {"bias_deg": ..., "std_deg": ..., "range_m": ..., "range_std_m": ...}}} '
+        "with the keys of the kinds estimated (gain_ppm, time_s …)",
+    )
+    est.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="the ranges are slant ranges of aircraft at this flight level (for files without an "
+        "altitude_m column)",
+    )
+    est.add_argument(
+        "--leg-duration",
+        type=float,
+        metavar="S",
+        help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)",
+    )
+    est.add_argument(
+        "--gate",
+        type=float,
+        default=1e-4,
+        metavar="P",
+        help="reject a plot whose residual a good plot would exceed with probability P (default: 1e-4)",
+    )
+
+
+def run_estimate(args) -> int:
+    import json
+    import math
+
+    setup_x64()
+    from .._estimate import estimate_biases
+    from .._plots import read_plots
+
+    scenario = load_scenario_arg(args.scenario)
+    scene = scenario.scene
+    if args.leg_duration is not None and not (np.isfinite(args.leg_duration) and args.leg_duration > 0):
+        raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
+    if not 0 < args.gate < 1:
+        raise CLIError(f"--gate must lie in (0, 1), got {args.gate:g}")
+    plots = read_plots(args.plots, scene.names)
+    altitude = altitude_km(args.flight_level)
+    if altitude is not None:
+        if plots.altitude is not None:
+            raise CLIError(f"{args.plots} has an altitude_m column: drop --flight-level (or the column)")
+        plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
+    kinds = kinds_of(args, scenario)
+    with fit_progress() as progress:
+        result = estimate_biases(
+            plots,
+            scene,
+            biases=kinds,
+            leg_duration=args.leg_duration,
+            gate_probability=args.gate,
+            progress=progress,
+        )
+    # Library units to the file format's: degrees, metres, ppm, seconds.
+    edge = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}
+    keys = {
+        "azimuth": ("bias_deg", "std_deg"),
+        "range": ("range_m", "range_std_m"),
+        "gain": ("gain_ppm", "gain_std_ppm"),
+        "time": ("time_s", "time_std_s"),
+    }
+    if args.json:
+        table = {n: {} for n in scene.names}
+        for kind in kinds:
+            for k, n in enumerate(scene.names):
+                table[n][keys[kind][0]] = edge[kind](float(result.value(kind)[k]))
+                table[n][keys[kind][1]] = edge[kind](float(result.std_of(kind)[k]))
+        rows = plots.row[result.outliers] if plots.row is not None else result.outliers
+        summary = {
+            "biases": table,
+            "kinds": list(kinds),
+            "chi2_per_dof": result.chi2 / max(result.dof, 1),
+            "outlier_rows": [int(r) for r in rows],
+            "duplicate_rows": [] if plots.duplicates is None else [int(r) for r in plots.duplicates],
+            "warnings": list(result.warnings),
+        }
+        print(json.dumps(summary))
+        return 0
+    counts = np.bincount(plots.radar, minlength=scene.num_radars)
+    print(
+        f"{scenario.name}: biases from {len(plots):,} plots of {len(plots.aircraft_ids)} aircraft "
+        f"({int(result.plot_leg.max()) + 1} straight legs)"
+    )
+    heads = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
+    print(
+        f"  {'radar':<8}"
+        + "".join(f"{heads[kind]:>12}{'± 1σ':>9}" for kind in kinds)
+        + f"{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}"
+    )
+    for k, name in enumerate(scene.names):
+        cells = "".join(
+            f"{edge[kind](result.value(kind)[k]):>+12.4f}{edge[kind](result.std_of(kind)[k]):>9.4f}"
+            for kind in kinds
+        )
+        print(f"  {name:<8}{cells}{counts[k]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")
+    rows = plots.row[result.outliers] if plots.row is not None else result.outliers
+    shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
+    print(f"  outliers rejected: {rows.size}" + (f" (rows {shown})" if rows.size else ""))
+    if plots.duplicates is not None:
+        shown = ", ".join(map(str, plots.duplicates[:10])) + (" …" if plots.duplicates.size > 10 else "")
+        print(f"  exact duplicate plots dropped: {plots.duplicates.size} (rows {shown})")
+    for warning in result.warnings:
+        print(f"  warning: {warning}")
+    print(
+        f"  χ²/dof = {result.chi2 / max(result.dof, 1):.3f} (RMS columns: normalised residuals, ≈ 1 when the σ's are right); "
+        f"{'converged' if result.converged else 'NOT converged'} in {result.steps} steps, {result.rounds} round(s)"
+    )
+    return 0

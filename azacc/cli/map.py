@@ -1,0 +1,290 @@
+"""`azacc map`: J or J_k of one kind over a region, a picture and a summary."""
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .common import (
+    CLIError,
+    add_kind_options,
+    altitude_km,
+    axis_lines,
+    count_option,
+    criterion_of,
+    default_box,
+    figure_path,
+    format_value,
+    grid_progress,
+    kinds_of,
+    load_scenario_arg,
+    nice_step,
+    save_figure,
+    setup_x64,
+)
+
+
+def add_parser(sub) -> None:
+    """Add this command's options to the `azacc` parser."""
+    from .._units import ANGLE_UNITS
+
+    m = sub.add_parser(
+        "map",
+        help="map J or J_k over a region and write a PNG",
+        description="Map J (or J_k of one radar) over a region, write a PNG and print a summary. "
+        "With no options: the paper's Fig. 2 (Novosibirsk scenario).",
+    )
+    m.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file, or a built-in scenario's name (default: novosibirsk)",
+    )
+    m.add_argument(
+        "--out",
+        metavar="FILE",
+        default="azacc_map.png",
+        help="figure to write: .png, .svg or .pdf (default: %(default)s)",
+    )
+    m.add_argument(
+        "--criterion",
+        default="J",
+        metavar="J[:KIND]|J_k[:KIND]=NAME",
+        help="J (all biases of a kind) or J_k=NAME (the bias of radar NAME); :KIND picks the kind "
+        "(default: the first of --biases), e.g. J:range or J_k:gain=A; default J",
+    )
+    m.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
+    m.add_argument(
+        "--region",
+        nargs=4,
+        type=float,
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+        help="map extent, km (default: the scenario's [map] region, else the radars' extent "
+        "padded; the built-in scenario's is the paper's -100 300 -100 500)",
+    )
+    m.add_argument(
+        "--step",
+        type=float,
+        metavar="KM",
+        help="grid spacing, km (default: [map] step_km, else about 1/500 of the extent)",
+    )
+    m.add_argument(
+        "--schedule",
+        choices=["balanced", "exact"],
+        default="balanced",
+        help="balanced: the closed form (8); exact: eq. (5) for the radars' real scan instants "
+        "(needs scan_period_s and window_s in the scenario)",
+    )
+    m.add_argument(
+        "--graticule",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="draw latitude/longitude lines on maps of geodetic scenarios (default: on)",
+    )
+    m.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="target flight level (hundreds of feet) for the radar horizon; default: no horizon limit",
+    )
+    m.add_argument(
+        "--save-grid",
+        metavar="FILE",
+        help="also write the numbers: FILE.npz (NumPy) or FILE.nc (NetCDF, xarray)",
+    )
+    m.add_argument(
+        "--vmax",
+        type=float,
+        metavar="VALUE",
+        help="top of the colour scale, in the criterion's unit (default: the 90th percentile; higher values "
+        "share the top colour)",
+    )
+    m.add_argument("--levels", type=int, default=20, metavar="N", help="colour levels (default: %(default)s)")
+    add_kind_options(m)
+
+
+def run_map(args) -> int:
+    setup_x64()
+    from .._biases import display_unit, to_display
+    from .._criteria import background, background_k
+    from .._grid import evaluate_grid
+    from .._units import from_rad
+    from ..plotting import criterion_label, plot_map
+
+    scenario = load_scenario_arg(args.scenario)
+    scene = scenario.scene
+    kinds = kinds_of(args, scenario)
+    radar, kind = criterion_of(args.criterion, scene.names, kinds)
+    reference = None if args.no_reference else scenario.reference
+    general = kinds != ("azimuth",) or reference is not None
+    xmin, xmax, ymin, ymax = args.region if args.region is not None else default_box(scenario)
+    step = (
+        args.step
+        if args.step is not None
+        else scenario.map.get("step_km", nice_step(xmax - xmin, ymax - ymin))
+    )
+    if not (np.isfinite(step) and step > 0):
+        raise CLIError(f"--step must be a positive number of km, got {step:g}")
+    x = axis_lines(xmin, xmax, step, "x")
+    y = axis_lines(ymin, ymax, step, "y")
+    out = figure_path(args.out)
+    if args.save_grid and Path(args.save_grid).suffix not in (".npz", ".nc"):
+        raise CLIError(f"--save-grid must end in .npz or .nc, got {args.save_grid}")
+
+    total = x.size * y.size
+    start = time.perf_counter()
+    altitude = altitude_km(args.flight_level)
+    scans = scenario.require_scans() if args.schedule == "exact" else None
+    with grid_progress() as progress:
+        grid = evaluate_grid(
+            scene,
+            x,
+            y,
+            per_radar=radar is not None or bool(args.save_grid),
+            altitude=altitude,
+            scans=scans,
+            progress=progress,
+            biases=kinds,
+            kind=kind,
+            velocity=args.velocity,
+            reference=reference,
+        )
+    elapsed = time.perf_counter() - start
+    values = grid.criterion(radar)
+    finite = np.isfinite(values)
+    if not finite.any():
+        if general:
+            from .._identifiability import identifiability
+
+            centre = [(xmin + xmax) / 2, (ymin + ymax) / 2]
+            velocity = args.velocity
+            report = identifiability(scene, [centre], kinds, velocity, reference, altitude=altitude)
+            if not report.identifiable:
+                raise CLIError(
+                    f"{', '.join(kinds)} cannot be estimated from one zone anywhere on this map: "
+                    + "; ".join(report.reasons)
+                )
+        raise CLIError(
+            "the criterion is infinite everywhere on this map: " + why_infinite(scene, grid, x, y, radar)
+        )
+    label = criterion_label(radar, kind)
+    unit = display_unit(kind, args.unit)
+    floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
+    bx, by, best = grid.best(radar)
+    iy, ix = np.unravel_index(np.argmax(np.where(finite, values, -np.inf)), values.shape)
+    worst = float(values[iy, ix])
+    zone = finite & (values <= 1.01 * best)
+
+    title = f"{label}, {scenario.name}: " + (
+        "real scan schedule, eq. (5)" if scans else "balanced schedules, eq. (8)"
+    )
+    if args.flight_level is not None:
+        title += f", FL{args.flight_level:g}"
+    graticule = args.graticule and scenario.plane is not None
+    save_figure(
+        plot_map(
+            grid,
+            radar,
+            unit=unit,
+            title=title,
+            plane=scenario.plane if graticule else None,
+            levels=count_option(args.levels, "--levels"),
+            vmax=args.vmax,
+        ),
+        out,
+        "--out",
+    )
+    if args.save_grid:
+        try:
+            grid.save(args.save_grid, unit=unit)
+        except OSError as e:
+            raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
+
+    print(
+        f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
+        f"step {step:g} km ({total:,} points, {elapsed:.2f} s)"
+    )
+    print(f"  min {label}: {format_value(to_display(kind, best, unit), unit)} at ({bx:g}, {by:g}) km")
+    print(f"  max {label}: {format_value(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
+    if general:
+        print(
+            f"  biases estimated together: {', '.join(kinds)}"
+            + (
+                f"; reference sensor: σ {1000 * reference.sigma_position:g} m, {reference.n:g} reports"
+                if reference
+                else ""
+            )
+        )
+    print(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
+    if scans is not None:
+        from ..plotting import plot_difference
+
+        closed_grid = evaluate_grid(scene, x, y, per_radar=radar is not None, altitude=altitude)
+        closed = closed_grid.criterion(radar)
+        both = finite & np.isfinite(closed)
+        diff = np.abs(values[both] / closed[both] - 1)
+        diff_out = out.with_name(out.stem + "_difference.png")
+        save_figure(
+            plot_difference(
+                grid,
+                closed_grid,
+                radar,
+                title=f"{label}, {scenario.name}: real schedule (5) against balanced (8)",
+            ),
+            diff_out,
+            "--out",
+        )
+        print(
+            f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
+            f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}"
+        )
+    if general:
+        pass  # the floor (8) is that of azimuth biases alone
+    elif grid.visible is None:
+        print(
+            f"  background floor: {format_value(from_rad(floor, unit), unit)} "
+            f"(min is {100 * (best / floor - 1):.2f} % above it)"
+        )
+    else:
+        print(
+            f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} (with coverage J counts "
+            "only the radars that see a point, so it may lie below)"
+        )
+    if grid.visible is not None:
+        few = grid.visible < 2
+        print(f"  seen by fewer than two radars (no estimate, hatched): {100 * few.mean():.1f} % of the map")
+        finite = finite | few
+    if not finite.all():
+        print(
+            f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
+            "or the radar does not see them), drawn grey"
+        )
+    print(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
+    return 0
+
+
+def why_infinite(scene, grid, x, y, radar) -> str:
+    """The likeliest reason a map is infinite everywhere, in the user's terms."""
+    pos = np.asarray(scene.positions, np.float64)
+    if grid.visible is not None:
+        seen = grid.visible if radar is None else None
+        if seen is not None and np.all(seen < 2):
+            return (
+                "no point of it is seen by two radars — the radars' coverage (max_range_km, min_range_km, "
+                "or the radar horizon at --flight-level) does not overlap over this region"
+            )
+        if radar is not None:
+            return f"radar {radar!r} sees none of it, or no other radar sees what it sees (its coverage)"
+    span = float(np.max(np.ptp(pos, axis=0)))
+    far = float(max(np.abs(x).max(), np.abs(y).max()))
+    if far > 1e150 or span > 1e150:
+        return f"its points or the radars lie {max(far, span):.3g} km from the origin, beyond the range of float64 sums"
+    if span > 40_000:
+        return (
+            f"the radars lie {span:.3g} km apart on the tangent plane, more than the Earth's circumference — "
+            "the plane's tangent point is far from the sites (give a [plane] table near them)"
+        )
+    centred = pos - pos.mean(0)
+    if np.linalg.matrix_rank(centred, tol=1e-9 * max(span, 1.0)) < 2:
+        return "the radars stand on one line, and every point of the region is collinear with them"
+    return "the radars and the region are degenerate (every point is on a radar or collinear with the radars)"

@@ -1,0 +1,243 @@
+"""`azacc simulate`: plots of random straight traffic, with every kind of bias, to CSV."""
+
+from pathlib import Path
+
+import numpy as np
+
+from .common import (
+    CLIError,
+    altitude_km,
+    default_box,
+    load_scenario_arg,
+    parse_box,
+    setup_x64,
+)
+
+
+def add_parser(sub) -> None:
+    """Add this command's options to the `azacc` parser."""
+
+    simp = sub.add_parser(
+        "simulate",
+        help="simulate radar plots of random straight traffic to a CSV file",
+        description="Simulate plots (eq. 1, rotating radars) of random straight tracks "
+        "through a region and write them as CSV (time_s, radar, range_m, azimuth_deg, "
+        "aircraft), with the truth beside it as JSON.",
+    )
+    simp.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file, or a built-in scenario's name (default: novosibirsk)",
+    )
+    simp.add_argument(
+        "--out", metavar="PLOTS.csv", default="azacc_plots.csv", help="CSV to write (default: %(default)s)"
+    )
+    simp.add_argument("--seed", type=int, default=0, help="random seed (default: 0); the run is reproducible")
+    simp.add_argument("--aircraft", type=int, default=10, help="number of aircraft (default: 10)")
+    simp.add_argument(
+        "--duration",
+        type=float,
+        default=600.0,
+        metavar="S",
+        help="flight time of each aircraft, s (default: 600)",
+    )
+    simp.add_argument(
+        "--speed", type=float, default=0.23, metavar="KM_S", help="ground speed, km/s (default: 0.23)"
+    )
+    simp.add_argument(
+        "--region",
+        nargs=4,
+        type=float,
+        metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
+        help="where tracks start, km (default: [study] region, else the map region)",
+    )
+    simp.add_argument(
+        "--scan-period",
+        type=float,
+        metavar="S",
+        help="scan period of every radar, s (default: the scenario's scan_period_s, else 5)",
+    )
+    simp.add_argument(
+        "--p-detect",
+        type=float,
+        help="detection probability of every radar (default: the scenario's p_detect, else 0.9)",
+    )
+    simp.add_argument(
+        "--max-range",
+        type=float,
+        metavar="KM",
+        help="instrumented range of every radar, km (default: the scenario's max_range_km, else unlimited)",
+    )
+    for option, meta, what in (
+        ("--bias", "NAME=DEG", "azimuth bias, degrees (others are drawn from N(0, 0.1°))"),
+        ("--range-bias", "NAME=M", "range offset, metres (others 0)"),
+        ("--gain", "NAME=PPM", "range gain, parts per million (others 0)"),
+        ("--time-bias", "NAME=S", "time-stamp offset, seconds: the radar stamps its plots S late (others 0)"),
+    ):
+        simp.add_argument(option, action="append", default=[], metavar=meta, help=f"true {what}; repeatable")
+    simp.add_argument(
+        "--outliers",
+        type=float,
+        default=0.0,
+        metavar="P",
+        help="probability that a plot is a gross error (default: 0)",
+    )
+    simp.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="aircraft flight level: the radars then measure slant ranges over the curved Earth, and "
+        "the CSV gets an altitude_m column (default: ground ranges on the plane)",
+    )
+
+
+def _true_biases(args, scene, key) -> dict:
+    """{kind: (M,)} library units from --bias, --range-bias, --gain, --time-bias (azimuth
+    biases not given are drawn from N(0, 0.1°))."""
+    import math
+
+    import jax
+
+    from .._biases import KINDS
+
+    values = {kind: np.zeros(scene.num_radars) for kind in KINDS}
+    values["azimuth"] = np.radians(0.1) * np.asarray(jax.random.normal(key, (scene.num_radars,)), np.float64)
+    for option, kind, items in (
+        ("--bias", "azimuth", args.bias),
+        ("--range-bias", "range", args.range_bias),
+        ("--gain", "gain", args.gain),
+        ("--time-bias", "time", args.time_bias),
+    ):
+        unit = {"azimuth": "degrees", "range": "metres", "gain": "ppm", "time": "seconds"}[kind]
+        for item in items:
+            name, sep, text = item.partition("=")
+            if not sep or name not in scene.names:
+                raise CLIError(
+                    f"{option} {item!r}: expected NAME=VALUE ({unit}) with NAME one of {', '.join(scene.names)}"
+                )
+            try:
+                value = float(text)
+            except ValueError:
+                raise CLIError(f"{option} {item!r}: {text!r} is not a number of {unit}") from None
+            if not math.isfinite(value):
+                raise CLIError(f"{option} {item!r}: the value must be a finite number of {unit}")
+            k = scene.index(name)
+            values[kind][k] = value if kind == "time" else KINDS[kind].from_display(value)
+            if kind == "azimuth":
+                values[kind][k] = math.radians(value)
+    return values
+
+
+def _sensors_of(args, scenario):
+    """The radars' scans: the scenario's, with --scan-period and --p-detect overriding."""
+    from .._sensors import Scans
+
+    scene = scenario.scene
+    base = scenario.sensors
+    period = args.scan_period if args.scan_period is not None else (5.0 if base is None else base.scan_period)
+    p_detect = args.p_detect if args.p_detect is not None else (0.9 if base is None else base.p_detect)
+    if base is None or args.scan_period is not None:
+        # Radars do not start their scans together: spread the phases over one period.
+        phase = np.asarray(period) * np.arange(scene.num_radars) / scene.num_radars
+    else:
+        phase = base.phase
+    try:
+        return Scans.make(scene, scan_period=period, phase=phase, p_detect=p_detect)
+    except ValueError as e:
+        raise CLIError(f"--scan-period/--p-detect: {e}") from None
+
+
+def run_simulate(args) -> int:
+    import json
+    import math
+
+    setup_x64()
+    import jax
+
+    from .._biases import KINDS
+    from .._simulate import simulate
+    from .._tracks import Track
+
+    scenario = load_scenario_arg(args.scenario)
+    scene = scenario.scene
+    if args.aircraft < 1:
+        raise CLIError(f"--aircraft must be at least 1, got {args.aircraft}")
+    for name, value in (("--duration", args.duration), ("--speed", args.speed)):
+        if not (np.isfinite(value) and value > 0):
+            raise CLIError(f"{name} must be a positive number, got {value:g}")
+    if args.max_range is not None:
+        if not args.max_range > 0:
+            raise CLIError(f"--max-range must be > 0 km, got {args.max_range:g}")
+        scene = scene.replace(max_range=np.full(scene.num_radars, args.max_range))
+    if not 0 <= args.outliers < 1:
+        raise CLIError(f"--outliers must lie in [0, 1), got {args.outliers:g}")
+    out = Path(args.out)
+    if out.suffix.lower() != ".csv":
+        raise CLIError(f"--out must name a .csv file, got {out}")
+    key = jax.random.key(args.seed)
+    k_bias, k_tracks, k_sim = jax.random.split(key, 3)
+    values = _true_biases(args, scene, k_bias)
+    box = parse_box(
+        args.region if args.region is not None else scenario.study.get("region", default_box(scenario)),
+        "--region",
+    )
+    draws = np.asarray(jax.random.uniform(k_tracks, (args.aircraft, 3)))
+    tracks = []
+    for u in draws:
+        start = np.array([box[0] + u[0] * (box[1] - box[0]), box[2] + u[1] * (box[3] - box[2])])
+        heading = 2 * math.pi * u[2]
+        tracks.append(
+            Track.straight(
+                start, args.speed * np.array([math.sin(heading), math.cos(heading)]), args.duration
+            )
+        )
+    sensors = _sensors_of(args, scenario)
+    altitude = altitude_km(args.flight_level)
+    plots, truth = simulate(
+        k_sim, scene, tracks, values, sensors, outlier_probability=args.outliers, altitude=altitude
+    )
+    counts = np.bincount(plots.radar, minlength=scene.num_radars)
+    shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]
+
+    def edge(kind, v):
+        return math.degrees(v) if kind == "azimuth" else (v if kind == "time" else KINDS[kind].to_display(v))
+
+    keys = {"azimuth": "azimuth_deg", "range": "range_m", "gain": "gain_ppm", "time": "time_s"}
+    try:
+        plots.to_csv(out)
+        truth_path = out.with_suffix(".truth.json")
+        truth_path.write_text(
+            json.dumps(
+                {
+                    "seed": args.seed,
+                    "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, values["azimuth"])},
+                    "biases": {
+                        n: {keys[kind]: float(edge(kind, values[kind][k])) for kind in KINDS}
+                        for k, n in enumerate(scene.names)
+                    },
+                    "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
+                    "outlier_rows": (np.flatnonzero(truth.outlier) + 2).tolist(),
+                    "tracks": [
+                        {"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
+                        for i, t in enumerate(tracks)
+                    ],
+                },
+                indent=1,
+            )
+        )
+    except OSError as e:
+        raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
+    print(
+        f"{scenario.name}: {len(plots):,} plots of {args.aircraft} aircraft over {args.duration:g} s (seed {args.seed})"
+    )
+    heads = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
+    print(f"  {'radar':<8}{'plots':>7}{'scan, s':>9}" + "".join(f"{'true ' + heads[k]:>17}" for k in shown))
+    for k, name in enumerate(scene.names):
+        print(
+            f"  {name:<8}{counts[k]:>7}{sensors.scan_period[k]:>9.3g}"
+            + "".join(f"{edge(kind, values[kind][k]):>+17.4f}" for kind in shown)
+        )
+    if args.outliers > 0:
+        print(f"  {int(truth.outlier.sum())} gross outliers")
+    print(f"  plots written to {out}, truth to {truth_path}")
+    return 0

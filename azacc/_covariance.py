@@ -77,17 +77,24 @@ def on_radar_r2(scene: Scene, k):
     return jax.lax.stop_gradient(tol * tol)
 
 
+def clip_far(v):
+    """Coordinates clipped to ±sqrt(max float) / 8 km, so that no squared range overflows.
+
+    A point that far (1.7e153 km in float64, 2.3e18 km in float32) is degenerate — every radar
+    sees it along one line — and stays so after the clip: its criteria are +inf, by the
+    singularity test, and never NaN; its gradients are finite. A clip costs nothing in the fused
+    kernels (a test and a select on the offsets cost 7× there).
+    """
+    limit = float(np.sqrt(np.finfo(v.dtype).max) / 8)
+    return jnp.clip(v, -limit, limit)
+
+
 def _offsets(scene: Scene, k, x, y):
     """Offsets of the points from radar k, the reciprocal squared range (safe), and 'on radar k'."""
-    dx = x - scene.positions[k, 0]
-    dy = y - scene.positions[k, 1]
-    # A point so far that r² overflows is degenerate (every radar sees it along one line): it
-    # counts as on the radar, its offsets zeroed before any product so that no inf · 0 makes a
-    # NaN, in J or in its gradient.
-    far = ~jnp.isfinite(jax.lax.stop_gradient(dx * dx + dy * dy))
-    dx, dy = jnp.where(far, 0, dx), jnp.where(far, 0, dy)
+    dx = clip_far(x) - scene.positions[k, 0]
+    dy = clip_far(y) - scene.positions[k, 1]
     r2 = dx * dx + dy * dy
-    at_radar = (r2 <= on_radar_r2(scene, k)) | far
+    at_radar = r2 <= on_radar_r2(scene, k)
     inv_r2 = 1 / jnp.where(at_radar, 1, r2)  # double-where: finite gradients elsewhere
     return dx, dy, inv_r2, at_radar
 
@@ -254,10 +261,8 @@ def closed_form_covariance(
     cover = Coverage(altitude, transition)
     kxx, kxy, kyy, at = _position_information(scene, x, y, cover)
     singular, det = _singular(kxx, kxy, kyy, at)
-    dx = x[:, None] - scene.positions[:, 0]
-    dy = y[:, None] - scene.positions[:, 1]
-    far = ~jnp.isfinite(jax.lax.stop_gradient(dx * dx + dy * dy))  # degenerate, as in _offsets
-    dx, dy = jnp.where(far, 0, dx), jnp.where(far, 0, dy)
+    dx = clip_far(x)[:, None] - scene.positions[:, 0]
+    dy = clip_far(y)[:, None] - scene.positions[:, 1]
     r2 = dx * dx + dy * dy
     on_radar = jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
     inv_r2 = 1 / jnp.where(r2 <= on_radar, 1, r2)

@@ -25,7 +25,7 @@ import jax
 import jax.numpy as jnp
 
 from ._biases import KINDS, bias_kinds
-from ._covariance import Coverage, as_points, closed_form_covariance, on_radar_r2, visibility
+from ._covariance import Coverage, as_points, clip_far, closed_form_covariance, on_radar_r2, visibility
 from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
 from ._sensors import Reference
@@ -55,12 +55,11 @@ def check_request(scene: Scene, biases, velocity, reference):
 
 def _frozen(scene: Scene, x, y):
     """Batched frozen geometry at flat points: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2), on-radar."""
+    x, y = clip_far(x), clip_far(y)  # no squared range overflows: far points are degenerate
     d = jnp.stack([x[:, None] - scene.positions[None, :, 0], y[:, None] - scene.positions[None, :, 1]], -1)
-    far = ~jnp.isfinite(jax.lax.stop_gradient(jnp.sum(d * d, -1)))  # r² overflows: degenerate, as in (8)
-    d = jnp.where(far[..., None], 0, d)
     r2 = jnp.sum(d * d, -1)
     on = jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
-    at_radar = (r2 <= on) | far
+    at_radar = r2 <= on
     r = jnp.sqrt(jnp.where(at_radar, 1, r2))
     e1 = d / r[..., None]
     e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)

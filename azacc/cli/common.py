@@ -173,6 +173,23 @@ def fit_progress():
     return Progress(lambda stage, step, cost: f"fitting, {stage}, step {step}: χ² = {cost:.6g}")
 
 
+def print_json(obj) -> None:
+    """One JSON document on stdout (non-finite numbers as null, so that any parser reads it)."""
+    import json
+    import math
+
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+
+    print(json.dumps(clean(obj)))
+
+
 def format_value(value: float, unit: str) -> str:
     return f"{value:.4g} {unit}"
 

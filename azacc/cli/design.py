@@ -12,6 +12,7 @@ from .common import (
     load_scenario_arg,
     parse_box,
     pick,
+    print_json,
     region_axes,
     save_figure,
     seed_key,
@@ -50,6 +51,9 @@ def add_parser(sub) -> None:
         "respect to every radar's σ_range, σ_azimuth, n and position.",
     )
     for p in (zone, sites, sens):
+        p.add_argument(
+            "--json", action="store_true", help="print the result as JSON (library units and the --unit)"
+        )
         p.add_argument(
             "--scenario",
             metavar="FILE.toml",
@@ -176,6 +180,26 @@ def run_zone(args) -> int:
     conv = out.with_name(out.stem + "_convergence.png")
     save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
     x, y = result.point
+    if args.json:
+        print_json(
+            {
+                "point_km": [float(x), float(y)],
+                "criterion": label,
+                "value_rad": float(result.value),
+                f"value_{unit}": float(from_rad(result.value, unit)),
+                "floor_rad": float(floor),
+                "converged": bool(result.success),
+                "steps": int(result.steps),
+                "starts": [
+                    {"point_km": [float(a), float(b)], "value_rad": float(v), "reason": r}
+                    for (a, b), v, r in zip(
+                        np.asarray(result.points), np.asarray(result.values), result.reasons
+                    )
+                ],
+                "figures": [str(out), str(conv)],
+            }
+        )
+        return 0
     print(
         f"{scenario.name}: best zone for {label} in x {bounds[0]:g}..{bounds[1]:g} km, y {bounds[2]:g}..{bounds[3]:g} km "
         f"({starts} starts, converged {int(result.successes.sum())}/{starts}, {result.seconds:.2f} s)"
@@ -279,6 +303,24 @@ def run_sites(args) -> int:
     conv = out.with_name(out.stem + "_convergence.png")
     save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
 
+    if args.json:
+        print_json(
+            {
+                "criterion": label,
+                "moved": {
+                    scene.names[k]: {"from_km": a.tolist(), "to_km": b.tolist()}
+                    for k, (a, b) in zip(result.movable, zip(old, new))
+                },
+                "initial_value_rad": float(result.initial_value),
+                "value_rad": float(result.value),
+                f"value_{unit}": float(from_rad(result.value, unit)),
+                "converged": bool(result.success),
+                "feasible_starts": int(result.feasible.sum()),
+                "reasons": list(result.reasons),
+                "figures": [str(out), str(conv)],
+            }
+        )
+        return 0
     print(
         f"{scenario.name}: sites for {label} over x {region_box[0]:g}..{region_box[1]:g} km, "
         f"y {region_box[2]:g}..{region_box[3]:g} km ({len(region):,} points); {starts} starts"
@@ -314,6 +356,29 @@ def run_sensitivities(args) -> int:
     region_box, region = region_axes(args, scenario, default_box(scenario))
     aggregate = pick(args.aggregate, scenario.study, "aggregate", "mean")
     result = sensitivities(scenario.scene, region, aggregate=aggregate, radar=radar)
+    if args.json:
+        g = result.gradient
+        what, who, pct = result.best_upgrade()
+        print_json(
+            {
+                "criterion": result.label,
+                "value_rad": float(result.value),
+                "per_radar": {
+                    name: {
+                        "d_value_d_sigma_range_rad_per_km": float(g.sigma_range[k]),
+                        "d_value_d_sigma_azimuth": float(g.sigma_azimuth[k]),
+                        "d_value_d_n_rad": float(g.n[k]),
+                        "d_value_d_position_rad_per_km": [float(v) for v in g.positions[k]],
+                        "halve_sigma_azimuth_rad": float(result.halve_sigma_azimuth[k]),
+                        "halve_sigma_range_rad": float(result.halve_sigma_range[k]),
+                        "double_n_rad": float(result.double_n[k]),
+                    }
+                    for k, name in enumerate(result.names)
+                },
+                "best_upgrade": {"change": what, "radar": who, "decrease_percent": pct},
+            }
+        )
+        return 0
     print(
         f"{scenario.name}: region x {region_box[0]:g}..{region_box[1]:g} km, y {region_box[2]:g}..{region_box[3]:g} km "
         f"({len(region):,} points)"

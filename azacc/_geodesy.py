@@ -25,13 +25,20 @@ class TangentPlane:
             raise ValueError(f"tangent point longitude must lie in [-180, 360] degrees, got {self.lon_deg}")
 
     @functools.cached_property
-    def _transformers(self):
-        from pyproj import CRS, Transformer
+    def crs(self):
+        """The plane as a pyproj `CRS` (PROJ's sterea at the tangent point, km)."""
+        from pyproj import CRS
 
-        plane = CRS.from_proj4(
+        return CRS.from_proj4(
             f"+proj=sterea +lat_0={self.lat_deg!r} +lon_0={self.lon_deg!r} +k=1 "
             "+x_0=0 +y_0=0 +ellps=WGS84 +units=km +no_defs"
         )
+
+    @functools.cached_property
+    def _transformers(self):
+        from pyproj import Transformer
+
+        plane = self.crs
         forward = Transformer.from_crs("EPSG:4326", plane, always_xy=True)
         return forward, Transformer.from_crs(plane, "EPSG:4326", always_xy=True)
 

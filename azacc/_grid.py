@@ -20,6 +20,7 @@ from ._covariance import (
     trace_flat,
     visibility,
 )
+from ._geodesy import TangentPlane
 from ._information import check_request, kind_trace, kind_variances
 from ._memory import check_memory
 from ._scene import Scene
@@ -43,6 +44,12 @@ class GridMap:
     - `visible`: (ny, nx) number of radars that see each point, or None without coverage.
     - `biases`: the kinds estimated together; `kind`: the kind J and J_k measure, in its library
       unit (rad, km, 1, s).
+
+    What the map describes, for the files it is saved to (each None when unknown):
+
+    - `scenario`: the scenario's name; `altitude`: the target altitude of the coverage, km;
+      `schedule`: "balanced" (the closed form (8)) or "exact" (eq. (5), the real scan instants);
+      `plane`: the `TangentPlane` of a geodetic scenario (latitude and longitude of the points).
     """
 
     x: np.ndarray
@@ -54,6 +61,10 @@ class GridMap:
     visible: np.ndarray | None = None
     biases: tuple[str, ...] = ("azimuth",)
     kind: str = "azimuth"
+    scenario: str | None = None
+    altitude: float | None = None
+    schedule: str | None = None
+    plane: TangentPlane | None = None
 
     def criterion(self, radar: int | str | None = None) -> np.ndarray:
         """J (radar=None) or J_k of one radar (index or name), shape (ny, nx), rad."""
@@ -73,33 +84,45 @@ class GridMap:
         iy, ix = np.unravel_index(np.argmin(values), values.shape)
         return float(self.x[ix]), float(self.y[iy]), float(values[iy, ix])
 
-    def save(self, path: str | Path, unit: str | None = None) -> Path:
-        """Write the map to `.npz` (NumPy) or `.nc` (NetCDF-3, opens with xarray; needs scipy).
+    def to_xarray(self, unit: str | None = None):
+        """The map as an `xarray.Dataset` with NetCDF-CF metadata (`azacc.io.xarray`; needs
+        xarray): dimensions (y, x, radar), J, J_k and visible in `unit` (default rad for azimuth
+        maps, the kind's display unit m, ppm or ms otherwise), x and y in km, for geodetic
+        scenarios 2-D lat and lon and the tangent plane as the grid mapping `crs`."""
+        from .io.xarray import to_dataset
+
+        return to_dataset(self, unit)
+
+    def save(self, path: str | Path, unit: str | None = None, engine: str | None = None) -> Path:
+        """Write the map to `.npz` (NumPy) or `.nc` (NetCDF-CF, `to_xarray().to_netcdf`; needs xarray).
 
         Criteria are stored in `unit`: an angle unit for azimuth maps (default rad), the kind's
-        display unit otherwise (m, ppm, ms); coordinates in km. Returns the path written.
+        display unit otherwise (m, ppm, ms); coordinates in km. `.nc` files are NetCDF-4 when
+        h5netcdf (or netCDF4) is installed, else NetCDF-3 through scipy; `engine` ("h5netcdf",
+        "netcdf4", "scipy") picks one. Returns the path written.
         """
         path = Path(path)
-        unit, convert = _unit_of(self.kind, unit)
+        if path.suffix == ".nc":
+            from .io.xarray import write_netcdf
+
+            return write_netcdf(self, path, unit, engine)
+        if path.suffix != ".npz":
+            raise ValueError(f"{path}: unknown grid format {path.suffix!r}; use .npz or .nc")
+        unit, convert = criterion_unit(self.kind, unit)
         data = {"x_km": self.x, "y_km": self.y, "J": convert(self.J)}
         if self.J_k is not None:
             data["J_k"] = convert(self.J_k)
-        if path.suffix == ".npz":
-            np.savez_compressed(
-                path,
-                **data,
-                radar_names=np.array(self.names),
-                radar_positions_km=self.positions,
-                unit=np.array(unit),
-            )
-        elif path.suffix == ".nc":
-            _write_netcdf(path, data, self.names, self.positions, unit)
-        else:
-            raise ValueError(f"{path}: unknown grid format {path.suffix!r}; use .npz or .nc")
+        np.savez_compressed(
+            path,
+            **data,
+            radar_names=np.array(self.names),
+            radar_positions_km=self.positions,
+            unit=np.array(unit),
+        )
         return path
 
 
-def _unit_of(kind: str, unit: str | None):
+def criterion_unit(kind: str, unit: str | None):
     """(unit, conversion from library units) for a criterion of `kind`."""
     if kind == "azimuth":
         unit = "rad" if unit is None else unit
@@ -108,32 +131,6 @@ def _unit_of(kind: str, unit: str | None):
     if unit not in (None, k.display_unit):
         raise ValueError(f"a map of {kind} biases is written in {k.display_unit}, not {unit!r}")
     return k.display_unit, k.to_display
-
-
-def _write_netcdf(path, data, names, positions, unit):
-    try:
-        from scipy.io import netcdf_file
-    except ImportError:
-        raise ValueError(f"{path}: writing NetCDF needs scipy (pip install scipy), or use .npz") from None
-    with netcdf_file(path, "w") as f:
-        f.title = "azacc bias-estimation accuracy map"
-        f.radar_names = ",".join(names)
-        f.createDimension("x", data["x_km"].size)
-        f.createDimension("y", data["y_km"].size)
-        f.createDimension("radar", len(names))
-        for name, dims, values, units in (
-            ("x", ("x",), data["x_km"], "km"),
-            ("y", ("y",), data["y_km"], "km"),
-            ("radar_x", ("radar",), positions[:, 0], "km"),
-            ("radar_y", ("radar",), positions[:, 1], "km"),
-            ("J", ("y", "x"), data["J"], unit),
-            ("J_k", ("y", "x", "radar"), data.get("J_k"), unit),
-        ):
-            if values is None:
-                continue
-            var = f.createVariable(name, "f8", dims)
-            var[:] = np.asarray(values, dtype=np.float64)
-            var.units = units
 
 
 def _tile_points(xpad, ypad, c0, r0, width: int, rows: int, sharding):
@@ -428,7 +425,8 @@ def evaluate_grid(
     **Returns:**
 
     A `GridMap` with J of shape (ny, nx) and J_k of shape (ny, nx, M), in the kind's library
-    unit (rad for azimuth).
+    unit (rad for azimuth), recording the `altitude` and the `schedule` ("balanced", or "exact"
+    with `scans`); `dataclasses.replace` adds the scenario's name and plane for its files.
     """
     x, y = check_axes(x, y, tile_points)
     dtype = scene.dtype
@@ -472,4 +470,16 @@ def evaluate_grid(
         done += nr * nc
         if progress is not None:
             progress(done, total)
-    return GridMap(x, y, out_j, out_k, scene.names, np.asarray(scene.positions), out_v, kinds, kinds[j])
+    return GridMap(
+        x,
+        y,
+        out_j,
+        out_k,
+        scene.names,
+        np.asarray(scene.positions),
+        out_v,
+        kinds,
+        kinds[j],
+        altitude=None if altitude is None else float(altitude),
+        schedule="balanced" if scans is None else "exact",
+    )

@@ -58,7 +58,10 @@ def test_save_npz_and_netcdf_round_trip(scene, tmp_path):
         np.testing.assert_allclose(f["J_k"], np.degrees(grid.J_k) * 60, rtol=1e-14)
         np.testing.assert_array_equal(f["x_km"], x)
         assert list(f["radar_names"]) == ["A", "B", "C", "D"] and str(f["unit"]) == "arcmin"
-    with scipy.io.netcdf_file(grid.save(tmp_path / "g.nc", unit="deg"), "r", mmap=False) as f:
+    # NetCDF-3 (engine scipy) still opens in a plain NetCDF reader; the default, NetCDF-4 where
+    # h5netcdf is installed, and the CF content: tests/test_xarray_grids.py.
+    nc3 = grid.save(tmp_path / "g.nc", unit="deg", engine="scipy")
+    with scipy.io.netcdf_file(nc3, "r", mmap=False) as f:
         np.testing.assert_allclose(f.variables["J"][:], np.degrees(grid.J), rtol=1e-14)
         assert f.variables["J"].dimensions == ("y", "x") and f.variables["J"].units == b"deg"
         assert f.radar_names == b"A,B,C,D"

@@ -1,6 +1,7 @@
 """`azacc map`: J or J_k of one kind over a region, a picture and a summary."""
 
 import argparse
+import dataclasses
 import time
 from pathlib import Path
 
@@ -130,6 +131,11 @@ def run_map(args) -> int:
     out = figure_path(args.out)
     if args.save_grid and Path(args.save_grid).suffix not in (".npz", ".nc"):
         raise CLIError(f"--save-grid must end in .npz or .nc, got {args.save_grid}")
+    if args.save_grid and Path(args.save_grid).suffix == ".nc":
+        import importlib.util
+
+        if importlib.util.find_spec("xarray") is None:  # before the map is computed, not after
+            raise CLIError("--save-grid FILE.nc needs xarray: pip install 'azacc[netcdf]', or use FILE.npz")
 
     total = x.size * y.size
     start = time.perf_counter()
@@ -195,8 +201,11 @@ def run_map(args) -> int:
         "--out",
     )
     if args.save_grid:
+        # evaluate_grid records the altitude and the schedule; the file also names the scenario
+        # and, for a geodetic one, its tangent plane (lat/lon of the points, the CF grid mapping).
+        described = dataclasses.replace(grid, scenario=scenario.name, plane=scenario.plane)
         try:
-            grid.save(args.save_grid, unit=unit)
+            described.save(args.save_grid, unit=unit)
         except OSError as e:
             raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
 

@@ -1,0 +1,1 @@
+"""Readers and writers at the library's edge: other formats and libraries (xarray, NetCDF-CF)."""

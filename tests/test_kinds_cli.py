@@ -122,3 +122,28 @@ def test_time_criterion_needs_a_velocity(tmp_path, capsys):
         == 0
     )
     assert "J_k (radar A, time)" in capsys.readouterr().out
+
+
+def test_simulate_honours_the_scenarios_scans_and_coverage(tmp_path, capsys):
+    scenario = azacc.scenarios.builtin("west_siberia")
+    out = tmp_path / "ws.csv"
+    args = ["simulate", "--scenario", "west_siberia", "--flight-level", "300", "--out", str(out)]
+    assert main([*args, "--aircraft", "16", "--duration", "300"]) == 0
+    capsys.readouterr()
+    truth = json.loads((tmp_path / "ws.truth.json").read_text())
+    np.testing.assert_array_equal(list(truth["scan_period_s"].values()), scenario.sensors.scan_period)
+    plots = azacc.read_plots(out, scenario.scene.names)
+    scene = scenario.scene
+    ground = plots.ground_ranges(np.asarray(scene.height))
+    altitude = 300 * 100 * 0.3048 / 1000
+    limit = np.minimum(np.asarray(scene.max_range), np.asarray(azacc.horizon_range(scene, altitude)))
+    # Measured (noisy) ranges: within the radar's coverage up to a few σ.
+    assert np.all(ground <= limit[plots.radar] + 1.0)
+    assert np.all(ground >= np.asarray(scene.min_range)[plots.radar] - 1.0)
+    period = np.asarray(scenario.sensors.scan_period)
+    for k in range(scene.num_radars):
+        for a in np.unique(plots.aircraft):
+            t = np.sort(plots.time[(plots.radar == k) & (plots.aircraft == a)])
+            if t.size > 1:  # one aircraft's detections by one radar: a whole number of scans apart
+                scans = np.diff(t) / period[k]
+                assert np.all(np.abs(scans - np.round(scans)) < 0.05) and np.all(np.round(scans) >= 1)

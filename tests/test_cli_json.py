@@ -35,3 +35,23 @@ def test_optimise_sites_and_sensitivities_json(tmp_path, capsys):
     assert set(sens["per_radar"]) == {"A", "B", "C", "E"}
     best = sens["best_upgrade"]
     assert best["radar"] in sens["per_radar"] and best["decrease_percent"] > 0
+
+
+def test_map_json_summary_and_the_best_point_seen_by_few(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["map", "--json", "--step", "5"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    scene = azacc.scenarios.novosibirsk()
+    x, y = np.arange(-100, 301.0, 5), np.arange(-100, 501.0, 5)
+    grid = azacc.evaluate_grid(scene, x, y, per_radar=False)
+    bx, by, best = grid.best()
+    assert out["min"]["at_km"] == [bx, by] and out["min"]["value"] == pytest.approx(
+        np.degrees(best), rel=1e-12
+    )
+    assert out["floor"] == pytest.approx(np.degrees(float(azacc.background(scene))), rel=1e-12)
+    assert out["points"] == x.size * y.size and out["best_seen_by"] is None
+    args = ["map", "--scenario", "west_siberia", "--flight-level", "300", "--step", "10"]
+    assert main(args) == 0
+    assert "the best point is seen by 2 of the 5 radars" in capsys.readouterr().out
+    assert main([*args, "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["best_seen_by"] == 2

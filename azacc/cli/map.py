@@ -21,6 +21,7 @@ from .common import (
     kinds_of,
     load_scenario_arg,
     nice_step,
+    print_json,
     save_figure,
     setup_x64,
 )
@@ -101,6 +102,9 @@ def add_parser(sub) -> None:
         "share the top colour)",
     )
     m.add_argument("--levels", type=int, default=20, metavar="N", help="colour levels (default: %(default)s)")
+    m.add_argument(
+        "--json", action="store_true", help="print the summary as JSON (values in the criterion's unit)"
+    )
     add_kind_options(m)
 
 
@@ -209,14 +213,16 @@ def run_map(args) -> int:
         except OSError as e:
             raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
 
-    print(
+    lines: list[str] = []
+    say = lines.append
+    say(
         f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
         f"step {step:g} km ({total:,} points, {elapsed:.2f} s)"
     )
-    print(f"  min {label}: {format_value(to_display(kind, best, unit), unit)} at ({bx:g}, {by:g}) km")
-    print(f"  max {label}: {format_value(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
+    say(f"  min {label}: {format_value(to_display(kind, best, unit), unit)} at ({bx:g}, {by:g}) km")
+    say(f"  max {label}: {format_value(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
     if general:
-        print(
+        say(
             f"  biases estimated together: {', '.join(kinds)}"
             + (
                 f"; reference sensor: σ {1000 * reference.sigma_position:g} m, {reference.n:g} reports"
@@ -224,7 +230,15 @@ def run_map(args) -> int:
                 else ""
             )
         )
-    print(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
+    say(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
+    if grid.visible is not None:
+        iy_b, ix_b = np.unravel_index(np.argmin(np.where(finite, values, np.inf)), values.shape)
+        seen_best = int(grid.visible[iy_b, ix_b])
+        if seen_best < scene.num_radars:
+            say(
+                f"  note: the best point is seen by {seen_best} of the {scene.num_radars} radars — {label} there "
+                "counts only them; the others' biases are not estimated from it"
+            )
     if scans is not None:
         from ..plotting import plot_difference
 
@@ -243,32 +257,58 @@ def run_map(args) -> int:
             diff_out,
             "--out",
         )
-        print(
+        say(
             f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
             f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}"
         )
     if general:
         pass  # the floor (8) is that of azimuth biases alone
     elif grid.visible is None:
-        print(
+        say(
             f"  background floor: {format_value(from_rad(floor, unit), unit)} "
             f"(min is {100 * (best / floor - 1):.2f} % above it)"
         )
     else:
-        print(
+        say(
             f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} (with coverage J counts "
             "only the radars that see a point, so it may lie below)"
         )
     if grid.visible is not None:
         few = grid.visible < 2
-        print(f"  seen by fewer than two radars (no estimate, hatched): {100 * few.mean():.1f} % of the map")
+        say(f"  seen by fewer than two radars (no estimate, hatched): {100 * few.mean():.1f} % of the map")
         finite = finite | few
     if not finite.all():
-        print(
+        say(
             f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
             "or the radar does not see them), drawn grey"
         )
-    print(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
+    say(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
+    if args.json:
+        iy_b, ix_b = np.unravel_index(np.argmin(np.where(np.isfinite(values), values, np.inf)), values.shape)
+        print_json(
+            {
+                "scenario": scenario.name,
+                "criterion": label,
+                "kind": kind,
+                "biases": list(kinds),
+                "unit": unit,
+                "region_km": [xmin, xmax, ymin, ymax],
+                "step_km": step,
+                "points": total,
+                "seconds": elapsed,
+                "min": {"value": float(to_display(kind, best, unit)), "at_km": [bx, by]},
+                "max": {"value": float(to_display(kind, worst, unit)), "at_km": [float(x[ix]), float(y[iy])]},
+                "floor": None if general else float(from_rad(floor, unit)),
+                "best_seen_by": None if grid.visible is None else int(grid.visible[iy_b, ix_b]),
+                "radars": scene.num_radars,
+                "infinite_points": int(np.count_nonzero(~np.isfinite(values))),
+                "figure": str(out),
+                "grid": args.save_grid,
+                "summary": lines,
+            }
+        )
+    else:
+        print("\n".join(lines))
     return 0
 
 

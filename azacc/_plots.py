@@ -6,10 +6,14 @@ wrapped into [0°, 360°); `aircraft` is any identifier (a number or a call sign
 `altitude_m` the ranges are ground ranges on the plane; with it (the target's altitude, from Mode
 C for example) they are the radar's slant ranges, and the estimators convert with the Earth's
 curvature (`azacc.slant_range`).
+
+`read_plots` also reads ASTERIX recordings (CAT048 plots; `azacc.io.asterix`), told from CSV by
+their content, not their name.
 """
 
 import csv
 import dataclasses
+import io
 import math
 import re
 from pathlib import Path
@@ -107,28 +111,52 @@ class Plots:
         return path
 
 
-def read_plots(path: str | Path, names) -> Plots:
-    """Read a plot CSV file; `names` are the scenario's radar names (the `radar` column's values).
+def read_plots(path: str | Path, names, *, sensors=None) -> Plots:
+    """Read a plot file, CSV or ASTERIX (told apart by content, not by name); `names` are the
+    scenario's radar names (the CSV `radar` column's values).
+
+    An ASTERIX recording names its radars by SAC/SIC: `sensors` maps them, {(sac, sic): name},
+    or pass the `Scenario`, whose radars give `sac` and `sic`; CSV files ignore it.
+    `read_plot_file` returns the recording's account of what was skipped too.
 
     Raises `PlotFileError` naming the row (as numbered in the file, header = 1) or the column for
     an unknown radar, a missing column, a non-numeric or NaN cell, a negative range, or a radar of
-    the scenario without plots.
+    the scenario without plots; for ASTERIX, the byte offset of a truncated or corrupt datablock.
     """
+    return read_plot_file(path, names, sensors=sensors)[0]
+
+
+def read_plot_file(path: str | Path, names, *, sensors=None):
+    """`(plots, recording)`: as `read_plots`, with the `azacc.io.asterix.Recording` of an ASTERIX
+    file (what was read and skipped), None for CSV. The file is opened once (a pipe works)."""
+    from .io.asterix import is_asterix
+
     path = Path(path)
     names = tuple(names)
     try:
-        f = path.open(newline="", encoding="utf-8-sig")  # -sig: files saved by spreadsheets start with a BOM
+        f = path.open("rb")
     except FileNotFoundError:
         raise PlotFileError(f"{path}: no such plot file") from None
     except IsADirectoryError:
         raise PlotFileError(f"{path}: is a directory, not a plot file") from None
     except OSError as e:
         raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
-    try:
-        with f:
-            return _parse(path, csv.reader(f), names)
-    except UnicodeDecodeError:
-        raise PlotFileError(f"{path}: not a text (UTF-8 CSV) file") from None
+    with f:
+        try:
+            head = f.peek(4096)[:4096]
+            if is_asterix(head, path.suffix):
+                from .io.asterix import read_recording
+
+                recording = read_recording(path, names, sensors, data=f.read())
+                return recording.plots, recording
+        except OSError as e:
+            raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
+        # -sig: files saved by spreadsheets start with a BOM
+        text = io.TextIOWrapper(f, encoding="utf-8-sig", newline="")
+        try:
+            return _parse(path, csv.reader(text), names), None
+        except UnicodeDecodeError:
+            raise PlotFileError(f"{path}: not a text (UTF-8 CSV) file") from None
 
 
 def _parse(path: Path, reader, names) -> Plots:

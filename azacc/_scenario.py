@@ -16,6 +16,13 @@ the stereographic plane tangent at the `[plane]` table's `lat_deg`, `lon_deg`, o
 the sites' centroid. Instead of `n`, `scan_period_s`, `window_s` and `p_detect` (default 1) give
 n = window_s / scan_period_s × p_detect.
 
+For ASTERIX recordings (`azacc.io.asterix`), which name a radar by its data source identifier,
+each radar gives `sac` and `sic` (integers 0–255, system area and system identification codes;
+the pair unique across the radars):
+
+    sac = 1
+    sic = 1
+
 Two optional tables configure the commands:
 
     [map]                          # azacc map
@@ -76,6 +83,8 @@ _RADAR_KEYS = {
     "phase_s": ("a number (s: when the beam points north)", lambda v: _number(v)),
     "max_range_km": ("a number > 0 (instrumented range, km)", lambda v: _number(v) and v > 0),
     "min_range_km": ("a number ≥ 0 (blind zone, km)", lambda v: _number(v) and v >= 0),
+    "sac": ("an integer in [0, 255] (ASTERIX system area code)", lambda v: _byte(v)),
+    "sic": ("an integer in [0, 255] (ASTERIX system identification code)", lambda v: _byte(v)),
 }
 _REQUIRED = ("name", "sigma_range_m", "sigma_azimuth_deg")
 _PLANE_KEYS = {  # (check, rule), as for [map] and [study]
@@ -103,6 +112,20 @@ class Scenario:
     scans: object = None  # Scans, when every radar gives scan_period_s and one window_s
     sensors: object = None  # Scans of the radars that give scan_period_s (5 s for the others), no window
     reference: object = None  # Reference, from the [[reference]] tables
+    sac_sic: tuple = ()  # per radar, its (sac, sic) for ASTERIX, or None where not given
+
+    def asterix_sources(self) -> dict[tuple[int, int], str]:
+        """{(SAC, SIC): radar name}, the radars of ASTERIX recordings; a clear `ScenarioError`
+        naming the radars without `sac` and `sic`."""
+        names = self.scene.names
+        missing = [n for n, pair in zip(names, self.sac_sic or (None,) * len(names)) if pair is None]
+        if missing:
+            raise ScenarioError(
+                f"{self.path or self.name}: radar(s) {', '.join(map(repr, missing))} lack `sac` and `sic` "
+                "keys: ASTERIX recordings name each radar by its SAC/SIC (I048/010); add e.g. "
+                "sac = 1 and sic = 1 to each [[radar]] table"
+            )
+        return {pair: n for n, pair in zip(names, self.sac_sic)}
 
     @property
     def biases(self) -> tuple[str, ...]:
@@ -189,6 +212,10 @@ def _parse_table(data: dict, table: str, keys: dict, source: str, names) -> dict
     return dict(values)
 
 
+def _byte(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 255
+
+
 def _number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
@@ -211,6 +238,7 @@ def parse_scenario(data: dict, source: str) -> Scenario:
     if len(radars) < 2:
         raise ScenarioError(f"{source}: {len(radars)} [[radar]] table(s); biases need at least two radars")
     names: dict[str, int] = {}
+    pairs: dict[tuple[int, int], int] = {}
     for i, radar in enumerate(radars, start=1):
         named = isinstance(radar.get("name"), str) and radar["name"].strip()
         label = f"radar #{i}" + (f" ({radar['name']!r})" if named else "")
@@ -221,6 +249,14 @@ def parse_scenario(data: dict, source: str) -> Scenario:
                 f"(also radar #{names[radar['name']]})"
             )
         names[radar["name"]] = i
+        if "sac" in radar:
+            pair = (radar["sac"], radar["sic"])
+            if pair in pairs:
+                raise ScenarioError(
+                    f"{source}: {label}: keys 'sac', 'sic' = {pair[0]}, {pair[1]} are also radar "
+                    f"#{pairs[pair]}'s; each radar needs its own SAC/SIC pair"
+                )
+            pairs[pair] = i
     plane = _plane(data, radars, source)
     positions = np.array(
         [
@@ -258,6 +294,7 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         scans=_scans(radars),
         sensors=_sensors(radars),
         reference=_reference(data, source, radars),
+        sac_sic=tuple((r["sac"], r["sic"]) if "sac" in r else None for r in radars),
     )
 
 
@@ -361,6 +398,9 @@ def _check_radar(radar: dict, where: str) -> None:
         raise ScenarioError(
             f"{where}: missing position: give x_km and y_km (km on the plane), or lat_deg and lon_deg (WGS84)"
         )
+    for key, other in (("sac", "sic"), ("sic", "sac")):
+        if key in radar and other not in radar:
+            raise ScenarioError(f"{where}: key {key!r} needs {other!r} too (the ASTERIX SAC/SIC pair)")
     timing = {"scan_period_s", "window_s", "p_detect"} & set(radar)
     if "phase_s" in radar and "scan_period_s" not in radar:
         raise ScenarioError(f"{where}: key 'phase_s' needs 'scan_period_s' too")

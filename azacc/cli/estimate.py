@@ -1,4 +1,4 @@
-"""`azacc estimate`: the radars' biases from a plot file."""
+"""`azacc estimate`: the radars' biases from a plot file (CSV, or an ASTERIX recording)."""
 
 import dataclasses
 
@@ -19,15 +19,17 @@ def add_parser(sub) -> None:
 
     est = sub.add_parser(
         "estimate",
-        help="estimate the radars' biases from a plot CSV file",
+        help="estimate the radars' biases from a plot CSV file or an ASTERIX recording",
         description="Estimate every radar's biases (azimuth; with --biases also range offset, range "
         "gain and time offset) from plots by nonlinear least squares over straight legs (optimistix "
         "Levenberg-Marquardt), with outlier gating.",
     )
     est.add_argument(
         "plots",
-        metavar="PLOTS.csv",
-        help="plot file: time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]",
+        metavar="PLOTS",
+        help="plot file: CSV (time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]), or an "
+        "ASTERIX recording (CAT048 plots, radars by the scenario's sac/sic; CAT034 north markers), "
+        "told apart by content",
     )
     est.add_argument(
         "--biases",
@@ -73,7 +75,7 @@ def run_estimate(args) -> int:
 
     setup_x64()
     from .._estimate import estimate_biases
-    from .._plots import read_plots
+    from .._plots import read_plot_file
 
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
@@ -81,10 +83,13 @@ def run_estimate(args) -> int:
         raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
     if not 0 < args.gate < 1:
         raise CLIError(f"--gate must lie in (0, 1), got {args.gate:g}")
-    plots = read_plots(args.plots, scene.names)
+    # An ASTERIX recording's radars are the scenario's sac/sic (a clear error where they lack them).
+    plots, recording = read_plot_file(args.plots, scene.names, sensors=scenario)
     altitude = altitude_km(args.flight_level)
     if altitude is not None:
         if plots.altitude is not None:
+            if recording is not None:
+                raise CLIError(f"{args.plots} carries flight levels (I048/090): drop --flight-level")
             raise CLIError(f"{args.plots} has an altitude_m column: drop --flight-level (or the column)")
         plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
     kinds = kinds_of(args, scenario)
@@ -120,9 +125,13 @@ def run_estimate(args) -> int:
             "duplicate_rows": [] if plots.duplicates is None else [int(r) for r in plots.duplicates],
             "warnings": list(result.warnings),
         }
+        if recording is not None:  # rows are the records' byte offsets
+            summary["recording"] = recording.as_dict()
         print(json.dumps(summary))
         return 0
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
+    if recording is not None:
+        print(recording.summary())
     print(
         f"{scenario.name}: biases from {len(plots):,} plots of {len(plots.aircraft_ids)} aircraft "
         f"({int(result.plot_leg.max()) + 1} straight legs)"
@@ -141,10 +150,11 @@ def run_estimate(args) -> int:
         print(f"  {name:<8}{cells}{counts[k]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")
     rows = plots.row[result.outliers] if plots.row is not None else result.outliers
     shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
-    print(f"  outliers rejected: {rows.size}" + (f" (rows {shown})" if rows.size else ""))
+    where = "rows" if recording is None else "records at bytes"
+    print(f"  outliers rejected: {rows.size}" + (f" ({where} {shown})" if rows.size else ""))
     if plots.duplicates is not None:
         shown = ", ".join(map(str, plots.duplicates[:10])) + (" …" if plots.duplicates.size > 10 else "")
-        print(f"  exact duplicate plots dropped: {plots.duplicates.size} (rows {shown})")
+        print(f"  exact duplicate plots dropped: {plots.duplicates.size} ({where} {shown})")
     for warning in result.warnings:
         print(f"  warning: {warning}")
     print(

@@ -1,4 +1,4 @@
-"""`azacc simulate`: plots of random straight traffic, with every kind of bias, to CSV."""
+"""`azacc simulate`: plots of random straight traffic, with every kind of bias, to CSV or ASTERIX."""
 
 from pathlib import Path
 
@@ -19,10 +19,11 @@ def add_parser(sub) -> None:
 
     simp = sub.add_parser(
         "simulate",
-        help="simulate radar plots of random straight traffic to a CSV file",
+        help="simulate radar plots of random straight traffic to a CSV or ASTERIX file",
         description="Simulate plots (eq. 1, rotating radars) of random straight tracks "
         "through a region and write them as CSV (time_s, radar, range_m, azimuth_deg, "
-        "aircraft), with the truth beside it as JSON.",
+        "aircraft), or as an ASTERIX recording (CAT048 plots, CAT034 north markers), with the "
+        "truth beside it as JSON.",
     )
     simp.add_argument(
         "--scenario",
@@ -30,7 +31,18 @@ def add_parser(sub) -> None:
         help="scenario file, or a built-in scenario's name (default: novosibirsk)",
     )
     simp.add_argument(
-        "--out", metavar="PLOTS.csv", default="azacc_plots.csv", help="CSV to write (default: %(default)s)"
+        "--out",
+        metavar="PLOTS.csv",
+        help="file to write: .csv, or .ast/.asterix for ASTERIX (default: azacc_plots.csv, "
+        "azacc_plots.ast with --format asterix)",
+    )
+    simp.add_argument(
+        "--format",
+        choices=("csv", "asterix"),
+        help="csv, or asterix: CAT048 records (I048/010 SAC/SIC from the scenario's sac, sic; "
+        "/140, /040, /220 the aircraft number, /090 with --flight-level) and a CAT034 north marker "
+        "each scan; the radars then see to 464 km at most, within I048/040's 256 NM "
+        "(default: from --out's extension, else csv)",
     )
     simp.add_argument("--seed", type=int, default=0, help="random seed (default: 0); the run is reproducible")
     simp.add_argument("--aircraft", type=int, default=10, help="number of aircraft (default: 10)")
@@ -147,6 +159,25 @@ def _sensors_of(args, scenario):
         raise CLIError(f"--scan-period/--p-detect: {e}") from None
 
 
+def _output(args) -> tuple[Path, str]:
+    """(--out, its format): --format, else the extension (.csv; .ast or .asterix for ASTERIX)."""
+    from ..io.asterix import SUFFIXES
+
+    if args.out is None:
+        fmt = args.format or "csv"
+        return Path("azacc_plots.ast" if fmt == "asterix" else "azacc_plots.csv"), fmt
+    out = Path(args.out)
+    suffix = out.suffix.lower()
+    implied = "asterix" if suffix in SUFFIXES else ("csv" if suffix == ".csv" else None)
+    if args.format is None and implied is None:
+        raise CLIError(
+            f"--out must name a .csv file (or .ast, .asterix for ASTERIX; or give --format), got {out}"
+        )
+    if args.format is not None and implied is not None and implied != args.format:
+        raise CLIError(f"--out {out} names a {implied.upper()} file, but --format is {args.format}")
+    return out, args.format or implied
+
+
 def run_simulate(args) -> int:
     import json
     import math
@@ -171,9 +202,15 @@ def run_simulate(args) -> int:
         scene = scene.replace(max_range=np.full(scene.num_radars, args.max_range))
     if not 0 <= args.outliers < 1:
         raise CLIError(f"--outliers must lie in [0, 1), got {args.outliers:g}")
-    out = Path(args.out)
-    if out.suffix.lower() != ".csv":
-        raise CLIError(f"--out must name a .csv file, got {out}")
+    out, fmt = _output(args)
+    sources = None
+    if fmt == "asterix":
+        from ..io.asterix import RHO_MAX_KM
+
+        sources = scenario.asterix_sources()  # a clear error for radars without sac, sic
+        # CAT048 carries ranges below 256 NM: the radars see no farther (10 km spare for the
+        # range errors, outliers and slant ranges).
+        scene = scene.replace(max_range=np.minimum(np.asarray(scene.max_range, np.float64), RHO_MAX_KM - 10))
     key = jax.random.key(args.seed)
     k_bias, k_tracks, k_sim = jax.random.split(key, 3)
     values = _true_biases(args, scene, k_bias)
@@ -204,7 +241,14 @@ def run_simulate(args) -> int:
 
     keys = {"azimuth": "azimuth_deg", "range": "range_m", "gain": "gain_ppm", "time": "time_s"}
     try:
-        plots.to_csv(out)
+        if fmt == "asterix":
+            from ..io.asterix import write_recording
+
+            # An ASTERIX plot is named by its record's byte offset, as `azacc estimate` reports it.
+            rows = write_recording(out, plots, sources, sensors)[truth.outlier]
+        else:
+            plots.to_csv(out)
+            rows = np.flatnonzero(truth.outlier) + 2
         truth_path = out.with_suffix(".truth.json")
         truth_path.write_text(
             json.dumps(
@@ -216,7 +260,7 @@ def run_simulate(args) -> int:
                         for k, n in enumerate(scene.names)
                     },
                     "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
-                    "outlier_rows": (np.flatnonzero(truth.outlier) + 2).tolist(),
+                    "outlier_rows": [int(r) for r in rows],
                     "tracks": [
                         {"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
                         for i, t in enumerate(tracks)
@@ -227,6 +271,8 @@ def run_simulate(args) -> int:
         )
     except OSError as e:
         raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
+    except ValueError as e:  # a plot that ASTERIX cannot carry
+        raise CLIError(f"--format asterix: cannot write {out}: {e}") from None
     print(
         f"{scenario.name}: {len(plots):,} plots of {args.aircraft} aircraft over {args.duration:g} s (seed {args.seed})"
     )

@@ -1,0 +1,770 @@
+"""ASTERIX recordings: radar plots (CAT048) and north markers (CAT034) in EUROCONTROL's binary format.
+
+A recording is a file of concatenated datablocks, each `CAT (1 byte) | LEN (2 bytes, big-endian,
+the whole block) | records`. A record starts with its FSPEC (field specification: one bit per
+item of the category's UAP, seven to an octet, the last bit of each octet set when another
+octet follows), then the items present, in UAP order.
+
+What is read, from every CAT048 record (UAP of edition 1.32; the items read are unchanged since
+edition 1.15, and every other item is skipped by its length):
+
+- I048/010 SAC/SIC: the radar, matched to the scenario's `sac`, `sic` (`Scenario.asterix_sources`);
+- I048/140 time of day, 1/128 s. It wraps at midnight: the times are unwrapped in file order (a
+  step back of more than 12 h is a new day), so a recording through 00:00 keeps increasing times,
+  counted from the midnight before its first record;
+- I048/040 RHO (1/256 NM, 1 NM = 1.852 km) and THETA (360°/2¹⁶), the measured slant range and
+  azimuth;
+- the aircraft: I048/220 aircraft address (labelled by its six hex digits), else I048/161 track
+  number (a radar's own numbering: labelled `RADAR/track N`), else a valid I048/070 Mode 3/A
+  code (labelled `A` and four octal digits);
+- I048/090 flight level (1/4 FL; invalid or garbled codes are ignored): the plots' altitude,
+  FL × 100 ft, and then `range` holds slant ranges. A plot without a flight level takes that of
+  its aircraft's plots, interpolated in time; when no plot of the recording has one, the ranges
+  are ground ranges (`Plots.altitude` is None) as in a CSV file without `altitude_m`.
+
+From CAT034 (edition 1.29 UAP) the north markers (I034/000 = 1) of each radar give its scan
+period: I034/041 antenna rotation period where present, else the median spacing of the markers'
+I034/030 times. Other categories are skipped whole and counted; so are CAT048 records without
+I048/010, I048/140, I048/040 or an identity, and those of a SAC/SIC that the scenario does not
+name (with the pairs seen). `read_recording` returns the plots with this account, a `Recording`.
+`Plots.row` holds each plot's record's byte offset in the file (a CSV file's plots hold their
+line numbers), and `Plots.duplicates` the offsets of records dropped as exact copies of earlier
+ones, as for CSV.
+
+A file that cannot be a recording — a length field < 3 or past the end of the file, an FSPEC or
+an item running past its datablock, an FSPEC bit that the UAP does not define — raises one
+`PlotFileError` naming the file and the byte offset of the datablock or record.
+
+**Why a decoder of its own.** libasterix (PyPI, Zoran Bošnjak; MIT in its metadata, a BSD-3
+licence text; pure Python, every category and edition) is a complete, well-kept codec, and the
+tests check this module against it. It is too slow for recordings here: ~180 µs a CAT048 record
+to decode and ~280 µs to encode on the development machine, so ~3 minutes for 10⁶ plots, and its
+6 MB generated module takes ~1.3 s to import (~10 s and 0.5 GB the first time, when Python
+compiles it). This module reads exactly the items above: a Python walk finds each record's start
+(its layout is cached per FSPEC, so a record costs an FSPEC read and a dictionary look-up), then
+NumPy gathers every field of every record at once; the writer packs all records as one NumPy
+array. It reads 10⁶ records in 2–3 s (peak memory ~0.4 GB) and needs nothing beyond NumPy.
+"""
+
+import dataclasses
+import math
+from array import array
+from pathlib import Path
+
+import numpy as np
+
+from .._plots import PlotFileError, Plots
+
+NM_KM = 1.852
+FL_KM = 100 * 0.3048 / 1000  # one flight level (100 ft), km
+DAY_S = 86400.0
+RHO_MAX_KM = 65535 / 256 * NM_KM  # the largest range I048/040 can carry, ≈ 474.1 km
+SUFFIXES = (".ast", ".asterix")
+
+# Item kinds of a UAP: a fixed number of octets; an FX-extended item (octets of 7 bits, the last
+# bit set while another octet follows); a repetition (a count octet, then that many elements of
+# `size` octets); a compound (a primary part of FX octets, one bit per subfield, then the
+# subfields present); an explicit item (a length octet counting itself).
+_FIXED, _FX, _REP, _COMPOUND, _EXPLICIT = range(5)
+# CAT048, edition 1.32, FRN 1..28: (item, kind, size); a compound's size lists its subfields
+# (octets, or ("rep", element octets)), None for spare bits.
+_UAP048 = (
+    ("010", _FIXED, 2), ("140", _FIXED, 3), ("020", _FX, 0), ("040", _FIXED, 4),
+    ("070", _FIXED, 2), ("090", _FIXED, 2), ("130", _COMPOUND, (1,) * 7),
+    ("220", _FIXED, 3), ("240", _FIXED, 6), ("250", _REP, 8), ("161", _FIXED, 2),
+    ("042", _FIXED, 4), ("200", _FIXED, 4), ("170", _FX, 0),
+    ("210", _FIXED, 4), ("030", _FX, 0), ("080", _FIXED, 2), ("100", _FIXED, 4),
+    ("110", _FIXED, 2), ("120", _COMPOUND, (2, ("rep", 6))), ("230", _FIXED, 2),
+    ("260", _FIXED, 7), ("055", _FIXED, 1), ("050", _FIXED, 2), ("065", _FIXED, 1),
+    ("060", _FIXED, 2), ("SP", _EXPLICIT, 0), ("RE", _EXPLICIT, 0),
+)  # fmt: skip
+# CAT034, edition 1.29, FRN 1..14.
+_UAP034 = (
+    ("010", _FIXED, 2), ("000", _FIXED, 1), ("030", _FIXED, 3), ("020", _FIXED, 1),
+    ("041", _FIXED, 2), ("050", _COMPOUND, (1, None, None, 1, 1, 2)),
+    ("060", _COMPOUND, (1, None, None, 1, 1, 1)),
+    ("070", _REP, 2), ("100", _FIXED, 8), ("110", _FIXED, 1), ("120", _FIXED, 8),
+    ("090", _FIXED, 2), ("RE", _EXPLICIT, 0), ("SP", _EXPLICIT, 0),
+)  # fmt: skip
+# The CAT048 items read, and those of variable length that may precede them.
+_READ = ("010", "140", "020", "040", "070", "090", "130", "220", "250", "161")
+
+
+class _Corrupt(Exception):
+    """A structural error at a byte offset (turned into a `PlotFileError` naming the file)."""
+
+    def __init__(self, offset: int, message: str):
+        super().__init__(offset, message)
+        self.offset, self.message = offset, message
+
+
+@dataclasses.dataclass(frozen=True)
+class Recording:
+    """The plots of an ASTERIX recording, and the account of what was read and what was not.
+
+    - `plots`: the CAT048 plots of the scenario's radars (`Plots`; `row` holds byte offsets).
+    - `size`: bytes; `datablocks`: datablocks read; `records`: CAT048 records read.
+    - `unknown_sources`: {(SAC, SIC): records} of radars the scenario does not name, skipped.
+    - `incomplete`: {what is missing: byte offsets of the CAT048 records skipped for it}, for
+      "I048/010", "I048/140", "I048/040", "identity" (no I048/220, I048/161 or valid I048/070)
+      and "flight level" (no I048/090, nor any of its aircraft's plots, when others have one).
+    - `categories`: {category: datablocks} skipped (neither 48 nor 34).
+    - `north_markers`: {radar: CAT034 north markers}; `scan_periods`: {radar: s} from them.
+      A radar is named by the scenario, or "SAC/SIC" when the scenario does not name it.
+    - `days`: how many midnights the recording crosses; `duplicates`: records dropped as exact
+      copies of earlier ones.
+    """
+
+    path: Path
+    plots: Plots
+    size: int
+    datablocks: int
+    records: int
+    unknown_sources: dict = dataclasses.field(default_factory=dict)
+    incomplete: dict = dataclasses.field(default_factory=dict)
+    categories: dict = dataclasses.field(default_factory=dict)
+    north_markers: dict = dataclasses.field(default_factory=dict)
+    scan_periods: dict = dataclasses.field(default_factory=dict)
+    days: int = 0
+    duplicates: int = 0
+
+    def summary(self) -> str:
+        """One line: what was read and what was skipped."""
+        parts = [
+            f"{self.path.name}: ASTERIX, {self.datablocks:,} datablocks, {self.records:,} CAT048 records → "
+            f"{len(self.plots):,} plots of {len(self.plots.aircraft_ids):,} aircraft"
+        ]
+        if self.unknown_sources:
+            pairs = ", ".join(f"{a}/{b} ×{n:,}" for (a, b), n in sorted(self.unknown_sources.items()))
+            parts.append(f"{sum(self.unknown_sources.values()):,} of unknown SAC/SIC skipped ({pairs})")
+        for what, offsets in self.incomplete.items():
+            shown = ", ".join(map(str, offsets[:5])) + (" …" if len(offsets) > 5 else "")
+            parts.append(f"{len(offsets):,} without {what} skipped (bytes {shown})")
+        if self.north_markers:
+            periods = ", ".join(f"{n} {p:.3g} s" for n, p in self.scan_periods.items())
+            parts.append(
+                f"{sum(self.north_markers.values()):,} north markers"
+                + (f" (scan periods {periods})" if periods else "")
+            )
+        if self.categories:
+            cats = ", ".join(f"CAT{c:03d} ×{n:,}" for c, n in sorted(self.categories.items()))
+            parts.append(f"datablocks skipped: {cats}")
+        if self.days:
+            parts.append(f"crosses midnight {self.days}×")
+        if self.duplicates:
+            parts.append(f"{self.duplicates:,} duplicate records dropped")
+        return "; ".join(parts)
+
+    def as_dict(self) -> dict:
+        """The account as JSON-ready values (no plots)."""
+        return {
+            "file": str(self.path),
+            "datablocks": self.datablocks,
+            "records": self.records,
+            "plots": len(self.plots),
+            "unknown_sac_sic": {f"{a}/{b}": n for (a, b), n in sorted(self.unknown_sources.items())},
+            "skipped": {what: [int(o) for o in offsets] for what, offsets in self.incomplete.items()},
+            "skipped_categories": {str(c): n for c, n in sorted(self.categories.items())},
+            "north_markers": dict(self.north_markers),
+            "scan_periods_s": dict(self.scan_periods),
+            "midnights": self.days,
+            "duplicates": self.duplicates,
+        }
+
+
+def is_asterix(head: bytes, suffix: str = "") -> bool:
+    """Whether a file that starts with `head` (its first few KiB) is ASTERIX rather than CSV.
+
+    Text has no control characters other than tab and line breaks; ASTERIX datablocks are
+    binary (length fields, FSPECs, small codes), so a head with a control byte is ASTERIX, and
+    the parser then names the byte where the file stops being a plausible sequence of
+    datablocks. Anything else is CSV, whose reader says if it is not UTF-8. An empty file is
+    ASTERIX when its name ends in .ast or .asterix.
+    """
+    if not head:
+        return suffix.lower() in SUFFIXES
+    return any(b < 0x20 and b not in b"\t\n\r\f\v" for b in head[:4096])
+
+
+def _sources(sources, names) -> dict:
+    """{(SAC, SIC): radar index} from {(SAC, SIC): name} (or a Scenario), checked."""
+    if hasattr(sources, "asterix_sources"):
+        sources = sources.asterix_sources()
+    index = {n: k for k, n in enumerate(names)}
+    out = {}
+    for key, name in dict(sources).items():
+        if (
+            not isinstance(key, tuple)
+            or len(key) != 2
+            or not all(isinstance(v, (int, np.integer)) and 0 <= v <= 255 for v in key)
+        ):
+            raise ValueError(f"sensors: key {key!r} must be a (SAC, SIC) pair of integers in [0, 255]")
+        if name not in index:
+            raise ValueError(
+                f"sensors: radar {name!r} of SAC/SIC {key[0]}/{key[1]} is not among {', '.join(names)}"
+            )
+        out[(int(key[0]), int(key[1]))] = index[name]
+    return out
+
+
+def _layout(uap, key: bytes, offset: int, category: int):
+    """The layout of the records whose FSPEC is `key`: (octets of the FSPEC and the fixed items,
+    the steps after the FSPEC, {item: its offset in the record, less the lengths of the variable
+    items before it}); the steps are None when every item present has a fixed length."""
+    fixed, steps, where, variable = len(key), [], {}, False
+    for octet, byte in enumerate(key):
+        for bit in range(7):
+            if not byte & (0x80 >> bit):
+                continue
+            frn = 7 * octet + bit
+            if frn >= len(uap):
+                raise _Corrupt(
+                    offset,
+                    f"CAT{category:03d} record: its FSPEC sets FRN {frn + 1}, which the UAP does not define",
+                )
+            item, kind, size = uap[frn]
+            where[item] = fixed
+            if kind == _FIXED:
+                fixed += size
+                if steps and steps[-1][0] == _FIXED:
+                    steps[-1] = (_FIXED, steps[-1][1] + size, item)
+                else:
+                    steps.append((_FIXED, size, item))
+            else:
+                variable = True
+                steps.append((kind, size, item))
+    return fixed, (tuple(steps) if variable else None), where
+
+
+def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, category: int) -> int:
+    """The octets of the variable-length item that starts at `p`."""
+    if kind == _FX:
+        q = p
+        while buf[q] & 1:
+            q += 1
+        return q + 1 - p
+    if kind == _REP:
+        return 1 + size * buf[p]
+    if kind == _EXPLICIT:
+        if buf[p] < 1:
+            raise _Corrupt(record, f"CAT{category:03d} record: item I{category:03d}/{item} has length 0")
+        return buf[p]
+    q, subfields = p, []  # a compound: its primary part, then the subfields it announces
+    while True:
+        subfields.extend(7 * (q - p) + j for j in range(7) if buf[q] & (0x80 >> j))
+        q += 1
+        if not buf[q - 1] & 1:
+            break
+    n = q - p
+    for j in subfields:
+        sub = size[j] if j < len(size) else None
+        if sub is None:
+            raise _Corrupt(
+                record,
+                f"CAT{category:03d} record: item I{category:03d}/{item} announces subfield {j + 1}, "
+                "which it does not define",
+            )
+        n += 1 + sub[1] * buf[p + n] if isinstance(sub, tuple) else sub
+    return n
+
+
+def _walk(buf: bytes, pos: int, end: int, uap, category: int, layouts: dict, starts: array) -> None:
+    """Append (record offset << 16 | layout id) to `starts` for every record of the datablock
+    whose records span [pos, end)."""
+    get, append = layouts.get, starts.append
+    first = pos
+    try:
+        while pos < end:
+            f = pos
+            while buf[f] & 1:
+                f += 1
+                if f >= end:
+                    raise _Corrupt(
+                        pos, f"CAT{category:03d} record: its FSPEC runs past the end of its datablock"
+                    )
+            key = buf[pos : f + 1]
+            layout = get(key)
+            if layout is None:
+                if len(layouts) > 0xFFFF:
+                    raise _Corrupt(pos, f"CAT{category:03d}: more than 65,536 different FSPECs")
+                layout = layouts[key] = (len(layouts), *_layout(uap, key, pos, category))
+            lid, fixed, steps, _ = layout
+            # A block of one fixed-length layout throughout: every start at once.
+            if pos == first and steps is None and end - pos >= 8 * fixed and _same(buf, pos, end, fixed, key):
+                starts.extend(range(pos << 16 | lid, end << 16, fixed << 16))
+                return
+            if steps is None:
+                nxt = pos + fixed
+            else:
+                nxt = f + 1
+                for kind, size, item in steps:
+                    nxt += size if kind == _FIXED else _variable(buf, nxt, kind, size, item, pos, category)
+            if nxt > end:
+                raise _Corrupt(
+                    pos, f"CAT{category:03d} record: its items run past the end of its datablock (byte {end})"
+                )
+            append(pos << 16 | lid)
+            pos = nxt
+    except IndexError:
+        raise _Corrupt(pos, f"CAT{category:03d} record: its items run past the end of the file") from None
+
+
+def _same(buf: bytes, pos: int, end: int, fixed: int, key: bytes) -> bool:
+    """Whether [pos, end) is a whole number of `fixed`-octet records all of FSPEC `key`."""
+    if (end - pos) % fixed:
+        return False
+    rows = np.frombuffer(buf, np.uint8, end - pos, pos).reshape(-1, fixed)[:, : len(key)]
+    return bool((rows == np.frombuffer(key, np.uint8)).all())
+
+
+def _read_blocks(buf: bytes, layouts: dict) -> tuple:
+    """Walk the datablocks: (CAT048 record starts, CAT034 record starts, {skipped category:
+    datablocks}, datablocks)."""
+    size = len(buf)
+    s048, s034 = array("q"), array("q")
+    skipped: dict[int, int] = {}
+    pos = blocks = 0
+    while pos < size:
+        cat = buf[pos]
+        length = buf[pos + 1] << 8 | buf[pos + 2] if size - pos >= 3 else None
+        problem = None
+        if length is None:
+            problem = (
+                f"{size - pos} trailing byte(s), too few for a datablock header (3 bytes): truncated file?"
+            )
+        elif cat == 0:
+            problem = "category 0 is not an ASTERIX category"
+        elif length < 3:
+            problem = f"CAT{cat:03d} datablock: length field {length} < 3 (the header alone is 3 bytes)"
+        elif pos + length > size:
+            problem = (
+                f"CAT{cat:03d} datablock: length field {length} runs past the end of the file "
+                f"({size - pos} bytes left): truncated file?"
+            )
+        if problem is not None:
+            if pos == 0:
+                problem = "neither a UTF-8 CSV file nor an ASTERIX recording: " + problem
+            raise _Corrupt(pos, problem)
+        if cat == 48:
+            _walk(buf, pos + 3, pos + length, _UAP048, 48, layouts[48], s048)
+        elif cat == 34:
+            _walk(buf, pos + 3, pos + length, _UAP034, 34, layouts[34], s034)
+        else:
+            skipped[cat] = skipped.get(cat, 0) + 1
+        pos += length
+        blocks += 1
+    return s048, s034, skipped, blocks
+
+
+_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.int64)
+
+
+def _fx_length(b: np.ndarray, o: np.ndarray) -> np.ndarray:
+    """Octets of the FX-extended items at offsets `o`."""
+    n = np.ones(o.size, np.int64)
+    more = (b[o] & 1).astype(bool)
+    k = 1
+    while more.any():
+        n += more
+        more &= (b[np.where(more, o + k, 0)] & 1).astype(bool)
+        k += 1
+    return n
+
+
+def _fields(b: np.ndarray, starts: array, layouts: dict, items) -> tuple:
+    """(record offsets (N,), {item: offsets (N,), -1 where absent}) for the records `starts`,
+    the variable-length items before each item accounted for (CAT048: I048/020, /130, /250)."""
+    packed = np.frombuffer(starts, np.int64) if len(starts) else np.zeros(0, np.int64)
+    rec, lid = packed >> 16, packed & 0xFFFF
+    table = np.full((max(len(layouts), 1), len(items)), -1, np.int64)
+    for _, (k, _, _, where) in layouts.items():
+        table[k] = [where.get(item, -1) for item in items]
+    out, shift = {}, 0
+    for j, item in enumerate(items):
+        r = table[lid, j] if len(layouts) > 1 else np.full(rec.size, table[0, j])
+        has = r >= 0
+        if not has.any():
+            out[item] = np.full(rec.size, -1, np.int64)
+            continue
+        o = rec + r + shift
+        if not has.all():
+            o = np.where(has, o, -1)
+        out[item] = o
+        at0 = np.where(has, o, 0)
+        if item == "020":  # FX-extended
+            shift = shift + np.where(has, _fx_length(b, at0), 0)
+        elif item == "130":  # compound: 1-octet subfields, all announced by its first octet
+            shift = shift + np.where(has, _fx_length(b, at0) + _POPCOUNT[b[at0] & 0xFE], 0)
+        elif item == "250":  # repetitive, 8-octet elements
+            shift = shift + np.where(has, 1 + 8 * b[at0].astype(np.int64), 0)
+    return rec, out
+
+
+def _uint(b: np.ndarray, o: np.ndarray, octets: int) -> np.ndarray:
+    """Big-endian unsigned integers of `octets` bytes at offsets `o` (0 where o < 0)."""
+    if o.size and o.min() < 0:
+        o = np.where(o >= 0, o, 0)
+    v = np.zeros(o.size, np.int64)
+    for j in range(octets):
+        v = v << 8 | b[o + j]
+    return v
+
+
+def _unwrap_days(offsets: np.ndarray, tod: np.ndarray) -> tuple[np.ndarray, int]:
+    """Days to add to each time of day (1/128 s) taken in file order (`offsets`): a step back
+    of more than half a day is a midnight, a step forward of more than half a day a late record
+    from before one. Returns (days (N,), midnights crossed)."""
+    if tod.size == 0:
+        return np.zeros(0, np.int64), 0
+    order = np.argsort(offsets, kind="stable")
+    step = np.diff(tod[order])
+    half = int(DAY_S * 128 / 2)
+    k = np.concatenate([[0], np.cumsum((step < -half).astype(np.int64) - (step > half))])
+    days = np.empty_like(k)
+    days[order] = k
+    return days, int(k.max() - k.min())
+
+
+def read_recording(path: str | Path, names, sensors, *, data: bytes | None = None) -> Recording:
+    """Read an ASTERIX recording: the CAT048 plots of the radars `names`, identified by
+    `sensors` ({(SAC, SIC): radar name}, or a `Scenario` with `sac`, `sic` for every radar).
+    `data`: the file's bytes, when already read (`path` then only names it).
+
+    Raises `PlotFileError` naming the file and the byte offset for a file that is not a
+    sequence of datablocks, and for no plots of some radar of `names` (as `read_plots` does);
+    `ScenarioError` for a scenario whose radars lack `sac`, `sic`.
+    """
+    path = Path(path)
+    names = tuple(names)
+    if sensors is None:
+        raise PlotFileError(
+            f"{path}: an ASTERIX recording identifies its radars by SAC/SIC (I048/010): give each "
+            "radar of the scenario `sac` and `sic` keys (read_plots(..., sensors={(sac, sic): name}))"
+        )
+    if hasattr(sensors, "asterix_sources"):
+        sensors = sensors.asterix_sources()
+    try:
+        source_index = _sources(sensors, names)
+    except ValueError as e:
+        raise PlotFileError(f"{path}: {e}") from None
+    if data is not None:
+        return _decode(path, data, names, source_index)
+    try:
+        buf = path.read_bytes()
+    except FileNotFoundError:
+        raise PlotFileError(f"{path}: no such plot file") from None
+    except IsADirectoryError:
+        raise PlotFileError(f"{path}: is a directory, not a plot file") from None
+    except OSError as e:
+        raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
+    return _decode(path, buf, names, source_index)
+
+
+def _decode(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording:
+    try:
+        return _read(path, buf, names, source_index)
+    except _Corrupt as e:
+        raise PlotFileError(f"{path}, byte {e.offset}: {e.message}") from None
+
+
+def _read(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording:
+    if not buf:
+        raise PlotFileError(f"{path}: empty file, no ASTERIX datablocks")
+    layouts: dict = {48: {}, 34: {}}
+    s048, s034, skipped, blocks = _read_blocks(buf, layouts)
+    b = np.frombuffer(buf, np.uint8)
+    rec, o = _fields(b, s048, layouts[48], _READ)
+    rec34, o34 = _fields(b, s034, layouts[34], ("010", "000", "030", "041"))
+    lookup = np.full(1 << 16, -1, np.int64)
+    for (sac, sic), k in source_index.items():
+        lookup[sac << 8 | sic] = k
+    label = {k: names[k] for k in range(len(names))}
+
+    # Times of day of both categories, unwrapped together in file order.
+    tod = _uint(b, o["140"], 3)
+    tod34 = _uint(b, o34["030"], 3)
+    has_t, has_t34 = o["140"] >= 0, o34["030"] >= 0
+    days, midnights = _unwrap_days(
+        np.concatenate([rec[has_t], rec34[has_t34]]), np.concatenate([tod[has_t], tod34[has_t34]])
+    )
+    ticks = np.zeros(rec.size, np.int64)  # 1/128 s since the midnight before the first record
+    ticks[has_t] = tod[has_t] + days[: has_t.sum()] * int(DAY_S * 128)
+    ticks34 = np.zeros(rec34.size, np.int64)
+    ticks34[has_t34] = tod34[has_t34] + days[has_t.sum() :] * int(DAY_S * 128)
+
+    # North markers: the scan periods.
+    north_markers, scan_periods = {}, {}
+    if rec34.size:
+        sid34 = _uint(b, o34["010"], 2)
+        marker = (o34["010"] >= 0) & (o34["000"] >= 0) & (_uint(b, o34["000"], 1) == 1)
+        period = _uint(b, o34["041"], 2)
+        for sid in np.unique(sid34[marker]):
+            mine = marker & (sid34 == sid)
+            k = int(lookup[sid])
+            name = label[k] if k >= 0 else f"{sid >> 8}/{sid & 0xFF}"
+            north_markers[name] = int(mine.sum())
+            given = mine & (o34["041"] >= 0)
+            times = np.sort(ticks34[mine & has_t34])
+            if given.any():
+                scan_periods[name] = float(np.median(period[given])) / 128
+            elif times.size >= 2:
+                scan_periods[name] = float(np.median(np.diff(times))) / 128
+
+    # CAT048: which records make plots, and why the others do not.
+    incomplete: dict[str, np.ndarray] = {}
+    has_source = o["010"] >= 0
+    sid = _uint(b, o["010"], 2)
+    radar = np.where(has_source, lookup[sid], -1)
+    unknown = has_source & (radar < 0)
+    pairs, counts = np.unique(sid[unknown], return_counts=True)
+    unknown_sources = {(int(p) >> 8, int(p) & 0xFF): int(n) for p, n in zip(pairs, counts)}
+    keep = radar >= 0
+    address = _uint(b, o["220"], 3)
+    track = _uint(b, o["161"], 2) & 0x0FFF
+    mode_a = _uint(b, o["070"], 2)
+    valid_a = (o["070"] >= 0) & ((mode_a & 0xC000) == 0)
+    identity = np.where(
+        o["220"] >= 0,
+        (1 << 40) | address,
+        np.where(
+            o["161"] >= 0,
+            (2 << 40) | (radar << 12) | track,
+            np.where(valid_a, (3 << 40) | (mode_a & 0x0FFF), -1),
+        ),
+    )
+    for what, bad in (
+        ("I048/010", ~has_source),
+        ("I048/140", keep & ~has_t),
+        ("I048/040", keep & has_t & (o["040"] < 0)),
+        ("identity", keep & has_t & (o["040"] >= 0) & (identity < 0)),
+    ):
+        if bad.any():
+            incomplete[what] = rec[bad]
+        keep &= ~bad
+    fl_word = _uint(b, o["090"], 2)
+    has_fl = (o["090"] >= 0) & ((fl_word & 0xC000) == 0)
+    quarter_fl = np.where(fl_word & 0x2000, (fl_word & 0x3FFF) - 0x4000, fl_word & 0x3FFF)
+
+    # Aircraft, numbered in order of first appearance (as the CSV reader does).
+    ids, first, aircraft = np.unique(identity[keep], return_index=True, return_inverse=True)
+    rank = np.empty(ids.size, np.int64)
+    rank[np.argsort(first, kind="stable")] = np.arange(ids.size)
+    aircraft = rank[aircraft.ravel()]
+    ids = ids[np.argsort(first, kind="stable")]
+
+    def name_of(key) -> str:
+        kind, value = int(key) >> 40, int(key) & ((1 << 40) - 1)
+        if kind == 1:
+            return f"{value:06X}"
+        if kind == 2:
+            return f"{names[value >> 12]}/track {value & 0x0FFF}"
+        return f"A{value:04o}"
+
+    aircraft_ids = tuple(name_of(key) for key in ids)
+    kept = np.flatnonzero(keep)
+    altitude = None
+    if has_fl[kept].any():
+        fl = np.where(has_fl[kept], quarter_fl[kept] / 4.0, np.nan)
+        if not has_fl[kept].all():  # from the same aircraft's plots, interpolated in time
+            t_kept = ticks[kept] / 128
+            for a in np.unique(aircraft[~has_fl[kept]]):
+                mine = aircraft == a
+                known = mine & has_fl[kept]
+                if known.any():
+                    order = np.argsort(t_kept[known], kind="stable")
+                    fill = mine & ~has_fl[kept]
+                    fl[fill] = np.interp(t_kept[fill], t_kept[known][order], fl[known][order])
+            missing = np.isnan(fl)
+            if missing.any():
+                incomplete["flight level"] = rec[kept[missing]]
+                keep[kept[missing]] = False
+                fl, aircraft = fl[~missing], aircraft[~missing]
+                kept = kept[~missing]
+        altitude = fl * FL_KM
+    # Renumber the aircraft when some were dropped with their plots.
+    used, aircraft = np.unique(aircraft, return_inverse=True)
+    aircraft_ids = tuple(aircraft_ids[i] for i in used)
+    aircraft = aircraft.ravel()
+
+    rho, theta = _uint(b, o["040"], 2)[kept], _uint(b, o["040"] + 2 * (o["040"] >= 0), 2)[kept]
+    columns = [ticks[kept], radar[kept], rho, theta, aircraft]
+    if altitude is not None:
+        columns.append(quarter_fl[kept] if has_fl[kept].all() else np.round(altitude * 1e6).astype(np.int64))
+    # Exact copies: sort by a hash of the row (stable: copies stay in file order), compare neighbours.
+    digest = np.zeros(kept.size, np.uint64)
+    with np.errstate(over="ignore"):
+        for c in columns:
+            digest = (digest ^ c.astype(np.uint64)) * np.uint64(0x9E3779B97F4A7C15)
+    order = np.argsort(digest, kind="stable")
+    repeat = np.zeros(kept.size, bool)
+    if kept.size > 1:
+        same = digest[order[1:]] == digest[order[:-1]]
+        for c in columns:
+            same &= c[order[1:]] == c[order[:-1]]
+        repeat[order[1:]] = same
+    offsets = rec[kept]
+    duplicates = offsets[repeat]
+    unique = ~repeat
+    plots = Plots(
+        ticks[kept][unique] / 128,
+        radar[kept][unique],
+        rho[unique] / 256 * NM_KM,
+        (theta[unique] / 65536) * (2 * math.pi),
+        aircraft[unique],
+        names,
+        aircraft_ids,
+        offsets[unique],
+        None if altitude is None else altitude[unique],
+        duplicates if duplicates.size else None,
+    )
+    recording = Recording(
+        path,
+        plots,
+        len(buf),
+        blocks,
+        int(rec.size),
+        unknown_sources,
+        {what: tuple(int(x) for x in v) for what, v in incomplete.items()},
+        skipped,
+        north_markers,
+        scan_periods,
+        midnights,
+        int(duplicates.size),
+    )
+    if len(plots) == 0:
+        raise PlotFileError(f"{path}: no CAT048 plots of the scenario's radars ({recording.summary()})")
+    by_source = {k: pair for pair, k in source_index.items()}
+    for k, name in enumerate(names):
+        if not np.any(plots.radar == k):
+            pair = by_source.get(k)
+            raise PlotFileError(
+                f"{path}: radar {name!r}"
+                + (f" (SAC/SIC {pair[0]}/{pair[1]})" if pair else " (no SAC/SIC given)")
+                + " has no plots, so its bias cannot be estimated; add its plots or remove it from "
+                f"the scenario ({recording.summary()})"
+            )
+    return recording
+
+
+def _addresses(plots: Plots) -> np.ndarray:
+    """24-bit aircraft addresses for I048/220: the aircraft ids when all are integers below 2²⁴
+    (the simulator numbers its aircraft 1, 2, …), else the aircraft's index + 1."""
+    try:
+        numbers = np.array([int(a) for a in plots.aircraft_ids], np.int64)
+    except ValueError:
+        numbers = None
+    if numbers is None or np.any((numbers < 0) | (numbers >= 1 << 24)):
+        numbers = np.arange(1, len(plots.aircraft_ids) + 1)
+        if numbers.size >= 1 << 24:
+            raise ValueError("more than 2²⁴ − 1 aircraft: I048/220 cannot tell them apart")
+    return numbers[plots.aircraft]
+
+
+def _bytes(values: np.ndarray, octets: int) -> np.ndarray:
+    """(N, octets) big-endian bytes of non-negative integers."""
+    values = np.asarray(values, np.int64)
+    return np.stack([(values >> (8 * (octets - 1 - j))) & 0xFF for j in range(octets)], -1).astype(np.uint8)
+
+
+def write_recording(
+    path: str | Path, plots: Plots, sensors, scans=None, *, block_records: int = 256
+) -> np.ndarray:
+    """Write `plots` as an ASTERIX recording; returns each plot's record's byte offset (N,).
+
+    - CAT048 records: I048/010 SAC/SIC from `sensors` ({(SAC, SIC): radar name}, or a Scenario),
+      I048/140 the time of day (time mod 24 h, 1/128 s), I048/040 range and azimuth (1/256 NM,
+      360°/2¹⁶), I048/090 the flight level (1/4 FL) when the plots carry altitudes, I048/220 the
+      aircraft address (`_addresses`).
+    - CAT034 north markers (I034/010, /000 = 1, /030, /041 the scan period), when `scans` (the
+      radars' `Scans`) is given: one per scan of every radar, at phase + j × period, over the
+      span of the plots.
+
+    Records are in time order, at most `block_records` to a datablock, one category to a block.
+    Raises `ValueError` for a radar without SAC/SIC, a range beyond 256 NM or a flight level
+    beyond I048/090's ±2048 FL.
+    """
+    path = Path(path)
+    names = tuple(plots.names)
+    index = _sources(sensors, names)
+    pair_of = {k: pair for pair, k in index.items()}
+    missing = sorted({names[k] for k in np.unique(plots.radar) if k not in pair_of})
+    if missing:
+        raise ValueError(
+            f"no SAC/SIC for radar(s) {', '.join(missing)}: ASTERIX names each radar by its SAC/SIC"
+        )
+    sac_sic = np.array([pair_of.get(k, (0, 0)) for k in range(len(names))], np.int64).reshape(-1, 2)
+    n = len(plots)
+    rho = np.round(np.asarray(plots.range, np.float64) / NM_KM * 256).astype(np.int64)
+    bad = np.flatnonzero((rho < 0) | (rho > 0xFFFF))
+    if bad.size:
+        raise ValueError(
+            f"{bad.size} plot(s) at ranges beyond 256 NM ({RHO_MAX_KM:.1f} km), the most I048/040 can "
+            f"carry (the first: plot {bad[0]}, {plots.range[bad[0]]:.1f} km)"
+        )
+    theta = (
+        np.round(np.degrees(np.asarray(plots.azimuth, np.float64)) % 360 / 360 * 65536).astype(np.int64)
+        % 65536
+    )
+    ticks = np.round(np.asarray(plots.time, np.float64) * 128).astype(np.int64) % int(DAY_S * 128)
+    fields = [
+        np.full((n, 1), 0x80 | 0x40 | 0x10 | (0x04 if plots.altitude is not None else 0) | 0x01, np.uint8),
+        np.full((n, 1), 0x80, np.uint8),
+        sac_sic[plots.radar].astype(np.uint8),
+        _bytes(ticks, 3),
+        _bytes(rho, 2),
+        _bytes(theta, 2),
+    ]
+    if plots.altitude is not None:
+        quarter = np.round(np.asarray(plots.altitude, np.float64) / FL_KM * 4).astype(np.int64)
+        if np.any(np.abs(quarter) >= 0x2000):
+            raise ValueError("a flight level beyond ±2048 FL, the most I048/090 can carry")
+        fields.append(_bytes(quarter & 0x3FFF, 2))
+    fields.append(_bytes(_addresses(plots), 3))
+    rows048 = np.concatenate(fields, -1) if n else np.zeros((0, 14), np.uint8)
+
+    times = [np.asarray(plots.time, np.float64)]
+    rows034 = np.zeros((0, 9), np.uint8)
+    if scans is not None and n:
+        scans = scans.per_radar(len(names))
+        lo, hi = float(np.min(plots.time)), float(np.max(plots.time))
+        marks, radars = [], []
+        for k in sorted(pair_of):
+            period, phase = float(scans.scan_period[k]), float(scans.phase[k])
+            if not 0 < period < 512:
+                raise ValueError(f"radar {names[k]!r}: scan period {period:g} s beyond I034/041's 512 s")
+            j = np.arange(math.ceil((lo - phase) / period), math.floor((hi - phase) / period) + 1)
+            marks.append(phase + j * period)
+            radars.append(np.full(j.size, k))
+        t34 = np.concatenate(marks) if marks else np.zeros(0)
+        k34 = np.concatenate(radars).astype(np.int64) if radars else np.zeros(0, np.int64)
+        period = np.round(np.asarray(scans.scan_period, np.float64)[k34] * 128).astype(np.int64)
+        rows034 = np.concatenate(
+            [
+                np.full((t34.size, 1), 0x80 | 0x40 | 0x20 | 0x08, np.uint8),
+                sac_sic[k34].astype(np.uint8),
+                np.ones((t34.size, 1), np.uint8),
+                _bytes(np.round(t34 * 128).astype(np.int64) % int(DAY_S * 128), 3),
+                _bytes(period, 2),
+            ],
+            -1,
+        )
+        times.append(t34)
+    cat = np.concatenate([np.full(n, 48), np.full(rows034.shape[0], 34)])
+    which = np.concatenate([np.arange(n), np.arange(rows034.shape[0])])
+    order = np.lexsort((cat == 48, np.concatenate(times)))  # by time, a north marker first
+    cat, which = cat[order], which[order]
+    cuts = np.flatnonzero(np.diff(cat) != 0) + 1
+    pieces, offsets, pos = [], np.zeros(n, np.int64), 0
+    for run_cat, run in zip(cat[np.r_[0, cuts]] if cat.size else [], np.split(which, cuts)):
+        rows = rows048 if run_cat == 48 else rows034
+        for start in range(0, run.size, block_records):
+            chunk = run[start : start + block_records]
+            body = rows[chunk]
+            length = 3 + body.size
+            pieces.append(bytes([run_cat, length >> 8, length & 0xFF]))
+            pieces.append(body.tobytes())
+            if run_cat == 48:
+                offsets[chunk] = pos + 3 + rows.shape[1] * np.arange(chunk.size)
+            pos += length
+    path.write_bytes(b"".join(pieces))
+    return offsets

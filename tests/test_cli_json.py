@@ -55,3 +55,16 @@ def test_map_json_summary_and_the_best_point_seen_by_few(tmp_path, capsys, monke
     assert "the best point is seen by 2 of the 5 radars" in capsys.readouterr().out
     assert main([*args, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["best_seen_by"] == 2
+
+
+def test_simulate_json_is_the_truth_file(tmp_path, capsys):
+    out = tmp_path / "p.csv"
+    assert main(["simulate", "--out", str(out), "--aircraft", "3", "--duration", "200", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    written = json.loads((tmp_path / "p.truth.json").read_text())
+    assert {k: printed[k] for k in written} == written
+    assert (
+        printed["plots"]
+        == sum(printed["plots_per_radar"].values())
+        == len(azacc.read_plots(out, ["A", "B", "C", "D"]))
+    )

@@ -44,6 +44,9 @@ def add_parser(sub) -> None:
         "each scan; the radars then see to 464 km at most, within I048/040's 256 NM "
         "(default: from --out's extension, else csv)",
     )
+    simp.add_argument(
+        "--json", action="store_true", help="print the truth (as written beside the plots) as JSON"
+    )
     simp.add_argument("--seed", type=int, default=0, help="random seed (default: 0); the run is reproducible")
     simp.add_argument("--aircraft", type=int, default=10, help="number of aircraft (default: 10)")
     simp.add_argument(
@@ -250,29 +253,39 @@ def run_simulate(args) -> int:
             plots.to_csv(out)
             rows = np.flatnonzero(truth.outlier) + 2
         truth_path = out.with_suffix(".truth.json")
-        truth_path.write_text(
-            json.dumps(
-                {
-                    "seed": args.seed,
-                    "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, values["azimuth"])},
-                    "biases": {
-                        n: {keys[kind]: float(edge(kind, values[kind][k])) for kind in KINDS}
-                        for k, n in enumerate(scene.names)
-                    },
-                    "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
-                    "outlier_rows": [int(r) for r in rows],
-                    "tracks": [
-                        {"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
-                        for i, t in enumerate(tracks)
-                    ],
-                },
-                indent=1,
-            )
-        )
+        truth_doc = {
+            "seed": args.seed,
+            "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, values["azimuth"])},
+            "biases": {
+                n: {keys[kind]: float(edge(kind, values[kind][k])) for kind in KINDS}
+                for k, n in enumerate(scene.names)
+            },
+            "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
+            "outlier_rows": [int(r) for r in rows],
+            "tracks": [
+                {"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
+                for i, t in enumerate(tracks)
+            ],
+        }
+        truth_path.write_text(json.dumps(truth_doc, indent=1))
     except OSError as e:
         raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
     except ValueError as e:  # a plot that ASTERIX cannot carry
         raise CLIError(f"--format asterix: cannot write {out}: {e}") from None
+    if args.json:  # the truth, with where it was written and the plots' counts
+        counts_by_radar = {n: int(c) for n, c in zip(scene.names, counts)}
+        print(
+            json.dumps(
+                {
+                    **truth_doc,
+                    "plots": len(plots),
+                    "plots_per_radar": counts_by_radar,
+                    "plots_file": str(out),
+                    "truth_file": str(truth_path),
+                }
+            )
+        )
+        return 0
     print(
         f"{scenario.name}: {len(plots):,} plots of {args.aircraft} aircraft over {args.duration:g} s (seed {args.seed})"
     )

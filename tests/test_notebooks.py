@@ -1,12 +1,19 @@
-"""The notebooks are executed, so that they never rot."""
+"""The notebooks are executed, so that they never rot.
+
+Each executed notebook is also written, with its outputs, to docs/gallery/NAME.ipynb (git-ignored),
+where the documentation site's gallery renders it without executing it again (mkdocs.yml).
+"""
 
 from pathlib import Path
 
 import jupytext
 import nbclient
+import nbformat
 import pytest
 
-NOTEBOOKS = sorted((Path(__file__).parent.parent / "notebooks").glob("*.py"))
+ROOT = Path(__file__).parent.parent
+NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.py"))
+GALLERY = ROOT / "docs" / "gallery"
 
 
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
@@ -21,6 +28,11 @@ def test_notebook_executes(path, tmp_path):
         for c in notebook.cells
         for o in c.get("outputs", [])
     )
+    # For the site's gallery; written whole and then renamed, so that a reader never sees half of it.
+    GALLERY.mkdir(exist_ok=True)
+    partial = GALLERY / f".{path.stem}.ipynb.partial"
+    nbformat.write(notebook, partial)
+    partial.replace(GALLERY / f"{path.stem}.ipynb")
 
 
 def test_there_is_a_notebook():

@@ -27,6 +27,7 @@ import numpy as np
 from ._biases import KINDS, bias_kinds, kind_index
 from ._identifiability import explain
 from ._measurement import polar, residuals, true_instant
+from ._memory import check_memory
 from ._plots import Plots
 from ._scene import Scene
 
@@ -420,6 +421,12 @@ def estimate_biases(
     if silent:
         raise ValueError(f"radar {silent[0]!r} has no plots, so its bias cannot be estimated")
     dtype = scene.dtype
+    # Per plot: its residual and Jacobian rows (2 × (4 + qM)) and a few temporaries of that size.
+    check_memory(
+        len(plots) * 2 * (4 + qm) * np.dtype(dtype).itemsize * 6,
+        f"estimating {qm} biases from {len(plots):,} plots",
+        "estimate the recording in parts (by time), or fewer kinds at once",
+    )
     leg = legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
     counts = np.bincount(leg, minlength=n_legs)

@@ -163,3 +163,20 @@ def test_failure_reasons_survive(scene):
     assert len(result.reasons) == 4 and all(isinstance(r, str) and r for r in result.reasons)
     assert any(r.startswith("not converged within max_steps") for r in result.reasons)
     assert math.isfinite(result.value)
+
+
+def test_oversized_simulations_and_estimations_are_refused(scene, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(["simulate", "--aircraft", "1000000000"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "simulating about" in err and "use fewer --aircraft" in err
+    from azacc import _memory
+
+    plots, _ = azacc.simulate(
+        jax.random.key(0), scene, azacc.Track.straight([50.0, 100.0], [0.2, 0.1], 100.0), 0.0
+    )
+    monkeypatch.setattr(_memory, "available_bytes", lambda: 10_000)  # a machine with 10 kB free
+    with pytest.raises(
+        ValueError, match=r"estimating 4 biases from [0-9,]+ plots needs .* estimate the recording in parts"
+    ):
+        azacc.estimate_biases(plots, scene)

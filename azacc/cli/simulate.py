@@ -214,6 +214,19 @@ def run_simulate(args) -> int:
         # CAT048 carries ranges below 256 NM: the radars see no farther (10 km spare for the
         # range errors, outliers and slant ranges).
         scene = scene.replace(max_range=np.minimum(np.asarray(scene.max_range, np.float64), RHO_MAX_KM - 10))
+    sensors = _sensors_of(args, scenario)
+    from .._memory import check_memory
+
+    # About 40 bytes a candidate detection in the simulator's arrays, a few copies of them.
+    expected = args.aircraft * scene.num_radars * args.duration / float(np.min(sensors.scan_period))
+    try:
+        check_memory(
+            expected * 40 * 8,
+            f"simulating about {expected:,.0f} plots",
+            "use fewer --aircraft or a shorter --duration",
+        )
+    except ValueError as e:
+        raise CLIError(str(e)) from None
     key = jax.random.key(args.seed)
     k_bias, k_tracks, k_sim = jax.random.split(key, 3)
     values = _true_biases(args, scene, k_bias)
@@ -231,7 +244,6 @@ def run_simulate(args) -> int:
                 start, args.speed * np.array([math.sin(heading), math.cos(heading)]), args.duration
             )
         )
-    sensors = _sensors_of(args, scenario)
     altitude = altitude_km(args.flight_level)
     plots, truth = simulate(
         k_sim, scene, tracks, values, sensors, outlier_probability=args.outliers, altitude=altitude

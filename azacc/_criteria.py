@@ -12,7 +12,7 @@ from ._sensors import Reference
 
 
 def _general(scene, points, biases, kind, velocity, reference, altitude, transition):
-    """(batch, variances (N, M) of the criterion's kind), or None for the closed form's path."""
+    """(batch, variances (N, M) of the criterion's kind, J's weights), or None for the closed form."""
     kinds, velocity = check_request(scene, biases, velocity, reference)
     j = kind_index(kinds, kind)
     if kinds == ("azimuth",) and reference is None:
@@ -20,7 +20,7 @@ def _general(scene, points, biases, kind, velocity, reference, altitude, transit
     batch, x, y = flatten_points(scene, points)
     if velocity is not None:
         velocity = jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
-    return batch, kind_variances(scene, x, y, kinds, j, velocity, reference, Coverage(altitude, transition))
+    return batch, *kind_variances(scene, x, y, kinds, j, velocity, reference, Coverage(altitude, transition))
 
 
 @eqx.filter_jit
@@ -58,8 +58,8 @@ def J(
     """
     general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
     if general is not None:
-        batch, variances = general
-        return jnp.sqrt(kind_trace(variances)).reshape(batch)
+        batch, variances, weights = general
+        return jnp.sqrt(kind_trace(variances, weights)).reshape(batch)
     batch, x, y = flatten_points(scene, points)
     return jnp.sqrt(trace_flat(scene, x, y, Coverage(altitude, transition))).reshape(batch)
 
@@ -91,7 +91,7 @@ def J_k(
     """
     general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
     if general is not None:
-        batch, variances = general
+        batch, variances, _ = general
         return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
     batch, x, y = flatten_points(scene, points)
     variances = diagonal_flat(scene, x, y, Coverage(altitude, transition))

@@ -160,7 +160,7 @@ def _lm_step(y, mu, p: TrackProblem, n_legs: int):
     y = jax.tree_util.tree_map(lambda t, o: jnp.where(better, t, o), trial, y)
     mu = jnp.where(better, mu / 3, mu * 4)
     size = jnp.sqrt(jnp.sum(dl**2) + jnp.sum(db**2)) / (1 + jnp.sqrt(jnp.sum(y[0] ** 2) + jnp.sum(y[1] ** 2)))
-    return y, jnp.where(better, new_cost, cost), cost, mu, size
+    return y, jnp.where(better, new_cost, cost), cost, mu, size, better
 
 
 @eqx.filter_jit
@@ -178,19 +178,20 @@ def _information(y, p: TrackProblem, n_legs: int):
 def _solve(y, p: TrackProblem, n_legs: int, max_steps: int, progress, label):
     """Levenberg–Marquardt until the cost stops falling: (y, converged, steps)."""
     mu = jnp.asarray(1e-3, p.tau.dtype)
-    last = None
+    tiny = 1e3 * float(np.finfo(np.dtype(p.tau.dtype)).eps)
     for step in range(1, max_steps + 1):
-        y, cost, before, mu, size = _lm_step(y, mu, p, n_legs)
+        y, cost, before, mu, size, accepted = _lm_step(y, mu, p, n_legs)
         cost, before, size = float(cost), float(before), float(size)
         if progress is not None:
             progress(label, step, cost)
         if not math.isfinite(cost):
             return y, False, step
-        if size < 1e-12 or (
-            last is not None and cost <= before and before - cost <= 1e-12 * max(before, 1e-300)
-        ):
+        # Converged: an accepted step that no longer lowers the cost, or steps that no longer move
+        # the unknowns; a rejected step only raises the damping and tries again.
+        if bool(accepted) and before - cost <= 1e-12 * max(before, 1e-300):
             return y, True, step
-        last = cost
+        if size < tiny or float(mu) > 1e16:
+            return y, bool(accepted) or size < tiny, step
     return y, False, max_steps
 
 
@@ -235,17 +236,17 @@ class BiasEstimate:
     kinds: tuple[str, ...] = ("azimuth",)
     warnings: tuple[str, ...] = ()
 
-    def _block(self, kind: str, vector):
+    def _block(self, kind: str | None, vector):
         m = len(self.names)
         j = kind_index(self.kinds, kind)
         return vector[j * m : (j + 1) * m]
 
-    def value(self, kind: str = "azimuth") -> np.ndarray:
-        """One kind's estimates (M,), library units."""
+    def value(self, kind: str | None = None) -> np.ndarray:
+        """One kind's estimates (M,), library units (default: the first kind estimated)."""
         return self._block(kind, self.biases)
 
-    def std_of(self, kind: str = "azimuth") -> np.ndarray:
-        """One kind's standard deviations (M,), library units."""
+    def std_of(self, kind: str | None = None) -> np.ndarray:
+        """One kind's standard deviations (M,), library units (default: the first kind)."""
         return self._block(kind, self.std)
 
 
@@ -316,7 +317,16 @@ def robust_lines(marks, tau, leg, n_legs: int, floor_km, iterations: int = 4):
     """
     mid = _group_median(tau, leg, n_legs)
     late = tau > mid[leg]
-    # A leg whose instants all lie on one side of its median (ties) splits by index parity instead.
+    # A leg whose instants do not fall on both sides of its median (ties) splits by rank instead:
+    # its later half in time order.
+    counts = np.bincount(leg, minlength=n_legs)
+    one_sided = np.bincount(leg, late, minlength=n_legs)
+    tied = (one_sided == 0) | (one_sided == counts)
+    if tied.any():
+        order = np.lexsort((tau, leg))
+        rank = np.empty(leg.size, int)
+        rank[order] = np.arange(leg.size) - np.r_[0, np.cumsum(counts)[:-1]][leg[order]]
+        late = np.where(tied[leg], rank >= counts[leg] // 2, late)
     halves = [~late, late]
     centres = []
     for half in halves:
@@ -355,7 +365,8 @@ def robust_lines(marks, tau, leg, n_legs: int, floor_km, iterations: int = 4):
 
 
 def _bias_reasons(info, scale, kinds, names):
-    return explain(np.asarray(info, np.float64), np.asarray(scale, np.float64), kinds, names, rtol=1e-10)[0]
+    # The information's own dtype sets explain's noise floor (float32: 1e3 ε32 ≈ 1e-4).
+    return explain(np.asarray(info), np.asarray(scale, np.float64), kinds, names, rtol=1e-10)[0]
 
 
 def _gate(chi2, leg, n_legs, gate, max_fraction=0.5):
@@ -531,7 +542,10 @@ def _fit_warnings(chi2: float, dof: int, ground_ranges: bool) -> tuple[str, ...]
     half = 3.29 * math.sqrt(2 * dof)
     if dof - half <= chi2 <= dof + half:
         return ()
-    causes = "σ's in the scenario that are not the radars', or turning aircraft (cut them into legs)"
+    causes = (
+        "bias kinds in the plots that are not estimated (--biases), σ's in the scenario that are not the "
+        "radars', or turning aircraft (cut them into legs)"
+    )
     if ground_ranges:
         causes = "slant ranges read as ground ranges (give the altitude), " + causes
     return (

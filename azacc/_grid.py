@@ -183,10 +183,9 @@ def _tile_general(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, gener
     of the criterion's kind, velocity (2,) or None, reference)."""
     kinds, j, velocity, reference = general
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    var = kind_variances(scene, px, py, kinds, j, velocity, reference, cover)
-    return jnp.sqrt(kind_trace(var)).reshape(rows, width), jnp.sqrt(var).reshape(
-        rows, width, scene.num_radars
-    )
+    var, weights = kind_variances(scene, px, py, kinds, j, velocity, reference, cover)
+    j_map = jnp.sqrt(kind_trace(var, weights)).reshape(rows, width)
+    return j_map, jnp.sqrt(var).reshape(rows, width, scene.num_radars)
 
 
 @eqx.filter_jit

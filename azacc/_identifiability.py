@@ -83,11 +83,12 @@ def _in_span(null: np.ndarray, direction: np.ndarray, tol: float = 1e-6) -> bool
 def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray, float]:
     """The reasons, the null space and the smallest scaled eigenvalue of a bias information
     (qM, qM) with the diagonal `scale` (qM,) of the information before the tracks' elimination."""
+    # Rounding of the dtype the information was computed in sets the noise floor: read it first.
+    floor = 1e3 * float(np.finfo(np.asarray(info).dtype).eps)
     info, scale = np.asarray(info, np.float64), np.asarray(scale, np.float64)
     m, q = len(names), len(kinds)
     tol = SINGULAR_RTOL * q * m * np.finfo(np.float64).eps if rtol is None else rtol
-    # Rounding of the dtype the information was computed in sets the noise floor.
-    null, smallest = _null_space(info, scale, max(tol, 1e3 * np.finfo(info.dtype).eps))
+    null, smallest = _null_space(info, scale, max(tol, floor))
     reasons = []
     index = {(kind, k): j * m + k for j, kind in enumerate(kinds) for k in range(m)}
     explained = []
@@ -135,7 +136,8 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
         if np.any(common) and _in_span(null, common, 1e-4):
             reasons.append(
                 "a common time offset: the same time offset of every radar moves all plots along the "
-                "track, which the track's timing absorbs — add a reference sensor (ADS-B)"
+                "track, which the track's timing absorbs — add a reference sensor (ADS-B) to the model; "
+                'radar plots alone never fix it (estimate the others without "time")'
             )
             explained.append(common)
     if explained:

@@ -287,16 +287,25 @@ def pooled_information(scene, zones, kinds, velocity, reference, cover, w):
 
 
 def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover):
-    """The variances (N, M) of kind `kinds[j]` of every radar at flat points x, y (general path)."""
+    """The variances (N, M) of kind `kinds[j]` of every radar at flat points x, y (general path),
+    and the weights (N, M) that J gives them: v_k², as in the closed form (1 with sharp edges)."""
     info, scale, seen, at = zone_information(scene, x, y, kinds, velocity, reference, cover)
     cov = covariance_from_information(info, scale, seen, at, scene.num_radars)
     m = scene.num_radars
-    return jnp.diagonal(cov, axis1=-2, axis2=-1)[:, j * m : (j + 1) * m]
+    variances = jnp.diagonal(cov, axis1=-2, axis2=-1)[:, j * m : (j + 1) * m]
+    vis = [
+        visibility(scene, k, (x - scene.positions[k, 0]) ** 2 + (y - scene.positions[k, 1]) ** 2, cover)
+        for k in range(m)
+    ]
+    weights = jnp.ones_like(variances) if vis[0] is None else jnp.stack(vis, -1) ** 2
+    return variances, weights
 
 
-def kind_trace(variances):
-    """J² of one kind from its variances (N, M): the sum over the radars with a finite variance
-    (those that see the point); +inf where none has."""
+def kind_trace(variances, weights=None):
+    """J² of one kind from its variances (N, M): Σ_k w_k P_kk over the radars with a finite variance
+    (those that see the point; w_k = v_k², the visibility squared, as the closed form weighs them);
+    +inf where none has."""
     finite = jnp.isfinite(variances)
-    total = jnp.sum(jnp.where(finite, variances, 0), -1)
+    weights = jnp.ones_like(variances) if weights is None else weights
+    total = jnp.sum(jnp.where(finite, weights * jnp.where(finite, variances, 0), 0), -1)
     return jnp.where(jnp.any(finite, -1), total, jnp.inf)

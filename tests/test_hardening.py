@@ -180,3 +180,41 @@ def test_oversized_simulations_and_estimations_are_refused(scene, tmp_path, caps
         ValueError, match=r"estimating 4 biases from [0-9,]+ plots needs .* estimate the recording in parts"
     ):
         azacc.estimate_biases(plots, scene)
+
+
+def test_float32_estimation_sees_the_same_degeneracy_as_float64(scene):
+    tracks = [
+        azacc.Track.straight([50.0 + 40 * i, 100.0 + 30 * i], [0.2, 0.1 - 0.05 * i], 300.0) for i in range(4)
+    ]
+    plots, _ = azacc.simulate(jax.random.key(4), scene, tracks, {"time": 1.0})
+    s32 = jax.tree.map(lambda a: a.astype(jnp.float32) if hasattr(a, "astype") else a, scene)
+    for s in (scene, s32):
+        with pytest.raises(ValueError, match="a common time offset"):
+            azacc.estimate_biases(plots, s, biases=("time",))
+
+
+def test_smooth_coverage_weighs_variances_alike_on_both_paths(scene):
+    covered = scene.replace(max_range=[150.0, 150.0, 300.0, 300.0])
+    points = np.array([[100.0, 200.0], [50.0, 50.0], [300.0, 450.0]])
+    negligible = azacc.Reference(1e3, 1e-6)  # forces the general path, changes nothing
+    for transition in (0.0, 20.0):
+        closed = np.asarray(azacc.J(covered, points, transition=transition))
+        general = np.asarray(azacc.J(covered, points, transition=transition, reference=negligible))
+        np.testing.assert_allclose(general, closed, rtol=1e-9)
+
+
+def test_robust_start_with_tied_instants_and_first_kind_default(scene):
+    from azacc._estimate import robust_lines
+
+    tau = np.array([-3.0, 1.0, 1.0, 1.0, 1.0, 5.0])
+    truth = np.array([50.0, 60.0, -0.1, 0.3])
+    marks = truth[:2] + truth[2:] * tau[:, None]
+    lines, gross = robust_lines(marks, tau, np.zeros(6, int), 1, np.full(6, 0.1))
+    np.testing.assert_allclose(lines[0], truth, atol=1e-9)
+    assert not gross.any()
+    tied = np.array([-3.0, 1.0, 1.0, 1.0, 1.0])  # every instant but one on the median: no 'late' half
+    lines, gross = robust_lines(
+        truth[:2] + truth[2:] * tied[:, None], tied, np.zeros(5, int), 1, np.full(5, 0.1)
+    )
+    np.testing.assert_allclose(lines[0], truth, atol=1e-9)
+    assert not gross.any()

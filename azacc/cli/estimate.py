@@ -21,8 +21,8 @@ def add_parser(sub) -> None:
         "estimate",
         help="estimate the radars' biases from a plot CSV file or an ASTERIX recording",
         description="Estimate every radar's biases (azimuth; with --biases also range offset, range "
-        "gain and time offset) from plots by nonlinear least squares over straight legs (optimistix "
-        "Levenberg-Marquardt), with outlier gating.",
+        "gain and time offset) from plots by nonlinear least squares over straight legs ("
+        "Levenberg-Marquardt, the legs eliminated block by block), with outlier gating.",
     )
     est.add_argument(
         "plots",

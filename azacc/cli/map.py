@@ -122,6 +122,8 @@ def run_map(args) -> int:
     radar, kind = criterion_of(args.criterion, scene.names, kinds)
     reference = None if args.no_reference else scenario.reference
     general = kinds != ("azimuth",) or reference is not None
+    if "time" in kinds and args.velocity is None:
+        raise CLIError('--biases with "time" needs the aircraft\'s velocity: give --velocity VX VY (km/s)')
     xmin, xmax, ymin, ymax = args.region if args.region is not None else default_box(scenario)
     step = (
         args.step

@@ -23,9 +23,10 @@ epsilon): below it, the computed eigenvalue is rounding noise. Then every entry 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from ._biases import KINDS, bias_kinds
-from ._covariance import Coverage, as_points, clip_far, closed_form_covariance, on_radar_r2, visibility
+from ._covariance import Coverage, as_points, closed_form_covariance, on_radar_r2, visibility
 from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
 from ._sensors import Reference
@@ -55,7 +56,11 @@ def check_request(scene: Scene, biases, velocity, reference):
 
 def _frozen(scene: Scene, x, y):
     """Batched frozen geometry at flat points: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2), on-radar."""
-    x, y = clip_far(x), clip_far(y)  # no squared range overflows: far points are degenerate
+    # The information holds products of up to four ranges (r e_2 columns through G F⁻¹ Gᵀ): clip at
+    # the fourth root of the largest float / 8 (1e76 km in float64, 2e9 km in float32), where
+    # every zone is far beyond any radar anyway.
+    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
+    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
     d = jnp.stack([x[:, None] - scene.positions[None, :, 0], y[:, None] - scene.positions[None, :, 1]], -1)
     r2 = jnp.sum(d * d, -1)
     on = jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
@@ -119,15 +124,22 @@ def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
     positive = scale > 0
     d = 1 / jnp.sqrt(jnp.where(positive, scale, 1))
     s = jnp.where(out, eye, info * d[:, :, None] * d[:, None, :])
-    factor = jax.scipy.linalg.cho_factor(s)
-    inverse = jax.vmap(lambda c: jax.scipy.linalg.cho_solve((c, False), jnp.eye(qm, dtype=info.dtype)))(
-        factor[0]
-    )
-    lowest = 1 / jax.lax.stop_gradient(jnp.trace(inverse, axis1=-2, axis2=-1))
     eps = jnp.finfo(info.dtype).eps
     no_information = jnp.any(~unseen & ~positive, -1)
+
+    def invert(s):
+        factor = jax.scipy.linalg.cho_factor(s)
+        identity = jnp.eye(qm, dtype=info.dtype)
+        return jax.vmap(lambda c: jax.scipy.linalg.cho_solve((c, False), identity))(factor[0])
+
+    # Decide first, without gradients, which points are unidentifiable; then invert again with
+    # those points' matrices replaced by the identity (double-where), so that their +inf
+    # carries no NaN into the gradients of the others, or into their own.
+    trial = invert(jax.lax.stop_gradient(s))
+    lowest = 1 / jnp.trace(trial, axis1=-2, axis2=-1)
     bad = degenerate | no_information | ~(lowest > SINGULAR_RTOL * qm * eps)
-    bad = bad | ~jnp.all(jnp.isfinite(inverse), (-2, -1)) | jnp.all(unseen, -1)
+    bad = bad | ~jnp.all(jnp.isfinite(trial), (-2, -1)) | jnp.all(unseen, -1)
+    inverse = invert(jnp.where(bad[:, None, None], eye, s))
     cov = inverse * d[:, :, None] * d[:, None, :]
     cov = jnp.where(out, jnp.where(eye > 0, jnp.inf, 0), cov)
     return jnp.where(bad[:, None, None], jnp.inf, cov)

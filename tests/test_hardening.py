@@ -218,3 +218,22 @@ def test_robust_start_with_tied_instants_and_first_kind_default(scene):
     )
     np.testing.assert_allclose(lines[0], truth, atol=1e-9)
     assert not gross.any()
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"biases": ("azimuth", "range")},
+        {"biases": ("azimuth", "range"), "reference": azacc.Reference(0.03, 60)},
+        {"biases": ("azimuth", "gain"), "reference": azacc.Reference(0.03, 60)},
+    ],
+)
+def test_general_path_gradients_are_finite_where_it_is_infinite(scene, kw):
+    points = np.array([[0.0, 0.0], [1e200, 0.0], [100.0, 200.0], [np.inf, 0.0]])  # on A, far, fine, inf
+
+    def f(p):
+        j = azacc.J(scene.replace(positions=p), points, **kw)
+        return jnp.sum(jnp.where(jnp.isfinite(j), j, 0))
+
+    assert np.all(np.isfinite(np.asarray(jax.grad(f)(scene.positions))))
+    assert np.isposinf(float(azacc.J(scene, points[:1], **kw)[0]))

@@ -152,17 +152,6 @@ def bias_values(values, num_radars: int, names: tuple[str, ...] | None = None) -
     return out
 
 
-def stack_values(kinds: tuple[str, ...], values: Mapping[str, np.ndarray]) -> np.ndarray:
-    """The kind-major vector (q M,) of `values` for `kinds`."""
-    return np.concatenate([np.asarray(values[k], np.float64) for k in kinds])
-
-
-def split_vector(kinds: tuple[str, ...], vector, num_radars: int) -> dict[str, np.ndarray]:
-    """{kind: (M,)} from a kind-major vector (q M,)."""
-    vector = np.asarray(vector)
-    return {k: vector[j * num_radars : (j + 1) * num_radars] for j, k in enumerate(kinds)}
-
-
 def display_unit(kind: str, angle_unit: str = "deg") -> str:
     """The unit a criterion or estimate of `kind` is shown in: `angle_unit` for azimuth, else the
     kind's display unit (m, ppm, ms)."""

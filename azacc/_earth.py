@@ -22,7 +22,7 @@ EARTH_RADIUS_KM = 6371.0
 REFRACTION_K = 4.0 / 3.0
 
 
-def _namespace(*arrays):
+def array_namespace(*arrays):
     """NumPy for NumPy inputs (float64 whatever JAX's precision), jax.numpy for JAX arrays."""
     return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
 
@@ -30,7 +30,7 @@ def _namespace(*arrays):
 def slant_range(ground_km, radar_height_km, altitude_km, earth_radius_km: float = EARTH_RADIUS_KM):
     """Slant range, km, from a radar at `radar_height_km` to a target at `altitude_km` whose
     ground range (surface arc, or distance on the plane) is `ground_km`. Broadcasts."""
-    xp = _namespace(ground_km, radar_height_km, altitude_km)
+    xp = array_namespace(ground_km, radar_height_km, altitude_km)
     a = earth_radius_km + xp.asarray(radar_height_km)
     b = earth_radius_km + xp.asarray(altitude_km)
     half = xp.sin(xp.asarray(ground_km) / (2 * earth_radius_km))
@@ -42,7 +42,7 @@ def ground_range(slant_km, radar_height_km, altitude_km, earth_radius_km: float 
     """Ground range, km, of a target at `altitude_km` seen at slant range `slant_km` by a radar at
     `radar_height_km`: the inverse of `slant_range`. A slant range shorter than the height
     difference (noise near the radar) gives ground range 0. Broadcasts."""
-    xp = _namespace(slant_km, radar_height_km, altitude_km)
+    xp = array_namespace(slant_km, radar_height_km, altitude_km)
     a = earth_radius_km + xp.asarray(radar_height_km)
     b = earth_radius_km + xp.asarray(altitude_km)
     s2 = (xp.asarray(slant_km) ** 2 - (a - b) ** 2) / (4 * a * b)

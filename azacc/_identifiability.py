@@ -15,6 +15,7 @@ Whatever is left is reported as the parameters it involves.
 
 import dataclasses
 
+import jax.numpy as jnp
 import numpy as np
 
 from ._biases import bias_kinds, parameter_names
@@ -190,8 +191,6 @@ def identifiability(
     """
     kinds, velocity = check_request(scene, bias_kinds(biases), velocity, reference)
     zones = as_points(scene, zones).reshape(-1, 2)
-    import jax.numpy as jnp
-
     w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
     info, scale, _, _ = pooled_information(scene, zones, kinds, velocity, reference, Coverage(altitude), w)
     reasons, null, smallest = explain(

@@ -15,15 +15,9 @@ arrays (the estimators, under jit and autodiff).
 
 import math
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
-from ._earth import slant_range
-
-
-def _namespace(*arrays):
-    return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
+from ._earth import array_namespace, slant_range
 
 
 def true_instant(stamp, radar, time_bias):
@@ -43,7 +37,7 @@ def polar(positions, radar, sites, heights=None, altitude=None, biases=None):
     - `biases`: {kind: (M,) library units} (any of "azimuth", "range", "gain"; "time" acts on the
       instant, see `true_instant`); None: unbiased.
     """
-    xp = _namespace(positions, sites, altitude)
+    xp = array_namespace(positions, sites, altitude)
     d = positions - sites[radar]
     rng = xp.sqrt(d[..., 0] ** 2 + d[..., 1] ** 2)
     if altitude is not None:
@@ -63,7 +57,7 @@ def polar(positions, radar, sites, heights=None, altitude=None, biases=None):
 
 def wrap_angle(a):
     """An angle difference wrapped into [−π, π)."""
-    xp = _namespace(a)
+    xp = array_namespace(a)
     return xp.remainder(a + math.pi, 2 * math.pi) - math.pi
 
 
@@ -71,6 +65,6 @@ def residuals(
     measured_range, measured_azimuth, predicted_range, predicted_azimuth, sigma_range, sigma_azimuth
 ):
     """Normalised residuals (N, 2): range and wrapped azimuth, each divided by its σ."""
-    xp = _namespace(measured_range, predicted_range)
+    xp = array_namespace(measured_range, predicted_range)
     da = wrap_angle(measured_azimuth - predicted_azimuth)
     return xp.stack([(measured_range - predicted_range) / sigma_range, da / sigma_azimuth], -1)

@@ -360,19 +360,11 @@ def _sensors(radars):
 
 
 def _scans(radars):
-    from ._sensors import Scans
-
-    if not all("scan_period_s" in r and "window_s" in r for r in radars):
+    """The real-schedule `Scans`: when every radar gives scan_period_s and they share one window_s."""
+    windows = {r.get("window_s") for r in radars}
+    if not all("scan_period_s" in r for r in radars) or len(windows) != 1 or None in windows:
         return None
-    windows = {r["window_s"] for r in radars}
-    if len(windows) != 1:
-        return None
-    return Scans(
-        np.array([r["scan_period_s"] for r in radars], float),
-        float(windows.pop()),
-        np.array([r.get("phase_s", 0.0) for r in radars], float),
-        np.array([r.get("p_detect", 1.0) for r in radars], float),
-    )
+    return _sensors(radars)._replace(window=float(windows.pop()))
 
 
 def _check_radar(radar: dict, where: str) -> None:

@@ -166,8 +166,9 @@ def test_identifiability_names_each_degeneracy_and_its_cure(scene, zones, kinds,
     cov = np.asarray(azacc.pooled_covariance(scene, zones, kinds, **kw))
     assert not np.isnan(cov).any()
     assert np.all(np.isinf(cov)) == (not report.identifiable)
-    assert report.null_space.shape[1] == (0 if report.identifiable else report.null_space.shape[1])
-    if not report.identifiable:
+    if report.identifiable:
+        assert report.null_space.shape[1] == 0
+    else:
         assert report.null_space.shape[1] >= 1 and report.smallest < 1e-9
 
 

@@ -2,17 +2,22 @@
 command, against references written here: a plot-by-plot eq. (5) along the path, brute-force
 tours, files parsed back with the json/csv modules and pyproj."""
 
+import csv
 import itertools
+import json
 import math
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pyproj
 import pytest
 
 import azacc
 from azacc._biases import KINDS
+from azacc._geodesy import TangentPlane
 from azacc._routes import leg_information, path_covariance, path_information
+from azacc.io.routes import read_routes, write_route_csv, write_route_geojson
 
 KINDS4 = ("azimuth", "range", "gain", "time")
 
@@ -108,3 +113,89 @@ def test_leg_information_matches_plot_by_plot_sum_with_coverage_edges():
         ref = dense_information(scene, start, end, speed, RATES, ("azimuth", "range"), dt, altitude)
         got = leg_information(scene, start, end, speed, RATES, ("azimuth", "range"), altitude=altitude)
         _close(got, ref, bound)
+
+
+# --- route files ------------------------------------------------------------------------------
+
+PLANE = TangentPlane(55.0, 83.0)
+
+
+def test_route_csv_and_geojson_round_trip(tmp_path):
+    waypoints = np.array([[0.0, 0.0], [120.5, -40.25], [300.0, 210.0]])
+    legs, eta = ["zone 1", "transit"], [0.0, 512.0, 1900.5]
+    write_route_csv(tmp_path / "r.csv", waypoints, PLANE, legs, eta)
+    write_route_geojson(tmp_path / "r.geojson", waypoints, PLANE, legs, eta, {"name": "cal"})
+    with (tmp_path / "r.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert list(rows[0]) == ["waypoint", "x_km", "y_km", "lat_deg", "lon_deg", "leg", "eta_s"]
+    assert [r["leg"] for r in rows] == ["zone 1", "transit", ""]
+    np.testing.assert_allclose([float(r["eta_s"]) for r in rows], eta)
+    xy = np.array([[float(r["x_km"]), float(r["y_km"])] for r in rows])
+    np.testing.assert_allclose(xy, waypoints, atol=1e-6)
+    # lon/lat through pyproj itself, independently of TangentPlane
+    to_geo = pyproj.Transformer.from_crs(
+        pyproj.CRS.from_proj4(
+            "+proj=sterea +lat_0=55 +lon_0=83 +k=1 +x_0=0 +y_0=0 +ellps=WGS84 +units=km +no_defs"
+        ),
+        "EPSG:4326",
+        always_xy=True,
+    )
+    lon, lat = to_geo.transform(waypoints[:, 0], waypoints[:, 1])
+    np.testing.assert_allclose([float(r["lat_deg"]) for r in rows], lat, atol=1e-8)
+    np.testing.assert_allclose([float(r["lon_deg"]) for r in rows], lon, atol=1e-8)
+    data = json.loads((tmp_path / "r.geojson").read_text())
+    line = [f for f in data["features"] if f["geometry"]["type"] == "LineString"]
+    points = [f for f in data["features"] if f["geometry"]["type"] == "Point"]
+    assert len(line) == 1 and len(points) == 3 and line[0]["properties"]["name"] == "cal"
+    np.testing.assert_allclose(line[0]["geometry"]["coordinates"], np.stack([lon, lat], -1), atol=1e-10)
+    assert [p["properties"]["leg"] for p in points] == ["zone 1", "transit", ""]
+    # back onto the plane: pyproj's inverse of the written lon/lat
+    back = np.stack(
+        to_geo.transform(*np.array(line[0]["geometry"]["coordinates"]).T, direction="INVERSE"), -1
+    )
+    np.testing.assert_allclose(back, waypoints, atol=1e-6)
+
+
+def test_plane_scenario_refuses_geojson(tmp_path):
+    with pytest.raises(ValueError, match="GeoJSON needs WGS-84"):
+        write_route_geojson(tmp_path / "r.geojson", [[0, 0], [1, 1]], None)
+
+
+def test_read_routes_csv_and_geojson(tmp_path):
+    (tmp_path / "a.csv").write_text(
+        "route,x_km,y_km,flights_per_hour,speed_kt,flight_level\n"
+        "north,0,0,4,450,350\nnorth,0,100,,,\nnorth,50,200,,,\neast,0,0,2.5,400,300\neast,100,0,,,\n"
+    )
+    routes = read_routes(tmp_path / "a.csv")
+    assert [r.name for r in routes] == ["north", "east"]
+    np.testing.assert_array_equal(routes[0].waypoints, [[0, 0], [0, 100], [50, 200]])
+    assert routes[0].flights_per_hour == 4.0
+    assert routes[0].speed_km_s == pytest.approx(450 * 1.852 / 3600, rel=1e-15)
+    assert routes[1].altitude_km == pytest.approx(300 * 100 * 0.3048 / 1000, rel=1e-15)
+    lonlat = [[83.0, 55.0], [84.0, 55.5], [85.0, 55.2]]
+    geo = {
+        "type": "FeatureCollection",
+        "features": [
+            {"type": "Feature", "geometry": {"type": "Point", "coordinates": [83, 55]}, "properties": {}},
+            {
+                "type": "Feature",
+                "geometry": {"type": "LineString", "coordinates": lonlat},
+                "properties": {"name": "T1", "flights_per_hour": 6, "speed_kt": 420, "flight_level": 310},
+            },
+        ],
+    }
+    (tmp_path / "b.geojson").write_text(json.dumps(geo))
+    (route,) = read_routes(tmp_path / "b.geojson", PLANE)
+    fwd = pyproj.Transformer.from_crs("EPSG:4326", PLANE.crs, always_xy=True)
+    np.testing.assert_allclose(route.waypoints, np.stack(fwd.transform(*np.array(lonlat).T), -1), atol=1e-9)
+    assert route.name == "T1" and route.flights_per_hour == 6.0
+    with pytest.raises(ValueError, match="no tangent plane"):
+        read_routes(tmp_path / "b.geojson")
+    (tmp_path / "c.csv").write_text("x_km,y_km\n0,0\n10,0\n")
+    with pytest.raises(ValueError, match="has no 'flights_per_hour'"):
+        read_routes(tmp_path / "c.csv")
+    (route,) = read_routes(tmp_path / "c.csv", flights_per_hour=1, speed_kt=300, flight_level=200)
+    assert route.name == "c" and route.altitude_km == pytest.approx(6.096)
+    (tmp_path / "d.csv").write_text("route,x_km,y_km,speed_kt\nr,0,0,300\nr,1,1,350\n")
+    with pytest.raises(ValueError, match="several values of 'speed_kt'"):
+        read_routes(tmp_path / "d.csv", flights_per_hour=1, flight_level=1)

@@ -149,6 +149,32 @@ def visibility(scene: Scene, k, r2, cover: Coverage | None):
     return near * far
 
 
+def inverse_visibility(scene: Scene, k, r2, cover: Coverage | None):
+    """(1 / v_k made safe, 'radar k does not see'), or None where every radar sees everywhere.
+
+    With a smooth edge 1 / v_k = (1 + e^−z_near)(1 + e^−z_far) = exp(s_k), s_k = Σ softplus(−z):
+    exact where v_k itself has underflowed, with a derivative bounded by its value. A radar counts
+    as not seeing where s_k ≥ ln(max float) / 2 (v_k below 1e-154 in float64, 1e-19 in float32):
+    there σ_A,k² / (v_k n_k) would be meaningless, and its derivative could overflow.
+    """
+    if cover is None or (not scene.coverage and cover.altitude is None):
+        return None
+    if cover.transition == 0:
+        unseen = visibility(scene, k, r2, cover) <= 0
+        return jnp.ones_like(r2), unseen
+    limit = scene.max_range[k]
+    if cover.altitude is not None:
+        limit = jnp.minimum(limit, horizon_range(scene, cover.altitude)[k])
+    lo = scene.min_range[k]
+    r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
+    w = cover.transition
+    s = jnp.where(lo > 0, jax.nn.softplus((lo - r) / w), 0) + jnp.where(
+        jnp.isfinite(limit), jax.nn.softplus((r - jnp.where(jnp.isfinite(limit), limit, 0)) / w), 0
+    )
+    unseen = s >= float(np.log(np.finfo(r2.dtype).max) / 2)
+    return jnp.exp(jnp.where(unseen, 0, s)), unseen
+
+
 def _position_information(scene: Scene, x, y, cover: Coverage | None = None):
     """K of eq. (8), the information on the position carried by the ranges of the radars that see
     each point (weights v_k n_k / σ_r,k²)."""
@@ -171,12 +197,18 @@ def background_variance(scene: Scene) -> Float[Array, " radars"]:
     return scene.sigma_azimuth**2 / scene.n
 
 
-def trace_flat(scene: Scene, x, y, cover: Coverage | None = None):
+def trace_flat(scene: Scene, x, y, cover: Coverage | None = None, in_view: bool = False):
     """J² at flat points x, y by eq. (8) in one pass over the radars.
 
     With b_k = e_2k / r_k = (dy, −dx)/r², Σ_k b_kᵀ adj(K) b_k = K_yy G_yy + 2 K_xy G_xy + K_xx G_xx,
-    where G = Σ_k (dx, dy)(dx, dy)ᵀ / r⁴; so K and G accumulate together. With coverage, J² sums
-    over the radars that see the point: Σ_k v_k² P_kk = Σ_k v_k σ_A,k²/n_k + v_k² b_kᵀ K⁻¹ b_k.
+    where G = Σ_k g_k (dx, dy)(dx, dy)ᵀ / r⁴; so K and G accumulate together. With coverage K
+    weighs each radar's ranges by its visibility v_k, and
+
+    - `in_view=False` (the honest J): J² = Σ_k P_kk over all radars, P_kk = σ_A,k²/(v_k n_k) +
+      b_kᵀ K⁻¹ b_k (g_k = 1); +inf where some radar does not see the point (see
+      `inverse_visibility` for smooth edges);
+    - `in_view=True`: J over the radars that see the point, Σ_k v_k² P_kk = Σ_k v_k σ_A,k²/n_k +
+      v_k² b_kᵀ K⁻¹ b_k (g_k = v_k²).
     """
     w = _range_weights(scene)
     floor = background_variance(scene)
@@ -189,8 +221,11 @@ def trace_flat(scene: Scene, x, y, cover: Coverage | None = None):
         v = visibility(scene, k, xx + yy, cover)
         if v is None:
             a, g, fl = w[k] * inv_r2, 1, fl + floor[k]
-        else:
+        elif in_view:
             a, g, fl, at_k = v * w[k] * inv_r2, v * v, fl + v * floor[k], at_k & (v > 0)
+        else:
+            inv_v, unseen = inverse_visibility(scene, k, xx + yy, cover)
+            a, g, fl, at_k = v * w[k] * inv_r2, 1, fl + floor[k] * inv_v, at_k | unseen
         return (
             kxx + a * xx,
             kxy + a * xy,
@@ -213,7 +248,8 @@ def trace_flat(scene: Scene, x, y, cover: Coverage | None = None):
 def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None):
     """The diagonal of P_λλ at flat points x, y by eq. (8), shape x.shape + (M,).
 
-    With coverage, P_kk = σ_A,k² / (v_k n_k) + b_kᵀ K⁻¹ b_k: +inf where radar k does not see.
+    With coverage, P_kk = σ_A,k² / (v_k n_k) + b_kᵀ K⁻¹ b_k: +inf where radar k does not see
+    (`inverse_visibility`).
     """
     kxx, kxy, kyy, at = _position_information(scene, x, y, cover)
     singular, det = _singular(kxx, kxy, kyy, at)
@@ -223,10 +259,11 @@ def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None):
         dx, dy, inv_r2, _ = _offsets(scene, k, x, y)
         ux, uy = dx * inv_r2, dy * inv_r2
         q = kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux
-        v = visibility(scene, k, dx * dx + dy * dy, cover)
-        if v is None:
+        scale = inverse_visibility(scene, k, dx * dx + dy * dy, cover)
+        if scale is None:
             return floor[k] + q / det
-        return jnp.where(v > 0, floor[k] / jnp.where(v > 0, v, 1) + q / det, jnp.inf)
+        inv_v, unseen = scale
+        return jnp.where(unseen, jnp.inf, floor[k] * inv_v + q / det)
 
     return jnp.where(singular[:, None], jnp.inf, _radar_map(scene, variance).T)
 

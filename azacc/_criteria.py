@@ -34,6 +34,7 @@ def J(
     kind: str | None = None,
     velocity=None,
     reference: Reference | None = None,
+    in_view: bool = False,
 ) -> Float[Array, "*batch"]:
     """Overall accuracy of all bias estimates, J(x*) = sqrt(tr P_λλ(x*)), for balanced schedules.
 
@@ -47,21 +48,35 @@ def J(
       (km/s, for "time") and a reference sensor, as in `bias_covariance`.
     - `kind`: the kind whose accuracy J measures, sqrt of the trace of its block of P, in its
       library unit (rad, km, 1, s); default the first of `biases`.
+    - `in_view`: with coverage, which radars J sums over (without coverage both are the same).
+      False (default, the honest J): all of them, J² = Σ_k P_kk, +inf where any radar does not
+      see the point; with a transition P_kk = σ_A,k²/(v_k n_k) + b_kᵀK⁻¹b_k grows to +inf as
+      the visibility v_k → 0. True: only the radars that see the point, J² = Σ_k v_k² P_kk
+      (visibility v_k ∈ {0, 1}, ∈ [0, 1] with a transition) — J "over the radars in view",
+      which rewards points on the fringe seen by two radars.
 
     **Returns:**
 
-    J, shape `points.shape[:-1]`, rad. +inf at degenerate points (on a radar, all radars
-    collinear with the point, fewer than two radars see it). With coverage (the scene's
-    max_range, min_range, or an altitude) only the radars that see the point count: J² is the sum
-    of their bias variances, Σ_k v_k² P_kk with visibility v_k ∈ {0, 1} (∈ [0, 1] with a
-    transition).
+    J, shape `points.shape[:-1]`, rad (the kind's unit). +inf at degenerate points (on a radar,
+    all radars collinear with the point), where fewer than two radars see it, and, unless
+    `in_view`, where any radar does not see it.
     """
     general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
     if general is not None:
         batch, variances, weights = general
-        return jnp.sqrt(kind_trace(variances, weights)).reshape(batch)
+        if in_view:
+            return jnp.sqrt(kind_trace(variances, weights)).reshape(batch)
+        return jnp.sqrt(total_variance(variances)).reshape(batch)
     batch, x, y = flatten_points(scene, points)
-    return jnp.sqrt(trace_flat(scene, x, y, Coverage(altitude, transition))).reshape(batch)
+    cover = Coverage(altitude, transition)
+    return jnp.sqrt(trace_flat(scene, x, y, cover, in_view)).reshape(batch)
+
+
+def total_variance(variances):
+    """Σ_k P_kk over all M radars (N, M) → (N,): +inf where any is +inf (no NaN gradients)."""
+    finite = jnp.isfinite(variances)
+    total = jnp.sum(jnp.where(finite, variances, 0), -1)
+    return jnp.where(jnp.all(finite, -1), total, jnp.inf)
 
 
 @eqx.filter_jit

@@ -20,6 +20,7 @@ from ._covariance import (
     trace_flat,
     visibility,
 )
+from ._criteria import total_variance
 from ._geodesy import TangentPlane
 from ._information import check_request, kind_trace, kind_variances
 from ._memory import check_memory
@@ -44,6 +45,8 @@ class GridMap:
     - `visible`: (ny, nx) number of radars that see each point, or None without coverage.
     - `biases`: the kinds estimated together; `kind`: the kind J and J_k measure, in its library
       unit (rad, km, 1, s).
+    - `in_view`: with coverage, whether J sums over the radars that see each point only (True)
+      or over all radars, +inf where any does not see (False, the honest J; see `J`).
 
     What the map describes, for the files it is saved to (each None when unknown):
 
@@ -65,9 +68,11 @@ class GridMap:
     altitude: float | None = None
     schedule: str | None = None
     plane: TangentPlane | None = None
+    in_view: bool = False
 
     def criterion(self, radar: int | str | None = None) -> np.ndarray:
-        """J (radar=None) or J_k of one radar (index or name), shape (ny, nx), rad."""
+        """J (radar=None; over the radars in view if `in_view`, else over all radars) or J_k of one
+        radar (index or name), shape (ny, nx), rad."""
         if radar is None:
             return self.J
         if self.J_k is None:
@@ -79,7 +84,8 @@ class GridMap:
         return self.J_k[..., int(radar)]
 
     def best(self, radar: int | str | None = None) -> tuple[float, float, float]:
-        """(x km, y km, value rad) of the grid point where the criterion is smallest."""
+        """(x km, y km, value rad) of the grid point where the criterion (`criterion(radar)`, with
+        this map's `in_view`) is smallest."""
         values = self.criterion(radar)
         iy, ix = np.unravel_index(np.argmin(values), values.shape)
         return float(self.x[ix]), float(self.y[iy]), float(values[iy, ix])
@@ -165,9 +171,9 @@ def _tile_scene(scene: Scene, view):
 # c0, r0 and the view are arrays (traced), width, rows Python ints and the sharding static: one
 # compile for all tiles.
 @eqx.filter_jit
-def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding):
+def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding, in_view=False):
     points = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    return jnp.sqrt(trace_flat(_tile_scene(scene, view), *points, cover)).reshape(rows, width)
+    return jnp.sqrt(trace_flat(_tile_scene(scene, view), *points, cover, in_view)).reshape(rows, width)
 
 
 @eqx.filter_jit
@@ -178,23 +184,31 @@ def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, vi
 
 
 @eqx.filter_jit
-def _tile_general(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, general, cover, sharding):
+def _tile_general(
+    scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, general, cover, sharding, in_view=False
+):
     """J and J_k of one kind for several kinds or a reference sensor: `general` = (kinds, index
     of the criterion's kind, velocity (2,) or None, reference)."""
     kinds, j, velocity, reference = general
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
     var, weights = kind_variances(scene, px, py, kinds, j, velocity, reference, cover)
-    j_map = jnp.sqrt(kind_trace(var, weights)).reshape(rows, width)
+    j2 = kind_trace(var, weights) if in_view else total_variance(var)
+    j_map = jnp.sqrt(j2).reshape(rows, width)
     return j_map, jnp.sqrt(var).reshape(rows, width, scene.num_radars)
 
 
 @eqx.filter_jit
-def _tile_scans(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover, sharding):
+def _tile_scans(
+    scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover, sharding, in_view=False
+):
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
     cov = scans_covariance(scene, jnp.stack([px, py], -1), *scans, cover)
     var = jnp.diagonal(cov, axis1=-2, axis2=-1)
     seen = jnp.isfinite(var)
-    j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)
+    if in_view:
+        j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)
+    else:
+        j2 = total_variance(var)
     return jnp.sqrt(j2).reshape(rows, width), jnp.sqrt(var).reshape(rows, width, scene.num_radars)
 
 
@@ -273,10 +287,19 @@ def _plan(scene: Scene, x, y, tile_points: int, cover: Coverage, cull: bool, dev
     return _Plan(tiles, width, rows, views, sharding)
 
 
-def grid_plan(scene: Scene, x, y, tile_points: int, cover: Coverage, scans, cull: bool, devices) -> _Plan:
-    """The plan of a map: radars-in-view tiles only with coverage and the closed form."""
+def grid_plan(
+    scene: Scene, x, y, tile_points: int, cover: Coverage, scans, cull: bool, devices, in_view: bool = False
+) -> _Plan:
+    """The plan of a map: radars-in-view tiles only with coverage and the closed form.
+
+    Not for the honest J (`in_view=False`) with smooth edges: there a radar out of reach still
+    adds its huge σ_A,k²/(v_k n_k) to J², which a tile without it would miss. (With sharp edges a
+    tile without some radar is +inf throughout, and `evaluate_tiles` says so without computing.)
+    """
     with_coverage = scene.coverage or cover.altitude is not None
-    return _plan(scene, x, y, tile_points, cover, cull and with_coverage and scans is None, devices)
+    smooth_honest = not in_view and cover.transition != 0
+    cull = cull and with_coverage and scans is None and not smooth_honest
+    return _plan(scene, x, y, tile_points, cover, cull, devices)
 
 
 def evaluate_tiles(
@@ -290,13 +313,14 @@ def evaluate_tiles(
     scans,
     part: tuple[int, int] | None = None,
     general=None,
+    in_view: bool = False,
 ):
     """Yield (r0, c0, J, J_k or None, visible or None) for each tile of `plan`, NumPy, cut to the
     grid.
 
     The next tile is dispatched before the current one is copied back, so that the device never
     waits for the host. `part = (i, count)` takes every count-th tile from the i-th (one process
-    of several)."""
+    of several). `in_view`: which J, as for `J`."""
     dtype = scene.dtype
     m = scene.num_radars
     with_coverage = scene.coverage or cover.altitude is not None
@@ -315,17 +339,22 @@ def evaluate_tiles(
         r0, c0 = plan.tiles[t]
         base = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
         if general is not None:
-            j, jk = _tile_general(*base, general, cover, plan.sharding)
+            j, jk = _tile_general(*base, general, cover, plan.sharding, in_view)
             vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
             return j, jk if per_radar else None, vis
         if scans is not None:
-            j, jk = _tile_scans(*base, scans, cover, plan.sharding)
+            j, jk = _tile_scans(*base, scans, cover, plan.sharding, in_view)
             vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
             return j, jk if per_radar else None, vis
         view = None if plan.views is None else (jnp.asarray(plan.views[0][t]), jnp.asarray(plan.views[1][t]))
         args = base + (cover, view, plan.sharding)
+        if view is not None and not in_view:
+            # The honest J, sharp edges: every culled tile lacks a radar that sees none of it.
+            j = np.full((rows, width), np.inf, dtype)
+        else:
+            j = _tile_J(*args, in_view)
         return (
-            _tile_J(*args),
+            j,
             _tile_J_k(*args) if per_radar else None,
             _tile_visible(*args) if with_coverage else None,
         )
@@ -394,6 +423,7 @@ def evaluate_grid(
     kind: str | None = None,
     velocity=None,
     reference=None,
+    in_view: bool = False,
 ) -> GridMap:
     """J and J_k (balanced schedules, eq. 8) on the mesh of the axes `x` and `y`.
 
@@ -420,6 +450,9 @@ def evaluate_grid(
       of one `kind` when several kinds are estimated together, or with a reference sensor (as
       `J`). That general path solves a qM × qM system per point: its tiles hold
       `tile_points / (qM)²` points, and it takes neither `scans` nor culling.
+    - `in_view`: with coverage, J over the radars that see each point (True) or the honest J over
+      all radars, +inf where any does not see (False, default); as for `J`, recorded on the map.
+      The honest J with smooth edges is evaluated without culling.
 
     **Returns:**
 
@@ -456,9 +489,9 @@ def evaluate_grid(
     out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
-    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
+    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view)
     for r0, c0, jt, jk, vis in evaluate_tiles(
-        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=scans, general=general
+        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=scans, general=general, in_view=in_view
     ):
         nr, nc = jt.shape
         out_j[r0 : r0 + nr, c0 : c0 + nc] = jt
@@ -481,4 +514,5 @@ def evaluate_grid(
         kinds[j],
         altitude=None if altitude is None else float(altitude),
         schedule="balanced" if scans is None else "exact",
+        in_view=bool(in_view),
     )

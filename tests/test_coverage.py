@@ -33,7 +33,8 @@ def test_J_counts_exactly_the_radars_that_see(altitude):
     rng = np.random.default_rng(11)
     scene = _covered(rng)
     points = random_points(rng, scene, 60)
-    j = np.asarray(azacc.J(scene, points, altitude=altitude))
+    j = np.asarray(azacc.J(scene, points, altitude=altitude, in_view=True))
+    honest = np.asarray(azacc.J(scene, points, altitude=altitude))
     jk = np.asarray(azacc.J_k(scene, points, altitude=altitude))
     pos = np.asarray(scene.positions)
     limit = np.asarray(scene.max_range)
@@ -43,10 +44,14 @@ def test_J_counts_exactly_the_radars_that_see(altitude):
             np.sqrt(2 * 4 / 3 * 6371 * np.asarray(scene.height)) + math.sqrt(2 * 4 / 3 * 6371 * altitude),
         )
     checked = 0
-    for p, jp, jkp in zip(points, j, jk):
+    for p, jp, hp, jkp in zip(points, j, honest, jk):
         r = np.hypot(*(pos - p).T)
         keep = (r <= limit) & (r >= np.asarray(scene.min_range))
         assert np.all(np.isposinf(jkp[~keep]))
+        # The honest J sums over all radars: +inf unless every one sees the point.
+        assert np.isposinf(hp) == (not keep.all())
+        if keep.all():
+            np.testing.assert_allclose(hp, azacc.J(_sub_scene(scene, keep), p), rtol=1e-12)
         if keep.sum() < 2:
             assert np.isposinf(jp)
             continue
@@ -68,19 +73,22 @@ def test_horizon_formula():
     assert np.isfinite(azacc.J(scene, outside))  # no altitude: no horizon
 
 
-def test_smooth_visibility_is_differentiable_and_tends_to_sharp():
+@pytest.mark.parametrize("in_view", [True, False])
+def test_smooth_visibility_is_differentiable_and_tends_to_sharp(in_view):
     rng = np.random.default_rng(3)
     scene = _covered(rng, 4)
+    if not in_view:  # reach far enough that some points are seen by all four
+        scene = scene.replace(max_range=np.asarray(scene.max_range) + 400)
     points = random_points(rng, scene, 30)
-    sharp = np.asarray(azacc.J(scene, points))
+    sharp = np.asarray(azacc.J(scene, points, in_view=in_view))
     finite = np.isfinite(sharp)
-    narrow = np.asarray(azacc.J(scene, points, transition=1e-4))
+    assert finite.sum() >= 5
+    narrow = np.asarray(azacc.J(scene, points, transition=1e-4, in_view=in_view))
     np.testing.assert_allclose(narrow[finite], sharp[finite], rtol=1e-6)
 
     def f(max_range):
-        return jnp.sum(
-            jnp.where(finite, azacc.J(scene.replace(max_range=max_range), points, transition=20.0), 0)
-        )
+        j = azacc.J(scene.replace(max_range=max_range), points, transition=20.0, in_view=in_view)
+        return jnp.sum(jnp.where(finite, j, 0))
 
     grad = jax.grad(f)(jnp.asarray(scene.max_range))
     assert np.all(np.isfinite(grad)) and np.any(grad != 0)
@@ -123,12 +131,13 @@ def test_optimiser_on_the_geodetic_scenario_with_coverage():
     scene = scenario.scene
     region = np.stack(np.meshgrid(np.linspace(0, 150, 12), np.linspace(0, 120, 12)), -1).reshape(-1, 2)
     box = (-100.0, 250.0, -100.0, 400.0)  # holds KLP's own site, the first start
-    result = azacc.optimise_sites(scene, "KLP", box, region, altitude=3.0, starts=12)
+    # J over the radars in view: the region is not seen by all five radars.
+    result = azacc.optimise_sites(scene, "KLP", box, region, altitude=3.0, starts=12, in_view=True)
     assert np.isfinite(result.value) and result.value <= result.initial_value
     xs, ys = np.linspace(*box[:2], 71), np.linspace(*box[2:], 71)
-    brute = azacc.site_landscape(scene, "KLP", xs, ys, region, altitude=3.0)
+    brute = azacc.site_landscape(scene, "KLP", xs, ys, region, altitude=3.0, in_view=True)
     assert result.value <= np.min(brute) * 1.005
-    recomputed = float(azacc.region_objective(result.scene, region, altitude=3.0))
+    recomputed = float(azacc.region_objective(result.scene, region, altitude=3.0, in_view=True))
     assert recomputed == pytest.approx(result.value, rel=1e-12)
 
 
@@ -165,3 +174,108 @@ def test_cli_flight_level(tmp_path, capsys):
     out = capsys.readouterr().out
     assert "seen by fewer than two radars (no estimate, hatched):" in out
     assert main(["map", "--flight-level", "-5", "--out", str(tmp_path / "x.png")]) == 2
+
+
+def _logistic(z):
+    return 1 / (1 + np.exp(-z))
+
+
+def _honest_reference(scene, point, transition):
+    """J² over all radars by eq. (8) in NumPy: P = diag(σ_A²/(v n)) + B K⁻¹ Bᵀ, K weighed by v."""
+    pos = np.asarray(scene.positions)
+    d = point - pos
+    r = np.hypot(*d.T)
+    lo, hi = np.asarray(scene.min_range), np.asarray(scene.max_range)
+    if transition == 0:
+        v = ((r >= lo) & (r <= hi)).astype(float)
+    else:
+        v = np.where(lo > 0, _logistic((r - lo) / transition), 1) * _logistic((hi - r) / transition)
+    w = v * np.asarray(scene.n) / np.asarray(scene.sigma_range) ** 2
+    e1 = d / r[:, None]
+    k = np.einsum("k,ka,kb->ab", w, e1, e1)
+    b = np.stack([e1[:, 1], -e1[:, 0]], -1) / r[:, None]
+    with np.errstate(divide="ignore"):
+        floor = np.asarray(scene.sigma_azimuth) ** 2 / (v * np.asarray(scene.n))
+    return float(np.sum(floor + np.einsum("ka,ab,kb->k", b, np.linalg.inv(k), b)))
+
+
+@pytest.mark.parametrize("transition", [0.0, 15.0])
+def test_honest_J_sums_the_variances_of_all_radars(transition):
+    rng = np.random.default_rng(5)
+    scene = _covered(rng, 5)
+    points = random_points(rng, scene, 40)
+    honest = np.asarray(azacc.J(scene, points, transition=transition))
+    in_view = np.asarray(azacc.J(scene, points, transition=transition, in_view=True))
+    jk = np.asarray(azacc.J_k(scene, points, transition=transition))
+    ref = np.sqrt([_honest_reference(scene, p, transition) for p in points])
+    finite = np.isfinite(ref)
+    assert finite.sum() >= 5 and (~finite).sum() >= 5 if transition == 0 else finite.all()
+    np.testing.assert_array_equal(np.isposinf(honest), ~finite)
+    np.testing.assert_allclose(honest[finite], ref[finite], rtol=1e-10)
+    np.testing.assert_allclose(honest**2, np.sum(jk**2, -1), rtol=1e-12)
+    # Over all radars the honest J is never below J over the radars in view.
+    assert np.all(honest[finite] >= in_view[finite] * (1 - 1e-12))
+
+
+def test_honest_J_without_coverage_equals_J_in_view():
+    rng = np.random.default_rng(6)
+    scene = random_scene(rng, 4)
+    points = random_points(rng, scene, 20)
+    np.testing.assert_array_equal(azacc.J(scene, points), azacc.J(scene, points, in_view=True))
+
+
+def test_honest_J_grows_to_inf_at_a_smooth_edge_without_nan():
+    scene = azacc.Scene(
+        [[0.0, 0.0], [100.0, 0.0], [50.0, 80.0]], [0.1] * 3, [1e-3] * 3, [10.0] * 3, max_range=[200.0] * 3
+    )
+    # Ever further outside radar 0's edge: v_0 → 0, J² ∝ 1/v_0, until v_0 underflows (+inf).
+    xs = np.array([150.0, 250.0, 400.0, 2000.0, 4000.0, 1e5])
+    points = np.stack([-xs, np.zeros_like(xs)], -1)
+    j = np.asarray(azacc.J(scene, points, transition=10.0))
+    assert np.all(np.diff(j[np.isfinite(j)]) > 0) and np.isposinf(j[-1]) and np.isfinite(j[0])
+
+    def total(pos):
+        values = azacc.J(scene.replace(positions=pos), points, transition=10.0)
+        return jnp.sum(jnp.where(jnp.isfinite(values), values, 0))
+
+    grad = np.asarray(jax.grad(total)(jnp.asarray(scene.positions)))
+    assert np.all(np.isfinite(grad)) and np.any(grad != 0)
+    point_grad = np.asarray(jax.grad(lambda p: azacc.J(scene, p, transition=10.0))(points[-1]))
+    assert np.all(point_grad == 0)  # an infinite point contributes nothing
+
+
+@pytest.mark.parametrize("transition", [0.0, 20.0])
+def test_honest_J_alike_on_the_general_path(transition):
+    rng = np.random.default_rng(8)
+    scene = _covered(rng, 4)
+    points = random_points(rng, scene, 25)
+    negligible = azacc.Reference(1e3, 1e-6)  # forces the general path, changes nothing
+    for in_view in (True, False):
+        closed = np.asarray(azacc.J(scene, points, transition=transition, in_view=in_view))
+        general = np.asarray(
+            azacc.J(scene, points, transition=transition, in_view=in_view, reference=negligible)
+        )
+        np.testing.assert_array_equal(np.isposinf(general), np.isposinf(closed))
+        finite = np.isfinite(closed)
+        assert finite.sum() >= 3
+        np.testing.assert_allclose(general[finite], closed[finite], rtol=1e-8)
+
+
+@pytest.mark.parametrize("transition", [0.0, 20.0])
+def test_grid_records_in_view_and_culls_the_honest_J_exactly(transition):
+    rng = np.random.default_rng(9)
+    scene = _covered(rng, 12)
+    x, y = np.linspace(-400, 400, 41), np.linspace(-400, 400, 37)
+    for in_view in (True, False):
+        kw = dict(transition=transition, in_view=in_view, tile_points=64)
+        culled = azacc.evaluate_grid(scene, x, y, cull=True, **kw)
+        dense = azacc.evaluate_grid(scene, x, y, cull=False, **kw)
+        assert culled.in_view is in_view and dense.in_view is in_view
+        np.testing.assert_array_equal(np.isposinf(culled.J), np.isposinf(dense.J))
+        finite = np.isfinite(dense.J)
+        np.testing.assert_allclose(culled.J[finite], dense.J[finite], rtol=1e-9)
+        points = np.stack(np.meshgrid(x, y), -1)
+        direct = np.asarray(azacc.J(scene, points, transition=transition, in_view=in_view))
+        np.testing.assert_allclose(dense.J, direct, rtol=1e-12)
+    plan = azacc._grid.grid_plan(scene, x, y, 64, azacc._covariance.Coverage(None, 0.0), None, True, None)
+    assert plan.views is not None  # the sharp maps above were really culled

@@ -350,3 +350,106 @@ def plot_convergence(
     ax.set_title(f"Convergence of {history.shape[1]} starts")
     ax.grid(True, which="major", alpha=0.3)
     return fig
+
+
+def plot_traffic(
+    scene,
+    routes,
+    forecast,
+    *,
+    radar: str | None = None,
+    kind: str | None = None,
+    plane=None,
+    unit: str = "deg",
+    title: str | None = None,
+    ax: Axes | None = None,
+) -> Figure:
+    """Where the bias information of opportunity traffic comes from: the routes coloured by their
+    share of one radar's information, over the radars and their coverage.
+
+    **Arguments:**
+
+    - `scene`: the radars (sites; `max_range` and antenna heights for the coverage circles).
+    - `routes`: the routes of the forecast (`waypoints` (W, 2) km, `flights_per_hour`,
+      `altitude_km`); line widths grow with the flights per hour.
+    - `forecast`: a `TrafficForecast` (`azacc._traffic.time_to_target`) of these routes.
+    - `radar`: the radar whose information is shown (default: the weakest for `kind`).
+    - `kind`: the bias kind (default: the forecast's first).
+    - `plane`: a `TangentPlane`, to draw parallels and meridians; None for km axes only.
+    - `unit`: angle unit of σ in the title (azimuth biases).
+    - `title`: the axes title (default: the radar, its σ after 1 h and the hours to the target).
+    - `ax`: axes to draw into; a new figure by default.
+    """
+    from matplotlib.collections import LineCollection
+
+    from ._covariance import horizon_range
+
+    kind = forecast.kinds[0] if kind is None else kind
+    if kind not in forecast.kinds:
+        raise ValueError(f"kind {kind!r} is not in the forecast (kinds: {', '.join(forecast.kinds)})")
+    radar = forecast.weakest[kind] if radar is None else radar
+    if radar not in forecast.names:
+        raise ValueError(f"unknown radar {radar!r}; the forecast has {', '.join(forecast.names)}")
+    j, k = forecast.kinds.index(kind), forecast.names.index(radar)
+    routes = list(routes)
+    if len(routes) != len(forecast.route_names):
+        raise ValueError(f"{len(routes)} routes given, the forecast has {len(forecast.route_names)}")
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(8.0, 7.5), layout="constrained")
+    else:
+        fig = ax.figure
+    share = 100 * np.asarray(forecast.share[:, j, k], np.float64)
+    flights = np.array([float(r.flights_per_hour) for r in routes])
+    widths = 1.0 + 3.0 * flights / max(float(flights.max()), 1e-300)
+    segments, colours, lws = [], [], []
+    for r, route in enumerate(routes):
+        w = np.asarray(route.waypoints, np.float64)
+        segments.extend(np.stack([w[:-1], w[1:]], 1))
+        colours.extend([share[r]] * (len(w) - 1))
+        lws.extend([widths[r]] * (len(w) - 1))
+    lines = LineCollection(segments, cmap="viridis", linewidths=lws, capstyle="round")
+    lines.set_array(np.asarray(colours))
+    lines.set_clim(0, max(float(np.max(share)), 1e-9))
+    ax.add_collection(lines)
+    cbar = fig.colorbar(lines, ax=ax, shrink=0.85)
+    cbar.set_label(f"share of radar {radar}'s {kind} information, %")
+    for route in routes:  # the direction of flight
+        w = np.asarray(route.waypoints, np.float64)
+        ax.annotate("", w[-1], w[-1] - 0.04 * (w[-1] - w[-2]), arrowprops=dict(arrowstyle="-|>", color="0.3"))
+    pos = np.asarray(scene.positions, np.float64)
+    altitudes = [r.altitude_km for r in routes if getattr(r, "altitude_km", None) is not None]
+    limit = np.asarray(scene.max_range, np.float64)
+    if altitudes:  # the horizon at the lowest flight level drawn, where it is nearer
+        limit = np.minimum(limit, np.asarray(horizon_range(scene, min(altitudes)), np.float64))
+    circle = np.linspace(0, 2 * np.pi, 181)
+    for i, ((px, py), name) in enumerate(zip(pos, scene.names)):
+        chosen = i == k
+        if np.isfinite(limit[i]):
+            ax.plot(
+                px + limit[i] * np.sin(circle),
+                py + limit[i] * np.cos(circle),
+                color="C3" if chosen else "0.55",
+                lw=1.4 if chosen else 0.8,
+                ls="--",
+            )
+        ax.plot(px, py, "^", color="red" if chosen else "white", mec="black", ms=10 if chosen else 8)
+        ax.annotate(name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold")
+    everything = np.vstack([pos] + [np.asarray(r.waypoints, np.float64) for r in routes])
+    lo, hi = everything.min(0), everything.max(0)
+    pad = 0.08 * float(np.max(hi - lo)) + 10
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    if plane is not None:
+        draw_graticule(ax, plane, color="0.4")
+    ax.set_xlabel("x (east), km")
+    ax.set_ylabel("y (north), km")
+    if title is None:
+        sigma = float(to_display(kind, forecast.sigma_1h[j, k], unit))
+        shown = f"{sigma:.3g} {display_unit(kind, unit)}" if np.isfinite(sigma) else "not estimable"
+        title = f"Radar {radar}, {kind}: σ after 1 h {shown}"
+        if kind in forecast.hours:
+            hours = float(forecast.hours[kind][k])
+            title += f", target in {hours:.3g} h" if np.isfinite(hours) else ", target never reached"
+    ax.set_title(title)
+    return fig

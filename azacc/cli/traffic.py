@@ -1,0 +1,198 @@
+"""`azacc traffic`: how long opportunity traffic takes to bring every radar's biases below a target."""
+
+import math
+from pathlib import Path
+
+from .common import (
+    CLIError,
+    altitude_km,
+    figure_path,
+    kinds_of,
+    load_scenario_arg,
+    print_json,
+    save_figure,
+    setup_x64,
+)
+
+
+def add_parser(sub) -> None:
+    """Add this command's options to the `azacc` parser."""
+    p = sub.add_parser(
+        "traffic",
+        help="how many hours of routine traffic until every radar's bias σ is below a target",
+        description="Pool the expected bias information of routine traffic along routes (flights per "
+        "hour, speed, flight level) and say, per radar and bias kind, the σ after one hour and the "
+        "hours until σ is below --target (information grows linearly in time: σ(t) = σ(1 h)/√t). "
+        "Routes come from a route file (GeoJSON or CSV) or from the tracks of a plot file (CSV or "
+        "ASTERIX: each aircraft's straight legs, flown once per recording).",
+    )
+    p.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file or built-in scenario name (default: built-in Novosibirsk); its scan "
+        "periods and detection probabilities give the plot rates",
+    )
+    p.add_argument(
+        "--routes",
+        required=True,
+        metavar="FILE",
+        help="routes: GeoJSON or CSV route file, or a plot file (CSV with time_s, radar, range_m, "
+        "azimuth_deg, aircraft; or an ASTERIX recording) whose tracks are the routes",
+    )
+    p.add_argument(
+        "--target",
+        action="append",
+        metavar="SIGMA",
+        help="target σ with its unit, one per kind, repeatable: 0.01deg (azimuth; also arcmin, mrad, "
+        "rad), 20m (range; km), 5ppm (gain), 2ms (time; s)",
+    )
+    p.add_argument(
+        "--biases",
+        metavar="KIND[,KIND...]",
+        help="bias kinds estimated together: azimuth, range, gain, time (default: [study] biases, else azimuth)",
+    )
+    p.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="flight level of routes that give none, and of plot files without altitudes (default: "
+        "none, ranges on the plane and no radar horizon)",
+    )
+    p.add_argument(
+        "--leg-duration",
+        type=float,
+        metavar="S",
+        help="with a plot file: cut each aircraft's track into straight legs of at most S seconds "
+        "(default: one leg per aircraft)",
+    )
+    p.add_argument("--json", action="store_true", help="print the forecast as one JSON document")
+    p.add_argument(
+        "--plot",
+        metavar="FILE",
+        help="draw the routes coloured by their share of the weakest radar's information, over the "
+        "radars and their coverage (.png, .svg or .pdf)",
+    )
+
+
+def _is_plot_file(path: Path) -> bool:
+    """A plot file (ASTERIX, or CSV with the plot columns), not a route file."""
+    from ..io.asterix import is_asterix
+
+    try:
+        with path.open("rb") as f:
+            head = f.read(4096)
+    except OSError as e:
+        raise CLIError(f"--routes: cannot read {path}: {e.strerror}") from None
+    if is_asterix(head, path.suffix):
+        return True
+    first = head.decode("utf-8-sig", errors="replace").splitlines()[:1]
+    columns = {c.strip() for c in first[0].split(",")} if first else set()
+    return {"time_s", "radar", "range_m", "azimuth_deg"} <= columns
+
+
+def routes_of(args, scenario):
+    """(routes, what they came from) for --routes."""
+    import dataclasses
+
+    import numpy as np
+
+    path = Path(args.routes)
+    altitude = altitude_km(args.flight_level)
+    if args.leg_duration is not None and not (math.isfinite(args.leg_duration) and args.leg_duration > 0):
+        raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
+    if _is_plot_file(path):
+        from .._plots import read_plot_file
+        from .._traffic import routes_from_plots
+
+        plots, _ = read_plot_file(path, scenario.scene.names, sensors=scenario)
+        if altitude is not None and plots.altitude is None:
+            plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
+        return routes_from_plots(plots, scenario.scene, leg_duration=args.leg_duration), "plots"
+    if args.leg_duration is not None:
+        raise CLIError("--leg-duration applies to plot files only; a route file gives its legs")
+    from ..io.routes import read_routes
+
+    routes = read_routes(path, plane=scenario.plane, flight_level=args.flight_level)
+    return routes, "routes"
+
+
+def _hours_text(hours: float) -> str:
+    if not math.isfinite(hours):
+        return "never"
+    return f"{hours:.3g} h"
+
+
+def run(args) -> int:
+    """Run `azacc traffic` with parsed `args`; the exit status."""
+    setup_x64()
+    from .._biases import display_unit, to_display
+    from .._routes import scan_rates
+    from .._traffic import parse_targets, time_to_target, traffic_information
+
+    scenario = load_scenario_arg(args.scenario)
+    scene = scenario.scene
+    kinds = kinds_of(args, scenario)
+    try:
+        targets = parse_targets(args.target)
+    except ValueError as e:
+        raise CLIError(f"--target: {e}") from None
+    for kind in targets:
+        if kind not in kinds:
+            raise CLIError(
+                f"--target: a {kind} target is given but --biases are {','.join(kinds)}; add {kind} to "
+                "--biases or drop the target"
+            )
+    out = None if args.plot is None else figure_path(args.plot)
+    routes, source = routes_of(args, scenario)
+    from .._sensors import Scans
+
+    scans = scenario.sensors if scenario.sensors is not None else Scans.make(scene)
+    info = traffic_information(scene, routes, scan_rates(scans, scene.num_radars), kinds)
+    forecast = time_to_target(info, targets)
+    if out is not None:
+        from ..plotting import plot_traffic
+
+        save_figure(plot_traffic(scene, routes, forecast, plane=scenario.plane), out, "--plot")
+    if args.json:
+        summary = forecast.as_dict()
+        summary.update(scenario=scenario.name, routes_file=str(args.routes), source=source)
+        summary["flights_per_hour"] = sum(float(r.flights_per_hour) for r in routes)
+        print_json(summary)
+        return 0
+    flights = sum(float(r.flights_per_hour) for r in routes)
+    origin = "tracks of the plot file" if source == "plots" else "routes"
+    print(
+        f"{scenario.name}: {len(routes)} {origin}, {flights:.3g} flights per hour; biases "
+        f"{', '.join(kinds)} (σ after t hours = σ(1 h)/√t)"
+    )
+    print(f"  {'radar':<8}{'kind':<9}{'σ after 1 h':>16}{'target':>12}{'hours to target':>17}  main route")
+    for j, kind in enumerate(kinds):
+        unit = display_unit(kind)
+        for k, name in enumerate(scene.names):
+            sigma = float(to_display(kind, forecast.sigma_1h[j, k]))
+            sigma_text = f"{sigma:.4g} {unit}" if math.isfinite(sigma) else "not estimable"
+            target = f"{float(to_display(kind, targets[kind])):.4g} {unit}" if kind in targets else "—"
+            hours = _hours_text(float(forecast.hours[kind][k])) if kind in targets else "—"
+            share = forecast.share[:, j, k]
+            main = (
+                f"{forecast.route_names[int(share.argmax())]} ({100 * share.max():.0f} %)"
+                if share.max() > 0
+                else "—"
+            )
+            print(f"  {name:<8}{kind:<9}{sigma_text:>16}{target:>12}{hours:>17}  {main}")
+    for kind, name in forecast.weakest.items():
+        k = scene.names.index(name)
+        if kind in targets:
+            print(
+                f"  weakest for {kind}: {name}, {_hours_text(float(forecast.hours[kind][k]))} to the target"
+            )
+        else:
+            print(f"  weakest for {kind}: {name}")
+    for reason in forecast.reasons:
+        print(f"  never: {reason}")
+    if out is not None:
+        print(f"  wrote {out}")
+    return 0
+
+
+run_traffic = run  # the name the other commands' runners follow (run_map, run_estimate …)

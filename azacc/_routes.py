@@ -79,7 +79,7 @@ def scan_rates(scans, num_radars: int | None = None) -> np.ndarray:
     return np.asarray(per.p_detect, float) / np.asarray(per.scan_period, float)
 
 
-def _checked(scene: Scene, waypoints, speed, rates, biases, reference, altitude, nodes):
+def _checked(scene: Scene, waypoints, speed, rates, biases, reference, altitude, nodes, legs=None):
     kinds = bias_kinds(biases)
     dtype = scene.dtype
     waypoints = jnp.asarray(waypoints).astype(dtype)
@@ -87,7 +87,7 @@ def _checked(scene: Scene, waypoints, speed, rates, biases, reference, altitude,
         raise ValueError(
             f"waypoints must have shape (W, 2) with W ≥ 2 (x, y in km, in flying order), got {waypoints.shape}"
         )
-    legs = waypoints.shape[0] - 1
+    legs = waypoints.shape[0] - 1 if legs is None else legs
     speed = jnp.asarray(speed).astype(dtype)
     if speed.ndim > 1 or (speed.ndim == 1 and speed.shape[0] not in (1, legs)):
         raise ValueError(f"speed must be a scalar or ({legs},), one per leg, km/s; got shape {speed.shape}")
@@ -228,11 +228,44 @@ def _leg_blocks(scene: Scene, start, end, speed, rates, kinds, reference, altitu
 
 
 @eqx.filter_jit
-def _legs(scene, waypoints, speed, rates, kinds, reference, altitude, nodes):
+def _legs(scene, starts, ends, speed, rates, kinds, reference, altitude, nodes):
     def one(start, end, v):
         return _leg_blocks(scene, start, end, v, rates, kinds, reference, altitude, nodes)
 
-    return LegInformation(*jax.vmap(one)(waypoints[:-1], waypoints[1:], speed))
+    return LegInformation(*jax.vmap(one)(starts, ends, speed))
+
+
+def segments_information(
+    scene: Scene,
+    starts: Float[ArrayLike, "legs 2"],
+    ends: Float[ArrayLike, "legs 2"],
+    speed,
+    rates,
+    biases=("azimuth",),
+    reference: Reference | None = None,
+    altitude=None,
+    nodes: int = DEFAULT_NODES,
+) -> LegInformation:
+    """The information of separate straight legs (not joined into one path), each its own track.
+
+    **Arguments:** `starts`, `ends`: (L, 2) km, the legs' ends; `speed`: km/s, a scalar or (L,);
+    the others as `leg_information`.
+
+    **Returns:**
+
+    A `LegInformation` with L legs.
+    """
+    starts, ends = jnp.asarray(starts), jnp.asarray(ends)
+    if starts.ndim != 2 or starts.shape != ends.shape or starts.shape[-1] != 2:
+        raise ValueError(
+            f"starts and ends must both have shape (L, 2) km, got {starts.shape} and {ends.shape}"
+        )
+    both = jnp.concatenate([starts, ends])
+    both, speed, rates, kinds, reference, altitude, nodes = _checked(
+        scene, both, speed, rates, biases, reference, altitude, nodes, legs=starts.shape[0]
+    )
+    n = starts.shape[0]
+    return _legs(scene, both[:n], both[n:], speed, rates, kinds, reference, altitude, nodes)
 
 
 def per_leg_information(
@@ -255,7 +288,7 @@ def per_leg_information(
     """
     args = _checked(scene, waypoints, speed, rates, biases, reference, altitude, nodes)
     waypoints, speed, rates, kinds, reference, altitude, nodes = args
-    return _legs(scene, waypoints, speed, rates, kinds, reference, altitude, nodes)
+    return _legs(scene, waypoints[:-1], waypoints[1:], speed, rates, kinds, reference, altitude, nodes)
 
 
 def leg_information(

@@ -2,8 +2,16 @@
 
 Both optimisers minimise a smooth objective from many starts at once (`_optimise`), keep boxes by
 reparametrisation and other constraints by penalties (`_constraints`), and report the best start
-that satisfies every constraint exactly. Objectives are divided by the criterion's background
-floor, a fixed scale that no design changes, so that the solver's tolerances are relative.
+that satisfies every constraint exactly. The solver minimises the log of the objective divided by
+the criterion's background floor (a fixed scale that no design changes): its tolerances are then
+relative, and the honest J with smooth coverage edges, which grows like exp(distance / width)
+outside a radar's coverage, stays a gently sloping objective there.
+
+With coverage, J is by default the honest J over all radars: +inf (with smooth edges, very large)
+where a radar does not see the point, since that radar's bias is not estimated there. J over the
+radars in view (`in_view=True`) is a one-zone view that ignores the radars that do not see it;
+no optimiser uses it unless asked. The radar of a J_k criterion is a traced index, and the starts
+are padded to a bucket (`_optimise`), so that one compilation serves every radar and start count.
 """
 
 import dataclasses
@@ -23,7 +31,7 @@ from ._constraints import (
     separation_violation,
     unconstrained_to_box,
 )
-from ._covariance import Coverage
+from ._covariance import Coverage, visibility
 from ._objectives import (
     DEFAULT_P,
     aggregate_values,
@@ -32,7 +40,7 @@ from ._objectives import (
     criterion_floor,
     criterion_values,
 )
-from ._optimise import ProgressFn, multistart_minimise
+from ._optimise import ProgressFn, multistart_minimise, pad_starts, start_bucket
 from ._scene import Scene
 
 # Quadratic penalty weight, per km² of constraint violation, on the objective normalised to ~1.
@@ -49,9 +57,15 @@ class ZoneResult:
     - `success`: whether the best start converged; `steps`: its step count.
     - `points`, `values`, `successes`, `steps_per_start`: the same for every start; `reasons`:
       why each start ended ("converged", or the failure's reason).
-    - `history`: (steps + 1, starts) criterion after each step, rad.
+    - `history`: (steps + 1, starts) criterion after each step, rad (with coverage: on the smooth
+      edges the optimiser works on).
     - `radar`: None for J, else the index of the radar whose J_k was minimised.
     - `best_start`: the index of the reported start.
+    - `in_view`: whether J was taken over the radars in view (True) or over all radars (False).
+    - `seen_by`: how many radars see the reported point (all of them without coverage);
+      `radars`: how many the scene has.
+    - `message`: "" when the point is a finite optimum; else why not, in words (for example, that
+      no point of the box is seen by every radar).
     """
 
     point: np.ndarray
@@ -67,6 +81,10 @@ class ZoneResult:
     best_start: int
     seconds: float
     reasons: tuple[str, ...] = ()  # per start: "converged", or why it failed (optimistix's message)
+    in_view: bool = False
+    seen_by: int = 0
+    radars: int = 0
+    message: str = ""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -82,6 +100,9 @@ class SitesResult:
       aggregates, rad; reasons: "converged", or why the start failed).
     - `history`: (steps + 1, starts) optimised objective (surrogate plus penalties), rad.
     - `best_start`: the index of the reported start.
+    - `in_view`: as for `ZoneResult`; `unseen_points`: at the reported sites, how many region
+      points some radar does not see (the honest J is +inf there); `message`: "" or why the
+      result is not a finite optimum, in words.
     """
 
     scene: Scene
@@ -98,10 +119,38 @@ class SitesResult:
     best_start: int
     seconds: float
     reasons: tuple[str, ...] = ()  # per start: "converged", or why it failed (optimistix's message)
+    in_view: bool = False
+    unseen_points: int = 0
+    message: str = ""
 
 
 def _radar_index(scene: Scene, radar) -> int | None:
     return None if radar is None else scene.index(radar)
+
+
+def _traced_index(k: int | None):
+    """A radar index as an array, so that it is traced (one compilation for every radar)."""
+    return None if k is None else jnp.asarray(k, jnp.int32)
+
+
+def visible_counts(scene: Scene, points, altitude=None) -> np.ndarray:
+    """How many radars see each of `points` (..., 2) km with sharp coverage (all without any)."""
+    points = np.asarray(points, dtype=np.float64)
+    cover = Coverage(altitude, 0.0)
+    pos = np.asarray(scene.positions, dtype=np.float64)
+    count = np.zeros(points.shape[:-1], dtype=int)
+    for k in range(scene.num_radars):
+        r2 = jnp.asarray(np.sum((points - pos[k]) ** 2, axis=-1), scene.dtype)
+        v = visibility(scene, k, r2, cover)
+        count += 1 if v is None else (np.asarray(v) > 0).astype(int)
+    return count
+
+
+def _box_seen_by_all(scene: Scene, bounds, altitude) -> bool:
+    """Whether some point of the box (a 257 × 257 lattice of it) is seen by every radar."""
+    x, y = np.linspace(bounds[0], bounds[1], 257), np.linspace(bounds[2], bounds[3], 257)
+    lattice = np.stack(np.meshgrid(x, y), -1)
+    return bool(visible_counts(scene, lattice, altitude).max() == scene.num_radars)
 
 
 def _lattice_starts(bounds, count: int, key) -> np.ndarray:
@@ -124,6 +173,7 @@ def optimise_zone(
     max_steps: int = 100,
     altitude=None,
     transition: float | None = None,
+    in_view: bool = False,
     progress: ProgressFn | None = None,
     devices=None,
 ) -> ZoneResult:
@@ -141,6 +191,10 @@ def optimise_zone(
     - `altitude`, `transition`: coverage (see `J`). With coverage the optimiser works on smooth
       visibility edges of width `transition` (default `DEFAULT_TRANSITION_KM`) so that gradients
       exist; values are reported with sharp coverage.
+    - `in_view`: for J: False (default) minimises the honest J over all radars, +inf wherever a
+      radar does not see the point; when no point of the box is seen by every radar the result
+      says so (success False, `message`) instead of reporting a point on a coverage fringe.
+      True minimises J over the radars in view, a one-zone view that ignores the others.
     - `progress`: called as `progress(steps, max_steps, best_normalised_value)`.
     - `devices`: split the starts over these devices (`jax.sharding`; default: `jax.local_devices()`).
 
@@ -154,8 +208,16 @@ def optimise_zone(
     if starts < 1:
         raise ValueError(f"starts must be ≥ 1; got {starts}")
     dtype = scene.dtype
-    smooth_cover, _ = _covers(scene, altitude, transition)
-    problem = _ZoneProblem(scene, jnp.asarray(b, dtype), criterion_floor(scene, k), k, smooth_cover)
+    smooth_cover, report_cover = _covers(scene, altitude, transition)
+    problem = _ZoneProblem(
+        scene,
+        jnp.asarray(b, dtype),
+        criterion_floor(scene, k),
+        _traced_index(k),
+        smooth_cover,
+        report_cover,
+        bool(in_view),
+    )
     x0 = jnp.asarray(_lattice_starts(b, starts, key), dtype)
     solved = multistart_minimise(
         _zone_fn,
@@ -165,25 +227,43 @@ def optimise_zone(
         progress=progress,
         devices=devices,
     )
-    bj = problem.bounds
-    floor = problem.floor
-    points = np.asarray(unconstrained_to_box(solved.y, bj))
-    values = np.asarray(criterion_values(scene, jnp.asarray(points), k, Coverage(altitude, 0.0)))
-    best = int(np.argmin(np.where(np.isfinite(values), values, np.inf)))
+    floor = float(problem.floor)
+    # Reported on the padded starts, so that this compilation too serves every start count.
+    values = np.asarray(_zone_report(pad_starts(solved.y, start_bucket(starts)), problem))[:starts]
+    points = np.asarray(unconstrained_to_box(solved.y, problem.bounds))
+    finite = np.isfinite(values)
+    best = int(np.argmin(np.where(finite, values, np.inf)))
+    message = ""
+    if not finite.any():
+        m = scene.num_radars
+        if k is None and not in_view and not _box_seen_by_all(scene, b, altitude):
+            message = (
+                f"no point of the box is seen by all {m} radars: a campaign needs several zones "
+                "(azacc optimise zones)"
+            )
+        else:
+            message = (
+                "the criterion is infinite at every start's end point (on a radar, collinear with "
+                "the radars, or not seen by the radars it needs): try more starts or another box"
+            )
     return ZoneResult(
         point=points[best],
         value=float(values[best]),
-        success=bool(solved.success[best]),
+        success=bool(solved.success[best]) and bool(finite[best]),
         steps=int(solved.steps[best]),
         points=points,
         values=values,
-        successes=np.asarray(solved.success),
+        successes=np.asarray(solved.success) & finite,
         reasons=solved.reasons,
         steps_per_start=np.asarray(solved.steps),
-        history=solved.history * float(floor),
+        history=_unlog(solved.history, floor),
         radar=k,
         best_start=best,
         seconds=time.perf_counter() - started,
+        in_view=bool(in_view),
+        seen_by=int(visible_counts(scene, points[best], altitude)),
+        radars=scene.num_radars,
+        message=message,
     )
 
 
@@ -215,14 +295,17 @@ def sites_objective(
     weights=None,
     *,
     aggregate: str = "mean",
-    radar: int | None = None,
+    radar=None,
     smooth: bool = False,
     p: float = DEFAULT_P,
     cover: Coverage | None = None,
+    in_view: bool = False,
 ):
-    """The aggregate that `optimise_sites` minimises (smooth=True) and reports (smooth=False)."""
+    """The aggregate that `optimise_sites` minimises (smooth=True) and reports (smooth=False):
+    of J (radar None; over all radars, or over those in view with `in_view`) or of J_k of the
+    radar index `radar` (an int or a traced integer array), rad."""
     return aggregate_values(
-        criterion_values(scene, region, radar, cover), weights, aggregate, smooth=smooth, p=p
+        criterion_values(scene, region, radar, cover, in_view), weights, aggregate, smooth=smooth, p=p
     )
 
 
@@ -243,6 +326,7 @@ def optimise_sites(
     p: float = DEFAULT_P,
     altitude=None,
     transition: float | None = None,
+    in_view: bool = False,
     progress: ProgressFn | None = None,
     devices=None,
 ) -> SitesResult:
@@ -266,6 +350,9 @@ def optimise_sites(
       the first start when they are feasible) or, with a `jax.random` key, uniform draws.
     - `max_steps`: BFGS steps per start. `altitude`, `transition`, `progress`: as for
       `optimise_zone`.
+    - `in_view`: for J: False (default) aggregates the honest J over all radars, +inf at a region
+      point that some radar does not see (the result then says so: success False, `message`);
+      True aggregates J over the radars in view of each point.
     - `devices`: split the starts over these devices (default: `jax.local_devices()`).
 
     **Returns:**
@@ -292,34 +379,58 @@ def optimise_sites(
         bounds=jnp.asarray(b, dtype),
         polygon=None if polygon is None else jnp.asarray(polygon, dtype),
         floor=criterion_floor(scene, k),
+        radar=_traced_index(k),
         idx=idx,
         aggregate=aggregate,
-        radar=k,
         p=float(p),
         min_separation=float(min_separation),
         cover=report_cover,
         smooth_cover=smooth_cover,
+        in_view=bool(in_view),
     )
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
+    count = len(x0)
     u0 = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
     solved = multistart_minimise(
         _sites_fn, u0, problem, max_steps=max_steps, progress=progress, devices=devices
     )
     sites = np.asarray(unconstrained_to_box(solved.y, problem.bounds))  # (S, n_mov, 2)
-    values = np.asarray(_sites_report(solved.y, problem))
-    floor = problem.floor
+    # Reported on the padded starts, so that this compilation too serves every start count.
+    values = np.asarray(_sites_report(pad_starts(solved.y, start_bucket(count)), problem))[:count]
+    floor = float(problem.floor)
     feasible = np.array([_feasible(scene, idx, s, min_separation, polygon) for s in sites])
     ranked = np.where(feasible & np.isfinite(values), values, np.inf)
     best = int(np.argmin(ranked))
     positions = np.asarray(scene.positions).copy()
     positions[list(idx)] = sites[best]
     best_scene = scene.replace(positions=positions)
-    initial = float(sites_objective(scene, region, weights, aggregate=aggregate, radar=k, cover=report_cover))
+    initial = float(
+        sites_objective(
+            scene, region, weights, aggregate=aggregate, radar=k, cover=report_cover, in_view=in_view
+        )
+    )
+    m = scene.num_radars
+    seen = visible_counts(best_scene, np.asarray(region), altitude)
+    used = np.ones(len(seen), bool) if weights is None else np.asarray(weights) > 0
+    unseen = int(np.count_nonzero(used & (seen < m)))
+    message = ""
+    if not np.isfinite(values[best]):
+        if k is None and not in_view and unseen:
+            message = (
+                f"{unseen} of the region's {int(used.sum())} points are not seen by all {m} radars at "
+                "every start's sites, so the honest J is infinite there: shrink the region to where "
+                "every radar sees, or take J over the radars in view (in_view=True, --criterion J_view)"
+            )
+        else:
+            message = (
+                "the aggregate is infinite at every start's sites (a radar on a region point, "
+                "collinear geometry, or region points that the radars it needs do not see)"
+            )
     return SitesResult(
         scene=best_scene,
         value=float(values[best]),
         initial_value=initial,
-        success=bool(solved.success[best] and feasible[best]),
+        success=bool(solved.success[best] and feasible[best] and np.isfinite(values[best])),
         movable=idx,
         sites=sites,
         values=values,
@@ -327,23 +438,43 @@ def optimise_sites(
         reasons=solved.reasons,
         feasible=feasible,
         steps=np.asarray(solved.steps),
-        history=solved.history * float(floor),
+        history=_unlog(solved.history, floor),
         best_start=best,
         seconds=time.perf_counter() - started,
+        in_view=bool(in_view),
+        unseen_points=unseen,
+        message=message,
     )
+
+
+def _unlog(history, floor: float) -> np.ndarray:
+    """The optimised log(objective / floor) (plus penalties) back in rad: a penalty that large
+    overflows to +inf, which is what it is."""
+    with np.errstate(over="ignore"):
+        return floor * np.exp(np.asarray(history))
 
 
 class _ZoneProblem(eqx.Module):
     scene: Scene
     bounds: jax.Array
     floor: jax.Array
-    radar: int | None = eqx.field(static=True)
-    cover: Coverage = eqx.field(static=True, default=Coverage())
+    radar: jax.Array | None  # traced: one compilation for every radar
+    cover: Coverage = eqx.field(static=True, default=Coverage())  # optimisation: smooth edges
+    report_cover: Coverage = eqx.field(static=True, default=Coverage())  # reports: sharp coverage
+    in_view: bool = eqx.field(static=True, default=False)
 
 
 def _zone_fn(u, problem: _ZoneProblem):
     point = unconstrained_to_box(u, problem.bounds)
-    return criterion_values(problem.scene, point, problem.radar, problem.cover) / problem.floor
+    value = criterion_values(problem.scene, point, problem.radar, problem.cover, problem.in_view)
+    return jnp.log(value / problem.floor)
+
+
+@eqx.filter_jit
+def _zone_report(u, problem: _ZoneProblem):
+    """The criterion with sharp coverage at every start's point, rad."""
+    points = unconstrained_to_box(u, problem.bounds)
+    return criterion_values(problem.scene, points, problem.radar, problem.report_cover, problem.in_view)
 
 
 class _SitesProblem(eqx.Module):
@@ -353,13 +484,14 @@ class _SitesProblem(eqx.Module):
     bounds: jax.Array
     polygon: jax.Array | None
     floor: jax.Array
+    radar: jax.Array | None  # traced: one compilation for every radar
     idx: tuple[int, ...] = eqx.field(static=True)
     aggregate: str = eqx.field(static=True)
-    radar: int | None = eqx.field(static=True)
     p: float = eqx.field(static=True)
     min_separation: float = eqx.field(static=True)
     cover: Coverage = eqx.field(static=True, default=Coverage())  # reports: sharp coverage
     smooth_cover: Coverage = eqx.field(static=True, default=Coverage())  # optimisation
+    in_view: bool = eqx.field(static=True, default=False)
 
     def place(self, u) -> Scene:
         return self.place_sites(unconstrained_to_box(u, self.bounds))
@@ -378,6 +510,7 @@ class _SitesProblem(eqx.Module):
             smooth=smooth and self.aggregate == "max",
             p=self.p,
             cover=self.smooth_cover if smooth else self.cover,
+            in_view=self.in_view,
         )
 
     def penalties(self, positions):
@@ -392,9 +525,8 @@ class _SitesProblem(eqx.Module):
 
 def _sites_fn(u, problem: _SitesProblem):
     moved = problem.place(u)
-    return problem.aggregate_of(moved, smooth=True) / problem.floor + _PENALTY * problem.penalties(
-        moved.positions
-    )
+    objective = jnp.log(problem.aggregate_of(moved, smooth=True) / problem.floor)
+    return objective + _PENALTY * problem.penalties(moved.positions)
 
 
 @eqx.filter_jit
@@ -464,13 +596,14 @@ def site_landscape(
     *,
     radar: int | str | None = None,
     altitude=None,
+    in_view: bool = False,
 ) -> np.ndarray:
     """The aggregate over `region` with one radar moved to every node of the mesh of `x`, `y`.
 
     This is exhaustive search: what `optimise_sites` avoids, and what checks it.
 
-    **Arguments:** as `optimise_sites`, with `x` (nx,) and `y` (ny,) km the candidate sites of the
-    radar `movable`.
+    **Arguments:** as `optimise_sites` (`in_view` included), with `x` (nx,) and `y` (ny,) km the
+    candidate sites of the radar `movable`.
 
     **Returns:**
 
@@ -490,12 +623,13 @@ def site_landscape(
         bounds=jnp.asarray(bounds, dtype),
         polygon=None,
         floor=criterion_floor(scene, k),
+        radar=_traced_index(k),
         idx=(idx,),
         aggregate=aggregate,
-        radar=k,
         p=DEFAULT_P,
         min_separation=0.0,
         cover=Coverage(altitude, 0.0),
+        in_view=bool(in_view),
     )
     candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
     return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

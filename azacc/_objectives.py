@@ -41,16 +41,33 @@ def check_aggregate(aggregate: str) -> str:
     return aggregate
 
 
-def criterion_values(scene: Scene, points, radar: int | None, cover: Coverage | None = None) -> Array:
-    """J (radar=None) or J_k of radar index `radar` at `points`, rad."""
+def criterion_values(
+    scene: Scene, points, radar, cover: Coverage | None = None, in_view: bool = False
+) -> Array:
+    """J (radar=None) or J_k of radar index `radar` at `points`, rad.
+
+    **Arguments:**
+
+    - `scene`: the radars; `points`: (..., 2) km.
+    - `radar`: None for J, or a radar's index: a Python int or an integer array (traced under jit,
+      so that one compilation serves every radar).
+    - `cover`: coverage, as for `J` (default: none).
+    - `in_view`: for J only: False (default) for the honest J over all radars (+inf where a radar
+      does not see the point), True for J over the radars in view. J_k ignores it.
+
+    **Returns:**
+
+    The criterion, shape `points.shape[:-1]`, rad.
+    """
     cover = Coverage() if cover is None else cover
     if radar is None:
-        return J(scene, points, altitude=cover.altitude, transition=cover.transition)
+        return J(scene, points, altitude=cover.altitude, transition=cover.transition, in_view=in_view)
     return J_k(scene, points, altitude=cover.altitude, transition=cover.transition)[..., radar]
 
 
-def criterion_floor(scene: Scene, radar: int | None) -> Array:
-    """The background floor of the criterion: a fixed scale for normalising objectives."""
+def criterion_floor(scene: Scene, radar) -> Array:
+    """The background floor of the criterion: a fixed scale for normalising objectives (`radar`:
+    None for J, else an index, Python or traced)."""
     return background(scene) if radar is None else background_k(scene)[radar]
 
 
@@ -84,6 +101,7 @@ def region_objective(
     p: float = DEFAULT_P,
     altitude=None,
     transition: float = 0.0,
+    in_view: bool = False,
 ) -> Float[Array, ""]:
     """The aggregate of J (or J_k of one radar) over a region of interest.
 
@@ -100,6 +118,9 @@ def region_objective(
       it; report the true maximum.
     - `p`: order of the smooth worst case (default 64).
     - `altitude`, `transition`: coverage, as for `J`.
+    - `in_view`: False (default) aggregates the honest J over all radars: +inf when any radar
+      does not see a point of the region (its bias is not estimated there). True aggregates J
+      over the radars in view of each point, a one-zone view that ignores the others.
 
     **Returns:**
 
@@ -108,5 +129,5 @@ def region_objective(
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
     k = None if radar is None else scene.index(radar)
-    values = criterion_values(scene, region, k, Coverage(altitude, transition))
+    values = criterion_values(scene, region, k, Coverage(altitude, transition), in_view)
     return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)

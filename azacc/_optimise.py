@@ -6,6 +6,10 @@ calls the solver's own `init`, `step` and `terminate` (the same three calls `opt
 makes), vmapped over the starts, in jit-compiled segments of a few steps; finished starts are
 frozen. Failures never raise inside vmap: they are reported per start (optimistix's `throw=False`
 convention).
+
+The starts are padded to a bucket (the next power of two) with copies of the first start that are
+frozen from the outset and dropped from the result: one compilation serves every start count
+within a bucket, rather than one per count.
 """
 
 from collections.abc import Callable
@@ -46,16 +50,32 @@ def _with_aux(fn):
 
 # `fn`, `solver` and `segment` are static (hashed): with a module-level `fn`, repeated solves
 # reuse the compiled segment; everything that varies between solves travels in `args`.
+def start_bucket(count: int) -> int:
+    """The number of starts actually run for `count` starts: the next power of two (≥ 1)."""
+    if count < 1:
+        raise ValueError(f"the number of starts must be ≥ 1; got {count}")
+    return 1 << (int(count) - 1).bit_length()
+
+
+def pad_starts(y0, bucket: int):
+    """`y0` (starts, ...) padded to `bucket` starts with copies of its first start."""
+    count = y0.shape[0]
+    if bucket == count:
+        return y0
+    return jnp.concatenate([y0, jnp.broadcast_to(y0[:1], (bucket - count, *y0.shape[1:]))])
+
+
 @eqx.filter_jit
-def _init(fn, solver, y0, args):
+def _init(fn, solver, y0, active, args):
     f_struct = jax.ShapeDtypeStruct((), y0.dtype)
 
-    def one(y):
+    def one(y, live):
         state = solver.init(_with_aux(fn), y, args, _OPTIONS, f_struct, None, _TAGS)
         false = jnp.array(False)
-        return y, state, false, false, jnp.array(0), fn(y, args), optx.RESULTS.successful
+        # Padding starts (live False) are done from the outset: frozen, never stepped.
+        return y, state, ~live, false, jnp.array(0), fn(y, args), optx.RESULTS.successful
 
-    return jax.vmap(one)(y0)
+    return jax.vmap(one)(y0, active)
 
 
 @eqx.filter_jit
@@ -94,23 +114,28 @@ def multistart_minimise(
     """Minimise the scalar `fn(y, args)` from every start in `y0` (leading axis: starts).
 
     Pass a module-level `fn` and put all data in `args`, so that later solves reuse the
-    compilation. `max_steps` is rounded up to a whole number of segments; progress is reported
+    compilation; the starts are padded to `start_bucket(len(y0))` (frozen copies of the first,
+    dropped from the result), so that start counts in one bucket share it too. `max_steps` is rounded up to a whole number of segments; progress is reported
     after each segment as `progress(steps_done, max_steps, best_value)`. The starts are split
     over `devices` (default: `jax.local_devices()`) when their number divides evenly; every
     start runs the same steps either way, so the results do not depend on the split.
     """
     solver = default_solver() if solver is None else solver
     max_steps = -(-max_steps // segment) * segment  # whole segments: one compiled shape
-    y0 = place(jnp.asarray(y0), batch_sharding(devices))
-    carry = _init(fn, solver, y0, args)
-    history = [np.asarray(carry[5])]
+    y0 = jnp.asarray(y0)
+    count = y0.shape[0]
+    bucket = start_bucket(count)
+    y0 = place(pad_starts(y0, bucket), batch_sharding(devices))
+    carry = _init(fn, solver, y0, jnp.arange(bucket) < count, args)
+    history = [np.asarray(carry[5])[:count]]
     done_steps = 0
     while done_steps < max_steps and not bool(np.all(carry[2])):
         carry, fs = _run_segment(fn, solver, carry, args, segment)
-        history.extend(np.asarray(fs))
+        history.extend(np.asarray(fs)[:, :count])
         done_steps += segment
         if progress is not None:
-            progress(done_steps, max_steps, float(np.nanmin(np.asarray(carry[5]))))
+            progress(done_steps, max_steps, float(np.nanmin(np.asarray(carry[5])[:count])))
+    carry = jax.tree.map(lambda a: a[:count], carry)
     y, _, done, converged, steps, f, result = carry
     # Converged: terminated by the solver's own criterion, successfully, at a finite value.
     success = converged & jnp.isfinite(f)

@@ -6,7 +6,7 @@ import jax
 import numpy as np
 
 from ._covariance import Coverage
-from ._design import sites_objective
+from ._design import sites_objective, visible_counts
 from ._objectives import check_aggregate, check_region, criterion_values
 from ._scene import Scene
 from ._units import from_rad, to_rad
@@ -83,6 +83,7 @@ def sensitivities(
     radar: int | str | None = None,
     altitude=None,
     transition: float = 0.0,
+    in_view: bool = False,
 ) -> Sensitivities:
     """Gradient of the aggregate of J (or J_k) over a region with respect to every radar field.
 
@@ -93,6 +94,8 @@ def sensitivities(
     - `radar`: None for J, or a radar's index or name for its J_k.
     - `altitude`, `transition`: coverage, as for `J`; a transition width > 0 gives derivatives
       with respect to the coverage limits too.
+    - `in_view`: for J: False (default) for the honest J over all radars (infinite, hence an
+      error, where a radar does not see a region point); True for J over the radars in view.
 
     **Returns:**
 
@@ -106,13 +109,29 @@ def sensitivities(
     @jax.jit
     def f(s):
         return sites_objective(
-            s, region, weights, aggregate=aggregate, radar=k, cover=Coverage(altitude, transition)
+            s,
+            region,
+            weights,
+            aggregate=aggregate,
+            radar=k,
+            cover=Coverage(altitude, transition),
+            in_view=in_view,
         )
 
     value, gradient = jax.value_and_grad(f)(scene)
     if not np.isfinite(float(value)):
-        j = np.asarray(criterion_values(scene, region, k, Coverage(altitude, transition)))
+        j = np.asarray(criterion_values(scene, region, k, Coverage(altitude, transition), in_view))
         bad = np.flatnonzero(~np.isfinite(j))
+        seen = visible_counts(scene, np.asarray(region), altitude)
+        m = scene.num_radars
+        if k is None and not in_view and np.any(seen[bad] < m):
+            unseen = int(np.count_nonzero(seen < m))
+            raise ValueError(
+                f"the region's {aggregate} of J is infinite: {unseen} of its {len(seen)} points are not "
+                f"seen by all {m} radars, and the honest J counts every radar's bias (+inf where a radar "
+                "does not see); shrink the region to where every radar sees, or take J over the radars "
+                "in view (in_view=True, --criterion J_view)"
+            )
         pos = np.asarray(scene.positions)
         near = [
             f"({region[i, 0]:g}, {region[i, 1]:g}) km"
@@ -140,7 +159,7 @@ def sensitivities(
         return out
 
     label = ("mean" if aggregate == "mean" else "worst-case") + (
-        " J" if k is None else f" J_k ({scene.names[k]})"
+        (" J_view" if in_view else " J") if k is None else f" J_k ({scene.names[k]})"
     )
     return Sensitivities(
         names=scene.names,

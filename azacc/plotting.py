@@ -22,6 +22,7 @@ __all__ = [
     "plot_design",
     "plot_difference",
     "plot_map",
+    "plot_zones",
 ]
 
 
@@ -452,4 +453,173 @@ def plot_traffic(
             hours = float(forecast.hours[kind][k])
             title += f", target in {hours:.3g} h" if np.isfinite(hours) else ", target never reached"
     ax.set_title(title)
+    return fig
+
+
+def plot_flight(
+    scene,
+    plan,
+    *,
+    altitude=None,
+    plane=None,
+    title: str | None = None,
+    ax: Axes | None = None,
+) -> Figure:
+    """A calibration flight plan over the radars and their coverage: zone legs bold, transits
+    dashed, waypoints numbered in flying order, the direction of flight arrowed.
+
+    **Arguments:**
+
+    - `scene`: the radars (sites; `max_range`, `min_range` and antenna heights for coverage).
+    - `plan`: a `FlightPlan` (`azacc._flight.plan_flight`).
+    - `altitude`: the flight altitude, km, for the radar horizon (default: the plan's).
+    - `plane`: a `TangentPlane`, to draw parallels and meridians; None for km axes only.
+    - `title`: the axes title (default: the plan's distance and time).
+    - `ax`: axes to draw into; a new figure by default.
+    """
+    from ._covariance import horizon_range
+
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(8.0, 7.5), layout="constrained")
+    else:
+        fig = ax.figure
+    altitude = plan.altitude if altitude is None else altitude
+    pos = np.asarray(scene.positions, np.float64)
+    limit = np.asarray(scene.max_range, np.float64)
+    if altitude is not None:
+        limit = np.minimum(limit, np.asarray(horizon_range(scene, altitude), np.float64))
+    blind = np.asarray(scene.min_range, np.float64)
+    circle = np.linspace(0, 2 * np.pi, 181)
+    for i, ((px, py), name) in enumerate(zip(pos, scene.names)):
+        for radius in (limit[i], blind[i]):
+            if np.isfinite(radius) and radius > 0:
+                ax.plot(
+                    px + radius * np.sin(circle), py + radius * np.cos(circle), color="0.6", lw=0.8, ls="--"
+                )
+        ax.plot(px, py, "^", color="white", mec="black", ms=9, label="radar" if i == 0 else None)
+        ax.annotate(name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold")
+    w = np.asarray(plan.waypoints, np.float64)
+    labelled = set()
+    for i, name in enumerate(plan.leg_names):
+        zone = name != "transit"
+        label = "zone leg" if zone else "transit"
+        ax.plot(
+            w[i : i + 2, 0],
+            w[i : i + 2, 1],
+            color="C3" if zone else "C0",
+            lw=3.0 if zone else 1.3,
+            ls="-" if zone else "--",
+            label=None if label in labelled else label,
+        )
+        labelled.add(label)
+        if np.hypot(*(w[i + 1] - w[i])) > 0:
+            mid = (w[i] + w[i + 1]) / 2
+            ax.annotate(
+                "", mid + 0.02 * (w[i + 1] - w[i]), mid, arrowprops=dict(arrowstyle="-|>", color="0.2")
+            )
+    for i, (x, y) in enumerate(w):
+        ax.annotate(str(i), (x, y), xytext=(4, -10), textcoords="offset points", fontsize=8, color="0.2")
+    ax.plot(*w.T, "o", color="0.2", ms=3)
+    everything = np.vstack([pos, w])
+    lo, hi = everything.min(0), everything.max(0)
+    pad = 0.08 * float(np.max(hi - lo)) + 10
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+    ax.set_aspect("equal")
+    if plane is not None:
+        draw_graticule(ax, plane, color="0.4")
+    ax.set_xlabel("x (east), km")
+    ax.set_ylabel("y (north), km")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=3, frameon=False)
+    if title is None:
+        title = "Calibration flight"
+    ax.set_title(f"{title}: {plan.total_distance:.0f} km, {plan.total_time / 60:.0f} min")
+    return fig
+
+
+def plot_zones(
+    positions,
+    names,
+    zones,
+    *,
+    limits=None,
+    seen=None,
+    bounds=None,
+    plane=None,
+    title: str | None = None,
+    ax: Axes | None = None,
+) -> Figure:
+    """A calibration campaign on a map: the radars, their coverage, and the zones, numbered.
+
+    **Arguments:**
+
+    - `positions`: (M, 2) km, the radars' sites; `names`: their M names.
+    - `zones`: (Z, 2) km, the zones' centres (drawn as numbered stars).
+    - `limits`: (M,) km, each radar's coverage radius (instrumented range or horizon; +inf: none),
+      drawn as a dashed circle; None draws none.
+    - `seen`: (Z, M) bool, which radars see each zone: a thin line joins each zone to them.
+    - `bounds`: (xmin, xmax, ymin, ymax) km, the box the zones were allowed in (dashed outline),
+      and the map's extent (default: the radars, zones and coverage).
+    - `plane`: a `TangentPlane` (geodetic scenarios): a latitude/longitude graticule.
+    - `title`: the axes title; `ax`: axes to draw into (a new figure by default).
+
+    **Returns:**
+
+    The matplotlib `Figure`.
+    """
+    if ax is None:
+        fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
+    else:
+        fig = ax.figure
+    positions, zones = np.asarray(positions, dtype=float), np.asarray(zones, dtype=float).reshape(-1, 2)
+    ax.set_facecolor("0.2")
+    angle = np.linspace(0, 2 * np.pi, 181)
+    if limits is not None:
+        for k, radius in enumerate(np.asarray(limits, dtype=float)):
+            if np.isfinite(radius):
+                ax.plot(
+                    positions[k, 0] + radius * np.sin(angle),
+                    positions[k, 1] + radius * np.cos(angle),
+                    color=f"C{k % 10}",
+                    lw=1,
+                    ls="--",
+                    label="coverage" if k == 0 else None,
+                )
+    if seen is not None:
+        for z, row in enumerate(np.asarray(seen, bool)):
+            for k in np.flatnonzero(row):
+                ax.plot(*np.stack([zones[z], positions[k]]).T, color=f"C{k % 10}", lw=0.6, alpha=0.6)
+    ax.plot(*positions.T, "^", color="red", mec="black", ms=9, label="radar", zorder=4)
+    for (px, py), name in zip(positions, names):
+        ax.annotate(
+            name,
+            (px, py),
+            xytext=(6, 6),
+            textcoords="offset points",
+            fontsize=11,
+            fontweight="bold",
+            color="white",
+            bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
+        )
+    ax.plot(*zones.T, "*", color="yellow", mec="black", ms=18, label="zone", zorder=5, clip_on=False)
+    for z, (zx, zy) in enumerate(zones):
+        ax.annotate(
+            str(z + 1), (zx, zy), xytext=(8, -12), textcoords="offset points", color="yellow", fontsize=11
+        )
+    if bounds is not None:
+        x0, x1, y0, y1 = bounds
+        ax.plot(
+            [x0, x1, x1, x0, x0], [y0, y0, y1, y1, y0], color="orange", lw=1.5, ls="--", label="allowed box"
+        )
+        pad = 0.03 * max(x1 - x0, y1 - y0)
+        ax.set_xlim(x0 - pad, x1 + pad)
+        ax.set_ylim(y0 - pad, y1 + pad)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (east), km")
+    ax.set_ylabel("y (north), km")
+    ax.set_title(title if title is not None else f"{len(zones)} observation zones")
+    if plane is not None:
+        draw_graticule(ax, plane)
+    handles, labels = ax.get_legend_handles_labels()
+    ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=4, frameon=False)
     return fig

@@ -1,0 +1,519 @@
+"""A calibration campaign: several observation zones at once, their informations pooled.
+
+On a network no single zone serves every radar, and with the registration kinds pooling is a
+necessity (a gain is identifiable only from zones at different ranges from its radar, range
+offsets only from more than one zone: `docs/model.md`, section 8). `optimise_zones` places
+`count` zones in a box so that a criterion of the pooled covariance P = (Σ_z w_z I(x_z))⁻¹ is
+smallest.
+
+The exact criterion is +inf wherever the pooled set is not identifiable (a radar that sees no
+zone, range offset and gain of a radar seen from one range only, …): no gradient there. The
+optimiser therefore works on a finite, smooth surrogate, on smooth visibility edges:
+
+    log c_ε + log(1 + η tr(S_ε⁻¹)) + Σ_k log(1 + η / Σ_z w_z v_zk)
+
+- c_ε is the criterion computed from the regularised information I + ε D, D = diag of the pooled
+  Σ_z w_z n_k C_kᵀ W_k C_k (what each bias would carry if the tracks were known), a prior of
+  relative weight ε = `REGULARISATION` on every bias;
+- S_ε = D^(-1/2) I D^(-1/2) + ε 1 is the scaled information of the identifiability test
+  (`_information`): tr(S_ε⁻¹), the test's own statistic, is about 1/ε along a degeneracy, so the
+  middle term is a barrier of height log(η/ε) there and about η tr(S⁻¹) (10⁻⁴) at a sound design;
+- v_zk is radar k's smooth visibility at zone z: a radar that no zone sees costs about
+  log(η / v), which falls linearly as the nearest zone approaches its coverage (with coverage only).
+
+A criterion restricted to one kind or one radar would otherwise be blind to a degeneracy
+elsewhere, which makes the exact value +inf all the same. Values are always reported exactly:
+sharp coverage, no regularisation, +inf where the set is not identifiable; the reported start
+is the one with the best exact value.
+"""
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from ._biases import KINDS, kind_index
+from ._constraints import box_to_unconstrained, check_bounds, halton, unconstrained_to_box
+from ._covariance import Coverage, horizon_range, visibility
+from ._design import DEFAULT_TRANSITION_KM
+from ._information import check_request, covariance_from_information, pooled_information
+from ._objectives import DEFAULT_P, aggregate_values
+from ._optimise import ProgressFn, multistart_minimise
+from ._scene import Scene
+from ._sensors import Reference
+
+# Relative weight of the prior on every bias in the optimiser's surrogate (float64; float32 uses
+# 1024 ε, above its rounding noise). The surrogate's variances exceed the exact ones by about
+# ε / λ, λ the eigenvalue of the scaled information along them: negligible once identifiable.
+REGULARISATION = 1e-10
+# Weight of the surrogate's identifiability and coverage barriers (module docstring).
+BARRIER = 1e-6
+# Candidate start sets screened per start (`optimise_zones`).
+SCREENED = 8
+# The optimiser's smooth visibility edges lie this many transition widths inside the sharp ones.
+EDGE_INSET = 4.0
+
+
+def inset_coverage(scene: Scene, altitude, margin: float) -> Scene:
+    """The scene with its coverage (instrumented range, and the horizon at `altitude` km) shrunk
+    by `margin` km at both edges, for the optimiser's smooth visibility (used with altitude None).
+
+    A logistic edge centred on the sharp one gives a zone just outside the coverage a visibility
+    of about one half, and pooled zones exploit it: a radar "seen" a little from a second range
+    has its range offset and gain told apart, which the sharp coverage denies (+inf). Centred
+    `margin` = 4 widths inside, the smooth visibility is below 2 % outside the coverage, and the
+    optimiser prefers zones that the radars certainly see."""
+    limit = np.asarray(scene.max_range, dtype=np.float64)
+    if altitude is not None:
+        limit = np.minimum(limit, np.asarray(horizon_range(scene, altitude), dtype=np.float64))
+    low = np.asarray(scene.min_range, dtype=np.float64)
+    middle = np.where(np.isfinite(limit), (low + limit) / 2, np.inf)
+    high = np.where(np.isfinite(limit), np.maximum(limit - margin, middle), np.inf)
+    low = np.where(low > 0, np.minimum(low + margin, middle), 0.0)
+    low = np.minimum(low, np.nextafter(high, 0))
+    return scene.replace(max_range=high.astype(scene.dtype), min_range=low.astype(scene.dtype))
+
+
+WORST = "worst"
+
+
+@dataclasses.dataclass(frozen=True)
+class ZonesResult:
+    """Outcome of `optimise_zones`.
+
+    - `zones`: (count, 2) km, the best zones found; `value`: the exact criterion of the pooled
+      covariance there, in the kind's library unit (rad, km, 1, s); +inf where no start found an
+      identifiable campaign.
+    - `covariance`: (qM, qM) the exact pooled covariance at `zones`, kind-major, library units.
+    - `kinds`: the bias kinds estimated; `kind`: the criterion's kind; `worst`: the criterion is
+      the worst radar's J_k of that kind; `radar`: the index of the radar whose J_k was
+      minimised, or None.
+    - `weights`: (count,) the zones' count multipliers.
+    - `seen`: (count, M) whether radar k sees zone z (sharp coverage; all True without coverage).
+    - `success`: the best start converged and its exact value is finite; `steps`: its steps.
+    - `zones_per_start` (starts, count, 2) km, `values` (exact), `successes`, `steps_per_start`,
+      `reasons` ("converged", or why the start failed): the same for every start.
+    - `history`: (steps + 1, starts) exp of the optimiser's surrogate after each step: the
+      regularised, smooth-coverage criterion times the barriers' factors (module docstring), in
+      the kind's library unit; close to the criterion at an identifiable campaign.
+    - `best_start`: the index of the reported start; `seconds`: wall time.
+    """
+
+    zones: np.ndarray
+    value: float
+    covariance: np.ndarray
+    kinds: tuple[str, ...]
+    kind: str
+    worst: bool
+    radar: int | None
+    weights: np.ndarray
+    seen: np.ndarray
+    success: bool
+    steps: int
+    zones_per_start: np.ndarray
+    values: np.ndarray
+    successes: np.ndarray
+    steps_per_start: np.ndarray
+    history: np.ndarray
+    best_start: int
+    seconds: float
+    reasons: tuple[str, ...] = ()
+
+    def sigmas(self) -> dict[str, np.ndarray]:
+        """{kind: (M,) standard deviation of every radar's bias of that kind}, library units
+        (+inf for a radar that no zone shows, or everywhere when the set is not identifiable)."""
+        m = self.covariance.shape[0] // len(self.kinds)
+        diag = np.diagonal(self.covariance)
+        return {kind: np.sqrt(diag[j * m : (j + 1) * m]) for j, kind in enumerate(self.kinds)}
+
+    def weakest(self, kind: str | None = None) -> int:
+        """The index of the radar whose bias of `kind` (default: the criterion's) is worst known."""
+        return int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))
+
+
+def parse_criterion(kinds: tuple[str, ...], criterion: str | None) -> tuple[int, bool]:
+    """(index of the criterion's kind among `kinds`, worst-radar?) from None (the first kind), a
+    kind's name, "worst" (the worst radar of the first kind) or "worst:KIND"."""
+    if criterion is None:
+        return 0, False
+    if not isinstance(criterion, str):
+        raise ValueError(f"criterion must be a bias kind's name, 'worst' or 'worst:KIND'; got {criterion!r}")
+    head, colon, kind = criterion.partition(":")
+    if head == WORST:
+        if colon and not kind:
+            raise ValueError("criterion 'worst:' names no kind: write 'worst' or 'worst:KIND'")
+        return kind_index(kinds, kind or None), True
+    if colon:
+        raise ValueError(f"criterion must be a bias kind's name, 'worst' or 'worst:KIND'; got {criterion!r}")
+    if criterion not in KINDS:
+        raise ValueError(
+            f"criterion {criterion!r} is neither a bias kind ({', '.join(KINDS)}) nor 'worst' / 'worst:KIND'"
+        )
+    return kind_index(kinds, criterion), False
+
+
+class _ZonesProblem(eqx.Module):
+    scene: Scene  # the radars, as reported
+    smooth_scene: Scene  # the optimiser's: coverage inset by `EDGE_INSET` transitions (see `inset_coverage`)
+    bounds: jax.Array
+    weights: jax.Array
+    velocity: jax.Array | None
+    reference: Reference | None
+    regularisation: float = eqx.field(static=True)
+    kinds: tuple[str, ...] = eqx.field(static=True)
+    kind: int = eqx.field(static=True)
+    worst: bool = eqx.field(static=True)
+    radar: int | None = eqx.field(static=True)
+    p: float = eqx.field(static=True)
+    cover: Coverage = eqx.field(static=True)  # the optimiser's (smooth edges)
+    report_cover: Coverage = eqx.field(static=True)  # the reported values' (sharp)
+
+
+def pick_criterion(variances, kind: int, num_radars: int, worst: bool, radar: int | None, *, smooth: bool):
+    """The criterion from the diagonal (..., qM) of a covariance: √(trace of the kind's block),
+    one radar's J_k, or the worst radar's (max; the power mean of `DEFAULT_P` when smooth)."""
+    block = variances[..., kind * num_radars : (kind + 1) * num_radars]
+    if radar is not None:
+        return jnp.sqrt(block[..., radar])
+    if worst:
+        sigmas = jnp.sqrt(block)
+        if smooth:
+            return jax.vmap(lambda s: aggregate_values(s, None, "max", smooth=True, p=DEFAULT_P))(
+                sigmas.reshape(-1, num_radars)
+            ).reshape(sigmas.shape[:-1])
+        return jnp.max(sigmas, -1)
+    return jnp.sqrt(jnp.sum(block, -1))
+
+
+def _surrogate(info, scale, regularisation: float, num_kinds: int):
+    """(diag((I + ε D)⁻¹), tr(S_ε⁻¹)) with D = diag(scale), computed on the scaled
+    S_ε = D^(-1/2) I D^(-1/2) + ε 1 (unit-free, diagonal ≤ 1 + ε), always positive definite. D is
+    floored at ε_machine times its largest entry of the same kind, so that a bias nobody sees keeps
+    a finite variance."""
+    eps = jnp.finfo(info.dtype).eps
+    blocks = scale.reshape(num_kinds, -1)
+    floor = eps * jnp.max(blocks, -1, keepdims=True) + jnp.finfo(info.dtype).tiny
+    d = jnp.where(blocks > floor, blocks, floor).reshape(-1)
+    root = 1 / jnp.sqrt(d)
+    s = info * root[:, None] * root[None, :]
+    s = (s + s.T) / 2 + regularisation * jnp.eye(s.shape[0], dtype=s.dtype)
+    factor = jax.scipy.linalg.cho_factor(s)
+    inverse = jax.scipy.linalg.cho_solve(factor, jnp.eye(s.shape[0], dtype=s.dtype))
+    return jnp.diagonal(inverse) / d, jnp.trace(inverse)
+
+
+def _zones_fn(u, problem: _ZonesProblem):
+    """The optimiser's objective, the surrogate of the module docstring at the zones of `u`."""
+    zones = unconstrained_to_box(u, problem.bounds)
+    scene = problem.smooth_scene
+    info, scale, _, _ = pooled_information(
+        scene, zones, problem.kinds, problem.velocity, problem.reference, problem.cover, problem.weights
+    )
+    variances, spread = _surrogate(info, scale, problem.regularisation, len(problem.kinds))
+    value = pick_criterion(
+        variances, problem.kind, scene.num_radars, problem.worst, problem.radar, smooth=True
+    )
+    objective = jnp.log(value) + jnp.log1p(BARRIER * spread)
+    for k in range(scene.num_radars):
+        r2 = jnp.sum((zones - scene.positions[k]) ** 2, -1)
+        v = visibility(scene, k, r2, problem.cover)
+        if v is not None:
+            objective = objective + jnp.log1p(
+                BARRIER / (jnp.sum(problem.weights * v) + jnp.finfo(v.dtype).tiny)
+            )
+    return objective
+
+
+@eqx.filter_jit
+def _surrogates(u, problem: _ZonesProblem):
+    return jax.vmap(_zones_fn, in_axes=(0, None))(u, problem)
+
+
+@eqx.filter_jit
+def _exact(zones, problem: _ZonesProblem):
+    """The exact pooled covariance (S, qM, qM) and criterion (S,) at every start's zones (S, Z, 2)."""
+
+    def one(z):
+        return pooled_information(
+            problem.scene,
+            z,
+            problem.kinds,
+            problem.velocity,
+            problem.reference,
+            problem.report_cover,
+            problem.weights,
+        )
+
+    info, scale, seen, at = jax.vmap(one)(zones)
+    cov = covariance_from_information(info, scale, seen, at, problem.scene.num_radars)
+    value = pick_criterion(
+        jnp.diagonal(cov, axis1=-2, axis2=-1),
+        problem.kind,
+        problem.scene.num_radars,
+        problem.worst,
+        problem.radar,
+        smooth=False,
+    )
+    return cov, value
+
+
+def zone_starts(bounds, count: int, starts: int, key) -> np.ndarray:
+    """(starts, count, 2) km: start s holds the Halton points s·count … s·count + count − 1 of the
+    box (consecutive points of a low-discrepancy sequence, so every start's zones spread over the
+    box; deterministic), or uniform draws from the `jax.random` key `key`."""
+    b = np.asarray(bounds, dtype=np.float64)
+    if key is None:
+        unit = halton(starts * count, 2).reshape(starts, count, 2)
+    else:
+        unit = np.asarray(jax.random.uniform(key, (starts, count, 2), dtype=jnp.float32), dtype=np.float64)
+    lo, hi = b[[0, 2]], b[[1, 3]]
+    return lo + (hi - lo) * unit
+
+
+def _check_count(value, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a whole number ≥ 1; got {value!r}")
+    return int(value)
+
+
+def optimise_zones(
+    scene: Scene,
+    bounds,
+    count: int,
+    biases=("azimuth",),
+    criterion: str | None = None,
+    radar: int | str | None = None,
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    weights=None,
+    starts: int = 16,
+    key: jax.Array | None = None,
+    initial_zones=None,
+    max_steps: int = 200,
+    altitude=None,
+    transition: float | None = None,
+    progress: ProgressFn | None = None,
+    devices=None,
+) -> ZonesResult:
+    """The `count` observation zones in a box whose pooled informations estimate the biases best.
+
+    Each zone is flown by its own straight track; the zones share the biases, so their bias
+    informations add (`pooled_covariance`). A radar that sees no zone has an unestimated bias:
+    its variances, and any criterion over all radars, are +inf.
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `bounds`: (xmin, xmax, ymin, ymax) km, the box every zone lies in.
+    - `count`: the number of zones, ≥ 1.
+    - `biases`: the kinds estimated together ("azimuth", "range", "gain", "time", or one
+      comma-separated string).
+    - `criterion`: None or a kind among `biases`: √(tr P) over that kind's block, all radars
+      (default: the first kind); "worst" or "worst:KIND": the largest J_k of the kind over the
+      radars (optimised through the smooth power mean of `DEFAULT_P`, reported exactly).
+    - `radar`: a radar's index or name: its own J_k of the criterion's kind instead.
+    - `velocity`: the aircraft's velocity, km/s, (2,) for every zone or (count, 2) one per zone;
+      needed for "time".
+    - `reference`: a `Reference` sensor (ADS-B) reporting over every zone, or None.
+    - `weights`: (count,) count multipliers, > 0 (a zone flown twice as long counts 2); default 1.
+    - `starts`: number of starts: Halton sets of `count` zones (deterministic) or, with `key`
+      (a `jax.random` key), uniform draws: the `starts` best by the optimiser's surrogate of
+      `SCREENED` × `starts` such sets.
+    - `initial_zones`: (starts, count, 2) km, explicit starts in the box instead (`starts` and
+      `key` are then unused).
+    - `max_steps`: BFGS steps per start.
+    - `altitude`: target altitude, km, for the radar horizon (None: no horizon limit).
+    - `transition`: width of the smooth visibility edges the optimiser works on, km (default
+      `DEFAULT_TRANSITION_KM` with coverage, else 0); values are reported with sharp coverage.
+    - `progress`: called as `progress(steps, max_steps, best_log_surrogate)`.
+    - `devices`: split the starts over these devices (default: `jax.local_devices()`).
+
+    **Returns:**
+
+    A `ZonesResult`: `.zones` (count, 2) km and `.value`, the exact criterion there (rad, km, 1
+    or s, the kind's library unit).
+    """
+    started = time.perf_counter()
+    b = check_bounds(bounds)
+    count = _check_count(count, "count")
+    starts = _check_count(starts, "starts")
+    max_steps = _check_count(max_steps, "max_steps")
+    kinds, velocity = check_request(scene, biases, velocity, reference)
+    kind, worst = parse_criterion(kinds, criterion)
+    k = None if radar is None else scene.index(radar)
+    if worst and k is not None:
+        raise ValueError("criterion 'worst' is over all radars: do not name a radar with it")
+    if velocity is not None and velocity.shape not in ((2,), (count, 2)):
+        raise ValueError(
+            f"velocity must have shape (2,) for every zone or ({count}, 2), one per zone, km/s; got {velocity.shape}"
+        )
+    dtype = scene.dtype
+    if weights is None:
+        w = np.ones(count)
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (count,) or not (np.isfinite(w).all() and (w > 0).all()):
+            raise ValueError(
+                f"weights must be {count} finite count multipliers > 0, one per zone; got {np.asarray(weights)!r}"
+            )
+    if transition is None:
+        transition = DEFAULT_TRANSITION_KM if (scene.coverage or altitude is not None) else 0.0
+    if not (np.isfinite(transition) and transition >= 0):
+        raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
+    if altitude is not None and not (np.isfinite(altitude) and altitude >= 0):
+        raise ValueError(f"altitude must be a finite height ≥ 0 km; got {altitude}")
+    eps = float(jnp.finfo(dtype).eps)
+    covered = scene.coverage or altitude is not None
+    if covered and transition > 0:
+        smooth_scene, cover = (
+            inset_coverage(scene, altitude, EDGE_INSET * transition),
+            Coverage(None, float(transition)),
+        )
+    else:
+        smooth_scene, cover = scene, Coverage(altitude, float(transition))
+    problem = _ZonesProblem(
+        scene=scene,
+        smooth_scene=smooth_scene,
+        bounds=jnp.asarray(b, dtype),
+        weights=jnp.asarray(w, dtype),
+        velocity=velocity,
+        reference=reference,
+        regularisation=max(REGULARISATION, 1024 * eps),
+        kinds=kinds,
+        kind=kind,
+        worst=worst,
+        radar=k,
+        p=DEFAULT_P,
+        cover=cover,
+        report_cover=Coverage(altitude, 0.0),
+    )
+    if initial_zones is None:
+        # Start from the best of 8× as many candidate sets by the surrogate: from a set far from
+        # identifiable the surrogate is flat until a zone nears the coverage that would cure it.
+        candidates = zone_starts(b, count, SCREENED * starts, key)
+        u = box_to_unconstrained(jnp.asarray(candidates, dtype), problem.bounds)
+        x0 = candidates[np.argsort(np.asarray(_surrogates(u, problem)), kind="stable")[:starts]]
+    else:
+        x0 = np.asarray(initial_zones, dtype=np.float64)
+        if x0.ndim == 2:
+            x0 = x0[None]
+        if x0.ndim != 3 or x0.shape[1:] != (count, 2) or not np.isfinite(x0).all():
+            raise ValueError(
+                f"initial_zones must be finite, of shape (starts, {count}, 2) or ({count}, 2), km; "
+                f"got shape {np.shape(initial_zones)}"
+            )
+        lo, hi = b[[0, 2]], b[[1, 3]]
+        if not ((x0 >= lo) & (x0 <= hi)).all():
+            raise ValueError(f"initial_zones must lie in the bounds {tuple(b.tolist())} km")
+    x0 = jnp.asarray(x0, dtype)
+    solved = multistart_minimise(
+        _zones_fn,
+        box_to_unconstrained(x0, problem.bounds),
+        problem,
+        max_steps=max_steps,
+        progress=progress,
+        devices=devices,
+    )
+    zones = unconstrained_to_box(solved.y, problem.bounds)
+    cov, values = _exact(zones, problem)
+    zones, cov, values = np.asarray(zones), np.asarray(cov), np.asarray(values)
+    finite = np.isfinite(values)
+    if finite.any():
+        best = int(np.argmin(np.where(finite, values, np.inf)))
+    else:  # nothing identifiable: the start nearest to it by the surrogate
+        surrogate = np.asarray(solved.value)
+        best = int(np.argmin(np.where(np.isfinite(surrogate), surrogate, np.inf)))
+    return ZonesResult(
+        zones=zones[best],
+        value=float(values[best]),
+        covariance=cov[best],
+        kinds=kinds,
+        kind=kinds[kind],
+        worst=worst,
+        radar=k,
+        weights=w,
+        seen=zones_seen(scene, zones[best], altitude),
+        success=bool(solved.success[best]) and bool(finite[best]),
+        steps=int(solved.steps[best]),
+        zones_per_start=zones,
+        values=values,
+        successes=np.asarray(solved.success),
+        steps_per_start=np.asarray(solved.steps),
+        history=np.exp(solved.history),
+        best_start=best,
+        seconds=time.perf_counter() - started,
+        reasons=solved.reasons,
+    )
+
+
+def zones_criterion(
+    scene: Scene,
+    zones,
+    biases=("azimuth",),
+    criterion: str | None = None,
+    radar: int | str | None = None,
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    weights=None,
+    altitude=None,
+) -> float:
+    """The exact criterion of `optimise_zones` at given zones (sharp coverage).
+
+    **Arguments:** as `optimise_zones`, with `zones` (Z, 2) km.
+
+    **Returns:**
+
+    The criterion, in the kind's library unit (rad, km, 1, s); +inf where the pooled set is not
+    identifiable or a radar the criterion covers sees no zone.
+    """
+    kinds, velocity = check_request(scene, biases, velocity, reference)
+    kind, worst = parse_criterion(kinds, criterion)
+    k = None if radar is None else scene.index(radar)
+    if worst and k is not None:
+        raise ValueError("criterion 'worst' is over all radars: do not name a radar with it")
+    zones = jnp.asarray(zones).astype(scene.dtype)
+    if zones.ndim != 2 or zones.shape[-1] != 2 or zones.shape[0] == 0:
+        raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1; got {zones.shape}")
+    count = zones.shape[0]
+    w = jnp.ones(count, scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
+    if w.shape != (count,):
+        raise ValueError(f"weights must have shape ({count},), one per zone; got {w.shape}")
+    problem = _ZonesProblem(
+        scene=scene,
+        smooth_scene=scene,
+        bounds=jnp.zeros(4, scene.dtype),
+        weights=w,
+        velocity=velocity,
+        reference=reference,
+        regularisation=REGULARISATION,
+        kinds=kinds,
+        kind=kind,
+        worst=worst,
+        radar=k,
+        p=DEFAULT_P,
+        cover=Coverage(altitude, 0.0),
+        report_cover=Coverage(altitude, 0.0),
+    )
+    _, value = _exact(zones[None], problem)
+    return float(value[0])
+
+
+def zones_seen(scene: Scene, zones, altitude=None) -> np.ndarray:
+    """(Z, M) bool: whether radar k sees zone z (sharp coverage: instrumented range, and the
+    horizon at `altitude` km; everywhere when the scene has no coverage and `altitude` is None).
+
+    **Arguments:** `scene`; `zones` (Z, 2) km; `altitude`, km or None.
+    """
+    zones = jnp.asarray(zones).astype(scene.dtype).reshape(-1, 2)
+    cover = Coverage(altitude, 0.0)
+    out = np.ones((zones.shape[0], scene.num_radars), bool)
+    for k in range(scene.num_radars):
+        v = visibility(scene, k, jnp.sum((zones - scene.positions[k]) ** 2, -1), cover)
+        if v is not None:
+            out[:, k] = np.asarray(v) > 0
+    return out

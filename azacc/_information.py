@@ -54,8 +54,9 @@ def check_request(scene: Scene, biases, velocity, reference):
     return kinds, velocity
 
 
-def _frozen(scene: Scene, x, y):
-    """Batched frozen geometry at flat points: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2), on-radar."""
+def frozen_zone_geometry(scene: Scene, x, y):
+    """Batched frozen geometry at flat points x, y (N,) km: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2),
+    r² (N, M), and "on radar" (N, M)."""
     # The information holds products of up to four ranges (r e_2 columns through G F⁻¹ Gᵀ): clip at
     # the fourth root of the largest float / 8 (1e76 km in float64, 2e9 km in float32), where
     # every zone is far beyond any radar anyway.
@@ -76,14 +77,22 @@ def _frozen(scene: Scene, x, y):
     return r, e1, e2, w, r2, at_radar
 
 
-def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
-    """Per flat point: the bias information I (N, qM, qM), diag(F_ββ) (N, qM), which radars see
-    (N, M), and whether the point is on a radar that sees it (N,)."""
-    m, q = scene.num_radars, len(kinds)
+def kind_columns(kinds, r, e1, e2, velocity):
+    """The kinds' columns (N, M, 2, q) at the frozen geometry; velocity (N, 2) km/s or None."""
+    vel = None if velocity is None else velocity[:, None, :]
+    return jnp.stack([KINDS[k].column(r, e1, e2, vel) for k in kinds], -1)
+
+
+def zone_blocks(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
+    """The blocks of the zone information, balanced schedules (eq. 7), per flat point, radar-major:
+    a = n_k C_kᵀ W_k C_k (N, M, q, q), u = n_k C_kᵀ W_k (N, M, q, 2), F (N, 2, 2) (with the
+    reference), which radars see (N, M), and whether the point is on a radar that sees it (N,).
+    Counts are scaled by the visibility (smooth coverage)."""
+    m = scene.num_radars
     n = x.shape[0]
-    r, e1, e2, w, r2, at_radar = _frozen(scene, x, y)
-    vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))[:, None, :]
-    cols = jnp.stack([KINDS[k].column(r, e1, e2, vel) for k in kinds], -1)  # (N, M, 2, q)
+    r, e1, e2, w, r2, at_radar = frozen_zone_geometry(scene, x, y)
+    vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))
+    cols = kind_columns(kinds, r, e1, e2, vel)  # (N, M, 2, q)
     vis = [visibility(scene, k, r2[:, k], cover) for k in range(m)]
     counts = jnp.broadcast_to(scene.n, (n, m))
     if vis[0] is not None:
@@ -94,11 +103,20 @@ def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Cove
         seen = jnp.ones((n, m), bool)
     wc = jnp.einsum("nmab,nmbq->nmaq", w, cols) * counts[..., None, None]  # n_k W_k C_k
     a = jnp.einsum("nmaq,nmap->nmqp", cols, wc)  # n_k C_kᵀ W_k C_k
-    f_bb = jnp.einsum("nmjp,mk->njmpk", a, jnp.eye(m, dtype=a.dtype)).reshape(n, q * m, q * m)
-    g = jnp.transpose(wc, (0, 3, 1, 2)).reshape(n, q * m, 2)  # row j*M + k: (n_k W_k C_k[:, j])ᵀ
+    u = jnp.swapaxes(wc, -1, -2)
     f = jnp.einsum("nm,nmab->nab", counts, w)
     if reference is not None:
         f = f + reference.weight() * jnp.eye(2, dtype=f.dtype)
+    return a, u, f, seen, jnp.any(at_radar & seen, -1)
+
+
+def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
+    """Per flat point: the bias information I (N, qM, qM), diag(F_ββ) (N, qM), which radars see
+    (N, M), and whether the point is on a radar that sees it (N,)."""
+    a, u, f, seen, at = zone_blocks(scene, x, y, kinds, velocity, reference, cover)
+    n, m, q, _ = a.shape
+    f_bb = jnp.einsum("nmjp,mk->njmpk", a, jnp.eye(m, dtype=a.dtype)).reshape(n, q * m, q * m)
+    g = jnp.swapaxes(u, 1, 2).reshape(n, q * m, 2)  # row j*M + k: (n_k W_k C_k[:, j])ᵀ
     det = f[:, 0, 0] * f[:, 1, 1] - f[:, 0, 1] * f[:, 1, 0]
     ok = det > 0
     det = jnp.where(ok, det, 1)
@@ -108,7 +126,7 @@ def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Cove
     f_inv = jnp.where(ok[:, None, None], f_inv / det[:, None, None], 0)
     info = f_bb - jnp.einsum("nia,nab,njb->nij", g, f_inv, g)
     scale = jnp.diagonal(f_bb, axis1=-2, axis2=-1)
-    return info, scale, seen, jnp.any(at_radar & seen, -1)
+    return info, scale, seen, at
 
 
 def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
@@ -145,6 +163,125 @@ def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
     return jnp.where(bad[:, None, None], jnp.inf, cov)
 
 
+def _matmul(a, b):
+    """Batched product of small matrices (..., i, j) @ (..., j, k), as a fused multiply and sum."""
+    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], -2)
+
+
+def _spd_inverse(a):
+    """Inverse of small symmetric positive definite matrices (..., n, n), n ≤ 4, by an unrolled
+    Cholesky factorisation: elementwise work that XLA fuses (a batched LAPACK call per point is
+    an order of magnitude slower). A matrix that is not positive definite gives NaN."""
+    n = a.shape[-1]
+    low = [[None] * n for _ in range(n)]
+    for j in range(n):
+        low[j][j] = jnp.sqrt(a[..., j, j] - sum(low[j][k] * low[j][k] for k in range(j)))
+        for i in range(j + 1, n):
+            low[i][j] = (a[..., i, j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+    inv = [[None] * n for _ in range(n)]  # L⁻¹, lower triangular
+    for i in range(n):
+        inv[i][i] = 1 / low[i][i]
+        for j in range(i):
+            inv[i][j] = -sum(low[i][k] * inv[k][j] for k in range(j, i)) / low[i][i]
+    rows = [
+        jnp.stack([sum(inv[k][i] * inv[k][j] for k in range(max(i, j), n)) for j in range(n)], -1)
+        for i in range(n)
+    ]
+    return jnp.stack(rows, -2)  # (L⁻¹)ᵀ L⁻¹
+
+
+def _woodbury_parts(a, u, f, seen):
+    """A⁻¹ per radar, Z = A⁻¹ U, T = F − Uᵀ A⁻¹ U, T⁻¹, all scaled (see `woodbury_solve`)."""
+    a_inv = _spd_inverse(a)
+    z = _matmul(a_inv, u)
+    t = f - jnp.sum(jnp.where(seen[..., None, None], _matmul(jnp.swapaxes(u, -1, -2), z), 0), 1)
+    t_inv = _spd_inverse(t)
+    diag = jnp.diagonal(a_inv, axis1=-2, axis2=-1) + jnp.sum(_matmul(z, t_inv[:, None]) * z, -1)
+    return a_inv, z, t_inv, diag
+
+
+def woodbury_solve(a, u, f, seen, degenerate, *, full: bool = False):
+    """The bias covariance P = (A − U F⁻¹ Uᵀ)⁻¹ of the information of eq. (5) with the track
+    eliminated, in O(M) per point by the Woodbury identity, batched over points.
+
+    A = F_ββ is block-diagonal, one q × q block A_k per radar; U = F_βθ couples the biases to
+    the p track parameters (p = 2: the position, balanced schedules; p = 4: position and
+    velocity); F = F_θθ. Then
+
+        P = A⁻¹ + A⁻¹ U T⁻¹ Uᵀ A⁻¹,   T = F − Uᵀ A⁻¹ U   (p × p: the track information with the
+                                                          biases free),
+
+    evaluated on the scaled blocks Ã = D A D, Ũ = D U E, F̃ = E F E (D = diag(A)^(-1/2),
+    E = diag(F)^(-1/2)), where every entry is at most 1 in magnitude.
+
+    Identifiability is decided as in this module's docstring: +inf where 1/tr(S⁻¹) ≤ 16 qM ε,
+    S the information scaled by diag(A); tr(S⁻¹) = Σ_i A_ii P_ii comes from the Woodbury
+    diagonal. Since with X = Ã^(-1/2) Ũ F̃^(-1/2) the Schur complements I − XXᵀ and I − XᵀX share
+    their eigenvalues below 1, S is singular exactly when a seen radar's own block Ã_k or the
+    p × p matrix F̃^(-1/2) T̃ F̃^(-1/2) is; both are tested with the same threshold (1/tr(Ã_k⁻¹),
+    1/tr(T̃⁻¹ F̃)), guarding the diagonal where a factorisation is rounding noise.
+
+    **Arguments:**
+
+    - `a`: (N, M, q, q) the radars' bias blocks A_k = Σ C_kᵀ W_k C_k (library units⁻²).
+    - `u`: (N, M, q, p) the couplings U_k.
+    - `f`: (N, p, p) the track information.
+    - `seen`: (N, M) bool, the radars that measure at each point: the others have +inf
+      variances and zero covariances, and P is that of the radars that see.
+    - `degenerate`: (N,) bool, points known to be degenerate (on a radar): +inf everywhere.
+    - `full`: also return the full covariance.
+
+    **Returns:**
+
+    The variances (N, q, M) (kind-major), and with `full` the covariance (N, qM, qM), kind-major;
+    +inf everywhere at unidentifiable points. Gradients are finite wherever the result is.
+    """
+    n, m, q, p = u.shape
+    dtype = a.dtype
+    threshold = SINGULAR_RTOL * q * m * jnp.finfo(dtype).eps
+    scale = jnp.diagonal(a, axis1=-2, axis2=-1)  # (N, M, q)
+    positive = scale > 0
+    no_information = jnp.any(seen[..., None] & ~positive, (-2, -1))
+    d = 1 / jnp.sqrt(jnp.where(positive, scale, 1))
+    f_diag = jnp.diagonal(f, axis1=-2, axis2=-1)
+    e = 1 / jnp.sqrt(jnp.where(f_diag > 0, f_diag, 1))
+    eye_q, eye_p = jnp.eye(q, dtype=dtype), jnp.eye(p, dtype=dtype)
+    a_s = jnp.where(seen[..., None, None], a * d[..., :, None] * d[..., None, :], eye_q)
+    u_s = jnp.where(seen[..., None, None], u * d[..., :, None] * e[:, None, None, :], 0)
+    f_s = f * e[:, :, None] * e[:, None, :]
+
+    # Decide first, without gradients, which points are unidentifiable; then solve again with
+    # those points' matrices replaced by the identity (double-where), so that their +inf carries
+    # no NaN into the gradients of the others, or into their own.
+    sg = jax.lax.stop_gradient
+    a_inv, _, t_inv, diag = _woodbury_parts(sg(a_s), sg(u_s), sg(f_s), seen)
+    block_ok = 1 / jnp.trace(a_inv, axis1=-2, axis2=-1) > threshold  # (N, M)
+    inner_ok = 1 / jnp.sum(t_inv * sg(f_s), (-2, -1)) > threshold
+    trace_ok = 1 / jnp.sum(jnp.where(seen[..., None], diag, 0), (-2, -1)) > threshold
+    bad = degenerate | no_information | ~jnp.all(block_ok | ~seen, -1) | ~inner_ok | ~trace_ok
+    bad = bad | ~jnp.any(seen, -1)
+    a_s = jnp.where(bad[:, None, None, None], eye_q, a_s)
+    f_s = jnp.where(bad[:, None, None], eye_p, f_s)
+    u_s = jnp.where(bad[:, None, None, None], 0, u_s)
+    a_inv, z, t_inv, diag = _woodbury_parts(a_s, u_s, f_s, seen)
+    unseen = ~seen[..., None]
+    variances = jnp.where(unseen, jnp.inf, diag * d * d)
+    variances = jnp.where(bad[:, None, None], jnp.inf, variances)
+    variances = jnp.swapaxes(variances, 1, 2)  # (N, q, M)
+    if not full:
+        return variances
+    # Blocks (k, l) of the scaled covariance: δ_kl Ã_k⁻¹ + Z_k T̃⁻¹ Z_lᵀ.
+    zt = jnp.einsum("nkip,npr->nkir", z, t_inv)
+    cov = jnp.einsum("nkir,nljr->nkilj", zt, z)
+    cov = cov + jnp.einsum("nkij,kl->nkilj", a_inv, jnp.eye(m, dtype=dtype))
+    cov = cov * d[:, :, :, None, None] * d[:, None, None, :, :]
+    both = seen[:, :, None, None, None] & seen[:, None, None, :, None]
+    cov = jnp.where(both, cov, 0)
+    cov = jnp.transpose(cov, (0, 2, 1, 4, 3)).reshape(n, q * m, q * m)
+    cov = jnp.where(jnp.eye(q * m, dtype=bool) & ~jnp.tile(seen, (1, q))[:, :, None], jnp.inf, cov)
+    return variances, jnp.where(bad[:, None, None], jnp.inf, cov)
+
+
 def _flat_velocity(velocity, batch):
     if velocity is None:
         return None
@@ -155,10 +292,10 @@ def _flat_velocity(velocity, batch):
 def _general_covariance(scene, points, kinds, velocity, reference, cover):
     batch = points.shape[:-1]
     flat = points.reshape(-1, 2)
-    info, scale, seen, at = zone_information(
+    a, u, f, seen, at = zone_blocks(
         scene, flat[:, 0], flat[:, 1], kinds, _flat_velocity(velocity, batch), reference, cover
     )
-    cov = covariance_from_information(info, scale, seen, at, scene.num_radars)
+    _, cov = woodbury_solve(a, u, f, seen, at, full=True)
     qm = len(kinds) * scene.num_radars
     return cov.reshape(batch + (qm, qm))
 
@@ -299,12 +436,12 @@ def pooled_information(scene, zones, kinds, velocity, reference, cover, w):
 
 
 def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover):
-    """The variances (N, M) of kind `kinds[j]` of every radar at flat points x, y (general path),
-    and the weights (N, M) that J gives them: v_k², as in the closed form (1 with sharp edges)."""
-    info, scale, seen, at = zone_information(scene, x, y, kinds, velocity, reference, cover)
-    cov = covariance_from_information(info, scale, seen, at, scene.num_radars)
+    """The variances (N, M) of kind `kinds[j]` of every radar at flat points x, y (general path,
+    O(M) per point by `woodbury_solve`), and the weights (N, M) that J gives them: v_k², as in the
+    closed form (1 with sharp edges)."""
+    a, u, f, seen, at = zone_blocks(scene, x, y, kinds, velocity, reference, cover)
+    variances = woodbury_solve(a, u, f, seen, at)[:, j]
     m = scene.num_radars
-    variances = jnp.diagonal(cov, axis1=-2, axis2=-1)[:, j * m : (j + 1) * m]
     vis = [
         visibility(scene, k, (x - scene.positions[k, 0]) ** 2 + (y - scene.positions[k, 1]) ** 2, cover)
         for k in range(m)

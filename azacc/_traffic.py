@@ -153,6 +153,8 @@ class TrafficInformation:
     - `contributions`: (R, qM, qM) each route's part of `per_hour` (flights per hour × one flight).
     - `scale`: (qM,) the diagonal of the hour's information with the tracks known.
     - `seen`: (M,) whether any route's flights are seen by the radar.
+    - `eps`: the machine epsilon of the dtype it was computed in (the scene's): rounding below
+      it is noise to the identifiability test.
     """
 
     kinds: tuple[str, ...]
@@ -162,6 +164,7 @@ class TrafficInformation:
     contributions: np.ndarray
     scale: np.ndarray
     seen: np.ndarray
+    eps: float = float(np.finfo(np.float64).eps)
 
 
 def traffic_information(
@@ -213,7 +216,14 @@ def traffic_information(
         scale += flights * s
         seen |= sees
     return TrafficInformation(
-        kinds, tuple(scene.names), tuple(names), contributions.sum(0), contributions, scale, seen
+        kinds,
+        tuple(scene.names),
+        tuple(names),
+        contributions.sum(0),
+        contributions,
+        scale,
+        seen,
+        float(np.finfo(scene.dtype).eps),
     )
 
 
@@ -289,9 +299,9 @@ class TrafficForecast:
         }
 
 
-def _estimable_covariance(info, scale, seen_param, kinds, names):
+def _estimable_covariance(info, scale, seen_param, kinds, names, eps):
     """P = I⁺ restricted to the estimable parameters, and which those are, and the reasons why
-    the others are not (`explain`)."""
+    the others are not (`explain`). `eps`: the machine epsilon the information was computed with."""
     qm = info.shape[0]
     positive = (scale > 0) & seen_param
     d = 1 / np.sqrt(np.where(positive, scale, 1))
@@ -299,7 +309,9 @@ def _estimable_covariance(info, scale, seen_param, kinds, names):
     s[~positive, :] = 0
     s[:, ~positive] = 0
     eigval, eigvec = np.linalg.eigh((s + s.T) / 2)
-    tol = SINGULAR_RTOL * qm * np.finfo(np.float64).eps
+    # As the library's test: 16 qM ε, and no finer than the rounding of the information's own
+    # dtype (1e3 ε, `explain`'s floor).
+    tol = max(SINGULAR_RTOL * qm * eps, 1e3 * eps)
     kept = eigval > tol
     null = eigvec[:, ~kept]
     estimable = positive & (np.linalg.norm(null, axis=1) < 1e-6)
@@ -307,7 +319,7 @@ def _estimable_covariance(info, scale, seen_param, kinds, names):
     cov = inverse * np.outer(d, d)
     reasons = ()
     if not estimable.all():
-        reasons = tuple(explain(info, np.where(positive, scale, 0), kinds, names)[0])
+        reasons = tuple(explain(info, np.where(positive, scale, 0), kinds, names, rtol=tol)[0])
         if not reasons:
             reasons = ("the traffic's bias information is singular",)
     return cov, estimable, reasons
@@ -345,7 +357,12 @@ def time_to_target(
             raise ValueError(f"the {kind} target must be finite and > 0 ({KINDS[kind].unit}), got {value:g}")
     seen_param = np.tile(np.asarray(info.seen, bool), q)
     cov, estimable, reasons = _estimable_covariance(
-        np.asarray(info.per_hour, np.float64), np.asarray(info.scale, np.float64), seen_param, kinds, names
+        np.asarray(info.per_hour, np.float64),
+        np.asarray(info.scale, np.float64),
+        seen_param,
+        kinds,
+        names,
+        info.eps,
     )
     variance = np.where(estimable, np.maximum(np.diag(cov), 0), np.inf)
     sigma = np.sqrt(variance).reshape(q, m)

@@ -329,6 +329,8 @@ def _scenario_file(path):
             f"sigma_azimuth_deg = {math.degrees(float(_scene().sigma_azimuth[k]))}",
             f"scan_period_s = {PERIODS[k]}",
             "window_s = 300.0",
+            "sac = 1",
+            f"sic = {k + 1}",
             "",
         ]
     path.write_text("\n".join(lines))
@@ -389,6 +391,20 @@ def test_cli_routes_from_a_plot_file_and_its_errors(tmp_path, capsys):
     out = json.loads(capsys.readouterr().out)
     assert out["source"] == "plots" and [r["name"] for r in out["routes"]] == ["1", "2"]
     assert all(r["hours_to_target"] is None and r["sigma_1h"] > 0 for r in out["radars"])
+    # An ASTERIX recording of the same plots: the same two tracks (named by aircraft address).
+    from azacc.io.asterix import write_recording
+
+    recording = tmp_path / "plots.ast"
+    write_recording(recording, plots, {(1, k + 1): name for k, name in enumerate(NAMES)})
+    args = _parser().parse_args(
+        ["traffic", "--scenario", str(scenario), "--routes", str(recording), "--json"]
+    )
+    assert traffic_cli.run(args) == 0
+    from_asterix = json.loads(capsys.readouterr().out)
+    assert from_asterix["source"] == "plots" and len(from_asterix["routes"]) == 2
+    for a, b in zip(from_asterix["radars"], out["radars"]):
+        # ASTERIX rounds ranges to 1/256 NM and times to 1/128 s: the fitted tracks barely move.
+        assert a["sigma_1h"] == pytest.approx(b["sigma_1h"], rel=1e-3)
     for extra, match in (
         (["--target", "20"], "--target: target '20' has no unit"),
         (["--target", "20m"], "--biases are azimuth"),
@@ -399,6 +415,21 @@ def test_cli_routes_from_a_plot_file_and_its_errors(tmp_path, capsys):
         )
         with pytest.raises(CLIError, match=match):
             traffic_cli.run(args)
+
+
+def test_float32_scene_agrees_with_float64():
+    # float32 (ε ≈ 1.2e-7): the track's elimination loses about three digits (the equilibrated
+    # track block's condition number), so 1e-4 relative.
+    s64 = _scene()
+    s32 = azacc.Scene(
+        *(np.asarray(v, np.float32) for v in (s64.positions, s64.sigma_range, s64.sigma_azimuth, s64.n)),
+        NAMES,
+    )
+    for kinds in (("azimuth",), ("azimuth", "range", "gain")):
+        a = time_to_target(traffic_information(s64, ROUTES, RATES, kinds))
+        b = time_to_target(traffic_information(s32, ROUTES, RATES, kinds))
+        assert not b.reasons
+        np.testing.assert_allclose(b.sigma_1h, a.sigma_1h, rtol=1e-4)
 
 
 def test_the_example_routes_reach_every_west_siberia_radar():

@@ -111,7 +111,10 @@ def run(args) -> int:
         raise CLIError(f"--radar: unknown radar {args.radar!r}; the scenario has {', '.join(scene.names)}")
     box = parse_box(args.box if args.box is not None else default_box(scenario), "--box")
     altitude = altitude_km(args.flight_level)
-    plot = None if args.plot is None else figure_path(args.plot)
+    try:
+        plot = None if args.plot is None else figure_path(args.plot)
+    except CLIError as e:
+        raise CLIError(str(e).replace("--out", "--plot", 1)) from None
     options = {}
     if args.starts is not None:
         options["starts"] = count_option(args.starts, "--starts")

@@ -27,6 +27,7 @@ import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
 
+import jax.numpy as jnp
 import numpy as np
 
 from ._biases import KINDS, bias_kinds, display_unit, to_display
@@ -135,12 +136,23 @@ def flight_information(
     information the biases would carry with the tracks known (for the identifiability test);
     and which radars (M,) see the flight at all.
     """
-    legs = per_leg_information(scene, waypoints, speed, rates, biases, reference, altitude)
-    return (
-        np.asarray(legs.info, np.float64).sum(0),
-        np.asarray(legs.scale, np.float64).sum(0),
-        np.asarray(legs.seen).any(0),
-    )
+    waypoints = np.asarray(waypoints, np.float64)
+    if waypoints.ndim != 2 or waypoints.shape[0] < 2 or waypoints.shape[1] != 2:
+        raise ValueError(f"waypoints must have shape (W ≥ 2, 2) km, got {waypoints.shape}")
+    speeds = np.asarray(speed, np.float64)
+    if speeds.shape not in ((), (waypoints.shape[0] - 1,)):
+        raise ValueError(f"speed must be one value or one per leg, km/s; got shape {speeds.shape}")
+    speeds = np.broadcast_to(speeds, (waypoints.shape[0] - 1,))
+    # One leg a call, the altitude as an array: one compilation serves every route, whatever its
+    # number of waypoints or its flight level.
+    altitude = None if altitude is None else jnp.asarray(altitude, scene.dtype)
+    info, scale, seen = 0.0, 0.0, False
+    for i in range(waypoints.shape[0] - 1):
+        leg = per_leg_information(scene, waypoints[i : i + 2], speeds[i], rates, biases, reference, altitude)
+        info = info + np.asarray(leg.info[0], np.float64)
+        scale = scale + np.asarray(leg.scale[0], np.float64)
+        seen = seen | np.asarray(leg.seen[0])
+    return info, scale, seen
 
 
 @dataclasses.dataclass(frozen=True)

@@ -378,6 +378,19 @@ def test_cli_json_is_the_library_forecast(tmp_path, capsys):
     hours = next(r["hours_to_target"] for r in expected["radars"] if r["radar"] == weakest)
     assert f"weakest for azimuth: {weakest}, {hours:.3g} h to the target" in table
     assert figure.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # A common time offset: never from radar plots alone, and with ADS-B on board it is fixed.
+    base = ["traffic", "--scenario", str(scenario), "--routes", str(routes), "--biases", "azimuth,time"]
+    assert traffic_cli.run(_parser().parse_args([*base, "--target", "5ms"])) == 0
+    table = capsys.readouterr().out
+    assert "time: no radar's bias can be estimated" in table and "never: a common time offset" in table
+    assert traffic_cli.run(_parser().parse_args([*base, "--reference", "30", "1", "--json"])) == 0
+    fixed = json.loads(capsys.readouterr().out)
+    assert fixed["reference"] == {"sigma_m": 30.0, "rate_hz": 1.0} and not fixed["reasons"]
+    expected = time_to_target(
+        traffic_information(_scene(), flown, RATES, ("azimuth", "time"), azacc.Reference(0.03, 1.0))
+    ).as_dict()
+    for got, want in zip(fixed["radars"], expected["radars"]):
+        assert got["sigma_1h"] == pytest.approx(want["sigma_1h"], rel=1e-12)
 
 
 def test_cli_routes_from_a_plot_file_and_its_errors(tmp_path, capsys):
@@ -409,6 +422,7 @@ def test_cli_routes_from_a_plot_file_and_its_errors(tmp_path, capsys):
         (["--target", "20"], "--target: target '20' has no unit"),
         (["--target", "20m"], "--biases are azimuth"),
         (["--leg-duration", "-5"], "--leg-duration must be a positive"),
+        (["--reference", "30", "0"], "--reference: σ .* must be finite and > 0"),
     ):
         args = _parser().parse_args(
             ["traffic", "--scenario", str(scenario), "--routes", str(plot_file), *extra]

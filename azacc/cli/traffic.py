@@ -65,6 +65,14 @@ def add_parser(sub) -> None:
         help="with a plot file: cut each aircraft's track into straight legs of at most S seconds "
         "(default: one leg per aircraft)",
     )
+    p.add_argument(
+        "--reference",
+        nargs=2,
+        type=float,
+        metavar=("SIGMA_M", "RATE_HZ"),
+        help="a reference sensor (ADS-B) reporting every flight's position: its σ per axis in m and "
+        "its reports per second (fixes a common time offset; default: radar plots alone)",
+    )
     p.add_argument("--json", action="store_true", help="print the forecast as one JSON document")
     p.add_argument(
         "--plot",
@@ -125,6 +133,8 @@ def _hours_text(hours: float) -> str:
 def run(args) -> int:
     """Run `azacc traffic` with parsed `args`; the exit status."""
     setup_x64()
+    import numpy as np
+
     from .._biases import display_unit, to_display
     from .._routes import scan_rates
     from .._traffic import parse_targets, time_to_target, traffic_information
@@ -147,7 +157,18 @@ def run(args) -> int:
     from .._sensors import Scans
 
     scans = scenario.sensors if scenario.sensors is not None else Scans.make(scene)
-    info = traffic_information(scene, routes, scan_rates(scans, scene.num_radars), kinds)
+    reference = None
+    if args.reference is not None:
+        from .._sensors import Reference
+
+        sigma_m, rate_hz = args.reference
+        if not (math.isfinite(sigma_m) and sigma_m > 0 and math.isfinite(rate_hz) and rate_hz > 0):
+            raise CLIError(
+                f"--reference: σ (m) and the rate (reports per second) must be finite and > 0, got "
+                f"{sigma_m:g} m and {rate_hz:g} /s"
+            )
+        reference = Reference.checked(sigma_m / 1000, rate_hz)
+    info = traffic_information(scene, routes, scan_rates(scans, scene.num_radars), kinds, reference)
     forecast = time_to_target(info, targets)
     if out is not None:
         from ..plotting import plot_traffic
@@ -156,6 +177,9 @@ def run(args) -> int:
     if args.json:
         summary = forecast.as_dict()
         summary.update(scenario=scenario.name, routes_file=str(args.routes), source=source)
+        summary["reference"] = (
+            None if args.reference is None else {"sigma_m": args.reference[0], "rate_hz": args.reference[1]}
+        )
         summary["flights_per_hour"] = sum(float(r.flights_per_hour) for r in routes)
         print_json(summary)
         return 0
@@ -176,13 +200,15 @@ def run(args) -> int:
             share = forecast.share[:, j, k]
             main = (
                 f"{forecast.route_names[int(share.argmax())]} ({100 * share.max():.0f} %)"
-                if share.max() > 0
+                if share.max() > 0 and math.isfinite(sigma)
                 else "—"
             )
             print(f"  {name:<8}{kind:<9}{sigma_text:>16}{target:>12}{hours:>17}  {main}")
     for kind, name in forecast.weakest.items():
         k = scene.names.index(name)
-        if kind in targets:
+        if not np.isfinite(forecast.sigma_1h[kinds.index(kind)]).any():
+            print(f"  {kind}: no radar's bias can be estimated from this traffic")
+        elif kind in targets:
             print(
                 f"  weakest for {kind}: {name}, {_hours_text(float(forecast.hours[kind][k]))} to the target"
             )

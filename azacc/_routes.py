@@ -388,15 +388,22 @@ def covariance_of_legs(scene: Scene, legs: LegInformation, extra=None, mask=None
     """P from the legs of a `LegInformation` (all, or those where `mask` (L,) is true), plus an
     `extra` information (qM, qM); +inf where not identifiable (see `path_covariance`)."""
     mask = jnp.ones(legs.info.shape[0], bool) if mask is None else jnp.asarray(mask, bool)
+    if extra is not None:
+        extra = jnp.asarray(extra).astype(legs.info.dtype)
+        qm = legs.info.shape[-1]
+        if extra.shape != (qm, qm):
+            raise ValueError(f"extra information must have shape ({qm}, {qm}), got {extra.shape}")
+    return _covariance_of_legs(scene, legs, extra, mask)
+
+
+@eqx.filter_jit
+def _covariance_of_legs(scene: Scene, legs: LegInformation, extra, mask) -> Array:
     w = mask.astype(legs.info.dtype)
     info = jnp.einsum("l,lij->ij", w, legs.info)
     scale = jnp.einsum("l,li->i", w, legs.scale)
     seen = jnp.any(legs.seen & mask[:, None], 0)
     if extra is not None:
-        extra = jnp.asarray(extra).astype(info.dtype)
         qm = info.shape[0]
-        if extra.shape != (qm, qm):
-            raise ValueError(f"extra information must have shape ({qm}, {qm}), got {extra.shape}")
         info = info + extra
         q = qm // scene.num_radars
         diag = jnp.diagonal(extra)

@@ -2,6 +2,7 @@
 command, against references written here: a plot-by-plot eq. (5) along the path, brute-force
 tours, files parsed back with the json/csv modules and pyproj."""
 
+import argparse
 import csv
 import itertools
 import json
@@ -14,9 +15,11 @@ import pyproj
 import pytest
 
 import azacc
-from azacc._biases import KINDS
+from azacc._flight import plan_flight, shortest_tour, tour_length
 from azacc._geodesy import TangentPlane
 from azacc._routes import leg_information, path_covariance, path_information
+from azacc.cli.common import CLIError
+from azacc.cli.flight import add_parser, run
 from azacc.io.routes import read_routes, write_route_csv, write_route_geojson
 
 KINDS4 = ("azimuth", "range", "gain", "time")
@@ -199,3 +202,277 @@ def test_read_routes_csv_and_geojson(tmp_path):
     (tmp_path / "d.csv").write_text("route,x_km,y_km,speed_kt\nr,0,0,300\nr,1,1,350\n")
     with pytest.raises(ValueError, match="several values of 'speed_kt'"):
         read_routes(tmp_path / "d.csv", flights_per_hour=1, flight_level=1)
+
+
+# --- more on the path information -------------------------------------------------------------
+
+
+def test_short_leg_is_the_zone_model():
+    # A leg of 0.2 km flown in 1000 s is a zone: geometry frozen, plots symmetric about the middle
+    # (balance, eq. 7), n_k = rate × duration. Geometry varies by (0.1 km / ~100 km)² ≈ 1e-6.
+    scene = _scene(coverage=False)
+    centre, half = np.array([60.0, 70.0]), np.array([0.06, 0.08])
+    speed, duration = 0.2e-3, 1000.0
+    got = leg_information(scene, centre - half, centre + half, speed, RATES, ("azimuth", "range", "time"))
+    zone = azacc.bias_information(
+        scene.replace(n=RATES * duration), centre, ("azimuth", "range", "time"), velocity=2 * half / duration
+    )
+    _close(got, zone, 1e-5)
+
+
+def test_path_information_is_the_sum_of_its_legs_and_the_reference_adds_to_the_track():
+    scene = _scene()
+    w = np.array([[-40.0, -20.0], [80.0, 40.0], [80.0, 40.0], [30.0, 160.0]])  # a repeated waypoint
+    total = path_information(scene, w, 0.2, RATES, ("azimuth", "gain"), altitude=6.0)
+    legs = [
+        leg_information(scene, w[i], w[i + 1], 0.2, RATES, ("azimuth", "gain"), altitude=6.0) for i in (0, 2)
+    ]
+    _close(total, legs[0] + legs[1], 1e-13)  # rounding (the off-diagonal entries are differences)
+    zero = leg_information(scene, w[1], w[2], 0.2, RATES, ("azimuth", "gain"))
+    assert np.all(np.asarray(zero) == 0)
+    ref = azacc.Reference(0.03, 1.0)  # 30 m, one report a second
+    dense = dense_information(scene, w[0], w[1], 0.2, RATES, ("azimuth", "range"), 0.25, 6.0, ref)
+    got = leg_information(scene, w[0], w[1], 0.2, RATES, ("azimuth", "range"), ref, altitude=6.0)
+    _close(got, dense, 4 * (0.25 / 2) / (np.hypot(120.0, 60.0) / 0.2))
+    # with the reference the range offsets become identifiable from one leg... at least no worse:
+    plain = leg_information(scene, w[0], w[1], 0.2, RATES, ("azimuth", "range"), altitude=6.0)
+    assert np.all(
+        np.linalg.eigvalsh(np.asarray(got) - np.asarray(plain)) > -1e-6 * np.abs(np.asarray(got)).max()
+    )
+
+
+def test_a_leg_no_radar_sees_has_no_information_and_no_nan():
+    scene = _scene()
+    far = jnp.array([[1000.0, 1000.0], [1100.0, 1000.0]])
+    info = path_information(scene, far, 0.2, RATES)
+    assert np.all(np.asarray(info) == 0)
+    cov = path_covariance(scene, far, 0.2, RATES)
+    assert np.all(np.isinf(np.diag(np.asarray(cov))))
+    g = jax.jit(jax.grad(lambda w: jnp.sum(path_information(scene, w, 0.2, RATES))))(far)
+    assert np.all(np.isfinite(np.asarray(g)))
+
+
+def test_gradient_with_respect_to_waypoints_matches_finite_differences():
+    scene = _scene()  # edges crossed: the crossing points move with the waypoints
+    w0 = jnp.array([[-60.0, -80.0], [100.0, 60.0], [170.0, 210.0]])
+
+    def f(w):
+        cov = path_covariance(scene, w, 0.22, RATES, ("azimuth", "range"), altitude=6.0)
+        return jnp.sum(jnp.sqrt(jnp.diagonal(cov)) / jnp.array([1e-4] * 3 + [1e-2] * 3))
+
+    g = np.asarray(jax.jit(jax.grad(f))(w0))
+    f = jax.jit(f)
+    h = 1e-3  # km; central differences, error O(h²) ≈ 1e-6 relative of the smooth parts
+    fd = np.zeros_like(g)
+    for i in range(3):
+        for j in range(2):
+            e = np.zeros((3, 2))
+            e[i, j] = h
+            fd[i, j] = (float(f(w0 + e)) - float(f(w0 - e))) / (2 * h)
+    np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
+
+
+def test_float32_leg_information_within_its_precision():
+    # float32: the Schur complement subtracts numbers up to 1/(16 ε)... the quadrature itself is
+    # exact to rounding; entries agree with float64 to 1e-3 relative to the matrix's size.
+    s64 = _scene()
+    s32 = azacc.Scene(
+        np.asarray(s64.positions, np.float32),
+        np.asarray(s64.sigma_range, np.float32),
+        np.asarray(s64.sigma_azimuth, np.float32),
+        np.ones(3, np.float32),
+        max_range=np.asarray(s64.max_range, np.float32),
+        min_range=np.asarray(s64.min_range, np.float32),
+    )
+    a = leg_information(s64, [-60.0, -80.0], [180.0, 200.0], 0.25, RATES)
+    b = leg_information(
+        s32, np.float32([-60, -80]), np.float32([180, 200]), np.float32(0.25), RATES.astype(np.float32)
+    )
+    assert b.dtype == jnp.float32
+    _close(np.asarray(b, np.float64), a, 1e-3)
+
+
+def test_leg_information_refuses_bad_input():
+    scene = _scene()
+    with pytest.raises(ValueError, match="speed must be finite and > 0"):
+        leg_information(scene, [0, 0], [1, 1], 0.0, RATES)
+    with pytest.raises(ValueError, match=r"rates must be a scalar or \(3,\)"):
+        leg_information(scene, [0, 0], [1, 1], 0.2, [0.2, 0.2])
+    with pytest.raises(ValueError, match="unknown bias kind"):
+        leg_information(scene, [0, 0], [1, 1], 0.2, RATES, ("bearing",))
+    with pytest.raises(ValueError, match="nodes must be an integer"):
+        leg_information(scene, [0, 0], [1, 1], 0.2, RATES, nodes=0)
+    with pytest.raises(ValueError, match=r"waypoints must have shape \(W, 2\)"):
+        path_information(scene, [[0, 0]], 0.2, RATES)
+
+
+# --- tours and plans --------------------------------------------------------------------------
+
+
+def brute_force_length(points, start, closed):
+    best = np.inf
+    for perm in itertools.permutations(range(len(points))):
+        seq = [start] if start is not None else []
+        seq += [points[i] for i in perm]
+        if closed:
+            seq.append(seq[0])
+        best = min(best, sum(math.dist(a, b) for a, b in itertools.pairwise(seq)))
+    return best
+
+
+@pytest.mark.parametrize(
+    "start, closed", [(None, False), (None, True), ((0.0, 0.0), True), ((0.0, 0.0), False)]
+)
+def test_shortest_tour_against_brute_force(rng, start, closed):
+    for z in (1, 2, 5, 7):
+        points = rng.uniform(-200, 200, (z, 2))
+        order = shortest_tour(points, start, closed)
+        assert sorted(order) == list(range(z))
+        got = tour_length(points, order, start, closed)
+        assert got == pytest.approx(brute_force_length([tuple(p) for p in points], start, closed), rel=1e-12)
+
+
+def test_two_opt_finds_the_convex_tour():
+    # Beyond 8 zones: on points in convex position a closed tour with no crossing is the hull's
+    # order, and 2-opt leaves no crossing; so it must find the perimeter exactly.
+    rng = np.random.default_rng(3)
+    angles = np.sort(rng.uniform(0, 2 * np.pi, 12))
+    points = np.stack([100 * np.cos(angles), 100 * np.sin(angles)], -1)
+    shuffled = rng.permutation(12)
+    order = shortest_tour(points[shuffled], None, closed=True)
+    perimeter = float(np.sum(np.hypot(*(np.roll(points, -1, 0) - points).T)))
+    assert tour_length(points[shuffled], order, None, True) == pytest.approx(perimeter, rel=1e-12)
+    nn_and_two_opt = tour_length(points[shuffled], shortest_tour(points[shuffled]), None, False)
+    assert nn_and_two_opt <= perimeter  # an open path is never longer than the closed tour
+
+
+def test_plan_flight_legs_times_and_gains():
+    scene = _scene()
+    zones = np.array([[60.0, 60.0], [100.0, -20.0], [20.0, 120.0]])
+    base = np.array([0.0, -50.0])
+    plan = plan_flight(
+        scene, zones, 0.2, 9.0, base=base, rates=RATES, biases=("azimuth", "range"), leg_length=40.0
+    )
+    w = plan.waypoints
+    assert len(w) == 2 * len(zones) + 2 and np.all(w[0] == base) and np.all(w[-1] == base)
+    assert plan.leg_names.count("transit") == 4 and sorted(plan.order) == [0, 1, 2]
+    for i, zone in enumerate(plan.zone_of_leg):
+        if zone >= 0:  # each zone leg passes through its centre, leg_length long
+            np.testing.assert_allclose((w[i] + w[i + 1]) / 2, zones[zone], atol=1e-9)
+            assert math.dist(w[i], w[i + 1]) == pytest.approx(40.0, rel=1e-12)
+    # the order is the shortest closed tour through the centres from the base
+    assert tour_length(zones, plan.order, base, True) == pytest.approx(
+        brute_force_length([tuple(z) for z in zones], tuple(base), True), rel=1e-12
+    )
+    np.testing.assert_allclose(plan.durations, plan.distances / 0.2, rtol=1e-14)
+    assert plan.total_time == pytest.approx(plan.distances.sum() / 0.2, rel=1e-14)
+    # the pooled covariance is the path's, transits included; gains are leave-one-out
+    cov = path_covariance(scene, w, 0.2, RATES, ("azimuth", "range"), altitude=9.0)
+    np.testing.assert_allclose(plan.covariance, cov, rtol=1e-12)
+    np.testing.assert_allclose(plan.sigma.ravel(), np.sqrt(np.diag(cov)), rtol=1e-12)
+    for leg in (0, 1):
+        kept = [i for i in range(len(w) - 1) if i != leg]
+        info = sum(
+            leg_information(scene, w[i], w[i + 1], 0.2, RATES, ("azimuth", "range"), altitude=9.0)
+            for i in kept
+        )
+        sigma = np.sqrt(np.diag(np.linalg.inv(np.asarray(info))))
+        np.testing.assert_allclose(plan.gains[leg].ravel(), sigma - plan.sigma.ravel(), rtol=1e-6, atol=1e-12)
+    assert np.all(plan.gains >= 0)
+
+
+def test_plan_flight_chooses_the_best_heading():
+    # With one zone, the chosen heading's leg information has the largest scaled log det among
+    # the candidates (brute force over the six headings here).
+    scene = _scene(coverage=False)
+    zone = np.array([[70.0, 50.0]])
+    plan = plan_flight(scene, zone, 0.2, None, rates=RATES, biases=("azimuth", "range"), leg_length=80.0)
+    values = []
+    for h in range(6):
+        a = np.radians(30 * h)
+        u = 40 * np.array([np.sin(a), np.cos(a)])
+        info = np.asarray(leg_information(scene, zone[0] - u, zone[0] + u, 0.2, RATES, ("azimuth", "range")))
+        d = 1 / np.sqrt(np.diag(info))
+        values.append(np.linalg.slogdet(info * d[:, None] * d[None, :])[1])
+    assert plan.headings[0] % 180 == pytest.approx(30 * int(np.argmax(values)), abs=1e-9)
+
+
+# --- the command ------------------------------------------------------------------------------
+
+
+def test_plan_flight_command_json_and_files(tmp_path, capsys):
+    parser = argparse.ArgumentParser(prog="azacc")
+    add_parser(parser.add_subparsers(dest="command"))
+    prefix = tmp_path / "plan"
+    args = parser.parse_args(
+        [
+            "plan-flight",
+            "--scenario",
+            "west_siberia",
+            "--zone",
+            "60,-60",
+            "--zone",
+            "150,60",
+            "--zone=-20,200",
+            "--speed",
+            "250",
+            "--flight-level",
+            "200",
+            "--base",
+            "55.01,82.65",
+            "--out",
+            str(prefix),
+            "--json",
+            "--plot",
+            str(tmp_path / "plan.png"),
+            "--leg-length",
+            "30",
+        ]
+    )
+    assert run(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    scenario = azacc.scenarios.builtin("west_siberia")
+    speed = 250 * 1.852 / 3600
+    zones = np.array([[60, -60], [150, 60], [-20, 200]], float)
+    rates = np.asarray(scenario.sensors.p_detect) / np.asarray(scenario.sensors.scan_period)
+    plan = plan_flight(
+        scenario.scene,
+        zones,
+        speed,
+        200 * 30.48 / 1000,
+        base=scenario.plane.to_plane(55.01, 82.65),
+        rates=rates,
+        leg_length=30.0,
+    )
+    assert out["total_time_s"] == pytest.approx(plan.total_time, rel=1e-12)
+    assert [leg["name"] for leg in out["legs"]] == list(plan.leg_names)
+    assert np.all(np.isfinite(plan.sigma))  # every radar sees some leg
+    for j, r in enumerate(scenario.scene.names):
+        assert out["sigma"]["azimuth"][r] == pytest.approx(np.degrees(plan.sigma[0, j]), rel=1e-9)
+    assert (
+        (tmp_path / "plan.csv").exists()
+        and (tmp_path / "plan.geojson").exists()
+        and (tmp_path / "plan.png").exists()
+    )
+    with (tmp_path / "plan.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == len(plan.waypoints)
+    assert float(rows[-1]["eta_s"]) == pytest.approx(plan.total_time, abs=5e-4)  # written to 1 ms
+    data = json.loads((tmp_path / "plan.geojson").read_text())
+    (line,) = [f for f in data["features"] if f["geometry"]["type"] == "LineString"]
+    lat, lon = scenario.plane.to_geodetic(plan.waypoints)
+    np.testing.assert_allclose(line["geometry"]["coordinates"], np.stack([lon, lat], -1), atol=1e-8)
+    # the route file reads back as a route (with the traffic settings given as defaults)
+    (route,) = read_routes(tmp_path / "plan.geojson", scenario.plane, flights_per_hour=1)
+    np.testing.assert_allclose(route.waypoints, plan.waypoints, atol=1e-6)
+    assert route.speed_km_s == pytest.approx(speed, rel=1e-12)
+
+
+def test_plan_flight_command_errors(tmp_path):
+    parser = argparse.ArgumentParser(prog="azacc")
+    add_parser(parser.add_subparsers(dest="command"))
+    base = ["plan-flight", "--speed", "250", "--flight-level", "200", "--out", str(tmp_path / "p")]
+    with pytest.raises(CLIError, match="either --zones N"):
+        run(parser.parse_args(base))
+    with pytest.raises(CLIError, match="--zone: give two numbers"):
+        run(parser.parse_args(base + ["--zone", "1;2"]))

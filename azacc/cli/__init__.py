@@ -4,7 +4,7 @@ never the reverse."""
 import argparse
 import sys
 
-from . import design, estimate, simulate
+from . import design, estimate, flight, simulate, traffic
 from . import map as map_command
 from .common import CLIError
 
@@ -27,6 +27,8 @@ def parser() -> argparse.ArgumentParser:
     design.add_parser(sub)
     simulate.add_parser(sub)
     estimate.add_parser(sub)
+    flight.add_parser(sub)
+    traffic.add_parser(sub)
     return root
 
 
@@ -55,6 +57,8 @@ def main(argv: list[str] | None = None) -> int:
             "sensitivities": design.run_sensitivities,
             "simulate": simulate.run_simulate,
             "estimate": estimate.run_estimate,
+            "plan-flight": flight.run,
+            "traffic": traffic.run,
         }
         return commands[args.command](args)
     except (CLIError, ValueError, OSError) as e:

@@ -35,7 +35,8 @@ class FlightPlan:
     """A calibration flight, legs in flying order.
 
     - `waypoints`: (W, 2) km on the plane, in flying order (the base first and last, if given).
-    - `leg_names`: L = W − 1 names: "zone i" (i counts the zones as given, from 1) or "transit".
+    - `leg_names`: L = W − 1 names: "zone i" (i counts the zones as given, from 1) or "transit"
+      (none where one zone leg ends where the next begins, or at the base).
     - `zone_of_leg`: (L,) the zone each leg flies (index into the zones given), −1 for transits.
     - `order`: (Z,) the zones' indices in flying order.
     - `headings`: (Z,) each zone leg's flying direction, deg clockwise from north, per zone as given.
@@ -306,13 +307,15 @@ def plan_flight(
     if base is not None:
         points.append(base)
     for i, zone in enumerate(order):
-        if points:
+        if points and np.any(points[-1] != entries[i]):  # no transit where one leg ends at the next's start
             names.append("transit")
             zone_of_leg.append(-1)
-        points += [entries[i], exits[i]]
+        if not points or np.any(points[-1] != entries[i]):
+            points.append(entries[i])
+        points.append(exits[i])
         names.append(f"zone {zone + 1}")
         zone_of_leg.append(int(zone))
-    if closed:
+    if closed and np.any(points[-1] != base):
         points.append(base)
         names.append("transit")
         zone_of_leg.append(-1)

@@ -490,12 +490,19 @@ def plot_flight(
         limit = np.minimum(limit, np.asarray(horizon_range(scene, altitude), np.float64))
     blind = np.asarray(scene.min_range, np.float64)
     circle = np.linspace(0, 2 * np.pi, 181)
+    covered = False
     for i, ((px, py), name) in enumerate(zip(pos, scene.names)):
         for radius in (limit[i], blind[i]):
             if np.isfinite(radius) and radius > 0:
                 ax.plot(
-                    px + radius * np.sin(circle), py + radius * np.cos(circle), color="0.6", lw=0.8, ls="--"
+                    px + radius * np.sin(circle),
+                    py + radius * np.cos(circle),
+                    color="C2",
+                    lw=0.9,
+                    alpha=0.8,
+                    label=None if covered else "coverage edge",
                 )
+                covered = True
         ax.plot(px, py, "^", color="white", mec="black", ms=9, label="radar" if i == 0 else None)
         ax.annotate(name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold")
     w = np.asarray(plan.waypoints, np.float64)

@@ -20,6 +20,7 @@ Schur complement normalised by F_λλ: singular when less than a fraction 16 M �
 information survives the estimation of the trajectory.
 """
 
+import functools
 from typing import NamedTuple
 
 import equinox as eqx
@@ -157,22 +158,11 @@ def inverse_visibility(scene: Scene, k, r2, cover: Coverage | None):
     as not seeing where s_k ≥ ln(max float) / 2 (v_k below 1e-154 in float64, 1e-19 in float32):
     there σ_A,k² / (v_k n_k) would be meaningless, and its derivative could overflow.
     """
-    if cover is None or (not scene.coverage and cover.altitude is None):
+    edges = _edges(cover, scene)
+    if edges is None:
         return None
-    if cover.transition == 0:
-        unseen = visibility(scene, k, r2, cover) <= 0
-        return jnp.ones_like(r2), unseen
-    limit = scene.max_range[k]
-    if cover.altitude is not None:
-        limit = jnp.minimum(limit, horizon_range(scene, cover.altitude)[k])
-    lo = scene.min_range[k]
-    r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
-    w = cover.transition
-    s = jnp.where(lo > 0, jax.nn.softplus((lo - r) / w), 0) + jnp.where(
-        jnp.isfinite(limit), jax.nn.softplus((r - jnp.where(jnp.isfinite(limit), limit, 0)) / w), 0
-    )
-    unseen = s >= float(np.log(np.finfo(r2.dtype).max) / 2)
-    return jnp.exp(jnp.where(unseen, 0, s)), unseen
+    _, inv_v, unseen, _ = _visibility_terms(kernel_radars(scene, cover), k, r2, edges)
+    return inv_v, unseen
 
 
 def _position_information(scene: Scene, x, y, cover: Coverage | None = None):
@@ -197,7 +187,9 @@ def background_variance(scene: Scene) -> Float[Array, " radars"]:
     return scene.sigma_azimuth**2 / scene.n
 
 
-def trace_flat(scene: Scene, x, y, cover: Coverage | None = None, in_view: bool = False):
+def trace_flat(
+    scene: Scene, x, y, cover: Coverage | None = None, in_view: bool = False, *, custom: bool = True
+):
     """J² at flat points x, y by eq. (8) in one pass over the radars.
 
     With b_k = e_2k / r_k = (dy, −dx)/r², Σ_k b_kᵀ adj(K) b_k = K_yy G_yy + 2 K_xy G_xy + K_xx G_xx,
@@ -209,63 +201,459 @@ def trace_flat(scene: Scene, x, y, cover: Coverage | None = None, in_view: bool 
       `inverse_visibility` for smooth edges);
     - `in_view=True`: J over the radars that see the point, Σ_k v_k² P_kk = Σ_k v_k σ_A,k²/n_k +
       v_k² b_kᵀ K⁻¹ b_k (g_k = v_k²).
+
+    Reverse-mode derivatives by the hand-derived adjoint of `criteria_flat` (`custom=False`: by
+    plain autodiff); forward mode (`jax.jvp`, `jax.jacfwd`) needs `custom=False`.
     """
-    w = _range_weights(scene)
-    floor = background_variance(scene)
-
-    def body(k, carry):
-        kxx, kxy, kyy, gxx, gxy, gyy, fl, at = carry
-        dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
-        xx, xy, yy = dx * dx, dx * dy, dy * dy
-        ux, uy = dx * inv_r2, dy * inv_r2  # (dx, dy) / r²: G's terms without forming 1/r⁴
-        v = visibility(scene, k, xx + yy, cover)
-        if v is None:
-            a, g, fl = w[k] * inv_r2, 1, fl + floor[k]
-        elif in_view:
-            a, g, fl, at_k = v * w[k] * inv_r2, v * v, fl + v * floor[k], at_k & (v > 0)
-        else:
-            inv_v, unseen = inverse_visibility(scene, k, xx + yy, cover)
-            a, g, fl, at_k = v * w[k] * inv_r2, 1, fl + floor[k] * inv_v, at_k | unseen
-        return (
-            kxx + a * xx,
-            kxy + a * xy,
-            kyy + a * yy,
-            gxx + g * ux * ux,
-            gxy + g * ux * uy,
-            gyy + g * uy * uy,
-            fl,
-            at | at_k,
-        )
-
-    zero = jnp.zeros_like(x)
-    init = (zero,) * 7 + (jnp.zeros(x.shape, bool),)
-    kxx, kxy, kyy, gxx, gxy, gyy, fl, at = radar_loop(scene, body, init)
-    singular, det = _singular(kxx, kxy, kyy, at)
-    trace = fl + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det
-    return jnp.where(singular, jnp.inf, trace)
+    return criteria_flat(scene, x, y, cover, in_view, diagonal=False, custom=custom)[0]
 
 
-def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None):
+def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None, *, custom: bool = True):
     """The diagonal of P_λλ at flat points x, y by eq. (8), shape x.shape + (M,).
 
     With coverage, P_kk = σ_A,k² / (v_k n_k) + b_kᵀ K⁻¹ b_k: +inf where radar k does not see
-    (`inverse_visibility`).
+    (`inverse_visibility`). Derivatives as for `trace_flat`.
     """
-    kxx, kxy, kyy, at = _position_information(scene, x, y, cover)
-    singular, det = _singular(kxx, kxy, kyy, at)
-    floor = background_variance(scene)
+    return criteria_flat(scene, x, y, cover, trace=False, custom=custom)[1]
+
+
+# ---------------------------------------------------------------------------------------------
+# The closed form's kernels with a hand-derived adjoint.
+#
+# Plain reverse-mode AD of the radar loop makes XLA:CPU compile each radar parameter's reduction
+# over the points as its own fusion with a copy of the elementwise work. The adjoint below is two
+# sweeps of the same loop instead: per point, the adjoints of the accumulated sums (K, G and the
+# floor sum); per radar, one stacked reduction over the points of the few quantities the kernel
+# reads of it (position, n/σ_r², σ_A²/n, the two visibility edges). Those per-radar quantities are
+# computed from the Scene by plain JAX outside the custom VJP, so cotangents reach every Scene field.
+
+
+class KernelRadars(NamedTuple):
+    """What the closed form reads of each radar: `positions` (M, 2) km, `weight` n/σ_r² (M,)
+    1/km², `floor` σ_A²/n (M,) rad², and the visibility edges `lo` = min_range and `hi` =
+    min(max_range, horizon) (M,) km."""
+
+    positions: Array
+    weight: Array
+    floor: Array
+    lo: Array
+    hi: Array
+
+
+def kernel_radars(scene: Scene, cover: Coverage | None) -> KernelRadars:
+    """The per-radar inputs of the kernels, differentiable in every Scene field they depend on."""
+    hi = scene.max_range
+    if cover is not None and cover.altitude is not None:
+        hi = jnp.minimum(hi, horizon_range(scene, cover.altitude))
+    return KernelRadars(
+        scene.positions, _range_weights(scene), background_variance(scene), scene.min_range, hi
+    )
+
+
+def _edges(cover: Coverage | None, scene: Scene):
+    """The static edge mode: None (no coverage), 0.0 (sharp) or the transition width (km)."""
+    if cover is None or (not scene.coverage and cover.altitude is None):
+        return None
+    return float(cover.transition)
+
+
+def _loop(m: int, body, init):
+    if m <= _UNROLL_MAX:
+        carry = init
+        for k in range(m):
+            carry = body(k, carry)
+        return carry
+    return jax.lax.fori_loop(0, m, body, init)
+
+
+def _geometry(radars: KernelRadars, k, x, y):
+    """Offsets from radar k, r², 1/r² (safe) and 'on radar k' (as `_offsets`)."""
+    p = radars.positions[k]
+    dx = clip_far(x) - p[0]
+    dy = clip_far(y) - p[1]
+    r2 = dx * dx + dy * dy
+    tol = _SINGULAR_RTOL * jnp.finfo(p.dtype).eps * (jnp.abs(p[0]) + jnp.abs(p[1]) + 1)
+    at = r2 <= jax.lax.stop_gradient(tol * tol)
+    return dx, dy, r2, 1 / jnp.where(at, 1, r2), at
+
+
+def _visibility_terms(radars: KernelRadars, k, r2, edges, with_slopes: bool = False):
+    """(v, 1/v made safe, unseen) of radar k, and with `with_slopes` the derivatives of ln v with
+    respect to r, lo and hi (None with sharp edges: no gradient flows through a step)."""
+    lo, hi = radars.lo[k], radars.hi[k]
+    if edges == 0:
+        v = ((r2 <= hi * hi) & (r2 >= lo * lo)).astype(r2.dtype)
+        return v, jnp.ones_like(r2), v <= 0, None
+    r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
+    has_lo, has_hi = lo > 0, jnp.isfinite(hi)
+    zn = (r - lo) / edges
+    zf = (jnp.where(has_hi, hi, 0) - r) / edges
+    v = jnp.where(has_lo, jax.nn.sigmoid(zn), 1) * jnp.where(has_hi, jax.nn.sigmoid(zf), 1)
+    s = jnp.where(has_lo, jax.nn.softplus(-zn), 0) + jnp.where(has_hi, jax.nn.softplus(-zf), 0)
+    unseen = s >= float(np.log(np.finfo(r2.dtype).max) / 2)
+    inv_v = jnp.exp(jnp.where(unseen, 0, s))
+    if not with_slopes:
+        return v, inv_v, unseen, None
+    cn = jnp.where(has_lo, jax.nn.sigmoid(-zn), 0) / edges  # (1 − near) / w
+    cf = jnp.where(has_hi, jax.nn.sigmoid(-zf), 0) / edges  # (1 − far) / w
+    return v, inv_v, unseen, (r, cn - cf, -cn, cf)
+
+
+def _terms(radars: KernelRadars, k, r2, inv_r2, edges, in_view):
+    """Radar k's weights at the points: a (on (dx, dy)(dx, dy)ᵀ in K), g (on u uᵀ in G), f (its
+    share of the floor sum), whether J's point is lost ('at'), and v, 1/v, unseen."""
+    w, floor = radars.weight[k], radars.floor[k]
+    if edges is None:
+        one = jnp.ones_like(r2)
+        return w * inv_r2, one, floor * one, None, (one, one, jnp.zeros(r2.shape, bool))
+    v, inv_v, unseen = _visibility_terms(radars, k, r2, edges)[:3]
+    if in_view:
+        return v * w * inv_r2, v * v, v * floor, v > 0, (v, inv_v, unseen)
+    return v * w * inv_r2, jnp.ones_like(r2), floor * inv_v, None, (v, inv_v, unseen)
+
+
+def _sums(radars: KernelRadars, x, y, edges, in_view, with_g: bool = True):
+    """One sweep: K, G and the floor sum at the points, 'at' for J (lost points) and for J_k."""
+    m = radars.positions.shape[0]
+
+    def body(k, carry):
+        kxx, kxy, kyy, gxx, gxy, gyy, fl, at_j, at_d = carry
+        dx, dy, r2, inv_r2, at_k = _geometry(radars, k, x, y)
+        a, g, f, keep, (v, _, unseen) = _terms(radars, k, r2, inv_r2, edges, in_view)
+        at_d = at_d | (at_k if edges is None else at_k & (v > 0))
+        if edges is None:
+            at_j = at_j | at_k
+        elif in_view:
+            at_j = at_j | (at_k & keep)
+        else:
+            at_j = at_j | at_k | unseen
+        kxx, kxy, kyy = kxx + a * dx * dx, kxy + a * dx * dy, kyy + a * dy * dy
+        if with_g:
+            ux, uy = dx * inv_r2, dy * inv_r2
+            gxx, gxy, gyy, fl = gxx + g * ux * ux, gxy + g * ux * uy, gyy + g * uy * uy, fl + f
+        return kxx, kxy, kyy, gxx, gxy, gyy, fl, at_j, at_d
+
+    zero = jnp.zeros_like(x)
+    false = jnp.zeros(x.shape, bool)
+    return _loop(m, body, (zero,) * 7 + (false, false))
+
+
+def _trace_value(sums):
+    kxx, kxy, kyy, gxx, gxy, gyy, fl, at_j, _ = sums
+    singular, det = _singular(kxx, kxy, kyy, at_j)
+    return jnp.where(singular, jnp.inf, fl + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det)
+
+
+def _diagonal_value(radars, x, y, sums, edges):
+    kxx, kxy, kyy, *_, at_d = sums
+    singular, det = _singular(kxx, kxy, kyy, at_d)
+    m = radars.positions.shape[0]
 
     def variance(k):
-        dx, dy, inv_r2, _ = _offsets(scene, k, x, y)
+        dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
         ux, uy = dx * inv_r2, dy * inv_r2
         q = kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux
-        scale = inverse_visibility(scene, k, dx * dx + dy * dy, cover)
-        if scale is None:
-            return floor[k] + q / det
-        inv_v, unseen = scale
-        return jnp.where(unseen, jnp.inf, floor[k] * inv_v + q / det)
+        if edges is None:
+            return radars.floor[k] + q / det
+        _, inv_v, unseen, _ = _visibility_terms(radars, k, r2, edges)
+        return jnp.where(unseen, jnp.inf, radars.floor[k] * inv_v + q / det)
 
-    return jnp.where(singular[:, None], jnp.inf, _radar_map(scene, variance).T)
+    if m <= _UNROLL_MAX:
+        stacked = jnp.stack([variance(k) for k in range(m)])
+    else:
+        stacked = jax.vmap(variance)(jnp.arange(m))
+    return jnp.where(singular[:, None], jnp.inf, stacked.T)
+
+
+def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want):
+    """(J², J_k² (N, M)) as `want` = (trace?, diagonal?) asks, each None when not asked: plain
+    JAX, differentiated by ordinary autodiff (the reference of the custom adjoint)."""
+    want_t, want_d = want
+    sums = _sums(radars, x, y, edges, in_view, with_g=want_t)
+    trace = _trace_value(sums) if want_t else None
+    diagonal = _diagonal_value(radars, x, y, sums, edges) if want_d else None
+    return trace, diagonal
+
+
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
+def _criteria_custom(radars: KernelRadars, x, y, edges, in_view, want):
+    return _criteria_plain(radars, x, y, edges, in_view, want)
+
+
+def _criteria_fwd(radars, x, y, edges, in_view, want):
+    want_t, want_d = want
+    sums = _sums(radars, x, y, edges, in_view, with_g=want_t)
+    trace = _trace_value(sums) if want_t else None
+    diagonal = _diagonal_value(radars, x, y, sums, edges) if want_d else None
+    return (trace, diagonal), (radars, x, y, sums, diagonal)
+
+
+def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
+    radars, x, y, sums, diagonal = residuals
+    ct_t, ct_d = cotangents
+    want_t, want_d = want
+    m = radars.positions.shape[0]
+    kxx, kxy, kyy, gxx, gxy, gyy, _, at_j, at_d = sums
+    zero = jnp.zeros_like(x)
+    smooth = edges is not None and edges != 0
+    # Per point: the adjoints of K (axx, axy, ayy), of G (bxx, bxy, byy) and of the floor sum (c).
+    axx = axy = ayy = bxx = bxy = byy = c = zero
+    if want_t:
+        singular, det = _singular(kxx, kxy, kyy, at_j)
+        c = jnp.where(singular, 0, ct_t)
+        ci = c / det
+        q = (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det
+        axx, axy, ayy = ci * (gxx - q * kyy), 2 * ci * (gxy + q * kxy), ci * (gyy - q * kxx)
+        bxx, bxy, byy = ci * kxx, 2 * ci * kxy, ci * kyy
+    # Each sweep maps the radars to per-point rows (radars on the leading axis): the offsets'
+    # adjoints ex, ey, whose sum over the radars is the points' and whose sums over the points
+    # are the positions', and the rows whose sums over the points are the radar's other inputs.
+    ex_rows, ey_rows, rows = [], [], {}
+
+    def add(rows_k):
+        for j, value in rows_k.items():
+            rows[j] = value if j not in rows else rows[j] + value
+
+    if want_d:
+        # Sweep 1: J_k² = floor_k / v_k + q_k / det K: its own terms, and its share of K's adjoint.
+        _, det_d = _singular(kxx, kxy, kyy, at_d)
+        inv_det_d = 1 / det_d
+        ct_d = jnp.where(jnp.isfinite(diagonal), ct_d, 0).T  # (M, N)
+
+        def sweep1(k, ck):
+            dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
+            ux, uy = dx * inv_r2, dy * inv_r2
+            qk = (kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux) * inv_det_d
+            cd = ck * inv_det_d
+            a = (cd * (ux * ux - qk * kyy), 2 * cd * (ux * uy + qk * kxy), cd * (uy * uy - qk * kxx))
+            # d(q_k / det) / d(ux, uy), then through u = (dx, dy) / r²
+            hx = 2 * cd * (kxx * ux + kxy * uy)
+            hy = 2 * cd * (kyy * uy + kxy * ux)
+            ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
+            ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
+            out = {}
+            if edges is None:
+                out[3] = ck
+            else:
+                _, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+                out[3] = ck * inv_v
+                if smooth:
+                    r, dr, dlo, dhi = slopes
+                    dlog = -ck * radars.floor[k] * inv_v  # d(floor / v) / d ln v
+                    radial = dlog * dr / r
+                    ex, ey = ex + radial * dx, ey + radial * dy
+                    out[4], out[5] = dlog * dlo, dlog * dhi
+            return a, ex, ey, out
+
+        a, ex, ey, out = jax.vmap(sweep1)(jnp.arange(m), ct_d)
+        axx, axy, ayy = axx + jnp.sum(a[0], 0), axy + jnp.sum(a[1], 0), ayy + jnp.sum(a[2], 0)
+        ex_rows.append(ex)
+        ey_rows.append(ey)
+        add(out)
+
+    # Sweep 2: each radar's terms of K, G and the floor sum, against their per-point adjoints.
+    def sweep2(k):
+        dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
+        w, floor = radars.weight[k], radars.floor[k]
+        sk = axx * dx * dx + axy * dx * dy + ayy * dy * dy  # K's adjoint against (dx, dy)(dx, dy)ᵀ
+        skx, sky = 2 * axx * dx + axy * dy, axy * dx + 2 * ayy * dy
+        ux, uy = dx * inv_r2, dy * inv_r2
+        sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
+        sgx = (2 * bxx * ux + bxy * uy) * inv_r2
+        sgy = (bxy * ux + 2 * byy * uy) * inv_r2
+        slopes = None
+        if edges is None:
+            v, g, f_coef = 1, 1, c
+        else:
+            v, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+            g, f_coef = (v * v, c * v) if in_view else (1, c * inv_v)
+        kk = w * inv_r2  # K's term is v w (dx, dy)(dx, dy)ᵀ / r²
+        ex = v * kk * (skx - 2 * sk * ux) + g * (sgx - 4 * sg * ux)
+        ey = v * kk * (sky - 2 * sk * uy) + g * (sgy - 4 * sg * uy)
+        out = {2: v * inv_r2 * sk}
+        if want_t:
+            out[3] = f_coef
+        if slopes is not None:
+            r, dr, dlo, dhi = slopes
+            # d(term) / d ln v: K's and G's terms scale as v and g, the floor as v (in view) or 1/v.
+            dlog = v * kk * sk + (2 * g * sg + f_coef * floor if in_view else -f_coef * floor)
+            radial = dlog * dr / r
+            ex, ey = ex + radial * dx, ey + radial * dy
+            out[4], out[5] = dlog * dlo, dlog * dhi
+        return ex, ey, out
+
+    ex, ey, out = jax.vmap(sweep2)(jnp.arange(m))
+    ex_rows.append(ex)
+    ey_rows.append(ey)
+    add(out)
+    ex, ey = sum(ex_rows), sum(ey_rows)
+    per_radar = [-jnp.sum(ex, -1), -jnp.sum(ey, -1)]
+    per_radar += [jnp.sum(rows[j], -1) if j in rows else jnp.zeros(m, x.dtype) for j in range(2, 6)]
+    limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
+    gx = jnp.where(jnp.abs(x) <= limit, jnp.sum(ex, 0), 0)  # the clip of far points passes no gradient
+    gy = jnp.where(jnp.abs(y) <= limit, jnp.sum(ey, 0), 0)
+    return KernelRadars(jnp.stack(per_radar[:2], -1), *per_radar[2:]), gx, gy
+
+
+def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
+    radars, x, y, sums, diagonal = residuals
+    ct_t, ct_d = cotangents
+    want_t, want_d = want
+    m = radars.positions.shape[0]
+    kxx, kxy, kyy, gxx, gxy, gyy, _, at_j, at_d = sums
+    zero = jnp.zeros_like(x)
+    # Per point: the adjoints of K (axx, axy, ayy) and G (bxx, bxy, byy) and the floor sum (c).
+    axx = axy = ayy = bxx = bxy = byy = c = zero
+    if want_t:
+        singular, det = _singular(kxx, kxy, kyy, at_j)
+        c = jnp.where(singular, 0, ct_t)
+        inv_det = 1 / det
+        q = (kyy * gyy + 2 * kxy * gxy + kxx * gxx) * inv_det
+        ci = c * inv_det
+        axx, axy, ayy = ci * (gxx - q * kyy), 2 * ci * (gxy + q * kxy), ci * (gyy - q * kxx)
+        bxx, bxy, byy = ci * kxx, 2 * ci * kxy, ci * kyy
+    gx = gy = zero
+    per_radar = jnp.zeros((m, 6), x.dtype)  # d/d(px, py, weight, floor, lo, hi)
+    smooth = edges is not None and edges != 0
+
+    def reduce(per_radar, k, rows):
+        """Add radar k's reductions over the points: `rows` maps a column of per_radar to a
+        per-point array (the columns not named get nothing)."""
+        cols = sorted(rows)
+        sums = jnp.sum(jnp.stack([rows[j] for j in cols]), axis=-1)
+        return per_radar.at[k, jnp.array(cols)].add(sums)
+
+    if want_d:
+        # Sweep 1: J_k² = floor_k / v_k + q_k / det K: its own terms, and its share of K's adjoint.
+        singular_d, det_d = _singular(kxx, kxy, kyy, at_d)
+        inv_det_d = 1 / det_d
+        finite = jnp.isfinite(diagonal)
+
+        def body1(k, carry):
+            axx, axy, ayy, gx, gy, per_radar = carry
+            dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
+            ck = jnp.where(finite[:, k], ct_d[:, k], 0)
+            ux, uy = dx * inv_r2, dy * inv_r2
+            qk = (kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux) * inv_det_d
+            cd = ck * inv_det_d
+            axx = axx + cd * (ux * ux - qk * kyy)
+            axy = axy + 2 * cd * (ux * uy + qk * kxy)
+            ayy = ayy + cd * (uy * uy - qk * kxx)
+            # d(q_k / det) / d(ux, uy), then through u = (dx, dy) / r²
+            hx = 2 * cd * (kxx * ux + kxy * uy)
+            hy = 2 * cd * (kyy * uy + kxy * ux)
+            ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
+            ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
+            rows = {}
+            if edges is None:
+                rows[3] = ck
+            else:
+                _, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+                rows[3] = ck * inv_v
+                if smooth:
+                    r, dr, dlo, dhi = slopes
+                    dlog = -ck * radars.floor[k] * inv_v  # d(floor / v) / d ln v
+                    radial = dlog * dr / r
+                    ex, ey = ex + radial * dx, ey + radial * dy
+                    rows[4], rows[5] = dlog * dlo, dlog * dhi
+            rows[0], rows[1] = -ex, -ey
+            return axx, axy, ayy, gx + ex, gy + ey, reduce(per_radar, k, rows)
+
+        axx, axy, ayy, gx, gy, per_radar = _loop(m, body1, (axx, axy, ayy, gx, gy, per_radar))
+        del singular_d
+
+    # Sweep 2: each radar's terms of K, G and the floor sum, against their per-point adjoints.
+    def body2(k, carry):
+        gx, gy, per_radar = carry
+        dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
+        w, floor = radars.weight[k], radars.floor[k]
+        xx, xy, yy = dx * dx, dx * dy, dy * dy
+        sk = axx * xx + axy * xy + ayy * yy  # K's adjoint against (dx, dy)(dx, dy)ᵀ
+        skx, sky = 2 * axx * dx + axy * dy, axy * dx + 2 * ayy * dy
+        ux, uy = dx * inv_r2, dy * inv_r2
+        sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
+        sgx = (2 * bxx * ux + bxy * uy) * inv_r2
+        sgy = (bxy * ux + 2 * byy * uy) * inv_r2
+        if edges is None:
+            v, g, f_coef, slopes = 1, 1, c, None
+        else:
+            v, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+            if in_view:
+                g, f_coef = v * v, c * v
+            else:
+                g, f_coef = 1, c * inv_v
+        kk = w * inv_r2  # K's term is v w (dx, dy)(dx, dy)ᵀ / r²
+        ex = v * kk * (skx - 2 * sk * ux) + g * (sgx - 4 * sg * ux)
+        ey = v * kk * (sky - 2 * sk * uy) + g * (sgy - 4 * sg * uy)
+        rows = {2: v * inv_r2 * sk}
+        if want_t:
+            rows[3] = f_coef
+        if slopes is not None:
+            r, dr, dlo, dhi = slopes
+            # d(term) / d ln v: K's and G's terms scale as v and g, the floor as v (in view) or 1/v.
+            dlog = v * kk * sk
+            if in_view:
+                dlog = dlog + 2 * g * sg + f_coef * floor
+            else:
+                dlog = dlog - f_coef * floor
+            radial = dlog * dr / r
+            ex, ey = ex + radial * dx, ey + radial * dy
+            rows[4], rows[5] = dlog * dlo, dlog * dhi
+        rows[0], rows[1] = -ex, -ey
+        return gx + ex, gy + ey, reduce(per_radar, k, rows)
+
+    gx, gy, per_radar = _loop(m, body2, (gx, gy, per_radar))
+    limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
+    gx = jnp.where(jnp.abs(x) <= limit, gx, 0)  # the clip of far points passes no gradient
+    gy = jnp.where(jnp.abs(y) <= limit, gy, 0)
+    d_radars = KernelRadars(*(per_radar[:, :2],) + tuple(per_radar[:, j] for j in range(2, 6)))
+    return d_radars, gx, gy
+
+
+def _criteria_bwd(edges, in_view, want, residuals, cotangents):
+    # Up to _UNROLL_MAX radars the sweeps map over the radars at once; beyond, they loop (the
+    # (radars, points) rows would cost memory traffic).
+    m = residuals[0].positions.shape[0]
+    bwd = _criteria_bwd_stacked if m <= _UNROLL_MAX else _criteria_bwd_loop
+    return bwd(edges, in_view, want, residuals, cotangents)
+
+
+_criteria_custom.defvjp(_criteria_fwd, _criteria_bwd)
+
+
+def criteria_flat(
+    scene: Scene,
+    x,
+    y,
+    cover: Coverage | None = None,
+    in_view: bool = False,
+    *,
+    trace: bool = True,
+    diagonal: bool = True,
+    custom: bool = True,
+):
+    """J² and every J_k² at flat points x, y by eq. (8), from one sweep's per-point sums.
+
+    **Arguments:**
+
+    - `scene`: the radars; `x`, `y`: flat arrays of points, km.
+    - `cover`: coverage (None: the radars see everywhere); `in_view`: which J, as for `J`.
+    - `trace`, `diagonal`: which outputs to compute (the other is None).
+    - `custom`: True (default) differentiates by the hand-derived adjoint (two sweeps of the
+      radar loop); False by plain autodiff (the reference). The custom adjoint is reverse mode
+      only: `jax.jvp`/`jax.jacfwd` through it raise; `jax.grad`, `jax.vjp`, `jax.linearize`
+      followed by a transpose (optimistix's BFGS), `jax.jit` and `jax.vmap` all work.
+
+    **Returns:**
+
+    (J² (N,) rad², J_k² (N, M) rad²), +inf where degenerate or unseen, as `trace_flat` and
+    `diagonal_flat`; gradients finite where the value is, zero from infinite points.
+    """
+    radars = kernel_radars(scene, cover)
+    edges = _edges(cover, scene)
+    want = (bool(trace), bool(diagonal))
+    f = _criteria_custom if custom else _criteria_plain
+    return f(radars, x, y, edges, bool(in_view), want)
 
 
 def flatten_points(scene: Scene, points):

@@ -30,7 +30,7 @@ Two optional tables configure the commands:
     step_km = 1.0
 
     [study]                        # azacc optimise / azacc sensitivities / map / estimate
-    criterion = "J"                # or "J_k=NAME"
+    criterion = "J"                # or "J_view" (J over the radars in view), or "J_k=NAME"
     biases = ["azimuth", "range"]  # the bias kinds estimated (default ["azimuth"])
     bounds = [-100, 300, -100, 500]   # where zones or sites may lie, km
     region = [50, 250, 100, 400]   # region of interest, km
@@ -169,8 +169,8 @@ _MAP_KEYS = {
 }
 _STUDY_KEYS = {
     "criterion": (
-        lambda v: isinstance(v, str) and (v == "J" or v.startswith("J_k=")),
-        '"J" or "J_k=NAME"',
+        lambda v: isinstance(v, str) and (v in ("J", "J_view") or v.startswith("J_k=")),
+        '"J", "J_view" or "J_k=NAME"',
     ),
     "biases": (
         lambda v: isinstance(v, list) and v and all(b in KINDS for b in v) and len(set(v)) == len(v),
@@ -454,3 +454,135 @@ def load_scenario(path: str | Path) -> Scene:
     and [study] tables).
     """
     return read_scenario(path).scene
+
+
+def _toml_value(value) -> str:
+    """One TOML value: a string, a finite number, a boolean, or a list of them."""
+    import json
+
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)  # JSON's escapes are TOML's basic string's
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        if not math.isfinite(value):
+            raise ValueError(f"a scenario file holds finite numbers only; got {value}")
+        # 15 significant digits: a value read from a file comes back as written, without the
+        # last-digit noise of the unit conversions (m -> km -> m).
+        text = repr(float(f"{float(value):.15g}"))
+        return text if ("." in text or "e" in text) else text + ".0"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise ValueError(f"cannot write {value!r} ({type(value).__name__}) to a scenario file")
+
+
+def _toml_table(lines: list, header: str, table: dict) -> None:
+    lines.append("")
+    lines.append(header)
+    for key, value in table.items():
+        lines.append(f"{key} = {_toml_value(value)}")
+
+
+def scenario_tables(scenario: Scenario) -> dict:
+    """The scenario as the TOML data that `parse_scenario` reads back into it: `name`,
+    `description`, `plane`, `radar` (a list of tables), `reference`, `map` and `study`.
+
+    Geodetic scenarios (those with a tangent plane) give each radar's `lat_deg`, `lon_deg` from its
+    position on the plane, and name the plane in [plane], so that moved sites keep their meaning.
+    Radars are counted by `scan_period_s`, `window_s`, `p_detect` and `phase_s` when the scenario
+    has a real schedule (`scenario.scans`) that gives their `n`, else by `n`.
+    """
+    scene = scenario.scene
+    pos = np.asarray(scene.positions, dtype=np.float64)
+    m = scene.num_radars
+    if scenario.plane is not None:
+        lat, lon = scenario.plane.to_geodetic(pos)
+    scans = scenario.scans
+    if scans is not None:
+        period, phase, p_detect = (
+            np.broadcast_to(np.asarray(v, np.float64), (m,))
+            for v in (scans.scan_period, scans.phase, scans.p_detect)
+        )
+        counted = np.allclose(scans.window / period * p_detect, np.asarray(scene.n), rtol=1e-12, atol=0)
+        if not counted:
+            scans = None
+    heights = np.asarray(scene.height, np.float64) * 1000
+    radars = []
+    for k, name in enumerate(scene.names):
+        radar: dict = {"name": name}
+        pair = scenario.sac_sic[k] if scenario.sac_sic else None
+        if pair is not None:
+            radar["sac"], radar["sic"] = int(pair[0]), int(pair[1])
+        if scenario.plane is not None:
+            radar["lat_deg"], radar["lon_deg"] = float(lat[k]), float(lon[k])
+        else:
+            radar["x_km"], radar["y_km"] = float(pos[k, 0]), float(pos[k, 1])
+        if heights[k] != 0:
+            radar["height_m"] = float(heights[k])
+        radar["sigma_range_m"] = float(scene.sigma_range[k]) * 1000
+        radar["sigma_azimuth_deg"] = math.degrees(float(scene.sigma_azimuth[k]))
+        if scans is not None:
+            radar["scan_period_s"] = float(period[k])
+            radar["window_s"] = float(scans.window)
+            if phase[k] != 0:
+                radar["phase_s"] = float(phase[k])
+            radar["p_detect"] = float(p_detect[k])
+        else:
+            radar["n"] = float(scene.n[k])
+        if scene.coverage:
+            if np.isfinite(float(scene.max_range[k])):
+                radar["max_range_km"] = float(scene.max_range[k])
+            if float(scene.min_range[k]) > 0:
+                radar["min_range_km"] = float(scene.min_range[k])
+        radars.append(radar)
+    data: dict = {"name": scenario.name}
+    if scenario.description:
+        data["description"] = scenario.description
+    if scenario.plane is not None:
+        data["plane"] = {"lat_deg": float(scenario.plane.lat_deg), "lon_deg": float(scenario.plane.lon_deg)}
+    data["radar"] = radars
+    if scenario.reference is not None:
+        data["reference"] = [
+            {
+                "sigma_position_m": float(scenario.reference.sigma_position) * 1000,
+                "n": float(scenario.reference.n),
+            }
+        ]
+    for table in ("map", "study"):
+        if getattr(scenario, table):
+            data[table] = dict(getattr(scenario, table))
+    return data
+
+
+def write_scenario(scenario: Scenario, path: str | Path) -> Path:
+    """Write `scenario` as a scenario TOML file that `read_scenario` reads back into it.
+
+    **Arguments:**
+
+    - `scenario`: the scenario, for example one whose scene `optimise_sites` moved
+      (`dataclasses.replace(scenario, scene=result.scene)`).
+    - `path`: the file to write (.toml).
+
+    **Returns:**
+
+    The path written. Positions as `x_km`, `y_km`, or for a geodetic scenario `lat_deg`,
+    `lon_deg` (WGS84) on its [plane]; see `scenario_tables` for what else is kept.
+    """
+    data = scenario_tables(scenario)
+    lines = [f"name = {_toml_value(data['name'])}"]
+    if "description" in data:
+        lines.append(f"description = {_toml_value(data['description'])}")
+    if "plane" in data:
+        _toml_table(lines, "[plane]", data["plane"])
+    for radar in data["radar"]:
+        _toml_table(lines, "[[radar]]", radar)
+    for reference in data.get("reference", []):
+        _toml_table(lines, "[[reference]]", reference)
+    for table in ("map", "study"):
+        if table in data:
+            _toml_table(lines, f"[{table}]", data[table])
+    path = Path(path)
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path

@@ -93,3 +93,65 @@ def test_bad_files_name_the_file_radar_and_key(tmp_path, text, match):
 def test_missing_file(tmp_path):
     with pytest.raises(azacc.ScenarioError, match="no such scenario file"):
         azacc.load_scenario(tmp_path / "nope.toml")
+
+
+def assert_same_scenario(a, b):
+    """Field by field: the scene's arrays to a micrometre and 1e-13, the tables exactly."""
+    for field in ("positions", "sigma_range", "sigma_azimuth", "n", "max_range", "min_range", "height"):
+        x, y = np.asarray(getattr(a.scene, field)), np.asarray(getattr(b.scene, field))
+        np.testing.assert_allclose(x, y, rtol=1e-13, atol=1e-9, err_msg=field)
+    assert a.scene.names == b.scene.names and a.scene.coverage == b.scene.coverage
+    assert (a.name, a.description, a.map, a.study, a.sac_sic) == (
+        b.name,
+        b.description,
+        b.map,
+        b.study,
+        b.sac_sic,
+    )
+    assert a.plane == b.plane and a.reference == b.reference
+    np.testing.assert_allclose(a.heights_m, b.heights_m, rtol=1e-13)
+    for field in ("scans", "sensors"):
+        x, y = getattr(a, field), getattr(b, field)
+        assert (x is None) == (y is None), field
+        if x is not None:
+            for u, v in zip(x, y):
+                np.testing.assert_allclose(np.asarray(u, float), np.asarray(v, float), rtol=1e-13)
+
+
+@pytest.mark.parametrize("name", ["novosibirsk", "west_siberia"])
+def test_write_scenario_round_trips(tmp_path, name):
+    import dataclasses
+
+    from azacc._scenario import write_scenario
+
+    scenario = azacc.scenarios.builtin(name)
+    back = read_scenario(write_scenario(scenario, tmp_path / "s.toml"))
+    assert_same_scenario(scenario, back)
+    # Moved sites: a geodetic scenario gets them back as lat/lon on the same [plane].
+    moved = dataclasses.replace(
+        scenario, scene=scenario.scene.replace(positions=np.asarray(scenario.scene.positions) + [12.5, -30.0])
+    )
+    text = write_scenario(moved, tmp_path / "moved.toml").read_text()
+    assert_same_scenario(moved, read_scenario(tmp_path / "moved.toml"))
+    assert ("lat_deg = " in text and "x_km" not in text) == (scenario.plane is not None)
+    if scenario.plane is not None:
+        lat, lon = scenario.plane.to_geodetic(np.asarray(moved.scene.positions))
+        assert (
+            f"lat_deg = {float(f'{lat[0]:.15g}')!r}" in text
+            and f"lon_deg = {float(f'{lon[0]:.15g}')!r}" in text
+        )
+
+
+def test_write_scenario_keeps_reference_coverage_and_tables(tmp_path):
+    from azacc._scenario import write_scenario
+
+    text = two_radars(max_range_km=300.0, min_range_km=2.0, height_m=20.0) + (
+        "\n[[reference]]\nsigma_position_m = 30.0\nn = 60\n"
+        '\n[study]\ncriterion = "J_view"\nmovable = ["B"]\nallowed_polygon = [[0, 0], [100, 0], [50, 80]]\n'
+        "\n[map]\nregion = [-100, 300, -100, 500]\nstep_km = 2.5\n"
+    )
+    scenario = read_scenario(write(tmp_path, 'description = "a \\"quoted\\" name, ü"\n' + text))
+    assert (
+        scenario.reference is not None and scenario.scene.coverage and scenario.study["criterion"] == "J_view"
+    )
+    assert_same_scenario(scenario, read_scenario(write_scenario(scenario, tmp_path / "out.toml")))

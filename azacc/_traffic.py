@@ -131,10 +131,10 @@ def flight_information(
 
     **Returns:**
 
-    `(information, scale, seen)` as float64 NumPy arrays: the bias information (qM, qM),
-    kind-major, in the inverse squares of the kinds' library units; the diagonal (qM,) of the
-    information the biases would carry with the tracks known (for the identifiability test);
-    and which radars (M,) see the flight at all.
+    `(information, scale, seen)`, JAX arrays in the scene's dtype (differentiable with respect
+    to the scene): the bias information (qM, qM), kind-major, in the inverse squares of the
+    kinds' library units; the diagonal (qM,) of the information the biases would carry with the
+    tracks known (for the identifiability test); and which radars (M,) see the flight at all.
     """
     waypoints = np.asarray(waypoints, np.float64)
     if waypoints.ndim != 2 or waypoints.shape[0] < 2 or waypoints.shape[1] != 2:
@@ -146,13 +146,15 @@ def flight_information(
     # One leg a call, the altitude as an array: one compilation serves every route, whatever its
     # number of waypoints or its flight level.
     altitude = None if altitude is None else jnp.asarray(altitude, scene.dtype)
-    info, scale, seen = 0.0, 0.0, False
-    for i in range(waypoints.shape[0] - 1):
-        leg = per_leg_information(scene, waypoints[i : i + 2], speeds[i], rates, biases, reference, altitude)
-        info = info + np.asarray(leg.info[0], np.float64)
-        scale = scale + np.asarray(leg.scale[0], np.float64)
-        seen = seen | np.asarray(leg.seen[0])
-    return info, scale, seen
+    legs = [
+        per_leg_information(scene, waypoints[i : i + 2], speeds[i], rates, biases, reference, altitude)
+        for i in range(waypoints.shape[0] - 1)
+    ]
+    return (
+        sum(leg.info[0] for leg in legs[1:]) + legs[0].info[0],
+        sum(leg.scale[0] for leg in legs[1:]) + legs[0].scale[0],
+        jnp.any(jnp.stack([leg.seen[0] for leg in legs]), 0),
+    )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -224,9 +226,9 @@ def traffic_information(
             )
         except ValueError as e:
             raise ValueError(f"route {name!r}: {e}") from None
-        contributions[i] = flights * info
-        scale += flights * s
-        seen |= sees
+        contributions[i] = flights * np.asarray(info, np.float64)
+        scale += flights * np.asarray(s, np.float64)
+        seen |= np.asarray(sees)
     return TrafficInformation(
         kinds,
         tuple(scene.names),
@@ -237,6 +239,43 @@ def traffic_information(
         seen,
         float(np.finfo(scene.dtype).eps),
     )
+
+
+def hourly_information(
+    scene: Scene,
+    routes: Sequence,
+    rates,
+    biases=("azimuth",),
+    reference: Reference | None = None,
+):
+    """I₁ = Σ_f ν_f I_f, the bias information of one hour of traffic, as a JAX array:
+    differentiable with respect to the scene (e.g. `jax.grad` of a radar's σ(1 h) =
+    √(I₁⁻¹)_kk with respect to its site).
+
+    **Arguments:** as `traffic_information`.
+
+    **Returns:**
+
+    I₁ (qM, qM), the scene's dtype, kind-major, in the inverse squares of the kinds' library
+    units per hour.
+    """
+    kinds = bias_kinds(biases)
+    fields = [_route_fields(route, i) for i, route in enumerate(routes)]
+    if not fields:
+        raise ValueError("routes: give at least one route")
+    qm = len(kinds) * scene.num_radars
+    total = jnp.zeros((qm, qm), scene.dtype)
+    for name, waypoints, flights, speed, altitude in fields:
+        if flights == 0:
+            continue
+        try:
+            info, _, _ = flight_information(
+                scene, waypoints, speed, rates, kinds, reference, altitude=altitude
+            )
+        except ValueError as e:
+            raise ValueError(f"route {name!r}: {e}") from None
+        total = total + jnp.asarray(flights, scene.dtype) * info
+    return total
 
 
 @dataclasses.dataclass(frozen=True)

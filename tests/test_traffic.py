@@ -8,6 +8,8 @@ import itertools
 import json
 import math
 
+import jax
+import jax.numpy as jnp
 import jax.random as jr
 import numpy as np
 import pytest
@@ -15,6 +17,7 @@ from scipy import stats
 
 import azacc
 from azacc._traffic import (
+    hourly_information,
     parse_target,
     parse_targets,
     routes_from_plots,
@@ -87,6 +90,32 @@ def test_hourly_information_is_the_flights_sum_of_a_plot_by_plot_reference():
     # relative error O((dt / duration)²) < 1e-5.
     np.testing.assert_allclose(info.per_hour, reference, rtol=1e-5, atol=1e-5 * np.abs(reference).max())
     np.testing.assert_allclose(info.contributions.sum(0), info.per_hour, rtol=1e-12)
+
+
+def test_sigma_after_one_hour_is_differentiable_with_respect_to_the_sites():
+    scene = _scene()
+    np.testing.assert_allclose(
+        hourly_information(scene, ROUTES, RATES),
+        traffic_information(scene, ROUTES, RATES).per_hour,
+        rtol=1e-12,
+    )
+
+    def sigma(positions, k):
+        info = hourly_information(scene.replace(positions=positions), ROUTES, RATES)
+        return jnp.sqrt(jnp.linalg.inv(info)[k, k])
+
+    positions = np.asarray(scene.positions)
+    h = 1e-2  # km: central differences err by O(h²) relative to a site 100 km away, ~1e-8
+    for k in range(len(NAMES)):
+        grad = np.asarray(jax.grad(sigma)(jnp.asarray(positions), k))
+        assert np.all(np.isfinite(grad))
+        fd = np.zeros_like(positions)
+        for i in range(positions.shape[0]):
+            for a in range(2):
+                step = np.zeros_like(positions)
+                step[i, a] = h
+                fd[i, a] = (float(sigma(positions + step, k)) - float(sigma(positions - step, k))) / (2 * h)
+        np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
 def _simulated_tracks(routes, hours):

@@ -17,7 +17,7 @@ import pytest
 import azacc
 from azacc._flight import plan_flight, shortest_tour, tour_length
 from azacc._geodesy import TangentPlane
-from azacc._routes import leg_information, path_covariance, path_information
+from azacc._routes import leg_information, path_covariance, path_information, scan_rates
 from azacc.cli.common import CLIError
 from azacc.cli.flight import add_parser, run
 from azacc.io.routes import read_routes, write_route_csv, write_route_geojson
@@ -273,8 +273,9 @@ def test_gradient_with_respect_to_waypoints_matches_finite_differences():
 
 
 def test_float32_leg_information_within_its_precision():
-    # float32: the Schur complement subtracts numbers up to 1/(16 ε)... the quadrature itself is
-    # exact to rounding; entries agree with float64 to 1e-3 relative to the matrix's size.
+    # float32 (ε = 1.2e-7): the quadrature is exact to rounding, and the Schur complement's
+    # cancellation (track information removed from the bias block) costs a few hundred ε here:
+    # entries agree with float64 to 1e-4 relative to the matrix's size (measured 5e-6).
     s64 = _scene()
     s32 = azacc.Scene(
         np.asarray(s64.positions, np.float32),
@@ -289,7 +290,7 @@ def test_float32_leg_information_within_its_precision():
         s32, np.float32([-60, -80]), np.float32([180, 200]), np.float32(0.25), RATES.astype(np.float32)
     )
     assert b.dtype == jnp.float32
-    _close(np.asarray(b, np.float64), a, 1e-3)
+    _close(np.asarray(b, np.float64), a, 1e-4)
 
 
 def test_leg_information_refuses_bad_input():
@@ -476,3 +477,91 @@ def test_plan_flight_command_errors(tmp_path):
         run(parser.parse_args(base))
     with pytest.raises(CLIError, match="--zone: give two numbers"):
         run(parser.parse_args(base + ["--zone", "1;2"]))
+
+
+def scan_instants(scene, start, end, speed, period, phase):
+    """Radar k's beam crossings of the aircraft along the leg: t = φ_k + T_k (j + a_k(x(t)) / 2π),
+    solved by fixed-point iteration (the azimuth turns slowly during one scan)."""
+    pos = np.asarray(scene.positions)
+    start, end = np.asarray(start, float), np.asarray(end, float)
+    duration = np.hypot(*(end - start)) / speed
+    velocity = (end - start) / duration
+    out = []
+    for k in range(len(pos)):
+        times = []
+        for j in range(-2, int(duration / period[k]) + 3):
+            t = phase[k] + period[k] * j
+            for _ in range(20):
+                d = start + velocity * t - pos[k]
+                t = phase[k] + period[k] * (j + (np.arctan2(d[0], d[1]) % (2 * np.pi)) / (2 * np.pi))
+            if 0 <= t < duration:
+                times.append(t)
+        out.append(np.array(times))
+    return out
+
+
+def test_leg_information_against_the_scan_by_scan_sum_of_rotating_radars():
+    # Eq. (5) over the plots a real rotating radar makes (one per scan, when its beam sweeps the
+    # aircraft), each with probability P_d. The integral at rate P_d / T differs from that sum by
+    # the partial scans at the two ends (≤ one plot each per radar) and by the beam's speed over
+    # the aircraft changing the spacing (relative ≈ T |da/dt| / 2π ≲ 1e-3 here): relative
+    # ≲ 2 T_max / duration + 1e-3 ≈ 0.012 for 10 s scans over 1840 s.
+    scene = _scene(coverage=False)
+    start, end, speed = np.array([20.0, -30.0]), np.array([120.0, 150.0]), 0.112
+    period, phase, p_d = np.array([5.0, 6.0, 10.0]), np.array([0.0, 2.5, 7.0]), np.array([0.97, 0.9, 0.95])
+    kinds = ("azimuth", "range")
+    m, q = 3, 2
+    pos, sr, sa = np.asarray(scene.positions), np.asarray(scene.sigma_range), np.asarray(scene.sigma_azimuth)
+    duration = np.hypot(100.0, 180.0) / speed
+    velocity = (end - start) / duration
+    f = np.zeros((4 + q * m, 4 + q * m))
+    for k, times in enumerate(scan_instants(scene, start, end, speed, period, phase)):
+        for t in times:
+            d = start + velocity * t - pos[k]
+            r = np.hypot(*d)
+            e1 = d / r
+            e2 = np.array([e1[1], -e1[0]])
+            w = np.outer(e1, e1) / sr[k] ** 2 + np.outer(e2, e2) / (r * sa[k]) ** 2
+            jac = np.zeros((2, 4 + q * m))
+            jac[:, :2], jac[:, 2:4] = np.eye(2), (t - duration / 2) * np.eye(2)
+            jac[:, 4 + k], jac[:, 4 + m + k] = r * e2, e1
+            f += p_d[k] * jac.T @ w @ jac
+    dense = f[4:, 4:] - f[4:, :4] @ np.linalg.solve(f[:4, :4], f[:4, 4:])
+    rates = scan_rates(azacc.Scans.make(scene, period, phase, p_d))
+    np.testing.assert_allclose(rates, p_d / period, rtol=1e-15)
+    got = leg_information(scene, start, end, speed, rates, kinds)
+    _close(got, dense, 2 * period.max() / duration + 1e-3)
+
+
+def test_plan_flight_command_finds_zones_through_optimise_zones(tmp_path, capsys, monkeypatch):
+    # The wiring of --zones N: optimise_zones is called with the scenario's scene, the bounds,
+    # N, the kinds and the altitude, and its .zones are flown (a stub here: the optimiser has its
+    # own tests).
+    import azacc._campaign
+
+    calls = {}
+
+    class Found:
+        zones = np.array([[40.0, 30.0], [120.0, 90.0]])
+
+    def stub(scene, bounds, count, biases, **kw):
+        calls.update(bounds=bounds, count=count, biases=biases, altitude=kw["altitude"])
+        return Found()
+
+    monkeypatch.setattr(azacc._campaign, "optimise_zones", stub)
+    parser = argparse.ArgumentParser(prog="azacc")
+    add_parser(parser.add_subparsers(dest="command"))
+    args = parser.parse_args(
+        ["plan-flight", "--zones", "2", "--speed", "200", "--flight-level", "100", "--json"]
+        + ["--bounds", "0", "200", "0", "150", "--biases", "azimuth,range", "--out", str(tmp_path / "p")]
+    )
+    assert run(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert calls == {
+        "bounds": (0.0, 200.0, 0.0, 150.0),
+        "count": 2,
+        "biases": ("azimuth", "range"),
+        "altitude": 3.048,
+    }
+    assert out["zones_km"] == Found.zones.tolist() and out["zones_found"]
+    assert (tmp_path / "p.csv").exists() and not (tmp_path / "p.geojson").exists()  # a plane scenario

@@ -36,18 +36,14 @@ from ._information import SINGULAR_RTOL
 from ._routes import per_leg_information
 from ._scene import Scene
 from ._sensors import Reference
+from ._units import ANGLE_UNITS
 
-# Units a target may carry: unit -> (kind, factor to library units).
+# Units a target may carry: unit -> (kind, factor to library units): the angle units of the
+# edges for azimuth, each other kind's display unit (m, ppm, ms) and its library unit (km, s).
 TARGET_UNITS: dict[str, tuple[str, float]] = {
-    "deg": ("azimuth", math.pi / 180),
-    "arcmin": ("azimuth", math.pi / (180 * 60)),
-    "mrad": ("azimuth", 1e-3),
-    "rad": ("azimuth", 1.0),
-    "m": ("range", 1e-3),
-    "km": ("range", 1.0),
-    "ppm": ("gain", 1e-6),
-    "ms": ("time", 1e-3),
-    "s": ("time", 1.0),
+    **{unit: ("azimuth", factor) for unit, factor in ANGLE_UNITS.items()},
+    **{KINDS[k].display_unit: (k, 1 / KINDS[k].display_factor) for k in ("range", "gain", "time")},
+    **{KINDS[k].unit: (k, 1.0) for k in ("range", "time")},
 }
 _TARGET = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*([A-Za-z]*)\s*$")
 

@@ -444,12 +444,14 @@ def routes_from_plots(plots, scene: Scene, *, leg_duration: float | None = None)
 
     **Returns:**
 
-    One `azacc.io.routes.Route` per leg, named by the aircraft (and "/2", "/3" … for its later legs), with
-    flights per hour 3600 / the recording's duration (last plot − first, s), the leg's fitted
-    speed and its mean altitude (None where the plots hold ground ranges). Legs that do not move (under 0.1 km)
-    are left out; a `ValueError` when no leg is left or the recording lasts no time.
+    One `azacc.io.routes.Route` per leg, named by the aircraft (and "/2", "/3" … for its later
+    legs), with flights per hour 3600 / the recording's duration (last plot − first, s), the
+    leg's fitted speed and its mean altitude (None where the plots hold ground ranges).
+    Aircraft with fewer than four plots (too few to fix a straight leg) and legs that do not
+    move (under 0.1 km) are left out; a `ValueError` when no leg is left or the recording
+    lasts no time.
     """
-    from ._estimate import legs_of, robust_lines
+    from ._estimate import MIN_LEG_PLOTS, legs_of, robust_lines
     from .io.routes import Route
 
     if len(plots) == 0:
@@ -459,6 +461,12 @@ def routes_from_plots(plots, scene: Scene, *, leg_duration: float | None = None)
         raise ValueError(
             "the recording lasts no time (every plot has one time stamp): flights per hour unknown"
         )
+    enough = np.bincount(plots.aircraft, minlength=len(plots.aircraft_ids)) >= MIN_LEG_PLOTS
+    if not enough.any():
+        raise ValueError(
+            f"no aircraft has the {MIN_LEG_PLOTS} plots a straight leg needs: no tracks to read routes from"
+        )
+    plots = plots.select(enough[plots.aircraft])
     leg = legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
     counts = np.bincount(leg, minlength=n_legs)

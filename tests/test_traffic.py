@@ -325,6 +325,14 @@ def test_routes_from_the_tracks_of_a_plot_file():
     # Legs of at most 600 s: the first aircraft (1500 s) flies three, named 1, 1/2, 1/3.
     legs = routes_from_plots(plots, scene, leg_duration=600.0)
     assert [r.name for r in legs][:3] == ["1", "1/2", "1/3"]
+    # An aircraft with too few plots to fix a leg is left out; the others stay.
+    first_three = np.flatnonzero(plots.aircraft == 1)[:3]
+    short = plots.select((plots.aircraft == 0) | np.isin(np.arange(len(plots)), first_three))
+    kept = routes_from_plots(short, scene)
+    assert [r.name for r in kept] == ["1"]
+    np.testing.assert_allclose(kept[0].waypoints, routes[0].waypoints, rtol=1e-12)
+    with pytest.raises(ValueError, match="no aircraft has the 4 plots"):
+        routes_from_plots(plots.select(np.isin(np.arange(len(plots)), first_three)), scene)
     with pytest.raises(ValueError, match="lasts no time"):
         routes_from_plots(plots.select(plots.time == plots.time[0]), scene)
 

@@ -190,7 +190,9 @@ def optimise_zone(
     - `max_steps`: BFGS steps per start.
     - `altitude`, `transition`: coverage (see `J`). With coverage the optimiser works on smooth
       visibility edges of width `transition` (default `DEFAULT_TRANSITION_KM`) so that gradients
-      exist; values are reported with sharp coverage.
+      exist; values are reported with sharp coverage. A smooth edge raises J inside it too, so an
+      optimum on a coverage edge (frequent for the honest J) is found a few widths inside it, at
+      a sharp J no higher than the smooth J's minimum.
     - `in_view`: for J: False (default) minimises the honest J over all radars, +inf wherever a
       radar does not see the point; when no point of the box is seen by every radar the result
       says so (success False, `message`) instead of reporting a point on a coverage fringe.
@@ -218,19 +220,22 @@ def optimise_zone(
         report_cover,
         bool(in_view),
     )
-    x0 = jnp.asarray(_lattice_starts(b, starts, key), dtype)
-    solved = multistart_minimise(
+    # Padded here (the driver freezes and drops the copies), so that every step below works on one
+    # shape per bucket of start counts, and compiles once for all of them.
+    bucket = start_bucket(starts)
+    x0 = jnp.asarray(pad_starts(_lattice_starts(b, starts, key), bucket), dtype)
+    solved = _solve(
         _zone_fn,
-        box_to_unconstrained(x0, problem.bounds),
+        _zone_report,
         problem,
+        box_to_unconstrained(x0, problem.bounds),
+        starts,
         max_steps=max_steps,
         progress=progress,
         devices=devices,
     )
     floor = float(problem.floor)
-    # Reported on the padded starts, so that this compilation too serves every start count.
-    values = np.asarray(_zone_report(pad_starts(solved.y, start_bucket(starts)), problem))[:starts]
-    points = np.asarray(unconstrained_to_box(solved.y, problem.bounds))
+    points, values = solved.where, solved.values
     finite = np.isfinite(values)
     best = int(np.argmin(np.where(finite, values, np.inf)))
     message = ""
@@ -390,13 +395,12 @@ def optimise_sites(
     )
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     count = len(x0)
-    u0 = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
-    solved = multistart_minimise(
-        _sites_fn, u0, problem, max_steps=max_steps, progress=progress, devices=devices
+    bucket = start_bucket(count)  # padded here: one shape, one compilation, per bucket
+    u0 = box_to_unconstrained(jnp.asarray(pad_starts(x0, bucket), dtype), problem.bounds)
+    solved = _solve(
+        _sites_fn, _sites_report, problem, u0, count, max_steps=max_steps, progress=progress, devices=devices
     )
-    sites = np.asarray(unconstrained_to_box(solved.y, problem.bounds))  # (S, n_mov, 2)
-    # Reported on the padded starts, so that this compilation too serves every start count.
-    values = np.asarray(_sites_report(pad_starts(solved.y, start_bucket(count)), problem))[:count]
+    sites, values = solved.where, solved.values  # sites (S, n_mov, 2) km
     floor = float(problem.floor)
     feasible = np.array([_feasible(scene, idx, s, min_separation, polygon) for s in sites])
     ranked = np.where(feasible & np.isfinite(values), values, np.inf)
@@ -447,6 +451,27 @@ def optimise_sites(
     )
 
 
+@dataclasses.dataclass(frozen=True)
+class _Solved:
+    y: np.ndarray  # per start, the unconstrained end point
+    where: np.ndarray  # its point or sites, km
+    values: np.ndarray  # the reported criterion there (sharp coverage), rad
+    success: np.ndarray
+    steps: np.ndarray
+    reasons: tuple[str, ...]
+    history: np.ndarray  # (steps + 1, starts), the optimised log objective
+
+
+def _solve(fn, report, problem, u0, count: int, **options) -> _Solved:
+    """`multistart_minimise` on `problem` from the padded starts `u0` (`count` of them real), and
+    `report(u, problem)` -> (points or sites, values) on the padded end points: one shape for
+    every start count of the bucket, so one compilation."""
+    solved = multistart_minimise(fn, u0, problem, count=count, **options)
+    padded = jnp.asarray(pad_starts(solved.y, len(u0)))
+    where, values = (np.asarray(a)[:count] for a in report(padded, problem))
+    return _Solved(solved.y, where, values, solved.success, solved.steps, solved.reasons, solved.history)
+
+
 def _unlog(history, floor: float) -> np.ndarray:
     """The optimised log(objective / floor) (plus penalties) back in rad: a penalty that large
     overflows to +inf, which is what it is."""
@@ -472,9 +497,10 @@ def _zone_fn(u, problem: _ZoneProblem):
 
 @eqx.filter_jit
 def _zone_report(u, problem: _ZoneProblem):
-    """The criterion with sharp coverage at every start's point, rad."""
+    """(points km, the criterion there with sharp coverage, rad) of every start."""
     points = unconstrained_to_box(u, problem.bounds)
-    return criterion_values(problem.scene, points, problem.radar, problem.report_cover, problem.in_view)
+    values = criterion_values(problem.scene, points, problem.radar, problem.report_cover, problem.in_view)
+    return points, values
 
 
 class _SitesProblem(eqx.Module):
@@ -531,8 +557,9 @@ def _sites_fn(u, problem: _SitesProblem):
 
 @eqx.filter_jit
 def _sites_report(u, problem: _SitesProblem):
-    """The true aggregate (no surrogate, no penalty) at every start's sites."""
-    return jax.vmap(lambda v: problem.aggregate_of(problem.place(v), smooth=False))(u)
+    """(sites km, the true aggregate there: no surrogate, no penalty, rad) of every start."""
+    values = jax.vmap(lambda v: problem.aggregate_of(problem.place(v), smooth=False))(u)
+    return unconstrained_to_box(u, problem.bounds), values
 
 
 def _site_starts(scene: Scene, idx, bounds, polygon, min_separation: float, starts: int, key) -> np.ndarray:

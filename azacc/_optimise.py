@@ -28,10 +28,10 @@ ProgressFn = Callable[[int, int, float], None]
 class MultiStartResult(eqx.Module):
     """Per-start outcome of `multistart_minimise` (leading axis: starts)."""
 
-    y: jax.Array  # final iterate of each start
-    value: jax.Array  # objective at y
-    success: jax.Array  # converged by the solver's own criterion
-    steps: jax.Array  # steps taken
+    y: np.ndarray  # final iterate of each start
+    value: np.ndarray  # objective at y
+    success: np.ndarray  # converged by the solver's own criterion
+    steps: np.ndarray  # steps taken
     history: np.ndarray  # (steps + 1, starts) objective after each step
     reasons: tuple[str, ...] = ()  # per start: "converged", or why not (optimistix's message)
 
@@ -57,12 +57,14 @@ def start_bucket(count: int) -> int:
     return 1 << (int(count) - 1).bit_length()
 
 
-def pad_starts(y0, bucket: int):
-    """`y0` (starts, ...) padded to `bucket` starts with copies of its first start."""
+def pad_starts(y0, bucket: int) -> np.ndarray:
+    """`y0` (starts, ...) padded to `bucket` starts with copies of its first start, in NumPy (a
+    jnp operation here would compile once per start count)."""
+    y0 = np.asarray(y0)
     count = y0.shape[0]
     if bucket == count:
         return y0
-    return jnp.concatenate([y0, jnp.broadcast_to(y0[:1], (bucket - count, *y0.shape[1:]))])
+    return np.concatenate([y0, np.broadcast_to(y0[:1], (bucket - count, *y0.shape[1:]))])
 
 
 @eqx.filter_jit
@@ -110,23 +112,28 @@ def multistart_minimise(
     segment: int = 10,
     progress: ProgressFn | None = None,
     devices=None,
+    count: int | None = None,
 ) -> MultiStartResult:
     """Minimise the scalar `fn(y, args)` from every start in `y0` (leading axis: starts).
 
     Pass a module-level `fn` and put all data in `args`, so that later solves reuse the
-    compilation; the starts are padded to `start_bucket(len(y0))` (frozen copies of the first,
-    dropped from the result), so that start counts in one bucket share it too. `max_steps` is rounded up to a whole number of segments; progress is reported
+    compilation. The starts are padded to `start_bucket(len(y0))` (frozen copies of the first,
+    dropped from the result), so that start counts in one bucket share it too; a caller that has
+    padded them already (with `pad_starts`, to keep its own work on one shape) says how many are
+    real with `count`. `max_steps` is rounded up to a whole number of segments; progress is reported
     after each segment as `progress(steps_done, max_steps, best_value)`. The starts are split
     over `devices` (default: `jax.local_devices()`) when their number divides evenly; every
     start runs the same steps either way, so the results do not depend on the split.
     """
     solver = default_solver() if solver is None else solver
     max_steps = -(-max_steps // segment) * segment  # whole segments: one compiled shape
-    y0 = jnp.asarray(y0)
-    count = y0.shape[0]
-    bucket = start_bucket(count)
-    y0 = place(pad_starts(y0, bucket), batch_sharding(devices))
-    carry = _init(fn, solver, y0, jnp.arange(bucket) < count, args)
+    count = len(y0) if count is None else int(count)
+    if not 1 <= count <= len(y0):
+        raise ValueError(f"count must be between 1 and the {len(y0)} starts given; got {count}")
+    bucket = start_bucket(len(y0))
+    dtype = y0.dtype
+    y0 = place(jnp.asarray(pad_starts(y0, bucket), dtype), batch_sharding(devices))
+    carry = _init(fn, solver, y0, jnp.asarray(np.arange(bucket) < count), args)
     history = [np.asarray(carry[5])[:count]]
     done_steps = 0
     while done_steps < max_steps and not bool(np.all(carry[2])):
@@ -135,10 +142,12 @@ def multistart_minimise(
         done_steps += segment
         if progress is not None:
             progress(done_steps, max_steps, float(np.nanmin(np.asarray(carry[5])[:count])))
-    carry = jax.tree.map(lambda a: a[:count], carry)
+    # Cut in NumPy: slicing device arrays would compile once per start count.
     y, _, done, converged, steps, f, result = carry
+    y, done, converged, steps, f = (np.asarray(a)[:count] for a in (y, done, converged, steps, f))
+    result = jax.tree.map(lambda a: np.asarray(a)[:count], result)
     # Converged: terminated by the solver's own criterion, successfully, at a finite value.
-    success = converged & jnp.isfinite(f)
+    success = converged & np.isfinite(f)
     return MultiStartResult(
         y, f, success, steps, np.stack(history), _reasons(success, done, f, result, max_steps)
     )

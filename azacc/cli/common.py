@@ -98,16 +98,59 @@ def radar_of(criterion: str, names: tuple[str, ...]) -> str | None:
     raise CLIError(f"--criterion must be J or J_k=NAME, got {criterion!r}")
 
 
-def criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...]) -> tuple[str | None, str]:
-    """(radar or None, kind) of --criterion J[:KIND] or J_k[:KIND]=NAME."""
+CRITERIA_HELP = (
+    "J: every radar's bias, the honest network criterion (+inf where a radar does not see the point); "
+    "J_view: J over the radars in view of each point only, a one-zone view; J_k=NAME: radar NAME's bias"
+)
+
+
+def parse_criterion(
+    criterion: str, names: tuple[str, ...], kinds: tuple[str, ...] = ("azimuth",)
+) -> tuple[str | None, str, bool]:
+    """(radar or None, kind, in_view) of --criterion J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME."""
     head, sep, name = criterion.partition("=")
     base, colon, kind = head.partition(":")
-    if base not in ("J", "J_k") or (base == "J") == bool(sep) or (colon and not kind):
-        raise CLIError(f"--criterion must be J[:KIND] or J_k[:KIND]=NAME, got {criterion!r}")
+    if base not in ("J", "J_view", "J_k") or (base == "J_k") != bool(sep) or (colon and not kind):
+        raise CLIError(f"--criterion must be J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME, got {criterion!r}")
     kind = kind or kinds[0]
     if kind not in kinds:
         raise CLIError(f"--criterion: kind {kind!r} is not among --biases ({', '.join(kinds)})")
-    return (radar_of(f"J_k={name}", names) if sep else None), kind
+    return (radar_of(f"J_k={name}", names) if sep else None), kind, base == "J_view"
+
+
+def criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...]) -> tuple[str | None, str]:
+    """(radar or None, kind) of --criterion J[:KIND] or J_k[:KIND]=NAME (`parse_criterion` also
+    reads J_view)."""
+    radar, kind, in_view = parse_criterion(criterion, names, kinds)
+    if in_view:
+        raise CLIError(f"--criterion must be J[:KIND] or J_k[:KIND]=NAME here, got {criterion!r}")
+    return radar, kind
+
+
+def criterion_name(radar: str | None, kind: str = "azimuth", in_view: bool = False) -> str:
+    """The criterion's name in summaries: "J", "J_view" (J over the radars in view), "J_k (radar
+    NAME)"; the kind named unless azimuth."""
+    from ..plotting import criterion_label
+
+    label = criterion_label(radar, kind)
+    return "J_view" + label.removeprefix("J") if (in_view and radar is None) else label
+
+
+def latlon_text(scenario, x: float, y: float) -> str:
+    """ ", 55.0100° N 82.6500° E" for a point (km) of a geodetic scenario; "" for a plane one."""
+    if scenario.plane is None:
+        return ""
+    lat, lon = scenario.plane.to_geodetic(np.array([x, y], dtype=float))
+    lat, lon = float(lat), (float(lon) + 180) % 360 - 180
+    return f", {abs(lat):.4f}° {'N' if lat >= 0 else 'S'} {abs(lon):.4f}° {'E' if lon >= 0 else 'W'}"
+
+
+def latlon_json(scenario, x: float, y: float) -> list[float] | None:
+    """[lat, lon] degrees (WGS84) of a point (km) of a geodetic scenario; None for a plane one."""
+    if scenario.plane is None:
+        return None
+    lat, lon = scenario.plane.to_geodetic(np.array([x, y], dtype=float))
+    return [float(lat), (float(lon) + 180) % 360 - 180]
 
 
 class Progress:
@@ -204,6 +247,8 @@ def altitude_km(flight_level: float | None) -> float | None:
 
 
 def setup_x64():
+    """Every command calls this first: float64, the persistent compilation cache, matplotlib's
+    file-only backend."""
     import jax
 
     # J varies by a few per cent across a map and the design objectives by less: float64 keeps
@@ -261,6 +306,14 @@ def default_box(scenario) -> tuple[float, float, float, float]:
 
 def study_criterion(args, scenario) -> str | None:
     return radar_of(pick(args.criterion, scenario.study, "criterion", "J"), scenario.scene.names)
+
+
+def design_criterion(args, scenario) -> tuple[str | None, bool]:
+    """(radar or None, in_view) of --criterion J|J_view|J_k=NAME, else [study] criterion, else J."""
+    radar, _, in_view = parse_criterion(
+        pick(args.criterion, scenario.study, "criterion", "J"), scenario.scene.names
+    )
+    return radar, in_view
 
 
 def region_axes(args, scenario, default_box):

@@ -13,14 +13,17 @@ from .common import (
     altitude_km,
     axis_lines,
     count_option,
-    criterion_of,
+    criterion_name,
     default_box,
     figure_path,
     format_value,
     grid_progress,
     kinds_of,
+    latlon_json,
+    latlon_text,
     load_scenario_arg,
     nice_step,
+    parse_criterion,
     print_json,
     save_figure,
     setup_x64,
@@ -51,9 +54,11 @@ def add_parser(sub) -> None:
     m.add_argument(
         "--criterion",
         default="J",
-        metavar="J[:KIND]|J_k[:KIND]=NAME",
-        help="J (all biases of a kind) or J_k=NAME (the bias of radar NAME); :KIND picks the kind "
-        "(default: the first of --biases), e.g. J:range or J_k:gain=A; default J",
+        metavar="J[:KIND]|J_view[:KIND]|J_k[:KIND]=NAME",
+        help="J (every radar's bias of a kind: with coverage +inf where a radar does not see the point), "
+        "J_view (J over the radars in view of each point: a one-zone view) or J_k=NAME (the bias of "
+        "radar NAME); :KIND picks the kind (default: the first of --biases), e.g. J:range or "
+        "J_k:gain=A; default J",
     )
     m.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
     m.add_argument(
@@ -114,12 +119,12 @@ def run_map(args) -> int:
     from .._criteria import background, background_k
     from .._grid import evaluate_grid
     from .._units import from_rad
-    from ..plotting import criterion_label, plot_map
+    from ..plotting import plot_map
 
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
     kinds = kinds_of(args, scenario)
-    radar, kind = criterion_of(args.criterion, scene.names, kinds)
+    radar, kind, in_view = parse_criterion(args.criterion, scene.names, kinds)
     reference = None if args.no_reference else scenario.reference
     general = kinds != ("azimuth",) or reference is not None
     if "time" in kinds and args.velocity is None:
@@ -160,10 +165,19 @@ def run_map(args) -> int:
             kind=kind,
             velocity=args.velocity,
             reference=reference,
+            in_view=in_view,
         )
     elapsed = time.perf_counter() - start
     values = grid.criterion(radar)
     finite = np.isfinite(values)
+    m = scene.num_radars
+    if not finite.any() and radar is None and not in_view and grid.visible is not None:
+        if np.all(grid.visible < m):
+            raise CLIError(
+                f"no point of this map is seen by all {m} radars, so J (every radar's bias) is +inf "
+                "everywhere: map J over the radars in view with --criterion J_view (a one-zone view), "
+                "or plan a campaign of several zones with azacc optimise zones --count N"
+            )
     if not finite.any():
         if general:
             from .._identifiability import identifiability
@@ -179,7 +193,7 @@ def run_map(args) -> int:
         raise CLIError(
             "the criterion is infinite everywhere on this map: " + why_infinite(scene, grid, x, y, radar)
         )
-    label = criterion_label(radar, kind)
+    label = criterion_name(radar, kind, in_view)
     unit = display_unit(kind, args.unit)
     floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
     bx, by, best = grid.best(radar)
@@ -187,7 +201,7 @@ def run_map(args) -> int:
     worst = float(values[iy, ix])
     zone = finite & (values <= 1.01 * best)
 
-    title = f"{label}, {scenario.name}: " + (
+    title = f"{label}{' (over the radars in view)' if in_view else ''}, {scenario.name}: " + (
         "real scan schedule, eq. (5)" if scans else "balanced schedules, eq. (8)"
     )
     if args.flight_level is not None:
@@ -202,6 +216,7 @@ def run_map(args) -> int:
             plane=scenario.plane if graticule else None,
             levels=count_option(args.levels, "--levels"),
             vmax=args.vmax,
+            label=label,
         ),
         out,
         "--out",
@@ -221,8 +236,21 @@ def run_map(args) -> int:
         f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
         f"step {step:g} km ({total:,} points, {elapsed:.2f} s)"
     )
-    say(f"  min {label}: {format_value(to_display(kind, best, unit), unit)} at ({bx:g}, {by:g}) km")
-    say(f"  max {label}: {format_value(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km")
+    if in_view:
+        say(
+            f"  criterion {label}: J over the radars in view of each point (a one-zone view; the others' "
+            "biases are not estimated there)"
+        )
+    elif radar is None and grid.visible is not None:
+        say(f"  criterion {label}: every radar's bias (+inf where a radar does not see the point)")
+    say(
+        f"  min {label}: {format_value(to_display(kind, best, unit), unit)} at ({bx:g}, {by:g}) km"
+        + latlon_text(scenario, bx, by)
+    )
+    say(
+        f"  max {label}: {format_value(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km"
+        + latlon_text(scenario, float(x[ix]), float(y[iy]))
+    )
     if general:
         say(
             f"  biases estimated together: {', '.join(kinds)}"
@@ -236,10 +264,10 @@ def run_map(args) -> int:
     if grid.visible is not None:
         iy_b, ix_b = np.unravel_index(np.argmin(np.where(finite, values, np.inf)), values.shape)
         seen_best = int(grid.visible[iy_b, ix_b])
-        if seen_best < scene.num_radars:
+        if seen_best < m:
             say(
-                f"  note: the best point is seen by {seen_best} of the {scene.num_radars} radars — {label} there "
-                "counts only them; the others' biases are not estimated from it"
+                f"  note: best point seen by {seen_best} of {m} radars — {label} there counts only them; "
+                "the others' biases are not estimated from it"
             )
     if scans is not None:
         from ..plotting import plot_difference
@@ -265,14 +293,14 @@ def run_map(args) -> int:
         )
     if general:
         pass  # the floor (8) is that of azimuth biases alone
-    elif grid.visible is None:
+    elif grid.visible is None or not in_view:
         say(
             f"  background floor: {format_value(from_rad(floor, unit), unit)} "
             f"(min is {100 * (best / floor - 1):.2f} % above it)"
         )
     else:
         say(
-            f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} (with coverage J counts "
+            f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} ({label} counts "
             "only the radars that see a point, so it may lie below)"
         )
     if grid.visible is not None:
@@ -284,6 +312,13 @@ def run_map(args) -> int:
             f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
             "or the radar does not see them), drawn grey"
         )
+    if grid.visible is not None and radar is None and not in_view:
+        unseen = grid.visible < m
+        if unseen.any():
+            say(
+                f"  not seen by all {m} radars ({label} = inf there): {100 * unseen.mean():.1f} % of the map; "
+                "--criterion J_view maps J over the radars in view"
+            )
     say(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
     if args.json:
         iy_b, ix_b = np.unravel_index(np.argmin(np.where(np.isfinite(values), values, np.inf)), values.shape)
@@ -298,8 +333,17 @@ def run_map(args) -> int:
                 "step_km": step,
                 "points": total,
                 "seconds": elapsed,
-                "min": {"value": float(to_display(kind, best, unit)), "at_km": [bx, by]},
-                "max": {"value": float(to_display(kind, worst, unit)), "at_km": [float(x[ix]), float(y[iy])]},
+                "in_view": in_view,
+                "min": {
+                    "value": float(to_display(kind, best, unit)),
+                    "at_km": [bx, by],
+                    "at_lat_lon": latlon_json(scenario, bx, by),
+                },
+                "max": {
+                    "value": float(to_display(kind, worst, unit)),
+                    "at_km": [float(x[ix]), float(y[iy])],
+                    "at_lat_lon": latlon_json(scenario, float(x[ix]), float(y[iy])),
+                },
                 "floor": None if general else float(from_rad(floor, unit)),
                 "best_seen_by": None if grid.visible is None else int(grid.visible[iy_b, ix_b]),
                 "radars": scene.num_radars,

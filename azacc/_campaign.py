@@ -172,16 +172,25 @@ class _ZonesProblem(eqx.Module):
     report_cover: Coverage = eqx.field(static=True)  # the reported values' (sharp)
 
 
-def pick_criterion(variances, kind: int, num_radars: int, worst: bool, radar: int | None, *, smooth: bool):
+def pick_criterion(
+    variances,
+    kind: int,
+    num_radars: int,
+    worst: bool,
+    radar: int | None,
+    *,
+    smooth: bool,
+    p: float = DEFAULT_P,
+):
     """The criterion from the diagonal (..., qM) of a covariance: √(trace of the kind's block),
-    one radar's J_k, or the worst radar's (max; the power mean of `DEFAULT_P` when smooth)."""
+    one radar's J_k, or the worst radar's (max; the power mean of order `p` when smooth)."""
     block = variances[..., kind * num_radars : (kind + 1) * num_radars]
     if radar is not None:
         return jnp.sqrt(block[..., radar])
     if worst:
         sigmas = jnp.sqrt(block)
         if smooth:
-            return jax.vmap(lambda s: aggregate_values(s, None, "max", smooth=True, p=DEFAULT_P))(
+            return jax.vmap(lambda s: aggregate_values(s, None, "max", smooth=True, p=p))(
                 sigmas.reshape(-1, num_radars)
             ).reshape(sigmas.shape[:-1])
         return jnp.max(sigmas, -1)
@@ -214,7 +223,7 @@ def _zones_fn(u, problem: _ZonesProblem):
     )
     variances, spread = _surrogate(info, scale, problem.regularisation, len(problem.kinds))
     value = pick_criterion(
-        variances, problem.kind, scene.num_radars, problem.worst, problem.radar, smooth=True
+        variances, problem.kind, scene.num_radars, problem.worst, problem.radar, smooth=True, p=problem.p
     )
     objective = jnp.log(value) + jnp.log1p(BARRIER * spread)
     for k in range(scene.num_radars):

@@ -225,6 +225,50 @@ def test_a_start_that_misses_a_radar_is_never_best_with_a_finite_value(siberia):
     assert lost.sigmas()["azimuth"][klp] == math.inf
 
 
+def test_time_offsets_with_a_reference_and_one_velocity_per_zone(novosibirsk):
+    """Time offsets are seen only through the aircraft's motion, and a common one only with a
+    reference sensor: with one, two zones flown east and north are identifiable, and the value is
+    the library's pooled covariance at the zones."""
+    reference = azacc.Reference(0.05, 30.0)
+    velocity = np.array([[0.2, 0.0], [0.0, 0.2]])  # km/s
+    kinds = ("azimuth", "time")
+    result = optimise_zones(
+        novosibirsk, NOVOSIBIRSK_BOX, 2, kinds, "time", velocity=velocity, reference=reference, starts=4
+    )
+    cov = np.asarray(azacc.pooled_covariance(novosibirsk, result.zones, kinds, velocity, reference))
+    m = novosibirsk.num_radars
+    assert np.isfinite(result.value)
+    assert result.value == pytest.approx(math.sqrt(np.trace(cov[m:, m:])), rel=1e-12)
+    without = zones_criterion(novosibirsk, result.zones, kinds, "time", velocity=velocity)
+    assert without == math.inf  # a common time offset is a translation of every track
+
+
+def test_float32(novosibirsk):
+    """A float32 scene is optimised in float32: its zones' value, recomputed in float64, lies
+    within 1e-4 of the float64 optimiser's (float32's ε ≈ 1.2e-7 times the ~10³ condition of the
+    pooled information's inversion), and its own reported value within 1e-4 of that."""
+    import jax
+
+    scene32 = jax.tree.map(lambda a: a.astype(np.float32) if hasattr(a, "astype") else a, novosibirsk)
+    r32 = optimise_zones(scene32, NOVOSIBIRSK_BOX, 2, KINDS_AR, starts=4, max_steps=60)
+    r64 = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, starts=4, max_steps=60)
+    assert r32.zones.dtype == np.float32
+    again = zones_criterion(novosibirsk, r32.zones.astype(np.float64), KINDS_AR)
+    assert again == pytest.approx(r64.value, rel=1e-4)
+    assert r32.value == pytest.approx(again, rel=1e-4)
+
+
+def test_a_start_on_a_radar_gives_no_nan(novosibirsk):
+    """A zone exactly on radar A (the criterion +inf there) is a finite, NaN-free start: the
+    optimiser leaves it and reports an exact, finite value."""
+    start = np.array([[[0.0, 0.0], [150.0, 200.0]]])
+    assert zones_criterion(novosibirsk, start[0], KINDS_AR) == math.inf
+    result = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, initial_zones=start, max_steps=60)
+    assert np.isfinite(result.history).all() and np.isfinite(result.zones).all()
+    assert np.isfinite(result.value)
+    assert result.value == pytest.approx(plain_criterion(novosibirsk, result.zones, KINDS_AR), rel=1e-8)
+
+
 def test_random_starts_repeat_with_the_key(novosibirsk):
     import jax.random as jr
 

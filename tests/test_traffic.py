@@ -164,6 +164,21 @@ def test_forecast_against_monte_carlo_estimation():
     assert np.all(np.abs(errors.mean(0)) < z * np.sqrt(predicted / runs))
 
 
+def test_the_forecast_is_the_estimators_bound_across_coverage_edges():
+    # Radars that lose the aircraft part of the way: the forecast integrates each radar over its
+    # own cover, the simulator plots only there. Each leg end and coverage crossing shifts a
+    # radar's count by a fraction of a plot (the scan's phase); about twenty of them against
+    # ≥ 600 plots per radar: ≤ 2 %.
+    scene = _scene(max_range=[150.0, 200.0, 160.0], min_range=[1.0, 1.0, 1.0])
+    predicted = time_to_target(traffic_information(scene, ROUTES, RATES)).sigma_1h[0]
+    scans = azacc.Scans.make(scene, scan_period=PERIODS, phase=[0.0, 2.5, 1.5], p_detect=1.0)
+    plots, _ = azacc.simulate(jr.key(0), scene, _simulated_tracks(ROUTES, 1.0), np.zeros(3), scans)
+    assert np.bincount(plots.radar).min() >= 600
+    # Fewer plots than without the edges: the edges matter here.
+    assert np.all(predicted > time_to_target(traffic_information(_scene(), ROUTES, RATES)).sigma_1h[0] * 1.05)
+    np.testing.assert_allclose(azacc.estimate_biases(plots, scene).std ** 2, predicted**2, rtol=0.02)
+
+
 def test_sigma_falls_as_one_over_the_root_of_time_and_hours_to_target():
     scene = _scene()
     info = traffic_information(scene, ROUTES, RATES)

@@ -94,6 +94,23 @@ def parse_targets(texts: Iterable[str] | None) -> dict[str, float]:
     return targets
 
 
+def check_targets(targets: Mapping[str, float] | None, kinds: Sequence[str]) -> dict[str, float]:
+    """The targets {kind: σ* library units} as a dict, checked against the kinds estimated: a
+    `ValueError` for an unknown kind, a kind not estimated, or a σ* that is not finite and > 0."""
+    targets = dict(targets or {})
+    for kind, value in targets.items():
+        if kind not in KINDS:
+            raise ValueError(f"target for unknown bias kind {kind!r}; allowed: {', '.join(KINDS)}")
+        if kind not in kinds:
+            raise ValueError(
+                f"a {kind} target is given but {kind} biases are not estimated (biases: {', '.join(kinds)}); "
+                f"add {kind} to the biases or drop the target"
+            )
+        if not (math.isfinite(value) and value > 0):
+            raise ValueError(f"the {kind} target must be finite and > 0 ({KINDS[kind].unit}), got {value:g}")
+    return targets
+
+
 def _route_fields(route, index: int):
     """(name, waypoints (W, 2) km, flights/h, speed km/s, altitude km or None) of a route, checked."""
     name = str(getattr(route, "name", f"route {index + 1}"))
@@ -391,17 +408,7 @@ def time_to_target(
     info = information
     kinds, names = info.kinds, info.names
     m, q = len(names), len(kinds)
-    targets = dict(targets or {})
-    for kind, value in targets.items():
-        if kind not in KINDS:
-            raise ValueError(f"target for unknown bias kind {kind!r}; allowed: {', '.join(KINDS)}")
-        if kind not in kinds:
-            raise ValueError(
-                f"a {kind} target is given but {kind} biases are not estimated (biases: {', '.join(kinds)}); "
-                f"add {kind} to the biases or drop the target"
-            )
-        if not (math.isfinite(value) and value > 0):
-            raise ValueError(f"the {kind} target must be finite and > 0 ({KINDS[kind].unit}), got {value:g}")
+    targets = check_targets(targets, kinds)
     seen_param = np.tile(np.asarray(info.seen, bool), q)
     cov, estimable, reasons = _estimable_covariance(
         np.asarray(info.per_hour, np.float64),

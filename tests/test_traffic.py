@@ -472,7 +472,7 @@ def test_cli_routes_from_a_plot_file_and_its_errors(tmp_path, capsys):
         assert a["sigma_1h"] == pytest.approx(b["sigma_1h"], rel=1e-3)
     for extra, match in (
         (["--target", "20"], "--target: target '20' has no unit"),
-        (["--target", "20m"], "--biases are azimuth"),
+        (["--target", "20m"], "--target: a range target is given but range biases are not estimated"),
         (["--leg-duration", "-5"], "--leg-duration must be a positive"),
         (["--reference", "30", "0"], "--reference: σ .* must be finite and > 0"),
     ):

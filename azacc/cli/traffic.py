@@ -137,21 +137,15 @@ def run(args) -> int:
 
     from .._biases import display_unit, to_display
     from .._routes import scan_rates
-    from .._traffic import parse_targets, time_to_target, traffic_information
+    from .._traffic import check_targets, parse_targets, time_to_target, traffic_information
 
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
     kinds = kinds_of(args, scenario)
-    try:
-        targets = parse_targets(args.target)
+    try:  # before any work: a target for a kind not in --biases is refused at once
+        targets = check_targets(parse_targets(args.target), kinds)
     except ValueError as e:
         raise CLIError(f"--target: {e}") from None
-    for kind in targets:
-        if kind not in kinds:
-            raise CLIError(
-                f"--target: a {kind} target is given but --biases are {','.join(kinds)}; add {kind} to "
-                "--biases or drop the target"
-            )
     out = None if args.plot is None else figure_path(args.plot)
     routes, source = routes_of(args, scenario)
     from .._sensors import Scans

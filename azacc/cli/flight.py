@@ -58,7 +58,7 @@ def add_parser(sub) -> None:
         "--base",
         metavar="LAT,LON|X,Y",
         help="the airport the flight starts from and returns to: degrees for a geodetic scenario, "
-        "km on the plane otherwise",
+        "km on the plane otherwise (a negative first number as --base=-10,5)",
     )
     p.add_argument(
         "--bounds",
@@ -126,6 +126,7 @@ def run(args) -> int:
     if not (np.isfinite(args.speed) and args.speed > 0):
         raise CLIError(f"--speed must be a positive number of knots, got {args.speed:g}")
     speed = args.speed * KNOT_KM_S
+    out = None if args.plot is None else figure_path(args.plot)  # refused before any work
     rates, reference = _rates_and_reference(scenario)
     if args.no_reference:
         reference = None
@@ -173,7 +174,6 @@ def run(args) -> int:
     if args.plot is not None:
         from ..plotting import plot_flight
 
-        out = figure_path(args.plot)
         fig = plot_flight(
             scene, plan, altitude=altitude, plane=plane, title=f"Calibration flight, {scenario.name}"
         )

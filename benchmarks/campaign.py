@@ -13,7 +13,7 @@ Rows:
   (first call) and time to solution (median of `--repeats` later calls);
 - exhaustive search over every set of three distinct nodes of grids of growing size (the nodes'
   informations computed once, every triple's pooled covariance in jit-compiled batches of
-  2¹⁸; "time" without compilation, "first call" with it); the "excess" column is the distance above the optimiser's value, relative to it. Matched
+  up to 2¹⁸; the box's edges are grid lines; "time" without compilation, "first call" with it); the "excess" column is the distance above the optimiser's value, relative to it. Matched
   accuracy is the first grid within 0.1 % of the optimiser's value; the cost grows as nodes³.
 """
 
@@ -67,20 +67,22 @@ def exhaustive(scene, nx: int, ny: int):
     """(best value, its zones, seconds, first-call seconds, triples) over every triple of an
     nx × ny grid; the time excludes compilation (a first batch is run before the clock starts)."""
     first = time.perf_counter()
-    # Nodes inset by 7.3 km, so that none falls on a radar.
-    xs = np.linspace(BOX[0] + 7.3, BOX[1] - 7.3, nx)
-    ys = np.linspace(BOX[2] + 7.3, BOX[3] - 7.3, ny)
-    nodes = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    # The box's edges are nodes (the optimum has zones on them); nodes within 1 km of a radar,
+    # where the criterion is +inf, are dropped.
+    nodes = np.stack(np.meshgrid(np.linspace(*BOX[:2], nx), np.linspace(*BOX[2:], ny)), -1).reshape(-1, 2)
+    near = np.hypot(*(nodes[:, None] - np.asarray(scene.positions)[None]).transpose(2, 0, 1)).min(1) < 1
+    nodes = nodes[~near]
     pts = jnp.asarray(nodes)
     info, scale, _, at = zone_information(scene, pts[:, 0], pts[:, 1], KINDS, None, None, Coverage())
     idx = triples(len(nodes))
-    jax.block_until_ready(_batch_values(info, scale, at, jnp.asarray(np.resize(idx, (BATCH, 3)))))
+    batch = min(BATCH, 1 << int(np.ceil(np.log2(len(idx)))))
+    jax.block_until_ready(_batch_values(info, scale, at, jnp.asarray(np.resize(idx, (batch, 3)))))
     compiled = time.perf_counter() - first
     start = time.perf_counter()
     best, where = math.inf, None
-    for lo in range(0, len(idx), BATCH):
-        chunk = idx[lo : lo + BATCH]
-        padded = np.concatenate([chunk, np.repeat(chunk[:1], BATCH - len(chunk), 0)])
+    for lo in range(0, len(idx), batch):
+        chunk = idx[lo : lo + batch]
+        padded = np.concatenate([chunk, np.repeat(chunk[:1], batch - len(chunk), 0)])
         value, b = _batch_values(info, scale, at, jnp.asarray(padded))
         value = float(value)
         if value < best:

@@ -95,13 +95,15 @@ def two_zones(novosibirsk):
 
 
 def test_two_zones_beat_exhaustive_search(novosibirsk, two_zones):
-    """Every pair of nodes of a 17 × 25 grid over the box, each pair's informations summed by the
+    """Every pair of nodes of a 17 × 25 grid over the box (20 km apart), each pair's informations summed by the
     plain eq. (5): the optimiser's zones are at least as good as the best pair (its optimum is
     continuous, the grid's is not), and their value is the plain criterion at them."""
     m = novosibirsk.num_radars
-    xs = np.linspace(NOVOSIBIRSK_BOX[0] + 7.3, NOVOSIBIRSK_BOX[1] - 7.3, 17)  # no node on a radar
-    ys = np.linspace(NOVOSIBIRSK_BOX[2] + 7.3, NOVOSIBIRSK_BOX[3] - 7.3, 25)
+    xs = np.linspace(*NOVOSIBIRSK_BOX[:2], 17)  # the box's edges are nodes: optima lie on them
+    ys = np.linspace(*NOVOSIBIRSK_BOX[2:], 25)
     nodes = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    pos = np.asarray(novosibirsk.positions)
+    nodes = nodes[np.hypot(*(nodes[:, None] - pos[None]).transpose(2, 0, 1)).min(1) > 1]  # none on a radar
     infos = np.stack([plain_zone_information(novosibirsk, p, KINDS_AR)[0] for p in nodes])
     i, j = np.triu_indices(len(nodes), 1)
     pooled = infos[i] + infos[j]
@@ -113,8 +115,9 @@ def test_two_zones_beat_exhaustive_search(novosibirsk, two_zones):
     assert np.isfinite(values[best])
     assert two_zones.value <= values[best] * (1 + 1e-9)
     assert two_zones.value == pytest.approx(plain_criterion(novosibirsk, two_zones.zones, KINDS_AR), rel=1e-8)
-    # The grid resolves the optimum: its best pair is within a few per cent of the optimiser's.
-    assert values[best] <= two_zones.value * 1.05
+    # The 20 km grid resolves the optimum: its best pair is within 0.1 % of the optimiser's
+    # (7e-5 measured), so both found the same optimum.
+    assert values[best] <= two_zones.value * (1 + 1e-3)
     assert two_zones.zones.shape == (2, 2) and two_zones.success
 
 

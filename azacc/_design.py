@@ -438,7 +438,7 @@ def optimise_sites(
         movable=idx,
         sites=sites,
         values=values,
-        successes=np.asarray(solved.success),
+        successes=np.asarray(solved.success) & np.isfinite(values),
         reasons=solved.reasons,
         feasible=feasible,
         steps=np.asarray(solved.steps),
@@ -466,6 +466,14 @@ def _solve(fn, report, problem, u0, count: int, **options) -> _Solved:
     """`multistart_minimise` on `problem` from the padded starts `u0` (`count` of them real), and
     `report(u, problem)` -> (points or sites, values) on the padded end points: one shape for
     every start count of the bucket, so one compilation."""
+    progress = options.pop("progress", None)
+    if progress is not None:  # the solver's value is the log; progress reports objective / floor
+
+        def progress_of_log(steps, total, best, progress=progress):
+            with np.errstate(over="ignore"):
+                progress(steps, total, float(np.exp(best)))
+
+        options["progress"] = progress_of_log
     solved = multistart_minimise(fn, u0, problem, count=count, **options)
     padded = jnp.asarray(pad_starts(solved.y, len(u0)))
     where, values = (np.asarray(a)[:count] for a in report(padded, problem))

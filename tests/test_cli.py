@@ -116,7 +116,8 @@ def test_bad_scenario_file_one_line_exit_2(tmp_path, capsys, case):
     [
         (["--scenario", "/nonexistent/s.toml"], "no such scenario file"),
         (["--criterion", "J_k=Z"], "unknown radar 'Z'; the scenario has A, B, C, D"),
-        (["--criterion", "K"], "--criterion must be J[:KIND] or J_k[:KIND]=NAME"),
+        (["--criterion", "K"], "--criterion must be J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME"),
+        (["--criterion", "J_view=A"], "--criterion must be J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME"),
         (["--criterion", "J:range"], "kind 'range' is not among --biases"),
         (["--biases", "azimuth,speed"], "unknown bias kind 'speed'"),
         (["--region", "10", "0", "0", "10"], "xmin must be below xmax"),
@@ -226,6 +227,12 @@ def test_sensitivities_command(capsys):
         ),
         (["optimise", "zone", "--bounds", "0", "10", "10", "0"], "--bounds must have xmin < xmax"),
         (["optimise", "zone", "--criterion", "J_k=Q"], "unknown radar 'Q'"),
+        (["optimise", "zone", "--criterion", "J_vue"], "--criterion must be J[:KIND], J_view[:KIND] or J_k"),
+        (["optimise", "zone", "--flight-level", "-1"], "--flight-level must be ≥ 0"),
+        (
+            ["optimise", "sites", "--movable", "D", "--save-scenario", "s.txt"],
+            "--save-scenario must name a .toml",
+        ),
         (["optimise", "zone", "--starts", "0"], "--starts must be at least 1"),
         (["optimise", "sites", "--movable", "D", "--region-step", "-1"], "--region-step must be a positive"),
         (

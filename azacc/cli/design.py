@@ -3,12 +3,18 @@
 import numpy as np
 
 from .common import (
+    CRITERIA_HELP,
     CLIError,
+    altitude_km,
     axis_lines,
     count_option,
+    criterion_name,
     default_box,
+    design_criterion,
     figure_path,
     format_value,
+    latlon_json,
+    latlon_text,
     load_scenario_arg,
     parse_box,
     pick,
@@ -18,7 +24,6 @@ from .common import (
     seed_key,
     setup_x64,
     step_progress,
-    study_criterion,
 )
 
 
@@ -32,6 +37,8 @@ def add_parser(sub) -> None:
         description="Gradient-based design with many starts (BFGS, optimistix).",
     )
     osub = opt.add_subparsers(dest="target", metavar="TARGET")
+    # Targets of `azacc optimise`, one parser each; `optimise zones` (cli/zones.py) hooks in here
+    # with zones.add_parser(osub), and in TARGETS (run_optimise) with zones.run.
     zone = osub.add_parser(
         "zone",
         help="the point of a box where J (or J_k) is smallest",
@@ -60,9 +67,17 @@ def add_parser(sub) -> None:
             help="scenario file, or a built-in scenario's name (default: novosibirsk)",
         )
         p.add_argument(
-            "--criterion", metavar="J|J_k=NAME", help="J (default) or J_k=NAME; or [study] criterion"
+            "--criterion",
+            metavar="J|J_view|J_k=NAME",
+            help=f"{CRITERIA_HELP} (default: [study] criterion, else J)",
         )
         p.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
+        p.add_argument(
+            "--flight-level",
+            type=float,
+            metavar="FL",
+            help="target flight level (hundreds of feet) for the radar horizon; default: no horizon limit",
+        )
     for p in (zone, sites):
         p.add_argument(
             "--bounds",
@@ -125,6 +140,11 @@ def add_parser(sub) -> None:
         help="least distance from a moved radar to any other, km",
     )
     sites.add_argument(
+        "--save-scenario",
+        metavar="FILE.toml",
+        help="also write the scenario with the optimised sites (lat/lon for a geodetic scenario)",
+    )
+    sites.add_argument(
         "--allowed-polygon",
         nargs="+",
         type=float,
@@ -133,17 +153,22 @@ def add_parser(sub) -> None:
     )
 
 
+def _seen_text(seen_by: int, radars: int, scene) -> str:
+    return f"seen by {seen_by} of {radars} radars" if scene.coverage or seen_by < radars else ""
+
+
 def run_zone(args) -> int:
     setup_x64()
     from .._criteria import background, background_k
     from .._design import optimise_zone
     from .._grid import evaluate_grid
     from .._units import from_rad
-    from ..plotting import criterion_label, plot_convergence, plot_design
+    from ..plotting import plot_convergence, plot_design
 
     scenario = load_scenario_arg(args.scenario)
     scene, study = scenario.scene, scenario.study
-    radar = study_criterion(args, scenario)
+    radar, in_view = design_criterion(args, scenario)
+    altitude = altitude_km(args.flight_level)
     bounds = parse_box(pick(args.bounds, study, "bounds", default_box(scenario)), "--bounds")
     starts = count_option(pick(args.starts, study, "starts", 16), "--starts")
     max_steps = count_option(pick(args.max_steps, study, "max_steps", 100), "--max-steps")
@@ -156,73 +181,116 @@ def run_zone(args) -> int:
             starts=starts,
             key=seed_key(args.seed),
             max_steps=max_steps,
+            altitude=altitude,
+            in_view=in_view,
             progress=progress,
         )
-    label = criterion_label(radar)
+    label = criterion_name(radar, in_view=in_view)
     unit = args.unit
     floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
-    step = max(bounds[1] - bounds[0], bounds[3] - bounds[2]) / 300
-    grid = evaluate_grid(
-        scene,
-        axis_lines(bounds[0], bounds[1], step, "x"),
-        axis_lines(bounds[2], bounds[3], step, "y"),
-        per_radar=radar is not None,
-    )
-    fig = plot_design(
-        grid,
-        unit=unit,
-        radar=radar,
-        zone_points=result.points,
-        title=f"Best zone for {label}, {scenario.name}",
-    )
-    fig.axes[0].plot(*result.point, "*", color="yellow", mec="black", ms=20, zorder=5)
-    save_figure(fig, out, "--out")
-    conv = out.with_name(out.stem + "_convergence.png")
-    save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
-    x, y = result.point
+    x, y = (float(v) for v in result.point)
+    figures = []
+    if not result.message:  # nothing finite to draw otherwise
+        step = max(bounds[1] - bounds[0], bounds[3] - bounds[2]) / 300
+        grid = evaluate_grid(
+            scene,
+            axis_lines(bounds[0], bounds[1], step, "x"),
+            axis_lines(bounds[2], bounds[3], step, "y"),
+            per_radar=radar is not None,
+            altitude=altitude,
+            in_view=in_view,
+        )
+        fig = plot_design(
+            grid,
+            unit=unit,
+            radar=radar,
+            label=label,
+            zone_points=result.points,
+            title=f"Best zone for {label}, {scenario.name}",
+        )
+        fig.axes[0].plot(x, y, "*", color="yellow", mec="black", ms=20, zorder=5)
+        save_figure(fig, out, "--out")
+        conv = out.with_name(out.stem + "_convergence.png")
+        save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
+        figures = [str(out), str(conv)]
     if args.json:
         print_json(
             {
-                "point_km": [float(x), float(y)],
+                "point_km": [x, y],
+                "point_lat_lon": latlon_json(scenario, x, y),
                 "criterion": label,
+                "in_view": in_view,
                 "value_rad": float(result.value),
                 f"value_{unit}": float(from_rad(result.value, unit)),
                 "floor_rad": float(floor),
                 "converged": bool(result.success),
+                "seen_by": result.seen_by,
+                "radars": result.radars,
+                "message": result.message,
                 "steps": int(result.steps),
                 "starts": [
-                    {"point_km": [float(a), float(b)], "value_rad": float(v), "reason": r}
+                    {
+                        "point_km": [float(a), float(b)],
+                        "point_lat_lon": latlon_json(scenario, float(a), float(b)),
+                        "value_rad": float(v),
+                        "reason": r,
+                    }
                     for (a, b), v, r in zip(
                         np.asarray(result.points), np.asarray(result.values), result.reasons
                     )
                 ],
-                "figures": [str(out), str(conv)],
+                "figures": figures,
             }
         )
-        return 0
+        return 1 if result.message else 0
+    fl = f", FL{args.flight_level:g}" if args.flight_level is not None else ""
     print(
-        f"{scenario.name}: best zone for {label} in x {bounds[0]:g}..{bounds[1]:g} km, y {bounds[2]:g}..{bounds[3]:g} km "
-        f"({starts} starts, converged {int(result.successes.sum())}/{starts}, {result.seconds:.2f} s)"
+        f"{scenario.name}: best zone for {label}{fl} in x {bounds[0]:g}..{bounds[1]:g} km, "
+        f"y {bounds[2]:g}..{bounds[3]:g} km ({starts} starts, converged {int(result.successes.sum())}/{starts}, "
+        f"{result.seconds:.2f} s)"
     )
+    if result.message:
+        print(f"  no zone: {result.message}")
+        if radar is None and not in_view:
+            print(
+                "  (--criterion J_view finds the best zone for the radars that see it, ignoring the others)"
+            )
+        return 1
+    seen = _seen_text(result.seen_by, result.radars, scene)
+    if in_view and result.seen_by < result.radars:
+        relation = (
+            f"{100 * (result.value / floor - 1):+.2f} % against the floor of all radars "
+            f"{format_value(from_rad(floor, unit), unit)}: {label} counts only the {result.seen_by} radars "
+            "that see it"
+        )
+    else:
+        relation = f"{100 * (result.value / floor - 1):.2f} % above the floor {format_value(from_rad(floor, unit), unit)}"
     print(
-        f"  best point: ({x:.1f}, {y:.1f}) km, {label} = {format_value(from_rad(result.value, unit), unit)} "
-        f"({100 * (result.value / floor - 1):.2f} % above the floor {format_value(from_rad(floor, unit), unit)}; "
-        f"{result.steps} steps, {'converged' if result.success else 'NOT converged'})"
+        f"  best point: ({x:.1f}, {y:.1f}) km{latlon_text(scenario, x, y)}"
+        f"{'; ' + seen if seen else ''}, {label} = {format_value(from_rad(result.value, unit), unit)} "
+        f"({relation}; {result.steps} steps, {'converged' if result.success else 'NOT converged'})"
     )
-    print(f"  map written to {out}, convergence to {conv}")
+    print(f"  map written to {figures[0]}, convergence to {figures[1]}")
     return 0
 
 
 def run_sites(args) -> int:
     setup_x64()
+    import dataclasses
+    from pathlib import Path
+
     from .._design import optimise_sites, site_landscape
     from .._grid import GridMap, evaluate_grid
+    from .._scenario import write_scenario
     from .._units import from_rad
-    from ..plotting import criterion_label, plot_convergence, plot_design
+    from ..plotting import plot_convergence, plot_design
 
     scenario = load_scenario_arg(args.scenario)
     scene, study = scenario.scene, scenario.study
-    radar = study_criterion(args, scenario)
+    radar, in_view = design_criterion(args, scenario)
+    altitude = altitude_km(args.flight_level)
+    if args.save_scenario is not None and Path(args.save_scenario).suffix != ".toml":
+        raise CLIError(f"--save-scenario must name a .toml file, got {args.save_scenario}")
     movable = pick(args.movable, study, "movable", [])
     if not movable:
         raise CLIError(
@@ -259,10 +327,12 @@ def run_sites(args) -> int:
             starts=starts,
             key=seed_key(args.seed),
             max_steps=max_steps,
+            altitude=altitude,
+            in_view=in_view,
             progress=progress,
         )
     unit = args.unit
-    label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {criterion_label(radar)}"
+    label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {criterion_name(radar, in_view=in_view)}"
     old = np.asarray(scene.positions)[list(result.movable)]
     new = np.asarray(result.scene.positions)[list(result.movable)]
     extent = (
@@ -271,44 +341,71 @@ def run_sites(args) -> int:
         min(bounds[2], region_box[2]),
         max(bounds[3], region_box[3]),
     )
-    if len(result.movable) == 1:
-        # One movable radar: the map shows the objective itself against that radar's site.
-        xs, ys = np.linspace(bounds[0], bounds[1], 81), np.linspace(bounds[2], bounds[3], 81)
-        values = site_landscape(scene, result.movable[0], xs, ys, region, aggregate=aggregate, radar=radar)
-        grid = GridMap(xs, ys, values, None, result.scene.names, np.asarray(result.scene.positions))
-        map_label = f"{label} over the region vs site of {scene.names[result.movable[0]]}"
-        map_radar = None
-    else:
-        step = max(extent[1] - extent[0], extent[3] - extent[2]) / 300
-        grid = evaluate_grid(
-            result.scene,
-            axis_lines(extent[0], extent[1], step, "x"),
-            axis_lines(extent[2], extent[3], step, "y"),
-            per_radar=radar is not None,
+    figures = []
+    if not result.message:  # nothing finite to draw otherwise
+        if len(result.movable) == 1:
+            # One movable radar: the map shows the objective itself against that radar's site.
+            xs, ys = np.linspace(bounds[0], bounds[1], 81), np.linspace(bounds[2], bounds[3], 81)
+            values = site_landscape(
+                scene,
+                result.movable[0],
+                xs,
+                ys,
+                region,
+                aggregate=aggregate,
+                radar=radar,
+                altitude=altitude,
+                in_view=in_view,
+            )
+            grid = GridMap(xs, ys, values, None, result.scene.names, np.asarray(result.scene.positions))
+            map_label = f"{label} over the region vs site of {scene.names[result.movable[0]]}"
+            map_radar = None
+        else:
+            step = max(extent[1] - extent[0], extent[3] - extent[2]) / 300
+            grid = evaluate_grid(
+                result.scene,
+                axis_lines(extent[0], extent[1], step, "x"),
+                axis_lines(extent[2], extent[3], step, "y"),
+                per_radar=radar is not None,
+                altitude=altitude,
+                in_view=in_view,
+            )
+            map_label, map_radar = criterion_name(radar, in_view=in_view), radar
+        fig = plot_design(
+            grid,
+            unit=unit,
+            radar=map_radar,
+            label=map_label,
+            old_sites=old,
+            new_sites=new,
+            region_box=region_box,
+            bounds=bounds,
+            polygon=polygon,
+            title=f"Sites for {label}, {scenario.name}",
         )
-        map_label, map_radar = None, radar
-    fig = plot_design(
-        grid,
-        unit=unit,
-        radar=map_radar,
-        label=map_label,
-        old_sites=old,
-        new_sites=new,
-        region_box=region_box,
-        bounds=bounds,
-        polygon=polygon,
-        title=f"Sites for {label}, {scenario.name}",
-    )
-    save_figure(fig, out, "--out")
-    conv = out.with_name(out.stem + "_convergence.png")
-    save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
+        save_figure(fig, out, "--out")
+        conv = out.with_name(out.stem + "_convergence.png")
+        save_figure(plot_convergence(result.history, label=label, best=result.best_start), conv, "--out")
+        figures = [str(out), str(conv)]
+    saved = None
+    if args.save_scenario is not None and not result.message:
+        try:
+            saved = str(write_scenario(dataclasses.replace(scenario, scene=result.scene), args.save_scenario))
+        except OSError as e:
+            raise CLIError(f"--save-scenario: cannot write {args.save_scenario}: {e.strerror}") from None
 
     if args.json:
         print_json(
             {
                 "criterion": label,
+                "in_view": in_view,
                 "moved": {
-                    scene.names[k]: {"from_km": a.tolist(), "to_km": b.tolist()}
+                    scene.names[k]: {
+                        "from_km": a.tolist(),
+                        "to_km": b.tolist(),
+                        "from_lat_lon": latlon_json(scenario, *a),
+                        "to_lat_lon": latlon_json(scenario, *b),
+                    }
                     for k, (a, b) in zip(result.movable, zip(old, new))
                 },
                 "initial_value_rad": float(result.initial_value),
@@ -317,10 +414,13 @@ def run_sites(args) -> int:
                 "converged": bool(result.success),
                 "feasible_starts": int(result.feasible.sum()),
                 "reasons": list(result.reasons),
-                "figures": [str(out), str(conv)],
+                "unseen_points": result.unseen_points,
+                "message": result.message,
+                "figures": figures,
+                "scenario_file": saved,
             }
         )
-        return 0
+        return 1 if result.message else 0
     print(
         f"{scenario.name}: sites for {label} over x {region_box[0]:g}..{region_box[1]:g} km, "
         f"y {region_box[2]:g}..{region_box[3]:g} km ({len(region):,} points); {starts} starts"
@@ -331,10 +431,15 @@ def run_sites(args) -> int:
             f"  {scene.names[k]:<8}{f'({a[0]:.1f}, {a[1]:.1f})':>20}{f'({b[0]:.1f}, {b[1]:.1f})':>22}"
             f"{np.hypot(*(b - a)):>8.1f} km"
         )
+        if scenario.plane is not None:
+            print(f"  {'':<8}{latlon_text(scenario, *a)[2:]:>20}{latlon_text(scenario, *b)[2:]:>22}")
     if np.isfinite(result.initial_value):
         change = f"({100 * (result.value / result.initial_value - 1):+.2f} %)"
     else:
-        change = "(at the initial sites a radar stands on a region point or the geometry is degenerate)"
+        change = (
+            "(infinite at the initial sites: a radar on a region point, degenerate geometry, or region "
+            "points that some radar does not see)"
+        )
     print(
         f"  {label}: {format_value(from_rad(result.initial_value, unit), unit)} -> "
         f"{format_value(from_rad(result.value, unit), unit)} {change}"
@@ -343,8 +448,15 @@ def run_sites(args) -> int:
         f"  starts converged {int(result.successes.sum())}/{starts}, feasible {int(result.feasible.sum())}/{starts}; "
         f"reported start {'converged' if result.success else 'did NOT converge'}; {result.seconds:.2f} s"
     )
-    print(f"  map written to {out}, convergence to {conv}")
-    return 0
+    if result.message:
+        print(f"  no finite optimum: {result.message}")
+        if args.save_scenario is not None:
+            print(f"  no scenario written to {args.save_scenario}")
+    else:
+        print(f"  map written to {figures[0]}, convergence to {figures[1]}")
+    if saved:
+        print(f"  scenario with the optimised sites written to {saved}")
+    return 1 if result.message else 0
 
 
 def run_sensitivities(args) -> int:
@@ -352,16 +464,27 @@ def run_sensitivities(args) -> int:
     from .._sensitivity import sensitivities
 
     scenario = load_scenario_arg(args.scenario)
-    radar = study_criterion(args, scenario)
+    radar, in_view = design_criterion(args, scenario)
     region_box, region = region_axes(args, scenario, default_box(scenario))
     aggregate = pick(args.aggregate, scenario.study, "aggregate", "mean")
-    result = sensitivities(scenario.scene, region, aggregate=aggregate, radar=radar)
+    result = sensitivities(
+        scenario.scene,
+        region,
+        aggregate=aggregate,
+        radar=radar,
+        altitude=altitude_km(args.flight_level),
+        in_view=in_view,
+    )
+    centre = ((region_box[0] + region_box[1]) / 2, (region_box[2] + region_box[3]) / 2)
     if args.json:
         g = result.gradient
         what, who, pct = result.best_upgrade()
         print_json(
             {
                 "criterion": result.label,
+                "in_view": in_view,
+                "region_km": list(region_box),
+                "region_centre_lat_lon": latlon_json(scenario, *centre),
                 "value_rad": float(result.value),
                 "per_radar": {
                     name: {
@@ -381,13 +504,14 @@ def run_sensitivities(args) -> int:
         return 0
     print(
         f"{scenario.name}: region x {region_box[0]:g}..{region_box[1]:g} km, y {region_box[2]:g}..{region_box[3]:g} km "
-        f"({len(region):,} points)"
+        f"({len(region):,} points{'; centre' + latlon_text(scenario, *centre)[1:] if scenario.plane else ''})"
     )
     print(result.table(args.unit))
     return 0
 
 
 def run_optimise(args) -> int:
+    targets = {"zone": run_zone, "sites": run_sites}  # optimise zones hooks in here: "zones": zones.run
     if args.target is None:
-        raise CLIError("say what to optimise: azacc optimise zone, or azacc optimise sites")
-    return {"zone": run_zone, "sites": run_sites}[args.target](args)
+        raise CLIError(f"say what to optimise: {', '.join(f'azacc optimise {t}' for t in targets)}")
+    return targets[args.target](args)

@@ -163,40 +163,50 @@ def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
     return jnp.where(bad[:, None, None], jnp.inf, cov)
 
 
+# Small matrices are nested lists of arrays (one array per entry, over radars and points): the
+# algebra below unrolls into elementwise work that XLA fuses. Stacked (i, j, ...) arrays with
+# broadcast multiply-and-sum, or batched LAPACK calls, run an order of magnitude slower on CPU.
+
+
 def _matmul(a, b):
-    """Batched product of small matrices (..., i, j) @ (..., j, k), as a fused multiply and sum."""
-    return jnp.sum(a[..., :, :, None] * b[..., None, :, :], -2)
+    """a @ b for nested lists (i × j) @ (j × k)."""
+    return [[sum(a[i][j] * b[j][k] for j in range(len(b))) for k in range(len(b[0]))] for i in range(len(a))]
+
+
+def _transpose(a):
+    return [list(row) for row in zip(*a)]
 
 
 def _spd_inverse(a):
-    """Inverse of small symmetric positive definite matrices (..., n, n), n ≤ 4, by an unrolled
-    Cholesky factorisation: elementwise work that XLA fuses (a batched LAPACK call per point is
-    an order of magnitude slower). A matrix that is not positive definite gives NaN."""
-    n = a.shape[-1]
+    """Inverse of a small symmetric positive definite matrix (nested list, n ≤ 4) by an unrolled
+    Cholesky factorisation. A matrix that is not positive definite gives NaN."""
+    n = len(a)
     low = [[None] * n for _ in range(n)]
     for j in range(n):
-        low[j][j] = jnp.sqrt(a[..., j, j] - sum(low[j][k] * low[j][k] for k in range(j)))
+        low[j][j] = jnp.sqrt(a[j][j] - sum(low[j][k] * low[j][k] for k in range(j)))
         for i in range(j + 1, n):
-            low[i][j] = (a[..., i, j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
+            low[i][j] = (a[i][j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
     inv = [[None] * n for _ in range(n)]  # L⁻¹, lower triangular
     for i in range(n):
         inv[i][i] = 1 / low[i][i]
         for j in range(i):
             inv[i][j] = -sum(low[i][k] * inv[k][j] for k in range(j, i)) / low[i][i]
-    rows = [
-        jnp.stack([sum(inv[k][i] * inv[k][j] for k in range(max(i, j), n)) for j in range(n)], -1)
-        for i in range(n)
-    ]
-    return jnp.stack(rows, -2)  # (L⁻¹)ᵀ L⁻¹
+    return [[sum(inv[k][i] * inv[k][j] for k in range(max(i, j), n)) for j in range(n)] for i in range(n)]
 
 
 def _woodbury_parts(a, u, f, seen):
-    """A⁻¹ per radar, Z = A⁻¹ U, T = F − Uᵀ A⁻¹ U, T⁻¹, all scaled (see `woodbury_solve`)."""
+    """A⁻¹ per radar, Z = A⁻¹ U, T⁻¹ (T = F − Uᵀ A⁻¹ U) and diag P, all scaled, as nested lists:
+    a (q × q) and u (q × p) of (M, N) arrays, f (p × p) of (N,) arrays, seen (M, N)."""
     a_inv = _spd_inverse(a)
     z = _matmul(a_inv, u)
-    t = f - jnp.sum(jnp.where(seen[..., None, None], _matmul(jnp.swapaxes(u, -1, -2), z), 0), 1)
+    utz = _matmul(_transpose(u), z)
+    t = [
+        [fij - jnp.sum(jnp.where(seen, utz[i][j], 0), 0) for j, fij in enumerate(row)]
+        for i, row in enumerate(f)
+    ]
     t_inv = _spd_inverse(t)
-    diag = jnp.diagonal(a_inv, axis1=-2, axis2=-1) + jnp.sum(_matmul(z, t_inv[:, None]) * z, -1)
+    zt = _matmul(z, [[x[None] for x in row] for row in t_inv])
+    diag = [a_inv[i][i] + sum(zi * zti for zi, zti in zip(z[i], zt[i])) for i in range(len(a))]
     return a_inv, z, t_inv, diag
 
 
@@ -239,46 +249,49 @@ def woodbury_solve(a, u, f, seen, degenerate, *, full: bool = False):
     n, m, q, p = u.shape
     dtype = a.dtype
     threshold = SINGULAR_RTOL * q * m * jnp.finfo(dtype).eps
-    scale = jnp.diagonal(a, axis1=-2, axis2=-1)  # (N, M, q)
-    positive = scale > 0
-    no_information = jnp.any(seen[..., None] & ~positive, (-2, -1))
-    d = 1 / jnp.sqrt(jnp.where(positive, scale, 1))
-    f_diag = jnp.diagonal(f, axis1=-2, axis2=-1)
-    e = 1 / jnp.sqrt(jnp.where(f_diag > 0, f_diag, 1))
-    eye_q, eye_p = jnp.eye(q, dtype=dtype), jnp.eye(p, dtype=dtype)
-    a_s = jnp.where(seen[..., None, None], a * d[..., :, None] * d[..., None, :], eye_q)
-    u_s = jnp.where(seen[..., None, None], u * d[..., :, None] * e[:, None, None, :], 0)
-    f_s = f * e[:, :, None] * e[:, None, :]
+    sg = jax.lax.stop_gradient
+    seen = seen.T  # (M, N): the point axis last, contiguous
+    a = [[a[:, :, i, j].T for j in range(q)] for i in range(q)]
+    u = [[u[:, :, i, j].T for j in range(p)] for i in range(q)]
+    f = [[f[:, i, j] for j in range(p)] for i in range(p)]
+    d = [jnp.where(a[i][i] > 0, a[i][i], 1) ** -0.5 for i in range(q)]
+    no_information = jnp.any(seen & ~(sum(jnp.where(a[i][i] > 0, 0, 1) for i in range(q)) == 0), 0)
+    e = [jnp.where(f[i][i] > 0, f[i][i], 1) ** -0.5 for i in range(p)]
+    a_s = [[jnp.where(seen, a[i][j] * d[i] * d[j], float(i == j)) for j in range(q)] for i in range(q)]
+    u_s = [[jnp.where(seen, u[i][j] * d[i] * e[j], 0) for j in range(p)] for i in range(q)]
+    f_s = [[f[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
 
     # Decide first, without gradients, which points are unidentifiable; then solve again with
     # those points' matrices replaced by the identity (double-where), so that their +inf carries
     # no NaN into the gradients of the others, or into their own.
-    sg = jax.lax.stop_gradient
-    a_inv, _, t_inv, diag = _woodbury_parts(sg(a_s), sg(u_s), sg(f_s), seen)
-    block_ok = 1 / jnp.trace(a_inv, axis1=-2, axis2=-1) > threshold  # (N, M)
-    inner_ok = 1 / jnp.sum(t_inv * sg(f_s), (-2, -1)) > threshold
-    trace_ok = 1 / jnp.sum(jnp.where(seen[..., None], diag, 0), (-2, -1)) > threshold
-    bad = degenerate | no_information | ~jnp.all(block_ok | ~seen, -1) | ~inner_ok | ~trace_ok
-    bad = bad | ~jnp.any(seen, -1)
-    a_s = jnp.where(bad[:, None, None, None], eye_q, a_s)
-    f_s = jnp.where(bad[:, None, None], eye_p, f_s)
-    u_s = jnp.where(bad[:, None, None, None], 0, u_s)
+    nested = lambda g, x: [[g(v) for v in row] for row in x]  # noqa: E731
+    a_inv, _, t_inv, diag = _woodbury_parts(nested(sg, a_s), nested(sg, u_s), nested(sg, f_s), seen)
+    block_ok = 1 / sum(a_inv[i][i] for i in range(q)) > threshold  # (M, N)
+    inner_ok = 1 / sum(t_inv[i][j] * sg(f_s[j][i]) for i in range(p) for j in range(p)) > threshold
+    trace_ok = 1 / jnp.sum(jnp.where(seen, sum(diag), 0), 0) > threshold
+    bad = degenerate | no_information | ~jnp.all(block_ok | ~seen, 0) | ~inner_ok | ~trace_ok
+    bad = bad | ~jnp.any(seen, 0)
+    a_s = [[jnp.where(bad, float(i == j), a_s[i][j]) for j in range(q)] for i in range(q)]
+    u_s = nested(lambda v: jnp.where(bad, 0, v), u_s)
+    f_s = [[jnp.where(bad, float(i == j), f_s[i][j]) for j in range(p)] for i in range(p)]
     a_inv, z, t_inv, diag = _woodbury_parts(a_s, u_s, f_s, seen)
-    unseen = ~seen[..., None]
-    variances = jnp.where(unseen, jnp.inf, diag * d * d)
-    variances = jnp.where(bad[:, None, None], jnp.inf, variances)
-    variances = jnp.swapaxes(variances, 1, 2)  # (N, q, M)
+    out = ~seen | bad
+    variances = jnp.stack(
+        [jnp.where(out, jnp.inf, diag[i] * d[i] * d[i]).T for i in range(q)], 1
+    )  # (N, q, M)
     if not full:
         return variances
     # Blocks (k, l) of the scaled covariance: δ_kl Ã_k⁻¹ + Z_k T̃⁻¹ Z_lᵀ.
-    zt = jnp.einsum("nkip,npr->nkir", z, t_inv)
-    cov = jnp.einsum("nkir,nljr->nkilj", zt, z)
-    cov = cov + jnp.einsum("nkij,kl->nkilj", a_inv, jnp.eye(m, dtype=dtype))
-    cov = cov * d[:, :, :, None, None] * d[:, None, None, :, :]
-    both = seen[:, :, None, None, None] & seen[:, None, None, :, None]
-    cov = jnp.where(both, cov, 0)
-    cov = jnp.transpose(cov, (0, 2, 1, 4, 3)).reshape(n, q * m, q * m)
-    cov = jnp.where(jnp.eye(q * m, dtype=bool) & ~jnp.tile(seen, (1, q))[:, :, None], jnp.inf, cov)
+    stack = lambda x: jnp.stack([jnp.stack(row) for row in x])  # noqa: E731
+    z, t_inv, a_inv, dn = stack(z), stack(t_inv), stack(a_inv), jnp.stack(d).transpose(2, 0, 1)
+    zt = jnp.einsum("ipkn,prn->irkn", z, t_inv)
+    cov = jnp.einsum("irkn,jrln->nikjl", zt, z)
+    cov = cov + jnp.einsum("ijkn,kl->nikjl", a_inv, jnp.eye(m, dtype=dtype))
+    cov = cov * dn[:, :, :, None, None] * dn[:, None, None, :, :]
+    seen_n = seen.T
+    both = seen_n[:, None, :, None, None] & seen_n[:, None, None, None, :]
+    cov = jnp.where(both, cov, 0).reshape(n, q * m, q * m)
+    cov = jnp.where(jnp.eye(q * m, dtype=bool) & ~jnp.tile(seen_n, (1, q))[:, :, None], jnp.inf, cov)
     return variances, jnp.where(bad[:, None, None], jnp.inf, cov)
 
 

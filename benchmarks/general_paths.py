@@ -1,0 +1,138 @@
+"""The general paths' cost per map: the closed form (8) against exact schedules (scans, eq. (5))
+and several bias kinds, dense (one M×M or qM×qM inverse per point: before) against Woodbury
+(O(M) per point: after), in one run, on the same points.
+
+    python benchmarks/general_paths.py [--points 100000 1000000] [--dense-points 20000] [--repeats 3]
+
+Every case maps the variances of all radars (J_k, the costlier output) over flat points in tiles
+of 2**16 points, each case compiled first; medians of `--repeats`. Dense cases run on at most
+`--dense-points` points (at M = 50 a qM×qM factorisation per point takes minutes per 10⁵
+points) and are reported per point and extrapolated to the map's size. Woodbury results are
+checked against the dense ones on the shared points (largest relative difference of the finite
+variances). Figures: benchmarks/README.md.
+"""
+
+import argparse
+import statistics
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import azacc
+from azacc import _covariance, _schedule
+from azacc._covariance import Coverage, diagonal_flat
+from azacc._information import covariance_from_information, kind_variances, zone_information
+
+TILE = 1 << 16
+KINDS = ("azimuth", "range")
+REFERENCE = azacc.Reference(0.03, 60.0)
+
+
+def scene_of(m, rng):
+    """M radars with realistic accuracies over a 1000 km square (float64)."""
+    return azacc.Scene(
+        positions=rng.uniform(-500, 500, (m, 2)),
+        sigma_range=rng.uniform(0.03, 0.15, m),
+        sigma_azimuth=np.radians(rng.uniform(0.03, 0.2, m)),
+        n=rng.integers(10, 61, m).astype(float),
+    )
+
+
+def scans_of(m, rng, dtype):
+    period = jnp.asarray(rng.uniform(4, 12, m), dtype)
+    phase = jnp.asarray(rng.uniform(0, 4, m), dtype)
+    return period, jnp.asarray(300.0, dtype), phase, jnp.ones(m, dtype)
+
+
+@eqx.filter_jit
+def closed_form(scene, x, y, extra):
+    return diagonal_flat(scene, x, y)
+
+
+@eqx.filter_jit
+def schedule_dense(scene, x, y, scans):
+    cov = _covariance.scans_covariance(scene, jnp.stack([x, y], -1), *scans)
+    return jnp.diagonal(cov, axis1=-2, axis2=-1)
+
+
+@eqx.filter_jit
+def schedule_woodbury(scene, x, y, scans):
+    return _schedule.scans_variances(scene, jnp.stack([x, y], -1), *scans)
+
+
+@eqx.filter_jit
+def kinds_dense(scene, x, y, extra):
+    info, scale, seen, at = zone_information(scene, x, y, KINDS, None, REFERENCE, Coverage())
+    cov = covariance_from_information(info, scale, seen, at, scene.num_radars)
+    return jnp.diagonal(cov, axis1=-2, axis2=-1)[:, : scene.num_radars]
+
+
+@eqx.filter_jit
+def kinds_woodbury(scene, x, y, extra):
+    return kind_variances(scene, x, y, KINDS, 0, None, REFERENCE, Coverage())[0]
+
+
+def timed(f, scene, x, y, extra, repeats):
+    """(median s over the points x, y in tiles, the variances)."""
+    tiles = [(x[i : i + TILE], y[i : i + TILE]) for i in range(0, x.size, TILE)]
+    jax.block_until_ready(f(scene, *tiles[0], extra))  # compile (the last tile may compile again)
+    if len(tiles) > 1:
+        jax.block_until_ready(f(scene, *tiles[-1], extra))
+    times, out = [], None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = [jax.block_until_ready(f(scene, tx, ty, extra)) for tx, ty in tiles]
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), np.concatenate([np.asarray(o) for o in out])
+
+
+def worst(a, b):
+    finite = np.isfinite(a) & np.isfinite(b)
+    same = np.array_equal(np.isfinite(a), np.isfinite(b))
+    return float(np.max(np.abs(a[finite] - b[finite]) / np.abs(b[finite]))), same
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--points", type=int, nargs="+", default=[100_000, 1_000_000])
+    parser.add_argument("--dense-points", type=int, default=20_000)
+    parser.add_argument("--radars", type=int, nargs="+", default=[4, 50])
+    parser.add_argument("--repeats", type=int, default=3)
+    args = parser.parse_args()
+    jax.config.update("jax_enable_x64", True)  # the library's reference precision
+    rng = np.random.default_rng(0)
+    print(f"devices: {jax.devices()}, tiles of {TILE} points, medians of {args.repeats}")
+    print(f"{'M':>3} {'points':>9} {'case':<34} {'s':>9} {'µs/point':>9} {'× closed':>9}  check")
+    for m in args.radars:
+        scene = scene_of(m, rng)
+        scans = scans_of(m, rng, scene.dtype)
+        for n in args.points:
+            x = jnp.asarray(rng.uniform(-700, 700, n))
+            y = jnp.asarray(rng.uniform(-700, 700, n))
+            nd = min(n, args.dense_points)
+            t_closed, _ = timed(closed_form, scene, x, y, None, args.repeats)
+            rows = [("closed form (8), azimuth", t_closed, n, "")]
+            for name, dense, woodbury, extra in [
+                ("exact schedule (scans)", schedule_dense, schedule_woodbury, scans),
+                (f"{'+'.join(KINDS)} + ADS-B (qM = {2 * m})", kinds_dense, kinds_woodbury, None),
+            ]:
+                t_after, after = timed(woodbury, scene, x, y, extra, args.repeats)
+                t_before, before = timed(dense, scene, x[:nd], y[:nd], extra, args.repeats)
+                err, same = worst(after[:nd], before)
+                check = f"max rel. diff {err:.1e}, same +inf: {same}"
+                rows.append((f"{name}: dense (before)", t_before, nd, ""))
+                rows.append((f"{name}: Woodbury (after)", t_after, n, check))
+            for name, t, count, check in rows:
+                per_point = t / count
+                ratio = per_point / (t_closed / n)
+                note = "" if count == n else f" ({count} points, × {n / count:.0f} = {per_point * n:.1f} s)"
+                print(
+                    f"{m:>3} {n:>9} {name:<34} {t:>9.3f} {1e6 * per_point:>9.3f} {ratio:>9.1f}  {check}{note}"
+                )
+
+
+if __name__ == "__main__":
+    main()

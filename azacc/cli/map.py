@@ -272,7 +272,9 @@ def run_map(args) -> int:
     if scans is not None:
         from ..plotting import plot_difference
 
-        closed_grid = evaluate_grid(scene, x, y, per_radar=radar is not None, altitude=altitude)
+        closed_grid = evaluate_grid(
+            scene, x, y, per_radar=radar is not None, altitude=altitude, in_view=in_view
+        )
         closed = closed_grid.criterion(radar)
         both = finite & np.isfinite(closed)
         diff = np.abs(values[both] / closed[both] - 1)
@@ -307,18 +309,20 @@ def run_map(args) -> int:
         few = grid.visible < 2
         say(f"  seen by fewer than two radars (no estimate, hatched): {100 * few.mean():.1f} % of the map")
         finite = finite | few
+    unseen = None
+    if grid.visible is not None and radar is None and not in_view:
+        unseen = grid.visible < m  # said on its own line
+        finite = finite | unseen
     if not finite.all():
         say(
             f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
             "or the radar does not see them), drawn grey"
         )
-    if grid.visible is not None and radar is None and not in_view:
-        unseen = grid.visible < m
-        if unseen.any():
-            say(
-                f"  not seen by all {m} radars ({label} = inf there): {100 * unseen.mean():.1f} % of the map; "
-                "--criterion J_view maps J over the radars in view"
-            )
+    if unseen is not None and unseen.any():
+        say(
+            f"  not seen by all {m} radars ({label} = inf there, drawn grey): {100 * unseen.mean():.1f} % of "
+            "the map; --criterion J_view maps J over the radars in view"
+        )
     say(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
     if args.json:
         iy_b, ix_b = np.unravel_index(np.argmin(np.where(np.isfinite(values), values, np.inf)), values.shape)

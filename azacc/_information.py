@@ -13,11 +13,20 @@ Zones flown by separate tracks add their informations; P = (Σ_z I(x_z))⁻¹. W
 alone and no reference this is the closed form (8), which `bias_covariance` keeps as its fast
 path (tested equal).
 
+At one zone F_ββ is block-diagonal (one q × q block per radar) and G has two columns, so P is a
+Woodbury solve, O(M q²) per point (`woodbury_solve`: P = A⁻¹ + A⁻¹ G T⁻¹ Gᵀ A⁻¹ with A = F_ββ and
+the 2 × 2 T = F − Gᵀ A⁻¹ G, the position information with the biases free; T = K of eq. (8) for
+azimuth biases alone). `bias_covariance`, `J`, `J_k` and maps take that path; pooled zones sum
+full qM × qM informations and invert them once.
+
 Identifiability is decided on S = D I D with D = diag(F_ββ)^(-1/2), the information scaled by
 what each parameter would carry if the tracks were known: unit-free, its diagonal ≤ 1. The set
 counts as unidentifiable when 1 / tr(S⁻¹) — a lower bound on S's smallest eigenvalue within a
 factor qM, computed without an eigendecomposition — is at most 16 qM ε (ε the dtype's machine
 epsilon): below it, the computed eigenvalue is rounding noise. Then every entry of P is +inf.
+Per point the Woodbury diagonal gives tr(S⁻¹) = Σ_i F_ββ,ii P_ii, so the test is the same; the
+factorisations of each seen radar's scaled block and of the scaled T are tested with the same
+threshold, since S is singular exactly when one of them is (`woodbury_solve`).
 """
 
 import equinox as eqx

@@ -362,7 +362,7 @@ def _diagonal_value(radars, x, y, sums, edges):
         stacked = jnp.stack([variance(k) for k in range(m)])
     else:
         stacked = jax.vmap(variance)(jnp.arange(m))
-    return jnp.where(singular[:, None], jnp.inf, stacked.T)
+    return jnp.where(singular, jnp.inf, stacked)  # (M, N): one row per radar
 
 
 def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want):
@@ -418,7 +418,7 @@ def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
         # Sweep 1: J_k² = floor_k / v_k + q_k / det K: its own terms, and its share of K's adjoint.
         _, det_d = _singular(kxx, kxy, kyy, at_d)
         inv_det_d = 1 / det_d
-        ct_d = jnp.where(jnp.isfinite(diagonal), ct_d, 0).T  # (M, N)
+        ct_d = jnp.where(jnp.isfinite(diagonal), ct_d, 0)  # (M, N)
 
         def sweep1(k, ck):
             dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
@@ -532,7 +532,7 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
         def body1(k, carry):
             axx, axy, ayy, gx, gy, per_radar = carry
             dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
-            ck = jnp.where(finite[:, k], ct_d[:, k], 0)
+            ck = jnp.where(finite[k], ct_d[k], 0)
             ux, uy = dx * inv_r2, dy * inv_r2
             qk = (kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux) * inv_det_d
             cd = ck * inv_det_d
@@ -631,6 +631,7 @@ def criteria_flat(
     trace: bool = True,
     diagonal: bool = True,
     custom: bool = True,
+    radars_first: bool = False,
 ):
     """J² and every J_k² at flat points x, y by eq. (8), from one sweep's per-point sums.
 
@@ -639,6 +640,8 @@ def criteria_flat(
     - `scene`: the radars; `x`, `y`: flat arrays of points, km.
     - `cover`: coverage (None: the radars see everywhere); `in_view`: which J, as for `J`.
     - `trace`, `diagonal`: which outputs to compute (the other is None).
+    - `radars_first`: J_k² shaped (M, N) instead of (N, M): the kernel's own layout, which
+      XLA:CPU writes 2–3× faster than the transposed one (maps transpose on the host).
     - `custom`: True (default) differentiates by the hand-derived adjoint (two sweeps of the
       radar loop); False by plain autodiff (the reference). The custom adjoint is reverse mode
       only: `jax.jvp`/`jax.jacfwd` through it raise; `jax.grad`, `jax.vjp`, `jax.linearize`
@@ -646,14 +649,17 @@ def criteria_flat(
 
     **Returns:**
 
-    (J² (N,) rad², J_k² (N, M) rad²), +inf where degenerate or unseen, as `trace_flat` and
+    (J² (N,) rad², J_k² (N, M) or (M, N) rad²), +inf where degenerate or unseen, as `trace_flat` and
     `diagonal_flat`; gradients finite where the value is, zero from infinite points.
     """
     radars = kernel_radars(scene, cover)
     edges = _edges(cover, scene)
     want = (bool(trace), bool(diagonal))
     f = _criteria_custom if custom else _criteria_plain
-    return f(radars, x, y, edges, bool(in_view), want)
+    trace, rows = f(radars, x, y, edges, bool(in_view), want)
+    if radars_first or rows is None:
+        return trace, rows
+    return trace, rows.T
 
 
 def flatten_points(scene: Scene, points):

@@ -13,7 +13,7 @@ import numpy as np
 from ._biases import KINDS, kind_index
 from ._covariance import (
     Coverage,
-    diagonal_flat,
+    criteria_flat,
     horizon_range,
     radar_loop,
     scans_covariance,
@@ -167,7 +167,9 @@ def _tile_scene(scene: Scene, view):
 
 
 # One jitted function per output: XLA:CPU runs a single-output fusion several times faster than
-# one with two outputs, so J and J_k are separate calls (J costs a tenth of J_k).
+# one with two outputs, so J and J_k are separate calls, each of one sweep's sums (criteria_flat);
+# measured in one run, one call for both (trace and diagonal of criteria_flat) took 1.7× as long
+# as the two calls.
 # c0, r0 and the view are arrays (traced), width, rows Python ints and the sharding static: one
 # compile for all tiles.
 @eqx.filter_jit
@@ -179,7 +181,8 @@ def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view
 @eqx.filter_jit
 def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding):
     sub = _tile_scene(scene, view)
-    variances = diagonal_flat(sub, *_tile_points(xpad, ypad, c0, r0, width, rows, sharding), cover)
+    points = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
+    variances = criteria_flat(sub, *points, cover, trace=False)[1]
     return jnp.sqrt(variances).reshape(rows, width, sub.num_radars)
 
 

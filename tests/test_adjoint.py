@@ -1,0 +1,239 @@
+"""The closed form's hand-derived adjoint (criteria_flat under jax.custom_vjp) against plain
+autodiff of the same forward (custom=False) and against central differences: with respect to the
+points and every Scene field, with and without coverage, sharp and smooth, J in view and honest,
+near radars and at infinite points; jit and vmap; the loop over more than 32 radars; float32."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import azacc
+from azacc._covariance import Coverage, criteria_flat
+
+from .helpers import assert_gradient_matches, random_points, random_scene
+
+# (cover, scene has range limits): no coverage; sharp edges; smooth edges; smooth with a horizon
+# (altitude: the antenna heights enter).
+COVERS = {
+    "none": (None, False),
+    "sharp": (Coverage(None, 0.0), True),
+    "smooth": (Coverage(None, 25.0), True),
+    "horizon": (Coverage(9.0, 15.0), True),
+}
+WANTS = {"J": (True, False), "J_k": (False, True), "both": (True, True)}
+
+
+def _scene(rng, m, limits: bool):
+    scene = random_scene(rng, m)
+    if not limits:
+        return scene
+    return scene.replace(
+        max_range=rng.uniform(350, 700, m), min_range=rng.uniform(2, 15, m), height=rng.uniform(0.01, 0.05, m)
+    )
+
+
+def _points(rng, scene, count):
+    """Random points, plus: 50 m from radar 0 (near a radar), on radar 1 (+inf), one far away
+    (+inf: collinear), and points straddling radar 0's edges (smooth coverage)."""
+    pos = np.asarray(scene.positions)
+    special = [pos[0] + [0.03, 0.04], pos[1], [1e200, 3e199]]
+    hi, lo = float(scene.max_range[0]), float(scene.min_range[0])
+    for r in (hi - 20, hi, hi + 30, lo + 1, lo - 1):
+        if np.isfinite(r) and r > 0:
+            special.append(pos[0] + r * np.array([0.6, 0.8]))
+    return np.concatenate([random_points(rng, scene, count), np.array(special)])
+
+
+def _loss(want, wt, wd):
+    """A scalar of the criteria that every output feeds, infinite values left out."""
+
+    def loss(trace, diagonal):
+        total = 0.0
+        if want[0]:
+            total = total + jnp.sum(jnp.where(jnp.isfinite(trace), jnp.sqrt(trace) * wt, 0))
+        if want[1]:
+            total = total + jnp.sum(jnp.where(jnp.isfinite(diagonal), jnp.sqrt(diagonal) * wd, 0))
+        return total
+
+    return loss
+
+
+def _objective(cover, in_view, want, wt, wd, custom):
+    loss = _loss(want, wt, wd)
+
+    def f(scene, x, y):
+        trace, diagonal = criteria_flat(
+            scene, x, y, cover, in_view, trace=want[0], diagonal=want[1], custom=custom
+        )
+        return loss(trace, diagonal)
+
+    return f
+
+
+def _assert_trees_close(a, b, rtol=1e-9, gradients=True):
+    for u, v in zip(jax.tree.leaves(a), jax.tree.leaves(b)):
+        u, v = np.asarray(u), np.asarray(v)
+        if gradients:
+            assert np.all(np.isfinite(u)), "the custom adjoint gave a non-finite gradient"
+        finite = np.isfinite(v)
+        scale = np.max(np.abs(v[finite])) if finite.any() else 0.0
+        np.testing.assert_allclose(u, v, rtol=rtol, atol=rtol * scale)
+
+
+@pytest.mark.parametrize("cover_name", list(COVERS))
+@pytest.mark.parametrize("in_view", [False, True])
+@pytest.mark.parametrize("want_name", list(WANTS))
+def test_custom_adjoint_equals_plain_autodiff(cover_name, in_view, want_name):
+    rng = np.random.default_rng(hash((cover_name, in_view, want_name)) % 2**32)
+    cover, limits = COVERS[cover_name]
+    want = WANTS[want_name]
+    scene = _scene(rng, 5, limits)
+    if limits and not in_view:  # reach wide enough that the honest J is finite at most points
+        scene = scene.replace(max_range=np.asarray(scene.max_range) + 600)
+    points = _points(rng, scene, 40)
+    x, y = jnp.asarray(points[:, 0]), jnp.asarray(points[:, 1])
+    wt = jnp.asarray(rng.uniform(0.5, 1.5, len(points)))
+    wd = jnp.asarray(rng.uniform(0.5, 1.5, (len(points), 5)))
+    values = [criteria_flat(scene, x, y, cover, in_view, custom=c) for c in (True, False)]
+    _assert_trees_close(values[0], values[1], rtol=1e-14, gradients=False)
+    trace, diagonal = (np.asarray(v) for v in values[0])
+    assert np.isposinf(trace[42]) and np.all(np.isposinf(diagonal[42]))  # far away: collinear
+    if not (cover_name == "sharp" and in_view):  # (inside its min_range radar 1 does not count)
+        assert np.isposinf(trace[41])  # on radar 1
+    assert np.isfinite(trace).sum() >= 30  # the gradients compared are real ones
+    grads = [
+        jax.grad(_objective(cover, in_view, want, wt, wd, c), argnums=(0, 1, 2))(scene, x, y)
+        for c in (True, False)
+    ]
+    _assert_trees_close(grads[0], grads[1])
+    d_scene, gx, gy = grads[0]
+    dead = np.isposinf(trace) & np.all(np.isposinf(diagonal), -1)
+    assert dead[42] and np.all(np.asarray(gx)[dead] == 0) and np.all(np.asarray(gy)[dead] == 0)
+    assert np.any(np.asarray(d_scene.sigma_azimuth) != 0) and np.any(np.asarray(d_scene.positions) != 0)
+    if cover_name == "smooth":
+        assert np.any(np.asarray(d_scene.max_range) != 0)  # cotangents reach the edges
+    if cover_name == "horizon":  # the horizon (< max_range here) is the edge: the heights move it
+        assert np.any(np.asarray(d_scene.height) != 0)
+
+
+@pytest.mark.parametrize("cover_name", ["none", "smooth"])
+@pytest.mark.parametrize(
+    "field", ["positions", "sigma_range", "sigma_azimuth", "n", "max_range", "min_range"]
+)
+def test_custom_adjoint_matches_central_differences(cover_name, field):
+    if cover_name == "none" and field in ("max_range", "min_range"):
+        pytest.skip("no coverage: the range limits are not read")
+    rng = np.random.default_rng(7)
+    cover, limits = COVERS[cover_name]
+    scene = _scene(rng, 4, limits)
+    points = random_points(rng, scene, 25)
+    x, y = jnp.asarray(points[:, 0]), jnp.asarray(points[:, 1])
+    wt, wd = jnp.ones(len(points)), jnp.ones((len(points), 4))
+    f = _objective(cover, False, (True, True), wt, wd, True)
+    base = float(f(scene, x, y))
+    assert np.isfinite(base) and base > 0
+
+    def of_field(value):
+        return f(scene.replace(**{field: value}), x, y)
+
+    value = np.asarray(getattr(scene, field))
+    grad = jax.grad(lambda v: of_field(v))(jnp.asarray(value))
+    assert np.any(np.asarray(grad) != 0)
+    assert_gradient_matches(grad, lambda v: float(of_field(jnp.asarray(v))), value, rtol=1e-5)
+
+
+def test_custom_adjoint_matches_central_differences_in_the_points():
+    rng = np.random.default_rng(8)
+    cover, limits = COVERS["smooth"]
+    scene = _scene(rng, 4, limits)
+    points = random_points(rng, scene, 6)
+    wt, wd = jnp.ones(6), jnp.ones((6, 4))
+    f = _objective(cover, True, (True, True), wt, wd, True)
+
+    def of_points(p):
+        p = jnp.asarray(p)
+        return f(scene, p[:, 0], p[:, 1])
+
+    grad = jax.grad(of_points)(jnp.asarray(points))
+    assert_gradient_matches(grad, lambda p: float(of_points(p)), points, rtol=1e-5)
+
+
+def test_more_radars_than_the_unrolled_loop():
+    rng = np.random.default_rng(9)
+    m = 34  # the loops become fori_loops (_UNROLL_MAX = 32)
+    scene = _scene(rng, m, True).replace(max_range=np.full(m, 400.0))
+    points = random_points(rng, scene, 60)
+    x, y = jnp.asarray(points[:, 0]), jnp.asarray(points[:, 1])
+    wt, wd = jnp.ones(60), jnp.ones((60, m))
+    for cover in (None, Coverage(None, 0.0), Coverage(None, 20.0)):
+        f = [_objective(cover, True, (True, True), wt, wd, c) for c in (True, False)]
+        grads = [jax.grad(g, argnums=(0, 1, 2))(scene, x, y) for g in f]
+        _assert_trees_close(grads[0], grads[1])
+
+
+def test_public_J_gradient_uses_the_adjoint_and_agrees_with_plain(rng):
+    scene = _scene(rng, 5, True)
+    region = random_points(rng, scene, 30)
+
+    def mean_j(s, custom):
+        x, y = jnp.asarray(region[:, 0]), jnp.asarray(region[:, 1])
+        from azacc._covariance import trace_flat
+
+        t = trace_flat(s, x, y, Coverage(None, 20.0), True, custom=custom)
+        return jnp.mean(jnp.sqrt(t))
+
+    public = jax.grad(lambda s: jnp.mean(azacc.J(s, region, transition=20.0, in_view=True)))(scene)
+    plain = jax.grad(lambda s: mean_j(s, False))(scene)
+    _assert_trees_close(public, plain)
+
+
+def test_jit_and_vmap_agree_with_plain_calls(rng):
+    cover = Coverage(None, 20.0)
+    scene = _scene(rng, 4, True)
+    points = random_points(rng, scene, 20)
+    x, y = jnp.asarray(points[:, 0]), jnp.asarray(points[:, 1])
+    f = _objective(cover, False, (True, True), jnp.ones(20), jnp.ones((20, 4)), True)
+    grad = jax.grad(f)
+    plain = grad(scene, x, y)
+    _assert_trees_close(jax.jit(grad)(scene, x, y), plain, rtol=1e-12)
+    shifts = jnp.asarray(rng.uniform(-20, 20, (3, 4, 2)))
+    scenes = jax.vmap(lambda d: scene.replace(positions=scene.positions + d))(shifts)
+    batched = jax.vmap(grad, in_axes=(0, None, None))(scenes, x, y)
+    for i in range(3):
+        one = grad(scene.replace(positions=scene.positions + shifts[i]), x, y)
+        _assert_trees_close(jax.tree.map(lambda a, i=i: a[i], batched), one, rtol=1e-12)
+
+
+def test_forward_mode_needs_the_plain_path(rng):
+    scene = random_scene(rng, 3)
+    x, y = jnp.asarray([10.0, 50.0]), jnp.asarray([20.0, -40.0])
+
+    def trace(px, custom):
+        return criteria_flat(scene, px, y, diagonal=False, custom=custom)[0]
+
+    with pytest.raises(TypeError, match="forward-mode"):
+        jax.jvp(lambda px: trace(px, True), (x,), (jnp.ones(2),))
+    _, tangent = jax.jvp(lambda px: trace(px, False), (x,), (jnp.ones(2),))
+    reverse = jax.grad(lambda px: jnp.sum(trace(px, True)))(x)
+    np.testing.assert_allclose(tangent, reverse, rtol=1e-12)  # diagonal Jacobian: same numbers
+
+
+def test_float32_adjoint_within_its_tolerance(rng):
+    """float32 against float64: the gradient of J carries the rounding of K⁻¹, about κ ε₃₂ with
+    κ = (tr K)² / det K ≲ 10² for these geometries (points ≥ 5 km from the radars), so 10³ ε₃₂
+    ≈ 1.2e-4 of the gradient's scale bounds it with room for the sums over 30 points."""
+    cover = Coverage(None, 20.0)
+    scene = _scene(rng, 4, True)
+    points = random_points(rng, scene, 30)
+    s32 = jax.tree.map(lambda a: a.astype(jnp.float32) if hasattr(a, "astype") else a, scene)
+    out = []
+    for s, dtype in ((scene, jnp.float64), (s32, jnp.float32)):
+        x, y = jnp.asarray(points[:, 0], dtype), jnp.asarray(points[:, 1], dtype)
+        f = _objective(cover, True, (True, True), jnp.ones(30, dtype), jnp.ones((30, 4), dtype), True)
+        out.append(jax.grad(f)(s, x, y))
+    tol = 1e3 * float(np.finfo(np.float32).eps)
+    for a, b in zip(jax.tree.leaves(out[1]), jax.tree.leaves(out[0])):
+        assert a.dtype == jnp.float32
+        b = np.asarray(b)
+        np.testing.assert_allclose(np.asarray(a, np.float64), b, rtol=tol, atol=tol * np.max(np.abs(b)))

@@ -115,6 +115,7 @@ nav:
           - Grids and maps: api/grids.md
           - Design: api/design.md
           - Simulation and estimation: api/estimation.md
+          - Campaigns: api/campaign.md
           - Registration model: api/registration.md
           - Scenarios and geodesy: api/scenarios.md
           - I/O and interop: api/io.md

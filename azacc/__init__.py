@@ -69,6 +69,18 @@ _EXPORTS = {
     "validate": "._validate",
     "Validation": "._validate",
     "ZoneResult": "._design",
+    "optimise_zones": "._campaign",
+    "ZonesResult": "._campaign",
+    "plan_flight": "._flight",
+    "FlightPlan": "._flight",
+    "leg_information": "._routes",
+    "path_information": "._routes",
+    "traffic_information": "._traffic",
+    "TrafficInformation": "._traffic",
+    "time_to_target": "._traffic",
+    "TrafficForecast": "._traffic",
+    "routes_from_plots": "._traffic",
+    "write_scenario": "._scenario",
 }
 
 __all__ = sorted(_EXPORTS)
@@ -93,6 +105,8 @@ if TYPE_CHECKING:
     from . import scenarios as scenarios
     from ._biases import KINDS as KINDS
     from ._biases import BiasKind as BiasKind
+    from ._campaign import ZonesResult as ZonesResult
+    from ._campaign import optimise_zones as optimise_zones
     from ._covariance import bias_covariance_scans as bias_covariance_scans
     from ._covariance import bias_covariance_schedule as bias_covariance_schedule
     from ._covariance import horizon_range as horizon_range
@@ -109,6 +123,8 @@ if TYPE_CHECKING:
     from ._earth import slant_range as slant_range
     from ._estimate import BiasEstimate as BiasEstimate
     from ._estimate import estimate_biases as estimate_biases
+    from ._flight import FlightPlan as FlightPlan
+    from ._flight import plan_flight as plan_flight
     from ._geodesy import TangentPlane as TangentPlane
     from ._grid import GridMap as GridMap
     from ._grid import evaluate_grid as evaluate_grid
@@ -121,10 +137,13 @@ if TYPE_CHECKING:
     from ._plots import PlotFileError as PlotFileError
     from ._plots import Plots as Plots
     from ._plots import read_plots as read_plots
+    from ._routes import leg_information as leg_information
+    from ._routes import path_information as path_information
     from ._scenario import Scenario as Scenario
     from ._scenario import ScenarioError as ScenarioError
     from ._scenario import load_scenario as load_scenario
     from ._scenario import read_scenario as read_scenario
+    from ._scenario import write_scenario as write_scenario
     from ._scene import PlausibilityWarning as PlausibilityWarning
     from ._scene import Scene as Scene
     from ._segment import SegmentEstimate as SegmentEstimate
@@ -142,6 +161,11 @@ if TYPE_CHECKING:
     from ._sweep import stack_scenes as stack_scenes
     from ._sweep import sweep as sweep
     from ._tracks import Track as Track
+    from ._traffic import TrafficForecast as TrafficForecast
+    from ._traffic import TrafficInformation as TrafficInformation
+    from ._traffic import routes_from_plots as routes_from_plots
+    from ._traffic import time_to_target as time_to_target
+    from ._traffic import traffic_information as traffic_information
     from ._units import from_rad as from_rad
     from ._units import to_rad as to_rad
     from ._validate import Validation as Validation

@@ -21,7 +21,9 @@ __all__ = [
     "plot_convergence",
     "plot_design",
     "plot_difference",
+    "plot_flight",
     "plot_map",
+    "plot_traffic",
     "plot_zones",
 ]
 

@@ -134,7 +134,17 @@ def _traced_index(k: int | None):
 
 
 def visible_counts(scene: Scene, points, altitude=None) -> np.ndarray:
-    """How many radars see each of `points` (..., 2) km with sharp coverage (all without any)."""
+    """How many radars see each point, with sharp coverage.
+
+    **Arguments:**
+
+    - `scene`: the radars; `points`: (..., 2) km.
+    - `altitude`: the target's altitude, km, for the radar horizon; None for no horizon limit.
+
+    **Returns:**
+
+    Integer counts, shape `points.shape[:-1]`: M everywhere for a scene without coverage.
+    """
     points = np.asarray(points, dtype=np.float64)
     cover = Coverage(altitude, 0.0)
     pos = np.asarray(scene.positions, dtype=np.float64)

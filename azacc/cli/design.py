@@ -1,7 +1,8 @@
-"""`azacc optimise zone|sites` and `azacc sensitivities`: the design commands."""
+"""`azacc optimise zone|zones|sites` and `azacc sensitivities`: the design commands."""
 
 import numpy as np
 
+from . import zones
 from .common import (
     CRITERIA_HELP,
     CLIError,
@@ -37,13 +38,13 @@ def add_parser(sub) -> None:
         description="Gradient-based design with many starts (BFGS, optimistix).",
     )
     osub = opt.add_subparsers(dest="target", metavar="TARGET")
-    # Targets of `azacc optimise`, one parser each; `optimise zones` (cli/zones.py) hooks in here
-    # with zones.add_parser(osub), and in TARGETS (run_optimise) with zones.run.
+    # Targets of `azacc optimise`, one parser each; `optimise zones` lives in cli/zones.py.
     zone = osub.add_parser(
         "zone",
         help="the point of a box where J (or J_k) is smallest",
         description="Find where J, or one radar's J_k, is smallest inside a box.",
     )
+    zones.add_parser(osub)
     sites = osub.add_parser(
         "sites",
         help="move radars so that J over a region is smallest",
@@ -511,7 +512,7 @@ def run_sensitivities(args) -> int:
 
 
 def run_optimise(args) -> int:
-    targets = {"zone": run_zone, "sites": run_sites}  # optimise zones hooks in here: "zones": zones.run
+    targets = {"zone": run_zone, "zones": zones.run, "sites": run_sites}
     if args.target is None:
         raise CLIError(f"say what to optimise: {', '.join(f'azacc optimise {t}' for t in targets)}")
     return targets[args.target](args)

@@ -381,17 +381,34 @@ def _criteria_custom(radars: KernelRadars, x, y, edges, in_view, want):
 
 
 def _criteria_fwd(radars, x, y, edges, in_view, want):
+    # symbolic_zeros: each input says whether it is perturbed, so the reverse pass reduces only
+    # what is asked for (moving two sites needs no reduction for σ's or edges, nor the points').
+    need = tuple(() if leaf.perturbed else None for leaf in radars)
+    need = (need[0], need[0], *need[1:], () if x.perturbed or y.perturbed else None)
+    radars = KernelRadars(*(leaf.value for leaf in radars))
+    x, y = x.value, y.value
     want_t, want_d = want
     sums = _sums(radars, x, y, edges, in_view, with_g=want_t)
     trace = _trace_value(sums) if want_t else None
     diagonal = _diagonal_value(radars, x, y, sums, edges) if want_d else None
-    return (trace, diagonal), (radars, x, y, sums, diagonal)
+    return (trace, diagonal), (radars, x, y, sums, diagonal, need)
+
+
+def _needs(residuals, cotangents, want):
+    """(columns of the per-radar reductions wanted, points' gradient wanted, want) for a reverse
+    pass: `want` narrowed to the outputs whose cotangent is not symbolically zero."""
+    need = residuals[-1]
+    cols = {j for j in range(6) if need[j] is not None}
+    live = tuple(
+        w and not isinstance(ct, jax.custom_derivatives.SymbolicZero) for w, ct in zip(want, cotangents)
+    )
+    return cols, need[6] is not None, live
 
 
 def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
-    radars, x, y, sums, diagonal = residuals
+    cols, need_xy, (want_t, want_d) = _needs(residuals, cotangents, want)
+    radars, x, y, sums, diagonal, _ = residuals
     ct_t, ct_d = cotangents
-    want_t, want_d = want
     m = radars.positions.shape[0]
     kxx, kxy, kyy, gxx, gxy, gyy, _, at_j, at_d = sums
     zero = jnp.zeros_like(x)
@@ -487,18 +504,20 @@ def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
     ey_rows.append(ey)
     add(out)
     ex, ey = sum(ex_rows), sum(ey_rows)
-    per_radar = [-jnp.sum(ex, -1), -jnp.sum(ey, -1)]
-    per_radar += [jnp.sum(rows[j], -1) if j in rows else jnp.zeros(m, x.dtype) for j in range(2, 6)]
-    limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
-    gx = jnp.where(jnp.abs(x) <= limit, jnp.sum(ex, 0), 0)  # the clip of far points passes no gradient
-    gy = jnp.where(jnp.abs(y) <= limit, jnp.sum(ey, 0), 0)
+    rows[0], rows[1] = -ex, -ey
+    per_radar = [jnp.sum(rows[j], -1) if j in rows and j in cols else jnp.zeros(m, x.dtype) for j in range(6)]
+    gx = gy = zero
+    if need_xy:
+        limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
+        gx = jnp.where(jnp.abs(x) <= limit, jnp.sum(ex, 0), 0)  # the clip of far points passes no gradient
+        gy = jnp.where(jnp.abs(y) <= limit, jnp.sum(ey, 0), 0)
     return KernelRadars(jnp.stack(per_radar[:2], -1), *per_radar[2:]), gx, gy
 
 
 def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
-    radars, x, y, sums, diagonal = residuals
+    cols, need_xy, (want_t, want_d) = _needs(residuals, cotangents, want)
+    radars, x, y, sums, diagonal, _ = residuals
     ct_t, ct_d = cotangents
-    want_t, want_d = want
     m = radars.positions.shape[0]
     kxx, kxy, kyy, gxx, gxy, gyy, _, at_j, at_d = sums
     zero = jnp.zeros_like(x)
@@ -519,9 +538,11 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
     def reduce(per_radar, k, rows):
         """Add radar k's reductions over the points: `rows` maps a column of per_radar to a
         per-point array (the columns not named get nothing)."""
-        cols = sorted(rows)
-        sums = jnp.sum(jnp.stack([rows[j] for j in cols]), axis=-1)
-        return per_radar.at[k, jnp.array(cols)].add(sums)
+        named = sorted(j for j in rows if j in cols)
+        if not named:
+            return per_radar
+        sums = jnp.sum(jnp.stack([rows[j] for j in named]), axis=-1)
+        return per_radar.at[k, jnp.array(named)].add(sums)
 
     if want_d:
         # Sweep 1: J_k² = floor_k / v_k + q_k / det K: its own terms, and its share of K's adjoint.
@@ -557,7 +578,9 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
                     ex, ey = ex + radial * dx, ey + radial * dy
                     rows[4], rows[5] = dlog * dlo, dlog * dhi
             rows[0], rows[1] = -ex, -ey
-            return axx, axy, ayy, gx + ex, gy + ey, reduce(per_radar, k, rows)
+            if need_xy:
+                gx, gy = gx + ex, gy + ey
+            return axx, axy, ayy, gx, gy, reduce(per_radar, k, rows)
 
         axx, axy, ayy, gx, gy, per_radar = _loop(m, body1, (axx, axy, ayy, gx, gy, per_radar))
         del singular_d
@@ -600,7 +623,9 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
             ex, ey = ex + radial * dx, ey + radial * dy
             rows[4], rows[5] = dlog * dlo, dlog * dhi
         rows[0], rows[1] = -ex, -ey
-        return gx + ex, gy + ey, reduce(per_radar, k, rows)
+        if need_xy:
+            gx, gy = gx + ex, gy + ey
+        return gx, gy, reduce(per_radar, k, rows)
 
     gx, gy, per_radar = _loop(m, body2, (gx, gy, per_radar))
     limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
@@ -618,7 +643,7 @@ def _criteria_bwd(edges, in_view, want, residuals, cotangents):
     return bwd(edges, in_view, want, residuals, cotangents)
 
 
-_criteria_custom.defvjp(_criteria_fwd, _criteria_bwd)
+_criteria_custom.defvjp(_criteria_fwd, _criteria_bwd, symbolic_zeros=True)
 
 
 def criteria_flat(

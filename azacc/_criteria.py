@@ -60,6 +60,10 @@ def J(
     J, shape `points.shape[:-1]`, rad (the kind's unit). +inf at degenerate points (on a radar,
     all radars collinear with the point), where fewer than two radars see it, and, unless
     `in_view`, where any radar does not see it.
+
+    Differentiable by `jax.grad` in the scene and the points: the closed form (azimuth biases, no
+    reference) through a hand-derived adjoint that costs a few forward passes
+    (`criteria_flat`); it is reverse mode only, so `jax.jvp`/`jax.jacfwd` of J raise there.
     """
     general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
     if general is not None:
@@ -103,6 +107,7 @@ def J_k(
     J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k² without coverage. +inf at
     degenerate points, and where radar k does not see the point. `altitude`, `transition`,
     `biases`, `kind`, `velocity`, `reference`: as `J` (J_k of one kind, in its library unit).
+    Derivatives as for `J` (reverse mode only on the closed form).
     """
     general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
     if general is not None:

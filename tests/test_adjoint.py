@@ -117,13 +117,15 @@ def test_custom_adjoint_equals_plain_autodiff(cover_name, in_view, want_name):
         assert np.any(np.asarray(d_scene.height) != 0)
 
 
-@pytest.mark.parametrize("cover_name", ["none", "smooth"])
+_FIELDS = ["positions", "sigma_range", "sigma_azimuth", "n"]
+
+
+# One field perturbed at a time: the reverse pass then reduces only that field's columns.
 @pytest.mark.parametrize(
-    "field", ["positions", "sigma_range", "sigma_azimuth", "n", "max_range", "min_range"]
+    "cover_name, field",
+    [("none", f) for f in _FIELDS] + [("smooth", f) for f in _FIELDS + ["max_range", "min_range"]],
 )
 def test_custom_adjoint_matches_central_differences(cover_name, field):
-    if cover_name == "none" and field in ("max_range", "min_range"):
-        pytest.skip("no coverage: the range limits are not read")
     rng = np.random.default_rng(7)
     cover, limits = COVERS[cover_name]
     scene = _scene(rng, 4, limits)

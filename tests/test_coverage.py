@@ -163,6 +163,8 @@ def test_cli_flight_level(tmp_path, capsys):
                 "west_siberia",
                 "--flight-level",
                 "100",
+                "--criterion",
+                "J_view",  # at FL100 no point is seen by all radars: J over the radars in view
                 "--step",
                 "10",
                 "--out",

@@ -21,6 +21,10 @@ optimiser therefore works on a finite, smooth surrogate, on smooth visibility ed
 - v_zk is radar k's smooth visibility at zone z: a radar that no zone sees costs about
   log(η / v), which falls linearly as the nearest zone approaches its coverage (with coverage only).
 
+The smooth edges are centred `EDGE_INSET` widths inside the sharp ones (`inset_coverage`), so
+that the optimiser cannot lean on a radar's half-visibility just outside its coverage; a second
+stage continues every start on edges `REFINE` times sharper, for zones that belong near an edge.
+
 A criterion restricted to one kind or one radar would otherwise be blind to a degeneracy
 elsewhere, which makes the exact value +inf all the same. Values are always reported exactly:
 sharp coverage, no regularisation, +inf where the set is not identifiable; the reported start
@@ -53,6 +57,8 @@ REGULARISATION = 1e-10
 BARRIER = 1e-6
 # Candidate start sets screened per start (`optimise_zones`).
 SCREENED = 8
+# With coverage, the second stage's edges are this many times sharper than the first's.
+REFINE = 8.0
 # The optimiser's smooth visibility edges lie this many transition widths inside the sharp ones.
 EDGE_INSET = 4.0
 
@@ -96,9 +102,13 @@ class ZonesResult:
     - `success`: the best start converged and its exact value is finite; `steps`: its steps.
     - `zones_per_start` (starts, count, 2) km, `values` (exact), `successes`, `steps_per_start`,
       `reasons` ("converged", or why the start failed): the same for every start.
-    - `history`: (steps + 1, starts) exp of the optimiser's surrogate after each step: the
+    - `history`: (rows, starts) exp of the optimiser's surrogate after each step: the
       regularised, smooth-coverage criterion times the barriers' factors (module docstring), in
-      the kind's library unit; close to the criterion at an identifiable campaign.
+      the kind's library unit, close to the criterion at an identifiable campaign; with coverage
+      the two stages' histories (`max_steps` + 1 rows at most each) one after the other; +inf
+      where the surrogate exceeds the float range (zones far from a radar's sharp edge).
+    - `steps_per_start`: steps of both stages; each start reports the stage with the better exact
+      value (its zones, value, success and reason).
     - `best_start`: the index of the reported start; `seconds`: wall time.
     """
 
@@ -337,7 +347,9 @@ def optimise_zones(
     - `max_steps`: BFGS steps per start.
     - `altitude`: target altitude, km, for the radar horizon (None: no horizon limit).
     - `transition`: width of the smooth visibility edges the optimiser works on, km (default
-      `DEFAULT_TRANSITION_KM` with coverage, else 0); values are reported with sharp coverage.
+      `DEFAULT_TRANSITION_KM` with coverage, else 0), centred `EDGE_INSET` widths inside the
+      sharp edges; with coverage a second stage continues every start on edges `REFINE` times
+      sharper. Values are reported with sharp coverage.
     - `progress`: called as `progress(steps, max_steps, best_log_surrogate)`.
     - `devices`: split the starts over these devices (default: `jax.local_devices()`).
 
@@ -377,29 +389,35 @@ def optimise_zones(
         raise ValueError(f"altitude must be a finite height ≥ 0 km; got {altitude}")
     eps = float(jnp.finfo(dtype).eps)
     covered = scene.coverage or altitude is not None
-    if covered and transition > 0:
-        smooth_scene, cover = (
-            inset_coverage(scene, altitude, EDGE_INSET * transition),
-            Coverage(None, float(transition)),
-        )
-    else:
-        smooth_scene, cover = scene, Coverage(altitude, float(transition))
-    problem = _ZonesProblem(
-        scene=scene,
-        smooth_scene=smooth_scene,
-        bounds=jnp.asarray(b, dtype),
-        weights=jnp.asarray(w, dtype),
-        velocity=velocity,
-        reference=reference,
-        regularisation=max(REGULARISATION, 1024 * eps),
-        kinds=kinds,
-        kind=kind,
-        worst=worst,
-        radar=k,
-        p=DEFAULT_P,
-        cover=cover,
-        report_cover=Coverage(altitude, 0.0),
+    # With coverage, a second stage on edges `REFINE` times sharper (and nearer the sharp ones)
+    # recovers what the first stage's inset edges cost zones that belong near a coverage edge.
+    widths = (
+        [float(transition), float(transition) / REFINE] if covered and transition > 0 else [float(transition)]
     )
+
+    def stage_problem(width):
+        if covered and width > 0:
+            smooth_scene, cover = inset_coverage(scene, altitude, EDGE_INSET * width), Coverage(None, width)
+        else:
+            smooth_scene, cover = scene, Coverage(altitude, width)
+        return _ZonesProblem(
+            scene=scene,
+            smooth_scene=smooth_scene,
+            bounds=jnp.asarray(b, dtype),
+            weights=jnp.asarray(w, dtype),
+            velocity=velocity,
+            reference=reference,
+            regularisation=max(REGULARISATION, 1024 * eps),
+            kinds=kinds,
+            kind=kind,
+            worst=worst,
+            radar=k,
+            p=DEFAULT_P,
+            cover=cover,
+            report_cover=Coverage(altitude, 0.0),
+        )
+
+    problem = stage_problem(widths[0])
     if initial_zones is None:
         # Start from the best of 8× as many candidate sets by the surrogate: from a set far from
         # identifiable the surrogate is flat until a zone nears the coverage that would cure it.
@@ -418,23 +436,41 @@ def optimise_zones(
         lo, hi = b[[0, 2]], b[[1, 3]]
         if not ((x0 >= lo) & (x0 <= hi)).all():
             raise ValueError(f"initial_zones must lie in the bounds {tuple(b.tolist())} km")
-    x0 = jnp.asarray(x0, dtype)
-    solved = multistart_minimise(
-        _zones_fn,
-        box_to_unconstrained(x0, problem.bounds),
-        problem,
-        max_steps=max_steps,
-        progress=progress,
-        devices=devices,
-    )
-    zones = unconstrained_to_box(solved.y, problem.bounds)
-    cov, values = _exact(zones, problem)
-    zones, cov, values = np.asarray(zones), np.asarray(cov), np.asarray(values)
+    u = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
+    histories, zones, cov, values, surrogate = [], None, None, None, None
+    successes = steps = reasons = None
+    for stage, width in enumerate(widths):
+        problem = stage_problem(width) if stage else problem
+        solved = multistart_minimise(
+            _zones_fn, u, problem, max_steps=max_steps, progress=progress, devices=devices
+        )
+        u = jnp.asarray(solved.y)
+        stage_zones = unconstrained_to_box(u, problem.bounds)
+        stage_cov, stage_values = (np.asarray(a) for a in _exact(stage_zones, problem))
+        stage_zones = np.asarray(stage_zones)
+        with np.errstate(over="ignore"):  # a surrogate beyond the float range is +inf there
+            histories.append(np.exp(np.asarray(solved.history)))
+        if stage == 0:
+            zones, cov, values, surrogate = stage_zones, stage_cov, stage_values, np.asarray(solved.value)
+            successes, steps, reasons = (
+                np.asarray(solved.success),
+                np.asarray(solved.steps),
+                list(solved.reasons),
+            )
+            continue
+        # Per start, the stage with the better exact value (the sharper one on a tie).
+        better = stage_values <= values
+        zones = np.where(better[:, None, None], stage_zones, zones)
+        cov = np.where(better[:, None, None], stage_cov, cov)
+        values = np.where(better, stage_values, values)
+        surrogate = np.where(better, np.asarray(solved.value), surrogate)
+        successes = np.where(better, np.asarray(solved.success), successes)
+        steps = steps + np.asarray(solved.steps)
+        reasons = [r if b else old for r, b, old in zip(solved.reasons, better, reasons)]
     finite = np.isfinite(values)
     if finite.any():
         best = int(np.argmin(np.where(finite, values, np.inf)))
     else:  # nothing identifiable: the start nearest to it by the surrogate
-        surrogate = np.asarray(solved.value)
         best = int(np.argmin(np.where(np.isfinite(surrogate), surrogate, np.inf)))
     return ZonesResult(
         zones=zones[best],
@@ -446,16 +482,16 @@ def optimise_zones(
         radar=k,
         weights=w,
         seen=zones_seen(scene, zones[best], altitude),
-        success=bool(solved.success[best]) and bool(finite[best]),
-        steps=int(solved.steps[best]),
+        success=bool(successes[best]) and bool(finite[best]),
+        steps=int(steps[best]),
         zones_per_start=zones,
         values=values,
-        successes=np.asarray(solved.success),
-        steps_per_start=np.asarray(solved.steps),
-        history=np.exp(solved.history),
+        successes=successes,
+        steps_per_start=steps,
+        history=np.concatenate(histories),
         best_start=best,
         seconds=time.perf_counter() - started,
-        reasons=solved.reasons,
+        reasons=tuple(reasons),
     )
 
 

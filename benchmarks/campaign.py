@@ -12,9 +12,23 @@ Rows:
 - azacc.optimise_zones (BFGS from `starts` screened Halton sets under vmap): compile time
   (first call) and time to solution (median of `--repeats` later calls);
 - exhaustive search over every set of three distinct nodes of grids of growing size (the nodes'
-  informations computed once, every triple's pooled covariance in jit-compiled batches of
-  up to 2¹⁸; the box's edges are grid lines; "time" without compilation, "first call" with it); the "excess" column is the distance above the optimiser's value, relative to it. Matched
-  accuracy is the first grid within 0.1 % of the optimiser's value; the cost grows as nodes³.
+  informations computed once, every triple's pooled covariance in jit-compiled batches of up to
+  2¹⁸; the box's edges are grid lines; "time" without compilation, "first call" with it).
+
+The "excess" column is the distance above the best value, relative to it. The optimiser
+converges to about 1e-7; exhaustive search needs the 17 × 25 grid (20 km) for 0.01 %, and its
+cost grows as nodes³ (a 10 km grid: 56× the triples).
+
+Typical output (2-core x86_64 shared with other jobs, CPU, float64; see benchmarks/README.md):
+
+| method | triples | first call s | time s | J, deg | excess vs best |
+|---|---|---|---|---|---|
+| optimise_zones, 4 starts | - | 27.83 | 0.04 | 0.017033 | +0.000 % |
+| optimise_zones, 16 starts | - | 9.02 | 0.03 | 0.017033 | +0.000 % |
+| exhaustive 5 × 7 grid | 6,545 | 9.04 | 0.05 | 0.017039 | +0.037 % |
+| exhaustive 9 × 13 grid | 260,130 | 15.62 | 2.02 | 0.017039 | +0.037 % |
+| exhaustive 13 × 19 grid | 2,481,115 | 30.87 | 24.24 | 0.017036 | +0.022 % |
+| exhaustive 17 × 25 grid | 12,614,424 | 109.59 | 96.29 | 0.017034 | +0.009 % |
 """
 
 import argparse

@@ -53,9 +53,9 @@ def plain_zone_information(scene, point, kinds, altitude=None, weight=1.0):
 
 
 def plain_criterion(scene, zones, kinds, kind=None, worst=False, radar=None, altitude=None, weights=None):
-    """The criterion of the pooled covariance, from `plain_zone_information`: +inf when a radar
-    sees no zone or the pooled information is singular (its smallest eigenvalue, scaled by the
-    diagonal, at rounding level)."""
+    """(criterion, condition number) of the pooled covariance, from `plain_zone_information`: +inf
+    when a radar sees no zone or the pooled information is singular (its smallest eigenvalue,
+    scaled by the diagonal, at rounding level)."""
     m, q = scene.num_radars, len(kinds)
     weights = np.ones(len(zones)) if weights is None else np.asarray(weights, float)
     total, seen = np.zeros((q * m, q * m)), np.zeros(m, bool)
@@ -63,16 +63,27 @@ def plain_criterion(scene, zones, kinds, kind=None, worst=False, radar=None, alt
         info, s = plain_zone_information(scene, z, kinds, altitude, w)
         total, seen = total + info, seen | s
     if not seen.all():
-        return math.inf
+        return math.inf, 1.0
     d = 1 / np.sqrt(np.diag(total))
-    if np.linalg.eigvalsh(total * d[:, None] * d[None, :]).min() < 1e-10:
-        return math.inf
+    eigenvalues = np.linalg.eigvalsh(total * d[:, None] * d[None, :])
+    if eigenvalues.min() < 1e-10:
+        return math.inf, 1.0
     variances = np.diag(np.linalg.inv(total))
     j = kinds.index(kind or kinds[0])
     block = variances[j * m : (j + 1) * m]
     if radar is not None:
-        return math.sqrt(block[radar])
-    return math.sqrt(block.max()) if worst else math.sqrt(block.sum())
+        value = math.sqrt(block[radar])
+    else:
+        value = math.sqrt(block.max()) if worst else math.sqrt(block.sum())
+    return value, eigenvalues.max() / eigenvalues.min()
+
+
+def plain_expected(*args, **kwargs):
+    """`plain_criterion` as a `pytest.approx` whose tolerance comes from the conditioning: both
+    implementations invert the pooled information, each to a relative error of a few κ ε (κ the
+    condition number of the diagonally scaled information, ε float64's); 64 κ ε bounds both."""
+    value, condition = plain_criterion(*args, **kwargs)
+    return pytest.approx(value, rel=1e-12 + 64 * condition * np.finfo(np.float64).eps)
 
 
 @pytest.fixture(scope="module")
@@ -114,7 +125,7 @@ def test_two_zones_beat_exhaustive_search(novosibirsk, two_zones):
     best = int(np.argmin(values))
     assert np.isfinite(values[best])
     assert two_zones.value <= values[best] * (1 + 1e-9)
-    assert two_zones.value == pytest.approx(plain_criterion(novosibirsk, two_zones.zones, KINDS_AR), rel=1e-8)
+    assert two_zones.value == plain_expected(novosibirsk, two_zones.zones, KINDS_AR)
     # The 20 km grid resolves the optimum: its best pair is within 0.1 % of the optimiser's
     # (7e-5 measured), so both found the same optimum.
     assert values[best] <= two_zones.value * (1 + 1e-3)
@@ -126,7 +137,7 @@ def test_reported_values_are_exact_per_start(novosibirsk, two_zones):
     the reported start is the best, and the covariance is the pooled covariance."""
     for zones, value in zip(two_zones.zones_per_start, two_zones.values):
         assert value == pytest.approx(zones_criterion(novosibirsk, zones, KINDS_AR), rel=1e-12)
-        assert value == pytest.approx(plain_criterion(novosibirsk, zones, KINDS_AR), rel=1e-8)
+        assert value == plain_expected(novosibirsk, zones, KINDS_AR)
     assert two_zones.value == np.min(two_zones.values)
     np.testing.assert_allclose(
         two_zones.covariance,
@@ -140,18 +151,21 @@ def test_reported_values_are_exact_per_start(novosibirsk, two_zones):
 
 
 def test_worst_and_one_radar(novosibirsk, two_zones):
-    worst = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, "worst:range", starts=8)
+    # Radars blind within 10 km, as real ones are: on top of a radar the frozen geometry rewards
+    # a zone for its vanishing cross-range error r σ_A, and the worst range σ's optimum sits
+    # there (metres from radars B and D), where the information is a difference of 1/r² terms.
+    blind = novosibirsk.replace(min_range=np.full(novosibirsk.num_radars, 10.0))
+    worst = optimise_zones(blind, NOVOSIBIRSK_BOX, 2, KINDS_AR, "worst:range", starts=8)
     assert worst.kind == "range" and worst.worst
     assert worst.value == pytest.approx(np.max(worst.sigmas()["range"]), rel=1e-12)
-    assert worst.value == pytest.approx(
-        plain_criterion(novosibirsk, worst.zones, KINDS_AR, "range", worst=True), rel=1e-8
-    )
+    assert worst.value == plain_expected(blind, worst.zones, KINDS_AR, "range", worst=True)
     # The worst radar's range σ at the zones chosen for it is no worse than at the azimuth optimum.
-    assert worst.value <= np.max(two_zones.sigmas()["range"]) * (1 + 1e-9)
+    at_azimuth_optimum = zones_criterion(blind, two_zones.zones, KINDS_AR, "worst:range")
+    assert worst.value <= at_azimuth_optimum * (1 + 1e-9)
     one = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, radar="C", starts=8)
     c = novosibirsk.index("C")
     assert one.radar == c
-    assert one.value == pytest.approx(plain_criterion(novosibirsk, one.zones, KINDS_AR, radar=c), rel=1e-8)
+    assert one.value == plain_expected(novosibirsk, one.zones, KINDS_AR, radar=c)
     assert one.value <= two_zones.sigmas()["azimuth"][c] * (1 + 1e-9)
 
 
@@ -159,13 +173,11 @@ def test_weights_count_as_repeated_zones(novosibirsk):
     a, b = (60.0, 150.0), (180.0, 260.0)
     weighted = zones_criterion(novosibirsk, [a, b], KINDS_AR, weights=[2.0, 1.0])
     assert weighted == pytest.approx(zones_criterion(novosibirsk, [a, a, b], KINDS_AR), rel=1e-12)
-    assert weighted == pytest.approx(plain_criterion(novosibirsk, [a, b], KINDS_AR, weights=[2, 1]), rel=1e-8)
+    assert weighted == plain_expected(novosibirsk, [a, b], KINDS_AR, weights=[2, 1])
     assert weighted < zones_criterion(novosibirsk, [a, b], KINDS_AR)
     result = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, weights=[3.0, 1.0], starts=8)
     np.testing.assert_array_equal(result.weights, [3.0, 1.0])
-    assert result.value == pytest.approx(
-        plain_criterion(novosibirsk, result.zones, KINDS_AR, weights=[3, 1]), rel=1e-8
-    )
+    assert result.value == plain_expected(novosibirsk, result.zones, KINDS_AR, weights=[3, 1])
 
 
 def test_one_zone_on_a_coverage_network_is_seen_by_every_radar(siberia):
@@ -177,9 +189,7 @@ def test_one_zone_on_a_coverage_network_is_seen_by_every_radar(siberia):
     for zones, value in zip(result.zones_per_start, result.values):
         seen = plain_zone_information(scene, zones[0], ("azimuth",), FL300_KM)[1]
         assert np.isfinite(value) == seen.all()
-        assert value == pytest.approx(
-            plain_criterion(scene, zones, ("azimuth",), altitude=FL300_KM), rel=1e-8
-        )
+        assert value == plain_expected(scene, zones, ("azimuth",), altitude=FL300_KM)
     assert zones_seen(scene, result.zones, FL300_KM).all()
 
 
@@ -198,9 +208,7 @@ def test_three_zones_identify_azimuth_range_and_gain(siberia):
     for k in range(scene.num_radars):
         r = ranges[seen[:, k], k]
         assert r.max() - r.min() > 1.0  # km: not one range
-    assert result.value == pytest.approx(
-        plain_criterion(scene, result.zones, kinds, altitude=FL300_KM), rel=1e-8
-    )
+    assert result.value == plain_expected(scene, result.zones, kinds, altitude=FL300_KM)
 
 
 def test_a_start_that_misses_a_radar_is_never_best_with_a_finite_value(siberia):
@@ -223,7 +231,7 @@ def test_a_start_that_misses_a_radar_is_never_best_with_a_finite_value(siberia):
     lost = optimise_zones(scene, south, 2, altitude=FL300_KM, starts=4, max_steps=30)
     assert lost.value == math.inf and not lost.success
     assert np.isinf(lost.values).all()
-    assert np.isfinite(lost.zones_per_start).all() and np.isfinite(lost.history).all()
+    assert np.isfinite(lost.zones_per_start).all() and not np.isnan(lost.history).any()
     assert not lost.seen[:, klp].any()
     assert lost.sigmas()["azimuth"][klp] == math.inf
 
@@ -269,7 +277,7 @@ def test_a_start_on_a_radar_gives_no_nan(novosibirsk):
     result = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, initial_zones=start, max_steps=60)
     assert np.isfinite(result.history).all() and np.isfinite(result.zones).all()
     assert np.isfinite(result.value)
-    assert result.value == pytest.approx(plain_criterion(novosibirsk, result.zones, KINDS_AR), rel=1e-8)
+    assert result.value == plain_expected(novosibirsk, result.zones, KINDS_AR)
 
 
 def test_random_starts_repeat_with_the_key(novosibirsk):

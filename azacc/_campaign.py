@@ -53,7 +53,9 @@ from ._sensors import Reference
 # 1024 ε, above its rounding noise). The surrogate's variances exceed the exact ones by about
 # ε / λ, λ the eigenvalue of the scaled information along them: negligible once identifiable.
 REGULARISATION = 1e-10
-# Weight of the surrogate's identifiability and coverage barriers (module docstring).
+# Weight of the surrogate's identifiability and coverage barriers (module docstring). The
+# identifiability barrier's height is log(1 + η/ε): 9.2 in float64, but only 0.008 in float32
+# (ε = 1024 ε₃₂ there), where degenerate starts are left to the exact ranking of the results.
 BARRIER = 1e-6
 # Candidate start sets screened per start (`optimise_zones`).
 SCREENED = 8

@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._biases import KINDS, bias_kinds
-from ._covariance import Coverage, as_points, closed_form_covariance, on_radar_r2, visibility
+from ._covariance import Coverage, as_points, closed_form_covariance, on_radar_r2, radar_loop, visibility
 from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
 from ._sensors import Reference
@@ -110,13 +110,194 @@ def zone_blocks(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage 
         seen = vis > 0
     else:
         seen = jnp.ones((n, m), bool)
-    wc = jnp.einsum("nmab,nmbq->nmaq", w, cols) * counts[..., None, None]  # n_k W_k C_k
-    a = jnp.einsum("nmaq,nmap->nmqp", cols, wc)  # n_k C_kᵀ W_k C_k
-    u = jnp.swapaxes(wc, -1, -2)
-    f = jnp.einsum("nm,nmab->nab", counts, w)
+    # Entry by entry (a broadcast multiply-and-sum over 2 × 2 axes runs far slower on XLA:CPU).
+    q = len(kinds)
+    c = [[cols[..., i, j] for j in range(q)] for i in range(2)]
+    wm = [[w[..., i, j] for j in range(2)] for i in range(2)]
+    wc = [[counts * (wm[i][0] * c[0][j] + wm[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
+    a = jnp.stack(
+        [jnp.stack([c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)], -1) for i in range(q)], -2
+    )
+    u = jnp.stack([jnp.stack([wc[0][i], wc[1][i]], -1) for i in range(q)], -2)  # n_k (W_k C_k)ᵀ
+    f = jnp.stack([jnp.stack([jnp.sum(counts * wm[i][j], 1) for j in range(2)], -1) for i in range(2)], -2)
     if reference is not None:
         f = f + reference.weight() * jnp.eye(2, dtype=f.dtype)
     return a, u, f, seen, jnp.any(at_radar & seen, -1)
+
+
+def frozen_lists(scene: Scene, x, y, kinds, velocity):
+    """The frozen geometry of the maps' fast kernels, radars on the first axis and points on the
+    last: W_k as a 2 × 2 list of (M, N) arrays, the kinds' columns as a 2 × q list, r² and
+    "on radar" (M, N). `velocity` (N, 2) km/s or None. Coordinates clipped as in
+    `frozen_zone_geometry`."""
+    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
+    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
+    dx = x[None, :] - scene.positions[:, 0:1]
+    dy = y[None, :] - scene.positions[:, 1:2]
+    r2 = dx * dx + dy * dy
+    at_radar = r2 <= jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])[:, None]
+    r = jnp.sqrt(jnp.where(at_radar, 1, r2))
+    e1 = jnp.stack([dx / r, dy / r], -1)
+    e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
+    range_w = 1 / scene.sigma_range[:, None] ** 2
+    azimuth_w = 1 / (r * scene.sigma_azimuth[:, None]) ** 2
+    w = [
+        [range_w * e1[..., i] * e1[..., j] + azimuth_w * e2[..., i] * e2[..., j] for j in range(2)]
+        for i in range(2)
+    ]
+    vel = None if velocity is None else velocity[None, :, :]
+    cols = [KINDS[k].column(r, e1, e2, vel) for k in kinds]
+    c = [[col[..., i] for col in cols] for i in range(2)]
+    return w, c, r2, at_radar
+
+
+def zone_lists(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
+    """`zone_blocks` in the layout of `woodbury_variances`: a (q × q), u (q × 2) lists of (M, N)
+    arrays, f (2 × 2) of (N,), seen (M, N), on a radar that sees (N,)."""
+    m, q = scene.num_radars, len(kinds)
+    n = x.shape[0]
+    vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))
+    w, c, r2, at_radar = frozen_lists(scene, x, y, kinds, vel)
+    vis = [visibility(scene, k, r2[k], cover) for k in range(m)]
+    counts = jnp.broadcast_to(scene.n[:, None], (m, n))
+    seen = jnp.ones((m, n), bool)
+    if vis[0] is not None:
+        vis = jnp.stack(vis)
+        counts, seen = counts * vis, vis > 0
+    wc = [[counts * (w[i][0] * c[0][j] + w[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
+    a = [[c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)] for i in range(q)]
+    u = [[wc[0][i], wc[1][i]] for i in range(q)]
+    f = [[jnp.sum(counts * w[i][j], 0) for j in range(2)] for i in range(2)]
+    if reference is not None:
+        f = [[f[i][j] + (reference.weight() if i == j else 0) for j in range(2)] for i in range(2)]
+    return a, u, f, seen, jnp.any(at_radar & seen, 0)
+
+
+def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate):
+    """The diagonal of `woodbury_solve` in two fused passes over the radars, O(1) memory per point
+    and radar (the maps' kernel, in the manner of the closed form's loops).
+
+    `block(k)` gives radar k's part at the flat points: its bias block a (q × q list of (N,)
+    arrays), coupling u (q × p list), track information f (p × p list), which points it sees
+    (N,) bool and where it sits on one of them (N,) bool; `k` may be traced (long radar loops).
+    `f_extra` (p × p list, or None) is added to the track information (a reference sensor);
+    `degenerate` (N,) bool marks points known to be +inf (and gives the points' shape).
+
+    The first pass accumulates F and the scaled T = F − Σ_k Ũ_kᵀ Ã_k⁻¹ Ũ_k; the second gives each
+    radar's variances. Identifiability by the scaled blocks (see `woodbury_solve`): +inf where a
+    seen radar's 1/tr(Ã_k⁻¹) or 1/tr(T̃⁻¹ F̃) is at most 16 qM ε. Each radar's block is made
+    safe from its own test before it is inverted, and T from its, so that gradients stay finite.
+
+    **Returns:** the variances, a list of q arrays (M, N) (kind j of radar k at [j][k]).
+    """
+    m = scene.num_radars
+    sg = jax.lax.stop_gradient
+
+    def scaled(k):
+        a, u, f, seen, at = block(k)
+        d = [jnp.where(a[i][i] > 0, a[i][i], 1) ** -0.5 for i in range(q)]
+        missing = seen & ~(sum(jnp.where(a[i][i] > 0, 0, 1) for i in range(q)) == 0)
+        a_s = [[jnp.where(seen, a[i][j] * d[i] * d[j], float(i == j)) for j in range(q)] for i in range(q)]
+        u_s = [[jnp.where(seen, u[i][j] * d[i], 0) for j in range(p)] for i in range(q)]
+        dtype = d[0].dtype
+        threshold = SINGULAR_RTOL * q * m * jnp.finfo(dtype).eps
+        trial = _spd_inverse([[sg(v) for v in row] for row in a_s])
+        ok = ~seen | (1 / sum(trial[i][i] for i in range(q)) > threshold)
+        a_s = [[jnp.where(ok, a_s[i][j], float(i == j)) for j in range(q)] for i in range(q)]
+        a_inv = _spd_inverse(a_s)
+        z = _matmul(a_inv, u_s)
+        return a_inv, z, u_s, f, d, seen, at | missing | ~ok
+
+    def first(k, carry):
+        f_acc, t_acc, bad, any_seen = carry
+        _, z, u_s, f, _, seen, bad_k = scaled(k)
+        utz = _matmul(_transpose(u_s), z)
+        f_acc = [[f_acc[i][j] + jnp.where(seen, f[i][j], 0) for j in range(p)] for i in range(p)]
+        t_acc = [[t_acc[i][j] + jnp.where(seen, utz[i][j], 0) for j in range(p)] for i in range(p)]
+        return f_acc, t_acc, bad | bad_k, any_seen | seen
+
+    shape, dtype = degenerate.shape, scene.dtype
+
+    def zeros():
+        return [[jnp.zeros(shape, dtype) for _ in range(p)] for _ in range(p)]
+
+    f0 = (
+        zeros()
+        if f_extra is None
+        else [[jnp.broadcast_to(v, shape).astype(dtype) for v in row] for row in f_extra]
+    )
+    init = (f0, zeros(), degenerate, jnp.zeros(shape, bool))
+    f_acc, t_acc, bad, any_seen = radar_loop(scene, first, init)
+    e = [jnp.where(f_acc[i][i] > 0, f_acc[i][i], 1) ** -0.5 for i in range(p)]
+    f_s = [[f_acc[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
+    t_s = [[f_s[i][j] - t_acc[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
+    threshold = SINGULAR_RTOL * q * m * jnp.finfo(f_s[0][0].dtype).eps
+    trial = _spd_inverse([[sg(v) for v in row] for row in t_s])
+    inner_ok = 1 / sum(trial[i][j] * sg(f_s[j][i]) for i in range(p) for j in range(p)) > threshold
+    bad = bad | ~inner_ok | ~any_seen
+    t_s = [[jnp.where(bad, float(i == j), t_s[i][j]) for j in range(p)] for i in range(p)]
+    t_inv = _spd_inverse(t_s)
+    t_inv = [[t_inv[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]  # T⁻¹ in D-scaled units
+
+    def second(k):
+        a_inv, z, _, _, d, seen, _ = scaled(k)
+        zt = _matmul(z, t_inv)
+        out = ~seen | bad
+        return jnp.stack(
+            [
+                jnp.where(out, jnp.inf, (a_inv[i][i] + sum(a * b for a, b in zip(z[i], zt[i]))) * d[i] * d[i])
+                for i in range(q)
+            ]
+        )
+
+    if m <= 32:
+        per_radar = jnp.stack([second(k) for k in range(m)], 1)  # (q, M, N)
+    else:
+        per_radar = jnp.moveaxis(jax.vmap(second)(jnp.arange(m)), 0, 1)
+    return [per_radar[j] for j in range(q)]
+
+
+def zone_block(scene: Scene, x, y, kinds, velocity, cover: Coverage | None):
+    """`block(k)` for `woodbury_radar_loop`: radar k's part of the balanced zone information at
+    flat points x, y (N,) km; `velocity` (N, 2) km/s or None."""
+    q = len(kinds)
+    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
+    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
+
+    def block(k):
+        w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
+        counts = scene.n[k]
+        seen = jnp.ones(x.shape, bool)
+        vis = visibility(scene, k, r2, cover)
+        if vis is not None:
+            counts, seen = counts * vis, vis > 0
+        wc = [[counts * (w[i][0] * c[0][j] + w[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
+        a = [[c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)] for i in range(q)]
+        u = [[wc[0][i], wc[1][i]] for i in range(q)]
+        f = [[counts * w[i][j] for j in range(2)] for i in range(2)]
+        return a, u, f, seen, at & seen
+
+    return block
+
+
+def radar_geometry(scene: Scene, k, x, y, kinds, velocity):
+    """Radar k's frozen geometry at flat (clipped) points: W_k (2 × 2 list of (N,)), the kinds'
+    columns (2 × q list), r² and "on radar k" (N,)."""
+    dx = x - scene.positions[k, 0]
+    dy = y - scene.positions[k, 1]
+    r2 = dx * dx + dy * dy
+    at = r2 <= on_radar_r2(scene, k)
+    r = jnp.sqrt(jnp.where(at, 1, r2))
+    e1 = jnp.stack([dx / r, dy / r], -1)
+    e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
+    range_w = 1 / scene.sigma_range[k] ** 2
+    azimuth_w = 1 / (r * scene.sigma_azimuth[k]) ** 2
+    w = [
+        [range_w * e1[..., i] * e1[..., j] + azimuth_w * e2[..., i] * e2[..., j] for j in range(2)]
+        for i in range(2)
+    ]
+    cols = [KINDS[kind].column(r, e1, e2, velocity) for kind in kinds]
+    return w, [[col[..., i] for col in cols] for i in range(2)], r2, at
 
 
 def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
@@ -219,6 +400,41 @@ def _woodbury_parts(a, u, f, seen):
     return a_inv, z, t_inv, diag
 
 
+def woodbury_variances(a, u, f, seen, degenerate):
+    """`woodbury_solve`'s diagonal on nested lists, the layout of the maps' fast kernels: `a`
+    (q × q) and `u` (q × p) lists of (M, N) arrays, `f` (p × p) of (N,), `seen` (M, N) bool,
+    `degenerate` (N,). Returns the variances, a list of q (M, N) arrays, and the scaled parts
+    (Ã⁻¹, Z, T̃⁻¹, D, the unidentifiable points) for the full covariance."""
+    q, p = len(u), len(u[0])
+    m = seen.shape[0]
+    threshold = SINGULAR_RTOL * q * m * jnp.finfo(f[0][0].dtype).eps
+    sg = jax.lax.stop_gradient
+    d = [jnp.where(a[i][i] > 0, a[i][i], 1) ** -0.5 for i in range(q)]
+    no_information = jnp.any(seen & ~(sum(jnp.where(a[i][i] > 0, 0, 1) for i in range(q)) == 0), 0)
+    e = [jnp.where(f[i][i] > 0, f[i][i], 1) ** -0.5 for i in range(p)]
+    a_s = [[jnp.where(seen, a[i][j] * d[i] * d[j], float(i == j)) for j in range(q)] for i in range(q)]
+    u_s = [[jnp.where(seen, u[i][j] * d[i] * e[j], 0) for j in range(p)] for i in range(q)]
+    f_s = [[f[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
+
+    # Decide first, without gradients, which points are unidentifiable; then solve again with
+    # those points' matrices replaced by the identity (double-where), so that their +inf carries
+    # no NaN into the gradients of the others, or into their own.
+    nested = lambda g, x: [[g(v) for v in row] for row in x]  # noqa: E731
+    a_inv, _, t_inv, diag = _woodbury_parts(nested(sg, a_s), nested(sg, u_s), nested(sg, f_s), seen)
+    block_ok = 1 / sum(a_inv[i][i] for i in range(q)) > threshold  # (M, N)
+    inner_ok = 1 / sum(t_inv[i][j] * sg(f_s[j][i]) for i in range(p) for j in range(p)) > threshold
+    trace_ok = 1 / jnp.sum(jnp.where(seen, sum(diag), 0), 0) > threshold
+    bad = degenerate | no_information | ~jnp.all(block_ok | ~seen, 0) | ~inner_ok | ~trace_ok
+    bad = bad | ~jnp.any(seen, 0)
+    a_s = [[jnp.where(bad, float(i == j), a_s[i][j]) for j in range(q)] for i in range(q)]
+    u_s = nested(lambda v: jnp.where(bad, 0, v), u_s)
+    f_s = [[jnp.where(bad, float(i == j), f_s[i][j]) for j in range(p)] for i in range(p)]
+    a_inv, z, t_inv, diag = _woodbury_parts(a_s, u_s, f_s, seen)
+    out = ~seen | bad
+    variances = [jnp.where(out, jnp.inf, diag[i] * d[i] * d[i]) for i in range(q)]
+    return variances, (a_inv, z, t_inv, d, bad)
+
+
 def woodbury_solve(a, u, f, seen, degenerate, *, full: bool = False):
     """The bias covariance P = (A − U F⁻¹ Uᵀ)⁻¹ of the information of eq. (5) with the track
     eliminated, in O(M) per point by the Woodbury identity, batched over points.
@@ -256,40 +472,16 @@ def woodbury_solve(a, u, f, seen, degenerate, *, full: bool = False):
     +inf everywhere at unidentifiable points. Gradients are finite wherever the result is.
     """
     n, m, q, p = u.shape
-    dtype = a.dtype
-    threshold = SINGULAR_RTOL * q * m * jnp.finfo(dtype).eps
-    sg = jax.lax.stop_gradient
     seen = seen.T  # (M, N): the point axis last, contiguous
     a = [[a[:, :, i, j].T for j in range(q)] for i in range(q)]
     u = [[u[:, :, i, j].T for j in range(p)] for i in range(q)]
     f = [[f[:, i, j] for j in range(p)] for i in range(p)]
-    d = [jnp.where(a[i][i] > 0, a[i][i], 1) ** -0.5 for i in range(q)]
-    no_information = jnp.any(seen & ~(sum(jnp.where(a[i][i] > 0, 0, 1) for i in range(q)) == 0), 0)
-    e = [jnp.where(f[i][i] > 0, f[i][i], 1) ** -0.5 for i in range(p)]
-    a_s = [[jnp.where(seen, a[i][j] * d[i] * d[j], float(i == j)) for j in range(q)] for i in range(q)]
-    u_s = [[jnp.where(seen, u[i][j] * d[i] * e[j], 0) for j in range(p)] for i in range(q)]
-    f_s = [[f[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
-
-    # Decide first, without gradients, which points are unidentifiable; then solve again with
-    # those points' matrices replaced by the identity (double-where), so that their +inf carries
-    # no NaN into the gradients of the others, or into their own.
-    nested = lambda g, x: [[g(v) for v in row] for row in x]  # noqa: E731
-    a_inv, _, t_inv, diag = _woodbury_parts(nested(sg, a_s), nested(sg, u_s), nested(sg, f_s), seen)
-    block_ok = 1 / sum(a_inv[i][i] for i in range(q)) > threshold  # (M, N)
-    inner_ok = 1 / sum(t_inv[i][j] * sg(f_s[j][i]) for i in range(p) for j in range(p)) > threshold
-    trace_ok = 1 / jnp.sum(jnp.where(seen, sum(diag), 0), 0) > threshold
-    bad = degenerate | no_information | ~jnp.all(block_ok | ~seen, 0) | ~inner_ok | ~trace_ok
-    bad = bad | ~jnp.any(seen, 0)
-    a_s = [[jnp.where(bad, float(i == j), a_s[i][j]) for j in range(q)] for i in range(q)]
-    u_s = nested(lambda v: jnp.where(bad, 0, v), u_s)
-    f_s = [[jnp.where(bad, float(i == j), f_s[i][j]) for j in range(p)] for i in range(p)]
-    a_inv, z, t_inv, diag = _woodbury_parts(a_s, u_s, f_s, seen)
-    out = ~seen | bad
-    variances = jnp.stack(
-        [jnp.where(out, jnp.inf, diag[i] * d[i] * d[i]).T for i in range(q)], 1
-    )  # (N, q, M)
+    variances, parts = woodbury_variances(a, u, f, seen, degenerate)
+    variances = jnp.stack([v.T for v in variances], 1)  # (N, q, M)
     if not full:
         return variances
+    a_inv, z, t_inv, d, bad = parts
+    dtype = variances.dtype
     # Blocks (k, l) of the scaled covariance: δ_kl Ã_k⁻¹ + Z_k T̃⁻¹ Z_lᵀ.
     stack = lambda x: jnp.stack([jnp.stack(row) for row in x])  # noqa: E731
     z, t_inv, a_inv, dn = stack(z), stack(t_inv), stack(a_inv), jnp.stack(d).transpose(2, 0, 1)
@@ -461,8 +653,14 @@ def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover
     """The variances (N, M) of kind `kinds[j]` of every radar at flat points x, y (general path,
     O(M) per point by `woodbury_solve`), and the weights (N, M) that J gives them: v_k², as in the
     closed form (1 with sharp edges)."""
-    a, u, f, seen, at = zone_blocks(scene, x, y, kinds, velocity, reference, cover)
-    variances = woodbury_solve(a, u, f, seen, at)[:, j]
+    n = x.shape[0]
+    vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))
+    extra = None
+    if reference is not None:
+        extra = [[reference.weight() if i == j else 0.0 for j in range(2)] for i in range(2)]
+        extra = [[jnp.asarray(v, x.dtype) for v in row] for row in extra]
+    block = zone_block(scene, x, y, kinds, vel, cover)
+    variances = woodbury_radar_loop(scene, block, len(kinds), 2, extra, jnp.zeros(n, bool))[j].T
     m = scene.num_radars
     vis = [
         visibility(scene, k, (x - scene.positions[k, 0]) ** 2 + (y - scene.positions[k, 1]) ** 2, cover)

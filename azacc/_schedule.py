@@ -21,9 +21,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import Coverage, as_points, visibility
+from ._covariance import Coverage, as_points, radar_loop, visibility
 from ._custom_types import Array, ArrayLike, Float, Int
-from ._information import check_request, frozen_zone_geometry, kind_columns, woodbury_solve
+from ._information import (
+    check_request,
+    frozen_zone_geometry,
+    kind_columns,
+    radar_geometry,
+    woodbury_radar_loop,
+    woodbury_solve,
+)
 from ._scene import Scene
 from ._sensors import check_scans
 
@@ -95,13 +102,27 @@ def schedule_blocks(scene: Scene, x, y, s0, s1, s2, kinds, velocity):
     r, e1, e2, w, _, at_radar = frozen_zone_geometry(scene, x, y)
     vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))
     cols = kind_columns(kinds, r, e1, e2, vel)  # (N, M, 2, q)
-    wc = jnp.sum(w[..., :, :, None] * cols[..., None, :, :], -2)  # W_k C_k (N, M, 2, q)
-    cwc = jnp.sum(cols[..., :, :, None] * wc[..., :, None, :], -3)  # C_kᵀ W_k C_k (N, M, q, q)
-    a = s0[..., None, None] * cwc
-    wct = jnp.swapaxes(wc, -1, -2)
-    u = jnp.concatenate([s0[..., None, None] * wct, s1[..., None, None] * wct], -1)
-    moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)  # (N, M, 2, 2)
-    f = jnp.sum(moments[..., :, None, :, None] * w[..., None, :, None, :], 1).reshape(n, 4, 4)
+    q = len(kinds)
+    # Entry by entry (a broadcast multiply-and-sum over 2 × 2 axes runs far slower on XLA:CPU).
+    c = [[cols[..., i, j] for j in range(q)] for i in range(2)]
+    wm = [[w[..., i, j] for j in range(2)] for i in range(2)]
+    wc = [[wm[i][0] * c[0][j] + wm[i][1] * c[1][j] for j in range(q)] for i in range(2)]  # W_k C_k
+    a = jnp.stack(
+        [jnp.stack([s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)], -1) for i in range(q)],
+        -2,
+    )
+    u = jnp.stack(
+        [jnp.stack([s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]], -1) for i in range(q)], -2
+    )
+    s = [[s0, s1], [s1, s2]]
+    f = jnp.stack(
+        [
+            jnp.stack([jnp.sum(s[ti][tj] * wm[i][j], 1) for tj in range(2) for j in range(2)], -1)
+            for ti in range(2)
+            for i in range(2)
+        ],
+        -2,
+    )
     return a, u, f, at_radar
 
 
@@ -261,21 +282,67 @@ def scans_covariance(
     return cov.reshape(points.shape[:-1] + (qm, qm))
 
 
+def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, kinds, velocity):
+    """`block(k)` for `woodbury_radar_loop`: radar k's part of eq. (5) for its scans at flat points
+    x, y (N,) km (sharp coverage), θ = (x_0, y_0, v_x, v_y)."""
+    q = len(kinds)
+    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
+    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
+
+    def block(k):
+        w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
+        dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
+        azimuth = jnp.remainder(jnp.arctan2(dx, dy), 2 * jnp.pi)
+        period = scan_period[k]
+        n = jnp.floor(window / period)
+        start = phase[k] + period * azimuth / (2 * jnp.pi) - window / 2
+        pd = p_detect[k]
+        seen = jnp.ones(x.shape, bool)
+        vis = visibility(scene, k, r2, cover)
+        if vis is not None:
+            seen = vis > 0
+            pd = jnp.where(seen, pd, 0)
+        s0 = pd * n + 0 * start
+        s1 = pd * (n * start + period * n * (n - 1) / 2)
+        s2 = pd * (
+            n * start * start + start * period * n * (n - 1) + period**2 * (n - 1) * n * (2 * n - 1) / 6
+        )
+        wc = [[w[i][0] * c[0][j] + w[i][1] * c[1][j] for j in range(q)] for i in range(2)]
+        a = [[s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)] for i in range(q)]
+        u = [[s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]] for i in range(q)]
+        s = [[s0, s1], [s1, s2]]
+        f = [[s[ti][tj] * w[i][j] for tj in range(2) for j in range(2)] for ti in range(2) for i in range(2)]
+        return a, u, f, seen, at & seen
+
+    return block
+
+
 @eqx.filter_jit
 def scans_variances(
     scene, points, scan_period, window, phase, p_detect, cover=None, kinds=("azimuth",), velocity=None
 ):
-    """The diagonal of `scans_covariance` alone, (..., qM) kind-major, O(M q²) per point (for maps).
+    """The diagonal of `scans_covariance` alone, (..., qM) kind-major, O(M q²) per point in two
+    fused passes over the radars (`woodbury_radar_loop`), for maps.
 
     **Arguments:** `scene`; `points` (..., 2) km; `scan_period` (M,) s, `window` s, `phase` (M,) s,
-    `p_detect` (M,), checked as by `bias_covariance_scans`; `cover` a `Coverage` or None;
-    `kinds` a tuple of kind names; `velocity` (2,) or (..., 2) km/s (for "time") or None.
+    `p_detect` (M,), checked as by `bias_covariance_scans`; `cover` a `Coverage` or None (sharp
+    edges); `kinds` a tuple of kind names; `velocity` (2,) or (..., 2) km/s (for "time") or None.
 
     **Returns:** the variances (..., qM), library units squared; +inf for radars that do not see
-    a point, and everywhere at degenerate points.
+    a point, and everywhere at degenerate points (and where fewer than two radars see it).
     """
-    variances = _scan_solve(
-        scene, points, scan_period, window, phase, p_detect, cover, kinds, velocity, False
-    )
+    x, y, vel = _flat(points, velocity)
+    with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
+    sharp = cover._replace(transition=0.0) if with_coverage else None
+    block = scan_block(scene, x, y, scan_period, window, phase, p_detect, sharp, kinds, vel)
+    degenerate = jnp.zeros(x.shape, bool)
+    if with_coverage:
+
+        def count(k, total):
+            r2 = (x - scene.positions[k, 0]) ** 2 + (y - scene.positions[k, 1]) ** 2
+            return total + (visibility(scene, k, r2, sharp) > 0).astype(jnp.int32)
+
+        degenerate = radar_loop(scene, count, jnp.zeros(x.shape, jnp.int32)) < 2
+    variances = woodbury_radar_loop(scene, block, len(kinds), 4, None, degenerate)
     qm = len(kinds) * scene.num_radars
-    return variances.reshape(points.shape[:-1] + (qm,))
+    return jnp.concatenate(variances).T.reshape(points.shape[:-1] + (qm,))

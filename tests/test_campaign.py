@@ -378,3 +378,14 @@ def test_halton_starts_are_consecutive_sets():
     expected = np.array([0.0, -5.0]) + np.array([10.0, 10.0]) * halton(12, 2)
     np.testing.assert_allclose(starts.reshape(12, 2), expected, rtol=0, atol=1e-12)
     assert starts.shape == (4, 3, 2)
+
+
+def test_cli_through_azacc_main(novosibirsk, capsys):
+    from azacc.cli import main
+
+    argv = ["optimise", "zones", "--count", "2", "--biases", "azimuth,range", "--starts", "2", "--json"]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    value = zones_criterion(novosibirsk, np.array(out["zones_km"]), KINDS_AR)
+    assert np.isfinite(value) and out["value"] == pytest.approx(value, rel=1e-12)
+    assert out["biases"] == list(KINDS_AR) and out["zones_lat_lon_deg"] is None

@@ -75,6 +75,7 @@ _EXPORTS = {
     "FlightPlan": "._flight",
     "leg_information": "._routes",
     "path_information": "._routes",
+    "scan_rates": "._routes",
     "traffic_information": "._traffic",
     "TrafficInformation": "._traffic",
     "time_to_target": "._traffic",
@@ -139,6 +140,7 @@ if TYPE_CHECKING:
     from ._plots import read_plots as read_plots
     from ._routes import leg_information as leg_information
     from ._routes import path_information as path_information
+    from ._routes import scan_rates as scan_rates
     from ._scenario import Scenario as Scenario
     from ._scenario import ScenarioError as ScenarioError
     from ._scenario import load_scenario as load_scenario

@@ -547,11 +547,10 @@ def plot_flight(
 
 
 def plot_zones(
-    positions,
-    names,
+    scene,
     zones,
     *,
-    limits=None,
+    altitude=None,
     seen=None,
     bounds=None,
     plane=None,
@@ -562,11 +561,13 @@ def plot_zones(
 
     **Arguments:**
 
-    - `positions`: (M, 2) km, the radars' sites; `names`: their M names.
-    - `zones`: (Z, 2) km, the zones' centres (drawn as numbered stars).
-    - `limits`: (M,) km, each radar's coverage radius (instrumented range or horizon; +inf: none),
-      drawn as a dashed circle; None draws none.
-    - `seen`: (Z, M) bool, which radars see each zone: a thin line joins each zone to them.
+    - `scene`: the radars (sites, names; `max_range` and antenna heights for the coverage).
+    - `zones`: a `ZonesResult` (`azacc.optimise_zones`), or (Z, 2) km, the zones' centres (drawn
+      as numbered stars).
+    - `altitude`: the target altitude, km, for the radar horizon; each radar's coverage radius
+      (its instrumented range, or the horizon if nearer) is drawn as a dashed circle.
+    - `seen`: (Z, M) bool, which radars see each zone: a thin line joins each zone to them
+      (default: the result's `seen`).
     - `bounds`: (xmin, xmax, ymin, ymax) km, the box the zones were allowed in (dashed outline),
       and the map's extent (default: the radars, zones and coverage).
     - `plane`: a `TangentPlane` (geodetic scenarios): a latitude/longitude graticule.
@@ -576,11 +577,22 @@ def plot_zones(
 
     The matplotlib `Figure`.
     """
+    from ._covariance import horizon_range
+
+    if seen is None:
+        seen = getattr(zones, "seen", None)
+    zones = getattr(zones, "zones", zones)
+    positions, names = np.asarray(scene.positions, dtype=float), scene.names
+    limits = None
+    if scene.coverage or altitude is not None:
+        limits = np.asarray(scene.max_range, dtype=float)
+        if altitude is not None:
+            limits = np.minimum(limits, np.asarray(horizon_range(scene, altitude), dtype=float))
     if ax is None:
         fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
     else:
         fig = ax.figure
-    positions, zones = np.asarray(positions, dtype=float), np.asarray(zones, dtype=float).reshape(-1, 2)
+    zones = np.asarray(zones, dtype=float).reshape(-1, 2)
     ax.set_facecolor("0.2")
     angle = np.linspace(0, 2 * np.pi, 181)
     if limits is not None:

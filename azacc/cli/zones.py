@@ -78,16 +78,6 @@ def add_parser(osub) -> None:
     )
 
 
-def _coverage_limits(scene, altitude) -> np.ndarray:
-    """Each radar's coverage radius, km: its instrumented range, and the horizon at `altitude`."""
-    from .._covariance import horizon_range
-
-    limits = np.asarray(scene.max_range, dtype=float)
-    if altitude is not None:
-        limits = np.minimum(limits, np.asarray(horizon_range(scene, altitude), dtype=float))
-    return limits
-
-
 def _criterion_label(result, names) -> str:
     if result.radar is not None:
         return f"σ {result.kind} of {names[result.radar]}"
@@ -161,11 +151,9 @@ def run(args) -> int:
         if args.flight_level is not None:
             title += f", FL{args.flight_level:g}"
         fig = plot_zones(
-            np.asarray(scene.positions),
-            names,
-            result.zones,
-            limits=_coverage_limits(scene, altitude) if scene.coverage or altitude is not None else None,
-            seen=result.seen,
+            scene,
+            result,
+            altitude=altitude,
             bounds=box,
             plane=scenario.plane,
             title=title,

@@ -125,54 +125,6 @@ def zone_blocks(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage 
     return a, u, f, seen, jnp.any(at_radar & seen, -1)
 
 
-def frozen_lists(scene: Scene, x, y, kinds, velocity):
-    """The frozen geometry of the maps' fast kernels, radars on the first axis and points on the
-    last: W_k as a 2 × 2 list of (M, N) arrays, the kinds' columns as a 2 × q list, r² and
-    "on radar" (M, N). `velocity` (N, 2) km/s or None. Coordinates clipped as in
-    `frozen_zone_geometry`."""
-    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
-    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
-    dx = x[None, :] - scene.positions[:, 0:1]
-    dy = y[None, :] - scene.positions[:, 1:2]
-    r2 = dx * dx + dy * dy
-    at_radar = r2 <= jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])[:, None]
-    r = jnp.sqrt(jnp.where(at_radar, 1, r2))
-    e1 = jnp.stack([dx / r, dy / r], -1)
-    e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
-    range_w = 1 / scene.sigma_range[:, None] ** 2
-    azimuth_w = 1 / (r * scene.sigma_azimuth[:, None]) ** 2
-    w = [
-        [range_w * e1[..., i] * e1[..., j] + azimuth_w * e2[..., i] * e2[..., j] for j in range(2)]
-        for i in range(2)
-    ]
-    vel = None if velocity is None else velocity[None, :, :]
-    cols = [KINDS[k].column(r, e1, e2, vel) for k in kinds]
-    c = [[col[..., i] for col in cols] for i in range(2)]
-    return w, c, r2, at_radar
-
-
-def zone_lists(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
-    """`zone_blocks` in the layout of `woodbury_variances`: a (q × q), u (q × 2) lists of (M, N)
-    arrays, f (2 × 2) of (N,), seen (M, N), on a radar that sees (N,)."""
-    m, q = scene.num_radars, len(kinds)
-    n = x.shape[0]
-    vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))
-    w, c, r2, at_radar = frozen_lists(scene, x, y, kinds, vel)
-    vis = [visibility(scene, k, r2[k], cover) for k in range(m)]
-    counts = jnp.broadcast_to(scene.n[:, None], (m, n))
-    seen = jnp.ones((m, n), bool)
-    if vis[0] is not None:
-        vis = jnp.stack(vis)
-        counts, seen = counts * vis, vis > 0
-    wc = [[counts * (w[i][0] * c[0][j] + w[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
-    a = [[c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)] for i in range(q)]
-    u = [[wc[0][i], wc[1][i]] for i in range(q)]
-    f = [[jnp.sum(counts * w[i][j], 0) for j in range(2)] for i in range(2)]
-    if reference is not None:
-        f = [[f[i][j] + (reference.weight() if i == j else 0) for j in range(2)] for i in range(2)]
-    return a, u, f, seen, jnp.any(at_radar & seen, 0)
-
-
 def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate):
     """The diagonal of `woodbury_solve` in two fused passes over the radars, O(1) memory per point
     and radar (the maps' kernel, in the manner of the closed form's loops).

@@ -2,7 +2,7 @@
 and several bias kinds, dense (one M×M or qM×qM inverse per point: before) against Woodbury
 (O(M) per point: after), in one run, on the same points.
 
-    python benchmarks/general_paths.py [--points 100000 1000000] [--dense-points 20000] [--repeats 3]
+    python benchmarks/general_paths.py [--points 100000 1000000] [--dense-points 2000] [--repeats 3]
 
 Every case maps the variances of all radars (J_k, the costlier output) over flat points in tiles
 of 2**16 points, each case compiled first; medians of `--repeats`. Dense cases run on at most
@@ -98,7 +98,7 @@ def worst(a, b):
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--points", type=int, nargs="+", default=[100_000, 1_000_000])
-    parser.add_argument("--dense-points", type=int, default=20_000)
+    parser.add_argument("--dense-points", type=int, default=2_000)
     parser.add_argument("--radars", type=int, nargs="+", default=[4, 50])
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()

@@ -54,6 +54,7 @@ def stream_grid(
     tile_points: int = DEFAULT_TILE_POINTS,
     altitude=None,
     transition: float = 0.0,
+    in_view: bool = False,
     scans: Scans | None = None,
     cull: bool = True,
     devices=None,
@@ -63,7 +64,8 @@ def stream_grid(
 ) -> StreamedGrid:
     """Evaluate J (and J_k) on the mesh of `x`, `y` tile by tile into the Zarr store `path`.
 
-    Arguments as for `evaluate_grid`, plus:
+    Arguments as for `evaluate_grid` (`in_view`: J over the radars in view instead of all
+    radars), plus:
 
     - `path`: the store (a directory, conventionally `*.zarr`); replaced when `create`.
     - `unit`: the unit the criteria are stored in (`"rad"`, `"deg"`, `"arcmin"`, `"mrad"`).
@@ -83,14 +85,17 @@ def stream_grid(
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
     prepared = prepare_scans(scene, scans, with_coverage, transition)
-    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices)
+    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view)
     chunks = (min(plan.rows, y.size), min(plan.width, x.size))
     if create:
         # Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every
         # xarray and zarr reader opens without warnings.
         root = zarr.open_group(str(path), mode="w", zarr_format=2)
         root.attrs.update(
-            title="azacc bias-estimation accuracy map", radar_names=list(scene.names), unit=unit
+            title="azacc bias-estimation accuracy map",
+            radar_names=list(scene.names),
+            unit=unit,
+            criterion="J over the radars in view" if in_view else "J over all radars",
         )
 
         def array(name, dims, shape, dtype, chunk=None, fill=None, units=None):
@@ -113,9 +118,9 @@ def stream_grid(
     root = zarr.open_group(str(path), mode="r+")
     total = x.size * y.size
     done, count = 0, 0
-    best = (np.nan, np.nan, np.inf)
+    best = (float(x[0]), float(y[0]), np.inf)  # as GridMap.best() where J is +inf everywhere
     for r0, c0, j, jk, vis in evaluate_tiles(
-        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=prepared, part=part
+        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=prepared, part=part, in_view=in_view
     ):
         nr, nc = j.shape
         root["J"][r0 : r0 + nr, c0 : c0 + nc] = from_rad(j, unit)

@@ -107,7 +107,9 @@ def test_radars_in_view_tiles_equal_the_dense_evaluation(rng, altitude, transiti
     scene = _network(rng, m=96, extent=3000.0)
     x = np.arange(-100, 3100.1, 10.0)
     y = np.arange(-100, 3100.1, 12.5)
-    kw = dict(altitude=altitude, transition=transition, tile_points=16 * 16)
+    # J over the radars in view: the culled tiles' case (the honest J is +inf where a radar is out
+    # of view, which tests/test_coverage.py checks).
+    kw = dict(altitude=altitude, transition=transition, tile_points=16 * 16, in_view=True)
     culled = azacc.evaluate_grid(scene, x, y, cull=True, **kw)
     dense = azacc.evaluate_grid(scene, x, y, cull=False, **kw)
     plan = azacc._grid._plan(
@@ -139,9 +141,17 @@ def test_stream_grid_to_zarr_opens_in_xarray(tmp_path, rng):
     xr = pytest.importorskip("xarray")
     scene = _network(rng, m=12, extent=600.0)
     x, y = np.arange(0, 600.1, 7.0), np.arange(0, 600.1, 9.0)
-    ref = azacc.evaluate_grid(scene, x, y, altitude=9.0, tile_points=2000)
+    ref = azacc.evaluate_grid(scene, x, y, altitude=9.0, tile_points=2000, in_view=True)
     out = azacc.stream_grid(
-        scene, x, y, tmp_path / "map.zarr", per_radar=True, unit="deg", altitude=9.0, tile_points=2000
+        scene,
+        x,
+        y,
+        tmp_path / "map.zarr",
+        per_radar=True,
+        unit="deg",
+        altitude=9.0,
+        tile_points=2000,
+        in_view=True,
     )
     assert out.tiles_written >= 4  # 44 × 45-point tiles over 86 × 67 points
     ds = xr.open_zarr(out.path)
@@ -152,6 +162,23 @@ def test_stream_grid_to_zarr_opens_in_xarray(tmp_path, rng):
     assert list(ds["radar"].values) == list(scene.names) and ds["J"].attrs["units"] == "deg"
     bx, by, best = ref.best()
     assert out.best == pytest.approx((bx, by, np.degrees(best)), rel=1e-12)
+
+
+def test_stream_grid_takes_the_honest_j_by_default(tmp_path, rng):
+    zarr = pytest.importorskip("zarr")
+    scene = _network(rng, m=12, extent=600.0)
+    x, y = np.arange(0, 600.1, 15.0), np.arange(0, 600.1, 20.0)
+    honest = azacc.evaluate_grid(scene, x, y, altitude=9.0, per_radar=False)
+    out = azacc.stream_grid(scene, x, y, tmp_path / "honest.zarr", altitude=9.0, tile_points=500)
+    got = zarr.open_group(str(out.path), mode="r")["J"][:]
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(honest.J))
+    finite = np.isfinite(honest.J)
+    np.testing.assert_allclose(got[finite], honest.J[finite], rtol=1e-13)
+    assert np.isinf(honest.J).any()  # some radar misses part of the map: the honest J is +inf there
+    assert out.best[2] == pytest.approx(honest.best()[2], rel=1e-12)
+    # A map no point of which every radar sees: +inf everywhere, best at the first point, as GridMap.
+    far = azacc.stream_grid(scene, x + 5000, y, tmp_path / "far.zarr", altitude=9.0, tile_points=500)
+    assert far.best == (x[0] + 5000, y[0], np.inf)
 
 
 def test_stream_grid_in_parts_fills_one_store(tmp_path, rng):

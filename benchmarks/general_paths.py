@@ -16,22 +16,22 @@ jobs: dense figures especially are noisy, ±2×):
 
     devices: [CpuDevice(id=0)], tiles of 65536 points, medians of 3
       M    points case                                       s  µs/point  × closed  check
-      4    100000 closed form (8), azimuth               0.012     0.116       1.0  
+      4    100000 closed form (8), azimuth               0.012     0.116       1.0
       4    100000 exact schedule (scans): dense (before)     0.005     2.267      19.6   (2000 points, × 50 = 0.2 s)
       4    100000 exact schedule (scans): Woodbury (after)     0.072     0.718       6.2  max rel. diff 1.2e-13, same +inf: True
       4    100000 azimuth+range + ADS-B (qM = 8): dense (before)     0.006     2.896      25.0   (2000 points, × 50 = 0.3 s)
       4    100000 azimuth+range + ADS-B (qM = 8): Woodbury (after)     0.063     0.625       5.4  max rel. diff 2.2e-13, same +inf: True
-      4   1000000 closed form (8), azimuth               0.096     0.096       1.0  
+      4   1000000 closed form (8), azimuth               0.096     0.096       1.0
       4   1000000 exact schedule (scans): dense (before)     0.003     1.556      16.3   (2000 points, × 500 = 1.6 s)
       4   1000000 exact schedule (scans): Woodbury (after)     0.907     0.907       9.5  max rel. diff 9.6e-14, same +inf: True
       4   1000000 azimuth+range + ADS-B (qM = 8): dense (before)     0.005     2.606      27.2   (2000 points, × 500 = 2.6 s)
       4   1000000 azimuth+range + ADS-B (qM = 8): Woodbury (after)     0.683     0.683       7.1  max rel. diff 1.7e-13, same +inf: True
-     50    100000 closed form (8), azimuth               0.058     0.576       1.0  
+     50    100000 closed form (8), azimuth               0.058     0.576       1.0
      50    100000 exact schedule (scans): dense (before)     0.204   102.014     177.2   (2000 points, × 50 = 10.2 s)
      50    100000 exact schedule (scans): Woodbury (after)     0.990     9.902      17.2  max rel. diff 1.4e-12, same +inf: True
      50    100000 azimuth+range + ADS-B (qM = 100): dense (before)     4.500  2250.003    3907.4   (2000 points, × 50 = 225.0 s)
      50    100000 azimuth+range + ADS-B (qM = 100): Woodbury (after)     0.830     8.303      14.4  max rel. diff 1.9e-12, same +inf: True
-     50   1000000 closed form (8), azimuth               0.515     0.515       1.0  
+     50   1000000 closed form (8), azimuth               0.515     0.515       1.0
      50   1000000 exact schedule (scans): dense (before)     0.358   178.997     347.9   (2000 points, × 500 = 179.0 s)
      50   1000000 exact schedule (scans): Woodbury (after)    10.061    10.061      19.6  max rel. diff 1.1e-12, same +inf: True
      50   1000000 azimuth+range + ADS-B (qM = 100): dense (before)     1.128   564.236    1096.6   (2000 points, × 500 = 564.2 s)

@@ -127,5 +127,6 @@ nav:
       - "03 Do estimators reach J?": gallery/03_validation.ipynb
       - "04 Real geography": gallery/04_real_geography.ipynb
       - "05 Registration": gallery/05_registration.ipynb
+      - "06 A calibration campaign": gallery/06_campaign.ipynb
   - Performance: performance.md
   - Changelog: changelog.md

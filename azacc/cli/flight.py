@@ -36,9 +36,7 @@ def add_parser(sub) -> None:
         metavar="FILE.toml",
         help="scenario file, or a built-in scenario's name (default: novosibirsk)",
     )
-    p.add_argument(
-        "--zones", type=int, metavar="N", help="number of zones to find (azacc._campaign.optimise_zones)"
-    )
+    p.add_argument("--zones", type=int, metavar="N", help="number of zones to find (azacc.optimise_zones)")
     p.add_argument(
         "--zone",
         action="append",

@@ -14,6 +14,7 @@ from .common import (
     kinds_of,
     load_scenario_arg,
     parse_box,
+    pick,
     print_json,
     save_figure,
     seed_key,
@@ -46,11 +47,12 @@ def add_parser(osub) -> None:
         help="scenario file, or a built-in scenario's name (default: novosibirsk)",
     )
     p.add_argument(
-        "--box",
+        "--bounds",
         nargs=4,
         type=float,
         metavar=("XMIN", "XMAX", "YMIN", "YMAX"),
-        help="box the zones must lie in, km (default: the [map] region, else the radars' extent, padded)",
+        help="box the zones must lie in, km (default: [study] bounds, else the [map] region, else the "
+        "radars' extent, padded)",
     )
     p.add_argument(
         "--flight-level",
@@ -99,7 +101,7 @@ def run(args) -> int:
     count = count_option(args.count, "--count")
     if args.radar is not None and args.radar not in scene.names:
         raise CLIError(f"--radar: unknown radar {args.radar!r}; the scenario has {', '.join(scene.names)}")
-    box = parse_box(args.box if args.box is not None else default_box(scenario), "--box")
+    box = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")
     altitude = altitude_km(args.flight_level)
     try:
         plot = None if args.plot is None else figure_path(args.plot)
@@ -223,7 +225,7 @@ def run(args) -> int:
     else:
         print(
             f"  {label} = inf: no start found an identifiable campaign (a radar sees no zone, or its "
-            "kinds cannot be told apart); try more --count, --starts, or a larger --box"
+            "kinds cannot be told apart); try more --count, --starts, or a larger --bounds"
         )
     header = "".join(f"{f'σ {k}, {display_unit(k)}':>18}" for k in result.kinds)
     print(f"  {'radar':<8}{header}")

@@ -84,7 +84,9 @@ def scan_moments(scene: Scene, x, y, scan_period, window, phase, p_detect):
     """
     dx = x[:, None] - scene.positions[:, 0]
     dy = y[:, None] - scene.positions[:, 1]
-    azimuth = jnp.remainder(jnp.arctan2(dx, dy), 2 * jnp.pi)
+    # double-where: arctan2's gradient is 0/0 on a radar (where everything is +inf anyway)
+    at = dx * dx + dy * dy == 0
+    azimuth = jnp.remainder(jnp.arctan2(jnp.where(at, 1, dx), jnp.where(at, 1, dy)), 2 * jnp.pi)
     n = jnp.floor(window / scan_period)
     c = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
     t = scan_period
@@ -292,7 +294,8 @@ def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, 
     def block(k):
         w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
         dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
-        azimuth = jnp.remainder(jnp.arctan2(dx, dy), 2 * jnp.pi)
+        # double-where: arctan2's gradient is 0/0 on the radar (where everything is +inf anyway)
+        azimuth = jnp.remainder(jnp.arctan2(jnp.where(at, 1, dx), jnp.where(at, 1, dy)), 2 * jnp.pi)
         period = scan_period[k]
         n = jnp.floor(window / period)
         start = phase[k] + period * azimuth / (2 * jnp.pi) - window / 2

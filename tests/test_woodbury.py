@@ -404,3 +404,24 @@ def test_kinds_float32_agree_with_float64():
     assert s32.dtype == np.float32
     for c32, c64 in zip(s32, s64):
         assert scaled_error(c32.astype(np.float64), c64) < 1e-3  # κ(S) ≲ 1e2 here: 64 κ ε32 ≈ 8e-4
+
+
+def test_scans_variances_gradients(rng):
+    """The maps' kernel (two passes over the radars) differentiates like the rest: against central
+    differences in the scene's positions and the point, finite on a radar (+inf there)."""
+    m = 4
+    scene = random_scene(rng, m)
+    period, phase = jnp.asarray(rng.uniform(4, 12, m)), jnp.asarray(rng.uniform(0, 4, m))
+
+    def j_range(x):
+        s = azacc.Scene(jnp.asarray(x[:8]).reshape(m, 2), scene.sigma_range, scene.sigma_azimuth, scene.n)
+        v = _schedule.scans_variances(
+            s, jnp.asarray(x[8:]), period, jnp.asarray(300.0), phase, jnp.ones(m), None, ("range",)
+        )
+        return jnp.sqrt(jnp.sum(jnp.where(jnp.isfinite(v), v, 0)))
+
+    x = np.concatenate([np.asarray(scene.positions).ravel(), [35.0, -20.0]])
+    assert_gradient_matches(jax.grad(j_range)(jnp.asarray(x)), j_range, x, rtol=1e-6)
+    on = np.concatenate([np.asarray(scene.positions).ravel(), np.asarray(scene.positions[3])])
+    assert float(j_range(on)) == 0  # every variance +inf
+    assert np.all(np.isfinite(np.asarray(jax.grad(j_range)(jnp.asarray(on)))))

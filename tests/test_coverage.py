@@ -198,6 +198,8 @@ def _honest_reference(scene, point, transition):
     b = np.stack([e1[:, 1], -e1[:, 0]], -1) / r[:, None]
     with np.errstate(divide="ignore"):
         floor = np.asarray(scene.sigma_azimuth) ** 2 / (v * np.asarray(scene.n))
+    if not np.all(np.isfinite(floor)):
+        return np.inf  # a radar that does not see: its bias is not estimated (K may be singular too)
     return float(np.sum(floor + np.einsum("ka,ab,kb->k", b, np.linalg.inv(k), b)))
 
 
@@ -205,7 +207,12 @@ def _honest_reference(scene, point, transition):
 def test_honest_J_sums_the_variances_of_all_radars(transition):
     rng = np.random.default_rng(5)
     scene = _covered(rng, 5)
-    points = random_points(rng, scene, 40)
+    scene = scene.replace(max_range=np.asarray(scene.max_range) + 300)  # some points seen by all
+    # Points all radars see (near the radars' centroid, beyond the blind zones) and points some
+    # radar cannot see (spread over and beyond the network).
+    centre = np.asarray(scene.positions).mean(0)
+    near = centre + rng.uniform(-60, 60, (20, 2))
+    points = np.concatenate([near, random_points(rng, scene, 20), centre + rng.uniform(-2000, 2000, (20, 2))])
     honest = np.asarray(azacc.J(scene, points, transition=transition))
     in_view = np.asarray(azacc.J(scene, points, transition=transition, in_view=True))
     jk = np.asarray(azacc.J_k(scene, points, transition=transition))
@@ -257,10 +264,13 @@ def test_honest_J_alike_on_the_general_path(transition):
         general = np.asarray(
             azacc.J(scene, points, transition=transition, in_view=in_view, reference=negligible)
         )
-        np.testing.assert_array_equal(np.isposinf(general), np.isposinf(closed))
         finite = np.isfinite(closed)
-        assert finite.sum() >= 3
+        assert finite.sum() >= 3 and (transition > 0 or (~finite).sum() >= 3)
         np.testing.assert_allclose(general[finite], closed[finite], rtol=1e-8)
+        # Where the closed form is +inf (a radar, or all but one, out of view) the reference's 1e-12
+        # of information is all that pins the track: in exact arithmetic the variance is finite but
+        # at the rounding floor of the information (either +inf or beyond a radian, never a value).
+        assert np.all(general[~finite] > 1.0)
 
 
 @pytest.mark.parametrize("transition", [0.0, 20.0])

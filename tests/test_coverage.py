@@ -277,6 +277,7 @@ def test_honest_J_alike_on_the_general_path(transition):
 def test_grid_records_in_view_and_culls_the_honest_J_exactly(transition):
     rng = np.random.default_rng(9)
     scene = _covered(rng, 12)
+    scene = scene.replace(max_range=rng.uniform(120, 200, 12))  # short reach: tiles see few radars
     x, y = np.linspace(-400, 400, 41), np.linspace(-400, 400, 37)
     for in_view in (True, False):
         kw = dict(transition=transition, in_view=in_view, tile_points=64)

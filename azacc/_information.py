@@ -192,20 +192,25 @@ def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate
     t_inv = [[t_inv[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]  # T⁻¹ in D-scaled units
 
     def second(k):
+        # Radar k's variances in D-scaled units (the diagonal of S̃⁻¹), its scales d², and 'seen'.
         a_inv, z, _, _, d, seen, _ = scaled(k)
         zt = _matmul(z, t_inv)
-        out = ~seen | bad
-        return jnp.stack(
-            [
-                jnp.where(out, jnp.inf, (a_inv[i][i] + sum(a * b for a, b in zip(z[i], zt[i]))) * d[i] * d[i])
-                for i in range(q)
-            ]
-        )
+        scaled_var = jnp.stack([a_inv[i][i] + sum(a * b for a, b in zip(z[i], zt[i])) for i in range(q)])
+        return scaled_var, jnp.stack([d[i] * d[i] for i in range(q)]), seen
 
     if m <= 32:
-        per_radar = jnp.stack([second(k) for k in range(m)], 1)  # (q, M, N)
+        parts = [second(k) for k in range(m)]
+        scaled_var, d2 = (jnp.stack([part[i] for part in parts], 1) for i in range(2))  # (q, M, N)
+        seen = jnp.stack([part[2] for part in parts])  # (M, N)
     else:
-        per_radar = jnp.moveaxis(jax.vmap(second)(jnp.arange(m)), 0, 1)
+        scaled_var, d2, seen = jax.vmap(second, out_axes=(1, 1, 0))(jnp.arange(m))
+    # The documented test on the whole scaled complement too (module docstring): 1/tr(S̃⁻¹), from
+    # the diagonal just computed, at most 16 qM ε is +inf. The block and p × p tests above keep
+    # the inverses finite; this one catches a p × p matrix that passed its own test by rounding.
+    trace = jnp.sum(jnp.where(seen[None], sg(scaled_var), 0), (0, 1))
+    bad = bad | ~(1 / jnp.where(trace > 0, trace, jnp.inf) > threshold)
+    out = ~seen[None] | bad[None, None]
+    per_radar = jnp.where(out, jnp.inf, scaled_var * d2)
     return [per_radar[j] for j in range(q)]
 
 

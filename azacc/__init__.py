@@ -19,8 +19,8 @@ _EXPORTS = {
     "bias_information": "._information",
     "pooled_covariance": "._information",
     "Reference": "._sensors",
-    "bias_covariance_scans": "._covariance",
-    "bias_covariance_schedule": "._covariance",
+    "bias_covariance_scans": "._schedule",
+    "bias_covariance_schedule": "._schedule",
     "BiasEstimate": "._estimate",
     "estimate_biases": "._estimate",
     "estimate_segment": "._segment",
@@ -108,8 +108,6 @@ if TYPE_CHECKING:
     from ._biases import BiasKind as BiasKind
     from ._campaign import ZonesResult as ZonesResult
     from ._campaign import optimise_zones as optimise_zones
-    from ._covariance import bias_covariance_scans as bias_covariance_scans
-    from ._covariance import bias_covariance_schedule as bias_covariance_schedule
     from ._covariance import horizon_range as horizon_range
     from ._criteria import J as J
     from ._criteria import J_k as J_k
@@ -148,6 +146,8 @@ if TYPE_CHECKING:
     from ._scenario import write_scenario as write_scenario
     from ._scene import PlausibilityWarning as PlausibilityWarning
     from ._scene import Scene as Scene
+    from ._schedule import bias_covariance_scans as bias_covariance_scans
+    from ._schedule import bias_covariance_schedule as bias_covariance_schedule
     from ._segment import SegmentEstimate as SegmentEstimate
     from ._segment import estimate_segment as estimate_segment
     from ._sensitivity import Sensitivities as Sensitivities

@@ -1,24 +1,24 @@
-"""Covariance of the azimuth-bias estimates, P_λλ (docs/model.md, eqs. (5), (6) and (8)).
+"""The closed form (8) of the azimuth-bias covariance P_λλ (docs/model.md, eqs. (6) and (8)),
+coverage, and the frozen geometry of a zone.
 
-Two paths:
+The closed form holds for balanced schedules (eq. 7): O(M) per point with no M×M inverse. Its
+kernels work on flat arrays of points and loop over radars, accumulating a few per-point scalars;
+XLA fuses the whole loop into one pass over memory. (Arrays shaped (points, radars) and reduced
+over the radar axis are an order of magnitude slower.) Their reverse-mode derivative is written
+by hand (`criteria_flat`, a custom VJP): two sweeps of the same loop. Explicit and rotating-radar
+schedules (eq. 5, the velocity estimated too) live in `_schedule`, several bias kinds in
+`_information`.
 
-- the closed form (8) for balanced schedules (eq. 7), O(M) per point with no M×M inverse. Its
-  kernels work on flat arrays of points and loop over radars, accumulating a few per-point
-  scalars; XLA fuses the whole loop into one pass over memory. (Arrays shaped (points, radars)
-  and reduced over the radar axis are an order of magnitude slower.)
-- the general eq. (5)/(6) for an explicit schedule, where the velocity is estimated too.
-
-Both are plain functions of the scene and the points, so they compose with `jax.jit`,
-`jax.vmap` and `jax.grad` in every argument.
+They are plain functions of the scene and the points, so they compose with `jax.jit`,
+`jax.vmap` and `jax.grad` in every argument (reverse mode: see `criteria_flat`).
 
 Degenerate geometry never yields NaN: at a point on top of a radar (closer than 16 ε (|p_k| + 1 km),
 where the offset is rounding noise of the coordinates) or where the
 range-only position information K is singular (all radars collinear with the point), every
 variance is +inf. K counts as singular when det K ≤ 16 ε (tr K)², ε the dtype's machine epsilon:
-below that the computed determinant is rounding noise. In the general path the test is on the
-Schur complement normalised by F_λλ: singular when less than a fraction 16 M ε of some bias's
-information survives the estimation of the trajectory.
+below that the computed determinant is rounding noise.
 """
+
 
 import functools
 from typing import NamedTuple
@@ -28,10 +28,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._custom_types import Array, ArrayLike, Float, Int
+from ._custom_types import Array, ArrayLike, Float
 from ._earth import EARTH_RADIUS_KM, REFRACTION_K
 from ._scene import Scene
-from ._sensors import check_scans
 
 # Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
 _UNROLL_MAX = 32
@@ -742,42 +741,6 @@ def closed_form_covariance(
     return cov.reshape(batch + (m, m))
 
 
-def _schedule_moments(scene: Scene, times, radar):
-    """Per-radar count, first and second moment of the (centred) measurement instants."""
-    m = scene.num_radars
-    t = times - jnp.mean(times)  # a shift of time origin only reparametrises x_0
-    ones = jnp.ones_like(t)
-    s0 = jax.ops.segment_sum(ones, radar, num_segments=m)
-    s1 = jax.ops.segment_sum(t, radar, num_segments=m)
-    s2 = jax.ops.segment_sum(t * t, radar, num_segments=m)
-    return s0, s1, s2
-
-
-def _check_schedule(scene: Scene, times, radar):
-    """Shapes always; values when concrete (ValueError), else at run time (eqx.error_if)."""
-    times = jnp.asarray(times)
-    radar = jnp.asarray(radar)
-    if times.ndim != 1 or radar.shape != times.shape:
-        raise ValueError(
-            f"times and radar must be 1-D arrays of equal length (one entry per measurement), "
-            f"got shapes {times.shape} and {radar.shape}"
-        )
-    if not jnp.issubdtype(radar.dtype, jnp.integer):
-        raise ValueError(f"radar must hold integer radar indices, got dtype {radar.dtype}")
-    if not isinstance(radar, jax.core.Tracer):
-        r = np.asarray(radar)
-        bad = np.flatnonzero((r < 0) | (r >= scene.num_radars))
-        if bad.size:
-            raise ValueError(
-                f"radar[{bad[0]}] = {r[bad[0]]} is not a radar index; allowed 0..{scene.num_radars - 1}"
-            )
-    if not isinstance(times, jax.core.Tracer) and not np.isfinite(np.asarray(times)).all():
-        raise ValueError("times must be finite (seconds)")
-    m = scene.num_radars
-    radar = eqx.error_if(radar, (radar < 0) | (radar >= m), "radar indices must lie in 0..M-1")
-    return times.astype(scene.dtype), radar
-
-
 def frozen_geometry(scene: Scene, point, seen=None):
     """r_k, e_1k, e_2k at one point (eq. 2) and the weights (D_k D_kᵀ)⁻¹ of eq. (5); and 'on a
     radar' (one of the radars in `seen`, default all).
@@ -800,153 +763,4 @@ def frozen_geometry(scene: Scene, point, seen=None):
     return r, e1, e2, w, jnp.any(at_radar)
 
 
-def _schedule_covariance_one(scene: Scene, point, s0, s1, s2, seen=None):
-    """P_λλ at one point for a general schedule, by the Schur complement (6) of eq. (5).
-
-    With `seen` (M,) bool, only those radars measure (the others have s0 = 0): their rows and
-    columns are +inf, and the seen block is P_λλ of the radars that see the point.
-    """
-    m = scene.num_radars
-    r, _e1, e2, w, at_radar = frozen_geometry(scene, point, seen)
-    # Bias column of C_i for radar k: r_k e_2k (azimuth bias). Further bias kinds add columns here.
-    wc = jnp.einsum("kab,kb->ka", w, r[:, None] * e2)  # (M, 2)
-    moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)  # (M, 2, 2)
-    f_tt = jnp.einsum("kij,kab->iajb", moments, w).reshape(4, 4)  # θ = (x0, y0, vx, vy)
-    f_tl = jnp.concatenate([s0[:, None] * wc, s1[:, None] * wc], axis=1).T  # (4, M)
-    # Work with S' = F_λλ^(-1/2) S F_λλ^(-1/2), whose eigenvalues in [0, 1] are the fractions of
-    # each bias direction's information left after the trajectory is estimated.
-    f_ll = s0 / scene.sigma_azimuth**2
-    scale = 1 / jnp.sqrt(jnp.where(s0 > 0, f_ll, 1))
-    g = f_tl * scale[None, :]
-    schur = jnp.eye(m, dtype=g.dtype) - g.T @ jnp.linalg.solve(f_tt, g)
-    eps = jnp.finfo(schur.dtype).eps
-    inverse = jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(schur), jnp.eye(m, dtype=g.dtype))
-    cov = inverse * scale[:, None] * scale[None, :]
-    # 1 / tr(S'^-1) lies in [λ_min / M, λ_min] of S': a bound on how close S' is to singular that
-    # needs no eigendecomposition (a batched eigh also hangs XLA:CPU intermittently, jax 0.10).
-    lowest = 1 / jax.lax.stop_gradient(jnp.trace(inverse))
-    missing = jnp.any(s0 <= 0) if seen is None else jnp.sum(seen) < 2
-    bad = at_radar | missing | ~(lowest > _SINGULAR_RTOL * eps) | ~jnp.all(jnp.isfinite(cov))
-    if seen is not None:
-        cov = jnp.where(seen[:, None] & seen[None, :], cov, jnp.inf)
-    return jnp.where(bad, jnp.inf, cov)
-
-
-def bias_covariance_schedule(
-    scene: Scene,
-    points: Float[ArrayLike, "*batch 2"],
-    times: Float[ArrayLike, " measurements"],
-    radar: Int[ArrayLike, " measurements"],
-) -> Float[Array, "*batch radars radars"]:
-    """Covariance P_λλ of the GLS bias estimates for an explicit schedule, eqs. (5)–(6).
-
-    No balance assumption: the straight-line position and velocity are estimated with the biases
-    and eliminated by the Schur complement (6). For schedules satisfying eq. (7) this equals
-    `bias_covariance`.
-
-    **Arguments:**
-
-    - `scene`: the radars. `scene.n` is not used: the counts come from the schedule.
-    - `points`: observation-zone centres x*, shape (..., 2), km.
-    - `times`: measurement instants t_i, shape (N,), s.
-    - `radar`: index k(i) of the radar making measurement i, shape (N,), integers in 0..M-1.
-
-    **Returns:**
-
-    P_λλ, shape `points.shape[:-1] + (M, M)`, rad². +inf at degenerate points (on a radar, a
-    radar without measurements, or an unidentifiable geometry).
-    """
-    points = as_points(scene, points)
-    times, radar = _check_schedule(scene, times, radar)
-    return _bias_covariance_schedule(scene, points, times, radar)
-
-
-@eqx.filter_jit
-def _bias_covariance_schedule(scene, points, times, radar):
-    s0, s1, s2 = _schedule_moments(scene, times, radar)
-    flat = points.reshape(-1, 2)
-    cov = jax.vmap(_schedule_covariance_one, in_axes=(None, 0, None, None, None))(scene, flat, s0, s1, s2)
-    m = scene.num_radars
-    return cov.reshape(points.shape[:-1] + (m, m))
-
-
 closed_form_covariance = eqx.filter_jit(closed_form_covariance)
-
-
-def _scan_moments(scene: Scene, point, scan_period, window, phase, p_detect):
-    """Expected count, first and second moment of radar k's detection instants at `point`.
-
-    Radar k sweeps clockwise with period T_k from phase φ_k: over [0, window] it scans
-    N_k = ⌊window / T_k⌋ times and sees the target at t_kj = φ_k + T_k (j + a_k / 2π), a_k the
-    target's azimuth from it, each time with probability P_d,k. Times are taken from the window's
-    middle, which only reparametrises x_0 and keeps the moments well conditioned.
-    """
-    d = point - scene.positions
-    azimuth = jnp.remainder(jnp.arctan2(d[:, 0], d[:, 1]), 2 * jnp.pi)
-    n = jnp.floor(window / scan_period)
-    c = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
-    t = scan_period
-    s0 = p_detect * n
-    s1 = p_detect * (n * c + t * n * (n - 1) / 2)
-    s2 = p_detect * (n * c * c + c * t * n * (n - 1) + t * t * (n - 1) * n * (2 * n - 1) / 6)
-    return s0, s1, s2
-
-
-def bias_covariance_scans(
-    scene: Scene,
-    points: Float[ArrayLike, "*batch 2"],
-    scan_period: Float[ArrayLike, " radars"],
-    window: float,
-    *,
-    phase: Float[ArrayLike, " radars"] = 0.0,
-    p_detect: Float[ArrayLike, " radars"] = 1.0,
-    altitude=None,
-) -> Float[Array, "*batch radars radars"]:
-    """P_λλ for rotating radars over an observation window: the real schedule, eq. (5)/(6).
-
-    Radars with different scan periods and phases see the target at instants whose means differ
-    (and depend on the target's azimuth), so the balance condition (7) holds only approximately;
-    this evaluates eq. (5) with the actual instants, in closed form per point (no N×N work).
-
-    **Arguments:**
-
-    - `scene`: the radars (`n` is not used: counts follow from the scans).
-    - `points`: observation-zone centres, (..., 2) km.
-    - `scan_period`: (M,) s; `window`: the observation window, s; `phase`: (M,) s, the instant
-      each radar's beam points north; `p_detect`: (M,) detection probabilities (expected
-      information).
-    - `altitude`: the target's altitude, km, for the radar horizon (with the scene's range
-      limits): only the radars that see a point measure there; the rows and columns of the
-      others are +inf, and the rest is P_λλ of the radars that see it (sharp edges).
-
-    **Returns:**
-
-    P_λλ, shape `points.shape[:-1] + (M, M)`, rad²; +inf at degenerate points and where fewer
-    than two radars see the point.
-    """
-    points = as_points(scene, points)
-    m = scene.num_radars
-    dtype = scene.dtype
-    args = [jnp.broadcast_to(jnp.asarray(v).astype(dtype), (m,)) for v in (scan_period, phase, p_detect)]
-    check_scans(args[0], window, args[2])
-    return scans_covariance(
-        scene, points, args[0], jnp.asarray(window, dtype), args[1], args[2], Coverage(altitude)
-    )
-
-
-@eqx.filter_jit
-def scans_covariance(scene, points, scan_period, window, phase, p_detect, cover=None):
-    m = scene.num_radars
-    with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
-
-    def one(point):
-        if not with_coverage:
-            s0, s1, s2 = _scan_moments(scene, point, scan_period, window, phase, p_detect)
-            return _schedule_covariance_one(scene, point, s0, s1, s2)
-        d = point - scene.positions
-        r2 = jnp.sum(d * d, -1)
-        seen = jnp.stack([visibility(scene, k, r2[k], cover._replace(transition=0.0)) for k in range(m)]) > 0
-        s0, s1, s2 = _scan_moments(scene, point, scan_period, window, phase, jnp.where(seen, p_detect, 0))
-        return _schedule_covariance_one(scene, point, s0, s1, s2, seen)
-
-    return jax.vmap(one)(points.reshape(-1, 2)).reshape(points.shape[:-1] + (m, m))

@@ -16,7 +16,6 @@ from ._covariance import (
     criteria_flat,
     horizon_range,
     radar_loop,
-    scans_covariance,
     trace_flat,
     visibility,
 )
@@ -25,6 +24,7 @@ from ._geodesy import TangentPlane
 from ._information import check_request, kind_trace, kind_variances
 from ._memory import check_memory
 from ._scene import Scene
+from ._schedule import scans_variances
 from ._sensors import Scans, check_scans
 from ._sharding import batch_sharding, constrain, shard_count
 from ._units import from_rad
@@ -205,8 +205,7 @@ def _tile_scans(
     scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover, sharding, in_view=False
 ):
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    cov = scans_covariance(scene, jnp.stack([px, py], -1), *scans, cover)
-    var = jnp.diagonal(cov, axis1=-2, axis2=-1)
+    var = scans_variances(scene, jnp.stack([px, py], -1), *scans, cover)  # Woodbury, O(M) per point
     seen = jnp.isfinite(var)
     if in_view:
         j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)

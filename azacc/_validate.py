@@ -10,11 +10,11 @@ import jax.random as jr
 import numpy as np
 import optimistix as optx
 
-from ._covariance import bias_covariance_schedule
 from ._estimate import V_SCALE, TrackProblem, bias_scales, track_residuals
 from ._information import bias_covariance
 from ._measurement import polar
 from ._scene import Scene
+from ._schedule import bias_covariance_schedule
 from ._segment import DEFAULT_DELTA, DEFAULT_EPSILON, gls_segment, small_region
 from ._sensors import Scans
 from ._simulate import detection_times

@@ -48,8 +48,8 @@ import jax.numpy as jnp
 import numpy as np
 
 import azacc
-from azacc import _covariance, _schedule
-from azacc._covariance import Coverage, diagonal_flat
+from azacc import _schedule
+from azacc._covariance import Coverage, diagonal_flat, frozen_geometry
 from azacc._information import covariance_from_information, kind_variances, zone_information
 
 TILE = 1 << 16
@@ -78,10 +78,36 @@ def closed_form(scene, x, y, extra):
     return diagonal_flat(scene, x, y)
 
 
+def _dense_scan_variances(scene, point, scan_period, window, phase, p_detect):
+    """The dense exact-schedule path this benchmark measures as "before" (azacc up to the Woodbury
+    rewrite): the expected scan moments, the 4 × 4 track block and an M × M Schur complement
+    inverted by Cholesky at each point."""
+    d = point - scene.positions
+    azimuth = jnp.remainder(jnp.arctan2(d[:, 0], d[:, 1]), 2 * jnp.pi)
+    n = jnp.floor(window / scan_period)
+    c = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
+    t = scan_period
+    s0 = p_detect * n
+    s1 = p_detect * (n * c + t * n * (n - 1) / 2)
+    s2 = p_detect * (n * c * c + c * t * n * (n - 1) + t * t * (n - 1) * n * (2 * n - 1) / 6)
+    m = scene.num_radars
+    r, _, e2, w, _ = frozen_geometry(scene, point)
+    wc = jnp.einsum("kab,kb->ka", w, r[:, None] * e2)
+    moments = jnp.stack([jnp.stack([s0, s1], -1), jnp.stack([s1, s2], -1)], -2)
+    f_tt = jnp.einsum("kij,kab->iajb", moments, w).reshape(4, 4)
+    f_tl = jnp.concatenate([s0[:, None] * wc, s1[:, None] * wc], axis=1).T
+    scale = 1 / jnp.sqrt(s0 / scene.sigma_azimuth**2)
+    g = f_tl * scale[None, :]
+    schur = jnp.eye(m, dtype=g.dtype) - g.T @ jnp.linalg.solve(f_tt, g)
+    factor = jax.scipy.linalg.cho_factor(schur)
+    inverse = jax.scipy.linalg.cho_solve(factor, jnp.eye(m, dtype=g.dtype))
+    return jnp.diagonal(inverse) * scale * scale
+
+
 @eqx.filter_jit
 def schedule_dense(scene, x, y, scans):
-    cov = _covariance.scans_covariance(scene, jnp.stack([x, y], -1), *scans)
-    return jnp.diagonal(cov, axis1=-2, axis2=-1)
+    points = jnp.stack([x, y], -1)
+    return jax.vmap(_dense_scan_variances, in_axes=(None, 0, None, None, None, None))(scene, points, *scans)
 
 
 @eqx.filter_jit

@@ -441,7 +441,8 @@ def evaluate_grid(
     - `tile_points`: points per tile (default 2**20).
     - `altitude`, `transition`: coverage, as for `J` (altitude in km).
     - `scans`: evaluate eq. (5) for the real schedule of rotating radars (`Scans`) instead of the
-      balanced closed form (8); ~200× slower (batched small solves); sharp coverage edges.
+      balanced closed form (8); a Woodbury solve per point, O(M), 5–20× the closed form's time
+      (benchmarks/general_paths.py); sharp coverage edges.
     - `cull`: with coverage, each (square) tile considers only the radars that can see some of
       it (within `reach`), so the cost grows with the radars in view, not with M; exact (radars
       out of reach contribute nothing). False: every radar at every point.

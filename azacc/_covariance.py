@@ -19,7 +19,6 @@ variance is +inf. K counts as singular when det K ≤ 16 ε (tr K)², ε the dty
 below that the computed determinant is rounding noise.
 """
 
-
 import functools
 from typing import NamedTuple
 

@@ -19,3 +19,12 @@ def rng():
 import os
 
 os.environ.setdefault("AZACC_COMPILATION_CACHE", "0")
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _fresh_jax_caches():
+    """Each test module starts from empty JAX caches: the compiled programs of earlier modules are
+    not kept for the whole session (a session holds thousands; XLA:CPU once crashed compiling in
+    one that had run 380 tests before, and not alone)."""
+    yield
+    jax.clear_caches()

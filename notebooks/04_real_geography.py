@@ -49,14 +49,17 @@ for name, (x, y), h, rmax in zip(
 #
 # The radar horizon d = √(2kRh_radar) + √(2kRh_target) (k = 4/3) shrinks fast with the aircraft's
 # altitude: for a 25 m antenna it is about 250 km at FL100 (3 km) and 415 km at FL300 (9 km).
-# J is computed over the radars that see a point; where fewer than two do, there is no estimate
-# (hatched).
+# Over *all* radars J is +inf wherever one of them cannot see (its bias is not estimated): at
+# these flight levels no point of the map is seen by all five. These maps show the one-zone view,
+# J over the radars that see each point (`in_view=True`, `azacc map --criterion J_view`); where
+# fewer than two see, there is no estimate (hatched). A network that no zone serves needs several
+# zones: notebook 06.
 
 # %%
 x = np.arange(-250, 350.1, 4.0)
 y = np.arange(-250, 450.1, 4.0)
 fl_km = {100: 100 * 100 * 0.3048 / 1000, 300: 300 * 100 * 0.3048 / 1000}
-grids = {fl: azacc.evaluate_grid(scene, x, y, altitude=alt) for fl, alt in fl_km.items()}
+grids = {fl: azacc.evaluate_grid(scene, x, y, altitude=alt, in_view=True) for fl, alt in fl_km.items()}
 for fl, alt in fl_km.items():
     horizon = np.asarray(azacc.horizon_range(scene, alt))
     g = grids[fl]
@@ -68,7 +71,7 @@ for fl, alt in fl_km.items():
 
 fig, axes = plt.subplots(1, 2, figsize=(14, 7.5), layout="constrained")
 for ax, (fl, g) in zip(axes, grids.items()):
-    plot_map(g, unit="deg", title=f"J at FL{fl}", plane=plane, ax=ax)
+    plot_map(g, unit="deg", title=f"J over the radars in view, FL{fl}", plane=plane, ax=ax)
 plt.show()
 
 # %% [markdown]
@@ -83,7 +86,7 @@ plt.show()
 # %%
 scans = scenario.scans
 print("scan periods", scans.scan_period, "s, phases", scans.phase, "s, window", scans.window, "s")
-exact = azacc.evaluate_grid(scene, x, y, altitude=fl_km[300], scans=scans)
+exact = azacc.evaluate_grid(scene, x, y, altitude=fl_km[300], scans=scans, in_view=True)
 closed = grids[300]
 both = np.isfinite(exact.J) & np.isfinite(closed.J)
 diff = np.abs(exact.J[both] / closed.J[both] - 1)

@@ -230,15 +230,7 @@ def traffic_information(
     contributions = np.zeros((len(routes), qm, qm))
     scale = np.zeros(qm)
     seen = np.zeros(scene.num_radars, bool)
-    for i, (name, waypoints, flights, speed, altitude) in enumerate(fields):
-        if flights == 0:
-            continue
-        try:
-            info, s, sees = flight_information(
-                scene, waypoints, speed, rates, kinds, reference, altitude=altitude
-            )
-        except ValueError as e:
-            raise ValueError(f"route {name!r}: {e}") from None
+    for i, flights, info, s, sees in _flights(scene, fields, rates, kinds, reference):
         contributions[i] = flights * np.asarray(info, np.float64)
         scale += flights * np.asarray(s, np.float64)
         seen |= np.asarray(sees)
@@ -278,17 +270,24 @@ def hourly_information(
         raise ValueError("routes: give at least one route")
     qm = len(kinds) * scene.num_radars
     total = jnp.zeros((qm, qm), scene.dtype)
-    for name, waypoints, flights, speed, altitude in fields:
+    for _, flights, info, _, _ in _flights(scene, fields, rates, kinds, reference):
+        total = total + jnp.asarray(flights, scene.dtype) * info
+    return total
+
+
+def _flights(scene: Scene, fields, rates, kinds, reference):
+    """(route index, flights per hour, info, scale, seen) of one flight along each route that is
+    flown (`flight_information`), a failure named by its route."""
+    for i, (name, waypoints, flights, speed, altitude) in enumerate(fields):
         if flights == 0:
             continue
         try:
-            info, _, _ = flight_information(
+            info, scale, seen = flight_information(
                 scene, waypoints, speed, rates, kinds, reference, altitude=altitude
             )
         except ValueError as e:
             raise ValueError(f"route {name!r}: {e}") from None
-        total = total + jnp.asarray(flights, scene.dtype) * info
-    return total
+        yield i, flights, info, scale, seen
 
 
 @dataclasses.dataclass(frozen=True)

@@ -403,23 +403,73 @@ def _needs(residuals, cotangents, want):
     return cols, need[6] is not None, live
 
 
+# K's adjoint. Each output is a quadratic form bᵀ K⁻¹ b (b = rot(u), as in eq. (8)), whose
+# derivative with respect to radar j's weight a_j (K = Σ a_j d_j d_jᵀ) is −(d_jᵀ K⁻¹ b)². The
+# adjoints carry C = Σ c b bᵀ per point (the outputs' cotangents on b bᵀ, G's included) and apply
+# K⁻¹ to d_j, never to b: where one radar dominates K (a point the others barely see), K⁻¹ b is
+# cond(K) times larger than d_jᵀ K⁻¹ b and forming K⁻¹ C K⁻¹ first (as plain autodiff does) loses
+# cond(K)² ε of it; K⁻¹ d_j keeps the error at cond(K) ε.
+
+
+def _inverse(kxx, kxy, kyy, det):
+    """K⁻¹ = adj(K) / det per point, as (mxx, mxy, myy)."""
+    inv = 1 / det
+    return kyy * inv, -kxy * inv, kxx * inv
+
+
+def _weight_adjoint(inverse, cmat, dx, dy):
+    """For radar j's offsets: d(Σ c bᵀK⁻¹b)/d a_j = −yᵀ C y with y = K⁻¹ d_j, and its derivative
+    with respect to d_j at fixed a_j, −2 K⁻¹ C y."""
+    mxx, mxy, myy = inverse
+    cxx, cxy, cyy = cmat
+    yx, yy = mxx * dx + mxy * dy, mxy * dx + myy * dy
+    wx, wy = cxx * yx + cxy * yy, cxy * yx + cyy * yy
+    return -(yx * wx + yy * wy), -2 * (mxx * wx + mxy * wy), -2 * (mxy * wx + myy * wy)
+
+
+def _point_adjoints(want_t, c, sums, det):
+    """Per point, before the sweeps: C from J²'s cotangent c (G in the rotated frame) and the
+    adjoints (bxx, bxy, byy) of G's entries."""
+    kxx, kxy, kyy, gxx, gxy, gyy = sums[:6]
+    zero = jnp.zeros_like(kxx)
+    if not want_t:
+        return (zero, zero, zero), (zero, zero, zero)
+    ci = c / det
+    return (c * gyy, -c * gxy, c * gxx), (ci * kxx, 2 * ci * kxy, ci * kyy)
+
+
+def _diagonal_share(ck, kxx, kxy, kyy, ux, uy, inv_det):
+    """Radar k's J_k² = floor / v + uᵀ K u / det (= bᵀ K⁻¹ b): its share ck b bᵀ of C, and
+    d/d(ux, uy) = 2 ck K u / det."""
+    zx = (kxx * ux + kxy * uy) * inv_det
+    zy = (kxy * ux + kyy * uy) * inv_det
+    return (ck * uy * uy, -ck * ux * uy, ck * ux * ux), 2 * ck * zx, 2 * ck * zy
+
+
+def _adjoint_det(sums, want):
+    """One det K made safe for the reverse pass: singular only where every wanted output is (an
+    output whose point is singular gets a zero cotangent, so it adds nothing there)."""
+    kxx, kxy, kyy, *_, at_j, at_d = sums
+    want_t, want_d = want
+    at = at_j & at_d if want_t and want_d else (at_j if want_t else at_d)
+    return _singular(kxx, kxy, kyy, at)[1]
+
+
 def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
     cols, need_xy, (want_t, want_d) = _needs(residuals, cotangents, want)
     radars, x, y, sums, diagonal, _ = residuals
     ct_t, ct_d = cotangents
     m = radars.positions.shape[0]
-    kxx, kxy, kyy, gxx, gxy, gyy, _, at_j, at_d = sums
+    kxx, kxy, kyy, *_, at_j, at_d = sums
     zero = jnp.zeros_like(x)
     smooth = edges is not None and edges != 0
-    # Per point: the adjoints of K (axx, axy, ayy), of G (bxx, bxy, byy) and of the floor sum (c).
-    axx = axy = ayy = bxx = bxy = byy = c = zero
+    # Per point: C (K's adjoint, see _weight_adjoint), G's adjoint and the floor sum's (c).
+    c = zero
     if want_t:
         singular, det = _singular(kxx, kxy, kyy, at_j)
         c = jnp.where(singular, 0, ct_t)
-        ci = c / det
-        q = (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det
-        axx, axy, ayy = ci * (gxx - q * kyy), 2 * ci * (gxy + q * kxy), ci * (gyy - q * kxx)
-        bxx, bxy, byy = ci * kxx, 2 * ci * kxy, ci * kyy
+    cmat, (bxx, bxy, byy) = _point_adjoints(want_t, c, sums, det if want_t else None)
+    inverse = _inverse(kxx, kxy, kyy, _adjoint_det(sums, (want_t, want_d)))
     # Each sweep maps the radars to per-point rows (radars on the leading axis): the offsets'
     # adjoints ex, ey, whose sum over the radars is the points' and whose sums over the points
     # are the positions', and the rows whose sums over the points are the radar's other inputs.
@@ -438,12 +488,7 @@ def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
         def sweep1(k, ck):
             dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
             ux, uy = dx * inv_r2, dy * inv_r2
-            qk = (kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux) * inv_det_d
-            cd = ck * inv_det_d
-            a = (cd * (ux * ux - qk * kyy), 2 * cd * (ux * uy + qk * kxy), cd * (uy * uy - qk * kxx))
-            # d(q_k / det) / d(ux, uy), then through u = (dx, dy) / r²
-            hx = 2 * cd * (kxx * ux + kxy * uy)
-            hy = 2 * cd * (kyy * uy + kxy * ux)
+            share, hx, hy = _diagonal_share(ck, kxx, kxy, kyy, ux, uy, inv_det_d)
             ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
             ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
             out = {}
@@ -458,10 +503,10 @@ def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
                     radial = dlog * dr / r
                     ex, ey = ex + radial * dx, ey + radial * dy
                     out[4], out[5] = dlog * dlo, dlog * dhi
-            return a, ex, ey, out
+            return share, ex, ey, out
 
-        a, ex, ey, out = jax.vmap(sweep1)(jnp.arange(m), ct_d)
-        axx, axy, ayy = axx + jnp.sum(a[0], 0), axy + jnp.sum(a[1], 0), ayy + jnp.sum(a[2], 0)
+        share, ex, ey, out = jax.vmap(sweep1)(jnp.arange(m), ct_d)
+        cmat = tuple(cj + jnp.sum(sj, 0) for cj, sj in zip(cmat, share))
         ex_rows.append(ex)
         ey_rows.append(ey)
         add(out)
@@ -470,8 +515,7 @@ def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
     def sweep2(k):
         dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
         w, floor = radars.weight[k], radars.floor[k]
-        sk = axx * dx * dx + axy * dx * dy + ayy * dy * dy  # K's adjoint against (dx, dy)(dx, dy)ᵀ
-        skx, sky = 2 * axx * dx + axy * dy, axy * dx + 2 * ayy * dy
+        sk, skx, sky = _weight_adjoint(inverse, cmat, dx, dy)  # K's adjoint against d dᵀ
         ux, uy = dx * inv_r2, dy * inv_r2
         sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
         sgx = (2 * bxx * ux + bxy * uy) * inv_r2
@@ -517,18 +561,15 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
     radars, x, y, sums, diagonal, _ = residuals
     ct_t, ct_d = cotangents
     m = radars.positions.shape[0]
-    kxx, kxy, kyy, gxx, gxy, gyy, _, at_j, at_d = sums
+    kxx, kxy, kyy, *_, at_j, at_d = sums
     zero = jnp.zeros_like(x)
-    # Per point: the adjoints of K (axx, axy, ayy) and G (bxx, bxy, byy) and the floor sum (c).
-    axx = axy = ayy = bxx = bxy = byy = c = zero
+    # Per point: C (K's adjoint, see _weight_adjoint), G's adjoint and the floor sum's (c).
+    c = zero
     if want_t:
         singular, det = _singular(kxx, kxy, kyy, at_j)
         c = jnp.where(singular, 0, ct_t)
-        inv_det = 1 / det
-        q = (kyy * gyy + 2 * kxy * gxy + kxx * gxx) * inv_det
-        ci = c * inv_det
-        axx, axy, ayy = ci * (gxx - q * kyy), 2 * ci * (gxy + q * kxy), ci * (gyy - q * kxx)
-        bxx, bxy, byy = ci * kxx, 2 * ci * kxy, ci * kyy
+    cmat, (bxx, bxy, byy) = _point_adjoints(want_t, c, sums, det if want_t else None)
+    inverse = _inverse(kxx, kxy, kyy, _adjoint_det(sums, (want_t, want_d)))
     gx = gy = zero
     per_radar = jnp.zeros((m, 6), x.dtype)  # d/d(px, py, weight, floor, lo, hi)
     smooth = edges is not None and edges != 0
@@ -549,18 +590,12 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
         finite = jnp.isfinite(diagonal)
 
         def body1(k, carry):
-            axx, axy, ayy, gx, gy, per_radar = carry
+            cmat, gx, gy, per_radar = carry
             dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
             ck = jnp.where(finite[k], ct_d[k], 0)
             ux, uy = dx * inv_r2, dy * inv_r2
-            qk = (kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux) * inv_det_d
-            cd = ck * inv_det_d
-            axx = axx + cd * (ux * ux - qk * kyy)
-            axy = axy + 2 * cd * (ux * uy + qk * kxy)
-            ayy = ayy + cd * (uy * uy - qk * kxx)
-            # d(q_k / det) / d(ux, uy), then through u = (dx, dy) / r²
-            hx = 2 * cd * (kxx * ux + kxy * uy)
-            hy = 2 * cd * (kyy * uy + kxy * ux)
+            share, hx, hy = _diagonal_share(ck, kxx, kxy, kyy, ux, uy, inv_det_d)
+            cmat = tuple(cj + sj for cj, sj in zip(cmat, share))
             ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
             ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
             rows = {}
@@ -578,9 +613,9 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
             rows[0], rows[1] = -ex, -ey
             if need_xy:
                 gx, gy = gx + ex, gy + ey
-            return axx, axy, ayy, gx, gy, reduce(per_radar, k, rows)
+            return cmat, gx, gy, reduce(per_radar, k, rows)
 
-        axx, axy, ayy, gx, gy, per_radar = _loop(m, body1, (axx, axy, ayy, gx, gy, per_radar))
+        cmat, gx, gy, per_radar = _loop(m, body1, (cmat, gx, gy, per_radar))
         del singular_d
 
     # Sweep 2: each radar's terms of K, G and the floor sum, against their per-point adjoints.
@@ -588,9 +623,7 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
         gx, gy, per_radar = carry
         dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
         w, floor = radars.weight[k], radars.floor[k]
-        xx, xy, yy = dx * dx, dx * dy, dy * dy
-        sk = axx * xx + axy * xy + ayy * yy  # K's adjoint against (dx, dy)(dx, dy)ᵀ
-        skx, sky = 2 * axx * dx + axy * dy, axy * dx + 2 * ayy * dy
+        sk, skx, sky = _weight_adjoint(inverse, cmat, dx, dy)  # K's adjoint against d dᵀ
         ux, uy = dx * inv_r2, dy * inv_r2
         sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
         sgx = (2 * bxx * ux + bxy * uy) * inv_r2

@@ -51,6 +51,35 @@ def _points(rng, scene, count, cover=None):
     return np.concatenate([random_points(rng, scene, count), np.array(special)])
 
 
+def _visibilities(scene, points, cover):
+    """v (points, radars) written out: 1 without coverage, a step (sharp) or two logistic steps
+    of the transition width at min_range and min(max_range, horizon)."""
+    d = points[:, None, :] - np.asarray(scene.positions)[None]
+    r = np.hypot(d[..., 0], d[..., 1])
+    if cover is None:
+        return np.ones_like(r), d, r
+    hi = np.asarray(scene.max_range, float)
+    if cover.altitude is not None:
+        hi = np.minimum(hi, np.asarray(azacc.horizon_range(scene, cover.altitude)))
+    lo = np.asarray(scene.min_range, float)
+    if cover.transition == 0:
+        return ((r >= lo) & (r <= hi)).astype(float), d, r
+    w = cover.transition
+    with np.errstate(over="ignore"):
+        return 1 / (1 + np.exp(-(r - lo) / w)) / (1 + np.exp(-(hi - r) / w)), d, r
+
+
+def _conditioning(scene, points, cover):
+    """cond K per point, K = Σ v n / σ_r² e eᵀ (eq. (8)): (kxx + kyy)² / det K, +inf if singular."""
+    v, d, r = _visibilities(scene, points, cover)
+    e = d / np.maximum(r, 1e-300)[..., None]
+    a = v * np.asarray(scene.n / scene.sigma_range**2)
+    kxx, kxy, kyy = (np.sum(a * e[..., i] * e[..., j], -1) for i, j in ((0, 0), (0, 1), (1, 1)))
+    det = kxx * kyy - kxy * kxy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(det > 0, (kxx + kyy) ** 2 / np.where(det > 0, det, 1), np.inf)
+
+
 def _loss(want, wt, wd):
     """A scalar of the criteria that every output feeds, infinite values left out."""
 
@@ -91,12 +120,6 @@ def _assert_trees_close(a, b, rtol=1e-9, gradients=True):
 @pytest.mark.parametrize("in_view", [False, True])
 @pytest.mark.parametrize("want_name", list(WANTS))
 def test_custom_adjoint_equals_plain_autodiff(cover_name, in_view, want_name):
-    if (cover_name, in_view, want_name) == ("horizon", False, "J_k"):
-        pytest.xfail(
-            "known, open: with a smooth horizon the honest J_k's gradient with respect to radar 0's "
-            "sigma_range differs between the custom adjoint and plain autodiff (3x on the terms of "
-            "points at and beyond radar 0's edge; every other field and the points agree to 1e-11)"
-        )
     # A seed of the case's own (Python's hash() of strings changes with every process).
     rng = np.random.default_rng(zlib.crc32(repr((cover_name, in_view, want_name)).encode()))
     cover, limits = COVERS[cover_name]
@@ -121,8 +144,12 @@ def test_custom_adjoint_equals_plain_autodiff(cover_name, in_view, want_name):
         ]
         points = np.concatenate([points[:40][near], np.array(extra)[: 40 - near.sum()], points[40:]])
     x, y = jnp.asarray(points[:, 0]), jnp.asarray(points[:, 1])
-    wt = jnp.asarray(rng.uniform(0.5, 1.5, len(points)))
-    wd = jnp.asarray(rng.uniform(0.5, 1.5, (len(points), 5)))
+    # Plain autodiff forms K⁻¹CK⁻¹ before contracting it with a radar's d dᵀ, so its weight
+    # gradients are only known to ε κ² (κ = cond K); where that exceeds the comparison's 1e-9 the
+    # point is left out here and compared with exact arithmetic in the test below.
+    known = np.finfo(float).eps * _conditioning(scene, points, cover) ** 2 <= 1e-9
+    wt = jnp.asarray(rng.uniform(0.5, 1.5, len(points)) * known)
+    wd = jnp.asarray(rng.uniform(0.5, 1.5, (len(points), 5)) * known[:, None])
     values = [criteria_flat(scene, x, y, cover, in_view, custom=c) for c in (True, False)]
     _assert_trees_close(values[0], values[1], rtol=1e-14, gradients=False)
     trace, diagonal = (np.asarray(v) for v in values[0])
@@ -143,6 +170,79 @@ def test_custom_adjoint_equals_plain_autodiff(cover_name, in_view, want_name):
         assert np.any(np.asarray(d_scene.max_range) != 0)  # cotangents reach the edges
     if cover_name == "horizon":  # the horizon (< max_range here) is the edge: the heights move it
         assert np.any(np.asarray(d_scene.height) != 0)
+
+
+def _exact_weight_gradient(scene, point, v):
+    """d(tr B K⁻¹ Bᵀ)/dσ_r,j of eq. (8) at one point in exact rational arithmetic: with
+    a_j = v_j n_j / (σ_r,j² r_j²), K = Σ a_j d_j d_jᵀ and b_k = rot(d_k) / r_k², the derivative
+    with respect to a_j is −Σ_k (d_jᵀ K⁻¹ b_k)² (the visibilities v are taken as given)."""
+    from fractions import Fraction as Q
+
+    pos = np.asarray(scene.positions, float)
+    sr, n = np.asarray(scene.sigma_range, float), np.asarray(scene.n, float)
+    d = [(Q(float(point[0])) - Q(p[0]), Q(float(point[1])) - Q(p[1])) for p in pos]
+    r2 = [dx * dx + dy * dy for dx, dy in d]
+    a = [Q(float(v[j])) * Q(n[j]) / (Q(sr[j]) ** 2 * r2[j]) for j in range(len(d))]
+    kxx = sum(a[j] * d[j][0] ** 2 for j in range(len(d)))
+    kxy = sum(a[j] * d[j][0] * d[j][1] for j in range(len(d)))
+    kyy = sum(a[j] * d[j][1] ** 2 for j in range(len(d)))
+    det = kxx * kyy - kxy * kxy
+    b = [(-dy / r2[k], dx / r2[k]) for k, (dx, dy) in enumerate(d)]
+    kb = [((kyy * bx - kxy * by) / det, (kxx * by - kxy * bx) / det) for bx, by in b]  # K⁻¹ b_k
+    grad = []
+    for j, (dx, dy) in enumerate(d):
+        da = -sum((dx * zx + dy * zy) ** 2 for zx, zy in kb)
+        grad.append(float(da * a[j] * -2 / Q(sr[j])))  # ∂a_j/∂σ_r,j = −2 a_j / σ_r,j
+    return np.array(grad)
+
+
+@pytest.mark.parametrize("want_name", ["J", "J_k"])
+def test_weight_gradients_exact_where_one_radar_dominates(want_name):
+    """Points at radar 0's smooth horizon that the other radars, far beyond theirs, barely see
+    (v ~ 1e-9): K is nearly rank one (cond ~1e9). The honest J and J_k are finite and their
+    σ_range gradients must match exact arithmetic to the ε cond K the adjoint promises; plain
+    autodiff is only good to ε cond², i.e. not at all here."""
+    cover = Coverage(9.0, 15.0)
+    scene = azacc.Scene(
+        positions=np.array([[0.0, 0.0], [-420.0, -40.0], [-380.0, 90.0], [-450.0, 150.0]]),
+        sigma_range=np.array([0.05, 0.08, 0.12, 0.06]),
+        sigma_azimuth=np.radians([0.05, 0.1, 0.08, 0.15]),
+        n=np.array([20.0, 35.0, 50.0, 12.0]),
+        max_range=np.full(4, 900.0),
+        min_range=np.full(4, 3.0),
+        height=np.full(4, 0.03),
+    )
+    hi = float(azacc.horizon_range(scene, cover.altitude)[0])
+    points = np.array([(hi + dr) * np.array([0.6, 0.8]) for dr in (-20.0, 0.0, 30.0)])
+    kappa = _conditioning(scene, points, cover)
+    assert np.all(kappa > 1e7) and np.all(np.isfinite(kappa))  # the case this test is about
+    want = WANTS[want_name]
+
+    def total(sigma_range, point, custom):
+        trace, diagonal = criteria_flat(
+            scene.replace(sigma_range=sigma_range),
+            point[:1],
+            point[1:],
+            cover,
+            False,
+            trace=want[0],
+            diagonal=want[1],
+            custom=custom,
+        )
+        return jnp.sum(trace) if want[0] else jnp.sum(diagonal)
+
+    v = _visibilities(scene, points, cover)[0]
+    for point, kap, vp in zip(points, kappa, v):
+        exact = _exact_weight_gradient(scene, point, vp)
+        args = (jnp.asarray(scene.sigma_range), jnp.asarray(point))
+        assert np.isfinite(float(total(*args, True)))
+        custom = np.asarray(jax.grad(total)(*args, True))
+        plain = np.asarray(jax.grad(total)(*args, False))
+        tol = 8 * np.finfo(float).eps * kap
+        np.testing.assert_allclose(custom, exact, rtol=tol, atol=tol * np.max(np.abs(exact)))
+        # The reason for the custom path's form: on the dominant radar's own entry (a change of
+        # J along the one direction that radar fixes) plain autodiff misses by far more.
+        assert abs(plain[0] - exact[0]) > 100 * abs(custom[0] - exact[0])
 
 
 _FIELDS = ["positions", "sigma_range", "sigma_azimuth", "n"]

@@ -373,12 +373,15 @@ def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want):
     return trace, diagonal
 
 
-@functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5))
-def _criteria_custom(radars: KernelRadars, x, y, edges, in_view, want):
+# `moving`: a static tuple of the radars whose positions alone carry a gradient (criteria_flat
+# stops it at the others'), or None. When nothing else is differentiated the reverse pass then
+# sweeps only those radars: siting two radars costs the per-point adjoints and two radars' rows.
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5, 6))
+def _criteria_custom(radars: KernelRadars, x, y, edges, in_view, want, moving):
     return _criteria_plain(radars, x, y, edges, in_view, want)
 
 
-def _criteria_fwd(radars, x, y, edges, in_view, want):
+def _criteria_fwd(radars, x, y, edges, in_view, want, moving):
     # symbolic_zeros: each input says whether it is perturbed, so the reverse pass reduces only
     # what is asked for (moving two sites needs no reduction for σ's or edges, nor the points').
     need = tuple(() if leaf.perturbed else None for leaf in radars)
@@ -455,7 +458,9 @@ def _adjoint_det(sums, want):
     return _singular(kxx, kxy, kyy, at)[1]
 
 
-def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
+def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents, only=None):
+    """The reverse pass with the radars mapped at once; `only`: the radars whose rows sweep 2
+    needs when only their positions are differentiated (None: all)."""
     cols, need_xy, (want_t, want_d) = _needs(residuals, cotangents, want)
     radars, x, y, sums, diagonal, _ = residuals
     ct_t, ct_d = cotangents
@@ -541,13 +546,25 @@ def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents):
             out[4], out[5] = dlog * dlo, dlog * dhi
         return ex, ey, out
 
-    ex, ey, out = jax.vmap(sweep2)(jnp.arange(m))
+    ks = jnp.arange(m) if only is None else jnp.asarray(only)
+    if only is not None:  # positions only: no other rows, and only these radars' offsets
+        ex_rows, ey_rows = [e[ks] for e in ex_rows], [e[ks] for e in ey_rows]
+        rows.clear()
+    ex, ey, out = jax.vmap(sweep2)(ks)
     ex_rows.append(ex)
     ey_rows.append(ey)
-    add(out)
+    if only is None:
+        add(out)
     ex, ey = sum(ex_rows), sum(ey_rows)
     rows[0], rows[1] = -ex, -ey
-    per_radar = [jnp.sum(rows[j], -1) if j in rows and j in cols else jnp.zeros(m, x.dtype) for j in range(6)]
+
+    def reduced(j):
+        if j not in rows or j not in cols:
+            return jnp.zeros(m, x.dtype)
+        total = jnp.sum(rows[j], -1)
+        return total if only is None else jnp.zeros(m, x.dtype).at[ks].set(total)
+
+    per_radar = [reduced(j) for j in range(6)]
     gx = gy = zero
     if need_xy:
         limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
@@ -666,10 +683,14 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
     return d_radars, gx, gy
 
 
-def _criteria_bwd(edges, in_view, want, residuals, cotangents):
+def _criteria_bwd(edges, in_view, want, moving, residuals, cotangents):
     # Up to _UNROLL_MAX radars the sweeps map over the radars at once; beyond, they loop (the
-    # (radars, points) rows would cost memory traffic).
+    # (radars, points) rows would cost memory traffic). Where only the `moving` radars' positions
+    # are differentiated, sweep 2 maps over those alone (sweep 1, for J_k, still over all).
     m = residuals[0].positions.shape[0]
+    cols, need_xy, (_, want_d) = _needs(residuals, cotangents, want)
+    if moving is not None and cols <= {0, 1} and not need_xy and (m <= _UNROLL_MAX or not want_d):
+        return _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents, only=moving)
     bwd = _criteria_bwd_stacked if m <= _UNROLL_MAX else _criteria_bwd_loop
     return bwd(edges, in_view, want, residuals, cotangents)
 
@@ -688,6 +709,7 @@ def criteria_flat(
     diagonal: bool = True,
     custom: bool = True,
     radars_first: bool = False,
+    moving=None,
 ):
     """J² and every J_k² at flat points x, y by eq. (8), from one sweep's per-point sums.
 
@@ -702,6 +724,10 @@ def criteria_flat(
       radar loop); False by plain autodiff (the reference). The custom adjoint is reverse mode
       only: `jax.jvp`/`jax.jacfwd` through it raise; `jax.grad`, `jax.vjp`, `jax.linearize`
       followed by a transpose (optimistix's BFGS), `jax.jit` and `jax.vmap` all work.
+    - `moving`: None (default), or the indices of the only radars whose positions carry a
+      gradient (the others' positions are constants here: `stop_gradient`). When nothing else is
+      differentiated the reverse pass then sweeps those radars only, which is what siting a few
+      radars among many needs.
 
     **Returns:**
 
@@ -711,8 +737,16 @@ def criteria_flat(
     radars = kernel_radars(scene, cover)
     edges = _edges(cover, scene)
     want = (bool(trace), bool(diagonal))
-    f = _criteria_custom if custom else _criteria_plain
-    trace, rows = f(radars, x, y, edges, bool(in_view), want)
+    if moving is not None:
+        moving = tuple(sorted({int(k) for k in moving}))
+        free = np.zeros(scene.num_radars, bool)
+        free[list(moving)] = True
+        p = radars.positions
+        radars = radars._replace(positions=jnp.where(free[:, None], p, jax.lax.stop_gradient(p)))
+    if custom:
+        trace, rows = _criteria_custom(radars, x, y, edges, bool(in_view), want, moving)
+    else:
+        trace, rows = _criteria_plain(radars, x, y, edges, bool(in_view), want)
     if radars_first or rows is None:
         return trace, rows
     return trace, rows.T

@@ -32,6 +32,7 @@ from ._constraints import (
     unconstrained_to_box,
 )
 from ._covariance import Coverage, visibility
+from ._culling import RegionTiles, region_tiles, tiled_criterion
 from ._objectives import (
     DEFAULT_P,
     aggregate_values,
@@ -403,6 +404,7 @@ def optimise_sites(
         smooth_cover=smooth_cover,
         in_view=bool(in_view),
     )
+    problem = _culled(problem, weights)
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     count = len(x0)
     bucket = start_bucket(count)  # padded here: one shape, one compilation, per bucket
@@ -536,6 +538,8 @@ class _SitesProblem(eqx.Module):
     cover: Coverage = eqx.field(static=True, default=Coverage())  # reports: sharp coverage
     smooth_cover: Coverage = eqx.field(static=True, default=Coverage())  # optimisation
     in_view: bool = eqx.field(static=True, default=False)
+    tiles: RegionTiles | None = None  # the region culled (see `_culled`), or None
+    slot: int | None = eqx.field(static=True, default=None)  # J_k's radar in the tiles' views
 
     def place(self, u) -> Scene:
         return self.place_sites(unconstrained_to_box(u, self.bounds))
@@ -545,6 +549,17 @@ class _SitesProblem(eqx.Module):
 
     def aggregate_of(self, scene: Scene, smooth: bool):
         """The smooth surrogate on smooth coverage (smooth=True) or the reported aggregate."""
+        if self.tiles is not None:
+            cover = self.smooth_cover if smooth else self.cover
+            values = tiled_criterion(scene, self.tiles, self.slot, cover, self.in_view, moving=len(self.idx))
+            weights = self.tiles.weights.astype(values.dtype)
+            return aggregate_values(
+                values.reshape(-1),
+                weights.reshape(-1),
+                self.aggregate,
+                smooth=smooth and self.aggregate == "max",
+                p=self.p,
+            )
         return sites_objective(
             scene,
             self.region,
@@ -565,6 +580,19 @@ class _SitesProblem(eqx.Module):
             outside = jnp.maximum(polygon_signed_distance(positions[jnp.asarray(self.idx)], self.polygon), 0)
             total = total + jnp.sum(outside**2)
         return total
+
+
+def _culled(problem: _SitesProblem, weights) -> _SitesProblem:
+    """`problem` with its region in tiles (`region_tiles`): each tile with only the radars that
+    can reach it where that is exact (J over the radars in view, or one radar's J_k; the honest
+    J needs every radar), the movable radars and the criterion's radar first in every tile."""
+    k = None if problem.radar is None else int(problem.radar)
+    always = list(problem.idx) + ([] if k is None or k in problem.idx else [k])
+    wide = problem.smooth_cover if problem.smooth_cover.transition > 0 else problem.cover
+    cull = k is not None or problem.in_view
+    tiles = region_tiles(problem.scene, np.asarray(problem.region), weights, wide, always, cull=cull)
+    slot = None if k is None else always.index(k)
+    return dataclasses.replace(problem, tiles=tiles, slot=slot)
 
 
 def _sites_fn(u, problem: _SitesProblem):
@@ -676,5 +704,6 @@ def site_landscape(
         cover=Coverage(altitude, 0.0),
         in_view=bool(in_view),
     )
+    problem = _culled(problem, weights)
     candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
     return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

@@ -14,12 +14,12 @@ from ._biases import KINDS, kind_index
 from ._covariance import (
     Coverage,
     criteria_flat,
-    horizon_range,
     radar_loop,
     trace_flat,
     visibility,
 )
 from ._criteria import total_variance
+from ._culling import box_distances, reach, view_scene
 from ._geodesy import TangentPlane
 from ._information import check_request, kind_trace, kind_variances
 from ._memory import check_memory
@@ -147,25 +147,6 @@ def _tile_points(xpad, ypad, c0, r0, width: int, rows: int, sharding):
     return constrain(px, sharding), constrain(py, sharding)
 
 
-def _tile_scene(scene: Scene, view):
-    """The radars of `view` = (index (B,), active (B,)): the tile's radars in view, padded to B with
-    inactive copies that see nothing (min_range = inf). None: the whole scene."""
-    if view is None:
-        return scene
-    idx, active = view
-    pick = lambda a: a[idx]  # noqa: E731
-    return Scene(
-        pick(scene.positions),
-        pick(scene.sigma_range),
-        pick(scene.sigma_azimuth),
-        pick(scene.n),
-        names=tuple(f"_{i}" for i in range(idx.shape[0])),
-        max_range=pick(scene.max_range),
-        min_range=jnp.where(active, pick(scene.min_range), jnp.inf),
-        height=pick(scene.height),
-    )
-
-
 # One jitted function per output: XLA:CPU runs a single-output fusion several times faster than
 # one with two outputs, so J and J_k are separate calls, each of one sweep's sums (criteria_flat);
 # measured in one run, one call for both (trace and diagonal of criteria_flat) took 1.7× as long
@@ -175,12 +156,12 @@ def _tile_scene(scene: Scene, view):
 @eqx.filter_jit
 def _tile_J(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding, in_view=False):
     points = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    return jnp.sqrt(trace_flat(_tile_scene(scene, view), *points, cover, in_view)).reshape(rows, width)
+    return jnp.sqrt(trace_flat(view_scene(scene, view), *points, cover, in_view)).reshape(rows, width)
 
 
 @eqx.filter_jit
 def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding):
-    sub = _tile_scene(scene, view)
+    sub = view_scene(scene, view)
     points = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
     variances = criteria_flat(sub, *points, cover, trace=False)[1]
     return jnp.sqrt(variances).reshape(rows, width, sub.num_radars)
@@ -217,7 +198,7 @@ def _tile_scans(
 @eqx.filter_jit
 def _tile_visible(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, view, sharding):
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    sub = _tile_scene(scene, view)
+    sub = view_scene(scene, view)
 
     def body(k, count):
         r2 = (px - sub.positions[k, 0]) ** 2 + (py - sub.positions[k, 1]) ** 2
@@ -225,16 +206,6 @@ def _tile_visible(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover
         return count + (visibility(sub, k, r2, cover) >= 0.5).astype(jnp.int32)
 
     return radar_loop(sub, body, jnp.zeros(px.shape, jnp.int32)).reshape(rows, width)
-
-
-def reach(scene: Scene, cover: Coverage) -> np.ndarray:
-    """How far each radar can see, (M,) km (inf: unlimited): its maximum range, the radar horizon
-    at the cover's altitude, plus 40 transition widths (where a smooth edge has fallen below
-    e⁻⁴⁰, under float64 rounding)."""
-    limit = np.asarray(scene.max_range, np.float64)
-    if cover.altitude is not None:
-        limit = np.minimum(limit, np.asarray(horizon_range(scene, cover.altitude), np.float64))
-    return limit + 40 * cover.transition
 
 
 @dataclasses.dataclass(frozen=True)
@@ -275,9 +246,7 @@ def _plan(scene: Scene, x, y, tile_points: int, cover: Coverage, cull: bool, dev
         for r0, c0 in tiles:
             x0, x1 = x[c0], x[min(c0 + width, x.size) - 1]
             y0, y1 = y[r0], y[min(r0 + rows, y.size) - 1]
-            dx = np.maximum(np.maximum(x0 - pos[:, 0], pos[:, 0] - x1), 0)
-            dy = np.maximum(np.maximum(y0 - pos[:, 1], pos[:, 1] - y1), 0)
-            seen.append(np.flatnonzero(np.hypot(dx, dy) <= far))
+            seen.append(np.flatnonzero(box_distances(pos, np.array([x0, y0]), np.array([x1, y1])) <= far))
         most = max(2, max(len(s) for s in seen))
         size = 1 << (most - 1).bit_length()  # a power of two: few shapes, one compile per map
         if size < m:

@@ -1,12 +1,15 @@
 """Gradients of region objectives at the forward's cost: the closed form's hand-derived adjoint.
 
-    python benchmarks/gradients.py            # --repeats 15 [--map-points 1000000]
+    python benchmarks/gradients.py            # --repeats 15 [--map-points 1000000] [--no-map] [--no-siting]
 
-Each row times the mean of J over a region (`trace_flat`, eq. (8)) and its gradient with respect
+First the national siting case end to end (`optimise_sites`, two sites among 50 radars, 8 starts;
+its first call includes compilation). Then each row times the mean of J over a region (`trace_flat`, eq. (8)) and its gradient with respect
 to the movable radars' positions (or every field of the Scene), by plain autodiff ("before",
 `custom=False`) and by the custom VJP ("after"), alternating the four calls in one run and
 taking medians, after checking that both paths give the same values and gradients. A second
-table compares a J map with a J-and-every-J_k map. Typical output and the machine:
+table times the region objective as `optimise_sites` evaluates it (the region in tiles that keep
+only the radars in reach, the reverse pass over the moving radars only) against every radar at
+every point; a third compares a J map with a J-and-every-J_k map. Typical output and the machine:
 benchmarks/README.md, "gradients.py".
 """
 
@@ -125,14 +128,77 @@ def map_table(points: int, repeats: int):
         print(f"| {label} | {tj:.1f} | {tk:.1f} | {tk / tj:.2f}× |")
 
 
+def sites_table(repeats: int):
+    """The region objective as `optimise_sites` evaluates it (tiles that keep only the radars in
+    reach, and a reverse pass over the moving radars alone) against the whole scene at every point
+    (the custom adjoint over every radar): mean J over the radars in view, two sites."""
+    from azacc._culling import region_tiles, tiled_criterion
+
+    scene, region = national(True)
+    cover = Coverage(None, 2.0)  # optimise_sites' smooth edges (DEFAULT_TRANSITION_KM)
+    idx = jnp.asarray([0, 1])
+    x, y = jnp.asarray(region[:, 0]), jnp.asarray(region[:, 1])
+    tiles = region_tiles(scene, region, None, cover, [0, 1])
+
+    def place(sites):
+        return scene.replace(positions=scene.positions.at[idx].set(sites))
+
+    def whole(sites):
+        return jnp.mean(jnp.sqrt(trace_flat(place(sites), x, y, cover, in_view=True)))
+
+    def tiled(sites):
+        values = tiled_criterion(place(sites), tiles, None, cover, True, moving=2)
+        return jnp.sum(values * tiles.weights) / jnp.sum(tiles.weights)
+
+    p = scene.positions[idx]
+    calls = {name: (jax.jit(f), jax.jit(jax.grad(f))) for name, f in (("whole", whole), ("tiled", tiled))}
+    np.testing.assert_allclose(calls["tiled"][0](p), calls["whole"][0](p), rtol=1e-12)
+    np.testing.assert_allclose(calls["tiled"][1](p), calls["whole"][1](p), rtol=1e-8)
+    times = {(name, kind): [] for name in calls for kind in (0, 1)}
+    for _ in range(repeats):
+        for name, fns in calls.items():
+            for kind in (0, 1):
+                start = time.perf_counter()
+                jax.block_until_ready(fns[kind](p))
+                times[name, kind].append(time.perf_counter() - start)
+    med = {key: statistics.median(v) * 1e3 for key, v in times.items()}
+    print(
+        f"\n| sites objective, 50 radars, 120×120 ({tiles.points.shape[0]} tiles of ≤ {tiles.radars} radars) "
+        "| forward ms | gradient ms | gradient / forward | gradient / whole forward |"
+    )
+    print("|---|---:|---:|---:|---:|")
+    for name, label in (("whole", "every radar at every point"), ("tiled", "tiles + moving radars' sweep")):
+        f, g = med[name, 0], med[name, 1]
+        print(f"| {label} | {f:.2f} | {g:.2f} | {g / f:.1f}× | {g / med['whole', 0]:.1f}× |")
+
+
+def national_siting():
+    """optimise_sites end to end: two sites among 50 radars, 8 starts, J over the radars in view."""
+    scene, region = national(True)
+    side = np.sqrt(50) * 150
+    box = (0.2 * side, 0.8 * side, 0.2 * side, 0.8 * side)
+    print("\n| national siting, 2 sites, 8 starts | seconds | steps (max) | mean J, arcmin |")
+    print("|---|---:|---:|---:|")
+    for label in ("first call (compiles)", "second call"):
+        start = time.perf_counter()
+        result = azacc.optimise_sites(scene, [0, 1], box, region, starts=8, in_view=True)
+        seconds = time.perf_counter() - start
+        value = np.degrees(result.value) * 60
+        print(f"| {label} | {seconds:.1f} | {int(np.max(result.steps))} | {value:.5f} |")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--repeats", type=int, default=15)
     parser.add_argument("--map-points", type=int, default=1_000_000)
     parser.add_argument("--no-map", action="store_true")
+    parser.add_argument("--no-siting", action="store_true", help="skip the end-to-end optimise_sites case")
     args = parser.parse_args()
     print(f"jax {jax.__version__}, {jax.devices()[0].platform}, float64, medians of {args.repeats}\n")
+    if not args.no_siting:
+        national_siting()  # first: its first call is the one that compiles
     gradient_table(args.repeats)
+    sites_table(args.repeats)
     if not args.no_map:
         map_table(args.map_points, max(3, args.repeats // 3))
 

@@ -92,3 +92,32 @@ def assert_gradient_matches(grad, f, x, rtol: float = 1e-6):
     err = np.abs(np.asarray(grad) - fd)
     bound = rtol * np.abs(fd) + noise
     assert np.all(err <= bound), f"gradient mismatch: worst error / bound = {np.max(err / bound):.3g}"
+
+
+def visibilities(scene, points, cover):
+    """v (points, radars) written out: 1 without coverage, a step (sharp) or two logistic steps
+    of the transition width at min_range and min(max_range, horizon)."""
+    d = points[:, None, :] - np.asarray(scene.positions)[None]
+    r = np.hypot(d[..., 0], d[..., 1])
+    if cover is None:
+        return np.ones_like(r), d, r
+    hi = np.asarray(scene.max_range, float)
+    if cover.altitude is not None:
+        hi = np.minimum(hi, np.asarray(azacc.horizon_range(scene, cover.altitude)))
+    lo = np.asarray(scene.min_range, float)
+    if cover.transition == 0:
+        return ((r >= lo) & (r <= hi)).astype(float), d, r
+    w = cover.transition
+    with np.errstate(over="ignore"):
+        return 1 / (1 + np.exp(-(r - lo) / w)) / (1 + np.exp(-(hi - r) / w)), d, r
+
+
+def conditioning(scene, points, cover):
+    """cond K per point, K = Σ v n / σ_r² e eᵀ (eq. (8)): (kxx + kyy)² / det K, +inf if singular."""
+    v, d, r = visibilities(scene, points, cover)
+    e = d / np.maximum(r, 1e-300)[..., None]
+    a = v * np.asarray(scene.n / scene.sigma_range**2)
+    kxx, kxy, kyy = (np.sum(a * e[..., i] * e[..., j], -1) for i, j in ((0, 0), (0, 1), (1, 1)))
+    det = kxx * kyy - kxy * kxy
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(det > 0, (kxx + kyy) ** 2 / np.where(det > 0, det, 1), np.inf)

@@ -13,7 +13,7 @@ import pytest
 import azacc
 from azacc._covariance import Coverage, criteria_flat
 
-from .helpers import assert_gradient_matches, random_points, random_scene
+from .helpers import assert_gradient_matches, conditioning, random_points, random_scene, visibilities
 
 # (cover, scene has range limits): no coverage; sharp edges; smooth edges; smooth with a horizon
 # (altitude: the antenna heights enter).
@@ -49,35 +49,6 @@ def _points(rng, scene, count, cover=None):
         if np.isfinite(r) and r > 0:
             special.append(pos[0] + r * np.array([0.6, 0.8]))
     return np.concatenate([random_points(rng, scene, count), np.array(special)])
-
-
-def _visibilities(scene, points, cover):
-    """v (points, radars) written out: 1 without coverage, a step (sharp) or two logistic steps
-    of the transition width at min_range and min(max_range, horizon)."""
-    d = points[:, None, :] - np.asarray(scene.positions)[None]
-    r = np.hypot(d[..., 0], d[..., 1])
-    if cover is None:
-        return np.ones_like(r), d, r
-    hi = np.asarray(scene.max_range, float)
-    if cover.altitude is not None:
-        hi = np.minimum(hi, np.asarray(azacc.horizon_range(scene, cover.altitude)))
-    lo = np.asarray(scene.min_range, float)
-    if cover.transition == 0:
-        return ((r >= lo) & (r <= hi)).astype(float), d, r
-    w = cover.transition
-    with np.errstate(over="ignore"):
-        return 1 / (1 + np.exp(-(r - lo) / w)) / (1 + np.exp(-(hi - r) / w)), d, r
-
-
-def _conditioning(scene, points, cover):
-    """cond K per point, K = Σ v n / σ_r² e eᵀ (eq. (8)): (kxx + kyy)² / det K, +inf if singular."""
-    v, d, r = _visibilities(scene, points, cover)
-    e = d / np.maximum(r, 1e-300)[..., None]
-    a = v * np.asarray(scene.n / scene.sigma_range**2)
-    kxx, kxy, kyy = (np.sum(a * e[..., i] * e[..., j], -1) for i, j in ((0, 0), (0, 1), (1, 1)))
-    det = kxx * kyy - kxy * kxy
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(det > 0, (kxx + kyy) ** 2 / np.where(det > 0, det, 1), np.inf)
 
 
 def _loss(want, wt, wd):
@@ -147,7 +118,7 @@ def test_custom_adjoint_equals_plain_autodiff(cover_name, in_view, want_name):
     # Plain autodiff forms K⁻¹CK⁻¹ before contracting it with a radar's d dᵀ, so its weight
     # gradients are only known to ε κ² (κ = cond K); where that exceeds the comparison's 1e-9 the
     # point is left out here and compared with exact arithmetic in the test below.
-    known = np.finfo(float).eps * _conditioning(scene, points, cover) ** 2 <= 1e-9
+    known = np.finfo(float).eps * conditioning(scene, points, cover) ** 2 <= 1e-9
     wt = jnp.asarray(rng.uniform(0.5, 1.5, len(points)) * known)
     wd = jnp.asarray(rng.uniform(0.5, 1.5, (len(points), 5)) * known[:, None])
     values = [criteria_flat(scene, x, y, cover, in_view, custom=c) for c in (True, False)]
@@ -214,7 +185,7 @@ def test_weight_gradients_exact_where_one_radar_dominates(want_name):
     )
     hi = float(azacc.horizon_range(scene, cover.altitude)[0])
     points = np.array([(hi + dr) * np.array([0.6, 0.8]) for dr in (-20.0, 0.0, 30.0)])
-    kappa = _conditioning(scene, points, cover)
+    kappa = conditioning(scene, points, cover)
     assert np.all(kappa > 1e7) and np.all(np.isfinite(kappa))  # the case this test is about
     want = WANTS[want_name]
 
@@ -231,7 +202,7 @@ def test_weight_gradients_exact_where_one_radar_dominates(want_name):
         )
         return jnp.sum(trace) if want[0] else jnp.sum(diagonal)
 
-    v = _visibilities(scene, points, cover)[0]
+    v = visibilities(scene, points, cover)[0]
     for point, kap, vp in zip(points, kappa, v):
         exact = _exact_weight_gradient(scene, point, vp)
         args = (jnp.asarray(scene.sigma_range), jnp.asarray(point))

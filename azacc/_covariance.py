@@ -255,8 +255,8 @@ def _edges(cover: Coverage | None, scene: Scene):
     return float(cover.transition)
 
 
-def _loop(m: int, body, init):
-    if m <= _UNROLL_MAX:
+def _loop(m: int, body, init, unroll: bool | None = None):
+    if (m <= _UNROLL_MAX) if unroll is None else unroll:
         carry = init
         for k in range(m):
             carry = body(k, carry)
@@ -310,7 +310,7 @@ def _terms(radars: KernelRadars, k, r2, inv_r2, edges, in_view):
     return v * w * inv_r2, jnp.ones_like(r2), floor * inv_v, None, (v, inv_v, unseen)
 
 
-def _sums(radars: KernelRadars, x, y, edges, in_view, with_g: bool = True):
+def _sums(radars: KernelRadars, x, y, edges, in_view, with_g: bool = True, unroll: bool | None = None):
     """One sweep: K, G and the floor sum at the points, 'at' for J (lost points) and for J_k."""
     m = radars.positions.shape[0]
 
@@ -333,7 +333,7 @@ def _sums(radars: KernelRadars, x, y, edges, in_view, with_g: bool = True):
 
     zero = jnp.zeros_like(x)
     false = jnp.zeros(x.shape, bool)
-    return _loop(m, body, (zero,) * 7 + (false, false))
+    return _loop(m, body, (zero,) * 7 + (false, false), unroll)
 
 
 def _trace_value(sums):
@@ -356,18 +356,17 @@ def _diagonal_value(radars, x, y, sums, edges):
         _, inv_v, unseen, _ = _visibility_terms(radars, k, r2, edges)
         return jnp.where(unseen, jnp.inf, radars.floor[k] * inv_v + q / det)
 
-    if m <= _UNROLL_MAX:
-        stacked = jnp.stack([variance(k) for k in range(m)])
-    else:
-        stacked = jax.vmap(variance)(jnp.arange(m))
+    # Mapped, not an unrolled stack: measured on 10⁶-point J_k maps, the stack of M rows took
+    # 1.1× (M = 4) to 2.2× (M = 12 to 24) as long.
+    stacked = jax.vmap(variance)(jnp.arange(m))
     return jnp.where(singular, jnp.inf, stacked)  # (M, N): one row per radar
 
 
-def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want):
+def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want, unroll=None):
     """(J², J_k² (N, M)) as `want` = (trace?, diagonal?) asks, each None when not asked: plain
     JAX, differentiated by ordinary autodiff (the reference of the custom adjoint)."""
     want_t, want_d = want
-    sums = _sums(radars, x, y, edges, in_view, with_g=want_t)
+    sums = _sums(radars, x, y, edges, in_view, with_g=want_t, unroll=unroll)
     trace = _trace_value(sums) if want_t else None
     diagonal = _diagonal_value(radars, x, y, sums, edges) if want_d else None
     return trace, diagonal
@@ -376,12 +375,12 @@ def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want):
 # `moving`: a static tuple of the radars whose positions alone carry a gradient (criteria_flat
 # stops it at the others'), or None. When nothing else is differentiated the reverse pass then
 # sweeps only those radars: siting two radars costs the per-point adjoints and two radars' rows.
-@functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5, 6))
-def _criteria_custom(radars: KernelRadars, x, y, edges, in_view, want, moving):
-    return _criteria_plain(radars, x, y, edges, in_view, want)
+@functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5, 6, 7))
+def _criteria_custom(radars: KernelRadars, x, y, edges, in_view, want, moving, unroll):
+    return _criteria_plain(radars, x, y, edges, in_view, want, unroll)
 
 
-def _criteria_fwd(radars, x, y, edges, in_view, want, moving):
+def _criteria_fwd(radars, x, y, edges, in_view, want, moving, unroll):
     # symbolic_zeros: each input says whether it is perturbed, so the reverse pass reduces only
     # what is asked for (moving two sites needs no reduction for σ's or edges, nor the points').
     need = tuple(() if leaf.perturbed else None for leaf in radars)
@@ -389,7 +388,7 @@ def _criteria_fwd(radars, x, y, edges, in_view, want, moving):
     radars = KernelRadars(*(leaf.value for leaf in radars))
     x, y = x.value, y.value
     want_t, want_d = want
-    sums = _sums(radars, x, y, edges, in_view, with_g=want_t)
+    sums = _sums(radars, x, y, edges, in_view, with_g=want_t, unroll=unroll)
     trace = _trace_value(sums) if want_t else None
     diagonal = _diagonal_value(radars, x, y, sums, edges) if want_d else None
     return (trace, diagonal), (radars, x, y, sums, diagonal, need)
@@ -683,7 +682,7 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
     return d_radars, gx, gy
 
 
-def _criteria_bwd(edges, in_view, want, moving, residuals, cotangents):
+def _criteria_bwd(edges, in_view, want, moving, unroll, residuals, cotangents):
     # Up to _UNROLL_MAX radars the sweeps map over the radars at once; beyond, they loop (the
     # (radars, points) rows would cost memory traffic). Where only the `moving` radars' positions
     # are differentiated, sweep 2 maps over those alone (sweep 1, for J_k, still over all).
@@ -691,7 +690,8 @@ def _criteria_bwd(edges, in_view, want, moving, residuals, cotangents):
     cols, need_xy, (_, want_d) = _needs(residuals, cotangents, want)
     if moving is not None and cols <= {0, 1} and not need_xy and (m <= _UNROLL_MAX or not want_d):
         return _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents, only=moving)
-    bwd = _criteria_bwd_stacked if m <= _UNROLL_MAX else _criteria_bwd_loop
+    stacked = (m <= _UNROLL_MAX) if unroll is None else unroll
+    bwd = _criteria_bwd_stacked if stacked else _criteria_bwd_loop
     return bwd(edges, in_view, want, residuals, cotangents)
 
 
@@ -710,6 +710,7 @@ def criteria_flat(
     custom: bool = True,
     radars_first: bool = False,
     moving=None,
+    unroll: bool | None = None,
 ):
     """J² and every J_k² at flat points x, y by eq. (8), from one sweep's per-point sums.
 
@@ -728,6 +729,10 @@ def criteria_flat(
       gradient (the others' positions are constants here: `stop_gradient`). When nothing else is
       differentiated the reverse pass then sweeps those radars only, which is what siting a few
       radars among many needs.
+    - `unroll`: unroll the radar loop into one fused kernel (True) or loop (False); None
+      (default) unrolls up to 32 radars. Unrolled J maps run several times faster; under
+      `vmap` over many tiles and an optimiser's linearisation the loop compiles in half the
+      time and runs faster (`optimise_sites`).
 
     **Returns:**
 
@@ -744,9 +749,9 @@ def criteria_flat(
         p = radars.positions
         radars = radars._replace(positions=jnp.where(free[:, None], p, jax.lax.stop_gradient(p)))
     if custom:
-        trace, rows = _criteria_custom(radars, x, y, edges, bool(in_view), want, moving)
+        trace, rows = _criteria_custom(radars, x, y, edges, bool(in_view), want, moving, unroll)
     else:
-        trace, rows = _criteria_plain(radars, x, y, edges, bool(in_view), want)
+        trace, rows = _criteria_plain(radars, x, y, edges, bool(in_view), want, unroll)
     if radars_first or rows is None:
         return trace, rows
     return trace, rows.T

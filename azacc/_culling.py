@@ -148,7 +148,10 @@ def tiled_criterion(
     """J (`slot` None; `in_view` as for `J`) or J_k of the radar in view slot `slot` (a position
     in `always`), (T, P) rad, one tile at a time under `vmap`. `moving`: the first `moving` slots
     (radars in `always`) are the only radars whose positions carry a gradient, which makes the
-    reverse pass sweep only them (see `criteria_flat`); None: every field of `scene` does."""
+    reverse pass sweep only them (see `criteria_flat`); None: every field of `scene` does. The
+    radar loop is rolled (`unroll=False`): under the optimisers' linearisation it compiles in
+    half the time and runs faster (national siting, tiles of 27 radars: 8 s instead of 16 s
+    for the first `optimise_sites` call, 3.3 s instead of 4.4 s for later ones)."""
     points = tiles.points.astype(scene.dtype)
     only = None if moving is None else tuple(range(moving))
 
@@ -156,8 +159,9 @@ def tiled_criterion(
         sub = view_scene(scene, (index, active))
         x, y = pts[:, 0], pts[:, 1]
         if slot is None:
-            return jnp.sqrt(criteria_flat(sub, x, y, cover, in_view, diagonal=False, moving=only)[0])
-        rows = criteria_flat(sub, x, y, cover, trace=False, radars_first=True, moving=only)[1]
+            trace = criteria_flat(sub, x, y, cover, in_view, diagonal=False, moving=only, unroll=False)[0]
+            return jnp.sqrt(trace)
+        rows = criteria_flat(sub, x, y, cover, trace=False, radars_first=True, moving=only, unroll=False)[1]
         return jnp.sqrt(rows[slot])
 
     return jax.vmap(one)(points, tiles.index, tiles.active)

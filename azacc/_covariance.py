@@ -457,224 +457,127 @@ def _adjoint_det(sums, want):
     return _singular(kxx, kxy, kyy, at)[1]
 
 
-def _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents, only=None):
-    """The reverse pass with the radars mapped at once; `only`: the radars whose rows sweep 2
-    needs when only their positions are differentiated (None: all)."""
-    cols, need_xy, (want_t, want_d) = _needs(residuals, cotangents, want)
-    radars, x, y, sums, diagonal, _ = residuals
+def _point_terms(want, residuals, cotangents):
+    """Per point, before the sweeps: J²'s cotangent c (zero where J is infinite), C, G's adjoint,
+    K⁻¹ and, for J_k, 1/det K and the cotangents (M, N) (zero where J_k is infinite)."""
+    want_t, want_d = want
+    _, x, _, sums, diagonal, _ = residuals
     ct_t, ct_d = cotangents
-    m = radars.positions.shape[0]
     kxx, kxy, kyy, *_, at_j, at_d = sums
-    zero = jnp.zeros_like(x)
-    smooth = edges is not None and edges != 0
-    # Per point: C (K's adjoint, see _weight_adjoint), G's adjoint and the floor sum's (c).
-    c = zero
+    c, det = jnp.zeros_like(x), None
     if want_t:
         singular, det = _singular(kxx, kxy, kyy, at_j)
         c = jnp.where(singular, 0, ct_t)
-    cmat, (bxx, bxy, byy) = _point_adjoints(want_t, c, sums, det if want_t else None)
-    inverse = _inverse(kxx, kxy, kyy, _adjoint_det(sums, (want_t, want_d)))
-    # Each sweep maps the radars to per-point rows (radars on the leading axis): the offsets'
-    # adjoints ex, ey, whose sum over the radars is the points' and whose sums over the points
-    # are the positions', and the rows whose sums over the points are the radar's other inputs.
-    ex_rows, ey_rows, rows = [], [], {}
-
-    def add(rows_k):
-        for j, value in rows_k.items():
-            rows[j] = value if j not in rows else rows[j] + value
-
+    cmat, gadj = _point_adjoints(want_t, c, sums, det)
+    inverse = _inverse(kxx, kxy, kyy, _adjoint_det(sums, want))
+    inv_det_d = ct_d = None
     if want_d:
-        # Sweep 1: J_k² = floor_k / v_k + q_k / det K: its own terms, and its share of K's adjoint.
-        _, det_d = _singular(kxx, kxy, kyy, at_d)
-        inv_det_d = 1 / det_d
-        ct_d = jnp.where(jnp.isfinite(diagonal), ct_d, 0)  # (M, N)
-
-        def sweep1(k, ck):
-            dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
-            ux, uy = dx * inv_r2, dy * inv_r2
-            share, hx, hy = _diagonal_share(ck, kxx, kxy, kyy, ux, uy, inv_det_d)
-            ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
-            ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
-            out = {}
-            if edges is None:
-                out[3] = ck
-            else:
-                _, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
-                out[3] = ck * inv_v
-                if smooth:
-                    r, dr, dlo, dhi = slopes
-                    dlog = -ck * radars.floor[k] * inv_v  # d(floor / v) / d ln v
-                    radial = dlog * dr / r
-                    ex, ey = ex + radial * dx, ey + radial * dy
-                    out[4], out[5] = dlog * dlo, dlog * dhi
-            return share, ex, ey, out
-
-        share, ex, ey, out = jax.vmap(sweep1)(jnp.arange(m), ct_d)
-        cmat = tuple(cj + jnp.sum(sj, 0) for cj, sj in zip(cmat, share))
-        ex_rows.append(ex)
-        ey_rows.append(ey)
-        add(out)
-
-    # Sweep 2: each radar's terms of K, G and the floor sum, against their per-point adjoints.
-    def sweep2(k):
-        dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
-        w, floor = radars.weight[k], radars.floor[k]
-        sk, skx, sky = _weight_adjoint(inverse, cmat, dx, dy)  # K's adjoint against d dᵀ
-        ux, uy = dx * inv_r2, dy * inv_r2
-        sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
-        sgx = (2 * bxx * ux + bxy * uy) * inv_r2
-        sgy = (bxy * ux + 2 * byy * uy) * inv_r2
-        slopes = None
-        if edges is None:
-            v, g, f_coef = 1, 1, c
-        else:
-            v, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
-            g, f_coef = (v * v, c * v) if in_view else (1, c * inv_v)
-        kk = w * inv_r2  # K's term is v w (dx, dy)(dx, dy)ᵀ / r²
-        ex = v * kk * (skx - 2 * sk * ux) + g * (sgx - 4 * sg * ux)
-        ey = v * kk * (sky - 2 * sk * uy) + g * (sgy - 4 * sg * uy)
-        out = {2: v * inv_r2 * sk}
-        if want_t:
-            out[3] = f_coef
-        if slopes is not None:
-            r, dr, dlo, dhi = slopes
-            # d(term) / d ln v: K's and G's terms scale as v and g, the floor as v (in view) or 1/v.
-            dlog = v * kk * sk + (2 * g * sg + f_coef * floor if in_view else -f_coef * floor)
-            radial = dlog * dr / r
-            ex, ey = ex + radial * dx, ey + radial * dy
-            out[4], out[5] = dlog * dlo, dlog * dhi
-        return ex, ey, out
-
-    ks = jnp.arange(m) if only is None else jnp.asarray(only)
-    if only is not None:  # positions only: no other rows, and only these radars' offsets
-        ex_rows, ey_rows = [e[ks] for e in ex_rows], [e[ks] for e in ey_rows]
-        rows.clear()
-    ex, ey, out = jax.vmap(sweep2)(ks)
-    ex_rows.append(ex)
-    ey_rows.append(ey)
-    if only is None:
-        add(out)
-    ex, ey = sum(ex_rows), sum(ey_rows)
-    rows[0], rows[1] = -ex, -ey
-
-    def reduced(j):
-        if j not in rows or j not in cols:
-            return jnp.zeros(m, x.dtype)
-        total = jnp.sum(rows[j], -1)
-        return total if only is None else jnp.zeros(m, x.dtype).at[ks].set(total)
-
-    per_radar = [reduced(j) for j in range(6)]
-    gx = gy = zero
-    if need_xy:
-        limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
-        gx = jnp.where(jnp.abs(x) <= limit, jnp.sum(ex, 0), 0)  # the clip of far points passes no gradient
-        gy = jnp.where(jnp.abs(y) <= limit, jnp.sum(ey, 0), 0)
-    return KernelRadars(jnp.stack(per_radar[:2], -1), *per_radar[2:]), gx, gy
+        inv_det_d = 1 / _singular(kxx, kxy, kyy, at_d)[1]
+        ct_d = jnp.where(jnp.isfinite(diagonal), cotangents[1], 0)
+    return c, cmat, gadj, inverse, inv_det_d, ct_d
 
 
-def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
-    cols, need_xy, (want_t, want_d) = _needs(residuals, cotangents, want)
-    radars, x, y, sums, diagonal, _ = residuals
-    ct_t, ct_d = cotangents
-    m = radars.positions.shape[0]
-    kxx, kxy, kyy, *_, at_j, at_d = sums
-    zero = jnp.zeros_like(x)
-    # Per point: C (K's adjoint, see _weight_adjoint), G's adjoint and the floor sum's (c).
-    c = zero
-    if want_t:
-        singular, det = _singular(kxx, kxy, kyy, at_j)
-        c = jnp.where(singular, 0, ct_t)
-    cmat, (bxx, bxy, byy) = _point_adjoints(want_t, c, sums, det if want_t else None)
-    inverse = _inverse(kxx, kxy, kyy, _adjoint_det(sums, (want_t, want_d)))
-    gx = gy = zero
-    per_radar = jnp.zeros((m, 6), x.dtype)  # d/d(px, py, weight, floor, lo, hi)
+def _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, edges):
+    """Sweep 1 for radar k, J_k² = floor_k / v_k + q_k / det K against its cotangent ck: its share
+    of C, the offsets' adjoints (ex, ey) and the rows of its other inputs {column: per point}."""
+    kxx, kxy, kyy = sums[:3]
     smooth = edges is not None and edges != 0
-
-    def reduce(per_radar, k, rows):
-        """Add radar k's reductions over the points: `rows` maps a column of per_radar to a
-        per-point array (the columns not named get nothing)."""
-        named = sorted(j for j in rows if j in cols)
-        if not named:
-            return per_radar
-        sums = jnp.sum(jnp.stack([rows[j] for j in named]), axis=-1)
-        return per_radar.at[k, jnp.array(named)].add(sums)
-
-    if want_d:
-        # Sweep 1: J_k² = floor_k / v_k + q_k / det K: its own terms, and its share of K's adjoint.
-        singular_d, det_d = _singular(kxx, kxy, kyy, at_d)
-        inv_det_d = 1 / det_d
-        finite = jnp.isfinite(diagonal)
-
-        def body1(k, carry):
-            cmat, gx, gy, per_radar = carry
-            dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
-            ck = jnp.where(finite[k], ct_d[k], 0)
-            ux, uy = dx * inv_r2, dy * inv_r2
-            share, hx, hy = _diagonal_share(ck, kxx, kxy, kyy, ux, uy, inv_det_d)
-            cmat = tuple(cj + sj for cj, sj in zip(cmat, share))
-            ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
-            ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
-            rows = {}
-            if edges is None:
-                rows[3] = ck
-            else:
-                _, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
-                rows[3] = ck * inv_v
-                if smooth:
-                    r, dr, dlo, dhi = slopes
-                    dlog = -ck * radars.floor[k] * inv_v  # d(floor / v) / d ln v
-                    radial = dlog * dr / r
-                    ex, ey = ex + radial * dx, ey + radial * dy
-                    rows[4], rows[5] = dlog * dlo, dlog * dhi
-            rows[0], rows[1] = -ex, -ey
-            if need_xy:
-                gx, gy = gx + ex, gy + ey
-            return cmat, gx, gy, reduce(per_radar, k, rows)
-
-        cmat, gx, gy, per_radar = _loop(m, body1, (cmat, gx, gy, per_radar))
-        del singular_d
-
-    # Sweep 2: each radar's terms of K, G and the floor sum, against their per-point adjoints.
-    def body2(k, carry):
-        gx, gy, per_radar = carry
-        dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
-        w, floor = radars.weight[k], radars.floor[k]
-        sk, skx, sky = _weight_adjoint(inverse, cmat, dx, dy)  # K's adjoint against d dᵀ
-        ux, uy = dx * inv_r2, dy * inv_r2
-        sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
-        sgx = (2 * bxx * ux + bxy * uy) * inv_r2
-        sgy = (bxy * ux + 2 * byy * uy) * inv_r2
-        if edges is None:
-            v, g, f_coef, slopes = 1, 1, c, None
-        else:
-            v, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
-            if in_view:
-                g, f_coef = v * v, c * v
-            else:
-                g, f_coef = 1, c * inv_v
-        kk = w * inv_r2  # K's term is v w (dx, dy)(dx, dy)ᵀ / r²
-        ex = v * kk * (skx - 2 * sk * ux) + g * (sgx - 4 * sg * ux)
-        ey = v * kk * (sky - 2 * sk * uy) + g * (sgy - 4 * sg * uy)
-        rows = {2: v * inv_r2 * sk}
-        if want_t:
-            rows[3] = f_coef
-        if slopes is not None:
+    dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
+    ux, uy = dx * inv_r2, dy * inv_r2
+    share, hx, hy = _diagonal_share(ck, kxx, kxy, kyy, ux, uy, inv_det_d)
+    # d(q_k / det) / d(ux, uy), then through u = (dx, dy) / r²
+    ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
+    ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
+    rows = {}
+    if edges is None:
+        rows[3] = ck
+    else:
+        _, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+        rows[3] = ck * inv_v
+        if smooth:
             r, dr, dlo, dhi = slopes
-            # d(term) / d ln v: K's and G's terms scale as v and g, the floor as v (in view) or 1/v.
-            dlog = v * kk * sk
-            if in_view:
-                dlog = dlog + 2 * g * sg + f_coef * floor
-            else:
-                dlog = dlog - f_coef * floor
+            dlog = -ck * radars.floor[k] * inv_v  # d(floor / v) / d ln v
             radial = dlog * dr / r
             ex, ey = ex + radial * dx, ey + radial * dy
             rows[4], rows[5] = dlog * dlo, dlog * dhi
-        rows[0], rows[1] = -ex, -ey
+    return share, ex, ey, rows
+
+
+def _sum_rows(radars, k, x, y, terms, edges, in_view, want_t):
+    """Sweep 2 for radar k: its terms of K, G and the floor sum against their per-point adjoints
+    (`terms` from `_point_terms`, C complete): the offsets' adjoints (ex, ey) and the rows of its
+    other inputs {column: per point}."""
+    c, cmat, (bxx, bxy, byy), inverse = terms[:4]
+    smooth = edges is not None and edges != 0
+    dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
+    w, floor = radars.weight[k], radars.floor[k]
+    sk, skx, sky = _weight_adjoint(inverse, cmat, dx, dy)  # K's adjoint against d dᵀ
+    ux, uy = dx * inv_r2, dy * inv_r2
+    sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
+    sgx = (2 * bxx * ux + bxy * uy) * inv_r2
+    sgy = (bxy * ux + 2 * byy * uy) * inv_r2
+    if edges is None:
+        v, g, f_coef, slopes = 1, 1, c, None
+    else:
+        v, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+        g, f_coef = (v * v, c * v) if in_view else (1, c * inv_v)
+    kk = w * inv_r2  # K's term is v w (dx, dy)(dx, dy)ᵀ / r²
+    ex = v * kk * (skx - 2 * sk * ux) + g * (sgx - 4 * sg * ux)
+    ey = v * kk * (sky - 2 * sk * uy) + g * (sgy - 4 * sg * uy)
+    rows = {2: v * inv_r2 * sk}
+    if want_t:
+        rows[3] = f_coef
+    if slopes is not None:
+        r, dr, dlo, dhi = slopes
+        # d(term) / d ln v: K's and G's terms scale as v and g, the floor as v (in view) or 1/v.
+        dlog = v * kk * sk + (2 * g * sg + f_coef * floor if in_view else -f_coef * floor)
+        radial = dlog * dr / r
+        ex, ey = ex + radial * dx, ey + radial * dy
+        rows[4], rows[5] = dlog * dlo, dlog * dhi
+    return ex, ey, rows
+
+
+def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
+    """The reverse pass: per point the adjoints of the sums, then a loop over the radars (rolled:
+    XLA:CPU runs it 1.5–3× faster than unrolled or mapped, which materialise (radars, points)
+    rows) reducing each radar's rows over the points, only for the inputs perturbed."""
+    cols, need_xy, (want_t, want_d) = _needs(residuals, cotangents, want)
+    radars, x, y, sums, _, _ = residuals
+    m = radars.positions.shape[0]
+    terms = _point_terms((want_t, want_d), residuals, cotangents)
+    c, cmat, gadj, inverse, inv_det_d, ct_d = terms
+    zero = jnp.zeros_like(x)
+    gx = gy = zero
+    per_radar = jnp.zeros((m, 6), x.dtype)  # d/d(px, py, weight, floor, lo, hi)
+
+    def reduce(carry, k, ex, ey, rows):
+        """Add radar k's reductions over the points (`rows`: column → per point) and its
+        offsets' adjoints to the points' gradient."""
+        gx, gy, per_radar = carry
+        rows = {**rows, 0: -ex, 1: -ey}
+        named = sorted(j for j in rows if j in cols)
+        if named:
+            totals = jnp.sum(jnp.stack([rows[j] for j in named]), axis=-1)
+            per_radar = per_radar.at[k, jnp.array(named)].add(totals)
         if need_xy:
             gx, gy = gx + ex, gy + ey
-        return gx, gy, reduce(per_radar, k, rows)
+        return gx, gy, per_radar
 
-    gx, gy, per_radar = _loop(m, body2, (gx, gy, per_radar))
+    if want_d:
+
+        def body1(k, carry):
+            cmat, rest = carry
+            share, ex, ey, rows = _diagonal_rows(radars, k, ct_d[k], x, y, sums, inv_det_d, edges)
+            return tuple(cj + sj for cj, sj in zip(cmat, share)), reduce(rest, k, ex, ey, rows)
+
+        cmat, (gx, gy, per_radar) = _loop(m, body1, (cmat, (gx, gy, per_radar)), unroll=False)
+        terms = (c, cmat, gadj, inverse)
+
+    def body2(k, carry):
+        ex, ey, rows = _sum_rows(radars, k, x, y, terms, edges, in_view, want_t)
+        return reduce(carry, k, ex, ey, rows)
+
+    gx, gy, per_radar = _loop(m, body2, (gx, gy, per_radar), unroll=False)
     limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
     gx = jnp.where(jnp.abs(x) <= limit, gx, 0)  # the clip of far points passes no gradient
     gy = jnp.where(jnp.abs(y) <= limit, gy, 0)
@@ -682,17 +585,42 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
     return d_radars, gx, gy
 
 
+def _criteria_bwd_moving(edges, in_view, want, residuals, cotangents, only):
+    """The reverse pass when only the positions of the radars `only` are differentiated: sweep 1
+    (J_k) maps over every radar for its share of C, sweep 2 over the radars `only` alone, each
+    reducing its two position columns over the points."""
+    _, _, (want_t, want_d) = _needs(residuals, cotangents, want)
+    radars, x, y, sums, _, _ = residuals
+    m = radars.positions.shape[0]
+    terms = _point_terms((want_t, want_d), residuals, cotangents)
+    c, cmat, gadj, inverse, inv_det_d, ct_d = terms
+    ks = jnp.asarray(only)
+    ex = ey = 0
+    if want_d:
+
+        def sweep1(k, ck):
+            share, ex, ey, _ = _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, edges)
+            return share, ex, ey
+
+        share, ex, ey = jax.vmap(sweep1)(jnp.arange(m), ct_d)
+        cmat = tuple(cj + jnp.sum(sj, 0) for cj, sj in zip(cmat, share))
+        ex, ey = ex[ks], ey[ks]
+    terms = (c, cmat, gadj, inverse)
+    ex2, ey2 = jax.vmap(lambda k: _sum_rows(radars, k, x, y, terms, edges, in_view, want_t)[:2])(ks)
+    totals = jnp.stack([-jnp.sum(ex + ex2, -1), -jnp.sum(ey + ey2, -1)], -1)
+    zeros = jnp.zeros(m, x.dtype)
+    positions = jnp.zeros((m, 2), x.dtype).at[ks].set(totals)
+    return KernelRadars(positions, zeros, zeros, zeros, zeros), jnp.zeros_like(x), jnp.zeros_like(y)
+
+
 def _criteria_bwd(edges, in_view, want, moving, unroll, residuals, cotangents):
-    # Up to _UNROLL_MAX radars the sweeps map over the radars at once; beyond, they loop (the
-    # (radars, points) rows would cost memory traffic). Where only the `moving` radars' positions
-    # are differentiated, sweep 2 maps over those alone (sweep 1, for J_k, still over all).
+    # Where only the `moving` radars' positions are differentiated, sweep 2 maps over those alone
+    # (sweep 1, for J_k, still over all: mapped, so not beyond _UNROLL_MAX radars).
     m = residuals[0].positions.shape[0]
     cols, need_xy, (_, want_d) = _needs(residuals, cotangents, want)
     if moving is not None and cols <= {0, 1} and not need_xy and (m <= _UNROLL_MAX or not want_d):
-        return _criteria_bwd_stacked(edges, in_view, want, residuals, cotangents, only=moving)
-    stacked = (m <= _UNROLL_MAX) if unroll is None else unroll
-    bwd = _criteria_bwd_stacked if stacked else _criteria_bwd_loop
-    return bwd(edges, in_view, want, residuals, cotangents)
+        return _criteria_bwd_moving(edges, in_view, want, residuals, cotangents, moving)
+    return _criteria_bwd_loop(edges, in_view, want, residuals, cotangents)
 
 
 _criteria_custom.defvjp(_criteria_fwd, _criteria_bwd, symbolic_zeros=True)
@@ -729,10 +657,10 @@ def criteria_flat(
       gradient (the others' positions are constants here: `stop_gradient`). When nothing else is
       differentiated the reverse pass then sweeps those radars only, which is what siting a few
       radars among many needs.
-    - `unroll`: unroll the radar loop into one fused kernel (True) or loop (False); None
-      (default) unrolls up to 32 radars. Unrolled J maps run several times faster; under
+    - `unroll`: unroll the forward's radar loop into one fused kernel (True) or loop (False);
+      None (default) unrolls up to 32 radars. Unrolled J maps run several times faster; under
       `vmap` over many tiles and an optimiser's linearisation the loop compiles in half the
-      time and runs faster (`optimise_sites`).
+      time and runs faster (`optimise_sites`). The reverse pass always loops (rolled).
 
     **Returns:**
 

@@ -356,8 +356,8 @@ def _diagonal_value(radars, x, y, sums, edges):
         _, inv_v, unseen, _ = _visibility_terms(radars, k, r2, edges)
         return jnp.where(unseen, jnp.inf, radars.floor[k] * inv_v + q / det)
 
-    # Mapped, not an unrolled stack: measured on 10⁶-point J_k maps, the stack of M rows took
-    # 1.1× (M = 4) to 2.2× (M = 12 to 24) as long.
+    # Mapped, not an unrolled stack: on 10⁶-point J and J_k maps the stack of M rows took 1.1×
+    # as long at M = 4 and 8, 1.8× at M = 12, 2.3–2.7× at M = 24.
     stacked = jax.vmap(variance)(jnp.arange(m))
     return jnp.where(singular, jnp.inf, stacked)  # (M, N): one row per radar
 

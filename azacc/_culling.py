@@ -138,7 +138,7 @@ def region_tiles(
         pts[t, : len(g)], pts[t, len(g) :] = region[g], region[g[0]]
         wts[t, : len(g)] = w[g]
         index[t, : len(v)], active[t, : len(v)] = v, True
-        index[t, len(v) :] = v[0]
+        index[t, len(v) :] = v[0] if v else 0  # inactive copies
     return RegionTiles(jnp.asarray(pts), jnp.asarray(wts), jnp.asarray(index), jnp.asarray(active))
 
 

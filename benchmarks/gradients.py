@@ -185,6 +185,7 @@ def national_siting():
         seconds = time.perf_counter() - start
         value = np.degrees(result.value) * 60
         print(f"| {label} | {seconds:.1f} | {int(np.max(result.steps))} | {value:.5f} |")
+    print()
 
 
 def main():

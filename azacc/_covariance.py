@@ -615,7 +615,9 @@ def _criteria_bwd_moving(edges, in_view, want, residuals, cotangents, only):
 
 def _criteria_bwd(edges, in_view, want, moving, unroll, residuals, cotangents):
     # Where only the `moving` radars' positions are differentiated, sweep 2 maps over those alone
-    # (sweep 1, for J_k, still over all: mapped, so not beyond _UNROLL_MAX radars).
+    # (sweep 1, for J_k, still over all: mapped, so not beyond _UNROLL_MAX radars). `unroll`
+    # concerns the forward only: the general reverse pass always loops.
+    del unroll
     m = residuals[0].positions.shape[0]
     cols, need_xy, (_, want_d) = _needs(residuals, cotangents, want)
     if moving is not None and cols <= {0, 1} and not need_xy and (m <= _UNROLL_MAX or not want_d):

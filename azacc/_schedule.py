@@ -87,13 +87,20 @@ def scan_moments(scene: Scene, x, y, scan_period, window, phase, p_detect):
     # double-where: arctan2's gradient is 0/0 on a radar (where everything is +inf anyway)
     at = dx * dx + dy * dy == 0
     azimuth = jnp.remainder(jnp.arctan2(jnp.where(at, 1, dx), jnp.where(at, 1, dy)), 2 * jnp.pi)
+    return detection_moments(azimuth, scan_period, window, phase, p_detect)
+
+
+def detection_moments(azimuth, scan_period, window, phase, p_detect):
+    """(count, first, second moment) of a radar's expected detection instants for a target at
+    `azimuth` (rad, clockwise from north): N = ⌊window / T⌋ scans, each seen with probability
+    `p_detect`, at t_j = φ + T (j + a / 2π) − window / 2, j = 0..N−1 (see `scan_moments`)."""
     n = jnp.floor(window / scan_period)
     c = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
     t = scan_period
-    s0 = p_detect * n
+    s0 = p_detect * n + 0 * c
     s1 = p_detect * (n * c + t * n * (n - 1) / 2)
     s2 = p_detect * (n * c * c + c * t * n * (n - 1) + t * t * (n - 1) * n * (2 * n - 1) / 6)
-    return jnp.broadcast_to(s0, dx.shape), s1, s2
+    return s0, s1, s2
 
 
 def schedule_blocks(scene: Scene, x, y, s0, s1, s2, kinds, velocity):
@@ -296,20 +303,13 @@ def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, 
         dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
         # double-where: arctan2's gradient is 0/0 on the radar (where everything is +inf anyway)
         azimuth = jnp.remainder(jnp.arctan2(jnp.where(at, 1, dx), jnp.where(at, 1, dy)), 2 * jnp.pi)
-        period = scan_period[k]
-        n = jnp.floor(window / period)
-        start = phase[k] + period * azimuth / (2 * jnp.pi) - window / 2
         pd = p_detect[k]
         seen = jnp.ones(x.shape, bool)
         vis = visibility(scene, k, r2, cover)
         if vis is not None:
             seen = vis > 0
             pd = jnp.where(seen, pd, 0)
-        s0 = pd * n + 0 * start
-        s1 = pd * (n * start + period * n * (n - 1) / 2)
-        s2 = pd * (
-            n * start * start + start * period * n * (n - 1) + period**2 * (n - 1) * n * (2 * n - 1) / 6
-        )
+        s0, s1, s2 = detection_moments(azimuth, scan_period[k], window, phase[k], pd)
         wc = [[w[i][0] * c[0][j] + w[i][1] * c[1][j] for j in range(q)] for i in range(2)]
         a = [[s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)] for i in range(q)]
         u = [[s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]] for i in range(q)]

@@ -84,12 +84,7 @@ def _dense_scan_variances(scene, point, scan_period, window, phase, p_detect):
     inverted by Cholesky at each point."""
     d = point - scene.positions
     azimuth = jnp.remainder(jnp.arctan2(d[:, 0], d[:, 1]), 2 * jnp.pi)
-    n = jnp.floor(window / scan_period)
-    c = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
-    t = scan_period
-    s0 = p_detect * n
-    s1 = p_detect * (n * c + t * n * (n - 1) / 2)
-    s2 = p_detect * (n * c * c + c * t * n * (n - 1) + t * t * (n - 1) * n * (2 * n - 1) / 6)
+    s0, s1, s2 = _schedule.detection_moments(azimuth, scan_period, window, phase, p_detect)
     m = scene.num_radars
     r, _, e2, w, _ = frozen_geometry(scene, point)
     wc = jnp.einsum("kab,kb->ka", w, r[:, None] * e2)

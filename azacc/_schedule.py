@@ -21,9 +21,10 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import Coverage, as_points, radar_loop, visibility
+from ._covariance import Coverage, as_points, on_radar_r2, radar_loop, visibility
 from ._custom_types import Array, ArrayLike, Float, Int
 from ._information import (
+    SINGULAR_RTOL,
     check_request,
     frozen_zone_geometry,
     kind_columns,
@@ -84,23 +85,73 @@ def scan_moments(scene: Scene, x, y, scan_period, window, phase, p_detect):
     """
     dx = x[:, None] - scene.positions[:, 0]
     dy = y[:, None] - scene.positions[:, 1]
-    # double-where: arctan2's gradient is 0/0 on a radar (where everything is +inf anyway)
-    at = dx * dx + dy * dy == 0
-    azimuth = jnp.remainder(jnp.arctan2(jnp.where(at, 1, dx), jnp.where(at, 1, dy)), 2 * jnp.pi)
+    azimuth = azimuth_of(dx, dy, dx * dx + dy * dy == 0)
     return detection_moments(azimuth, scan_period, window, phase, p_detect)
+
+
+# atan(z) = z + z w P(w) / Q(w), w = z², |z| ≤ tan(π/8): Cephes' rational approximation (relative
+# error ~1e-16), coefficients highest degree first (Q monic).
+_ATAN_P = (
+    -8.750608600031904122785e-1,
+    -1.615753718733365076637e1,
+    -7.500855792314704667340e1,
+    -1.228866684490136173410e2,
+    -6.485021904942025371773e1,
+)
+_ATAN_Q = (
+    2.485846490142306297962e1,
+    1.650270098316988542046e2,
+    4.328810604912902668951e2,
+    4.853903996359136964868e2,
+    1.945506571482613964425e2,
+)
+
+
+def azimuth_of(dx, dy, at):
+    """Azimuth of the offsets (dx east, dy north), rad clockwise from north in [0, 2π); 0 where
+    `at` (on the radar), with finite gradients there.
+
+    The same as `remainder(arctan2(dx, dy), 2π)` to 1 ulp of 2π (9e-16 rad in float64), 3× faster:
+    XLA:CPU evaluates a float64 arctan2 by a scalar library call, ~20 ns a point on the 2-core
+    machine, where this octant reduction and rational approximation (two divisions) vectorises,
+    ~7 ns; at the scans' map kernels it was half of all the time.
+    """
+    dx, dy = jnp.where(at, 0, dx), jnp.where(at, 1, dy)  # double-where: finite gradients on the radar
+    ax, ay = jnp.abs(dx), jnp.abs(dy)
+    small, large = jnp.minimum(ax, ay), jnp.maximum(ax, ay)
+    folded = small > 0.41421356237309504880 * large  # beyond tan(π/8): atan(s/l) = π/4 + atan((s−l)/(s+l))
+    z = jnp.where(folded, small - large, small) / jnp.where(folded, small + large, large)
+    w = z * z
+    p = (((_ATAN_P[0] * w + _ATAN_P[1]) * w + _ATAN_P[2]) * w + _ATAN_P[3]) * w + _ATAN_P[4]
+    q = ((((w + _ATAN_Q[0]) * w + _ATAN_Q[1]) * w + _ATAN_Q[2]) * w + _ATAN_Q[3]) * w + _ATAN_Q[4]
+    angle = z + z * w * p / q
+    angle = jnp.where(folded, angle + (np.pi / 4 + 3.061616997868382943e-17), angle)  # atan(s/l) ∈ [0, π/4]
+    angle = jnp.where(ax > ay, np.pi / 2 - angle, angle)  # from the north axis, in [0, π/2]
+    angle = jnp.where(dy < 0, np.pi - angle, angle)
+    return jnp.where(dx < 0, 2 * np.pi - angle, angle)
+
+
+def detection_spread(azimuth, scan_period, window, phase, p_detect):
+    """(count S0, mean instant t̄, spread τ) of a radar's expected detections for a target at
+    `azimuth` (rad, clockwise from north): N = ⌊window / T⌋ scans, each seen with probability
+    `p_detect`, at t_j = φ + T (j + a / 2π) − window / 2, j = 0..N−1 (see `scan_moments`).
+
+    S0 = P_d N, t̄ = S1 / S0 = φ + T a / 2π − window / 2 + T (N − 1) / 2 and τ = S2 − S1² / S0 =
+    S0 T² (N² − 1) / 12, which does not depend on the azimuth: free of the cancellation that
+    forming it from the moments would suffer."""
+    n = jnp.floor(window / scan_period)
+    start = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
+    s0 = p_detect * n + 0 * start
+    mean = start + scan_period * (n - 1) / 2
+    spread = s0 * scan_period**2 * (n * n - 1) / 12
+    return s0, mean, spread
 
 
 def detection_moments(azimuth, scan_period, window, phase, p_detect):
     """(count, first, second moment) of a radar's expected detection instants for a target at
-    `azimuth` (rad, clockwise from north): N = ⌊window / T⌋ scans, each seen with probability
-    `p_detect`, at t_j = φ + T (j + a / 2π) − window / 2, j = 0..N−1 (see `scan_moments`)."""
-    n = jnp.floor(window / scan_period)
-    c = phase + scan_period * azimuth / (2 * jnp.pi) - window / 2
-    t = scan_period
-    s0 = p_detect * n + 0 * c
-    s1 = p_detect * (n * c + t * n * (n - 1) / 2)
-    s2 = p_detect * (n * c * c + c * t * n * (n - 1) + t * t * (n - 1) * n * (2 * n - 1) / 6)
-    return s0, s1, s2
+    `azimuth`, as `detection_spread`: S1 = S0 t̄, S2 = S0 t̄² + τ."""
+    s0, mean, spread = detection_spread(azimuth, scan_period, window, phase, p_detect)
+    return s0, s0 * mean, s0 * mean * mean + spread
 
 
 def schedule_blocks(scene: Scene, x, y, s0, s1, s2, kinds, velocity):
@@ -301,8 +352,7 @@ def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, 
     def block(k):
         w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
         dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
-        # double-where: arctan2's gradient is 0/0 on the radar (where everything is +inf anyway)
-        azimuth = jnp.remainder(jnp.arctan2(jnp.where(at, 1, dx), jnp.where(at, 1, dy)), 2 * jnp.pi)
+        azimuth = azimuth_of(dx, dy, at)
         pd = p_detect[k]
         seen = jnp.ones(x.shape, bool)
         vis = visibility(scene, k, r2, cover)
@@ -320,12 +370,119 @@ def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, 
     return block
 
 
+def scan_azimuth_variances(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, degenerate):
+    """Azimuth biases alone: the variances of eq. (6) for rotating radars' scans, (M, N), in two
+    passes over the radars and a 4 × 4 solve per point: the closed form (8) with the track.
+
+    For the azimuth column C_k = r e₂ the pieces of `woodbury_radar_loop` reduce to F_ββ,k =
+    S0_k / σ_A,k² and Z_k = F_ββ,k⁻¹ F_βθ,k = (b_k, t̄_k b_k): b_k = e₂ / r, the bias's footprint
+    of eq. (8), at the mean instant t̄_k (`detection_spread`); the track's information with the
+    biases eliminated is
+
+        T = Σ_k S0_k (1, t̄_k)(1, t̄_k)ᵀ ⊗ W_r,k + [[0, 0], [0, τ_k W_k]],
+
+    W_r = e₁e₁ᵀ / σ_r² the range part of W = W_r + W_A, W_A = e₂e₂ᵀ / (r σ_A)²: each radar's
+    azimuth bias absorbs its azimuth information but for its spread in time τ_k. So P_kk =
+    σ_A,k² / S0_k + Z_kᵀ T⁻¹ Z_k, with T⁻¹ by 2 × 2 blocks. Identifiability as documented (module
+    docstring): tr(S̃⁻¹) = Σ_k F_ββ,k P_kk over the radars that see the point; T's blocks are made
+    safe where they are singular, so that gradients stay finite. `cover`: sharp coverage or None;
+    `degenerate` (N,) bool: points known to be +inf.
+    """
+    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
+    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
+    counts = p_detect * jnp.floor(window / scan_period)  # S0 of the radars that see
+
+    def geometry(k):
+        dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
+        r2 = dx * dx + dy * dy
+        at = r2 <= on_radar_r2(scene, k)
+        pd = p_detect[k]
+        seen = jnp.ones(x.shape, bool)
+        vis = visibility(scene, k, r2, cover)
+        if vis is not None:
+            seen = vis > 0
+            pd = jnp.where(seen, pd, 0)
+        s0, mean, spread = detection_spread(azimuth_of(dx, dy, at), scan_period[k], window, phase[k], pd)
+        return dx, dy, 1 / jnp.where(at, 1, r2), at & seen, seen, s0, mean, spread
+
+    def first(k, carry):
+        t, bad = carry
+        dx, dy, inv_r2, at, seen, s0, mean, spread = geometry(k)
+        e1 = (dx * dx * inv_r2, dx * dy * inv_r2, dy * dy * inv_r2)  # e₁e₁ᵀ: xx, xy, yy
+        e2 = (e1[2], -e1[1], e1[0])  # e₂e₂ᵀ
+        inv_range, inv_azimuth = 1 / scene.sigma_range[k] ** 2, inv_r2 / scene.sigma_azimuth[k] ** 2
+        wr = s0 * inv_range
+        w = (wr, wr * mean, wr * mean * mean + spread * inv_range)
+        t = tuple(
+            tuple(t[j][i] + w[j] * e1[i] + (spread * inv_azimuth * e2[i] if j == 2 else 0) for i in range(3))
+            for j in range(3)
+        )
+        return t, bad | at | (seen & ~(s0 > 0))
+
+    zero = jnp.zeros_like(x)
+    # A rolled loop (two radars a step) for every M: XLA:CPU recomputes the shared work of an
+    # unrolled sweep in each of the nine sums' fusions, which grows faster than M (1.6× slower at
+    # M = 8, 5× at M = 16, 13× at M = 32 than this loop).
+    t, bad = jax.lax.fori_loop(0, scene.num_radars, first, (((zero,) * 3,) * 3, degenerate), unroll=2)
+    # T = [[A, B], [B, D]] by blocks (each 2 × 2, symmetric): T⁻¹ from A⁻¹, H = A⁻¹ B and the
+    # Schur complement S = D − B H, so that Zᵀ T⁻¹ Z = bᵀ A⁻¹ b + vᵀ S⁻¹ v with v = t̄ b − Hᵀ b.
+    a, b, d = t
+    a_inv, bad_a = _inverse2(a)
+    h = _product2(_full(a_inv), _full(b))
+    bh = _product2(_full(b), h)
+    s_inv, bad_s = _inverse2((d[0] - bh[0][0], d[1] - bh[0][1], d[2] - bh[1][1]))
+    bad = bad | bad_a | bad_s
+
+    def variance(k):
+        dx, dy, inv_r2, _, seen, s0, mean, _ = geometry(k)
+        bx, by = dy * inv_r2, -dx * inv_r2  # e₂ / r
+        vx = mean * bx - (h[0][0] * bx + h[1][0] * by)
+        vy = mean * by - (h[0][1] * bx + h[1][1] * by)
+        floor = scene.sigma_azimuth[k] ** 2 / jnp.where(s0 > 0, s0, 1)
+        return jnp.where(seen, floor + _quadratic(a_inv, bx, by) + _quadratic(s_inv, vx, vy), jnp.inf)
+
+    # Mapped over the radars, not an unrolled stack (as the closed form's J_k rows).
+    rows = jax.vmap(variance)(jnp.arange(scene.num_radars))
+    scale = counts / scene.sigma_azimuth**2  # F_ββ,k where radar k sees
+    # A matrix-vector product: on XLA:CPU 3-5× faster than the same sum as a reduction over radars.
+    trace = jnp.dot(scale, jnp.where(jnp.isfinite(rows), jax.lax.stop_gradient(rows), 0))
+    threshold = SINGULAR_RTOL * scene.num_radars * jnp.finfo(x.dtype).eps
+    bad = bad | ~(1 / jnp.where(trace > 0, trace, jnp.inf) > threshold)
+    return jnp.where(bad, jnp.inf, rows)
+
+
+def _full(a):
+    """The symmetric 2 × 2 matrix a = (xx, xy, yy) as a nested list."""
+    return [[a[0], a[1]], [a[1], a[2]]]
+
+
+def _inverse2(a):
+    """(Inverse, singular) of the symmetric 2 × 2 matrix a = (xx, xy, yy) of per-point arrays;
+    singular where det ≤ 16 ε tr², where the inverse is made finite (identity)."""
+    det = a[0] * a[2] - a[1] * a[1]
+    singular = ~(det > SINGULAR_RTOL * jnp.finfo(det.dtype).eps * (a[0] + a[2]) ** 2)
+    inv_det = 1 / jnp.where(singular, 1, det)
+    return tuple(
+        jnp.where(singular, float(i != 1), v * inv_det) for i, v in enumerate((a[2], -a[1], a[0]))
+    ), singular
+
+
+def _product2(a, b):
+    """The product of 2 × 2 matrices as nested lists."""
+    return [[a[i][0] * b[0][j] + a[i][1] * b[1][j] for j in range(2)] for i in range(2)]
+
+
+def _quadratic(a, u, v):
+    return a[0] * u * u + 2 * a[1] * u * v + a[2] * v * v
+
+
 @eqx.filter_jit
 def scans_variances(
     scene, points, scan_period, window, phase, p_detect, cover=None, kinds=("azimuth",), velocity=None
 ):
     """The diagonal of `scans_covariance` alone, (..., qM) kind-major, O(M q²) per point in two
-    fused passes over the radars (`woodbury_radar_loop`), for maps.
+    fused passes over the radars, for maps: `scan_azimuth_variances` for azimuth biases alone,
+    `woodbury_radar_loop` for other kinds.
 
     **Arguments:** `scene`; `points` (..., 2) km; `scan_period` (M,) s, `window` s, `phase` (M,) s,
     `p_detect` (M,), checked as by `bias_covariance_scans`; `cover` a `Coverage` or None (sharp
@@ -337,7 +494,6 @@ def scans_variances(
     x, y, vel = _flat(points, velocity)
     with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
     sharp = cover._replace(transition=0.0) if with_coverage else None
-    block = scan_block(scene, x, y, scan_period, window, phase, p_detect, sharp, kinds, vel)
     degenerate = jnp.zeros(x.shape, bool)
     if with_coverage:
 
@@ -346,6 +502,10 @@ def scans_variances(
             return total + (visibility(scene, k, r2, sharp) > 0).astype(jnp.int32)
 
         degenerate = radar_loop(scene, count, jnp.zeros(x.shape, jnp.int32)) < 2
-    variances = woodbury_radar_loop(scene, block, len(kinds), 4, None, degenerate)
+    if kinds == ("azimuth",):
+        rows = scan_azimuth_variances(scene, x, y, scan_period, window, phase, p_detect, sharp, degenerate)
+    else:
+        block = scan_block(scene, x, y, scan_period, window, phase, p_detect, sharp, kinds, vel)
+        rows = jnp.concatenate(woodbury_radar_loop(scene, block, len(kinds), 4, None, degenerate))
     qm = len(kinds) * scene.num_radars
-    return jnp.concatenate(variances).T.reshape(points.shape[:-1] + (qm,))
+    return rows.T.reshape(points.shape[:-1] + (qm,))

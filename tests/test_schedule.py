@@ -2,13 +2,17 @@
 
 import math
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import azacc
+from azacc import _schedule
+from azacc._covariance import Coverage
 from azacc.cli import main
 
-from .helpers import random_points, random_scene
+from .helpers import assert_gradient_matches, eq5_bias_covariance, random_points, random_scene
 from .test_coverage import _covered, _sub_scene
 
 
@@ -157,3 +161,127 @@ def test_cli_exact_schedule_needs_scan_keys(tmp_path, capsys):
     assert main(["map", "--schedule", "exact", "--out", str(tmp_path / "m.png")]) == 2
     err = capsys.readouterr().err
     assert "needs scan_period_s and window_s for every radar" in err and "Traceback" not in err
+
+
+# ------------------------------------------- the maps' kernel for azimuth biases (scans_variances)
+
+
+def _map_variances(scene, points, period, window, phase, p_detect, cover=None):
+    """What `evaluate_grid(scans=...)` computes at flat points: every radar's azimuth variance."""
+    return np.asarray(
+        _schedule.scans_variances(
+            scene,
+            jnp.asarray(points, scene.dtype),
+            jnp.asarray(period, scene.dtype),
+            jnp.asarray(window, scene.dtype),
+            jnp.asarray(phase, scene.dtype),
+            jnp.asarray(p_detect, scene.dtype),
+            cover,
+        )
+    )
+
+
+def test_scan_map_kernel_matches_eq5_literal_with_coverage_and_detection(rng):
+    """Sharp coverage and P_d < 1: the radars that see have the variances of eq. (5) summed
+    instant by instant over those radars alone, P_d weighing each plot (as σ's scaled by
+    1/√P_d); the others are +inf; fewer than two in view, all +inf."""
+    m = 6
+    scene = _covered(rng, m)
+    period, phase = rng.uniform(4, 12, m), rng.uniform(0, 4, m)
+    p_detect, window = rng.uniform(0.5, 1.0, m), 240.0
+    points = random_points(rng, scene, 40)
+    got = _map_variances(scene, points, period, window, phase, p_detect, Coverage(None, 0.0))
+    limit = np.asarray(scene.max_range)
+    checked = 0
+    for p, v in zip(points, got):
+        r = np.hypot(*(np.asarray(scene.positions) - p).T)
+        keep = (r <= limit) & (r >= np.asarray(scene.min_range))
+        if keep.sum() < 2:
+            assert np.all(np.isposinf(v))
+            continue
+        assert np.all(np.isposinf(v[~keep]))
+        weight = 1 / np.sqrt(p_detect[keep])
+        sub = _sub_scene(scene, keep)
+        sub = sub.replace(sigma_range=sub.sigma_range * weight, sigma_azimuth=sub.sigma_azimuth * weight)
+        times, radar = _instants(sub, p, period[keep], window, phase[keep])
+        want = np.diagonal(np.asarray(eq5_bias_covariance(sub, p, times - window / 2, radar)))
+        np.testing.assert_allclose(v[keep], want, rtol=1e-9)
+        checked += 1
+    assert checked > 5
+
+
+def test_scan_map_kernel_over_many_radars_and_degenerate_points(rng):
+    """40 radars (the rolled loop) against the general path (`bias_covariance_scans`, a Woodbury
+    solve of the full covariance), radars' own sites included (their minimum range hides them
+    there); on a radar that sees it, beyond every radar's range, and at a point so far that every
+    radar sees it along one line: +inf, never NaN."""
+    m = 40
+    scene = _covered(rng, m).replace(positions=rng.uniform(-600, 600, (m, 2)))
+    period, phase, p_detect = rng.uniform(4, 12, m), rng.uniform(0, 4, m), rng.uniform(0.6, 1.0, m)
+    points = np.concatenate([rng.uniform(-600, 600, (30, 2)), np.asarray(scene.positions)[3:4]])
+    got = _map_variances(scene, points, period, 300.0, phase, p_detect, Coverage(None, 0.0))
+    cov = azacc.bias_covariance_scans(
+        scene, points, period, 300.0, phase=phase, p_detect=p_detect, altitude=None
+    )
+    want = np.diagonal(np.asarray(cov), 0, -2, -1)
+    assert np.array_equal(np.isposinf(got), np.isposinf(want))
+    finite = np.isfinite(want)
+    assert finite.sum() > 60
+    np.testing.assert_allclose(got[finite], want[finite], rtol=1e-9)
+    open_scene = random_scene(rng, 5)
+    odd = np.array([[1e200, 3.0], [-1e5, 2e5], [np.finfo(np.float64).max, 0.0], open_scene.positions[2]])
+    far = _map_variances(open_scene, odd, period[:5], 300.0, phase[:5], p_detect[:5])
+    assert np.all(np.isposinf(far[[0, 2, 3]])) and not np.isnan(far).any()
+    assert np.all(
+        np.isposinf(_map_variances(scene, odd[1:2], period, 300.0, phase, p_detect, Coverage(None, 0.0)))
+    )
+
+
+def test_scan_map_kernel_gradients(rng):
+    """Against central differences in the radars' positions and the point; finite on a radar."""
+    m = 4
+    scene = random_scene(rng, m)
+    period, phase = rng.uniform(4, 12, m), rng.uniform(0, 4, m)
+
+    def j(x):
+        s = scene.replace(positions=jnp.asarray(x[:8]).reshape(m, 2))
+        v = _schedule.scans_variances(
+            s,
+            jnp.asarray(x[8:]),
+            jnp.asarray(period),
+            jnp.asarray(300.0),
+            jnp.asarray(phase),
+            jnp.full(m, 0.9),
+        )
+        return jnp.sqrt(jnp.sum(jnp.where(jnp.isfinite(v), v, 0)))
+
+    x = np.concatenate([np.asarray(scene.positions).ravel(), [35.0, -20.0]])
+    assert_gradient_matches(jax.grad(j)(jnp.asarray(x)), j, x, rtol=1e-6)
+    on = np.concatenate([np.asarray(scene.positions).ravel(), np.asarray(scene.positions[1])])
+    assert float(j(on)) == 0  # every variance +inf
+    assert np.all(np.isfinite(np.asarray(jax.grad(j)(jnp.asarray(on)))))
+
+
+def test_scan_map_kernel_float32(rng):
+    """float32 against float64 on the same rounded inputs: forming the sums costs a few ε32 each
+    and the solve magnifies it by at most κ(S̃), S̃ the scaled bias information (its inverse is
+    the covariance scaled by F_ββ), so each variance agrees to c κ(S̃) ε32, c = 64 as in
+    test_woodbury."""
+    m = 5
+    base = random_scene(rng, m)
+    fields = ("positions", "sigma_range", "sigma_azimuth", "n")
+    as32 = {f: np.asarray(getattr(base, f), np.float32) for f in fields}
+    scene32 = azacc.Scene(**as32)
+    scene64 = azacc.Scene(**{f: v.astype(np.float64) for f, v in as32.items()})
+    period = rng.uniform(4, 12, m).astype(np.float32).astype(np.float64)
+    phase = rng.uniform(0, 4, m).astype(np.float32).astype(np.float64)
+    points = random_points(rng, scene64, 30, min_distance_km=20.0).astype(np.float32).astype(np.float64)
+    v32 = _map_variances(scene32, points, period, 300.0, phase, np.ones(m))
+    v64 = _map_variances(scene64, points, period, 300.0, phase, np.ones(m))
+    assert v32.dtype == np.float32 and np.isfinite(v64).all()
+    cov = np.asarray(azacc.bias_covariance_scans(scene64, points, period, 300.0, phase=phase))
+    f_bb = np.floor(300.0 / period) / np.asarray(scene64.sigma_azimuth) ** 2
+    eps32 = np.finfo(np.float32).eps
+    for a, b, c in zip(v32, v64, cov):
+        kappa = np.linalg.cond(c * np.sqrt(f_bb)[:, None] * np.sqrt(f_bb)[None, :])
+        assert np.max(np.abs(a / b - 1)) < 64 * kappa * eps32

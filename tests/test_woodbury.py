@@ -180,6 +180,50 @@ def test_scans_with_kinds_match_eq5_at_the_scan_instants(rng):
             np.testing.assert_allclose(v, np.diag(want), rtol=1e-9)
 
 
+def test_scan_map_kernel_infinite_exactly_where_the_documented_test_fails():
+    """The maps' azimuth kernel (`scans_variances`, azimuth alone) near a degenerate geometry —
+    the point approaching the radars' common line — against eq. (5) literal: +inf wherever the
+    documented test 1/tr(S̃⁻¹) ≤ 16 qM ε fails by a margin (4×), finite and equal wherever it passes
+    by one, to 16 ε κ: κ(S̃) ≤ qM tr(S̃⁻¹) = 1/(16 ε · margin), so ε κ ≤ 1/(16 · margin)."""
+    m = 4
+    scene = azacc.Scene(
+        positions=np.array([[0.0, 0.0], [100.0, 0.0], [250.0, 0.0], [400.0, 0.0]]),
+        sigma_range=np.full(m, 0.1),
+        sigma_azimuth=np.radians(np.full(m, 0.1)),
+        n=np.full(m, 20.0),
+    )
+    period, phase, window = np.array([5.0, 7.0, 9.0, 11.0]), np.array([0.0, 1.0, 2.0, 3.0]), 300.0
+    points = np.stack([np.full(29, 180.0), np.logspace(-9, -2, 29)], -1)
+    got = np.asarray(
+        _schedule.scans_variances(
+            scene,
+            jnp.asarray(points),
+            jnp.asarray(period),
+            jnp.asarray(window),
+            jnp.asarray(phase),
+            jnp.ones(m),
+        )
+    )
+    passed = failed = 0
+    for p, v in zip(points, got):
+        times, radar = [], []
+        for k in range(m):
+            d = p - np.asarray(scene.positions[k])
+            azimuth = np.arctan2(d[0], d[1]) % (2 * np.pi)
+            count = int(np.floor(window / period[k]))
+            times.append(phase[k] + period[k] * (np.arange(count) + azimuth / (2 * np.pi)))
+            radar.append(np.full(count, k))
+        want, lowest = eq5_literal(scene, p, np.concatenate(times), np.concatenate(radar), ("azimuth",))
+        margin = lowest / threshold(1, m)
+        if margin < 1 / 4:
+            assert np.all(np.isposinf(v))
+            failed += 1
+        elif margin > 4:
+            np.testing.assert_allclose(v, np.diag(want), rtol=max(1e-9, 1 / margin))
+            passed += 1
+    assert passed > 10 and failed > 10
+
+
 def test_schedule_degenerate_points_are_inf_with_finite_gradients(rng):
     scene = random_scene(rng, 4)
     times, radar = unbalanced_schedule(rng, 4)

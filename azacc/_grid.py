@@ -186,7 +186,7 @@ def _tile_scans(
     scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover, sharding, in_view=False
 ):
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    var = scans_variances(scene, jnp.stack([px, py], -1), *scans, cover)  # Woodbury, O(M) per point
+    var = scans_variances(scene, jnp.stack([px, py], -1), *scans, cover)  # O(M) per point
     seen = jnp.isfinite(var)
     if in_view:
         j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)
@@ -410,7 +410,7 @@ def evaluate_grid(
     - `tile_points`: points per tile (default 2**20).
     - `altitude`, `transition`: coverage, as for `J` (altitude in km).
     - `scans`: evaluate eq. (5) for the real schedule of rotating radars (`Scans`) instead of the
-      balanced closed form (8); a Woodbury solve per point, O(M), 5–20× the closed form's time
+      balanced closed form (8); a 4 × 4 solve per point, O(M), 3.5–5× the closed form's time
       (benchmarks/general_paths.py); sharp coverage edges.
     - `cull`: with coverage, each (square) tile considers only the radars that can see some of
       it (within `reach`), so the cost grows with the radars in view, not with M; exact (radars

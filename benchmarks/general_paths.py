@@ -4,6 +4,8 @@ and several bias kinds, dense (one M×M or qM×qM inverse per point: before) aga
 
     python benchmarks/general_paths.py [--points 100000 1000000] [--dense-points 2000] [--repeats 3]
 
+Exact schedules are timed three ways: dense, the general Woodbury path (any kinds; what maps
+used before) and the azimuth kernel maps use now (`scans_variances`, azimuth alone).
 Every case maps the variances of all radars (J_k, the costlier output) over flat points in tiles
 of 2**16 points, each case compiled first; medians of `--repeats`. Dense cases run on at most
 `--dense-points` points (at M = 50 a qM×qM factorisation per point takes minutes per 10⁵
@@ -11,31 +13,27 @@ points) and are reported per point and extrapolated to the map's size. Woodbury 
 checked against the dense ones on the shared points (largest relative difference of the finite
 variances).
 
-Typical output (this 2-core shared CPU machine, float64, 2026-12-14, under load from other
-jobs: dense figures especially are noisy, ±2×):
+Typical output (the 2-core CPU machine, float64, 2026-12-16, quiet; dense rows left out here,
+benchmarks/README.md has them):
 
-    devices: [CpuDevice(id=0)], tiles of 65536 points, medians of 3
+    devices: [CpuDevice(id=0)], tiles of 65536 points, medians of 5
       M    points case                                       s  µs/point  × closed  check
-      4    100000 closed form (8), azimuth               0.012     0.116       1.0
-      4    100000 exact schedule (scans): dense (before)     0.005     2.267      19.6   (2000 points, × 50 = 0.2 s)
-      4    100000 exact schedule (scans): Woodbury (after)     0.072     0.718       6.2  max rel. diff 1.2e-13, same +inf: True
-      4    100000 azimuth+range + ADS-B (qM = 8): dense (before)     0.006     2.896      25.0   (2000 points, × 50 = 0.3 s)
-      4    100000 azimuth+range + ADS-B (qM = 8): Woodbury (after)     0.063     0.625       5.4  max rel. diff 2.2e-13, same +inf: True
-      4   1000000 closed form (8), azimuth               0.096     0.096       1.0
-      4   1000000 exact schedule (scans): dense (before)     0.003     1.556      16.3   (2000 points, × 500 = 1.6 s)
-      4   1000000 exact schedule (scans): Woodbury (after)     0.907     0.907       9.5  max rel. diff 9.6e-14, same +inf: True
-      4   1000000 azimuth+range + ADS-B (qM = 8): dense (before)     0.005     2.606      27.2   (2000 points, × 500 = 2.6 s)
-      4   1000000 azimuth+range + ADS-B (qM = 8): Woodbury (after)     0.683     0.683       7.1  max rel. diff 1.7e-13, same +inf: True
-     50    100000 closed form (8), azimuth               0.058     0.576       1.0
-     50    100000 exact schedule (scans): dense (before)     0.204   102.014     177.2   (2000 points, × 50 = 10.2 s)
-     50    100000 exact schedule (scans): Woodbury (after)     0.990     9.902      17.2  max rel. diff 1.4e-12, same +inf: True
-     50    100000 azimuth+range + ADS-B (qM = 100): dense (before)     4.500  2250.003    3907.4   (2000 points, × 50 = 225.0 s)
-     50    100000 azimuth+range + ADS-B (qM = 100): Woodbury (after)     0.830     8.303      14.4  max rel. diff 1.9e-12, same +inf: True
-     50   1000000 closed form (8), azimuth               0.515     0.515       1.0
-     50   1000000 exact schedule (scans): dense (before)     0.358   178.997     347.9   (2000 points, × 500 = 179.0 s)
-     50   1000000 exact schedule (scans): Woodbury (after)    10.061    10.061      19.6  max rel. diff 1.1e-12, same +inf: True
-     50   1000000 azimuth+range + ADS-B (qM = 100): dense (before)     1.128   564.236    1096.6   (2000 points, × 500 = 564.2 s)
-     50   1000000 azimuth+range + ADS-B (qM = 100): Woodbury (after)     4.855     4.855       9.4  max rel. diff 1.9e-12, same +inf: True
+      4    100000 closed form (8), azimuth               0.005     0.047       1.0
+      4    100000 exact schedule (scans): general Woodbury     0.068     0.682      14.6  max rel. diff 8.9e-14, same +inf: True
+      4    100000 exact schedule (scans): azimuth kernel     0.017     0.171       3.7  max rel. diff 6.3e-14, same +inf: True
+      4    100000 azimuth+range + ADS-B (qM = 8): Woodbury (after)     0.047     0.474      10.2  max rel. diff 1.4e-13, same +inf: True
+      4   1000000 closed form (8), azimuth               0.041     0.041       1.0
+      4   1000000 exact schedule (scans): general Woodbury     0.738     0.738      18.0  max rel. diff 9.6e-14, same +inf: True
+      4   1000000 exact schedule (scans): azimuth kernel     0.176     0.176       4.3  max rel. diff 2.0e-14, same +inf: True
+      4   1000000 azimuth+range + ADS-B (qM = 8): Woodbury (after)     0.495     0.495      12.1  max rel. diff 1.7e-13, same +inf: True
+     50    100000 closed form (8), azimuth               0.039     0.394       1.0
+     50    100000 exact schedule (scans): general Woodbury     0.836     8.360      21.2  max rel. diff 7.1e-13, same +inf: True
+     50    100000 exact schedule (scans): azimuth kernel     0.179     1.791       4.5  max rel. diff 2.9e-15, same +inf: True
+     50    100000 azimuth+range + ADS-B (qM = 100): Woodbury (after)     0.785     7.845      19.9  max rel. diff 1.2e-12, same +inf: True
+     50   1000000 closed form (8), azimuth               0.402     0.402       1.0
+     50   1000000 exact schedule (scans): general Woodbury     8.658     8.658      21.6  max rel. diff 1.1e-12, same +inf: True
+     50   1000000 exact schedule (scans): azimuth kernel     1.868     1.868       4.7  max rel. diff 2.6e-14, same +inf: True
+     50   1000000 azimuth+range + ADS-B (qM = 100): Woodbury (after)     8.006     8.006      19.9  max rel. diff 1.3e-12, same +inf: True
 """
 
 import argparse
@@ -50,7 +48,12 @@ import numpy as np
 import azacc
 from azacc import _schedule
 from azacc._covariance import Coverage, diagonal_flat, frozen_geometry
-from azacc._information import covariance_from_information, kind_variances, zone_information
+from azacc._information import (
+    covariance_from_information,
+    kind_variances,
+    woodbury_radar_loop,
+    zone_information,
+)
 
 TILE = 1 << 16
 KINDS = ("azimuth", "range")
@@ -106,7 +109,16 @@ def schedule_dense(scene, x, y, scans):
 
 
 @eqx.filter_jit
+def schedule_general(scene, x, y, scans):
+    """Woodbury with per-radar blocks for any kinds (`woodbury_radar_loop`), the maps' exact
+    schedule before the azimuth kernel."""
+    block = _schedule.scan_block(scene, x, y, *scans, None, ("azimuth",), None)
+    return jnp.concatenate(woodbury_radar_loop(scene, block, 1, 4, None, jnp.zeros(x.shape, bool))).T
+
+
+@eqx.filter_jit
 def schedule_woodbury(scene, x, y, scans):
+    """What maps use: `scans_variances`, for azimuth alone `scan_azimuth_variances`."""
     return _schedule.scans_variances(scene, jnp.stack([x, y], -1), *scans)
 
 
@@ -171,7 +183,21 @@ def main():
                 err, same = worst(after[:nd], before)
                 check = f"max rel. diff {err:.1e}, same +inf: {same}"
                 rows.append((f"{name}: dense (before)", t_before, nd, ""))
-                rows.append((f"{name}: Woodbury (after)", t_after, n, check))
+                if woodbury is schedule_woodbury:
+                    t_general, general = timed(schedule_general, scene, x, y, extra, args.repeats)
+                    err, same = worst(general[:nd], before)
+                    rows.append(
+                        (
+                            f"{name}: general Woodbury",
+                            t_general,
+                            n,
+                            f"max rel. diff {err:.1e}, same +inf: {same}",
+                        )
+                    )
+                    name = f"{name}: azimuth kernel"
+                rows.append(
+                    (f"{name}: Woodbury (after)" if woodbury is kinds_woodbury else name, t_after, n, check)
+                )
             for name, t, count, check in rows:
                 per_point = t / count
                 ratio = per_point / (t_closed / n)

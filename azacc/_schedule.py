@@ -473,6 +473,7 @@ def _product2(a, b):
 
 
 def _quadratic(a, u, v):
+    """(u, v) a (u, v)ᵀ for the symmetric 2 × 2 matrix a = (xx, xy, yy)."""
     return a[0] * u * u + 2 * a[1] * u * v + a[2] * v * v
 
 

@@ -63,7 +63,8 @@ def dense_covariance(info, p):
     d = 1 / np.sqrt(np.diag(a))
     s = schur * d[:, None] * d[None, :]
     s_inv = np.asarray(jnp.linalg.solve(s, np.eye(len(s))))
-    trace = np.trace(s_inv)
+    with np.errstate(invalid="ignore", over="ignore"):  # a singular S: LU noise or inf − inf
+        trace = np.trace(s_inv)
     lowest = 1 / trace if np.isfinite(trace) and trace > 0 else 0.0  # singular: LU noise or inf
     return s_inv * d[:, None] * d[None, :], lowest
 

@@ -342,6 +342,16 @@ def scans_covariance(
     return cov.reshape(points.shape[:-1] + (qm, qm))
 
 
+def _sight(scene: Scene, k, r2, p_detect, cover):
+    """Where radar k sees the points at squared ranges r2 (sharp `cover`, or None: everywhere) and
+    its detection probability there (0 where it does not see)."""
+    vis = visibility(scene, k, r2, cover)
+    if vis is None:
+        return jnp.ones(r2.shape, bool), p_detect[k]
+    seen = vis > 0
+    return seen, jnp.where(seen, p_detect[k], 0)
+
+
 def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, kinds, velocity):
     """`block(k)` for `woodbury_radar_loop`: radar k's part of eq. (5) for its scans at flat points
     x, y (N,) km (sharp coverage), θ = (x_0, y_0, v_x, v_y)."""
@@ -352,14 +362,8 @@ def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, 
     def block(k):
         w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
         dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
-        azimuth = azimuth_of(dx, dy, at)
-        pd = p_detect[k]
-        seen = jnp.ones(x.shape, bool)
-        vis = visibility(scene, k, r2, cover)
-        if vis is not None:
-            seen = vis > 0
-            pd = jnp.where(seen, pd, 0)
-        s0, s1, s2 = detection_moments(azimuth, scan_period[k], window, phase[k], pd)
+        seen, pd = _sight(scene, k, r2, p_detect, cover)
+        s0, s1, s2 = detection_moments(azimuth_of(dx, dy, at), scan_period[k], window, phase[k], pd)
         wc = [[w[i][0] * c[0][j] + w[i][1] * c[1][j] for j in range(q)] for i in range(2)]
         a = [[s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)] for i in range(q)]
         u = [[s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]] for i in range(q)]
@@ -396,12 +400,7 @@ def scan_azimuth_variances(scene: Scene, x, y, scan_period, window, phase, p_det
         dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
         r2 = dx * dx + dy * dy
         at = r2 <= on_radar_r2(scene, k)
-        pd = p_detect[k]
-        seen = jnp.ones(x.shape, bool)
-        vis = visibility(scene, k, r2, cover)
-        if vis is not None:
-            seen = vis > 0
-            pd = jnp.where(seen, pd, 0)
+        seen, pd = _sight(scene, k, r2, p_detect, cover)
         s0, mean, spread = detection_spread(azimuth_of(dx, dy, at), scan_period[k], window, phase[k], pd)
         return dx, dy, 1 / jnp.where(at, 1, r2), at & seen, seen, s0, mean, spread
 

@@ -121,3 +121,24 @@ def conditioning(scene, points, cover):
     det = kxx * kyy - kxy * kxy
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(det > 0, (kxx + kyy) ** 2 / np.where(det > 0, det, 1), np.inf)
+
+
+def scan_instants_at(scene: azacc.Scene, point, period, window, phase):
+    """The detection instants of rotating radars written out one by one, (times, radar): radar
+    k's beam points north at φ_k + j T_k (j < ⌊window / T_k⌋) and reaches the target's azimuth
+    a_k a fraction a_k / 2π later."""
+    times, radar = [], []
+    for k, (pk, tk, fk) in enumerate(zip(np.asarray(scene.positions), period, phase)):
+        d = np.asarray(point) - pk
+        azimuth = np.arctan2(d[0], d[1]) % (2 * np.pi)
+        count = int(window // tk)
+        times.append(fk + tk * (np.arange(count) + azimuth / (2 * np.pi)))
+        radar.append(np.full(count, k))
+    return np.concatenate(times), np.concatenate(radar)
+
+
+def rounded_scenes(scene: azacc.Scene):
+    """(float32 scene, float64 scene) of the same float32-rounded positions, σ's and counts."""
+    fields = ("positions", "sigma_range", "sigma_azimuth", "n")
+    as32 = {f: np.asarray(getattr(scene, f), np.float32) for f in fields}
+    return azacc.Scene(**as32), azacc.Scene(**{f: v.astype(np.float64) for f, v in as32.items()})

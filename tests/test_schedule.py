@@ -12,21 +12,21 @@ from azacc import _schedule
 from azacc._covariance import Coverage
 from azacc.cli import main
 
-from .helpers import assert_gradient_matches, eq5_bias_covariance, random_points, random_scene
+from .helpers import (
+    assert_gradient_matches,
+    eq5_bias_covariance,
+    random_points,
+    random_scene,
+    rounded_scenes,
+    scan_instants_at,
+)
 from .test_coverage import _covered, _sub_scene
 
 
-def _instants(scene, point, period, window, phase):
-    """The detection instants written out one by one (the independent reference): radar k's beam
-    points north at φ_k + j T_k and reaches the target's azimuth a_k a fraction a_k / 2π later."""
-    times, radar = [], []
-    for k, (pk, tk, fk) in enumerate(zip(np.asarray(scene.positions), period, phase)):
-        d = point - pk
-        azimuth = math.atan2(d[0], d[1]) % (2 * math.pi)
-        count = int(window // tk)
-        times.append(fk + tk * (np.arange(count) + azimuth / (2 * math.pi)))
-        radar.append(np.full(count, k))
-    return np.concatenate(times), np.concatenate(radar)
+def _in_view(scene, point, limit):
+    """Which radars see the point: within [min_range, limit] km."""
+    r = np.hypot(*(np.asarray(scene.positions) - point).T)
+    return (r <= limit) & (r >= np.asarray(scene.min_range))
 
 
 def test_scans_equal_the_explicit_schedule(rng):
@@ -36,7 +36,7 @@ def test_scans_equal_the_explicit_schedule(rng):
         phase = rng.uniform(0, 10, m)
         window = 240.0
         for point in random_points(rng, scene, 4):
-            times, radar = _instants(scene, point, period, window, phase)
+            times, radar = scan_instants_at(scene, point, period, window, phase)
             expected = azacc.bias_covariance_schedule(scene, point, times, radar)
             got = azacc.bias_covariance_scans(scene, point, period, window, phase=phase)
             np.testing.assert_allclose(got, expected, rtol=1e-9)
@@ -80,8 +80,7 @@ def test_scans_with_coverage_count_the_radars_that_see(rng):
     limit = np.minimum(np.asarray(scene.max_range), horizon)
     checked = 0
     for p, c in zip(points, cov):
-        r = np.hypot(*(np.asarray(scene.positions) - p).T)
-        keep = (r <= limit) & (r >= np.asarray(scene.min_range))
+        keep = _in_view(scene, p, limit)
         if keep.sum() < 2:
             assert np.all(np.isposinf(c))
             continue
@@ -194,8 +193,7 @@ def test_scan_map_kernel_matches_eq5_literal_with_coverage_and_detection(rng):
     limit = np.asarray(scene.max_range)
     checked = 0
     for p, v in zip(points, got):
-        r = np.hypot(*(np.asarray(scene.positions) - p).T)
-        keep = (r <= limit) & (r >= np.asarray(scene.min_range))
+        keep = _in_view(scene, p, limit)
         if keep.sum() < 2:
             assert np.all(np.isposinf(v))
             continue
@@ -203,7 +201,7 @@ def test_scan_map_kernel_matches_eq5_literal_with_coverage_and_detection(rng):
         weight = 1 / np.sqrt(p_detect[keep])
         sub = _sub_scene(scene, keep)
         sub = sub.replace(sigma_range=sub.sigma_range * weight, sigma_azimuth=sub.sigma_azimuth * weight)
-        times, radar = _instants(sub, p, period[keep], window, phase[keep])
+        times, radar = scan_instants_at(sub, p, period[keep], window, phase[keep])
         want = np.diagonal(np.asarray(eq5_bias_covariance(sub, p, times - window / 2, radar)))
         np.testing.assert_allclose(v[keep], want, rtol=1e-9)
         checked += 1
@@ -268,11 +266,7 @@ def test_scan_map_kernel_float32(rng):
     the covariance scaled by F_ββ), so each variance agrees to c κ(S̃) ε32, c = 64 as in
     test_woodbury."""
     m = 5
-    base = random_scene(rng, m)
-    fields = ("positions", "sigma_range", "sigma_azimuth", "n")
-    as32 = {f: np.asarray(getattr(base, f), np.float32) for f in fields}
-    scene32 = azacc.Scene(**as32)
-    scene64 = azacc.Scene(**{f: v.astype(np.float64) for f, v in as32.items()})
+    scene32, scene64 = rounded_scenes(random_scene(rng, m))
     period = rng.uniform(4, 12, m).astype(np.float32).astype(np.float64)
     phase = rng.uniform(0, 4, m).astype(np.float32).astype(np.float64)
     points = random_points(rng, scene64, 30, min_distance_km=20.0).astype(np.float32).astype(np.float64)

@@ -14,7 +14,7 @@ from azacc import _schedule
 from azacc._covariance import Coverage
 from azacc._information import covariance_from_information, kind_variances, zone_information
 
-from .helpers import assert_gradient_matches, random_points, random_scene
+from .helpers import assert_gradient_matches, random_points, random_scene, rounded_scenes, scan_instants_at
 
 REF = azacc.Reference(0.05, 200.0)
 VELOCITY = np.array([0.18, -0.07])  # km/s
@@ -169,14 +169,8 @@ def test_scans_with_kinds_match_eq5_at_the_scan_instants(rng):
             )
         )
         for p, c, v in zip(points, cov, var):
-            times, radar = [], []
-            for k in range(m):
-                d = p - np.asarray(scene.positions[k])
-                azimuth = np.arctan2(d[0], d[1]) % (2 * np.pi)
-                count = int(np.floor(window / period[k]))
-                times.append(phase[k] + period[k] * (np.arange(count) + azimuth / (2 * np.pi)))
-                radar.append(np.full(count, k))
-            want, _ = eq5_literal(scene, p, np.concatenate(times), np.concatenate(radar), kinds)
+            times, radar = scan_instants_at(scene, p, period, window, phase)
+            want, _ = eq5_literal(scene, p, times, radar, kinds)
             assert scaled_error(c, want) < 1e-9
             np.testing.assert_allclose(v, np.diag(want), rtol=1e-9)
 
@@ -207,14 +201,8 @@ def test_scan_map_kernel_infinite_exactly_where_the_documented_test_fails():
     )
     passed = failed = 0
     for p, v in zip(points, got):
-        times, radar = [], []
-        for k in range(m):
-            d = p - np.asarray(scene.positions[k])
-            azimuth = np.arctan2(d[0], d[1]) % (2 * np.pi)
-            count = int(np.floor(window / period[k]))
-            times.append(phase[k] + period[k] * (np.arange(count) + azimuth / (2 * np.pi)))
-            radar.append(np.full(count, k))
-        want, lowest = eq5_literal(scene, p, np.concatenate(times), np.concatenate(radar), ("azimuth",))
+        times, radar = scan_instants_at(scene, p, period, window, phase)
+        want, lowest = eq5_literal(scene, p, times, radar, ("azimuth",))
         margin = lowest / threshold(1, m)
         if margin < 1 / 4:
             assert np.all(np.isposinf(v))
@@ -421,11 +409,7 @@ def test_kinds_float32_agree_with_float64():
     """The float32 Woodbury path against float64 on the same rounded inputs: forming the blocks
     costs a few ε32 per entry, the small inverses magnify it by at most κ(S), so each entry on its
     scale sqrt(P_ii P_jj) agrees to c κ(S) ε32; c = 64 as in test_registration (M + 2 terms)."""
-    scene64 = azacc.scenarios.novosibirsk()
-    fields = ("positions", "sigma_range", "sigma_azimuth", "n")
-    as32 = {f: np.asarray(getattr(scene64, f), np.float32) for f in fields}
-    scene32 = azacc.Scene(**as32)
-    scene64 = azacc.Scene(**{f: v.astype(np.float64) for f, v in as32.items()})
+    scene32, scene64 = rounded_scenes(azacc.scenarios.novosibirsk())
     rng = np.random.default_rng(3)
     points32 = random_points(rng, scene64, 10, min_distance_km=20.0).astype(np.float32)
     points64 = points32.astype(np.float64)

@@ -50,6 +50,7 @@ _EXPORTS = {
     "Scenario": "._scenario",
     "read_scenario": "._scenario",
     "TangentPlane": "._geodesy",
+    "RadarSites": "._geodesy",
     "SegmentEstimate": "._segment",
     "Sensitivities": "._sensitivity",
     "sensitivities": "._sensitivity",
@@ -124,6 +125,7 @@ if TYPE_CHECKING:
     from ._estimate import estimate_biases as estimate_biases
     from ._flight import FlightPlan as FlightPlan
     from ._flight import plan_flight as plan_flight
+    from ._geodesy import RadarSites as RadarSites
     from ._geodesy import TangentPlane as TangentPlane
     from ._grid import GridMap as GridMap
     from ._grid import evaluate_grid as evaluate_grid

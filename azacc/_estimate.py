@@ -393,6 +393,7 @@ def estimate_biases(
     max_rounds: int = 5,
     max_steps: int = 100,
     progress: Callable[[str, int, float], None] | None = None,
+    sites=None,
 ) -> BiasEstimate:
     """Estimate the radars' biases from raw polar plots of whole tracks.
 
@@ -412,6 +413,10 @@ def estimate_biases(
       this probability by a good plot (default 1e-4: threshold 18.4).
     - `max_rounds`: most gating rounds; `max_steps`: most Levenberg–Marquardt steps per round.
     - `progress`: called as `progress(stage, step, cost)` after every step.
+    - `sites`: the radars' `RadarSites` when the plots are what real radars measure on the
+      Earth (each from its own north, slant ranges over the ellipsoid: any geodetic scenario,
+      `Scenario.sites`); each plot is then placed exactly and re-expressed on the tangent plane
+      before the fit. None: the plots are eq. (1) on the plane (the scene's own geometry).
 
     **Returns:**
 
@@ -426,6 +431,11 @@ def estimate_biases(
         raise ValueError("gate_probability must lie in (0, 1)")
     if leg_duration is not None and not (math.isfinite(leg_duration) and leg_duration > 0):
         raise ValueError(f"leg_duration must be a positive number of seconds, got {leg_duration:g}")
+    if sites is not None:
+        rng, az = sites.plane_polar(
+            plots.radar, plots.range, plots.azimuth, plots.altitude, scene.positions, scene.height
+        )
+        plots = dataclasses.replace(plots, range=rng, azimuth=az)
     m = scene.num_radars
     qm = len(kinds) * m
     silent = [scene.names[k] for k in range(m) if not np.any(plots.radar == k)]

@@ -44,7 +44,12 @@ def polar(positions, radar, sites, heights=None, altitude=None, biases=None):
         rng = slant_range(rng, heights[radar], altitude)
         if xp is np:
             rng = np.asarray(rng, dtype=np.float64)
-    azimuth = xp.arctan2(d[..., 0], d[..., 1])
+    return biased(rng, xp.arctan2(d[..., 0], d[..., 1]), radar, biases)
+
+
+def biased(rng, azimuth, radar, biases=None):
+    """Eq. (1)'s biases on noise-free ranges (km) and azimuths (rad) of radars `radar` (N,):
+    `biases` {kind: (M,) library units}, as in `polar` ("time" acts on the instant)."""
     biases = {} if biases is None else biases
     if "gain" in biases:
         rng = rng * (1 + biases["gain"][radar])

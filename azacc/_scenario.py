@@ -61,7 +61,7 @@ from pathlib import Path
 import numpy as np
 
 from ._biases import KINDS
-from ._geodesy import TangentPlane
+from ._geodesy import RadarSites, TangentPlane
 from ._scene import Scene
 from ._units import to_rad
 
@@ -126,6 +126,12 @@ class Scenario:
                 "sac = 1 and sic = 1 to each [[radar]] table"
             )
         return {pair: n for n, pair in zip(names, self.sac_sic)}
+
+    @property
+    def sites(self):
+        """The radars on the Earth (`RadarSites`: what each measures from its own north) for a
+        geodetic scenario; None for one on the plane alone."""
+        return None if self.plane is None else RadarSites.of(self.plane, self.scene)
 
     @property
     def biases(self) -> tuple[str, ...]:

@@ -17,7 +17,7 @@ import numpy as np
 
 from ._biases import bias_values
 from ._earth import EARTH_RADIUS_KM, REFRACTION_K
-from ._measurement import polar
+from ._measurement import biased, polar
 from ._plots import Plots
 from ._scene import Scene
 from ._sensors import Scans
@@ -45,7 +45,7 @@ def azimuth_of(d) -> np.ndarray:
 
 
 def detection_times(
-    track: Track, site, period: float, phase: float, t_start: float, t_end: float
+    track: Track, site, period: float, phase: float, t_start: float, t_end: float, azimuth=None
 ) -> np.ndarray:
     """Instants at which a clockwise-sweeping radar at `site` sees the aircraft, within both spans.
 
@@ -53,18 +53,22 @@ def detection_times(
     unwrapped along the track; detections are the instants where g is an integer. Unwrapping
     keeps a target that crosses north from being seen twice, or missed, in one scan. (g
     increases as long as the beam outruns the target's angular motion, i.e. beyond a few hundred
-    metres from the radar.)
+    metres from the radar.) `azimuth`: the radar's azimuth (rad) of points (N, 2) on the plane,
+    by default the grid azimuth from `site` (a geodetic radar sweeps from its own north:
+    `RadarSites.measure`).
     """
+    if azimuth is None:
+        azimuth = lambda points: azimuth_of(points - site)  # noqa: E731
     lo, hi = max(track.start, t_start), min(track.end, t_end)
     if hi < lo:
         return np.zeros(0)
     ts = np.linspace(lo, hi, max(2, math.ceil((hi - lo) / (period / 8)) + 1))
-    alpha = np.unwrap(azimuth_of(track.position(ts) - site))
+    alpha = np.unwrap(azimuth(track.position(ts)))
     g = (ts - phase) / period - alpha / TWO_PI
     j = np.arange(math.ceil(g[0]), math.floor(g[-1]) + 1)
     t = np.interp(j, g, ts)
     for _ in range(3):  # refine on the exact azimuth, on the branch of the unwrapped samples
-        exact = azimuth_of(track.position(t) - site)
+        exact = azimuth(track.position(t))
         a = exact + TWO_PI * np.round((np.interp(t, ts, alpha) - exact) / TWO_PI)
         t = phase + period * (j + a / TWO_PI)
     return t[(t >= lo) & (t <= hi)]
@@ -83,6 +87,7 @@ def simulate(
     outlier_range_km: float = 2.0,
     outlier_azimuth_deg: float = 2.0,
     altitude=None,
+    sites=None,
 ) -> tuple[Plots, Truth]:
     """Simulate the plots of every radar of `scene` on every track.
 
@@ -103,6 +108,9 @@ def simulate(
       measure slant ranges from their antenna heights (`scene.height`) over the curved Earth
       (`azacc.slant_range`), see only within the radar horizon, and the plots carry the
       altitude. None: ranges on the plane, no horizon.
+    - `sites`: the radars' `RadarSites` for a geodetic scene: each radar then measures from its
+      own site and north on the ellipsoid, exactly (slant ranges with `altitude`, geodesic
+      distances without), as a real radar writes its plots; None: eq. (1) on the plane.
 
     **Returns:**
 
@@ -118,7 +126,10 @@ def simulate(
     rows_t, rows_k, rows_a = [], [], []
     for ac, track in enumerate(tracks):
         for k in range(m):
-            t = detection_times(track, pos[k], sensors.scan_period[k], sensors.phase[k], t_start, t_end)
+            azimuth = None if sites is None else _sweep_azimuth(sites, k)
+            t = detection_times(
+                track, pos[k], sensors.scan_period[k], sensors.phase[k], t_start, t_end, azimuth
+            )
             rows_t.append(t)
             rows_k.append(np.full(t.size, k))
             rows_a.append(np.full(t.size, ac))
@@ -143,7 +154,10 @@ def simulate(
     sees = (ground >= np.asarray(scene.min_range, np.float64)[k]) & (ground <= limit)
     detected = np.asarray(jr.uniform(kd, (n,))) < sensors.p_detect[k]
     heights = np.asarray(scene.height, np.float64)
-    rng, az = polar(true, k, pos, heights, alt, values)
+    if sites is None:
+        rng, az = polar(true, k, pos, heights, alt, values)
+    else:
+        rng, az = biased(*sites.measure(k, true, alt), k, values)
     w = np.asarray(jr.normal(kr, (n, 2)), np.float64)
     rng = rng + np.asarray(scene.sigma_range, dtype=np.float64)[k] * w[:, 0]
     az = az + np.asarray(scene.sigma_azimuth, dtype=np.float64)[k] * w[:, 1]
@@ -170,6 +184,11 @@ def simulate(
         altitude=None if altitude is None else pick(alt),
     )
     return plots, Truth(values["azimuth"].copy(), pick(true), pick(outlier), tracks, values)
+
+
+def _sweep_azimuth(sites, k: int):
+    """Radar k's own azimuth of points on the plane (the geodesic's, from its north)."""
+    return lambda points: sites.measure(np.full(len(points), k), points)[1]
 
 
 def _horizon(radar_height, altitude):

@@ -101,6 +101,7 @@ def run_estimate(args) -> int:
             leg_duration=args.leg_duration,
             gate_probability=args.gate,
             progress=progress,
+            sites=scenario.sites,
         )
     # Library units to the file format's: degrees, metres, ppm, seconds.
     edge = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}

@@ -246,7 +246,14 @@ def run_simulate(args) -> int:
         )
     altitude = altitude_km(args.flight_level)
     plots, truth = simulate(
-        k_sim, scene, tracks, values, sensors, outlier_probability=args.outliers, altitude=altitude
+        k_sim,
+        scene,
+        tracks,
+        values,
+        sensors,
+        outlier_probability=args.outliers,
+        altitude=altitude,
+        sites=scenario.sites,
     )
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
     shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]

@@ -432,10 +432,7 @@ def estimate_biases(
     if leg_duration is not None and not (math.isfinite(leg_duration) and leg_duration > 0):
         raise ValueError(f"leg_duration must be a positive number of seconds, got {leg_duration:g}")
     if sites is not None:
-        rng, az = sites.plane_polar(
-            plots.radar, plots.range, plots.azimuth, plots.altitude, scene.positions, scene.height
-        )
-        plots = dataclasses.replace(plots, range=rng, azimuth=az)
+        plots = plots.on_plane(sites, scene)
     m = scene.num_radars
     qm = len(kinds) * m
     silent = [scene.names[k] for k in range(m) if not np.any(plots.radar == k)]

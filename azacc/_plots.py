@@ -69,6 +69,16 @@ class Plots:
             altitude=None if self.altitude is None else self.altitude[mask],
         )
 
+    def on_plane(self, sites, scene) -> "Plots":
+        """The plots as eq. (1) on the tangent plane gives them: plots that radars on the Earth
+        measured (each from its own north; `sites`, a `RadarSites`) placed exactly and their
+        range and azimuth re-expressed from `scene`'s sites on the plane (`RadarSites.plane_polar`).
+        """
+        rng, az = sites.plane_polar(
+            self.radar, self.range, self.azimuth, self.altitude, scene.positions, scene.height
+        )
+        return dataclasses.replace(self, range=rng, azimuth=az)
+
     def ground_ranges(self, heights) -> np.ndarray:
         """The ranges on the plane, km: `range` itself, or its slant ranges converted with the
         radars' antenna `heights` (M,) km and the plots' altitudes."""

@@ -437,7 +437,7 @@ def time_to_target(
     )
 
 
-def routes_from_plots(plots, scene: Scene, *, leg_duration: float | None = None) -> list:
+def routes_from_plots(plots, scene: Scene, *, leg_duration: float | None = None, sites=None) -> list:
     """Routes from the tracks of a plots file: each aircraft's straight legs (`legs_of`), fitted
     robustly to its plotted marks, flown once in the recording.
 
@@ -447,6 +447,8 @@ def routes_from_plots(plots, scene: Scene, *, leg_duration: float | None = None)
     - `scene`: the radars (sites and antenna heights, to place the marks).
     - `leg_duration`: cut each aircraft's track into straight legs of at most this many seconds
       (turning traffic); None: one leg per aircraft.
+    - `sites`: the radars' `RadarSites` when the plots are what radars on the Earth measure (a
+      geodetic scenario's recording): the marks are then placed exactly (`Plots.on_plane`).
 
     **Returns:**
 
@@ -473,6 +475,8 @@ def routes_from_plots(plots, scene: Scene, *, leg_duration: float | None = None)
             f"no aircraft has the {MIN_LEG_PLOTS} plots a straight leg needs: no tracks to read routes from"
         )
     plots = plots.select(enough[plots.aircraft])
+    if sites is not None:
+        plots = plots.on_plane(sites, scene)
     leg = legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
     counts = np.bincount(leg, minlength=n_legs)

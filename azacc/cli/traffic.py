@@ -115,7 +115,10 @@ def routes_of(args, scenario):
         plots, _ = read_plot_file(path, scenario.scene.names, sensors=scenario)
         if altitude is not None and plots.altitude is None:
             plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
-        return routes_from_plots(plots, scenario.scene, leg_duration=args.leg_duration), "plots"
+        routes = routes_from_plots(
+            plots, scenario.scene, leg_duration=args.leg_duration, sites=scenario.sites
+        )
+        return routes, "plots"
     if args.leg_duration is not None:
         raise CLIError("--leg-duration applies to plot files only; a route file gives its legs")
     from ..io.routes import read_routes

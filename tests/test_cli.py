@@ -144,6 +144,23 @@ def test_degenerate_map_is_a_clear_error(tmp_path, capsys):
     assert "infinite everywhere" in capsys.readouterr().err
 
 
+def test_scenarios_listing_agrees_with_the_scenarios_built():
+    for name, radars, description in azacc.scenarios.listing():
+        built = azacc.scenarios.builtin(name)
+        assert radars == built.scene.names and description == built.description
+
+
+@pytest.mark.parametrize("args", [["--help"], ["--version"], ["scenarios"], ["map", "--help"]])
+def test_commands_that_compute_nothing_never_import_jax(args):
+    code = (
+        "import sys\nfrom azacc.cli import main\ntry:\n    main(" + repr(args) + ")\n"
+        "except SystemExit:\n    pass\nprint(sorted(m for m in sys.modules if m.split('.')[0] in ('jax', 'jaxlib')))"
+    )
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip().splitlines()[-1] == "[]"
+
+
 def test_module_entry_point_help():
     run = subprocess.run([sys.executable, "-m", "azacc.cli", "map", "--help"], capture_output=True, text=True)
     assert run.returncode == 0 and "--criterion" in run.stdout and "--save-grid" in run.stdout

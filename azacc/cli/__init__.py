@@ -35,9 +35,8 @@ def parser() -> argparse.ArgumentParser:
 def run_scenarios(args) -> int:
     from .. import scenarios
 
-    for name in scenarios.names():
-        s = scenarios.builtin(name)
-        print(f"{name}: {s.scene.num_radars} radars ({', '.join(s.scene.names)}) — {s.description}")
+    for name, radars, description in scenarios.listing():
+        print(f"{name}: {len(radars)} radars ({', '.join(radars)}) — {description}")
     return 0
 
 

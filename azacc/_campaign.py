@@ -300,6 +300,17 @@ def _check_count(value, name: str) -> int:
     return int(value)
 
 
+def _stage_progress(progress, stage: int, stages: int):
+    """`progress` of one stage of several, as steps of the whole run and the surrogate itself
+    (the solver's value is its log)."""
+
+    def report(steps, total, best_log):
+        with np.errstate(over="ignore"):
+            progress(stage * total + steps, stages * total, float(np.exp(best_log)))
+
+    return report
+
+
 def optimise_zones(
     scene: Scene,
     bounds,
@@ -352,7 +363,9 @@ def optimise_zones(
       `DEFAULT_TRANSITION_KM` with coverage, else 0), centred `EDGE_INSET` widths inside the
       sharp edges; with coverage a second stage continues every start on edges `REFINE` times
       sharper. Values are reported with sharp coverage.
-    - `progress`: called as `progress(steps, max_steps, best_log_surrogate)`.
+    - `progress`: called as `progress(steps, max_steps, best_surrogate)` after every segment of
+      steps, `steps` counted over all stages (at most `max_steps` per stage, one stage per
+      edge width); the surrogate (> 0) is the smoothed pooled criterion times its barriers.
     - `devices`: split the starts over these devices (default: `jax.local_devices()`).
 
     **Returns:**
@@ -444,7 +457,12 @@ def optimise_zones(
     for stage, width in enumerate(widths):
         problem = stage_problem(width) if stage else problem
         solved = multistart_minimise(
-            _zones_fn, u, problem, max_steps=max_steps, progress=progress, devices=devices
+            _zones_fn,
+            u,
+            problem,
+            max_steps=max_steps,
+            progress=None if progress is None else _stage_progress(progress, stage, len(widths)),
+            devices=devices,
         )
         u = jnp.asarray(solved.y)
         stage_zones = unconstrained_to_box(u, problem.bounds)

@@ -156,8 +156,11 @@ def latlon_json(scenario, x: float, y: float) -> list[float] | None:
 class Progress:
     """Progress of a long command on stderr, with the time left when the work's fraction is known.
 
-    On a terminal one line is rewritten in place; elsewhere (a log, CI) a line is written at
-    most every `every` seconds, and nothing for work that ends sooner.
+    The first report arrives after the work's first step, which includes its compilation: until
+    then the line says "compiling …", and the time left is estimated from the steps measured
+    after it (the rate since the first report), never from the compilation. On a terminal one
+    line is rewritten in place; elsewhere (a log, CI) a line is written at most every `every`
+    seconds, and nothing for work that ends sooner.
     """
 
     def __init__(self, describe, fraction=None, every: float = 10.0):
@@ -166,6 +169,8 @@ class Progress:
         self.every = every
         self.start = time.perf_counter()
         self.last = self.start
+        self.first = None  # (instant, fraction) of the first report: compilation is behind it
+        self.fraction_shown = None
         self.shown = False
         self.tty = sys.stderr.isatty()
 
@@ -173,8 +178,18 @@ class Progress:
         now = time.perf_counter()
         text = self.describe(*state)
         f = None if self.fraction is None else self.fraction(*state)
-        if f is not None and 0 < f < 1 and now - self.start > 1:
-            text += f", about {_duration((now - self.start) * (1 - f) / f)} left"
+        if self.first is None or (
+            f is not None and self.fraction_shown is not None and f < self.fraction_shown
+        ):
+            self.first = (now, f)  # the first report, or a new stage (compiled anew) begins
+        elif f is not None and 0 < f < 1 and self.first[1] is not None and f > self.first[1]:
+            t0, f0 = self.first
+            if now - t0 > 1:
+                text += f", about {_duration((now - t0) * (1 - f) / (f - f0))} left"
+        self.fraction_shown = f
+        self._show(text, now)
+
+    def _show(self, text: str, now: float) -> None:
         if self.tty:
             print(f"\r  {text}\033[K", end="", file=sys.stderr, flush=True)
             self.shown = True
@@ -183,6 +198,8 @@ class Progress:
             self.last = now
 
     def __enter__(self):
+        if self.tty:  # replaced by the first report, after the first step's compilation
+            self._show("compiling …", self.start)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -205,9 +222,12 @@ def grid_progress():
     )
 
 
-def step_progress():
+def step_progress(objective: str = "objective", unit: str = "× floor"):
+    """Steps of an optimiser reporting `progress(steps, max_steps, best)`, `best` > 0."""
     return Progress(
-        lambda steps, total, best: f"step {steps} of at most {total}: best objective {best:.6g} × floor",
+        lambda steps, total, best: (
+            f"step {steps} of at most {total}: best {objective} {best:.6g} {unit}".rstrip()
+        ),
         lambda steps, total, best: steps / total,
     )
 

@@ -145,7 +145,7 @@ def run(args) -> int:
         velocity = (
             (0.0, speed) if "time" in kinds else None
         )  # the zones' search needs one; legs use their own
-        with step_progress() as progress:
+        with step_progress("surrogate", "") as progress:
             found = optimise_zones(
                 scene,
                 bounds,

@@ -4,7 +4,6 @@ import numpy as np
 
 from .common import (
     CLIError,
-    Progress,
     add_kind_options,
     altitude_km,
     count_option,
@@ -19,6 +18,7 @@ from .common import (
     save_figure,
     seed_key,
     setup_x64,
+    step_progress,
 )
 
 
@@ -112,10 +112,7 @@ def run(args) -> int:
         options["starts"] = count_option(args.starts, "--starts")
     if args.max_steps is not None:
         options["max_steps"] = count_option(args.max_steps, "--max-steps")
-    progress = Progress(
-        lambda steps, total, best: f"step {steps} of at most {total}: best surrogate {np.exp(best):.6g}",
-        lambda steps, total, best: steps / total,
-    )
+    progress = step_progress("surrogate", "")
     try:
         with progress:
             result = optimise_zones(

@@ -43,6 +43,29 @@ def _zarr():
     return zarr
 
 
+TITLE = "azacc bias-estimation accuracy map"
+
+
+def _check_replaceable(path: Path) -> None:
+    """Refuse to replace what is not an earlier map store: `create` empties `path`, and a user's
+    directory (or file) named by mistake must never be lost. Absent, an empty directory or a store
+    this function wrote (its title in `.zattrs`) may be replaced."""
+    import json
+
+    if not path.exists() or (path.is_dir() and not any(path.iterdir())):
+        return
+    try:
+        title = json.loads((path / ".zattrs").read_text(encoding="utf-8")).get("title")
+    except (OSError, ValueError, AttributeError):
+        title = None
+    if title != TITLE:
+        what = "directory" if path.is_dir() else "file"
+        raise ValueError(
+            f"{path}: an existing {what} that is not an azacc map store; refusing to replace it "
+            "(name a new path, or remove it yourself)"
+        )
+
+
 def stream_grid(
     scene: Scene,
     x,
@@ -67,7 +90,8 @@ def stream_grid(
     Arguments as for `evaluate_grid` (`in_view`: J over the radars in view instead of all
     radars), plus:
 
-    - `path`: the store (a directory, conventionally `*.zarr`); replaced when `create`.
+    - `path`: the store (a directory, conventionally `*.zarr`); replaced when `create` if it is
+      an earlier map store or an empty directory, refused (`ValueError`) if it is anything else.
     - `unit`: the unit the criteria are stored in (`"rad"`, `"deg"`, `"arcmin"`, `"mrad"`).
     - `part`: `(i, count)`: write only every count-th tile from the i-th, for one of `count`
       processes sharing the work (`jax.process_index()`, `jax.process_count()`).
@@ -88,11 +112,12 @@ def stream_grid(
     plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view)
     chunks = (min(plan.rows, y.size), min(plan.width, x.size))
     if create:
+        _check_replaceable(path)
         # Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every
         # xarray and zarr reader opens without warnings.
         root = zarr.open_group(str(path), mode="w", zarr_format=2)
         root.attrs.update(
-            title="azacc bias-estimation accuracy map",
+            title=TITLE,
             radar_names=list(scene.names),
             unit=unit,
             criterion="J over the radars in view" if in_view else "J over all radars",

@@ -42,3 +42,108 @@ def test_stream_grid_replaces_its_own_store_and_fills_an_empty_directory(tmp_pat
     first = azacc.stream_grid(small_scene(), *AXES, store)
     again = azacc.stream_grid(small_scene(), *AXES, store)  # an earlier store: replaced
     assert again.best == pytest.approx(first.best)
+
+
+# --- the command line: outputs checked before the work, written all or nothing ---------------
+
+from azacc.cli import main  # noqa: E402
+from azacc.cli.common import CLIError, Outputs, command_outputs, staged  # noqa: E402
+
+from .test_scenario import two_radars  # noqa: E402
+
+
+FLIGHT = ["--speed", "250", "--flight-level", "200"]
+
+
+def one_line_error(capsys, *args):
+    assert main(list(args)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("azacc "), err
+    return err
+
+
+def test_an_input_is_never_an_output(tmp_path, capsys):
+    scenario = tmp_path / "my.toml"
+    scenario.write_text("# the documented assumptions\n" + two_radars() + '\n[study]\nmovable = ["B"]\n')
+    before = scenario.read_bytes()
+    err = one_line_error(
+        capsys, "optimise", "sites", "--scenario", str(scenario), "--save-scenario", str(scenario),
+        "--out", str(tmp_path / "s.png"),
+    )  # fmt: skip
+    assert "--save-scenario" in err and "is this command's input (--scenario)" in err
+    assert scenario.read_bytes() == before and sorted(p.name for p in tmp_path.iterdir()) == ["my.toml"]
+
+
+@pytest.mark.parametrize(
+    "args, option",
+    [
+        (["map", "--out", "{d}/m.png", "--save-grid", "{d}/nodir/g.npz"], "--save-grid"),
+        (["map", "--out", "{d}/nodir/m.png"], "--out"),
+        (
+            ["plan-flight", *FLIGHT, "--zone", "50,50", "--out", "{d}/f", "--plot", "{d}/nodir/p.png"],
+            "--plot",
+        ),
+        (["simulate", "--out", "{d}/nodir/p.csv"], "--out"),
+        (
+            [
+                "optimise",
+                "sites",
+                "--movable",
+                "B",
+                "--out",
+                "{d}/z.png",
+                "--save-scenario",
+                "{d}/nodir/s.toml",
+            ],
+            "--save-scenario",
+        ),
+    ],
+    ids=["map --save-grid", "map --out", "plan-flight --plot", "simulate --out", "optimise --save-scenario"],
+)
+def test_every_output_is_checked_before_the_work(tmp_path, capsys, args, option):
+    err = one_line_error(capsys, *[a.format(d=tmp_path) for a in args])
+    assert f"{option}: the directory {tmp_path / 'nodir'} does not exist" in err
+    assert list(tmp_path.iterdir()) == []  # nothing written, not even the outputs that could be
+
+
+def test_a_derived_output_that_is_a_directory_is_refused_first(tmp_path, capsys):
+    (tmp_path / "p.truth.json").mkdir()
+    err = one_line_error(capsys, "simulate", "--out", str(tmp_path / "p.csv"))
+    assert "--out (its truth file)" in err and "is a directory" in err
+    assert [p.name for p in tmp_path.iterdir()] == ["p.truth.json"]
+
+
+def test_outputs_are_all_or_nothing(tmp_path):
+    old = tmp_path / "a.txt"
+    old.write_text("the user's earlier result")
+    with pytest.raises(RuntimeError), command_outputs() as outputs:
+        outputs.claim(old, "--a")
+        outputs.claim(tmp_path / "b.txt", "--b")
+        staged(old).write_text("new a")
+        staged(tmp_path / "b.txt").write_text("new b")
+        raise RuntimeError("the command fails after writing")
+    assert old.read_text() == "the user's earlier result"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]  # no b, no staging directory
+    with command_outputs() as outputs:
+        outputs.claim(old, "--a")
+        staged(old).write_text("new a")
+    assert old.read_text() == "new a" and sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+
+
+def test_two_options_naming_one_file_are_refused(tmp_path):
+    outputs = Outputs()
+    outputs.claim(tmp_path / "x.png", "--out")
+    with pytest.raises(CLIError, match="--plot and --out both name"):
+        outputs.claim(tmp_path / "x.png", "--plot")
+
+
+def test_plan_flight_out_with_an_extension_is_not_doubled(tmp_path, capsys):
+    assert main(["plan-flight", *FLIGHT, "--zone", "60,60", "--out", str(tmp_path / "flight.csv")]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.csv"]
+
+
+def test_a_list_valued_option_keeps_the_commands_message(tmp_path, capsys):
+    routes = tmp_path / "r.csv"
+    routes.write_text("leg,x_km,y_km\n")
+    err = one_line_error(capsys, "traffic", "--routes", str(routes), "--target", "0.01deg", "--target", "X")
+    assert err.startswith("azacc traffic: error:") and "TypeError" not in err

@@ -6,7 +6,7 @@ import sys
 
 from . import design, estimate, flight, simulate, traffic
 from . import map as map_command
-from .common import CLIError
+from .common import CLIError, command_outputs
 
 __all__ = ["CLIError", "main"]
 
@@ -59,13 +59,20 @@ def main(argv: list[str] | None = None) -> int:
             "plan-flight": flight.run,
             "traffic": traffic.run,
         }
-        return commands[args.command](args)
+        inputs = [
+            (f"--{name}" if name != "plots" else "PLOTS", value)
+            for name in ("scenario", "plots", "routes")
+            if isinstance(value := getattr(args, name, None), str) and os.path.exists(value)
+        ]
+        with command_outputs(inputs):
+            return commands[args.command](args)
     except (CLIError, ValueError, OSError) as e:
         # CLIError, ScenarioError, PlotFileError and the library's ValueErrors all say what to fix.
         # AZACC_DEBUG=1 shows the traceback instead.
         if os.environ.get("AZACC_DEBUG"):
             raise
-        command = " ".join(filter(None, [args.command, getattr(args, "target", None)]))
+        target = getattr(args, "target", None)  # optimise's zone|sites; traffic's --target is a list
+        command = " ".join(filter(None, [args.command, target if isinstance(target, str) else None]))
         message = f"{e.filename}: {e.strerror}" if isinstance(e, OSError) and e.filename else str(e)
         print(f"azacc {command}: error: {message}", file=sys.stderr)
         return 2

@@ -1,7 +1,12 @@
 """What the commands share: scenarios and options parsed into the library's arguments, progress
 on a terminal, figures written, errors as one line (`CLIError`)."""
 
+import contextlib
+import contextvars
+import os
+import shutil
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -370,11 +375,95 @@ def seed_key(seed):
     return None if seed is None else jax.random.key(seed)
 
 
+class Outputs:
+    """The files one command writes, all or nothing.
+
+    Each output is claimed before any work (`claim`: its directory exists and is writable, it is
+    not one of the command's inputs nor another output, not a directory), written under its own
+    name in a hidden temporary directory beside it (`stage`), and moved into place only when the
+    whole command has succeeded (`commit`): a failure leaves nothing half-written and replaces
+    nothing, and no file the user did not name as an output is ever touched.
+    """
+
+    def __init__(self, inputs=()):
+        self.inputs = {Path(p).resolve(): option for option, p in inputs}
+        self.claimed: dict[Path, str] = {}
+        self.temporary: dict[Path, Path] = {}  # an output's directory -> its staging directory
+
+    def claim(self, path, option: str) -> Path:
+        path = Path(path)
+        resolved = path.resolve()
+        if resolved in self.inputs:
+            raise CLIError(
+                f"{option}: {path} is this command's input ({self.inputs[resolved]}); write to another file"
+            )
+        for other, other_option in self.claimed.items():
+            if other.resolve() == resolved and other_option != option:
+                raise CLIError(f"{option} and {other_option} both name {path}: give each its own file")
+        if path.is_dir():
+            raise CLIError(f"{option}: {path} is a directory; name a file")
+        parent = path.parent
+        if not parent.is_dir():
+            raise CLIError(f"{option}: the directory {parent} does not exist (create it first)")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise CLIError(f"{option}: cannot write in {parent} (permission denied)")
+        self.claimed[path] = option
+        return path
+
+    def stage(self, path) -> Path:
+        """Where to write the claimed output `path` for now: the same name, in a staging directory."""
+        path = Path(path)
+        if path not in self.claimed:
+            self.claim(path, "output")
+        if path.parent not in self.temporary:
+            self.temporary[path.parent] = Path(tempfile.mkdtemp(prefix=".azacc-partial-", dir=path.parent))
+        return self.temporary[path.parent] / path.name
+
+    def commit(self) -> None:
+        for path in self.claimed:
+            staged = self.temporary.get(path.parent, Path("/nonexistent")) / path.name
+            if staged.exists():
+                os.replace(staged, path)
+
+    def discard(self) -> None:
+        for directory in self.temporary.values():
+            shutil.rmtree(directory, ignore_errors=True)
+        self.temporary.clear()
+
+
+_OUTPUTS: contextvars.ContextVar[Outputs | None] = contextvars.ContextVar("azacc_outputs", default=None)
+
+
+@contextlib.contextmanager
+def command_outputs(inputs=()):
+    """The `Outputs` of the command run inside: committed when it returns, discarded if it raises."""
+    outputs = Outputs(inputs)
+    token = _OUTPUTS.set(outputs)
+    try:
+        yield outputs
+        outputs.commit()
+    finally:
+        outputs.discard()
+        _OUTPUTS.reset(token)
+
+
+def claim_output(path, option: str) -> Path:
+    """Check an output path before the work (`Outputs.claim`), in the running command."""
+    outputs = _OUTPUTS.get()
+    return Path(path) if outputs is None else outputs.claim(path, option)
+
+
+def staged(path) -> Path:
+    """The path to write a claimed output to (`Outputs.stage`); itself outside a command."""
+    outputs = _OUTPUTS.get()
+    return Path(path) if outputs is None else outputs.stage(path)
+
+
 def save_figure(fig, path: Path, option: str) -> None:
     import matplotlib.pyplot as plt
 
     try:
-        fig.savefig(path, dpi=120)
+        fig.savefig(staged(path), dpi=120)
     except OSError as e:
         raise CLIError(f"{option}: cannot write {path}: {e.strerror}") from None
     finally:
@@ -384,9 +473,10 @@ def save_figure(fig, path: Path, option: str) -> None:
 FIGURE_FORMATS = (".png", ".svg", ".pdf")
 
 
-def figure_path(path: str) -> Path:
-    """--out as a path, its format one matplotlib writes (PNG, or SVG/PDF for print and editing)."""
+def figure_path(path: str, option: str = "--out") -> Path:
+    """A figure option as a claimed output path (`claim_output`), its format one matplotlib
+    writes (PNG, or SVG/PDF for print and editing)."""
     out = Path(path)
     if out.suffix.lower() not in FIGURE_FORMATS:
-        raise CLIError(f"--out must name a .png, .svg or .pdf file, got {out}")
-    return out
+        raise CLIError(f"{option} must name a .png, .svg or .pdf file, got {out}")
+    return claim_output(out, option)

@@ -8,6 +8,7 @@ from .common import (
     CLIError,
     altitude_km,
     axis_lines,
+    claim_output,
     count_option,
     criterion_name,
     default_box,
@@ -24,6 +25,7 @@ from .common import (
     save_figure,
     seed_key,
     setup_x64,
+    staged,
     step_progress,
 )
 
@@ -174,6 +176,7 @@ def run_zone(args) -> int:
     starts = count_option(pick(args.starts, study, "starts", 16), "--starts")
     max_steps = count_option(pick(args.max_steps, study, "max_steps", 100), "--max-steps")
     out = figure_path(args.out)
+    claim_output(out.with_name(out.stem + "_convergence.png"), "--out (its convergence plot)")
     with step_progress() as progress:
         result = optimise_zone(
             scene,
@@ -292,6 +295,8 @@ def run_sites(args) -> int:
     altitude = altitude_km(args.flight_level)
     if args.save_scenario is not None and Path(args.save_scenario).suffix != ".toml":
         raise CLIError(f"--save-scenario must name a .toml file, got {args.save_scenario}")
+    if args.save_scenario is not None:
+        claim_output(args.save_scenario, "--save-scenario")
     movable = pick(args.movable, study, "movable", [])
     if not movable:
         raise CLIError(
@@ -315,6 +320,7 @@ def run_sites(args) -> int:
     starts = count_option(pick(args.starts, study, "starts", 32), "--starts")
     max_steps = count_option(pick(args.max_steps, study, "max_steps", 200), "--max-steps")
     out = figure_path(args.out)
+    claim_output(out.with_name(out.stem + "_convergence.png"), "--out (its convergence plot)")
     with step_progress() as progress:
         result = optimise_sites(
             scene,
@@ -391,7 +397,8 @@ def run_sites(args) -> int:
     saved = None
     if args.save_scenario is not None and not result.message:
         try:
-            saved = str(write_scenario(dataclasses.replace(scenario, scene=result.scene), args.save_scenario))
+            write_scenario(dataclasses.replace(scenario, scene=result.scene), staged(args.save_scenario))
+            saved = str(args.save_scenario)
         except OSError as e:
             raise CLIError(f"--save-scenario: cannot write {args.save_scenario}: {e.strerror}") from None
 

@@ -5,6 +5,7 @@ import numpy as np
 from .common import (
     CLIError,
     altitude_km,
+    claim_output,
     count_option,
     default_box,
     figure_path,
@@ -15,6 +16,7 @@ from .common import (
     print_json,
     save_figure,
     setup_x64,
+    staged,
     step_progress,
 )
 
@@ -115,7 +117,7 @@ def run(args) -> int:
     setup_x64()
     from .._biases import display_unit, to_display
     from .._flight import plan_flight
-    from ..io.routes import write_flight_plan
+    from ..io.routes import flight_plan_paths, flight_plan_prefix, write_flight_plan
 
     scenario = load_scenario_arg(args.scenario)
     scene, plane = scenario.scene, scenario.plane
@@ -124,7 +126,9 @@ def run(args) -> int:
     if not (np.isfinite(args.speed) and args.speed > 0):
         raise CLIError(f"--speed must be a positive number of knots, got {args.speed:g}")
     speed = args.speed * KNOT_KM_S
-    out = None if args.plot is None else figure_path(args.plot)  # refused before any work
+    out = None if args.plot is None else figure_path(args.plot, "--plot")  # refused before any work
+    prefix = flight_plan_prefix(args.out)
+    written = [claim_output(p, "--out") for p in flight_plan_paths(prefix, plane)]
     rates, reference = _rates_and_reference(scenario)
     if args.no_reference:
         reference = None
@@ -168,7 +172,8 @@ def run(args) -> int:
         reference=reference,
         **({} if args.leg_length is None else {"leg_length": args.leg_length}),
     )
-    files = [str(f) for f in write_flight_plan(args.out, plan, plane)]
+    write_flight_plan(staged(written[0]).with_name(prefix.name), plan, plane)
+    files = [str(f) for f in written]
     if args.plot is not None:
         from ..plotting import plot_flight
 

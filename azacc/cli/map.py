@@ -12,6 +12,7 @@ from .common import (
     add_kind_options,
     altitude_km,
     axis_lines,
+    claim_output,
     count_option,
     criterion_name,
     default_box,
@@ -27,6 +28,7 @@ from .common import (
     print_json,
     save_figure,
     setup_x64,
+    staged,
 )
 
 
@@ -147,6 +149,10 @@ def run_map(args) -> int:
 
         if importlib.util.find_spec("xarray") is None:  # before the map is computed, not after
             raise CLIError("--save-grid FILE.nc needs xarray: pip install 'azacc[netcdf]', or use FILE.npz")
+    if args.save_grid:
+        claim_output(args.save_grid, "--save-grid")
+    if args.schedule == "exact":
+        claim_output(out.with_name(out.stem + "_difference.png"), "--out (its difference map)")
 
     total = x.size * y.size
     start = time.perf_counter()
@@ -226,7 +232,7 @@ def run_map(args) -> int:
         # and, for a geodetic one, its tangent plane (lat/lon of the points, the CF grid mapping).
         described = dataclasses.replace(grid, scenario=scenario.name, plane=scenario.plane)
         try:
-            described.save(args.save_grid, unit=unit)
+            described.save(staged(args.save_grid), unit=unit)
         except OSError as e:
             raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
 

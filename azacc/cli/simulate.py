@@ -7,10 +7,12 @@ import numpy as np
 from .common import (
     CLIError,
     altitude_km,
+    claim_output,
     default_box,
     load_scenario_arg,
     parse_box,
     setup_x64,
+    staged,
 )
 
 
@@ -168,7 +170,7 @@ def _output(args) -> tuple[Path, str]:
 
     if args.out is None:
         fmt = args.format or "csv"
-        return Path("azacc_plots.ast" if fmt == "asterix" else "azacc_plots.csv"), fmt
+        return claim_output("azacc_plots.ast" if fmt == "asterix" else "azacc_plots.csv", "--out"), fmt
     out = Path(args.out)
     suffix = out.suffix.lower()
     implied = "asterix" if suffix in SUFFIXES else ("csv" if suffix == ".csv" else None)
@@ -178,7 +180,7 @@ def _output(args) -> tuple[Path, str]:
         )
     if args.format is not None and implied is not None and implied != args.format:
         raise CLIError(f"--out {out} names a {implied.upper()} file, but --format is {args.format}")
-    return out, args.format or implied
+    return claim_output(out, "--out"), args.format or implied
 
 
 def run_simulate(args) -> int:
@@ -206,6 +208,7 @@ def run_simulate(args) -> int:
     if not 0 <= args.outliers < 1:
         raise CLIError(f"--outliers must lie in [0, 1), got {args.outliers:g}")
     out, fmt = _output(args)
+    truth_path = claim_output(out.with_suffix(".truth.json"), "--out (its truth file)")
     sources = None
     if fmt == "asterix":
         from ..io.asterix import RHO_MAX_KM
@@ -267,11 +270,10 @@ def run_simulate(args) -> int:
             from ..io.asterix import write_recording
 
             # An ASTERIX plot is named by its record's byte offset, as `azacc estimate` reports it.
-            rows = write_recording(out, plots, sources, sensors)[truth.outlier]
+            rows = write_recording(staged(out), plots, sources, sensors)[truth.outlier]
         else:
-            plots.to_csv(out)
+            plots.to_csv(staged(out))
             rows = np.flatnonzero(truth.outlier) + 2
-        truth_path = out.with_suffix(".truth.json")
         truth_doc = {
             "seed": args.seed,
             "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, values["azimuth"])},
@@ -286,7 +288,7 @@ def run_simulate(args) -> int:
                 for i, t in enumerate(tracks)
             ],
         }
-        truth_path.write_text(json.dumps(truth_doc, indent=1))
+        staged(truth_path).write_text(json.dumps(truth_doc, indent=1))
     except OSError as e:
         raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
     except ValueError as e:  # a plot that ASTERIX cannot carry

@@ -149,7 +149,7 @@ def run(args) -> int:
         targets = check_targets(parse_targets(args.target), kinds)
     except ValueError as e:
         raise CLIError(f"--target: {e}") from None
-    out = None if args.plot is None else figure_path(args.plot)
+    out = None if args.plot is None else figure_path(args.plot, "--plot")
     routes, source = routes_of(args, scenario)
     from .._sensors import Scans
 

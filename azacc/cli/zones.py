@@ -103,10 +103,7 @@ def run(args) -> int:
         raise CLIError(f"--radar: unknown radar {args.radar!r}; the scenario has {', '.join(scene.names)}")
     box = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")
     altitude = altitude_km(args.flight_level)
-    try:
-        plot = None if args.plot is None else figure_path(args.plot)
-    except CLIError as e:
-        raise CLIError(str(e).replace("--out", "--plot", 1)) from None
+    plot = None if args.plot is None else figure_path(args.plot, "--plot")
     options = {}
     if args.starts is not None:
         options["starts"] = count_option(args.starts, "--starts")

@@ -173,6 +173,20 @@ def write_route_geojson(path, waypoints, plane, legs=None, eta_s=None, propertie
     return path
 
 
+def flight_plan_prefix(path) -> Path:
+    """A flight plan's file prefix from what a user typed: `flight`, or `flight.csv` or
+    `flight.geojson` (its suffix dropped, so that no file is called flight.csv.csv)."""
+    path = Path(path)
+    return path.with_suffix("") if path.suffix.lower() in (".csv", ".geojson") else path
+
+
+def flight_plan_paths(prefix, plane=None) -> list[Path]:
+    """The files `write_flight_plan` writes: PREFIX.csv and, with a `plane`, PREFIX.geojson."""
+    prefix = Path(prefix)
+    paths = [prefix.with_name(prefix.name + ".csv")]
+    return paths if plane is None else [*paths, prefix.with_name(prefix.name + ".geojson")]
+
+
 def write_flight_plan(prefix, plan, plane=None) -> list[Path]:
     """Write a `FlightPlan` as PREFIX.csv and, for a geodetic scenario, PREFIX.geojson.
 
@@ -186,10 +200,10 @@ def write_flight_plan(prefix, plan, plane=None) -> list[Path]:
 
     The paths written.
     """
-    prefix = Path(prefix)
+    paths = flight_plan_paths(prefix, plane)
     eta = np.concatenate([[0.0], np.cumsum(plan.durations)])
     names = list(plan.leg_names)
-    csv_path = write_route_csv(prefix.with_name(prefix.name + ".csv"), plan.waypoints, plane, names, eta)
+    csv_path = write_route_csv(paths[0], plan.waypoints, plane, names, eta)
     if plane is None:
         return [csv_path]
     properties = {
@@ -199,9 +213,7 @@ def write_flight_plan(prefix, plan, plane=None) -> list[Path]:
         "speed_kt": float(plan.speed / KNOT_KM_S),
         "flight_level": float(plan.altitude / FLIGHT_LEVEL_KM),
     }
-    geo = write_route_geojson(
-        prefix.with_name(prefix.name + ".geojson"), plan.waypoints, plane, names, eta, properties
-    )
+    geo = write_route_geojson(paths[1], plan.waypoints, plane, names, eta, properties)
     return [csv_path, geo]
 
 

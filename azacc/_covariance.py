@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._custom_types import Array, ArrayLike, Float
-from ._earth import EARTH_RADIUS_KM, REFRACTION_K
+from ._earth import horizon
 from ._scene import Scene
 
 # Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
@@ -119,9 +119,12 @@ class Coverage(NamedTuple):
 
 
 def horizon_range(scene: Scene, altitude) -> Array:
-    """Radar horizon, (M,) km: √(2kRh_radar) + √(2kRh_target), k = 4/3, R = 6371 km."""
-    two_kr = 2 * REFRACTION_K * EARTH_RADIUS_KM
-    return jnp.sqrt(two_kr * scene.height) + jnp.sqrt(two_kr * jnp.asarray(altitude, scene.dtype))
+    """Radar horizon, (M,) km: √(2kRh_radar) + √(2kRh_target), k = 4/3, R = 6371 km.
+
+    Its derivative with respect to a height of exactly 0 (a radar on the ground, a target on
+    the surface) is infinite; gradients take it as 0 there, so that they stay finite (to move a
+    height off 0 by gradients, start from a small positive one)."""
+    return horizon(scene.height, jnp.asarray(altitude, scene.dtype))
 
 
 def visibility(scene: Scene, k, r2, cover: Coverage | None):

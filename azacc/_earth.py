@@ -13,6 +13,8 @@ Works on NumPy arrays (in NumPy, float64) and JAX arrays (in jax.numpy) alike, a
 slant ranges from positions on the plane with it.
 """
 
+import math
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -27,23 +29,48 @@ def array_namespace(*arrays):
     return jnp if any(isinstance(a, jax.Array) for a in arrays) else np
 
 
+def safe_sqrt(x):
+    """√x for x > 0 and 0 elsewhere, with finite gradients everywhere: 0 where x ≤ 0, where √'s
+    own is infinite (at 0) or undefined (a clipped or rounded-negative argument). The double
+    where keeps the infinite branch out of the reverse pass (NaN = 0 · inf otherwise). NumPy
+    inputs: √max(x, 0)."""
+    xp = array_namespace(x)
+    if xp is np:
+        return np.sqrt(np.maximum(x, 0.0))
+    positive = x > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, x, 1.0)), 0.0)
+
+
+def horizon(radar_height_km, altitude_km):
+    """Radar horizon, km: √(2kRh_radar) + √(2kRh_target) with k = 4/3 (standard refraction) and
+    R = 6371 km. NumPy or JAX arrays; finite gradients (`safe_sqrt`: 0 at a height of exactly 0,
+    where the derivative is infinite)."""
+    two_kr = 2 * REFRACTION_K * EARTH_RADIUS_KM
+    return safe_sqrt(two_kr * radar_height_km) + safe_sqrt(two_kr * altitude_km)
+
+
 def slant_range(ground_km, radar_height_km, altitude_km, earth_radius_km: float = EARTH_RADIUS_KM):
     """Slant range, km, from a radar at `radar_height_km` to a target at `altitude_km` whose
-    ground range (surface arc, or distance on the plane) is `ground_km`. Broadcasts."""
+    ground range (surface arc, or distance on the plane) is `ground_km`. Broadcasts.
+    Differentiable with finite gradients everywhere (0 at zero range, where ρ has a cone)."""
     xp = array_namespace(ground_km, radar_height_km, altitude_km)
     a = earth_radius_km + xp.asarray(radar_height_km)
     b = earth_radius_km + xp.asarray(altitude_km)
     half = xp.sin(xp.asarray(ground_km) / (2 * earth_radius_km))
     # ρ² = (a − b)² + 4ab sin²(θ/2): no cancellation at short range.
-    return xp.sqrt((a - b) ** 2 + 4 * a * b * half * half)
+    return safe_sqrt((a - b) ** 2 + 4 * a * b * half * half)
 
 
 def ground_range(slant_km, radar_height_km, altitude_km, earth_radius_km: float = EARTH_RADIUS_KM):
     """Ground range, km, of a target at `altitude_km` seen at slant range `slant_km` by a radar at
     `radar_height_km`: the inverse of `slant_range`. A slant range shorter than the height
-    difference (noise near the radar) gives ground range 0. Broadcasts."""
+    difference (noise near the radar) gives ground range 0, with gradient 0. Broadcasts."""
     xp = array_namespace(slant_km, radar_height_km, altitude_km)
     a = earth_radius_km + xp.asarray(radar_height_km)
     b = earth_radius_km + xp.asarray(altitude_km)
     s2 = (xp.asarray(slant_km) ** 2 - (a - b) ** 2) / (4 * a * b)
-    return 2 * earth_radius_km * xp.arcsin(xp.sqrt(xp.clip(s2, 0.0, 1.0)))
+    # Finite gradients everywhere: 0 where the slant range is clipped (shorter than the height
+    # difference, or beyond the antipode), where the exact derivative is infinite or undefined.
+    inside = (s2 > 0) & (s2 < 1)
+    arc = xp.arcsin(safe_sqrt(xp.where(inside, s2, 0.25)))
+    return 2 * earth_radius_km * xp.where(inside, arc, xp.where(s2 >= 1, math.pi / 2, 0.0))

@@ -2,6 +2,7 @@
 at its centre, and the small-region check that says when the linearisation holds."""
 
 import dataclasses
+import math
 
 import equinox as eqx
 import jax
@@ -69,6 +70,8 @@ def small_region(scene: Scene, points, centre) -> tuple[float, float]:
     r0 = np.hypot(*d0.T)
     d = np.asarray(points)[:, None, :] - pos[None]
     r = np.hypot(d[..., 0], d[..., 1])
+    if np.any(r0 == 0) or np.any(r == 0):  # on a radar: no direction, the approximation fails
+        return math.inf, math.inf
     eps = np.max(np.abs(r - r0) / r0)
     delta = np.max(np.hypot(*(d / r[..., None] - d0 / r0[:, None]).transpose(2, 0, 1)))
     return float(eps), float(delta)

@@ -16,7 +16,7 @@ import jax.random as jr
 import numpy as np
 
 from ._biases import bias_values
-from ._earth import EARTH_RADIUS_KM, REFRACTION_K
+from ._earth import horizon
 from ._measurement import biased, polar
 from ._plots import Plots
 from ._scene import Scene
@@ -150,7 +150,7 @@ def simulate(
         if not (np.isfinite(alt).all() and (alt >= 0).all()):
             raise ValueError("altitude must be finite and ≥ 0 km")
         alt = alt[ac]
-        limit = np.minimum(limit, _horizon(np.asarray(scene.height, np.float64)[k], alt))
+        limit = np.minimum(limit, horizon(np.asarray(scene.height, np.float64)[k], alt))
     sees = (ground >= np.asarray(scene.min_range, np.float64)[k]) & (ground <= limit)
     detected = np.asarray(jr.uniform(kd, (n,))) < sensors.p_detect[k]
     heights = np.asarray(scene.height, np.float64)
@@ -189,9 +189,3 @@ def simulate(
 def _sweep_azimuth(sites, k: int):
     """Radar k's own azimuth of points on the plane (the geodesic's, from its north)."""
     return lambda points: sites.measure(np.full(len(points), k), points)[1]
-
-
-def _horizon(radar_height, altitude):
-    """Radar horizon, km, for antenna heights and target altitudes (km): as `horizon_range`."""
-    two_kr = 2 * REFRACTION_K * EARTH_RADIUS_KM
-    return np.sqrt(two_kr * radar_height) + np.sqrt(two_kr * altitude)

@@ -58,12 +58,31 @@ class Validation:
         ]
         for z in range(len(self.zones)):
             x, y = self.zones[z]
+            note = ""
+            if not np.isfinite(self.J_schedule[z]):
+                note = "  (J = ∞: the radars cannot tell the biases apart here; no ratio)"
+            elif not np.isfinite(self.rmse[z]):
+                note = "  (every trial's fit failed)"
             rows.append(
-                f"{f'({x:.0f}, {y:.0f})':>18} {self.n_plots[z]:>6} {self.epsilon[z]:>7.3f} {self.delta[z]:>7.3f} "
-                f"{1e3 * math.degrees(self.J_schedule[z]):>9.2f} {1e3 * math.degrees(self.rmse[z]):>11.2f} "
-                f"{self.ratio[z]:>7.3f} {self.ratio_se[z]:>6.3f}  {'yes' if self.small_region[z] else 'NO'}"
+                f"{f'({x:.0f}, {y:.0f})':>18} {self.n_plots[z]:>6} {_shown(self.epsilon[z], 7, 3)} "
+                f"{_shown(self.delta[z], 7, 3)} {_shown(1e3 * math.degrees(self.J_schedule[z]), 9, 2)} "
+                f"{_shown(1e3 * math.degrees(self.rmse[z]), 11, 2)} {_shown(self.ratio[z], 7, 3)} "
+                f"{_shown(self.ratio_se[z], 6, 3)}  {'yes' if self.small_region[z] else 'NO'}{note}"
             )
         return "\n".join(rows)
+
+
+def _shown(value: float, width: int, digits: int) -> str:
+    """A table cell: the number, ∞ for +inf, — where it is undefined (never "nan")."""
+    if np.isnan(value):
+        return f"{'—':>{width}}"
+    return f"{'∞':>{width}}" if np.isinf(value) else f"{value:>{width}.{digits}f}"
+
+
+def _ratio(rmse, j):
+    """RMSE / J, undefined (NaN) where J is +inf (nothing to compare) or the RMSE unknown."""
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(np.isfinite(j) & np.isfinite(rmse), rmse / np.where(np.isfinite(j), j, 1.0), np.nan)
 
 
 def _segment_track(zone, duration, speed, heading_deg, turn_deg) -> Track:
@@ -197,7 +216,10 @@ def validate(
         out["J"].append(np.sqrt(np.trace(closed)))
         out["Jk"].append(np.sqrt(np.diag(closed)))
         # ratio² = mean|e|² / tr P has standard error sqrt(2 tr P²) / (tr P √R); the ratio half of it.
-        out["se"].append(0.5 * np.sqrt(2 * np.trace(cov @ cov)) / np.trace(cov) / math.sqrt(len(err)))
+        finite = np.all(np.isfinite(cov)) and np.trace(cov) > 0 and len(err) > 0
+        out["se"].append(
+            0.5 * np.sqrt(2 * np.trace(cov @ cov)) / np.trace(cov) / math.sqrt(len(err)) if finite else np.nan
+        )
         eps, delta = small_region(scene, true, zone)
         out["eps"].append(eps)
         out["delta"].append(delta)
@@ -215,8 +237,8 @@ def validate(
         J_k_schedule=jks,
         J=np.array(out["J"]),
         J_k=np.array(out["Jk"]),
-        ratio=rmse / js,
-        ratio_k=rmse_k / jks,
+        ratio=_ratio(rmse, js),
+        ratio_k=_ratio(rmse_k, jks),
         ratio_se=np.array(out["se"]),
         epsilon=eps,
         delta=delta,

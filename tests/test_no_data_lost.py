@@ -46,11 +46,10 @@ def test_stream_grid_replaces_its_own_store_and_fills_an_empty_directory(tmp_pat
 
 # --- the command line: outputs checked before the work, written all or nothing ---------------
 
-from azacc.cli import main  # noqa: E402
-from azacc.cli.common import CLIError, Outputs, command_outputs, staged  # noqa: E402
+from azacc.cli import main
+from azacc.cli.common import CLIError, Outputs, command_outputs, staged
 
-from .test_scenario import two_radars  # noqa: E402
-
+from .test_scenario import two_radars
 
 FLIGHT = ["--speed", "250", "--flight-level", "200"]
 

@@ -214,6 +214,11 @@ class BiasEstimate:
     - `converged`: the last solve converged; `steps`: its steps; `rounds`: solves (gating rounds).
     - `warnings`: sentences on what the fit statistics say is wrong with the model (empty when
       χ²/dof lies within its 99.9 % range for the plots' σ's).
+    - `skipped`: {reason: indices of the plots left out before the fit} (aircraft with too few
+      plots for a leg); their `plot_leg` is −1 and their `residuals` 0, and they are not
+      `outliers`. Per-plot arrays and indices refer to the plots given.
+    - `unestimated`: {radar name: why} for the radars left out (no usable plots); `names`,
+      `biases` and the per-radar arrays hold the other radars only.
     """
 
     names: tuple[str, ...]
@@ -235,6 +240,8 @@ class BiasEstimate:
     rounds: int
     kinds: tuple[str, ...] = ("azimuth",)
     warnings: tuple[str, ...] = ()
+    skipped: dict = dataclasses.field(default_factory=dict)
+    unestimated: dict = dataclasses.field(default_factory=dict)
 
     def _block(self, kind: str | None, vector):
         m = len(self.names)
@@ -433,11 +440,55 @@ def estimate_biases(
         raise ValueError(f"leg_duration must be a positive number of seconds, got {leg_duration:g}")
     if sites is not None:
         plots = plots.on_plane(sites, scene)
+    # Real traffic always has aircraft seen too briefly to fix a leg, and radars that saw none of
+    # the rest: they are left out and reported, never fatal to the other radars' estimates.
+    enough = np.bincount(plots.aircraft, minlength=len(plots.aircraft_ids)) >= MIN_LEG_PLOTS
+    usable = enough[plots.aircraft]
+    skipped = {}
+    if not usable.all():
+        few = np.flatnonzero(~enough & (np.bincount(plots.aircraft, minlength=enough.size) > 0))
+        skipped[f"{few.size} aircraft with fewer than {MIN_LEG_PLOTS} plots (too few for a leg)"] = (
+            np.flatnonzero(~usable)
+        )
+    m = scene.num_radars
+    seen = np.bincount(plots.radar[usable], minlength=m) > 0
+    unestimated = {
+        scene.names[k]: "no plots" if not np.any(plots.radar == k) else "no plots of an aircraft with a leg"
+        for k in np.flatnonzero(~seen)
+    }
+    if seen.sum() < 2:
+        detail = "; ".join(f"{n}: {why}" for n, why in unestimated.items())
+        raise ValueError(f"the biases need plots from at least two radars, and {detail}")
+    index = np.flatnonzero(usable)
+    if not seen.all():
+        remap = np.cumsum(seen) - 1
+        scene = scene.radars(np.flatnonzero(seen))
+        plots = dataclasses.replace(plots.select(usable), names=scene.names)
+        plots = dataclasses.replace(plots, radar=remap[plots.radar])
+    elif skipped:
+        plots = plots.select(usable)
+    fit = _fit(plots, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps, progress)
+    n = usable.size
+    plot_leg = np.full(n, -1)
+    plot_leg[index] = fit.plot_leg
+    residuals = np.zeros((n, 2), fit.residuals.dtype)
+    residuals[index] = fit.residuals
+    return dataclasses.replace(
+        fit,
+        plot_leg=plot_leg,
+        residuals=residuals,
+        outliers=index[fit.outliers],
+        skipped=skipped,
+        unestimated=unestimated,
+    )
+
+
+def _fit(
+    plots, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps, progress
+) -> BiasEstimate:
+    """`estimate_biases` on plots of aircraft that each have a leg, every radar with plots."""
     m = scene.num_radars
     qm = len(kinds) * m
-    silent = [scene.names[k] for k in range(m) if not np.any(plots.radar == k)]
-    if silent:
-        raise ValueError(f"radar {silent[0]!r} has no plots, so its bias cannot be estimated")
     dtype = scene.dtype
     # Per plot: its residual and Jacobian rows (2 × (4 + qM)) and a few temporaries of that size.
     check_memory(

@@ -215,6 +215,16 @@ class Scene(eqx.Module):
         fields.update(changes)
         return Scene(**fields)
 
+    def radars(self, indices) -> "Scene":
+        """The scene of the radars `indices` (a sequence of indices, in that order)."""
+        idx = np.asarray(indices, dtype=int)
+        fields = {
+            k: getattr(self, k)[idx] for k in ("positions", "sigma_range", "sigma_azimuth", "n", "height")
+        }
+        if self.coverage:
+            fields.update(max_range=self.max_range[idx], min_range=self.min_range[idx])
+        return Scene(names=tuple(self.names[k] for k in idx), **fields)
+
     def index(self, radar: int | str) -> int:
         """The index of `radar`, given by name or index; a clear `ValueError` if there is none."""
         if isinstance(radar, str):

@@ -93,6 +93,8 @@ def run_estimate(args) -> int:
             raise CLIError(f"{args.plots} has an altitude_m column: drop --flight-level (or the column)")
         plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
     kinds = kinds_of(args, scenario)
+    if recording is not None and not args.json:
+        print(recording.summary())  # what was read comes first, before the fit's progress
     with fit_progress() as progress:
         result = estimate_biases(
             plots,
@@ -112,9 +114,9 @@ def run_estimate(args) -> int:
         "time": ("time_s", "time_std_s"),
     }
     if args.json:
-        table = {n: {} for n in scene.names}
+        table = {n: {} for n in result.names}
         for kind in kinds:
-            for k, n in enumerate(scene.names):
+            for k, n in enumerate(result.names):
                 table[n][keys[kind][0]] = edge[kind](float(result.value(kind)[k]))
                 table[n][keys[kind][1]] = edge[kind](float(result.std_of(kind)[k]))
         rows = plots.row[result.outliers] if plots.row is not None else result.outliers
@@ -125,16 +127,18 @@ def run_estimate(args) -> int:
             "outlier_rows": [int(r) for r in rows],
             "duplicate_rows": [] if plots.duplicates is None else [int(r) for r in plots.duplicates],
             "warnings": list(result.warnings),
+            "skipped": {why: int(index.size) for why, index in result.skipped.items()},
+            "unestimated": dict(result.unestimated),
         }
         if recording is not None:  # rows are the records' byte offsets
             summary["recording"] = recording.as_dict()
         print(json.dumps(summary))
         return 0
-    counts = np.bincount(plots.radar, minlength=scene.num_radars)
-    if recording is not None:
-        print(recording.summary())
+    used = result.plot_leg >= 0
+    counts = {n: int(np.sum(used & (plots.radar == scene.index(n)))) for n in result.names}
     print(
-        f"{scenario.name}: biases from {len(plots):,} plots of {len(plots.aircraft_ids)} aircraft "
+        f"{scenario.name}: biases from {int(used.sum()):,} plots of "
+        f"{np.unique(plots.aircraft[used]).size} aircraft "
         f"({int(result.plot_leg.max()) + 1} straight legs)"
     )
     heads = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
@@ -143,12 +147,18 @@ def run_estimate(args) -> int:
         + "".join(f"{heads[kind]:>12}{'± 1σ':>9}" for kind in kinds)
         + f"{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}"
     )
-    for k, name in enumerate(scene.names):
+    for k, name in enumerate(result.names):
         cells = "".join(
             f"{edge[kind](result.value(kind)[k]):>+12.4f}{edge[kind](result.std_of(kind)[k]):>9.4f}"
             for kind in kinds
         )
-        print(f"  {name:<8}{cells}{counts[k]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")
+        print(
+            f"  {name:<8}{cells}{counts[name]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}"
+        )
+    for name, why in result.unestimated.items():
+        print(f"  {name:<8}not estimated: {why}")
+    for why, index in result.skipped.items():
+        print(f"  skipped: {why}: {index.size:,} plots")
     rows = plots.row[result.outliers] if plots.row is not None else result.outliers
     shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
     where = "rows" if recording is None else "records at bytes"

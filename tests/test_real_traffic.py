@@ -1,0 +1,85 @@
+"""Real traffic is never fatal: aircraft seen too briefly for a leg are skipped and counted, a
+radar with no usable plot is reported while the others are estimated."""
+
+import dataclasses
+
+import jax
+import numpy as np
+import pytest
+
+import azacc
+
+from .test_estimate import BIASES, _traffic
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return azacc.scenarios.novosibirsk()
+
+
+@pytest.fixture(scope="module")
+def plots(scene):
+    return _traffic(scene, jax.random.key(11), outliers=0.01)[0]
+
+
+def with_brief_aircraft(plots, counts=(1, 2, 3)):
+    """The plots with aircraft of 1, 2 and 3 plots appended (gross values, to be sure none is used)."""
+    ids = plots.aircraft_ids + tuple(f"BRIEF{c}" for c in counts)
+    rows = [plots]
+    for j, c in enumerate(counts):
+        extra = azacc.Plots(
+            time=np.linspace(10.0, 20.0, c), radar=np.arange(c) % 4, range=np.full(c, 1e4),
+            azimuth=np.zeros(c), aircraft=np.full(c, len(plots.aircraft_ids) + j),
+            names=plots.names, aircraft_ids=ids,
+        )  # fmt: skip
+        rows.append(extra)
+    cat = {
+        f: np.concatenate([getattr(p, f) for p in rows])
+        for f in ("time", "radar", "range", "azimuth", "aircraft")
+    }
+    return azacc.Plots(names=plots.names, aircraft_ids=ids, **cat)
+
+
+def test_aircraft_too_brief_for_a_leg_are_skipped_not_fatal(scene, plots):
+    ref = azacc.estimate_biases(plots, scene, leg_duration=300.0)
+    est = azacc.estimate_biases(with_brief_aircraft(plots), scene, leg_duration=300.0)
+    np.testing.assert_allclose(est.biases, ref.biases, rtol=0, atol=1e-9 * ref.std.min())
+    ((why, index),) = est.skipped.items()
+    assert why.startswith("3 aircraft with fewer than 4 plots")
+    np.testing.assert_array_equal(index, len(plots) + np.arange(6))
+    # Per-plot results refer to the plots given: the appended ones are not legs, nor outliers.
+    np.testing.assert_array_equal(est.outliers, ref.outliers)
+    assert (est.plot_leg[len(plots) :] == -1).all() and (est.residuals[len(plots) :] == 0).all()
+    np.testing.assert_array_equal(est.plot_leg[: len(plots)], ref.plot_leg)
+
+
+def test_a_radar_without_usable_plots_is_reported_and_the_others_estimated(scene, plots):
+    silent = plots.select(plots.radar != 3)  # D saw nothing
+    brief_d = with_brief_aircraft(silent, counts=(3,))
+    brief_d = dataclasses.replace(
+        brief_d, radar=np.where(np.arange(len(brief_d)) >= len(silent), 3, brief_d.radar)
+    )
+    for given, why in ((silent, "no plots"), (brief_d, "no plots of an aircraft with a leg")):
+        est = azacc.estimate_biases(given, scene, leg_duration=300.0)
+        assert est.names == ("A", "B", "C") and est.unestimated == {"D": why}
+        # The same as estimating the three radars alone.
+        alone = azacc.estimate_biases(
+            dataclasses.replace(silent, names=("A", "B", "C")), scene.radars([0, 1, 2]), leg_duration=300.0
+        )
+        np.testing.assert_allclose(est.biases, alone.biases, rtol=0, atol=1e-9 * alone.std.min())
+        z = (est.biases - BIASES[:3]) / est.std
+        assert np.abs(z).max() < 5
+
+
+def test_fewer_than_two_radars_with_plots_is_a_clear_error(scene, plots):
+    one = plots.select(plots.radar == 0)
+    with pytest.raises(ValueError, match="at least two radars, and B: no plots; C: no plots; D: no plots"):
+        azacc.estimate_biases(one, scene, leg_duration=300.0)
+
+
+def test_scene_radars_keeps_every_field(scene):
+    sub = scene.replace(height=[0.01, 0.02, 0.03, 0.04], max_range=[100.0, 200, 300, 400]).radars([3, 1])
+    assert sub.names == ("D", "B")
+    np.testing.assert_array_equal(sub.positions, np.asarray(scene.positions)[[3, 1]])
+    np.testing.assert_array_equal(sub.height, [0.04, 0.02])
+    np.testing.assert_array_equal(sub.max_range, [400.0, 200.0])

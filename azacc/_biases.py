@@ -35,6 +35,8 @@ class BiasKind:
     - `column`: `column(r, e1, e2, velocity)` → the plot shift per unit bias, (..., 2) km, at the
       frozen geometry (r (...,) km, e1 and e2 (..., 2), velocity (..., 2) km/s or None).
     - `meaning`: what a positive value means, in words.
+    - `plausible`: the largest magnitude any real radar's bias of this kind has, library units,
+      with room to spare (a value beyond it is a unit mistake or a typing error, refused).
     - `needs_velocity`: the column depends on the aircraft's velocity.
     """
 
@@ -45,6 +47,7 @@ class BiasKind:
     solver_scale: float
     column: Callable
     meaning: str
+    plausible: float
     needs_velocity: bool = False
 
     def to_display(self, value):
@@ -81,9 +84,10 @@ KINDS: dict[str, BiasKind] = {
         1e-3,
         _azimuth_column,
         "reports azimuths too large (clockwise)",
+        math.radians(10.0),
     ),
-    "range": BiasKind("range", "km", "m", 1e3, 1e-2, _range_column, "reports ranges too long"),
-    "gain": BiasKind("gain", "1", "ppm", 1e6, 1e-5, _gain_column, "reports range (1 + g) r"),
+    "range": BiasKind("range", "km", "m", 1e3, 1e-2, _range_column, "reports ranges too long", 10.0),
+    "gain": BiasKind("gain", "1", "ppm", 1e6, 1e-5, _gain_column, "reports range (1 + g) r", 0.05),
     "time": BiasKind(
         "time",
         "s",
@@ -92,6 +96,7 @@ KINDS: dict[str, BiasKind] = {
         1e-2,
         _time_column,
         "stamps plots late: the plot stamped t shows the aircraft at t − τ",
+        60.0,
         needs_velocity=True,
     ),
 }
@@ -145,6 +150,14 @@ def bias_values(values, num_radars: int, names: tuple[str, ...] | None = None) -
         v = np.broadcast_to(np.asarray(values.get(kind, 0.0), dtype=np.float64), (num_radars,)).copy()
         if not np.isfinite(v).all():
             raise ValueError(f"{kind} biases must be finite ({KINDS[kind].unit})")
+        spec = KINDS[kind]
+        if (np.abs(v) > spec.plausible).any():
+            k = int(np.argmax(np.abs(v)))
+            who = f"radar {names[k]!r}" if names is not None else f"radar {k}"
+            raise ValueError(
+                f"{kind} bias of {who}: {spec.to_display(v[k]):.6g} {spec.display_unit} is beyond any radar's "
+                f"(at most ±{spec.to_display(spec.plausible):g} {spec.display_unit}): check the value and its unit"
+            )
         out[kind] = v
     unknown = set(values) - set(KINDS)
     if unknown:

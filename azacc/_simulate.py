@@ -119,7 +119,7 @@ def simulate(
     tracks = (tracks,) if isinstance(tracks, Track) else tuple(tracks)
     m = scene.num_radars
     sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(m)
-    values = bias_values(biases, m)
+    values = bias_values(biases, m, scene.names)
     if not 0 <= outlier_probability < 1:
         raise ValueError("outlier_probability must lie in [0, 1)")
     pos = np.asarray(scene.positions, dtype=np.float64)

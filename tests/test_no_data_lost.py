@@ -146,3 +146,26 @@ def test_a_list_valued_option_keeps_the_commands_message(tmp_path, capsys):
     routes.write_text("leg,x_km,y_km\n")
     err = one_line_error(capsys, "traffic", "--routes", str(routes), "--target", "0.01deg", "--target", "X")
     assert err.startswith("azacc traffic: error:") and "TypeError" not in err
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["simulate", "--bias", "A=1e300"], "azimuth bias of radar 'A': 1e+300 deg is beyond any radar's"),
+        (["simulate", "--gain", "A=1e9"], "gain bias of radar 'A': 1e+09 ppm is beyond any radar's"),
+        (["simulate", "--range-bias", "A=1e12"], "range bias of radar 'A'"),
+        (["simulate", "--time-bias", "A=1e9"], "time bias of radar 'A'"),
+        (["simulate", "--bias", "A=0.1", "--bias", "A=0.2"], "--bias: radar 'A' is given twice"),
+        (["simulate", "--aircraft", "100000000"], "--aircraft 100,000,000 is more than"),
+        (["simulate", "--seed", str(10**23)], "--seed must be a 64-bit integer"),
+        (["optimise", "zone", "--starts", "100000000"], "--starts 100,000,000 is more than"),
+        (["map", "--levels", "100000000"], "--levels 100,000,000 is more than"),
+        (["plan-flight", *FLIGHT, "--zones", "1000"], "--zones 1,000 is more than"),
+    ],
+)
+def test_implausible_and_huge_requests_are_refused_before_the_work(
+    tmp_path, capsys, monkeypatch, args, message
+):
+    monkeypatch.chdir(tmp_path)
+    assert message in one_line_error(capsys, *args)
+    assert list(tmp_path.iterdir()) == []

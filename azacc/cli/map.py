@@ -142,6 +142,7 @@ def run_map(args) -> int:
     x = axis_lines(xmin, xmax, step, "x")
     y = axis_lines(ymin, ymax, step, "y")
     out = figure_path(args.out)
+    levels = count_option(args.levels, "--levels")
     if args.save_grid and Path(args.save_grid).suffix not in (".npz", ".nc"):
         raise CLIError(f"--save-grid must end in .npz or .nc, got {args.save_grid}")
     if args.save_grid and Path(args.save_grid).suffix == ".nc":
@@ -220,7 +221,7 @@ def run_map(args) -> int:
             unit=unit,
             title=title,
             plane=scenario.plane if graticule else None,
-            levels=count_option(args.levels, "--levels"),
+            levels=levels,
             vmax=args.vmax,
             label=label,
         ),

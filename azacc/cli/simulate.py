@@ -8,9 +8,11 @@ from .common import (
     CLIError,
     altitude_km,
     claim_output,
+    count_option,
     default_box,
     load_scenario_arg,
     parse_box,
+    seed_key,
     setup_x64,
     staged,
 )
@@ -126,8 +128,12 @@ def _true_biases(args, scene, key) -> dict:
         ("--time-bias", "time", args.time_bias),
     ):
         unit = {"azimuth": "degrees", "range": "metres", "gain": "ppm", "time": "seconds"}[kind]
+        given = set()
         for item in items:
             name, sep, text = item.partition("=")
+            if name in given:
+                raise CLIError(f"{option}: radar {name!r} is given twice; give each radar once")
+            given.add(name)
             if not sep or name not in scene.names:
                 raise CLIError(
                     f"{option} {item!r}: expected NAME=VALUE ({unit}) with NAME one of {', '.join(scene.names)}"
@@ -196,8 +202,7 @@ def run_simulate(args) -> int:
 
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
-    if args.aircraft < 1:
-        raise CLIError(f"--aircraft must be at least 1, got {args.aircraft}")
+    count_option(args.aircraft, "--aircraft")
     for name, value in (("--duration", args.duration), ("--speed", args.speed)):
         if not (np.isfinite(value) and value > 0):
             raise CLIError(f"{name} must be a positive number, got {value:g}")
@@ -230,7 +235,7 @@ def run_simulate(args) -> int:
         )
     except ValueError as e:
         raise CLIError(str(e)) from None
-    key = jax.random.key(args.seed)
+    key = seed_key(args.seed)
     k_bias, k_tracks, k_sim = jax.random.split(key, 3)
     values = _true_biases(args, scene, k_bias)
     box = parse_box(

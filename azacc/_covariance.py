@@ -33,7 +33,10 @@ from ._scene import Scene
 
 # Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
 _UNROLL_MAX = 32
-_SINGULAR_RTOL = 16
+# The identifiability rule's one threshold: a matrix counts as singular when its inverse's scale
+# factor (a determinant against its trace², or 1/tr of a scaled inverse) is at most
+# SINGULAR_RTOL × size × ε (docs/model.md, section 10). Every solver uses this constant.
+SINGULAR_RTOL = 16
 
 
 def as_points(scene: Scene, points) -> Array:
@@ -72,7 +75,7 @@ def on_radar_r2(scene: Scene, k):
     overflow float32.
     """
     p = scene.positions[k]
-    tol = _SINGULAR_RTOL * jnp.finfo(p.dtype).eps * (jnp.abs(p[0]) + jnp.abs(p[1]) + 1)
+    tol = SINGULAR_RTOL * jnp.finfo(p.dtype).eps * (jnp.abs(p[0]) + jnp.abs(p[1]) + 1)
     return jax.lax.stop_gradient(tol * tol)
 
 
@@ -106,7 +109,7 @@ def _singular(kxx, kxy, kyy, at_radar):
     """Where P_λλ is infinite, and det K made safe to divide by."""
     det = kxx * kyy - kxy * kxy
     eps = jnp.finfo(det.dtype).eps
-    singular = at_radar | (det <= _SINGULAR_RTOL * eps * (kxx + kyy) ** 2)
+    singular = at_radar | (det <= SINGULAR_RTOL * eps * (kxx + kyy) ** 2)
     return singular, jnp.where(singular, 1, det)
 
 
@@ -273,7 +276,7 @@ def _geometry(radars: KernelRadars, k, x, y):
     dx = clip_far(x) - p[0]
     dy = clip_far(y) - p[1]
     r2 = dx * dx + dy * dy
-    tol = _SINGULAR_RTOL * jnp.finfo(p.dtype).eps * (jnp.abs(p[0]) + jnp.abs(p[1]) + 1)
+    tol = SINGULAR_RTOL * jnp.finfo(p.dtype).eps * (jnp.abs(p[0]) + jnp.abs(p[1]) + 1)
     at = r2 <= jax.lax.stop_gradient(tol * tol)
     return dx, dy, r2, 1 / jnp.where(at, 1, r2), at
 

@@ -19,8 +19,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._biases import bias_kinds, parameter_names
-from ._covariance import Coverage, as_points
-from ._information import SINGULAR_RTOL, check_request, pooled_information
+from ._covariance import SINGULAR_RTOL, Coverage, as_points
+from ._information import check_request, pooled_information
 from ._scene import Scene
 from ._sensors import Reference
 

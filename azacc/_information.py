@@ -35,12 +35,18 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._biases import KINDS, bias_kinds
-from ._covariance import Coverage, as_points, closed_form_covariance, on_radar_r2, radar_loop, visibility
+from ._covariance import (
+    SINGULAR_RTOL,
+    Coverage,
+    as_points,
+    closed_form_covariance,
+    on_radar_r2,
+    radar_loop,
+    visibility,
+)
 from ._custom_types import Array, ArrayLike, Float
 from ._scene import Scene
 from ._sensors import Reference
-
-SINGULAR_RTOL = 16
 
 
 def check_request(scene: Scene, biases, velocity, reference):

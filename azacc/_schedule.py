@@ -21,10 +21,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import Coverage, as_points, on_radar_r2, radar_loop, visibility
+from ._covariance import SINGULAR_RTOL, Coverage, as_points, on_radar_r2, radar_loop, visibility
 from ._custom_types import Array, ArrayLike, Float, Int
 from ._information import (
-    SINGULAR_RTOL,
     check_request,
     frozen_zone_geometry,
     kind_columns,

@@ -31,8 +31,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._biases import KINDS, bias_kinds, display_unit, to_display
+from ._covariance import SINGULAR_RTOL
 from ._identifiability import explain
-from ._information import SINGULAR_RTOL
 from ._routes import per_leg_information
 from ._scene import Scene
 from ._sensors import Reference

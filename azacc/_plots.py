@@ -163,10 +163,15 @@ def read_plot_file(path: str | Path, names, *, sensors=None):
             raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
         # -sig: files saved by spreadsheets start with a BOM
         text = io.TextIOWrapper(f, encoding="utf-8-sig", newline="")
+        reader = csv.reader(text)
         try:
-            return _parse(path, csv.reader(text), names), None
+            return _parse(path, reader, names), None
         except UnicodeDecodeError:
             raise PlotFileError(f"{path}: not a text (UTF-8 CSV) file") from None
+        except csv.Error as e:  # a cell over the csv module's limit (128 KiB), a NUL byte, …
+            raise PlotFileError(
+                f"{path}, line {reader.line_num}: not a CSV row a plot file can hold ({e})"
+            ) from None
 
 
 def _parse(path: Path, reader, names) -> Plots:

@@ -345,6 +345,10 @@ def _reference(data: dict, source: str, radars: list):
             n = table["rate_hz"] * window
         else:
             raise ScenarioError(f"{where}: missing key 'n' (reports in the window), or give rate_hz")
+        try:
+            Reference.checked(table["sigma_position_m"] / 1000, n)
+        except ValueError as e:
+            raise ScenarioError(f"{where}: {str(e).removeprefix('Reference: ')}") from None
         weight += n / (table["sigma_position_m"] / 1000) ** 2
     if len(tables) == 1:
         return Reference(tables[0]["sigma_position_m"] / 1000, n)

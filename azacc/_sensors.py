@@ -70,6 +70,12 @@ def check_scans(scan_period, window, p_detect) -> None:
         raise ValueError("the window must hold at least one scan of every radar")
 
 
+# What a reference sensor's position error and report count can be: 1 cm (a surveyed
+# transponder) to 100 km (beyond ADS-B's coarsest NACp), and a billion reports in a window.
+REFERENCE_SIGMA_KM = (1e-5, 100.0)
+REFERENCE_MAX_REPORTS = 1e9
+
+
 class Reference(NamedTuple):
     """A reference sensor (ADS-B, multilateration): it reports the aircraft's position with an
     isotropic error `sigma_position` km (1σ per axis), `n` times over the observation window, and
@@ -89,6 +95,14 @@ class Reference(NamedTuple):
         sigma_position, n = float(sigma_position), float(n)
         if not (math.isfinite(sigma_position) and sigma_position > 0):
             raise ValueError(f"Reference: sigma_position must be finite and > 0 km, got {sigma_position:g}")
-        if not (math.isfinite(n) and n > 0):
-            raise ValueError(f"Reference: n must be finite and > 0 (reports in the window), got {n:g}")
+        lo, hi = REFERENCE_SIGMA_KM
+        if not lo <= sigma_position <= hi:
+            raise ValueError(
+                f"Reference: sigma_position {sigma_position:g} km is outside what a reference sensor has "
+                f"({lo:g}–{hi:g} km: from a surveyed transponder to the coarsest ADS-B); check its unit"
+            )
+        if not (math.isfinite(n) and 0 < n <= REFERENCE_MAX_REPORTS):
+            raise ValueError(
+                f"Reference: n must be > 0 and at most {REFERENCE_MAX_REPORTS:g} (reports in the window), got {n:g}"
+            )
         return cls(sigma_position, n)

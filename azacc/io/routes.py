@@ -264,8 +264,16 @@ def _float(text, where, column):
 
 
 def _read_csv(path: Path, plane, defaults) -> list[Route]:
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
+    with path.open(newline="", encoding="utf-8-sig") as f:
+        reader = csv.DictReader(f)
+        try:
+            rows = list(reader)
+        except csv.Error as e:  # a cell over the csv module's limit (128 KiB), a NUL byte, …
+            raise ValueError(
+                f"{path}, line {reader.line_num}: not a CSV row a route file can hold ({e})"
+            ) from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a text (UTF-8 CSV) file") from None
     columns = set(rows[0]) if rows else set()
     has_xy = {"x_km", "y_km"} <= columns
     has_ll = {"lat_deg", "lon_deg"} <= columns
@@ -306,6 +314,10 @@ def _read_geojson(path: Path, plane, defaults) -> list[Route]:
         data = json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON: {e}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: nested too deeply to be GeoJSON") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"{path}: not a UTF-8 text file, so not GeoJSON") from None
     if plane is None:
         raise ValueError(
             f"{path}: GeoJSON routes are in WGS-84 lon/lat, and this scenario has no tangent plane "
@@ -315,26 +327,39 @@ def _read_geojson(path: Path, plane, defaults) -> list[Route]:
         raise ValueError(f"{path}: GeoJSON must be an object (FeatureCollection, Feature or geometry)")
     if data.get("type") == "FeatureCollection":
         features = data.get("features", [])
+        if not isinstance(features, list):
+            raise ValueError(f"{path}: a FeatureCollection's 'features' must be a list of features")
     elif data.get("type") == "Feature":
         features = [data]
     else:
         features = [{"type": "Feature", "geometry": data, "properties": {}}]
     routes = []
     for i, feature in enumerate(features):
-        geometry = (feature or {}).get("geometry") or {}
+        where = f"{path}, feature {i}"
+        if feature is None:
+            continue
+        if not isinstance(feature, dict):
+            raise ValueError(f"{where}: a feature must be an object with 'geometry' and 'properties'")
+        geometry = feature.get("geometry") or {}
+        props = feature.get("properties") or {}
+        for key, value in (("geometry", geometry), ("properties", props)):
+            if not isinstance(value, dict):
+                raise ValueError(f"{where}: '{key}' must be an object, got {type(value).__name__}")
         if geometry.get("type") != "LineString":
             continue
-        props = feature.get("properties") or {}
         name = str(props.get("name") or f"route {len(routes) + 1}")
-        where = f"{path}, feature {i}"
         try:
             lonlat = np.asarray([c[:2] for c in geometry["coordinates"]], dtype=np.float64)
         except (KeyError, TypeError, ValueError, IndexError):
             raise ValueError(
                 f"{where}: a LineString needs coordinates [[lon, lat], ...] in degrees"
             ) from None
-        if lonlat.ndim != 2 or lonlat.shape[0] < 2:
-            raise ValueError(f"{where}: route {name!r} needs at least 2 positions")
+        if lonlat.ndim != 2 or lonlat.shape[1] != 2 or lonlat.shape[0] < 2:
+            raise ValueError(f"{where}: route {name!r} needs at least 2 positions [lon, lat] in degrees")
+        if not np.isfinite(lonlat).all() or (np.abs(lonlat[:, 1]) > 90).any():
+            raise ValueError(
+                f"{where}: route {name!r} has a position outside [-180, 360] × [-90, 90] degrees"
+            )
         points = plane.to_plane(lonlat[:, 1], lonlat[:, 0])
         values = {k: [props[k]] for k in ("flights_per_hour", "speed_kt", "flight_level") if k in props}
         routes.append(_route(name, points, values, defaults, where))

@@ -258,6 +258,7 @@ class BiasEstimate:
 
 
 MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
+MAX_CHI2_PER_DOF = 10.0  # beyond it a fit is refused (estimate_biases' max_chi2_per_dof)
 
 
 def legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
@@ -401,6 +402,7 @@ def estimate_biases(
     max_steps: int = 100,
     progress: Callable[[str, int, float], None] | None = None,
     sites=None,
+    max_chi2_per_dof: float = MAX_CHI2_PER_DOF,
 ) -> BiasEstimate:
     """Estimate the radars' biases from raw polar plots of whole tracks.
 
@@ -424,6 +426,10 @@ def estimate_biases(
       Earth (each from its own north, slant ranges over the ellipsoid: any geodetic scenario,
       `Scenario.sites`); each plot is then placed exactly and re-expressed on the tangent plane
       before the fit. None: the plots are eq. (1) on the plane (the scene's own geometry).
+    - `max_chi2_per_dof`: refuse a fit whose χ²/dof exceeds this (default 10, far beyond the
+      99.9 % range of any fit with more than 20 degrees of freedom, 1 ± 3.29 √(2/dof)): the
+      model does not describe the plots, and the `ValueError` names the likely causes; `math.inf`
+      accepts any fit (its `warnings` still say what is wrong).
 
     **Returns:**
 
@@ -438,6 +444,7 @@ def estimate_biases(
         raise ValueError("gate_probability must lie in (0, 1)")
     if leg_duration is not None and not (math.isfinite(leg_duration) and leg_duration > 0):
         raise ValueError(f"leg_duration must be a positive number of seconds, got {leg_duration:g}")
+    given = plots
     if sites is not None:
         plots = plots.on_plane(sites, scene)
     # Real traffic always has aircraft seen too briefly to fix a leg, and radars that saw none of
@@ -467,7 +474,23 @@ def estimate_biases(
         plots = dataclasses.replace(plots, radar=remap[plots.radar])
     elif skipped:
         plots = plots.select(usable)
-    fit = _fit(plots, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps, progress)
+    try:
+        fit = _fit(plots, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps, progress)
+    except ValueError as e:
+        causes = likely_causes(given, leg_duration)
+        if not causes:
+            raise
+        raise ValueError(f"{e}; the plots themselves look wrong: {'; '.join(causes)}") from None
+    if fit.dof > 0 and fit.chi2 / fit.dof > max_chi2_per_dof:
+        causes = likely_causes(given, leg_duration) or [
+            "turning aircraft (cut them into legs), σ's far below the radars', or the wrong scenario"
+        ]
+        raise ValueError(
+            f"the fit is rejected: χ²/dof = {fit.chi2 / fit.dof:,.4g}, beyond {max_chi2_per_dof:g} (the σ's "
+            f"allow 1 ± {3.29 * math.sqrt(2 / fit.dof):.2g}): the plots are not straight legs with these "
+            f"σ's — {'; '.join(causes)} (accept it anyway: max_chi2_per_dof=math.inf, "
+            "or azacc estimate --accept-bad-fit)"
+        )
     n = usable.size
     plot_leg = np.full(n, -1)
     plot_leg[index] = fit.plot_leg
@@ -591,6 +614,39 @@ def _fit(
         kinds=kinds,
         warnings=_fit_warnings(chi2_total, dof, plots.altitude is None),
     )
+
+
+def likely_causes(plots: Plots, leg_duration: float | None) -> list[str]:
+    """What most likely makes plots misfit straight legs, read from the plots themselves: the
+    telltales of a file written wrong (no aircraft column, radians, constant or concatenated
+    times, identifiers reused), each in words; empty when none shows."""
+    causes = []
+    t = plots.time
+    span = float(np.max(t) - np.min(t)) if len(plots) else 0.0
+    per_aircraft = np.bincount(plots.aircraft, minlength=len(plots.aircraft_ids))
+    if np.count_nonzero(per_aircraft) == 1 and len(plots) > 100:
+        causes.append(
+            "one aircraft holds every plot: the file has no aircraft column, so every track is fitted as one "
+            "line (associate the plots into tracks, or give an aircraft column)"
+        )
+    if np.max(plots.azimuth, initial=0.0) < math.radians(2 * math.pi) + 1e-9:
+        causes.append("every azimuth is below 6.3°: azimuths written in radians where degrees are expected")
+    if span == 0:
+        causes.append("every plot has one time stamp: the times are missing or constant")
+    elif span > 86400:
+        causes.append(f"the plots span {span / 86400:.3g} days: recordings of several days concatenated?")
+    if leg_duration is None and span > 0:
+        first = np.full(per_aircraft.size, np.inf)
+        last = np.full(per_aircraft.size, -np.inf)
+        np.minimum.at(first, plots.aircraft, t)
+        np.maximum.at(last, plots.aircraft, t)
+        longest = float(np.max(last - first))
+        if longest > 3600:
+            causes.append(
+                f"an aircraft is seen for {longest / 3600:.3g} h as one straight leg: turns, or an identifier "
+                "used again later (cut the tracks into legs with leg_duration / --leg-duration)"
+            )
+    return causes
 
 
 def _fit_warnings(chi2: float, dof: int, ground_ranges: bool) -> tuple[str, ...]:

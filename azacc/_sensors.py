@@ -71,8 +71,8 @@ def check_scans(scan_period, window, p_detect) -> None:
 
 
 # What a reference sensor's position error and report count can be: 1 cm (a surveyed
-# transponder) to 100 km (beyond ADS-B's coarsest NACp), and a billion reports in a window.
-REFERENCE_SIGMA_KM = (1e-5, 100.0)
+# transponder) to 10,000 km (a reference that adds nothing), and a billion reports in a window.
+REFERENCE_SIGMA_KM = (1e-5, 1e4)
 REFERENCE_MAX_REPORTS = 1e9
 
 
@@ -99,7 +99,7 @@ class Reference(NamedTuple):
         if not lo <= sigma_position <= hi:
             raise ValueError(
                 f"Reference: sigma_position {sigma_position:g} km is outside what a reference sensor has "
-                f"({lo:g}–{hi:g} km: from a surveyed transponder to the coarsest ADS-B); check its unit"
+                f"({lo:g}–{hi:g} km: from a surveyed transponder to one that adds nothing); check its unit"
             )
         if not (math.isfinite(n) and 0 < n <= REFERENCE_MAX_REPORTS):
             raise ValueError(

@@ -316,6 +316,8 @@ def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
         "outlier_rows",
         "duplicate_rows",
         "warnings",
+        "skipped",
+        "unestimated",
     } and set(result["biases"]) == {
         "A",
         "B",

@@ -142,8 +142,8 @@ def test_unidentifiable_biases_are_an_error(scene):
         ValueError, match="radars 'A', 'B', 'C', 'D': no bias can be told apart from the tracks"
     ):
         azacc.estimate_biases(own, scene)
-    with pytest.raises(ValueError, match="radar 'D' has no plots"):
-        azacc.estimate_biases(plots.select(plots.radar < 3), scene)
+    # A radar without plots is reported, not fatal (tests/test_real_traffic.py).
+    assert azacc.estimate_biases(plots.select(plots.radar < 3), scene).unestimated == {"D": "no plots"}
 
 
 def test_gating_out_of_rounds_reports_the_fitted_set(scene):

@@ -167,7 +167,7 @@ def test_failure_reasons_survive(scene):
 
 def test_oversized_simulations_and_estimations_are_refused(scene, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    assert main(["simulate", "--aircraft", "1000000000"]) == 2
+    assert main(["simulate", "--aircraft", "1000000", "--duration", "100000"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "simulating about" in err and "use fewer --aircraft" in err
     from azacc import _memory

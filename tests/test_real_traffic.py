@@ -83,3 +83,36 @@ def test_scene_radars_keeps_every_field(scene):
     np.testing.assert_array_equal(sub.positions, np.asarray(scene.positions)[[3, 1]])
     np.testing.assert_array_equal(sub.height, [0.04, 0.02])
     np.testing.assert_array_equal(sub.max_range, [400.0, 200.0])
+
+
+def _variant(plots, **fields):
+    return dataclasses.replace(plots, **fields)
+
+
+@pytest.mark.parametrize(
+    "case, cause",
+    [
+        ("no aircraft column", "one aircraft holds every plot"),
+        ("azimuths in radians", "azimuths written in radians"),
+        ("an identifier flown again hours later", "an identifier used again later"),
+    ],
+)
+def test_a_fit_the_statistics_reject_is_refused_with_its_cause(scene, plots, case, cause):
+    if case == "no aircraft column":
+        bad = _variant(plots, aircraft=np.zeros(len(plots), int), aircraft_ids=("1",))
+    elif case == "azimuths in radians":
+        bad = _variant(plots, azimuth=np.radians(plots.azimuth))  # radians read as degrees
+    else:  # the same aircraft again three hours later, elsewhere
+        later = _variant(plots, time=plots.time + 3 * 3600.0, azimuth=(plots.azimuth + 1.0) % (2 * np.pi))
+        bad = azacc.Plots(
+            **{f: np.concatenate([getattr(plots, f), getattr(later, f)]) for f in ("time", "radar", "range", "azimuth", "aircraft")},
+            names=plots.names, aircraft_ids=plots.aircraft_ids,
+        )  # fmt: skip
+    with pytest.raises(ValueError) as refused:
+        azacc.estimate_biases(bad, scene)
+    assert cause in str(refused.value)
+    if "the fit is rejected" in str(refused.value):
+        accepted = azacc.estimate_biases(bad, scene, max_chi2_per_dof=np.inf)
+        assert accepted.chi2 / accepted.dof > 10 and accepted.warnings
+    else:  # radians collapse the geometry itself: refused as unidentifiable, with the cause
+        assert case == "azimuths in radians" and "cannot be estimated" in str(refused.value)

@@ -67,6 +67,12 @@ def add_parser(sub) -> None:
         metavar="P",
         help="reject a plot whose residual a good plot would exceed with probability P (default: 1e-4)",
     )
+    est.add_argument(
+        "--accept-bad-fit",
+        action="store_true",
+        help="print the biases even when χ²/dof is beyond 10, where the model does not describe the plots "
+        "(by default such a fit is refused, with its likely causes)",
+    )
 
 
 def run_estimate(args) -> int:
@@ -74,7 +80,7 @@ def run_estimate(args) -> int:
     import math
 
     setup_x64()
-    from .._estimate import estimate_biases
+    from .._estimate import MAX_CHI2_PER_DOF, estimate_biases
     from .._plots import read_plot_file
 
     scenario = load_scenario_arg(args.scenario)
@@ -104,6 +110,7 @@ def run_estimate(args) -> int:
             gate_probability=args.gate,
             progress=progress,
             sites=scenario.sites,
+            max_chi2_per_dof=math.inf if args.accept_bad_fit else MAX_CHI2_PER_DOF,
         )
     # Library units to the file format's: degrees, metres, ppm, seconds.
     edge = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}

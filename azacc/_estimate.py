@@ -259,6 +259,7 @@ class BiasEstimate:
 
 MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
 MAX_CHI2_PER_DOF = 10.0  # beyond it a fit is refused (estimate_biases' max_chi2_per_dof)
+MAX_GAP_S = 300.0  # a longer gap between an aircraft's plots starts a new track (track_pieces)
 
 
 def legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
@@ -403,6 +404,7 @@ def estimate_biases(
     progress: Callable[[str, int, float], None] | None = None,
     sites=None,
     max_chi2_per_dof: float = MAX_CHI2_PER_DOF,
+    max_gap: float = MAX_GAP_S,
 ) -> BiasEstimate:
     """Estimate the radars' biases from raw polar plots of whole tracks.
 
@@ -426,6 +428,9 @@ def estimate_biases(
       Earth (each from its own north, slant ranges over the ellipsoid: any geodetic scenario,
       `Scenario.sites`); each plot is then placed exactly and re-expressed on the tangent plane
       before the fit. None: the plots are eq. (1) on the plane (the scene's own geometry).
+    - `max_gap`: an aircraft's plots are one track only while no more than this many seconds
+      pass without a plot of it (default 300 s); a later plot starts a new track (the identifier
+      flown again, or a gross time stamp), fitted by legs of its own (`track_pieces`).
     - `max_chi2_per_dof`: refuse a fit whose χ²/dof exceeds this (default 10, far beyond the
       99.9 % range of any fit with more than 20 degrees of freedom, 1 ± 3.29 √(2/dof)): the
       model does not describe the plots, and the `ValueError` names the likely causes; `math.inf`
@@ -447,16 +452,11 @@ def estimate_biases(
     given = plots
     if sites is not None:
         plots = plots.on_plane(sites, scene)
-    # Real traffic always has aircraft seen too briefly to fix a leg, and radars that saw none of
-    # the rest: they are left out and reported, never fatal to the other radars' estimates.
-    enough = np.bincount(plots.aircraft, minlength=len(plots.aircraft_ids)) >= MIN_LEG_PLOTS
-    usable = enough[plots.aircraft]
-    skipped = {}
-    if not usable.all():
-        few = np.flatnonzero(~enough & (np.bincount(plots.aircraft, minlength=enough.size) > 0))
-        skipped[f"{few.size} aircraft with fewer than {MIN_LEG_PLOTS} plots (too few for a leg)"] = (
-            np.flatnonzero(~usable)
-        )
+    # Real traffic always has aircraft seen too briefly to fix a leg, identifiers flown again
+    # later or shared by several aircraft, and radars that saw none of the rest: left out and
+    # reported, never fatal to the other radars' estimates.
+    track, skipped = track_pieces(plots, max_gap)
+    usable = track >= 0
     m = scene.num_radars
     seen = np.bincount(plots.radar[usable], minlength=m) > 0
     unestimated = {
@@ -465,15 +465,21 @@ def estimate_biases(
     }
     if seen.sum() < 2:
         detail = "; ".join(f"{n}: {why}" for n, why in unestimated.items())
-        raise ValueError(f"the biases need plots from at least two radars, and {detail}")
+        left = "".join(f"; left out: {why} ({index.size:,} plots)" for why, index in skipped.items())
+        causes = "".join(f"; {cause}" for cause in likely_causes(given, leg_duration))
+        raise ValueError(f"the biases need plots from at least two radars, and {detail}{left}{causes}")
     index = np.flatnonzero(usable)
+    # Each track is an "aircraft" of the fit: legs never join plots of two tracks.
+    ids, track = np.unique(track[usable], return_inverse=True)
+    of_aircraft = np.zeros(ids.size, int)
+    of_aircraft[track] = plots.aircraft[usable]
+    plots = dataclasses.replace(
+        plots.select(usable), aircraft=track, aircraft_ids=tuple(str(i) for i in range(ids.size))
+    )
     if not seen.all():
         remap = np.cumsum(seen) - 1
         scene = scene.radars(np.flatnonzero(seen))
-        plots = dataclasses.replace(plots.select(usable), names=scene.names)
-        plots = dataclasses.replace(plots, radar=remap[plots.radar])
-    elif skipped:
-        plots = plots.select(usable)
+        plots = dataclasses.replace(plots, names=scene.names, radar=remap[plots.radar])
     try:
         fit = _fit(plots, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps, progress)
     except ValueError as e:
@@ -498,6 +504,7 @@ def estimate_biases(
     residuals[index] = fit.residuals
     return dataclasses.replace(
         fit,
+        leg_aircraft=of_aircraft[fit.leg_aircraft],
         plot_leg=plot_leg,
         residuals=residuals,
         outliers=index[fit.outliers],
@@ -614,6 +621,53 @@ def _fit(
         kinds=kinds,
         warnings=_fit_warnings(chi2_total, dof, plots.altitude is None),
     )
+
+
+def track_pieces(plots: Plots, max_gap: float = MAX_GAP_S) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Each plot's track, or −1 for the plots left out, and {reason: their indices}.
+
+    An aircraft's plots form one track while no more than `max_gap` s pass between successive
+    plots of it (any radar's); a longer gap starts a new track: the identifier flown again later,
+    or a time stamp far from the others (a gross one ends alone). Left out: tracks of fewer than
+    `MIN_LEG_PLOTS` plots, and tracks that one radar sees twice in one scan (two plots closer
+    than half that radar's typical interval between successive plots of a track): several
+    aircraft under one identifier, such as Mode 3/A 7000 without a Mode S address.
+    """
+    if not (math.isfinite(max_gap) and max_gap > 0):
+        raise ValueError(f"max_gap must be a positive number of seconds, got {max_gap:g}")
+    n = len(plots)
+    order = np.lexsort((plots.time, plots.aircraft))
+    a, t = plots.aircraft[order], plots.time[order]
+    with np.errstate(invalid="ignore", over="ignore"):
+        joined = (a[1:] == a[:-1]) & (np.diff(t) <= max_gap)
+    track = np.empty(n, int)
+    track[order] = np.cumsum(np.r_[True, ~joined]) - 1
+    reasons = {}
+    few = np.bincount(track, minlength=n)[track] < MIN_LEG_PLOTS
+    # Successive plots of one track by one radar: a scan apart, or more where it missed some.
+    order = np.lexsort((plots.time, plots.radar, track))
+    p, k = track[order], plots.radar[order]
+    with np.errstate(invalid="ignore", over="ignore"):
+        dt = np.diff(plots.time[order])
+    pair = (p[1:] == p[:-1]) & (k[1:] == k[:-1]) & ~few[order][1:] & np.isfinite(dt)
+    interval = np.full(plots.names.__len__(), np.nan)
+    for radar in np.unique(k[1:][pair]):
+        interval[radar] = np.median(dt[pair & (k[1:] == radar)])
+    with np.errstate(invalid="ignore"):
+        twice = pair & (dt < 0.5 * interval[k[1:]])
+    shared = np.isin(track, np.unique(p[1:][twice]))
+    for left_out, why in (
+        (few, f"aircraft tracks with fewer than {MIN_LEG_PLOTS} plots (too few for a leg)"),
+        (
+            shared & ~few,
+            "tracks seen twice in one scan by one radar (an identifier shared by several aircraft, "
+            "e.g. Mode 3/A 7000 without a Mode S address)",
+        ),
+    ):
+        if left_out.any():
+            reasons[f"{np.unique(track[left_out]).size} {why}"] = np.flatnonzero(left_out)
+    track[few | shared] = -1
+    return track, reasons
 
 
 def likely_causes(plots: Plots, leg_duration: float | None) -> list[str]:

@@ -45,7 +45,7 @@ def test_aircraft_too_brief_for_a_leg_are_skipped_not_fatal(scene, plots):
     est = azacc.estimate_biases(with_brief_aircraft(plots), scene, leg_duration=300.0)
     np.testing.assert_allclose(est.biases, ref.biases, rtol=0, atol=1e-9 * ref.std.min())
     ((why, index),) = est.skipped.items()
-    assert why.startswith("3 aircraft with fewer than 4 plots")
+    assert why.startswith("3 aircraft tracks with fewer than 4 plots")
     np.testing.assert_array_equal(index, len(plots) + np.arange(6))
     # Per-plot results refer to the plots given: the appended ones are not legs, nor outliers.
     np.testing.assert_array_equal(est.outliers, ref.outliers)
@@ -114,5 +114,48 @@ def test_a_fit_the_statistics_reject_is_refused_with_its_cause(scene, plots, cas
     if "the fit is rejected" in str(refused.value):
         accepted = azacc.estimate_biases(bad, scene, max_chi2_per_dof=np.inf)
         assert accepted.chi2 / accepted.dof > 10 and accepted.warnings
-    else:  # radians collapse the geometry itself: refused as unidentifiable, with the cause
-        assert case == "azimuths in radians" and "cannot be estimated" in str(refused.value)
+    else:  # refused before a fit: the geometry collapses (radians), or nothing is one aircraft
+        assert "cannot be estimated" in str(refused.value) or "tracks seen twice in one scan" in str(
+            refused.value
+        )
+
+
+def test_an_identifier_flown_again_later_is_a_track_of_its_own(scene, plots):
+    """Two hours later, elsewhere: with one id the plots are two tracks, as with two ids."""
+    later = dataclasses.replace(plots, time=plots.time + 7200.0, aircraft=plots.aircraft)
+    cat = {
+        f: np.concatenate([getattr(plots, f), getattr(later, f)])
+        for f in ("time", "radar", "range", "azimuth")
+    }
+    same_id = azacc.Plots(**cat, aircraft=np.concatenate([plots.aircraft, later.aircraft]), names=plots.names,
+                          aircraft_ids=plots.aircraft_ids)  # fmt: skip
+    n_ids = len(plots.aircraft_ids)
+    own_ids = azacc.Plots(**cat, aircraft=np.concatenate([plots.aircraft, later.aircraft + n_ids]),
+                          names=plots.names, aircraft_ids=plots.aircraft_ids * 2)  # fmt: skip
+    a = azacc.estimate_biases(same_id, scene, leg_duration=300.0)
+    b = azacc.estimate_biases(own_ids, scene, leg_duration=300.0)
+    np.testing.assert_allclose(a.biases, b.biases, rtol=0, atol=1e-9 * b.std.min())
+    assert len(a.legs) == len(b.legs) and set(a.leg_aircraft) == set(range(n_ids))
+
+
+def test_several_aircraft_under_one_identifier_are_left_out(scene, plots):
+    """Three aircraft squawking 7000 without an address: one radar sees 'it' thrice a scan."""
+    shared = np.isin(plots.aircraft, [0, 1])
+    squawk = dataclasses.replace(plots, aircraft=np.where(shared, 0, plots.aircraft))
+    est = azacc.estimate_biases(squawk, scene, leg_duration=300.0)
+    ((why, index),) = est.skipped.items()
+    assert why.startswith("1 tracks seen twice in one scan by one radar")
+    np.testing.assert_array_equal(index, np.flatnonzero(shared))
+    alone = azacc.estimate_biases(plots.select(~shared), scene, leg_duration=300.0)
+    np.testing.assert_allclose(est.biases, alone.biases, rtol=0, atol=1e-9 * alone.std.min())
+
+
+@pytest.mark.parametrize("stamp", [1e20, 1e300, -1e300])
+def test_a_gross_time_stamp_is_left_out_like_a_gross_range(scene, plots, stamp):
+    gross = dataclasses.replace(plots, time=plots.time.copy())
+    gross.time[100] = stamp
+    est = azacc.estimate_biases(gross, scene, leg_duration=300.0)
+    ((why, index),) = est.skipped.items()
+    assert "fewer than 4 plots" in why and list(index) == [100]
+    ref = azacc.estimate_biases(plots.select(np.arange(len(plots)) != 100), scene, leg_duration=300.0)
+    np.testing.assert_allclose(est.biases, ref.biases, rtol=0, atol=1e-9 * ref.std.min())

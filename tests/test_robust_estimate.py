@@ -62,6 +62,7 @@ def _dense_reference(plots, scene, kinds, leg_duration):
 
 
 @pytest.mark.parametrize("kinds", [("azimuth",), ("azimuth", "range", "gain")])
+@pytest.mark.slow
 def test_block_solver_agrees_with_the_dense_textbook_solver(scene, kinds):
     plots, _ = _traffic(scene, jax.random.key(5))
     est = azacc.estimate_biases(plots, scene, biases=kinds, leg_duration=300.0, gate_probability=1e-12)
@@ -98,7 +99,11 @@ def test_one_gross_plot_anywhere_is_rejected_alone(scene, traffic, change, row):
     else:
         arrays[field][row] = value
     est = azacc.estimate_biases(dataclasses.replace(plots, **arrays), scene, leg_duration=300.0)
-    assert row in est.outliers and est.outliers.size <= clean.outliers.size + 1
+    if field == "time":  # a stamp far from its track's starts a track of its own, too brief: skipped
+        assert [int(i) for index in est.skipped.values() for i in index] == [row]
+        assert est.outliers.size <= clean.outliers.size
+    else:
+        assert row in est.outliers and est.outliers.size <= clean.outliers.size + 1
     # One plot of a thousand moves nothing: the estimate stays within a tenth of its σ.
     assert np.all(np.abs(est.biases - clean.biases) < 0.1 * clean.std)
     assert np.all(np.isfinite(est.covariance))

@@ -129,4 +129,5 @@ nav:
       - "05 Registration": gallery/05_registration.ipynb
       - "06 A calibration campaign": gallery/06_campaign.ipynb
   - Performance: performance.md
+  - Developing azacc: developing.md
   - Changelog: changelog.md

@@ -1,3 +1,18 @@
+import os
+from pathlib import Path
+
+# JAX's persistent compilation cache, in a directory of the project's own (git-ignored): a program
+# is compiled once per run — by whichever test process (pytest-xdist worker, `azacc` subprocess,
+# notebook kernel) needs it first — and loaded by the others, and a second run of the suite
+# compiles only what changed. Set before JAX is imported, so that every child process inherits it;
+# AZACC_COMPILATION_CACHE points the command line's own cache at the same directory.
+CACHE = Path(__file__).resolve().parent.parent / ".cache" / "jax"
+CACHE.mkdir(parents=True, exist_ok=True)
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(CACHE))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
+os.environ.setdefault("AZACC_COMPILATION_CACHE", os.environ["JAX_COMPILATION_CACHE_DIR"])
+
 import jax
 import pytest
 
@@ -14,17 +29,23 @@ def rng():
     return np.random.default_rng(20261213)
 
 
-# The CLI keeps JAX's persistent compilation cache in ~/.cache/azacc; the tests run without it
-# (test_cli checks the cache itself, in a directory of its own).
-import os
+# Compiled programs are kept across test modules (a program shared by several is compiled once).
+# A long session would hold them all: past this much resident memory a process lets them go at the
+# end of a module, and reloads from the persistent cache what it needs again. (Clearing after
+# every module instead recompiled the shared kernels some 35 times a run.)
+MEMORY_BUDGET_BYTES = 4 * 2**30
 
-os.environ.setdefault("AZACC_COMPILATION_CACHE", "0")
+
+def _resident_bytes() -> int:
+    try:
+        with open("/proc/self/statm") as f:
+            return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError, IndexError):
+        return 0  # no /proc: never clear
 
 
 @pytest.fixture(autouse=True, scope="module")
-def _fresh_jax_caches():
-    """Each test module starts from empty JAX caches: the compiled programs of earlier modules are
-    not kept for the whole session (a session holds thousands; XLA:CPU once crashed compiling in
-    one that had run 380 tests before, and not alone)."""
+def _bounded_jax_caches():
     yield
-    jax.clear_caches()
+    if _resident_bytes() > MEMORY_BUDGET_BYTES:
+        jax.clear_caches()

@@ -90,6 +90,7 @@ def _assert_trees_close(a, b, rtol=1e-9, gradients=True):
 @pytest.mark.parametrize("cover_name", list(COVERS))
 @pytest.mark.parametrize("in_view", [False, True])
 @pytest.mark.parametrize("want_name", list(WANTS))
+@pytest.mark.slow
 def test_custom_adjoint_equals_plain_autodiff(cover_name, in_view, want_name):
     # A seed of the case's own (Python's hash() of strings changes with every process).
     rng = np.random.default_rng(zlib.crc32(repr((cover_name, in_view, want_name)).encode()))
@@ -168,6 +169,7 @@ def _exact_weight_gradient(scene, point, v):
 
 
 @pytest.mark.parametrize("want_name", ["J", "J_k"])
+@pytest.mark.slow
 def test_weight_gradients_exact_where_one_radar_dominates(want_name):
     """Points at radar 0's smooth horizon that the other radars, far beyond theirs, barely see
     (v ~ 1e-9): K is nearly rank one (cond ~1e9). The honest J and J_k are finite and their
@@ -224,6 +226,7 @@ _FIELDS = ["positions", "sigma_range", "sigma_azimuth", "n"]
     "cover_name, field",
     [("none", f) for f in _FIELDS] + [("smooth", f) for f in _FIELDS + ["max_range", "min_range"]],
 )
+@pytest.mark.slow
 def test_custom_adjoint_matches_central_differences(cover_name, field):
     rng = np.random.default_rng(7)
     cover, limits = COVERS[cover_name]
@@ -244,6 +247,7 @@ def test_custom_adjoint_matches_central_differences(cover_name, field):
     assert_gradient_matches(grad, lambda v: float(of_field(jnp.asarray(v))), value, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_custom_adjoint_matches_central_differences_in_the_points():
     rng = np.random.default_rng(8)
     cover, limits = COVERS["smooth"]
@@ -260,6 +264,7 @@ def test_custom_adjoint_matches_central_differences_in_the_points():
     assert_gradient_matches(grad, lambda p: float(of_points(p)), points, rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_more_radars_than_the_unrolled_loop():
     rng = np.random.default_rng(9)
     m = 34  # the loops become fori_loops (_UNROLL_MAX = 32)
@@ -273,6 +278,7 @@ def test_more_radars_than_the_unrolled_loop():
         _assert_trees_close(grads[0], grads[1])
 
 
+@pytest.mark.slow
 def test_public_J_gradient_uses_the_adjoint_and_agrees_with_plain(rng):
     scene = _scene(rng, 5, True)
     region = random_points(rng, scene, 30)
@@ -289,6 +295,7 @@ def test_public_J_gradient_uses_the_adjoint_and_agrees_with_plain(rng):
     _assert_trees_close(public, plain)
 
 
+@pytest.mark.slow
 def test_jit_and_vmap_agree_with_plain_calls(rng):
     cover = Coverage(None, 20.0)
     scene = _scene(rng, 4, True)
@@ -306,6 +313,7 @@ def test_jit_and_vmap_agree_with_plain_calls(rng):
         _assert_trees_close(jax.tree.map(lambda a, i=i: a[i], batched), one, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_forward_mode_needs_the_plain_path(rng):
     scene = random_scene(rng, 3)
     x, y = jnp.asarray([10.0, 50.0]), jnp.asarray([20.0, -40.0])
@@ -320,6 +328,7 @@ def test_forward_mode_needs_the_plain_path(rng):
     np.testing.assert_allclose(tangent, reverse, rtol=1e-12)  # diagonal Jacobian: same numbers
 
 
+@pytest.mark.slow
 def test_float32_adjoint_within_its_tolerance(rng):
     """float32 against float64: the gradient of J carries the rounding of K⁻¹, about κ ε₃₂ with
     κ = (tr K)² / det K ≲ 10² for these geometries (points ≥ 5 km from the radars), so 10³ ε₃₂

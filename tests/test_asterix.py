@@ -405,6 +405,7 @@ def test_simulate_to_asterix_reads_as_the_csv_route(tmp_path, capsys):
     assert recording.scan_periods == {n: pytest.approx(p) for n, p in truth["scan_period_s"].items()}
 
 
+@pytest.mark.slow
 def test_estimate_from_an_independently_encoded_recording(tmp_path, capsys):
     """Plots simulated here, encoded by this file's encoder, read by `azacc estimate`: the biases
     within 4.5 σ. Quantisation (RHO 1/256 NM: σ 2.1 m; THETA 360°/2¹⁶: σ 0.0016°; time 1/128 s:

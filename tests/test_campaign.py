@@ -105,6 +105,7 @@ def two_zones(novosibirsk):
     return optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, starts=16)
 
 
+@pytest.mark.slow
 def test_two_zones_beat_exhaustive_search(novosibirsk, two_zones):
     """Every pair of nodes of a 17 × 25 grid over the box (20 km apart), each pair's informations summed by the
     plain eq. (5): the optimiser's zones are at least as good as the best pair (its optimum is
@@ -132,6 +133,7 @@ def test_two_zones_beat_exhaustive_search(novosibirsk, two_zones):
     assert two_zones.zones.shape == (2, 2) and two_zones.success
 
 
+@pytest.mark.slow
 def test_reported_values_are_exact_per_start(novosibirsk, two_zones):
     """Every start's value is the exact criterion at its zones (the library's and the plain one),
     the reported start is the best, and the covariance is the pooled covariance."""
@@ -150,6 +152,7 @@ def test_reported_values_are_exact_per_start(novosibirsk, two_zones):
     assert two_zones.history.shape[1] == 16
 
 
+@pytest.mark.slow
 def test_worst_and_one_radar(novosibirsk, two_zones):
     # Radars blind within 10 km, as real ones are: on top of a radar the frozen geometry rewards
     # a zone for its vanishing cross-range error r σ_A, and the worst range σ's optimum sits
@@ -169,6 +172,7 @@ def test_worst_and_one_radar(novosibirsk, two_zones):
     assert one.value <= two_zones.sigmas()["azimuth"][c] * (1 + 1e-9)
 
 
+@pytest.mark.slow
 def test_weights_count_as_repeated_zones(novosibirsk):
     a, b = (60.0, 150.0), (180.0, 260.0)
     weighted = zones_criterion(novosibirsk, [a, b], KINDS_AR, weights=[2.0, 1.0])
@@ -180,6 +184,7 @@ def test_weights_count_as_repeated_zones(novosibirsk):
     assert result.value == plain_expected(novosibirsk, result.zones, KINDS_AR, weights=[3, 1])
 
 
+@pytest.mark.slow
 def test_one_zone_on_a_coverage_network_is_seen_by_every_radar(siberia):
     """FL300 over West Siberia: the optimiser never prefers a point for being out of a radar's
     sight (there the pooled criterion is +inf): every start with a finite value sees all."""
@@ -193,6 +198,7 @@ def test_one_zone_on_a_coverage_network_is_seen_by_every_radar(siberia):
     assert zones_seen(scene, result.zones, FL300_KM).all()
 
 
+@pytest.mark.slow
 def test_three_zones_identify_azimuth_range_and_gain(siberia):
     """The issue's case: three zones for azimuth + range + gain chosen automatically, every radar
     seen, from at least two ranges each (a gain needs them), every σ finite."""
@@ -211,6 +217,7 @@ def test_three_zones_identify_azimuth_range_and_gain(siberia):
     assert result.value == plain_expected(scene, result.zones, kinds, altitude=FL300_KM)
 
 
+@pytest.mark.slow
 def test_a_start_that_misses_a_radar_is_never_best_with_a_finite_value(siberia):
     scene = siberia.scene
     box = siberia.map["region"]
@@ -236,6 +243,7 @@ def test_a_start_that_misses_a_radar_is_never_best_with_a_finite_value(siberia):
     assert lost.sigmas()["azimuth"][klp] == math.inf
 
 
+@pytest.mark.slow
 def test_time_offsets_with_a_reference_and_one_velocity_per_zone(novosibirsk):
     """Time offsets are seen only through the aircraft's motion, and a common one only with a
     reference sensor: with one, two zones flown east and north are identifiable, and the value is
@@ -254,6 +262,7 @@ def test_time_offsets_with_a_reference_and_one_velocity_per_zone(novosibirsk):
     assert without == math.inf  # a common time offset is a translation of every track
 
 
+@pytest.mark.slow
 def test_float32(novosibirsk):
     """A float32 scene is optimised in float32: its zones' value, recomputed in float64, lies
     within 1e-4 of the float64 optimiser's (float32's ε ≈ 1.2e-7 times the ~10³ condition of the
@@ -269,6 +278,7 @@ def test_float32(novosibirsk):
     assert r32.value == pytest.approx(again, rel=1e-4)
 
 
+@pytest.mark.slow
 def test_a_start_on_a_radar_gives_no_nan(novosibirsk):
     """A zone exactly on radar A (the criterion +inf there) is a finite, NaN-free start: the
     optimiser leaves it and reports an exact, finite value."""
@@ -280,6 +290,7 @@ def test_a_start_on_a_radar_gives_no_nan(novosibirsk):
     assert result.value == plain_expected(novosibirsk, result.zones, KINDS_AR)
 
 
+@pytest.mark.slow
 def test_random_starts_repeat_with_the_key(novosibirsk):
     import jax.random as jr
 
@@ -329,6 +340,7 @@ def _cli(argv):
     return zones.run(root.parse_args(["optimise", "zones", *argv]))
 
 
+@pytest.mark.slow
 def test_cli_json(siberia, tmp_path, capsys):
     figure = tmp_path / "zones.png"
     argv = ["--scenario", "west_siberia", "--count", "2", "--flight-level", "300", "--starts", "4"]
@@ -380,6 +392,7 @@ def test_halton_starts_are_consecutive_sets():
     assert starts.shape == (4, 3, 2)
 
 
+@pytest.mark.slow
 def test_cli_through_azacc_main(novosibirsk, capsys):
     from azacc.cli import main
 

@@ -19,6 +19,7 @@ def _png_shape(path):
     return matplotlib.image.imread(path).shape
 
 
+@pytest.mark.slow
 def test_default_map_reproduces_the_paper_region(tmp_path):
     # The installed console script, in a fresh process, as a user runs it.
     exe = shutil.which("azacc") or pytest.fail("the azacc console script is not installed")
@@ -174,6 +175,7 @@ FIVE = (
 )
 
 
+@pytest.mark.slow
 def test_optimise_zone_writes_map_convergence_and_summary(tmp_path, capsys):
     out = tmp_path / "zone.png"
     assert (
@@ -206,6 +208,7 @@ def test_optimise_zone_writes_map_convergence_and_summary(tmp_path, capsys):
     assert "(9 starts, converged 9/9" in text
 
 
+@pytest.mark.slow
 def test_optimise_sites_from_the_study_table(tmp_path, capsys):
     path = tmp_path / "five.toml"
     path.write_text(FIVE)
@@ -277,6 +280,7 @@ def test_bad_study_table_names_the_key(tmp_path, capsys):
     assert "[study]: unknown radar 'X'" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
     import json
 

@@ -12,6 +12,7 @@ from .test_cli import FIVE
 from .test_scenario import write
 
 
+@pytest.mark.slow
 def test_optimise_zone_json_matches_the_library(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert main(["optimise", "zone", "--json", "--starts", "4", "--criterion", "J_k=C"]) == 0
@@ -24,6 +25,7 @@ def test_optimise_zone_json_matches_the_library(tmp_path, capsys, monkeypatch):
     assert all((tmp_path / f).exists() for f in out["figures"])
 
 
+@pytest.mark.slow
 def test_optimise_sites_and_sensitivities_json(tmp_path, capsys):
     path = write(tmp_path, FIVE, "five.toml")
     out_png = tmp_path / "sites.png"
@@ -93,6 +95,7 @@ def test_map_honest_infinite_everywhere_suggests_j_view_or_a_campaign(tmp_path, 
     assert "--criterion J_view" in err and "azacc optimise zones --count N" in err
 
 
+@pytest.mark.slow
 def test_optimise_zone_honest_on_a_coverage_network(tmp_path, capsys, monkeypatch):
     from azacc._design import visible_counts
 
@@ -115,6 +118,7 @@ def test_optimise_zone_honest_on_a_coverage_network(tmp_path, capsys, monkeypatc
     assert "--criterion J_view" in text
 
 
+@pytest.mark.slow
 def test_optimise_sites_save_scenario_round_trip(tmp_path, capsys):
     scenario, scene, altitude = _west()
     saved = tmp_path / "moved.toml"
@@ -141,6 +145,7 @@ def test_optimise_sites_save_scenario_round_trip(tmp_path, capsys):
     assert "--save-scenario must name a .toml file" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_sensitivities_criterion_and_flight_level(capsys):
     scenario, scene, altitude = _west()
     region = ["--region", "0", "300", "0", "300", "--region-step", "50"]

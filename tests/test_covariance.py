@@ -14,6 +14,7 @@ def _rel(a, b):
 
 
 @pytest.mark.parametrize("m", [2, 3, 4, 5, 8, 12])
+@pytest.mark.slow
 def test_closed_form_equals_eq5_on_balanced_schedules(rng, m):
     scene = random_scene(rng, m)
     times, radar = balanced_schedule(rng, scene.n)
@@ -26,6 +27,7 @@ def test_closed_form_equals_eq5_on_balanced_schedules(rng, m):
 
 
 @pytest.mark.parametrize("m", [2, 3, 6])
+@pytest.mark.slow
 def test_schedule_path_equals_eq5_on_unbalanced_schedules(rng, m):
     scene = random_scene(rng, m)
     # Random instants: each radar's mean instant differs, (7) does not hold.

@@ -29,6 +29,7 @@ def _sub_scene(scene, keep):
 
 
 @pytest.mark.parametrize("altitude", [None, 3.0])
+@pytest.mark.slow
 def test_J_counts_exactly_the_radars_that_see(altitude):
     rng = np.random.default_rng(11)
     scene = _covered(rng)
@@ -74,6 +75,7 @@ def test_horizon_formula():
 
 
 @pytest.mark.parametrize("in_view", [True, False])
+@pytest.mark.slow
 def test_smooth_visibility_is_differentiable_and_tends_to_sharp(in_view):
     rng = np.random.default_rng(3)
     scene = _covered(rng, 4)
@@ -126,6 +128,7 @@ def test_grid_counts_visible_radars_and_scene_checks():
     assert azacc.evaluate_grid(azacc.scenarios.novosibirsk(), [1.0, 2.0], [1.0, 2.0]).visible is None
 
 
+@pytest.mark.slow
 def test_optimiser_on_the_geodetic_scenario_with_coverage():
     scenario = azacc.scenarios.builtin("west_siberia")
     scene = scenario.scene
@@ -254,6 +257,7 @@ def test_honest_J_grows_to_inf_at_a_smooth_edge_without_nan():
 
 
 @pytest.mark.parametrize("transition", [0.0, 20.0])
+@pytest.mark.slow
 def test_honest_J_alike_on_the_general_path(transition):
     rng = np.random.default_rng(8)
     scene = _covered(rng, 4)
@@ -274,6 +278,7 @@ def test_honest_J_alike_on_the_general_path(transition):
 
 
 @pytest.mark.parametrize("transition", [0.0, 20.0])
+@pytest.mark.slow
 def test_grid_records_in_view_and_culls_the_honest_J_exactly(transition):
     rng = np.random.default_rng(9)
     scene = _covered(rng, 12)

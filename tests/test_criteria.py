@@ -49,6 +49,7 @@ def test_permuting_radars_permutes_J_k(rng):
     )
 
 
+@pytest.mark.slow
 def test_output_shapes_follow_the_points(rng):
     scene = random_scene(rng, 3)
     points = random_points(rng, scene, 24).reshape(2, 3, 4, 2)
@@ -61,6 +62,7 @@ def test_output_shapes_follow_the_points(rng):
 
 
 @pytest.mark.parametrize("field", ["positions", "sigma_range", "sigma_azimuth", "n"])
+@pytest.mark.slow
 def test_gradient_of_J_matches_finite_differences(rng, field):
     scene = random_scene(rng, 4)
     points = random_points(rng, scene, 7, min_distance_km=30)
@@ -72,6 +74,7 @@ def test_gradient_of_J_matches_finite_differences(rng, field):
     assert_gradient_matches(grad, objective, np.asarray(getattr(scene, field)))
 
 
+@pytest.mark.slow
 def test_gradient_of_J_k_and_covariance_wrt_points(rng):
     scene = random_scene(rng, 4)
     points = random_points(rng, scene, 5, min_distance_km=30)
@@ -101,6 +104,7 @@ def test_grad_of_whole_scene_is_a_scene(rng):
     assert np.all(grad.n < 0) and np.all(grad.sigma_azimuth > 0) and np.all(grad.sigma_range > 0)
 
 
+@pytest.mark.slow
 def test_jit_vmap_and_plain_calls_agree(rng):
     scene = random_scene(rng, 4)
     points = random_points(rng, scene, 16)
@@ -142,6 +146,7 @@ def _kappa(scene, points):
 
 
 @pytest.mark.parametrize("seed", range(6))
+@pytest.mark.slow
 def test_float32_within_documented_tolerance_of_float64(seed):
     rng = np.random.default_rng(seed)
     scene = random_scene(rng, int(rng.integers(2, 9)))
@@ -170,6 +175,7 @@ def test_float32_on_the_paper_map():
     assert np.all(err <= (scene.num_radars + 1) * FLOAT32_EPS * _kappa(scene, points))
 
 
+@pytest.mark.slow
 def test_the_scene_dtype_rules_mixed_inputs():
     # A float32 scene with float64 points computes in float32 (no promotion error).
     scene = azacc.scenarios.novosibirsk()
@@ -222,6 +228,7 @@ def test_dtype_follows_inputs():
     assert azacc.Scene([[0, 0], [1, 0]], [0.1, 0.1], [1e-3, 1e-3], [10, 10]).n.dtype == jnp.float64
 
 
+@pytest.mark.slow
 def test_degenerate_points_give_inf_never_nan():
     scene = azacc.Scene([[0.0, 0.0], [100.0, 0.0]], [0.1, 0.1], [1e-3, 1e-3], [10.0, 10.0])
     on_radar = [0.0, 0.0]

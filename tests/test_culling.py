@@ -43,6 +43,7 @@ def test_bisect_partitions_into_equal_compact_groups(rng):
 
 @pytest.mark.parametrize("transition", [0.0, 3.0])
 @pytest.mark.parametrize("criterion", ["J_view", "J_k"])
+@pytest.mark.slow
 def test_tiles_give_the_criterion_of_every_radar(rng, transition, criterion):
     scene, region = _network(rng)
     cover = Coverage(None, transition)
@@ -75,6 +76,7 @@ def test_tiles_give_the_criterion_of_every_radar(rng, transition, criterion):
 
 
 @pytest.mark.parametrize("criterion", ["J_view", "J_k", "J_honest"])
+@pytest.mark.slow
 def test_sites_gradient_through_tiles_and_moving_sweep(rng, criterion):
     """The gradient optimise_sites takes (tiles, `moving`) against plain autodiff of the
     criterion with every radar at every point, and against central differences."""
@@ -125,6 +127,7 @@ def test_sites_gradient_through_tiles_and_moving_sweep(rng, criterion):
 
 @pytest.mark.parametrize("m", [6, 40])  # the stacked reverse pass, and beyond the unrolled loop
 @pytest.mark.parametrize("want", [(True, False), (False, True), (True, True)])
+@pytest.mark.slow
 def test_moving_reverse_pass_equals_the_full_one(rng, m, want):
     scene = random_scene(rng, m)
     pts = random_points(rng, scene, 300)

@@ -65,6 +65,7 @@ def test_region_objective_gradient_matches_finite_differences(scene):
 
 
 @pytest.mark.parametrize("radar", [None, "A", "C"])
+@pytest.mark.slow
 def test_optimise_zone_matches_brute_force(scene, radar):
     result = azacc.optimise_zone(scene, BOX, radar)
     x, y = np.arange(BOX[0], BOX[1] + 0.5, 1.0), np.arange(BOX[2], BOX[3] + 0.5, 1.0)
@@ -79,6 +80,7 @@ def test_optimise_zone_matches_brute_force(scene, radar):
     assert result.success and result.steps > 0 and result.history.shape[1] == 16
 
 
+@pytest.mark.slow
 def test_optimise_zone_finds_a_boundary_optimum(scene):
     # Radar A's own J_k is best far from A: in this box, on its north-east corner region.
     box = (0.0, 50.0, 0.0, 50.0)
@@ -98,6 +100,7 @@ def test_smooth_worst_case_with_an_infinite_point_has_finite_gradient(scene):
     assert np.all(np.isfinite(jax.grad(f)(jnp.asarray(scene.positions))))
 
 
+@pytest.mark.slow
 def test_closed_polygon_is_accepted(five):
     region = _region(50, 250, 100, 400, 6)
     square = [[100.0, -50.0], [300.0, -50.0], [300.0, 450.0], [100.0, 450.0]]
@@ -106,6 +109,7 @@ def test_closed_polygon_is_accepted(five):
     np.testing.assert_allclose(a.sites, b.sites)
 
 
+@pytest.mark.slow
 def test_optimise_sites_one_new_radar_matches_brute_force(five):
     region = _region(50, 250, 100, 400, 15)
     result = azacc.optimise_sites(five, "E", BOX, region, starts=16)
@@ -119,6 +123,7 @@ def test_optimise_sites_one_new_radar_matches_brute_force(five):
     assert result.success and result.sites.shape == (16, 1, 2) and result.history.shape[1] == 16
 
 
+@pytest.mark.slow
 def test_optimise_sites_worst_case_matches_brute_force(five):
     region = _region(50, 250, 100, 400, 8)
     result = azacc.optimise_sites(five, ["E"], BOX, region, aggregate="max", starts=16)
@@ -130,6 +135,7 @@ def test_optimise_sites_worst_case_matches_brute_force(five):
     assert result.value <= brute * 1.005
 
 
+@pytest.mark.slow
 def test_optimise_two_sites_matches_brute_force(scene):
     # Move C and D together: a 4-D search, brute force on a 21 × 21 grid per radar (194,481 pairs).
     region = _region(50, 250, 100, 400, 6)
@@ -148,6 +154,7 @@ def test_optimise_two_sites_matches_brute_force(scene):
     assert result.value <= brute * 1.005
 
 
+@pytest.mark.slow
 def test_constraints_separation_and_polygon(five):
     region = _region(50, 250, 100, 400, 8)
     free = azacc.optimise_sites(five, "E", BOX, region, starts=8)
@@ -172,6 +179,7 @@ def test_constraints_separation_and_polygon(five):
     assert result.value <= land[d >= 30].min() * 1.005
 
 
+@pytest.mark.slow
 def test_separation_keeps_moved_radars_apart(scene):
     region = _region(50, 250, 100, 400, 6)
     result = azacc.optimise_sites(
@@ -181,6 +189,7 @@ def test_separation_keeps_moved_radars_apart(scene):
     assert np.hypot(*(c - d)) >= 80 - 1e-3
 
 
+@pytest.mark.slow
 def test_random_starts_need_an_explicit_key(five):
     region = _region(50, 250, 100, 400, 6)
     a = azacc.optimise_sites(five, "E", BOX, region, starts=4, key=jax.random.key(0))
@@ -204,6 +213,7 @@ def test_random_starts_need_an_explicit_key(five):
         (dict(allowed=[[1000, 1000], [1001, 1000], [1000, 1001]]), "no start lies in both"),
     ],
 )
+@pytest.mark.slow
 def test_optimise_sites_bad_input(five, kwargs, match):
     args = dict(movable="E", bounds=BOX, region=_region(50, 250, 100, 400, 6))
     args.update(kwargs)
@@ -234,6 +244,7 @@ def test_sensitivities_agree_with_finite_differences_and_recomputation(scene):
     )
 
 
+@pytest.mark.slow
 def test_multistart_reads_the_solvers_value_and_keeps_failure_reasons(scene):
     # The driver reads f at the accepted iterate from optimistix's BFGS state (`f_info.f`):
     # pinned here against the objective itself, so that an optimistix change is caught.

@@ -36,6 +36,9 @@ import pytest
 
 import azacc
 
+# Notebooks and documentation pages: the slow tier (docs/developing.md).
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
@@ -106,7 +109,7 @@ class ShellSessions:
     def _run(self) -> None:
         env = dict(os.environ)
         env["PATH"] = os.path.dirname(sys.executable) + os.pathsep + env.get("PATH", "")
-        env.update(AZACC_COMPILATION_CACHE="0", MPLBACKEND="Agg")
+        env.update(MPLBACKEND="Agg")  # the suite's compilation cache (conftest.py) is inherited
         env.pop("AZACC_DEBUG", None)
         for path in SHELL_PAGES:
             try:
@@ -154,7 +157,6 @@ def shell_sessions(workdirs):
 def test_python_blocks_run_in_order(page, workdirs, monkeypatch):
     monkeypatch.chdir(workdirs[page])
     monkeypatch.setenv("MPLBACKEND", "Agg")
-    monkeypatch.setenv("AZACC_COMPILATION_CACHE", "0")
     # A reader's fresh session: JAX's defaults (float32, standard promotion); the pages' blocks
     # switch on x64 themselves. The test suite's own settings are restored afterwards.
     x64 = jax.config.jax_enable_x64

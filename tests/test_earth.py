@@ -40,6 +40,7 @@ def test_ground_range_inverts_slant_range_to_micrometres():
     assert float(azacc.ground_range(5.0, 0.0, 9.0)) == 0.0  # shorter than the height: directly above
 
 
+@pytest.mark.slow
 def test_slant_plots_estimate_biases_only_with_the_altitude():
     scene = azacc.scenarios.novosibirsk().replace(height=np.full(4, 0.03))
     altitude = 9.144  # FL300
@@ -86,6 +87,7 @@ def test_plot_files_carry_the_altitude(tmp_path):
         azacc.read_plots(bad, scene.names)
 
 
+@pytest.mark.slow
 def test_cli_simulates_and_estimates_slant_plots(tmp_path, capsys):
     out = tmp_path / "p.csv"
     assert main(["simulate", "--flight-level", "300", "--aircraft", "4", "--out", str(out)]) == 0

@@ -23,6 +23,7 @@ def scene():
 BIASES = np.radians([0.1, -0.05, 0.08, 0.02])
 
 
+@pytest.mark.slow
 def test_segment_gls_recovers_y_exactly_from_noise_free_eq_4(scene):
     times = np.concatenate([np.arange(12.0) * 5, np.arange(6.0) * 10 + 1])
     radar = np.concatenate([np.zeros(6, int), np.ones(6, int), np.full(3, 2), np.full(3, 3)])
@@ -40,6 +41,7 @@ def test_segment_gls_recovers_y_exactly_from_noise_free_eq_4(scene):
     )
 
 
+@pytest.mark.slow
 def test_segment_estimate_on_simulated_plots(scene):
     track = azacc.Track.straight([140.0, 245.0], [0.2, 0.1], 60.0)
     plots, _ = azacc.simulate(
@@ -84,6 +86,7 @@ def _traffic(scene, key, outliers=0.0, p_detect=1.0):
     return azacc.simulate(key, scene, tracks, BIASES, sensors, outlier_probability=outliers)
 
 
+@pytest.mark.slow
 def test_track_estimator_is_calibrated(scene):
     """z = (Δ̂ − Δ) / σ̂ over 30 simulations × 4 radars: Σ z² is χ²(120) if the covariance is right."""
     z = []
@@ -98,6 +101,7 @@ def test_track_estimator_is_calibrated(scene):
     assert abs(z.mean()) < 4 / math.sqrt(z.size)  # unbiased
 
 
+@pytest.mark.slow
 def test_track_estimator_rejects_gross_outliers(scene):
     plots, truth = _traffic(scene, jax.random.key(7), outliers=0.02, p_detect=0.9)
     est = azacc.estimate_biases(plots, scene, leg_duration=300.0)
@@ -133,6 +137,7 @@ def test_legs_with_too_few_plots_are_merged(scene):
         legs_of(plots.select(np.arange(16) < 3), None)
 
 
+@pytest.mark.slow
 def test_unidentifiable_biases_are_an_error(scene):
     # Each radar sees only its own aircraft: every bias is just a rotation of that radar's track.
     tracks = [azacc.Track.straight([50.0 + 40 * k, 100.0], [0.2, 0.1], 300.0) for k in range(4)]
@@ -167,6 +172,7 @@ def test_track_estimator_input_errors(scene):
 
 
 @pytest.mark.parametrize("estimator", ["segment", "track"])
+@pytest.mark.slow
 def test_monte_carlo_rmse_reaches_J_where_the_region_is_small(scene, estimator):
     sensors = azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10], phase=[0, 1, 2, 3])
     v = azacc.validate(
@@ -179,6 +185,7 @@ def test_monte_carlo_rmse_reaches_J_where_the_region_is_small(scene, estimator):
     assert v.failed[0] == 0
 
 
+@pytest.mark.slow
 def test_monte_carlo_shows_the_departure_near_a_radar(scene):
     sensors = azacc.Sensors.make(scene, scan_period=[5, 5, 10, 10], phase=[0, 1, 2, 3])
     v = azacc.validate(scene, [[220.0, 40.0]], key=jax.random.key(0), trials=2000, sensors=sensors)

@@ -27,6 +27,7 @@ def finite_tree(tree):
 
 @pytest.mark.parametrize("transition", [0.0, 5.0])
 @pytest.mark.parametrize("altitude", [0.0, 9.0])
+@pytest.mark.slow
 def test_gradients_of_j_with_a_flight_level_are_finite_at_zero_heights(altitude, transition):
     def total(scene, a):
         j = azacc.J(scene, POINTS[:2], altitude=a, transition=transition)
@@ -85,6 +86,7 @@ def test_horizon_gradient_is_the_analytic_one_off_zero_and_zero_at_zero():
     assert float(g[0, 0]) == 0.0  # documented: infinite there, taken as 0
 
 
+@pytest.mark.slow
 def test_validation_table_never_prints_nan():
     scene = azacc.Scene(
         positions=[[0, 0], [100, 0]], sigma_range=[0.05] * 2, sigma_azimuth=np.radians([0.05] * 2), n=[60] * 2

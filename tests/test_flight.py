@@ -103,6 +103,7 @@ def test_leg_information_matches_plot_by_plot_sum_without_edges():
     _close(got, (4 * fine - coarse) / 3, 1e-10)
 
 
+@pytest.mark.slow
 def test_leg_information_matches_plot_by_plot_sum_with_coverage_edges():
     # The leg leaves radar 2's cover (150 km) and enters radar 3's; with the horizon at FL100 too.
     # The dense sum misplaces each of the ≤ 4 edges by at most dt/2 of a plot's worth: relative
@@ -220,6 +221,7 @@ def test_short_leg_is_the_zone_model():
     _close(got, zone, 1e-5)
 
 
+@pytest.mark.slow
 def test_path_information_is_the_sum_of_its_legs_and_the_reference_adds_to_the_track():
     scene = _scene()
     w = np.array([[-40.0, -20.0], [80.0, 40.0], [80.0, 40.0], [30.0, 160.0]])  # a repeated waypoint
@@ -241,6 +243,7 @@ def test_path_information_is_the_sum_of_its_legs_and_the_reference_adds_to_the_t
     )
 
 
+@pytest.mark.slow
 def test_a_leg_no_radar_sees_has_no_information_and_no_nan():
     scene = _scene()
     far = jnp.array([[1000.0, 1000.0], [1100.0, 1000.0]])
@@ -252,6 +255,7 @@ def test_a_leg_no_radar_sees_has_no_information_and_no_nan():
     assert np.all(np.isfinite(np.asarray(g)))
 
 
+@pytest.mark.slow
 def test_gradient_with_respect_to_waypoints_matches_finite_differences():
     scene = _scene()  # edges crossed: the crossing points move with the waypoints
     w0 = jnp.array([[-60.0, -80.0], [100.0, 60.0], [170.0, 210.0]])
@@ -347,6 +351,7 @@ def test_two_opt_finds_the_convex_tour():
     assert nn_and_two_opt <= perimeter  # an open path is never longer than the closed tour
 
 
+@pytest.mark.slow
 def test_plan_flight_legs_times_and_gains():
     scene = _scene()
     zones = np.array([[60.0, 60.0], [100.0, -20.0], [20.0, 120.0]])
@@ -382,6 +387,7 @@ def test_plan_flight_legs_times_and_gains():
     assert np.all(plan.gains >= 0)
 
 
+@pytest.mark.slow
 def test_plan_flight_chooses_the_best_heading():
     # With one zone, the chosen heading's leg information has the largest scaled log det among
     # the candidates (brute force over the six headings here).
@@ -401,6 +407,7 @@ def test_plan_flight_chooses_the_best_heading():
 # --- the command ------------------------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_plan_flight_command_json_and_files(tmp_path, capsys):
     parser = argparse.ArgumentParser(prog="azacc")
     add_parser(parser.add_subparsers(dest="command"))
@@ -533,6 +540,7 @@ def test_leg_information_against_the_scan_by_scan_sum_of_rotating_radars():
     _close(got, dense, 2 * period.max() / duration + 1e-3)
 
 
+@pytest.mark.slow
 def test_plan_flight_command_finds_zones_through_optimise_zones(tmp_path, capsys, monkeypatch):
     # The wiring of --zones N: optimise_zones is called with the scenario's scene, the bounds,
     # N, the kinds and the altitude, and its .zones are flown (a stub here: the optimiser has its

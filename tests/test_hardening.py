@@ -19,6 +19,7 @@ def scene():
 
 
 @pytest.mark.parametrize("x", [1e155, 1e200, 1e300, np.inf, -np.inf])
+@pytest.mark.slow
 def test_far_points_are_infinite_never_nan(scene, x):
     points = np.array([[x, 0.0], [0.0, x], [x, x], [100.0, 200.0]])
     for criterion in (azacc.J(scene, points), azacc.J_k(scene, points)):
@@ -99,6 +100,7 @@ def test_oversized_requests_are_refused_before_allocating(scene, tmp_path, capsy
     assert "must be finite" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_plot_files_duplicates_repeated_columns_and_odd_numbers(scene, tmp_path, capsys):
     track = azacc.Track.straight([50.0, 100.0], [0.2, 0.15], 300.0)
     plots, _ = azacc.simulate(
@@ -128,6 +130,7 @@ def test_plot_files_duplicates_repeated_columns_and_odd_numbers(scene, tmp_path,
         azacc.read_plots(odd, scene.names)
 
 
+@pytest.mark.slow
 def test_slant_ranges_read_as_ground_ranges_warn(scene):
     scene30 = scene.replace(height=np.full(4, 0.03))
     tracks = [
@@ -182,6 +185,7 @@ def test_oversized_simulations_and_estimations_are_refused(scene, tmp_path, caps
         azacc.estimate_biases(plots, scene)
 
 
+@pytest.mark.slow
 def test_float32_estimation_sees_the_same_degeneracy_as_float64(scene):
     tracks = [
         azacc.Track.straight([50.0 + 40 * i, 100.0 + 30 * i], [0.2, 0.1 - 0.05 * i], 300.0) for i in range(4)
@@ -193,6 +197,7 @@ def test_float32_estimation_sees_the_same_degeneracy_as_float64(scene):
             azacc.estimate_biases(plots, s, biases=("time",))
 
 
+@pytest.mark.slow
 def test_smooth_coverage_weighs_variances_alike_on_both_paths(scene):
     covered = scene.replace(max_range=[150.0, 150.0, 300.0, 300.0])
     points = np.array([[100.0, 200.0], [50.0, 50.0], [300.0, 450.0]])
@@ -228,6 +233,7 @@ def test_robust_start_with_tied_instants_and_first_kind_default(scene):
         {"biases": ("azimuth", "gain"), "reference": azacc.Reference(0.03, 60)},
     ],
 )
+@pytest.mark.slow
 def test_general_path_gradients_are_finite_where_it_is_infinite(scene, kw):
     points = np.array([[0.0, 0.0], [1e200, 0.0], [100.0, 200.0], [np.inf, 0.0]])  # on A, far, fine, inf
 

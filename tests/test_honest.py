@@ -63,6 +63,7 @@ def test_region_objective_is_honest_by_default(west):
     assert np.isfinite(view) and view == pytest.approx(np.mean(j_view), rel=1e-12)
 
 
+@pytest.mark.slow
 def test_honest_optimise_zone_on_west_siberia_is_no_fringe_point(west):
     result = azacc.optimise_zone(west, WEST_BOX, altitude=FL300_KM)
     assert result.success and result.message == "" and not result.in_view
@@ -86,6 +87,7 @@ def test_honest_optimise_zone_on_west_siberia_is_no_fringe_point(west):
     assert fringe.in_view and fringe.seen_by < 5 and fringe.value < result.value
 
 
+@pytest.mark.slow
 def test_honest_optimise_zone_says_when_no_point_is_seen_by_every_radar(west):
     result = azacc.optimise_zone(west, EAST_BOX, altitude=FL300_KM, starts=4)
     assert not result.success and np.isposinf(result.value) and np.all(np.isinf(result.values))
@@ -113,6 +115,7 @@ def test_smooth_honest_objective_is_finite_with_finite_gradient_off_coverage(wes
     assert 0.2 < float(grad[1]) < 0.3  # ≈ 1/(2w): J² ∝ 1/v, v ≈ exp(−distance/w)
 
 
+@pytest.mark.slow
 def test_honest_optimise_sites_says_when_region_points_are_unseen(west):
     region = _lattice((0.0, 300.0, 0.0, 300.0), 50.0)[2].reshape(-1, 2)
     bounds = (100.0, 200.0, 100.0, 200.0)
@@ -127,6 +130,7 @@ def test_honest_optimise_sites_says_when_region_points_are_unseen(west):
     assert np.isfinite(view.value) and view.message == ""
 
 
+@pytest.mark.slow
 def test_honest_sensitivities_refuse_unseen_region_points(west):
     region = _lattice((0.0, 300.0, 0.0, 300.0), 50.0)[2].reshape(-1, 2)
     with pytest.raises(ValueError, match=r"not seen by all 5 radars.*in_view=True"):
@@ -169,6 +173,7 @@ class _Lowerings:
         return {k: v for k, v in (self.counts - before).items() if v}
 
 
+@pytest.mark.slow
 def test_one_compilation_per_problem_shape():
     scene = azacc.scenarios.novosibirsk()
     box = (-100.0, 300.0, -100.0, 500.0)

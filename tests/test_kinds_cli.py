@@ -53,6 +53,7 @@ def test_bad_registration_keys_name_the_key(tmp_path, extra, match):
         read_scenario(path)
 
 
+@pytest.mark.slow
 def test_simulate_every_kind_then_estimate_them(tmp_path, capsys):
     plots = tmp_path / "plots.csv"
     args = ["simulate", "--out", str(plots), "--aircraft", "12", "--duration", "400", "--seed", "4"]
@@ -78,6 +79,7 @@ def test_simulate_every_kind_then_estimate_them(tmp_path, capsys):
     assert "range, m" in table and "gain, ppm" in table
 
 
+@pytest.mark.slow
 def test_unidentifiable_estimate_is_one_line_exit_2(tmp_path, capsys):
     plots = tmp_path / "p.csv"
     assert main(["simulate", "--out", str(plots), "--aircraft", "3", "--duration", "200"]) == 0
@@ -87,6 +89,7 @@ def test_unidentifiable_estimate_is_one_line_exit_2(tmp_path, capsys):
     assert err.count("\n") == 1 and "a common time offset" in err and "add a reference sensor" in err
 
 
+@pytest.mark.slow
 def test_map_of_a_range_criterion_with_a_reference(tmp_path, capsys):
     scenario = _with_reference(tmp_path)
     out = tmp_path / "range.png"
@@ -112,6 +115,7 @@ def test_map_of_a_range_criterion_with_a_reference(tmp_path, capsys):
     assert "common translation" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_time_criterion_needs_a_velocity(tmp_path, capsys):
     scenario = _with_reference(tmp_path)
     base = ["map", "--scenario", str(scenario), "--biases", "azimuth,time", "--step", "20"]

@@ -84,6 +84,7 @@ def _literal_crlb(scene, plots, truth, kinds):
 
 
 @pytest.mark.parametrize("kinds", [("azimuth", "range", "gain"), ("range", "azimuth"), ("azimuth",)])
+@pytest.mark.slow
 def test_estimates_every_kind_within_the_statistics_with_sigma_the_crlb(scene, kinds):
     plots, truth = _plots(scene, kinds, jax.random.key(11))
     est = azacc.estimate_biases(plots, scene, biases=kinds)
@@ -100,6 +101,7 @@ def test_estimates_every_kind_within_the_statistics_with_sigma_the_crlb(scene, k
         np.testing.assert_array_equal(est.value(k), est.biases[kinds.index(k) * 4 : (kinds.index(k) + 1) * 4])
 
 
+@pytest.mark.slow
 def test_monte_carlo_errors_follow_the_reported_covariance(scene):
     kinds = ("azimuth", "range", "gain")
     trials = 24
@@ -157,6 +159,7 @@ def test_unidentifiable_sets_are_one_clear_error(scene):
         ([[100, 200]], "azimuth,time", {"velocity": [0.2, 0.0], "reference": azacc.Reference(0.03, 60)}, []),
     ],
 )
+@pytest.mark.slow
 def test_identifiability_names_each_degeneracy_and_its_cure(scene, zones, kinds, kw, phrases):
     report = azacc.identifiability(scene, zones, kinds, **kw)
     assert report.identifiable == (not phrases)
@@ -172,6 +175,7 @@ def test_identifiability_names_each_degeneracy_and_its_cure(scene, zones, kinds,
         assert report.null_space.shape[1] >= 1 and report.smallest < 1e-9
 
 
+@pytest.mark.slow
 def test_a_radar_that_sees_no_zone_is_named(scene):
     blind = scene.replace(max_range=[1000.0, 1000.0, 1000.0, 20.0])
     report = azacc.identifiability(blind, [[100, 200], [250, 400]], "azimuth")

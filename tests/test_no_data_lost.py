@@ -136,6 +136,7 @@ def test_two_options_naming_one_file_are_refused(tmp_path):
         outputs.claim(tmp_path / "x.png", "--plot")
 
 
+@pytest.mark.slow
 def test_plan_flight_out_with_an_extension_is_not_doubled(tmp_path, capsys):
     assert main(["plan-flight", *FLIGHT, "--zone", "60,60", "--out", str(tmp_path / "flight.csv")]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["flight.csv"]

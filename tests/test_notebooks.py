@@ -11,6 +11,9 @@ import nbclient
 import nbformat
 import pytest
 
+# Notebooks and documentation pages: the slow tier (docs/developing.md).
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).parent.parent
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.py"))
 GALLERY = ROOT / "docs" / "gallery"

@@ -3,6 +3,7 @@
 import io
 
 import numpy as np
+import pytest
 
 from azacc.cli import common
 
@@ -52,6 +53,7 @@ def test_a_new_stage_restarts_the_rate(monkeypatch):
     assert "about 24 s left" in err.getvalue().split("\r")[-1]
 
 
+@pytest.mark.slow
 def test_zones_progress_reports_a_positive_surrogate_over_all_stages():
     import jax
 

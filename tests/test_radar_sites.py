@@ -133,6 +133,7 @@ def test_the_radars_north_is_not_the_planes():
 
 
 @pytest.mark.parametrize("with_altitude", [True, False], ids=["slant", "geodesic"])
+@pytest.mark.slow
 def test_zero_biases_recovered_from_geodesic_tracks(with_altitude):
     """Noise-free aircraft on geodesics, measured by the ENU reference: the estimated biases of all
     four kinds are zero to 0.001° and 1 m (gains to 1 m at 300 km, time to 1 ms)."""
@@ -147,6 +148,7 @@ def test_zero_biases_recovered_from_geodesic_tracks(with_altitude):
     assert np.abs(np.degrees(naive.value("azimuth"))).max() > 1.0
 
 
+@pytest.mark.slow
 def test_simulated_geodetic_plots_are_what_the_radars_measure():
     """`simulate(sites=…)` writes what a radar on the Earth reports (the ENU reference of the true
     positions, plus the biases), and the estimator with the same sites recovers the biases."""

@@ -53,6 +53,7 @@ def test_aircraft_too_brief_for_a_leg_are_skipped_not_fatal(scene, plots):
     np.testing.assert_array_equal(est.plot_leg[: len(plots)], ref.plot_leg)
 
 
+@pytest.mark.slow
 def test_a_radar_without_usable_plots_is_reported_and_the_others_estimated(scene, plots):
     silent = plots.select(plots.radar != 3)  # D saw nothing
     brief_d = with_brief_aircraft(silent, counts=(3,))
@@ -97,6 +98,7 @@ def _variant(plots, **fields):
         ("an identifier flown again hours later", "an identifier used again later"),
     ],
 )
+@pytest.mark.slow
 def test_a_fit_the_statistics_reject_is_refused_with_its_cause(scene, plots, case, cause):
     if case == "no aircraft column":
         bad = _variant(plots, aircraft=np.zeros(len(plots), int), aircraft_ids=("1",))
@@ -120,6 +122,7 @@ def test_a_fit_the_statistics_reject_is_refused_with_its_cause(scene, plots, cas
         )
 
 
+@pytest.mark.slow
 def test_an_identifier_flown_again_later_is_a_track_of_its_own(scene, plots):
     """Two hours later, elsewhere: with one id the plots are two tracks, as with two ids."""
     later = dataclasses.replace(plots, time=plots.time + 7200.0, aircraft=plots.aircraft)
@@ -138,6 +141,7 @@ def test_an_identifier_flown_again_later_is_a_track_of_its_own(scene, plots):
     assert len(a.legs) == len(b.legs) and set(a.leg_aircraft) == set(range(n_ids))
 
 
+@pytest.mark.slow
 def test_several_aircraft_under_one_identifier_are_left_out(scene, plots):
     """Three aircraft squawking 7000 without an address: one radar sees 'it' thrice a scan."""
     shared = np.isin(plots.aircraft, [0, 1])

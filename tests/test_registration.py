@@ -202,6 +202,7 @@ ONE_ZONE_CASES = [
 
 
 @pytest.mark.parametrize(("kinds", "with_reference", "m"), ONE_ZONE_CASES)
+@pytest.mark.slow
 def test_one_zone_equals_literal_eq5(rng, kinds, with_reference, m):
     scene = realistic_scene(rng, m)
     reference = REF if with_reference else None
@@ -267,6 +268,7 @@ POOLED_CASES = [
 
 
 @pytest.mark.parametrize(("kinds", "with_reference", "m", "z", "per_zone", "weights"), POOLED_CASES)
+@pytest.mark.slow
 def test_pooled_equals_sum_of_literal_informations(rng, kinds, with_reference, m, z, per_zone, weights):
     scene = realistic_scene(rng, m)
     reference = REF if with_reference else None
@@ -306,6 +308,7 @@ def _all_inf(cov):
     return not np.isnan(cov).any() and np.all(np.isposinf(cov))
 
 
+@pytest.mark.slow
 def test_degeneracies_give_inf_and_their_cures_are_finite():
     scene = azacc.scenarios.novosibirsk()
     m = scene.num_radars
@@ -475,6 +478,7 @@ def _check_gradient(f, x, rtol=1e-5, h=1e-2):
     return grad
 
 
+@pytest.mark.slow
 def test_gradient_of_pooled_covariance_wrt_positions():
     scene = azacc.scenarios.novosibirsk()
     m = scene.num_radars
@@ -504,6 +508,7 @@ def test_gradient_of_pooled_covariance_wrt_positions():
 # ---------------------------------------------------------------------------------- 6. float32
 
 
+@pytest.mark.slow
 def test_float32_agrees_with_float64():
     """azimuth + range with a reference, float32 scene against float64 on the same (rounded)
     inputs. Forming the information costs a few ε32 per entry; the inverse of the equilibrated

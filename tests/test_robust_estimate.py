@@ -88,6 +88,7 @@ def test_block_solver_agrees_with_the_dense_textbook_solver(scene, kinds):
     ],
 )
 @pytest.mark.parametrize("row", [0, 400])
+@pytest.mark.slow
 def test_one_gross_plot_anywhere_is_rejected_alone(scene, traffic, change, row):
     plots, _, clean = traffic
     field, value = change

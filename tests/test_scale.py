@@ -103,6 +103,7 @@ def test_sweep_rejects_bad_requests(rng):
 
 
 @pytest.mark.parametrize("altitude, transition", [(None, 0.0), (6.0, 0.0), (6.0, 3.0)])
+@pytest.mark.slow
 def test_radars_in_view_tiles_equal_the_dense_evaluation(rng, altitude, transition):
     scene = _network(rng, m=96, extent=3000.0)
     x = np.arange(-100, 3100.1, 10.0)
@@ -234,6 +235,7 @@ _SHARDED = textwrap.dedent(
 )
 
 
+@pytest.mark.slow
 def test_sharded_over_four_host_devices_equals_one_device():
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=4", JAX_PLATFORMS="cpu")
     run = subprocess.run(

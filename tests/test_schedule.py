@@ -29,6 +29,7 @@ def _in_view(scene, point, limit):
     return (r <= limit) & (r >= np.asarray(scene.min_range))
 
 
+@pytest.mark.slow
 def test_scans_equal_the_explicit_schedule(rng):
     for m in (2, 3, 5):
         scene = random_scene(rng, m)
@@ -70,6 +71,7 @@ def test_scans_approach_the_closed_form_on_long_windows(rng):
     assert gaps[1] < gaps[0] / 50
 
 
+@pytest.mark.slow
 def test_scans_with_coverage_count_the_radars_that_see(rng):
     scene = _covered(rng, 5)
     period = rng.uniform(4, 12, 5)
@@ -92,6 +94,7 @@ def test_scans_with_coverage_count_the_radars_that_see(rng):
     assert checked > 5
 
 
+@pytest.mark.slow
 def test_grid_of_scans_matches_pointwise(rng):
     scene = random_scene(rng, 3)
     scans = azacc.Scans(np.array([5.0, 10.0, 6.0]), 300.0, np.array([0.0, 3.0, 1.0]))
@@ -180,6 +183,7 @@ def _map_variances(scene, points, period, window, phase, p_detect, cover=None):
     )
 
 
+@pytest.mark.slow
 def test_scan_map_kernel_matches_eq5_literal_with_coverage_and_detection(rng):
     """Sharp coverage and P_d < 1: the radars that see have the variances of eq. (5) summed
     instant by instant over those radars alone, P_d weighing each plot (as σ's scaled by
@@ -208,6 +212,7 @@ def test_scan_map_kernel_matches_eq5_literal_with_coverage_and_detection(rng):
     assert checked > 5
 
 
+@pytest.mark.slow
 def test_scan_map_kernel_over_many_radars_and_degenerate_points(rng):
     """40 radars (the rolled loop) against the general path (`bias_covariance_scans`, a Woodbury
     solve of the full covariance), radars' own sites included (their minimum range hides them
@@ -235,6 +240,7 @@ def test_scan_map_kernel_over_many_radars_and_degenerate_points(rng):
     )
 
 
+@pytest.mark.slow
 def test_scan_map_kernel_gradients(rng):
     """Against central differences in the radars' positions and the point; finite on a radar."""
     m = 4
@@ -260,6 +266,7 @@ def test_scan_map_kernel_gradients(rng):
     assert np.all(np.isfinite(np.asarray(jax.grad(j)(jnp.asarray(on)))))
 
 
+@pytest.mark.slow
 def test_scan_map_kernel_float32(rng):
     """float32 against float64 on the same rounded inputs: forming the sums costs a few ε32 each
     and the solve magnifies it by at most κ(S̃), S̃ the scaled bias information (its inverse is

@@ -124,6 +124,7 @@ def stone_soup():
     return _stone_soup_detections()
 
 
+@pytest.mark.slow
 def test_estimate_biases_recovers_stone_soup_yaw_offsets(stone_soup):
     detections, paths = stone_soup
     plots = plots_from_detections(detections, SCENE)

@@ -92,6 +92,7 @@ def test_hourly_information_is_the_flights_sum_of_a_plot_by_plot_reference():
     np.testing.assert_allclose(info.contributions.sum(0), info.per_hour, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_sigma_after_one_hour_is_differentiable_with_respect_to_the_sites():
     scene = _scene()
     np.testing.assert_allclose(
@@ -133,6 +134,7 @@ def _simulated_tracks(routes, hours):
     return tracks
 
 
+@pytest.mark.slow
 def test_forecast_against_monte_carlo_estimation():
     scene = _scene()
     hours = 1.0
@@ -164,6 +166,7 @@ def test_forecast_against_monte_carlo_estimation():
     assert np.all(np.abs(errors.mean(0)) < z * np.sqrt(predicted / runs))
 
 
+@pytest.mark.slow
 def test_the_forecast_is_the_estimators_bound_across_coverage_edges():
     # Radars that lose the aircraft part of the way: the forecast integrates each radar over its
     # own cover, the simulator plots only there. Each leg end and coverage crossing shifts a
@@ -389,6 +392,7 @@ def _scenario_file(path):
     return path
 
 
+@pytest.mark.slow
 def test_cli_json_is_the_library_forecast(tmp_path, capsys):
     scenario = _scenario_file(tmp_path / "s.toml")
     routes = _route_csv(tmp_path / "routes.csv")
@@ -483,6 +487,7 @@ def test_cli_routes_from_a_plot_file_and_its_errors(tmp_path, capsys):
             traffic_cli.run(args)
 
 
+@pytest.mark.slow
 def test_float32_scene_agrees_with_float64():
     # float32 (ε ≈ 1.2e-7): the track's elimination loses about three digits (the equilibrated
     # track block's condition number), so 1e-4 relative.

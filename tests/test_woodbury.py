@@ -118,6 +118,7 @@ def unbalanced_schedule(rng, m, per_radar=12):
 
 
 @pytest.mark.parametrize("kinds", [("azimuth",), ("range",), ("gain",)])
+@pytest.mark.slow
 def test_schedule_matches_eq5_literal(rng, kinds):
     scene = random_scene(rng, 4)
     times, radar = unbalanced_schedule(rng, 4)
@@ -130,6 +131,7 @@ def test_schedule_matches_eq5_literal(rng, kinds):
 
 
 @pytest.mark.parametrize("kinds", [("azimuth", "range"), ("range", "gain"), ("azimuth", "time"), ("time",)])
+@pytest.mark.slow
 def test_schedule_unidentifiable_kinds_are_inf(rng, kinds):
     """At one zone, with the track estimated: a translation (azimuth + range), range against gain
     from one range, a common time offset: the dense test says singular, and so does Woodbury."""
@@ -145,6 +147,7 @@ def test_schedule_unidentifiable_kinds_are_inf(rng, kinds):
         assert np.all(np.isposinf(c))
 
 
+@pytest.mark.slow
 def test_scans_with_kinds_match_eq5_at_the_scan_instants(rng):
     """Every scan detected (p_detect = 1): the scans' moments are those of the actual instants
     t_kj = φ_k + T_k (j + a_k / 2π), which eq. (5) literal sums one by one."""
@@ -175,6 +178,7 @@ def test_scans_with_kinds_match_eq5_at_the_scan_instants(rng):
             np.testing.assert_allclose(v, np.diag(want), rtol=1e-9)
 
 
+@pytest.mark.slow
 def test_scan_map_kernel_infinite_exactly_where_the_documented_test_fails():
     """The maps' azimuth kernel (`scans_variances`, azimuth alone) near a degenerate geometry —
     the point approaching the radars' common line — against eq. (5) literal: +inf wherever the
@@ -213,6 +217,7 @@ def test_scan_map_kernel_infinite_exactly_where_the_documented_test_fails():
     assert passed > 10 and failed > 10
 
 
+@pytest.mark.slow
 def test_schedule_degenerate_points_are_inf_with_finite_gradients(rng):
     scene = random_scene(rng, 4)
     times, radar = unbalanced_schedule(rng, 4)
@@ -235,6 +240,7 @@ def test_schedule_degenerate_points_are_inf_with_finite_gradients(rng):
         assert all(np.all(np.isfinite(np.asarray(x))) for x in g)
 
 
+@pytest.mark.slow
 def test_schedule_gradient_matches_central_differences(rng):
     scene = random_scene(rng, 4)
     times, radar = unbalanced_schedule(rng, 4)
@@ -263,6 +269,7 @@ KIND_SETS = [
 
 @pytest.mark.parametrize("kinds", KIND_SETS)
 @pytest.mark.parametrize("transition", [None, 0.0, 15.0])
+@pytest.mark.slow
 def test_kinds_match_dense_schur(rng, kinds, transition):
     """bias_covariance (full matrix) and the maps' variances (kind_variances) against the dense
     balanced information with a reference sensor, without coverage, sharp and smooth coverage."""
@@ -314,6 +321,7 @@ def test_kinds_match_dense_schur(rng, kinds, transition):
     assert compared > 10
 
 
+@pytest.mark.slow
 def test_kinds_unidentifiable_sets_and_points(rng):
     """Without a reference: a common translation (azimuth + range), range against gain, a common
     time offset — +inf everywhere, as the dense test decides; with a reference the translation
@@ -336,6 +344,7 @@ def test_kinds_unidentifiable_sets_and_points(rng):
             assert np.all(np.isfinite(c)) == (not singular)
 
 
+@pytest.mark.slow
 def test_kinds_on_a_radar_collinear_and_unseen(rng):
     # Three radars on a line, the point on it: every e_1k is ±x, and a shift of the track along
     # the line is undone by the range offsets (the dense test agrees).
@@ -362,6 +371,7 @@ def test_kinds_on_a_radar_collinear_and_unseen(rng):
     assert scaled_error(c, want) < 1e-10
 
 
+@pytest.mark.slow
 def test_kinds_gradients_match_central_differences_and_stay_finite(rng):
     m = 4
     scene = random_scene(rng, m)
@@ -405,6 +415,7 @@ def test_kinds_gradients_match_central_differences_and_stay_finite(rng):
     assert np.all(np.isfinite(np.asarray(g)))
 
 
+@pytest.mark.slow
 def test_kinds_float32_agree_with_float64():
     """The float32 Woodbury path against float64 on the same rounded inputs: forming the blocks
     costs a few ε32 per entry, the small inverses magnify it by at most κ(S), so each entry on its
@@ -435,6 +446,7 @@ def test_kinds_float32_agree_with_float64():
         assert scaled_error(c32.astype(np.float64), c64) < 1e-3  # κ(S) ≲ 1e2 here: 64 κ ε32 ≈ 8e-4
 
 
+@pytest.mark.slow
 def test_scans_variances_gradients(rng):
     """The maps' kernel (two passes over the radars) differentiates like the rest: against central
     differences in the scene's positions and the point, finite on a radar (+inf there)."""

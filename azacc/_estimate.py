@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import KINDS, bias_kinds, kind_index
+from ._biases import KINDS, bias_kinds, display_unit, kind_index, to_display
 from ._identifiability import explain
 from ._measurement import polar, residuals, true_instant
 from ._memory import check_memory
@@ -242,6 +242,48 @@ class BiasEstimate:
     warnings: tuple[str, ...] = ()
     skipped: dict = dataclasses.field(default_factory=dict)
     unestimated: dict = dataclasses.field(default_factory=dict)
+    plots_used: np.ndarray | None = None
+
+    def as_dict(self) -> dict:
+        """The estimate as JSON-ready data: per radar each kind's bias and 1σ in the kind's display
+        unit (deg, m, ppm, ms; `unit` says which) and the plots it used; the fit's χ²/dof, degrees
+        of freedom and counts; what was skipped, what could not be estimated, and the warnings."""
+        radars = {}
+        for k, name in enumerate(self.names):
+            entry = {
+                kind: {
+                    "bias": float(to_display(kind, self.value(kind)[k])),
+                    "std": float(to_display(kind, self.std_of(kind)[k])),
+                    "unit": display_unit(kind),
+                }
+                for kind in self.kinds
+            }
+            if self.plots_used is not None:
+                entry["plots"] = int(self.plots_used[k])
+            radars[name] = entry
+        return {
+            "kinds": list(self.kinds),
+            "radars": radars,
+            "chi2_per_dof": self.chi2 / max(self.dof, 1),
+            "dof": int(self.dof),
+            "legs": len(self.legs),
+            "outliers": int(self.outliers.size),
+            "skipped": {why: int(index.size) for why, index in self.skipped.items()},
+            "unestimated": dict(self.unestimated),
+            "converged": bool(self.converged),
+            "warnings": list(self.warnings),
+        }
+
+    def __repr__(self) -> str:
+        shown = ", ".join(
+            f"{name}: "
+            + ", ".join(
+                f"{kind} {v[kind]['bias']:+.4g} ± {v[kind]['std']:.2g} {v[kind]['unit']}"
+                for kind in self.kinds
+            )
+            for name, v in self.as_dict()["radars"].items()
+        )
+        return f"BiasEstimate({shown}; χ²/dof {self.chi2 / max(self.dof, 1):.3f})"
 
     def _block(self, kind: str | None, vector):
         m = len(self.names)
@@ -613,6 +655,7 @@ def _fit(
         outliers=np.flatnonzero(~used),
         rms_range=rms_r,
         rms_azimuth=rms_a,
+        plots_used=n_k,
         chi2=chi2_total,
         dof=dof,
         converged=bool(ok),

@@ -240,13 +240,7 @@ def _parse(path: Path, reader, names) -> Plots:
         times, radars, ranges, azimuths, aircraft, lines, altitudes = (
             list(np.asarray(v)[unique]) for v in (times, radars, ranges, azimuths, aircraft, lines, altitudes)
         )
-    radars = np.asarray(radars)
-    for k, name in enumerate(names):
-        if not np.any(radars == k):
-            raise PlotFileError(
-                f"{path}: radar {name!r} has no plots, so its bias cannot be estimated; "
-                "add its plots or remove it from the scenario"
-            )
+    radars = np.asarray(radars)  # a radar without plots is the estimator's to report, not fatal here
     return Plots(
         np.asarray(times),
         radars,

@@ -353,7 +353,7 @@ BAD_PLOTS = {
     "negative range": ("time_s,radar,range_m,azimuth_deg\n0,A,-1,10\n", "row 2: range_m must be ≥ 0"),
     "radar without plots": (
         "time_s,radar,range_m,azimuth_deg\n0,A,1000,10\n0,B,1000,10\n0,C,1000,10\n",
-        "radar 'D' has no plots",
+        "D: no plots",  # the estimator's report: A, B, C have too few plots, D none
     ),
 }
 

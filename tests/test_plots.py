@@ -48,7 +48,6 @@ def test_azimuths_are_wrapped_and_aircraft_optional(tmp_path):
         (HEADER + "0,A,abc,10,x\n", r"row 2: column 'range_m' is not a number: 'abc'"),
         (HEADER + "0,A,1000,nan,x\n1,B,1,1,x\n", r"row 2: column 'azimuth_deg' must be finite, got 'nan'"),
         (HEADER + "0,A,-5,10,x\n", r"row 2: range_m must be ≥ 0, got -5"),
-        (HEADER + "0,A,1000,10,x\n", r"radar 'B' has no plots, so its bias cannot be estimated"),
         (HEADER, r"no plots after the header"),
         ("", r"empty file"),
         (HEADER.replace("aircraft", "speed") + "0,A,1,1,1\n", r"unknown column 'speed'"),

@@ -1,16 +1,19 @@
 """`azacc estimate`: the radars' biases from a plot file (CSV, or an ASTERIX recording)."""
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 
 from .common import (
     CLIError,
     altitude_km,
+    claim_output,
     fit_progress,
     kinds_of,
     load_scenario_arg,
     setup_x64,
+    staged,
 )
 
 
@@ -68,6 +71,12 @@ def add_parser(sub) -> None:
         help="reject a plot whose residual a good plot would exceed with probability P (default: 1e-4)",
     )
     est.add_argument(
+        "--corrections",
+        metavar="FILE.json",
+        help="write what a tracker's registration takes: per radar (name, SAC/SIC) each bias with its σ "
+        "and unit, the plots used, the data's time span, χ²/dof and the counts",
+    )
+    est.add_argument(
         "--accept-bad-fit",
         action="store_true",
         help="print the biases even when χ²/dof is beyond 10, where the model does not describe the plots "
@@ -83,6 +92,10 @@ def run_estimate(args) -> int:
     from .._estimate import MAX_CHI2_PER_DOF, estimate_biases
     from .._plots import read_plot_file
 
+    if args.corrections is not None:  # outputs first, before any input is read
+        if Path(args.corrections).suffix.lower() != ".json":
+            raise CLIError(f"--corrections must name a .json file, got {args.corrections}")
+        claim_output(args.corrections, "--corrections")
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
     if args.leg_duration is not None and not (np.isfinite(args.leg_duration) and args.leg_duration > 0):
@@ -112,6 +125,22 @@ def run_estimate(args) -> int:
             sites=scenario.sites,
             max_chi2_per_dof=math.inf if args.accept_bad_fit else MAX_CHI2_PER_DOF,
         )
+    if args.corrections is not None:
+        used = result.plot_leg >= 0
+        document = {
+            "format": "azacc bias corrections",
+            "version": 1,
+            "scenario": scenario.name,
+            "recording": str(args.plots),
+            "time_span_s": [float(np.min(plots.time[used])), float(np.max(plots.time[used]))],
+            "convention": "measured = true + bias: subtract each bias from what its radar reports",
+            **result.as_dict(),
+        }
+        for k, name in enumerate(scene.names):
+            pair = scenario.sac_sic[k] if scenario.sac_sic else None
+            if name in document["radars"] and pair is not None:
+                document["radars"][name] = {"sac": pair[0], "sic": pair[1], **document["radars"][name]}
+        staged(args.corrections).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
     # Library units to the file format's: degrees, metres, ppm, seconds.
     edge = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}
     keys = {

@@ -633,16 +633,6 @@ def _read(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording
     )
     if len(plots) == 0:
         raise PlotFileError(f"{path}: no CAT048 plots of the scenario's radars ({recording.summary()})")
-    by_source = {k: pair for pair, k in source_index.items()}
-    for k, name in enumerate(names):
-        if not np.any(plots.radar == k):
-            pair = by_source.get(k)
-            raise PlotFileError(
-                f"{path}: radar {name!r}"
-                + (f" (SAC/SIC {pair[0]}/{pair[1]})" if pair else " (no SAC/SIC given)")
-                + " has no plots, so its bias cannot be estimated; add its plots or remove it from "
-                f"the scenario ({recording.summary()})"
-            )
     return recording
 
 

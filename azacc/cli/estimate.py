@@ -114,17 +114,20 @@ def run_estimate(args) -> int:
     kinds = kinds_of(args, scenario)
     if recording is not None and not args.json:
         print(recording.summary())  # what was read comes first, before the fit's progress
-    with fit_progress() as progress:
-        result = estimate_biases(
-            plots,
-            scene,
-            biases=kinds,
-            leg_duration=args.leg_duration,
-            gate_probability=args.gate,
-            progress=progress,
-            sites=scenario.sites,
-            max_chi2_per_dof=math.inf if args.accept_bad_fit else MAX_CHI2_PER_DOF,
-        )
+    try:
+        with fit_progress() as progress:
+            result = estimate_biases(
+                plots,
+                scene,
+                biases=kinds,
+                leg_duration=args.leg_duration,
+                gate_probability=args.gate,
+                progress=progress,
+                sites=scenario.sites,
+                max_chi2_per_dof=math.inf if args.accept_bad_fit else MAX_CHI2_PER_DOF,
+            )
+    except ValueError as e:  # what the plots cannot give, named by their file
+        raise CLIError(f"{args.plots}: {e}") from None
     if args.corrections is not None:
         used = result.plot_leg >= 0
         document = {

@@ -178,8 +178,7 @@ def test_scans_with_kinds_match_eq5_at_the_scan_instants(rng):
             np.testing.assert_allclose(v, np.diag(want), rtol=1e-9)
 
 
-@pytest.mark.slow
-def test_scan_map_kernel_infinite_exactly_where_the_documented_test_fails():
+def test_scan_map_kernel_infinite_exactly_where_the_documented_test_fails():  # the fast tier's threshold guard
     """The maps' azimuth kernel (`scans_variances`, azimuth alone) near a degenerate geometry —
     the point approaching the radars' common line — against eq. (5) literal: +inf wherever the
     documented test 1/tr(S̃⁻¹) ≤ 16 qM ε fails by a margin (4×), finite and equal wherever it passes

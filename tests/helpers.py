@@ -142,3 +142,13 @@ def rounded_scenes(scene: azacc.Scene):
     fields = ("positions", "sigma_range", "sigma_azimuth", "n")
     as32 = {f: np.asarray(getattr(scene, f), np.float32) for f in fields}
     return azacc.Scene(**as32), azacc.Scene(**{f: v.astype(np.float64) for f, v in as32.items()})
+
+
+def one_line_error(capsys, *args) -> str:
+    """Run `azacc ARGS`: exit status 2 and one line on stderr, "azacc COMMAND: error: …"; returns it."""
+    from azacc.cli import main
+
+    assert main(list(args)) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("azacc "), err
+    return err

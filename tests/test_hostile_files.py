@@ -4,15 +4,7 @@ import json
 
 import pytest
 
-from azacc.cli import main
-
-
-def one_line_error(capsys, *args):
-    assert main(list(args)) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and err.startswith("azacc "), err
-    return err
-
+from .helpers import one_line_error
 
 GEOJSON = {
     "features a string": ({"type": "FeatureCollection", "features": "abc"}, "'features' must be a list"),

@@ -5,8 +5,6 @@ import pytest
 
 import azacc
 
-pytest.importorskip("zarr")
-
 
 def small_scene():
     return azacc.Scene(
@@ -21,6 +19,7 @@ AXES = (np.arange(0.0, 101.0, 25.0), np.arange(0.0, 101.0, 25.0))
 
 
 def test_stream_grid_refuses_a_directory_that_is_not_a_map_store(tmp_path):
+    pytest.importorskip("zarr")
     mine = tmp_path / "mydata"
     (mine / "sub").mkdir(parents=True)
     (mine / "notes.txt").write_text("my notes")
@@ -37,6 +36,7 @@ def test_stream_grid_refuses_a_directory_that_is_not_a_map_store(tmp_path):
 
 
 def test_stream_grid_replaces_its_own_store_and_fills_an_empty_directory(tmp_path):
+    pytest.importorskip("zarr")
     store = tmp_path / "map.zarr"
     store.mkdir()  # empty: fine
     first = azacc.stream_grid(small_scene(), *AXES, store)
@@ -49,16 +49,10 @@ def test_stream_grid_replaces_its_own_store_and_fills_an_empty_directory(tmp_pat
 from azacc.cli import main
 from azacc.cli.common import CLIError, Outputs, command_outputs, staged
 
+from .helpers import one_line_error
 from .test_scenario import two_radars
 
 FLIGHT = ["--speed", "250", "--flight-level", "200"]
-
-
-def one_line_error(capsys, *args):
-    assert main(list(args)) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and err.startswith("azacc "), err
-    return err
 
 
 def test_an_input_is_never_an_output(tmp_path, capsys):

@@ -20,6 +20,7 @@ below that the computed determinant is rounding noise.
 """
 
 import functools
+import math
 from typing import NamedTuple
 
 import equinox as eqx
@@ -113,12 +114,35 @@ def _singular(kxx, kxy, kyy, at_radar):
     return singular, jnp.where(singular, 1, det)
 
 
-class Coverage(NamedTuple):
-    """Where the radars see: target `altitude` (km above the surface; None: no horizon limit),
-    and the `transition` width (km) of a smooth visibility edge (0: sharp)."""
-
+class _CoverageFields(NamedTuple):
     altitude: float | None = None
     transition: float = 0.0
+
+
+class Coverage(_CoverageFields):
+    """Where the radars see: target `altitude` (km above the surface, one for every radar; None:
+    no horizon limit), and the `transition` width (km) of a smooth visibility edge (0: sharp).
+    Checked when built: a negative, non-finite or per-radar altitude and a negative or
+    non-finite width are a `ValueError` (a traced altitude, under `jax.grad`, is not checked)."""
+
+    __slots__ = ()
+
+    def __new__(cls, altitude=None, transition=0.0):
+        if altitude is not None and jnp.ndim(altitude) != 0:
+            raise ValueError(
+                f"altitude must be one number of km for every radar (the target's), got shape {jnp.shape(altitude)}"
+            )
+        if altitude is not None and not isinstance(altitude, jax.core.Tracer):
+            a = np.asarray(altitude)
+            if not (np.isfinite(a) and a >= 0):
+                raise ValueError(
+                    f"altitude must be a finite number of km ≥ 0 (the target's), got {float(a):g}"
+                )
+        if not (math.isfinite(float(transition)) and float(transition) >= 0):
+            raise ValueError(
+                f"transition must be a finite edge width ≥ 0 km (0: sharp edges), got {transition}"
+            )
+        return super().__new__(cls, altitude, transition)
 
 
 def horizon_range(scene: Scene, altitude) -> Array:

@@ -62,6 +62,10 @@ def check_request(scene: Scene, biases, velocity, reference):
         velocity = jnp.asarray(velocity).astype(scene.dtype)
         if velocity.ndim < 1 or velocity.shape[-1] != 2:
             raise ValueError(f"velocity must have shape (..., 2), (vx, vy) in km/s, got {velocity.shape}")
+        if not isinstance(velocity, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(velocity))):
+            raise ValueError(
+                f"velocity must be finite, (vx, vy) in km/s, got {np.asarray(velocity).tolist()}"
+            )
     if reference is not None and not isinstance(reference, Reference):
         raise ValueError(f"reference must be an azacc.Reference, got {type(reference).__name__}")
     if reference is not None:
@@ -590,6 +594,8 @@ def pooled_covariance(
     w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
     if w.shape != (zones.shape[0],):
         raise ValueError(f"weights must have shape ({zones.shape[0]},), one per zone, got {w.shape}")
+    if not isinstance(w, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(w) & (w >= 0))):
+        raise ValueError(f"weights must be finite counts ≥ 0 (a zone flown twice as long counts 2), got {w}")
     return _pooled(scene, zones, kinds, velocity, reference, Coverage(altitude, transition), w)
 
 

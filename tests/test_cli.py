@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import azacc
+from azacc._scenario import read_scenario
 from azacc.cli import main
 
 from .test_scenario import two_radars
@@ -216,7 +217,7 @@ def test_optimise_sites_from_the_study_table(tmp_path, capsys):
     assert main(["optimise", "sites", "--scenario", str(path), "--out", str(out), "--unit", "arcmin"]) == 0
     text = capsys.readouterr().out
     assert "Test: sites for mean J over x 20..80 km, y 30..90 km (49 points); 8 starts" in text
-    scenario = azacc._scenario.read_scenario(path)
+    scenario = read_scenario(path)
     region = np.stack(np.meshgrid(np.arange(20, 81.0, 10), np.arange(30, 91.0, 10)), -1).reshape(-1, 2)
     result = azacc.optimise_sites(scenario.scene, "E", (-50, 150, -50, 150), region, starts=8)
     site = np.asarray(result.scene.positions)[3]

@@ -8,6 +8,8 @@ import numpy as np
 import pytest
 
 import azacc
+from azacc._covariance import Coverage
+from azacc._grid import grid_plan
 
 from .helpers import assert_gradient_matches, random_points, random_scene
 
@@ -66,7 +68,7 @@ def test_J_counts_exactly_the_radars_that_see(altitude):
 def test_horizon_formula():
     scene = azacc.Scene([[0.0, 0.0], [50.0, 0.0]], [0.1, 0.1], [1e-3, 1e-3], [10, 10], height=[0.02, 0.02])
     d = math.sqrt(2 * (4 / 3) * 6371 * 0.02) + math.sqrt(2 * (4 / 3) * 6371 * 3.0)
-    np.testing.assert_allclose(azacc._covariance.horizon_range(scene, 3.0), [d, d], rtol=1e-14)
+    np.testing.assert_allclose(azacc.horizon_range(scene, 3.0), [d, d], rtol=1e-14)
     inside, outside = np.array([25.0, d * 0.99]), np.array([25.0, d * 1.01])
     assert np.isfinite(azacc.J(scene, inside, altitude=3.0)) and np.isposinf(
         azacc.J(scene, outside, altitude=3.0)
@@ -295,5 +297,5 @@ def test_grid_records_in_view_and_culls_the_honest_J_exactly(transition):
         points = np.stack(np.meshgrid(x, y), -1)
         direct = np.asarray(azacc.J(scene, points, transition=transition, in_view=in_view))
         np.testing.assert_allclose(dense.J, direct, rtol=1e-12)
-    plan = azacc._grid.grid_plan(scene, x, y, 64, azacc._covariance.Coverage(None, 0.0), None, True, None)
+    plan = grid_plan(scene, x, y, 64, Coverage(None, 0.0), None, True, None)
     assert plan.views is not None  # the sharp maps above were really culled

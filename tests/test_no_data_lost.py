@@ -156,6 +156,14 @@ def test_a_list_valued_option_keeps_the_commands_message(tmp_path, capsys):
         (["optimise", "zone", "--starts", "100000000"], "--starts 100,000,000 is more than"),
         (["map", "--levels", "100000000"], "--levels 100,000,000 is more than"),
         (["plan-flight", *FLIGHT, "--zones", "1000"], "--zones 1,000 is more than"),
+        (["simulate", "--max-range", "1e-9"], "--max-range must lie in 1–2000 km"),
+        (["simulate", "--duration", "1e-9"], "--duration must lie in 1–604800 s"),
+        (["simulate", "--speed", "1e-300"], "--speed must lie in 0.01–1 km/s"),
+        (["plan-flight", *FLIGHT, "--zone", "1e9,1e9"], "from the nearest radar, beyond any radar's reach"),
+        (
+            ["plan-flight", "--speed", "1e-300", "--flight-level", "200", "--zone", "50,50"],
+            "--speed must lie in 60–1200 knots",
+        ),
     ],
 )
 def test_implausible_and_huge_requests_are_refused_before_the_work(

@@ -387,6 +387,14 @@ def count_option(value, name: str) -> int:
     return int(value)
 
 
+def bounded_option(value: float, name: str, lo: float, hi: float, unit: str, what: str) -> float:
+    """A number option within what is physically possible for radars and aircraft: `lo`–`hi` in
+    `unit` (`what` says whose bound it is), else one line saying so."""
+    if not (np.isfinite(value) and lo <= value <= hi):
+        raise CLIError(f"{name} must lie in {lo:g}–{hi:g} {unit} ({what}), got {value:g}")
+    return float(value)
+
+
 def seed_key(seed):
     """A `jax.random` key from --seed (None: the command's deterministic starts)."""
     import jax

@@ -5,6 +5,7 @@ import numpy as np
 from .common import (
     CLIError,
     altitude_km,
+    bounded_option,
     claim_output,
     count_option,
     default_box,
@@ -21,6 +22,7 @@ from .common import (
 )
 
 KNOT_KM_S = 1.852 / 3600
+MAX_ZONE_DISTANCE_KM = 2000.0  # no surveillance radar sees farther
 
 
 def add_parser(sub) -> None:
@@ -123,9 +125,9 @@ def run(args) -> int:
     scene, plane = scenario.scene, scenario.plane
     kinds = kinds_of(args, scenario)
     altitude = altitude_km(args.flight_level)
-    if not (np.isfinite(args.speed) and args.speed > 0):
-        raise CLIError(f"--speed must be a positive number of knots, got {args.speed:g}")
-    speed = args.speed * KNOT_KM_S
+    speed = (
+        bounded_option(args.speed, "--speed", 60.0, 1200.0, "knots", "a calibration aircraft's") * KNOT_KM_S
+    )
     out = None if args.plot is None else figure_path(args.plot, "--plot")  # refused before any work
     prefix = flight_plan_prefix(args.out)
     written = [claim_output(p, "--out") for p in flight_plan_paths(prefix, plane)]
@@ -140,6 +142,14 @@ def run(args) -> int:
         raise CLIError("give either --zones N (find them) or --zone X,Y (repeated), not both nor neither")
     if args.zone is not None:
         zones = np.array([_pair(z, "--zone") for z in args.zone])
+        sites = np.asarray(scene.positions, float)
+        nearest = np.min(np.hypot(*(zones[:, None, :] - sites[None]).transpose(2, 0, 1)), axis=1)
+        if (nearest > MAX_ZONE_DISTANCE_KM).any():
+            far = zones[np.argmax(nearest)]
+            raise CLIError(
+                f"--zone {far[0]:g},{far[1]:g} lies {nearest.max():,.0f} km from the nearest radar, beyond any "
+                f"radar's reach ({MAX_ZONE_DISTANCE_KM:g} km): give the zone in km on the scenario's plane"
+            )
         found = None
     else:
         count = count_option(args.zones, "--zones")

@@ -7,6 +7,7 @@ import numpy as np
 from .common import (
     CLIError,
     altitude_km,
+    bounded_option,
     claim_output,
     count_option,
     default_box,
@@ -203,12 +204,10 @@ def run_simulate(args) -> int:
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
     count_option(args.aircraft, "--aircraft")
-    for name, value in (("--duration", args.duration), ("--speed", args.speed)):
-        if not (np.isfinite(value) and value > 0):
-            raise CLIError(f"{name} must be a positive number, got {value:g}")
+    bounded_option(args.duration, "--duration", 1.0, 7 * 86400.0, "s", "a scan to a week")
+    bounded_option(args.speed, "--speed", 0.01, 1.0, "km/s", "a helicopter to Mach 3")
     if args.max_range is not None:
-        if not args.max_range > 0:
-            raise CLIError(f"--max-range must be > 0 km, got {args.max_range:g}")
+        bounded_option(args.max_range, "--max-range", 1.0, 2000.0, "km", "what a surveillance radar reaches")
         scene = scene.replace(max_range=np.full(scene.num_radars, args.max_range))
     if not 0 <= args.outliers < 1:
         raise CLIError(f"--outliers must lie in [0, 1), got {args.outliers:g}")

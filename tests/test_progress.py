@@ -76,3 +76,15 @@ def test_zones_progress_reports_a_positive_surrogate_over_all_stages():
     assert (best > 0).all() and np.isfinite(best).all()
     assert len(set(totals)) == 1 and totals[0] == 40  # two stages (coverage) of 20 steps
     assert (np.diff(steps) > 0).all() and steps[-1] <= totals[0]
+
+
+def test_times_to_target_read_in_a_sensible_unit():
+    from azacc.cli.traffic import _hours_text
+
+    assert [_hours_text(h) for h in (0.00588, 0.5, 3.0, 200.0, np.inf)] == [
+        "21.2 s",
+        "30 min",
+        "3 h",
+        "8.33 days",
+        "never",
+    ]

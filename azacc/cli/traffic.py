@@ -128,9 +128,15 @@ def routes_of(args, scenario):
 
 
 def _hours_text(hours: float) -> str:
+    """A time to target in the unit a reader takes in: s, min, h or days (never "0.00588 h")."""
     if not math.isfinite(hours):
         return "never"
-    return f"{hours:.3g} h"
+    seconds = hours * 3600
+    if seconds < 90:
+        return f"{seconds:.3g} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.3g} min"
+    return f"{hours:.3g} h" if hours < 72 else f"{hours / 24:.3g} days"
 
 
 def run(args) -> int:

@@ -214,8 +214,8 @@ class BiasEstimate:
     - `converged`: the last solve converged; `steps`: its steps; `rounds`: solves (gating rounds).
     - `warnings`: sentences on what the fit statistics say is wrong with the model (empty when
       χ²/dof lies within its 99.9 % range for the plots' σ's).
-    - `skipped`: {reason: indices of the plots left out before the fit} (aircraft with too few
-      plots for a leg); their `plot_leg` is −1 and their `residuals` 0, and they are not
+    - `skipped`: {reason: indices of the plots left out before the fit} (tracks too brief for a
+      leg, tracks one radar sees twice a scan: `track_pieces`); their `plot_leg` is −1 and their `residuals` 0, and they are not
       `outliers`. Per-plot arrays and indices refer to the plots given.
     - `unestimated`: {radar name: why} for the radars left out (no usable plots); `names`,
       `biases` and the per-radar arrays hold the other radars only.

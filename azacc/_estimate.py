@@ -693,7 +693,7 @@ def track_pieces(plots: Plots, max_gap: float = MAX_GAP_S) -> tuple[np.ndarray, 
     with np.errstate(invalid="ignore", over="ignore"):
         dt = np.diff(plots.time[order])
     pair = (p[1:] == p[:-1]) & (k[1:] == k[:-1]) & ~few[order][1:] & np.isfinite(dt)
-    interval = np.full(plots.names.__len__(), np.nan)
+    interval = np.full(len(plots.names), np.nan)
     for radar in np.unique(k[1:][pair]):
         interval[radar] = np.median(dt[pair & (k[1:] == radar)])
     with np.errstate(invalid="ignore"):

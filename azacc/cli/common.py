@@ -420,6 +420,7 @@ class Outputs:
         self.inputs = {Path(p).resolve(): option for option, p in inputs}
         self.claimed: dict[Path, str] = {}
         self.temporary: dict[Path, Path] = {}  # an output's directory -> its staging directory
+        self.staged: dict[Path, Path] = {}  # an output -> where it is written for now
 
     def claim(self, path, option: str) -> Path:
         path = Path(path)
@@ -448,12 +449,12 @@ class Outputs:
             self.claim(path, "output")
         if path.parent not in self.temporary:
             self.temporary[path.parent] = Path(tempfile.mkdtemp(prefix=".azacc-partial-", dir=path.parent))
-        return self.temporary[path.parent] / path.name
+        self.staged[path] = self.temporary[path.parent] / path.name
+        return self.staged[path]
 
     def commit(self) -> None:
-        for path in self.claimed:
-            staged = self.temporary.get(path.parent, Path("/nonexistent")) / path.name
-            if staged.exists():
+        for path, staged in self.staged.items():
+            if staged.exists():  # a writer may derive names from a prefix: what it wrote is moved
                 os.replace(staged, path)
 
     def discard(self) -> None:

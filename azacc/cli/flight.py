@@ -182,7 +182,8 @@ def run(args) -> int:
         reference=reference,
         **({} if args.leg_length is None else {"leg_length": args.leg_length}),
     )
-    write_flight_plan(staged(written[0]).with_name(prefix.name), plan, plane)
+    temporary = [staged(p) for p in written]  # PREFIX.csv (and .geojson) in one staging directory
+    write_flight_plan(temporary[0].with_name(prefix.name), plan, plane)
     files = [str(f) for f in written]
     if args.plot is not None:
         from ..plotting import plot_flight

@@ -19,6 +19,8 @@ _EXPORTS = {
     "bias_information": "._information",
     "pooled_covariance": "._information",
     "Reference": "._sensors",
+    "Registration": "._requests",
+    "Criterion": "._requests",
     "bias_covariance_scans": "._schedule",
     "bias_covariance_schedule": "._schedule",
     "BiasEstimate": "._estimate",
@@ -138,6 +140,8 @@ if TYPE_CHECKING:
     from ._plots import PlotFileError as PlotFileError
     from ._plots import Plots as Plots
     from ._plots import read_plots as read_plots
+    from ._requests import Criterion as Criterion
+    from ._requests import Registration as Registration
     from ._routes import leg_information as leg_information
     from ._routes import path_information as path_information
     from ._routes import scan_rates as scan_rates

@@ -39,13 +39,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import KINDS, kind_index
 from ._constraints import box_to_unconstrained, check_bounds, halton, unconstrained_to_box
 from ._covariance import Coverage, horizon_range, visibility
 from ._design import DEFAULT_TRANSITION_KM
-from ._information import check_request, covariance_from_information, pooled_information
+from ._information import covariance_from_information, pooled_information
 from ._objectives import DEFAULT_P, aggregate_values
 from ._optimise import ProgressFn, multistart_minimise
+from ._requests import Registration, criterion_of, registration_of
 from ._scene import Scene
 from ._sensors import Reference
 
@@ -83,9 +83,6 @@ def inset_coverage(scene: Scene, altitude, margin: float) -> Scene:
     low = np.where(low > 0, np.minimum(low + margin, middle), 0.0)
     low = np.minimum(low, np.nextafter(high, 0))
     return scene.replace(max_range=high.astype(scene.dtype), min_range=low.astype(scene.dtype))
-
-
-WORST = "worst"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -146,25 +143,15 @@ class ZonesResult:
         return int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))
 
 
-def parse_criterion(kinds: tuple[str, ...], criterion: str | None) -> tuple[int, bool]:
-    """(index of the criterion's kind among `kinds`, worst-radar?) from None (the first kind), a
-    kind's name, "worst" (the worst radar of the first kind) or "worst:KIND"."""
-    if criterion is None:
-        return 0, False
-    if not isinstance(criterion, str):
-        raise ValueError(f"criterion must be a bias kind's name, 'worst' or 'worst:KIND'; got {criterion!r}")
-    head, colon, kind = criterion.partition(":")
-    if head == WORST:
-        if colon and not kind:
-            raise ValueError("criterion 'worst:' names no kind: write 'worst' or 'worst:KIND'")
-        return kind_index(kinds, kind or None), True
-    if colon:
-        raise ValueError(f"criterion must be a bias kind's name, 'worst' or 'worst:KIND'; got {criterion!r}")
-    if criterion not in KINDS:
+def zones_request(scene: Scene, registration, criterion, radar) -> tuple[int, bool, int | None]:
+    """(the criterion's kind index, worst radar?, J_k radar index or None)."""
+    crit = criterion_of(criterion, radar)
+    if crit.in_view:
         raise ValueError(
-            f"criterion {criterion!r} is neither a bias kind ({', '.join(KINDS)}) nor 'worst' / 'worst:KIND'"
+            "a campaign's criterion is over all radars (each zone is seen by those in view of it): "
+            "use J, J_k=RADAR or worst, not J_view"
         )
-    return kind_index(kinds, criterion), False
+    return registration.index(crit.kind), crit.worst, crit.radar_index(scene)
 
 
 class _ZonesProblem(eqx.Module):
@@ -315,12 +302,13 @@ def optimise_zones(
     scene: Scene,
     bounds,
     count: int,
-    biases=("azimuth",),
-    criterion: str | None = None,
+    biases=None,
+    criterion=None,
     radar: int | str | None = None,
     velocity=None,
     reference: Reference | None = None,
     *,
+    registration: Registration | None = None,
     weights=None,
     starts: int = 16,
     key: jax.Array | None = None,
@@ -344,10 +332,13 @@ def optimise_zones(
     - `count`: the number of zones, ≥ 1.
     - `biases`: the kinds estimated together ("azimuth", "range", "gain", "time", or one
       comma-separated string).
-    - `criterion`: None or a kind among `biases`: √(tr P) over that kind's block, all radars
-      (default: the first kind); "worst" or "worst:KIND": the largest J_k of the kind over the
-      radars (optimised through the smooth power mean of `DEFAULT_P`, reported exactly).
+    - `criterion`: a `Criterion` or its text: J (default; "J:KIND" or a kind's name alone for
+      another kind than the first): √(tr P) over that kind's block, all radars; "worst" or
+      "worst:KIND": the largest J_k of the kind over the radars (optimised through the smooth
+      power mean of `DEFAULT_P`, reported exactly); "J_k[:KIND]=RADAR": one radar's.
     - `radar`: a radar's index or name: its own J_k of the criterion's kind instead.
+    - `registration`: a `Registration` holding `biases`, `velocity` and `reference` (give one
+      form or the other).
     - `velocity`: the aircraft's velocity, km/s, (2,) for every zone or (count, 2) one per zone;
       needed for "time".
     - `reference`: a `Reference` sensor (ADS-B) reporting over every zone, or None.
@@ -378,11 +369,13 @@ def optimise_zones(
     count = _check_count(count, "count")
     starts = _check_count(starts, "starts")
     max_steps = _check_count(max_steps, "max_steps")
-    kinds, velocity = check_request(scene, biases, velocity, reference)
-    kind, worst = parse_criterion(kinds, criterion)
-    k = None if radar is None else scene.index(radar)
-    if worst and k is not None:
-        raise ValueError("criterion 'worst' is over all radars: do not name a radar with it")
+    registration = registration_of(registration, biases, velocity, reference)
+    kind, worst, k = zones_request(scene, registration, criterion, radar)
+    kinds, velocity, reference = (
+        registration.kinds,
+        registration.velocity_in(scene.dtype),
+        registration.reference,
+    )
     if velocity is not None and velocity.shape not in ((2,), (count, 2)):
         raise ValueError(
             f"velocity must have shape (2,) for every zone or ({count}, 2), one per zone, km/s; got {velocity.shape}"
@@ -518,12 +511,13 @@ def optimise_zones(
 def zones_criterion(
     scene: Scene,
     zones,
-    biases=("azimuth",),
-    criterion: str | None = None,
+    biases=None,
+    criterion=None,
     radar: int | str | None = None,
     velocity=None,
     reference: Reference | None = None,
     *,
+    registration: Registration | None = None,
     weights=None,
     altitude=None,
 ) -> float:
@@ -536,11 +530,13 @@ def zones_criterion(
     The criterion, in the kind's library unit (rad, km, 1, s); +inf where the pooled set is not
     identifiable or a radar the criterion covers sees no zone.
     """
-    kinds, velocity = check_request(scene, biases, velocity, reference)
-    kind, worst = parse_criterion(kinds, criterion)
-    k = None if radar is None else scene.index(radar)
-    if worst and k is not None:
-        raise ValueError("criterion 'worst' is over all radars: do not name a radar with it")
+    registration = registration_of(registration, biases, velocity, reference)
+    kind, worst, k = zones_request(scene, registration, criterion, radar)
+    kinds, velocity, reference = (
+        registration.kinds,
+        registration.velocity_in(scene.dtype),
+        registration.reference,
+    )
     zones = jnp.asarray(zones).astype(scene.dtype)
     if zones.ndim != 2 or zones.shape[-1] != 2 or zones.shape[0] == 0:
         raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1; got {zones.shape}")

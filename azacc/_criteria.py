@@ -3,24 +3,25 @@
 import equinox as eqx
 import jax.numpy as jnp
 
-from ._biases import kind_index
 from ._covariance import Coverage, background_variance, diagonal_flat, flatten_points, trace_flat
 from ._custom_types import Array, ArrayLike, Float
-from ._information import check_request, kind_trace, kind_variances
+from ._information import kind_trace, kind_variances
+from ._requests import Registration, Solver, registration_of, select_solver
 from ._scene import Scene
 from ._sensors import Reference
 
 
-def _general(scene, points, biases, kind, velocity, reference, altitude, transition):
+def _general(scene, points, registration: Registration, kind, altitude, transition):
     """(batch, variances (N, M) of the criterion's kind, J's weights), or None for the closed form."""
-    kinds, velocity = check_request(scene, biases, velocity, reference)
-    j = kind_index(kinds, kind)
-    if kinds == ("azimuth",) and reference is None:
+    j = registration.index(kind)
+    if select_solver(registration) is Solver.CLOSED_FORM:
         return None
     batch, x, y = flatten_points(scene, points)
+    velocity = registration.velocity_in(scene.dtype)
     if velocity is not None:
         velocity = jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
-    return batch, *kind_variances(scene, x, y, kinds, j, velocity, reference, Coverage(altitude, transition))
+    cover = Coverage(altitude, transition)
+    return batch, *kind_variances(scene, x, y, registration.kinds, j, velocity, registration.reference, cover)
 
 
 @eqx.filter_jit
@@ -30,11 +31,12 @@ def J(
     *,
     altitude=None,
     transition: float = 0.0,
-    biases=("azimuth",),
+    biases=None,
     kind: str | None = None,
     velocity=None,
     reference: Reference | None = None,
     in_view: bool = False,
+    registration: Registration | None = None,
 ) -> Float[Array, "*batch"]:
     """Overall accuracy of all bias estimates, J(x*) = sqrt(tr P_λλ(x*)), for balanced schedules.
 
@@ -44,8 +46,9 @@ def J(
     - `points`: observation-zone centres x*, shape (..., 2), km.
     - `altitude`: the target's altitude, km, for the radar horizon; None for no horizon limit.
     - `transition`: width of the visibility edges, km; 0 (default) for sharp coverage.
-    - `biases`, `velocity`, `reference`: the kinds estimated together, the aircraft's velocity
-      (km/s, for "time") and a reference sensor, as in `bias_covariance`.
+    - `registration`: what is estimated together (a `Registration`: the kinds, the aircraft's
+      velocity for "time", a reference sensor); default azimuth biases alone. `biases`,
+      `velocity`, `reference`: the same as keyword arguments (give one form or the other).
     - `kind`: the kind whose accuracy J measures, sqrt of the trace of its block of P, in its
       library unit (rad, km, 1, s); default the first of `biases`.
     - `in_view`: with coverage, which radars J sums over (without coverage both are the same).
@@ -65,7 +68,8 @@ def J(
     reference) through a hand-derived adjoint that costs a few forward passes
     (`criteria_flat`); it is reverse mode only, so `jax.jvp`/`jax.jacfwd` of J raise there.
     """
-    general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
+    registration = registration_of(registration, biases, velocity, reference)
+    general = _general(scene, points, registration, kind, altitude, transition)
     if general is not None:
         batch, variances, weights = general
         if in_view:
@@ -90,10 +94,11 @@ def J_k(
     *,
     altitude=None,
     transition: float = 0.0,
-    biases=("azimuth",),
+    biases=None,
     kind: str | None = None,
     velocity=None,
     reference: Reference | None = None,
+    registration: Registration | None = None,
 ) -> Float[Array, "*batch radars"]:
     """Accuracy of each radar's bias estimate, J_k(x*) = sqrt(P_λλ,kk(x*)), balanced schedules.
 
@@ -106,10 +111,11 @@ def J_k(
 
     J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k² without coverage. +inf at
     degenerate points, and where radar k does not see the point. `altitude`, `transition`,
-    `biases`, `kind`, `velocity`, `reference`: as `J` (J_k of one kind, in its library unit).
+    `registration` (or `biases`, `velocity`, `reference`), `kind`: as `J` (J_k of one kind, in its library unit).
     Derivatives as for `J` (reverse mode only on the closed form).
     """
-    general = _general(scene, points, biases, kind, velocity, reference, altitude, transition)
+    registration = registration_of(registration, biases, velocity, reference)
+    general = _general(scene, points, registration, kind, altitude, transition)
     if general is not None:
         batch, variances, _ = general
         return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))

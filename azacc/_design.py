@@ -40,8 +40,10 @@ from ._objectives import (
     check_region,
     criterion_floor,
     criterion_values,
+    design_request,
 )
 from ._optimise import ProgressFn, multistart_minimise, pad_starts, start_bucket
+from ._requests import Registration, Solver, select_solver
 from ._scene import Scene
 
 # Quadratic penalty weight, per km² of constraint violation, on the objective normalised to ~1.
@@ -125,10 +127,6 @@ class SitesResult:
     message: str = ""
 
 
-def _radar_index(scene: Scene, radar) -> int | None:
-    return None if radar is None else scene.index(radar)
-
-
 def _traced_index(k: int | None):
     """A radar index as an array, so that it is traced (one compilation for every radar)."""
     return None if k is None else jnp.asarray(k, jnp.int32)
@@ -187,6 +185,8 @@ def optimise_zone(
     in_view: bool = False,
     progress: ProgressFn | None = None,
     devices=None,
+    registration: Registration | None = None,
+    criterion=None,
 ) -> ZoneResult:
     """The point of a box where J (or one radar's J_k) is smallest: where to observe.
 
@@ -210,14 +210,18 @@ def optimise_zone(
       True minimises J over the radars in view, a one-zone view that ignores the others.
     - `progress`: called as `progress(steps, max_steps, best_normalised_value)`.
     - `devices`: split the starts over these devices (`jax.sharding`; default: `jax.local_devices()`).
+    - `registration`: what is estimated together (a `Registration`: the kinds, the velocity for
+      "time", a reference sensor); default azimuth biases alone.
+    - `criterion`: a `Criterion` or its text (J, J:KIND, J_view, J_k[:KIND]=RADAR) instead of
+      `radar` and `in_view`.
 
     **Returns:**
 
-    A `ZoneResult`.
+    A `ZoneResult` (values in the criterion's kind's library unit).
     """
     started = time.perf_counter()
     b = check_bounds(bounds)
-    k = _radar_index(scene, radar)
+    registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
     if starts < 1:
         raise ValueError(f"starts must be ≥ 1; got {starts}")
     dtype = scene.dtype
@@ -225,11 +229,13 @@ def optimise_zone(
     problem = _ZoneProblem(
         scene,
         jnp.asarray(b, dtype),
-        criterion_floor(scene, k),
+        criterion_floor(scene, k, kind),
         _traced_index(k),
+        registration,
         smooth_cover,
         report_cover,
         bool(in_view),
+        kind,
     )
     # Padded here (the driver freezes and drops the copies), so that every step below works on one
     # shape per bucket of start counts, and compiles once for all of them.
@@ -316,13 +322,14 @@ def sites_objective(
     p: float = DEFAULT_P,
     cover: Coverage | None = None,
     in_view: bool = False,
+    registration: Registration | None = None,
+    kind: str | None = None,
 ):
     """The aggregate that `optimise_sites` minimises (smooth=True) and reports (smooth=False):
     of J (radar None; over all radars, or over those in view with `in_view`) or of J_k of the
-    radar index `radar` (an int or a traced integer array), rad."""
-    return aggregate_values(
-        criterion_values(scene, region, radar, cover, in_view), weights, aggregate, smooth=smooth, p=p
-    )
+    radar index `radar` (an int or a traced integer array), of `kind` of `registration`."""
+    values = criterion_values(scene, region, radar, cover, in_view, registration, kind)
+    return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)
 
 
 def optimise_sites(
@@ -345,6 +352,8 @@ def optimise_sites(
     in_view: bool = False,
     progress: ProgressFn | None = None,
     devices=None,
+    registration: Registration | None = None,
+    criterion=None,
 ) -> SitesResult:
     """Move some radars inside a box so that the aggregate of J over a region is smallest.
 
@@ -370,17 +379,19 @@ def optimise_sites(
       point that some radar does not see (the result then says so: success False, `message`);
       True aggregates J over the radars in view of each point.
     - `devices`: split the starts over these devices (default: `jax.local_devices()`).
+    - `registration`, `criterion`: what is estimated together and the criterion, as for
+      `optimise_zone` (site a radar for range, gain or time registration, or with ADS-B).
 
     **Returns:**
 
-    A `SitesResult`.
+    A `SitesResult` (values in the criterion's kind's library unit).
     """
     started = time.perf_counter()
     idx = _movable_indices(scene, movable)
     b = check_bounds(bounds)
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
-    k = _radar_index(scene, radar)
+    registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
     if not (np.isfinite(min_separation) and min_separation >= 0):
         raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation}")
     polygon = None if allowed is None else check_polygon(allowed)
@@ -394,8 +405,10 @@ def optimise_sites(
         weights=weights,
         bounds=jnp.asarray(b, dtype),
         polygon=None if polygon is None else jnp.asarray(polygon, dtype),
-        floor=criterion_floor(scene, k),
+        floor=criterion_floor(scene, k, kind),
         radar=_traced_index(k),
+        registration=registration,
+        kind=kind,
         idx=idx,
         aggregate=aggregate,
         p=float(p),
@@ -422,7 +435,15 @@ def optimise_sites(
     best_scene = scene.replace(positions=positions)
     initial = float(
         sites_objective(
-            scene, region, weights, aggregate=aggregate, radar=k, cover=report_cover, in_view=in_view
+            scene,
+            region,
+            weights,
+            aggregate=aggregate,
+            radar=k,
+            cover=report_cover,
+            in_view=in_view,
+            registration=registration,
+            kind=kind,
         )
     )
     m = scene.num_radars
@@ -504,14 +525,21 @@ class _ZoneProblem(eqx.Module):
     bounds: jax.Array
     floor: jax.Array
     radar: jax.Array | None  # traced: one compilation for every radar
+    registration: Registration
     cover: Coverage = eqx.field(static=True, default=Coverage())  # optimisation: smooth edges
     report_cover: Coverage = eqx.field(static=True, default=Coverage())  # reports: sharp coverage
     in_view: bool = eqx.field(static=True, default=False)
+    kind: str = eqx.field(static=True, default="azimuth")
+
+    def values(self, points, cover: Coverage):
+        return criterion_values(
+            self.scene, points, self.radar, cover, self.in_view, self.registration, self.kind
+        )
 
 
 def _zone_fn(u, problem: _ZoneProblem):
     point = unconstrained_to_box(u, problem.bounds)
-    value = criterion_values(problem.scene, point, problem.radar, problem.cover, problem.in_view)
+    value = problem.values(point, problem.cover)
     return jnp.log(value / problem.floor)
 
 
@@ -519,7 +547,7 @@ def _zone_fn(u, problem: _ZoneProblem):
 def _zone_report(u, problem: _ZoneProblem):
     """(points km, the criterion there with sharp coverage, rad) of every start."""
     points = unconstrained_to_box(u, problem.bounds)
-    values = criterion_values(problem.scene, points, problem.radar, problem.report_cover, problem.in_view)
+    values = problem.values(points, problem.report_cover)
     return points, values
 
 
@@ -531,6 +559,7 @@ class _SitesProblem(eqx.Module):
     polygon: jax.Array | None
     floor: jax.Array
     radar: jax.Array | None  # traced: one compilation for every radar
+    registration: Registration
     idx: tuple[int, ...] = eqx.field(static=True)
     aggregate: str = eqx.field(static=True)
     p: float = eqx.field(static=True)
@@ -540,6 +569,7 @@ class _SitesProblem(eqx.Module):
     in_view: bool = eqx.field(static=True, default=False)
     tiles: RegionTiles | None = None  # the region culled (see `_culled`), or None
     slot: int | None = eqx.field(static=True, default=None)  # J_k's radar in the tiles' views
+    kind: str = eqx.field(static=True, default="azimuth")
 
     def place(self, u) -> Scene:
         return self.place_sites(unconstrained_to_box(u, self.bounds))
@@ -570,6 +600,8 @@ class _SitesProblem(eqx.Module):
             p=self.p,
             cover=self.smooth_cover if smooth else self.cover,
             in_view=self.in_view,
+            registration=self.registration,
+            kind=self.kind,
         )
 
     def penalties(self, positions):
@@ -586,6 +618,8 @@ def _culled(problem: _SitesProblem, weights) -> _SitesProblem:
     """`problem` with its region in tiles (`region_tiles`): each tile with only the radars that
     can reach it where that is exact (J over the radars in view, or one radar's J_k; the honest
     J needs every radar), the movable radars and the criterion's radar first in every tile."""
+    if select_solver(problem.registration) is not Solver.CLOSED_FORM:
+        return problem  # the region's tiles hold the closed form's criterion
     k = None if problem.radar is None else int(problem.radar)
     always = list(problem.idx) + ([] if k is None or k in problem.idx else [k])
     wide = problem.smooth_cover if problem.smooth_cover.transition > 0 else problem.cover
@@ -670,33 +704,38 @@ def site_landscape(
     radar: int | str | None = None,
     altitude=None,
     in_view: bool = False,
+    registration: Registration | None = None,
+    criterion=None,
 ) -> np.ndarray:
     """The aggregate over `region` with one radar moved to every node of the mesh of `x`, `y`.
 
     This is exhaustive search: what `optimise_sites` avoids, and what checks it.
 
-    **Arguments:** as `optimise_sites` (`in_view` included), with `x` (nx,) and `y` (ny,) km the
-    candidate sites of the radar `movable`.
+    **Arguments:** as `optimise_sites` (`in_view`, `registration`, `criterion` included), with `x`
+    (nx,) and `y` (ny,) km the candidate sites of the radar `movable`.
 
     **Returns:**
 
-    (ny, nx) aggregate values, rad (the true maximum for aggregate="max").
+    (ny, nx) aggregate values, in the criterion's kind's library unit (the true maximum for
+    aggregate="max").
     """
     (idx,) = _movable_indices(scene, movable)
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
+    registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     bounds = np.array([x.min(), x.max(), y.min(), y.max()])  # unused by place_sites
     dtype = scene.dtype
-    k = _radar_index(scene, radar)
     problem = _SitesProblem(
         scene=scene,
         region=region.astype(dtype),
         weights=weights,
         bounds=jnp.asarray(bounds, dtype),
         polygon=None,
-        floor=criterion_floor(scene, k),
+        floor=criterion_floor(scene, k, kind),
         radar=_traced_index(k),
+        registration=registration,
+        kind=kind,
         idx=(idx,),
         aggregate=aggregate,
         p=DEFAULT_P,

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import KINDS, kind_index
+from ._biases import KINDS
 from ._covariance import (
     Coverage,
     criteria_flat,
@@ -21,8 +21,9 @@ from ._covariance import (
 from ._criteria import total_variance
 from ._culling import box_distances, reach, view_scene
 from ._geodesy import TangentPlane
-from ._information import check_request, kind_trace, kind_variances
+from ._information import kind_trace, kind_variances
 from ._memory import check_memory
+from ._requests import Registration, Solver, registration_of, select_solver
 from ._scene import Scene
 from ._schedule import scans_variances
 from ._sensors import Scans, check_scans
@@ -169,13 +170,25 @@ def _tile_J_k(scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, cover, vi
 
 @eqx.filter_jit
 def _tile_general(
-    scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, general, cover, sharding, in_view=False
+    scene: Scene,
+    xpad,
+    ypad,
+    c0,
+    r0,
+    width: int,
+    rows: int,
+    registration,
+    j: int,
+    cover,
+    sharding,
+    in_view=False,
 ):
-    """J and J_k of one kind for several kinds or a reference sensor: `general` = (kinds, index
-    of the criterion's kind, velocity (2,) or None, reference)."""
-    kinds, j, velocity, reference = general
+    """J and J_k of the kind index `j` of a `Registration` (several kinds or a reference sensor)."""
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    var, weights = kind_variances(scene, px, py, kinds, j, velocity, reference, cover)
+    velocity = registration.velocity_in(scene.dtype)
+    var, weights = kind_variances(
+        scene, px, py, registration.kinds, j, velocity, registration.reference, cover
+    )
     j2 = kind_trace(var, weights) if in_view else total_variance(var)
     j_map = jnp.sqrt(j2).reshape(rows, width)
     return j_map, jnp.sqrt(var).reshape(rows, width, scene.num_radars)
@@ -183,10 +196,24 @@ def _tile_general(
 
 @eqx.filter_jit
 def _tile_scans(
-    scene: Scene, xpad, ypad, c0, r0, width: int, rows: int, scans, cover, sharding, in_view=False
+    scene: Scene,
+    xpad,
+    ypad,
+    c0,
+    r0,
+    width: int,
+    rows: int,
+    scans,
+    registration,
+    j: int,
+    cover,
+    sharding,
+    in_view=False,
 ):
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
-    var = scans_variances(scene, jnp.stack([px, py], -1), *scans, cover)  # O(M) per point
+    m = scene.num_radars
+    var = scans_variances(scene, jnp.stack([px, py], -1), *scans, cover, registration)  # O(M) per point
+    var = var[:, j * m : (j + 1) * m]  # the criterion's kind
     seen = jnp.isfinite(var)
     if in_view:
         j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)
@@ -259,17 +286,32 @@ def _plan(scene: Scene, x, y, tile_points: int, cover: Coverage, cull: bool, dev
 
 
 def grid_plan(
-    scene: Scene, x, y, tile_points: int, cover: Coverage, scans, cull: bool, devices, in_view: bool = False
+    scene: Scene,
+    x,
+    y,
+    tile_points: int,
+    cover: Coverage,
+    scans,
+    cull: bool,
+    devices,
+    in_view: bool = False,
+    registration: Registration | None = None,
 ) -> _Plan:
     """The plan of a map: radars-in-view tiles only with coverage and the closed form.
 
     Not for the honest J (`in_view=False`) with smooth edges: there a radar out of reach still
     adds its huge σ_A,k²/(v_k n_k) to J², which a tile without it would miss. (With sharp edges a
     tile without some radar is +inf throughout, and `evaluate_tiles` says so without computing.)
+    The other solvers hold q × q blocks per point and radar: their tiles hold `tile_points / q²`
+    points (q the kinds estimated), at least 1024.
     """
+    registration = Registration() if registration is None else registration
+    solver = select_solver(registration, "balanced" if scans is None else "scans")
     with_coverage = scene.coverage or cover.altitude is not None
     smooth_honest = not in_view and cover.transition != 0
-    cull = cull and with_coverage and scans is None and not smooth_honest
+    cull = cull and with_coverage and solver is Solver.CLOSED_FORM and not smooth_honest
+    if solver is not Solver.CLOSED_FORM:
+        tile_points = max(1024, tile_points // len(registration.kinds) ** 2)
     return _plan(scene, x, y, tile_points, cover, cull, devices)
 
 
@@ -283,7 +325,8 @@ def evaluate_tiles(
     cover: Coverage,
     scans,
     part: tuple[int, int] | None = None,
-    general=None,
+    registration: Registration | None = None,
+    kind: int = 0,
     in_view: bool = False,
 ):
     """Yield (r0, c0, J, J_k or None, visible or None) for each tile of `plan`, NumPy, cut to the
@@ -291,7 +334,10 @@ def evaluate_tiles(
 
     The next tile is dispatched before the current one is copied back, so that the device never
     waits for the host. `part = (i, count)` takes every count-th tile from the i-th (one process
-    of several). `in_view`: which J, as for `J`."""
+    of several). `registration` (default azimuth alone) and `kind` (the index of the criterion's
+    kind in it) choose the solver (`select_solver`); `in_view`: which J, as for `J`."""
+    registration = Registration() if registration is None else registration
+    solver = select_solver(registration, "balanced" if scans is None else "scans")
     dtype = scene.dtype
     m = scene.num_radars
     with_coverage = scene.coverage or cover.altitude is not None
@@ -309,12 +355,12 @@ def evaluate_tiles(
     def launch(t):
         r0, c0 = plan.tiles[t]
         base = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
-        if general is not None:
-            j, jk = _tile_general(*base, general, cover, plan.sharding, in_view)
+        if solver is Solver.WOODBURY:
+            j, jk = _tile_general(*base, registration, kind, cover, plan.sharding, in_view)
             vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
             return j, jk if per_radar else None, vis
         if scans is not None:
-            j, jk = _tile_scans(*base, scans, cover, plan.sharding, in_view)
+            j, jk = _tile_scans(*base, scans, registration, kind, cover, plan.sharding, in_view)
             vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
             return j, jk if per_radar else None, vis
         view = None if plan.views is None else (jnp.asarray(plan.views[0][t]), jnp.asarray(plan.views[1][t]))
@@ -363,6 +409,18 @@ def check_axes(x, y, tile_points):
     return x, y
 
 
+def map_registration(registration, biases, velocity, reference, scans) -> Registration:
+    """The `Registration` of a map, checked: one velocity for the whole map; with `scans`, what
+    real schedules can answer (`select_solver`)."""
+    registration = registration_of(registration, biases, velocity, reference)
+    if registration.velocity is not None and jnp.shape(registration.velocity) != (2,):
+        raise ValueError(
+            f"a map takes one velocity (vx, vy) km/s, got shape {jnp.shape(registration.velocity)}"
+        )
+    select_solver(registration, "balanced" if scans is None else "scans")
+    return registration
+
+
 def prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, transition: float):
     if scans is None:
         return None
@@ -390,11 +448,12 @@ def evaluate_grid(
     cull: bool = True,
     devices=None,
     progress: Callable[[int, int], None] | None = None,
-    biases=("azimuth",),
+    biases=None,
     kind: str | None = None,
     velocity=None,
     reference=None,
     in_view: bool = False,
+    registration: Registration | None = None,
 ) -> GridMap:
     """J and J_k (balanced schedules, eq. 8) on the mesh of the axes `x` and `y`.
 
@@ -411,17 +470,17 @@ def evaluate_grid(
     - `altitude`, `transition`: coverage, as for `J` (altitude in km).
     - `scans`: evaluate eq. (5) for the real schedule of rotating radars (`Scans`) instead of the
       balanced closed form (8); a 4 × 4 solve per point, O(M), 3.5–5× the closed form's time
-      (benchmarks/general_paths.py); sharp coverage edges.
+      (benchmarks/general_paths.py); sharp coverage edges; any kinds, no reference sensor.
     - `cull`: with coverage, each (square) tile considers only the radars that can see some of
       it (within `reach`), so the cost grows with the radars in view, not with M; exact (radars
       out of reach contribute nothing). False: every radar at every point.
     - `devices`: split each tile's points over these devices with `jax.sharding` (default: all
       of `jax.local_devices()`; one device: no sharding).
     - `progress`: called as `progress(points_done, points_total)` after each tile.
-    - `biases`, `kind`, `velocity` (one (2,) km/s for the whole map), `reference`: map J and J_k
-      of one `kind` when several kinds are estimated together, or with a reference sensor (as
-      `J`). That general path solves a qM × qM system per point: its tiles hold
-      `tile_points / (qM)²` points, and it takes neither `scans` nor culling.
+    - `registration` (a `Registration`; or `biases`, `velocity` (one (2,) km/s for the whole
+      map), `reference`), `kind`: map J and J_k of one `kind` when several kinds are estimated
+      together, or with a reference sensor (as `J`). That path (Woodbury, O(M q²) per point)
+      holds `tile_points / q²` points per tile, without culling.
     - `in_view`: with coverage, J over the radars that see each point (True) or the honest J over
       all radars, +inf where any does not see (False, default); as for `J`, recorded on the map.
       The honest J with smooth edges is evaluated without culling.
@@ -437,19 +496,9 @@ def evaluate_grid(
     m = scene.num_radars
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
-    kinds, velocity = check_request(scene, biases, velocity, reference)
-    j = kind_index(kinds, kind)
-    general = None
-    if kinds != ("azimuth",) or reference is not None:
-        if scans is not None:
-            raise ValueError(
-                "real-schedule maps (scans) take azimuth biases alone, without a reference sensor"
-            )
-        if velocity is not None and velocity.shape != (2,):
-            raise ValueError(f"a map takes one velocity (vx, vy) km/s, got shape {velocity.shape}")
-        general = (kinds, j, velocity, reference)
-        tile_points = max(1024, tile_points // (len(kinds) * m) ** 2)
-        cull = False
+    registration = map_registration(registration, biases, velocity, reference, scans)
+    kinds = registration.kinds
+    j = registration.index(kind)
     scans = prepare_scans(scene, scans, with_coverage, transition)
     per_point = np.dtype(dtype).itemsize * (1 + (m if per_radar else 0)) + (4 if with_coverage else 0)
     check_memory(
@@ -461,9 +510,18 @@ def evaluate_grid(
     out_k = np.empty((y.size, x.size, m), dtype) if per_radar else None
     out_v = np.empty((y.size, x.size), np.int32) if with_coverage else None
     total, done = x.size * y.size, 0
-    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view)
+    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view, registration)
     for r0, c0, jt, jk, vis in evaluate_tiles(
-        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=scans, general=general, in_view=in_view
+        scene,
+        x,
+        y,
+        plan,
+        per_radar=per_radar,
+        cover=cover,
+        scans=scans,
+        registration=registration,
+        kind=j,
+        in_view=in_view,
     ):
         nr, nc = jt.shape
         out_j[r0 : r0 + nr, c0 : c0 + nc] = jt

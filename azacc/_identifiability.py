@@ -18,9 +18,9 @@ import dataclasses
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import bias_kinds, parameter_names
+from ._biases import parameter_names
 from ._covariance import SINGULAR_RTOL, Coverage, as_points
-from ._information import check_request, pooled_information
+from ._information import pooled_information, request
 from ._scene import Scene
 from ._sensors import Reference
 
@@ -174,22 +174,24 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
 def identifiability(
     scene: Scene,
     zones,
-    biases=("azimuth",),
+    biases=None,
     velocity=None,
     reference: Reference | None = None,
     *,
     weights=None,
     altitude=None,
+    registration=None,
 ) -> Identifiability:
     """Which biases zones flown by separate tracks can estimate, and what they cannot tell apart.
 
-    **Arguments:** as `pooled_covariance` (`zones` (Z, 2) km, or one zone (2,)).
+    **Arguments:** as `pooled_covariance` (`zones` (Z, 2) km, or one zone (2,); a `registration`
+    instead of `biases`, `velocity`, `reference`).
 
     **Returns:**
 
     An `Identifiability`; `str()` of it reads as a report.
     """
-    kinds, velocity = check_request(scene, bias_kinds(biases), velocity, reference)
+    kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     zones = as_points(scene, zones).reshape(-1, 2)
     w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
     info, scale, _, _ = pooled_information(scene, zones, kinds, velocity, reference, Coverage(altitude), w)

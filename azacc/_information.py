@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import KINDS, bias_kinds
+from ._biases import KINDS
 from ._covariance import (
     SINGULAR_RTOL,
     Coverage,
@@ -45,32 +45,16 @@ from ._covariance import (
     visibility,
 )
 from ._custom_types import Array, ArrayLike, Float
+from ._requests import Registration, Solver, registration_of, select_solver
 from ._scene import Scene
 from ._sensors import Reference
 
 
-def check_request(scene: Scene, biases, velocity, reference):
-    """The kinds as a tuple, the velocity as an array (or None), the reference checked."""
-    kinds = bias_kinds(biases)
-    if any(KINDS[k].needs_velocity for k in kinds):
-        if velocity is None:
-            raise ValueError(
-                'bias kind "time" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s '
-                "(one for all zones, or one per zone)"
-            )
-    if velocity is not None:
-        velocity = jnp.asarray(velocity).astype(scene.dtype)
-        if velocity.ndim < 1 or velocity.shape[-1] != 2:
-            raise ValueError(f"velocity must have shape (..., 2), (vx, vy) in km/s, got {velocity.shape}")
-        if not isinstance(velocity, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(velocity))):
-            raise ValueError(
-                f"velocity must be finite, (vx, vy) in km/s, got {np.asarray(velocity).tolist()}"
-            )
-    if reference is not None and not isinstance(reference, Reference):
-        raise ValueError(f"reference must be an azacc.Reference, got {type(reference).__name__}")
-    if reference is not None:
-        Reference.checked(*reference)
-    return kinds, velocity
+def request(scene: Scene, registration, biases=None, velocity=None, reference=None):
+    """(kinds, velocity in the scene's dtype or None, reference) of a call's `Registration` (or of
+    the keyword arguments that build one: `registration_of`)."""
+    registration = registration_of(registration, biases, velocity, reference)
+    return registration.kinds, registration.velocity_in(scene.dtype), registration.reference
 
 
 def frozen_zone_geometry(scene: Scene, x, y):
@@ -495,12 +479,13 @@ def _information(scene, points, kinds, velocity, reference, cover):
 def bias_covariance(
     scene: Scene,
     points: Float[ArrayLike, "*batch 2"],
-    biases=("azimuth",),
+    biases=None,
     velocity=None,
     reference: Reference | None = None,
     *,
     altitude=None,
     transition: float = 0.0,
+    registration: Registration | None = None,
 ) -> Float[Array, "*batch qm qm"]:
     """Covariance of the GLS bias estimates at observation zones, balanced schedules (eq. 7).
 
@@ -518,6 +503,8 @@ def bias_covariance(
       "time" (a time offset moves a plot along the track), unused otherwise.
     - `reference`: a `Reference` sensor (ADS-B) observing the same zones, or None.
     - `altitude`, `transition`: coverage (see `J`).
+    - `registration`: a `Registration` holding `biases`, `velocity` and `reference` (give one
+      form or the other).
 
     **Returns:**
 
@@ -527,9 +514,10 @@ def bias_covariance(
     kinds: see `identifiability`); with coverage, a radar that does not see the point has +inf
     variances and zero covariances, and the rest is the covariance of the radars that see it.
     """
-    kinds, velocity = check_request(scene, biases, velocity, reference)
-    if kinds == ("azimuth",) and reference is None:
+    registration = registration_of(registration, biases, velocity, reference)
+    if select_solver(registration) is Solver.CLOSED_FORM:
         return closed_form_covariance(scene, points, altitude=altitude, transition=transition)
+    kinds, velocity, reference = request(scene, registration)
     points = as_points(scene, points)
     return _general_covariance(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
 
@@ -537,12 +525,13 @@ def bias_covariance(
 def bias_information(
     scene: Scene,
     points: Float[ArrayLike, "*batch 2"],
-    biases=("azimuth",),
+    biases=None,
     velocity=None,
     reference: Reference | None = None,
     *,
     altitude=None,
     transition: float = 0.0,
+    registration: Registration | None = None,
 ) -> Float[Array, "*batch qm qm"]:
     """The bias information I(x*) of a zone (its track eliminated), balanced schedules.
 
@@ -553,7 +542,7 @@ def bias_information(
     I, shape `points.shape[:-1] + (qM, qM)`, kind-major, in the inverse squares of the kinds'
     library units (1/rad², 1/km², 1, 1/s²). Informations of zones flown by separate tracks add.
     """
-    kinds, velocity = check_request(scene, biases, velocity, reference)
+    kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     points = as_points(scene, points)
     return _information(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
 
@@ -561,13 +550,14 @@ def bias_information(
 def pooled_covariance(
     scene: Scene,
     zones: Float[ArrayLike, "zones 2"],
-    biases=("azimuth",),
+    biases=None,
     velocity=None,
     reference: Reference | None = None,
     *,
     weights=None,
     altitude=None,
     transition: float = 0.0,
+    registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """Covariance of the bias estimates from several zones, each flown by its own track.
 
@@ -587,7 +577,7 @@ def pooled_covariance(
     (see `identifiability` for why); with coverage, a radar that sees no zone has +inf
     variances and zero covariances.
     """
-    kinds, velocity = check_request(scene, biases, velocity, reference)
+    kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     zones = as_points(scene, zones)
     if zones.ndim != 2:
         raise ValueError(f"zones must have shape (Z, 2) km, got {zones.shape}")

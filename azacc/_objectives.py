@@ -4,9 +4,11 @@ import jax.numpy as jnp
 import numpy as np
 from jax.scipy.special import logsumexp
 
+from ._biases import KINDS
 from ._covariance import Coverage
 from ._criteria import J, J_k, background, background_k
 from ._custom_types import Array, ArrayLike, Float
+from ._requests import Registration, criterion_of, registration_of
 from ._scene import Scene
 
 AGGREGATES = ("mean", "max")
@@ -41,10 +43,30 @@ def check_aggregate(aggregate: str) -> str:
     return aggregate
 
 
+def design_request(scene: Scene, registration, criterion, radar, in_view: bool):
+    """(registration, J_k radar index or None, the criterion's kind, in_view) of a design call:
+    `registration` (None: azimuth biases alone) and the criterion, as `criterion_of` reads it
+    (`criterion`, or `radar=` and `in_view=`). The worst radar is a campaign's criterion."""
+    registration = registration_of(registration)
+    crit = criterion_of(criterion, radar, in_view)
+    if crit.worst:
+        raise ValueError(
+            "criterion 'worst' (the worst radar's J_k) is a campaign's (optimise_zones); here use J, "
+            "J_view or J_k=RADAR"
+        )
+    return registration, crit.radar_index(scene), crit.kind_in(registration), crit.in_view
+
+
 def criterion_values(
-    scene: Scene, points, radar, cover: Coverage | None = None, in_view: bool = False
+    scene: Scene,
+    points,
+    radar,
+    cover: Coverage | None = None,
+    in_view: bool = False,
+    registration: Registration | None = None,
+    kind: str | None = None,
 ) -> Array:
-    """J (radar=None) or J_k of radar index `radar` at `points`, rad.
+    """J (radar=None) or J_k of radar index `radar` at `points`, in the kind's library unit.
 
     **Arguments:**
 
@@ -54,20 +76,29 @@ def criterion_values(
     - `cover`: coverage, as for `J` (default: none).
     - `in_view`: for J only: False (default) for the honest J over all radars (+inf where a radar
       does not see the point), True for J over the radars in view. J_k ignores it.
+    - `registration`, `kind`: what is estimated together and the kind the criterion measures
+      (default: azimuth biases alone; the first kind).
 
     **Returns:**
 
-    The criterion, shape `points.shape[:-1]`, rad.
+    The criterion, shape `points.shape[:-1]`, in the kind's library unit (rad for azimuth).
     """
     cover = Coverage() if cover is None else cover
+    coverage = dict(
+        altitude=cover.altitude, transition=cover.transition, registration=registration, kind=kind
+    )
     if radar is None:
-        return J(scene, points, altitude=cover.altitude, transition=cover.transition, in_view=in_view)
-    return J_k(scene, points, altitude=cover.altitude, transition=cover.transition)[..., radar]
+        return J(scene, points, in_view=in_view, **coverage)
+    return J_k(scene, points, **coverage)[..., radar]
 
 
-def criterion_floor(scene: Scene, radar) -> Array:
-    """The background floor of the criterion: a fixed scale for normalising objectives (`radar`:
-    None for J, else an index, Python or traced)."""
+def criterion_floor(scene: Scene, radar, kind: str = "azimuth") -> Array:
+    """A fixed scale of the criterion for normalising objectives (`radar`: None for J, else an
+    index, Python or traced): the background floor (eq. 6) for azimuth; for another kind its
+    typical size (`BiasKind.solver_scale`), times √M for J."""
+    if kind != "azimuth":
+        scale = KINDS[kind].solver_scale * (scene.num_radars**0.5 if radar is None else 1.0)
+        return jnp.asarray(scale, scene.dtype)
     return background(scene) if radar is None else background_k(scene)[radar]
 
 
@@ -102,6 +133,8 @@ def region_objective(
     altitude=None,
     transition: float = 0.0,
     in_view: bool = False,
+    registration: Registration | None = None,
+    criterion=None,
 ) -> Float[Array, ""]:
     """The aggregate of J (or J_k of one radar) over a region of interest.
 
@@ -121,13 +154,18 @@ def region_objective(
     - `in_view`: False (default) aggregates the honest J over all radars: +inf when any radar
       does not see a point of the region (its bias is not estimated there). True aggregates J
       over the radars in view of each point, a one-zone view that ignores the others.
+    - `registration`: what is estimated together (a `Registration`: kinds, velocity, reference
+      sensor); default azimuth biases alone.
+    - `criterion`: a `Criterion` or its text ("J", "J:range", "J_view", "J_k:gain=NAME"), instead
+      of `radar` and `in_view`; its kind must be among the registration's.
 
     **Returns:**
 
-    The aggregate, rad; differentiable with respect to every field of `scene` and to `region`.
+    The aggregate, in the kind's library unit (rad for azimuth); differentiable with respect to
+    every field of `scene` and to `region`.
     """
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
-    k = None if radar is None else scene.index(radar)
-    values = criterion_values(scene, region, k, Coverage(altitude, transition), in_view)
+    registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
+    values = criterion_values(scene, region, k, Coverage(altitude, transition), in_view, registration, kind)
     return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)

@@ -24,13 +24,13 @@ import numpy as np
 from ._covariance import SINGULAR_RTOL, Coverage, as_points, on_radar_r2, radar_loop, visibility
 from ._custom_types import Array, ArrayLike, Float, Int
 from ._information import (
-    check_request,
     frozen_zone_geometry,
     kind_columns,
     radar_geometry,
     woodbury_radar_loop,
     woodbury_solve,
 )
+from ._requests import Registration, Solver, registration_of, select_solver
 from ._scene import Scene
 from ._sensors import check_scans
 
@@ -210,8 +210,9 @@ def bias_covariance_schedule(
     times: Float[ArrayLike, " measurements"],
     radar: Int[ArrayLike, " measurements"],
     *,
-    biases=("azimuth",),
+    biases=None,
     velocity=None,
+    registration: Registration | None = None,
 ) -> Float[Array, "*batch qm qm"]:
     """Covariance of the GLS bias estimates for an explicit schedule, eqs. (5)–(6).
 
@@ -228,6 +229,8 @@ def bias_covariance_schedule(
     - `biases`: the kinds estimated (as `bias_covariance`); default azimuth only.
     - `velocity`: the aircraft's velocity, km/s, (2,) or broadcastable to `points`; needed for
       "time" (its column −v), unused otherwise (the track's velocity is estimated either way).
+    - `registration`: a `Registration` holding `biases` and `velocity` instead (no reference
+      sensor: explicit schedules are the radars' own).
 
     **Returns:**
 
@@ -235,10 +238,17 @@ def bias_covariance_schedule(
     +inf everywhere at degenerate points (on a radar, a radar without measurements, or an
     unidentifiable geometry or set of kinds).
     """
-    kinds, velocity = check_request(scene, biases, velocity, None)
+    kinds, velocity = _schedule_request(scene, registration, biases, velocity)
     points = as_points(scene, points)
     times, radar = check_schedule(scene, times, radar)
     return _schedule_covariance(scene, points, times, radar, kinds, velocity)
+
+
+def _schedule_request(scene: Scene, registration, biases, velocity):
+    """(kinds, velocity) of a real-schedule call: its `Registration`, refused with a reference."""
+    registration = registration_of(registration, biases, velocity)
+    select_solver(registration, "scans")  # refuses what real schedules cannot answer
+    return registration.kinds, registration.velocity_in(scene.dtype)
 
 
 @eqx.filter_jit
@@ -261,8 +271,9 @@ def bias_covariance_scans(
     phase: Float[ArrayLike, " radars"] = 0.0,
     p_detect: Float[ArrayLike, " radars"] = 1.0,
     altitude=None,
-    biases=("azimuth",),
+    biases=None,
     velocity=None,
+    registration: Registration | None = None,
 ) -> Float[Array, "*batch qm qm"]:
     """Bias covariance for rotating radars over an observation window: the real schedule, eq. (5)/(6).
 
@@ -282,14 +293,14 @@ def bias_covariance_scans(
       limits): only the radars that see a point measure there; the rows and columns of the
       others are +inf, and the rest is P of the radars that see it (sharp edges).
     - `biases`, `velocity`: the kinds estimated and the aircraft's velocity (km/s, for "time"),
-      as `bias_covariance_schedule`.
+      as `bias_covariance_schedule`; or a `registration` holding them.
 
     **Returns:**
 
     P, shape `points.shape[:-1] + (qM, qM)`, kind-major, library units; +inf at degenerate
     points and where fewer than two radars see the point.
     """
-    kinds, velocity = check_request(scene, biases, velocity, None)
+    kinds, velocity = _schedule_request(scene, registration, biases, velocity)
     points = as_points(scene, points)
     m = scene.num_radars
     dtype = scene.dtype
@@ -476,21 +487,23 @@ def _quadratic(a, u, v):
 
 
 @eqx.filter_jit
-def scans_variances(
-    scene, points, scan_period, window, phase, p_detect, cover=None, kinds=("azimuth",), velocity=None
-):
+def scans_variances(scene, points, scan_period, window, phase, p_detect, cover=None, registration=None):
     """The diagonal of `scans_covariance` alone, (..., qM) kind-major, O(M q²) per point in two
     fused passes over the radars, for maps: `scan_azimuth_variances` for azimuth biases alone,
     `woodbury_radar_loop` for other kinds.
 
     **Arguments:** `scene`; `points` (..., 2) km; `scan_period` (M,) s, `window` s, `phase` (M,) s,
     `p_detect` (M,), checked as by `bias_covariance_scans`; `cover` a `Coverage` or None (sharp
-    edges); `kinds` a tuple of kind names; `velocity` (2,) or (..., 2) km/s (for "time") or None.
+    edges); `registration` a `Registration` (default azimuth biases alone): its velocity (2,) or
+    (..., 2) km/s.
 
     **Returns:** the variances (..., qM), library units squared; +inf for radars that do not see
     a point, and everywhere at degenerate points (and where fewer than two radars see it).
     """
-    x, y, vel = _flat(points, velocity)
+    registration = Registration() if registration is None else registration
+    solver = select_solver(registration, "scans")
+    kinds = registration.kinds
+    x, y, vel = _flat(points, registration.velocity_in(scene.dtype))
     with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
     sharp = cover._replace(transition=0.0) if with_coverage else None
     degenerate = jnp.zeros(x.shape, bool)
@@ -501,7 +514,7 @@ def scans_variances(
             return total + (visibility(scene, k, r2, sharp) > 0).astype(jnp.int32)
 
         degenerate = radar_loop(scene, count, jnp.zeros(x.shape, jnp.int32)) < 2
-    if kinds == ("azimuth",):
+    if solver is Solver.SCAN_AZIMUTH:
         rows = scan_azimuth_variances(scene, x, y, scan_period, window, phase, p_detect, sharp, degenerate)
     else:
         block = scan_block(scene, x, y, scan_period, window, phase, p_detect, sharp, kinds, vel)

@@ -5,21 +5,25 @@ import dataclasses
 import jax
 import numpy as np
 
+from ._biases import display_unit, to_display
 from ._covariance import Coverage
 from ._design import sites_objective, visible_counts
-from ._objectives import check_aggregate, check_region, criterion_values
+from ._objectives import check_aggregate, check_region, criterion_values, design_request
+from ._requests import Registration
 from ._scene import Scene
-from ._units import from_rad, to_rad
+from ._units import to_rad
 
 
 @dataclasses.dataclass(frozen=True)
 class Sensitivities:
     """The aggregate of J over a region and its derivatives with respect to every radar field.
 
-    - `value`: the aggregate, rad; `gradient`: a `Scene` of derivatives (rad per km for positions
-      and sigma_range, rad per rad for sigma_azimuth, rad per measurement for n).
+    - `value`: the aggregate, in the library unit of the criterion's `kind` (rad for azimuth);
+      `gradient`: a `Scene` of derivatives (that unit per km for positions and sigma_range, per
+      rad for sigma_azimuth, per measurement for n).
     - `halve_sigma_azimuth`, `halve_sigma_range`, `double_n`: (M,) the aggregate recomputed (not
-      linearised) with that change to one radar at a time, rad.
+      linearised) with that change to one radar at a time, same unit.
+    - `kind`: the bias kind the criterion measures.
     """
 
     names: tuple[str, ...]
@@ -29,9 +33,15 @@ class Sensitivities:
     halve_sigma_azimuth: np.ndarray
     halve_sigma_range: np.ndarray
     double_n: np.ndarray
+    kind: str = "azimuth"
 
     def table(self, unit: str = "arcmin") -> str:
-        """A table a person can read, in `unit` ("deg", "arcmin", "mrad" or "rad")."""
+        """A table a person can read, in `unit` ("deg", "arcmin", "mrad" or "rad") for azimuth,
+        else in the kind's display unit (m, ppm, ms)."""
+
+        def from_rad(value, unit):  # the criterion's value in its display unit
+            return to_display(self.kind, value, unit)
+
         g = self.gradient
         d_sr = from_rad(np.asarray(g.sigma_range) * 0.01, unit)  # per 10 m
         d_sa = from_rad(np.asarray(g.sigma_azimuth) * to_rad(0.01, "deg"), unit)  # per 0.01°
@@ -56,6 +66,8 @@ class Sensitivities:
                 f"{pct(self.halve_sigma_azimuth)[k]:>12}{pct(self.halve_sigma_range)[k]:>11}{pct(self.double_n)[k]:>10}"
             )
         rows.append(f"(first four columns: change in {unit}, linearised; last three: recomputed, relative)")
+        rows[0] = rows[0].replace(f" {unit}.", f" {display_unit(self.kind, unit)}.", 1)
+        rows[-1] = rows[-1].replace(f"change in {unit}", f"change in {display_unit(self.kind, unit)}")
         best = self.best_upgrade()
         rows.append(
             f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %."
@@ -84,6 +96,8 @@ def sensitivities(
     altitude=None,
     transition: float = 0.0,
     in_view: bool = False,
+    registration: Registration | None = None,
+    criterion=None,
 ) -> Sensitivities:
     """Gradient of the aggregate of J (or J_k) over a region with respect to every radar field.
 
@@ -96,6 +110,9 @@ def sensitivities(
       with respect to the coverage limits too.
     - `in_view`: for J: False (default) for the honest J over all radars (infinite, hence an
       error, where a radar does not see a region point); True for J over the radars in view.
+    - `registration`: what is estimated together (a `Registration`: kinds, velocity, reference
+      sensor; default azimuth biases alone); `criterion`: a `Criterion` or its text instead of
+      `radar` and `in_view` (for example "J:gain", the accuracy of the gain biases).
 
     **Returns:**
 
@@ -104,7 +121,7 @@ def sensitivities(
     region, weights = check_region(region, weights)
     region = region.astype(scene.dtype)
     check_aggregate(aggregate)
-    k = None if radar is None else scene.index(radar)
+    registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
 
     @jax.jit
     def f(s):
@@ -116,11 +133,14 @@ def sensitivities(
             radar=k,
             cover=Coverage(altitude, transition),
             in_view=in_view,
+            registration=registration,
+            kind=kind,
         )
 
     value, gradient = jax.value_and_grad(f)(scene)
     if not np.isfinite(float(value)):
-        j = np.asarray(criterion_values(scene, region, k, Coverage(altitude, transition), in_view))
+        cover = Coverage(altitude, transition)
+        j = np.asarray(criterion_values(scene, region, k, cover, in_view, registration, kind))
         bad = np.flatnonzero(~np.isfinite(j))
         seen = visible_counts(scene, np.asarray(region), altitude)
         m = scene.num_radars
@@ -158,8 +178,10 @@ def sensitivities(
             out[j] = float(f(scene.replace(**{field: changed})))
         return out
 
-    label = ("mean" if aggregate == "mean" else "worst-case") + (
-        (" J_view" if in_view else " J") if k is None else f" J_k ({scene.names[k]})"
+    label = (
+        ("mean" if aggregate == "mean" else "worst-case")
+        + ((" J_view" if in_view else " J") if k is None else f" J_k ({scene.names[k]})")
+        + ("" if kind == "azimuth" else f" of the {kind} biases")
     )
     return Sensitivities(
         names=scene.names,
@@ -169,4 +191,5 @@ def sensitivities(
         halve_sigma_azimuth=what_if("sigma_azimuth", 0.5),
         halve_sigma_range=what_if("sigma_range", 0.5),
         double_n=what_if("n", 2.0),
+        kind=kind,
     )

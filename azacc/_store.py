@@ -7,16 +7,18 @@ chunks of one store. Needs the `zarr` package (`pip install 'azacc[zarr]'`).
 """
 
 import dataclasses
+import functools
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from ._biases import display_unit, to_display
 from ._covariance import Coverage
-from ._grid import DEFAULT_TILE_POINTS, check_axes, evaluate_tiles, grid_plan, prepare_scans
+from ._grid import DEFAULT_TILE_POINTS, check_axes, evaluate_tiles, grid_plan, map_registration, prepare_scans
+from ._requests import Registration
 from ._scene import Scene
 from ._sensors import Scans
-from ._units import from_rad
 
 
 @dataclasses.dataclass(frozen=True)
@@ -84,15 +86,18 @@ def stream_grid(
     part: tuple[int, int] | None = None,
     create: bool = True,
     progress: Callable[[int, int], None] | None = None,
+    registration: Registration | None = None,
+    kind: str | None = None,
 ) -> StreamedGrid:
     """Evaluate J (and J_k) on the mesh of `x`, `y` tile by tile into the Zarr store `path`.
 
     Arguments as for `evaluate_grid` (`in_view`: J over the radars in view instead of all
-    radars), plus:
+    radars; `registration` and `kind`: the kinds estimated and the one mapped), plus:
 
     - `path`: the store (a directory, conventionally `*.zarr`); replaced when `create` if it is
       an earlier map store or an empty directory, refused (`ValueError`) if it is anything else.
-    - `unit`: the unit the criteria are stored in (`"rad"`, `"deg"`, `"arcmin"`, `"mrad"`).
+    - `unit`: the unit an azimuth criterion is stored in (`"rad"`, `"deg"`, `"arcmin"`,
+      `"mrad"`); another kind is stored in its display unit (m, ppm, ms), recorded as `unit`.
     - `part`: `(i, count)`: write only every count-th tile from the i-th, for one of `count`
       processes sharing the work (`jax.process_index()`, `jax.process_count()`).
     - `create`: create the store (True; one process does this, before the others write with
@@ -108,8 +113,13 @@ def stream_grid(
     m = scene.num_radars
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
+    registration = map_registration(registration, None, None, None, scans)
+    j_kind = registration.index(kind)
+    mapped = registration.kinds[j_kind]
+    shown = functools.partial(to_display, mapped, angle_unit=unit)
+    unit = display_unit(mapped, unit)
     prepared = prepare_scans(scene, scans, with_coverage, transition)
-    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view)
+    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view, registration)
     chunks = (min(plan.rows, y.size), min(plan.width, x.size))
     if create:
         _check_replaceable(path)
@@ -121,6 +131,8 @@ def stream_grid(
             radar_names=list(scene.names),
             unit=unit,
             criterion="J over the radars in view" if in_view else "J over all radars",
+            biases=list(registration.kinds),
+            kind=registration.kinds[j_kind],
         )
 
         def array(name, dims, shape, dtype, chunk=None, fill=None, units=None):
@@ -145,12 +157,22 @@ def stream_grid(
     done, count = 0, 0
     best = (float(x[0]), float(y[0]), np.inf)  # as GridMap.best() where J is +inf everywhere
     for r0, c0, j, jk, vis in evaluate_tiles(
-        scene, x, y, plan, per_radar=per_radar, cover=cover, scans=prepared, part=part, in_view=in_view
+        scene,
+        x,
+        y,
+        plan,
+        per_radar=per_radar,
+        cover=cover,
+        scans=prepared,
+        part=part,
+        registration=registration,
+        kind=j_kind,
+        in_view=in_view,
     ):
         nr, nc = j.shape
-        root["J"][r0 : r0 + nr, c0 : c0 + nc] = from_rad(j, unit)
+        root["J"][r0 : r0 + nr, c0 : c0 + nc] = shown(j)
         if per_radar:
-            root["J_k"][r0 : r0 + nr, c0 : c0 + nc] = from_rad(jk, unit)
+            root["J_k"][r0 : r0 + nr, c0 : c0 + nc] = shown(jk)
         if with_coverage:
             root["visible"][r0 : r0 + nr, c0 : c0 + nc] = vis
         iy, ix = np.unravel_index(np.argmin(j), j.shape)
@@ -160,6 +182,4 @@ def stream_grid(
         count += 1
         if progress is not None:
             progress(done, total if part is None else -(-total // part[1]))
-    return StreamedGrid(
-        path, (y.size, x.size), unit, count, (best[0], best[1], float(from_rad(best[2], unit)))
-    )
+    return StreamedGrid(path, (y.size, x.size), unit, count, (best[0], best[1], float(shown(best[2]))))

@@ -15,11 +15,19 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._biases import display_unit, to_display
 from ._covariance import Coverage
-from ._objectives import aggregate_values, check_aggregate, check_region, criterion_values, region_objective
+from ._objectives import (
+    aggregate_values,
+    check_aggregate,
+    check_region,
+    criterion_values,
+    design_request,
+    region_objective,
+)
+from ._requests import Registration
 from ._scene import Scene
 from ._sharding import batch_sharding, place
-from ._units import from_rad
 
 # field -> (Scene attribute, unit shown in tables, factor from the library's unit to it)
 FIELDS = {
@@ -52,7 +60,8 @@ def stack_scenes(scenes: Sequence[Scene]) -> Scene:
 @dataclasses.dataclass(frozen=True)
 class Sweep:
     """A sweep of one radar's field: `values` (K,) or (K, 2) in the library's units (km, rad),
-    `objective` (K,) rad, the aggregate of J over the region for each; `baseline` the scene's own."""
+    `objective` (K,), the aggregate of the criterion over the region for each, in the library unit
+    of its `kind` (rad for azimuth); `baseline` the scene's own; `label` the criterion's name."""
 
     field: str
     radar: str
@@ -60,6 +69,8 @@ class Sweep:
     objective: np.ndarray
     baseline: float
     aggregate: str
+    kind: str = "azimuth"
+    label: str = "J"
 
     @property
     def best(self) -> tuple[np.ndarray, float]:
@@ -72,19 +83,27 @@ class Sweep:
         change from the baseline."""
         _, shown, factor = FIELDS[self.field]
         head = f"{self.field} of {self.radar}" + (f", {shown}" if shown else "")
-        lines = [f"{head:>24}  {self.aggregate + ' J, ' + unit:>14}  {'vs now':>8}"]
+        unit = display_unit(self.kind, unit)
+        lines = [f"{head:>24}  {self.aggregate + ' ' + self.label + ', ' + unit:>14}  {'vs now':>8}"]
         for v, f in zip(self.values, self.objective):
             text = f"({v[0] * factor:.1f}, {v[1] * factor:.1f})" if np.ndim(v) else f"{float(v) * factor:.4g}"
-            lines.append(f"{text:>24}  {from_rad(f, unit):>14.5g}  {100 * (f / self.baseline - 1):>+7.2f}%")
+            lines.append(
+                f"{text:>24}  {to_display(self.kind, f, unit):>14.5g}  {100 * (f / self.baseline - 1):>+7.2f}%"
+            )
         return "\n".join(lines)
 
 
 @eqx.filter_jit
-def _sweep(scene: Scene, attr: str, k: int, values, region, weights, aggregate: str, cover: Coverage):
+def _sweep(
+    scene: Scene, attr: str, k: int, values, region, weights, aggregate: str, cover: Coverage, question
+):
+    radar, in_view, registration, kind = question
+
     def one(v):
         column = getattr(scene, attr)
         changed = eqx.tree_at(lambda s: getattr(s, attr), scene, column.at[k].set(v))
-        return aggregate_values(criterion_values(changed, region, None, cover), weights, aggregate)
+        values = criterion_values(changed, region, radar, cover, in_view, registration, kind)
+        return aggregate_values(values, weights, aggregate)
 
     return jax.vmap(one)(values)
 
@@ -101,6 +120,8 @@ def sweep(
     altitude=None,
     transition: float = 0.0,
     devices: Sequence[jax.Device] | None = None,
+    registration: Registration | None = None,
+    criterion=None,
 ) -> Sweep:
     """The region objective (aggregate of J over `region`) for each value of one radar's field.
 
@@ -114,6 +135,9 @@ def sweep(
     - `values`: the K values, in the library's units.
     - `devices`: split the K scenes over these devices (default: `jax.local_devices()`); K need
       not divide evenly (then the batch is replicated).
+    - `registration`, `criterion`: what is estimated together and the criterion aggregated (a
+      `Criterion` or its text: J (default), J:KIND, J_view, J_k[:KIND]=RADAR), as for
+      `region_objective`.
 
     **Returns:**
 
@@ -149,15 +173,25 @@ def sweep(
         scene = scene.replace(max_range=scene.max_range)  # switch coverage on
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
+    registration, kr, kind, in_view = design_request(scene, registration, criterion, None, False)
+    question = (kr, in_view, registration, kind)
     sharding = batch_sharding(devices)
     batch = place(jnp.asarray(values, scene.dtype), sharding)
     cover = Coverage(altitude, transition)
     objective = np.asarray(
-        _sweep(scene, attr, k, batch, region.astype(scene.dtype), weights, aggregate, cover)
+        _sweep(scene, attr, k, batch, region.astype(scene.dtype), weights, aggregate, cover, question)
     )
     baseline = float(
         region_objective(
-            scene, region, weights, aggregate=aggregate, altitude=altitude, transition=transition
+            scene,
+            region,
+            weights,
+            aggregate=aggregate,
+            altitude=altitude,
+            transition=transition,
+            registration=registration,
+            criterion=criterion,
         )
     )
-    return Sweep(field, scene.names[k], values, objective, baseline, aggregate)
+    label = "J_view" if in_view else ("J" if kr is None else f"J_k ({scene.names[kr]})")
+    return Sweep(field, scene.names[k], values, objective, baseline, aggregate, kind, label)

@@ -112,15 +112,20 @@ CRITERIA_HELP = (
 def parse_criterion(
     criterion: str, names: tuple[str, ...], kinds: tuple[str, ...] = ("azimuth",)
 ) -> tuple[str | None, str, bool]:
-    """(radar or None, kind, in_view) of --criterion J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME."""
-    head, sep, name = criterion.partition("=")
-    base, colon, kind = head.partition(":")
-    if base not in ("J", "J_view", "J_k") or (base == "J_k") != bool(sep) or (colon and not kind):
+    """(radar or None, kind, in_view) of --criterion J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME,
+    read by the library's one parser (`Criterion.parse`)."""
+    from .._requests import Criterion
+
+    try:
+        crit = Criterion.parse(criterion)
+    except ValueError:
+        crit = None
+    if crit is None or crit.worst or criterion in kinds:
         raise CLIError(f"--criterion must be J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME, got {criterion!r}")
-    kind = kind or kinds[0]
+    kind = crit.kind or kinds[0]
     if kind not in kinds:
         raise CLIError(f"--criterion: kind {kind!r} is not among --biases ({', '.join(kinds)})")
-    return (radar_of(f"J_k={name}", names) if sep else None), kind, base == "J_view"
+    return (radar_of(f"J_k={crit.radar}", names) if crit.radar is not None else None), kind, crit.in_view
 
 
 def criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...]) -> tuple[str | None, str]:

@@ -120,6 +120,7 @@ def run_map(args) -> int:
     from .._biases import display_unit, to_display
     from .._criteria import background, background_k
     from .._grid import evaluate_grid
+    from .._requests import Registration, Solver, select_solver
     from .._units import from_rad
     from ..plotting import plot_map
 
@@ -128,9 +129,10 @@ def run_map(args) -> int:
     kinds = kinds_of(args, scenario)
     radar, kind, in_view = parse_criterion(args.criterion, scene.names, kinds)
     reference = None if args.no_reference else scenario.reference
-    general = kinds != ("azimuth",) or reference is not None
     if "time" in kinds and args.velocity is None:
         raise CLIError('--biases with "time" needs the aircraft\'s velocity: give --velocity VX VY (km/s)')
+    registration = Registration(kinds, velocity=args.velocity, reference=reference)
+    general = select_solver(registration) is not Solver.CLOSED_FORM
     xmin, xmax, ymin, ymax = args.region if args.region is not None else default_box(scenario)
     step = (
         args.step
@@ -168,10 +170,8 @@ def run_map(args) -> int:
             altitude=altitude,
             scans=scans,
             progress=progress,
-            biases=kinds,
+            registration=registration,
             kind=kind,
-            velocity=args.velocity,
-            reference=reference,
             in_view=in_view,
         )
     elapsed = time.perf_counter() - start
@@ -190,8 +190,7 @@ def run_map(args) -> int:
             from .._identifiability import identifiability
 
             centre = [(xmin + xmax) / 2, (ymin + ymax) / 2]
-            velocity = args.velocity
-            report = identifiability(scene, [centre], kinds, velocity, reference, altitude=altitude)
+            report = identifiability(scene, [centre], altitude=altitude, registration=registration)
             if not report.identifiable:
                 raise CLIError(
                     f"{', '.join(kinds)} cannot be estimated from one zone anywhere on this map: "

@@ -1,0 +1,352 @@
+"""The typed question (`Registration`, `Criterion`, the one solver selector) and every design
+function asked about range, gain and time biases and with a reference sensor, against eq. (5)
+written literally here, finite differences of it, and brute force.
+
+The literal reference: at a zone x* on a balanced schedule (eq. 7) the track's velocity
+decouples, so the information on (x_0, β) is Σ_k n_k Ĉ_kᵀ W_k Ĉ_k with Ĉ_k = [I₂, radar k's bias
+columns], W_k = (D_k D_kᵀ)⁻¹ frozen at x*, plus (n_ref / σ_ref²) on the x_0 block for a reference
+sensor; P is the bias block of its inverse. It is continuous in n, σ and the sites, so finite
+differences of it check the library's gradients.
+"""
+
+import re
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+import azacc
+from azacc._requests import Solver, criterion_of, select_solver
+
+from .test_registration import REF
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def literal_covariance(positions, sigma_range, sigma_azimuth, n, point, kinds, velocity=None, reference=None):
+    """The bias block of the zone's information inverse, written from the paper (see above)."""
+    m, q = len(positions), len(kinds)
+    info = np.zeros((2 + q * m, 2 + q * m))
+    for k in range(m):
+        d = np.asarray(point, float) - positions[k]
+        r = np.hypot(*d)
+        e1 = d / r
+        e2 = np.array([e1[1], -e1[0]])
+        w = np.outer(e1, e1) / sigma_range[k] ** 2 + np.outer(e2, e2) / (r * sigma_azimuth[k]) ** 2
+        c = np.zeros((2, 2 + q * m))
+        c[:, :2] = np.eye(2)
+        for j, kind in enumerate(kinds):
+            c[:, 2 + j * m + k] = {
+                "azimuth": r * e2,
+                "range": e1,
+                "gain": r * e1,
+                "time": -np.asarray(velocity if velocity is not None else (0.0, 0.0), float),
+            }[kind]
+        info += n[k] * c.T @ w @ c
+    if reference is not None:
+        info[:2, :2] += reference.n / reference.sigma_position**2 * np.eye(2)
+    d = 1 / np.sqrt(np.diag(info))
+    return (np.linalg.inv(info * d[:, None] * d[None, :]) * d[:, None] * d[None, :])[2:, 2:]
+
+
+def literal_J(fields, point, kinds, kind, radar=None, reference=None, velocity=None):
+    """J (radar None) or J_k of `kind` from the literal covariance; fields = (positions, σ_r, σ_A, n)."""
+    m = len(fields[0])
+    p = literal_covariance(*fields, point, kinds, velocity, reference)
+    j = kinds.index(kind)
+    block = np.diag(p)[j * m : (j + 1) * m]
+    return float(np.sqrt(block.sum() if radar is None else block[radar]))
+
+
+def fields_of(scene):
+    return tuple(
+        np.asarray(v, float) for v in (scene.positions, scene.sigma_range, scene.sigma_azimuth, scene.n)
+    )
+
+
+def literal_mean(scene_fields, region, kinds, kind, radar=None, reference=None):
+    return float(np.mean([literal_J(scene_fields, p, kinds, kind, radar, reference) for p in region]))
+
+
+@pytest.fixture(scope="module")
+def scene():
+    return azacc.Scene(
+        positions=np.array([[0.0, 0.0], [180.0, 30.0], [60.0, 170.0]]),
+        sigma_range=np.array([0.05, 0.08, 0.06]),
+        sigma_azimuth=np.radians([0.05, 0.08, 0.06]),
+        n=np.array([40.0, 55.0, 30.0]),
+        names=("A", "B", "C"),
+    )
+
+
+REGION = np.array([[70.0, 60.0], [95.0, 80.0], [60.0, 95.0], [110.0, 50.0]])
+GAIN = azacc.Registration(("azimuth", "gain"), reference=REF)
+
+
+# --------------------------------------------------------------------------- the request types
+
+
+def test_registration_is_checked_when_built():
+    with pytest.raises(ValueError, match="velocity"):
+        azacc.Registration(("azimuth", "time"))
+    with pytest.raises(ValueError, match="unknown bias kind"):
+        azacc.Registration(("azimuth", "elevation"))
+    with pytest.raises(ValueError, match="twice"):
+        azacc.Registration("range,range")
+    with pytest.raises(ValueError, match="finite"):
+        azacc.Registration("time", velocity=(np.nan, 0.2))
+    with pytest.raises(ValueError, match="shape"):
+        azacc.Registration("time", velocity=0.2)
+    with pytest.raises(ValueError, match="azacc.Reference"):
+        azacc.Registration(reference=(0.03, 40))
+    reg = azacc.Registration("azimuth,range", reference=REF)
+    assert reg.kinds == ("azimuth", "range") and "reference σ 30 m" in repr(reg)
+    with pytest.raises(ValueError, match="not both"):
+        azacc.J(azacc.scenarios.novosibirsk(), [100.0, 100.0], registration=reg, biases=("range",))
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        (None, azacc.Criterion()),
+        ("J", azacc.Criterion("J")),
+        ("J:range", azacc.Criterion("J", "range")),
+        ("range", azacc.Criterion("J", "range")),
+        ("J_view:gain", azacc.Criterion("J_view", "gain")),
+        ("J_k=B", azacc.Criterion("J_k", radar="B")),
+        ("J_k:time=B", azacc.Criterion("J_k", "time", "B")),
+        ("worst", azacc.Criterion("worst")),
+        ("worst:range", azacc.Criterion("worst", "range")),
+    ],
+)
+def test_one_criterion_grammar(text, expected):
+    parsed = azacc.Criterion.parse(text)
+    assert parsed == expected
+    assert azacc.Criterion.parse(str(parsed)) == parsed  # its text reads back
+
+
+@pytest.mark.parametrize("text", ["J_k", "J:", "J_k:range", "J=B", "worst:", "elevation", "J:elevation", 3])
+def test_criterion_grammar_refuses(text):
+    with pytest.raises(ValueError, match="criterion"):
+        azacc.Criterion.parse(text)
+
+
+def test_the_older_keywords_make_the_same_criterion():
+    assert criterion_of(None, "B") == azacc.Criterion("J_k", radar="B")
+    assert criterion_of("range", "B") == azacc.Criterion("J_k", "range", "B")
+    assert criterion_of(None, None, True) == azacc.Criterion("J_view")
+    with pytest.raises(ValueError, match="do not name a radar"):
+        criterion_of("worst", "B")
+
+
+def test_the_selector():
+    assert select_solver(azacc.Registration()) is Solver.CLOSED_FORM
+    assert select_solver(azacc.Registration(reference=REF)) is Solver.WOODBURY
+    assert select_solver(azacc.Registration("range")) is Solver.WOODBURY
+    assert select_solver(azacc.Registration(), "scans") is Solver.SCAN_AZIMUTH
+    assert select_solver(azacc.Registration("gain"), "scans") is Solver.SCAN_WOODBURY
+    with pytest.raises(ValueError, match="reference"):
+        select_solver(azacc.Registration(reference=REF), "scans")
+
+
+def test_no_module_but_the_selector_compares_kind_tuples():
+    pattern = re.compile(r"[!=]= \(\"azimuth\",\)")
+    hits = [
+        str(path.relative_to(ROOT))
+        for path in sorted((ROOT / "azacc").rglob("*.py"))
+        if pattern.search(path.read_text()) and path.name != "_requests.py"
+    ]
+    assert hits == []
+
+
+# ------------------------------------------------------- the design functions, against eq. (5)
+
+
+def test_region_objective_and_J_k_equal_literal_eq5(scene):
+    fields = fields_of(scene)
+    for criterion, kind, radar in (
+        ("J:gain", "gain", None),
+        ("J_k:gain=B", "gain", 1),
+        ("J", "azimuth", None),
+    ):
+        got = float(azacc.region_objective(scene, REGION, registration=GAIN, criterion=criterion))
+        want = literal_mean(fields, REGION, GAIN.kinds, kind, radar, REF)
+        assert got == pytest.approx(want, rel=1e-9)
+
+
+def test_sensitivities_of_a_gain_study_equal_finite_differences_of_eq5(scene):
+    fields = fields_of(scene)
+    s = azacc.sensitivities(scene, REGION, registration=GAIN, criterion="J:gain")
+    assert s.kind == "gain" and "ppm" in s.table()
+    assert s.value == pytest.approx(literal_mean(fields, REGION, GAIN.kinds, "gain", None, REF), rel=1e-9)
+
+    def objective(i, k, step, component=None):
+        changed = [f.copy() for f in fields]
+        if component is None:
+            changed[i][k] += step
+        else:
+            changed[i][k, component] += step
+        return literal_mean(changed, REGION, GAIN.kinds, "gain", None, REF)
+
+    grads = [
+        np.asarray(s.gradient.positions),
+        np.asarray(s.gradient.sigma_range),
+        None,
+        np.asarray(s.gradient.n),
+    ]
+    for i, name in ((0, "positions"), (1, "sigma_range"), (3, "n")):
+        for k in range(scene.num_radars):
+            for c in (0, 1) if i == 0 else (None,):
+                h = 1e-4 * (1.0 if i == 0 else float(fields[i][k]))
+                fd = (objective(i, k, h, c) - objective(i, k, -h, c)) / (2 * h)
+                got = grads[i][k] if c is None else grads[i][k, c]
+                # central differences: truncation O(h²) and rounding ε J / h, both ≪ 1e-5 relative
+                assert got == pytest.approx(fd, rel=1e-5, abs=1e-7 * abs(s.value)), (name, k, c)
+    # recomputed what-ifs: the literal with σ_range halved
+    halved = [f.copy() for f in fields]
+    halved[1][2] *= 0.5
+    assert s.halve_sigma_range[2] == pytest.approx(
+        literal_mean(halved, REGION, GAIN.kinds, "gain", None, REF), rel=1e-9
+    )
+
+
+def test_sweep_of_a_range_study_equals_eq5(scene):
+    reg = azacc.Registration(("range",), reference=REF)
+    values = np.array([0.02, 0.05, 0.1])
+    sw = azacc.sweep(scene, REGION, "sigma_range", "C", values, registration=reg, criterion="J_k=A")
+    fields = fields_of(scene)
+    for v, got in zip(values, sw.objective):
+        changed = [f.copy() for f in fields]
+        changed[1][2] = v
+        assert got == pytest.approx(literal_mean(changed, REGION, reg.kinds, "range", 0, REF), rel=1e-9)
+    assert " m" in sw.table() and "J_k (A)" in sw.table()
+
+
+def test_worst_is_refused_where_one_zone_is_asked(scene):
+    with pytest.raises(ValueError, match="campaign"):
+        azacc.region_objective(scene, REGION, criterion="worst")
+    with pytest.raises(ValueError, match="not among"):
+        azacc.region_objective(scene, REGION, registration=GAIN, criterion="J:range")
+
+
+@pytest.mark.slow
+def test_optimise_sites_for_a_gain_registration_with_a_reference_equals_brute_force(scene):
+    bounds = (100.0, 260.0, -60.0, 100.0)
+    xs, ys = np.linspace(*bounds[:2], 33), np.linspace(*bounds[2:], 33)
+    fields = fields_of(scene)
+
+    def at(site):
+        moved = [f.copy() for f in fields]
+        moved[0][1] = site
+        return literal_mean(moved, REGION, GAIN.kinds, "azimuth", None, REF)
+
+    grid = np.array([[at(np.array([x, y])) for x in xs] for y in ys])
+    iy, ix = np.unravel_index(np.argmin(grid), grid.shape)
+    result = azacc.optimise_sites(scene, "B", bounds, REGION, registration=GAIN, starts=8, max_steps=150)
+    landscape = azacc.site_landscape(scene, "B", xs, ys, REGION, registration=GAIN)
+    np.testing.assert_allclose(landscape, grid, rtol=1e-9)
+    assert result.success
+    # The optimum is no worse than the best grid node, and lies within a grid step of it (or at
+    # a node's value: a flat valley).
+    assert result.value <= grid[iy, ix] * (1 + 1e-6)
+    assert result.value == pytest.approx(at(np.asarray(result.scene.positions)[1]), rel=1e-9)
+    step = xs[1] - xs[0]
+    assert np.hypot(*(np.asarray(result.scene.positions)[1] - [xs[ix], ys[iy]])) < 2 * step
+
+
+@pytest.mark.slow
+def test_optimise_zone_for_gain_biases_equals_brute_force(scene):
+    bounds = (40.0, 140.0, 30.0, 130.0)
+    xs, ys = np.linspace(*bounds[:2], 41), np.linspace(*bounds[2:], 41)
+    fields = fields_of(scene)
+    grid = np.array([[literal_J(fields, (x, y), GAIN.kinds, "gain", 2, REF) for x in xs] for y in ys])
+    result = azacc.optimise_zone(scene, bounds, registration=GAIN, criterion="J_k:gain=C", starts=6)
+    assert result.success
+    assert result.value <= grid.min() * (1 + 1e-6)
+    assert result.value == pytest.approx(
+        literal_J(fields, result.point, GAIN.kinds, "gain", 2, REF), rel=1e-9
+    )
+
+
+# ------------------------------------------------------------------------------------- maps
+
+
+KIND_SETS = [
+    azacc.Registration(),
+    azacc.Registration(("azimuth", "gain"), reference=REF),
+    azacc.Registration(("range",)),
+    azacc.Registration(("time",), velocity=(0.2, -0.1), reference=REF),
+]
+
+
+@pytest.mark.parametrize("registration", KIND_SETS, ids=lambda r: "+".join(r.kinds))
+def test_stream_grid_equals_evaluate_grid_for_every_kind_set(scene, registration, tmp_path):
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("zarr")
+    x, y = np.linspace(20.0, 150.0, 7), np.linspace(10.0, 140.0, 5)
+    kind = registration.kinds[-1]
+    grid = azacc.evaluate_grid(scene, x, y, registration=registration, kind=kind, tile_points=16)
+    store = azacc.stream_grid(
+        scene, x, y, tmp_path / "m.zarr", per_radar=True, registration=registration, kind=kind, tile_points=16
+    )
+    data = xr.open_zarr(store.path)
+    shown = azacc.KINDS[kind].display_factor if kind != "azimuth" else 1.0
+    np.testing.assert_allclose(data["J"].values, grid.J * shown, rtol=1e-12)
+    np.testing.assert_allclose(data["J_k"].values, grid.J_k * shown, rtol=1e-12)
+    assert data.attrs["kind"] == kind and data.attrs["biases"] == list(registration.kinds)
+    fields = fields_of(scene)
+    for iy, ix in ((0, 0), (2, 3), (4, 6)):
+        want = literal_J(
+            fields,
+            (x[ix], y[iy]),
+            registration.kinds,
+            kind,
+            None,
+            registration.reference,
+            None if registration.velocity is None else np.asarray(registration.velocity),
+        )
+        assert grid.J[iy, ix] == pytest.approx(want, rel=1e-9)
+
+
+@pytest.mark.parametrize("kinds", [("range",), ("gain",), ("azimuth", "range")])
+def test_scans_map_of_other_kinds_equals_bias_covariance_scans(scene, kinds):
+    x, y = np.linspace(30.0, 150.0, 4), np.linspace(20.0, 140.0, 3)
+    scans = azacc.Scans(np.array([4.0, 5.0, 6.0]), window=120.0, phase=np.array([0.0, 1.3, 2.1]))
+    reg = azacc.Registration(kinds)
+    grid = azacc.evaluate_grid(scene, x, y, scans=scans, registration=reg, kind=kinds[-1])
+    points = np.stack(np.meshgrid(x, y), -1)
+    p = azacc.bias_covariance_scans(
+        scene, points, scans.scan_period, scans.window, phase=scans.phase, registration=reg
+    )
+    m = scene.num_radars
+    j = len(kinds) - 1
+    sigma = np.sqrt(np.diagonal(np.asarray(p), axis1=-2, axis2=-1))[..., j * m : (j + 1) * m]
+    np.testing.assert_allclose(grid.J_k, sigma, rtol=1e-9)
+    np.testing.assert_allclose(grid.J, np.sqrt(np.sum(sigma**2, -1)), rtol=1e-9)
+    assert np.isfinite(grid.J).all() == (kinds != ("azimuth", "range"))  # that pair: no zone alone
+
+
+def test_the_solver_is_chosen_in_one_place_for_jitted_criteria(scene):
+    # A Registration is a pytree: J under jax.grad through the velocity of a time registration.
+    reg = azacc.Registration(("time",), velocity=np.array([0.2, -0.1]), reference=REF)
+
+    def j_of(v):
+        return azacc.J(
+            scene, REGION[0], registration=azacc.Registration(("time",), velocity=v, reference=REF)
+        )
+
+    g = jax.grad(j_of)(np.array([0.2, -0.1]))
+    h = 1e-6
+    fd = [
+        (
+            j_of(np.array([0.2 + h * (i == 0), -0.1 + h * (i == 1)]))
+            - j_of(np.array([0.2 - h * (i == 0), -0.1 - h * (i == 1)]))
+        )
+        / (2 * h)
+        for i in range(2)
+    ]
+    np.testing.assert_allclose(g, fd, rtol=1e-5)
+    assert float(azacc.J(scene, REGION[0], registration=reg)) == pytest.approx(
+        literal_J(fields_of(scene), REGION[0], ("time",), "time", None, REF, (0.2, -0.1)), rel=1e-9
+    )

@@ -98,7 +98,7 @@ def test_registration_is_checked_when_built():
         azacc.Registration("time", velocity=(np.nan, 0.2))
     with pytest.raises(ValueError, match="shape"):
         azacc.Registration("time", velocity=0.2)
-    with pytest.raises(ValueError, match="azacc.Reference"):
+    with pytest.raises(ValueError, match=r"azacc\.Reference"):
         azacc.Registration(reference=(0.03, 40))
     reg = azacc.Registration("azimuth,range", reference=REF)
     assert reg.kinds == ("azimuth", "range") and "reference σ 30 m" in repr(reg)
@@ -232,7 +232,7 @@ def test_worst_is_refused_where_one_zone_is_asked(scene):
 
 @pytest.mark.slow
 def test_optimise_sites_for_a_gain_registration_with_a_reference_equals_brute_force(scene):
-    bounds = (100.0, 260.0, -60.0, 100.0)
+    bounds = (130.0, 260.0, -60.0, 40.0)  # no region point in it: a radar there has J = +inf
     xs, ys = np.linspace(*bounds[:2], 33), np.linspace(*bounds[2:], 33)
     fields = fields_of(scene)
 

@@ -168,7 +168,7 @@ def test_scans_with_kinds_match_eq5_at_the_scan_instants(rng):
                 jnp.asarray(phase),
                 jnp.ones(m),
                 None,
-                kinds,
+                azacc.Registration(kinds),
             )
         )
         for p, c, v in zip(points, cov, var):
@@ -456,7 +456,14 @@ def test_scans_variances_gradients(rng):
     def j_range(x):
         s = azacc.Scene(jnp.asarray(x[:8]).reshape(m, 2), scene.sigma_range, scene.sigma_azimuth, scene.n)
         v = _schedule.scans_variances(
-            s, jnp.asarray(x[8:]), period, jnp.asarray(300.0), phase, jnp.ones(m), None, ("range",)
+            s,
+            jnp.asarray(x[8:]),
+            period,
+            jnp.asarray(300.0),
+            phase,
+            jnp.ones(m),
+            None,
+            azacc.Registration("range"),
         )
         return jnp.sqrt(jnp.sum(jnp.where(jnp.isfinite(v), v, 0)))
 

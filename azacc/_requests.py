@@ -184,7 +184,8 @@ def criterion_of(criterion=None, radar=None, in_view: bool = False) -> Criterion
     crit = Criterion.parse(criterion)
     if radar is not None:
         if crit.of != "J" or in_view:
-            raise ValueError(f"criterion {crit} is over several radars: do not name a radar with it")
+            what = "names its radar" if crit.of == "J_k" else "is over several radars"
+            raise ValueError(f"criterion {crit} {what}: do not also name radar={radar!r}")
         return Criterion("J_k", crit.kind, radar)
     if in_view:
         if crit.of not in ("J", "J_view"):

@@ -313,7 +313,7 @@ def test_random_starts_repeat_with_the_key(novosibirsk):
         (dict(criterion="gain"), "not among the biases asked"),
         (dict(criterion="best"), "criterion must be J"),
         (dict(criterion="worst:"), "criterion must be J"),
-        (dict(criterion="worst", radar="A"), "do not name a radar"),
+        (dict(criterion="worst", radar="A"), "do not also name radar"),
         (dict(radar="Z"), "Z"),
         (dict(biases=("azimuth", "time")), "needs the aircraft's velocity"),
         (dict(biases="azimuth,time", velocity=np.zeros((3, 2))), r"velocity must have shape \(2,\)"),

@@ -136,8 +136,10 @@ def test_the_older_keywords_make_the_same_criterion():
     assert criterion_of(None, "B") == azacc.Criterion("J_k", radar="B")
     assert criterion_of("range", "B") == azacc.Criterion("J_k", "range", "B")
     assert criterion_of(None, None, True) == azacc.Criterion("J_view")
-    with pytest.raises(ValueError, match="do not name a radar"):
+    with pytest.raises(ValueError, match="over several radars: do not also name"):
         criterion_of("worst", "B")
+    with pytest.raises(ValueError, match="names its radar: do not also name"):
+        criterion_of("J_k=A", "B")
 
 
 def test_the_selector():

@@ -39,13 +39,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._biases import kind_index
 from ._constraints import box_to_unconstrained, check_bounds, halton, unconstrained_to_box
 from ._covariance import Coverage, horizon_range, visibility
 from ._design import DEFAULT_TRANSITION_KM
-from ._information import covariance_from_information, pooled_information
+from ._information import covariance_from_information, pooled_information, request
 from ._objectives import DEFAULT_P, aggregate_values
 from ._optimise import ProgressFn, multistart_minimise
-from ._requests import Registration, criterion_of, registration_of
+from ._requests import Registration, criterion_of
 from ._scene import Scene
 from ._sensors import Reference
 
@@ -143,15 +144,15 @@ class ZonesResult:
         return int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))
 
 
-def zones_request(scene: Scene, registration, criterion, radar) -> tuple[int, bool, int | None]:
-    """(the criterion's kind index, worst radar?, J_k radar index or None)."""
+def zones_request(scene: Scene, kinds: tuple[str, ...], criterion, radar) -> tuple[int, bool, int | None]:
+    """(the criterion's kind index among `kinds`, worst radar?, J_k radar index or None)."""
     crit = criterion_of(criterion, radar)
     if crit.in_view:
         raise ValueError(
             "a campaign's criterion is over all radars (each zone is seen by those in view of it): "
             "use J, J_k=RADAR or worst, not J_view"
         )
-    return registration.index(crit.kind), crit.worst, crit.radar_index(scene)
+    return kind_index(kinds, crit.kind), crit.worst, crit.radar_index(scene)
 
 
 class _ZonesProblem(eqx.Module):
@@ -369,13 +370,8 @@ def optimise_zones(
     count = _check_count(count, "count")
     starts = _check_count(starts, "starts")
     max_steps = _check_count(max_steps, "max_steps")
-    registration = registration_of(registration, biases, velocity, reference)
-    kind, worst, k = zones_request(scene, registration, criterion, radar)
-    kinds, velocity, reference = (
-        registration.kinds,
-        registration.velocity_in(scene.dtype),
-        registration.reference,
-    )
+    kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
+    kind, worst, k = zones_request(scene, kinds, criterion, radar)
     if velocity is not None and velocity.shape not in ((2,), (count, 2)):
         raise ValueError(
             f"velocity must have shape (2,) for every zone or ({count}, 2), one per zone, km/s; got {velocity.shape}"
@@ -530,13 +526,8 @@ def zones_criterion(
     The criterion, in the kind's library unit (rad, km, 1, s); +inf where the pooled set is not
     identifiable or a radar the criterion covers sees no zone.
     """
-    registration = registration_of(registration, biases, velocity, reference)
-    kind, worst, k = zones_request(scene, registration, criterion, radar)
-    kinds, velocity, reference = (
-        registration.kinds,
-        registration.velocity_in(scene.dtype),
-        registration.reference,
-    )
+    kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
+    kind, worst, k = zones_request(scene, kinds, criterion, radar)
     zones = jnp.asarray(zones).astype(scene.dtype)
     if zones.ndim != 2 or zones.shape[-1] != 2 or zones.shape[0] == 0:
         raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1; got {zones.shape}")

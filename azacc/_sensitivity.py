@@ -39,15 +39,16 @@ class Sensitivities:
         """A table a person can read, in `unit` ("deg", "arcmin", "mrad" or "rad") for azimuth,
         else in the kind's display unit (m, ppm, ms)."""
 
-        def from_rad(value, unit):  # the criterion's value in its display unit
+        def shown(value):  # the criterion's value in its display unit
             return to_display(self.kind, value, unit)
 
+        shown_unit = display_unit(self.kind, unit)
         g = self.gradient
-        d_sr = from_rad(np.asarray(g.sigma_range) * 0.01, unit)  # per 10 m
-        d_sa = from_rad(np.asarray(g.sigma_azimuth) * to_rad(0.01, "deg"), unit)  # per 0.01°
-        d_n = from_rad(np.asarray(g.n), unit)
+        d_sr = shown(np.asarray(g.sigma_range) * 0.01)  # per 10 m
+        d_sa = shown(np.asarray(g.sigma_azimuth) * to_rad(0.01, "deg"))  # per 0.01°
+        d_n = shown(np.asarray(g.n))
         d_pos = np.asarray(g.positions)
-        slope = from_rad(np.hypot(d_pos[:, 0], d_pos[:, 1]), unit)
+        slope = shown(np.hypot(d_pos[:, 0], d_pos[:, 1]))
         # Moving against the gradient lowers the aggregate; bearing clockwise from north.
         bearing = np.degrees(np.arctan2(-d_pos[:, 0], -d_pos[:, 1])) % 360
 
@@ -55,7 +56,7 @@ class Sensitivities:
             return [f"{100 * (x / self.value - 1):+.2f} %" for x in v]
 
         head = (
-            f"{self.label} = {from_rad(self.value, unit):.5g} {unit}. Effect on it of a change to one radar:\n"
+            f"{self.label} = {shown(self.value):.5g} {shown_unit}. Effect on it of a change to one radar:\n"
             f"{'radar':<8}{'σ_range +10 m':>14}{'σ_az +0.01°':>13}{'n +1':>12}{'move 1 km':>11}"
             f"{'toward':>8}{'halve σ_az':>12}{'halve σ_r':>11}{'double n':>10}"
         )
@@ -65,9 +66,9 @@ class Sensitivities:
                 f"{name:<8}{d_sr[k]:>+14.3g}{d_sa[k]:>+13.3g}{d_n[k]:>+12.3g}{-slope[k]:>+11.3g}{bearing[k]:>7.0f}°"
                 f"{pct(self.halve_sigma_azimuth)[k]:>12}{pct(self.halve_sigma_range)[k]:>11}{pct(self.double_n)[k]:>10}"
             )
-        rows.append(f"(first four columns: change in {unit}, linearised; last three: recomputed, relative)")
-        rows[0] = rows[0].replace(f" {unit}.", f" {display_unit(self.kind, unit)}.", 1)
-        rows[-1] = rows[-1].replace(f"change in {unit}", f"change in {display_unit(self.kind, unit)}")
+        rows.append(
+            f"(first four columns: change in {shown_unit}, linearised; last three: recomputed, relative)"
+        )
         best = self.best_upgrade()
         rows.append(
             f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %."

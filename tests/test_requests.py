@@ -329,7 +329,7 @@ def test_scans_map_of_other_kinds_equals_bias_covariance_scans(scene, kinds):
     assert np.isfinite(grid.J).all() == (kinds != ("azimuth", "range"))  # that pair: no zone alone
 
 
-def test_the_solver_is_chosen_in_one_place_for_jitted_criteria(scene):
+def test_a_registration_is_a_pytree_gradients_flow_into_its_velocity(scene):
     # A Registration is a pytree: J under jax.grad through the velocity of a time registration.
     reg = azacc.Registration(("time",), velocity=np.array([0.2, -0.1]), reference=REF)
 

@@ -121,24 +121,28 @@ class Plots:
         return path
 
 
-def read_plots(path: str | Path, names, *, sensors=None) -> Plots:
-    """Read a plot file, CSV or ASTERIX (told apart by content, not by name); `names` are the
-    scenario's radar names (the CSV `radar` column's values).
+def read_plots(path: str | Path, names, *, sensors=None, destinations=()) -> Plots:
+    """Read a plot file — CSV, ASTERIX datablocks, or a pcap/pcapng capture of ASTERIX over UDP
+    (told apart by content, not by name); `names` are the scenario's radar names (the CSV
+    `radar` column's values).
 
     An ASTERIX recording names its radars by SAC/SIC: `sensors` maps them, {(sac, sic): name},
     or pass the `Scenario`, whose radars give `sac` and `sic`; CSV files ignore it.
-    `read_plot_file` returns the recording's account of what was skipped too.
+    `destinations` ("ADDRESS:PORT", ":PORT", … see `azacc.io.capture.Destination`) keeps only
+    the datagrams of a capture sent there. `read_plot_file` returns the recording's account of
+    what was skipped too.
 
     Raises `PlotFileError` naming the row (as numbered in the file, header = 1) or the column for
     an unknown radar, a missing column, a non-numeric or NaN cell, a negative range, or a radar of
     the scenario without plots; for ASTERIX, the byte offset of a truncated or corrupt datablock.
     """
-    return read_plot_file(path, names, sensors=sensors)[0]
+    return read_plot_file(path, names, sensors=sensors, destinations=destinations)[0]
 
 
-def read_plot_file(path: str | Path, names, *, sensors=None):
+def read_plot_file(path: str | Path, names, *, sensors=None, destinations=()):
     """`(plots, recording)`: as `read_plots`, with the `azacc.io.asterix.Recording` of an ASTERIX
-    file (what was read and skipped), None for CSV. The file is opened once (a pipe works)."""
+    file or capture (what was read and skipped), None for CSV. The file is opened once (a pipe
+    works)."""
     from .io.asterix import is_asterix
 
     path = Path(path)
@@ -157,10 +161,14 @@ def read_plot_file(path: str | Path, names, *, sensors=None):
             if is_asterix(head, path.suffix):
                 from .io.asterix import read_recording
 
-                recording = read_recording(path, names, sensors, data=f.read())
+                recording = read_recording(path, names, sensors, data=f.read(), destinations=destinations)
                 return recording.plots, recording
         except OSError as e:
             raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
+        if destinations:
+            raise PlotFileError(
+                f"{path}: destinations select the datagrams of a packet capture; this is a CSV file"
+            )
         # -sig: files saved by spreadsheets start with a BOM
         text = io.TextIOWrapper(f, encoding="utf-8-sig", newline="")
         reader = csv.reader(text)

@@ -47,6 +47,29 @@ def kinds_of(args, scenario) -> tuple[str, ...]:
         raise CLIError(f"--biases: {e}") from None
 
 
+def add_capture_option(p) -> None:
+    """--udp: which datagrams of a packet capture hold the radars' ASTERIX."""
+    p.add_argument(
+        "--udp",
+        action="append",
+        default=[],
+        metavar="[ADDRESS][:PORT]",
+        help="with a packet capture (pcap, pcapng): read only the UDP datagrams sent to this address "
+        "and/or port, e.g. 239.10.1.1:8600 or :8600; repeat for several (default: every UDP "
+        "datagram that holds ASTERIX datablocks)",
+    )
+
+
+def udp_destinations(args) -> tuple:
+    """The `Destination`s of --udp."""
+    from ..io.capture import Destination
+
+    try:
+        return tuple(Destination.parse(text) for text in args.udp)
+    except ValueError as e:
+        raise CLIError(f"--udp {e}") from None
+
+
 def nice_step(width: float, height: float) -> float:
     """1, 2 or 5 × 10^k km, giving about 500 grid lines along the longer side."""
     raw = max(width, height) / 500

@@ -7,6 +7,7 @@ import numpy as np
 
 from .common import (
     CLIError,
+    add_capture_option,
     altitude_km,
     claim_output,
     fit_progress,
@@ -14,6 +15,7 @@ from .common import (
     load_scenario_arg,
     setup_x64,
     staged,
+    udp_destinations,
 )
 
 
@@ -22,7 +24,7 @@ def add_parser(sub) -> None:
 
     est = sub.add_parser(
         "estimate",
-        help="estimate the radars' biases from a plot CSV file or an ASTERIX recording",
+        help="estimate the radars' biases from a plot CSV file, an ASTERIX recording or a packet capture",
         description="Estimate every radar's biases (azimuth; with --biases also range offset, range "
         "gain and time offset) from plots by nonlinear least squares over straight legs ("
         "Levenberg-Marquardt, the legs eliminated block by block), with outlier gating.",
@@ -30,10 +32,11 @@ def add_parser(sub) -> None:
     est.add_argument(
         "plots",
         metavar="PLOTS",
-        help="plot file: CSV (time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]), or an "
+        help="plot file: CSV (time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]), an "
         "ASTERIX recording (CAT048 plots, radars by the scenario's sac/sic; CAT034 north markers), "
-        "told apart by content",
+        "or a pcap/pcapng capture of ASTERIX over UDP, told apart by content",
     )
+    add_capture_option(est)
     est.add_argument(
         "--biases",
         metavar="KIND[,KIND...]",
@@ -103,7 +106,9 @@ def run_estimate(args) -> int:
     if not 0 < args.gate < 1:
         raise CLIError(f"--gate must lie in (0, 1), got {args.gate:g}")
     # An ASTERIX recording's radars are the scenario's sac/sic (a clear error where they lack them).
-    plots, recording = read_plot_file(args.plots, scene.names, sensors=scenario)
+    plots, recording = read_plot_file(
+        args.plots, scene.names, sensors=scenario, destinations=udp_destinations(args)
+    )
     altitude = altitude_km(args.flight_level)
     if altitude is not None:
         if plots.altitude is not None:
@@ -200,7 +205,7 @@ def run_estimate(args) -> int:
         print(f"  skipped: {why}: {index.size:,} plots")
     rows = plots.row[result.outliers] if plots.row is not None else result.outliers
     shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
-    where = "rows" if recording is None else "records at bytes"
+    where = "rows" if recording is None else f"records at {recording.where}"
     print(f"  outliers rejected: {rows.size}" + (f" ({where} {shown})" if rows.size else ""))
     if plots.duplicates is not None:
         shown = ", ".join(map(str, plots.duplicates[:10])) + (" …" if plots.duplicates.size > 10 else "")

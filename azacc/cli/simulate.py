@@ -38,16 +38,18 @@ def add_parser(sub) -> None:
     simp.add_argument(
         "--out",
         metavar="PLOTS.csv",
-        help="file to write: .csv, or .ast/.asterix for ASTERIX (default: azacc_plots.csv, "
-        "azacc_plots.ast with --format asterix)",
+        help="file to write: .csv, .ast/.asterix for ASTERIX, .pcap for a packet capture (default: "
+        "azacc_plots.csv, .ast or .pcap by --format)",
     )
     simp.add_argument(
         "--format",
-        choices=("csv", "asterix"),
-        help="csv, or asterix: CAT048 records (I048/010 SAC/SIC from the scenario's sac, sic; "
+        choices=("csv", "asterix", "pcap"),
+        help="csv; asterix: CAT048 records (I048/010 SAC/SIC from the scenario's sac, sic; "
         "/140, /040, /220 the aircraft number, /090 with --flight-level) and a CAT034 north marker "
-        "each scan; the radars then see to 464 km at most, within I048/040's 256 NM "
-        "(default: from --out's extension, else csv)",
+        "each scan, the radars then seeing to 464 km at most, within I048/040's 256 NM; pcap: the "
+        "same datablocks as UDP datagrams on two redundant multicast paths (239.10.1.1:8600, "
+        "239.10.2.1:8600), as a capture of a radar network's traffic (default: from --out's "
+        "extension, else csv)",
     )
     simp.add_argument(
         "--json", action="store_true", help="print the truth (as written beside the plots) as JSON"
@@ -172,18 +174,20 @@ def _sensors_of(args, scenario):
 
 
 def _output(args) -> tuple[Path, str]:
-    """(--out, its format): --format, else the extension (.csv; .ast or .asterix for ASTERIX)."""
+    """(--out, its format): --format, else the extension (.csv; .ast or .asterix; .pcap)."""
     from ..io.asterix import SUFFIXES
 
+    default = {"csv": "azacc_plots.csv", "asterix": "azacc_plots.ast", "pcap": "azacc_plots.pcap"}
     if args.out is None:
         fmt = args.format or "csv"
-        return claim_output("azacc_plots.ast" if fmt == "asterix" else "azacc_plots.csv", "--out"), fmt
+        return claim_output(default[fmt], "--out"), fmt
     out = Path(args.out)
     suffix = out.suffix.lower()
-    implied = "asterix" if suffix in SUFFIXES else ("csv" if suffix == ".csv" else None)
+    implied = {".csv": "csv", ".pcap": "pcap", **dict.fromkeys(SUFFIXES, "asterix")}.get(suffix)
     if args.format is None and implied is None:
         raise CLIError(
-            f"--out must name a .csv file (or .ast, .asterix for ASTERIX; or give --format), got {out}"
+            f"--out must name a .csv file (or .ast, .asterix for ASTERIX, .pcap for a capture; or "
+            f"give --format), got {out}"
         )
     if args.format is not None and implied is not None and implied != args.format:
         raise CLIError(f"--out {out} names a {implied.upper()} file, but --format is {args.format}")
@@ -214,7 +218,7 @@ def run_simulate(args) -> int:
     out, fmt = _output(args)
     truth_path = claim_output(out.with_suffix(".truth.json"), "--out (its truth file)")
     sources = None
-    if fmt == "asterix":
+    if fmt in ("asterix", "pcap"):
         from ..io.asterix import RHO_MAX_KM
 
         sources = scenario.asterix_sources()  # a clear error for radars without sac, sic
@@ -275,6 +279,17 @@ def run_simulate(args) -> int:
 
             # An ASTERIX plot is named by its record's byte offset, as `azacc estimate` reports it.
             rows = write_recording(staged(out), plots, sources, sensors)[truth.outlier]
+        elif fmt == "pcap":
+            from ..io.asterix import encode_recording
+            from ..io.capture import UDP_PAYLOAD_MAX, write_capture
+
+            # Datagrams that fit an Ethernet frame (CAT048 records of 14 octets at most); a plot
+            # is named by the frame that carries it, as `azacc estimate` reports it.
+            data, offsets, starts, times = encode_recording(
+                plots, sources, sensors, block_records=(UDP_PAYLOAD_MAX - 3) // 14
+            )
+            frames = write_capture(staged(out), data, starts, times)
+            rows = frames[np.searchsorted(starts, offsets, "right") - 1][truth.outlier]
         else:
             plots.to_csv(staged(out))
             rows = np.flatnonzero(truth.outlier) + 2
@@ -296,7 +311,7 @@ def run_simulate(args) -> int:
     except OSError as e:
         raise CLIError(f"--out: cannot write {out}: {e.strerror}") from None
     except ValueError as e:  # a plot that ASTERIX cannot carry
-        raise CLIError(f"--format asterix: cannot write {out}: {e}") from None
+        raise CLIError(f"--format {fmt}: cannot write {out}: {e}") from None
     if args.json:  # the truth, with where it was written and the plots' counts
         counts_by_radar = {n: int(c) for n, c in zip(scene.names, counts)}
         print(

@@ -5,6 +5,7 @@ from pathlib import Path
 
 from .common import (
     CLIError,
+    add_capture_option,
     altitude_km,
     figure_path,
     kinds_of,
@@ -12,6 +13,7 @@ from .common import (
     print_json,
     save_figure,
     setup_x64,
+    udp_destinations,
 )
 
 
@@ -65,6 +67,7 @@ def add_parser(sub) -> None:
         help="with a plot file: cut each aircraft's track into straight legs of at most S seconds "
         "(default: one leg per aircraft)",
     )
+    add_capture_option(p)
     p.add_argument(
         "--reference",
         nargs=2,
@@ -112,7 +115,9 @@ def routes_of(args, scenario):
         from .._plots import read_plot_file
         from .._traffic import routes_from_plots
 
-        plots, _ = read_plot_file(path, scenario.scene.names, sensors=scenario)
+        plots, _ = read_plot_file(
+            path, scenario.scene.names, sensors=scenario, destinations=udp_destinations(args)
+        )
         if altitude is not None and plots.altitude is None:
             plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
         routes = routes_from_plots(
@@ -121,6 +126,8 @@ def routes_of(args, scenario):
         return routes, "plots"
     if args.leg_duration is not None:
         raise CLIError("--leg-duration applies to plot files only; a route file gives its legs")
+    if args.udp:
+        raise CLIError("--udp applies to packet captures only; this is a route file")
     from ..io.routes import read_routes
 
     routes = read_routes(path, plane=scenario.plane, flight_level=args.flight_level)

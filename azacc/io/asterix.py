@@ -54,6 +54,7 @@ from pathlib import Path
 import numpy as np
 
 from .._plots import PlotFileError, Plots
+from .capture import Capture, CaptureError, Destination, capture_format, extract
 
 NM_KM = 1.852
 FL_KM = 100 * 0.3048 / 1000  # one flight level (100 ft), km
@@ -111,8 +112,12 @@ class Recording:
     - `categories`: {category: datablocks} skipped (neither 48 nor 34).
     - `north_markers`: {radar: CAT034 north markers}; `scan_periods`: {radar: s} from them.
       A radar is named by the scenario, or "SAC/SIC" when the scenario does not name it.
+    - `sector_messages`: {radar: CAT034 sector crossing messages}.
     - `days`: how many midnights the recording crosses; `duplicates`: records dropped as exact
       copies of earlier ones.
+    - `capture`: for a packet capture, its `azacc.io.capture.Capture` (packets, datagrams, the
+      datablocks repeated on a redundant path, what was skipped); the offsets above (`incomplete`,
+      the plots' `row` and `duplicates`) are then frame numbers. None for a file of datablocks.
     """
 
     path: Path
@@ -127,11 +132,19 @@ class Recording:
     scan_periods: dict = dataclasses.field(default_factory=dict)
     days: int = 0
     duplicates: int = 0
+    sector_messages: dict = dataclasses.field(default_factory=dict)
+    capture: Capture | None = None
+
+    @property
+    def where(self) -> str:
+        """How the offsets of records are counted: "bytes", or "frames" for a capture."""
+        return "bytes" if self.capture is None else "frames"
 
     def summary(self) -> str:
         """One line: what was read and what was skipped."""
+        head = f"{self.path.name}: " + ("" if self.capture is None else self.capture.summary() + "; ")
         parts = [
-            f"{self.path.name}: ASTERIX, {self.datablocks:,} datablocks, {self.records:,} CAT048 records → "
+            f"{head}ASTERIX, {self.datablocks:,} datablocks, {self.records:,} CAT048 records → "
             f"{len(self.plots):,} plots of {len(self.plots.aircraft_ids):,} aircraft"
         ]
         if self.unknown_sources:
@@ -139,13 +152,15 @@ class Recording:
             parts.append(f"{sum(self.unknown_sources.values()):,} of unknown SAC/SIC skipped ({pairs})")
         for what, offsets in self.incomplete.items():
             shown = ", ".join(map(str, offsets[:5])) + (" …" if len(offsets) > 5 else "")
-            parts.append(f"{len(offsets):,} without {what} skipped (bytes {shown})")
+            parts.append(f"{len(offsets):,} without {what} skipped ({self.where} {shown})")
         if self.north_markers:
             periods = ", ".join(f"{n} {p:.3g} s" for n, p in self.scan_periods.items())
             parts.append(
                 f"{sum(self.north_markers.values()):,} north markers"
                 + (f" (scan periods {periods})" if periods else "")
             )
+        if self.sector_messages:
+            parts.append(f"{sum(self.sector_messages.values()):,} sector messages")
         if self.categories:
             cats = ", ".join(f"CAT{c:03d} ×{n:,}" for c, n in sorted(self.categories.items()))
             parts.append(f"datablocks skipped: {cats}")
@@ -167,23 +182,27 @@ class Recording:
             "skipped_categories": {str(c): n for c, n in sorted(self.categories.items())},
             "north_markers": dict(self.north_markers),
             "scan_periods_s": dict(self.scan_periods),
+            "sector_messages": dict(self.sector_messages),
             "midnights": self.days,
             "duplicates": self.duplicates,
+            "offsets": self.where,
+            "capture": None if self.capture is None else self.capture.as_dict(),
         }
 
 
 def is_asterix(head: bytes, suffix: str = "") -> bool:
-    """Whether a file that starts with `head` (its first few KiB) is ASTERIX rather than CSV.
+    """Whether a file that starts with `head` (its first few KiB) is ASTERIX — datablocks, or a
+    packet capture of them (`azacc.io.capture`) — rather than CSV.
 
-    Text has no control characters other than tab and line breaks; ASTERIX datablocks are
-    binary (length fields, FSPECs, small codes), so a head with a control byte is ASTERIX, and
-    the parser then names the byte where the file stops being a plausible sequence of
-    datablocks. Anything else is CSV, whose reader says if it is not UTF-8. An empty file is
-    ASTERIX when its name ends in .ast or .asterix.
+    A capture starts with its magic number. Text has no control characters other than tab and
+    line breaks; ASTERIX datablocks are binary (length fields, FSPECs, small codes), so a head
+    with a control byte is ASTERIX, and the parser then names the byte where the file stops
+    being a plausible sequence of datablocks. Anything else is CSV, whose reader says if it is
+    not UTF-8. An empty file is ASTERIX when its name ends in .ast or .asterix.
     """
     if not head:
         return suffix.lower() in SUFFIXES
-    return any(b < 0x20 and b not in b"\t\n\r\f\v" for b in head[:4096])
+    return capture_format(head) is not None or any(b < 0x20 and b not in b"\t\n\r\f\v" for b in head[:4096])
 
 
 def _sources(sources, names) -> dict:
@@ -425,10 +444,17 @@ def _unwrap_days(offsets: np.ndarray, tod: np.ndarray) -> tuple[np.ndarray, int]
     return days, int(k.max() - k.min())
 
 
-def read_recording(path: str | Path, names, sensors, *, data: bytes | None = None) -> Recording:
+def read_recording(
+    path: str | Path, names, sensors, *, data: bytes | None = None, destinations=()
+) -> Recording:
     """Read an ASTERIX recording: the CAT048 plots of the radars `names`, identified by
     `sensors` ({(SAC, SIC): radar name}, or a `Scenario` with `sac`, `sic` for every radar).
     `data`: the file's bytes, when already read (`path` then only names it).
+
+    A packet capture (pcap, pcapng) is read through `azacc.io.capture`: its UDP datagrams of
+    ASTERIX, those sent to `destinations` (`Destination`s, or strings `Destination.parse` reads)
+    when any are given; `Recording.capture` says what it held, and the plots' `row` are frame
+    numbers.
 
     Raises `PlotFileError` naming the file and the byte offset for a file that is not a
     sequence of datablocks, and for no plots of some radar of `names` (as `read_plots` does);
@@ -445,10 +471,11 @@ def read_recording(path: str | Path, names, sensors, *, data: bytes | None = Non
         sensors = sensors.asterix_sources()
     try:
         source_index = _sources(sensors, names)
+        destinations = tuple(d if isinstance(d, Destination) else Destination.parse(d) for d in destinations)
     except ValueError as e:
         raise PlotFileError(f"{path}: {e}") from None
     if data is not None:
-        return _decode(path, data, names, source_index)
+        return _decode(path, data, names, source_index, destinations)
     try:
         buf = path.read_bytes()
     except FileNotFoundError:
@@ -457,17 +484,46 @@ def read_recording(path: str | Path, names, sensors, *, data: bytes | None = Non
         raise PlotFileError(f"{path}: is a directory, not a plot file") from None
     except OSError as e:
         raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
-    return _decode(path, buf, names, source_index)
+    return _decode(path, buf, names, source_index, destinations)
 
 
-def _decode(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording:
+def _decode(path: Path, buf: bytes, names: tuple, source_index: dict, destinations: tuple) -> Recording:
+    if capture_format(buf[:4]) is None:
+        if destinations:
+            raise PlotFileError(
+                f"{path}: destinations ({', '.join(map(str, destinations))}) select the datagrams of a "
+                "packet capture; this file is ASTERIX datablocks without packets"
+            )
+        try:
+            return _read(path, buf, names, source_index)
+        except _Corrupt as e:
+            raise PlotFileError(f"{path}, byte {e.offset}: {e.message}") from None
     try:
-        return _read(path, buf, names, source_index)
-    except _Corrupt as e:
+        extracted = extract(buf, destinations)
+    except CaptureError as e:
         raise PlotFileError(f"{path}, byte {e.offset}: {e.message}") from None
+    if not extracted.data:
+        raise PlotFileError(f"{path}: no UDP datagram of ASTERIX datablocks ({extracted.capture.summary()})")
+    try:
+        recording = _read(path, extracted.data, names, source_index, extracted.capture)
+    except _Corrupt as e:
+        frame = int(extracted.frame_of(e.offset))
+        raise PlotFileError(f"{path}, frame {frame}: {e.message}") from None
+    plots = recording.plots
+    frames = dataclasses.replace(
+        plots,
+        row=extracted.frame_of(plots.row),
+        duplicates=None if plots.duplicates is None else extracted.frame_of(plots.duplicates),
+    )
+    incomplete = {
+        what: tuple(int(f) for f in extracted.frame_of(v)) for what, v in recording.incomplete.items()
+    }
+    return dataclasses.replace(recording, plots=frames, size=len(buf), incomplete=incomplete)
 
 
-def _read(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording:
+def _read(
+    path: Path, buf: bytes, names: tuple, source_index: dict, capture: Capture | None = None
+) -> Recording:
     if not buf:
         raise PlotFileError(f"{path}: empty file, no ASTERIX datablocks")
     layouts: dict = {48: {}, 34: {}}
@@ -478,7 +534,11 @@ def _read(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording
     lookup = np.full(1 << 16, -1, np.int64)
     for (sac, sic), k in source_index.items():
         lookup[sac << 8 | sic] = k
-    label = {k: names[k] for k in range(len(names))}
+
+    def radar_name(sid) -> str:
+        """The scenario's name of a SAC/SIC word, else "SAC/SIC"."""
+        k = int(lookup[sid])
+        return names[k] if k >= 0 else f"{sid >> 8}/{sid & 0xFF}"
 
     # Times of day of both categories, unwrapped together in file order.
     tod = _uint(b, o["140"], 3)
@@ -493,15 +553,17 @@ def _read(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording
     ticks34[has_t34] = tod34[has_t34] + days[has_t.sum() :] * int(DAY_S * 128)
 
     # North markers: the scan periods.
-    north_markers, scan_periods = {}, {}
+    north_markers, scan_periods, sector_messages = {}, {}, {}
     if rec34.size:
         sid34 = _uint(b, o34["010"], 2)
-        marker = (o34["010"] >= 0) & (o34["000"] >= 0) & (_uint(b, o34["000"], 1) == 1)
+        message = np.where((o34["010"] >= 0) & (o34["000"] >= 0), _uint(b, o34["000"], 1), 0)
+        marker = message == 1
+        for sid, n in zip(*np.unique(sid34[message == 2], return_counts=True)):
+            sector_messages[radar_name(sid)] = int(n)
         period = _uint(b, o34["041"], 2)
         for sid in np.unique(sid34[marker]):
             mine = marker & (sid34 == sid)
-            k = int(lookup[sid])
-            name = label[k] if k >= 0 else f"{sid >> 8}/{sid & 0xFF}"
+            name = radar_name(sid)
             north_markers[name] = int(mine.sum())
             given = mine & (o34["041"] >= 0)
             times = np.sort(ticks34[mine & has_t34])
@@ -630,6 +692,8 @@ def _read(path: Path, buf: bytes, names: tuple, source_index: dict) -> Recording
         scan_periods,
         midnights,
         int(duplicates.size),
+        sector_messages,
+        capture,
     )
     if len(plots) == 0:
         raise PlotFileError(f"{path}: no CAT048 plots of the scenario's radars ({recording.summary()})")
@@ -659,7 +723,16 @@ def _bytes(values: np.ndarray, octets: int) -> np.ndarray:
 def write_recording(
     path: str | Path, plots: Plots, sensors, scans=None, *, block_records: int = 256
 ) -> np.ndarray:
-    """Write `plots` as an ASTERIX recording; returns each plot's record's byte offset (N,).
+    """Write `plots` as an ASTERIX recording (`encode_recording`); returns each plot's record's
+    byte offset (N,)."""
+    data, offsets, _, _ = encode_recording(plots, sensors, scans, block_records=block_records)
+    Path(path).write_bytes(data)
+    return offsets
+
+
+def encode_recording(plots: Plots, sensors, scans=None, *, block_records: int = 256) -> tuple:
+    """`plots` as ASTERIX datablocks: (their bytes, each plot's record's byte offset (N,), each
+    datablock's start offset (B,) and the time of its first record, s (B,)).
 
     - CAT048 records: I048/010 SAC/SIC from `sensors` ({(SAC, SIC): radar name}, or a Scenario),
       I048/140 the time of day (time mod 24 h, 1/128 s), I048/040 range and azimuth (1/256 NM,
@@ -673,7 +746,6 @@ def write_recording(
     Raises `ValueError` for a radar without SAC/SIC, a range beyond 256 NM or a flight level
     beyond I048/090's ±2048 FL.
     """
-    path = Path(path)
     names = tuple(plots.names)
     index = _sources(sensors, names)
     pair_of = {k: pair for pair, k in index.items()}
@@ -741,14 +813,17 @@ def write_recording(
         times.append(t34)
     cat = np.concatenate([np.full(n, 48), np.full(rows034.shape[0], 34)])
     which = np.concatenate([np.arange(n), np.arange(rows034.shape[0])])
-    order = np.lexsort((cat == 48, np.concatenate(times)))  # by time, a north marker first
-    cat, which = cat[order], which[order]
+    times = np.concatenate(times)
+    order = np.lexsort((cat == 48, times))  # by time, a north marker first
+    cat, which, times = cat[order], which[order], times[order]
     cuts = np.flatnonzero(np.diff(cat) != 0) + 1
-    pieces, offsets, pos = [], np.zeros(n, np.int64), 0
-    for run_cat, run in zip(cat[np.r_[0, cuts]] if cat.size else [], np.split(which, cuts)):
+    pieces, offsets, pos, blocks = [], np.zeros(n, np.int64), 0, []
+    first = np.r_[0, cuts] if cat.size else []
+    for run_cat, run, at in zip(cat[first] if cat.size else [], np.split(which, cuts), first):
         rows = rows048 if run_cat == 48 else rows034
         for start in range(0, run.size, block_records):
             chunk = run[start : start + block_records]
+            blocks.append((pos, times[at + start]))
             body = rows[chunk]
             length = 3 + body.size
             pieces.append(bytes([run_cat, length >> 8, length & 0xFF]))
@@ -756,5 +831,5 @@ def write_recording(
             if run_cat == 48:
                 offsets[chunk] = pos + 3 + rows.shape[1] * np.arange(chunk.size)
             pos += length
-    path.write_bytes(b"".join(pieces))
-    return offsets
+    starts = np.array([b[0] for b in blocks], np.int64)
+    return b"".join(pieces), offsets, starts, np.array([b[1] for b in blocks], np.float64)

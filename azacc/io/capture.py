@@ -1,0 +1,532 @@
+"""Packet captures (pcap, pcapng): the ASTERIX datablocks that radars send over UDP.
+
+Surveillance data travels as UDP datagrams, usually to a multicast group, each datagram one or
+more whole ASTERIX datablocks, often on two redundant paths (two groups, or two networks) that
+carry the same datablocks. A recording in the field is a capture of that traffic. `extract` turns
+one into what `azacc.io.asterix` reads — the datablocks in capture order — and an account of what
+it skipped and why (`Capture`):
+
+- **Formats**, told by their magic number, not by the file's name: pcap (micro- or nanosecond
+  time stamps, either byte order) and pcapng (any number of sections and interfaces, each with its
+  own link type and time resolution; enhanced, simple and obsolete packet blocks).
+- **Link types**: Ethernet (802.1Q and 802.1ad VLAN tags), Linux cooked capture v1 and v2 (SLL,
+  SLL2: `tcpdump -i any`), raw IP (LINKTYPE_RAW, IPV4, IPV6) and BSD loopback. Packets of other
+  link types are counted, not read.
+- **IP**: IPv4 and IPv6; fragmented datagrams are reassembled (IPv4 fragments, the IPv6 fragment
+  header); fragments of a datagram that never completes are counted. Only UDP is read; every
+  other protocol is counted by its name.
+- **Which datagrams**: every UDP datagram whose payload is a whole sequence of ASTERIX datablocks
+  (each a category ≠ 0 and a length ≥ 3, together exactly the payload); other UDP traffic (DNS,
+  NTP, …) is counted by destination port. `destinations` keeps only the datagrams sent to the
+  given addresses and/or ports (`Destination.parse`: "239.1.1.1:8600", ":8600", "[ff15::1]:8600").
+- **Redundant paths**: a datablock whose bytes equal those of one already taken within the last
+  `REPEAT_WINDOW_S` seconds of capture time is a copy (the second path, or one packet captured on
+  two interfaces): dropped and counted per category, north markers included. Every ASTERIX
+  datablock carries a time of day, so two equal datablocks that close together are one message.
+
+A capture cut short (a file copied while the capture was running) ends at the last whole packet
+and says so; a file whose headers are not a capture's raises `CaptureError` with the byte offset.
+
+**Why dpkt.** dpkt (BSD licence, pure Python, no dependencies) reads pcap and pcapng and decodes
+every layer needed here — Ethernet with its VLAN tags, SLL, SLL2, IPv4, IPv6 with its extension
+headers, UDP — at ~10 µs a packet, and it is imported only when a capture is read. Its pcapng
+reader applies the first interface's link type and time resolution to every packet, so this
+module walks the pcapng blocks itself (the 8-byte block header) and hands each to dpkt's block
+classes, keeping each packet's own interface. scapy reads both formats too but is some 10× slower
+per packet and takes a second to import; pyshark needs Wireshark installed.
+
+Each datablock keeps the number of the frame that carried it (1-based, as Wireshark numbers
+them), so that the plots of a capture are located by frame (`Plots.row`).
+"""
+
+import collections
+import dataclasses
+import ipaddress
+import struct
+
+import numpy as np
+
+REPEAT_WINDOW_S = 60.0
+# Where `write_capture` sends the datablocks unless told: two redundant multicast paths.
+DEFAULT_PATHS = ("239.10.1.1:8600", "239.10.2.1:8600")
+# Datagrams larger than this would be fragmented on an Ethernet of MTU 1500 (1500 - 20 - 8).
+UDP_PAYLOAD_MAX = 1472
+EPOCH_2026 = 1767225600.0  # 2026-01-01T00:00:00Z: the date `write_capture` puts its times of day on
+_PCAP_MAGICS = (b"\xd4\xc3\xb2\xa1", b"\xa1\xb2\xc3\xd4", b"\x4d\x3c\xb2\xa1", b"\xa1\xb2\x3c\x4d")
+_PCAPNG_MAGIC = b"\x0a\x0d\x0d\x0a"
+# Link types (tcpdump.org/linktypes.html) read, by name.
+_LINK_NAMES = {
+    0: "BSD loopback",
+    1: "Ethernet",
+    12: "raw IP",
+    14: "raw IP",
+    101: "raw IP",
+    108: "BSD loopback",
+    113: "Linux cooked (SLL)",
+    228: "raw IPv4",
+    229: "raw IPv6",
+    276: "Linux cooked (SLL2)",
+}
+_PROTOCOLS = {1: "ICMP", 2: "IGMP", 6: "TCP", 17: "UDP", 58: "ICMPv6", 89: "OSPF", 103: "PIM", 112: "VRRP"}
+_ETHER_TYPES = {0x0806: "ARP", 0x88CC: "LLDP", 0x8035: "RARP", 0x8863: "PPPoE", 0x8864: "PPPoE"}
+
+
+class CaptureError(Exception):
+    """A file that starts as a capture but whose headers are not one's, at a byte offset."""
+
+    def __init__(self, offset: int, message: str):
+        super().__init__(offset, message)
+        self.offset, self.message = offset, message
+
+
+def capture_format(head: bytes) -> str | None:
+    """ "pcap", "pcapng", or None: what a file starting with `head` is, by its magic number."""
+    if head[:4] in _PCAP_MAGICS:
+        return "pcap"
+    if head[:4] == _PCAPNG_MAGIC:
+        return "pcapng"
+    return None
+
+
+@dataclasses.dataclass(frozen=True)
+class Destination:
+    """Datagrams sent to `address` (any when None) and `port` (any when None)."""
+
+    address: ipaddress.IPv4Address | ipaddress.IPv6Address | None = None
+    port: int | None = None
+
+    @classmethod
+    def parse(cls, text: str) -> "Destination":
+        """From "ADDRESS:PORT", "ADDRESS", ":PORT", "[IPv6]:PORT" or a bare IPv6 address."""
+        text = text.strip()
+        host, port = text, None
+        if text.startswith("["):
+            host, sep, rest = text[1:].partition("]")
+            if not sep or (rest and not rest.startswith(":")):
+                raise ValueError(f"{text!r}: an IPv6 destination with a port is written [ADDRESS]:PORT")
+            port = rest[1:] or None
+        elif text.count(":") == 1:
+            host, port = text.split(":")
+        try:
+            address = ipaddress.ip_address(host) if host else None
+        except ValueError:
+            raise ValueError(
+                f"{text!r}: {host!r} is not an IP address (give ADDRESS, ADDRESS:PORT or :PORT)"
+            ) from None
+        if port is not None:
+            if not port.isdigit() or not 0 < int(port) < 65536:
+                raise ValueError(f"{text!r}: the port must be an integer in 1..65535, got {port!r}")
+            port = int(port)
+        if address is None and port is None:
+            raise ValueError(f"{text!r}: give an address, a port, or both")
+        return cls(address, port)
+
+    def matches(self, address: bytes, port: int) -> bool:
+        return (self.port is None or self.port == port) and (
+            self.address is None or self.address.packed == address
+        )
+
+    def __str__(self) -> str:
+        host = "" if self.address is None else str(self.address)
+        if self.address is not None and self.address.version == 6 and self.port is not None:
+            host = f"[{host}]"
+        return host + ("" if self.port is None else f":{self.port}")
+
+
+def _endpoint(address: bytes, port: int) -> str:
+    return str(Destination(ipaddress.ip_address(address), port))
+
+
+@dataclasses.dataclass(frozen=True)
+class Capture:
+    """What a capture held and what was taken from it.
+
+    - `format`: "pcap" or "pcapng"; `links`: {link type's name: packets}; `packets`: all packets.
+    - `destinations`: {"address:port": UDP datagrams of ASTERIX taken}.
+    - `datablocks`: datablocks taken; `repeated`: {category: datablocks dropped as copies of one
+      taken within `REPEAT_WINDOW_S` (a redundant path)}.
+    - `reassembled`: datagrams reassembled from IP fragments.
+    - `skipped`: {why: packets (or datagrams) not read}, e.g. "TCP", "ARP", "UDP to port 53 (not
+      ASTERIX)", "not sent to the destinations asked for", "IP fragments never completed".
+    - `cut_short`: the byte offset where a truncated capture ends, else None.
+    """
+
+    format: str
+    packets: int
+    links: dict
+    destinations: dict
+    datablocks: int
+    repeated: dict
+    reassembled: int
+    skipped: dict
+    cut_short: int | None = None
+
+    def summary(self) -> str:
+        links = ", ".join(f"{name} ×{n:,}" for name, n in self.links.items())
+        parts = [f"{self.format} capture, {self.packets:,} packets ({links})"]
+        sent = ", ".join(f"{d} ×{n:,}" for d, n in self.destinations.items())
+        datagrams = sum(self.destinations.values())
+        parts.append(f"{datagrams:,} UDP datagrams of ASTERIX" + (f" ({sent})" if sent else ""))
+        if self.reassembled:
+            parts.append(f"{self.reassembled:,} reassembled from IP fragments")
+        if self.repeated:
+            cats = ", ".join(f"CAT{c:03d} ×{n:,}" for c, n in sorted(self.repeated.items()))
+            parts.append(
+                f"{sum(self.repeated.values()):,} datablocks repeated on a redundant path dropped ({cats})"
+            )
+        if self.skipped:
+            parts.append("skipped: " + ", ".join(f"{why} ×{n:,}" for why, n in self.skipped.items()))
+        if self.cut_short is not None:
+            parts.append(f"the capture is cut short at byte {self.cut_short:,} (its last packet dropped)")
+        return "; ".join(parts)
+
+    def as_dict(self) -> dict:
+        return {
+            "format": self.format,
+            "packets": self.packets,
+            "links": dict(self.links),
+            "destinations": dict(self.destinations),
+            "datablocks": self.datablocks,
+            "repeated": {str(c): n for c, n in sorted(self.repeated.items())},
+            "reassembled": self.reassembled,
+            "skipped": dict(self.skipped),
+            "cut_short_at_byte": self.cut_short,
+        }
+
+
+@dataclasses.dataclass(frozen=True)
+class Extracted:
+    """The datablocks of a capture: `data` (their bytes, in capture order), `starts` (offset of
+    each datablock in `data`) and `frames` (the frame that carried it), and the `Capture`."""
+
+    data: bytes
+    starts: np.ndarray
+    frames: np.ndarray
+    capture: Capture
+
+    def frame_of(self, offsets) -> np.ndarray:
+        """The frames holding the bytes at `offsets` of `data`."""
+        offsets = np.asarray(offsets, np.int64)
+        if not self.starts.size:
+            return np.zeros(offsets.shape, np.int64)
+        return self.frames[np.clip(np.searchsorted(self.starts, offsets, "right") - 1, 0, None)]
+
+
+def _pcap_packets(buf: bytes):
+    """(frame, time s, link type, bytes) of a pcap file, through dpkt; the cut-short offset last."""
+    import io
+
+    import dpkt
+
+    try:
+        reader = dpkt.pcap.Reader(io.BytesIO(buf))
+    except (ValueError, dpkt.Error) as e:
+        raise CaptureError(0, f"not a pcap file header: {e}") from None
+    link = reader.datalink()
+    # pcap: a 24-byte file header, then each packet a 16-byte header and its captured bytes.
+    order = "<" if buf[:4] in (_PCAP_MAGICS[0], _PCAP_MAGICS[2]) else ">"
+    end = 24
+    for frame, (t, data) in enumerate(reader, start=1):
+        caplen = struct.unpack_from(order + "I", buf, end + 8)[0] if end + 16 <= len(buf) else 0
+        if end + 16 + caplen > len(buf):
+            yield None, None, None, end
+            return
+        end += 16 + caplen
+        yield frame, float(t), link, data  # dpkt gives a Decimal for nanosecond files
+    if end < len(buf):
+        yield None, None, None, end
+
+
+def _pcapng_packets(buf: bytes):
+    """(frame, time s, link type, bytes) of a pcapng file: its blocks walked here, each decoded by
+    dpkt's block classes (every interface keeps its own link type and time resolution)."""
+    from dpkt import pcapng
+
+    pos, frame, little = 0, 0, True
+    interfaces: list = []
+    while pos < len(buf):
+        if len(buf) - pos < 12:
+            yield None, None, None, pos
+            return
+        if buf[pos : pos + 4] == _PCAPNG_MAGIC:  # a section header: byte order, new interfaces
+            bom = buf[pos + 8 : pos + 12]
+            if bom not in (b"\x4d\x3c\x2b\x1a", b"\x1a\x2b\x3c\x4d"):
+                raise CaptureError(pos, "pcapng section header with an unknown byte-order magic")
+            little, interfaces = bom == b"\x4d\x3c\x2b\x1a", []
+        kind, length = struct.unpack_from("<II" if little else ">II", buf, pos)
+        if length < 12 or length % 4:
+            raise CaptureError(
+                pos, f"pcapng block of type {kind:#x} with length {length} (not a multiple of 4 ≥ 12)"
+            )
+        if pos + length > len(buf):
+            yield None, None, None, pos
+            return
+        block = buf[pos : pos + length]
+        if kind == 1:  # interface description
+            idb = (pcapng.InterfaceDescriptionBlockLE if little else pcapng.InterfaceDescriptionBlock)(block)
+            divisor, offset = 1e6, 0
+            for opt in idb.opts:
+                if opt.code == pcapng.PCAPNG_OPT_IF_TSRESOL:
+                    value = opt.data[0]
+                    divisor = float((2 if value & 0x80 else 10) ** (value & 0x7F))
+                elif opt.code == pcapng.PCAPNG_OPT_IF_TSOFFSET:
+                    offset = struct.unpack("<q" if little else ">q", opt.data[:8])[0]
+            interfaces.append((idb.linktype, divisor, offset))
+        elif kind in (2, 6):  # (obsolete) packet block, enhanced packet block
+            cls = {
+                (6, True): pcapng.EnhancedPacketBlockLE,
+                (6, False): pcapng.EnhancedPacketBlock,
+                (2, True): pcapng.PacketBlockLE,
+                (2, False): pcapng.PacketBlock,
+            }[kind, little]
+            packet = cls(block)
+            frame += 1
+            iface = packet.iface_id if kind == 6 else packet.iface_id & 0xFFFF
+            if iface >= len(interfaces):
+                raise CaptureError(
+                    pos, f"pcapng packet of interface {iface}, but {len(interfaces)} are described"
+                )
+            link, divisor, offset = interfaces[iface]
+            yield frame, offset + ((packet.ts_high << 32) | packet.ts_low) / divisor, link, packet.pkt_data
+        elif kind == 3:  # simple packet block: interface 0, no time stamp
+            frame += 1
+            if not interfaces:
+                raise CaptureError(pos, "pcapng simple packet block before any interface is described")
+            (original,) = struct.unpack_from("<I" if little else ">I", buf, pos + 8)
+            yield frame, None, interfaces[0][0], block[12 : 12 + min(original, length - 16)]
+        pos += length
+
+
+class _Reassembly:
+    """IP fragments gathered by datagram until each is whole."""
+
+    def __init__(self):
+        self.pending: dict = {}
+        self.done = 0
+
+    def add(self, key, offset: int, more: bool, data: bytes):
+        """The whole payload once every fragment of `key` is in, else None."""
+        pieces, last = self.pending.setdefault(key, ({}, [None]))
+        pieces[offset] = data
+        if not more:
+            last[0] = offset + len(data)
+        if last[0] is None:
+            return None
+        out, at = [], 0
+        for start in sorted(pieces):
+            if start > at:
+                return None
+            out.append(pieces[start][at - start :])
+            at = max(at, start + len(pieces[start]))
+        if at < last[0]:
+            return None
+        del self.pending[key]
+        self.done += 1
+        return b"".join(out)[: last[0]]
+
+    def left(self) -> int:
+        return sum(len(pieces) for pieces, _ in self.pending.values())
+
+
+def _network(link: int, data: bytes):
+    """The IP packet (a dpkt IP or IP6) of a frame, or the name of what it is instead."""
+    import dpkt
+
+    try:
+        if link == 1:
+            frame = dpkt.ethernet.Ethernet(data)
+        elif link == 113:
+            frame = dpkt.sll.SLL(data)
+        elif link == 276:
+            frame = dpkt.sll2.SLL2(data)
+        elif link in (0, 108):
+            frame = dpkt.loopback.Loopback(data)
+        elif link in (12, 14, 101, 228, 229):
+            version = data[0] >> 4 if data else 0
+            if version not in (4, 6):
+                return "raw packets that are not IP"
+            return (dpkt.ip.IP if version == 4 else dpkt.ip6.IP6)(data)
+        else:
+            return None
+    except (dpkt.Error, struct.error, IndexError):
+        return "frames too short for their headers"
+    ip = frame.data
+    if isinstance(ip, (dpkt.ip.IP, dpkt.ip6.IP6)):
+        return ip
+    ether = getattr(frame, "type", getattr(frame, "ethtype", None))
+    return _ETHER_TYPES.get(ether, f"EtherType {ether:#06x}" if isinstance(ether, int) else "not IP")
+
+
+def _udp(ip, reassembly: _Reassembly):
+    """(destination address, port, payload) of an IP packet's UDP datagram; a string saying
+    what it is instead; None while a fragmented datagram is incomplete."""
+    import dpkt
+
+    if isinstance(ip, dpkt.ip.IP):
+        fragment = (4, ip.src, ip.dst, ip.id, ip.p), ip.offset * 8, bool(ip.mf)  # 8-octet units
+        fragmented = ip.mf or ip.offset
+    else:
+        header = ip.extension_hdrs.get(44)
+        fragmented = header is not None
+        if fragmented:
+            fragment = (6, ip.src, ip.dst, header.id), header.frag_off * 8, bool(header.m_flag)
+    if fragmented:
+        raw = ip.data if isinstance(ip.data, bytes) else bytes(ip.data)
+        whole = reassembly.add(*fragment, raw)
+        if whole is None:
+            return None
+    if ip.p != 17:
+        return _PROTOCOLS.get(ip.p, f"IP protocol {ip.p}")
+    udp = dpkt.udp.UDP(whole) if fragmented else ip.data
+    if not isinstance(udp, dpkt.udp.UDP):
+        return "UDP headers cut short"
+    if udp.ulen < 8 or len(udp.data) < udp.ulen - 8:
+        return "UDP datagrams cut short by the capture's snap length"
+    return ip.dst, udp.dport, bytes(udp.data[: udp.ulen - 8])
+
+
+def _datablocks(payload: bytes) -> list | None:
+    """The (start, end) of each datablock when `payload` is exactly a sequence of them, else None."""
+    out, pos = [], 0
+    while pos < len(payload):
+        if len(payload) - pos < 3 or payload[pos] == 0:
+            return None
+        length = payload[pos + 1] << 8 | payload[pos + 2]
+        if length < 3 or pos + length > len(payload):
+            return None
+        out.append((pos, pos + length))
+        pos += length
+    return out or None
+
+
+def extract(buf: bytes, destinations=()) -> Extracted:
+    """The ASTERIX datablocks of a pcap or pcapng capture `buf` (see the module's docstring),
+    keeping only datagrams sent to one of `destinations` (`Destination`s) when any are given."""
+    fmt = capture_format(buf)
+    if fmt is None:
+        raise CaptureError(0, "neither a pcap nor a pcapng file (no magic number)")
+    destinations = tuple(destinations)
+    links: collections.Counter = collections.Counter()
+    skipped: collections.Counter = collections.Counter()
+    sent: collections.Counter = collections.Counter()
+    repeated: collections.Counter = collections.Counter()
+    reassembly = _Reassembly()
+    seen: dict = {}  # datablock bytes → time taken
+    recent: collections.deque = collections.deque()  # (time, datablock bytes), oldest first
+    pieces, starts, frames = [], [], []
+    size = packets = 0
+    cut_short = None
+    packets_of = _pcap_packets if fmt == "pcap" else _pcapng_packets
+    t_last = 0.0
+    for frame, t, link, data in packets_of(buf):
+        if frame is None:
+            cut_short = data
+            break
+        packets += 1
+        name = _LINK_NAMES.get(link)
+        if name is None:
+            links[f"link type {link}"] += 1
+            skipped[f"link type {link} (not read)"] += 1
+            continue
+        links[name] += 1
+        ip = _network(link, data)
+        if isinstance(ip, str):
+            skipped[ip] += 1
+            continue
+        got = _udp(ip, reassembly)
+        if got is None:
+            continue
+        if isinstance(got, str):
+            skipped[got] += 1
+            continue
+        address, port, payload = got
+        if destinations and not any(d.matches(address, port) for d in destinations):
+            skipped["not sent to the destinations asked for"] += 1
+            continue
+        blocks = _datablocks(payload)
+        if blocks is None:
+            skipped[f"UDP to port {port} (not ASTERIX)"] += 1
+            continue
+        sent[_endpoint(address, port)] += 1
+        t = t_last if t is None else t
+        t_last = t
+        while recent and recent[0][0] < t - REPEAT_WINDOW_S:
+            old_t, old = recent.popleft()
+            if seen.get(old) == old_t:
+                del seen[old]
+        for start, end in blocks:
+            block = payload[start:end]
+            if block in seen:
+                repeated[block[0]] += 1
+                continue
+            seen[block] = t
+            recent.append((t, block))
+            pieces.append(block)
+            starts.append(size)
+            frames.append(frame)
+            size += end - start
+    if reassembly.left():
+        skipped["IP fragments never completed"] += reassembly.left()
+    capture = Capture(
+        fmt,
+        packets,
+        dict(links),
+        dict(sent),
+        len(pieces),
+        dict(repeated),
+        reassembly.done,
+        dict(skipped),
+        cut_short,
+    )
+    return Extracted(b"".join(pieces), np.array(starts, np.int64), np.array(frames, np.int64), capture)
+
+
+def write_capture(
+    path,
+    data: bytes,
+    starts,
+    times,
+    paths=DEFAULT_PATHS,
+    *,
+    source: str = "10.0.0.1",
+    epoch: float = EPOCH_2026,
+) -> np.ndarray:
+    """Write ASTERIX datablocks (`data`, each starting at `starts`, sent at `times`, s of the day)
+    as a pcap capture of Ethernet frames: each datablock one UDP datagram (from 10.0.0.1, or fd00::1), sent on
+    every one of `paths` (destinations "ADDRESS:PORT", IPv4 or IPv6, the first path first), time
+    stamped `epoch + time`. Returns the frame (1-based) of each datablock on the first path.
+
+    Raises `ValueError` for a path without an address and a port, and for a datablock longer than
+    65,507 bytes (what one UDP datagram carries); datablocks are written whole, unfragmented.
+    """
+    import dpkt
+
+    paths = [p if isinstance(p, Destination) else Destination.parse(p) for p in paths]
+    if not paths or any(p.address is None or p.port is None for p in paths):
+        raise ValueError(
+            f"paths: each needs an address and a port, got {', '.join(map(str, paths)) or 'none'}"
+        )
+    src = {4: ipaddress.IPv4Address("10.0.0.1"), 6: ipaddress.IPv6Address("fd00::1")}
+    starts = np.asarray(starts, np.int64)
+    ends = np.r_[starts[1:], len(data)]
+    with open(path, "wb") as f:
+        writer = dpkt.pcap.Writer(f, snaplen=65535, linktype=dpkt.pcap.DLT_EN10MB)
+        for start, end, t in zip(starts, ends, np.asarray(times, np.float64)):
+            block = data[start:end]
+            if len(block) > 65507:
+                raise ValueError(f"a datablock of {len(block)} bytes, more than one UDP datagram carries")
+            for p in paths:
+                udp = dpkt.udp.UDP(sport=50000, dport=p.port, ulen=8 + len(block), data=block)
+                if p.address.version == 4:
+                    ip = dpkt.ip.IP(src=src[4].packed, dst=p.address.packed, p=17, ttl=16, data=udp)
+                    mac = b"\x01\x00\x5e" + (int(p.address) & 0x7FFFFF).to_bytes(3, "big")
+                    kind = dpkt.ethernet.ETH_TYPE_IP
+                else:
+                    ip = dpkt.ip6.IP6(
+                        src=src[6].packed, dst=p.address.packed, nxt=17, hlim=16, plen=len(udp), data=udp
+                    )
+                    mac = b"\x33\x33" + p.address.packed[-4:]
+                    kind = dpkt.ethernet.ETH_TYPE_IP6
+                frame = dpkt.ethernet.Ethernet(dst=mac, src=b"\x02\x00\x00\x00\x00\x01", type=kind, data=ip)
+                writer.writepkt(bytes(frame), ts=epoch + float(t))
+    return 1 + len(paths) * np.arange(starts.size)

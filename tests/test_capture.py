@@ -498,3 +498,15 @@ def test_write_capture_writes_what_a_network_carries(tmp_path):
     np.testing.assert_array_equal(frames, 1 + 2 * np.arange(len(starts)))
     with pytest.raises(ValueError, match="each needs an address and a port"):
         write_capture(path, data, starts, times, paths=(":8600",))
+
+
+def test_a_pcap_header_that_is_not_one_is_a_clear_error(tmp_path):
+    path = tmp_path / "h.pcap"
+    path.write_bytes(pcap([])[:20])
+    with pytest.raises(PlotFileError, match="a pcap file header is 24 bytes, the file has 20"):
+        read_recording(path, NAMES, SOURCES)
+    header = bytearray(pcap([(1.0, ethernet(ipv4(udp(traffic()[0]), GROUP_A)))]))
+    header[4] = 3
+    path.write_bytes(bytes(header))
+    with pytest.raises(PlotFileError, match=r"h\.pcap, byte 4: pcap version 3, not 2"):
+        read_recording(path, NAMES, SOURCES)

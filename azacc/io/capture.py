@@ -27,13 +27,18 @@ it skipped and why (`Capture`):
 A capture cut short (a file copied while the capture was running) ends at the last whole packet
 and says so; a file whose headers are not a capture's raises `CaptureError` with the byte offset.
 
-**Why dpkt.** dpkt (BSD licence, pure Python, no dependencies) reads pcap and pcapng and decodes
-every layer needed here — Ethernet with its VLAN tags, SLL, SLL2, IPv4, IPv6 with its extension
-headers, UDP — at ~10 µs a packet, and it is imported only when a capture is read. Its pcapng
-reader applies the first interface's link type and time resolution to every packet, so this
-module walks the pcapng blocks itself (the 8-byte block header) and hands each to dpkt's block
-classes, keeping each packet's own interface. scapy reads both formats too but is some 10× slower
-per packet and takes a second to import; pyshark needs Wireshark installed.
+**Why dpkt.** dpkt (BSD licence, pure Python, no dependencies) decodes every layer needed
+here — Ethernet with its VLAN tags, SLL, SLL2, loopback, IPv4, IPv6 with its extension headers,
+UDP — and pcapng's blocks, and it is imported only when a capture needs it. scapy reads the same
+but is some 10× slower per packet and takes a second to import; pyshark needs Wireshark
+installed. Three things are done here instead, each for a measured reason
+(benchmarks/capture_read.py): the pcap file's 16-byte packet headers are walked in place (dpkt's
+reader costs ~12 µs a packet and gives no offsets to say where a capture is cut short); the
+commonest frame — IPv4 without options or fragments carrying UDP, in Ethernet II or raw IP — is
+read in place by `_plain_udp` (~4 µs, against ~35 µs to build dpkt's objects), every other frame
+going through dpkt; and pcapng's blocks are walked by their 8-byte headers and handed to dpkt's
+block classes, because dpkt's pcapng reader applies the first interface's link type and time
+resolution to every packet.
 
 Each datablock keeps the number of the frame that carried it (1-based, as Wireshark numbers
 them), so that the plots of a capture are located by frame (`Plots.row`).
@@ -42,6 +47,7 @@ them), so that the plots of a capture are located by frame (`Plots.row`).
 import collections
 import dataclasses
 import ipaddress
+import math
 import struct
 
 import numpy as np
@@ -213,28 +219,31 @@ class Extracted:
 
 
 def _pcap_packets(buf: bytes):
-    """(frame, time s, link type, bytes) of a pcap file, through dpkt; the cut-short offset last."""
-    import io
-
-    import dpkt
-
-    try:
-        reader = dpkt.pcap.Reader(io.BytesIO(buf))
-    except (ValueError, dpkt.Error) as e:
-        raise CaptureError(0, f"not a pcap file header: {e}") from None
-    link = reader.datalink()
-    # pcap: a 24-byte file header, then each packet a 16-byte header and its captured bytes.
+    """(frame, time s, link type, bytes) of a pcap file; (None, None, None, offset) where a
+    capture cut short ends. The file is a 24-byte header (magic, version, snap length, link
+    type), then each packet a 16-byte header (seconds, micro- or nanoseconds, captured and
+    original length) and its captured bytes."""
+    if len(buf) < 24:
+        raise CaptureError(0, f"a pcap file header is 24 bytes, the file has {len(buf)}")
     order = "<" if buf[:4] in (_PCAP_MAGICS[0], _PCAP_MAGICS[2]) else ">"
-    end = 24
-    for frame, (t, data) in enumerate(reader, start=1):
-        caplen = struct.unpack_from(order + "I", buf, end + 8)[0] if end + 16 <= len(buf) else 0
-        if end + 16 + caplen > len(buf):
-            yield None, None, None, end
-            return
-        end += 16 + caplen
-        yield frame, float(t), link, data  # dpkt gives a Decimal for nanosecond files
-    if end < len(buf):
-        yield None, None, None, end
+    divisor = 1e9 if buf[:4] in (_PCAP_MAGICS[2], _PCAP_MAGICS[3]) else 1e6
+    major, _, _, _, _, link = struct.unpack_from(order + "HHiIII", buf, 4)
+    if major != 2:
+        raise CaptureError(4, f"pcap version {major}, not 2")
+    link &= 0xFFFF  # the upper bits carry the FCS length
+    header = struct.Struct(order + "III").unpack_from
+    pos, frame, size = 24, 0, len(buf)
+    while pos < size:
+        if pos + 16 > size:
+            break
+        sec, frac, caplen = header(buf, pos)
+        if pos + 16 + caplen > size:
+            break
+        frame += 1
+        yield frame, sec + frac / divisor, link, buf[pos + 16 : pos + 16 + caplen]
+        pos += 16 + caplen
+    if pos < size:
+        yield None, None, None, pos
 
 
 def _pcapng_packets(buf: bytes):
@@ -357,6 +366,26 @@ def _network(link: int, data: bytes):
     return _ETHER_TYPES.get(ether, f"EtherType {ether:#06x}" if isinstance(ether, int) else "not IP")
 
 
+_IPV4_AT = {1: 14, 12: 0, 14: 0, 101: 0, 228: 0}  # where an IPv4 header starts, by link type
+
+
+def _plain_udp(link: int, data: bytes):
+    """(destination address, port, payload) of the commonest frame — IPv4 without options or
+    fragments carrying UDP, in Ethernet II without VLAN tags or in raw IP — read in place; None
+    for any other frame (which `_network` and `_udp` then decode with dpkt). About ten times
+    faster per packet than decoding it into dpkt's objects."""
+    at = _IPV4_AT.get(link)
+    if at is None or len(data) < at + 28 or data[at] != 0x45 or data[at + 9] != 17:
+        return None
+    if at and data[12:14] != b"\x08\x00":
+        return None
+    total, flags = data[at + 2] << 8 | data[at + 3], data[at + 6] << 8 | data[at + 7]
+    ulen = data[at + 24] << 8 | data[at + 25]
+    if flags & 0x3FFF or not 8 <= ulen <= total - 20 or len(data) < at + 20 + ulen:
+        return None
+    return data[at + 16 : at + 20], data[at + 22] << 8 | data[at + 23], data[at + 28 : at + 20 + ulen]
+
+
 def _udp(ip, reassembly: _Reassembly):
     """(destination address, port, payload) of an IP packet's UDP datagram; a string saying
     what it is instead; None while a fragmented datagram is incomplete."""
@@ -411,8 +440,8 @@ def extract(buf: bytes, destinations=()) -> Extracted:
     sent: collections.Counter = collections.Counter()
     repeated: collections.Counter = collections.Counter()
     reassembly = _Reassembly()
-    seen: dict = {}  # datablock bytes → time taken
-    recent: collections.deque = collections.deque()  # (time, datablock bytes), oldest first
+    seen: dict = {}  # datablock bytes → time taken, pruned to the window as it grows
+    prune_at = 1 << 16
     pieces, starts, frames = [], [], []
     size = packets = 0
     cut_short = None
@@ -429,16 +458,18 @@ def extract(buf: bytes, destinations=()) -> Extracted:
             skipped[f"link type {link} (not read)"] += 1
             continue
         links[name] += 1
-        ip = _network(link, data)
-        if isinstance(ip, str):
-            skipped[ip] += 1
-            continue
-        got = _udp(ip, reassembly)
+        got = _plain_udp(link, data)
         if got is None:
-            continue
-        if isinstance(got, str):
-            skipped[got] += 1
-            continue
+            ip = _network(link, data)
+            if isinstance(ip, str):
+                skipped[ip] += 1
+                continue
+            got = _udp(ip, reassembly)
+            if got is None:
+                continue
+            if isinstance(got, str):
+                skipped[got] += 1
+                continue
         address, port, payload = got
         if destinations and not any(d.matches(address, port) for d in destinations):
             skipped["not sent to the destinations asked for"] += 1
@@ -447,20 +478,18 @@ def extract(buf: bytes, destinations=()) -> Extracted:
         if blocks is None:
             skipped[f"UDP to port {port} (not ASTERIX)"] += 1
             continue
-        sent[_endpoint(address, port)] += 1
+        sent[address, port] += 1
         t = t_last if t is None else t
         t_last = t
-        while recent and recent[0][0] < t - REPEAT_WINDOW_S:
-            old_t, old = recent.popleft()
-            if seen.get(old) == old_t:
-                del seen[old]
+        if len(seen) > prune_at:
+            seen = {block: when for block, when in seen.items() if when >= t - REPEAT_WINDOW_S}
+            prune_at = max(1 << 16, 2 * len(seen))
         for start, end in blocks:
             block = payload[start:end]
-            if block in seen:
+            if t - seen.get(block, -math.inf) <= REPEAT_WINDOW_S:
                 repeated[block[0]] += 1
                 continue
             seen[block] = t
-            recent.append((t, block))
             pieces.append(block)
             starts.append(size)
             frames.append(frame)
@@ -471,7 +500,7 @@ def extract(buf: bytes, destinations=()) -> Extracted:
         fmt,
         packets,
         dict(links),
-        dict(sent),
+        {_endpoint(address, port): n for (address, port), n in sent.items()},
         len(pieces),
         dict(repeated),
         reassembly.done,

@@ -34,6 +34,7 @@ _EXPORTS = {
     "identifiability": "._identifiability",
     "Identifiability": "._identifiability",
     "BiasKind": "._biases",
+    "Corrections": "._corrections",
     "KINDS": "._biases",
     "J": "._criteria",
     "J_k": "._criteria",
@@ -111,6 +112,7 @@ if TYPE_CHECKING:
     from ._biases import BiasKind as BiasKind
     from ._campaign import ZonesResult as ZonesResult
     from ._campaign import optimise_zones as optimise_zones
+    from ._corrections import Corrections as Corrections
     from ._covariance import horizon_range as horizon_range
     from ._criteria import J as J
     from ._criteria import J_k as J_k

@@ -176,3 +176,15 @@ def to_display(kind: str, value, angle_unit: str = "deg"):
     from ._units import from_rad
 
     return from_rad(value, angle_unit) if kind == "azimuth" else KINDS[kind].to_display(value)
+
+
+def from_display(kind: str, value, unit: str):
+    """A value of `kind` given in `unit` (any angle unit for azimuth, else the kind's display
+    unit) in library units; `ValueError` naming the allowed units for another."""
+    from ._units import to_rad
+
+    if kind == "azimuth":
+        return to_rad(value, unit)
+    if unit != KINDS[kind].display_unit:
+        raise ValueError(f"a {kind} bias is given in {KINDS[kind].display_unit}, not {unit!r}")
+    return KINDS[kind].from_display(value)

@@ -60,6 +60,19 @@ def biased(rng, azimuth, radar, biases=None):
     return rng, azimuth
 
 
+def unbiased(rng, azimuth, radar, biases=None):
+    """The inverse of `biased`: what radars `radar` would report without `biases` ({kind: (M,)
+    library units}), from what they reported (ranges km, azimuths rad, not wrapped)."""
+    biases = {} if biases is None else biases
+    if "range" in biases:
+        rng = rng - biases["range"][radar]
+    if "gain" in biases:
+        rng = rng / (1 + biases["gain"][radar])
+    if "azimuth" in biases:
+        azimuth = azimuth - biases["azimuth"][radar]
+    return rng, azimuth
+
+
 def wrap_angle(a):
     """An angle difference wrapped into [−π, π)."""
     xp = array_namespace(a)

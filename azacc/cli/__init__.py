@@ -4,7 +4,7 @@ never the reverse."""
 import argparse
 import sys
 
-from . import design, estimate, flight, simulate, traffic
+from . import correct, design, estimate, flight, simulate, traffic
 from . import map as map_command
 from .common import CLIError, command_outputs
 
@@ -27,6 +27,7 @@ def parser() -> argparse.ArgumentParser:
     design.add_parser(sub)
     simulate.add_parser(sub)
     estimate.add_parser(sub)
+    correct.add_parser(sub)
     flight.add_parser(sub)
     traffic.add_parser(sub)
     return root
@@ -56,12 +57,14 @@ def main(argv: list[str] | None = None) -> int:
             "sensitivities": design.run_sensitivities,
             "simulate": simulate.run_simulate,
             "estimate": estimate.run_estimate,
+            "correct": correct.run,
             "plan-flight": flight.run,
             "traffic": traffic.run,
         }
         inputs = [
-            (f"--{name}" if name != "plots" else "PLOTS", value)
-            for name in ("scenario", "plots", "routes")
+            (f"--{name}" if name not in ("plots", "recording") else name.upper(), value)
+            for name in ("scenario", "plots", "routes", "recording")
+            + (("corrections",) if args.command == "correct" else ())  # estimate's is an output
             if isinstance(value := getattr(args, name, None), str) and os.path.exists(value)
         ]
         with command_outputs(inputs):

@@ -134,20 +134,11 @@ def run_estimate(args) -> int:
     except ValueError as e:  # what the plots cannot give, named by their file
         raise CLIError(f"{args.plots}: {e}") from None
     if args.corrections is not None:
+        from .._corrections import corrections_document
+
         used = result.plot_leg >= 0
-        document = {
-            "format": "azacc bias corrections",
-            "version": 1,
-            "scenario": scenario.name,
-            "recording": str(args.plots),
-            "time_span_s": [float(np.min(plots.time[used])), float(np.max(plots.time[used]))],
-            "convention": "measured = true + bias: subtract each bias from what its radar reports",
-            **result.as_dict(),
-        }
-        for k, name in enumerate(scene.names):
-            pair = scenario.sac_sic[k] if scenario.sac_sic else None
-            if name in document["radars"] and pair is not None:
-                document["radars"][name] = {"sac": pair[0], "sic": pair[1], **document["radars"][name]}
+        span = (np.min(plots.time[used]), np.max(plots.time[used]))
+        document = corrections_document(result, scenario, args.plots, span)
         staged(args.corrections).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
     # Library units to the file format's: degrees, metres, ppm, seconds.
     edge = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}

@@ -833,3 +833,50 @@ def encode_recording(plots: Plots, sensors, scans=None, *, block_records: int = 
             pos += length
     starts = np.array([b[0] for b in blocks], np.int64)
     return b"".join(pieces), offsets, starts, np.array([b[1] for b in blocks], np.float64)
+
+
+def correct_records(data: bytes, biases: dict, sources: dict) -> tuple[bytes, dict]:
+    """ASTERIX datablocks `data` with each CAT048 record of a radar in `sources` ({(SAC, SIC):
+    index into the (M,) arrays of `biases`}, {kind: library units}) corrected in place: I048/040
+    RHO and THETA to what the radar would report without its azimuth, range and gain biases
+    (`azacc._measurement.unbiased`), and I048/140 moved back by its time offset; every other
+    byte kept. RHO is rounded to its 1/256 NM and clipped to [0, 256 NM).
+
+    Returns (the corrected bytes, {(SAC, SIC): CAT048 records} of every radar in `data`, those
+    of `sources` corrected); raises `ValueError` ("byte N: …") for data that is not a sequence
+    of datablocks.
+    """
+    from .._measurement import unbiased
+
+    layouts: dict = {48: {}, 34: {}}
+    try:
+        s048, _, _, _ = _read_blocks(data, layouts)
+    except _Corrupt as e:
+        raise ValueError(f"byte {e.offset}: {e.message}") from None
+    b = np.frombuffer(data, np.uint8)
+    _, o = _fields(b, s048, layouts[48], _READ)
+    lookup = np.full(1 << 16, -1, np.int64)
+    for (sac, sic), k in sources.items():
+        lookup[sac << 8 | sic] = k
+    sid = _uint(b, o["010"], 2)
+    radar = np.where(o["010"] >= 0, lookup[sid], -1)
+    out = b.copy()
+    position = (radar >= 0) & (o["040"] >= 0)
+    if position.any() and any(kind in biases for kind in ("azimuth", "range", "gain")):
+        at, k = o["040"][position], radar[position]
+        rho, theta = _uint(b, at, 2), _uint(b, at + 2, 2)
+        rng, azimuth = unbiased(rho / 256 * NM_KM, theta / 65536 * (2 * math.pi), k, biases)
+        rho = np.clip(np.round(rng / NM_KM * 256), 0, 0xFFFF).astype(np.int64)
+        theta = np.round(azimuth / (2 * math.pi) * 65536).astype(np.int64) % 65536
+        for j, value in enumerate((rho >> 8, rho & 0xFF, theta >> 8, theta & 0xFF)):
+            out[at + j] = value
+    stamped = (radar >= 0) & (o["140"] >= 0)
+    if stamped.any() and "time" in biases:
+        at, k = o["140"][stamped], radar[stamped]
+        day = int(DAY_S * 128)
+        tod = (_uint(b, at, 3) - np.round(np.asarray(biases["time"])[k] * 128).astype(np.int64)) % day
+        for j, value in enumerate((tod >> 16, (tod >> 8) & 0xFF, tod & 0xFF)):
+            out[at + j] = value
+    pairs, n = np.unique(sid[o["010"] >= 0], return_counts=True)
+    counts = {(int(p) >> 8, int(p) & 0xFF): int(c) for p, c in zip(pairs, n)}
+    return out.tobytes(), counts

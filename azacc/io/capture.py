@@ -219,8 +219,8 @@ class Extracted:
 
 
 def _pcap_packets(buf: bytes):
-    """(frame, time s, link type, bytes) of a pcap file; (None, None, None, offset) where a
-    capture cut short ends. The file is a 24-byte header (magic, version, snap length, link
+    """(frame, time s, link type, bytes, their offset in the file) of a pcap file; (None, None,
+    None, None, offset) where a capture cut short ends. The file is a 24-byte header (magic, version, snap length, link
     type), then each packet a 16-byte header (seconds, micro- or nanoseconds, captured and
     original length) and its captured bytes."""
     if len(buf) < 24:
@@ -240,14 +240,14 @@ def _pcap_packets(buf: bytes):
         if pos + 16 + caplen > size:
             break
         frame += 1
-        yield frame, sec + frac / divisor, link, buf[pos + 16 : pos + 16 + caplen]
+        yield frame, sec + frac / divisor, link, buf[pos + 16 : pos + 16 + caplen], pos + 16
         pos += 16 + caplen
     if pos < size:
-        yield None, None, None, pos
+        yield None, None, None, None, pos
 
 
 def _pcapng_packets(buf: bytes):
-    """(frame, time s, link type, bytes) of a pcapng file: its blocks walked here, each decoded by
+    """`_pcap_packets` of a pcapng file: its blocks walked here, each decoded by
     dpkt's block classes (every interface keeps its own link type and time resolution)."""
     from dpkt import pcapng
 
@@ -255,7 +255,7 @@ def _pcapng_packets(buf: bytes):
     interfaces: list = []
     while pos < len(buf):
         if len(buf) - pos < 12:
-            yield None, None, None, pos
+            yield None, None, None, None, pos
             return
         if buf[pos : pos + 4] == _PCAPNG_MAGIC:  # a section header: byte order, new interfaces
             bom = buf[pos + 8 : pos + 12]
@@ -268,7 +268,7 @@ def _pcapng_packets(buf: bytes):
                 pos, f"pcapng block of type {kind:#x} with length {length} (not a multiple of 4 ≥ 12)"
             )
         if pos + length > len(buf):
-            yield None, None, None, pos
+            yield None, None, None, None, pos
             return
         block = buf[pos : pos + length]
         if kind == 1:  # interface description
@@ -296,13 +296,14 @@ def _pcapng_packets(buf: bytes):
                     pos, f"pcapng packet of interface {iface}, but {len(interfaces)} are described"
                 )
             link, divisor, offset = interfaces[iface]
-            yield frame, offset + ((packet.ts_high << 32) | packet.ts_low) / divisor, link, packet.pkt_data
+            t = offset + ((packet.ts_high << 32) | packet.ts_low) / divisor
+            yield frame, t, link, packet.pkt_data, pos + 28
         elif kind == 3:  # simple packet block: interface 0, no time stamp
             frame += 1
             if not interfaces:
                 raise CaptureError(pos, "pcapng simple packet block before any interface is described")
             (original,) = struct.unpack_from("<I" if little else ">I", buf, pos + 8)
-            yield frame, None, interfaces[0][0], block[12 : 12 + min(original, length - 16)]
+            yield frame, None, interfaces[0][0], block[12 : 12 + min(original, length - 16)], pos + 12
         pos += length
 
 
@@ -370,7 +371,7 @@ _IPV4_AT = {1: 14, 12: 0, 14: 0, 101: 0, 228: 0}  # where an IPv4 header starts,
 
 
 def _plain_udp(link: int, data: bytes):
-    """(destination address, port, payload) of the commonest frame — IPv4 without options or
+    """(destination address, port, payload, its offset in the frame) of the commonest frame — IPv4 without options or
     fragments carrying UDP, in Ethernet II without VLAN tags or in raw IP — read in place; None
     for any other frame (which `_network` and `_udp` then decode with dpkt). About ten times
     faster per packet than decoding it into dpkt's objects."""
@@ -383,12 +384,18 @@ def _plain_udp(link: int, data: bytes):
     ulen = data[at + 24] << 8 | data[at + 25]
     if flags & 0x3FFF or not 8 <= ulen <= total - 20 or len(data) < at + 20 + ulen:
         return None
-    return data[at + 16 : at + 20], data[at + 22] << 8 | data[at + 23], data[at + 28 : at + 20 + ulen]
+    return (
+        data[at + 16 : at + 20],
+        data[at + 22] << 8 | data[at + 23],
+        data[at + 28 : at + 20 + ulen],
+        at + 28,
+    )
 
 
 def _udp(ip, reassembly: _Reassembly):
-    """(destination address, port, payload) of an IP packet's UDP datagram; a string saying
-    what it is instead; None while a fragmented datagram is incomplete."""
+    """(destination address, port, payload, -1 when reassembled from fragments else None) of an
+    IP packet's UDP datagram; a string saying what it is instead; None while a fragmented
+    datagram is incomplete."""
     import dpkt
 
     if isinstance(ip, dpkt.ip.IP):
@@ -411,7 +418,7 @@ def _udp(ip, reassembly: _Reassembly):
         return "UDP headers cut short"
     if udp.ulen < 8 or len(udp.data) < udp.ulen - 8:
         return "UDP datagrams cut short by the capture's snap length"
-    return ip.dst, udp.dport, bytes(udp.data[: udp.ulen - 8])
+    return ip.dst, udp.dport, bytes(udp.data[: udp.ulen - 8]), -1 if fragmented else None
 
 
 def _datablocks(payload: bytes) -> list | None:
@@ -428,63 +435,96 @@ def _datablocks(payload: bytes) -> list | None:
     return out or None
 
 
-def extract(buf: bytes, destinations=()) -> Extracted:
-    """The ASTERIX datablocks of a pcap or pcapng capture `buf` (see the module's docstring),
-    keeping only datagrams sent to one of `destinations` (`Destination`s) when any are given."""
-    fmt = capture_format(buf)
-    if fmt is None:
-        raise CaptureError(0, "neither a pcap nor a pcapng file (no magic number)")
-    destinations = tuple(destinations)
-    links: collections.Counter = collections.Counter()
-    skipped: collections.Counter = collections.Counter()
-    sent: collections.Counter = collections.Counter()
-    repeated: collections.Counter = collections.Counter()
-    reassembly = _Reassembly()
-    seen: dict = {}  # datablock bytes → time taken, pruned to the window as it grows
-    prune_at = 1 << 16
-    pieces, starts, frames = [], [], []
-    size = packets = 0
-    cut_short = None
-    packets_of = _pcap_packets if fmt == "pcap" else _pcapng_packets
-    t_last = 0.0
-    for frame, t, link, data in packets_of(buf):
+def _located(data: bytes, payload: bytes, port: int) -> int:
+    """Where a whole (unfragmented) datagram's payload lies in its frame: after a UDP header of
+    its port and length; -1 if not found."""
+    at = data.find(payload, 8)
+    while at >= 0:
+        header = data[at - 8 : at]
+        if header[2] << 8 | header[3] == port and header[4] << 8 | header[5] == len(payload) + 8:
+            return at
+        at = data.find(payload, at + 1)
+    return -1
+
+
+@dataclasses.dataclass
+class _Tally:
+    """What a walk over a capture's packets counted."""
+
+    format: str
+    packets: int = 0
+    links: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    skipped: collections.Counter = dataclasses.field(default_factory=collections.Counter)
+    reassembly: _Reassembly = dataclasses.field(default_factory=_Reassembly)
+    cut_short: int | None = None
+
+
+def _datagrams(buf: bytes, destinations: tuple, tally: _Tally):
+    """(frame, time s or None, address, port, payload, its offset in the file or -1 when
+    reassembled) of every UDP datagram of ASTERIX datablocks sent to `destinations`; what is
+    not one is counted in `tally`."""
+    skipped = tally.skipped
+    for frame, t, link, data, at in (_pcap_packets if tally.format == "pcap" else _pcapng_packets)(buf):
         if frame is None:
-            cut_short = data
-            break
-        packets += 1
+            tally.cut_short = at
+            return
+        tally.packets += 1
         name = _LINK_NAMES.get(link)
         if name is None:
-            links[f"link type {link}"] += 1
+            tally.links[f"link type {link}"] += 1
             skipped[f"link type {link} (not read)"] += 1
             continue
-        links[name] += 1
+        tally.links[name] += 1
         got = _plain_udp(link, data)
         if got is None:
             ip = _network(link, data)
             if isinstance(ip, str):
                 skipped[ip] += 1
                 continue
-            got = _udp(ip, reassembly)
+            got = _udp(ip, tally.reassembly)
             if got is None:
                 continue
             if isinstance(got, str):
                 skipped[got] += 1
                 continue
-        address, port, payload = got
+        address, port, payload, inside = got
         if destinations and not any(d.matches(address, port) for d in destinations):
             skipped["not sent to the destinations asked for"] += 1
             continue
-        blocks = _datablocks(payload)
-        if blocks is None:
+        if _datablocks(payload) is None:
             skipped[f"UDP to port {port} (not ASTERIX)"] += 1
             continue
+        if inside is None:
+            inside = _located(data, payload, port)
+        yield frame, t, address, port, payload, at + inside if inside >= 0 else -1
+
+
+def _tally_of(buf: bytes) -> _Tally:
+    fmt = capture_format(buf)
+    if fmt is None:
+        raise CaptureError(0, "neither a pcap nor a pcapng file (no magic number)")
+    return _Tally(fmt)
+
+
+def extract(buf: bytes, destinations=()) -> Extracted:
+    """The ASTERIX datablocks of a pcap or pcapng capture `buf` (see the module's docstring),
+    keeping only datagrams sent to one of `destinations` (`Destination`s) when any are given."""
+    tally = _tally_of(buf)
+    sent: collections.Counter = collections.Counter()
+    repeated: collections.Counter = collections.Counter()
+    seen: dict = {}  # datablock bytes → time taken, pruned to the window as it grows
+    prune_at = 1 << 16
+    pieces, starts, frames = [], [], []
+    size = 0
+    t_last = 0.0
+    for frame, t, address, port, payload, _ in _datagrams(buf, tuple(destinations), tally):
         sent[address, port] += 1
         t = t_last if t is None else t
         t_last = t
         if len(seen) > prune_at:
             seen = {block: when for block, when in seen.items() if when >= t - REPEAT_WINDOW_S}
             prune_at = max(1 << 16, 2 * len(seen))
-        for start, end in blocks:
+        for start, end in _datablocks(payload):
             block = payload[start:end]
             if t - seen.get(block, -math.inf) <= REPEAT_WINDOW_S:
                 repeated[block[0]] += 1
@@ -494,20 +534,74 @@ def extract(buf: bytes, destinations=()) -> Extracted:
             starts.append(size)
             frames.append(frame)
             size += end - start
-    if reassembly.left():
-        skipped["IP fragments never completed"] += reassembly.left()
     capture = Capture(
-        fmt,
-        packets,
-        dict(links),
+        tally.format,
+        tally.packets,
+        dict(tally.links),
         {_endpoint(address, port): n for (address, port), n in sent.items()},
         len(pieces),
         dict(repeated),
-        reassembly.done,
-        dict(skipped),
-        cut_short,
+        tally.reassembly.done,
+        dict(tally.skipped) | _incomplete(tally),
+        tally.cut_short,
     )
     return Extracted(b"".join(pieces), np.array(starts, np.int64), np.array(frames, np.int64), capture)
+
+
+def _incomplete(tally: _Tally) -> dict:
+    left = tally.reassembly.left()
+    return {"IP fragments never completed": left} if left else {}
+
+
+def _ones_sum(data: bytes) -> int:
+    """The ones'-complement sum of `data` as big-endian 16-bit words (zero-padded)."""
+    words = np.frombuffer(data + b"\0" * (len(data) % 2), ">u2")
+    total = int(words.sum(dtype=np.int64))
+    while total >> 16:
+        total = (total & 0xFFFF) + (total >> 16)
+    return total
+
+
+def _patched_checksum(checksum: int, old: bytes, new: bytes) -> int:
+    """A UDP checksum after `old` payload bytes became `new` (RFC 1624: HC' = ~(~HC + ~m + m'));
+    0 (no checksum, IPv4) stays 0."""
+    if checksum == 0:
+        return 0
+    total = (~checksum & 0xFFFF) + (~_ones_sum(old) & 0xFFFF) + _ones_sum(new)
+    while total >> 16:
+        total = (total & 0xFFFF) + (total >> 16)
+    return (~total & 0xFFFF) or 0xFFFF
+
+
+def patch_capture(buf: bytes, fix, destinations=()) -> tuple[bytes, dict]:
+    """The capture `buf` with the payload of every UDP datagram of ASTERIX (sent to
+    `destinations`, when given) replaced by `fix(payloads)` — `fix` takes the payloads joined
+    and returns bytes of the same length — and each UDP checksum updated; every other byte kept.
+    Returns (the new capture, {"datagrams": patched, "not_in_place": datagrams reassembled from
+    IP fragments, left as they were}).
+    """
+    tally = _tally_of(buf)
+    located, left = [], 0
+    for *_, payload, at in _datagrams(buf, tuple(destinations), tally):
+        if at < 0:
+            left += 1
+        else:
+            located.append((at, payload))
+    joined = b"".join(p for _, p in located)
+    fixed = fix(joined)
+    if len(fixed) != len(joined):
+        raise ValueError("patch_capture: the fixed payloads must keep their length")
+    out = bytearray(buf)
+    pos = 0
+    for at, payload in located:
+        new = fixed[pos : pos + len(payload)]
+        pos += len(payload)
+        if new == payload:
+            continue
+        out[at : at + len(new)] = new
+        checksum = out[at - 2] << 8 | out[at - 1]
+        out[at - 2 : at] = _patched_checksum(checksum, payload, new).to_bytes(2, "big")
+    return bytes(out), {"datagrams": len(located), "not_in_place": left}
 
 
 def write_capture(

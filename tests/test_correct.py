@@ -1,0 +1,275 @@
+"""`azacc correct` and `azacc.io.asterix.correct_records`: a recording with its radars' biases
+removed, every other byte kept.
+
+The recordings are built by test_asterix's encoder, whose layout this file knows independently
+of the decoder: a CAT048 record of FRNs 1, 2, 3, 4, 6, 8 is a 2-octet FSPEC, I048/010 (2),
+I048/140 (3) at +4, I048/020 (1), I048/040 (4) at +8, I048/090 (2), I048/220 (3). The expected
+values are eq. (1)'s biases undone here: ρ₀ = (ρ − b)/(1 + g), θ₀ = θ − Δ, t₀ = t − τ.
+"""
+
+import json
+import math
+import struct
+
+import numpy as np
+import pytest
+
+from azacc.cli import main
+from azacc.io.asterix import NM_KM, correct_records, read_recording
+from azacc.io.capture import write_capture
+
+from .test_asterix import NAMES, SOURCES, datablock, record048
+from .test_capture import checksum, ethernet, ipv4, ipv4_fragments, pcap, udp
+
+RECORD = 2 + 2 + 3 + 1 + 4 + 2 + 3
+BIAS = {"A": {"azimuth": 0.12, "range": 150.0, "gain": 300.0, "time": 40.0}, "B": {"azimuth": -0.07}}
+
+
+def recording(n=40):
+    """(datablocks, their starts, times, the records' (radar, t, ρ NM, θ deg)) of radars A, B and
+    an unknown SAC/SIC 9/9."""
+    rng = np.random.default_rng(5)
+    truth, blocks = [], []
+    for j in range(n // 4):
+        records = []
+        for i in range(4):
+            sac, sic = ((7, 1), (7, 2), (9, 9), (7, 1))[i]
+            t, rho, theta = 100.0 + j + 0.1 * i, rng.uniform(10, 200), rng.uniform(0, 360)
+            records.append(record048(sac, sic, t, rho, theta, address=0x100 + i, fl=300))
+            truth.append(((sac, sic), round(t * 128), round(rho * 256), round(theta / 360 * 65536) % 65536))
+        blocks.append(datablock(48, records))
+    starts = np.cumsum([0] + [len(b) for b in blocks[:-1]])
+    return b"".join(blocks), starts, 100.0 + np.arange(len(blocks)), truth
+
+
+def corrections_file(tmp_path, radars=None, document=None):
+    doc = {"format": "azacc bias corrections", "version": 1, "radars": {}}
+    units = {"azimuth": "deg", "range": "m", "gain": "ppm", "time": "ms"}
+    for name, kinds in (BIAS if radars is None else radars).items():
+        sac, sic = {"A": (7, 1), "B": (7, 2)}[name]
+        entry = {kind: {"bias": v, "std": 0.01, "unit": units[kind]} for kind, v in kinds.items()}
+        doc["radars"][name] = {"sac": sac, "sic": sic, **entry}
+    doc.update(document or {})
+    path = tmp_path / "corrections.json"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def expected(truth):
+    """Each record's corrected (ticks, RHO, THETA) words, eq. (1) undone."""
+    out = []
+    for pair, ticks, rho, theta in truth:
+        name = SOURCES.get(pair)
+        b = BIAS.get(name, {})
+        r = ((rho / 256 * NM_KM) - b.get("range", 0) / 1e3) / (1 + b.get("gain", 0) / 1e6)
+        a = theta / 65536 * 360 - b.get("azimuth", 0)
+        out.append(
+            (
+                (ticks - round(b.get("time", 0) / 1e3 * 128)) % (86400 * 128),
+                min(max(round(r / NM_KM * 256), 0), 0xFFFF),
+                round(a / 360 * 65536) % 65536,
+            )
+        )
+    return out
+
+
+def fields_of(data: bytes, n: int):
+    """(ticks, RHO, THETA) of each record, by the known layout."""
+    out = []
+    pos = 0
+    while pos < len(data):
+        length = data[pos + 1] << 8 | data[pos + 2]
+        for r in range(pos + 3, pos + length, RECORD):
+            ticks = int.from_bytes(data[r + 4 : r + 7], "big")
+            out.append((ticks, *struct.unpack_from(">HH", data, r + 8)))
+        pos += length
+    assert len(out) == n
+    return out
+
+
+def changed_outside_fields(old: bytes, new: bytes) -> np.ndarray:
+    """Offsets of bytes that differ and lie outside every record's I048/140 and I048/040."""
+    diff = np.flatnonzero(np.frombuffer(old, np.uint8) != np.frombuffer(new, np.uint8))
+    allowed = np.zeros(len(old), bool)
+    pos = 0
+    while pos < len(old):
+        length = old[pos + 1] << 8 | old[pos + 2]
+        for r in range(pos + 3, pos + length, RECORD):
+            allowed[r + 4 : r + 7] = allowed[r + 8 : r + 12] = True
+        pos += length
+    return diff[~allowed[diff]]
+
+
+def test_the_biases_are_removed_and_every_other_byte_kept(tmp_path):
+    data, _, _, truth = recording()
+    from azacc._corrections import Corrections
+
+    corrections = Corrections.read(corrections_file(tmp_path))
+    fixed, counts = correct_records(data, corrections.biases, corrections.by_source())
+    assert fields_of(fixed, len(truth)) == expected(truth)
+    assert changed_outside_fields(data, fixed).size == 0
+    assert counts == {(7, 1): 20, (7, 2): 10, (9, 9): 10}
+    # The unknown radar's records are untouched.
+    unknown = [i for i, t in enumerate(truth) if t[0] == (9, 9)]
+    before = fields_of(data, len(truth))
+    assert all(fields_of(fixed, len(truth))[i] == before[i] for i in unknown)
+
+
+def udp_checksum_ok(frame: bytes) -> bool:
+    """The test's own check of an Ethernet/IPv4/UDP frame's checksum (pseudo-header included)."""
+    ip = frame[14:34]
+    length = struct.unpack_from(">H", frame, 38)[0]
+    datagram = frame[34 : 34 + length]
+    if datagram[6:8] == b"\0\0":
+        return True
+    pseudo = ip[12:20] + struct.pack(">BBH", 0, 17, length)
+    return checksum(pseudo + datagram + b"\0" * (length % 2)) == 0
+
+
+def test_a_capture_is_corrected_in_place_with_its_checksums(tmp_path, capsys):
+    data, starts, times, truth = recording()
+    capture = tmp_path / "net.pcap"
+    write_capture(capture, data, starts, times)  # two paths, UDP checksums set (dpkt)
+    raw = tmp_path / "net.ast"
+    raw.write_bytes(data)
+    corrections = corrections_file(tmp_path)
+    assert (
+        main(
+            [
+                "correct",
+                str(capture),
+                "--corrections",
+                str(corrections),
+                "--out",
+                str(tmp_path / "fixed.pcap"),
+                "--json",
+            ]
+        )
+        == 0
+    )
+    account = json.loads(capsys.readouterr().out)
+    assert account["capture"] == {"datagrams": 2 * len(starts), "not_in_place": 0}
+    assert {(r["sac"], r["sic"]): (r["records"], r["corrected"]) for r in account["radars"]} == {
+        (7, 1): (40, True),
+        (7, 2): (20, True),
+        (9, 9): (20, False),
+    }
+    assert (
+        main(["correct", str(raw), "--corrections", str(corrections), "--out", str(tmp_path / "fixed.ast")])
+        == 0
+    )
+    assert "7/1 (A): 20 CAT048 records corrected" in capsys.readouterr().out
+    fixed_raw = (tmp_path / "fixed.ast").read_bytes()
+    assert fields_of(fixed_raw, len(truth)) == expected(truth)
+    fixed = (tmp_path / "fixed.pcap").read_bytes()
+    old = capture.read_bytes()
+    assert len(fixed) == len(old)
+    # The capture reads as the corrected datablocks; its frames differ only in payload fields
+    # and UDP checksums, and every checksum is right.
+    a, b = (
+        read_recording(p, NAMES, SOURCES).plots for p in (tmp_path / "fixed.pcap", tmp_path / "fixed.ast")
+    )
+    np.testing.assert_array_equal(a.range, b.range)
+    np.testing.assert_array_equal(a.time, b.time)
+    from .test_capture import parse_pcap
+
+    for (_, f_old), (_, f_new) in zip(parse_pcap(old), parse_pcap(fixed)):
+        assert f_old[:40] == f_new[:40] and udp_checksum_ok(f_new) and udp_checksum_ok(f_old)
+        assert f_old[40:42] != f_new[40:42]  # the checksum changed with the payload
+
+
+def test_fragments_are_left_and_counted(tmp_path, capsys):
+    data, starts, _, _ = recording(8)
+    payloads = [data[s:e] for s, e in zip(starts, [*starts[1:], len(data)])]
+    frames = [(1.0, ethernet(ipv4(udp(payloads[0]), "239.10.1.1")))]
+    frames += [(2.0, ethernet(f)) for f in ipv4_fragments(udp(payloads[1]), "239.10.1.1", 40, 7)]
+    capture = tmp_path / "frag.pcap"
+    capture.write_bytes(pcap(frames))
+    out = tmp_path / "fixed.pcap"
+    assert (
+        main(["correct", str(capture), "--corrections", str(corrections_file(tmp_path)), "--out", str(out)])
+        == 0
+    )
+    assert "1 datagrams reassembled from IP fragments left as they were" in capsys.readouterr().out
+    fixed = out.read_bytes()
+    assert (
+        fixed[-sum(len(f) + 16 for _, f in frames[1:]) :]
+        == capture.read_bytes()[-sum(len(f) + 16 for _, f in frames[1:]) :]
+    )
+    first = 24 + 16 + len(frames[0][1])
+    assert fixed[:first] != capture.read_bytes()[:first]  # the whole datagram was corrected
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"format": "something"}, "not a corrections file"),
+        ({"version": 7}, "corrections version 7"),
+        ({"radars": []}, '"radars" must map'),
+    ],
+)
+def test_a_file_that_is_not_corrections_is_named(tmp_path, capsys, change, message):
+    data, *_ = recording(4)
+    raw = tmp_path / "r.ast"
+    raw.write_bytes(data)
+    path = corrections_file(tmp_path, document=change)
+    assert main(["correct", str(raw), "--corrections", str(path), "--out", str(tmp_path / "o.ast")]) == 2
+    err = capsys.readouterr().err
+    assert "corrections.json" in err and message in err
+    assert not (tmp_path / "o.ast").exists()
+
+
+@pytest.mark.parametrize(
+    ("radars", "message"),
+    [
+        ({"A": {"gain": 5.0}}, "radar 'A': \"gain\": a gain bias is given in ppm, not 'm'"),
+        ({"A": {"azimuth": math.inf}}, 'radar \'A\': "azimuth" needs a finite "bias"'),
+    ],
+)
+def test_a_bad_entry_names_the_radar_and_the_key(tmp_path, capsys, radars, message):
+    from azacc._corrections import Corrections
+
+    path = corrections_file(tmp_path, radars)
+    doc = json.loads(path.read_text())
+    if "gain" in radars["A"]:
+        doc["radars"]["A"]["gain"]["unit"] = "m"
+    path.write_text(json.dumps(doc).replace("Infinity", "1e999"))
+    with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+        Corrections.read(path)
+
+
+def test_what_cannot_be_corrected_is_refused(tmp_path, capsys):
+    data, *_ = recording(4)
+    raw = tmp_path / "r.ast"
+    raw.write_bytes(data)
+    corrections = corrections_file(tmp_path)
+    args = ["correct", str(raw), "--corrections", str(corrections)]
+    assert main([*args, "--out", str(raw)]) == 2
+    assert "is this command's input" in capsys.readouterr().err
+    assert main([*args, "--out", str(tmp_path / "o.ast"), "--udp", ":8600"]) == 2
+    assert "--udp applies to packet captures" in capsys.readouterr().err
+    doc = json.loads(corrections.read_text())
+    for entry in doc["radars"].values():
+        del entry["sac"], entry["sic"]
+    corrections.write_text(json.dumps(doc))
+    assert main([*args, "--out", str(tmp_path / "o.ast")]) == 2
+    assert "no radar gives its sac and sic" in capsys.readouterr().err
+    assert not (tmp_path / "o.ast").exists()
+
+
+@pytest.mark.slow
+def test_estimate_then_correct_then_estimate_finds_no_bias(tmp_path, capsys):
+    """The loop a surveillance engineer runs: estimate → corrections → correct → estimate again:
+    the second estimate's biases are zero within 4 σ (the same plots, less their biases)."""
+    sim = tmp_path / "net.pcap"
+    assert main(["simulate", "--out", str(sim), "--aircraft", "4", "--duration", "200"]) == 0
+    corrections = tmp_path / "c.json"
+    assert main(["estimate", str(sim), "--corrections", str(corrections), "--biases", "azimuth,range"]) == 0
+    fixed = tmp_path / "fixed.pcap"
+    assert main(["correct", str(sim), "--corrections", str(corrections), "--out", str(fixed)]) == 0
+    capsys.readouterr()
+    assert main(["estimate", str(fixed), "--json", "--biases", "azimuth,range"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    for name, b in again["biases"].items():
+        assert abs(b["bias_deg"]) < 4 * b["std_deg"], (name, b)
+        assert abs(b["range_m"]) < 4 * b["range_std_m"], (name, b)

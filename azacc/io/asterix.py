@@ -66,7 +66,7 @@ SUFFIXES = (".ast", ".asterix")
 # bit set while another octet follows); a repetition (a count octet, then that many elements of
 # `size` octets); a compound (a primary part of FX octets, one bit per subfield, then the
 # subfields present); an explicit item (a length octet counting itself).
-_FIXED, _FX, _REP, _COMPOUND, _EXPLICIT = range(5)
+_FIXED, _FX, _REP, _COMPOUND, _EXPLICIT, _RFS = range(6)  # kind None: a spare FRN
 # CAT048, edition 1.32, FRN 1..28: (item, kind, size); a compound's size lists its subfields
 # (octets, or ("rep", element octets)), None for spare bits.
 _UAP048 = (
@@ -87,8 +87,8 @@ _UAP034 = (
     ("070", _REP, 2), ("100", _FIXED, 8), ("110", _FIXED, 1), ("120", _FIXED, 8),
     ("090", _FIXED, 2), ("RE", _EXPLICIT, 0), ("SP", _EXPLICIT, 0),
 )  # fmt: skip
-# The CAT048 items read, and those of variable length that may precede them.
-_READ = ("010", "140", "020", "040", "070", "090", "130", "220", "250", "161")
+# The CAT048 items read.
+_READ = ("010", "140", "040", "070", "090", "220", "161")
 
 
 class _Corrupt(Exception):
@@ -229,20 +229,25 @@ def _sources(sources, names) -> dict:
 def _layout(uap, key: bytes, offset: int, category: int):
     """The layout of the records whose FSPEC is `key`: (octets of the FSPEC and the fixed items,
     the steps after the FSPEC, {item: its offset in the record, less the lengths of the variable
-    items before it}); the steps are None when every item present has a fixed length."""
-    fixed, steps, where, variable = len(key), [], {}, False
+    items before it}, {item: the variable items present before it}); the steps are None when
+    every item present has a fixed length."""
+    fixed, steps, where, before, variable = len(key), [], {}, {}, []
     for octet, byte in enumerate(key):
         for bit in range(7):
             if not byte & (0x80 >> bit):
                 continue
             frn = 7 * octet + bit
-            if frn >= len(uap):
+            if frn >= len(uap) or uap[frn][1] is None:
                 raise _Corrupt(
                     offset,
                     f"CAT{category:03d} record: its FSPEC sets FRN {frn + 1}, which the UAP does not define",
                 )
             item, kind, size = uap[frn]
-            where[item] = fixed
+            if kind == _RFS:
+                raise _Corrupt(
+                    offset, f"CAT{category:03d} record: random field sequencing (FRN {frn + 1}) is not read"
+                )
+            where[item], before[item] = fixed, tuple(variable)
             if kind == _FIXED:
                 fixed += size
                 if steps and steps[-1][0] == _FIXED:
@@ -250,9 +255,9 @@ def _layout(uap, key: bytes, offset: int, category: int):
                 else:
                     steps.append((_FIXED, size, item))
             else:
-                variable = True
+                variable.append(item)
                 steps.append((kind, size, item))
-    return fixed, (tuple(steps) if variable else None), where
+    return fixed, (tuple(steps) if variable else None), where, before
 
 
 def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, category: int) -> int:
@@ -307,7 +312,7 @@ def _walk(buf: bytes, pos: int, end: int, uap, category: int, layouts: dict, sta
                 if len(layouts) > 0xFFFF:
                     raise _Corrupt(pos, f"CAT{category:03d}: more than 65,536 different FSPECs")
                 layout = layouts[key] = (len(layouts), *_layout(uap, key, pos, category))
-            lid, fixed, steps, _ = layout
+            lid, fixed, steps, _, _ = layout
             # A block of one fixed-length layout throughout: every start at once.
             if pos == first and steps is None and end - pos >= 8 * fixed and _same(buf, pos, end, fixed, key):
                 starts.extend(range(pos << 16 | lid, end << 16, fixed << 16))
@@ -390,33 +395,59 @@ def _fx_length(b: np.ndarray, o: np.ndarray) -> np.ndarray:
     return n
 
 
-def _fields(b: np.ndarray, starts: array, layouts: dict, items) -> tuple:
+def _fields(b: np.ndarray, starts: array, layouts: dict, items, uap) -> tuple:
     """(record offsets (N,), {item: offsets (N,), -1 where absent}) for the records `starts`,
-    the variable-length items before each item accounted for (CAT048: I048/020, /130, /250)."""
+    the variable-length items before each item accounted for, per layout (`uap`: every UAP the
+    layouts come from, for the variable items' kinds)."""
     packed = np.frombuffer(starts, np.int64) if len(starts) else np.zeros(0, np.int64)
     rec, lid = packed >> 16, packed & 0xFFFF
-    table = np.full((max(len(layouts), 1), len(items)), -1, np.int64)
-    for _, (k, _, _, where) in layouts.items():
-        table[k] = [where.get(item, -1) for item in items]
-    out, shift = {}, 0
-    for j, item in enumerate(items):
-        r = table[lid, j] if len(layouts) > 1 else np.full(rec.size, table[0, j])
+    kinds = {item: (kind, size) for table in uap for item, kind, size in table if kind not in (None, _FIXED)}
+    needed, todo = [], list(items)
+    while todo:  # the items asked for and every variable item before one of them
+        item = todo.pop()
+        if item not in needed:
+            needed.append(item)
+            todo.extend(v for _, (_, _, _, _, before) in layouts.items() for v in before.get(item, ()))
+    variables = [v for v in needed if v in kinds]
+    base = np.full((max(len(layouts), 1), len(needed)), -1, np.int64)
+    after = np.zeros((max(len(layouts), 1), len(needed), max(len(variables), 1)), bool)
+    for _, (k, _, _, where, before) in layouts.items():
+        base[k] = [where.get(item, -1) for item in needed]
+        for i, item in enumerate(needed):
+            for v in before.get(item, ()):
+                after[k, i, variables.index(v)] = True
+    offsets, lengths = {}, np.zeros((rec.size, max(len(variables), 1)), np.int64)
+    order, pending = [], list(needed)
+    while pending:  # each item once the lengths of the variable items before it are known
+        ready = next(
+            x
+            for x in pending
+            if all(variables[j] in order for j in np.flatnonzero(after[:, needed.index(x)].any(0)))
+        )
+        order.append(ready)
+        pending.remove(ready)
+    for item in order:
+        i = needed.index(item)
+        r = base[lid, i] if rec.size else np.zeros(0, np.int64)
         has = r >= 0
         if not has.any():
-            out[item] = np.full(rec.size, -1, np.int64)
+            offsets[item] = np.full(rec.size, -1, np.int64)
             continue
-        o = rec + r + shift
-        if not has.all():
-            o = np.where(has, o, -1)
-        out[item] = o
-        at0 = np.where(has, o, 0)
-        if item == "020":  # FX-extended
-            shift = shift + np.where(has, _fx_length(b, at0), 0)
-        elif item == "130":  # compound: 1-octet subfields, all announced by its first octet
-            shift = shift + np.where(has, _fx_length(b, at0) + _POPCOUNT[b[at0] & 0xFE], 0)
-        elif item == "250":  # repetitive, 8-octet elements
-            shift = shift + np.where(has, 1 + 8 * b[at0].astype(np.int64), 0)
-    return rec, out
+        o = np.where(has, rec + r + np.sum(after[lid, i] * lengths, -1), -1)
+        offsets[item] = o
+        if item in kinds:
+            kind, size = kinds[item]
+            at0 = np.where(has, o, 0)
+            if kind == _FX:
+                n = _fx_length(b, at0)
+            elif kind == _REP:
+                n = 1 + size * b[at0].astype(np.int64)
+            elif kind == _EXPLICIT:
+                n = b[at0].astype(np.int64)
+            else:  # a compound of 1-octet subfields (I048/130), announced by its first octet
+                n = _fx_length(b, at0) + _POPCOUNT[b[at0] & 0xFE]
+            lengths[:, variables.index(item)] = np.where(has, n, 0)
+    return rec, {item: offsets[item] for item in items}
 
 
 def _uint(b: np.ndarray, o: np.ndarray, octets: int) -> np.ndarray:
@@ -529,8 +560,8 @@ def _read(
     layouts: dict = {48: {}, 34: {}}
     s048, s034, skipped, blocks = _read_blocks(buf, layouts)
     b = np.frombuffer(buf, np.uint8)
-    rec, o = _fields(b, s048, layouts[48], _READ)
-    rec34, o34 = _fields(b, s034, layouts[34], ("010", "000", "030", "041"))
+    rec, o = _fields(b, s048, layouts[48], _READ, (_UAP048,))
+    rec34, o34 = _fields(b, s034, layouts[34], ("010", "000", "030", "041"), (_UAP034,))
     lookup = np.full(1 << 16, -1, np.int64)
     for (sac, sic), k in source_index.items():
         lookup[sac << 8 | sic] = k
@@ -854,7 +885,7 @@ def correct_records(data: bytes, biases: dict, sources: dict) -> tuple[bytes, di
     except _Corrupt as e:
         raise ValueError(f"byte {e.offset}: {e.message}") from None
     b = np.frombuffer(data, np.uint8)
-    _, o = _fields(b, s048, layouts[48], _READ)
+    _, o = _fields(b, s048, layouts[48], _READ, (_UAP048,))
     lookup = np.full(1 << 16, -1, np.int64)
     for (sac, sic), k in sources.items():
         lookup[sac << 8 | sic] = k

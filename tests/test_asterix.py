@@ -207,13 +207,13 @@ def test_unknown_sources_other_categories_and_missing_items_are_counted(tmp_path
     unknown = [record048(9, 9, 3.0, 30, 10, address=2)] * 3
     no_position = record048(7, 1, 4.0, None, None, address=1)
     no_source = record048(None, None, 5.0, 30, 10, address=1)
-    cat001 = datablock(1, [b"\x80\x07\x01"])
-    blocks = [datablock(48, good), cat001, datablock(48, unknown), datablock(48, [no_position, no_source])]
+    cat062 = datablock(62, [b"\x80\x07\x01"])  # system tracks: not read
+    blocks = [datablock(48, good), cat062, datablock(48, unknown), datablock(48, [no_position, no_source])]
     data = b"".join(blocks)
     recording = read_recording(write(tmp_path, data), NAMES, SOURCES)
     assert len(recording.plots) == 2
     assert recording.unknown_sources == {(9, 9): 3}
-    assert recording.categories == {1: 1}
+    assert recording.categories == {62: 1}
     start = len(b"".join(blocks[:3])) + 3
     assert recording.incomplete == {"I048/010": (start + len(no_position),), "I048/040": (start,)}
     line = recording.summary()
@@ -221,7 +221,7 @@ def test_unknown_sources_other_categories_and_missing_items_are_counted(tmp_path
         "3 of unknown SAC/SIC skipped (9/9 ×3)" in line
         and f"without I048/040 skipped (bytes {start})" in line
     )
-    assert "CAT001 ×1" in line
+    assert "CAT062 ×1" in line
     assert recording.as_dict()["unknown_sac_sic"] == {"9/9": 3}
 
 
@@ -411,7 +411,7 @@ def test_estimate_from_an_independently_encoded_recording(tmp_path, capsys):
     within 4.5 σ. Quantisation (RHO 1/256 NM: σ 2.1 m; THETA 360°/2¹⁶: σ 0.0016°; time 1/128 s:
     σ 2 ms, 0.5 m at 0.23 km/s) adds under 0.2 % to the variances of the built-in radars (σ_r ≥ 45 m,
     σ_A ≥ 0.05°), so the scene's σ's stand. The recording also holds north markers, a radar the
-    scenario does not know, a CAT001 block and a record without I048/040: reported, not fitted."""
+    scenario does not know, a CAT062 block and a record without I048/040: reported, not fitted."""
     scenario = azacc.scenarios.builtin("novosibirsk")
     scene = scenario.scene
     tracks = [
@@ -427,14 +427,14 @@ def test_estimate_from_an_independently_encoded_recording(tmp_path, capsys):
     data = encode_plots(plots, sources)
     data += datablock(34, [north_marker(1, 1, t) for t in np.arange(0, 300, 5.0)])
     data += datablock(48, [record048(5, 5, 10.0, 40, 30, address=9)] * 4)  # unknown SAC/SIC
-    data += datablock(1, [b"\x80\x05\x05"])
+    data += datablock(62, [b"\x80\x05\x05"])
     data += datablock(48, [record048(1, 1, 11.0, None, None, address=9)])
     path = write(tmp_path, data, "recording.ast")
     assert main(["estimate", str(path), "--json"]) == 0
     result = json.loads(capsys.readouterr().out)
     report = result["recording"]
     assert report["plots"] == len(plots) and report["unknown_sac_sic"] == {"5/5": 4}
-    assert report["skipped_categories"] == {"1": 1} and len(report["skipped"]["I048/040"]) == 1
+    assert report["skipped_categories"] == {"62": 1} and len(report["skipped"]["I048/040"]) == 1
     assert report["scan_periods_s"] == {"A": 5.0}
     assert 0.8 < result["chi2_per_dof"] < 1.25
     for k, name in enumerate(scene.names):

@@ -158,7 +158,7 @@ def test_a_capture_is_corrected_in_place_with_its_checksums(tmp_path, capsys):
         main(["correct", str(raw), "--corrections", str(corrections), "--out", str(tmp_path / "fixed.ast")])
         == 0
     )
-    assert "7/1 (A): 20 CAT048 records corrected" in capsys.readouterr().out
+    assert "7/1 (A): 20 plot records corrected" in capsys.readouterr().out
     fixed_raw = (tmp_path / "fixed.ast").read_bytes()
     assert fields_of(fixed_raw, len(truth)) == expected(truth)
     fixed = (tmp_path / "fixed.pcap").read_bytes()
@@ -273,3 +273,35 @@ def test_estimate_then_correct_then_estimate_finds_no_bias(tmp_path, capsys):
     for name, b in again["biases"].items():
         assert abs(b["bias_deg"]) < 4 * b["std_deg"], (name, b)
         assert abs(b["range_m"]) < 4 * b["range_std_m"], (name, b)
+
+
+def test_cat001_plots_are_corrected_at_their_own_resolution(tmp_path):
+    """CAT001: RHO in 1/128 NM and the truncated time I001/141 (modulo 512 s), corrected as
+    CAT048's are; the CAT002 markers untouched."""
+    from azacc._corrections import Corrections
+
+    from .test_cat001 import marker002, plot001
+
+    rng = np.random.default_rng(8)
+    truth, blocks = [], []
+    for j in range(12):
+        t, rho, theta = 500.0 + 3 * j, rng.uniform(10, 200), rng.uniform(0, 360)  # crosses 512 s
+        blocks.append(datablock(2, [marker002(7, 1, t - 0.5)]))
+        blocks.append(datablock(1, [plot001(7, 1, t, rho, theta, mode_a="1000", fl=300)]))
+        truth.append((t, round(rho * 128) / 128, round(theta / 360 * 65536) / 65536 * 360))
+    data = b"".join(blocks)
+    corrections = Corrections.read(corrections_file(tmp_path))
+    fixed, counts = correct_records(data, corrections.biases, corrections.by_source())
+    assert counts == {(7, 1): 12}
+    path = tmp_path / "fixed.ast"
+    path.write_bytes(fixed)
+    plots = read_recording(path, NAMES, SOURCES).plots
+    b = BIAS["A"]
+    rho0 = (np.array([x[1] for x in truth]) * NM_KM - b["range"] / 1e3) / (1 + b["gain"] / 1e6)
+    assert np.all(np.abs(plots.range - rho0) <= NM_KM / 256 + 1e-9)  # half an LSB of 1/128 NM
+    dtheta = (plots.azimuth - np.radians([x[2] - b["azimuth"] for x in truth]) + math.pi) % (
+        2 * math.pi
+    ) - math.pi
+    assert np.max(np.abs(dtheta)) <= math.pi / 65536 + 1e-12
+    # Times: each 40 ms earlier, to the 1/128 s of I001/141 (the markers are not moved).
+    np.testing.assert_allclose(plots.time, [x[0] - 0.040 for x in truth], atol=1 / 128)

@@ -11,9 +11,10 @@ def add_parser(sub) -> None:
         "correct",
         help="write a recording with its radars' biases removed (the file of estimate --corrections)",
         description="Write RECORDING (ASTERIX datablocks, or a pcap/pcapng capture) again with every "
-        "CAT048 plot of a radar in the corrections file corrected: I048/040 range and azimuth without "
-        "the radar's azimuth, range and gain biases, I048/140 without its time offset. Radars are "
-        "matched by SAC/SIC; every other byte is kept (in a capture, the UDP checksums are updated).",
+        "CAT048 and CAT001 plot of a radar in the corrections file corrected: I048/040 (I001/040) range "
+        "and azimuth without the radar's azimuth, range and gain biases, I048/140 (I001/141) without "
+        "its time offset. Radars are matched by SAC/SIC; every other byte is kept (in a capture, the "
+        "UDP checksums are updated).",
     )
     p.add_argument("recording", metavar="RECORDING", help="ASTERIX recording or packet capture")
     p.add_argument(
@@ -88,7 +89,7 @@ def run(args) -> int:
     for r in radars:
         who = f"{r['sac']}/{r['sic']}" + (f" ({r['radar']})" if r["radar"] else "")
         state = "corrected" if r["corrected"] else "left as they were (not in the corrections file)"
-        print(f"  {who}: {r['records']:,} CAT048 records {state}")
+        print(f"  {who}: {r['records']:,} plot records {state}")
     if account and account["not_in_place"]:
         print(f"  {account['not_in_place']:,} datagrams reassembled from IP fragments left as they were")
     kinds = ", ".join(corrections.biases) or "none (every bias is 0)"

@@ -33,7 +33,8 @@ def add_parser(sub) -> None:
         "plots",
         metavar="PLOTS",
         help="plot file: CSV (time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]), an "
-        "ASTERIX recording (CAT048 plots, radars by the scenario's sac/sic; CAT034 north markers), "
+        "ASTERIX recording (CAT048 or CAT001 plots, radars by the scenario's sac/sic; CAT034/CAT002 "
+        "north markers), "
         "or a pcap/pcapng capture of ASTERIX over UDP, told apart by content",
     )
     add_capture_option(est)

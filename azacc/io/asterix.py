@@ -1,4 +1,5 @@
-"""ASTERIX recordings: radar plots (CAT048) and north markers (CAT034) in EUROCONTROL's binary format.
+"""ASTERIX recordings: radar plots (CAT048, CAT001) and north markers (CAT034, CAT002) in
+EUROCONTROL's binary format.
 
 A recording is a file of concatenated datablocks, each `CAT (1 byte) | LEN (2 bytes, big-endian,
 the whole block) | records`. A record starts with its FSPEC (field specification: one bit per
@@ -24,7 +25,16 @@ edition 1.15, and every other item is skipped by its length):
 
 From CAT034 (edition 1.29 UAP) the north markers (I034/000 = 1) of each radar give its scan
 period: I034/041 antenna rotation period where present, else the median spacing of the markers'
-I034/030 times. Other categories are skipped whole and counted; so are CAT048 records without
+I034/030 times; sector messages (I034/000 = 2) are counted.
+
+Legacy radars send CAT001 (editions 1.2 to 1.4; its plot and track UAPs, chosen per record by
+I001/020 TYP) with CAT002 service messages. A CAT001 record is read as a CAT048 one: I001/010,
+I001/040 (RHO in 1/128 NM), I001/070, I001/090, I001/161 (tracks); its time, I001/141, is the
+time of day modulo 512 s, completed from the full time (I002/030, or I034/030) of its radar's
+service message before it in the file, else of the first one after it. CAT002 north markers and
+sector messages count as CAT034's.
+
+Other categories are skipped whole and counted; so are CAT048 records without
 I048/010, I048/140, I048/040 or an identity, and those of a SAC/SIC that the scenario does not
 name (with the pairs seen). `read_recording` returns the plots with this account, a `Recording`.
 `Plots.row` holds each plot's record's byte offset in the file (a CSV file's plots hold their
@@ -87,6 +97,36 @@ _UAP034 = (
     ("070", _REP, 2), ("100", _FIXED, 8), ("110", _FIXED, 1), ("120", _FIXED, 8),
     ("090", _FIXED, 2), ("RE", _EXPLICIT, 0), ("SP", _EXPLICIT, 0),
 )  # fmt: skip
+# CAT001, edition 1.2 to 1.4: two UAPs, chosen by I001/020 TYP (0: plot, 1: track); FRN 16..19
+# of the plot UAP are spare (None), FRN 21 of both is random field sequencing.
+_UAP001_PLOT = (
+    ("010", _FIXED, 2), ("020", _FX, 0), ("040", _FIXED, 4), ("070", _FIXED, 2),
+    ("090", _FIXED, 2), ("130", _FX, 0), ("141", _FIXED, 2), ("050", _FIXED, 2),
+    ("120", _FIXED, 1), ("131", _FIXED, 1), ("080", _FIXED, 2), ("100", _FIXED, 4),
+    ("060", _FIXED, 2), ("030", _FX, 0), ("150", _FIXED, 1),
+    ("", None, None), ("", None, None), ("", None, None), ("", None, None),
+    ("SP", _EXPLICIT, 0), ("RFS", _RFS, 0),
+)  # fmt: skip
+_UAP001_TRACK = (
+    ("010", _FIXED, 2), ("020", _FX, 0), ("161", _FIXED, 2), ("040", _FIXED, 4),
+    ("042", _FIXED, 4), ("200", _FIXED, 4), ("070", _FIXED, 2), ("090", _FIXED, 2),
+    ("141", _FIXED, 2), ("130", _FX, 0), ("131", _FIXED, 1), ("120", _FIXED, 1),
+    ("170", _FX, 0), ("210", _FX, 0), ("050", _FIXED, 2), ("080", _FIXED, 2),
+    ("100", _FIXED, 4), ("060", _FIXED, 2), ("030", _FX, 0), ("SP", _EXPLICIT, 0),
+    ("RFS", _RFS, 0), ("150", _FIXED, 1),
+)  # fmt: skip
+# CAT002, edition 1.0 to 1.2 (its service messages: north markers, sector crossings).
+_UAP002 = (
+    ("010", _FIXED, 2), ("000", _FIXED, 1), ("020", _FIXED, 1), ("030", _FIXED, 3),
+    ("041", _FIXED, 2), ("050", _FX, 0), ("060", _FX, 0), ("070", _REP, 2),
+    ("100", _FIXED, 8), ("090", _FIXED, 2), ("080", _FX, 0), ("", None, None),
+    ("SP", _EXPLICIT, 0), ("RFS", _RFS, 0),
+)  # fmt: skip
+# The UAPs of each category read: CAT001's chosen per record.
+_UAPS = {48: (_UAP048,), 34: (_UAP034,), 1: (_UAP001_PLOT, _UAP001_TRACK), 2: (_UAP002,)}
+# The items read: plots (CAT048, CAT001) and service messages (CAT034, CAT002).
+_SERVICE = ("010", "000", "030", "041")
+_READ001 = ("010", "040", "070", "090", "141", "161")
 # The CAT048 items read.
 _READ = ("010", "140", "040", "070", "090", "220", "161")
 
@@ -134,6 +174,7 @@ class Recording:
     duplicates: int = 0
     sector_messages: dict = dataclasses.field(default_factory=dict)
     capture: Capture | None = None
+    cat001_records: int = 0
 
     @property
     def where(self) -> str:
@@ -144,7 +185,9 @@ class Recording:
         """One line: what was read and what was skipped."""
         head = f"{self.path.name}: " + ("" if self.capture is None else self.capture.summary() + "; ")
         parts = [
-            f"{head}ASTERIX, {self.datablocks:,} datablocks, {self.records:,} CAT048 records → "
+            f"{head}ASTERIX, {self.datablocks:,} datablocks, {self.records:,} CAT048 records"
+            + (f", {self.cat001_records:,} CAT001 records" if self.cat001_records else "")
+            + " → "
             f"{len(self.plots):,} plots of {len(self.plots.aircraft_ids):,} aircraft"
         ]
         if self.unknown_sources:
@@ -176,6 +219,7 @@ class Recording:
             "file": str(self.path),
             "datablocks": self.datablocks,
             "records": self.records,
+            "cat001_records": self.cat001_records,
             "plots": len(self.plots),
             "unknown_sac_sic": {f"{a}/{b}": n for (a, b), n in sorted(self.unknown_sources.items())},
             "skipped": {what: [int(o) for o in offsets] for what, offsets in self.incomplete.items()},
@@ -292,10 +336,12 @@ def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, categ
     return n
 
 
-def _walk(buf: bytes, pos: int, end: int, uap, category: int, layouts: dict, starts: array) -> None:
+def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, starts: array) -> None:
     """Append (record offset << 16 | layout id) to `starts` for every record of the datablock
-    whose records span [pos, end)."""
+    whose records span [pos, end). `uaps`: the category's UAP, or CAT001's two (plot, track),
+    chosen by each record's I001/020 TYP bit (a layout is then keyed by its FSPEC and TYP)."""
     get, append = layouts.get, starts.append
+    uap, chosen = uaps[0], len(uaps) > 1
     first = pos
     try:
         while pos < end:
@@ -307,14 +353,24 @@ def _walk(buf: bytes, pos: int, end: int, uap, category: int, layouts: dict, sta
                         pos, f"CAT{category:03d} record: its FSPEC runs past the end of its datablock"
                     )
             key = buf[pos : f + 1]
+            if chosen:  # I001/020 (FRN 2) follows I001/010 (FRN 1, 2 octets) when present
+                typ = buf[f + 1 + 2 * (key[0] >> 7)] >> 7 if key[0] & 0x40 else 0
+                key, uap = key + bytes([typ]), uaps[typ]
             layout = get(key)
             if layout is None:
                 if len(layouts) > 0xFFFF:
                     raise _Corrupt(pos, f"CAT{category:03d}: more than 65,536 different FSPECs")
-                layout = layouts[key] = (len(layouts), *_layout(uap, key, pos, category))
+                fspec = key[:-1] if chosen else key
+                layout = layouts[key] = (len(layouts), *_layout(uap, fspec, pos, category))
             lid, fixed, steps, _, _ = layout
             # A block of one fixed-length layout throughout: every start at once.
-            if pos == first and steps is None and end - pos >= 8 * fixed and _same(buf, pos, end, fixed, key):
+            if (
+                pos == first
+                and not chosen
+                and steps is None
+                and end - pos >= 8 * fixed
+                and _same(buf, pos, end, fixed, key)
+            ):
                 starts.extend(range(pos << 16 | lid, end << 16, fixed << 16))
                 return
             if steps is None:
@@ -342,10 +398,12 @@ def _same(buf: bytes, pos: int, end: int, fixed: int, key: bytes) -> bool:
 
 
 def _read_blocks(buf: bytes, layouts: dict) -> tuple:
-    """Walk the datablocks: (CAT048 record starts, CAT034 record starts, {skipped category:
-    datablocks}, datablocks)."""
+    """Walk the datablocks: ({category read: record starts}, {skipped category: datablocks},
+    datablocks), for the categories of `_UAPS` (`layouts` gets each one's layouts)."""
     size = len(buf)
-    s048, s034 = array("q"), array("q")
+    starts = {cat: array("q") for cat in _UAPS}
+    for cat in _UAPS:
+        layouts.setdefault(cat, {})
     skipped: dict[int, int] = {}
     pos = blocks = 0
     while pos < size:
@@ -369,15 +427,13 @@ def _read_blocks(buf: bytes, layouts: dict) -> tuple:
             if pos == 0:
                 problem = "neither a UTF-8 CSV file nor an ASTERIX recording: " + problem
             raise _Corrupt(pos, problem)
-        if cat == 48:
-            _walk(buf, pos + 3, pos + length, _UAP048, 48, layouts[48], s048)
-        elif cat == 34:
-            _walk(buf, pos + 3, pos + length, _UAP034, 34, layouts[34], s034)
+        if cat in _UAPS:
+            _walk(buf, pos + 3, pos + length, _UAPS[cat], cat, layouts[cat], starts[cat])
         else:
             skipped[cat] = skipped.get(cat, 0) + 1
         pos += length
         blocks += 1
-    return s048, s034, skipped, blocks
+    return starts, skipped, blocks
 
 
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.int64)
@@ -557,54 +613,93 @@ def _read(
 ) -> Recording:
     if not buf:
         raise PlotFileError(f"{path}: empty file, no ASTERIX datablocks")
-    layouts: dict = {48: {}, 34: {}}
-    s048, s034, skipped, blocks = _read_blocks(buf, layouts)
+    layouts: dict = {}
+    starts, skipped, blocks = _read_blocks(buf, layouts)
     b = np.frombuffer(buf, np.uint8)
-    rec, o = _fields(b, s048, layouts[48], _READ, (_UAP048,))
-    rec34, o34 = _fields(b, s034, layouts[34], ("010", "000", "030", "041"), (_UAP034,))
+    rec48, o48 = _fields(b, starts[48], layouts[48], _READ, _UAPS[48])
+    rec01, o01 = _fields(b, starts[1], layouts[1], _READ001, _UAPS[1])
+    service = [_fields(b, starts[c], layouts[c], _SERVICE, _UAPS[c]) for c in (34, 2)]
+    rec_s = np.concatenate([r for r, _ in service])
+    o_s = {item: np.concatenate([o[item] for _, o in service]) for item in _SERVICE}
     lookup = np.full(1 << 16, -1, np.int64)
     for (sac, sic), k in source_index.items():
         lookup[sac << 8 | sic] = k
+    day = int(DAY_S * 128)
 
     def radar_name(sid) -> str:
         """The scenario's name of a SAC/SIC word, else "SAC/SIC"."""
         k = int(lookup[sid])
         return names[k] if k >= 0 else f"{sid >> 8}/{sid & 0xFF}"
 
-    # Times of day of both categories, unwrapped together in file order.
-    tod = _uint(b, o["140"], 3)
-    tod34 = _uint(b, o34["030"], 3)
-    has_t, has_t34 = o["140"] >= 0, o34["030"] >= 0
+    # Full times of day (I048/140, I034/030, I002/030), unwrapped together in file order.
+    tod48, tod_s = _uint(b, o48["140"], 3), _uint(b, o_s["030"], 3)
+    has48, has_s = o48["140"] >= 0, o_s["030"] >= 0
     days, midnights = _unwrap_days(
-        np.concatenate([rec[has_t], rec34[has_t34]]), np.concatenate([tod[has_t], tod34[has_t34]])
+        np.concatenate([rec48[has48], rec_s[has_s]]), np.concatenate([tod48[has48], tod_s[has_s]])
     )
-    ticks = np.zeros(rec.size, np.int64)  # 1/128 s since the midnight before the first record
-    ticks[has_t] = tod[has_t] + days[: has_t.sum()] * int(DAY_S * 128)
-    ticks34 = np.zeros(rec34.size, np.int64)
-    ticks34[has_t34] = tod34[has_t34] + days[has_t.sum() :] * int(DAY_S * 128)
+    ticks48 = np.zeros(rec48.size, np.int64)  # 1/128 s since the midnight before the first record
+    ticks48[has48] = tod48[has48] + days[: has48.sum()] * day
+    ticks_s = np.zeros(rec_s.size, np.int64)
+    ticks_s[has_s] = tod_s[has_s] + days[has48.sum() :] * day
+    sid_s = np.where(o_s["010"] >= 0, _uint(b, o_s["010"], 2), -1)
 
-    # North markers: the scan periods.
+    # CAT001's I001/141 holds the time of day modulo 512 s: completed by its radar's service
+    # message (CAT002, or CAT034) before it in the file, else the first one after it.
+    sid01, has141 = _uint(b, o01["010"], 2), (o01["141"] >= 0) & (o01["010"] >= 0)
+    truncated = _uint(b, o01["141"], 2)
+    has01, ticks01 = np.zeros(rec01.size, bool), np.zeros(rec01.size, np.int64)
+    for sid in np.unique(sid01[has141]):
+        mine, theirs = has141 & (sid01 == sid), has_s & (sid_s == sid)
+        if theirs.any():
+            order = np.argsort(rec_s[theirs], kind="stable")
+            full = ticks_s[theirs][order]
+            f = full[np.clip(np.searchsorted(rec_s[theirs][order], rec01[mine]) - 1, 0, None)]
+            ticks01[mine] = f + (truncated[mine] - f + 32768) % 65536 - 32768
+            has01[mine] = True
+
+    # Service messages (I034/000, I002/000 = 1 north marker, 2 sector crossing): scan periods.
     north_markers, scan_periods, sector_messages = {}, {}, {}
-    if rec34.size:
-        sid34 = _uint(b, o34["010"], 2)
-        message = np.where((o34["010"] >= 0) & (o34["000"] >= 0), _uint(b, o34["000"], 1), 0)
-        marker = message == 1
-        for sid, n in zip(*np.unique(sid34[message == 2], return_counts=True)):
-            sector_messages[radar_name(sid)] = int(n)
-        period = _uint(b, o34["041"], 2)
-        for sid in np.unique(sid34[marker]):
-            mine = marker & (sid34 == sid)
-            name = radar_name(sid)
-            north_markers[name] = int(mine.sum())
-            given = mine & (o34["041"] >= 0)
-            times = np.sort(ticks34[mine & has_t34])
-            if given.any():
-                scan_periods[name] = float(np.median(period[given])) / 128
-            elif times.size >= 2:
-                scan_periods[name] = float(np.median(np.diff(times))) / 128
+    message = np.where((sid_s >= 0) & (o_s["000"] >= 0), _uint(b, o_s["000"], 1), 0)
+    for sid, n in zip(*np.unique(sid_s[message == 2], return_counts=True)):
+        sector_messages[radar_name(sid)] = int(n)
+    marker = message == 1
+    period = _uint(b, o_s["041"], 2)
+    for sid in np.unique(sid_s[marker]):
+        mine = marker & (sid_s == sid)
+        name = radar_name(sid)
+        north_markers[name] = int(mine.sum())
+        given = mine & (o_s["041"] >= 0)
+        times = np.sort(ticks_s[mine & has_s])
+        if given.any():
+            scan_periods[name] = float(np.median(period[given])) / 128
+        elif times.size >= 2:
+            scan_periods[name] = float(np.median(np.diff(times))) / 128
 
-    # CAT048: which records make plots, and why the others do not.
+    # The plots of both categories as one table; which records make plots, and why the others
+    # do not (named by each category's items).
+    cat = np.repeat([48, 1], [rec48.size, rec01.size])
+    rec = np.concatenate([rec48, rec01])
+
+    absent = np.full(rec01.size, -1, np.int64)  # CAT001 has no I001/220
+    o = {
+        item: np.concatenate([o48[item], o01.get(item, absent)])
+        for item in ("010", "040", "070", "090", "161", "220")
+    }
+    has_t = np.concatenate([has48, has01])
+    ticks = np.concatenate([ticks48, ticks01])
+    stamped = np.concatenate([has48, o01["141"] >= 0])  # carries a time item
+    rho256 = np.concatenate([_uint(b, o48["040"], 2), 2 * _uint(b, o01["040"], 2)])  # 1/256 NM
+    theta = _uint(b, o["040"] + 2 * (o["040"] >= 0), 2)
     incomplete: dict[str, np.ndarray] = {}
+
+    def note(bad, what48: str, what01: str) -> None:
+        for what, c in ((what48, 48), (what01, 1)):
+            sel = bad & (cat == c)
+            if sel.any():
+                incomplete[what] = np.sort(
+                    np.concatenate([incomplete.get(what, np.zeros(0, np.int64)), rec[sel]])
+                )
+
     has_source = o["010"] >= 0
     sid = _uint(b, o["010"], 2)
     radar = np.where(has_source, lookup[sid], -1)
@@ -625,14 +720,14 @@ def _read(
             np.where(valid_a, (3 << 40) | (mode_a & 0x0FFF), -1),
         ),
     )
-    for what, bad in (
-        ("I048/010", ~has_source),
-        ("I048/140", keep & ~has_t),
-        ("I048/040", keep & has_t & (o["040"] < 0)),
-        ("identity", keep & has_t & (o["040"] >= 0) & (identity < 0)),
+    for bad, what48, what01 in (
+        (~has_source, "I048/010", "I001/010"),
+        (keep & ~stamped, "I048/140", "I001/141"),
+        (keep & stamped & ~has_t, "", "time of day (no CAT002 of its radar)"),
+        (keep & has_t & (o["040"] < 0), "I048/040", "I001/040"),
+        (keep & has_t & (o["040"] >= 0) & (identity < 0), "identity", "identity"),
     ):
-        if bad.any():
-            incomplete[what] = rec[bad]
+        note(bad, what48, what01)
         keep &= ~bad
     fl_word = _uint(b, o["090"], 2)
     has_fl = (o["090"] >= 0) & ((fl_word & 0xC000) == 0)
@@ -669,7 +764,9 @@ def _read(
                     fl[fill] = np.interp(t_kept[fill], t_kept[known][order], fl[known][order])
             missing = np.isnan(fl)
             if missing.any():
-                incomplete["flight level"] = rec[kept[missing]]
+                dropped = np.zeros(rec.size, bool)
+                dropped[kept[missing]] = True
+                note(dropped, "flight level", "flight level")
                 keep[kept[missing]] = False
                 fl, aircraft = fl[~missing], aircraft[~missing]
                 kept = kept[~missing]
@@ -679,7 +776,7 @@ def _read(
     aircraft_ids = tuple(aircraft_ids[i] for i in used)
     aircraft = aircraft.ravel()
 
-    rho, theta = _uint(b, o["040"], 2)[kept], _uint(b, o["040"] + 2 * (o["040"] >= 0), 2)[kept]
+    rho, theta = rho256[kept], theta[kept]
     columns = [ticks[kept], radar[kept], rho, theta, aircraft]
     if altitude is not None:
         columns.append(quarter_fl[kept] if has_fl[kept].all() else np.round(altitude * 1e6).astype(np.int64))
@@ -715,7 +812,7 @@ def _read(
         plots,
         len(buf),
         blocks,
-        int(rec.size),
+        int(rec48.size),
         unknown_sources,
         {what: tuple(int(x) for x in v) for what, v in incomplete.items()},
         skipped,
@@ -725,9 +822,12 @@ def _read(
         int(duplicates.size),
         sector_messages,
         capture,
+        int(rec01.size),
     )
     if len(plots) == 0:
-        raise PlotFileError(f"{path}: no CAT048 plots of the scenario's radars ({recording.summary()})")
+        raise PlotFileError(
+            f"{path}: no CAT048 or CAT001 plots of the scenario's radars ({recording.summary()})"
+        )
     return recording
 
 
@@ -867,47 +967,54 @@ def encode_recording(plots: Plots, sensors, scans=None, *, block_records: int = 
 
 
 def correct_records(data: bytes, biases: dict, sources: dict) -> tuple[bytes, dict]:
-    """ASTERIX datablocks `data` with each CAT048 record of a radar in `sources` ({(SAC, SIC):
-    index into the (M,) arrays of `biases`}, {kind: library units}) corrected in place: I048/040
-    RHO and THETA to what the radar would report without its azimuth, range and gain biases
-    (`azacc._measurement.unbiased`), and I048/140 moved back by its time offset; every other
-    byte kept. RHO is rounded to its 1/256 NM and clipped to [0, 256 NM).
+    """ASTERIX datablocks `data` with each CAT048 and CAT001 record of a radar in `sources`
+    ({(SAC, SIC): index into the (M,) arrays of `biases`}, {kind: library units}) corrected in
+    place: I048/040 or I001/040 RHO and THETA to what the radar would report without its
+    azimuth, range and gain biases (`azacc._measurement.unbiased`), and I048/140 or I001/141
+    moved back by its time offset; every other byte kept. RHO is rounded to its LSB (1/256 NM,
+    CAT001 1/128 NM) and clipped to what it can carry.
 
-    Returns (the corrected bytes, {(SAC, SIC): CAT048 records} of every radar in `data`, those
-    of `sources` corrected); raises `ValueError` ("byte N: …") for data that is not a sequence
-    of datablocks.
+    Returns (the corrected bytes, {(SAC, SIC): plot records} of every radar in `data`, those of
+    `sources` corrected); raises `ValueError` ("byte N: …") for data that is not a sequence of
+    datablocks.
     """
     from .._measurement import unbiased
 
-    layouts: dict = {48: {}, 34: {}}
+    layouts: dict = {}
     try:
-        s048, _, _, _ = _read_blocks(data, layouts)
+        starts, _, _ = _read_blocks(data, layouts)
     except _Corrupt as e:
         raise ValueError(f"byte {e.offset}: {e.message}") from None
     b = np.frombuffer(data, np.uint8)
-    _, o = _fields(b, s048, layouts[48], _READ, (_UAP048,))
     lookup = np.full(1 << 16, -1, np.int64)
     for (sac, sic), k in sources.items():
         lookup[sac << 8 | sic] = k
-    sid = _uint(b, o["010"], 2)
-    radar = np.where(o["010"] >= 0, lookup[sid], -1)
-    out = b.copy()
-    position = (radar >= 0) & (o["040"] >= 0)
-    if position.any() and any(kind in biases for kind in ("azimuth", "range", "gain")):
-        at, k = o["040"][position], radar[position]
-        rho, theta = _uint(b, at, 2), _uint(b, at + 2, 2)
-        rng, azimuth = unbiased(rho / 256 * NM_KM, theta / 65536 * (2 * math.pi), k, biases)
-        rho = np.clip(np.round(rng / NM_KM * 256), 0, 0xFFFF).astype(np.int64)
-        theta = np.round(azimuth / (2 * math.pi) * 65536).astype(np.int64) % 65536
-        for j, value in enumerate((rho >> 8, rho & 0xFF, theta >> 8, theta & 0xFF)):
-            out[at + j] = value
-    stamped = (radar >= 0) & (o["140"] >= 0)
-    if stamped.any() and "time" in biases:
-        at, k = o["140"][stamped], radar[stamped]
-        day = int(DAY_S * 128)
-        tod = (_uint(b, at, 3) - np.round(np.asarray(biases["time"])[k] * 128).astype(np.int64)) % day
-        for j, value in enumerate((tod >> 16, (tod >> 8) & 0xFF, tod & 0xFF)):
-            out[at + j] = value
-    pairs, n = np.unique(sid[o["010"] >= 0], return_counts=True)
-    counts = {(int(p) >> 8, int(p) & 0xFF): int(c) for p, c in zip(pairs, n)}
+    out, counts = b.copy(), {}
+    # (category, its items, RHO's LSBs in a NM, the time item and its octets, its period in ticks)
+    for cat, items, rho_per_nm, time_item, octets, period in (
+        (48, _READ, 256, "140", 3, int(DAY_S * 128)),
+        (1, _READ001, 128, "141", 2, 1 << 16),
+    ):
+        _, o = _fields(b, starts[cat], layouts[cat], items, _UAPS[cat])
+        sid = _uint(b, o["010"], 2)
+        radar = np.where(o["010"] >= 0, lookup[sid], -1)
+        position = (radar >= 0) & (o["040"] >= 0)
+        if position.any() and any(kind in biases for kind in ("azimuth", "range", "gain")):
+            at, k = o["040"][position], radar[position]
+            rho, theta = _uint(b, at, 2), _uint(b, at + 2, 2)
+            rng, azimuth = unbiased(rho / rho_per_nm * NM_KM, theta / 65536 * (2 * math.pi), k, biases)
+            rho = np.clip(np.round(rng / NM_KM * rho_per_nm), 0, 0xFFFF).astype(np.int64)
+            theta = np.round(azimuth / (2 * math.pi) * 65536).astype(np.int64) % 65536
+            for j, value in enumerate((rho >> 8, rho & 0xFF, theta >> 8, theta & 0xFF)):
+                out[at + j] = value
+        stamped = (radar >= 0) & (o[time_item] >= 0)
+        if stamped.any() and "time" in biases:
+            at, k = o[time_item][stamped], radar[stamped]
+            shift = np.round(np.asarray(biases["time"])[k] * 128).astype(np.int64)
+            ticks = (_uint(b, at, octets) - shift) % period
+            for j in range(octets):
+                out[at + j] = (ticks >> (8 * (octets - 1 - j))) & 0xFF
+        for p, c in zip(*np.unique(sid[o["010"] >= 0], return_counts=True)):
+            key = (int(p) >> 8, int(p) & 0xFF)
+            counts[key] = counts.get(key, 0) + int(c)
     return out.tobytes(), counts

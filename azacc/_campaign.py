@@ -60,6 +60,8 @@ REGULARISATION = 1e-10
 BARRIER = 1e-6
 # Candidate start sets screened per start (`optimise_zones`).
 SCREENED = 8
+# Nodes per side of the lattice of coincident candidate sets (`candidate_families`).
+COINCIDENT_GRID = 48
 # With coverage, the second stage's edges are this many times sharper than the first's.
 REFINE = 8.0
 # The optimiser's smooth visibility edges lie this many transition widths inside the sharp ones.
@@ -282,6 +284,69 @@ def zone_starts(bounds, count: int, starts: int, key) -> np.ndarray:
     return lo + (hi - lo) * unit
 
 
+def candidate_families(bounds, count: int, size: int, key) -> tuple[np.ndarray, ...]:
+    """Candidate start sets (·, count, 2) km of three families: `size` spread sets
+    (`zone_starts`); coincident sets, every zone at one node of a `COINCIDENT_GRID`² grid over
+    the box, edges included (a zone observed `count` times, which spread starts never reach: the
+    optimum of many scenes; a lattice, because that optimum often lies on an edge); and the
+    spread sets with each one's zone nearest an edge moved onto it. One family for one zone."""
+    spread = zone_starts(bounds, count, size, key)
+    if count == 1:
+        return (spread,)
+    b = np.asarray(bounds, dtype=np.float64)
+    x, y = np.linspace(b[0], b[1], COINCIDENT_GRID), np.linspace(b[2], b[3], COINCIDENT_GRID)
+    nodes = np.stack(np.meshgrid(x, y), -1).reshape(-1, 1, 2)
+    coincident = np.repeat(nodes, count, axis=1)
+    gaps = np.stack(
+        [spread[..., 0] - b[0], b[1] - spread[..., 0], spread[..., 1] - b[2], b[3] - spread[..., 1]], -1
+    )
+    rows = np.arange(size)
+    z = np.argmin(gaps.min(-1), -1)  # per set, its zone nearest an edge, and that edge
+    side = np.argmin(gaps[rows, z], -1)
+    edges = spread.copy()
+    edges[rows, z, side // 2] = b[side]
+    return spread, coincident, edges
+
+
+def _in_chunks(f, x, size: int) -> np.ndarray:
+    """f over the leading axis of `x` in chunks of `size` (the last one padded with copies of
+    its first row), so that one compiled shape serves any number of rows."""
+    out = []
+    for start in range(0, x.shape[0], size):
+        chunk = x[start : start + size]
+        pad = size - chunk.shape[0]
+        if pad:
+            chunk = jnp.concatenate([chunk, jnp.repeat(chunk[:1], pad, axis=0)])
+        out.append(np.asarray(f(chunk))[: size - pad])
+    return np.concatenate(out)
+
+
+def distinct_best(candidates, order, quota: int, bounds) -> np.ndarray:
+    """The indices of `quota` candidate sets, best first in `order`, each farther than an eighth
+    of the box's diagonal (RMS over its zones, taken in sorted order) from those chosen before
+    it, so that the starts explore several basins; the next best fill any shortfall."""
+    b = np.asarray(bounds, dtype=np.float64)
+    apart = np.hypot(b[1] - b[0], b[3] - b[2]) / 8
+    keys = np.sort(candidates.view(np.complex128)[..., 0], -1)  # zones as x + iy, order-free
+    chosen: list[int] = []
+    for i in order:
+        if len(chosen) == quota:
+            break
+        if all(np.sqrt(np.mean(np.abs(keys[i] - keys[j]) ** 2)) > apart for j in chosen):
+            chosen.append(int(i))
+    rest = [int(i) for i in order if i not in chosen]
+    return np.array(chosen + rest[: quota - len(chosen)], dtype=np.int64)
+
+
+def start_quotas(count: int, starts: int) -> tuple[int, ...]:
+    """How many of `starts` come from each of `candidate_families`: a quarter each coincident
+    and on the boundary once there are four starts, the rest spread."""
+    if count == 1:
+        return (starts,)
+    share = starts // 4
+    return starts - 2 * share, share, share
+
+
 def _check_count(value, name: str) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"{name} must be a whole number ≥ 1; got {value!r}")
@@ -423,11 +488,26 @@ def optimise_zones(
 
     problem = stage_problem(widths[0])
     if initial_zones is None:
-        # Start from the best of 8× as many candidate sets by the surrogate: from a set far from
-        # identifiable the surrogate is flat until a zone nears the coverage that would cure it.
-        candidates = zone_starts(b, count, SCREENED * starts, key)
-        u = box_to_unconstrained(jnp.asarray(candidates, dtype), problem.bounds)
-        x0 = candidates[np.argsort(np.asarray(_surrogates(u, problem)), kind="stable")[:starts]]
+        # Start from the best of 8× as many candidate sets of each family: by their exact value,
+        # then (where that is +inf, not identifiable) by the surrogate, which is flat far from
+        # identifiable until a zone nears the coverage that would cure it.
+        families = candidate_families(b, count, SCREENED * starts, key)
+        # Evaluated in chunks of the shapes compiled anyway (the screened sets' surrogate, and
+        # the exact values of `starts` sets after the solve): no program compiled for this alone.
+        candidates = jnp.asarray(np.concatenate(families), dtype)
+        exact = _in_chunks(lambda z: _exact(z, problem)[1], candidates, starts)
+        surrogate = _in_chunks(
+            lambda z: _surrogates(box_to_unconstrained(z, problem.bounds), problem),
+            candidates,
+            SCREENED * starts,
+        )
+        x0, at = [], 0
+        for family, quota in zip(families, start_quotas(count, starts)):
+            mine = slice(at, at + len(family))
+            at += len(family)
+            order = np.lexsort((surrogate[mine], exact[mine]))
+            x0.append(family[distinct_best(family, order, quota, b)])
+        x0 = np.concatenate(x0)
     else:
         x0 = np.asarray(initial_zones, dtype=np.float64)
         if x0.ndim == 2:

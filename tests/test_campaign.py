@@ -402,3 +402,44 @@ def test_cli_through_azacc_main(novosibirsk, capsys):
     value = zones_criterion(novosibirsk, np.array(out["zones_km"]), KINDS_AR)
     assert np.isfinite(value) and out["value"] == pytest.approx(value, rel=1e-12)
     assert out["biases"] == list(KINDS_AR) and out["zones_lat_lon_deg"] is None
+
+
+def exhaustive_pairs(scene, box, kinds, nodes_per_side: int):
+    """The best pair of nodes of a grid over the box (edges included), a node paired with itself
+    included (a zone observed twice), by the plain eq. (5): (value, the pair)."""
+    m = scene.num_radars
+    xs, ys = np.linspace(*box[:2], nodes_per_side), np.linspace(*box[2:], nodes_per_side)
+    nodes = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    pos = np.asarray(scene.positions)
+    nodes = nodes[np.hypot(*(nodes[:, None] - pos[None]).transpose(2, 0, 1)).min(1) > 1]
+    infos = np.stack([plain_zone_information(scene, p, kinds)[0] for p in nodes])
+    i, j = np.triu_indices(len(nodes), 0)
+    pooled = infos[i] + infos[j]
+    diagonal = np.einsum("pii->pi", pooled)
+    values = np.full(len(i), np.inf)
+    usable = (diagonal > 0).all(-1)
+    d = 1 / np.sqrt(diagonal[usable])
+    lowest = np.linalg.eigvalsh(pooled[usable] * d[:, :, None] * d[:, None, :])[:, 0]
+    variances = np.einsum("pii->pi", np.linalg.inv(pooled[usable]))[:, :m]
+    values[usable] = np.where(lowest > 1e-10, np.sqrt(variances.sum(-1)), np.inf)
+    best = int(np.argmin(values))
+    return values[best], nodes[[i[best], j[best]]]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 14])
+def test_coincident_and_boundary_optima_are_found(seed):
+    """Random 4-radar scenes of our own where the best pair of a 20 km grid is one node twice
+    (seeds 0, 1, 14: a zone observed twice; 0 on the box's edge) or has a zone on the edge
+    (seed 2): the optimiser's pair is at least as good (its optimum is continuous, the grid's is
+    not). Before coincident and edge starts it was 0.02–0.17 % worse on seeds 0, 1 and 2."""
+    from .helpers import random_scene
+
+    box = (-200.0, 200.0, -200.0, 200.0)
+    scene = random_scene(np.random.default_rng(seed), 4, 150.0)
+    grid_value, pair = exhaustive_pairs(scene, box, ("azimuth",), 21)
+    if seed != 2:
+        assert np.array_equal(pair[0], pair[1])  # the scene is degenerate, as chosen
+    result = optimise_zones(scene, box, 2, "azimuth", starts=16)
+    assert result.value <= grid_value * (1 + 1e-9)
+    assert result.value == plain_expected(scene, result.zones, ("azimuth",))

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._biases import KINDS, from_display
+from ._biases import KINDS, display_unit, from_display, to_display
 
 FORMAT = "azacc bias corrections"
 VERSION = 1
@@ -59,6 +59,10 @@ class Corrections:
             document = json.loads(path.read_text(encoding="utf-8"))
         except FileNotFoundError:
             raise ValueError(f"{path}: no such corrections file") from None
+        except IsADirectoryError:
+            raise ValueError(f"{path}: is a directory, not a corrections file") from None
+        except OSError as e:
+            raise ValueError(f"{path}: cannot read: {e.strerror}") from None
         except (UnicodeDecodeError, json.JSONDecodeError) as e:
             raise ValueError(f"{path}: not a JSON corrections file ({e})") from None
         return cls.from_document(document, path)
@@ -94,9 +98,16 @@ class Corrections:
                 if not isinstance(bias, (int, float)) or isinstance(bias, bool) or not math.isfinite(bias):
                     raise ValueError(f'{at}"{kind}" needs a finite "bias", got {item!r}')
                 try:
-                    values[kind].append(float(from_display(kind, bias, item.get("unit", ""))))
+                    value = float(from_display(kind, bias, item.get("unit", "")))
                 except ValueError as e:
                     raise ValueError(f'{at}"{kind}": {e}') from None
+                spec = KINDS[kind]
+                if not abs(value) <= spec.plausible:
+                    raise ValueError(
+                        f'{at}"{kind}" bias {bias:g} {item.get("unit")} is beyond any radar\'s (at most '
+                        f"±{to_display(kind, spec.plausible):g} {display_unit(kind)}): check the value and its unit"
+                    )
+                values[kind].append(value)
             names.append(name)
             pairs.append(pair)
         seen = [p for p in pairs if p is not None]

@@ -300,11 +300,20 @@ def test_destinations_select_the_datagrams(tmp_path):
     for wanted in (f"{GROUP_A}:{PORT}", GROUP_A, f":{PORT}"):
         kept = read_recording(path, NAMES, SOURCES, destinations=[wanted])
         assert len(kept.plots) == 120
-        assert kept.capture.skipped == {"not sent to the destinations asked for": 3}
+        assert kept.capture.skipped == {f"ASTERIX to {GROUP_B}:9000, not asked for": 3}
     both = read_recording(path, NAMES, SOURCES, destinations=[":8600", f"{GROUP_B}:9000"])
     assert len(both.plots) == 123
-    with pytest.raises(PlotFileError, match="no UDP datagram of ASTERIX"):
+    with pytest.raises(
+        PlotFileError, match=f"no UDP datagram of ASTERIX.*ASTERIX to {GROUP_A}:{PORT}, not asked for ×20"
+    ):
         read_recording(path, NAMES, SOURCES, destinations=[":7777"])
+    # The API takes one destination or several, as text, a port number or a Destination.
+    for one in (f"{GROUP_A}:{PORT}", PORT, Destination.parse(f":{PORT}"), [PORT]):
+        assert len(read_plots(path, NAMES, sensors=SOURCES, destinations=one)) == 120
+    with pytest.raises(
+        PlotFileError, match=r"neither ADDRESS\[:PORT\] text, a port in 1\.\.65535 nor a Destination"
+    ):
+        read_plots(path, NAMES, sensors=SOURCES, destinations=[8600.5])
     raw = tmp_path / "raw.ast"
     raw.write_bytes(b"".join(payloads))
     with pytest.raises(PlotFileError, match="select the datagrams of a packet capture"):
@@ -418,7 +427,8 @@ def test_estimate_and_traffic_read_a_capture(tmp_path, capsys):
     assert main(["estimate", str(capture), "--udp", f"{GROUP_B}:{PORT}"]) == 0
     out = capsys.readouterr().out
     assert (
-        out.startswith("capture.pcapng: pcapng capture,") and "not sent to the destinations asked for" in out
+        out.startswith("capture.pcapng: pcapng capture,")
+        and f"ASTERIX to {GROUP_A}:{PORT}, not asked for" in out
     )
     assert main(["traffic", "--routes", str(capture), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)
@@ -510,3 +520,57 @@ def test_a_pcap_header_that_is_not_one_is_a_clear_error(tmp_path):
     path.write_bytes(bytes(header))
     with pytest.raises(PlotFileError, match=r"h\.pcap, byte 4: pcap version 3, not 2"):
         read_recording(path, NAMES, SOURCES)
+
+
+def test_corrupt_lengths_are_errors_not_captures_cut_short(tmp_path):
+    """A length no packet can have is a corrupt file (one error with the byte), not the end of a
+    capture copied while running; dpkt's own errors on a bad block come out as one such error."""
+    payloads = traffic()
+    data = bytearray(pcap([(5.0 * j, ethernet(ipv4(udp(p), GROUP_A))) for j, p in enumerate(payloads)]))
+    third = 24 + sum(16 + len(ethernet(ipv4(udp(p), GROUP_A))) for p in payloads[:2])
+    data[third + 8 : third + 12] = struct.pack("<I", 0x10000000)
+    path = tmp_path / "bad.pcap"
+    path.write_bytes(bytes(data))
+    with pytest.raises(
+        PlotFileError, match=rf"bad.pcap, byte {third}: packet 3: a header of captured length 268,435,456"
+    ):
+        read_recording(path, NAMES, SOURCES)
+    ng = bytearray(pcapng([(0, 1.0, ipv4(udp(payloads[0]), GROUP_A))], [101]))
+    shb = struct.unpack_from("<I", ng, 4)[0]
+    ng[shb + 4 : shb + 8] = struct.pack("<I", 0xFFFFFFF0)
+    path.write_bytes(bytes(ng))
+    with pytest.raises(
+        PlotFileError, match=rf"byte {shb}: pcapng block of type 0x1 with length 4,294,967,280"
+    ):
+        read_recording(path, NAMES, SOURCES)
+    ng = bytearray(pcapng([(0, 1.0, ipv4(udp(payloads[0]), GROUP_A))], [101]))
+    length = struct.unpack_from("<I", ng, shb + 4)[0]
+    ng[shb + length - 4 : shb + length] = struct.pack("<I", length + 4)  # trailer disagrees
+    path.write_bytes(bytes(ng))
+    with pytest.raises(
+        PlotFileError, match=rf"byte {shb}: pcapng interface description block that cannot be decoded"
+    ):
+        read_recording(path, NAMES, SOURCES)
+    path.write_bytes(pcapng([], [1])[:4])
+    with pytest.raises(PlotFileError, match="a pcapng section header is at least 28 bytes, the file has 4"):
+        read_recording(path, NAMES, SOURCES)
+
+
+def test_a_capture_cut_short_says_how_much_is_unread(tmp_path):
+    payloads = traffic()
+    data = pcap([(5.0 * j, ethernet(ipv4(udp(p), GROUP_A))) for j, p in enumerate(payloads)])
+    path = tmp_path / "cut.pcap"
+    path.write_bytes(data[:-10])
+    last = len(ethernet(ipv4(udp(payloads[-1]), GROUP_A))) + 16
+    summary = read_recording(path, NAMES, SOURCES).summary()
+    assert (
+        f"cut short at byte {len(data) - last:,}: its last {last - 10:,} bytes, part of a packet, are not read"
+        in summary
+    )
+
+
+def test_an_empty_capture_is_named_as_one(tmp_path):
+    path = tmp_path / "zero.pcap"
+    path.write_bytes(b"")
+    with pytest.raises(PlotFileError, match=r"zero\.pcap: empty file, no ASTERIX datablocks"):
+        read_plots(path, NAMES, sensors=SOURCES)

@@ -219,3 +219,40 @@ def test_libasterix_agrees_in_both_directions(tmp_path):
         "A/track 45",
     ]
     assert recording.scan_periods == {"A": 4.0}
+
+
+def test_truncated_times_restart_at_midnight():
+    """I001/141 is the time of day modulo 512 s, and a day is not a whole number of 512 s: after
+    midnight the remainders restart. References just before and after midnight, plots either
+    side, and a reference late in the day with a plot before it."""
+    from azacc.io.asterix import complete_truncated
+
+    day = 86400 * 128
+    cases = [  # (true time s since the first midnight, reference s)
+        (86403.3, 86398.0),  # the plot after midnight, the marker before
+        (86399.5, 86401.0),  # the plot before midnight, the marker after
+        (86400.0 + 700.25, 86400.0 + 690.0),
+        (43210.5, 43200.0),
+        (5.0, 0.5),
+        (2 * 86400.0 + 1.0, 2 * 86400.0 - 3.0),
+    ]
+    true = np.round(np.array([c[0] for c in cases]) * 128).astype(np.int64)
+    truncated = (true % day) % 65536
+    reference = np.round(np.array([c[1] for c in cases]) * 128).astype(np.int64)
+    np.testing.assert_array_equal(complete_truncated(truncated, reference), true)
+
+
+def test_cat001_after_midnight_reads_the_right_time(tmp_path):
+    """The reviewer's case: a CAT002 marker at 86,398 s, the next after midnight at 2 s, a CAT001
+    plot at 3.3 s of the next day: 86,403.3 s since the first midnight (was 128 s late)."""
+    blocks = [
+        datablock(2, [marker002(7, 1, 86398.0)]),
+        datablock(48, [record048(7, 2, 86398.5, 40, 20, address=1)]),
+        datablock(2, [marker002(7, 1, 2.0)]),
+        datablock(1, [plot001(7, 1, 3.3, 30, 10, mode_a="1000")]),
+        datablock(48, [record048(7, 2, 3.5, 40, 20, address=1)]),
+    ]
+    path = tmp_path / "midnight.ast"
+    path.write_bytes(b"".join(blocks))
+    plots = read_recording(path, NAMES, SOURCES).plots
+    np.testing.assert_allclose(np.sort(plots.time), [86398.5, 86403.3, 86403.5], atol=0.5 / 128)

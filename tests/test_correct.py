@@ -9,6 +9,7 @@ values are eq. (1)'s biases undone here: ρ₀ = (ρ − b)/(1 + g), θ₀ = θ 
 
 import json
 import math
+import re
 import struct
 
 import numpy as np
@@ -148,7 +149,7 @@ def test_a_capture_is_corrected_in_place_with_its_checksums(tmp_path, capsys):
         == 0
     )
     account = json.loads(capsys.readouterr().out)
-    assert account["capture"] == {"datagrams": 2 * len(starts), "not_in_place": 0}
+    assert account["capture"] == {"datagrams": 2 * len(starts), "fragmented": 0, "cut_short_at_byte": None}
     assert {(r["sac"], r["sic"]): (r["records"], r["corrected"]) for r in account["radars"]} == {
         (7, 1): (40, True),
         (7, 2): (20, True),
@@ -220,22 +221,40 @@ def test_a_file_that_is_not_corrections_is_named(tmp_path, capsys, change, messa
 
 
 @pytest.mark.parametrize(
-    ("radars", "message"),
+    ("radar", "kind", "bias", "unit", "message"),
     [
-        ({"A": {"gain": 5.0}}, "radar 'A': \"gain\": a gain bias is given in ppm, not 'm'"),
-        ({"A": {"azimuth": math.inf}}, 'radar \'A\': "azimuth" needs a finite "bias"'),
+        ("A", "gain", 5.0, "m", "radar 'A': \"gain\": a gain bias is given in ppm, not 'm'"),
+        ("A", "azimuth", "1e999", "deg", 'radar \'A\': "azimuth" needs a finite "bias"'),
+        ("A", "range", 1e9, "m", "radar 'A': \"range\" bias 1e+09 m is beyond any radar's"),
+        ("A", "gain", -1e6, "ppm", "radar 'A': \"gain\" bias -1e+06 ppm is beyond any radar's"),
+        ("B", "azimuth", 1e300, "deg", "radar 'B': \"azimuth\" bias 1e+300 deg is beyond any radar's"),
     ],
 )
-def test_a_bad_entry_names_the_radar_and_the_key(tmp_path, capsys, radars, message):
+def test_a_bad_entry_names_the_radar_and_the_key(tmp_path, radar, kind, bias, unit, message):
+    """Bad units, non-finite and implausible values (a range offset of 10⁶ km, a gain of −100 %,
+    an azimuth of 10³⁰⁰ degrees) are refused, naming the file, the radar and the key."""
     from azacc._corrections import Corrections
 
-    path = corrections_file(tmp_path, radars)
-    doc = json.loads(path.read_text())
-    if "gain" in radars["A"]:
-        doc["radars"]["A"]["gain"]["unit"] = "m"
-    path.write_text(json.dumps(doc).replace("Infinity", "1e999"))
-    with pytest.raises(ValueError, match=message.replace("(", r"\(")):
+    path = corrections_file(tmp_path, {radar: {kind: 0.0}})
+    text = (
+        path.read_text()
+        .replace('"bias": 0.0', f'"bias": {bias}')
+        .replace(
+            f'"unit": "{ {"azimuth": "deg", "range": "m", "gain": "ppm", "time": "ms"}[kind] }"',
+            f'"unit": "{unit}"',
+        )
+    )
+    path.write_text(text)
+    with pytest.raises(ValueError, match=re.escape(message)) as error:
         Corrections.read(path)
+    assert str(error.value).startswith(str(path))
+
+
+def test_a_directory_is_not_a_corrections_file(tmp_path):
+    from azacc._corrections import Corrections
+
+    with pytest.raises(ValueError, match="is a directory, not a corrections file"):
+        Corrections.read(tmp_path)
 
 
 def test_what_cannot_be_corrected_is_refused(tmp_path, capsys):
@@ -246,8 +265,26 @@ def test_what_cannot_be_corrected_is_refused(tmp_path, capsys):
     args = ["correct", str(raw), "--corrections", str(corrections)]
     assert main([*args, "--out", str(raw)]) == 2
     assert "is this command's input" in capsys.readouterr().err
-    assert main([*args, "--out", str(tmp_path / "o.ast"), "--udp", ":8600"]) == 2
-    assert "--udp applies to packet captures" in capsys.readouterr().err
+    csv = tmp_path / "p.csv"
+    csv.write_text("time_s,radar,range_m,azimuth_deg\n1,A,1000,10\n")
+    assert (
+        main(["correct", str(csv), "--corrections", str(corrections), "--out", str(tmp_path / "o.csv")]) == 2
+    )
+    assert "a text (CSV) plot file; `azacc correct` takes ASTERIX recordings" in capsys.readouterr().err
+    empty = tmp_path / "zero.pcap"
+    empty.write_bytes(b"")
+    assert (
+        main(["correct", str(empty), "--corrections", str(corrections), "--out", str(tmp_path / "o.pcap")])
+        == 2
+    )
+    assert "zero.pcap: empty file" in capsys.readouterr().err
+    other = tmp_path / "other.ast"
+    other.write_bytes(datablock(48, [record048(9, 9, 1.0, 30, 10, address=1)]))
+    assert (
+        main(["correct", str(other), "--corrections", str(corrections), "--out", str(tmp_path / "o.ast")])
+        == 2
+    )
+    assert "none of the radars of" in capsys.readouterr().err
     doc = json.loads(corrections.read_text())
     for entry in doc["radars"].values():
         del entry["sac"], entry["sic"]

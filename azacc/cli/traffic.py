@@ -115,9 +115,11 @@ def routes_of(args, scenario):
         from .._plots import read_plot_file
         from .._traffic import routes_from_plots
 
-        plots, _ = read_plot_file(
+        plots, recording = read_plot_file(
             path, scenario.scene.names, sensors=scenario, destinations=udp_destinations(args)
         )
+        if recording is not None and not args.json:
+            print(recording.summary())  # what was read, and what was skipped, first
         if altitude is not None and plots.altitude is None:
             plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
         routes = routes_from_plots(

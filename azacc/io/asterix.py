@@ -64,13 +64,15 @@ from pathlib import Path
 import numpy as np
 
 from .._plots import PlotFileError, Plots
-from .capture import Capture, CaptureError, Destination, capture_format, extract
+from .capture import Capture, capture_format, destinations_of, extract
+from .errors import DecodeError
 
 NM_KM = 1.852
 FL_KM = 100 * 0.3048 / 1000  # one flight level (100 ft), km
 DAY_S = 86400.0
 RHO_MAX_KM = 65535 / 256 * NM_KM  # the largest range I048/040 can carry, ≈ 474.1 km
-SUFFIXES = (".ast", ".asterix")
+SUFFIXES = (".ast", ".asterix")  # ASTERIX datablocks; an empty file so named (or a capture's) is read as one
+CAPTURE_SUFFIXES = (".pcap", ".pcapng", ".cap")
 
 # Item kinds of a UAP: a fixed number of octets; an FX-extended item (octets of 7 bits, the last
 # bit set while another octet follows); a repetition (a count octet, then that many elements of
@@ -128,15 +130,7 @@ _UAPS = {48: (_UAP048,), 34: (_UAP034,), 1: (_UAP001_PLOT, _UAP001_TRACK), 2: (_
 _SERVICE = ("010", "000", "030", "041")
 _READ001 = ("010", "040", "070", "090", "141", "161")
 # The CAT048 items read.
-_READ = ("010", "140", "040", "070", "090", "220", "161")
-
-
-class _Corrupt(Exception):
-    """A structural error at a byte offset (turned into a `PlotFileError` naming the file)."""
-
-    def __init__(self, offset: int, message: str):
-        super().__init__(offset, message)
-        self.offset, self.message = offset, message
+_READ048 = ("010", "140", "040", "070", "090", "220", "161")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -242,10 +236,11 @@ def is_asterix(head: bytes, suffix: str = "") -> bool:
     line breaks; ASTERIX datablocks are binary (length fields, FSPECs, small codes), so a head
     with a control byte is ASTERIX, and the parser then names the byte where the file stops
     being a plausible sequence of datablocks. Anything else is CSV, whose reader says if it is
-    not UTF-8. An empty file is ASTERIX when its name ends in .ast or .asterix.
+    not UTF-8. An empty file is ASTERIX when its name ends in .ast, .asterix, .pcap, .pcapng or
+    .cap.
     """
     if not head:
-        return suffix.lower() in SUFFIXES
+        return suffix.lower() in SUFFIXES + CAPTURE_SUFFIXES
     return capture_format(head) is not None or any(b < 0x20 and b not in b"\t\n\r\f\v" for b in head[:4096])
 
 
@@ -282,13 +277,13 @@ def _layout(uap, key: bytes, offset: int, category: int):
                 continue
             frn = 7 * octet + bit
             if frn >= len(uap) or uap[frn][1] is None:
-                raise _Corrupt(
+                raise DecodeError(
                     offset,
                     f"CAT{category:03d} record: its FSPEC sets FRN {frn + 1}, which the UAP does not define",
                 )
             item, kind, size = uap[frn]
             if kind == _RFS:
-                raise _Corrupt(
+                raise DecodeError(
                     offset, f"CAT{category:03d} record: random field sequencing (FRN {frn + 1}) is not read"
                 )
             where[item], before[item] = fixed, tuple(variable)
@@ -315,7 +310,7 @@ def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, categ
         return 1 + size * buf[p]
     if kind == _EXPLICIT:
         if buf[p] < 1:
-            raise _Corrupt(record, f"CAT{category:03d} record: item I{category:03d}/{item} has length 0")
+            raise DecodeError(record, f"CAT{category:03d} record: item I{category:03d}/{item} has length 0")
         return buf[p]
     q, subfields = p, []  # a compound: its primary part, then the subfields it announces
     while True:
@@ -327,7 +322,7 @@ def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, categ
     for j in subfields:
         sub = size[j] if j < len(size) else None
         if sub is None:
-            raise _Corrupt(
+            raise DecodeError(
                 record,
                 f"CAT{category:03d} record: item I{category:03d}/{item} announces subfield {j + 1}, "
                 "which it does not define",
@@ -349,7 +344,7 @@ def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, st
             while buf[f] & 1:
                 f += 1
                 if f >= end:
-                    raise _Corrupt(
+                    raise DecodeError(
                         pos, f"CAT{category:03d} record: its FSPEC runs past the end of its datablock"
                     )
             key = buf[pos : f + 1]
@@ -359,7 +354,7 @@ def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, st
             layout = get(key)
             if layout is None:
                 if len(layouts) > 0xFFFF:
-                    raise _Corrupt(pos, f"CAT{category:03d}: more than 65,536 different FSPECs")
+                    raise DecodeError(pos, f"CAT{category:03d}: more than 65,536 different FSPECs")
                 fspec = key[:-1] if chosen else key
                 layout = layouts[key] = (len(layouts), *_layout(uap, fspec, pos, category))
             lid, fixed, steps, _, _ = layout
@@ -380,13 +375,13 @@ def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, st
                 for kind, size, item in steps:
                     nxt += size if kind == _FIXED else _variable(buf, nxt, kind, size, item, pos, category)
             if nxt > end:
-                raise _Corrupt(
+                raise DecodeError(
                     pos, f"CAT{category:03d} record: its items run past the end of its datablock (byte {end})"
                 )
             append(pos << 16 | lid)
             pos = nxt
     except IndexError:
-        raise _Corrupt(pos, f"CAT{category:03d} record: its items run past the end of the file") from None
+        raise DecodeError(pos, f"CAT{category:03d} record: its items run past the end of the file") from None
 
 
 def _same(buf: bytes, pos: int, end: int, fixed: int, key: bytes) -> bool:
@@ -426,7 +421,7 @@ def _read_blocks(buf: bytes, layouts: dict) -> tuple:
         if problem is not None:
             if pos == 0:
                 problem = "neither a UTF-8 CSV file nor an ASTERIX recording: " + problem
-            raise _Corrupt(pos, problem)
+            raise DecodeError(pos, problem)
         if cat in _UAPS:
             _walk(buf, pos + 3, pos + length, _UAPS[cat], cat, layouts[cat], starts[cat])
         else:
@@ -506,6 +501,36 @@ def _fields(b: np.ndarray, starts: array, layouts: dict, items, uap) -> tuple:
     return rec, {item: offsets[item] for item in items}
 
 
+def _source_lookup(sources: dict) -> np.ndarray:
+    """(65536,) radar index of every SAC/SIC word, -1 for those not in {(SAC, SIC): index}."""
+    lookup = np.full(1 << 16, -1, np.int64)
+    for (sac, sic), k in sources.items():
+        lookup[sac << 8 | sic] = k
+    return lookup
+
+
+TRUNCATED_TICKS = 1 << 16  # I001/141: the time of day modulo 512 s, in 1/128 s
+
+
+def complete_truncated(truncated, reference) -> np.ndarray:
+    """Times (1/128 s since the recording's first midnight) from CAT001's truncated times of day
+    (I001/141, modulo 512 s) and a full time near each (`reference`, same unit): the time of
+    day whose remainder is `truncated` nearest the reference, on its day or the next or the
+    previous one (a day, 86,400 s, is not a whole number of 512 s periods: the remainders
+    restart at every midnight)."""
+    truncated, reference = np.asarray(truncated, np.int64), np.asarray(reference, np.int64)
+    day, period = int(DAY_S * 128), TRUNCATED_TICKS
+    midnight = reference - reference % day
+    of_day = reference - midnight
+    same = truncated + period * np.round((of_day - truncated) / period).astype(np.int64)
+    same = np.where(same >= day, same - period, same)
+    same = np.where(same < 0, same + period, same)
+    last = truncated + period * ((day - 1 - truncated) // period)  # the previous day's last
+    candidates = np.stack([same, day + truncated, last - day])
+    best = np.argmin(np.abs(candidates - of_day), axis=0)
+    return midnight + np.take_along_axis(candidates, best[None], 0)[0]
+
+
 def _uint(b: np.ndarray, o: np.ndarray, octets: int) -> np.ndarray:
     """Big-endian unsigned integers of `octets` bytes at offsets `o` (0 where o < 0)."""
     if o.size and o.min() < 0:
@@ -558,7 +583,7 @@ def read_recording(
         sensors = sensors.asterix_sources()
     try:
         source_index = _sources(sensors, names)
-        destinations = tuple(d if isinstance(d, Destination) else Destination.parse(d) for d in destinations)
+        destinations = destinations_of(destinations)
     except ValueError as e:
         raise PlotFileError(f"{path}: {e}") from None
     if data is not None:
@@ -583,17 +608,17 @@ def _decode(path: Path, buf: bytes, names: tuple, source_index: dict, destinatio
             )
         try:
             return _read(path, buf, names, source_index)
-        except _Corrupt as e:
+        except DecodeError as e:
             raise PlotFileError(f"{path}, byte {e.offset}: {e.message}") from None
     try:
         extracted = extract(buf, destinations)
-    except CaptureError as e:
+    except DecodeError as e:
         raise PlotFileError(f"{path}, byte {e.offset}: {e.message}") from None
     if not extracted.data:
         raise PlotFileError(f"{path}: no UDP datagram of ASTERIX datablocks ({extracted.capture.summary()})")
     try:
         recording = _read(path, extracted.data, names, source_index, extracted.capture)
-    except _Corrupt as e:
+    except DecodeError as e:
         frame = int(extracted.frame_of(e.offset))
         raise PlotFileError(f"{path}, frame {frame}: {e.message}") from None
     plots = recording.plots
@@ -616,14 +641,12 @@ def _read(
     layouts: dict = {}
     starts, skipped, blocks = _read_blocks(buf, layouts)
     b = np.frombuffer(buf, np.uint8)
-    rec48, o48 = _fields(b, starts[48], layouts[48], _READ, _UAPS[48])
+    rec48, o48 = _fields(b, starts[48], layouts[48], _READ048, _UAPS[48])
     rec01, o01 = _fields(b, starts[1], layouts[1], _READ001, _UAPS[1])
     service = [_fields(b, starts[c], layouts[c], _SERVICE, _UAPS[c]) for c in (34, 2)]
     rec_s = np.concatenate([r for r, _ in service])
     o_s = {item: np.concatenate([o[item] for _, o in service]) for item in _SERVICE}
-    lookup = np.full(1 << 16, -1, np.int64)
-    for (sac, sic), k in source_index.items():
-        lookup[sac << 8 | sic] = k
+    lookup = _source_lookup(source_index)
     day = int(DAY_S * 128)
 
     def radar_name(sid) -> str:
@@ -653,8 +676,8 @@ def _read(
         if theirs.any():
             order = np.argsort(rec_s[theirs], kind="stable")
             full = ticks_s[theirs][order]
-            f = full[np.clip(np.searchsorted(rec_s[theirs][order], rec01[mine]) - 1, 0, None)]
-            ticks01[mine] = f + (truncated[mine] - f + 32768) % 65536 - 32768
+            reference = full[np.clip(np.searchsorted(rec_s[theirs][order], rec01[mine]) - 1, 0, None)]
+            ticks01[mine] = complete_truncated(truncated[mine], reference)
             has01[mine] = True
 
     # Service messages (I034/000, I002/000 = 1 north marker, 2 sector crossing): scan periods.
@@ -975,25 +998,19 @@ def correct_records(data: bytes, biases: dict, sources: dict) -> tuple[bytes, di
     CAT001 1/128 NM) and clipped to what it can carry.
 
     Returns (the corrected bytes, {(SAC, SIC): plot records} of every radar in `data`, those of
-    `sources` corrected); raises `ValueError` ("byte N: …") for data that is not a sequence of
-    datablocks.
+    `sources` corrected); raises `DecodeError` for data that is not a sequence of datablocks.
     """
     from .._measurement import unbiased
 
     layouts: dict = {}
-    try:
-        starts, _, _ = _read_blocks(data, layouts)
-    except _Corrupt as e:
-        raise ValueError(f"byte {e.offset}: {e.message}") from None
+    starts, _, _ = _read_blocks(data, layouts)
     b = np.frombuffer(data, np.uint8)
-    lookup = np.full(1 << 16, -1, np.int64)
-    for (sac, sic), k in sources.items():
-        lookup[sac << 8 | sic] = k
+    lookup = _source_lookup(sources)
     out, counts = b.copy(), {}
     # (category, its items, RHO's LSBs in a NM, the time item and its octets, its period in ticks)
     for cat, items, rho_per_nm, time_item, octets, period in (
-        (48, _READ, 256, "140", 3, int(DAY_S * 128)),
-        (1, _READ001, 128, "141", 2, 1 << 16),
+        (48, _READ048, 256, "140", 3, int(DAY_S * 128)),
+        (1, _READ001, 128, "141", 2, TRUNCATED_TICKS),
     ):
         _, o = _fields(b, starts[cat], layouts[cat], items, _UAPS[cat])
         sid = _uint(b, o["010"], 2)

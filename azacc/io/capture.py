@@ -25,7 +25,7 @@ it skipped and why (`Capture`):
   datablock carries a time of day, so two equal datablocks that close together are one message.
 
 A capture cut short (a file copied while the capture was running) ends at the last whole packet
-and says so; a file whose headers are not a capture's raises `CaptureError` with the byte offset.
+and says so; a file whose headers are not a capture's raises `DecodeError` with the byte offset.
 
 **Why dpkt.** dpkt (BSD licence, pure Python, no dependencies) decodes every layer needed
 here — Ethernet with its VLAN tags, SLL, SLL2, loopback, IPv4, IPv6 with its extension headers,
@@ -52,6 +52,8 @@ import struct
 
 import numpy as np
 
+from .errors import DecodeError
+
 REPEAT_WINDOW_S = 60.0
 # Where `write_capture` sends the datablocks unless told: two redundant multicast paths.
 DEFAULT_PATHS = ("239.10.1.1:8600", "239.10.2.1:8600")
@@ -75,14 +77,6 @@ _LINK_NAMES = {
 }
 _PROTOCOLS = {1: "ICMP", 2: "IGMP", 6: "TCP", 17: "UDP", 58: "ICMPv6", 89: "OSPF", 103: "PIM", 112: "VRRP"}
 _ETHER_TYPES = {0x0806: "ARP", 0x88CC: "LLDP", 0x8035: "RARP", 0x8863: "PPPoE", 0x8864: "PPPoE"}
-
-
-class CaptureError(Exception):
-    """A file that starts as a capture but whose headers are not one's, at a byte offset."""
-
-    def __init__(self, offset: int, message: str):
-        super().__init__(offset, message)
-        self.offset, self.message = offset, message
 
 
 def capture_format(head: bytes) -> str | None:
@@ -153,8 +147,9 @@ class Capture:
       taken within `REPEAT_WINDOW_S` (a redundant path)}.
     - `reassembled`: datagrams reassembled from IP fragments.
     - `skipped`: {why: packets (or datagrams) not read}, e.g. "TCP", "ARP", "UDP to port 53 (not
-      ASTERIX)", "not sent to the destinations asked for", "IP fragments never completed".
-    - `cut_short`: the byte offset where a truncated capture ends, else None.
+      ASTERIX)", "ASTERIX to 239.1.1.1:8600, not asked for", "IP fragments never completed".
+    - `cut_short`: the byte offset where a truncated capture ends, else None; `unread`: the
+      bytes after it.
     """
 
     format: str
@@ -166,6 +161,7 @@ class Capture:
     reassembled: int
     skipped: dict
     cut_short: int | None = None
+    unread: int = 0
 
     def summary(self) -> str:
         links = ", ".join(f"{name} ×{n:,}" for name, n in self.links.items())
@@ -183,7 +179,10 @@ class Capture:
         if self.skipped:
             parts.append("skipped: " + ", ".join(f"{why} ×{n:,}" for why, n in self.skipped.items()))
         if self.cut_short is not None:
-            parts.append(f"the capture is cut short at byte {self.cut_short:,} (its last packet dropped)")
+            parts.append(
+                f"the capture is cut short at byte {self.cut_short:,}: its last {self.unread:,} bytes, "
+                "part of a packet, are not read"
+            )
         return "; ".join(parts)
 
     def as_dict(self) -> dict:
@@ -197,6 +196,7 @@ class Capture:
             "reassembled": self.reassembled,
             "skipped": dict(self.skipped),
             "cut_short_at_byte": self.cut_short,
+            "unread_bytes": self.unread,
         }
 
 
@@ -218,92 +218,119 @@ class Extracted:
         return self.frames[np.clip(np.searchsorted(self.starts, offsets, "right") - 1, 0, None)]
 
 
-def _pcap_packets(buf: bytes):
-    """(frame, time s, link type, bytes, their offset in the file) of a pcap file; (None, None,
-    None, None, offset) where a capture cut short ends. The file is a 24-byte header (magic, version, snap length, link
-    type), then each packet a 16-byte header (seconds, micro- or nanoseconds, captured and
-    original length) and its captured bytes."""
+# A packet longer than this is a corrupt length field, not a capture cut short (the largest
+# snap length tcpdump and Wireshark write is 262,144 bytes).
+MAX_PACKET = 1 << 18
+
+
+def _cut_short(tally, pos: int, size: int) -> None:
+    tally.cut_short = pos
+    tally.unread = size - pos
+
+
+def _pcap_packets(buf: bytes, tally):
+    """(frame, time s, link type, bytes, their offset in the file) of each packet of a pcap
+    file: a 24-byte header (magic, version, snap length, link type), then per packet a 16-byte
+    header (seconds, micro- or nanoseconds, captured and original length) and its captured
+    bytes. A capture cut short ends at its last whole packet (`tally.cut_short`); a length no
+    packet can have is a `DecodeError`."""
     if len(buf) < 24:
-        raise CaptureError(0, f"a pcap file header is 24 bytes, the file has {len(buf)}")
+        raise DecodeError(0, f"a pcap file header is 24 bytes, the file has {len(buf)}")
     order = "<" if buf[:4] in (_PCAP_MAGICS[0], _PCAP_MAGICS[2]) else ">"
     divisor = 1e9 if buf[:4] in (_PCAP_MAGICS[2], _PCAP_MAGICS[3]) else 1e6
-    major, _, _, _, _, link = struct.unpack_from(order + "HHiIII", buf, 4)
+    major, _, _, _, snaplen, link = struct.unpack_from(order + "HHiIII", buf, 4)
     if major != 2:
-        raise CaptureError(4, f"pcap version {major}, not 2")
+        raise DecodeError(4, f"pcap version {major}, not 2")
     link &= 0xFFFF  # the upper bits carry the FCS length
-    header = struct.Struct(order + "III").unpack_from
+    header = struct.Struct(order + "IIII").unpack_from
     pos, frame, size = 24, 0, len(buf)
     while pos < size:
         if pos + 16 > size:
-            break
-        sec, frac, caplen = header(buf, pos)
+            return _cut_short(tally, pos, size)
+        sec, frac, caplen, length = header(buf, pos)
+        if caplen > max(MAX_PACKET, snaplen) or caplen > max(length, 1) or frac >= divisor:
+            raise DecodeError(
+                pos,
+                f"packet {frame + 1}: a header of captured length {caplen:,}, original length {length:,}, "
+                f"fraction of a second {frac:,}, is not a pcap packet's (a corrupt file?)",
+            )
         if pos + 16 + caplen > size:
-            break
+            return _cut_short(tally, pos, size)
         frame += 1
         yield frame, sec + frac / divisor, link, buf[pos + 16 : pos + 16 + caplen], pos + 16
         pos += 16 + caplen
-    if pos < size:
-        yield None, None, None, None, pos
 
 
-def _pcapng_packets(buf: bytes):
-    """`_pcap_packets` of a pcapng file: its blocks walked here, each decoded by
-    dpkt's block classes (every interface keeps its own link type and time resolution)."""
+def _pcapng_packets(buf: bytes, tally):
+    """`_pcap_packets` of a pcapng file: its blocks walked here, each decoded by dpkt's block
+    classes (every interface keeps its own link type and time resolution)."""
+    import dpkt
     from dpkt import pcapng
 
-    pos, frame, little = 0, 0, True
+    if len(buf) < 28:
+        raise DecodeError(0, f"a pcapng section header is at least 28 bytes, the file has {len(buf)}")
+    pos, frame, little, size = 0, 0, True, len(buf)
     interfaces: list = []
-    while pos < len(buf):
-        if len(buf) - pos < 12:
-            yield None, None, None, None, pos
-            return
+    while pos < size:
+        if size - pos < 12:
+            return _cut_short(tally, pos, size)
         if buf[pos : pos + 4] == _PCAPNG_MAGIC:  # a section header: byte order, new interfaces
             bom = buf[pos + 8 : pos + 12]
             if bom not in (b"\x4d\x3c\x2b\x1a", b"\x1a\x2b\x3c\x4d"):
-                raise CaptureError(pos, "pcapng section header with an unknown byte-order magic")
+                raise DecodeError(pos, "pcapng section header with an unknown byte-order magic")
             little, interfaces = bom == b"\x4d\x3c\x2b\x1a", []
         kind, length = struct.unpack_from("<II" if little else ">II", buf, pos)
-        if length < 12 or length % 4:
-            raise CaptureError(
-                pos, f"pcapng block of type {kind:#x} with length {length} (not a multiple of 4 ≥ 12)"
+        if length < 12 or length % 4 or length > MAX_PACKET + 64 * 1024:
+            raise DecodeError(
+                pos,
+                f"pcapng block of type {kind:#x} with length {length:,} (not a multiple of 4 in 12..{MAX_PACKET + 65536:,})",
             )
-        if pos + length > len(buf):
-            yield None, None, None, None, pos
-            return
+        if pos + length > size:
+            return _cut_short(tally, pos, size)
         block = buf[pos : pos + length]
-        if kind == 1:  # interface description
-            idb = (pcapng.InterfaceDescriptionBlockLE if little else pcapng.InterfaceDescriptionBlock)(block)
-            divisor, offset = 1e6, 0
-            for opt in idb.opts:
-                if opt.code == pcapng.PCAPNG_OPT_IF_TSRESOL:
-                    value = opt.data[0]
-                    divisor = float((2 if value & 0x80 else 10) ** (value & 0x7F))
-                elif opt.code == pcapng.PCAPNG_OPT_IF_TSOFFSET:
-                    offset = struct.unpack("<q" if little else ">q", opt.data[:8])[0]
-            interfaces.append((idb.linktype, divisor, offset))
-        elif kind in (2, 6):  # (obsolete) packet block, enhanced packet block
-            cls = {
-                (6, True): pcapng.EnhancedPacketBlockLE,
-                (6, False): pcapng.EnhancedPacketBlock,
-                (2, True): pcapng.PacketBlockLE,
-                (2, False): pcapng.PacketBlock,
-            }[kind, little]
-            packet = cls(block)
-            frame += 1
-            iface = packet.iface_id if kind == 6 else packet.iface_id & 0xFFFF
-            if iface >= len(interfaces):
-                raise CaptureError(
-                    pos, f"pcapng packet of interface {iface}, but {len(interfaces)} are described"
+        try:
+            if kind == 1:  # interface description
+                idb = (pcapng.InterfaceDescriptionBlockLE if little else pcapng.InterfaceDescriptionBlock)(
+                    block
                 )
-            link, divisor, offset = interfaces[iface]
-            t = offset + ((packet.ts_high << 32) | packet.ts_low) / divisor
-            yield frame, t, link, packet.pkt_data, pos + 28
-        elif kind == 3:  # simple packet block: interface 0, no time stamp
-            frame += 1
-            if not interfaces:
-                raise CaptureError(pos, "pcapng simple packet block before any interface is described")
-            (original,) = struct.unpack_from("<I" if little else ">I", buf, pos + 8)
-            yield frame, None, interfaces[0][0], block[12 : 12 + min(original, length - 16)], pos + 12
+                divisor, offset = 1e6, 0
+                for opt in idb.opts:
+                    if opt.code == pcapng.PCAPNG_OPT_IF_TSRESOL:
+                        value = opt.data[0]
+                        divisor = float((2 if value & 0x80 else 10) ** (value & 0x7F))
+                    elif opt.code == pcapng.PCAPNG_OPT_IF_TSOFFSET:
+                        offset = struct.unpack("<q" if little else ">q", opt.data[:8])[0]
+                interfaces.append((idb.linktype, divisor, offset))
+            elif kind in (2, 6):  # (obsolete) packet block, enhanced packet block
+                cls = {
+                    (6, True): pcapng.EnhancedPacketBlockLE,
+                    (6, False): pcapng.EnhancedPacketBlock,
+                    (2, True): pcapng.PacketBlockLE,
+                    (2, False): pcapng.PacketBlock,
+                }[kind, little]
+                packet = cls(block)
+                iface = packet.iface_id if kind == 6 else packet.iface_id & 0xFFFF
+                if iface >= len(interfaces):
+                    raise DecodeError(
+                        pos, f"pcapng packet of interface {iface}, but {len(interfaces)} are described"
+                    )
+                frame += 1
+                link, divisor, offset = interfaces[iface]
+                t = offset + ((packet.ts_high << 32) | packet.ts_low) / divisor
+                yield frame, t, link, packet.pkt_data, pos + 28
+            elif kind == 3:  # simple packet block: interface 0, no time stamp
+                if not interfaces:
+                    raise DecodeError(pos, "pcapng simple packet block before any interface is described")
+                frame += 1
+                (original,) = struct.unpack_from("<I" if little else ">I", buf, pos + 8)
+                yield frame, None, interfaces[0][0], block[12 : 12 + min(original, length - 16)], pos + 12
+        except (dpkt.Error, IndexError, struct.error, ValueError, OverflowError) as e:
+            if isinstance(e, DecodeError):
+                raise
+            what = {1: "interface description", 2: "packet", 6: "enhanced packet", 3: "simple packet"}[kind]
+            raise DecodeError(
+                pos, f"pcapng {what} block that cannot be decoded ({type(e).__name__}: {e})"
+            ) from None
         pos += length
 
 
@@ -398,27 +425,29 @@ def _udp(ip, reassembly: _Reassembly):
     datagram is incomplete."""
     import dpkt
 
+    fragment = None  # (datagram key, offset in bytes, more fragments follow)
     if isinstance(ip, dpkt.ip.IP):
-        fragment = (4, ip.src, ip.dst, ip.id, ip.p), ip.offset * 8, bool(ip.mf)  # 8-octet units
-        fragmented = ip.mf or ip.offset
-    else:
-        header = ip.extension_hdrs.get(44)
-        fragmented = header is not None
-        if fragmented:
-            fragment = (6, ip.src, ip.dst, header.id), header.frag_off * 8, bool(header.m_flag)
-    if fragmented:
-        raw = ip.data if isinstance(ip.data, bytes) else bytes(ip.data)
-        whole = reassembly.add(*fragment, raw)
+        if ip.mf or ip.offset:
+            fragment = (4, ip.src, ip.dst, ip.id, ip.p), ip.offset * 8, bool(ip.mf)  # 8-octet units
+    elif (header := ip.extension_hdrs.get(44)) is not None:
+        fragment = (6, ip.src, ip.dst, header.id), header.frag_off * 8, bool(header.m_flag)
+    udp = ip.data
+    if fragment is not None:
+        whole = reassembly.add(*fragment, ip.data if isinstance(ip.data, bytes) else bytes(ip.data))
         if whole is None:
             return None
+        if ip.p == 17:
+            try:
+                udp = dpkt.udp.UDP(whole)
+            except dpkt.Error:
+                return "UDP headers cut short"
     if ip.p != 17:
         return _PROTOCOLS.get(ip.p, f"IP protocol {ip.p}")
-    udp = dpkt.udp.UDP(whole) if fragmented else ip.data
     if not isinstance(udp, dpkt.udp.UDP):
         return "UDP headers cut short"
     if udp.ulen < 8 or len(udp.data) < udp.ulen - 8:
         return "UDP datagrams cut short by the capture's snap length"
-    return ip.dst, udp.dport, bytes(udp.data[: udp.ulen - 8]), -1 if fragmented else None
+    return ip.dst, udp.dport, bytes(udp.data[: udp.ulen - 8]), None if fragment is None else -1
 
 
 def _datablocks(payload: bytes) -> list | None:
@@ -457,17 +486,22 @@ class _Tally:
     skipped: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     reassembly: _Reassembly = dataclasses.field(default_factory=_Reassembly)
     cut_short: int | None = None
+    unread: int = 0
+
+    def counted(self) -> dict:
+        """What was skipped, with the fragments of datagrams that never completed."""
+        left = self.reassembly.left()
+        return dict(self.skipped) | ({"IP fragments never completed": left} if left else {})
 
 
 def _datagrams(buf: bytes, destinations: tuple, tally: _Tally):
-    """(frame, time s or None, address, port, payload, its offset in the file or -1 when
-    reassembled) of every UDP datagram of ASTERIX datablocks sent to `destinations`; what is
-    not one is counted in `tally`."""
+    """(frame, time s or None, address, port, payload, its datablocks' (start, end), the
+    payload's offset in the file or -1 where it is not in one piece) of every UDP datagram of
+    ASTERIX datablocks sent to `destinations`; what is not one is counted in `tally`."""
     skipped = tally.skipped
-    for frame, t, link, data, at in (_pcap_packets if tally.format == "pcap" else _pcapng_packets)(buf):
-        if frame is None:
-            tally.cut_short = at
-            return
+    for frame, t, link, data, at in (_pcap_packets if tally.format == "pcap" else _pcapng_packets)(
+        buf, tally
+    ):
         tally.packets += 1
         name = _LINK_NAMES.get(link)
         if name is None:
@@ -488,27 +522,50 @@ def _datagrams(buf: bytes, destinations: tuple, tally: _Tally):
                 skipped[got] += 1
                 continue
         address, port, payload, inside = got
-        if destinations and not any(d.matches(address, port) for d in destinations):
-            skipped["not sent to the destinations asked for"] += 1
-            continue
-        if _datablocks(payload) is None:
+        blocks = _datablocks(payload)
+        if blocks is None:
             skipped[f"UDP to port {port} (not ASTERIX)"] += 1
+            continue
+        if destinations and not any(d.matches(address, port) for d in destinations):
+            skipped[f"ASTERIX to {_endpoint(address, port)}, not asked for"] += 1
             continue
         if inside is None:
             inside = _located(data, payload, port)
-        yield frame, t, address, port, payload, at + inside if inside >= 0 else -1
+        yield frame, t, address, port, payload, blocks, at + inside if inside >= 0 else -1
 
 
 def _tally_of(buf: bytes) -> _Tally:
     fmt = capture_format(buf)
     if fmt is None:
-        raise CaptureError(0, "neither a pcap nor a pcapng file (no magic number)")
+        raise DecodeError(0, "neither a pcap nor a pcapng file (no magic number)")
     return _Tally(fmt)
+
+
+def destinations_of(value) -> tuple:
+    """`Destination`s from one or several of: a `Destination`, its text (`Destination.parse`),
+    or a port number; None or () for every datagram."""
+    if value is None:
+        return ()
+    if isinstance(value, (str, int, Destination)):
+        value = (value,)
+    out = []
+    for item in value:
+        if isinstance(item, Destination):
+            out.append(item)
+        elif isinstance(item, str):
+            out.append(Destination.parse(item))
+        elif isinstance(item, int) and not isinstance(item, bool) and 0 < item < 65536:
+            out.append(Destination(None, int(item)))
+        else:
+            raise ValueError(
+                f"destinations: {item!r} is neither ADDRESS[:PORT] text, a port in 1..65535 nor a Destination"
+            )
+    return tuple(out)
 
 
 def extract(buf: bytes, destinations=()) -> Extracted:
     """The ASTERIX datablocks of a pcap or pcapng capture `buf` (see the module's docstring),
-    keeping only datagrams sent to one of `destinations` (`Destination`s) when any are given."""
+    keeping only datagrams sent to `destinations` (`destinations_of`) when any are given."""
     tally = _tally_of(buf)
     sent: collections.Counter = collections.Counter()
     repeated: collections.Counter = collections.Counter()
@@ -517,14 +574,14 @@ def extract(buf: bytes, destinations=()) -> Extracted:
     pieces, starts, frames = [], [], []
     size = 0
     t_last = 0.0
-    for frame, t, address, port, payload, _ in _datagrams(buf, tuple(destinations), tally):
+    for frame, t, address, port, payload, blocks, _ in _datagrams(buf, destinations_of(destinations), tally):
         sent[address, port] += 1
         t = t_last if t is None else t
         t_last = t
         if len(seen) > prune_at:
             seen = {block: when for block, when in seen.items() if when >= t - REPEAT_WINDOW_S}
             prune_at = max(1 << 16, 2 * len(seen))
-        for start, end in _datablocks(payload):
+        for start, end in blocks:
             block = payload[start:end]
             if t - seen.get(block, -math.inf) <= REPEAT_WINDOW_S:
                 repeated[block[0]] += 1
@@ -542,15 +599,11 @@ def extract(buf: bytes, destinations=()) -> Extracted:
         len(pieces),
         dict(repeated),
         tally.reassembly.done,
-        dict(tally.skipped) | _incomplete(tally),
+        tally.counted(),
         tally.cut_short,
+        tally.unread,
     )
     return Extracted(b"".join(pieces), np.array(starts, np.int64), np.array(frames, np.int64), capture)
-
-
-def _incomplete(tally: _Tally) -> dict:
-    left = tally.reassembly.left()
-    return {"IP fragments never completed": left} if left else {}
 
 
 def _ones_sum(data: bytes) -> int:
@@ -573,22 +626,29 @@ def _patched_checksum(checksum: int, old: bytes, new: bytes) -> int:
     return (~total & 0xFFFF) or 0xFFFF
 
 
-def patch_capture(buf: bytes, fix, destinations=()) -> tuple[bytes, dict]:
-    """The capture `buf` with the payload of every UDP datagram of ASTERIX (sent to
-    `destinations`, when given) replaced by `fix(payloads)` — `fix` takes the payloads joined
-    and returns bytes of the same length — and each UDP checksum updated; every other byte kept.
-    Returns (the new capture, {"datagrams": patched, "not_in_place": datagrams reassembled from
-    IP fragments, left as they were}).
+def patch_capture(buf: bytes, fix) -> tuple[bytes, dict]:
+    """The capture `buf` with the payload of every UDP datagram of ASTERIX replaced by
+    `fix(payloads)` — `fix` takes the payloads joined and returns bytes of the same length — and
+    each UDP checksum updated; every other byte kept. A `DecodeError` of `fix` is re-raised
+    naming the frame. Returns (the new capture, {"datagrams": patched, "fragmented": datagrams
+    reassembled from IP fragments, left as they were, "cut_short_at_byte": where a capture cut
+    short ends, or None}).
     """
     tally = _tally_of(buf)
-    located, left = [], 0
-    for *_, payload, at in _datagrams(buf, tuple(destinations), tally):
+    located, frames, fragmented = [], [], 0
+    for frame, *_, payload, _, at in _datagrams(buf, (), tally):
         if at < 0:
-            left += 1
+            fragmented += 1
         else:
             located.append((at, payload))
+            frames.append(frame)
     joined = b"".join(p for _, p in located)
-    fixed = fix(joined)
+    try:
+        fixed = fix(joined)
+    except DecodeError as e:
+        starts = np.cumsum([0] + [len(p) for _, p in located[:-1]])
+        frame = frames[int(np.searchsorted(starts, e.offset, "right")) - 1]
+        raise DecodeError(located[frames.index(frame)][0], f"frame {frame}: {e.message}") from None
     if len(fixed) != len(joined):
         raise ValueError("patch_capture: the fixed payloads must keep their length")
     out = bytearray(buf)
@@ -601,7 +661,11 @@ def patch_capture(buf: bytes, fix, destinations=()) -> tuple[bytes, dict]:
         out[at : at + len(new)] = new
         checksum = out[at - 2] << 8 | out[at - 1]
         out[at - 2 : at] = _patched_checksum(checksum, payload, new).to_bytes(2, "big")
-    return bytes(out), {"datagrams": len(located), "not_in_place": left}
+    return bytes(out), {
+        "datagrams": len(located),
+        "fragmented": fragmented,
+        "cut_short_at_byte": tally.cut_short,
+    }
 
 
 def write_capture(
@@ -624,7 +688,7 @@ def write_capture(
     """
     import dpkt
 
-    paths = [p if isinstance(p, Destination) else Destination.parse(p) for p in paths]
+    paths = destinations_of(paths)
     if not paths or any(p.address is None or p.port is None for p in paths):
         raise ValueError(
             f"paths: each needs an address and a port, got {', '.join(map(str, paths)) or 'none'}"

@@ -606,13 +606,16 @@ def extract(buf: bytes, destinations=()) -> Extracted:
     return Extracted(b"".join(pieces), np.array(starts, np.int64), np.array(frames, np.int64), capture)
 
 
-def _ones_sum(data: bytes) -> int:
-    """The ones'-complement sum of `data` as big-endian 16-bit words (zero-padded)."""
-    words = np.frombuffer(data + b"\0" * (len(data) % 2), ">u2")
-    total = int(words.sum(dtype=np.int64))
+def _fold(total: int) -> int:
+    """A sum folded into 16 bits with end-around carry (ones'-complement addition)."""
     while total >> 16:
         total = (total & 0xFFFF) + (total >> 16)
     return total
+
+
+def _ones_sum(data: bytes) -> int:
+    """The ones'-complement sum of `data` as big-endian 16-bit words (zero-padded)."""
+    return _fold(int(np.frombuffer(data + b"\0" * (len(data) % 2), ">u2").sum(dtype=np.int64)))
 
 
 def _patched_checksum(checksum: int, old: bytes, new: bytes) -> int:
@@ -620,9 +623,7 @@ def _patched_checksum(checksum: int, old: bytes, new: bytes) -> int:
     0 (no checksum, IPv4) stays 0."""
     if checksum == 0:
         return 0
-    total = (~checksum & 0xFFFF) + (~_ones_sum(old) & 0xFFFF) + _ones_sum(new)
-    while total >> 16:
-        total = (total & 0xFFFF) + (total >> 16)
+    total = _fold((~checksum & 0xFFFF) + (~_ones_sum(old) & 0xFFFF) + _ones_sum(new))
     return (~total & 0xFFFF) or 0xFFFF
 
 

@@ -46,6 +46,8 @@ class GridMap:
     - `visible`: (ny, nx) number of radars that see each point, or None without coverage.
     - `biases`: the kinds estimated together; `kind`: the kind J and J_k measure, in its library
       unit (rad, km, 1, s).
+    - `reference`: whether a reference sensor (ADS-B) reports beside the radars: one radar that
+      sees a point then suffices (`needs`, `too_few`).
     - `in_view`: with coverage, whether J sums over the radars that see each point only (True)
       or over all radars, +inf where any does not see (False, the honest J; see `J`).
 
@@ -70,6 +72,17 @@ class GridMap:
     schedule: str | None = None
     plane: TangentPlane | None = None
     in_view: bool = False
+    reference: bool = False
+
+    @property
+    def needs(self) -> int:
+        """How many radars must see a point for its biases to be estimated: two, or one beside
+        a reference sensor (which fixes the track)."""
+        return 1 if self.reference else 2
+
+    def too_few(self) -> np.ndarray | None:
+        """Where fewer than `needs` radars see the point (no estimate), or None without coverage."""
+        return None if self.visible is None else self.visible < self.needs
 
     def criterion(self, radar: int | str | None = None) -> np.ndarray:
         """J (radar=None; over the radars in view if `in_view`, else over all radars) or J_k of one
@@ -545,4 +558,5 @@ def evaluate_grid(
         altitude=None if altitude is None else float(altitude),
         schedule="balanced" if scans is None else "exact",
         in_view=bool(in_view),
+        reference=registration.reference is not None,
     )

@@ -448,8 +448,19 @@ def woodbury_solve(a, u, f, seen, degenerate, *, full: bool = False):
 
 
 def _flat_velocity(velocity, batch):
+    """The velocity (2,) or one per point (*batch, 2), km/s, as (N, 2); a wrong shape is a
+    `ValueError` saying which are allowed (shapes are static: checked when traced)."""
     if velocity is None:
         return None
+    shape, target = tuple(jnp.shape(velocity)), tuple(batch) + (2,)
+    try:
+        fits = shape[-1:] == (2,) and np.broadcast_shapes(shape, target) == target
+    except ValueError:
+        fits = False
+    if not fits:
+        raise ValueError(
+            f"velocity must have shape (2,) for every point or {target}, one per point, km/s; got {shape}"
+        )
     return jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
 
 

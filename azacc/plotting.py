@@ -136,10 +136,11 @@ def plot_map(
             [bx], [by], "*", color="white", mec="black", ms=16, label="best point", clip_on=False, zorder=5
         )
     handles, _labels = ax.get_legend_handles_labels()
-    few = None if grid.visible is None else grid.visible < 2
+    few = grid.too_few()
     if few is not None and few.any():
         ax.contourf(grid.x, grid.y, few.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"])
-        handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label="seen by < 2 radars"))
+        what = "seen by no radar" if grid.needs == 1 else f"seen by < {grid.needs} radars"
+        handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label=what))
     # A legend entry for infinite points only where they cover enough of the map to be seen.
     if np.mean(~(finite | (few if few is not None else False))) > 1e-3:
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))

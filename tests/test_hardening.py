@@ -243,3 +243,38 @@ def test_general_path_gradients_are_finite_where_it_is_infinite(scene, kw):
 
     assert np.all(np.isfinite(np.asarray(jax.grad(f)(scene.positions))))
     assert np.isposinf(float(azacc.J(scene, points[:1], **kw)[0]))
+
+
+# --- round 2, class 11: left from the last round -------------------------------------------------
+
+
+@pytest.mark.parametrize("shape", [(3, 2), (2, 2, 2)])
+def test_a_wrongly_shaped_velocity_is_named(shape):
+    """`pooled_covariance` (and every function through the same flattening) says which velocity
+    shapes it takes instead of a raw broadcast error; a shape that broadcasts is taken."""
+    scene = azacc.scenarios.builtin("novosibirsk").scene
+    zones = np.array([[10.0, 20.0], [100.0, 200.0]])
+    with pytest.raises(
+        ValueError, match=r"velocity must have shape \(2,\) for every point or \(2, 2\), one per point, km/s"
+    ):
+        azacc.pooled_covariance(scene, zones, biases=("azimuth", "time"), velocity=np.full(shape, 0.2))
+    for fine in ((2,), (1, 2), (2, 2)):
+        cov = azacc.pooled_covariance(scene, zones, biases=("azimuth", "time"), velocity=np.full(fine, 0.2))
+        assert cov.shape == (8, 8)
+
+
+def test_with_a_reference_one_radar_in_view_is_enough():
+    """Where one radar sees a point and a reference sensor reports there, J over the radars in
+    view is finite: the map marks only the points no radar sees (without a reference: fewer
+    than two)."""
+    scene = azacc.scenarios.builtin("novosibirsk").scene.replace(max_range=np.full(4, 120.0))
+    x = np.linspace(-150.0, 400.0, 23)
+    y = np.linspace(-150.0, 500.0, 27)
+    plain = azacc.evaluate_grid(scene, x, y, in_view=True)
+    with_reference = azacc.evaluate_grid(scene, x, y, reference=azacc.Reference(0.03, 60), in_view=True)
+    one = with_reference.visible == 1
+    assert one.any() and (with_reference.visible == 0).any()
+    assert np.isfinite(with_reference.J[one]).all()  # estimable: the reference fixes the track
+    assert np.array_equal(with_reference.too_few(), with_reference.visible == 0)
+    assert np.array_equal(plain.too_few(), plain.visible < 2) and not plain.reference
+    assert with_reference.reference and with_reference.needs == 1

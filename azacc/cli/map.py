@@ -311,9 +311,10 @@ def run_map(args) -> int:
             f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} ({label} counts "
             "only the radars that see a point, so it may lie below)"
         )
-    if grid.visible is not None:
-        few = grid.visible < 2
-        say(f"  seen by fewer than two radars (no estimate, hatched): {100 * few.mean():.1f} % of the map")
+    few = grid.too_few()
+    if few is not None:
+        what = "seen by no radar" if grid.needs == 1 else "seen by fewer than two radars"
+        say(f"  {what} (no estimate, hatched): {100 * few.mean():.1f} % of the map")
         finite = finite | few
     unseen = None
     if grid.visible is not None and radar is None and not in_view:

@@ -151,3 +151,69 @@ def test_simulate_honours_the_scenarios_scans_and_coverage(tmp_path, capsys):
             if t.size > 1:  # one aircraft's detections by one radar: a whole number of scans apart
                 scans = np.diff(t) / period[k]
                 assert np.all(np.abs(scans - np.round(scans)) < 0.05) and np.all(np.round(scans) >= 1)
+
+
+# --- the design commands ask about every kind (the typed question at the edge) --------------------
+
+
+@pytest.mark.slow
+def test_optimise_zone_for_range_biases_with_a_reference(tmp_path, capsys):
+    """`optimise zone --biases azimuth,range --criterion J:range` with the scenario's reference
+    sensor: the CLI's value is the library's, in m and in km, and names its kind; without the
+    reference the same question has no zone (one zone cannot separate range from the track)."""
+    scenario = _with_reference(tmp_path)
+    args = [
+        "optimise",
+        "zone",
+        "--scenario",
+        str(scenario),
+        "--biases",
+        "azimuth,range",
+        "--criterion",
+        "J:range",
+    ]
+    args += ["--starts", "4", "--max-steps", "60", "--json", "--out", str(tmp_path / "z.png")]
+    assert main(args) == 0
+    out = json.loads(capsys.readouterr().out)
+    s = read_scenario(scenario)
+    assert (
+        out["kind"] == "range" and out["biases"] == ["azimuth", "range"] and out["criterion"] == "J (range)"
+    )
+    assert out["value_m"] == pytest.approx(1000 * out["value_km"]) and out["floor_rad"] is None
+    point = np.array(out["point_km"])
+    value = azacc.J(
+        s.scene,
+        point[None],
+        registration=azacc.Registration(("azimuth", "range"), reference=s.reference),
+        kind="range",
+    )[0]
+    assert out["value_km"] == pytest.approx(float(value), rel=1e-9)
+    assert (
+        main([*args[:-5], "--no-reference", "--starts", "2", "--json", "--out", str(tmp_path / "y.png")]) == 1
+    )
+    assert json.loads(capsys.readouterr().out)["message"]
+
+
+def test_sensitivities_of_the_gain_biases(capsys):
+    """`sensitivities --biases gain` prints the gain criterion in ppm and its JSON keys in the
+    library's unit (ratio), equal to the library's `sensitivities`."""
+    region_box = (10.0, 200.0, 10.0, 300.0)
+    args = ["sensitivities", "--biases", "gain", "--region", *map(str, region_box), "--region-step", "20"]
+    assert main([*args, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    scene = azacc.scenarios.builtin("novosibirsk").scene
+    xs, ys = np.arange(10.0, 200.0 + 1e-9, 20.0), np.arange(10.0, 300.0 + 1e-9, 20.0)
+    region = np.stack(np.meshgrid(xs, ys), -1).reshape(-1, 2)
+    result = azacc.sensitivities(scene, region, registration=azacc.Registration(("gain",)))
+    assert out["kind"] == "gain" and out["value_ratio"] == pytest.approx(float(result.value), rel=1e-9)
+    assert out["value_ppm"] == pytest.approx(1e6 * float(result.value), rel=1e-9)
+    assert out["per_radar"]["A"]["double_n_ratio"] == pytest.approx(float(result.double_n[0]), rel=1e-9)
+    assert main(args) == 0
+    assert "mean J of the gain biases" in capsys.readouterr().out
+
+
+def test_design_commands_refuse_a_kind_not_estimated_and_time_without_velocity(capsys):
+    assert main(["optimise", "zone", "--criterion", "J:range"]) == 2
+    assert "kind 'range' is not among --biases (azimuth)" in capsys.readouterr().err
+    assert main(["sensitivities", "--biases", "azimuth,time", "--region", "10", "200", "10", "300"]) == 2
+    assert "needs the aircraft's velocity" in capsys.readouterr().err

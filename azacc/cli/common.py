@@ -3,6 +3,7 @@ on a terminal, figures written, errors as one line (`CLIError`)."""
 
 import contextlib
 import contextvars
+import dataclasses
 import os
 import shutil
 import sys
@@ -361,12 +362,70 @@ def study_criterion(args, scenario) -> str | None:
     return radar_of(pick(args.criterion, scenario.study, "criterion", "J"), scenario.scene.names)
 
 
-def design_criterion(args, scenario) -> tuple[str | None, bool]:
-    """(radar or None, in_view) of --criterion J|J_view|J_k=NAME, else [study] criterion, else J."""
-    radar, _, in_view = parse_criterion(
-        pick(args.criterion, scenario.study, "criterion", "J"), scenario.scene.names
-    )
-    return radar, in_view
+def registration_arg(args, scenario, kinds):
+    """The `Registration` of --biases (`kinds`), --velocity and --no-reference (else the
+    scenario's [[reference]] sensor)."""
+    from .._requests import Registration
+
+    if "time" in kinds and args.velocity is None:
+        raise CLIError('--biases with "time" needs the aircraft\'s velocity: give --velocity VX VY (km/s)')
+    reference = None if args.no_reference else scenario.reference
+    try:
+        return Registration(kinds, velocity=args.velocity, reference=reference)
+    except ValueError as e:
+        raise CLIError(f"--velocity: {e}") from None
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignQuestion:
+    """What a design command asks of the model: the `registration`, the `criterion` text and
+    what it names (`radar` or None, `kind`, `in_view`)."""
+
+    registration: object
+    criterion: str
+    radar: str | None
+    kind: str
+    in_view: bool
+
+    def label(self) -> str:
+        return criterion_name(self.radar, self.kind, self.in_view)
+
+    @property
+    def library_unit(self) -> str:
+        """The criterion's library unit as JSON keys spell it: rad, km, ratio (gain) or s."""
+        from .._biases import KINDS
+
+        return (
+            "rad"
+            if self.kind == "azimuth"
+            else {"1": "ratio"}.get(KINDS[self.kind].unit, KINDS[self.kind].unit)
+        )
+
+    def text(self, value: float, unit: str) -> str:
+        """A value of the criterion in its display unit (`unit` for azimuth)."""
+        from .._biases import display_unit, to_display
+
+        return format_value(float(to_display(self.kind, value, unit)), display_unit(self.kind, unit))
+
+    def as_dict(self, value: float, unit: str, key: str = "value") -> dict:
+        """JSON entries of a value: in library units (`KEY_rad` for azimuth, as before), and in
+        the display unit (`KEY_deg`, `KEY_m`, `KEY_ppm`, `KEY_ms`)."""
+        from .._biases import display_unit, to_display
+
+        library = self.library_unit
+        shown = display_unit(self.kind, unit)
+        out = {f"{key}_{library}": float(value)}
+        out[f"{key}_{shown}"] = float(to_display(self.kind, value, unit))
+        return out
+
+
+def design_request(args, scenario) -> DesignQuestion:
+    """The question of --biases, --velocity, --no-reference and --criterion J[:KIND]|J_view[:KIND]|
+    J_k[:KIND]=NAME (else [study] criterion, else J)."""
+    kinds = kinds_of(args, scenario)
+    criterion = pick(args.criterion, scenario.study, "criterion", "J")
+    radar, kind, in_view = parse_criterion(criterion, scenario.scene.names, kinds)
+    return DesignQuestion(registration_arg(args, scenario, kinds), criterion, radar, kind, in_view)
 
 
 def region_axes(args, scenario, default_box):

@@ -6,13 +6,13 @@ from . import zones
 from .common import (
     CRITERIA_HELP,
     CLIError,
+    add_kind_options,
     altitude_km,
     axis_lines,
     claim_output,
     count_option,
-    criterion_name,
     default_box,
-    design_criterion,
+    design_request,
     figure_path,
     format_value,
     latlon_json,
@@ -71,9 +71,10 @@ def add_parser(sub) -> None:
         )
         p.add_argument(
             "--criterion",
-            metavar="J|J_view|J_k=NAME",
-            help=f"{CRITERIA_HELP} (default: [study] criterion, else J)",
+            metavar="J[:KIND]|J_view[:KIND]|J_k[:KIND]=NAME",
+            help=f"{CRITERIA_HELP}; KIND one of --biases (default: [study] criterion, else J of the first kind)",
         )
+        add_kind_options(p)
         p.add_argument("--unit", default="deg", choices=list(ANGLE_UNITS), help="angle unit (default: deg)")
         p.add_argument(
             "--flight-level",
@@ -170,7 +171,8 @@ def run_zone(args) -> int:
 
     scenario = load_scenario_arg(args.scenario)
     scene, study = scenario.scene, scenario.study
-    radar, in_view = design_criterion(args, scenario)
+    question = design_request(args, scenario)
+    radar, in_view, kind = question.radar, question.in_view, question.kind
     altitude = altitude_km(args.flight_level)
     bounds = parse_box(pick(args.bounds, study, "bounds", default_box(scenario)), "--bounds")
     starts = count_option(pick(args.starts, study, "starts", 16), "--starts")
@@ -181,17 +183,20 @@ def run_zone(args) -> int:
         result = optimise_zone(
             scene,
             bounds,
-            radar,
             starts=starts,
             key=seed_key(args.seed),
             max_steps=max_steps,
             altitude=altitude,
-            in_view=in_view,
             progress=progress,
+            registration=question.registration,
+            criterion=question.criterion,
         )
-    label = criterion_name(radar, in_view=in_view)
+    label = question.label()
     unit = args.unit
-    floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
+    # The background floor (eq. 6) bounds azimuth criteria; the other kinds have no such floor.
+    floor = None
+    if kind == "azimuth" and question.registration.kinds == ("azimuth",):
+        floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
     x, y = (float(v) for v in result.point)
     figures = []
     if not result.message:  # nothing finite to draw otherwise
@@ -203,6 +208,8 @@ def run_zone(args) -> int:
             per_radar=radar is not None,
             altitude=altitude,
             in_view=in_view,
+            registration=question.registration,
+            kind=kind,
         )
         fig = plot_design(
             grid,
@@ -223,10 +230,11 @@ def run_zone(args) -> int:
                 "point_km": [x, y],
                 "point_lat_lon": latlon_json(scenario, x, y),
                 "criterion": label,
+                "kind": kind,
+                "biases": list(question.registration.kinds),
                 "in_view": in_view,
-                "value_rad": float(result.value),
-                f"value_{unit}": float(from_rad(result.value, unit)),
-                "floor_rad": float(floor),
+                **question.as_dict(result.value, unit),
+                "floor_rad": floor,
                 "converged": bool(result.success),
                 "seen_by": result.seen_by,
                 "radars": result.radars,
@@ -236,7 +244,7 @@ def run_zone(args) -> int:
                     {
                         "point_km": [float(a), float(b)],
                         "point_lat_lon": latlon_json(scenario, float(a), float(b)),
-                        "value_rad": float(v),
+                        **question.as_dict(v, unit),
                         "reason": r,
                     }
                     for (a, b), v, r in zip(
@@ -261,7 +269,11 @@ def run_zone(args) -> int:
             )
         return 1
     seen = _seen_text(result.seen_by, result.radars, scene)
-    if in_view and result.seen_by < result.radars:
+    if floor is None:
+        relation = f"biases {', '.join(question.registration.kinds)}" + (
+            "; reference sensor" if question.registration.reference is not None else ""
+        )
+    elif in_view and result.seen_by < result.radars:
         relation = (
             f"{100 * (result.value / floor - 1):+.2f} % against the floor of all radars "
             f"{format_value(from_rad(floor, unit), unit)}: {label} counts only the {result.seen_by} radars "
@@ -271,7 +283,7 @@ def run_zone(args) -> int:
         relation = f"{100 * (result.value / floor - 1):.2f} % above the floor {format_value(from_rad(floor, unit), unit)}"
     print(
         f"  best point: ({x:.1f}, {y:.1f}) km{latlon_text(scenario, x, y)}"
-        f"{'; ' + seen if seen else ''}, {label} = {format_value(from_rad(result.value, unit), unit)} "
+        f"{'; ' + seen if seen else ''}, {label} = {question.text(result.value, unit)} "
         f"({relation}; {result.steps} steps, {'converged' if result.success else 'NOT converged'})"
     )
     print(f"  map written to {figures[0]}, convergence to {figures[1]}")
@@ -286,12 +298,12 @@ def run_sites(args) -> int:
     from .._design import optimise_sites, site_landscape
     from .._grid import GridMap, evaluate_grid
     from .._scenario import write_scenario
-    from .._units import from_rad
     from ..plotting import plot_convergence, plot_design
 
     scenario = load_scenario_arg(args.scenario)
     scene, study = scenario.scene, scenario.study
-    radar, in_view = design_criterion(args, scenario)
+    question = design_request(args, scenario)
+    radar, in_view, kind = question.radar, question.in_view, question.kind
     altitude = altitude_km(args.flight_level)
     if args.save_scenario is not None and Path(args.save_scenario).suffix != ".toml":
         raise CLIError(f"--save-scenario must name a .toml file, got {args.save_scenario}")
@@ -328,18 +340,18 @@ def run_sites(args) -> int:
             bounds,
             region,
             aggregate=aggregate,
-            radar=radar,
             min_separation=min_sep,
             allowed=polygon,
             starts=starts,
             key=seed_key(args.seed),
             max_steps=max_steps,
             altitude=altitude,
-            in_view=in_view,
             progress=progress,
+            registration=question.registration,
+            criterion=question.criterion,
         )
     unit = args.unit
-    label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {criterion_name(radar, in_view=in_view)}"
+    label = f"{'mean' if aggregate == 'mean' else 'worst-case'} {question.label()}"
     old = np.asarray(scene.positions)[list(result.movable)]
     new = np.asarray(result.scene.positions)[list(result.movable)]
     extent = (
@@ -360,11 +372,20 @@ def run_sites(args) -> int:
                 ys,
                 region,
                 aggregate=aggregate,
-                radar=radar,
                 altitude=altitude,
-                in_view=in_view,
+                registration=question.registration,
+                criterion=question.criterion,
             )
-            grid = GridMap(xs, ys, values, None, result.scene.names, np.asarray(result.scene.positions))
+            grid = GridMap(
+                xs,
+                ys,
+                values,
+                None,
+                result.scene.names,
+                np.asarray(result.scene.positions),
+                biases=question.registration.kinds,
+                kind=kind,
+            )
             map_label = f"{label} over the region vs site of {scene.names[result.movable[0]]}"
             map_radar = None
         else:
@@ -376,8 +397,10 @@ def run_sites(args) -> int:
                 per_radar=radar is not None,
                 altitude=altitude,
                 in_view=in_view,
+                registration=question.registration,
+                kind=kind,
             )
-            map_label, map_radar = criterion_name(radar, in_view=in_view), radar
+            map_label, map_radar = question.label(), radar
         fig = plot_design(
             grid,
             unit=unit,
@@ -406,6 +429,8 @@ def run_sites(args) -> int:
         print_json(
             {
                 "criterion": label,
+                "kind": kind,
+                "biases": list(question.registration.kinds),
                 "in_view": in_view,
                 "moved": {
                     scene.names[k]: {
@@ -416,9 +441,8 @@ def run_sites(args) -> int:
                     }
                     for k, (a, b) in zip(result.movable, zip(old, new))
                 },
-                "initial_value_rad": float(result.initial_value),
-                "value_rad": float(result.value),
-                f"value_{unit}": float(from_rad(result.value, unit)),
+                **question.as_dict(result.initial_value, unit, "initial_value"),
+                **question.as_dict(result.value, unit),
                 "converged": bool(result.success),
                 "feasible_starts": int(result.feasible.sum()),
                 "reasons": list(result.reasons),
@@ -449,8 +473,7 @@ def run_sites(args) -> int:
             "points that some radar does not see)"
         )
     print(
-        f"  {label}: {format_value(from_rad(result.initial_value, unit), unit)} -> "
-        f"{format_value(from_rad(result.value, unit), unit)} {change}"
+        f"  {label}: {question.text(result.initial_value, unit)} -> {question.text(result.value, unit)} {change}"
     )
     print(
         f"  starts converged {int(result.successes.sum())}/{starts}, feasible {int(result.feasible.sum())}/{starts}; "
@@ -472,17 +495,18 @@ def run_sensitivities(args) -> int:
     from .._sensitivity import sensitivities
 
     scenario = load_scenario_arg(args.scenario)
-    radar, in_view = design_criterion(args, scenario)
+    question = design_request(args, scenario)
     region_box, region = region_axes(args, scenario, default_box(scenario))
     aggregate = pick(args.aggregate, scenario.study, "aggregate", "mean")
     result = sensitivities(
         scenario.scene,
         region,
         aggregate=aggregate,
-        radar=radar,
         altitude=altitude_km(args.flight_level),
-        in_view=in_view,
+        registration=question.registration,
+        criterion=question.criterion,
     )
+    u = question.library_unit  # the JSON keys' unit: rad for azimuth, as before; km, ratio or s
     centre = ((region_box[0] + region_box[1]) / 2, (region_box[2] + region_box[3]) / 2)
     if args.json:
         g = result.gradient
@@ -490,19 +514,23 @@ def run_sensitivities(args) -> int:
         print_json(
             {
                 "criterion": result.label,
-                "in_view": in_view,
+                "kind": question.kind,
+                "biases": list(question.registration.kinds),
+                "in_view": question.in_view,
                 "region_km": list(region_box),
                 "region_centre_lat_lon": latlon_json(scenario, *centre),
-                "value_rad": float(result.value),
+                **question.as_dict(result.value, args.unit),
                 "per_radar": {
                     name: {
-                        "d_value_d_sigma_range_rad_per_km": float(g.sigma_range[k]),
-                        "d_value_d_sigma_azimuth": float(g.sigma_azimuth[k]),
-                        "d_value_d_n_rad": float(g.n[k]),
-                        "d_value_d_position_rad_per_km": [float(v) for v in g.positions[k]],
-                        "halve_sigma_azimuth_rad": float(result.halve_sigma_azimuth[k]),
-                        "halve_sigma_range_rad": float(result.halve_sigma_range[k]),
-                        "double_n_rad": float(result.double_n[k]),
+                        f"d_value_d_sigma_range_{u}_per_km": float(g.sigma_range[k]),
+                        f"d_value_d_sigma_azimuth{'' if u == 'rad' else f'_{u}_per_rad'}": float(
+                            g.sigma_azimuth[k]
+                        ),
+                        f"d_value_d_n_{u}": float(g.n[k]),
+                        f"d_value_d_position_{u}_per_km": [float(v) for v in g.positions[k]],
+                        f"halve_sigma_azimuth_{u}": float(result.halve_sigma_azimuth[k]),
+                        f"halve_sigma_range_{u}": float(result.halve_sigma_range[k]),
+                        f"double_n_{u}": float(result.double_n[k]),
                     }
                     for k, name in enumerate(result.names)
                 },

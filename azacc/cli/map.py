@@ -26,6 +26,7 @@ from .common import (
     nice_step,
     parse_criterion,
     print_json,
+    registration_arg,
     save_figure,
     setup_x64,
     staged,
@@ -120,7 +121,7 @@ def run_map(args) -> int:
     from .._biases import display_unit, to_display
     from .._criteria import background, background_k
     from .._grid import evaluate_grid
-    from .._requests import Registration, Solver, select_solver
+    from .._requests import Solver, select_solver
     from .._units import from_rad
     from ..plotting import plot_map
 
@@ -128,10 +129,8 @@ def run_map(args) -> int:
     scene = scenario.scene
     kinds = kinds_of(args, scenario)
     radar, kind, in_view = parse_criterion(args.criterion, scene.names, kinds)
-    reference = None if args.no_reference else scenario.reference
-    if "time" in kinds and args.velocity is None:
-        raise CLIError('--biases with "time" needs the aircraft\'s velocity: give --velocity VX VY (km/s)')
-    registration = Registration(kinds, velocity=args.velocity, reference=reference)
+    registration = registration_arg(args, scenario, kinds)
+    reference = registration.reference
     general = select_solver(registration) is not Solver.CLOSED_FORM
     xmin, xmax, ymin, ymax = args.region if args.region is not None else default_box(scenario)
     step = (

@@ -193,9 +193,10 @@ def run_zone(args) -> int:
         )
     label = question.label()
     unit = args.unit
-    # The background floor (eq. 6) bounds azimuth criteria; the other kinds have no such floor.
+    # The background floor (eq. 6) bounds the azimuth criteria of radars alone; the other kinds,
+    # or a reference sensor, have no such floor.
     floor = None
-    if kind == "azimuth" and question.registration.kinds == ("azimuth",):
+    if question.registration.kinds == ("azimuth",) and question.registration.reference is None:
         floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
     x, y = (float(v) for v in result.point)
     figures = []

@@ -166,6 +166,7 @@ def run_zone(args) -> int:
     from .._criteria import background, background_k
     from .._design import optimise_zone
     from .._grid import evaluate_grid
+    from .._requests import Solver, select_solver
     from .._units import from_rad
     from ..plotting import plot_convergence, plot_design
 
@@ -193,10 +194,10 @@ def run_zone(args) -> int:
         )
     label = question.label()
     unit = args.unit
-    # The background floor (eq. 6) bounds the azimuth criteria of radars alone; the other kinds,
-    # or a reference sensor, have no such floor.
+    # The background floor (eq. 6) is the closed form's: it bounds the azimuth criteria of radars
+    # alone; the other kinds, or a reference sensor, have no such floor.
     floor = None
-    if question.registration.kinds == ("azimuth",) and question.registration.reference is None:
+    if select_solver(question.registration) is Solver.CLOSED_FORM:
         floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
     x, y = (float(v) for v in result.point)
     figures = []

@@ -234,8 +234,7 @@ def test_every_framing_gives_the_plots_of_the_raw_datablocks(tmp_path, framing):
     if "fragments" in framing:
         assert capture.reassembled == len(payloads)
     # Each plot is located by the frame that carried its record (1-based, as Wireshark counts).
-    frames_per = 1 if "fragments" not in framing else None
-    if frames_per:
+    if "fragments" not in framing:  # one frame per datagram
         np.testing.assert_array_equal(recording.plots.row, 1 + np.repeat(np.arange(20), 6))
 
 

@@ -67,13 +67,15 @@ def marker002(sac, sic, tod_s, period_s=None) -> bytes:
 
 def legacy_recording(rng, start_s=1000.0, span_s=1100.0):
     """Radar A (7/1) on CAT001 (plots by Mode 3/A, tracks by number) with CAT002 markers every
-    4 s, radar B (7/2) on CAT048: ((time, radar, ρ km, θ rad, aircraft id, FL) truth, bytes)."""
-    blocks, truth = [], []
+    4 s, radar B (7/2) on CAT048: ((time, radar, ρ km, θ rad, aircraft id, FL) truth, bytes,
+    the number of north markers)."""
+    blocks, truth, markers = [], [], 0
     t_marker = start_s
     t = start_s + 0.3
     while t < start_s + span_s:
         while t_marker <= t:
             blocks.append(datablock(2, [marker002(7, 1, t_marker, 4.0)]))
+            markers += 1
             t_marker += 4.0
         rho, theta, fl = rng.uniform(5, 250), rng.uniform(0, 360), rng.uniform(50, 400)
         code = int(rng.integers(2))
@@ -87,13 +89,13 @@ def legacy_recording(rng, start_s=1000.0, span_s=1100.0):
         blocks.append(datablock(48, [record048(7, 2, t + 0.1, rho, theta, address=0xABCDEF, fl=fl)]))
         truth.append((t + 0.1, "B", rho * NM_KM, math.radians(theta), "ABCDEF", fl))
         t += rng.uniform(2.0, 9.0)
-    return truth, b"".join(blocks)
+    return truth, b"".join(blocks), markers
 
 
 def test_cat001_plots_and_tracks_with_cat002_times(tmp_path):
     """Truncated times completed across several 512 s wraps, both UAPs (the track's I001/130
     after its time), flight levels, identities; CAT048 plots of another radar beside them."""
-    truth, data = legacy_recording(np.random.default_rng(4))
+    truth, data, markers = legacy_recording(np.random.default_rng(4))
     path = tmp_path / "legacy.ast"
     path.write_bytes(data)
     recording = read_recording(path, NAMES, SOURCES)
@@ -110,9 +112,8 @@ def test_cat001_plots_and_tracks_with_cat002_times(tmp_path):
     assert np.max(np.abs(dtheta)) <= math.pi / 65536 + 1e-12
     assert [plots.aircraft_ids[a] for a in plots.aircraft[got]] == [t[4] for t in truth]
     np.testing.assert_allclose(plots.altitude[got] / FL_KM, [t[5] for t in truth], atol=0.125 + 1e-9)
-    assert recording.north_markers == {"A": recording.north_markers["A"]} and recording.scan_periods == {
-        "A": 4.0
-    }
+    assert markers > 200 and recording.north_markers == {"A": markers}
+    assert recording.scan_periods == {"A": 4.0}
     assert "CAT001 records" in recording.summary()
 
 

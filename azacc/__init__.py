@@ -44,6 +44,8 @@ _EXPORTS = {
     "PlotFileError": "._plots",
     "Plots": "._plots",
     "read_plots": "._plots",
+    "PlotFile": "._plots",
+    "plot_files": "._plots",
     "region_objective": "._objectives",
     "Scans": "._sensors",
     "ScenarioError": "._scenario",
@@ -139,8 +141,10 @@ if TYPE_CHECKING:
     from ._information import bias_information as bias_information
     from ._information import pooled_covariance as pooled_covariance
     from ._objectives import region_objective as region_objective
+    from ._plots import PlotFile as PlotFile
     from ._plots import PlotFileError as PlotFileError
     from ._plots import Plots as Plots
+    from ._plots import plot_files as plot_files
     from ._plots import read_plots as read_plots
     from ._requests import Criterion as Criterion
     from ._requests import Registration as Registration

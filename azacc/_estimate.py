@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._biases import KINDS, bias_kinds, display_unit, kind_index, to_display
+from ._chunks import holder_for
 from ._identifiability import explain
 from ._measurement import polar, residuals, true_instant
 from ._memory import check_memory
@@ -126,22 +127,58 @@ def _jacobians(legs, b, p: TrackProblem):
     )
 
 
-def _reduce(a, bb, c, gl, gb, mu):
-    """The damped step (δ legs, δ biases) by eliminating the legs, and the reduced bias matrix."""
-    ridge = (
-        jnp.finfo(a.dtype).eps * jnp.trace(a, axis1=-2, axis2=-1)[:, None, None] * jnp.eye(4, dtype=a.dtype)
-    )
-    a_d = a + mu * (a * jnp.eye(4, dtype=a.dtype)) + ridge
-    c_d = c + mu * jnp.diag(jnp.diag(c))
+# Every chunk's arrays are padded to a bucket size so that chunks of similar sizes, and
+# recordings of similar sizes, share one compiled program (padding: weight-0 copies of a plot, and
+# legs without plots, which the ridge leaves alone).
+MIN_BUCKET = 64
+
+
+def bucket(n: int) -> int:
+    """The padded size for n: the least k·2^e ≥ n with 4 ≤ k ≤ 8, at least `MIN_BUCKET` — at
+    most a quarter wasted, and few distinct shapes."""
+    if n <= MIN_BUCKET:
+        return MIN_BUCKET
+    e = n.bit_length() - 3
+    return -(-n // (1 << e)) << e
+
+
+def _ridged(a, mu):
+    """The per-leg blocks damped by μ (Marquardt: their diagonals) plus a ridge of ε·trace; a leg
+    with no plot in use (padding) becomes the identity, which the couplings' zeros leave inert."""
+    eye = jnp.eye(4, dtype=a.dtype)
+    trace = jnp.trace(a, axis1=-2, axis2=-1)[:, None, None]
+    damped = a + mu * (a * eye) + jnp.finfo(a.dtype).eps * trace * eye
+    return jnp.where(trace > 0, damped, eye)
+
+
+@eqx.filter_jit
+def _reduce_kernel(legs, b, mu, p: TrackProblem, n_legs: int):
+    """One chunk's share of a step: the legs eliminated with damping μ. Returns A_d⁻¹g (L, 4),
+    A_d⁻¹B (L, 4, qM) for the legs' update, and the sums it adds to the bias system: C (qM, qM),
+    Σ BᵀA_d⁻¹B, g_b, Σ BᵀA_d⁻¹g, and the cost Σ r². With μ = 0, C − Σ BᵀA⁻¹B is the reduced bias
+    information."""
+    r, a, bb, c, gl, gb = _normal_equations((legs, b), p, n_legs)
+    a_d = _ridged(a, mu)
     solve = jax.vmap(jnp.linalg.solve)
-    ainv_b = solve(a_d, bb)  # (L, 4, qM)
-    ainv_g = solve(a_d, gl[..., None])[..., 0]  # (L, 4)
-    s = c_d - jnp.einsum("lia,lib->ab", bb, ainv_b)
-    rhs = -gb + jnp.einsum("lia,li->a", bb, ainv_g)
+    ainv_b = solve(a_d, bb)
+    ainv_g = solve(a_d, gl[..., None])[..., 0]
+    t = jnp.einsum("lia,lib->ab", bb, ainv_b)
+    u = jnp.einsum("lia,li->a", bb, ainv_g)
+    return ainv_g, ainv_b, c, t, gb, u, jnp.sum(r**2)
+
+
+@eqx.filter_jit
+def _bias_step(c, t, gb, u, mu):
+    """The damped bias step from the chunks' sums: the Schur complement S = C + μ diag C − Σ BᵀA_d⁻¹B
+    solved (Jacobi-scaled) for −g_b + Σ BᵀA_d⁻¹g; and the step in units of the biases' standard
+    deviations, √diag S⁻¹ (the test of convergence)."""
+    s = c + mu * jnp.diag(jnp.diag(c)) - t
+    rhs = -gb + u
     d = 1 / jnp.sqrt(jnp.where(jnp.diag(s) > 0, jnp.diag(s), 1))
-    db = d * jnp.linalg.solve(s * d[:, None] * d[None, :], d * rhs)
-    dl = -ainv_g - jnp.einsum("lia,a->li", ainv_b, db)
-    return dl, db
+    scaled = s * d[:, None] * d[None, :]
+    db = d * jnp.linalg.solve(scaled, d * rhs)
+    sd = d * jnp.sqrt(jnp.abs(jnp.diag(jnp.linalg.inv(scaled))))
+    return db, jnp.max(jnp.abs(db) / jnp.where(sd > 0, sd, 1))
 
 
 def _cost(y, p):
@@ -149,50 +186,18 @@ def _cost(y, p):
 
 
 @eqx.filter_jit
-def _lm_step(y, mu, p: TrackProblem, n_legs: int):
-    """One Levenberg–Marquardt step: the new unknowns, cost, damping, and the step's size."""
-    r, a, bb, c, gl, gb = _normal_equations(y, p, n_legs)
-    cost = jnp.sum(r**2)
-    dl, db = _reduce(a, bb, c, gl, gb, mu)
-    trial = (y[0] + dl, y[1] + db)
-    new_cost = _cost(trial, p)
-    better = jnp.isfinite(new_cost) & (new_cost <= cost)
-    y = jax.tree_util.tree_map(lambda t, o: jnp.where(better, t, o), trial, y)
-    mu = jnp.where(better, mu / 3, mu * 4)
-    size = jnp.sqrt(jnp.sum(dl**2) + jnp.sum(db**2)) / (1 + jnp.sqrt(jnp.sum(y[0] ** 2) + jnp.sum(y[1] ** 2)))
-    return y, jnp.where(better, new_cost, cost), cost, mu, size, better
+def _trial_kernel(legs, ainv_g, ainv_b, db, b_trial, p: TrackProblem):
+    """The legs' update for the bias step db, the trial's cost, and the squared norms of the
+    update, the trial legs and the present legs (for the step's relative size)."""
+    dl = -ainv_g - jnp.einsum("lia,a->li", ainv_b, db)
+    trial = legs + dl
+    return trial, _cost((trial, b_trial), p), jnp.sum(dl**2), jnp.sum(trial**2), jnp.sum(legs**2)
 
 
 @eqx.filter_jit
-def _information(y, p: TrackProblem, n_legs: int):
-    """The reduced bias information (undamped Schur complement) and the bias block's diagonal,
-    in the solver's scaled units, and the residuals."""
-    r, a, bb, c, _, _ = _normal_equations(y, p, n_legs)
-    ridge = (
-        jnp.finfo(a.dtype).eps * jnp.trace(a, axis1=-2, axis2=-1)[:, None, None] * jnp.eye(4, dtype=a.dtype)
-    )
-    ainv_b = jax.vmap(jnp.linalg.solve)(a + ridge, bb)
-    return c - jnp.einsum("lia,lib->ab", bb, ainv_b), jnp.diag(c), r
-
-
-def _solve(y, p: TrackProblem, n_legs: int, max_steps: int, progress, label):
-    """Levenberg–Marquardt until the cost stops falling: (y, converged, steps)."""
-    mu = jnp.asarray(1e-3, p.tau.dtype)
-    tiny = 1e3 * float(np.finfo(np.dtype(p.tau.dtype)).eps)
-    for step in range(1, max_steps + 1):
-        y, cost, before, mu, size, accepted = _lm_step(y, mu, p, n_legs)
-        cost, before, size = float(cost), float(before), float(size)
-        if progress is not None:
-            progress(label, step, cost)
-        if not math.isfinite(cost):
-            return y, False, step
-        # Converged: an accepted step that no longer lowers the cost, or steps that no longer move
-        # the unknowns; a rejected step only raises the damping and tries again.
-        if bool(accepted) and before - cost <= 1e-12 * max(before, 1e-300):
-            return y, True, step
-        if size < tiny or float(mu) > 1e16:
-            return y, bool(accepted) or size < tiny, step
-    return y, False, max_steps
+def _residual_kernel(legs, b, p: TrackProblem):
+    legs, values = unpack((legs, b), p)
+    return plot_residuals(legs, values, p)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -219,6 +224,9 @@ class BiasEstimate:
       `outliers`. Per-plot arrays and indices refer to the plots given.
     - `unestimated`: {radar name: why} for the radars left out (no usable plots); `names`,
       `biases` and the per-radar arrays hold the other radars only.
+    - `plots_used`: (M,) plots each radar contributed to the fit; `span`: the first and last
+      time stamp of the plots fitted, s; `chunks`: one `ChunkReport` per chunk (its plots, what
+      it used, its outliers' rows).
     """
 
     names: tuple[str, ...]
@@ -243,6 +251,8 @@ class BiasEstimate:
     skipped: dict = dataclasses.field(default_factory=dict)
     unestimated: dict = dataclasses.field(default_factory=dict)
     plots_used: np.ndarray | None = None
+    span: tuple[float, float] | None = None
+    chunks: tuple["ChunkReport", ...] = ()
 
     def as_dict(self) -> dict:
         """The estimate as JSON-ready data: per radar each kind's bias and 1σ in the kind's display
@@ -301,7 +311,8 @@ class BiasEstimate:
 
 MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
 MAX_CHI2_PER_DOF = 10.0  # beyond it a fit is refused (estimate_biases' max_chi2_per_dof)
-MAX_GAP_S = 300.0  # a longer gap between an aircraft's plots starts a new track (track_pieces)
+MAX_GAP_S = 300.0
+STEP_TOLERANCE = 1e-10  # converged: a step below this fraction of every bias's σ (_solve)  # a longer gap between an aircraft's plots starts a new track (track_pieces)
 
 
 def legs_of(plots: Plots, leg_duration: float | None) -> np.ndarray:
@@ -435,7 +446,7 @@ def _gate(chi2, leg, n_legs, gate, max_fraction=0.5):
 
 
 def estimate_biases(
-    plots: Plots,
+    plots,
     scene: Scene,
     *,
     biases=("azimuth",),
@@ -447,6 +458,8 @@ def estimate_biases(
     sites=None,
     max_chi2_per_dof: float = MAX_CHI2_PER_DOF,
     max_gap: float = MAX_GAP_S,
+    client=None,
+    spill: bool | None = None,
 ) -> BiasEstimate:
     """Estimate the radars' biases from raw polar plots of whole tracks.
 
@@ -456,9 +469,15 @@ def estimate_biases(
     block (O(plots) time, O(legs) memory). Gross plots are left out by a robust start and a χ²
     gate, and the fit repeated until the set of rejected plots no longer changes.
 
+    The fit is a reduction over chunks: each chunk of plots (a file, a time slice) eliminates its
+    own legs and adds its share to the bias system, so that an archive larger than memory, or
+    spread over a cluster, gives the estimate the same plots give in memory.
+
     **Arguments:**
 
-    - `plots`: the plots (`read_plots` or `simulate`); `scene`: the radars (sites and σ's).
+    - `plots`: the plots (`read_plots` or `simulate`) — or a sequence of chunks, each `Plots` or
+      a callable that reads them (`plot_files`); a track never spans two chunks. `scene`: the
+      radars (sites and σ's).
     - `biases`: the kinds to estimate ("azimuth", "range", "gain", "time"; default azimuth).
     - `leg_duration`: cut each aircraft's track into legs of at most this many seconds (for
       turning traffic); None for one straight leg per aircraft.
@@ -477,39 +496,160 @@ def estimate_biases(
       99.9 % range of any fit with more than 20 degrees of freedom, 1 ± 3.29 √(2/dof)): the
       model does not describe the plots, and the `ValueError` names the likely causes; `math.inf`
       accepts any fit (its `warnings` still say what is wrong).
+    - `client`: a `dask.distributed.Client`: the chunks are read and held by its workers, each
+      pass runs there in parallel (the extra `azacc[distributed]`).
+    - `spill`: keep each chunk on disk between passes, so that memory holds one chunk at a time
+      (default: when there are several chunks and no `client`).
 
     **Returns:**
 
-    A `BiasEstimate`. A `ValueError` naming what cannot be told apart when the plots cannot
-    identify the kinds asked (e.g. a common time offset without a reference sensor), or naming
-    the rows when the fit fails.
+    A `BiasEstimate`. Its per-plot arrays (`plot_leg`, `residuals`) refer to the plots given —
+    for several chunks they are None (they would hold the whole archive), and `outliers` and
+    `skipped` index the chunks' plots one after the other. A `ValueError` naming what cannot be
+    told apart when the plots cannot identify the kinds asked (e.g. a common time offset without
+    a reference sensor), or naming the rows when the fit fails.
     """
     kinds = bias_kinds(biases)
-    if tuple(plots.names) != tuple(scene.names):
-        raise ValueError(f"the plots name radars {plots.names}, the scene {scene.names}")
     if not 0 < gate_probability < 1:
         raise ValueError("gate_probability must lie in (0, 1)")
     if leg_duration is not None and not (math.isfinite(leg_duration) and leg_duration > 0):
         raise ValueError(f"leg_duration must be a positive number of seconds, got {leg_duration:g}")
-    given = plots
-    if sites is not None:
-        plots = plots.on_plane(sites, scene)
+    if not (math.isfinite(max_gap) and max_gap > 0):
+        raise ValueError(f"max_gap must be a positive number of seconds, got {max_gap:g}")
+    sources = [plots] if isinstance(plots, Plots) else list(plots)
+    if not sources:
+        raise ValueError("no plots: the sequence of chunks is empty")
+    with holder_for(len(sources), client, spill) as chunks:
+        dtype = np.dtype(scene.dtype).name
+        summaries = chunks.start(_prepare, sources, scene, sites, len(kinds), leg_duration, max_gap, dtype)
+        return _estimate(chunks, summaries, scene, kinds, leg_duration, gate_probability,
+                         max_rounds, max_steps, progress, max_chi2_per_dof)  # fmt: skip
+
+
+@dataclasses.dataclass(frozen=True)
+class ChunkReport:
+    """One chunk's part in an estimate: `label` (its file, or None for plots given in memory),
+    `plots` (its plots), `used` (those fitted), `outlier_rows` (the rows, frames or records of
+    its plots rejected, as `Plots.row` numbers them, else their indices)."""
+
+    label: str | None
+    plots: int
+    used: int
+    outlier_rows: np.ndarray
+
+
+@dataclasses.dataclass
+class LegChunk:
+    """One chunk's share of the fit: its plots in use, padded to bucket sizes (`bucket`), its
+    legs and the step pending on them.
+
+    - `tau`, `leg`, `radar`, `range`, `azimuth`, `altitude` (or None), `weight`: (P,) the
+      problem's arrays; the first `n` are plots of the source, the rest weight-0 padding.
+    - `index`: (n,) each plot's index in its source; `rows`: its row (or frame, or record) there.
+    - `legs`: (Lp, 4) the legs' unknowns (solver units), the first `n_legs` real; `t_ref`,
+      `leg_aircraft` (n_legs,): each leg's reference instant and aircraft (an index into the
+      source's `aircraft_ids`).
+    - `trial`, `ainv_g`, `ainv_b`: the step under trial and the solves that made it.
+    """
+
+    tau: np.ndarray
+    leg: np.ndarray
+    radar: np.ndarray
+    range: np.ndarray
+    azimuth: np.ndarray
+    altitude: np.ndarray | None
+    weight: np.ndarray
+    n: int
+    n_legs: int
+    legs: np.ndarray
+    t_ref: np.ndarray
+    leg_aircraft: np.ndarray
+    index: np.ndarray
+    rows: np.ndarray | None
+    label: str | None = None
+    trial: np.ndarray | None = None
+    ainv_g: np.ndarray | None = None
+    ainv_b: np.ndarray | None = None
+
+    def problem(self, fit: "_Fit", every: bool = False) -> TrackProblem:
+        """The chunk as a `TrackProblem`; `every`: all its plots weighted 1 (padding 0)."""
+        dtype = fit.scene.dtype
+        weight = (np.arange(self.weight.size) < self.n) if every else self.weight
+        return TrackProblem(
+            fit.scene, jnp.asarray(self.tau, dtype), jnp.asarray(self.leg), jnp.asarray(self.radar),
+            jnp.asarray(self.range, dtype), jnp.asarray(self.azimuth, dtype), jnp.asarray(weight, dtype),
+            jnp.asarray(fit.scales, dtype), fit.kinds,
+            None if self.altitude is None else jnp.asarray(self.altitude, dtype),
+        )  # fmt: skip
+
+    def commit(self, accept: bool) -> None:
+        """Take the step under trial (`accept`) or drop it."""
+        if accept and self.trial is not None:
+            self.legs = self.trial
+        self.trial = None
+
+
+@dataclasses.dataclass(frozen=True)
+class _Fit:
+    """What every pass needs besides a chunk: the radars fitted, the kinds and their scales."""
+
+    scene: Scene
+    kinds: tuple[str, ...]
+    scales: np.ndarray
+
+
+def _pad(values: np.ndarray, size: int, fill=None) -> np.ndarray:
+    """`values` padded to `size` with copies of its first entry (or `fill`)."""
+    extra = size - values.shape[0]
+    if extra <= 0:
+        return values
+    pad = np.repeat(
+        values[:1] if fill is None else np.full((1,) + values.shape[1:], fill, values.dtype), extra, 0
+    )
+    return np.concatenate([values, pad])
+
+
+def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, dtype: str):
+    """A chunk's state from its source: the plots read (a callable source is read here, on the
+    worker that holds the chunk), placed on the plane, cut into tracks and legs, each leg started
+    by a robust line. Returns (chunk or None, what the estimate needs to know of it)."""
+    if np.dtype(scene.dtype).name != dtype:  # a scene pickled to a process whose JAX lacks x64
+        raise ValueError(
+            f"the scene is {dtype}, but this process runs JAX in {np.dtype(scene.dtype).name}: start the "
+            "Dask workers with JAX_ENABLE_X64=1 in their environment (or estimate in float32)"
+        )
+    given = source if isinstance(source, Plots) else source()
+    label = None if isinstance(source, Plots) else str(getattr(source, "path", source))
+    if tuple(given.names) != tuple(scene.names):
+        raise ValueError(
+            f"{label + ': ' if label else ''}the plots name radars {given.names}, the scene {scene.names}"
+        )
+    m = scene.num_radars
+    if not len(given):  # a file or a window's slice without plots: nothing to add
+        return None, {"size": 0, "aircraft": len(given.aircraft_ids), "seen": np.zeros(m, int),
+                      "present": np.zeros(m, int), "left_out": {}, "causes": [], "label": label,
+                      "ground": given.altitude is None, "time": None}  # fmt: skip
+    plots = given if sites is None else given.on_plane(sites, scene)
+    track, left_out = _track_pieces(plots, max_gap)
+    usable = track >= 0
+    summary = {
+        "size": len(given),
+        "aircraft": len(given.aircraft_ids),
+        "seen": np.bincount(plots.radar[usable], minlength=m),
+        "present": np.bincount(plots.radar, minlength=m),
+        "left_out": left_out,
+        "causes": likely_causes(given, leg_duration),
+        "label": label,
+        "ground": given.altitude is None,
+        "time": (float(np.min(given.time[usable])), float(np.max(given.time[usable])))
+        if usable.any()
+        else None,
+    }
+    if not usable.any():
+        return None, summary
     # Real traffic always has aircraft seen too briefly to fix a leg, identifiers flown again
     # later or shared by several aircraft, and radars that saw none of the rest: left out and
     # reported, never fatal to the other radars' estimates.
-    track, skipped = track_pieces(plots, max_gap)
-    usable = track >= 0
-    m = scene.num_radars
-    seen = np.bincount(plots.radar[usable], minlength=m) > 0
-    unestimated = {
-        scene.names[k]: "no plots" if not np.any(plots.radar == k) else "no plots of an aircraft with a leg"
-        for k in np.flatnonzero(~seen)
-    }
-    if seen.sum() < 2:
-        detail = "; ".join(f"{n}: {why}" for n, why in unestimated.items())
-        left = "".join(f"; left out: {why} ({index.size:,} plots)" for why, index in skipped.items())
-        causes = "".join(f"; {cause}" for cause in likely_causes(given, leg_duration))
-        raise ValueError(f"the biases need plots from at least two radars, and {detail}{left}{causes}")
     index = np.flatnonzero(usable)
     # Each track is an "aircraft" of the fit: legs never join plots of two tracks.
     ids, track = np.unique(track[usable], return_inverse=True)
@@ -518,55 +658,11 @@ def estimate_biases(
     plots = dataclasses.replace(
         plots.select(usable), aircraft=track, aircraft_ids=tuple(str(i) for i in range(ids.size))
     )
-    if not seen.all():
-        remap = np.cumsum(seen) - 1
-        scene = scene.radars(np.flatnonzero(seen))
-        plots = dataclasses.replace(plots, names=scene.names, radar=remap[plots.radar])
-    try:
-        fit = _fit(plots, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps, progress)
-    except ValueError as e:
-        causes = likely_causes(given, leg_duration)
-        if not causes:
-            raise
-        raise ValueError(f"{e}; the plots themselves look wrong: {'; '.join(causes)}") from None
-    if fit.dof > 0 and fit.chi2 / fit.dof > max_chi2_per_dof:
-        causes = likely_causes(given, leg_duration) or [
-            "turning aircraft (cut them into legs), σ's far below the radars', or the wrong scenario"
-        ]
-        raise ValueError(
-            f"the fit is rejected: χ²/dof = {fit.chi2 / fit.dof:,.4g}, beyond {max_chi2_per_dof:g} (the σ's "
-            f"allow 1 ± {3.29 * math.sqrt(2 / fit.dof):.2g}): the plots are not straight legs with these "
-            f"σ's — {'; '.join(causes)} (accept it anyway: max_chi2_per_dof=math.inf, "
-            "or azacc estimate --accept-bad-fit)"
-        )
-    n = usable.size
-    plot_leg = np.full(n, -1)
-    plot_leg[index] = fit.plot_leg
-    residuals = np.zeros((n, 2), fit.residuals.dtype)
-    residuals[index] = fit.residuals
-    return dataclasses.replace(
-        fit,
-        leg_aircraft=of_aircraft[fit.leg_aircraft],
-        plot_leg=plot_leg,
-        residuals=residuals,
-        outliers=index[fit.outliers],
-        skipped=skipped,
-        unestimated=unestimated,
-    )
-
-
-def _fit(
-    plots, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps, progress
-) -> BiasEstimate:
-    """`estimate_biases` on plots of aircraft that each have a leg, every radar with plots."""
-    m = scene.num_radars
-    qm = len(kinds) * m
-    dtype = scene.dtype
-    # Per plot: its residual and Jacobian rows (2 × (4 + qM)) and a few temporaries of that size.
-    check_memory(
-        len(plots) * 2 * (4 + qm) * np.dtype(dtype).itemsize * 6,
-        f"estimating {qm} biases from {len(plots):,} plots",
-        "estimate the recording in parts (by time), or fewer kinds at once",
+    check_memory(  # per plot: its residual and Jacobian rows and a few temporaries of that size
+        bucket(len(plots)) * 2 * (4 + n_kinds * m) * np.dtype(scene.dtype).itemsize * 6,
+        f"estimating {n_kinds * m} biases from {len(plots):,} plots{' of ' + label if label else ''}",
+        "estimate the recording in parts (a sequence of files or time slices, each a chunk: "
+        "estimate_biases([...]), azacc estimate FILE FILE ...), or fewer kinds at once",
     )
     leg = legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
@@ -582,88 +678,338 @@ def _fit(
             np.nan_to_num(marks, posinf=1e300, neginf=-1e300), tau, leg, n_legs, floor
         )
     legs0 = np.concatenate([lines[:, :2], lines[:, 2:] * V_SCALE], -1)
-    y = (jnp.asarray(legs0, dtype), jnp.zeros(qm, dtype))
-    arr = {
-        name: jnp.asarray(v, dtype)
-        for name, v in (("tau", tau), ("range", plots.range), ("azimuth", plots.azimuth))
+    first = np.r_[True, np.diff(np.sort(leg)) > 0]
+    n, p = len(plots), bucket(len(plots))
+    chunk = LegChunk(
+        tau=_pad(tau, p),
+        leg=_pad(leg, p),
+        radar=_pad(plots.radar, p),
+        range=_pad(plots.range, p),
+        azimuth=_pad(plots.azimuth, p),
+        altitude=None if plots.altitude is None else _pad(plots.altitude, p),
+        weight=_pad((~gross).astype(float), p, 0.0),
+        n=n,
+        n_legs=n_legs,
+        legs=_pad(legs0, bucket(n_legs), 0.0),
+        t_ref=t_ref,
+        leg_aircraft=of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][first]],
+        index=index,
+        rows=None if plots.row is None else plots.row,
+        label=label,
+    )
+    return chunk, summary
+
+
+def _restrict(chunk: LegChunk | None, remap: np.ndarray):
+    """The chunk with its radars renumbered among the radars fitted."""
+    if chunk is not None:
+        chunk.radar = remap[chunk.radar]
+    return chunk, None
+
+
+def _reduce_pass(chunk: LegChunk | None, fit: _Fit, accept: bool, b, mu):
+    if chunk is None:
+        return None, None
+    chunk.commit(accept)
+    ainv_g, ainv_b, *sums = _reduce_kernel(
+        jnp.asarray(chunk.legs, fit.scene.dtype), jnp.asarray(b), jnp.asarray(mu, b.dtype), chunk.problem(fit),
+        chunk.legs.shape[0],
+    )  # fmt: skip
+    chunk.ainv_g, chunk.ainv_b = np.asarray(ainv_g), np.asarray(ainv_b)
+    return chunk, [np.asarray(s) for s in sums]
+
+
+def _trial_pass(chunk: LegChunk | None, fit: _Fit, b_trial, db):
+    if chunk is None:
+        return None, None
+    trial, *sums = _trial_kernel(
+        jnp.asarray(chunk.legs, fit.scene.dtype), jnp.asarray(chunk.ainv_g), jnp.asarray(chunk.ainv_b),
+        jnp.asarray(db), jnp.asarray(b_trial), chunk.problem(fit),
+    )  # fmt: skip
+    chunk.trial, chunk.ainv_g, chunk.ainv_b = np.asarray(trial), None, None
+    return chunk, [float(s) for s in sums]
+
+
+def _chi2(chunk: LegChunk, fit: _Fit, b) -> tuple[np.ndarray, np.ndarray]:
+    """Every plot's normalised residuals (n, 2) and χ² (inf where not finite)."""
+    res = np.asarray(
+        _residual_kernel(
+            jnp.asarray(chunk.legs, fit.scene.dtype), jnp.asarray(b), chunk.problem(fit, every=True)
+        )
+    )[: chunk.n]
+    with np.errstate(over="ignore"):
+        chi2 = np.sum(res.astype(np.float64) ** 2, -1)
+    return res, np.where(np.isfinite(chi2), chi2, np.inf)
+
+
+def _gate_pass(chunk: LegChunk | None, fit: _Fit, accept: bool, b, gate: float, adopt: bool):
+    """χ² gating: whether the gate would change the plots in use, and the new set adopted where
+    `adopt` (the fit goes on)."""
+    if chunk is None:
+        return None, False
+    chunk.commit(accept)
+    _, chi2 = _chi2(chunk, fit, b)
+    weight = _gate(chi2, chunk.leg[: chunk.n], chunk.n_legs, gate).astype(float)
+    changed = not np.array_equal(weight, chunk.weight[: chunk.n])
+    if adopt:
+        chunk.weight[: chunk.n] = weight
+    return chunk, changed
+
+
+def _final_pass(chunk: LegChunk | None, fit: _Fit, accept: bool, b, per_plot: bool):
+    """What the estimate reports of the chunk at the solution."""
+    if chunk is None:
+        return None, None
+    chunk.commit(accept)
+    dtype = fit.scene.dtype
+    _, _, c, t, *_ = _reduce_kernel(
+        jnp.asarray(chunk.legs, dtype),
+        jnp.asarray(b),
+        jnp.asarray(0, dtype),
+        chunk.problem(fit),
+        chunk.legs.shape[0],
+    )
+    res, chi2 = _chi2(chunk, fit, b)
+    used = chunk.weight[: chunk.n] > 0
+    radar = chunk.radar[: chunk.n]
+    m = fit.scene.num_radars
+    res_used = np.where(used[:, None], res, 0.0)
+    worst = np.argsort(-np.where(used, chi2, -np.inf))[:5]
+    every = chunk.problem(fit, every=True)
+    legs, _ = unpack((jnp.asarray(chunk.legs, dtype), jnp.asarray(b)), every)
+    return chunk, {
+        "c": np.asarray(c, np.float64),
+        "t": np.asarray(t, np.float64),
+        "used": np.bincount(radar, used, minlength=m),
+        "squares": np.stack([np.bincount(radar, res_used[:, j] ** 2, minlength=m) for j in range(2)]),
+        "chi2": float(np.sum(res_used**2)),
+        "n_used": int(used.sum()),
+        "n_legs": chunk.n_legs,
+        "outliers": chunk.index[~used],
+        "outlier_rows": chunk.rows[~used] if chunk.rows is not None else chunk.index[~used],
+        "worst": (
+            chi2[worst],
+            chunk.rows[worst] if chunk.rows is not None else chunk.index[worst],
+            chunk.label,
+        ),
+        "legs": np.asarray(legs)[: chunk.n_legs],
+        "t_ref": chunk.t_ref,
+        "leg_aircraft": chunk.leg_aircraft,
+        "plot_leg": chunk.leg[: chunk.n] if per_plot else None,
+        "residuals": res if per_plot else None,
+        "index": chunk.index if per_plot else None,
     }
-    altitude = None if plots.altitude is None else jnp.asarray(plots.altitude, dtype)
-    scales = jnp.asarray(bias_scales(kinds, m), dtype)
 
-    def problem(weight):
-        return TrackProblem(
-            scene, arr["tau"], jnp.asarray(leg), jnp.asarray(plots.radar), arr["range"], arr["azimuth"],
-            jnp.asarray(weight, dtype), scales, kinds, altitude,
-        )  # fmt: skip
 
-    weight = (~gross).astype(float)
-    info, scale, _ = _information(y, problem(weight), n_legs)
-    reasons = _bias_reasons(info, scale, kinds, scene.names)
+def _sums(parts) -> list:
+    """The chunks' results added up, entry by entry (in float64)."""
+    parts = [p for p in parts if p is not None]
+    return [sum(np.asarray(p[j], np.float64) for p in parts) for j in range(len(parts[0]))]
+
+
+def _estimate(chunks, summaries, scene, kinds, leg_duration, gate_probability, max_rounds, max_steps,
+              progress, max_chi2_per_dof) -> BiasEstimate:  # fmt: skip
+    """`estimate_biases` once every chunk is prepared: which radars can be fitted, the fit, and
+    the estimate assembled from the chunks' reports."""
+    sizes = np.array([s["size"] for s in summaries])
+    offsets = np.r_[0, np.cumsum(sizes)[:-1]]
+    seen = sum(s["seen"] for s in summaries) > 0
+    present = sum(s["present"] for s in summaries) > 0
+    skipped = _merge_left_out([s["left_out"] for s in summaries], offsets)
+    causes = list(dict.fromkeys(c for s in summaries for c in s["causes"]))
+    unestimated = {
+        scene.names[k]: "no plots" if not present[k] else "no plots of an aircraft with a leg"
+        for k in np.flatnonzero(~seen)
+    }
+    if seen.sum() < 2:
+        detail = "; ".join(f"{n}: {why}" for n, why in unestimated.items())
+        left = "".join(f"; left out: {why} ({index.size:,} plots)" for why, index in skipped.items())
+        cause = "".join(f"; {c}" for c in causes)
+        raise ValueError(f"the biases need plots from at least two radars, and {detail}{left}{cause}")
+    if not seen.all():
+        scene = scene.radars(np.flatnonzero(seen))
+        chunks.map(_restrict, np.cumsum(seen) - 1)
+    fit = _Fit(scene, kinds, bias_scales(kinds, scene.num_radars))
+    try:
+        b, ok, steps, rounds, accept = _fit(chunks, fit, gate_probability, max_rounds, max_steps, progress)
+        per_plot = len(summaries) == 1
+        finals = chunks.map(_final_pass, fit, accept, b, per_plot)
+        result = _assemble(finals, summaries, offsets, fit, b, ok, steps, rounds, per_plot)
+    except ValueError as e:
+        if not causes:
+            raise
+        raise ValueError(f"{e}; the plots themselves look wrong: {'; '.join(causes)}") from None
+    if result.dof > 0 and result.chi2 / result.dof > max_chi2_per_dof:
+        cause = causes or [
+            "turning aircraft (cut them into legs), σ's far below the radars', or the wrong scenario"
+        ]
+        raise ValueError(
+            f"the fit is rejected: χ²/dof = {result.chi2 / result.dof:,.4g}, beyond {max_chi2_per_dof:g} (the σ's "
+            f"allow 1 ± {3.29 * math.sqrt(2 / result.dof):.2g}): the plots are not straight legs with these "
+            f"σ's — {'; '.join(cause)} (accept it anyway: max_chi2_per_dof=math.inf, "
+            "or azacc estimate --accept-bad-fit)"
+        )
+    return dataclasses.replace(result, skipped=skipped, unestimated=unestimated)
+
+
+def _information(chunks, fit: _Fit, accept: bool, b):
+    """The reduced bias information and the bias block's diagonal (solver units), over the chunks."""
+    c, t, *_ = _sums(chunks.map(_reduce_pass, fit, accept, b, 0.0))
+    return c - t, np.diag(c)
+
+
+def _fit(chunks, fit: _Fit, gate_probability, max_rounds, max_steps, progress):
+    """Identifiability, then Levenberg–Marquardt and χ² gating in rounds until the plots in use no
+    longer change: (biases in solver units, converged, steps, rounds, the last step's acceptance)."""
+    dtype = np.dtype(fit.scene.dtype)
+    b = np.zeros(len(fit.scales), dtype)
+    info, scale = _information(chunks, fit, False, b)
+    reasons = _bias_reasons(info.astype(dtype), scale, fit.kinds, fit.scene.names)
     if reasons:
         raise ValueError("the biases cannot be estimated from these plots: " + "; ".join(reasons))
     gate = -2 * math.log(gate_probability)
-    every = problem(np.ones(len(plots)))
+    accept = False
     for rounds in range(1, max_rounds + 1):
-        y, ok, steps = _solve(y, problem(weight), n_legs, max_steps, progress, f"round {rounds}")
-        legs_now, values_now = unpack(y, every)
-        res = np.asarray(plot_residuals(legs_now, values_now, every))
-        with np.errstate(over="ignore"):
-            chi2 = np.sum(res.astype(np.float64) ** 2, -1)
-        chi2 = np.where(np.isfinite(chi2), chi2, np.inf)
-        new_weight = _gate(chi2, leg, n_legs, gate).astype(float)
-        # Stop when the rejected set is stable, or out of rounds: `weight` is always the set fitted.
-        if np.array_equal(new_weight, weight) or rounds == max_rounds:
+        b, ok, steps, accept = _solve(chunks, fit, b, accept, max_steps, progress, f"round {rounds}")
+        last = rounds == max_rounds
+        changed = any(chunks.map(_gate_pass, fit, accept, b, gate, not last))
+        accept = False
+        # Stop when the rejected set is stable, or out of rounds: the set in use is the set fitted.
+        if not changed or last:
             break
-        weight = new_weight
-    info, scale, _ = _information(y, problem(weight), n_legs)
-    info, scale = np.asarray(info, np.float64), np.asarray(scale, np.float64)
-    if not (np.all(np.isfinite(info)) and np.all(np.isfinite(np.asarray(y[1])))):
-        worst = np.argsort(-np.where(weight > 0, chi2, -np.inf))[:5]
-        rows = plots.row[worst] if plots.row is not None else worst
-        raise ValueError(
-            "the fit diverged; the plots that fit worst are rows "
-            + ", ".join(map(str, rows))
-            + " — check them, the scenario's radar sites and the plots' units"
+    return b, ok, steps, rounds, accept
+
+
+def _solve(chunks, fit: _Fit, b, accept, max_steps, progress, label):
+    """Levenberg–Marquardt until the step no longer moves the biases: (b, converged, steps, the
+    last step's acceptance). Each step is two passes: the legs eliminated (the bias system's sums),
+    then the trial's cost; the chunks take or drop the trial at the next pass.
+
+    Converged: a step smaller than `STEP_TOLERANCE` of every bias's standard deviation (10⁴ ε in
+    float32), so that chunkings of one recording, whose sums differ only in rounding, end within
+    1e-9 σ of each other — a test on the cost alone cannot tell steps below √(rounding) σ apart."""
+    dtype = b.dtype
+    mu = 1e-3
+    tiny = 1e3 * float(np.finfo(dtype).eps)
+    tolerance = max(STEP_TOLERANCE, 1e4 * float(np.finfo(dtype).eps))
+    for step in range(1, max_steps + 1):
+        c, t, gb, u, before = _sums(chunks.map(_reduce_pass, fit, accept, b, mu))
+        db, sigmas = _bias_step(*(jnp.asarray(x, dtype) for x in (c, t, gb, u)), jnp.asarray(mu, dtype))
+        db, sigmas = np.asarray(db), float(sigmas)
+        trial_cost, dl2, trial2, old2 = _sums(chunks.map(_trial_pass, fit, b + db, db))
+        # A step whose effect on the cost (≈ its size² in σ's) is below the cost's rounding is
+        # taken unless it raises the cost beyond that rounding: the cost cannot judge it.
+        rounding = 1e3 * float(np.finfo(dtype).eps) * abs(float(before))
+        accept = bool(
+            np.isfinite(trial_cost)
+            and (trial_cost <= before or (sigmas**2 <= rounding and trial_cost <= before + rounding))
         )
-    reasons = _bias_reasons(info, scale, kinds, scene.names)
+        if accept:
+            b = (b + db).astype(dtype)
+        mu = mu / 3 if accept else mu * 4
+        cost = float(trial_cost if accept else before)
+        size = math.sqrt(dl2 + float(np.sum(db.astype(np.float64) ** 2))) / (
+            1 + math.sqrt((trial2 if accept else old2) + float(np.sum(b.astype(np.float64) ** 2)))
+        )
+        if progress is not None:
+            progress(label, step, cost)
+        if not math.isfinite(cost):
+            return b, False, step, accept
+        # A step below the tolerance is converged whether taken or not (a rejected one only
+        # differs by rounding); otherwise a rejected step raises the damping and tries again.
+        if sigmas < tolerance or size < tiny:
+            return b, True, step, accept
+        if mu > 1e16:
+            return b, accept, step, accept
+    return b, False, max_steps, accept
+
+
+def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_plot) -> BiasEstimate:
+    """The estimate from the chunks' reports at the solution."""
+    aircraft_offsets = np.r_[0, np.cumsum([s["aircraft"] for s in summaries])[:-1]]
+    reports = [
+        (f, o, a, s) for f, o, a, s in zip(finals, offsets, aircraft_offsets, summaries) if f is not None
+    ]
+    c = sum(f["c"] for f, *_ in reports)
+    t = sum(f["t"] for f, *_ in reports)
+    info, scale = c - t, np.diag(c)
+    kinds, names = fit.kinds, fit.scene.names
+    if not (np.all(np.isfinite(info)) and np.all(np.isfinite(b))):
+        worst = sorted(
+            ((v, row, f["worst"][2]) for f, *_ in reports for v, row in zip(*f["worst"][:2])),
+            key=lambda w: -w[0],
+        )[:5]
+        rows = ", ".join(f"{row}{' of ' + label if label else ''}" for _, row, label in worst)
+        raise ValueError(
+            f"the fit diverged; the plots that fit worst are rows {rows} — check them, the scenario's "
+            "radar sites and the plots' units"
+        )
+    reasons = _bias_reasons(info.astype(np.dtype(fit.scene.dtype)), scale, kinds, names)
     if reasons:
         raise ValueError("the biases cannot be estimated from these plots: " + "; ".join(reasons))
     d = 1 / np.sqrt(scale)
     cov = d[:, None] * np.linalg.inv(info * d[:, None] * d[None, :]) * d[None, :]
-    bias_cov = cov * np.outer(np.asarray(scales, np.float64), np.asarray(scales, np.float64))
-    legs, values = unpack(y, every)
-    legs = np.asarray(legs)
-    estimate = np.concatenate([np.asarray(values[k]) for k in kinds])
-    used = weight > 0
-    res_used = np.where(used[:, None], res, 0.0)
-    n_k = np.bincount(plots.radar, used, minlength=m)
-    rms_r = np.sqrt(np.bincount(plots.radar, res_used[:, 0] ** 2, minlength=m) / np.maximum(n_k, 1))
-    rms_a = np.sqrt(np.bincount(plots.radar, res_used[:, 1] ** 2, minlength=m) / np.maximum(n_k, 1))
-    chi2_total = float(np.sum(res_used**2))
-    first = np.r_[True, np.diff(np.sort(leg)) > 0]
-    dof = int(2 * used.sum() - 4 * n_legs - qm)
+    scales = np.asarray(fit.scales, np.float64)
+    bias_cov = cov * np.outer(scales, scales)
+    estimate = np.asarray(b, np.float64) * scales
+    n_k = sum(f["used"] for f, *_ in reports)
+    squares = sum(f["squares"] for f, *_ in reports)
+    rms = np.sqrt(squares / np.maximum(n_k, 1))
+    chi2 = float(sum(f["chi2"] for f, *_ in reports))
+    n_legs = sum(f["n_legs"] for f, *_ in reports)
+    dof = int(2 * sum(f["n_used"] for f, *_ in reports) - 4 * n_legs - len(estimate))
+    leg_aircraft = np.concatenate([f["leg_aircraft"] + a for f, _, a, _ in reports])
+    plot_leg = residuals = None
+    if per_plot:
+        ((f, _, _, s),) = reports
+        plot_leg = np.full(s["size"], -1)
+        plot_leg[f["index"]] = f["plot_leg"]
+        residuals = np.zeros((s["size"], 2), f["residuals"].dtype)
+        residuals[f["index"]] = f["residuals"]
+    ground = any(s["ground"] for s in summaries)
     return BiasEstimate(
-        names=scene.names,
+        names=names,
         biases=estimate,
         covariance=bias_cov,
         std=np.sqrt(np.diag(bias_cov)),
-        legs=legs,
-        leg_t_ref=t_ref,
-        leg_aircraft=plots.aircraft[np.argsort(leg, kind="stable")][first],
-        plot_leg=leg,
-        residuals=res,
-        outliers=np.flatnonzero(~used),
-        rms_range=rms_r,
-        rms_azimuth=rms_a,
+        legs=np.concatenate([f["legs"] for f, *_ in reports]),
+        leg_t_ref=np.concatenate([f["t_ref"] for f, *_ in reports]),
+        leg_aircraft=leg_aircraft,
+        plot_leg=plot_leg,
+        residuals=residuals,
+        outliers=np.concatenate([f["outliers"] + o for f, o, *_ in reports]),
+        rms_range=rms[0],
+        rms_azimuth=rms[1],
         plots_used=n_k,
-        chi2=chi2_total,
+        chi2=chi2,
         dof=dof,
         converged=bool(ok),
         steps=int(steps),
         rounds=rounds,
         kinds=kinds,
-        warnings=_fit_warnings(chi2_total, dof, plots.altitude is None),
+        warnings=_fit_warnings(chi2, dof, ground),
+        span=(min(s["time"][0] for *_, s in reports), max(s["time"][1] for *_, s in reports)),
+        chunks=tuple(
+            ChunkReport(
+                s["label"],
+                s["size"],
+                0 if f is None else f["n_used"],
+                np.zeros(0, int) if f is None else f["outlier_rows"],
+            )
+            for f, s in zip(finals, summaries)
+        ),
     )
+
+
+def _merge_left_out(parts, offsets) -> dict[str, np.ndarray]:
+    """The chunks' plots left out before the fit, {reason: indices over the chunks in order}."""
+    merged: dict[str, list] = {}
+    for part, offset in zip(parts, offsets):
+        for why, (tracks, index) in part.items():
+            entry = merged.setdefault(why, [0, []])
+            entry[0] += tracks
+            entry[1].append(index + offset)
+    return {f"{tracks} {why}": np.concatenate(index) for why, (tracks, index) in merged.items()}
 
 
 def track_pieces(plots: Plots, max_gap: float = MAX_GAP_S) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -678,6 +1024,12 @@ def track_pieces(plots: Plots, max_gap: float = MAX_GAP_S) -> tuple[np.ndarray, 
     """
     if not (math.isfinite(max_gap) and max_gap > 0):
         raise ValueError(f"max_gap must be a positive number of seconds, got {max_gap:g}")
+    track, left_out = _track_pieces(plots, max_gap)
+    return track, {f"{tracks} {why}": index for why, (tracks, index) in left_out.items()}
+
+
+def _track_pieces(plots: Plots, max_gap: float):
+    """`track_pieces` with the reasons unformatted: {why: (tracks, plot indices)}."""
     n = len(plots)
     order = np.lexsort((plots.time, plots.aircraft))
     a, t = plots.aircraft[order], plots.time[order]
@@ -708,7 +1060,7 @@ def track_pieces(plots: Plots, max_gap: float = MAX_GAP_S) -> tuple[np.ndarray, 
         ),
     ):
         if left_out.any():
-            reasons[f"{np.unique(track[left_out]).size} {why}"] = np.flatnonzero(left_out)
+            reasons[why] = (np.unique(track[left_out]).size, np.flatnonzero(left_out))
     track[few | shared] = -1
     return track, reasons
 

@@ -139,6 +139,59 @@ def read_plots(path: str | Path, names, *, sensors=None, destinations=()) -> Plo
     return read_plot_file(path, names, sensors=sensors, destinations=destinations)[0]
 
 
+@dataclasses.dataclass(frozen=True)
+class PlotFile:
+    """A plot file of an archive, read when called: a chunk that `estimate_biases` reads where it
+    is held (a Dask worker, or this process one file at a time). `names`, `sensors` and
+    `destinations` as `read_plots`; `altitude`: km, the target altitude of files whose ranges are
+    slant ranges and that carry no altitudes of their own (None: as read)."""
+
+    path: Path
+    names: tuple[str, ...]
+    sensors: object = None
+    destinations: tuple = ()
+    altitude: float | None = None
+
+    def __call__(self) -> Plots:
+        plots = read_plots(self.path, self.names, sensors=self.sensors, destinations=self.destinations)
+        if self.altitude is None:
+            return plots
+        if plots.altitude is not None:
+            raise PlotFileError(f"{self.path}: the file carries its plots' altitudes; give no altitude")
+        return dataclasses.replace(plots, altitude=np.full(len(plots), float(self.altitude)))
+
+    def __str__(self) -> str:
+        return str(self.path)
+
+
+def plot_files(
+    paths, names, *, sensors=None, destinations=(), altitude: float | None = None
+) -> list[PlotFile]:
+    """The plot files of an archive, one chunk each, in the order given: `paths` are paths or
+    glob patterns (`*`, `?`, `[…]`, `**`), each pattern's matches sorted by name. A
+    `PlotFileError` for a pattern that matches nothing or a path that is not a file. `sensors`
+    (a `Scenario` or {(SAC, SIC): name}), `destinations` and `altitude` as `PlotFile`."""
+    import glob
+
+    if isinstance(paths, (str, Path)):
+        paths = [paths]
+    files = []
+    for pattern in map(str, paths):
+        if glob.has_magic(pattern):
+            matches = sorted(glob.glob(pattern, recursive=True))
+            if not matches:
+                raise PlotFileError(f"{pattern}: matches no file")
+        else:
+            matches = [pattern]
+        for match in matches:
+            if Path(match).is_dir():
+                raise PlotFileError(f"{match}: is a directory, not a plot file")
+            if not Path(match).exists():
+                raise PlotFileError(f"{match}: no such plot file")
+            files.append(PlotFile(Path(match), tuple(names), sensors, tuple(destinations), altitude))
+    return files
+
+
 def read_plot_file(path: str | Path, names, *, sensors=None, destinations=()):
     """`(plots, recording)`: as `read_plots`, with the `azacc.io.asterix.Recording` of an ASTERIX
     file or capture (what was read and skipped), None for CSV. The file is opened once (a pipe

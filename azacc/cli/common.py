@@ -599,3 +599,64 @@ def figure_path(path: str, option: str = "--out") -> Path:
     if out.suffix.lower() not in FIGURE_FORMATS:
         raise CLIError(f"{option} must name a .png, .svg or .pdf file, got {out}")
     return claim_output(out, option)
+
+
+def add_cluster_options(p) -> None:
+    """--workers / --scheduler: run on a Dask cluster (the extra azacc[distributed])."""
+    g = p.add_mutually_exclusive_group()
+    g.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="run on a local Dask cluster of N worker processes, the files read and held by the workers "
+        "(needs the extra: pip install 'azacc[distributed]')",
+    )
+    g.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://host:8786); its workers "
+        "need azacc installed, the files at the same paths, and JAX_ENABLE_X64=1 in their environment",
+    )
+
+
+@contextlib.contextmanager
+def cluster_client(args):
+    """The `distributed.Client` that --workers or --scheduler ask for, or None; closed after."""
+    if args.workers is None and args.scheduler is None:
+        yield None
+        return
+    try:
+        import distributed
+    except ImportError:
+        raise CLIError(
+            "--workers and --scheduler run on Dask, which is not installed: pip install 'azacc[distributed]'"
+        ) from None
+    if args.scheduler is not None:
+        try:
+            client = distributed.Client(args.scheduler, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as e:
+            raise CLIError(f"--scheduler {args.scheduler}: cannot reach the scheduler ({e})") from None
+        with client:
+            yield client
+        return
+    if args.workers < 1:
+        raise CLIError(f"--workers must be at least 1, got {args.workers}")
+    import logging
+
+    # Workers in float64, with this command's compilation cache, one thread each.
+    env = {
+        "JAX_ENABLE_X64": "1",
+        **{k: os.environ[k] for k in ("AZACC_COMPILATION_CACHE",) if k in os.environ},
+    }
+    with (
+        distributed.LocalCluster(
+            n_workers=args.workers,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+            env=env,
+            silence_logs=logging.ERROR,
+        ) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        yield client

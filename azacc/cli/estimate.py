@@ -1,6 +1,8 @@
 """`azacc estimate`: the radars' biases from a plot file (CSV, or an ASTERIX recording)."""
 
 import dataclasses
+import json
+import math
 from pathlib import Path
 
 import numpy as np
@@ -8,8 +10,10 @@ import numpy as np
 from .common import (
     CLIError,
     add_capture_option,
+    add_cluster_options,
     altitude_km,
     claim_output,
+    cluster_client,
     fit_progress,
     kinds_of,
     load_scenario_arg,
@@ -32,12 +36,16 @@ def add_parser(sub) -> None:
     est.add_argument(
         "plots",
         metavar="PLOTS",
+        nargs="+",
         help="plot file: CSV (time_s, radar, range_m, azimuth_deg[, aircraft][, altitude_m]), an "
         "ASTERIX recording (CAT048 or CAT001 plots, radars by the scenario's sac/sic; CAT034/CAT002 "
         "north markers), "
-        "or a pcap/pcapng capture of ASTERIX over UDP, told apart by content",
+        "or a pcap/pcapng capture of ASTERIX over UDP, told apart by content; several files (or quoted "
+        "glob patterns such as 'archive/*.pcap') are an archive, estimated one file at a time as chunks "
+        "of one fit (a track never spans two files)",
     )
     add_capture_option(est)
+    add_cluster_options(est)
     est.add_argument(
         "--biases",
         metavar="KIND[,KIND...]",
@@ -89,12 +97,9 @@ def add_parser(sub) -> None:
 
 
 def run_estimate(args) -> int:
-    import json
-    import math
-
     setup_x64()
     from .._estimate import MAX_CHI2_PER_DOF, estimate_biases
-    from .._plots import read_plot_file
+    from .._plots import plot_files, read_plot_file
 
     if args.corrections is not None:  # outputs first, before any input is read
         if Path(args.corrections).suffix.lower() != ".json":
@@ -106,65 +111,45 @@ def run_estimate(args) -> int:
         raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
     if not 0 < args.gate < 1:
         raise CLIError(f"--gate must lie in (0, 1), got {args.gate:g}")
+    altitude = altitude_km(args.flight_level)
+    kinds = kinds_of(args, scenario)
+    options = dict(
+        biases=kinds,
+        leg_duration=args.leg_duration,
+        gate_probability=args.gate,
+        sites=scenario.sites,
+        max_chi2_per_dof=math.inf if args.accept_bad_fit else MAX_CHI2_PER_DOF,
+    )
+    files = plot_files(
+        args.plots, scene.names, sensors=scenario, destinations=udp_destinations(args), altitude=altitude
+    )
+    if len(files) > 1 or args.workers is not None or args.scheduler is not None:
+        return _estimate_archive(args, scenario, files, options)
+    (path,) = args.plots
     # An ASTERIX recording's radars are the scenario's sac/sic (a clear error where they lack them).
     plots, recording = read_plot_file(
-        args.plots, scene.names, sensors=scenario, destinations=udp_destinations(args)
+        path, scene.names, sensors=scenario, destinations=udp_destinations(args)
     )
-    altitude = altitude_km(args.flight_level)
     if altitude is not None:
         if plots.altitude is not None:
             if recording is not None:
-                raise CLIError(f"{args.plots} carries flight levels (I048/090): drop --flight-level")
-            raise CLIError(f"{args.plots} has an altitude_m column: drop --flight-level (or the column)")
+                raise CLIError(f"{path} carries flight levels (I048/090): drop --flight-level")
+            raise CLIError(f"{path} has an altitude_m column: drop --flight-level (or the column)")
         plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
-    kinds = kinds_of(args, scenario)
     if recording is not None and not args.json:
         print(recording.summary())  # what was read comes first, before the fit's progress
     try:
         with fit_progress() as progress:
-            result = estimate_biases(
-                plots,
-                scene,
-                biases=kinds,
-                leg_duration=args.leg_duration,
-                gate_probability=args.gate,
-                progress=progress,
-                sites=scenario.sites,
-                max_chi2_per_dof=math.inf if args.accept_bad_fit else MAX_CHI2_PER_DOF,
-            )
+            result = estimate_biases(plots, scene, progress=progress, **options)
     except ValueError as e:  # what the plots cannot give, named by their file
-        raise CLIError(f"{args.plots}: {e}") from None
-    if args.corrections is not None:
-        from .._corrections import corrections_document
-
-        used = result.plot_leg >= 0
-        span = (np.min(plots.time[used]), np.max(plots.time[used]))
-        document = corrections_document(result, scenario, args.plots, span)
-        staged(args.corrections).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
-    # Library units to the file format's: degrees, metres, ppm, seconds.
-    edge = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}
-    keys = {
-        "azimuth": ("bias_deg", "std_deg"),
-        "range": ("range_m", "range_std_m"),
-        "gain": ("gain_ppm", "gain_std_ppm"),
-        "time": ("time_s", "time_std_s"),
-    }
+        raise CLIError(f"{path}: {e}") from None
+    _write_corrections(args, result, scenario, path)
     if args.json:
-        table = {n: {} for n in result.names}
-        for kind in kinds:
-            for k, n in enumerate(result.names):
-                table[n][keys[kind][0]] = edge[kind](float(result.value(kind)[k]))
-                table[n][keys[kind][1]] = edge[kind](float(result.std_of(kind)[k]))
         rows = plots.row[result.outliers] if plots.row is not None else result.outliers
         summary = {
-            "biases": table,
-            "kinds": list(kinds),
-            "chi2_per_dof": result.chi2 / max(result.dof, 1),
+            **_json_summary(result),
             "outlier_rows": [int(r) for r in rows],
             "duplicate_rows": [] if plots.duplicates is None else [int(r) for r in plots.duplicates],
-            "warnings": list(result.warnings),
-            "skipped": {why: int(index.size) for why, index in result.skipped.items()},
-            "unestimated": dict(result.unestimated),
         }
         if recording is not None:  # rows are the records' byte offsets
             summary["recording"] = recording.as_dict()
@@ -177,24 +162,7 @@ def run_estimate(args) -> int:
         f"{np.unique(plots.aircraft[used]).size} aircraft "
         f"({int(result.plot_leg.max()) + 1} straight legs)"
     )
-    heads = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
-    print(
-        f"  {'radar':<8}"
-        + "".join(f"{heads[kind]:>12}{'± 1σ':>9}" for kind in kinds)
-        + f"{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}"
-    )
-    for k, name in enumerate(result.names):
-        cells = "".join(
-            f"{edge[kind](result.value(kind)[k]):>+12.4f}{edge[kind](result.std_of(kind)[k]):>9.4f}"
-            for kind in kinds
-        )
-        print(
-            f"  {name:<8}{cells}{counts[name]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}"
-        )
-    for name, why in result.unestimated.items():
-        print(f"  {name:<8}not estimated: {why}")
-    for why, index in result.skipped.items():
-        print(f"  skipped: {why}: {index.size:,} plots")
+    _print_table(result, [counts[n] for n in result.names])
     rows = plots.row[result.outliers] if plots.row is not None else result.outliers
     shown = ", ".join(map(str, rows[:10])) + (" …" if rows.size > 10 else "")
     where = "rows" if recording is None else f"records at {recording.where}"
@@ -202,10 +170,105 @@ def run_estimate(args) -> int:
     if plots.duplicates is not None:
         shown = ", ".join(map(str, plots.duplicates[:10])) + (" …" if plots.duplicates.size > 10 else "")
         print(f"  exact duplicate plots dropped: {plots.duplicates.size} ({where} {shown})")
+    _print_fit(result)
+    return 0
+
+
+# Library units to the file format's: degrees, metres, ppm, seconds.
+EDGE = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}
+KEYS = {
+    "azimuth": ("bias_deg", "std_deg"),
+    "range": ("range_m", "range_std_m"),
+    "gain": ("gain_ppm", "gain_std_ppm"),
+    "time": ("time_s", "time_std_s"),
+}
+HEADS = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
+
+
+def _json_summary(result) -> dict:
+    table = {n: {} for n in result.names}
+    for kind in result.kinds:
+        for k, n in enumerate(result.names):
+            table[n][KEYS[kind][0]] = EDGE[kind](float(result.value(kind)[k]))
+            table[n][KEYS[kind][1]] = EDGE[kind](float(result.std_of(kind)[k]))
+    return {
+        "biases": table,
+        "kinds": list(result.kinds),
+        "chi2_per_dof": result.chi2 / max(result.dof, 1),
+        "warnings": list(result.warnings),
+        "skipped": {why: int(index.size) for why, index in result.skipped.items()},
+        "unestimated": dict(result.unestimated),
+    }
+
+
+def _write_corrections(args, result, scenario, source) -> None:
+    if args.corrections is None:
+        return
+    import json
+
+    from .._corrections import corrections_document
+
+    document = corrections_document(result, scenario, source, result.span)
+    staged(args.corrections).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
+
+
+def _print_table(result, counts) -> None:
+    print(
+        f"  {'radar':<8}"
+        + "".join(f"{HEADS[kind]:>12}{'± 1σ':>9}" for kind in result.kinds)
+        + f"{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}"
+    )
+    for k, name in enumerate(result.names):
+        cells = "".join(
+            f"{EDGE[kind](result.value(kind)[k]):>+12.4f}{EDGE[kind](result.std_of(kind)[k]):>9.4f}"
+            for kind in result.kinds
+        )
+        print(f"  {name:<8}{cells}{counts[k]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")
+    for name, why in result.unestimated.items():
+        print(f"  {name:<8}not estimated: {why}")
+    for why, index in result.skipped.items():
+        print(f"  skipped: {why}: {index.size:,} plots")
+
+
+def _print_fit(result) -> None:
     for warning in result.warnings:
         print(f"  warning: {warning}")
     print(
         f"  χ²/dof = {result.chi2 / max(result.dof, 1):.3f} (RMS columns: normalised residuals, ≈ 1 when the σ's are right); "
         f"{'converged' if result.converged else 'NOT converged'} in {result.steps} steps, {result.rounds} round(s)"
     )
+
+
+def _estimate_archive(args, scenario, files, options) -> int:
+    """Several files: one fit with each file a chunk, read where it is held (this process, one at a
+    time, or a Dask cluster's workers); the files' outliers by file."""
+    from .._estimate import estimate_biases
+
+    label = f"{files[0].path} … ({len(files)} files)" if len(files) > 1 else str(files[0].path)
+    try:
+        with cluster_client(args) as client, fit_progress() as progress:
+            result = estimate_biases(files, scenario.scene, progress=progress, client=client, **options)
+    except ValueError as e:
+        raise CLIError(f"{label}: {e}") from None
+    _write_corrections(args, result, scenario, label)
+    per_file = [
+        {"file": c.label, "plots": c.plots, "used": c.used, "outlier_rows": [int(r) for r in c.outlier_rows]}
+        for c in result.chunks
+    ]
+    if args.json:
+        print(json.dumps({**_json_summary(result), "files": per_file}))
+        return 0
+    print(
+        f"{scenario.name}: biases from {int(result.plots_used.sum()):,} plots in {len(files)} files "
+        f"({len(result.legs):,} straight legs)"
+    )
+    _print_table(result, result.plots_used)
+    for entry in per_file:
+        rows = entry["outlier_rows"]
+        shown = ", ".join(map(str, rows[:10])) + (" …" if len(rows) > 10 else "")
+        print(
+            f"  {entry['file']}: {entry['plots']:,} plots, {entry['used']:,} fitted, {len(rows)} outliers"
+            + (f" (rows {shown})" if rows else "")
+        )
+    _print_fit(result)
     return 0

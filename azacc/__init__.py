@@ -44,6 +44,9 @@ _EXPORTS = {
     "PlotFileError": "._plots",
     "Plots": "._plots",
     "read_plots": "._plots",
+    "monitor": "._monitor",
+    "Monitoring": "._monitor",
+    "TimeSlice": "._monitor",
     "PlotFile": "._plots",
     "plot_files": "._plots",
     "region_objective": "._objectives",
@@ -140,6 +143,9 @@ if TYPE_CHECKING:
     from ._information import bias_covariance as bias_covariance
     from ._information import bias_information as bias_information
     from ._information import pooled_covariance as pooled_covariance
+    from ._monitor import Monitoring as Monitoring
+    from ._monitor import TimeSlice as TimeSlice
+    from ._monitor import monitor as monitor
     from ._objectives import region_objective as region_objective
     from ._plots import PlotFile as PlotFile
     from ._plots import PlotFileError as PlotFileError

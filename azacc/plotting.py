@@ -23,6 +23,7 @@ __all__ = [
     "plot_difference",
     "plot_flight",
     "plot_map",
+    "plot_monitoring",
     "plot_traffic",
     "plot_zones",
 ]
@@ -644,4 +645,39 @@ def plot_zones(
         draw_graticule(ax, plane)
     handles, labels = ax.get_legend_handles_labels()
     ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=4, frameon=False)
+    return fig
+
+
+def plot_monitoring(monitoring, *, kinds=None) -> Figure:
+    """Each bias of a `Monitoring` over its windows: one panel per kind, every radar's estimates
+    with ±1σ bars (display units, time in days from the first window), and a marker at each
+    window where a bias moved beyond the alarm threshold.
+
+    **Arguments:** `monitoring` (`azacc.monitor`); `kinds`: the kinds to draw (default all).
+    """
+    kinds = tuple(monitoring.kinds if kinds is None else kinds)
+    fig, axes = plt.subplots(len(kinds), 1, figsize=(8, 2.6 * len(kinds) + 0.8), sharex=True,
+                             layout="constrained", squeeze=False)  # fmt: skip
+    days = (monitoring.starts - monitoring.starts[0] + monitoring.window / 2) / 86400
+    for ax, kind in zip(axes[:, 0], kinds):
+        for k, name in enumerate(monitoring.names):
+            value, std = monitoring.series(kind, k)
+            ax.errorbar(days, to_display(kind, value), yerr=to_display(kind, std), fmt="o-", ms=3, lw=1,
+                        capsize=2, color=f"C{k}", label=name)  # fmt: skip
+        for c in monitoring.changes:
+            if c.kind == kind:
+                k = monitoring.names.index(c.radar)
+                ax.axvline(days[c.window], color=f"C{k}", ls="--", lw=1)
+                ax.annotate(
+                    f"{c.radar} moved {to_display(kind, c.step):+.3g} {display_unit(kind)} (z = {c.z:+.1f})",
+                    (days[c.window], 1), xycoords=("data", "axes fraction"), xytext=(3, -12),
+                    textcoords="offset points", fontsize=8, color=f"C{k}",
+                )  # fmt: skip
+        ax.set_ylabel(f"{kind} bias, {display_unit(kind)}")
+        ax.grid(True, alpha=0.3)
+    axes[0, 0].legend(ncols=min(len(monitoring.names), 6), fontsize=8, loc="lower left")
+    axes[-1, 0].set_xlabel(f"time, days (windows of {monitoring.window / 3600:g} h)")
+    axes[0, 0].set_title(
+        f"Biases per window; alarms at |z| > {monitoring.threshold:.2f} (false-alarm rate {monitoring.false_alarm:g})"
+    )
     return fig

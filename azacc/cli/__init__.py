@@ -4,7 +4,7 @@ never the reverse."""
 import argparse
 import sys
 
-from . import correct, design, estimate, flight, simulate, traffic
+from . import correct, design, estimate, flight, monitor, simulate, traffic
 from . import map as map_command
 from .common import CLIError, command_outputs
 
@@ -27,6 +27,7 @@ def parser() -> argparse.ArgumentParser:
     design.add_parser(sub)
     simulate.add_parser(sub)
     estimate.add_parser(sub)
+    monitor.add_parser(sub)
     correct.add_parser(sub)
     flight.add_parser(sub)
     traffic.add_parser(sub)
@@ -57,6 +58,7 @@ def main(argv: list[str] | None = None) -> int:
             "sensitivities": design.run_sensitivities,
             "simulate": simulate.run_simulate,
             "estimate": estimate.run_estimate,
+            "monitor": monitor.run,
             "correct": correct.run,
             "plan-flight": flight.run,
             "traffic": traffic.run,

@@ -780,7 +780,7 @@ def _final_pass(chunk: LegChunk | None, fit: _Fit, accept: bool, b, per_plot: bo
     return chunk, {
         "c": np.asarray(c, np.float64),
         "t": np.asarray(t, np.float64),
-        "used": np.bincount(radar, used, minlength=m),
+        "used": np.bincount(radar[used], minlength=m),
         "squares": np.stack([np.bincount(radar, res_used[:, j] ** 2, minlength=m) for j in range(2)]),
         "chi2": float(np.sum(res_used**2)),
         "n_used": int(used.sum()),

@@ -670,12 +670,12 @@ def plot_monitoring(monitoring, *, kinds=None) -> Figure:
                 ax.axvline(days[c.window], color=f"C{k}", ls="--", lw=1)
                 ax.annotate(
                     f"{c.radar} moved {to_display(kind, c.step):+.3g} {display_unit(kind)} (z = {c.z:+.1f})",
-                    (days[c.window], 1), xycoords=("data", "axes fraction"), xytext=(3, -12),
+                    (days[c.window], 0), xycoords=("data", "axes fraction"), xytext=(3, 4),
                     textcoords="offset points", fontsize=8, color=f"C{k}",
                 )  # fmt: skip
         ax.set_ylabel(f"{kind} bias, {display_unit(kind)}")
         ax.grid(True, alpha=0.3)
-    axes[0, 0].legend(ncols=min(len(monitoring.names), 6), fontsize=8, loc="lower left")
+    fig.legend(*axes[0, 0].get_legend_handles_labels(), loc="outside right upper", fontsize=8, title="radar")
     axes[-1, 0].set_xlabel(f"time, days (windows of {monitoring.window / 3600:g} h)")
     axes[0, 0].set_title(
         f"Biases per window; alarms at |z| > {monitoring.threshold:.2f} (false-alarm rate {monitoring.false_alarm:g})"

@@ -57,6 +57,13 @@ def add_parser(sub) -> None:
     simp.add_argument("--seed", type=int, default=0, help="random seed (default: 0); the run is reproducible")
     simp.add_argument("--aircraft", type=int, default=10, help="number of aircraft (default: 10)")
     simp.add_argument(
+        "--start",
+        type=float,
+        default=0.0,
+        metavar="S",
+        help="time of the flights' start, s (default: 0); e.g. 86400 for the second day of an archive",
+    )
+    simp.add_argument(
         "--duration",
         type=float,
         default=600.0,
@@ -195,6 +202,7 @@ def _output(args) -> tuple[Path, str]:
 
 
 def run_simulate(args) -> int:
+    import dataclasses
     import json
     import math
 
@@ -266,6 +274,10 @@ def run_simulate(args) -> int:
         altitude=altitude,
         sites=scenario.sites,
     )
+    if args.start:
+        if not math.isfinite(args.start):
+            raise CLIError(f"--start must be a finite number of seconds, got {args.start:g}")
+        plots = dataclasses.replace(plots, time=plots.time + args.start)
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
     shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]
 
@@ -303,7 +315,11 @@ def run_simulate(args) -> int:
             "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
             "outlier_rows": [int(r) for r in rows],
             "tracks": [
-                {"aircraft": str(i + 1), "times_s": t.times.tolist(), "points_km": t.points.tolist()}
+                {
+                    "aircraft": str(i + 1),
+                    "times_s": (t.times + args.start).tolist(),
+                    "points_km": t.points.tolist(),
+                }
                 for i, t in enumerate(tracks)
             ],
         }

@@ -102,6 +102,7 @@ nav:
       - Site a radar: guides/site-a-radar.md
       - Plan a calibration campaign: guides/calibration-campaign.md
       - Estimate biases from a recording: guides/estimate-biases.md
+      - Register a network from an archive: guides/archive.md
       - Map a national network: guides/national-network.md
       - Use several devices or hosts: guides/several-devices.md
   - Reference:

@@ -139,15 +139,18 @@ class OnDask:
         self.close()
 
 
-def holder_for(n_chunks: int, client=None, spill: bool | None = None):
+def holder_for(n_chunks: int, client=None, spill=None):
     """Where `n_chunks` chunks live: on `client`'s cluster when one is given, spilled to disk when
-    `spill` (default: when there are several), else in memory."""
+    `spill` (True, or the directory to spill into; default: when there are several), else in
+    memory."""
     if client is not None:
         if spill:
             raise ValueError(
-                "spill=True is for chunks held in this process; a Dask cluster's workers spill by their own memory limits"
+                "spill is for chunks held in this process; a Dask cluster's workers spill by their own memory limits"
             )
         return OnDask(client)
-    if n_chunks > 1 if spill is None else spill:
-        return Spilled()
-    return InMemory()
+    if spill is None:
+        spill = n_chunks > 1
+    if spill is False:
+        return InMemory()
+    return Spilled(None if spill is True else spill)

@@ -459,7 +459,7 @@ def estimate_biases(
     max_chi2_per_dof: float = MAX_CHI2_PER_DOF,
     max_gap: float = MAX_GAP_S,
     client=None,
-    spill: bool | None = None,
+    spill=None,
 ) -> BiasEstimate:
     """Estimate the radars' biases from raw polar plots of whole tracks.
 
@@ -498,8 +498,9 @@ def estimate_biases(
       accepts any fit (its `warnings` still say what is wrong).
     - `client`: a `dask.distributed.Client`: the chunks are read and held by its workers, each
       pass runs there in parallel (the extra `azacc[distributed]`).
-    - `spill`: keep each chunk on disk between passes, so that memory holds one chunk at a time
-      (default: when there are several chunks and no `client`).
+    - `spill`: keep each chunk on disk between passes, so that memory holds one chunk at a time:
+      True (in the system's temporary directory), a directory, or False (default: when there are
+      several chunks and no `client`).
 
     **Returns:**
 

@@ -72,10 +72,15 @@ def test_the_whole_recording_finds_the_gross_plots(archive, whole):
     assert np.all(np.abs(whole.biases - np.concatenate([BIASES[k] for k in KINDS])) < 4.5 * whole.std)
 
 
-@pytest.mark.parametrize("spill", [True, False])
-def test_chunks_give_the_estimate_of_the_whole(archive, whole, scene, spill):
+@pytest.mark.parametrize("spill", [True, False, "directory"])
+def test_chunks_give_the_estimate_of_the_whole(archive, whole, scene, spill, tmp_path):
     _, _, pieces, _ = archive
-    chunked = azacc.estimate_biases(pieces, scene, biases=KINDS, leg_duration=300.0, spill=spill)
+    where = tmp_path / "spill" if spill == "directory" else spill
+    if spill == "directory":
+        where.mkdir()
+    chunked = azacc.estimate_biases(pieces, scene, biases=KINDS, leg_duration=300.0, spill=where)
+    if spill == "directory":
+        assert list(where.iterdir()) == []  # the spilled chunks are removed with the estimate
     _assert_same(chunked, whole)
     assert chunked.plot_leg is None and chunked.residuals is None  # they would hold the archive
     assert [c.plots for c in chunked.chunks] == [len(p) for p in pieces]

@@ -146,14 +146,17 @@ class PlotFile:
     `destinations` as `read_plots`; `altitude`: km, the target altitude of files whose ranges are
     slant ranges and that carry no altitudes of their own (None: as read)."""
 
-    path: Path
+    path: Path | str
     names: tuple[str, ...]
     sensors: object = None
     destinations: tuple = ()
     altitude: float | None = None
 
     def __call__(self) -> Plots:
-        plots = read_plots(self.path, self.names, sensors=self.sensors, destinations=self.destinations)
+        if is_url(self.path):
+            plots = _read_url(str(self.path), self.names, self.sensors, self.destinations)
+        else:
+            plots = read_plots(self.path, self.names, sensors=self.sensors, destinations=self.destinations)
         if self.altitude is None:
             return plots
         if plots.altitude is not None:
@@ -164,11 +167,48 @@ class PlotFile:
         return str(self.path)
 
 
+def is_url(path) -> bool:
+    """Whether `path` is an fsspec URL (s3://…, https://…, file://…) rather than a local path."""
+    return isinstance(path, str) and "://" in path
+
+
+def _fsspec():
+    try:
+        import fsspec
+    except ImportError:
+        raise PlotFileError(
+            "URLs of plot files are read through fsspec, which is not installed: pip install fsspec "
+            "(it comes with the extra azacc[distributed]), and the package of the URL's protocol (s3fs, …)"
+        ) from None
+    return fsspec
+
+
+def _read_url(url: str, names, sensors, destinations) -> Plots:
+    """A plot file at an fsspec URL: fetched into a temporary file and read as `read_plots`
+    does; errors name the URL."""
+    import tempfile
+
+    fsspec = _fsspec()
+    try:
+        with fsspec.open(url, "rb") as f:
+            data = f.read()
+    except (OSError, ValueError) as e:
+        raise PlotFileError(f"{url}: cannot read: {e}") from None
+    with tempfile.TemporaryDirectory(prefix="azacc-url-") as tmp:
+        local = Path(tmp) / (Path(url.split("://", 1)[1]).name or "plots")
+        local.write_bytes(data)
+        try:
+            return read_plots(local, names, sensors=sensors, destinations=destinations)
+        except PlotFileError as e:
+            raise PlotFileError(str(e).replace(str(local), url)) from None
+
+
 def plot_files(
     paths, names, *, sensors=None, destinations=(), altitude: float | None = None
 ) -> list[PlotFile]:
-    """The plot files of an archive, one chunk each, in the order given: `paths` are paths or
-    glob patterns (`*`, `?`, `[…]`, `**`), each pattern's matches sorted by name. A
+    """The plot files of an archive, one chunk each, in the order given: `paths` are paths, glob
+    patterns (`*`, `?`, `[…]`, `**`) or fsspec URLs (`s3://bucket/2026-12/*.pcap`, `file://…`;
+    fsspec and the protocol's package installed), each pattern's matches sorted by name. A
     `PlotFileError` for a pattern that matches nothing or a path that is not a file. `sensors`
     (a `Scenario` or {(SAC, SIC): name}), `destinations` and `altitude` as `PlotFile`."""
     import glob
@@ -176,7 +216,23 @@ def plot_files(
     if isinstance(paths, (str, Path)):
         paths = [paths]
     files = []
+
+    def add(path):
+        files.append(PlotFile(path, tuple(names), sensors, tuple(destinations), altitude))
+
     for pattern in map(str, paths):
+        if is_url(pattern):
+            fsspec = _fsspec()
+            try:
+                fs, _, found = fsspec.get_fs_token_paths(pattern)
+            except (OSError, ValueError, ImportError) as e:
+                raise PlotFileError(f"{pattern}: cannot open: {e}") from None
+            found = sorted(p for p in found if not fs.isdir(p))
+            if not found:
+                raise PlotFileError(f"{pattern}: matches no file")
+            for p in found:
+                add(fs.unstrip_protocol(p))
+            continue
         if glob.has_magic(pattern):
             matches = sorted(glob.glob(pattern, recursive=True))
             if not matches:
@@ -188,7 +244,7 @@ def plot_files(
                 raise PlotFileError(f"{match}: is a directory, not a plot file")
             if not Path(match).exists():
                 raise PlotFileError(f"{match}: no such plot file")
-            files.append(PlotFile(Path(match), tuple(names), sensors, tuple(destinations), altitude))
+            add(Path(match))
     return files
 
 

@@ -188,3 +188,30 @@ def test_cli_workers_give_the_sequential_estimate(archive, tmp_path, capsys):
         for key, value in entry.items():
             assert on_dask["biases"][n][key] == pytest.approx(value, rel=1e-9, abs=1e-12)
     assert on_dask["files"] == sequential["files"]
+
+
+def test_plot_files_at_fsspec_urls(archive, scene, tmp_path):
+    """URLs (here fsspec's in-memory and file:// filesystems) are read as the local files are."""
+    fsspec = pytest.importorskip("fsspec")
+    _, _, pieces, _ = archive
+    local = []
+    for i, p in enumerate(pieces):
+        p.to_csv(tmp_path / f"day{i}.csv")
+        local.append(tmp_path / f"day{i}.csv")
+        with fsspec.open(f"memory://archive/day{i}.csv", "wb") as f:
+            f.write(local[-1].read_bytes())
+    on_disk = azacc.estimate_biases(
+        azacc.plot_files(local, scene.names), scene, biases=KINDS, leg_duration=300.0
+    )
+    urls = azacc.plot_files("memory://archive/day*.csv", scene.names)
+    assert [str(f.path).split("://")[0] for f in urls] == ["memory"] * 3
+    assert [str(f.path).rsplit("/", 1)[1] for f in urls] == [f"day{i}.csv" for i in range(3)]
+    _assert_same(azacc.estimate_biases(urls, scene, biases=KINDS, leg_duration=300.0), on_disk)
+    files = azacc.plot_files(f"file://{tmp_path}/day*.csv", scene.names)
+    assert len(files) == 3 and len(files[0]()) == len(pieces[0])
+    with pytest.raises(azacc.PlotFileError, match="matches no file"):
+        azacc.plot_files("memory://archive/none*.csv", scene.names)
+    with fsspec.open("memory://archive/bad.csv", "wb") as f:
+        f.write(b"time_s,radar\n")
+    with pytest.raises(azacc.PlotFileError, match=r"memory://.*archive/bad.csv: missing column"):
+        azacc.plot_files("memory://archive/bad.csv", scene.names)[0]()

@@ -99,7 +99,7 @@ def add_parser(sub) -> None:
 def run_estimate(args) -> int:
     setup_x64()
     from .._estimate import MAX_CHI2_PER_DOF, estimate_biases
-    from .._plots import plot_files, read_plot_file
+    from .._plots import is_url, plot_files, read_plot_file
 
     if args.corrections is not None:  # outputs first, before any input is read
         if Path(args.corrections).suffix.lower() != ".json":
@@ -123,7 +123,7 @@ def run_estimate(args) -> int:
     files = plot_files(
         args.plots, scene.names, sensors=scenario, destinations=udp_destinations(args), altitude=altitude
     )
-    if len(files) > 1 or args.workers is not None or args.scheduler is not None:
+    if len(files) > 1 or is_url(files[0].path) or args.workers is not None or args.scheduler is not None:
         return _estimate_archive(args, scenario, files, options)
     (path,) = args.plots
     # An ASTERIX recording's radars are the scenario's sac/sic (a clear error where they lack them).

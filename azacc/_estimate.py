@@ -84,22 +84,34 @@ def track_residuals(y, p: TrackProblem):
 
 def _normal_equations(y, p: TrackProblem, n_legs: int):
     """Residuals (N, 2) and the arrow-structured Gauss–Newton system at y: per-leg A (L, 4, 4),
-    couplings B (L, 4, qM), bias block C (qM, qM), gradients g_l (L, 4) and g_b (qM,)."""
+    couplings B (L, 4, qM), bias block C (qM, qM), gradients g_l (L, 4) and g_b (qM,).
+
+    A plot's residual depends on its leg and on its own radar's q biases only, so its bias
+    Jacobian has q columns, not qM: C is block-diagonal over the radars (entries between kinds of
+    one radar) and each leg couples to the radars that saw it. Assembled by sums over radars and
+    (leg, radar) pairs, the work per plot is O(q), whatever the number of radars."""
     legs, b = y
-    r, jl, jb = _jacobians(legs, b, p)
-    w = p.weight
-    wl = jl * w[:, None, None]
+    r, jl, jo = _jacobians(legs, b, p)
+    m, q = p.scene.num_radars, len(p.kinds)
+    w = p.weight[:, None, None]
+    wl, wo = jl * w, jo * w
     a = jax.ops.segment_sum(jnp.einsum("nai,naj->nij", wl, jl), p.leg, num_segments=n_legs)
-    bb = jax.ops.segment_sum(jnp.einsum("nai,naj->nij", wl, jb), p.leg, num_segments=n_legs)
-    c = jnp.einsum("nai,naj->ij", jb * w[:, None, None], jb)
+    pairs = jax.ops.segment_sum(
+        jnp.einsum("nai,naj->nij", wl, jo), p.leg * m + p.radar, num_segments=n_legs * m
+    )
+    bb = jnp.moveaxis(pairs.reshape(n_legs, m, 4, q), 1, 3).reshape(n_legs, 4, q * m)  # kind-major
+    own = jax.ops.segment_sum(jnp.einsum("nai,naj->nij", wo, jo), p.radar, num_segments=m)  # (M, q, q)
+    c = jnp.einsum("kij,kl->ikjl", own, jnp.eye(m, dtype=own.dtype)).reshape(q * m, q * m)
     gl = jax.ops.segment_sum(jnp.einsum("nai,na->ni", wl, r), p.leg, num_segments=n_legs)
-    gb = jnp.einsum("nai,na->i", jb * w[:, None, None], r)
+    gb = jax.ops.segment_sum(jnp.einsum("nai,na->ni", wo, r), p.radar, num_segments=m).T.reshape(q * m)
     return r, a, bb, c, gl, gb
 
 
 def _jacobians(legs, b, p: TrackProblem):
-    """Per plot: residual (N, 2) and its Jacobians with respect to its leg (N, 2, 4) and the
-    biases (N, 2, qM), by forward-mode autodiff of the measurement equation."""
+    """Per plot: residual (N, 2) and its Jacobians with respect to its leg (N, 2, 4) and its own
+    radar's biases of each kind (N, 2, q), by forward-mode autodiff of the measurement equation."""
+    m = p.scene.num_radars
+    own = jnp.arange(len(p.kinds)) * m  # kind j of radar k is entry j·M + k
 
     def one(leg_y, tau, radar, rng, az, weight, alt):
         q = TrackProblem(
@@ -115,11 +127,12 @@ def _jacobians(legs, b, p: TrackProblem):
             None if alt is None else alt[None],
         )
 
-        def f(leg_y, b):
-            return track_residuals((leg_y[None], b), q)
+        def f(leg_y, b_own):
+            return track_residuals((leg_y[None], b.at[own + radar].set(b_own)), q)
 
-        jl, jb = jax.jacfwd(f, argnums=(0, 1))(leg_y, b)
-        return f(leg_y, b), jl, jb
+        b_own = b[own + radar]
+        jl, jo = jax.jacfwd(f, argnums=(0, 1))(leg_y, b_own)
+        return f(leg_y, b_own), jl, jo
 
     alt = p.altitude
     return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None if alt is None else 0))(
@@ -659,14 +672,16 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     plots = dataclasses.replace(
         plots.select(usable), aircraft=track, aircraft_ids=tuple(str(i) for i in range(ids.size))
     )
-    check_memory(  # per plot: its residual and Jacobian rows and a few temporaries of that size
-        bucket(len(plots)) * 2 * (4 + n_kinds * m) * np.dtype(scene.dtype).itemsize * 6,
+    leg = legs_of(plots, leg_duration)
+    n_legs = int(leg.max()) + 1
+    check_memory(  # per plot its residual and Jacobian rows, per (leg, radar) a coupling block; temporaries
+        (bucket(len(plots)) * 2 * (4 + n_kinds) + bucket(n_legs) * m * 4 * n_kinds)
+        * np.dtype(scene.dtype).itemsize
+        * 6,
         f"estimating {n_kinds * m} biases from {len(plots):,} plots{' of ' + label if label else ''}",
         "estimate the recording in parts (a sequence of files or time slices, each a chunk: "
         "estimate_biases([...]), azacc estimate FILE FILE ...), or fewer kinds at once",
     )
-    leg = legs_of(plots, leg_duration)
-    n_legs = int(leg.max()) + 1
     counts = np.bincount(leg, minlength=n_legs)
     t_ref = np.bincount(leg, plots.time, minlength=n_legs) / counts
     tau = plots.time - t_ref[leg]

@@ -22,6 +22,8 @@ from ._biases import display_unit, kind_index, to_display
 from ._chunks import holder_for
 from ._plots import Plots
 
+MAX_WINDOWS = 100_000  # more windows than this is a window of seconds, not of tracks
+
 
 @dataclasses.dataclass(frozen=True)
 class TimeSlice:
@@ -207,6 +209,8 @@ def monitor(
     kinds = bias_kinds(biases)
     if not (math.isfinite(window) and window > 0):
         raise ValueError(f"window must be a positive number of seconds, got {window:g}")
+    if origin is not None and not math.isfinite(origin):
+        raise ValueError(f"origin must be a finite time, s, got {origin:g}")
     sources = [sources] if isinstance(sources, Plots) else list(sources)
     with holder_for(len(sources), client, spill=False) as spans_of:
         spans = spans_of.start(_span, sources)
@@ -219,6 +223,11 @@ def monitor(
     if origin > first:
         raise ValueError(f"origin {origin:g} s lies after the first plot ({first:g} s)")
     count = math.floor((last - origin) / window) + 1
+    if count > MAX_WINDOWS:
+        raise ValueError(
+            f"{count:,} windows of {window:g} s over the archive's {last - first:,.0f} s: at most {MAX_WINDOWS:,}; "
+            "a window must hold whole tracks (hours or days, not seconds)"
+        )
     m, qm = scene.num_radars, len(kinds) * scene.num_radars
     values = np.full((count, qm), np.nan)
     std = np.full((count, qm), np.nan)
@@ -243,6 +252,12 @@ def monitor(
             plots[w] = int(est.plots_used.sum())
         if progress is not None:
             progress(w + 1, count)
+    if len(failures) == count:
+        w, why = next(iter(failures.items()))
+        raise ValueError(
+            f"no window of {window:g} s gave an estimate (window {w}: {why}); a window must hold tracks "
+            "that several radars see (hours or days)"
+        )
     threshold, alarms = detect_changes(values, std, false_alarm)
     starts = origin + window * np.arange(count)
     changes = tuple(

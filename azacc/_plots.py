@@ -216,8 +216,15 @@ def plot_files(
     if isinstance(paths, (str, Path)):
         paths = [paths]
     files = []
+    named: dict[str, str] = {}
 
     def add(path):
+        key = str(path) if is_url(path) else str(Path(path).resolve())
+        if key in named:  # its plots would count twice, and the σ's shrink by √2
+            raise PlotFileError(
+                f"{path}: named twice (as {named[key]!r} and {str(pattern)!r}); give each file once"
+            )
+        named[key] = str(pattern)
         files.append(PlotFile(path, tuple(names), sensors, tuple(destinations), altitude))
 
     for pattern in map(str, paths):

@@ -215,3 +215,9 @@ def test_plot_files_at_fsspec_urls(archive, scene, tmp_path):
         f.write(b"time_s,radar\n")
     with pytest.raises(azacc.PlotFileError, match=r"memory://.*archive/bad.csv: missing column"):
         azacc.plot_files("memory://archive/bad.csv", scene.names)[0]()
+
+
+def test_a_file_named_twice_is_refused(archive, scene, tmp_path):
+    archive[2][0].to_csv(tmp_path / "day0.csv")
+    with pytest.raises(azacc.PlotFileError, match="named twice"):
+        azacc.plot_files([tmp_path / "day0.csv", str(tmp_path / "day*.csv")], scene.names)

@@ -140,3 +140,12 @@ def test_cli_monitor_json_and_figure(month, tmp_path, capsys):
     assert len(doc["windows"]) == 4 and fig.stat().st_size > 10_000
     assert [(c["radar"], c["window"]) for c in doc["changes"]] == [("B", 2)]
     assert main(["monitor", str(tmp_path / "day1*.csv"), "--window", "0h"]) == 2
+
+
+def test_windows_that_cannot_hold_tracks_are_refused(scene, month):
+    with pytest.raises(ValueError, match="at most 100,000"):
+        azacc.monitor(month[:3], scene, window=1.0)
+    with pytest.raises(ValueError, match=r"no window of 86400 s gave an estimate.*two radars"):
+        azacc.monitor([month[1].select(month[1].radar == 0)], scene)
+    with pytest.raises(ValueError, match="origin must be a finite"):
+        azacc.monitor(month[:1], scene, origin=math.nan)

@@ -243,11 +243,14 @@ def _estimate_archive(args, scenario, files, options) -> int:
     """Several files: one fit with each file a chunk, read where it is held (this process, one at a
     time, or a Dask cluster's workers); the files' outliers by file."""
     from .._estimate import estimate_biases
+    from .._plots import PlotFileError
 
     label = f"{files[0].path} … ({len(files)} files)" if len(files) > 1 else str(files[0].path)
     try:
         with cluster_client(args) as client, fit_progress() as progress:
             result = estimate_biases(files, scenario.scene, progress=progress, client=client, **options)
+    except PlotFileError:
+        raise  # names its file and row already
     except ValueError as e:
         raise CLIError(f"{label}: {e}") from None
     _write_corrections(args, result, scenario, label)

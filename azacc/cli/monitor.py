@@ -1,5 +1,6 @@
 """`azacc monitor`: each bias over the windows of an archive, and the windows where one moved."""
 
+import math
 import re
 
 from .common import (
@@ -83,6 +84,8 @@ def run(args) -> int:
     window = duration(args.window)
     if not 0 < args.false_alarm < 1:
         raise CLIError(f"--false-alarm must lie in (0, 1), got {args.false_alarm:g}")
+    if args.origin is not None and not math.isfinite(args.origin):
+        raise CLIError(f"--origin must be a finite time, s, got {args.origin:g}")
     figure = figure_path(args.figure, "--figure")
     setup_x64()
     from .._monitor import monitor
@@ -129,7 +132,9 @@ def run(args) -> int:
         )
     if not result.changes:
         print("  no bias moved")
-    for w, why in result.failures.items():
+    for w, why in list(result.failures.items())[:10]:
         print(f"  window {w} (from {result.starts[w]:g} s): no estimate — {why}")
+    if len(result.failures) > 10:
+        print(f"  … and {len(result.failures) - 10} more windows without an estimate (--json lists them)")
     print(f"  figure: {figure}")
     return 0

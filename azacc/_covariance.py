@@ -50,10 +50,12 @@ def as_points(scene: Scene, points) -> Array:
     return points.astype(scene.dtype)
 
 
-def radar_loop(scene: Scene, body, init):
-    """Fold `body(k, carry)` over the radars k = 0..M-1."""
-    m = scene.num_radars
-    if m <= _UNROLL_MAX:
+def radar_loop(scene: Scene | int, body, init, unroll: bool | None = None):
+    """Fold `body(k, carry)` over the radars k = 0..M-1 (M the scene's, or an int): unrolled
+    (`k` a Python int; one fused kernel) up to `_UNROLL_MAX` radars unless `unroll` says,
+    else a `fori_loop` (`k` traced)."""
+    m = scene if isinstance(scene, int) else scene.num_radars
+    if (m <= _UNROLL_MAX) if unroll is None else unroll:
         carry = init
         for k in range(m):
             carry = body(k, carry)
@@ -285,15 +287,6 @@ def _edges(cover: Coverage | None, scene: Scene):
     return float(cover.transition)
 
 
-def _loop(m: int, body, init, unroll: bool | None = None):
-    if (m <= _UNROLL_MAX) if unroll is None else unroll:
-        carry = init
-        for k in range(m):
-            carry = body(k, carry)
-        return carry
-    return jax.lax.fori_loop(0, m, body, init)
-
-
 def _geometry(radars: KernelRadars, k, x, y):
     """Offsets from radar k, r², 1/r² (safe) and 'on radar k' (as `_offsets`)."""
     p = radars.positions[k]
@@ -363,7 +356,7 @@ def _sums(radars: KernelRadars, x, y, edges, in_view, with_g: bool = True, unrol
 
     zero = jnp.zeros_like(x)
     false = jnp.zeros(x.shape, bool)
-    return _loop(m, body, (zero,) * 7 + (false, false), unroll)
+    return radar_loop(m, body, (zero,) * 7 + (false, false), unroll)
 
 
 def _trace_value(sums):
@@ -600,14 +593,14 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
             share, ex, ey, rows = _diagonal_rows(radars, k, ct_d[k], x, y, sums, inv_det_d, edges)
             return tuple(cj + sj for cj, sj in zip(cmat, share)), reduce(rest, k, ex, ey, rows)
 
-        cmat, (gx, gy, per_radar) = _loop(m, body1, (cmat, (gx, gy, per_radar)), unroll=False)
+        cmat, (gx, gy, per_radar) = radar_loop(m, body1, (cmat, (gx, gy, per_radar)), unroll=False)
         terms = (c, cmat, gadj, inverse)
 
     def body2(k, carry):
         ex, ey, rows = _sum_rows(radars, k, x, y, terms, edges, in_view, want_t)
         return reduce(carry, k, ex, ey, rows)
 
-    gx, gy, per_radar = _loop(m, body2, (gx, gy, per_radar), unroll=False)
+    gx, gy, per_radar = radar_loop(m, body2, (gx, gy, per_radar), unroll=False)
     limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
     gx = jnp.where(jnp.abs(x) <= limit, gx, 0)  # the clip of far points passes no gradient
     gy = jnp.where(jnp.abs(y) <= limit, gy, 0)

@@ -66,7 +66,8 @@ def J(
 
     Differentiable by `jax.grad` in the scene and the points: the closed form (azimuth biases, no
     reference) through a hand-derived adjoint that costs a few forward passes
-    (`criteria_flat`); it is reverse mode only, so `jax.jvp`/`jax.jacfwd` of J raise there.
+    (`criteria_flat`); any other question through the Woodbury solve's own reverse pass
+    (`woodbury_blocks`). Both are reverse mode only: `jax.jvp`/`jax.jacfwd` of J raise.
     """
     registration = registration_of(registration, biases, velocity, reference)
     general = _general(scene, points, registration, kind, altitude, transition)
@@ -112,7 +113,7 @@ def J_k(
     J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k² without coverage. +inf at
     degenerate points, and where radar k does not see the point. `altitude`, `transition`,
     `registration` (or `biases`, `velocity`, `reference`), `kind`: as `J` (J_k of one kind, in its library unit).
-    Derivatives as for `J` (reverse mode only on the closed form).
+    Derivatives as for `J` (reverse mode only).
     """
     registration = registration_of(registration, biases, velocity, reference)
     general = _general(scene, points, registration, kind, altitude, transition)

@@ -29,6 +29,8 @@ factorisations of each seen radar's scaled block and of the scaled T are tested 
 threshold, since S is singular exactly when one of them is (`woodbury_solve`).
 """
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -60,11 +62,7 @@ def request(scene: Scene, registration, biases=None, velocity=None, reference=No
 def frozen_zone_geometry(scene: Scene, x, y):
     """Batched frozen geometry at flat points x, y (N,) km: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2),
     r² (N, M), and "on radar" (N, M)."""
-    # The information holds products of up to four ranges (r e_2 columns through G F⁻¹ Gᵀ): clip at
-    # the fourth root of the largest float / 8 (1e76 km in float64, 2e9 km in float32), where
-    # every zone is far beyond any radar anyway.
-    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
-    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
+    x, y = clip_zone(x), clip_zone(y)
     d = jnp.stack([x[:, None] - scene.positions[None, :, 0], y[:, None] - scene.positions[None, :, 1]], -1)
     r2 = jnp.sum(d * d, -1)
     on = jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
@@ -119,15 +117,61 @@ def zone_blocks(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage 
     return a, u, f, seen, jnp.any(at_radar & seen, -1)
 
 
-def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate):
-    """The diagonal of `woodbury_solve` in two fused passes over the radars, O(1) memory per point
-    and radar (the maps' kernel, in the manner of the closed form's loops).
+@functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
+def woodbury_blocks(block, m: int, args, f_extra, degenerate):
+    """The diagonal of `woodbury_solve` from each radar's part of the information: the maps' and
+    criteria's kernel for every solver but the closed form and the scan-azimuth kernel.
 
-    `block(k)` gives radar k's part at the flat points: its bias block a (q × q list of (N,)
-    arrays), coupling u (q × p list), track information f (p × p list), which points it sees
-    (N,) bool and where it sits on one of them (N,) bool; `k` may be traced (long radar loops).
-    `f_extra` (p × p list, or None) is added to the track information (a reference sensor);
-    `degenerate` (N,) bool marks points known to be +inf (and gives the points' shape).
+    `block(k, args)` gives radar k's part at the flat points: its bias block a (q × q list of
+    (N,) arrays), coupling u (q × p list), track information f (p × p list), which points it sees
+    (N,) bool and where it sits on one of them (N,) bool; `k` may be traced, and `args` (a pytree
+    of arrays) holds everything the part is differentiated in. `f_extra` (p × p list, or None)
+    is added to the track information (a reference sensor); `degenerate` (N,) bool marks points
+    known to be +inf.
+
+    The value comes from two fused passes over the radars, O(1) memory per point and radar
+    (`fused_woodbury`), which maps need for their throughput; the gradient from the same
+    arithmetic vectorised over the radars (`stacked_woodbury`: the blocks stacked, then
+    `woodbury_variances`), whose reverse pass compiles in seconds where the unrolled passes'
+    took half a minute. Reverse mode only, as the closed form's adjoint: `jax.jvp` raises.
+
+    **Returns:** the variances, a list of q arrays (M, N) (kind j of radar k at [j][k]).
+    """
+    return fused_woodbury(functools.partial(block, args=args), m, f_extra, degenerate)
+
+
+def _woodbury_blocks_fwd(block, m, args, f_extra, degenerate):
+    return woodbury_blocks(block, m, args, f_extra, degenerate), (args, f_extra, degenerate)
+
+
+def _woodbury_blocks_bwd(block, m, residuals, cotangents):
+    args, f_extra, degenerate = residuals
+
+    def stacked(args, f_extra):
+        return stacked_woodbury(functools.partial(block, args=args), m, f_extra, degenerate)
+
+    _, pullback = jax.vjp(stacked, args, f_extra)
+    return (*pullback(cotangents), None)
+
+
+woodbury_blocks.defvjp(_woodbury_blocks_fwd, _woodbury_blocks_bwd)
+
+
+def stacked_woodbury(block, m: int, f_extra, degenerate):
+    """`woodbury_blocks`' variances with `block(k)` stacked over the radars (one program whatever
+    M), by `woodbury_variances`: its reverse pass."""
+    a, u, f, seen, at = jax.vmap(block)(jnp.arange(m))
+    p = len(f)
+    track = [[jnp.sum(jnp.where(seen, f[i][j], 0), 0) for j in range(p)] for i in range(p)]
+    if f_extra is not None:
+        track = [[track[i][j] + f_extra[i][j] for j in range(p)] for i in range(p)]
+    variances, _ = woodbury_variances(a, u, track, seen, degenerate | jnp.any(at, 0))
+    return variances
+
+
+def fused_woodbury(block, m: int, f_extra, degenerate):
+    """`woodbury_blocks`' variances in two fused passes over the radars `block(k)`, O(1) memory
+    per point and radar (in the manner of the closed form's loops): its value.
 
     The first pass accumulates F and the scaled T = F − Σ_k Ũ_kᵀ Ã_k⁻¹ Ũ_k; the second gives each
     radar's variances. Identifiability by the scaled blocks (see `woodbury_solve`): +inf where a
@@ -136,7 +180,8 @@ def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate
 
     **Returns:** the variances, a list of q arrays (M, N) (kind j of radar k at [j][k]).
     """
-    m = scene.num_radars
+    shapes = jax.eval_shape(block, 0)
+    q, p = len(shapes[0]), len(shapes[2])
     sg = jax.lax.stop_gradient
 
     def scaled(k):
@@ -162,7 +207,7 @@ def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate
         t_acc = [[t_acc[i][j] + jnp.where(seen, utz[i][j], 0) for j in range(p)] for i in range(p)]
         return f_acc, t_acc, bad | bad_k, any_seen | seen
 
-    shape, dtype = degenerate.shape, scene.dtype
+    shape, dtype = degenerate.shape, shapes[2][0][0].dtype
 
     def zeros():
         return [[jnp.zeros(shape, dtype) for _ in range(p)] for _ in range(p)]
@@ -173,7 +218,7 @@ def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate
         else [[jnp.broadcast_to(v, shape).astype(dtype) for v in row] for row in f_extra]
     )
     init = (f0, zeros(), degenerate, jnp.zeros(shape, bool))
-    f_acc, t_acc, bad, any_seen = radar_loop(scene, first, init)
+    f_acc, t_acc, bad, any_seen = radar_loop(m, first, init)
     e = [jnp.where(f_acc[i][i] > 0, f_acc[i][i], 1) ** -0.5 for i in range(p)]
     f_s = [[f_acc[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
     t_s = [[f_s[i][j] - t_acc[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
@@ -208,27 +253,33 @@ def woodbury_radar_loop(scene: Scene, block, q: int, p: int, f_extra, degenerate
     return [per_radar[j] for j in range(q)]
 
 
-def zone_block(scene: Scene, x, y, kinds, velocity, cover: Coverage | None):
-    """`block(k)` for `woodbury_radar_loop`: radar k's part of the balanced zone information at
-    flat points x, y (N,) km; `velocity` (N, 2) km/s or None."""
+def zone_block(k, args, kinds, transition):
+    """Radar k's part of the balanced zone information (a `block` of `woodbury_blocks`, with
+    `kinds` and `transition` bound): `args` = (scene, x, y, velocity, altitude), flat points
+    x, y (N,) km, `velocity` (N, 2) km/s or None; `transition` None for no coverage at all."""
+    scene, x, y, velocity, altitude = args
+    cover = None if transition is None else Coverage(altitude, transition)
     q = len(kinds)
+    x, y = clip_zone(x), clip_zone(y)
+    w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
+    counts = scene.n[k]
+    seen = jnp.ones(x.shape, bool)
+    vis = visibility(scene, k, r2, cover)
+    if vis is not None:
+        counts, seen = counts * vis, vis > 0
+    wc = [[counts * (w[i][0] * c[0][j] + w[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
+    a = [[c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)] for i in range(q)]
+    u = [[wc[0][i], wc[1][i]] for i in range(q)]
+    f = [[counts * w[i][j] for j in range(2)] for i in range(2)]
+    return a, u, f, seen, at & seen
+
+
+def clip_zone(x):
+    """Zone coordinates clipped where every zone is far beyond any radar: the information holds
+    products of up to four ranges (r e₂ columns through G F⁻¹ Gᵀ), so at the fourth root of the
+    largest float / 8 (1e76 km in float64, 2e9 km in float32)."""
     limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
-    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
-
-    def block(k):
-        w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
-        counts = scene.n[k]
-        seen = jnp.ones(x.shape, bool)
-        vis = visibility(scene, k, r2, cover)
-        if vis is not None:
-            counts, seen = counts * vis, vis > 0
-        wc = [[counts * (w[i][0] * c[0][j] + w[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
-        a = [[c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)] for i in range(q)]
-        u = [[wc[0][i], wc[1][i]] for i in range(q)]
-        f = [[counts * w[i][j] for j in range(2)] for i in range(2)]
-        return a, u, f, seen, at & seen
-
-    return block
+    return jnp.clip(x, -limit, limit)
 
 
 def radar_geometry(scene: Scene, k, x, y, kinds, velocity):
@@ -629,8 +680,9 @@ def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover
     if reference is not None:
         extra = [[reference.weight() if i == j else 0.0 for j in range(2)] for i in range(2)]
         extra = [[jnp.asarray(v, x.dtype) for v in row] for row in extra]
-    block = zone_block(scene, x, y, kinds, vel, cover)
-    variances = woodbury_radar_loop(scene, block, len(kinds), 2, extra, jnp.zeros(n, bool))[j].T
+    block = functools.partial(zone_block, kinds=kinds, transition=None if cover is None else cover.transition)
+    args = (scene, x, y, vel, None if cover is None else cover.altitude)
+    variances = woodbury_blocks(block, scene.num_radars, args, extra, jnp.zeros(n, bool))[j].T
     m = scene.num_radars
     vis = [
         visibility(scene, k, (x - scene.positions[k, 0]) ** 2 + (y - scene.positions[k, 1]) ** 2, cover)

@@ -16,6 +16,8 @@ point. Identifiability is decided as for balanced schedules (`_information`): +i
 For schedules satisfying eq. (7) this equals `bias_covariance`.
 """
 
+import functools
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -24,10 +26,11 @@ import numpy as np
 from ._covariance import SINGULAR_RTOL, Coverage, as_points, on_radar_r2, radar_loop, visibility
 from ._custom_types import Array, ArrayLike, Float, Int
 from ._information import (
+    clip_zone,
     frozen_zone_geometry,
     kind_columns,
     radar_geometry,
-    woodbury_radar_loop,
+    woodbury_blocks,
     woodbury_solve,
 )
 from ._requests import Registration, Solver, registration_of, select_solver
@@ -362,33 +365,32 @@ def _sight(scene: Scene, k, r2, p_detect, cover):
     return seen, jnp.where(seen, p_detect[k], 0)
 
 
-def scan_block(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, kinds, velocity):
-    """`block(k)` for `woodbury_radar_loop`: radar k's part of eq. (5) for its scans at flat points
-    x, y (N,) km (sharp coverage), θ = (x_0, y_0, v_x, v_y)."""
+def scan_block(k, args, kinds, transition):
+    """Radar k's part of eq. (5) for its scans (a `block` of `woodbury_blocks`, with `kinds` and
+    `transition` bound: 0 for sharp coverage, None for none), θ = (x_0, y_0, v_x, v_y): `args` =
+    (scene, x, y, scan_period, window, phase, p_detect, velocity, altitude), flat points x, y (N,)
+    km, `velocity` (N, 2) km/s or None."""
+    scene, x, y, scan_period, window, phase, p_detect, velocity, altitude = args
+    cover = None if transition is None else Coverage(altitude, transition)
     q = len(kinds)
-    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
-    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
-
-    def block(k):
-        w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
-        dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
-        seen, pd = _sight(scene, k, r2, p_detect, cover)
-        s0, s1, s2 = detection_moments(azimuth_of(dx, dy, at), scan_period[k], window, phase[k], pd)
-        wc = [[w[i][0] * c[0][j] + w[i][1] * c[1][j] for j in range(q)] for i in range(2)]
-        a = [[s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)] for i in range(q)]
-        u = [[s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]] for i in range(q)]
-        s = [[s0, s1], [s1, s2]]
-        f = [[s[ti][tj] * w[i][j] for tj in range(2) for j in range(2)] for ti in range(2) for i in range(2)]
-        return a, u, f, seen, at & seen
-
-    return block
+    x, y = clip_zone(x), clip_zone(y)
+    w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
+    dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
+    seen, pd = _sight(scene, k, r2, p_detect, cover)
+    s0, s1, s2 = detection_moments(azimuth_of(dx, dy, at), scan_period[k], window, phase[k], pd)
+    wc = [[w[i][0] * c[0][j] + w[i][1] * c[1][j] for j in range(q)] for i in range(2)]
+    a = [[s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)] for i in range(q)]
+    u = [[s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]] for i in range(q)]
+    s = [[s0, s1], [s1, s2]]
+    f = [[s[ti][tj] * w[i][j] for tj in range(2) for j in range(2)] for ti in range(2) for i in range(2)]
+    return a, u, f, seen, at & seen
 
 
 def scan_azimuth_variances(scene: Scene, x, y, scan_period, window, phase, p_detect, cover, degenerate):
     """Azimuth biases alone: the variances of eq. (6) for rotating radars' scans, (M, N), in two
     passes over the radars and a 4 × 4 solve per point: the closed form (8) with the track.
 
-    For the azimuth column C_k = r e₂ the pieces of `woodbury_radar_loop` reduce to F_ββ,k =
+    For the azimuth column C_k = r e₂ the pieces of `woodbury_blocks` reduce to F_ββ,k =
     S0_k / σ_A,k² and Z_k = F_ββ,k⁻¹ F_βθ,k = (b_k, t̄_k b_k): b_k = e₂ / r, the bias's footprint
     of eq. (8), at the mean instant t̄_k (`detection_spread`); the track's information with the
     biases eliminated is
@@ -402,8 +404,7 @@ def scan_azimuth_variances(scene: Scene, x, y, scan_period, window, phase, p_det
     safe where they are singular, so that gradients stay finite. `cover`: sharp coverage or None;
     `degenerate` (N,) bool: points known to be +inf.
     """
-    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
-    x, y = jnp.clip(x, -limit, limit), jnp.clip(y, -limit, limit)
+    x, y = clip_zone(x), clip_zone(y)
     counts = p_detect * jnp.floor(window / scan_period)  # S0 of the radars that see
 
     def geometry(k):
@@ -490,7 +491,7 @@ def _quadratic(a, u, v):
 def scans_variances(scene, points, scan_period, window, phase, p_detect, cover=None, registration=None):
     """The diagonal of `scans_covariance` alone, (..., qM) kind-major, O(M q²) per point in two
     fused passes over the radars, for maps: `scan_azimuth_variances` for azimuth biases alone,
-    `woodbury_radar_loop` for other kinds.
+    `woodbury_blocks` for other kinds.
 
     **Arguments:** `scene`; `points` (..., 2) km; `scan_period` (M,) s, `window` s, `phase` (M,) s,
     `p_detect` (M,), checked as by `bias_covariance_scans`; `cover` a `Coverage` or None (sharp
@@ -517,7 +518,18 @@ def scans_variances(scene, points, scan_period, window, phase, p_detect, cover=N
     if solver is Solver.SCAN_AZIMUTH:
         rows = scan_azimuth_variances(scene, x, y, scan_period, window, phase, p_detect, sharp, degenerate)
     else:
-        block = scan_block(scene, x, y, scan_period, window, phase, p_detect, sharp, kinds, vel)
-        rows = jnp.concatenate(woodbury_radar_loop(scene, block, len(kinds), 4, None, degenerate))
+        block = functools.partial(scan_block, kinds=kinds, transition=None if sharp is None else 0.0)
+        args = (
+            scene,
+            x,
+            y,
+            scan_period,
+            window,
+            phase,
+            p_detect,
+            vel,
+            None if sharp is None else sharp.altitude,
+        )
+        rows = jnp.concatenate(woodbury_blocks(block, scene.num_radars, args, None, degenerate))
     qm = len(kinds) * scene.num_radars
     return rows.T.reshape(points.shape[:-1] + (qm,))

@@ -37,6 +37,7 @@ benchmarks/README.md has them):
 """
 
 import argparse
+import functools
 import statistics
 import time
 
@@ -51,7 +52,7 @@ from azacc._covariance import Coverage, diagonal_flat, frozen_geometry
 from azacc._information import (
     covariance_from_information,
     kind_variances,
-    woodbury_radar_loop,
+    woodbury_blocks,
     zone_information,
 )
 
@@ -110,10 +111,11 @@ def schedule_dense(scene, x, y, scans):
 
 @eqx.filter_jit
 def schedule_general(scene, x, y, scans):
-    """Woodbury with per-radar blocks for any kinds (`woodbury_radar_loop`), the maps' exact
+    """Woodbury with per-radar blocks for any kinds (`woodbury_blocks`), the maps' exact
     schedule before the azimuth kernel."""
-    block = _schedule.scan_block(scene, x, y, *scans, None, ("azimuth",), None)
-    return jnp.concatenate(woodbury_radar_loop(scene, block, 1, 4, None, jnp.zeros(x.shape, bool))).T
+    block = functools.partial(_schedule.scan_block, kinds=("azimuth",), transition=None)
+    args = (scene, x, y, *scans, None, None)
+    return jnp.concatenate(woodbury_blocks(block, scene.num_radars, args, None, jnp.zeros(x.shape, bool))).T
 
 
 @eqx.filter_jit

@@ -472,3 +472,48 @@ def test_scans_variances_gradients(rng):
     on = np.concatenate([np.asarray(scene.positions).ravel(), np.asarray(scene.positions[3])])
     assert float(j_range(on)) == 0  # every variance +inf
     assert np.all(np.isfinite(np.asarray(jax.grad(j_range)(jnp.asarray(on)))))
+
+
+# ------------------------------------------- the value's layout and the gradient's (woodbury_blocks)
+
+
+@pytest.mark.parametrize("kinds", [("azimuth", "gain"), ("range", "time")])
+def test_stacked_layout_equals_the_fused_passes(rng, kinds):
+    """`woodbury_blocks` takes its value from two fused passes over the radars and its gradient
+    from the same solve with the blocks stacked over the radars: both layouts give the same
+    variances, +inf at the same points (on a radar, beyond coverage, a degenerate set)."""
+    from functools import partial
+
+    from azacc._information import fused_woodbury, stacked_woodbury, zone_block
+
+    m = 5
+    base = random_scene(rng, m)
+    scene = azacc.Scene(
+        base.positions, base.sigma_range, base.sigma_azimuth, base.n, max_range=np.full(m, 400.0)
+    )
+    points = np.concatenate(
+        [random_points(rng, scene, 40, min_distance_km=5.0), np.asarray(scene.positions[:2])]
+    )
+    x, y = jnp.asarray(points[:, 0]), jnp.asarray(points[:, 1])
+    vel = jnp.broadcast_to(jnp.asarray(VELOCITY), (x.size, 2))
+    extra = [[jnp.asarray(REF.weight() if i == j else 0.0) for j in range(2)] for i in range(2)]
+    degenerate = jnp.zeros(x.shape, bool)
+    for transition in (0.0, 12.0):
+        block = partial(zone_block, args=(scene, x, y, vel, None), kinds=kinds, transition=transition)
+        fused = np.stack([np.asarray(v) for v in fused_woodbury(block, m, extra, degenerate)])
+        stacked = np.stack([np.asarray(v) for v in stacked_woodbury(block, m, extra, degenerate)])
+        np.testing.assert_array_equal(np.isinf(fused), np.isinf(stacked))
+        assert np.isinf(fused[..., -2:]).all()  # the two points on radars
+        assert np.isfinite(fused).any() and np.isinf(fused).any()  # coverage leaves some unseen
+        finite = np.isfinite(fused)
+        np.testing.assert_allclose(stacked[finite], fused[finite], rtol=1e-11)
+
+
+def test_the_general_path_is_reverse_mode_only(rng):
+    """As documented (docs/model.md, section 10): `jax.grad` works, `jax.jvp` is refused."""
+    scene = random_scene(rng, 3)
+    j = lambda p: azacc.J(scene, p, biases=("range",), reference=REF)  # noqa: E731
+    point = jnp.asarray([20.0, 35.0])
+    assert np.all(np.isfinite(np.asarray(jax.grad(j)(point))))
+    with pytest.raises(TypeError, match="custom_vjp"):
+        jax.jvp(j, (point,), (jnp.ones(2),))

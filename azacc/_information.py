@@ -117,6 +117,11 @@ def zone_blocks(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage 
     return a, u, f, seen, jnp.any(at_radar & seen, -1)
 
 
+# Batches of fewer points than this (an optimiser's starts, one criterion's few points) take the
+# compact layout for the value too: there the program's size matters, not its speed per point.
+FUSED_MIN_POINTS = 1024
+
+
 @functools.partial(jax.custom_vjp, nondiff_argnums=(0, 1))
 def woodbury_blocks(block, m: int, args, f_extra, degenerate):
     """The diagonal of `woodbury_solve` from each radar's part of the information: the maps' and
@@ -129,28 +134,36 @@ def woodbury_blocks(block, m: int, args, f_extra, degenerate):
     is added to the track information (a reference sensor); `degenerate` (N,) bool marks points
     known to be +inf.
 
-    The value comes from two fused passes over the radars, O(1) memory per point and radar
-    (`fused_woodbury`), which maps need for their throughput; the gradient from the same
-    arithmetic vectorised over the radars (`stacked_woodbury`: the blocks stacked, then
-    `woodbury_variances`), whose reverse pass compiles in seconds where the unrolled passes'
-    took half a minute. Reverse mode only, as the closed form's adjoint: `jax.jvp` raises.
+    One arithmetic in two layouts. The value of a batch of `FUSED_MIN_POINTS` or more comes from
+    two fused passes over the radars, O(1) memory per point and radar (`fused_woodbury`), which
+    maps need for their throughput; smaller batches' values and every gradient come from the
+    blocks stacked over the radars (`stacked_woodbury`), one compact program whose reverse pass
+    compiles in seconds where the unrolled passes' took half a minute. Reverse mode only, as the
+    closed form's adjoint: `jax.jvp` raises.
 
     **Returns:** the variances, a list of q arrays (M, N) (kind j of radar k at [j][k]).
     """
+    if degenerate.size < FUSED_MIN_POINTS:
+        return stacked_woodbury(functools.partial(block, args=args), m, f_extra, degenerate)
     return fused_woodbury(functools.partial(block, args=args), m, f_extra, degenerate)
 
 
+def _stacked_of(block, m, degenerate):
+    return lambda args, f_extra: stacked_woodbury(functools.partial(block, args=args), m, f_extra, degenerate)
+
+
 def _woodbury_blocks_fwd(block, m, args, f_extra, degenerate):
-    return woodbury_blocks(block, m, args, f_extra, degenerate), (args, f_extra, degenerate)
+    if degenerate.size < FUSED_MIN_POINTS:
+        value, pullback = jax.vjp(_stacked_of(block, m, degenerate), args, f_extra)
+        return value, (pullback, None)
+    return woodbury_blocks(block, m, args, f_extra, degenerate), (None, (args, f_extra, degenerate))
 
 
 def _woodbury_blocks_bwd(block, m, residuals, cotangents):
-    args, f_extra, degenerate = residuals
-
-    def stacked(args, f_extra):
-        return stacked_woodbury(functools.partial(block, args=args), m, f_extra, degenerate)
-
-    _, pullback = jax.vjp(stacked, args, f_extra)
+    pullback, inputs = residuals
+    if pullback is None:  # the value came from the fused passes: differentiate the stacked layout
+        args, f_extra, degenerate = inputs
+        _, pullback = jax.vjp(_stacked_of(block, m, degenerate), args, f_extra)
     return (*pullback(cotangents), None)
 
 
@@ -158,15 +171,16 @@ woodbury_blocks.defvjp(_woodbury_blocks_fwd, _woodbury_blocks_bwd)
 
 
 def stacked_woodbury(block, m: int, f_extra, degenerate):
-    """`woodbury_blocks`' variances with `block(k)` stacked over the radars (one program whatever
-    M), by `woodbury_variances`: its reverse pass."""
+    """`woodbury_blocks`' variances with `block(k)` stacked over the radars, by
+    `woodbury_arrays`: one compact program whatever M (its reverse pass, and the whole of it for
+    small batches)."""
     a, u, f, seen, at = jax.vmap(block)(jnp.arange(m))
-    p = len(f)
-    track = [[jnp.sum(jnp.where(seen, f[i][j], 0), 0) for j in range(p)] for i in range(p)]
+    matrix = lambda rows: jnp.stack([jnp.stack(row, -1) for row in rows], -2)  # noqa: E731
+    track = jnp.sum(jnp.where(seen[..., None, None], matrix(f), 0), 0)
     if f_extra is not None:
-        track = [[track[i][j] + f_extra[i][j] for j in range(p)] for i in range(p)]
-    variances, _ = woodbury_variances(a, u, track, seen, degenerate | jnp.any(at, 0))
-    return variances
+        track = track + matrix(f_extra)
+    variances, _ = woodbury_arrays(matrix(a), matrix(u), track, seen, degenerate | jnp.any(at, 0))
+    return [variances[..., j] for j in range(variances.shape[-1])]
 
 
 def fused_woodbury(block, m: int, f_extra, degenerate):
@@ -355,9 +369,10 @@ def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
     return jnp.where(bad[:, None, None], jnp.inf, cov)
 
 
-# Small matrices are nested lists of arrays (one array per entry, over radars and points): the
-# algebra below unrolls into elementwise work that XLA fuses. Stacked (i, j, ...) arrays with
-# broadcast multiply-and-sum, or batched LAPACK calls, run an order of magnitude slower on CPU.
+# In the fused passes small matrices are nested lists of arrays (one array per entry, over
+# points): the algebra below unrolls into elementwise work that XLA fuses. Stacked (i, j, ...)
+# arrays with broadcast multiply-and-sum, or batched LAPACK calls, run an order of magnitude slower
+# per point on CPU; `woodbury_arrays` takes them where a compact program matters more.
 
 
 def _matmul(a, b):
@@ -386,54 +401,57 @@ def _spd_inverse(a):
     return [[sum(inv[k][i] * inv[k][j] for k in range(max(i, j), n)) for j in range(n)] for i in range(n)]
 
 
-def _woodbury_parts(a, u, f, seen):
-    """A⁻¹ per radar, Z = A⁻¹ U, T⁻¹ (T = F − Uᵀ A⁻¹ U) and diag P, all scaled, as nested lists:
-    a (q × q) and u (q × p) of (M, N) arrays, f (p × p) of (N,) arrays, seen (M, N)."""
-    a_inv = _spd_inverse(a)
-    z = _matmul(a_inv, u)
-    utz = _matmul(_transpose(u), z)
-    t = [
-        [fij - jnp.sum(jnp.where(seen, utz[i][j], 0), 0) for j, fij in enumerate(row)]
-        for i, row in enumerate(f)
-    ]
-    t_inv = _spd_inverse(t)
-    zt = _matmul(z, [[x[None] for x in row] for row in t_inv])
-    diag = [a_inv[i][i] + sum(zi * zti for zi, zti in zip(z[i], zt[i])) for i in range(len(a))]
-    return a_inv, z, t_inv, diag
+def _spd_inverses(s):
+    """Inverses of symmetric positive definite matrices (..., n, n), n ≤ 4, by the unrolled
+    Cholesky of `_spd_inverse` on their entries; NaN where a matrix is not positive definite."""
+    n = s.shape[-1]
+    inverse = _spd_inverse([[s[..., i, j] for j in range(n)] for i in range(n)])
+    return jnp.stack([jnp.stack(row, -1) for row in inverse], -2)
 
 
-def woodbury_variances(a, u, f, seen, degenerate):
-    """`woodbury_solve`'s diagonal on nested lists, the layout of the maps' fast kernels: `a`
-    (q × q) and `u` (q × p) lists of (M, N) arrays, `f` (p × p) of (N,), `seen` (M, N) bool,
-    `degenerate` (N,). Returns the variances, a list of q (M, N) arrays, and the scaled parts
-    (Ã⁻¹, Z, T̃⁻¹, D, the unidentifiable points) for the full covariance."""
-    q, p = len(u), len(u[0])
-    m = seen.shape[0]
-    threshold = SINGULAR_RTOL * q * m * jnp.finfo(f[0][0].dtype).eps
+def woodbury_arrays(a, u, f, seen, degenerate):
+    """`woodbury_solve`'s diagonal with the radars on a leading axis: `a` (M, N, q, q), `u`
+    (M, N, q, p), `f` (N, p, p), `seen` (M, N) bool, `degenerate` (N,) bool. Compact programs
+    (batched factorisations of the small blocks), for everything but the maps' fused passes.
+
+    **Returns:** the variances (M, N, q), and the scaled parts (Ã⁻¹ (M, N, q, q), Z = Ã⁻¹Ũ
+    (M, N, q, p), T̃⁻¹ (N, p, p), D (M, N, q), the unidentifiable points (N,)) for the full
+    covariance."""
+    m, _, q, p = u.shape
+    threshold = SINGULAR_RTOL * q * m * jnp.finfo(a.dtype).eps
     sg = jax.lax.stop_gradient
-    d = [jnp.where(a[i][i] > 0, a[i][i], 1) ** -0.5 for i in range(q)]
-    no_information = jnp.any(seen & ~(sum(jnp.where(a[i][i] > 0, 0, 1) for i in range(q)) == 0), 0)
-    e = [jnp.where(f[i][i] > 0, f[i][i], 1) ** -0.5 for i in range(p)]
-    a_s = [[jnp.where(seen, a[i][j] * d[i] * d[j], float(i == j)) for j in range(q)] for i in range(q)]
-    u_s = [[jnp.where(seen, u[i][j] * d[i] * e[j], 0) for j in range(p)] for i in range(q)]
-    f_s = [[f[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
+    diag_a = jnp.diagonal(a, axis1=-2, axis2=-1)
+    d = jnp.where(diag_a > 0, diag_a, 1) ** -0.5  # (M, N, q)
+    no_information = jnp.any(seen & jnp.any(~(diag_a > 0), -1), 0)
+    diag_f = jnp.diagonal(f, axis1=-2, axis2=-1)
+    e = jnp.where(diag_f > 0, diag_f, 1) ** -0.5  # (N, p)
+    eye_q, eye_p = jnp.eye(q, dtype=a.dtype), jnp.eye(p, dtype=a.dtype)
+    sees = seen[..., None, None]
+    a_s = jnp.where(sees, a * d[..., :, None] * d[..., None, :], eye_q)
+    u_s = jnp.where(sees, u * d[..., :, None] * e[None, :, None, :], 0)
+    f_s = f * e[:, :, None] * e[:, None, :]
+
+    def parts(a_s, u_s, f_s):
+        a_inv = _spd_inverses(a_s)
+        z = a_inv @ u_s
+        t_inv = _spd_inverses(f_s - jnp.sum(jnp.where(sees, jnp.swapaxes(u_s, -1, -2) @ z, 0), 0))
+        diag = jnp.diagonal(a_inv, axis1=-2, axis2=-1) + jnp.sum((z @ t_inv[None]) * z, -1)
+        return a_inv, z, t_inv, diag
 
     # Decide first, without gradients, which points are unidentifiable; then solve again with
     # those points' matrices replaced by the identity (double-where), so that their +inf carries
     # no NaN into the gradients of the others, or into their own.
-    nested = lambda g, x: [[g(v) for v in row] for row in x]  # noqa: E731
-    a_inv, _, t_inv, diag = _woodbury_parts(nested(sg, a_s), nested(sg, u_s), nested(sg, f_s), seen)
-    block_ok = 1 / sum(a_inv[i][i] for i in range(q)) > threshold  # (M, N)
-    inner_ok = 1 / sum(t_inv[i][j] * sg(f_s[j][i]) for i in range(p) for j in range(p)) > threshold
-    trace_ok = 1 / jnp.sum(jnp.where(seen, sum(diag), 0), 0) > threshold
+    a_inv, _, t_inv, diag = parts(sg(a_s), sg(u_s), sg(f_s))
+    block_ok = 1 / jnp.trace(a_inv, axis1=-2, axis2=-1) > threshold  # (M, N)
+    inner_ok = 1 / jnp.sum(t_inv * jnp.swapaxes(sg(f_s), -1, -2), (-2, -1)) > threshold
+    trace_ok = 1 / jnp.sum(jnp.where(seen[..., None], diag, 0), (0, 2)) > threshold
     bad = degenerate | no_information | ~jnp.all(block_ok | ~seen, 0) | ~inner_ok | ~trace_ok
     bad = bad | ~jnp.any(seen, 0)
-    a_s = [[jnp.where(bad, float(i == j), a_s[i][j]) for j in range(q)] for i in range(q)]
-    u_s = nested(lambda v: jnp.where(bad, 0, v), u_s)
-    f_s = [[jnp.where(bad, float(i == j), f_s[i][j]) for j in range(p)] for i in range(p)]
-    a_inv, z, t_inv, diag = _woodbury_parts(a_s, u_s, f_s, seen)
-    out = ~seen | bad
-    variances = [jnp.where(out, jnp.inf, diag[i] * d[i] * d[i]) for i in range(q)]
+    a_s = jnp.where(bad[None, :, None, None], eye_q, a_s)
+    u_s = jnp.where(bad[None, :, None, None], 0, u_s)
+    f_s = jnp.where(bad[:, None, None], eye_p, f_s)
+    a_inv, z, t_inv, diag = parts(a_s, u_s, f_s)
+    variances = jnp.where((~seen | bad)[..., None], jnp.inf, diag * d * d)
     return variances, (a_inv, z, t_inv, d, bad)
 
 
@@ -473,28 +491,22 @@ def woodbury_solve(a, u, f, seen, degenerate, *, full: bool = False):
     The variances (N, q, M) (kind-major), and with `full` the covariance (N, qM, qM), kind-major;
     +inf everywhere at unidentifiable points. Gradients are finite wherever the result is.
     """
-    n, m, q, p = u.shape
-    seen = seen.T  # (M, N): the point axis last, contiguous
-    a = [[a[:, :, i, j].T for j in range(q)] for i in range(q)]
-    u = [[u[:, :, i, j].T for j in range(p)] for i in range(q)]
-    f = [[f[:, i, j] for j in range(p)] for i in range(p)]
-    variances, parts = woodbury_variances(a, u, f, seen, degenerate)
-    variances = jnp.stack([v.T for v in variances], 1)  # (N, q, M)
+    n, m, q, _ = u.shape
+    variances, (a_inv, z, t_inv, d, bad) = woodbury_arrays(
+        jnp.swapaxes(a, 0, 1), jnp.swapaxes(u, 0, 1), f, seen.T, degenerate
+    )
+    variances = jnp.transpose(variances, (1, 2, 0))  # (N, q, M)
     if not full:
         return variances
-    a_inv, z, t_inv, d, bad = parts
-    dtype = variances.dtype
-    # Blocks (k, l) of the scaled covariance: δ_kl Ã_k⁻¹ + Z_k T̃⁻¹ Z_lᵀ.
-    stack = lambda x: jnp.stack([jnp.stack(row) for row in x])  # noqa: E731
-    z, t_inv, a_inv, dn = stack(z), stack(t_inv), stack(a_inv), jnp.stack(d).transpose(2, 0, 1)
-    zt = jnp.einsum("ipkn,prn->irkn", z, t_inv)
-    cov = jnp.einsum("irkn,jrln->nikjl", zt, z)
-    cov = cov + jnp.einsum("ijkn,kl->nikjl", a_inv, jnp.eye(m, dtype=dtype))
+    # Blocks (k, l) of the scaled covariance: δ_kl Ã_k⁻¹ + Z_k T̃⁻¹ Z_lᵀ, kind-major.
+    zt = jnp.einsum("knip,npr->knir", z, t_inv)
+    cov = jnp.einsum("knir,lnjr->nikjl", zt, z)
+    cov = cov + jnp.einsum("knij,kl->nikjl", a_inv, jnp.eye(m, dtype=a.dtype))
+    dn = jnp.transpose(d, (1, 2, 0))  # (N, q, M)
     cov = cov * dn[:, :, :, None, None] * dn[:, None, None, :, :]
-    seen_n = seen.T
-    both = seen_n[:, None, :, None, None] & seen_n[:, None, None, None, :]
+    both = seen[:, None, :, None, None] & seen[:, None, None, None, :]
     cov = jnp.where(both, cov, 0).reshape(n, q * m, q * m)
-    cov = jnp.where(jnp.eye(q * m, dtype=bool) & ~jnp.tile(seen_n, (1, q))[:, :, None], jnp.inf, cov)
+    cov = jnp.where(jnp.eye(q * m, dtype=bool) & ~jnp.tile(seen, (1, q))[:, :, None], jnp.inf, cov)
     return variances, jnp.where(bad[:, None, None], jnp.inf, cov)
 
 

@@ -506,7 +506,9 @@ def test_stacked_layout_equals_the_fused_passes(rng, kinds):
         assert np.isinf(fused[..., -2:]).all()  # the two points on radars
         assert np.isfinite(fused).any() and np.isinf(fused).any()  # coverage leaves some unseen
         finite = np.isfinite(fused)
-        np.testing.assert_allclose(stacked[finite], fused[finite], rtol=1e-11)
+        # Both layouts are held to 1e-9 of the dense reference above; between them rounding of
+        # the ill-conditioned points (variances ~1e4 × the floor) reaches 1e-10.
+        np.testing.assert_allclose(stacked[finite], fused[finite], rtol=1e-9)
 
 
 def test_the_general_path_is_reverse_mode_only(rng):

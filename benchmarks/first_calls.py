@@ -1,0 +1,101 @@
+"""What a user waits for on a first call: each design function of the guides, in a fresh process
+with the persistent compilation cache off, timed on its first call (compilation included) and its
+second (the same arguments, compiled).
+
+    python benchmarks/first_calls.py                       # this checkout
+    python benchmarks/first_calls.py --compare ../before   # and another checkout, alternating
+
+With `--compare` each case runs in both trees in turn (fresh processes, the same machine state),
+so the two columns are comparable; the machine is shared, so read ratios, not absolute figures.
+"""
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+
+CASES = ["grad_J_kinds", "zone", "zone_gain", "sites", "sites_gain", "zones_gain", "plan_flight"]
+
+SETUP = """
+import jax
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp
+import numpy as np
+import azacc
+scene = azacc.Scene(positions=[[0, 0], [150, 20], [40, 200]], sigma_range=[0.045, 0.12, 0.07],
+                    sigma_azimuth=np.radians([0.05, 0.15, 0.08]), n=[60, 60, 30], names=["A", "B", "C"])
+region = np.stack(np.meshgrid(np.linspace(50, 250, 50), np.linspace(100, 400, 50)), -1).reshape(-1, 2)
+box = (-100, 300, -100, 500)
+gains = azacc.Registration(("azimuth", "gain"), reference=azacc.Reference(sigma_position=0.03, n=40))
+new = azacc.Scene(np.vstack([scene.positions, [[0, 0]]]), [*scene.sigma_range, 0.07],
+                  [*scene.sigma_azimuth, np.radians(0.08)], [*scene.n, 30], names=[*scene.names, "E"])
+kinds = ("azimuth", "range", "gain")
+
+def grad_J_kinds():
+    # jax.grad of J for a range + time registration with a reference, in the sites and the point
+    reference = azacc.Reference(sigma_position=0.05, n=20)
+    def j(x):
+        s = azacc.Scene(x[:6].reshape(3, 2), scene.sigma_range, scene.sigma_azimuth, scene.n,
+                        max_range=jnp.full(3, 400.0))
+        return azacc.J(s, x[6:], biases=("range", "time"), velocity=jnp.array([0.2, 0.1]),
+                       reference=reference, transition=20.0)
+    return jax.block_until_ready(jax.grad(j)(jnp.concatenate([scene.positions.ravel(), jnp.array([30.0, 45.0])])))
+
+CALLS = {
+    "grad_J_kinds": grad_J_kinds,
+    "zone": lambda: azacc.optimise_zone(scene, box, radar="C", starts=8),
+    "zone_gain": lambda: azacc.optimise_zone(scene, box, starts=8, registration=gains, criterion="J:gain"),
+    "sites": lambda: azacc.optimise_sites(new, "E", box, region, aggregate="mean", starts=8),
+    "sites_gain": lambda: azacc.optimise_sites(new, "E", box, region, aggregate="mean", starts=8,
+                                               registration=gains, criterion="J:gain"),
+    "zones_gain": lambda: azacc.optimise_zones(scene, box, 3, biases=kinds, starts=8),
+    "plan_flight": lambda: azacc.plan_flight(scene, [[60.0, 90.0], [120.0, 150.0], [20.0, 120.0]],
+                                             250 * 1.852 / 3600, altitude=9.144, base=(0.0, 0.0),
+                                             rates=0.2, biases=kinds),
+}
+"""
+
+RUN = """
+import json, sys, time
+{setup}
+call = CALLS[sys.argv[1]]
+t = time.perf_counter(); call(); first = time.perf_counter() - t
+t = time.perf_counter(); call(); second = time.perf_counter() - t
+print(json.dumps({{"first": first, "second": second}}))
+"""
+
+
+def run(case: str, tree: str | None) -> dict:
+    env = dict(os.environ, JAX_ENABLE_COMPILATION_CACHE="false")
+    if tree is not None:
+        env["PYTHONPATH"] = os.path.abspath(tree)
+    start = time.perf_counter()
+    out = subprocess.run(
+        [sys.executable, "-c", RUN.format(setup=SETUP), case], env=env, capture_output=True, text=True
+    )
+    if out.returncode != 0:
+        raise SystemExit(f"{case} ({tree or 'this checkout'}) failed:\n{out.stderr[-2000:]}")
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    result["process"] = time.perf_counter() - start
+    return result
+
+
+def main():
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--compare", help="another checkout to time beside this one")
+    parser.add_argument("--cases", nargs="+", default=CASES, choices=CASES)
+    args = parser.parse_args()
+    trees = [None] if args.compare is None else [args.compare, None]
+    names = {None: "this", args.compare: "compare"}
+    print("fresh process each, persistent compilation cache off; seconds")
+    header = "".join(f"  {names[t]:>7} first  second" for t in trees)
+    print(f"{'case':<14}{header}")
+    for case in args.cases:
+        row = [run(case, tree) for tree in trees]
+        print(f"{case:<14}" + "".join(f"  {r['first']:13.1f} {r['second']:7.2f}" for r in row), flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -163,6 +163,19 @@ def test_commands_that_compute_nothing_never_import_jax(args):
     assert run.stdout.strip().splitlines()[-1] == "[]"
 
 
+def test_a_reader_that_leaves_early_ends_the_command_quietly():
+    """`azacc scenarios | head -0`: the pipe closes before the output is written. The command ends
+    with the status of a process stopped by SIGPIPE (128 + 13) and writes no error or traceback."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "azacc.cli", "scenarios"], stdout=subprocess.PIPE, stderr=subprocess.PIPE
+    )
+    proc.stdout.close()  # before the interpreter has started: every write meets a closed pipe
+    with proc.stderr:
+        stderr = proc.stderr.read().decode()
+    assert proc.wait() == 141, stderr
+    assert stderr == ""
+
+
 def test_module_entry_point_help():
     run = subprocess.run([sys.executable, "-m", "azacc.cli", "map", "--help"], capture_output=True, text=True)
     assert run.returncode == 0 and "--criterion" in run.stdout and "--save-grid" in run.stdout

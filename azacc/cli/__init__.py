@@ -70,7 +70,14 @@ def main(argv: list[str] | None = None) -> int:
             if isinstance(value := getattr(args, name, None), str) and os.path.exists(value)
         ]
         with command_outputs(inputs):
-            return commands[args.command](args)
+            status = commands[args.command](args)
+        sys.stdout.flush()  # here, so that a reader that left early is seen below
+        return status
+    except BrokenPipeError:
+        # The reader of the output left (`azacc ... | head`): stop quietly, as other tools do,
+        # with the status of a process ended by SIGPIPE; nothing more is written to the pipe.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + 13
     except (CLIError, ValueError, OSError) as e:
         # CLIError, ScenarioError, PlotFileError and the library's ValueErrors all say what to fix.
         # AZACC_DEBUG=1 shows the traceback instead.

@@ -61,6 +61,35 @@ def add_capture_option(p) -> None:
     )
 
 
+def add_recording_options(p) -> None:
+    """The options of the commands that read radar recordings (`estimate`, `monitor`): which kinds,
+    which radars, the aircraft's height and the legs, and which datagrams of a capture."""
+    p.add_argument(
+        "--biases",
+        metavar="KIND[,KIND...]",
+        help="bias kinds to estimate: azimuth, range, gain, time (default: [study] biases, else azimuth)",
+    )
+    p.add_argument(
+        "--scenario",
+        metavar="FILE.toml",
+        help="scenario file naming the radars (default: built-in Novosibirsk)",
+    )
+    p.add_argument(
+        "--flight-level",
+        type=float,
+        metavar="FL",
+        help="the ranges are slant ranges of aircraft at this flight level (for files without an "
+        "altitude_m column)",
+    )
+    p.add_argument(
+        "--leg-duration",
+        type=float,
+        metavar="S",
+        help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)",
+    )
+    add_capture_option(p)
+
+
 def udp_destinations(args) -> tuple:
     """The `Destination`s of --udp."""
     from ..io.capture import Destination

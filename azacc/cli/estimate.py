@@ -9,8 +9,8 @@ import numpy as np
 
 from .common import (
     CLIError,
-    add_capture_option,
     add_cluster_options,
+    add_recording_options,
     altitude_km,
     claim_output,
     cluster_client,
@@ -44,36 +44,13 @@ def add_parser(sub) -> None:
         "glob patterns such as 'archive/*.pcap') are an archive, estimated one file at a time as chunks "
         "of one fit (a track never spans two files)",
     )
-    add_capture_option(est)
+    add_recording_options(est)
     add_cluster_options(est)
-    est.add_argument(
-        "--biases",
-        metavar="KIND[,KIND...]",
-        help="bias kinds to estimate: azimuth, range, gain, time (default: [study] biases, else azimuth)",
-    )
-    est.add_argument(
-        "--scenario",
-        metavar="FILE.toml",
-        help="scenario file naming the radars (default: built-in Novosibirsk)",
-    )
     est.add_argument(
         "--json",
         action="store_true",
         help='print {"biases": {"NAME": {"bias_deg": ..., "std_deg": ..., "range_m": ..., "range_std_m": ...}}} '
         "with the keys of the kinds estimated (gain_ppm, time_s …)",
-    )
-    est.add_argument(
-        "--flight-level",
-        type=float,
-        metavar="FL",
-        help="the ranges are slant ranges of aircraft at this flight level (for files without an "
-        "altitude_m column)",
-    )
-    est.add_argument(
-        "--leg-duration",
-        type=float,
-        metavar="S",
-        help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)",
     )
     est.add_argument(
         "--gate",

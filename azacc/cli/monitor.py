@@ -6,8 +6,8 @@ import re
 from .common import (
     CLIError,
     Progress,
-    add_capture_option,
     add_cluster_options,
+    add_recording_options,
     altitude_km,
     cluster_client,
     figure_path,
@@ -61,22 +61,10 @@ def add_parser(sub) -> None:
         help="chance that a steady bias raises an alarm anywhere in the archive (default 1e-3)",
     )
     p.add_argument(
-        "--biases", metavar="KIND[,KIND...]", help="kinds to estimate (default: [study] biases, else azimuth)"
-    )
-    p.add_argument(
-        "--scenario", metavar="FILE.toml", help="scenario file naming the radars (default: built-in)"
-    )
-    p.add_argument(
-        "--leg-duration", type=float, metavar="S", help="cut tracks into straight legs of at most S s"
-    )
-    p.add_argument(
-        "--flight-level", type=float, metavar="FL", help="slant ranges of aircraft at this flight level"
-    )
-    p.add_argument(
         "--figure", default="azacc_monitor.png", metavar="FILE", help="the figure (default azacc_monitor.png)"
     )
     p.add_argument("--json", action="store_true", help="print the windows, biases, σ's and changes as JSON")
-    add_capture_option(p)
+    add_recording_options(p)
     add_cluster_options(p)
 
 

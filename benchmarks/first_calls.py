@@ -14,6 +14,7 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 CASES = ["grad_J_kinds", "zone", "zone_gain", "sites", "sites_gain", "zones_gain", "plan_flight"]
@@ -72,9 +73,14 @@ def run(case: str, tree: str | None) -> dict:
     if tree is not None:
         env["PYTHONPATH"] = os.path.abspath(tree)
     start = time.perf_counter()
-    out = subprocess.run(
-        [sys.executable, "-c", RUN.format(setup=SETUP), case], env=env, capture_output=True, text=True
-    )
+    with tempfile.TemporaryDirectory() as cwd:  # not this checkout: `python -c` imports from its cwd first
+        out = subprocess.run(
+            [sys.executable, "-c", RUN.format(setup=SETUP), case],
+            env=env,
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+        )
     if out.returncode != 0:
         raise SystemExit(f"{case} ({tree or 'this checkout'}) failed:\n{out.stderr[-2000:]}")
     result = json.loads(out.stdout.strip().splitlines()[-1])

@@ -270,11 +270,11 @@ def fused_woodbury(block, m: int, f_extra, degenerate):
 def zone_block(k, args, kinds, transition):
     """Radar k's part of the balanced zone information (a `block` of `woodbury_blocks`, with
     `kinds` and `transition` bound): `args` = (scene, x, y, velocity, altitude), flat points
-    x, y (N,) km, `velocity` (N, 2) km/s or None; `transition` None for no coverage at all."""
+    x, y (N,) km already clipped (`clip_zone`, once for every radar), `velocity` (N, 2) km/s or
+    None; `transition` None for no coverage at all."""
     scene, x, y, velocity, altitude = args
     cover = None if transition is None else Coverage(altitude, transition)
     q = len(kinds)
-    x, y = clip_zone(x), clip_zone(y)
     w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
     counts = scene.n[k]
     seen = jnp.ones(x.shape, bool)
@@ -411,8 +411,9 @@ def _spd_inverses(s):
 
 def woodbury_arrays(a, u, f, seen, degenerate):
     """`woodbury_solve`'s diagonal with the radars on a leading axis: `a` (M, N, q, q), `u`
-    (M, N, q, p), `f` (N, p, p), `seen` (M, N) bool, `degenerate` (N,) bool. Compact programs
-    (batched factorisations of the small blocks), for everything but the maps' fused passes.
+    (M, N, q, p), `f` (N, p, p), `seen` (M, N) bool, `degenerate` (N,) bool. A compact program
+    (the small inverses unrolled on their entries, over every radar and point at once), for
+    everything but the maps' fused passes.
 
     **Returns:** the variances (M, N, q), and the scaled parts (Ã⁻¹ (M, N, q, q), Z = Ã⁻¹Ũ
     (M, N, q, p), T̃⁻¹ (N, p, p), D (M, N, q), the unidentifiable points (N,)) for the full
@@ -693,7 +694,7 @@ def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover
         extra = [[reference.weight() if i == j else 0.0 for j in range(2)] for i in range(2)]
         extra = [[jnp.asarray(v, x.dtype) for v in row] for row in extra]
     block = functools.partial(zone_block, kinds=kinds, transition=None if cover is None else cover.transition)
-    args = (scene, x, y, vel, None if cover is None else cover.altitude)
+    args = (scene, clip_zone(x), clip_zone(y), vel, None if cover is None else cover.altitude)
     variances = woodbury_blocks(block, scene.num_radars, args, extra, jnp.zeros(n, bool))[j].T
     m = scene.num_radars
     vis = [

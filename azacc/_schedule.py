@@ -369,11 +369,10 @@ def scan_block(k, args, kinds, transition):
     """Radar k's part of eq. (5) for its scans (a `block` of `woodbury_blocks`, with `kinds` and
     `transition` bound: 0 for sharp coverage, None for none), θ = (x_0, y_0, v_x, v_y): `args` =
     (scene, x, y, scan_period, window, phase, p_detect, velocity, altitude), flat points x, y (N,)
-    km, `velocity` (N, 2) km/s or None."""
+    km already clipped (`clip_zone`), `velocity` (N, 2) km/s or None."""
     scene, x, y, scan_period, window, phase, p_detect, velocity, altitude = args
     cover = None if transition is None else Coverage(altitude, transition)
     q = len(kinds)
-    x, y = clip_zone(x), clip_zone(y)
     w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
     dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
     seen, pd = _sight(scene, k, r2, p_detect, cover)
@@ -521,8 +520,8 @@ def scans_variances(scene, points, scan_period, window, phase, p_detect, cover=N
         block = functools.partial(scan_block, kinds=kinds, transition=None if sharp is None else 0.0)
         args = (
             scene,
-            x,
-            y,
+            clip_zone(x),
+            clip_zone(y),
             scan_period,
             window,
             phase,

@@ -19,6 +19,7 @@ _EXPORTS = {
     "bias_information": "._information",
     "pooled_covariance": "._information",
     "Reference": "._sensors",
+    "Reports": "._reports",
     "Registration": "._requests",
     "Criterion": "._requests",
     "bias_covariance_scans": "._schedule",
@@ -65,6 +66,7 @@ _EXPORTS = {
     "sensitivities": "._sensitivity",
     "Sensors": "._sensors",
     "simulate": "._simulate",
+    "simulate_reports": "._simulate",
     "site_landscape": "._design",
     "SitesResult": "._design",
     "slant_range": "._earth",
@@ -154,6 +156,7 @@ if TYPE_CHECKING:
     from ._plots import Plots as Plots
     from ._plots import plot_files as plot_files
     from ._plots import read_plots as read_plots
+    from ._reports import Reports as Reports
     from ._requests import Criterion as Criterion
     from ._requests import Registration as Registration
     from ._routes import leg_information as leg_information
@@ -177,6 +180,7 @@ if TYPE_CHECKING:
     from ._sensors import Sensors as Sensors
     from ._simulate import Truth as Truth
     from ._simulate import simulate as simulate
+    from ._simulate import simulate_reports as simulate_reports
     from ._store import StreamedGrid as StreamedGrid
     from ._store import stream_grid as stream_grid
     from ._sweep import Sweep as Sweep

@@ -9,6 +9,13 @@ O(plots) work and O(legs) memory a step, never a dense Jacobian. At the solution
 bias information is the inverse of the bias block of the inverse Gauss–Newton information: the
 Cramér–Rao bound.
 
+A reference sensor (ADS-B reports, `Plots.reference`) adds rows of its own: a report of an
+aircraft at instant t is a residual (x(t) − report) / σ_report of the leg flying at t, which
+depends on the leg only (no bias of its own, no time offset), so each report adds to its leg's
+block and nothing to the bias block. Reports are associated with the radar tracks of their
+aircraft by identifier and time; they fix what radars alone cannot (a common translation, a
+common time offset), and let one radar be registered on its own.
+
 Robustness: each leg starts from a robust straight-line fit to the plotted marks (medians of the
 track's two halves, then Tukey-biweight reweighting), which leaves gross plots out before the
 first step; after the fit a χ² gate rejects what still does not fit, and refits, without ever
@@ -40,10 +47,21 @@ def bias_scales(kinds: tuple[str, ...], m: int) -> np.ndarray:
     return np.repeat([KINDS[k].solver_scale for k in kinds], m)
 
 
+class ReferenceRows(eqx.Module):
+    """Which rows of a `TrackProblem` are reference reports, and what they say: `mask` (N,) 1 for
+    a report, 0 for a radar plot; `position` (N, 2) km on the plane and `sigma` (N,) km, 1σ per
+    axis (placeholders 0 and 1 on the plots' rows)."""
+
+    mask: jax.Array
+    position: jax.Array
+    sigma: jax.Array
+
+
 class TrackProblem(eqx.Module):
     """Plots of straight legs x = x0 + v τ sharing the radars' biases (eq. 1): what the residuals
     need. `weight` is 1 for plots in use, 0 for rejected ones; `altitude` (N,) km when `range`
-    holds slant ranges; `scales` (qM,): the bias unknowns are value / scale."""
+    holds slant ranges; `scales` (qM,): the bias unknowns are value / scale; `reference`: the
+    rows that are reference reports (`ReferenceRows`), or None."""
 
     scene: Scene
     tau: jax.Array
@@ -55,6 +73,7 @@ class TrackProblem(eqx.Module):
     scales: jax.Array
     kinds: tuple[str, ...] = eqx.field(static=True)
     altitude: jax.Array | None = None
+    reference: ReferenceRows | None = None
 
 
 def unpack(y, problem: TrackProblem):
@@ -67,12 +86,18 @@ def unpack(y, problem: TrackProblem):
 
 
 def plot_residuals(legs, values, p: TrackProblem):
-    """Normalised residuals (N, 2) of range and azimuth, eq. (1) through `_measurement`; the
-    residuals of rejected plots (weight 0) are 0, however gross."""
+    """Normalised residuals (N, 2) of range and azimuth, eq. (1) through `_measurement` — of east
+    and north for reference reports, which carry no bias and no time offset; the residuals of
+    rejected rows (weight 0) are 0, however gross."""
     tau = true_instant(p.tau, p.radar, values.get("time"))
+    ref = p.reference
+    if ref is not None:
+        tau = jnp.where(ref.mask > 0, p.tau, tau)
     x = legs[p.leg, :2] + legs[p.leg, 2:] * tau[:, None]
     rng, az = polar(x, p.radar, p.scene.positions, p.scene.height, p.altitude, values)
     res = residuals(p.range, p.azimuth, rng, az, p.scene.sigma_range[p.radar], p.scene.sigma_azimuth[p.radar])
+    if ref is not None:
+        res = jnp.where(ref.mask[:, None] > 0, (x - ref.position) / ref.sigma[:, None], res)
     return jnp.where(p.weight[:, None] > 0, res, 0)
 
 
@@ -113,7 +138,7 @@ def _jacobians(legs, b, p: TrackProblem):
     m = p.scene.num_radars
     own = jnp.arange(len(p.kinds)) * m  # kind j of radar k is entry j·M + k
 
-    def one(leg_y, tau, radar, rng, az, weight, alt):
+    def one(leg_y, tau, radar, rng, az, weight, alt, ref):
         q = TrackProblem(
             p.scene,
             tau[None],
@@ -125,6 +150,7 @@ def _jacobians(legs, b, p: TrackProblem):
             p.scales,
             p.kinds,
             None if alt is None else alt[None],
+            None if ref is None else jax.tree.map(lambda a: a[None], ref),
         )
 
         def f(leg_y, b_own):
@@ -134,9 +160,9 @@ def _jacobians(legs, b, p: TrackProblem):
         jl, jo = jax.jacfwd(f, argnums=(0, 1))(leg_y, b_own)
         return f(leg_y, b_own), jl, jo
 
-    alt = p.altitude
-    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None if alt is None else 0))(
-        legs[p.leg], p.tau, p.radar, p.range, p.azimuth, p.weight, alt
+    alt, ref = p.altitude, p.reference
+    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None if alt is None else 0, None if ref is None else 0))(
+        legs[p.leg], p.tau, p.radar, p.range, p.azimuth, p.weight, alt, ref
     )
 
 
@@ -214,6 +240,31 @@ def _residual_kernel(legs, b, p: TrackProblem):
 
 
 @dataclasses.dataclass(frozen=True)
+class ReferenceFit:
+    """What the reference reports (ADS-B) did in a fit: `reports` given, `used` fitted,
+    `unmatched` left out because no radar track of their aircraft spans their instant,
+    `outliers` (indices into the reports given, over the chunks in order) rejected by the robust
+    start or the χ² gate, and `rms` (2,) the RMS normalised residual east and north of those used
+    (≈ 1 when their σ's, from NACp, are right)."""
+
+    reports: int
+    used: int
+    unmatched: int
+    outliers: np.ndarray
+    rms: np.ndarray
+
+    def as_dict(self) -> dict:
+        return {
+            "reports": self.reports,
+            "used": self.used,
+            "unmatched": self.unmatched,
+            "outliers": int(self.outliers.size),
+            "rms_east": float(self.rms[0]),
+            "rms_north": float(self.rms[1]),
+        }
+
+
+@dataclasses.dataclass(frozen=True)
 class BiasEstimate:
     """Biases estimated from plots by nonlinear least squares over straight legs.
 
@@ -240,6 +291,7 @@ class BiasEstimate:
     - `plots_used`: (M,) plots each radar contributed to the fit; `span`: the first and last
       time stamp of the plots fitted, s; `chunks`: one `ChunkReport` per chunk (its plots, what
       it used, its outliers' rows).
+    - `reference`: what the reference reports did (`ReferenceFit`), or None without reports.
     """
 
     names: tuple[str, ...]
@@ -266,6 +318,7 @@ class BiasEstimate:
     plots_used: np.ndarray | None = None
     span: tuple[float, float] | None = None
     chunks: tuple["ChunkReport", ...] = ()
+    reference: "ReferenceFit | None" = None
 
     def as_dict(self) -> dict:
         """The estimate as JSON-ready data: per radar each kind's bias and 1σ in the kind's display
@@ -295,6 +348,7 @@ class BiasEstimate:
             "unestimated": dict(self.unestimated),
             "converged": bool(self.converged),
             "warnings": list(self.warnings),
+            "reference": None if self.reference is None else self.reference.as_dict(),
         }
 
     def __repr__(self) -> str:
@@ -559,7 +613,11 @@ class LegChunk:
 
     - `tau`, `leg`, `radar`, `range`, `azimuth`, `altitude` (or None), `weight`: (P,) the
       problem's arrays; the first `n` are plots of the source, the rest weight-0 padding.
-    - `index`: (n,) each plot's index in its source; `rows`: its row (or frame, or record) there.
+    - `index`: (n_plots,) each plot's index in its source; `rows`: its row (or frame, or record)
+      there. The first `n_plots` of the n rows are radar plots, the others reference reports:
+      `reference` (P,) marks them, `ref_position` (P, 2) km and `ref_sigma` (P,) km say what
+      they report, `ref_index` (n − n_plots,) each one's index in the source's reports and
+      `ref_rows` its row there (all None without reports).
     - `legs`: (Lp, 4) the legs' unknowns (solver units), the first `n_legs` real; `t_ref`,
       `leg_aircraft` (n_legs,): each leg's reference instant and aircraft (an index into the
       source's `aircraft_ids`).
@@ -584,17 +642,42 @@ class LegChunk:
     trial: np.ndarray | None = None
     ainv_g: np.ndarray | None = None
     ainv_b: np.ndarray | None = None
+    n_plots: int | None = None
+    reference: np.ndarray | None = None
+    ref_position: np.ndarray | None = None
+    ref_sigma: np.ndarray | None = None
+    ref_index: np.ndarray | None = None
+    ref_rows: np.ndarray | None = None
+
+    def __post_init__(self):
+        if self.n_plots is None:
+            self.n_plots = self.n
 
     def problem(self, fit: "_Fit", every: bool = False) -> TrackProblem:
-        """The chunk as a `TrackProblem`; `every`: all its plots weighted 1 (padding 0)."""
+        """The chunk as a `TrackProblem`; `every`: all its rows weighted 1 (padding 0)."""
         dtype = fit.scene.dtype
         weight = (np.arange(self.weight.size) < self.n) if every else self.weight
+        reference = None
+        if self.reference is not None:
+            reference = ReferenceRows(
+                jnp.asarray(self.reference, dtype),
+                jnp.asarray(self.ref_position, dtype),
+                jnp.asarray(self.ref_sigma, dtype),
+            )
         return TrackProblem(
             fit.scene, jnp.asarray(self.tau, dtype), jnp.asarray(self.leg), jnp.asarray(self.radar),
             jnp.asarray(self.range, dtype), jnp.asarray(self.azimuth, dtype), jnp.asarray(weight, dtype),
             jnp.asarray(fit.scales, dtype), fit.kinds,
-            None if self.altitude is None else jnp.asarray(self.altitude, dtype),
+            None if self.altitude is None else jnp.asarray(self.altitude, dtype), reference,
         )  # fmt: skip
+
+    def row_labels(self) -> np.ndarray:
+        """The row (or frame, record, else index) in its source of each of the n rows: the
+        plots', then the reports'."""
+        plots = self.index if self.rows is None else self.rows
+        if self.reference is None:
+            return plots
+        return np.concatenate([plots, self.ref_index if self.ref_rows is None else self.ref_rows])
 
     def commit(self, accept: bool) -> None:
         """Take the step under trial (`accept`) or drop it."""
@@ -639,10 +722,17 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
             f"{label + ': ' if label else ''}the plots name radars {given.names}, the scene {scene.names}"
         )
     m = scene.num_radars
+    n_reports = 0 if given.reference is None else len(given.reference)
     if not len(given):  # a file or a window's slice without plots: nothing to add
         return None, {"size": 0, "aircraft": len(given.aircraft_ids), "seen": np.zeros(m, int),
                       "present": np.zeros(m, int), "left_out": {}, "causes": [], "label": label,
-                      "ground": given.altitude is None, "time": None}  # fmt: skip
+                      "ground": given.altitude is None, "time": None, "reports": n_reports,
+                      "reports_matched": 0}  # fmt: skip
+    if sites is None and given.reference is not None and given.reference.frame != "plane":
+        raise ValueError(
+            f"{label + ': ' if label else ''}the reference reports are WGS-84 positions, and the scene is a "
+            "plane: give the radars' sites (a geodetic scenario: sites=scenario.sites) to place them"
+        )
     plots = given if sites is None else given.on_plane(sites, scene)
     track, left_out = _track_pieces(plots, max_gap)
     usable = track >= 0
@@ -658,6 +748,8 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
         "time": (float(np.min(given.time[usable])), float(np.max(given.time[usable])))
         if usable.any()
         else None,
+        "reports": n_reports,
+        "reports_matched": 0,
     }
     if not usable.any():
         return None, summary
@@ -674,8 +766,16 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     )
     leg = legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
-    check_memory(  # per plot its residual and Jacobian rows, per (leg, radar) a coupling block; temporaries
-        (bucket(len(plots)) * 2 * (4 + n_kinds) + bucket(n_legs) * m * 4 * n_kinds)
+    reference = plots.reference
+    ref_leg, ref_index = (
+        (np.zeros(0, int), np.zeros(0, int))
+        if reference is None
+        else associate(reference, given.aircraft_ids, of_aircraft, plots, leg)
+    )
+    summary["reports_matched"] = int(ref_index.size)
+    n_plots, n = len(plots), len(plots) + ref_index.size
+    check_memory(  # per row its residual and Jacobian rows, per (leg, radar) a coupling block; temporaries
+        (bucket(n) * 2 * (4 + n_kinds) + bucket(n_legs) * m * 4 * n_kinds)
         * np.dtype(scene.dtype).itemsize
         * 6,
         f"estimating {n_kinds * m} biases from {len(plots):,} plots{' of ' + label if label else ''}",
@@ -689,37 +789,96 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     floor = 3 * np.hypot(
         np.asarray(scene.sigma_range)[plots.radar], plots.range * np.asarray(scene.sigma_azimuth)[plots.radar]
     )
+    zeros = np.zeros(ref_index.size)
+    first = np.r_[True, np.diff(np.sort(leg)) > 0]
+    leg_aircraft = of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][first]]
+    if reference is not None:  # the reports' rows after the plots'
+        reported = reference.select(ref_index)
+        tau = np.r_[tau, reported.time - t_ref[ref_leg]]
+        leg = np.r_[leg, ref_leg]
+        marks = np.concatenate([marks, reported.position])
+        floor = np.r_[floor, 3 * reported.sigma]
     with np.errstate(over="ignore", invalid="ignore"):
         lines, gross = robust_lines(
             np.nan_to_num(marks, posinf=1e300, neginf=-1e300), tau, leg, n_legs, floor
         )
     legs0 = np.concatenate([lines[:, :2], lines[:, 2:] * V_SCALE], -1)
-    first = np.r_[True, np.diff(np.sort(leg)) > 0]
-    n, p = len(plots), bucket(len(plots))
+    p = bucket(n)
     chunk = LegChunk(
         tau=_pad(tau, p),
         leg=_pad(leg, p),
-        radar=_pad(plots.radar, p),
-        range=_pad(plots.range, p),
-        azimuth=_pad(plots.azimuth, p),
-        altitude=None if plots.altitude is None else _pad(plots.altitude, p),
+        radar=_pad(np.r_[plots.radar, zeros.astype(int)], p),
+        range=_pad(np.r_[plots.range, zeros], p),
+        azimuth=_pad(np.r_[plots.azimuth, zeros], p),
+        altitude=None if plots.altitude is None else _pad(np.r_[plots.altitude, zeros], p),
         weight=_pad((~gross).astype(float), p, 0.0),
         n=n,
         n_legs=n_legs,
         legs=_pad(legs0, bucket(n_legs), 0.0),
         t_ref=t_ref,
-        leg_aircraft=of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][first]],
+        leg_aircraft=leg_aircraft,
         index=index,
         rows=None if plots.row is None else plots.row,
         label=label,
+        n_plots=n_plots,
     )
+    if reference is not None:
+        chunk.reference = _pad(np.r_[np.zeros(n_plots, bool), np.ones(ref_index.size, bool)], p, False)
+        chunk.ref_position = _pad(np.concatenate([np.zeros((n_plots, 2)), reported.position]), p, 0.0)
+        chunk.ref_sigma = _pad(np.r_[np.ones(n_plots), reported.sigma], p, 1.0)
+        chunk.ref_index = ref_index
+        chunk.ref_rows = None if reference.row is None else reported.row
     return chunk, summary
+
+
+def _latest(group_a, time_a, group_b, time_b) -> np.ndarray:
+    """For each b, the index of the a of its group with the latest time ≤ its own, or −1."""
+    n_a = len(group_a)
+    group = np.r_[group_a, group_b]
+    order = np.lexsort((np.r_[np.zeros(n_a), np.ones(len(group_b))], np.r_[time_a, time_b], group))
+    position = np.arange(order.size)
+    last = np.maximum.accumulate(np.where(order < n_a, position, -1))
+    found = np.full(len(group_b), -1)
+    at_b = order >= n_a
+    a = np.where(last[at_b] >= 0, order[np.maximum(last[at_b], 0)], -1)
+    same = (a >= 0) & (group[np.maximum(a, 0)] == group[order[at_b]])
+    found[order[at_b] - n_a] = np.where(same, a, -1)
+    return found
+
+
+def associate(reports, aircraft_ids, track_aircraft, plots: Plots, leg) -> tuple[np.ndarray, np.ndarray]:
+    """The reports that fall on a radar track: (the leg of each, their indices in `reports`).
+
+    A report goes with the track of its aircraft (the same identifier: `aircraft_ids` are the
+    plots' own, `track_aircraft` (T,) each track's aircraft among them; `plots.aircraft` holds
+    the tracks) whose plots span its instant, and with the leg of that track flying then (the
+    last leg started by then). Reports of aircraft no radar tracked, or outside every track's
+    span, are left out: a leg seen by reports alone says nothing of the biases."""
+    number = {name: k for k, name in enumerate(aircraft_ids)}
+    of_report = np.array([number.get(name, -1) for name in reports.aircraft_ids], int)
+    aircraft = of_report[reports.aircraft] if len(reports) else np.zeros(0, int)
+    n_tracks = track_aircraft.size
+    first = np.full(n_tracks, np.inf)
+    last = np.full(n_tracks, -np.inf)
+    np.minimum.at(first, plots.aircraft, plots.time)
+    np.maximum.at(last, plots.aircraft, plots.time)
+    track = _latest(track_aircraft, first, aircraft, reports.time)
+    on = (aircraft >= 0) & (track >= 0)
+    on[on] &= reports.time[on] <= last[track[on]]
+    n_legs = int(leg.max()) + 1
+    leg_first = np.full(n_legs, np.inf)
+    np.minimum.at(leg_first, leg, plots.time)
+    leg_track = np.zeros(n_legs, int)
+    leg_track[leg] = plots.aircraft
+    index = np.flatnonzero(on)
+    return _latest(leg_track, leg_first, track[index], reports.time[index]), index
 
 
 def _restrict(chunk: LegChunk | None, remap: np.ndarray):
     """The chunk with its radars renumbered among the radars fitted."""
     if chunk is not None:
-        chunk.radar = remap[chunk.radar]
+        radar = remap[chunk.radar]
+        chunk.radar = radar if chunk.reference is None else np.where(chunk.reference, 0, radar)
     return chunk, None
 
 
@@ -787,33 +946,40 @@ def _final_pass(chunk: LegChunk | None, fit: _Fit, accept: bool, b, per_plot: bo
     )
     res, chi2 = _chi2(chunk, fit, b)
     used = chunk.weight[: chunk.n] > 0
-    radar = chunk.radar[: chunk.n]
+    n_p = chunk.n_plots
+    plot_used = used[:n_p]
+    radar = chunk.radar[:n_p]
     m = fit.scene.num_radars
     res_used = np.where(used[:, None], res, 0.0)
     worst = np.argsort(-np.where(used, chi2, -np.inf))[:5]
     every = chunk.problem(fit, every=True)
     legs, _ = unpack((jnp.asarray(chunk.legs, dtype), jnp.asarray(b)), every)
+    rows = chunk.row_labels()
     return chunk, {
         "c": np.asarray(c, np.float64),
         "t": np.asarray(t, np.float64),
-        "used": np.bincount(radar[used], minlength=m),
-        "squares": np.stack([np.bincount(radar, res_used[:, j] ** 2, minlength=m) for j in range(2)]),
+        "used": np.bincount(radar[plot_used], minlength=m),
+        "squares": np.stack([np.bincount(radar, res_used[:n_p, j] ** 2, minlength=m) for j in range(2)]),
         "chi2": float(np.sum(res_used**2)),
         "n_used": int(used.sum()),
+        "plots_used": int(plot_used.sum()),
         "n_legs": chunk.n_legs,
-        "outliers": chunk.index[~used],
-        "outlier_rows": chunk.rows[~used] if chunk.rows is not None else chunk.index[~used],
-        "worst": (
-            chi2[worst],
-            chunk.rows[worst] if chunk.rows is not None else chunk.index[worst],
-            chunk.label,
-        ),
+        "outliers": chunk.index[~plot_used],
+        "outlier_rows": rows[:n_p][~plot_used],
+        "worst": (chi2[worst], rows[worst], chunk.label),
         "legs": np.asarray(legs)[: chunk.n_legs],
         "t_ref": chunk.t_ref,
         "leg_aircraft": chunk.leg_aircraft,
-        "plot_leg": chunk.leg[: chunk.n] if per_plot else None,
-        "residuals": res if per_plot else None,
+        "plot_leg": chunk.leg[:n_p] if per_plot else None,
+        "residuals": res[:n_p] if per_plot else None,
         "index": chunk.index if per_plot else None,
+        "reference": None
+        if chunk.reference is None
+        else {
+            "used": int(used[n_p:].sum()),
+            "squares": np.sum(res_used[n_p:] ** 2, 0),
+            "outliers": chunk.ref_index[~used[n_p:]],
+        },
     }
 
 
@@ -837,7 +1003,7 @@ def _estimate(chunks, summaries, scene, kinds, leg_duration, gate_probability, m
         scene.names[k]: "no plots" if not present[k] else "no plots of an aircraft with a leg"
         for k in np.flatnonzero(~seen)
     }
-    if seen.sum() < 2:
+    if seen.sum() < 2:  # a `Scene` has two radars at least, reference reports or not
         detail = "; ".join(f"{n}: {why}" for n, why in unestimated.items())
         left = "".join(f"; left out: {why} ({index.size:,} plots)" for why, index in skipped.items())
         cause = "".join(f"; {c}" for c in causes)
@@ -983,6 +1149,21 @@ def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_p
         residuals = np.zeros((s["size"], 2), f["residuals"].dtype)
         residuals[f["index"]] = f["residuals"]
     ground = any(s["ground"] for s in summaries)
+    reference = None
+    if any(s["reports"] for s in summaries):
+        report_offsets = np.r_[0, np.cumsum([s["reports"] for s in summaries])[:-1]]
+        fitted = [
+            (f["reference"], o) for f, o in zip(finals, report_offsets) if f is not None and f["reference"]
+        ]
+        used = sum(r["used"] for r, _ in fitted)
+        squares = sum((r["squares"] for r, _ in fitted), np.zeros(2))
+        reference = ReferenceFit(
+            reports=int(sum(s["reports"] for s in summaries)),
+            used=int(used),
+            unmatched=int(sum(s["reports"] - s["reports_matched"] for s in summaries)),
+            outliers=np.concatenate([np.zeros(0, int)] + [r["outliers"] + o for r, o in fitted]),
+            rms=np.sqrt(squares / max(used, 1)),
+        )
     return BiasEstimate(
         names=names,
         biases=estimate,
@@ -1003,13 +1184,14 @@ def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_p
         steps=int(steps),
         rounds=rounds,
         kinds=kinds,
+        reference=reference,
         warnings=_fit_warnings(chi2, dof, ground),
         span=(min(s["time"][0] for *_, s in reports), max(s["time"][1] for *_, s in reports)),
         chunks=tuple(
             ChunkReport(
                 s["label"],
                 s["size"],
-                0 if f is None else f["n_used"],
+                0 if f is None else f["plots_used"],
                 np.zeros(0, int) if f is None else f["outlier_rows"],
             )
             for f, s in zip(finals, summaries)

@@ -28,7 +28,8 @@ MAX_WINDOWS = 100_000  # more windows than this is a window of seconds, not of t
 @dataclasses.dataclass(frozen=True)
 class TimeSlice:
     """The plots of `source` (`Plots`, or a callable that reads them, such as a `PlotFile`) with
-    time stamps in [start, stop) s: a window's share of a file, read when called."""
+    time stamps in [start, stop) s, and its reference reports of that time: a window's share of
+    a file, read when called."""
 
     source: object
     start: float
@@ -36,7 +37,7 @@ class TimeSlice:
 
     def __call__(self) -> Plots:
         plots = self.source if isinstance(self.source, Plots) else self.source()
-        return plots.select((plots.time >= self.start) & (plots.time < self.stop))
+        return plots.during(self.start, self.stop)
 
     def __str__(self) -> str:
         return f"{getattr(self.source, 'path', 'plots')} [{self.start:g} s, {self.stop:g} s)"

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._reports import Reports
+
 REQUIRED = ("time_s", "radar", "range_m", "azimuth_deg")
 _NUMBER = re.compile(r"^[+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
 OPTIONAL = ("aircraft", "altitude_m")
@@ -40,6 +42,9 @@ class Plots:
       when `range` is the ground range on the plane.
     - `duplicates`: the rows of the file dropped because they repeat an earlier row exactly (a
       plot counted twice would shrink the σ's and pull the biases), or None.
+    - `reference`: the reference reports (ADS-B) recorded with the plots, `azacc.Reports`, or
+      None; `estimate_biases` fits them with the plots of the same aircraft (`select` keeps them
+      whole).
     """
 
     time: np.ndarray
@@ -52,6 +57,7 @@ class Plots:
     row: np.ndarray | None = None
     altitude: np.ndarray | None = None
     duplicates: np.ndarray | None = None  # rows of the file dropped as exact copies of earlier rows
+    reference: Reports | None = None
 
     def __len__(self) -> int:
         return self.time.size
@@ -69,15 +75,25 @@ class Plots:
             altitude=None if self.altitude is None else self.altitude[mask],
         )
 
+    def during(self, start: float, stop: float) -> "Plots":
+        """The plots, and the reference reports, with time stamps in [start, stop) s."""
+        part = self.select((self.time >= start) & (self.time < stop))
+        if self.reference is None:
+            return part
+        t = self.reference.time
+        return dataclasses.replace(part, reference=self.reference.select((t >= start) & (t < stop)))
+
     def on_plane(self, sites, scene) -> "Plots":
         """The plots as eq. (1) on the tangent plane gives them: plots that radars on the Earth
         measured (each from its own north; `sites`, a `RadarSites`) placed exactly and their
-        range and azimuth re-expressed from `scene`'s sites on the plane (`RadarSites.plane_polar`).
+        range and azimuth re-expressed from `scene`'s sites on the plane (`RadarSites.plane_polar`);
+        the reference reports placed on the same plane.
         """
         rng, az = sites.plane_polar(
             self.radar, self.range, self.azimuth, self.altitude, scene.positions, scene.height
         )
-        return dataclasses.replace(self, range=rng, azimuth=az)
+        reference = None if self.reference is None else self.reference.on_plane(sites.plane)
+        return dataclasses.replace(self, range=rng, azimuth=az, reference=reference)
 
     def ground_ranges(self, heights) -> np.ndarray:
         """The ranges on the plane, km: `range` itself, or its slant ranges converted with the
@@ -144,19 +160,23 @@ class PlotFile:
     """A plot file of an archive, read when called: a chunk that `estimate_biases` reads where it
     is held (a Dask worker, or this process one file at a time). `names`, `sensors` and
     `destinations` as `read_plots`; `altitude`: km, the target altitude of files whose ranges are
-    slant ranges and that carry no altitudes of their own (None: as read)."""
+    slant ranges and that carry no altitudes of their own (None: as read); `reference`: keep the
+    file's reference reports (ADS-B), else drop them."""
 
     path: Path | str
     names: tuple[str, ...]
     sensors: object = None
     destinations: tuple = ()
     altitude: float | None = None
+    reference: bool = True
 
     def __call__(self) -> Plots:
         if is_url(self.path):
             plots = _read_url(str(self.path), self.names, self.sensors, self.destinations)
         else:
             plots = read_plots(self.path, self.names, sensors=self.sensors, destinations=self.destinations)
+        if not self.reference:
+            plots = dataclasses.replace(plots, reference=None)
         if self.altitude is None:
             return plots
         if plots.altitude is not None:
@@ -204,13 +224,13 @@ def _read_url(url: str, names, sensors, destinations) -> Plots:
 
 
 def plot_files(
-    paths, names, *, sensors=None, destinations=(), altitude: float | None = None
+    paths, names, *, sensors=None, destinations=(), altitude: float | None = None, reference: bool = True
 ) -> list[PlotFile]:
     """The plot files of an archive, one chunk each, in the order given: `paths` are paths, glob
     patterns (`*`, `?`, `[…]`, `**`) or fsspec URLs (`s3://bucket/2026-12/*.pcap`, `file://…`;
     fsspec and the protocol's package installed), each pattern's matches sorted by name. A
     `PlotFileError` for a pattern that matches nothing or a path that is not a file. `sensors`
-    (a `Scenario` or {(SAC, SIC): name}), `destinations` and `altitude` as `PlotFile`."""
+    (a `Scenario` or {(SAC, SIC): name}), `destinations`, `altitude` and `reference` as `PlotFile`."""
     import glob
 
     if isinstance(paths, (str, Path)):
@@ -225,7 +245,7 @@ def plot_files(
                 f"{path}: named twice (as {named[key]!r} and {str(pattern)!r}); give each file once"
             )
         named[key] = str(pattern)
-        files.append(PlotFile(path, tuple(names), sensors, tuple(destinations), altitude))
+        files.append(PlotFile(path, tuple(names), sensors, tuple(destinations), altitude, reference))
 
     for pattern in map(str, paths):
         if is_url(pattern):

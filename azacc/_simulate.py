@@ -19,6 +19,7 @@ from ._biases import bias_values
 from ._earth import horizon
 from ._measurement import biased, polar
 from ._plots import Plots
+from ._reports import Reports
 from ._scene import Scene
 from ._sensors import Scans
 from ._tracks import Track
@@ -184,6 +185,67 @@ def simulate(
         altitude=None if altitude is None else pick(alt),
     )
     return plots, Truth(values["azimuth"].copy(), pick(true), pick(outlier), tracks, values)
+
+
+def simulate_reports(
+    key: jax.Array,
+    tracks,
+    *,
+    sigma: float = 0.01,
+    period: float = 1.0,
+    p_detect: float = 1.0,
+    t_start: float = -np.inf,
+    t_end: float = np.inf,
+    altitude=None,
+    sites=None,
+) -> Reports:
+    """Simulate reference reports (ADS-B) of every track: what `Plots.reference` holds.
+
+    Each aircraft reports its position every `period` s from a random phase, with probability
+    `p_detect` of each report reaching the ground, and an error of `sigma` km per axis (east,
+    north; NACp 10 is about 4 m, NACp 8 about 38 m: `azacc.Reports`' table). The aircraft are
+    named as `simulate` names them ("1", "2", …, one per track in order), so the reports go with
+    the plots of the same tracks. With `sites` (a geodetic scene's `RadarSites`) the positions
+    are WGS-84 latitude and longitude on the sites' tangent plane, as CAT021 carries them; else
+    x, y km on the plane. `altitude` (km, one or one per track) is carried, not fitted.
+    """
+    tracks = (tracks,) if isinstance(tracks, Track) else tuple(tracks)
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma must be finite and > 0 km, got {sigma:g}")
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"period must be finite and > 0 s, got {period:g}")
+    if not 0 < p_detect <= 1:
+        raise ValueError(f"p_detect must lie in (0, 1], got {p_detect:g}")
+    k_phase, k_keep, k_noise = jr.split(key, 3)
+    phases = np.asarray(jr.uniform(k_phase, (len(tracks),)), np.float64) * period
+    times, aircraft = [], []
+    for a, track in enumerate(tracks):
+        lo, hi = max(track.start, t_start), min(track.end, t_end)
+        if hi < lo:
+            continue
+        t0 = track.start + phases[a]
+        t = t0 + period * np.arange(math.ceil((lo - t0) / period), math.floor((hi - t0) / period) + 1)
+        times.append(t)
+        aircraft.append(np.full(t.size, a))
+    t = np.concatenate(times) if times else np.zeros(0)
+    ac = np.concatenate(aircraft).astype(int) if aircraft else np.zeros(0, int)
+    keep = np.asarray(jr.uniform(k_keep, (t.size,))) < p_detect
+    t, ac = t[keep], ac[keep]
+    true = np.empty((t.size, 2))
+    for a, track in enumerate(tracks):
+        true[ac == a] = track.position(t[ac == a])
+    xy = true + sigma * np.asarray(jr.normal(k_noise, (t.size, 2)), np.float64)
+    order = np.argsort(t, kind="stable")
+    t, ac, xy = t[order], ac[order], xy[order]
+    alt = None
+    if altitude is not None:
+        alt = np.broadcast_to(np.asarray(altitude, np.float64), (len(tracks),))[ac]
+    ids = tuple(str(i + 1) for i in range(len(tracks)))
+    if sites is None:
+        return Reports(t, ac, ids, xy, np.full(t.size, float(sigma)), "plane", alt)
+    lat, lon = sites.plane.to_geodetic(xy)
+    position = np.stack([np.atleast_1d(lat), np.atleast_1d(lon)], -1).reshape(-1, 2)
+    return Reports(t, ac, ids, position, np.full(t.size, float(sigma)), "wgs84", alt)
 
 
 def _sweep_azimuth(sites, k: int):

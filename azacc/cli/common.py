@@ -87,6 +87,12 @@ def add_recording_options(p) -> None:
         metavar="S",
         help="cut each aircraft's track into straight legs of at most S seconds (default: one leg)",
     )
+    p.add_argument(
+        "--no-reference",
+        action="store_true",
+        help="leave out the recording's ADS-B reports (CAT021), which are otherwise fitted as the reference "
+        "of the aircraft they share with the radars (and make time offsets identifiable)",
+    )
     add_capture_option(p)
 
 

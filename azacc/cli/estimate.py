@@ -98,7 +98,12 @@ def run_estimate(args) -> int:
         max_chi2_per_dof=math.inf if args.accept_bad_fit else MAX_CHI2_PER_DOF,
     )
     files = plot_files(
-        args.plots, scene.names, sensors=scenario, destinations=udp_destinations(args), altitude=altitude
+        args.plots,
+        scene.names,
+        sensors=scenario,
+        destinations=udp_destinations(args),
+        altitude=altitude,
+        reference=not args.no_reference,
     )
     if len(files) > 1 or is_url(files[0].path) or args.workers is not None or args.scheduler is not None:
         return _estimate_archive(args, scenario, files, options)
@@ -113,6 +118,8 @@ def run_estimate(args) -> int:
                 raise CLIError(f"{path} carries flight levels (I048/090): drop --flight-level")
             raise CLIError(f"{path} has an altitude_m column: drop --flight-level (or the column)")
         plots = dataclasses.replace(plots, altitude=np.full(len(plots), altitude))
+    if args.no_reference:
+        plots = dataclasses.replace(plots, reference=None)
     if recording is not None and not args.json:
         print(recording.summary())  # what was read comes first, before the fit's progress
     try:
@@ -175,6 +182,7 @@ def _json_summary(result) -> dict:
         "warnings": list(result.warnings),
         "skipped": {why: int(index.size) for why, index in result.skipped.items()},
         "unestimated": dict(result.unestimated),
+        "reference": None if result.reference is None else result.reference.as_dict(),
     }
 
 
@@ -208,6 +216,13 @@ def _print_table(result, counts) -> None:
 
 
 def _print_fit(result) -> None:
+    ref = result.reference
+    if ref is not None:
+        print(
+            f"  ADS-B reference: {ref.used:,} of {ref.reports:,} reports fitted, {ref.outliers.size:,} rejected, "
+            f"{ref.unmatched:,} outside every radar track; RMS normalised residual {ref.rms[0]:.2f} east, "
+            f"{ref.rms[1]:.2f} north (≈ 1 when the σ's from NACp are right)"
+        )
     for warning in result.warnings:
         print(f"  warning: {warning}")
     print(

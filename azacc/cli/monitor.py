@@ -88,6 +88,7 @@ def run(args) -> int:
         sensors=scenario,
         destinations=udp_destinations(args),
         altitude=altitude_km(args.flight_level),
+        reference=not args.no_reference,
     )
     progress = Progress(lambda done, total: f"window {done} of {total}", lambda done, total: done / total)
     with cluster_client(args) as client, progress:

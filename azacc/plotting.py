@@ -19,11 +19,14 @@ __all__ = [
     "criterion_label",
     "draw_graticule",
     "plot_convergence",
+    "plot_correlations",
     "plot_design",
     "plot_difference",
     "plot_flight",
     "plot_map",
     "plot_monitoring",
+    "plot_registration_map",
+    "plot_residuals",
     "plot_traffic",
     "plot_zones",
 ]
@@ -680,4 +683,115 @@ def plot_monitoring(monitoring, *, kinds=None) -> Figure:
     axes[0, 0].set_title(
         f"Biases per window; alarms at |z| > {monitoring.threshold:.2f} (false-alarm rate {monitoring.false_alarm:g})"
     )
+    return fig
+
+
+MAX_POINTS_PER_PANEL = 20_000  # residual panels draw at most this many plots (an even subsample)
+
+
+def _thinned(index: np.ndarray, most: int = MAX_POINTS_PER_PANEL) -> np.ndarray:
+    """At most `most` of `index`, evenly spaced (the same ones on every call)."""
+    if index.size <= most:
+        return index
+    return index[np.linspace(0, index.size - 1, most).astype(int)]
+
+
+def plot_residuals(estimate, plots, scene) -> Figure:
+    """The normalised residuals of every radar's plots against azimuth, range and time: one row
+    per radar, range residuals (blue) and azimuth residuals (orange). A bias that the fit lacks
+    shows as a trend (a gain: range residuals growing with range; an eccentricity of the antenna:
+    azimuth residuals varying with azimuth), a jump in time as a step. At most
+    `MAX_POINTS_PER_PANEL` plots per panel, evenly sampled; rejected plots are left out.
+
+    **Arguments:** `estimate` (a `BiasEstimate` of these `plots`, in one piece: its per-plot
+    residuals) and `scene` (the radars). The ranges and azimuths drawn are the plots' own: what
+    the radars measured.
+    """
+    if estimate.residuals is None:
+        raise ValueError("the estimate has no per-plot residuals (an archive in chunks): estimate one file")
+    names = estimate.names
+    fig, axes = plt.subplots(len(names), 3, figsize=(11, 2.1 * len(names) + 0.8), squeeze=False,
+                             layout="constrained", sharey=True)  # fmt: skip
+    used = estimate.plot_leg >= 0
+    used[estimate.outliers] = False
+    t0 = float(np.min(plots.time))
+    for row, name in enumerate(names):
+        mine = _thinned(np.flatnonzero(used & (plots.radar == scene.index(name))))
+        columns = (
+            (np.degrees(plots.azimuth[mine]), "azimuth, deg"),
+            (plots.range[mine], "range, km"),
+            ((plots.time[mine] - t0) / 60, "time, min"),
+        )
+        for col, (x, label) in enumerate(columns):
+            ax = axes[row, col]
+            for j, (what, colour) in enumerate((("range", "C0"), ("azimuth", "C1"))):
+                ax.plot(x, estimate.residuals[mine, j], ".", ms=1.5, color=colour, alpha=0.5,
+                        label=f"{what} residual", rasterized=True)  # fmt: skip
+            ax.axhline(0, color="0.3", lw=0.8)
+            ax.grid(True, alpha=0.3)
+            if row == len(names) - 1:
+                ax.set_xlabel(label)
+        axes[row, 0].set_ylabel(f"{name}\nresidual / σ")
+    axes[0, 0].set_ylim(-5, 5)
+    handles, labels = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles[:2], labels[:2], loc="outside upper right", markerscale=8, fontsize=8)
+    fig.suptitle("Normalised residuals of the plots fitted, per radar")
+    return fig
+
+
+def plot_registration_map(estimate, plots, scene, *, sites=None, plane=None) -> Figure:
+    """The plots fitted on the plane, coloured by aircraft track, the radars (grey: not
+    estimated) and the rejected plots (red crosses). `sites`: the `RadarSites` of a geodetic
+    recording (the plots placed as the radars measured them); `plane`: a `TangentPlane`, for
+    parallels and meridians."""
+    fig, ax = plt.subplots(figsize=(7.5, 7.0), layout="constrained")
+    placed = plots if sites is None else plots.on_plane(sites, scene)
+    marks = placed.marks(scene.positions, scene.height)
+    if estimate.plot_leg is not None:
+        used = estimate.plot_leg >= 0
+        shown = _thinned(np.flatnonzero(used), 200_000)
+        ax.scatter(*marks[shown].T, c=estimate.plot_leg[shown] % 20, cmap="tab20", s=1.5, rasterized=True)
+        bad = estimate.outliers
+        ax.plot(*marks[bad].T, "x", color="red", ms=4, label=f"rejected ({bad.size:,})")
+    if placed.reference is not None and placed.reference.frame == "plane":
+        rep = placed.reference
+        pick = _thinned(np.arange(len(rep)), 50_000)
+        ax.plot(*rep.position[pick].T, ",", color="0.4", alpha=0.5, label="ADS-B reports")
+    pos = np.asarray(scene.positions, np.float64)
+    for k, name in enumerate(scene.names):
+        fitted = name in estimate.names
+        ax.plot(*pos[k], "^", color="white" if fitted else "0.6", mec="black", ms=10)
+        ax.annotate(name + ("" if fitted else " (not estimated)"), pos[k], xytext=(6, 6),
+                    textcoords="offset points", fontsize=10, fontweight="bold")  # fmt: skip
+    ax.set_aspect("equal")
+    if plane is not None:
+        draw_graticule(ax, plane, color="0.5")
+    ax.set_xlabel("x (east), km")
+    ax.set_ylabel("y (north), km")
+    ax.set_title(f"{len(estimate.legs):,} straight legs fitted")
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize=8)
+    return fig
+
+
+def plot_correlations(estimate) -> Figure:
+    """The correlation matrix of the bias estimates (kind-major: every radar's first kind, then
+    the next): what the data cannot tell apart well shows as |ρ| near 1 — the common mode of the
+    gains, an azimuth bias against a time offset of the same radar."""
+    cov = np.asarray(estimate.covariance, np.float64)
+    d = np.sqrt(np.diag(cov))
+    rho = cov / np.outer(d, d)
+    labels = [f"{name} {kind}" for kind in estimate.kinds for name in estimate.names]
+    size = max(4.5, 0.38 * len(labels) + 2.5)
+    fig, ax = plt.subplots(figsize=(size + 1.2, size), layout="constrained")
+    image = ax.imshow(rho, cmap="RdBu_r", vmin=-1, vmax=1)
+    ax.set_xticks(range(len(labels)), labels, rotation=90, fontsize=8)
+    ax.set_yticks(range(len(labels)), labels, fontsize=8)
+    if len(labels) <= 24:
+        for i in range(len(labels)):
+            for j in range(len(labels)):
+                ax.text(j, i, f"{rho[i, j]:.2f}", ha="center", va="center", fontsize=6,
+                        color="white" if abs(rho[i, j]) > 0.6 else "black")  # fmt: skip
+    fig.colorbar(image, ax=ax, shrink=0.8, label="correlation")
+    ax.set_title("Correlations of the bias estimates")
     return fig

@@ -66,6 +66,13 @@ def add_parser(sub) -> None:
         "and unit, the plots used, the data's time span, χ²/dof and the counts",
     )
     est.add_argument(
+        "--report",
+        metavar="FILE.html",
+        help="write the registration report: one self-contained HTML page (figures embedded) with the "
+        "per-radar table, the fit's statistics, the ADS-B reference, the correlations that matter, the "
+        "residuals per radar, a map of the tracks, and what could not be identified",
+    )
+    est.add_argument(
         "--accept-bad-fit",
         action="store_true",
         help="print the biases even when χ²/dof is beyond 10, where the model does not describe the plots "
@@ -82,6 +89,10 @@ def run_estimate(args) -> int:
         if Path(args.corrections).suffix.lower() != ".json":
             raise CLIError(f"--corrections must name a .json file, got {args.corrections}")
         claim_output(args.corrections, "--corrections")
+    if args.report is not None:
+        if Path(args.report).suffix.lower() not in (".html", ".htm"):
+            raise CLIError(f"--report must name an .html file, got {args.report}")
+        claim_output(args.report, "--report")
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
     if args.leg_duration is not None and not (np.isfinite(args.leg_duration) and args.leg_duration > 0):
@@ -128,6 +139,7 @@ def run_estimate(args) -> int:
     except ValueError as e:  # what the plots cannot give, named by their file
         raise CLIError(f"{path}: {e}") from None
     _write_corrections(args, result, scenario, path)
+    _write_report(args, result, plots, scenario, recording, path)
     if args.json:
         rows = plots.row[result.outliers] if plots.row is not None else result.outliers
         summary = {
@@ -197,6 +209,17 @@ def _write_corrections(args, result, scenario, source) -> None:
     staged(args.corrections).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
 
 
+def _write_report(args, result, plots, scenario, recording, source) -> None:
+    if args.report is None:
+        return
+    from ..report import registration_report
+
+    page = registration_report(
+        result, plots, scenario.scene, scenario=scenario, recording=recording, source=source
+    )
+    staged(args.report).write_text(page, encoding="utf-8")
+
+
 def _print_table(result, counts) -> None:
     print(
         f"  {'radar':<8}"
@@ -246,6 +269,7 @@ def _estimate_archive(args, scenario, files, options) -> int:
     except ValueError as e:
         raise CLIError(f"{label}: {e}") from None
     _write_corrections(args, result, scenario, label)
+    _write_report(args, result, None, scenario, None, label)
     per_file = [
         {"file": c.label, "plots": c.plots, "used": c.used, "outlier_rows": [int(r) for r in c.outlier_rows]}
         for c in result.chunks

@@ -1,5 +1,5 @@
-"""ASTERIX recordings: radar plots (CAT048, CAT001) and north markers (CAT034, CAT002) in
-EUROCONTROL's binary format.
+"""ASTERIX recordings: radar plots (CAT048, CAT001), north markers (CAT034, CAT002) and ADS-B
+target reports (CAT021) in EUROCONTROL's binary format.
 
 A recording is a file of concatenated datablocks, each `CAT (1 byte) | LEN (2 bytes, big-endian,
 the whole block) | records`. A record starts with its FSPEC (field specification: one bit per
@@ -34,6 +34,30 @@ time of day modulo 512 s, completed from the full time (I002/030, or I034/030) o
 service message before it in the file, else of the first one after it. CAT002 north markers and
 sector messages count as CAT034's.
 
+ADS-B ground stations send CAT021 (editions 2.1 to 2.6: one record layout, the UAP taken from
+libasterix's generated specification; edition 2.1's I021/271 is read at its two octets). Its
+reports are the reference that registration is made against (`azacc.Reports`, in
+`Plots.reference`): positions from the aircraft's own navigation, without the radars' biases.
+From every CAT021 record, of any ground station:
+
+- I021/040: a report with SIM or TST set (a simulated or test target) is left out;
+- the time, on the plots' clock: I021/071 time of applicability for position, else I021/073
+  time of message reception for position, else I021/077 time of report transmission (1/128 s),
+  unwrapped with the radars' times (I048/140, I034/030, I002/030) in file order, so that ADS-B
+  and radar stay consistent through midnight;
+- I021/080 target address, naming the aircraft by its six hex digits as I048/220 does;
+- I021/131 high-resolution position (180°/2³⁰), else I021/130 (180°/2²³): latitude, longitude;
+- I021/140 geometric height (6.25 ft), else I021/145 flight level (1/4 FL): the altitude,
+  carried, not fitted (NaN in a report with neither);
+- I021/090 NACp (its first extension): each report's σ, `azacc._reports.sigma_from_nacp` (the
+  NACp table's source and the 95 % radius convention are given there); reports below
+  `MIN_NACP`, or without a NACp, are left out;
+- I021/170 the callsign, kept in the account (`Recording.callsigns`).
+
+Reports left out are counted by reason (`Recording.adsb_skipped`), exact copies (one report
+through two ground stations) among them. A recording of CAT021 alone has no plots to estimate
+from, and is refused as one without CAT048 or CAT001 plots.
+
 Other categories are skipped whole and counted; so are CAT048 records without
 I048/010, I048/140, I048/040 or an identity, and those of a SAC/SIC that the scenario does not
 name (with the pairs seen). `read_recording` returns the plots with this account, a `Recording`.
@@ -53,7 +77,12 @@ to decode and ~280 µs to encode on the development machine, so ~3 minutes for 1
 compiles it). This module reads exactly the items above: a Python walk finds each record's start
 (its layout is cached per FSPEC, so a record costs an FSPEC read and a dictionary look-up), then
 NumPy gathers every field of every record at once; the writer packs all records as one NumPy
-array. It reads 10⁶ records in 2–3 s (peak memory ~0.4 GB) and needs nothing beyond NumPy.
+array. A datablock whose records are alike to its first — one FSPEC, and the same octets
+wherever an item's length is told (FX bits, repetition counts, compound primaries) — has every
+record start found at once, whatever items of variable length it holds (CAT021's always do).
+It reads 10⁶ records in 2–3 s (peak memory ~0.4 GB), CAT048 and CAT021 alike, in datablocks of
+some hundred records; a datablock costs ~7 µs of Python, so a file of one record to a block
+reads at ~7 s per 10⁶. It needs nothing beyond NumPy.
 """
 
 import dataclasses
@@ -64,6 +93,7 @@ from pathlib import Path
 import numpy as np
 
 from .._plots import PlotFileError, Plots
+from .._reports import MIN_NACP, NACP_EPU_M, Reports, sigma_from_nacp
 from .capture import Capture, capture_format, destinations_of, extract
 from .errors import DecodeError
 
@@ -75,12 +105,13 @@ SUFFIXES = (".ast", ".asterix")  # ASTERIX datablocks; an empty file so named (o
 CAPTURE_SUFFIXES = (".pcap", ".pcapng", ".cap")
 
 # Item kinds of a UAP: a fixed number of octets; an FX-extended item (octets of 7 bits, the last
-# bit set while another octet follows); a repetition (a count octet, then that many elements of
-# `size` octets); a compound (a primary part of FX octets, one bit per subfield, then the
-# subfields present); an explicit item (a length octet counting itself).
+# bit set while another octet follows; its size the most octets it may have, 0 for no limit);
+# a repetition (a count octet, then that many elements of `size` octets); a compound (a primary
+# part of FX octets, one bit per subfield, then the subfields present); an explicit item (a
+# length octet counting itself).
 _FIXED, _FX, _REP, _COMPOUND, _EXPLICIT, _RFS = range(6)  # kind None: a spare FRN
 # CAT048, edition 1.32, FRN 1..28: (item, kind, size); a compound's size lists its subfields
-# (octets, or ("rep", element octets)), None for spare bits.
+# (octets, ("rep", element octets), or ("fx",): FX-extended octets), None for spare bits.
 _UAP048 = (
     ("010", _FIXED, 2), ("140", _FIXED, 3), ("020", _FX, 0), ("040", _FIXED, 4),
     ("070", _FIXED, 2), ("090", _FIXED, 2), ("130", _COMPOUND, (1,) * 7),
@@ -124,13 +155,43 @@ _UAP002 = (
     ("100", _FIXED, 8), ("090", _FIXED, 2), ("080", _FX, 0), ("", None, None),
     ("SP", _EXPLICIT, 0), ("RFS", _RFS, 0),
 )  # fmt: skip
+# CAT021, editions 2.1 to 2.6, FRN 1..49 (libasterix's generated specification, checked edition
+# by edition): I021/040 has 3 extents in 2.1 to 2.5 and 5 in 2.6, I021/090 4 (9 in 2.7): both
+# are read by their FX bits. I021/271 has 2 octets at most: its second has no FX in 2.1 (its
+# last bit is L+W's), and one that must be 0 from 2.2. FRN 43..47 are spare.
+_UAP021 = (
+    ("010", _FIXED, 2), ("040", _FX, 0), ("161", _FIXED, 2), ("015", _FIXED, 1),
+    ("071", _FIXED, 3), ("130", _FIXED, 6), ("131", _FIXED, 8),
+    ("072", _FIXED, 3), ("150", _FIXED, 2), ("151", _FIXED, 2), ("080", _FIXED, 3),
+    ("073", _FIXED, 3), ("074", _FIXED, 4), ("075", _FIXED, 3),
+    ("076", _FIXED, 4), ("140", _FIXED, 2), ("090", _FX, 0), ("210", _FIXED, 1),
+    ("070", _FIXED, 2), ("230", _FIXED, 2), ("145", _FIXED, 2),
+    ("152", _FIXED, 2), ("200", _FIXED, 1), ("155", _FIXED, 2), ("157", _FIXED, 2),
+    ("160", _FIXED, 4), ("165", _FIXED, 2), ("077", _FIXED, 3),
+    ("170", _FIXED, 6), ("020", _FIXED, 1), ("220", _COMPOUND, (2, 2, 2, 1)),
+    ("146", _FIXED, 2), ("148", _FIXED, 2), ("110", _COMPOUND, (("fx",), ("rep", 15))),
+    ("016", _FIXED, 1),
+    ("008", _FIXED, 1), ("271", _FX, 2), ("132", _FIXED, 1), ("250", _REP, 8),
+    ("260", _FIXED, 7), ("400", _FIXED, 1), ("295", _COMPOUND, (1,) * 23),
+    ("", None, None), ("", None, None), ("", None, None), ("", None, None), ("", None, None),
+    ("RE", _EXPLICIT, 0), ("SP", _EXPLICIT, 0),
+)  # fmt: skip
 # The UAPs of each category read: CAT001's chosen per record.
-_UAPS = {48: (_UAP048,), 34: (_UAP034,), 1: (_UAP001_PLOT, _UAP001_TRACK), 2: (_UAP002,)}
+_UAPS = {
+    48: (_UAP048,),
+    34: (_UAP034,),
+    1: (_UAP001_PLOT, _UAP001_TRACK),
+    2: (_UAP002,),
+    21: (_UAP021,),
+}
 # The items read: plots (CAT048, CAT001) and service messages (CAT034, CAT002).
 _SERVICE = ("010", "000", "030", "041")
 _READ001 = ("010", "040", "070", "090", "141", "161")
 # The CAT048 items read.
 _READ048 = ("010", "140", "040", "070", "090", "220", "161")
+# The CAT021 items read: source, descriptor (SIM, TST), times, address, positions, heights,
+# quality (NACp), identification.
+_READ021 = ("010", "040", "071", "073", "077", "080", "130", "131", "140", "145", "090", "170")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,7 +212,17 @@ class Recording:
       copies of earlier ones.
     - `capture`: for a packet capture, its `azacc.io.capture.Capture` (packets, datagrams, the
       datablocks repeated on a redundant path, what was skipped); the offsets above (`incomplete`,
-      the plots' `row` and `duplicates`) are then frame numbers. None for a file of datablocks.
+      the plots' `row` and `duplicates`, the reports' `row`) are then frame numbers. None for a
+      file of datablocks.
+    - `cat001_records`, `cat021_records`: records of those categories read.
+    - `reports`: the ADS-B reports of the CAT021 records (`plots.reference`, an `azacc.Reports`),
+      None when the recording has none; `adsb_skipped`: {reason: CAT021 records left out}, for
+      "simulated or test" (I021/040 SIM or TST set), "no address" (no I021/080), "no time" (no
+      I021/071, /073 or /077), "no position" (no I021/131 or /130, or one beyond ±90°, ±180°),
+      "no NACp" (no I021/090 NACp, or a reserved one), "low NACp" (below `MIN_NACP`) and
+      "duplicate" (an exact copy of an earlier report), each record under its first reason.
+    - `adsb_sources`: {(SAC, SIC): CAT021 records} of the ground stations (any is read);
+      `callsigns`: {address: the last I021/170 callsign of the aircraft}.
     """
 
     path: Path
@@ -169,6 +240,15 @@ class Recording:
     sector_messages: dict = dataclasses.field(default_factory=dict)
     capture: Capture | None = None
     cat001_records: int = 0
+    cat021_records: int = 0
+    adsb_skipped: dict = dataclasses.field(default_factory=dict)
+    adsb_sources: dict = dataclasses.field(default_factory=dict)
+    callsigns: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def reports(self) -> Reports | None:
+        """The ADS-B reports (`plots.reference`), None without CAT021 records."""
+        return self.plots.reference
 
     @property
     def where(self) -> str:
@@ -181,9 +261,21 @@ class Recording:
         parts = [
             f"{head}ASTERIX, {self.datablocks:,} datablocks, {self.records:,} CAT048 records"
             + (f", {self.cat001_records:,} CAT001 records" if self.cat001_records else "")
+            + (f", {self.cat021_records:,} CAT021 records" if self.cat021_records else "")
             + " → "
             f"{len(self.plots):,} plots of {len(self.plots.aircraft_ids):,} aircraft"
+            + (
+                ""
+                if self.reports is None
+                else f", {len(self.reports):,} ADS-B reports of {len(self.reports.aircraft_ids):,} aircraft"
+            )
         ]
+        if self.adsb_skipped:
+            reasons = ", ".join(
+                f"{n:,} {why}" + (f" (< {MIN_NACP})" if why == "low NACp" else "")
+                for why, n in self.adsb_skipped.items()
+            )
+            parts.append(f"CAT021 records skipped: {reasons}")
         if self.unknown_sources:
             pairs = ", ".join(f"{a}/{b} ×{n:,}" for (a, b), n in sorted(self.unknown_sources.items()))
             parts.append(f"{sum(self.unknown_sources.values()):,} of unknown SAC/SIC skipped ({pairs})")
@@ -214,7 +306,12 @@ class Recording:
             "datablocks": self.datablocks,
             "records": self.records,
             "cat001_records": self.cat001_records,
+            "cat021_records": self.cat021_records,
             "plots": len(self.plots),
+            "reports": None if self.reports is None else len(self.reports),
+            "adsb_skipped": dict(self.adsb_skipped),
+            "adsb_sources": {f"{a}/{b}": n for (a, b), n in sorted(self.adsb_sources.items())},
+            "callsigns": dict(self.callsigns),
             "unknown_sac_sic": {f"{a}/{b}": n for (a, b), n in sorted(self.unknown_sources.items())},
             "skipped": {what: [int(o) for o in offsets] for what, offsets in self.incomplete.items()},
             "skipped_categories": {str(c): n for c, n in sorted(self.categories.items())},
@@ -302,8 +399,8 @@ def _layout(uap, key: bytes, offset: int, category: int):
 def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, category: int) -> int:
     """The octets of the variable-length item that starts at `p`."""
     if kind == _FX:
-        q = p
-        while buf[q] & 1:
+        q, last = p, (p + size - 1 if size else -1)
+        while buf[q] & 1 and q != last:
             q += 1
         return q + 1 - p
     if kind == _REP:
@@ -327,7 +424,15 @@ def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, categ
                 f"CAT{category:03d} record: item I{category:03d}/{item} announces subfield {j + 1}, "
                 "which it does not define",
             )
-        n += 1 + sub[1] * buf[p + n] if isinstance(sub, tuple) else sub
+        if not isinstance(sub, tuple):
+            n += sub
+        elif sub[0] == "rep":
+            n += 1 + sub[1] * buf[p + n]
+        else:  # FX-extended octets
+            q = p + n
+            while buf[q] & 1:
+                q += 1
+            n = q + 1 - p
     return n
 
 
@@ -358,16 +463,6 @@ def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, st
                 fspec = key[:-1] if chosen else key
                 layout = layouts[key] = (len(layouts), *_layout(uap, fspec, pos, category))
             lid, fixed, steps, _, _ = layout
-            # A block of one fixed-length layout throughout: every start at once.
-            if (
-                pos == first
-                and not chosen
-                and steps is None
-                and end - pos >= 8 * fixed
-                and _same(buf, pos, end, fixed, key)
-            ):
-                starts.extend(range(pos << 16 | lid, end << 16, fixed << 16))
-                return
             if steps is None:
                 nxt = pos + fixed
             else:
@@ -378,18 +473,74 @@ def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, st
                 raise DecodeError(
                     pos, f"CAT{category:03d} record: its items run past the end of its datablock (byte {end})"
                 )
+            # A block of records alike to its first (its FSPEC, and the same octets wherever the
+            # length of an item is told): every start at once.
+            if (
+                pos == first
+                and not chosen
+                and end - pos >= 8 * (nxt - pos)
+                and _alike(buf, pos, end, nxt - pos, _marks(buf, pos, f + 1, steps))
+            ):
+                starts.extend(range(pos << 16 | lid, end << 16, (nxt - pos) << 16))
+                return
             append(pos << 16 | lid)
             pos = nxt
     except IndexError:
         raise DecodeError(pos, f"CAT{category:03d} record: its items run past the end of the file") from None
 
 
-def _same(buf: bytes, pos: int, end: int, fixed: int, key: bytes) -> bool:
-    """Whether [pos, end) is a whole number of `fixed`-octet records all of FSPEC `key`."""
-    if (end - pos) % fixed:
+def _marks(buf: bytes, pos: int, at: int, steps) -> tuple[list, list]:
+    """The octets that tell the length of the record at `pos` (its FSPEC ends before `at`; its
+    layout's `steps`): (their offsets in the record, the bits of each that count). A record
+    alike in these to one that was walked has its layout and its length."""
+    offsets, masks = list(range(at - pos)), [0xFF] * (at - pos)  # the FSPEC
+
+    def fx(q: int, most: int = 0) -> int:  # the FX bits of octets from q (at most `most`)
+        last = q + most - 1 if most else -1
+        while True:
+            offsets.append(q - pos)
+            masks.append(0x01)
+            if not buf[q] & 1 or q == last:
+                return q + 1
+            q += 1
+
+    for kind, size, item in steps or ():
+        if kind == _FIXED:
+            at += size
+            continue
+        n = _variable(buf, at, kind, size, item, pos, 0)
+        if kind == _FX:
+            fx(at, size)
+        elif kind != _COMPOUND:  # a repetition's count, an explicit length
+            offsets.append(at - pos)
+            masks.append(0xFF)
+        else:  # its primary part, then what tells the lengths of its subfields
+            q = fx(at)
+            offsets.extend(range(at - pos, q - pos))
+            masks.extend([0xFE] * (q - at))
+            subfields = [7 * (r - at) + j for r in range(at, q) for j in range(7) if buf[r] & (0x80 >> j)]
+            for j in subfields:
+                sub = size[j]
+                if not isinstance(sub, tuple):
+                    q += sub
+                elif sub[0] == "rep":
+                    offsets.append(q - pos)
+                    masks.append(0xFF)
+                    q += 1 + sub[1] * buf[q]
+                else:
+                    q = fx(q)
+        at += n
+    return offsets, masks
+
+
+def _alike(buf: bytes, pos: int, end: int, length: int, marks) -> bool:
+    """Whether [pos, end) is a whole number of `length`-octet records, every one alike to the
+    first in the octets `marks` (`_marks`: offsets and the bits that count)."""
+    if (end - pos) % length:
         return False
-    rows = np.frombuffer(buf, np.uint8, end - pos, pos).reshape(-1, fixed)[:, : len(key)]
-    return bool((rows == np.frombuffer(key, np.uint8)).all())
+    offsets, masks = marks
+    rows = np.frombuffer(buf, np.uint8, end - pos, pos).reshape(-1, length)[:, offsets]
+    return not ((rows ^ rows[0]) & np.array(masks, np.uint8)).any()
 
 
 def _read_blocks(buf: bytes, layouts: dict) -> tuple:
@@ -434,12 +585,12 @@ def _read_blocks(buf: bytes, layouts: dict) -> tuple:
 _POPCOUNT = np.array([bin(i).count("1") for i in range(256)], np.int64)
 
 
-def _fx_length(b: np.ndarray, o: np.ndarray) -> np.ndarray:
-    """Octets of the FX-extended items at offsets `o`."""
+def _fx_length(b: np.ndarray, o: np.ndarray, most: int = 0) -> np.ndarray:
+    """Octets of the FX-extended items at offsets `o`, at most `most` (0: no limit)."""
     n = np.ones(o.size, np.int64)
     more = (b[o] & 1).astype(bool)
     k = 1
-    while more.any():
+    while more.any() and k != most:
         n += more
         more &= (b[np.where(more, o + k, 0)] & 1).astype(bool)
         k += 1
@@ -490,13 +641,18 @@ def _fields(b: np.ndarray, starts: array, layouts: dict, items, uap) -> tuple:
             kind, size = kinds[item]
             at0 = np.where(has, o, 0)
             if kind == _FX:
-                n = _fx_length(b, at0)
+                n = _fx_length(b, at0, size)
             elif kind == _REP:
                 n = 1 + size * b[at0].astype(np.int64)
             elif kind == _EXPLICIT:
                 n = b[at0].astype(np.int64)
-            else:  # a compound of 1-octet subfields (I048/130), announced by its first octet
+            elif len(size) <= 7 and all(sub == 1 for sub in size):
+                # a compound of 1-octet subfields (I048/130), announced by its first octet
                 n = _fx_length(b, at0) + _POPCOUNT[b[at0] & 0xFE]
+            else:  # any other compound, record by record (the walk has checked them)
+                view = memoryview(b)
+                n = np.zeros(rec.size, np.int64)
+                n[has] = [_variable(view, int(p), kind, size, item, 0, 0) for p in o[has]]
             lengths[:, variables.index(item)] = np.where(has, n, 0)
     return rec, {item: offsets[item] for item in items}
 
@@ -554,6 +710,141 @@ def _unwrap_days(offsets: np.ndarray, tod: np.ndarray) -> tuple[np.ndarray, int]
     days = np.empty_like(k)
     days[order] = k
     return days, int(k.max() - k.min())
+
+
+def _int(b: np.ndarray, o: np.ndarray, octets: int) -> np.ndarray:
+    """Big-endian two's complement integers of `octets` bytes at offsets `o` (0 where o < 0)."""
+    v = _uint(b, o, octets)
+    return v - ((v >> (8 * octets - 1)) << (8 * octets))
+
+
+def _numbered(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(each key's number (N,), the distinct keys in the order numbered): 0, 1, … in order of
+    first appearance."""
+    ids, first, inverse = np.unique(keys, return_index=True, return_inverse=True)
+    order = np.argsort(first)
+    rank = np.empty(ids.size, np.int64)
+    rank[order] = np.arange(ids.size)
+    return rank[inverse.ravel()], ids[order]
+
+
+def _copies(columns) -> np.ndarray:
+    """(N,) whether each row of the integer `columns` (each (N,)) repeats an earlier row exactly."""
+    n = columns[0].size
+    # Sort by a hash of the row (stable: copies stay in file order), compare neighbours.
+    digest = np.zeros(n, np.uint64)
+    with np.errstate(over="ignore"):
+        for c in columns:
+            digest = (digest ^ c.astype(np.uint64)) * np.uint64(0x9E3779B97F4A7C15)
+    order = np.argsort(digest, kind="stable")
+    repeat = np.zeros(n, bool)
+    if n > 1:
+        same = digest[order[1:]] == digest[order[:-1]]
+        for c in columns:
+            same &= c[order[1:]] == c[order[:-1]]
+        repeat[order[1:]] = same
+    return repeat
+
+
+# ICAO's 6-bit characters of I021/170 (Annex 10, vol. IV): A–Z, space, 0–9; others are dropped.
+_ICAO_CHARS = {
+    **{i: chr(ord("A") + i - 1) for i in range(1, 27)},
+    0x20: " ",
+    **{0x30 + i: str(i) for i in range(10)},
+}
+LAT_LSB_DEG = 180 / 2**30  # I021/131; I021/130's LSB is 128 of these, 180/2²³ °
+FT_KM = 0.3048 / 1000
+HEIGHT_LSB_FT = 6.25  # I021/140
+_GREATER_THAN = 0x7FFF  # I021/140: a height above what it can carry
+
+
+def _callsign(code: int) -> str:
+    """The callsign of an I021/170 word (eight 6-bit characters, the first in the top bits)."""
+    return "".join(_ICAO_CHARS.get(code >> (42 - 6 * i) & 0x3F, "") for i in range(8)).strip()
+
+
+def _reports(b: np.ndarray, rec: np.ndarray, o: dict, ticks: np.ndarray, has_t: np.ndarray):
+    """The ADS-B reports of the CAT021 records at offsets `rec` (their items at `o`, their times
+    `ticks` 1/128 s where `has_t`): (`Reports`, {reason: records skipped}, {(SAC, SIC): records},
+    {address: callsign}); None without CAT021 records."""
+    if rec.size == 0:
+        return None
+    sid = _uint(b, o["010"], 2)
+    pairs, counts = np.unique(sid[o["010"] >= 0], return_counts=True)
+    sources = {(int(p) >> 8, int(p) & 0xFF): int(n) for p, n in zip(pairs, counts)}
+
+    def extension(item: str) -> np.ndarray:
+        """The offsets of the second octet of an FX item, -1 where it has none."""
+        at = o[item]
+        more = (at >= 0) & (b[np.where(at >= 0, at, 0)] & 1).astype(bool)
+        return np.where(more, at + 1, -1)
+
+    descriptor = extension("040")  # I021/040's first extension: DCR GBS SIM TST SAA CL FX
+    flagged = (descriptor >= 0) & (_uint(b, descriptor, 1) & 0x30 != 0)
+    has_address = o["080"] >= 0
+    address = _uint(b, o["080"], 3)
+    high, low = o["131"] >= 0, o["130"] >= 0
+    lat = np.where(high, _int(b, o["131"], 4), 128 * _int(b, o["130"], 3))  # LAT_LSB_DEG
+    lon = np.where(
+        high,
+        _int(b, np.where(high, o["131"] + 4, -1), 4),
+        128 * _int(b, np.where(low, o["130"] + 3, -1), 3),
+    )
+    placed = (high | low) & (np.abs(lat) <= 1 << 29) & (np.abs(lon) <= 1 << 30)  # ±90°, ±180°
+    quality = extension("090")  # I021/090's first extension: NICbaro SIL NACp FX
+    nacp = np.where(quality >= 0, _uint(b, quality, 1) >> 1 & 0x0F, -1)
+    known = (nacp >= 0) & (nacp <= max(NACP_EPU_M))  # 12..15 are reserved
+    keep = np.ones(rec.size, bool)
+    skipped = {}
+    for bad, why in (
+        (flagged, "simulated or test"),
+        (~has_address, "no address"),
+        (~has_t, "no time"),
+        (~placed, "no position"),
+        (~known, "no NACp"),
+        (nacp < MIN_NACP, "low NACp"),
+    ):
+        if (keep & bad).any():
+            skipped[why] = int((keep & bad).sum())
+        keep &= ~bad
+    height, fl = _int(b, o["140"], 2), _int(b, o["145"], 2)
+    has_height = (o["140"] >= 0) & (height != _GREATER_THAN)
+    has_fl = o["145"] >= 0
+    # Exact copies (the same report through two ground stations, or sent twice) are dropped.
+    altitude_code = np.where(has_height, height, np.where(has_fl, (1 << 20) + fl, 1 << 40))
+    kept = np.flatnonzero(keep)
+    repeat = _copies([c[kept] for c in (ticks, address, lat, lon, altitude_code, nacp)])
+    if repeat.any():
+        skipped["duplicate"] = int(repeat.sum())
+    kept = kept[~repeat]
+    aircraft, ids = _numbered(address[kept])
+    altitude = None
+    if (has_height[kept] | has_fl[kept]).any():
+        altitude = np.where(
+            has_height[kept],
+            height[kept] * HEIGHT_LSB_FT * FT_KM,
+            np.where(has_fl[kept], fl[kept] / 4 * FL_KM, np.nan),
+        )
+    reports = Reports(
+        ticks[kept] / 128,
+        aircraft,
+        tuple(f"{a:06X}" for a in ids),
+        np.stack([lat[kept], lon[kept]], -1) * LAT_LSB_DEG,
+        sigma_from_nacp(nacp[kept]),
+        "wgs84",
+        altitude,
+        rec[kept],
+    )
+    named = has_address & (o["170"] >= 0) & ~flagged
+    callsigns = {}
+    if named.any():  # each aircraft's last callsign in the file
+        code = _uint(b, o["170"], 6)[named][::-1]
+        who, last = np.unique(address[named][::-1], return_index=True)
+        for a, c in zip(who, code[last]):
+            text = _callsign(int(c))
+            if text:
+                callsigns[f"{a:06X}"] = text
+    return reports, skipped, sources, callsigns
 
 
 def read_recording(
@@ -621,11 +912,14 @@ def _decode(path: Path, buf: bytes, names: tuple, source_index: dict, destinatio
     except DecodeError as e:
         frame = int(extracted.frame_of(e.offset))
         raise PlotFileError(f"{path}, frame {frame}: {e.message}") from None
-    plots = recording.plots
+    plots, reports = recording.plots, recording.reports
+    if reports is not None:
+        reports = dataclasses.replace(reports, row=extracted.frame_of(reports.row))
     frames = dataclasses.replace(
         plots,
         row=extracted.frame_of(plots.row),
         duplicates=None if plots.duplicates is None else extracted.frame_of(plots.duplicates),
+        reference=reports,
     )
     incomplete = {
         what: tuple(int(f) for f in extracted.frame_of(v)) for what, v in recording.incomplete.items()
@@ -654,16 +948,23 @@ def _read(
         k = int(lookup[sid])
         return names[k] if k >= 0 else f"{sid >> 8}/{sid & 0xFF}"
 
-    # Full times of day (I048/140, I034/030, I002/030), unwrapped together in file order.
-    tod48, tod_s = _uint(b, o48["140"], 3), _uint(b, o_s["030"], 3)
-    has48, has_s = o48["140"] >= 0, o_s["030"] >= 0
+    # Full times of day (I048/140, I034/030, I002/030, and CAT021's I021/071, else /073, else
+    # /077), unwrapped together in file order: ADS-B reports and plots on one clock.
+    rec21, o21 = _fields(b, starts[21], layouts[21], _READ021, _UAPS[21])
+    t21 = np.where(o21["071"] >= 0, o21["071"], np.where(o21["073"] >= 0, o21["073"], o21["077"]))
+    tod48, tod_s, tod21 = _uint(b, o48["140"], 3), _uint(b, o_s["030"], 3), _uint(b, t21, 3)
+    has48, has_s, has21 = o48["140"] >= 0, o_s["030"] >= 0, t21 >= 0
     days, midnights = _unwrap_days(
-        np.concatenate([rec48[has48], rec_s[has_s]]), np.concatenate([tod48[has48], tod_s[has_s]])
+        np.concatenate([rec48[has48], rec_s[has_s], rec21[has21]]),
+        np.concatenate([tod48[has48], tod_s[has_s], tod21[has21]]),
     )
+    split = np.cumsum([has48.sum(), has_s.sum()])
     ticks48 = np.zeros(rec48.size, np.int64)  # 1/128 s since the midnight before the first record
-    ticks48[has48] = tod48[has48] + days[: has48.sum()] * day
+    ticks48[has48] = tod48[has48] + days[: split[0]] * day
     ticks_s = np.zeros(rec_s.size, np.int64)
-    ticks_s[has_s] = tod_s[has_s] + days[has48.sum() :] * day
+    ticks_s[has_s] = tod_s[has_s] + days[split[0] : split[1]] * day
+    ticks21 = np.zeros(rec21.size, np.int64)
+    ticks21[has21] = tod21[has21] + days[split[1] :] * day
     sid_s = np.where(o_s["010"] >= 0, _uint(b, o_s["010"], 2), -1)
 
     # CAT001's I001/141 holds the time of day modulo 512 s: completed by its radar's service
@@ -757,11 +1058,7 @@ def _read(
     quarter_fl = np.where(fl_word & 0x2000, (fl_word & 0x3FFF) - 0x4000, fl_word & 0x3FFF)
 
     # Aircraft, numbered in order of first appearance (as the CSV reader does).
-    ids, first, aircraft = np.unique(identity[keep], return_index=True, return_inverse=True)
-    rank = np.empty(ids.size, np.int64)
-    rank[np.argsort(first, kind="stable")] = np.arange(ids.size)
-    aircraft = rank[aircraft.ravel()]
-    ids = ids[np.argsort(first, kind="stable")]
+    aircraft, ids = _numbered(identity[keep])
 
     def name_of(key) -> str:
         kind, value = int(key) >> 40, int(key) & ((1 << 40) - 1)
@@ -803,21 +1100,11 @@ def _read(
     columns = [ticks[kept], radar[kept], rho, theta, aircraft]
     if altitude is not None:
         columns.append(quarter_fl[kept] if has_fl[kept].all() else np.round(altitude * 1e6).astype(np.int64))
-    # Exact copies: sort by a hash of the row (stable: copies stay in file order), compare neighbours.
-    digest = np.zeros(kept.size, np.uint64)
-    with np.errstate(over="ignore"):
-        for c in columns:
-            digest = (digest ^ c.astype(np.uint64)) * np.uint64(0x9E3779B97F4A7C15)
-    order = np.argsort(digest, kind="stable")
-    repeat = np.zeros(kept.size, bool)
-    if kept.size > 1:
-        same = digest[order[1:]] == digest[order[:-1]]
-        for c in columns:
-            same &= c[order[1:]] == c[order[:-1]]
-        repeat[order[1:]] = same
+    repeat = _copies(columns)
     offsets = rec[kept]
     duplicates = offsets[repeat]
     unique = ~repeat
+    adsb = _reports(b, rec21, o21, ticks21, has21)
     plots = Plots(
         ticks[kept][unique] / 128,
         radar[kept][unique],
@@ -829,6 +1116,7 @@ def _read(
         offsets[unique],
         None if altitude is None else altitude[unique],
         duplicates if duplicates.size else None,
+        None if adsb is None else adsb[0],
     )
     recording = Recording(
         path,
@@ -846,6 +1134,10 @@ def _read(
         sector_messages,
         capture,
         int(rec01.size),
+        cat021_records=int(rec21.size),
+        adsb_skipped={} if adsb is None else adsb[1],
+        adsb_sources={} if adsb is None else adsb[2],
+        callsigns={} if adsb is None else adsb[3],
     )
     if len(plots) == 0:
         raise PlotFileError(
@@ -854,51 +1146,214 @@ def _read(
     return recording
 
 
-def _addresses(plots: Plots) -> np.ndarray:
-    """24-bit aircraft addresses for I048/220: the aircraft ids when all are integers below 2²⁴
-    (the simulator numbers its aircraft 1, 2, …), else the aircraft's index + 1."""
-    try:
-        numbers = np.array([int(a) for a in plots.aircraft_ids], np.int64)
-    except ValueError:
-        numbers = None
-    if numbers is None or np.any((numbers < 0) | (numbers >= 1 << 24)):
-        numbers = np.arange(1, len(plots.aircraft_ids) + 1)
-        if numbers.size >= 1 << 24:
-            raise ValueError("more than 2²⁴ − 1 aircraft: I048/220 cannot tell them apart")
-    return numbers[plots.aircraft]
+_HEX_DIGITS = set("0123456789ABCDEFabcdef")
+
+
+def _address_book(*ids) -> dict:
+    """{aircraft id: 24-bit address} for I048/220 and I021/080, one book for the plots and the
+    reports of a recording, so that an aircraft keeps its address in both: the ids themselves
+    when all are integers below 2²⁴ (the simulator numbers its aircraft 1, 2, …), else their
+    value when all are six hex digits (as this module names addresses), else 1, 2, … in order of
+    first appearance."""
+    names = list(dict.fromkeys(a for group in ids for a in group))
+    for base in (10, 16):
+        if base == 16 and not all(len(a) == 6 and set(a) <= _HEX_DIGITS for a in names):
+            break
+        try:
+            numbers = [int(a, base) for a in names]
+        except ValueError:
+            continue
+        if all(0 <= v < 1 << 24 for v in numbers) and len(set(numbers)) == len(numbers):
+            return dict(zip(names, numbers))
+    if len(names) >= 1 << 24:
+        raise ValueError("more than 2²⁴ − 1 aircraft: a 24-bit address cannot tell them apart")
+    return {a: k + 1 for k, a in enumerate(names)}
+
+
+def _addresses(plots: Plots, book: dict | None = None) -> np.ndarray:
+    """(N,) 24-bit aircraft addresses of the plots, from `book` (`_address_book`, by default the
+    plots' own)."""
+    book = _address_book(plots.aircraft_ids) if book is None else book
+    return np.array([book[a] for a in plots.aircraft_ids], np.int64).reshape(-1)[plots.aircraft]
 
 
 def _bytes(values: np.ndarray, octets: int) -> np.ndarray:
-    """(N, octets) big-endian bytes of non-negative integers."""
+    """(N, octets) big-endian bytes of integers (two's complement for negative ones)."""
     values = np.asarray(values, np.int64)
     return np.stack([(values >> (8 * (octets - 1 - j))) & 0xFF for j in range(octets)], -1).astype(np.uint8)
 
 
+def nacp_of_sigma(sigma) -> np.ndarray:
+    """The NACp (I021/090) of reports of σ `sigma` km per axis (array): the largest category
+    whose σ (`azacc._reports.sigma_from_nacp`, its EPU / 2.448) is at least `sigma`, so that a
+    report never claims more accuracy than it has and a σ of the table reads back exactly; 0
+    ("unknown", which the reader leaves out) beyond NACp 1's 7.6 km."""
+    table = sigma_from_nacp(np.arange(1, max(NACP_EPU_M) + 1))  # decreasing with the category
+    sigma = np.asarray(sigma, np.float64)
+    return np.sum(table >= sigma[..., None] * (1 - 1e-9), -1).astype(np.int64)
+
+
+def _report_rows(reports: Reports, sac: int, sic: int, book: dict) -> tuple[np.ndarray, np.ndarray]:
+    """CAT021 records of `reports`: ((N, 24) octets, each record's length (N,), 22 without
+    I021/140). Addresses from `book` (`_address_book`)."""
+    for name, value in (("sac", sac), ("sic", sic)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= 255:
+            raise ValueError(f"{name} must be an integer in [0, 255] (I021/010), got {value!r}")
+    if reports.frame != "wgs84":
+        raise ValueError(
+            f"reports on frame {reports.frame!r}: CAT021 carries latitude and longitude (frame 'wgs84')"
+        )
+    n = len(reports)
+    position = np.asarray(reports.position, np.float64).reshape(-1, 2)
+    lat, lon = position[:, 0], position[:, 1]
+    if not (np.all(np.isfinite(position)) and np.all(np.abs(lat) <= 90)):
+        raise ValueError("a report's latitude is not finite or beyond ±90°")
+    lat = np.round(lat / LAT_LSB_DEG).astype(np.int64)
+    lon = np.round(((lon + 180) % 360 - 180) / LAT_LSB_DEG).astype(np.int64)
+    ticks = np.round(np.asarray(reports.time, np.float64) * 128).astype(np.int64) % int(DAY_S * 128)
+    address = np.array([book[a] for a in reports.aircraft_ids], np.int64).reshape(-1)[
+        np.asarray(reports.aircraft, np.int64)
+    ]
+    if reports.altitude is None:
+        height = np.full(n, np.nan)
+    else:
+        height = np.round(np.asarray(reports.altitude, np.float64) / FT_KM / HEIGHT_LSB_FT)
+    has_height = np.isfinite(height)
+    if np.any(np.abs(height[has_height]) >= _GREATER_THAN):
+        raise ValueError("a height beyond ±204,793 ft, the most I021/140 can carry")
+    height = np.where(has_height, height, 0).astype(np.int64)
+    nacp = nacp_of_sigma(reports.sigma)
+    quality = np.stack([np.ones(n, np.int64), nacp << 1], -1).astype(np.uint8)  # I021/090, two octets
+    head = np.concatenate(
+        [
+            # FSPEC: FRN 1 /010, 2 /040, 5 /071, 7 /131; 11 /080; 16 /140, 17 /090.
+            np.stack([np.full(n, 0xCB), np.full(n, 0x11), np.where(has_height, 0x60, 0x20)], -1).astype(
+                np.uint8
+            ),
+            np.tile(np.array([sac, sic, 0x20], np.uint8), (n, 1)),  # /040: ATP 1, a 24-bit address
+            _bytes(ticks, 3),
+            _bytes(lat, 4),
+            _bytes(lon, 4),
+            _bytes(address, 3),
+        ],
+        -1,
+    )
+    tail = np.where(
+        has_height[:, None],
+        np.concatenate([_bytes(height, 2), quality], -1),
+        np.concatenate([quality, np.zeros((n, 2), np.uint8)], -1),
+    )
+    return np.concatenate([head, tail], -1).reshape(n, 24), np.where(has_height, 24, 22)
+
+
+BLOCK_WINDOW_S = 1.0  # a datablock holds one category's records of one second at most
+
+
+def _datablocks(tables, block_records: int) -> tuple:
+    """Records as datablocks, one category to a block, at most `block_records` to one and all of
+    one second (`BLOCK_WINDOW_S`), as a radar sends a datablock per sector and a ground station
+    one per second: the categories of a recording are not cut into blocks of a record or two
+    where their records alternate. The blocks are in the time order of their first records, the
+    records of a block in time order. `tables`: [(category, octets (N, W), lengths (N,), times s
+    (N,))], blocks starting at equal times in the order of `tables`. Returns (the bytes, [each
+    table's records' offsets (N,)], each datablock's start (B,), the time of its first record
+    (B,))."""
+    index = np.concatenate([np.full(len(t[3]), i) for i, t in enumerate(tables)]).astype(np.int64)
+    which = np.concatenate([np.arange(len(t[3])) for t in tables]).astype(np.int64)
+    times = np.concatenate([np.asarray(t[3], np.float64) for t in tables])
+    window = np.floor(times / BLOCK_WINDOW_S)
+    order = np.lexsort((times, index, window))
+    index, which, times, window = index[order], which[order], times[order], window[order]
+    cuts = np.flatnonzero((np.diff(index) != 0) | (np.diff(window) != 0)) + 1
+    first = np.r_[0, cuts] if index.size else np.zeros(0, np.int64)
+    runs = []  # (first time, table, records) of every block
+    for k, run, at in zip(index[first], np.split(which, cuts) if index.size else [], first):
+        for start in range(0, run.size, block_records):
+            runs.append((times[at + start], int(k), run[start : start + block_records]))
+    runs.sort(key=lambda r: (r[0], r[1]))
+    pieces, pos, blocks = [], 0, []
+    offsets = [np.zeros(len(t[3]), np.int64) for t in tables]
+    for time, k, chunk in runs:
+        cat, rows, lengths, _ = tables[k]
+        size = lengths[chunk]
+        body = rows[chunk]
+        if np.any(size != rows.shape[1]):
+            body = body[np.arange(rows.shape[1]) < size[:, None]]
+        length = 3 + body.size
+        if length > 0xFFFF:
+            raise ValueError(
+                f"block_records={block_records}: a CAT{cat:03d} datablock of {length:,} bytes, "
+                "beyond the 65,535 its length field can carry"
+            )
+        blocks.append((pos, time))
+        pieces.append(bytes([cat, length >> 8, length & 0xFF]))
+        pieces.append(body.tobytes())
+        offsets[k][chunk] = pos + 3 + np.cumsum(size) - size
+        pos += length
+    starts = np.array([b[0] for b in blocks], np.int64)
+    return b"".join(pieces), offsets, starts, np.array([b[1] for b in blocks], np.float64)
+
+
+def encode_reports(reports: Reports, sac: int, sic: int, *, block_records: int = 256) -> bytes:
+    """`reports` (frame "wgs84") as CAT021 datablocks of edition 2.x, from the ground station
+    `sac`, `sic`: I021/010, I021/040 (ATP: a 24-bit address; SIM = TST = 0), I021/071 the time
+    of day of applicability (1/128 s), I021/131 latitude and longitude (180°/2³⁰), I021/080 the
+    address (`_address_book` of the reports' aircraft ids), I021/140 the altitude as geometric
+    height (6.25 ft) where it is finite, I021/090 the NACp (`nacp_of_sigma`: the read σ is the
+    table's, at least the report's). Records in time order, at most `block_records` to a
+    datablock. Raises `ValueError` for reports on a plane, a latitude beyond ±90° or a height
+    beyond I021/140's."""
+    rows, lengths = _report_rows(reports, sac, sic, _address_book(reports.aircraft_ids))
+    return _datablocks([(21, rows, lengths, reports.time)], block_records)[0]
+
+
 def write_recording(
-    path: str | Path, plots: Plots, sensors, scans=None, *, block_records: int = 256
+    path: str | Path,
+    plots: Plots,
+    sensors,
+    scans=None,
+    *,
+    block_records: int = 256,
+    reports: Reports | None = None,
+    adsb_source: tuple[int, int] | None = None,
 ) -> np.ndarray:
-    """Write `plots` as an ASTERIX recording (`encode_recording`); returns each plot's record's
-    byte offset (N,)."""
-    data, offsets, _, _ = encode_recording(plots, sensors, scans, block_records=block_records)
+    """Write `plots` (and `reports`, CAT021 from `adsb_source`) as an ASTERIX recording
+    (`encode_recording`); returns each plot's record's byte offset (N,)."""
+    data, offsets, _, _ = encode_recording(
+        plots, sensors, scans, block_records=block_records, reports=reports, adsb_source=adsb_source
+    )
     Path(path).write_bytes(data)
     return offsets
 
 
-def encode_recording(plots: Plots, sensors, scans=None, *, block_records: int = 256) -> tuple:
+def encode_recording(
+    plots: Plots,
+    sensors,
+    scans=None,
+    *,
+    block_records: int = 256,
+    reports: Reports | None = None,
+    adsb_source: tuple[int, int] | None = None,
+) -> tuple:
     """`plots` as ASTERIX datablocks: (their bytes, each plot's record's byte offset (N,), each
     datablock's start offset (B,) and the time of its first record, s (B,)).
 
     - CAT048 records: I048/010 SAC/SIC from `sensors` ({(SAC, SIC): radar name}, or a Scenario),
       I048/140 the time of day (time mod 24 h, 1/128 s), I048/040 range and azimuth (1/256 NM,
       360°/2¹⁶), I048/090 the flight level (1/4 FL) when the plots carry altitudes, I048/220 the
-      aircraft address (`_addresses`).
+      aircraft address (`_address_book`).
     - CAT034 north markers (I034/010, /000 = 1, /030, /041 the scan period), when `scans` (the
       radars' `Scans`) is given: one per scan of every radar, at phase + j × period, over the
       span of the plots.
+    - CAT021 records of `reports` (`encode_reports`), when given, from the ground station
+      `adsb_source` (SAC, SIC); an aircraft of the same id in the plots and the reports has one
+      address in both. `plots.reference` is written only when passed as `reports`.
 
-    Records are in time order, at most `block_records` to a datablock, one category to a block.
-    Raises `ValueError` for a radar without SAC/SIC, a range beyond 256 NM or a flight level
-    beyond I048/090's ±2048 FL.
+    Datablocks as `_datablocks` makes them: one category's records of one second at most
+    `block_records` to a block, the blocks in time order (at equal times a north marker first,
+    then plots, then reports). Raises `ValueError` for a
+    radar without SAC/SIC, a range beyond 256 NM, a flight level beyond I048/090's ±2048 FL, and
+    what `encode_reports` refuses.
     """
     names = tuple(plots.names)
     index = _sources(sensors, names)
@@ -908,6 +1363,9 @@ def encode_recording(plots: Plots, sensors, scans=None, *, block_records: int = 
         raise ValueError(
             f"no SAC/SIC for radar(s) {', '.join(missing)}: ASTERIX names each radar by its SAC/SIC"
         )
+    if reports is not None and adsb_source is None:
+        raise ValueError("reports need the SAC/SIC of their ground station: adsb_source=(sac, sic)")
+    book = _address_book(plots.aircraft_ids, () if reports is None else reports.aircraft_ids)
     sac_sic = np.array([pair_of.get(k, (0, 0)) for k in range(len(names))], np.int64).reshape(-1, 2)
     n = len(plots)
     rho = np.round(np.asarray(plots.range, np.float64) / NM_KM * 256).astype(np.int64)
@@ -935,11 +1393,10 @@ def encode_recording(plots: Plots, sensors, scans=None, *, block_records: int = 
         if np.any(np.abs(quarter) >= 0x2000):
             raise ValueError("a flight level beyond ±2048 FL, the most I048/090 can carry")
         fields.append(_bytes(quarter & 0x3FFF, 2))
-    fields.append(_bytes(_addresses(plots), 3))
+    fields.append(_bytes(_addresses(plots, book), 3))
     rows048 = np.concatenate(fields, -1) if n else np.zeros((0, 14), np.uint8)
 
-    times = [np.asarray(plots.time, np.float64)]
-    rows034 = np.zeros((0, 9), np.uint8)
+    rows034, t34 = np.zeros((0, 9), np.uint8), np.zeros(0)
     if scans is not None and n:
         scans = scans.per_radar(len(names))
         lo, hi = float(np.min(plots.time)), float(np.max(plots.time))
@@ -964,29 +1421,15 @@ def encode_recording(plots: Plots, sensors, scans=None, *, block_records: int = 
             ],
             -1,
         )
-        times.append(t34)
-    cat = np.concatenate([np.full(n, 48), np.full(rows034.shape[0], 34)])
-    which = np.concatenate([np.arange(n), np.arange(rows034.shape[0])])
-    times = np.concatenate(times)
-    order = np.lexsort((cat == 48, times))  # by time, a north marker first
-    cat, which, times = cat[order], which[order], times[order]
-    cuts = np.flatnonzero(np.diff(cat) != 0) + 1
-    pieces, offsets, pos, blocks = [], np.zeros(n, np.int64), 0, []
-    first = np.r_[0, cuts] if cat.size else []
-    for run_cat, run, at in zip(cat[first] if cat.size else [], np.split(which, cuts), first):
-        rows = rows048 if run_cat == 48 else rows034
-        for start in range(0, run.size, block_records):
-            chunk = run[start : start + block_records]
-            blocks.append((pos, times[at + start]))
-            body = rows[chunk]
-            length = 3 + body.size
-            pieces.append(bytes([run_cat, length >> 8, length & 0xFF]))
-            pieces.append(body.tobytes())
-            if run_cat == 48:
-                offsets[chunk] = pos + 3 + rows.shape[1] * np.arange(chunk.size)
-            pos += length
-    starts = np.array([b[0] for b in blocks], np.int64)
-    return b"".join(pieces), offsets, starts, np.array([b[1] for b in blocks], np.float64)
+    tables = [
+        (34, rows034, np.full(t34.size, rows034.shape[1]), t34),
+        (48, rows048, np.full(n, rows048.shape[1]), np.asarray(plots.time, np.float64)),
+    ]
+    if reports is not None:
+        rows021, lengths021 = _report_rows(reports, *adsb_source, book)
+        tables.append((21, rows021, lengths021, np.asarray(reports.time, np.float64)))
+    data, offsets, starts, times = _datablocks(tables, block_records)
+    return data, offsets[1], starts, times
 
 
 def correct_records(data: bytes, biases: dict, sources: dict) -> tuple[bytes, dict]:

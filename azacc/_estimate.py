@@ -38,6 +38,7 @@ from ._measurement import polar, residuals, true_instant
 from ._memory import check_memory
 from ._plots import Plots
 from ._scene import Scene
+from ._shapes import bucket
 
 V_SCALE = 100.0  # velocities are solved for in km per 100 s, biases in their kinds' scales: O(1) unknowns
 
@@ -166,19 +167,9 @@ def _jacobians(legs, b, p: TrackProblem):
     )
 
 
-# Every chunk's arrays are padded to a bucket size so that chunks of similar sizes, and
-# recordings of similar sizes, share one compiled program (padding: weight-0 copies of a plot, and
-# legs without plots, which the ridge leaves alone).
-MIN_BUCKET = 64
-
-
-def bucket(n: int) -> int:
-    """The padded size for n: the least k·2^e ≥ n with 4 ≤ k ≤ 8, at least `MIN_BUCKET` — at
-    most a quarter wasted, and few distinct shapes."""
-    if n <= MIN_BUCKET:
-        return MIN_BUCKET
-    e = n.bit_length() - 3
-    return -(-n // (1 << e)) << e
+# Every chunk's arrays are padded to a bucket size (`_shapes.bucket`) so that chunks of similar
+# sizes, and recordings of similar sizes, share one compiled program (padding: weight-0 copies of
+# a plot, and legs without plots, which the ridge leaves alone).
 
 
 def _ridged(a, mu):

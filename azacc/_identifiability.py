@@ -137,8 +137,9 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
         if np.any(common) and _in_span(null, common, 1e-4):
             reasons.append(
                 "a common time offset: the same time offset of every radar moves all plots along the "
-                "track, which the track's timing absorbs — add a reference sensor (ADS-B) to the model; "
-                'radar plots alone never fix it (estimate the others without "time")'
+                "track, which the track's timing absorbs — add a reference sensor (ADS-B: reference= in the "
+                "model, a recording's CAT021 reports in estimation); radar plots alone never fix it (estimate "
+                'the others without "time")'
             )
             explained.append(common)
     if explained:

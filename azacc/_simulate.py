@@ -22,6 +22,7 @@ from ._plots import Plots
 from ._reports import Reports
 from ._scene import Scene
 from ._sensors import Scans
+from ._shapes import bucket
 from ._tracks import Track
 
 TWO_PI = 2 * math.pi
@@ -38,6 +39,15 @@ class Truth:
     outlier: np.ndarray
     tracks: tuple[Track, ...]
     kinds: dict = dataclasses.field(default_factory=dict)
+
+
+def _draw(sample, key, shape) -> np.ndarray:
+    """`sample(key, shape)` as a float64 NumPy array, drawn at a bucketed length (`_shapes.bucket`)
+    and cut to `shape[0]`: one compiled program per bucket rather than one per count of
+    detections. JAX's partitionable threefry (the default) makes a draw the prefix of a longer
+    one, so the numbers are those of a draw of `shape` itself."""
+    n = shape[0]
+    return np.asarray(sample(key, (bucket(n),) + tuple(shape[1:])), np.float64)[:n]
 
 
 def azimuth_of(d) -> np.ndarray:
@@ -153,18 +163,18 @@ def simulate(
         alt = alt[ac]
         limit = np.minimum(limit, horizon(np.asarray(scene.height, np.float64)[k], alt))
     sees = (ground >= np.asarray(scene.min_range, np.float64)[k]) & (ground <= limit)
-    detected = np.asarray(jr.uniform(kd, (n,))) < sensors.p_detect[k]
+    detected = _draw(jr.uniform, kd, (n,)) < sensors.p_detect[k]
     heights = np.asarray(scene.height, np.float64)
     if sites is None:
         rng, az = polar(true, k, pos, heights, alt, values)
     else:
         rng, az = biased(*sites.measure(k, true, alt), k, values)
-    w = np.asarray(jr.normal(kr, (n, 2)), np.float64)
+    w = _draw(jr.normal, kr, (n, 2))
     rng = rng + np.asarray(scene.sigma_range, dtype=np.float64)[k] * w[:, 0]
     az = az + np.asarray(scene.sigma_azimuth, dtype=np.float64)[k] * w[:, 1]
-    outlier = np.asarray(jr.uniform(ko, (n,))) < outlier_probability
-    mag = 1 + np.asarray(jr.uniform(ka, (n, 2)), np.float64)
-    sign = np.where(np.asarray(jr.bernoulli(ks, 0.5, (n, 2))), 1.0, -1.0)
+    outlier = _draw(jr.uniform, ko, (n,)) < outlier_probability
+    mag = 1 + _draw(jr.uniform, ka, (n, 2))
+    sign = np.where(_draw(lambda key, shape: jr.bernoulli(key, 0.5, shape), ks, (n, 2)), 1.0, -1.0)
     rng = rng + outlier * sign[:, 0] * mag[:, 0] * outlier_range_km
     az = az + outlier * sign[:, 1] * mag[:, 1] * math.radians(outlier_azimuth_deg)
     stamp = t + values["time"][k]  # a radar τ_k late stamps the plot of instant t as t + τ_k
@@ -229,12 +239,12 @@ def simulate_reports(
         aircraft.append(np.full(t.size, a))
     t = np.concatenate(times) if times else np.zeros(0)
     ac = np.concatenate(aircraft).astype(int) if aircraft else np.zeros(0, int)
-    keep = np.asarray(jr.uniform(k_keep, (t.size,))) < p_detect
+    keep = _draw(jr.uniform, k_keep, (t.size,)) < p_detect
     t, ac = t[keep], ac[keep]
     true = np.empty((t.size, 2))
     for a, track in enumerate(tracks):
         true[ac == a] = track.position(t[ac == a])
-    xy = true + sigma * np.asarray(jr.normal(k_noise, (t.size, 2)), np.float64)
+    xy = true + sigma * _draw(jr.normal, k_noise, (t.size, 2))
     order = np.argsort(t, kind="stable")
     t, ac, xy = t[order], ac[order], xy[order]
     alt = None

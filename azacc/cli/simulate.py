@@ -18,6 +18,18 @@ from .common import (
     staged,
 )
 
+ADSB_SOURCE = (0, 200)  # the ground station --adsb writes from, unless told
+
+
+def _adsb_source(text: str) -> tuple[int, int]:
+    try:
+        sac, sic = (int(v) for v in text.split("/"))
+    except ValueError:
+        raise CLIError(f"--adsb-source must be SAC/SIC, two integers 0–255, got {text!r}") from None
+    if not (0 <= sac <= 255 and 0 <= sic <= 255):
+        raise CLIError(f"--adsb-source must be SAC/SIC, two integers 0–255, got {text!r}")
+    return sac, sic
+
 
 def add_parser(sub) -> None:
     """Add this command's options to the `azacc` parser."""
@@ -117,6 +129,20 @@ def add_parser(sub) -> None:
         metavar="FL",
         help="aircraft flight level: the radars then measure slant ranges over the curved Earth, and "
         "the CSV gets an altitude_m column (default: ground ranges on the plane)",
+    )
+    simp.add_argument(
+        "--adsb",
+        type=int,
+        metavar="NACP",
+        help="the aircraft also broadcast ADS-B, written as CAT021 reports once a second from the ground "
+        "station --adsb-source, with the position errors of navigation accuracy category NACP (8: σ 38 m, "
+        "9: 12 m, 10: 4.1 m, 11: 1.2 m per axis); ASTERIX or pcap output of a geodetic scenario",
+    )
+    simp.add_argument(
+        "--adsb-source",
+        default=f"{ADSB_SOURCE[0]}/{ADSB_SOURCE[1]}",
+        metavar="SAC/SIC",
+        help=f"the SAC/SIC of the ADS-B ground station (default: {ADSB_SOURCE[0]}/{ADSB_SOURCE[1]})",
     )
 
 
@@ -233,6 +259,22 @@ def run_simulate(args) -> int:
         # CAT048 carries ranges below 256 NM: the radars see no farther (10 km spare for the
         # range errors, outliers and slant ranges).
         scene = scene.replace(max_range=np.minimum(np.asarray(scene.max_range, np.float64), RHO_MAX_KM - 10))
+    adsb_source = None
+    if args.adsb is not None:
+        from .._reports import MIN_NACP, NACP_EPU_M
+
+        if not MIN_NACP <= args.adsb <= max(NACP_EPU_M):
+            raise CLIError(f"--adsb must be a NACp from {MIN_NACP} to {max(NACP_EPU_M)}, got {args.adsb}")
+        if fmt == "csv":
+            raise CLIError(
+                "--adsb writes CAT021 reports: give --format asterix or pcap (a CSV file holds plots)"
+            )
+        if scenario.sites is None:
+            raise CLIError(
+                "--adsb writes WGS-84 positions: the scenario needs a [plane] (a geodetic scenario, such as "
+                "--scenario west_siberia)"
+            )
+        adsb_source = _adsb_source(args.adsb_source)
     sensors = _sensors_of(args, scenario)
     from .._memory import check_memory
 
@@ -274,10 +316,19 @@ def run_simulate(args) -> int:
         altitude=altitude,
         sites=scenario.sites,
     )
+    reports = None
+    if adsb_source is not None:
+        from .._reports import sigma_from_nacp
+        from .._simulate import simulate_reports
+
+        reports = simulate_reports(jax.random.fold_in(key, 21), tracks, sigma=float(sigma_from_nacp(args.adsb)),
+                                   altitude=altitude, sites=scenario.sites)  # fmt: skip
     if args.start:
         if not math.isfinite(args.start):
             raise CLIError(f"--start must be a finite number of seconds, got {args.start:g}")
         plots = dataclasses.replace(plots, time=plots.time + args.start)
+        if reports is not None:
+            reports = dataclasses.replace(reports, time=reports.time + args.start)
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
     shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]
 
@@ -290,16 +341,18 @@ def run_simulate(args) -> int:
             from ..io.asterix import write_recording
 
             # An ASTERIX plot is named by its record's byte offset, as `azacc estimate` reports it.
-            rows = write_recording(staged(out), plots, sources, sensors)[truth.outlier]
+            rows = write_recording(staged(out), plots, sources, sensors, reports=reports,
+                                   adsb_source=adsb_source)[truth.outlier]  # fmt: skip
         elif fmt == "pcap":
             from ..io.asterix import encode_recording
             from ..io.capture import UDP_PAYLOAD_MAX, write_capture
 
-            # Datagrams that fit an Ethernet frame (CAT048 records of 14 octets at most); a plot
+            # Datagrams that fit an Ethernet frame (records of 24 octets at most); a plot
             # is named by the frame that carries it, as `azacc estimate` reports it.
             data, offsets, starts, times = encode_recording(
-                plots, sources, sensors, block_records=(UDP_PAYLOAD_MAX - 3) // 14
-            )
+                plots, sources, sensors, block_records=(UDP_PAYLOAD_MAX - 3) // 24, reports=reports,
+                adsb_source=adsb_source,
+            )  # fmt: skip
             frames = write_capture(staged(out), data, starts, times)
             rows = frames[np.searchsorted(starts, offsets, "right") - 1][truth.outlier]
         else:
@@ -314,6 +367,9 @@ def run_simulate(args) -> int:
             },
             "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
             "outlier_rows": [int(r) for r in rows],
+            "adsb": None
+            if reports is None
+            else {"reports": len(reports), "nacp": args.adsb, "sac_sic": list(adsb_source)},
             "tracks": [
                 {
                     "aircraft": str(i + 1),
@@ -354,5 +410,9 @@ def run_simulate(args) -> int:
         )
     if args.outliers > 0:
         print(f"  {int(truth.outlier.sum())} gross outliers")
+    if reports is not None:
+        print(
+            f"  {len(reports):,} ADS-B reports (CAT021, NACp {args.adsb}, SAC/SIC {adsb_source[0]}/{adsb_source[1]})"
+        )
     print(f"  plots written to {out}, truth to {truth_path}")
     return 0

@@ -46,6 +46,7 @@ _EXPORTS = {
     "Plots": "._plots",
     "read_plots": "._plots",
     "ChunkReport": "._estimate",
+    "ReferenceFit": "._estimate",
     "monitor": "._monitor",
     "Monitoring": "._monitor",
     "TimeSlice": "._monitor",
@@ -135,6 +136,7 @@ if TYPE_CHECKING:
     from ._earth import slant_range as slant_range
     from ._estimate import BiasEstimate as BiasEstimate
     from ._estimate import ChunkReport as ChunkReport
+    from ._estimate import ReferenceFit as ReferenceFit
     from ._estimate import estimate_biases as estimate_biases
     from ._flight import FlightPlan as FlightPlan
     from ._flight import plan_flight as plan_flight

@@ -49,20 +49,22 @@ def bias_scales(kinds: tuple[str, ...], m: int) -> np.ndarray:
 
 
 class ReferenceRows(eqx.Module):
-    """Which rows of a `TrackProblem` are reference reports, and what they say: `mask` (N,) 1 for
-    a report, 0 for a radar plot; `position` (N, 2) km on the plane and `sigma` (N,) km, 1σ per
-    axis (placeholders 0 and 1 on the plots' rows)."""
+    """Reference reports of a `TrackProblem`: each one's instant `tau` (R,) s from its leg's
+    reference instant, its `leg` (R,), its `position` (R, 2) km on the plane, its `sigma` (R,)
+    km (1σ per axis) and `weight` (R,), 1 in use and 0 rejected."""
 
-    mask: jax.Array
+    tau: jax.Array
+    leg: jax.Array
     position: jax.Array
     sigma: jax.Array
+    weight: jax.Array
 
 
 class TrackProblem(eqx.Module):
     """Plots of straight legs x = x0 + v τ sharing the radars' biases (eq. 1): what the residuals
     need. `weight` is 1 for plots in use, 0 for rejected ones; `altitude` (N,) km when `range`
     holds slant ranges; `scales` (qM,): the bias unknowns are value / scale; `reference`: the
-    rows that are reference reports (`ReferenceRows`), or None."""
+    reference reports fitted with the plots (`ReferenceRows`), or None."""
 
     scene: Scene
     tau: jax.Array
@@ -87,30 +89,46 @@ def unpack(y, problem: TrackProblem):
 
 
 def plot_residuals(legs, values, p: TrackProblem):
-    """Normalised residuals (N, 2) of range and azimuth, eq. (1) through `_measurement` — of east
-    and north for reference reports, which carry no bias and no time offset; the residuals of
-    rejected rows (weight 0) are 0, however gross."""
+    """Normalised residuals (N, 2) of range and azimuth, eq. (1) through `_measurement`; the
+    residuals of rejected plots (weight 0) are 0, however gross."""
     tau = true_instant(p.tau, p.radar, values.get("time"))
-    ref = p.reference
-    if ref is not None:
-        tau = jnp.where(ref.mask > 0, p.tau, tau)
     x = legs[p.leg, :2] + legs[p.leg, 2:] * tau[:, None]
     rng, az = polar(x, p.radar, p.scene.positions, p.scene.height, p.altitude, values)
     res = residuals(p.range, p.azimuth, rng, az, p.scene.sigma_range[p.radar], p.scene.sigma_azimuth[p.radar])
-    if ref is not None:
-        res = jnp.where(ref.mask[:, None] > 0, (x - ref.position) / ref.sigma[:, None], res)
     return jnp.where(p.weight[:, None] > 0, res, 0)
 
 
+def report_residuals(legs, ref: ReferenceRows):
+    """Normalised residuals (R, 2), east and north, of reference reports: (x(t) − report) / σ of
+    the leg flying at the report's instant — no bias, no time offset; 0 where rejected."""
+    x = legs[ref.leg, :2] + legs[ref.leg, 2:] * ref.tau[:, None]
+    return jnp.where(ref.weight[:, None] > 0, (x - ref.position) / ref.sigma[:, None], 0)
+
+
 def track_residuals(y, p: TrackProblem):
-    """The residuals as one vector: the least-squares function (used by `validate`)."""
+    """The residuals as one vector, the plots' then the reports': the least-squares function
+    (used by `validate`)."""
     legs, values = unpack(y, p)
-    return plot_residuals(legs, values, p).reshape(-1)
+    r = plot_residuals(legs, values, p).reshape(-1)
+    if p.reference is None:
+        return r
+    return jnp.concatenate([r, report_residuals(legs, p.reference).reshape(-1)])
+
+
+def _report_jacobian(ref: ReferenceRows):
+    """The Jacobian (R, 2, 4) of the reports' residuals with respect to their legs' unknowns
+    (x0, y0 km; vx, vy in km per `V_SCALE` s): [I, τ/V_SCALE · I] / σ, written out — a report has
+    no bias column, so it needs no autodiff."""
+    t = ref.tau / V_SCALE
+    one, zero = jnp.ones_like(t), jnp.zeros_like(t)
+    rows = jnp.stack([jnp.stack([one, zero, t, zero], -1), jnp.stack([zero, one, zero, t], -1)], -2)
+    return rows / ref.sigma[:, None, None]
 
 
 def _normal_equations(y, p: TrackProblem, n_legs: int):
-    """Residuals (N, 2) and the arrow-structured Gauss–Newton system at y: per-leg A (L, 4, 4),
-    couplings B (L, 4, qM), bias block C (qM, qM), gradients g_l (L, 4) and g_b (qM,).
+    """The cost Σ r² and the arrow-structured Gauss–Newton system at y: per-leg A (L, 4, 4),
+    couplings B (L, 4, qM), bias block C (qM, qM), gradients g_l (L, 4) and g_b (qM,). Reference
+    reports add to A and g_l only.
 
     A plot's residual depends on its leg and on its own radar's q biases only, so its bias
     Jacobian has q columns, not qM: C is block-diagonal over the radars (entries between kinds of
@@ -130,7 +148,15 @@ def _normal_equations(y, p: TrackProblem, n_legs: int):
     c = jnp.einsum("kij,kl->ikjl", own, jnp.eye(m, dtype=own.dtype)).reshape(q * m, q * m)
     gl = jax.ops.segment_sum(jnp.einsum("nai,na->ni", wl, r), p.leg, num_segments=n_legs)
     gb = jax.ops.segment_sum(jnp.einsum("nai,na->ni", wo, r), p.radar, num_segments=m).T.reshape(q * m)
-    return r, a, bb, c, gl, gb
+    cost = jnp.sum(r**2)
+    ref = p.reference
+    if ref is not None:
+        rr = report_residuals(unpack(y, p)[0], ref)
+        jr = _report_jacobian(ref) * ref.weight[:, None, None]
+        a = a + jax.ops.segment_sum(jnp.einsum("nai,naj->nij", jr, jr), ref.leg, num_segments=n_legs)
+        gl = gl + jax.ops.segment_sum(jnp.einsum("nai,na->ni", jr, rr), ref.leg, num_segments=n_legs)
+        cost = cost + jnp.sum(rr**2)
+    return cost, a, bb, c, gl, gb
 
 
 def _jacobians(legs, b, p: TrackProblem):
@@ -139,7 +165,7 @@ def _jacobians(legs, b, p: TrackProblem):
     m = p.scene.num_radars
     own = jnp.arange(len(p.kinds)) * m  # kind j of radar k is entry j·M + k
 
-    def one(leg_y, tau, radar, rng, az, weight, alt, ref):
+    def one(leg_y, tau, radar, rng, az, weight, alt):
         q = TrackProblem(
             p.scene,
             tau[None],
@@ -151,7 +177,6 @@ def _jacobians(legs, b, p: TrackProblem):
             p.scales,
             p.kinds,
             None if alt is None else alt[None],
-            None if ref is None else jax.tree.map(lambda a: a[None], ref),
         )
 
         def f(leg_y, b_own):
@@ -161,9 +186,9 @@ def _jacobians(legs, b, p: TrackProblem):
         jl, jo = jax.jacfwd(f, argnums=(0, 1))(leg_y, b_own)
         return f(leg_y, b_own), jl, jo
 
-    alt, ref = p.altitude, p.reference
-    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None if alt is None else 0, None if ref is None else 0))(
-        legs[p.leg], p.tau, p.radar, p.range, p.azimuth, p.weight, alt, ref
+    alt = p.altitude
+    return jax.vmap(one, in_axes=(0, 0, 0, 0, 0, 0, None if alt is None else 0))(
+        legs[p.leg], p.tau, p.radar, p.range, p.azimuth, p.weight, alt
     )
 
 
@@ -187,14 +212,14 @@ def _reduce_kernel(legs, b, mu, p: TrackProblem, n_legs: int):
     A_d⁻¹B (L, 4, qM) for the legs' update, and the sums it adds to the bias system: C (qM, qM),
     Σ BᵀA_d⁻¹B, g_b, Σ BᵀA_d⁻¹g, and the cost Σ r². With μ = 0, C − Σ BᵀA⁻¹B is the reduced bias
     information."""
-    r, a, bb, c, gl, gb = _normal_equations((legs, b), p, n_legs)
+    cost, a, bb, c, gl, gb = _normal_equations((legs, b), p, n_legs)
     a_d = _ridged(a, mu)
     solve = jax.vmap(jnp.linalg.solve)
     ainv_b = solve(a_d, bb)
     ainv_g = solve(a_d, gl[..., None])[..., 0]
     t = jnp.einsum("lia,lib->ab", bb, ainv_b)
     u = jnp.einsum("lia,li->a", bb, ainv_g)
-    return ainv_g, ainv_b, c, t, gb, u, jnp.sum(r**2)
+    return ainv_g, ainv_b, c, t, gb, u, cost
 
 
 @eqx.filter_jit
@@ -227,7 +252,8 @@ def _trial_kernel(legs, ainv_g, ainv_b, db, b_trial, p: TrackProblem):
 @eqx.filter_jit
 def _residual_kernel(legs, b, p: TrackProblem):
     legs, values = unpack((legs, b), p)
-    return plot_residuals(legs, values, p)
+    reports = None if p.reference is None else report_residuals(legs, p.reference)
+    return plot_residuals(legs, values, p), reports
 
 
 @dataclasses.dataclass(frozen=True)
@@ -604,11 +630,11 @@ class LegChunk:
 
     - `tau`, `leg`, `radar`, `range`, `azimuth`, `altitude` (or None), `weight`: (P,) the
       problem's arrays; the first `n` are plots of the source, the rest weight-0 padding.
-    - `index`: (n_plots,) each plot's index in its source; `rows`: its row (or frame, or record)
-      there. The first `n_plots` of the n rows are radar plots, the others reference reports:
-      `reference` (P,) marks them, `ref_position` (P, 2) km and `ref_sigma` (P,) km say what
-      they report, `ref_index` (n − n_plots,) each one's index in the source's reports and
-      `ref_rows` its row there (all None without reports).
+    - `index`: (n,) each plot's index in its source; `rows`: its row (or frame, or record) there.
+    - The reference reports, padded to a bucket size of their own (all None without reports):
+      `ref_tau`, `ref_leg`, `ref_position` (R, 2) km, `ref_sigma` km, `ref_weight` (R,), the
+      first `n_ref` real; `ref_index` (n_ref,) each one's index in the source's reports and
+      `ref_rows` its row there.
     - `legs`: (Lp, 4) the legs' unknowns (solver units), the first `n_legs` real; `t_ref`,
       `leg_aircraft` (n_legs,): each leg's reference instant and aircraft (an index into the
       source's `aircraft_ids`).
@@ -633,28 +659,26 @@ class LegChunk:
     trial: np.ndarray | None = None
     ainv_g: np.ndarray | None = None
     ainv_b: np.ndarray | None = None
-    n_plots: int | None = None
-    reference: np.ndarray | None = None
+    n_ref: int = 0
+    ref_tau: np.ndarray | None = None
+    ref_leg: np.ndarray | None = None
     ref_position: np.ndarray | None = None
     ref_sigma: np.ndarray | None = None
+    ref_weight: np.ndarray | None = None
     ref_index: np.ndarray | None = None
     ref_rows: np.ndarray | None = None
 
-    def __post_init__(self):
-        if self.n_plots is None:
-            self.n_plots = self.n
-
     def problem(self, fit: "_Fit", every: bool = False) -> TrackProblem:
-        """The chunk as a `TrackProblem`; `every`: all its rows weighted 1 (padding 0)."""
+        """The chunk as a `TrackProblem`; `every`: all its plots and reports weighted 1 (padding 0)."""
         dtype = fit.scene.dtype
         weight = (np.arange(self.weight.size) < self.n) if every else self.weight
         reference = None
-        if self.reference is not None:
+        if self.ref_tau is not None:
+            ref_weight = (np.arange(self.ref_weight.size) < self.n_ref) if every else self.ref_weight
             reference = ReferenceRows(
-                jnp.asarray(self.reference, dtype),
-                jnp.asarray(self.ref_position, dtype),
-                jnp.asarray(self.ref_sigma, dtype),
-            )
+                jnp.asarray(self.ref_tau, dtype), jnp.asarray(self.ref_leg), jnp.asarray(self.ref_position, dtype),
+                jnp.asarray(self.ref_sigma, dtype), jnp.asarray(ref_weight, dtype),
+            )  # fmt: skip
         return TrackProblem(
             fit.scene, jnp.asarray(self.tau, dtype), jnp.asarray(self.leg), jnp.asarray(self.radar),
             jnp.asarray(self.range, dtype), jnp.asarray(self.azimuth, dtype), jnp.asarray(weight, dtype),
@@ -662,13 +686,12 @@ class LegChunk:
             None if self.altitude is None else jnp.asarray(self.altitude, dtype), reference,
         )  # fmt: skip
 
-    def row_labels(self) -> np.ndarray:
-        """The row (or frame, record, else index) in its source of each of the n rows: the
-        plots', then the reports'."""
+    def row_labels(self) -> tuple[np.ndarray, np.ndarray | None]:
+        """The row (or frame, record, else index) in its source of each plot and each report."""
         plots = self.index if self.rows is None else self.rows
-        if self.reference is None:
-            return plots
-        return np.concatenate([plots, self.ref_index if self.ref_rows is None else self.ref_rows])
+        if self.ref_tau is None:
+            return plots, None
+        return plots, self.ref_index if self.ref_rows is None else self.ref_rows
 
     def commit(self, accept: bool) -> None:
         """Take the step under trial (`accept`) or drop it."""
@@ -764,9 +787,9 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
         else associate(reference, given.aircraft_ids, of_aircraft, plots, leg)
     )
     summary["reports_matched"] = int(ref_index.size)
-    n_plots, n = len(plots), len(plots) + ref_index.size
+    n, n_ref = len(plots), ref_index.size
     check_memory(  # per row its residual and Jacobian rows, per (leg, radar) a coupling block; temporaries
-        (bucket(n) * 2 * (4 + n_kinds) + bucket(n_legs) * m * 4 * n_kinds)
+        (bucket(n) * 2 * (4 + n_kinds) + bucket(n_ref) * 2 * 4 + bucket(n_legs) * m * 4 * n_kinds)
         * np.dtype(scene.dtype).itemsize
         * 6,
         f"estimating {n_kinds * m} biases from {len(plots):,} plots{' of ' + label if label else ''}",
@@ -780,29 +803,29 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     floor = 3 * np.hypot(
         np.asarray(scene.sigma_range)[plots.radar], plots.range * np.asarray(scene.sigma_azimuth)[plots.radar]
     )
-    zeros = np.zeros(ref_index.size)
     first = np.r_[True, np.diff(np.sort(leg)) > 0]
     leg_aircraft = of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][first]]
-    if reference is not None:  # the reports' rows after the plots'
-        reported = reference.select(ref_index)
-        tau = np.r_[tau, reported.time - t_ref[ref_leg]]
-        leg = np.r_[leg, ref_leg]
-        marks = np.concatenate([marks, reported.position])
-        floor = np.r_[floor, 3 * reported.sigma]
+    # The robust start fits each leg's marks and reports together (reports are marks of their own).
+    reported = None if reference is None or not n_ref else reference.select(ref_index)
+    ref_tau = None if reported is None else reported.time - t_ref[ref_leg]
+    both = (marks, tau, leg, floor)
+    if reported is not None:
+        both = (np.concatenate([marks, reported.position]), np.r_[tau, ref_tau], np.r_[leg, ref_leg],
+                np.r_[floor, 3 * reported.sigma])  # fmt: skip
     with np.errstate(over="ignore", invalid="ignore"):
         lines, gross = robust_lines(
-            np.nan_to_num(marks, posinf=1e300, neginf=-1e300), tau, leg, n_legs, floor
+            np.nan_to_num(both[0], posinf=1e300, neginf=-1e300), *both[1:3], n_legs, both[3]
         )
     legs0 = np.concatenate([lines[:, :2], lines[:, 2:] * V_SCALE], -1)
     p = bucket(n)
     chunk = LegChunk(
         tau=_pad(tau, p),
         leg=_pad(leg, p),
-        radar=_pad(np.r_[plots.radar, zeros.astype(int)], p),
-        range=_pad(np.r_[plots.range, zeros], p),
-        azimuth=_pad(np.r_[plots.azimuth, zeros], p),
-        altitude=None if plots.altitude is None else _pad(np.r_[plots.altitude, zeros], p),
-        weight=_pad((~gross).astype(float), p, 0.0),
+        radar=_pad(plots.radar, p),
+        range=_pad(plots.range, p),
+        azimuth=_pad(plots.azimuth, p),
+        altitude=None if plots.altitude is None else _pad(plots.altitude, p),
+        weight=_pad((~gross[:n]).astype(float), p, 0.0),
         n=n,
         n_legs=n_legs,
         legs=_pad(legs0, bucket(n_legs), 0.0),
@@ -811,14 +834,14 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
         index=index,
         rows=None if plots.row is None else plots.row,
         label=label,
-        n_plots=n_plots,
     )
-    if reference is not None:
-        chunk.reference = _pad(np.r_[np.zeros(n_plots, bool), np.ones(ref_index.size, bool)], p, False)
-        chunk.ref_position = _pad(np.concatenate([np.zeros((n_plots, 2)), reported.position]), p, 0.0)
-        chunk.ref_sigma = _pad(np.r_[np.ones(n_plots), reported.sigma], p, 1.0)
-        chunk.ref_index = ref_index
-        chunk.ref_rows = None if reference.row is None else reported.row
+    if reported is not None:
+        r = bucket(n_ref)
+        chunk.n_ref, chunk.ref_index = n_ref, ref_index
+        chunk.ref_tau, chunk.ref_leg = _pad(ref_tau, r, 0.0), _pad(ref_leg, r, 0)
+        chunk.ref_position, chunk.ref_sigma = _pad(reported.position, r, 0.0), _pad(reported.sigma, r, 1.0)
+        chunk.ref_weight = _pad((~gross[n:]).astype(float), r, 0.0)
+        chunk.ref_rows = reported.row
     return chunk, summary
 
 
@@ -868,8 +891,7 @@ def associate(reports, aircraft_ids, track_aircraft, plots: Plots, leg) -> tuple
 def _restrict(chunk: LegChunk | None, remap: np.ndarray):
     """The chunk with its radars renumbered among the radars fitted."""
     if chunk is not None:
-        radar = remap[chunk.radar]
-        chunk.radar = radar if chunk.reference is None else np.where(chunk.reference, 0, radar)
+        chunk.radar = remap[chunk.radar]
     return chunk, None
 
 
@@ -896,29 +918,43 @@ def _trial_pass(chunk: LegChunk | None, fit: _Fit, b_trial, db):
     return chunk, [float(s) for s in sums]
 
 
-def _chi2(chunk: LegChunk, fit: _Fit, b) -> tuple[np.ndarray, np.ndarray]:
-    """Every plot's normalised residuals (n, 2) and χ² (inf where not finite)."""
-    res = np.asarray(
-        _residual_kernel(
-            jnp.asarray(chunk.legs, fit.scene.dtype), jnp.asarray(b), chunk.problem(fit, every=True)
-        )
-    )[: chunk.n]
-    with np.errstate(over="ignore"):
-        chi2 = np.sum(res.astype(np.float64) ** 2, -1)
-    return res, np.where(np.isfinite(chi2), chi2, np.inf)
+def _chi2(chunk: LegChunk, fit: _Fit, b) -> tuple:
+    """Every plot's normalised residuals (n, 2) and χ² (inf where not finite); the same of the
+    reports (n_ref, 2), (n_ref,) — None without reports."""
+    plots, reports = _residual_kernel(
+        jnp.asarray(chunk.legs, fit.scene.dtype), jnp.asarray(b), chunk.problem(fit, every=True)
+    )
+
+    def squared(res):
+        with np.errstate(over="ignore"):
+            chi2 = np.sum(res.astype(np.float64) ** 2, -1)
+        return res, np.where(np.isfinite(chi2), chi2, np.inf)
+
+    res, chi2 = squared(np.asarray(plots)[: chunk.n])
+    if reports is None:
+        return res, chi2, None, None
+    return res, chi2, *squared(np.asarray(reports)[: chunk.n_ref])
 
 
 def _gate_pass(chunk: LegChunk | None, fit: _Fit, accept: bool, b, gate: float, adopt: bool):
-    """χ² gating: whether the gate would change the plots in use, and the new set adopted where
-    `adopt` (the fit goes on)."""
+    """χ² gating, of the plots and of the reports (each leg keeping at least half of each):
+    whether the gate would change the rows in use, and the new sets adopted where `adopt` (the
+    fit goes on)."""
     if chunk is None:
         return None, False
     chunk.commit(accept)
-    _, chi2 = _chi2(chunk, fit, b)
-    weight = _gate(chi2, chunk.leg[: chunk.n], chunk.n_legs, gate).astype(float)
-    changed = not np.array_equal(weight, chunk.weight[: chunk.n])
-    if adopt:
-        chunk.weight[: chunk.n] = weight
+    _, chi2, _, chi2_ref = _chi2(chunk, fit, b)
+    changed = False
+    for weights, leg, n, values in (
+        (chunk.weight, chunk.leg, chunk.n, chi2),
+        (chunk.ref_weight, chunk.ref_leg, chunk.n_ref, chi2_ref),
+    ):
+        if values is None:
+            continue
+        weight = _gate(values, leg[:n], chunk.n_legs, gate).astype(float)
+        changed |= not np.array_equal(weight, weights[:n])
+        if adopt:
+            weights[:n] = weight
     return chunk, changed
 
 
@@ -935,42 +971,48 @@ def _final_pass(chunk: LegChunk | None, fit: _Fit, accept: bool, b, per_plot: bo
         chunk.problem(fit),
         chunk.legs.shape[0],
     )
-    res, chi2 = _chi2(chunk, fit, b)
+    res, chi2, res_ref, chi2_ref = _chi2(chunk, fit, b)
     used = chunk.weight[: chunk.n] > 0
-    n_p = chunk.n_plots
-    plot_used = used[:n_p]
-    radar = chunk.radar[:n_p]
+    radar = chunk.radar[: chunk.n]
     m = fit.scene.num_radars
     res_used = np.where(used[:, None], res, 0.0)
-    worst = np.argsort(-np.where(used, chi2, -np.inf))[:5]
+    rows, ref_rows = chunk.row_labels()
+    reference, worst_of = None, (np.where(used, chi2, -np.inf), rows)
+    if res_ref is not None:
+        ref_used = chunk.ref_weight[: chunk.n_ref] > 0
+        reference = {
+            "used": int(ref_used.sum()),
+            "squares": np.sum(np.where(ref_used[:, None], res_ref, 0.0) ** 2, 0),
+            "outliers": chunk.ref_index[~ref_used],
+        }
+        worst_of = (np.r_[worst_of[0], np.where(ref_used, chi2_ref, -np.inf)], np.r_[rows, ref_rows])
+    worst = np.argsort(-worst_of[0])[:5]
     every = chunk.problem(fit, every=True)
     legs, _ = unpack((jnp.asarray(chunk.legs, dtype), jnp.asarray(b)), every)
-    rows = chunk.row_labels()
     return chunk, {
         "c": np.asarray(c, np.float64),
         "t": np.asarray(t, np.float64),
-        "used": np.bincount(radar[plot_used], minlength=m),
-        "squares": np.stack([np.bincount(radar, res_used[:n_p, j] ** 2, minlength=m) for j in range(2)]),
-        "chi2": float(np.sum(res_used**2)),
-        "n_used": int(used.sum()),
-        "plots_used": int(plot_used.sum()),
+        "used": np.bincount(radar[used], minlength=m),
+        "squares": np.stack([np.bincount(radar, res_used[:, j] ** 2, minlength=m) for j in range(2)]),
+        "chi2": float(np.sum(res_used**2))
+        + (0.0 if reference is None else float(np.sum(reference["squares"]))),
+        "n_used": int(used.sum()) + (0 if reference is None else reference["used"]),
+        "plots_used": int(used.sum()),
         "n_legs": chunk.n_legs,
-        "outliers": chunk.index[~plot_used],
-        "outlier_rows": rows[:n_p][~plot_used],
-        "worst": (chi2[worst], rows[worst], chunk.label),
+        "outliers": chunk.index[~used],
+        "outlier_rows": rows[~used],
+        "worst": (
+            np.r_[chi2, chi2_ref if chi2_ref is not None else []][worst],
+            worst_of[1][worst],
+            chunk.label,
+        ),
         "legs": np.asarray(legs)[: chunk.n_legs],
         "t_ref": chunk.t_ref,
         "leg_aircraft": chunk.leg_aircraft,
-        "plot_leg": chunk.leg[:n_p] if per_plot else None,
-        "residuals": res[:n_p] if per_plot else None,
+        "plot_leg": chunk.leg[: chunk.n] if per_plot else None,
+        "residuals": res if per_plot else None,
         "index": chunk.index if per_plot else None,
-        "reference": None
-        if chunk.reference is None
-        else {
-            "used": int(used[n_p:].sum()),
-            "squares": np.sum(res_used[n_p:] ** 2, 0),
-            "outliers": chunk.ref_index[~used[n_p:]],
-        },
+        "reference": reference,
     }
 
 

@@ -336,6 +336,7 @@ def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
         "warnings",
         "skipped",
         "unestimated",
+        "reference",
     } and set(result["biases"]) == {
         "A",
         "B",
@@ -343,6 +344,7 @@ def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
         "D",
     }
     assert result["kinds"] == ["azimuth"] and 0.8 < result["chi2_per_dof"] < 1.25
+    assert result["reference"] is None  # a CSV file holds no ADS-B reports
     for name, b in result["biases"].items():
         assert set(b) == {"bias_deg", "std_deg"}
         assert abs(b["bias_deg"] - truth["biases_deg"][name]) < 4.5 * b["std_deg"]

@@ -152,3 +152,44 @@ def one_line_error(capsys, *args) -> str:
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith("azacc "), err
     return err
+
+
+def literal_crlb(scene, plots, truth, kinds, true, reports=None, sigma_report=None):
+    """The Cramér–Rao bound of the biases (qM, qM) at the truth, by central differences of eq. (1)
+    written here in plain NumPy: one straight leg per aircraft starting at the mean time of its
+    plots, the biases `true` {kind: (M,)} of `kinds`. With `reports` (times (R,), aircraft (R,))
+    and `sigma_report` km, the reference equation x(t) − report too: no bias, no time offset."""
+    pos = np.asarray(scene.positions)
+    sr, sa = np.asarray(scene.sigma_range)[plots.radar], np.asarray(scene.sigma_azimuth)[plots.radar]
+    m, n_ac = scene.num_radars, len(truth.tracks)
+    r_t, r_a = (np.zeros(0), np.zeros(0, int)) if reports is None else reports
+    t_ref = np.array([plots.time[plots.aircraft == a].mean() for a in range(n_ac)])
+    legs = []
+    for a, track in enumerate(truth.tracks):
+        v = (track.points[1] - track.points[0]) / (track.times[1] - track.times[0])
+        legs.append(np.concatenate([track.position(t_ref[a]), v]))
+    theta0 = np.concatenate([np.ravel(legs), np.concatenate([true[k] for k in kinds])])
+    zero = np.zeros(m)
+
+    def predict(theta):
+        legs = theta[: 4 * n_ac].reshape(n_ac, 4)
+        b = {k: theta[4 * n_ac + j * m : 4 * n_ac + (j + 1) * m] for j, k in enumerate(kinds)}
+        k = plots.radar
+        tau = plots.time - t_ref[plots.aircraft] - b.get("time", zero)[k]
+        x = legs[plots.aircraft, :2] + legs[plots.aircraft, 2:] * tau[:, None]
+        d = x - pos[k]
+        rng = np.hypot(d[:, 0], d[:, 1]) * (1 + b.get("gain", zero)[k]) + b.get("range", zero)[k]
+        az = np.arctan2(d[:, 0], d[:, 1]) + b.get("azimuth", zero)[k]
+        xr = legs[r_a, :2] + legs[r_a, 2:] * (r_t - t_ref[r_a])[:, None]
+        return np.concatenate([rng / sr, az / sa] + ([] if reports is None else [xr.ravel() / sigma_report]))
+
+    step = np.maximum(1e-6, 1e-6 * np.abs(theta0))
+    jac = np.empty((2 * len(plots) + 2 * r_t.size, theta0.size))
+    for i in range(theta0.size):
+        e = np.zeros_like(theta0)
+        e[i] = step[i]
+        jac[:, i] = (predict(theta0 + e) - predict(theta0 - e)) / (2 * step[i])
+    scale = np.linalg.norm(jac, axis=0)
+    cov = np.linalg.inv((jac / scale).T @ (jac / scale)) / np.outer(scale, scale)
+    q = len(kinds) * m
+    return cov[-q:, -q:]

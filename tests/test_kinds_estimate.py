@@ -11,6 +11,8 @@ import scipy.stats
 
 import azacc
 
+from .helpers import literal_crlb
+
 
 @pytest.fixture(scope="module")
 def scene():
@@ -44,52 +46,13 @@ def _plots(scene, kinds, key, reference=False):
     return azacc.simulate(key, scene, _tracks(), values, sensors)
 
 
-def _literal_crlb(scene, plots, truth, kinds):
-    """Inverse Fisher information at the truth, by finite differences of eq. (1) written here
-    (plain NumPy), one straight leg per aircraft: an independent Cramér–Rao bound."""
-    pos = np.asarray(scene.positions)
-    sr, sa = np.asarray(scene.sigma_range)[plots.radar], np.asarray(scene.sigma_azimuth)[plots.radar]
-    m, n_ac = scene.num_radars, len(truth.tracks)
-    t_ref = np.array([plots.time[plots.aircraft == a].mean() for a in range(n_ac)])
-    legs = []
-    for a, track in enumerate(truth.tracks):
-        v = (track.points[1] - track.points[0]) / (track.times[1] - track.times[0])
-        legs.append(np.concatenate([track.position(t_ref[a]), v]))
-    theta0 = np.concatenate([np.ravel(legs), np.concatenate([TRUE[k] for k in kinds])])
-
-    def predict(theta):
-        legs = theta[: 4 * n_ac].reshape(n_ac, 4)
-        b = {k: theta[4 * n_ac + j * m : 4 * n_ac + (j + 1) * m] for j, k in enumerate(kinds)}
-        tau = plots.time - t_ref[plots.aircraft] - (b["time"][plots.radar] if "time" in b else 0)
-        x = legs[plots.aircraft, :2] + legs[plots.aircraft, 2:] * tau[:, None]
-        d = x - pos[plots.radar]
-        rng = np.hypot(d[:, 0], d[:, 1])
-        if "gain" in b:
-            rng = rng * (1 + b["gain"][plots.radar])
-        if "range" in b:
-            rng = rng + b["range"][plots.radar]
-        az = np.arctan2(d[:, 0], d[:, 1]) + (b["azimuth"][plots.radar] if "azimuth" in b else 0)
-        return np.concatenate([rng / sr, az / sa])
-
-    step = np.maximum(1e-6, 1e-6 * np.abs(theta0))
-    jac = np.empty((2 * len(plots), theta0.size))
-    for i in range(theta0.size):
-        e = np.zeros_like(theta0)
-        e[i] = step[i]
-        jac[:, i] = (predict(theta0 + e) - predict(theta0 - e)) / (2 * step[i])
-    scale = np.linalg.norm(jac, axis=0)
-    cov = np.linalg.inv((jac / scale).T @ (jac / scale)) / np.outer(scale, scale)
-    q = len(kinds) * m
-    return cov[-q:, -q:]
-
-
 @pytest.mark.parametrize("kinds", [("azimuth", "range", "gain"), ("range", "azimuth"), ("azimuth",)])
 @pytest.mark.slow
 def test_estimates_every_kind_within_the_statistics_with_sigma_the_crlb(scene, kinds):
     plots, truth = _plots(scene, kinds, jax.random.key(11))
     est = azacc.estimate_biases(plots, scene, biases=kinds)
     assert est.converged and est.outliers.size <= 2 and est.kinds == kinds
-    crlb = _literal_crlb(scene, plots, truth, kinds)
+    crlb = literal_crlb(scene, plots, truth, kinds, TRUE)
     # The bound at the estimate and at the truth differ by O(σ / range) relative: well under 1 %.
     np.testing.assert_allclose(est.std, np.sqrt(np.diag(crlb)), rtol=1e-2)
     true = np.concatenate([TRUE[k] for k in kinds])

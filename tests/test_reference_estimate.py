@@ -1,8 +1,8 @@
 """Estimation against a reference sensor (ADS-B reports, `Plots.reference`): the reports fitted
 with the plots of the same aircraft, every kind identifiable (time offsets included), the
-reported covariance against the Cramér–Rao bound written here, Monte Carlo calibration, the
-association of reports with tracks against a brute-force loop, gross reports rejected, chunks,
-and the geodetic case."""
+reported covariance against a Cramér–Rao bound written independently (`helpers.literal_crlb`),
+Monte Carlo calibration, the association of reports with tracks against a brute-force loop,
+gross reports rejected, chunks, and the geodetic case."""
 
 import dataclasses
 import math
@@ -14,6 +14,8 @@ import scipy.stats
 
 import azacc
 from azacc._estimate import associate
+
+from .helpers import literal_crlb
 
 KINDS = ("azimuth", "range", "gain", "time")
 TRUE = {
@@ -49,46 +51,6 @@ def _recording(scene, key, tracks, kinds=KINDS, period=2.0):
     return dataclasses.replace(plots, reference=reports), truth
 
 
-def _literal_crlb(scene, plots, truth, kinds):
-    """Inverse Fisher information at the truth by central differences of eq. (1) and of the
-    reports' equation x(t) − report, written here in plain NumPy: one leg per aircraft starting
-    at the mean time of its plots, and the reports within the span of their aircraft's plots."""
-    pos = np.asarray(scene.positions)
-    sr, sa = np.asarray(scene.sigma_range)[plots.radar], np.asarray(scene.sigma_azimuth)[plots.radar]
-    m, n_ac = scene.num_radars, len(truth.tracks)
-    rep = plots.reference
-    t_ref = np.array([plots.time[plots.aircraft == a].mean() for a in range(n_ac)])
-    inside = _inside(plots)
-    r_t, r_a = rep.time[inside], rep.aircraft[inside]
-    legs = []
-    for a, track in enumerate(truth.tracks):
-        v = (track.points[1] - track.points[0]) / (track.times[1] - track.times[0])
-        legs.append(np.concatenate([track.position(t_ref[a]), v]))
-    theta0 = np.concatenate([np.ravel(legs), np.concatenate([TRUE[k] for k in kinds])])
-
-    def predict(theta):
-        legs = theta[: 4 * n_ac].reshape(n_ac, 4)
-        b = {k: theta[4 * n_ac + j * m : 4 * n_ac + (j + 1) * m] for j, k in enumerate(kinds)}
-        tau = plots.time - t_ref[plots.aircraft] - b["time"][plots.radar]
-        x = legs[plots.aircraft, :2] + legs[plots.aircraft, 2:] * tau[:, None]
-        d = x - pos[plots.radar]
-        rng = np.hypot(d[:, 0], d[:, 1]) * (1 + b["gain"][plots.radar]) + b["range"][plots.radar]
-        az = np.arctan2(d[:, 0], d[:, 1]) + b["azimuth"][plots.radar]
-        xr = legs[r_a, :2] + legs[r_a, 2:] * (r_t - t_ref[r_a])[:, None]  # no bias, no time offset
-        return np.concatenate([rng / sr, az / sa, xr.ravel() / SIGMA_REPORT])
-
-    step = np.maximum(1e-6, 1e-6 * np.abs(theta0))
-    jac = np.empty((2 * len(plots) + 2 * r_t.size, theta0.size))
-    for i in range(theta0.size):
-        e = np.zeros_like(theta0)
-        e[i] = step[i]
-        jac[:, i] = (predict(theta0 + e) - predict(theta0 - e)) / (2 * step[i])
-    scale = np.linalg.norm(jac, axis=0)
-    cov = np.linalg.inv((jac / scale).T @ (jac / scale)) / np.outer(scale, scale)
-    q = len(kinds) * m
-    return cov[-q:, -q:], inside.size
-
-
 @pytest.fixture(scope="module")
 def recording(scene):
     """One simulated recording with reports, and its estimate: shared, so that its programs are
@@ -102,11 +64,15 @@ def test_reports_make_every_kind_identifiable_with_sigma_the_crlb(scene, recordi
     with pytest.raises(ValueError, match="a common time offset"):
         azacc.estimate_biases(dataclasses.replace(plots, reference=None), scene, biases=KINDS)
     assert est.converged and est.kinds == KINDS
-    crlb, inside = _literal_crlb(scene, plots, truth, KINDS)
+    inside = _inside(plots)
+    rep = plots.reference
+    crlb = literal_crlb(
+        scene, plots, truth, KINDS, TRUE, (rep.time[inside], rep.aircraft[inside]), SIGMA_REPORT
+    )
     ref = est.reference
     # Every report within its aircraft's plots is fitted, bar the gate's share (P = 1e-4 each).
-    assert ref.reports == len(plots.reference) and ref.unmatched == ref.reports - inside
-    assert ref.used + ref.outliers.size == inside and ref.outliers.size <= 5
+    assert ref.reports == len(plots.reference) and ref.unmatched == ref.reports - inside.size
+    assert ref.used + ref.outliers.size == inside.size and ref.outliers.size <= 5
     # The bound at the estimate and at the truth differ by O(σ / range) relative: well under 1 %.
     np.testing.assert_allclose(est.std, np.sqrt(np.diag(crlb)), rtol=1e-2)
     err = est.biases - np.concatenate([TRUE[k] for k in KINDS])

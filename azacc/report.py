@@ -86,14 +86,14 @@ def _radar_table(estimate, plots, scene, sac_sic) -> str:
         )
         if per_plot:
             mine = plots.radar == r
-            rejected = int(np.sum(mine[estimate.outliers]))
+            rejected = f"{int(np.sum(mine[estimate.outliers])):,}"
             aircraft = np.unique(plots.aircraft[mine & (estimate.plot_leg >= 0)]).size
         else:
             rejected = aircraft = "–"
         used = "–" if estimate.plots_used is None else f"{int(estimate.plots_used[k]):,}"
         rows.append(
             f"<tr><td>{html.escape(name)}</td><td>{'' if pair is None else f'{pair[0]}/{pair[1]}'}</td>{cells}"
-            f"<td>{used}</td><td>{rejected if isinstance(rejected, str) else f'{rejected:,}'}</td>"
+            f"<td>{used}</td><td>{rejected}</td>"
             f"<td>{aircraft}</td><td>{estimate.rms_range[k]:.2f}</td><td>{estimate.rms_azimuth[k]:.2f}</td></tr>"
         )
     for name, why in estimate.unestimated.items():

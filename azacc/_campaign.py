@@ -170,7 +170,9 @@ class _ZonesProblem(eqx.Module):
     worst: bool = eqx.field(static=True)
     radar: int | None = eqx.field(static=True)
     p: float = eqx.field(static=True)
-    cover: Coverage = eqx.field(static=True)  # the optimiser's (smooth edges)
+    # The optimiser's (smooth edges): a leaf, its width traced, so that both stages (and any
+    # width) run one compiled program.
+    cover: Coverage
     report_cover: Coverage = eqx.field(static=True)  # the reported values' (sharp)
 
 
@@ -466,7 +468,8 @@ def optimise_zones(
 
     def stage_problem(width):
         if covered and width > 0:
-            smooth_scene, cover = inset_coverage(scene, altitude, EDGE_INSET * width), Coverage(None, width)
+            smooth_scene = inset_coverage(scene, altitude, EDGE_INSET * width)
+            cover = Coverage(None, jnp.asarray(width, dtype))
         else:
             smooth_scene, cover = scene, Coverage(altitude, width)
         return _ZonesProblem(

@@ -125,26 +125,50 @@ class Coverage(_CoverageFields):
     """Where the radars see: target `altitude` (km above the surface, one for every radar; None:
     no horizon limit), and the `transition` width (km) of a smooth visibility edge (0: sharp).
     Checked when built: a negative, non-finite or per-radar altitude and a negative or
-    non-finite width are a `ValueError` (a traced altitude, under `jax.grad`, is not checked)."""
+    non-finite width are a `ValueError` (a traced altitude, under `jax.grad`, is not checked).
+
+    A width given as a JAX scalar is smooth whatever its value (it must be > 0) and is traced,
+    so that one compiled program of `visibility` serves every width (the campaign optimiser's
+    stages); the closed form's kernels take a Python number only (their edge mode is static)."""
 
     __slots__ = ()
 
+    @property
+    def smooth(self) -> bool:
+        """Whether the visibility edges are logistic steps (a width > 0, or a traced width)."""
+        return isinstance(self.transition, jax.Array) or float(self.transition) > 0
+
     def __new__(cls, altitude=None, transition=0.0):
-        if altitude is not None and jnp.ndim(altitude) != 0:
-            raise ValueError(
-                f"altitude must be one number of km for every radar (the target's), got shape {jnp.shape(altitude)}"
-            )
-        if altitude is not None and not isinstance(altitude, jax.core.Tracer):
-            a = np.asarray(altitude)
-            if not (np.isfinite(a) and a >= 0):
+        # Numbers and concrete arrays are checked; a tracer, or the placeholder JAX puts in a
+        # pytree while it transforms one (Coverage is a pytree where its width is traced), is not.
+        if _concrete(altitude):
+            if np.ndim(altitude) != 0:
                 raise ValueError(
-                    f"altitude must be a finite number of km ≥ 0 (the target's), got {float(a):g}"
+                    f"altitude must be one number of km for every radar (the target's), got shape {np.shape(altitude)}"
                 )
-        if not (math.isfinite(float(transition)) and float(transition) >= 0):
+            if not (np.isfinite(altitude) and altitude >= 0):
+                raise ValueError(
+                    f"altitude must be a finite number of km ≥ 0 (the target's), got {float(altitude):g}"
+                )
+        if isinstance(transition, jax.Array) and _concrete(transition):
+            if np.ndim(transition) != 0 or not (np.isfinite(transition) and transition > 0):
+                raise ValueError(
+                    f"a transition given as an array must be one finite edge width > 0 km, got {transition}"
+                )
+        elif _concrete(transition) and not (
+            np.ndim(transition) == 0 and math.isfinite(float(transition)) and float(transition) >= 0
+        ):
             raise ValueError(
                 f"transition must be a finite edge width ≥ 0 km (0: sharp edges), got {transition}"
             )
         return super().__new__(cls, altitude, transition)
+
+
+def _concrete(value) -> bool:
+    """Whether `value` is a number or an array with values to check (not None, not a tracer)."""
+    if isinstance(value, jax.core.Tracer):
+        return False
+    return isinstance(value, (int, float, np.number, np.ndarray, jax.Array)) and not isinstance(value, bool)
 
 
 def horizon_range(scene: Scene, altitude) -> Array:
@@ -169,7 +193,7 @@ def visibility(scene: Scene, k, r2, cover: Coverage | None):
     if cover.altitude is not None:
         limit = jnp.minimum(limit, horizon_range(scene, cover.altitude)[k])
     lo = scene.min_range[k]
-    if cover.transition == 0:
+    if not cover.smooth:
         return ((r2 <= limit * limit) & (r2 >= lo * lo)).astype(r2.dtype)
     r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
     w = cover.transition
@@ -284,6 +308,8 @@ def _edges(cover: Coverage | None, scene: Scene):
     """The static edge mode: None (no coverage), 0.0 (sharp) or the transition width (km)."""
     if cover is None or (not scene.coverage and cover.altitude is None):
         return None
+    if isinstance(cover.transition, jax.core.Tracer):
+        raise TypeError("the closed form's edge width is static: give transition as a number of km")
     return float(cover.transition)
 
 

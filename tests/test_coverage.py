@@ -99,6 +99,24 @@ def test_smooth_visibility_is_differentiable_and_tends_to_sharp(in_view):
     assert_gradient_matches(grad, f, np.asarray(scene.max_range))
 
 
+def test_a_traced_edge_width_is_the_same_visibility_and_one_program():
+    from azacc._covariance import visibility
+
+    rng = np.random.default_rng(5)
+    scene = _covered(rng, 3)
+    r2 = jnp.asarray(rng.uniform(0, 4e5, 50))
+    for width in (0.5, 8.0, 40.0):
+        fixed = visibility(scene, 1, r2, Coverage(None, width))
+        traced = jax.jit(lambda w: visibility(scene, 1, r2, Coverage(None, w)))(jnp.asarray(width))
+        np.testing.assert_allclose(traced, fixed, rtol=1e-14, atol=0)
+    assert Coverage(None, jnp.asarray(3.0)).smooth and not Coverage(None, 0.0).smooth
+    for bad in (0.0, -1.0, np.nan):  # an array width is a smooth edge: > 0 and finite
+        with pytest.raises(ValueError, match="edge width > 0"):
+            Coverage(None, jnp.asarray(bad))
+    with pytest.raises(ValueError, match="one finite edge width"):
+        Coverage(None, jnp.ones(2))
+
+
 def test_covariance_rows_of_unseen_radars():
     scene = azacc.Scene(
         [[0.0, 0.0], [100.0, 0.0], [50.0, 80.0]],

@@ -174,6 +174,22 @@ class _Lowerings:
 
 
 @pytest.mark.slow
+def test_a_campaign_on_a_coverage_network_compiles_each_program_once():
+    # Both stages (smooth edges, then edges REFINE times sharper) run one compiled program of each
+    # kind: the edge width is traced, not a constant of the program.
+    west = azacc.scenarios.builtin("west_siberia")
+    lowerings = _Lowerings()
+    result = azacc.optimise_zones(
+        west.scene, west.map["region"], 1, altitude=FL300_KM, starts=2, max_steps=10
+    )
+    assert len(result.history) > 11  # both stages ran (at most max_steps + 1 rows each)
+    counts = lowerings.since(collections.Counter())
+    names = {name.removeprefix("jit(").removesuffix(")"): n for name, n in counts.items()}
+    heavy = {name: n for name, n in names.items() if name in ("_run_segment", "_init", "_exact", "_surrogates")}
+    assert heavy == {"_run_segment": 1, "_init": 1, "_exact": 1, "_surrogates": 1}, counts
+
+
+@pytest.mark.slow
 def test_one_compilation_per_problem_shape():
     scene = azacc.scenarios.novosibirsk()
     box = (-100.0, 300.0, -100.0, 500.0)

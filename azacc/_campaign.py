@@ -535,6 +535,7 @@ def optimise_zones(
             max_steps=max_steps,
             progress=None if progress is None else _stage_progress(progress, stage, len(widths)),
             devices=devices,
+            cheap=True,
         )
         u = jnp.asarray(solved.y)
         stage_zones = unconstrained_to_box(u, problem.bounds)

@@ -250,6 +250,7 @@ def optimise_zone(
         max_steps=max_steps,
         progress=progress,
         devices=devices,
+        cheap=True,  # one point per start
     )
     floor = float(problem.floor)
     points, values = solved.where, solved.values

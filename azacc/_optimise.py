@@ -67,6 +67,20 @@ def pad_starts(y0, bucket: int) -> np.ndarray:
     return np.concatenate([y0, np.broadcast_to(y0[:1], (bucket - count, *y0.shape[1:]))])
 
 
+# A cheap objective (a few points per start: the zone and campaign optimisers) makes the BFGS
+# segment's run time small beside its compilation: that program is then compiled with LLVM's
+# optimisation off, about 40 % less XLA compilation for 2–3× its (small) run time. Siting, whose
+# objective is a region per start, keeps XLA's default, as do maps, criteria and estimators.
+QUICK_COMPILE = {"xla_backend_optimization_level": 0}
+
+
+def _first_step_evaluates(solver) -> bool:
+    """optimistix's quasi-Newton solvers spend their first step evaluating the start and accept
+    it: after it, the state holds f(y0) at y0 (pinned by tests/test_design.py). The driver then
+    takes the history's first row from that step rather than compiling the objective alone."""
+    return isinstance(solver, optx.AbstractQuasiNewton)
+
+
 @eqx.filter_jit
 def _init(fn, solver, y0, active, args):
     f_struct = jax.ShapeDtypeStruct((), y0.dtype)
@@ -74,14 +88,14 @@ def _init(fn, solver, y0, active, args):
     def one(y, live):
         state = solver.init(_with_aux(fn), y, args, _OPTIONS, f_struct, None, _TAGS)
         false = jnp.array(False)
+        f0 = jnp.array(jnp.inf, y.dtype) if _first_step_evaluates(solver) else fn(y, args)
         # Padding starts (live False) are done from the outset: frozen, never stepped.
-        return y, state, ~live, false, jnp.array(0), fn(y, args), optx.RESULTS.successful
+        return y, state, ~live, false, jnp.array(0), f0, optx.RESULTS.successful
 
     return jax.vmap(one)(y0, active)
 
 
-@eqx.filter_jit
-def _run_segment(fn, solver, carry, args, segment: int):
+def _segment(fn, solver, carry, args, segment: int):
     fn_aux = _with_aux(fn)
 
     def step_one(carry):
@@ -102,6 +116,12 @@ def _run_segment(fn, solver, carry, args, segment: int):
     return jax.lax.scan(body, carry, None, length=segment)
 
 
+_run_segment = {
+    False: eqx.filter_jit(_segment),
+    True: eqx.filter_jit(_segment, compiler_options=QUICK_COMPILE),
+}
+
+
 def multistart_minimise(
     fn: Callable,
     y0: jax.Array,
@@ -113,6 +133,7 @@ def multistart_minimise(
     progress: ProgressFn | None = None,
     devices=None,
     count: int | None = None,
+    cheap: bool = False,
 ) -> MultiStartResult:
     """Minimise the scalar `fn(y, args)` from every start in `y0` (leading axis: starts).
 
@@ -123,7 +144,9 @@ def multistart_minimise(
     real with `count`. `max_steps` is rounded up to a whole number of segments; progress is reported
     after each segment as `progress(steps_done, max_steps, best_value)`. The starts are split
     over `devices` (default: `jax.local_devices()`) when their number divides evenly; every
-    start runs the same steps either way, so the results do not depend on the split.
+    start runs the same steps either way, so the results do not depend on the split. `cheap`
+    says that `fn` costs a few points per start, so that its segment is compiled for compile time
+    (`QUICK_COMPILE`).
     """
     solver = default_solver() if solver is None else solver
     max_steps = -(-max_steps // segment) * segment  # whole segments: one compiled shape
@@ -134,11 +157,14 @@ def multistart_minimise(
     dtype = y0.dtype
     y0 = place(jnp.asarray(pad_starts(y0, bucket), dtype), batch_sharding(devices))
     carry = _init(fn, solver, y0, jnp.asarray(np.arange(bucket) < count), args)
-    history = [np.asarray(carry[5])[:count]]
+    history = [] if _first_step_evaluates(solver) else [np.asarray(carry[5])[:count]]
     done_steps = 0
     while done_steps < max_steps and not bool(np.all(carry[2])):
-        carry, fs = _run_segment(fn, solver, carry, args, segment)
-        history.extend(np.asarray(fs)[:, :count])
+        carry, fs = _run_segment[cheap](fn, solver, carry, args, segment)
+        fs = np.asarray(fs)[:, :count]
+        if not history:  # the first step's value is the start's (`_first_step_evaluates`)
+            history.append(fs[0])
+        history.extend(fs)
         done_steps += segment
         if progress is not None:
             progress(done_steps, max_steps, float(np.nanmin(np.asarray(carry[5])[:count])))

@@ -158,6 +158,22 @@ def test_padded_starts_are_frozen_and_dropped():
     np.testing.assert_allclose(padded.y, three.y[:2], rtol=0, atol=1e-12)
 
 
+def test_history_starts_at_the_objective_of_the_starts():
+    # The first row is f(y0), read from the solver's first step (which evaluates the start and
+    # keeps it) rather than from a program of the objective alone; the first step leaves y0 as is.
+    def fn(y, args):
+        return jnp.sum((y - args) ** 2) + jnp.sum(y**4)
+
+    y0 = jnp.array([[1.0, 2.0], [3.0, -1.0], [0.0, 5.0]])
+    args = jnp.array([0.5, -0.5])
+    out = multistart_minimise(fn, y0, args, max_steps=30)
+    np.testing.assert_allclose(out.history[0], [fn(y, args) for y in y0], rtol=1e-14)
+    assert out.history.shape == (31, 3) and np.all(np.isfinite(out.history))
+    one = multistart_minimise(fn, y0, args, max_steps=1, segment=1)
+    np.testing.assert_allclose(one.y, y0, rtol=0, atol=0)
+    np.testing.assert_allclose(one.history, out.history[:2], rtol=1e-14)
+
+
 class _Lowerings:
     """Counts lowerings to XLA (a new compilation each, persistent cache or not) by function."""
 
@@ -185,8 +201,8 @@ def test_a_campaign_on_a_coverage_network_compiles_each_program_once():
     assert len(result.history) > 11  # both stages ran (at most max_steps + 1 rows each)
     counts = lowerings.since(collections.Counter())
     names = {name.removeprefix("jit(").removesuffix(")"): n for name, n in counts.items()}
-    heavy = {name: n for name, n in names.items() if name in ("_run_segment", "_init", "_exact", "_surrogates")}
-    assert heavy == {"_run_segment": 1, "_init": 1, "_exact": 1, "_surrogates": 1}, counts
+    heavy = {name: n for name, n in names.items() if name in ("_segment", "_init", "_exact", "_surrogates")}
+    assert heavy == {"_segment": 1, "_init": 1, "_exact": 1, "_surrogates": 1}, counts
 
 
 @pytest.mark.slow

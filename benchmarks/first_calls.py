@@ -17,7 +17,16 @@ import sys
 import tempfile
 import time
 
-CASES = ["grad_J_kinds", "zone", "zone_gain", "sites", "sites_gain", "zones_gain", "plan_flight"]
+CASES = [
+    "grad_J_kinds",
+    "zone",
+    "zone_gain",
+    "sites",
+    "sites_gain",
+    "zones_gain",
+    "zones_cover",
+    "plan_flight",
+]
 
 SETUP = """
 import jax
@@ -33,6 +42,7 @@ gains = azacc.Registration(("azimuth", "gain"), reference=azacc.Reference(sigma_
 new = azacc.Scene(np.vstack([scene.positions, [[0, 0]]]), [*scene.sigma_range, 0.07],
                   [*scene.sigma_azimuth, np.radians(0.08)], [*scene.n, 30], names=[*scene.names, "E"])
 kinds = ("azimuth", "range", "gain")
+siberia = azacc.scenarios.builtin("west_siberia")
 
 def grad_J_kinds():
     # jax.grad of J for a range + time registration with a reference, in the sites and the point
@@ -52,6 +62,9 @@ CALLS = {
     "sites_gain": lambda: azacc.optimise_sites(new, "E", box, region, aggregate="mean", starts=8,
                                                registration=gains, criterion="J:gain"),
     "zones_gain": lambda: azacc.optimise_zones(scene, box, 3, biases=kinds, starts=8),
+    # a campaign on a coverage network (two stages of smooth edges), the campaign guide's
+    "zones_cover": lambda: azacc.optimise_zones(siberia.scene, siberia.map["region"], 2, biases=kinds,
+                                                altitude=9.144, starts=8),
     "plan_flight": lambda: azacc.plan_flight(scene, [[60.0, 90.0], [120.0, 150.0], [20.0, 120.0]],
                                              250 * 1.852 / 3600, altitude=9.144, base=(0.0, 0.0),
                                              rates=0.2, biases=kinds),

@@ -59,62 +59,33 @@ def request(scene: Scene, registration, biases=None, velocity=None, reference=No
     return registration.kinds, registration.velocity_in(scene.dtype), registration.reference
 
 
-def frozen_zone_geometry(scene: Scene, x, y):
-    """Batched frozen geometry at flat points x, y (N,) km: r (N, M), e1, e2 (N, M, 2), W (N, M, 2, 2),
-    r² (N, M), and "on radar" (N, M)."""
-    x, y = clip_zone(x), clip_zone(y)
-    d = jnp.stack([x[:, None] - scene.positions[None, :, 0], y[:, None] - scene.positions[None, :, 1]], -1)
-    r2 = jnp.sum(d * d, -1)
-    on = jnp.stack([on_radar_r2(scene, k) for k in range(scene.num_radars)])
-    at_radar = r2 <= on
-    r = jnp.sqrt(jnp.where(at_radar, 1, r2))
-    e1 = d / r[..., None]
-    e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
-    outer = lambda u: u[..., :, None] * u[..., None, :]  # noqa: E731
-    w = (
-        outer(e1) / scene.sigma_range[:, None, None] ** 2
-        + outer(e2) / (r * scene.sigma_azimuth)[..., None, None] ** 2
-    )
-    return r, e1, e2, w, r2, at_radar
+def stacked_blocks(block, m: int):
+    """`block(k)` (a radar's part of the information, as `woodbury_blocks` takes it: lists of
+    (N,) arrays) for every radar, stacked on a leading radar axis: a (M, N, q, q), u (M, N, q, p),
+    f (M, N, p, p), seen and at (M, N). One program whatever M (`k` is traced)."""
+    a, u, f, seen, at = jax.vmap(block)(jnp.arange(m))
+    return _matrix(a), _matrix(u), _matrix(f), seen, at
 
 
-def kind_columns(kinds, r, e1, e2, velocity):
-    """The kinds' columns (N, M, 2, q) at the frozen geometry; velocity (N, 2) km/s or None."""
-    vel = None if velocity is None else velocity[:, None, :]
-    return jnp.stack([KINDS[k].column(r, e1, e2, vel) for k in kinds], -1)
+def _matrix(rows):
+    """A list of lists of (..., N) arrays as one array (..., N, rows, columns)."""
+    return jnp.stack([jnp.stack(row, -1) for row in rows], -2)
 
 
 def zone_blocks(scene: Scene, x, y, kinds, velocity, reference, cover: Coverage | None):
     """The blocks of the zone information, balanced schedules (eq. 7), per flat point, radar-major:
     a = n_k C_kᵀ W_k C_k (N, M, q, q), u = n_k C_kᵀ W_k (N, M, q, 2), F (N, 2, 2) (with the
-    reference), which radars see (N, M), and whether the point is on a radar that sees it (N,).
-    Counts are scaled by the visibility (smooth coverage)."""
-    m = scene.num_radars
+    reference), which radars see (N, M), and whether the point is on a radar that sees it (N,):
+    every radar's `zone_block`. Counts are scaled by the visibility (smooth coverage)."""
     n = x.shape[0]
-    r, e1, e2, w, r2, at_radar = frozen_zone_geometry(scene, x, y)
     vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))
-    cols = kind_columns(kinds, r, e1, e2, vel)  # (N, M, 2, q)
-    vis = [visibility(scene, k, r2[:, k], cover) for k in range(m)]
-    counts = jnp.broadcast_to(scene.n, (n, m))
-    if vis[0] is not None:
-        vis = jnp.stack(vis, -1)
-        counts = counts * vis
-        seen = vis > 0
-    else:
-        seen = jnp.ones((n, m), bool)
-    # Entry by entry (a broadcast multiply-and-sum over 2 × 2 axes runs far slower on XLA:CPU).
-    q = len(kinds)
-    c = [[cols[..., i, j] for j in range(q)] for i in range(2)]
-    wm = [[w[..., i, j] for j in range(2)] for i in range(2)]
-    wc = [[counts * (wm[i][0] * c[0][j] + wm[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
-    a = jnp.stack(
-        [jnp.stack([c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)], -1) for i in range(q)], -2
-    )
-    u = jnp.stack([jnp.stack([wc[0][i], wc[1][i]], -1) for i in range(q)], -2)  # n_k (W_k C_k)ᵀ
-    f = jnp.stack([jnp.stack([jnp.sum(counts * wm[i][j], 1) for j in range(2)], -1) for i in range(2)], -2)
+    block = functools.partial(zone_block, kinds=kinds, transition=None if cover is None else cover.transition)
+    args = (scene, clip_zone(x), clip_zone(y), vel, None if cover is None else cover.altitude)
+    a, u, f, seen, at = stacked_blocks(lambda k: block(k, args), scene.num_radars)
+    f = jnp.sum(f, 0)
     if reference is not None:
         f = f + reference.weight() * jnp.eye(2, dtype=f.dtype)
-    return a, u, f, seen, jnp.any(at_radar & seen, -1)
+    return jnp.swapaxes(a, 0, 1), jnp.swapaxes(u, 0, 1), f, seen.T, jnp.any(at, 0)
 
 
 # Batches of fewer points than this (an optimiser's starts, one criterion's few points) take the
@@ -174,12 +145,11 @@ def stacked_woodbury(block, m: int, f_extra, degenerate):
     """`woodbury_blocks`' variances with `block(k)` stacked over the radars, by
     `woodbury_arrays`: one compact program whatever M (its reverse pass, and the whole of it for
     small batches)."""
-    a, u, f, seen, at = jax.vmap(block)(jnp.arange(m))
-    matrix = lambda rows: jnp.stack([jnp.stack(row, -1) for row in rows], -2)  # noqa: E731
-    track = jnp.sum(jnp.where(seen[..., None, None], matrix(f), 0), 0)
+    a, u, f, seen, at = stacked_blocks(block, m)
+    track = jnp.sum(jnp.where(seen[..., None, None], f, 0), 0)
     if f_extra is not None:
-        track = track + matrix(f_extra)
-    variances, _ = woodbury_arrays(matrix(a), matrix(u), track, seen, degenerate | jnp.any(at, 0))
+        track = track + _matrix(f_extra)
+    variances, _ = woodbury_arrays(a, u, track, seen, degenerate | jnp.any(at, 0))
     return [variances[..., j] for j in range(variances.shape[-1])]
 
 

@@ -27,9 +27,8 @@ from ._covariance import SINGULAR_RTOL, Coverage, as_points, on_radar_r2, radar_
 from ._custom_types import Array, ArrayLike, Float, Int
 from ._information import (
     clip_zone,
-    frozen_zone_geometry,
-    kind_columns,
     radar_geometry,
+    stacked_blocks,
     woodbury_blocks,
     woodbury_solve,
 )
@@ -156,36 +155,35 @@ def detection_moments(azimuth, scan_period, window, phase, p_detect):
     return s0, s0 * mean, s0 * mean * mean + spread
 
 
+def moments_block(w, c, s0, s1, s2):
+    """One radar's part of eq. (5) for detection moments s0, s1, s2 (N,) at its frozen geometry
+    (`radar_geometry`: W 2 × 2, the kinds' columns 2 × q, lists of (N,)), θ = (x_0, y_0, v_x, v_y):
+    F_ββ (q × q), F_βθ (q × 4) and F_θθ (4 × 4), lists of (N,)."""
+    q = len(c[0])
+    wc = [[w[i][0] * c[0][j] + w[i][1] * c[1][j] for j in range(q)] for i in range(2)]  # W_k C_k
+    a = [[s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)] for i in range(q)]
+    u = [[s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]] for i in range(q)]
+    s = [[s0, s1], [s1, s2]]
+    f = [[s[ti][tj] * w[i][j] for tj in range(2) for j in range(2)] for ti in range(2) for i in range(2)]
+    return a, u, f
+
+
 def schedule_blocks(scene: Scene, x, y, s0, s1, s2, kinds, velocity):
     """The blocks of eq. (5) at flat points x, y (N,) km for moments s0, s1, s2 (N, M), radar-major:
     F_ββ,k (N, M, q, q), F_βθ,k (N, M, q, 4), F_θθ (N, 4, 4) with θ = (x_0, y_0, v_x, v_y), and
-    "on radar" (N, M)."""
+    "on radar" (N, M): every radar's `moments_block`."""
     n = x.shape[0]
-    r, e1, e2, w, _, at_radar = frozen_zone_geometry(scene, x, y)
     vel = None if velocity is None else jnp.broadcast_to(velocity, (n, 2))
-    cols = kind_columns(kinds, r, e1, e2, vel)  # (N, M, 2, q)
-    q = len(kinds)
-    # Entry by entry (a broadcast multiply-and-sum over 2 × 2 axes runs far slower on XLA:CPU).
-    c = [[cols[..., i, j] for j in range(q)] for i in range(2)]
-    wm = [[w[..., i, j] for j in range(2)] for i in range(2)]
-    wc = [[wm[i][0] * c[0][j] + wm[i][1] * c[1][j] for j in range(q)] for i in range(2)]  # W_k C_k
-    a = jnp.stack(
-        [jnp.stack([s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)], -1) for i in range(q)],
-        -2,
-    )
-    u = jnp.stack(
-        [jnp.stack([s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]], -1) for i in range(q)], -2
-    )
-    s = [[s0, s1], [s1, s2]]
-    f = jnp.stack(
-        [
-            jnp.stack([jnp.sum(s[ti][tj] * wm[i][j], 1) for tj in range(2) for j in range(2)], -1)
-            for ti in range(2)
-            for i in range(2)
-        ],
-        -2,
-    )
-    return a, u, f, at_radar
+    x, y = clip_zone(x), clip_zone(y)
+    moments = jnp.stack([s0, s1, s2], 1)  # (N, 3, M)
+
+    def block(k):
+        w, c, _, at = radar_geometry(scene, k, x, y, kinds, vel)
+        m = moments[..., k]
+        return *moments_block(w, c, m[:, 0], m[:, 1], m[:, 2]), at, at
+
+    a, u, f, at, _ = stacked_blocks(block, scene.num_radars)
+    return jnp.swapaxes(a, 0, 1), jnp.swapaxes(u, 0, 1), jnp.sum(f, 0), at.T
 
 
 def _solve(scene, x, y, s0, s1, s2, kinds, velocity, seen, full):
@@ -372,16 +370,11 @@ def scan_block(k, args, kinds, transition):
     km already clipped (`clip_zone`), `velocity` (N, 2) km/s or None."""
     scene, x, y, scan_period, window, phase, p_detect, velocity, altitude = args
     cover = None if transition is None else Coverage(altitude, transition)
-    q = len(kinds)
     w, c, r2, at = radar_geometry(scene, k, x, y, kinds, velocity)
     dx, dy = x - scene.positions[k, 0], y - scene.positions[k, 1]
     seen, pd = _sight(scene, k, r2, p_detect, cover)
     s0, s1, s2 = detection_moments(azimuth_of(dx, dy, at), scan_period[k], window, phase[k], pd)
-    wc = [[w[i][0] * c[0][j] + w[i][1] * c[1][j] for j in range(q)] for i in range(2)]
-    a = [[s0 * (c[0][i] * wc[0][j] + c[1][i] * wc[1][j]) for j in range(q)] for i in range(q)]
-    u = [[s0 * wc[0][i], s0 * wc[1][i], s1 * wc[0][i], s1 * wc[1][i]] for i in range(q)]
-    s = [[s0, s1], [s1, s2]]
-    f = [[s[ti][tj] * w[i][j] for tj in range(2) for j in range(2)] for ti in range(2) for i in range(2)]
+    a, u, f = moments_block(w, c, s0, s1, s2)
     return a, u, f, seen, at & seen
 
 

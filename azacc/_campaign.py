@@ -44,6 +44,7 @@ from ._constraints import box_to_unconstrained, check_bounds, halton, unconstrai
 from ._covariance import Coverage, horizon_range, visibility
 from ._design import DEFAULT_TRANSITION_KM
 from ._information import covariance_from_information, pooled_information, request
+from ._limits import check_count
 from ._objectives import DEFAULT_P, aggregate_values
 from ._optimise import ProgressFn, multistart_minimise
 from ._requests import Registration, criterion_of
@@ -347,12 +348,6 @@ def start_quotas(count: int, starts: int) -> tuple[int, ...]:
     return starts - 2 * share, share, share
 
 
-def _check_count(value, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a whole number ≥ 1; got {value!r}")
-    return int(value)
-
-
 def _stage_progress(progress, stage: int, stages: int):
     """`progress` of one stage of several, as steps of the whole run and the surrogate itself
     (the solver's value is its log)."""
@@ -432,9 +427,9 @@ def optimise_zones(
     """
     started = time.perf_counter()
     b = check_bounds(bounds)
-    count = _check_count(count, "count")
-    starts = _check_count(starts, "starts")
-    max_steps = _check_count(max_steps, "max_steps")
+    count = check_count(count, "count", "zones")
+    starts = check_count(starts, "starts")
+    max_steps = check_count(max_steps, "max_steps")
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     kind, worst, k = zones_request(scene, kinds, criterion, radar)
     if velocity is not None and velocity.shape not in ((2,), (count, 2)):

@@ -89,18 +89,22 @@ def separation_violation(positions, movable, min_separation):
 
 
 def halton(count: int, dims: int, skip: int = 1) -> np.ndarray:
-    """The first `count` points of the Halton sequence in [0, 1)^dims (deterministic starts)."""
+    """The first `count` points of the Halton sequence in [0, 1)^dims (deterministic starts).
+
+    The radical inverse of every index at once, digit by digit (the same operations as the
+    textbook loop, so the same numbers, at a few digits' vector passes instead of a Python loop
+    per point: the starts' bound, `COUNT_LIMITS`, asks for millions of points)."""
     primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53, 59, 61, 67, 71, 73, 79, 83, 89]
     if dims > len(primes):
         raise ValueError(f"at most {len(primes)} dimensions of Halton starts; got {dims}")
     out = np.zeros((count, dims))
     for d in range(dims):
         base = primes[d]
-        for n in range(count):
-            f, r, k = 1.0, 0.0, n + skip
-            while k > 0:
-                f /= base
-                r += f * (k % base)
-                k //= base
-            out[n, d] = r
+        k = np.arange(skip, count + skip, dtype=np.int64)
+        f, r = 1.0, np.zeros(count)
+        while k.any():
+            f /= base
+            r += f * (k % base)
+            k //= base
+        out[:, d] = r
     return out

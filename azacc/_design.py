@@ -33,6 +33,7 @@ from ._constraints import (
 )
 from ._covariance import Coverage, visibility
 from ._culling import RegionTiles, region_tiles, tiled_criterion
+from ._limits import check_count
 from ._objectives import (
     DEFAULT_P,
     aggregate_values,
@@ -220,10 +221,9 @@ def optimise_zone(
     A `ZoneResult` (values in the criterion's kind's library unit).
     """
     started = time.perf_counter()
+    starts, max_steps = check_count(starts, "starts"), check_count(max_steps, "max_steps")
     b = check_bounds(bounds)
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
-    if starts < 1:
-        raise ValueError(f"starts must be ≥ 1; got {starts}")
     dtype = scene.dtype
     smooth_cover, report_cover = _covers(scene, altitude, transition)
     problem = _ZoneProblem(
@@ -387,6 +387,7 @@ def optimise_sites(
     A `SitesResult` (values in the criterion's kind's library unit).
     """
     started = time.perf_counter()
+    starts, max_steps = check_count(starts, "starts"), check_count(max_steps, "max_steps")
     idx = _movable_indices(scene, movable)
     b = check_bounds(bounds)
     region, weights = check_region(region, weights)
@@ -395,8 +396,6 @@ def optimise_sites(
     if not (np.isfinite(min_separation) and min_separation >= 0):
         raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation}")
     polygon = None if allowed is None else check_polygon(allowed)
-    if starts < 1:
-        raise ValueError(f"starts must be ≥ 1; got {starts}")
     smooth_cover, report_cover = _covers(scene, altitude, transition)
     dtype = scene.dtype
     problem = _SitesProblem(

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._biases import bias_kinds
+from ._limits import check_count
 from ._routes import (
     DEFAULT_NODES,
     LegInformation,
@@ -269,14 +270,14 @@ def plan_flight(
         raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1, got {zones.shape}")
     if not np.isfinite(zones).all():
         raise ValueError("zones must be finite (km)")
+    check_count(zones.shape[0], "zones")
     speed = float(speed)
     if not (np.isfinite(speed) and speed > 0):
         raise ValueError(f"speed must be finite and > 0 km/s, got {speed:g}")
     leg_length = float(leg_length)
     if not (np.isfinite(leg_length) and leg_length > 0):
         raise ValueError(f"leg_length must be finite and > 0 km, got {leg_length:g}")
-    if not (isinstance(headings, (int, np.integer)) and headings >= 1):
-        raise ValueError(f"headings must be an integer ≥ 1 (directions tried per zone), got {headings!r}")
+    headings = check_count(headings, "headings")
     if base is not None:
         base = np.asarray(base, dtype=np.float64)
         if base.shape != (2,) or not np.isfinite(base).all():

@@ -38,6 +38,7 @@ from ._biases import KINDS, bias_kinds
 from ._covariance import horizon_range, on_radar_r2
 from ._custom_types import Array, ArrayLike, Float
 from ._information import covariance_from_information
+from ._limits import check_count
 from ._scene import Scene
 from ._sensors import Reference
 
@@ -113,9 +114,7 @@ def _checked(scene: Scene, waypoints, speed, rates, biases, reference, altitude,
             raise ValueError(
                 f"altitude must be finite and ≥ 0 km (the flight level's height), got {altitude}"
             )
-    if not (isinstance(nodes, (int, np.integer)) and nodes >= 1):
-        raise ValueError(f"nodes must be an integer ≥ 1 (Gauss–Legendre nodes per piece), got {nodes!r}")
-    return waypoints, speed, rates, kinds, reference, altitude, int(nodes)
+    return waypoints, speed, rates, kinds, reference, altitude, check_count(nodes, "nodes")
 
 
 def _crossings(s_ca, c, radius, length):

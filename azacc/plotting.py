@@ -14,6 +14,7 @@ from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
 from ._biases import display_unit, to_display
 from ._grid import GridMap
+from ._limits import check_count
 
 __all__ = [
     "criterion_label",
@@ -78,6 +79,7 @@ def plot_map(
 
     The matplotlib `Figure`.
     """
+    levels = check_count(levels, "levels")
     if ax is None:
         fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
     else:

@@ -371,7 +371,7 @@ def test_cli_json(siberia, tmp_path, capsys):
     [
         (["--radar", "XYZ"], "--radar: unknown radar 'XYZ'"),
         (["--criterion", "gain"], "not among the biases asked"),
-        (["--count", "0"], "--count must be at least 1"),
+        (["--count", "0"], "--count must be a whole number ≥ 1"),
         (["--plot", "zones.gif"], r"--plot must name a \.png, \.svg or \.pdf file"),
     ],
 )

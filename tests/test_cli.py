@@ -267,7 +267,7 @@ def test_sensitivities_command(capsys):
             ["optimise", "sites", "--movable", "D", "--save-scenario", "s.txt"],
             "--save-scenario must name a .toml",
         ),
-        (["optimise", "zone", "--starts", "0"], "--starts must be at least 1"),
+        (["optimise", "zone", "--starts", "0"], "--starts must be a whole number ≥ 1"),
         (["optimise", "sites", "--movable", "D", "--region-step", "-1"], "--region-step must be a positive"),
         (
             ["optimise", "sites", "--movable", "D", "--allowed-polygon", "0", "0", "1"],
@@ -388,7 +388,7 @@ def test_bad_plot_file_one_line_exit_2(tmp_path, capsys, case):
 @pytest.mark.parametrize(
     "args, message",
     [
-        (["simulate", "--aircraft", "0"], "--aircraft must be at least 1"),
+        (["simulate", "--aircraft", "0"], "--aircraft must be a whole number ≥ 1"),
         (["simulate", "--p-detect", "1.5"], "p_detect of radar 'A' must lie in (0, 1]"),
         (["simulate", "--bias", "Z=1"], "expected NAME=VALUE (degrees) with NAME one of A, B, C, D"),
         (["simulate", "--bias", "A=big"], "'big' is not a number of degrees"),

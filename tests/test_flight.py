@@ -305,7 +305,7 @@ def test_leg_information_refuses_bad_input():
         leg_information(scene, [0, 0], [1, 1], 0.2, [0.2, 0.2])
     with pytest.raises(ValueError, match="unknown bias kind"):
         leg_information(scene, [0, 0], [1, 1], 0.2, RATES, ("bearing",))
-    with pytest.raises(ValueError, match="nodes must be an integer"):
+    with pytest.raises(ValueError, match="nodes must be a whole number ≥ 1"):
         leg_information(scene, [0, 0], [1, 1], 0.2, RATES, nodes=0)
     with pytest.raises(ValueError, match=r"waypoints must have shape \(W, 2\)"):
         path_information(scene, [[0, 0]], 0.2, RATES)

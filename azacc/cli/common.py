@@ -485,28 +485,15 @@ def region_axes(args, scenario, default_box):
     return box, np.stack(np.meshgrid(x, y), -1).reshape(-1, 2)
 
 
-# The most a count option may ask for, and what to do instead: beyond these a command would run
-# for hours or exhaust memory rather than answer (the maps have their own memory check).
-COUNT_LIMITS = {
-    "--starts": (4096, "more starts rarely find a better optimum; try another --seed"),
-    "--max-steps": (100_000, "a start that has not converged by then will not"),
-    "--levels": (1000, "a colour map shows no more levels than that"),
-    "--zones": (50, "plan the campaign in parts, by region"),
-    "--count": (50, "plan the campaign in parts, by region"),
-    "--aircraft": (1_000_000, "simulate in parts, with different --seed values"),
-}
+def count_option(value, name: str, limit: str | None = None) -> int:
+    """A count option as an int: a whole number from 1 to the library's bound (`COUNT_LIMITS` of
+    `limit`, by default the option's own name: --max-steps is max_steps), else one line."""
+    from .._limits import check_count
 
-
-def count_option(value, name: str) -> int:
-    """A count option as an int: at least 1 and at most `COUNT_LIMITS`' bound for `name`."""
-    if value < 1:
-        raise CLIError(f"{name} must be at least 1, got {value}")
-    most, instead = COUNT_LIMITS.get(name, (None, ""))
-    if most is not None and value > most:
-        raise CLIError(
-            f"{name} {value:,} is more than this command can do in reasonable time (at most {most:,}): {instead}"
-        )
-    return int(value)
+    try:
+        return check_count(value, name, name.lstrip("-").replace("-", "_") if limit is None else limit)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
 
 
 def bounded_option(value: float, name: str, lo: float, hi: float, unit: str, what: str) -> float:

@@ -98,7 +98,7 @@ def run(args) -> int:
     scene = scenario.scene
     kinds = kinds_of(args, scenario)
     reference = None if args.no_reference else scenario.reference
-    count = count_option(args.count, "--count")
+    count = count_option(args.count, "--count", "zones")
     if args.radar is not None and args.radar not in scene.names:
         raise CLIError(f"--radar: unknown radar {args.radar!r}; the scenario has {', '.join(scene.names)}")
     box = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")

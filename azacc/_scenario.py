@@ -56,13 +56,21 @@ alone.
 import dataclasses
 import math
 import tomllib
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from ._biases import KINDS
 from ._geodesy import RadarSites, TangentPlane
-from ._scene import Scene
+from ._scene import (
+    MIN_PLAUSIBLE_SIGMA_AZIMUTH_RAD,
+    MIN_PLAUSIBLE_SIGMA_RANGE_KM,
+    PLAUSIBLE_SIGMA_AZIMUTH_RAD,
+    PLAUSIBLE_SIGMA_RANGE_KM,
+    PlausibilityWarning,
+    Scene,
+)
 from ._units import to_rad
 
 _TOP_KEYS = {"name", "description", "radar", "map", "study", "plane", "reference"}
@@ -249,6 +257,7 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         named = isinstance(radar.get("name"), str) and radar["name"].strip()
         label = f"radar #{i}" + (f" ({radar['name']!r})" if named else "")
         _check_radar(radar, f"{source}: {label}")
+        _warn_implausible_sigmas(radar, f"{source}: {label}")
         if radar["name"] in names:
             raise ScenarioError(
                 f"{source}: {label}: duplicate radar name {radar['name']!r} "
@@ -280,15 +289,20 @@ def parse_scenario(data: dict, source: str) -> Scenario:
             max_range=np.array([r.get("max_range_km", np.inf) for r in radars], dtype=np.float64),
             min_range=np.array([r.get("min_range_km", 0.0) for r in radars], dtype=np.float64),
         )
-    scene = Scene(
-        height=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64) / 1000,
-        **coverage,
-        positions=positions,
-        sigma_range=np.array([r["sigma_range_m"] for r in radars], dtype=np.float64) / 1000,
-        sigma_azimuth=to_rad(np.array([r["sigma_azimuth_deg"] for r in radars], dtype=np.float64), "deg"),
-        n=np.array(counts, dtype=np.float64),
-        names=[r["name"] for r in radars],
-    )
+    with warnings.catch_warnings():
+        # The σ's were checked against the Scene's own bounds above, in the file's units and
+        # naming the file and key (`_warn_implausible_sigmas`): the Scene's copy, in km and rad
+        # and without the file, would say the same thing a second time, and less well.
+        warnings.simplefilter("ignore", PlausibilityWarning)
+        scene = Scene(
+            height=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64) / 1000,
+            **coverage,
+            positions=positions,
+            sigma_range=np.array([r["sigma_range_m"] for r in radars], dtype=np.float64) / 1000,
+            sigma_azimuth=to_rad(np.array([r["sigma_azimuth_deg"] for r in radars], dtype=np.float64), "deg"),
+            n=np.array(counts, dtype=np.float64),
+            names=[r["name"] for r in radars],
+        )
     return Scenario(
         scene,
         data.get("name", Path(source).stem),
@@ -418,6 +432,39 @@ def _check_radar(radar: dict, where: str) -> None:
             f"{where}: missing key 'n' (measurements in the window), or give "
             "scan_period_s and window_s (and p_detect) to count them"
         )
+
+
+def _warn_implausible_sigmas(radar: dict, where: str) -> None:
+    """A `PlausibilityWarning` naming the file, radar and key of a σ that no surveillance radar
+    has, with the likely slip in the file's units (the bounds are the Scene's, `_scene`)."""
+    sigma_range, sigma_azimuth = radar["sigma_range_m"], radar["sigma_azimuth_deg"]
+    low_r, high_r = 1000 * MIN_PLAUSIBLE_SIGMA_RANGE_KM, 1000 * PLAUSIBLE_SIGMA_RANGE_KM
+    low_a, high_a = np.degrees(MIN_PLAUSIBLE_SIGMA_AZIMUTH_RAD), np.degrees(PLAUSIBLE_SIGMA_AZIMUTH_RAD)
+    typical_r, typical_a = "30–300 m typically", "0.03–0.3° typically"
+    slips = []
+    if sigma_range < low_r:
+        slips.append(
+            f"key 'sigma_range_m' = {sigma_range:g} m is below any surveillance radar's ({typical_r}, "
+            f"{low_r:g} m at best): was it written in km? ({sigma_range:g} km = {1000 * sigma_range:g} m)"
+        )
+    elif sigma_range > high_r:
+        slips.append(
+            f"key 'sigma_range_m' = {sigma_range:g} m is beyond any surveillance radar's ({typical_r}, "
+            f"at most {high_r:g} m): check the value and its unit (metres)"
+        )
+    if sigma_azimuth < low_a:
+        slips.append(
+            f"key 'sigma_azimuth_deg' = {sigma_azimuth:g}° is below any surveillance radar's ({typical_a}, "
+            f"{low_a:g}° at best): was it written in radians? ({sigma_azimuth:g} rad = "
+            f"{np.degrees(sigma_azimuth):.3g}°)"
+        )
+    elif sigma_azimuth > high_a:
+        slips.append(
+            f"key 'sigma_azimuth_deg' = {sigma_azimuth:g}° is beyond any surveillance radar's ({typical_a}, "
+            f"at most {high_a:g}°): check the value and its unit (degrees)"
+        )
+    for slip in slips:
+        warnings.warn(f"{where}: {slip}", PlausibilityWarning, stacklevel=5)
 
 
 def _plane(data: dict, radars: list, source: str):

@@ -14,6 +14,11 @@ from ._dtypes import common_float_dtype
 # Beyond these a value is almost surely typed in the wrong unit (degrees as radians, metres as km).
 PLAUSIBLE_SIGMA_AZIMUTH_RAD = np.radians(2.0)
 PLAUSIBLE_SIGMA_RANGE_KM = 2.0
+# Below these no surveillance radar measures (a metre, 36″): in a scenario file the other slip,
+# km in the metres key (0.07 for 70 m) or radians in the degrees key (0.0014 for 0.08°). Only
+# scenario files are checked against them; the library takes any σ > 0 (limits, tests).
+MIN_PLAUSIBLE_SIGMA_AZIMUTH_RAD = np.radians(0.01)
+MIN_PLAUSIBLE_SIGMA_RANGE_KM = 0.001
 
 
 class PlausibilityWarning(UserWarning):

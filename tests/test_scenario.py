@@ -1,6 +1,7 @@
 """Scenario TOML files: the built-in one, a user file, and every kind of bad file."""
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -155,3 +156,59 @@ def test_write_scenario_keeps_reference_coverage_and_tables(tmp_path):
         scenario.reference is not None and scenario.scene.coverage and scenario.study["criterion"] == "J_view"
     )
     assert_same_scenario(scenario, read_scenario(write_scenario(scenario, tmp_path / "out.toml")))
+
+
+@pytest.mark.parametrize(
+    "key, value, slip",
+    [
+        (
+            "sigma_range_m",
+            0.07,
+            r"'sigma_range_m' = 0.07 m is below .*was it written in km\? \(0.07 km = 70 m\)",
+        ),
+        ("sigma_range_m", 0.999, r"'sigma_range_m' = 0.999 m is below .*was it written in km\?"),
+        (
+            "sigma_azimuth_deg",
+            0.0014,
+            r"'sigma_azimuth_deg' = 0.0014° is below .*was it written in radians\? \(0.0014 rad = 0.0802°\)",
+        ),
+        ("sigma_range_m", 5000.0, r"'sigma_range_m' = 5000 m is beyond .*check the value and its unit"),
+        ("sigma_azimuth_deg", 5.0, r"'sigma_azimuth_deg' = 5° is beyond .*check the value and its unit"),
+    ],
+)
+def test_implausible_sigmas_warn_naming_the_file_radar_and_key(tmp_path, key, value, slip):
+    path = write(tmp_path, two_radars(**{key: value}))
+    with pytest.warns(azacc.PlausibilityWarning) as caught:
+        scene = azacc.load_scenario(path)
+    # one warning, from the file's reader (the Scene's own, in km and rad, would repeat it)
+    assert len(caught) == 1, [str(w.message) for w in caught]
+    message = str(caught[0].message)
+    assert message.startswith(f"{path}: radar #2 ('B'): key ")
+    assert re.search(slip, message), message
+    # a warning, not a refusal: the value is read as written
+    sigma = scene.sigma_range[1] * 1000 if key == "sigma_range_m" else np.degrees(scene.sigma_azimuth[1])
+    assert float(sigma) == pytest.approx(value, rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    "key, value",
+    [
+        ("sigma_range_m", 1.0),
+        ("sigma_range_m", 2000.0),
+        ("sigma_azimuth_deg", 0.01),
+        ("sigma_azimuth_deg", 2.0),
+    ],
+)
+def test_sigmas_at_the_plausible_bounds_are_silent(tmp_path, key, value):
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        azacc.load_scenario(write(tmp_path, two_radars(**{key: value})))
+
+
+def test_the_scene_still_warns_for_its_own_units_outside_files():
+    with pytest.warns(azacc.PlausibilityWarning, match="were metres given as km"):
+        azacc.Scene(
+            positions=[[0, 0], [100, 0]], sigma_range=[0.05, 45.0], sigma_azimuth=[1e-3] * 2, n=[20] * 2
+        )

@@ -37,6 +37,7 @@ from ._routes import per_leg_information
 from ._scene import Scene
 from ._sensors import Reference
 from ._units import ANGLE_UNITS
+from .io.routes import MAX_FLIGHTS_PER_HOUR
 
 # Units a target may carry: unit -> (kind, factor to library units): the angle units of the
 # edges for azimuth, each other kind's display unit (m, ppm, ms) and its library unit (km, s).
@@ -118,8 +119,11 @@ def _route_fields(route, index: int):
     if waypoints.ndim != 2 or waypoints.shape[0] < 2 or waypoints.shape[1] != 2:
         raise ValueError(f"route {name!r}: waypoints must have shape (W ≥ 2, 2) km, got {waypoints.shape}")
     flights = float(route.flights_per_hour)
-    if not (math.isfinite(flights) and flights >= 0):
-        raise ValueError(f"route {name!r}: flights_per_hour must be finite and ≥ 0, got {flights:g}")
+    if not (math.isfinite(flights) and 0 <= flights <= MAX_FLIGHTS_PER_HOUR):
+        raise ValueError(
+            f"route {name!r}: flights_per_hour must be finite, ≥ 0 and at most {MAX_FLIGHTS_PER_HOUR:g} "
+            f"(one aircraft a second: no route carries more), got {flights:g}"
+        )
     altitude = getattr(route, "altitude_km", None)
     return name, waypoints, flights, route.speed_km_s, None if altitude is None else float(altitude)
 
@@ -231,8 +235,15 @@ def traffic_information(
     scale = np.zeros(qm)
     seen = np.zeros(scene.num_radars, bool)
     for i, flights, info, s, sees in _flights(scene, fields, rates, kinds, reference):
-        contributions[i] = flights * np.asarray(info, np.float64)
-        scale += flights * np.asarray(s, np.float64)
+        with np.errstate(over="ignore", invalid="ignore"):
+            contributions[i] = flights * np.asarray(info, np.float64)
+            scale += flights * np.asarray(s, np.float64)
+        if not (np.isfinite(contributions[i]).all() and np.isfinite(scale).all()):
+            raise ValueError(
+                f"route {names[i]!r}: one hour of its traffic ({flights:g} flights at {fields[i][3]:g} km/s) "
+                "carries more information than float64 holds: far outside any traffic; check its "
+                "flights_per_hour and speed"
+            )
         seen |= np.asarray(sees)
     return TrafficInformation(
         kinds,

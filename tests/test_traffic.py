@@ -28,6 +28,8 @@ from azacc.cli import traffic as traffic_cli
 from azacc.cli.common import CLIError
 from azacc.io.routes import Route
 
+from .helpers import one_line_error
+
 NAMES = ("A", "B", "C")
 PERIODS = np.array([5.0, 10.0, 6.0])  # s; P_d = 1, so the rates are 1 / T
 RATES = 1 / PERIODS
@@ -294,7 +296,7 @@ def test_one_target_per_kind_and_only_for_kinds_estimated():
     info = traffic_information(_scene(), ROUTES, RATES)
     with pytest.raises(ValueError, match="range biases are not estimated"):
         time_to_target(info, {"range": 0.02})
-    with pytest.raises(ValueError, match=r"flights_per_hour must be finite and ≥ 0"):
+    with pytest.raises(ValueError, match=r"flights_per_hour must be finite, ≥ 0 and at most 3600"):
         traffic_information(_scene(), [Route("x", ROUTES[0].waypoints, -1.0, 0.25, None)], RATES)
     with pytest.raises(ValueError, match=r"route 'x': speed must be finite and > 0"):
         traffic_information(_scene(), [Route("x", ROUTES[0].waypoints, 1.0, 0.0, None)], RATES)
@@ -516,3 +518,61 @@ def test_the_example_routes_reach_every_west_siberia_radar():
     )
     assert np.all(np.isfinite(forecast.sigma_1h)) and not forecast.reasons
     assert np.all(forecast.hours["azimuth"] > 0.1)  # a target that takes hours, for the docs
+
+
+@pytest.mark.parametrize(
+    "column, value, match",
+    [
+        (
+            "flights_per_hour",
+            "1e308",
+            r"'flights_per_hour' must lie in 0–3600 an hour: one aircraft a second",
+        ),
+        ("flights_per_hour", "3601", r"'flights_per_hour' must lie in 0–3600 an hour"),
+        ("flights_per_hour", "-1", r"'flights_per_hour' must lie in 0–3600"),
+        ("speed_kt", "1e-300", r"'speed_kt' must lie in 5–2000 kt: a slow helicopter to Mach 3; got 1e-300"),
+        ("speed_kt", "inf", r"'speed_kt' must lie in 5–2000 kt"),
+        ("flight_level", "1e308", r"'flight_level' must lie in 0–1000 hundreds of feet"),
+    ],
+)
+def test_route_files_bound_their_traffic_where_read(tmp_path, capsys, column, value, match):
+    # 1e308 flights an hour (or 1e-300 kt) used to end in NumPy's "Eigenvalues did not converge".
+    path = _route_csv(tmp_path / "routes.csv")
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    rows[0][column] = rows[1][column] = value  # one route's two first waypoints: the first route
+    keep = [r for r in rows if r["route"] == rows[0]["route"]]
+    with path.open("w", newline="") as f:
+        out = csv.DictWriter(f, fieldnames=list(rows[0]))
+        out.writeheader()
+        out.writerows(keep)
+    with pytest.raises(ValueError, match=f"^{path}: route '{rows[0]['route']}': {match}"):
+        azacc.io.routes.read_routes(path)
+    scenario = _scenario_file(tmp_path / "s.toml")
+    err = one_line_error(capsys, "traffic", "--scenario", str(scenario), "--routes", str(path))
+    assert str(path) in err and column in err and "Eigenvalues" not in err
+
+
+def test_route_files_at_the_bounds_are_read(tmp_path):
+    path = tmp_path / "r.csv"
+    path.write_text(
+        "route,x_km,y_km,flights_per_hour,speed_kt,flight_level\n"
+        "slow,0,0,3600,5,1000\nslow,100,0,3600,5,1000\nfast,0,0,0,2000,0\nfast,0,100,0,2000,0\n"
+    )
+    slow, fast = azacc.io.routes.read_routes(path)
+    assert (slow.flights_per_hour, fast.flights_per_hour) == (3600.0, 0.0)
+    assert slow.speed_km_s == pytest.approx(5 * 1.852 / 3600) and fast.speed_km_s == pytest.approx(
+        2000 * 1.852 / 3600
+    )
+
+
+def test_traffic_that_overflows_the_information_names_its_route():
+    crawl = Route("crawl", ROUTES[0].waypoints, 1.0, 1e-300, None)
+    with pytest.raises(
+        ValueError, match=r"^route 'crawl': one hour of its traffic .* more information than float64"
+    ):
+        traffic_information(_scene(), [ROUTES[1], crawl], RATES)
+    with pytest.raises(
+        ValueError, match=r"^route 'x': flights_per_hour must be finite, ≥ 0 and at most 3600"
+    ):
+        traffic_information(_scene(), [Route("x", ROUTES[0].waypoints, 1e308, 0.25, None)], RATES)

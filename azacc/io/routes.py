@@ -33,6 +33,20 @@ import numpy as np
 KNOT_KM_S = 1.852 / 3600  # km/s per knot
 FLIGHT_LEVEL_KM = 100 * 0.3048 / 1000  # km per flight level (100 ft)
 CSV_COLUMNS = ("waypoint", "x_km", "y_km", "lat_deg", "lon_deg", "leg", "eta_s")
+# What the traffic of one route can be, at the file's edge: (least, most, why). Beyond them a
+# value is a typo or a unit slip, and the forecast's information overflows (1e308 flights an
+# hour, 1e-300 kt ended in NumPy's "Eigenvalues did not converge").
+ROUTE_BOUNDS = {  # key: (least, most, the unit and why)
+    "flights_per_hour": (
+        0.0,
+        3600.0,
+        "an hour: one aircraft a second at most, where radar separation (3–5 NM) allows about 100 an "
+        "hour on one route at one level",
+    ),
+    "speed_kt": (5.0, 2000.0, "kt: a slow helicopter to Mach 3"),
+    "flight_level": (0.0, 1000.0, "hundreds of feet: the ground to 30 km"),
+}
+MAX_FLIGHTS_PER_HOUR = ROUTE_BOUNDS["flights_per_hour"][1]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -41,7 +55,8 @@ class Route:
 
     - `name`: the route's name.
     - `waypoints`: (W, 2) km on the scenario's plane, in flying order (W ≥ 2).
-    - `flights_per_hour`: how many aircraft fly it per hour (≥ 0).
+    - `flights_per_hour`: how many aircraft fly it per hour (0–3600: `ROUTE_BOUNDS`, which route
+      files are read against, with their speeds in kt and flight levels).
     - `speed_km_s`: their ground speed, km/s (> 0).
     - `altitude_km`: their altitude, km (≥ 0), from the flight level.
     """
@@ -219,11 +234,7 @@ def write_flight_plan(prefix, plan, plane=None) -> list[Path]:
 
 def _route(name, points, values, defaults, where) -> Route:
     settings = {}
-    for key, rule, ok in (
-        ("flights_per_hour", "finite and ≥ 0", lambda v: math.isfinite(v) and v >= 0),
-        ("speed_kt", "finite and > 0 kt", lambda v: math.isfinite(v) and v > 0),
-        ("flight_level", "finite and ≥ 0 (hundreds of feet)", lambda v: math.isfinite(v) and v >= 0),
-    ):
+    for key, (least, most, why) in ROUTE_BOUNDS.items():
         given = {v for v in values.get(key, []) if v is not None}
         if len(given) > 1:
             raise ValueError(
@@ -239,8 +250,10 @@ def _route(name, points, values, defaults, where) -> Route:
             value = float(value)
         except (TypeError, ValueError):
             raise ValueError(f"{where}: route {name!r}: {key!r} must be a number, got {value!r}") from None
-        if not ok(value):
-            raise ValueError(f"{where}: route {name!r}: {key!r} must be {rule}, got {value:g}")
+        if not (math.isfinite(value) and least <= value <= most):
+            raise ValueError(
+                f"{where}: route {name!r}: {key!r} must lie in {least:g}–{most:g} {why}; got {value:g}"
+            )
         settings[key] = value
     points = np.asarray(points, dtype=np.float64)
     if points.shape[0] < 2:

@@ -113,6 +113,7 @@ class ZonesResult:
     - `steps_per_start`: steps of both stages; each start reports the stage with the better exact
       value (its zones, value, success and reason).
     - `best_start`: the index of the reported start; `seconds`: wall time.
+    - `names`: the radars' names, in the scene's order.
     """
 
     zones: np.ndarray
@@ -134,6 +135,7 @@ class ZonesResult:
     best_start: int
     seconds: float
     reasons: tuple[str, ...] = ()
+    names: tuple[str, ...] = ()
 
     def sigmas(self) -> dict[str, np.ndarray]:
         """{kind: (M,) standard deviation of every radar's bias of that kind}, library units
@@ -142,9 +144,10 @@ class ZonesResult:
         diag = np.diagonal(self.covariance)
         return {kind: np.sqrt(diag[j * m : (j + 1) * m]) for j, kind in enumerate(self.kinds)}
 
-    def weakest(self, kind: str | None = None) -> int:
-        """The index of the radar whose bias of `kind` (default: the criterion's) is worst known."""
-        return int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))
+    def weakest(self, kind: str | None = None) -> str:
+        """The name of the radar whose bias of `kind` (default: the criterion's) is worst known
+        (as `TrafficForecast.weakest` names it; `names.index` gives its index)."""
+        return self.names[int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))]
 
 
 def zones_request(scene: Scene, kinds: tuple[str, ...], criterion, radar) -> tuple[int, bool, int | None]:
@@ -576,6 +579,7 @@ def optimise_zones(
         best_start=best,
         seconds=time.perf_counter() - started,
         reasons=tuple(reasons),
+        names=tuple(scene.names),
     )
 
 

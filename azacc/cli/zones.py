@@ -133,7 +133,7 @@ def run(args) -> int:
     kind = result.kind
     unit = display_unit(kind)
     sigmas = result.sigmas()
-    weak = result.weakest()
+    weak = names.index(result.weakest())
     latlon = None
     if scenario.plane is not None:
         lat, lon = scenario.plane.to_geodetic(result.zones)

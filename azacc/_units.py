@@ -1,4 +1,5 @@
-"""Angle units used at the boundaries (files, the CLI, plots). The core works in radians."""
+"""Angle and speed units used at the boundaries (files, the CLI, plots). The core works in
+radians and km/s."""
 
 import math
 
@@ -7,6 +8,14 @@ ANGLE_UNITS: dict[str, float] = {
     "mrad": 1e-3,
     "deg": math.pi / 180,
     "arcmin": math.pi / (180 * 60),
+}
+
+# km/s per unit: the CLI's speeds may be written with any of these (450kt, 0.23km/s).
+SPEED_UNITS: dict[str, float] = {
+    "km/s": 1.0,
+    "kt": 1.852 / 3600,  # 1 knot = 1 NM (1.852 km) an hour
+    "km/h": 1 / 3600,
+    "m/s": 1e-3,
 }
 
 

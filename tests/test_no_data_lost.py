@@ -162,7 +162,7 @@ def test_a_list_valued_option_keeps_the_commands_message(tmp_path, capsys):
         (["plan-flight", *FLIGHT, "--zone", "1e9,1e9"], "from the nearest radar, beyond any radar's reach"),
         (
             ["plan-flight", "--speed", "1e-300", "--flight-level", "200", "--zone", "50,50"],
-            "--speed must lie in 60–1200 knots",
+            "--speed must lie in 60–1200 kt",
         ),
     ],
 )

@@ -5,6 +5,7 @@ import contextlib
 import contextvars
 import dataclasses
 import os
+import re
 import shutil
 import sys
 import tempfile
@@ -502,6 +503,37 @@ def bounded_option(value: float, name: str, lo: float, hi: float, unit: str, wha
     if not (np.isfinite(value) and lo <= value <= hi):
         raise CLIError(f"{name} must lie in {lo:g}–{hi:g} {unit} ({what}), got {value:g}")
     return float(value)
+
+
+_SPEED = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|nan|inf)\s*([A-Za-z/]*)\s*$")
+
+
+def speed_option(text, name: str, unit: str, lo: float, hi: float, what: str) -> float:
+    """A speed option in km/s: a number in the command's own `unit`, or with its unit written
+    after it (450kt, 0.23km/s, 830km/h, 230m/s: `SPEED_UNITS`), so that every command takes
+    either; within `lo`–`hi` `unit` (`what` says whose bound it is), else one line, which names
+    the other unit where a bare number fits it instead (450 for km/s: 450kt?)."""
+    from .._units import SPEED_UNITS
+
+    allowed = ", ".join(SPEED_UNITS)
+    match = _SPEED.match(str(text))
+    if match is None:
+        raise CLIError(
+            f"{name} must be a speed: a number in {unit}, or with its unit ({allowed}); got {text!r}"
+        )
+    number, written = float(match.group(1)), match.group(2)
+    if written and written not in SPEED_UNITS:
+        raise CLIError(f"{name}: unknown speed unit {written!r} in {text!r}; allowed: {allowed}")
+    value = number * SPEED_UNITS[written or unit] / SPEED_UNITS[unit]
+    if not (np.isfinite(value) and lo <= value <= hi):
+        meant = [
+            other
+            for other in ("kt", "km/s")
+            if not written and other != unit and lo <= number * SPEED_UNITS[other] / SPEED_UNITS[unit] <= hi
+        ]
+        hint = f"; for {number:g} {meant[0]}, write {name} {number:g}{meant[0]}" if meant else ""
+        raise CLIError(f"{name} must lie in {lo:g}–{hi:g} {unit} ({what}), got {text}{hint}")
+    return value * SPEED_UNITS[unit]
 
 
 def seed_key(seed):

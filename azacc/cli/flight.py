@@ -2,10 +2,10 @@
 
 import numpy as np
 
+from .._units import SPEED_UNITS
 from .common import (
     CLIError,
     altitude_km,
-    bounded_option,
     claim_output,
     count_option,
     default_box,
@@ -17,11 +17,12 @@ from .common import (
     print_json,
     save_figure,
     setup_x64,
+    speed_option,
     staged,
     step_progress,
 )
 
-KNOT_KM_S = 1.852 / 3600
+KNOT_KM_S = SPEED_UNITS["kt"]
 MAX_ZONE_DISTANCE_KM = 2000.0  # no surveillance radar sees farther
 
 
@@ -44,10 +45,16 @@ def add_parser(sub) -> None:
     p.add_argument(
         "--zone",
         action="append",
-        metavar="X,Y",
-        help="a zone's centre, km on the plane (repeat for several; a negative X as --zone=-10,5); instead of --zones",
+        metavar="X,Y|LAT,LONdeg",
+        help="a zone's centre: km on the plane, or degrees with deg after them for a geodetic scenario "
+        "(repeat for several; a negative first number as --zone=-10,5); instead of --zones",
     )
-    p.add_argument("--speed", type=float, required=True, metavar="KT", help="ground speed, knots")
+    p.add_argument(
+        "--speed",
+        required=True,
+        metavar="SPEED",
+        help="ground speed, knots, or with its unit: 0.23km/s, 830km/h, 230m/s",
+    )
     p.add_argument(
         "--flight-level", type=float, required=True, metavar="FL", help="flight level, hundreds of feet"
     )
@@ -58,9 +65,10 @@ def add_parser(sub) -> None:
     )
     p.add_argument(
         "--base",
-        metavar="LAT,LON|X,Y",
+        metavar="LAT,LON|X,Ykm",
         help="the airport the flight starts from and returns to: degrees for a geodetic scenario, "
-        "km on the plane otherwise (a negative first number as --base=-10,5)",
+        "km on the plane otherwise, or either with its unit after it, as for --zone (X,Ykm, "
+        "LAT,LONdeg; a negative first number as --base=-10,5)",
     )
     p.add_argument(
         "--bounds",
@@ -88,15 +96,35 @@ def add_parser(sub) -> None:
     )
 
 
-def _pair(text: str, option: str) -> tuple[float, float]:
-    parts = text.split(",")
+def _point(text: str, option: str, plane, default: str) -> np.ndarray:
+    """A point option as (x, y) km on the scenario's plane: two numbers A,B in `default` ("km"
+    or "deg"), or with their unit after them: X,Ykm on the plane, LAT,LONdeg (WGS-84 degrees,
+    through the geodetic scenario's plane), so that --zone and --base take a point alike."""
+    body, unit = text.strip(), default
+    for suffix, meaning in (("km", "km"), ("deg", "deg"), ("°", "deg")):
+        if body.endswith(suffix):
+            body, unit = body.removesuffix(suffix).strip(), meaning
+            break
     try:
-        a, b = (float(v) for v in parts)
+        a, b = (float(v) for v in body.split(","))
     except ValueError:
-        raise CLIError(f"{option}: give two numbers separated by a comma, got {text!r}") from None
+        raise CLIError(
+            f"{option}: give two numbers separated by a comma (X,Y km, or LAT,LONdeg), got {text!r}"
+        ) from None
     if not (np.isfinite(a) and np.isfinite(b)):
         raise CLIError(f"{option}: the numbers must be finite, got {text!r}")
-    return a, b
+    if unit == "km":
+        return np.array([a, b])
+    if plane is None:
+        raise CLIError(
+            f"{option}: {text!r} is in degrees, but the scenario is not geodetic (it has no [plane]): "
+            "give X,Y in km on its plane"
+        )
+    if not (-90 <= a <= 90 and -180 <= b <= 360):
+        raise CLIError(
+            f"{option}: {text!r} is not a latitude in [-90, 90] and a longitude in [-180, 360] degrees"
+        )
+    return np.asarray(plane.to_plane(a, b), float)
 
 
 def _rates_and_reference(scenario):
@@ -125,9 +153,7 @@ def run(args) -> int:
     scene, plane = scenario.scene, scenario.plane
     kinds = kinds_of(args, scenario)
     altitude = altitude_km(args.flight_level)
-    speed = (
-        bounded_option(args.speed, "--speed", 60.0, 1200.0, "knots", "a calibration aircraft's") * KNOT_KM_S
-    )
+    speed = speed_option(args.speed, "--speed", "kt", 60.0, 1200.0, "a calibration aircraft's")
     out = None if args.plot is None else figure_path(args.plot, "--plot")  # refused before any work
     prefix = flight_plan_prefix(args.out)
     written = [claim_output(p, "--out") for p in flight_plan_paths(prefix, plane)]
@@ -136,19 +162,18 @@ def run(args) -> int:
         reference = None
     base = None
     if args.base is not None:
-        a, b = _pair(args.base, "--base")
-        base = np.asarray(plane.to_plane(a, b) if plane is not None else (a, b), float)
+        base = _point(args.base, "--base", plane, "km" if plane is None else "deg")
     if (args.zones is None) == (args.zone is None):
         raise CLIError("give either --zones N (find them) or --zone X,Y (repeated), not both nor neither")
     if args.zone is not None:
-        zones = np.array([_pair(z, "--zone") for z in args.zone])
+        zones = np.array([_point(z, "--zone", plane, "km") for z in args.zone])
         sites = np.asarray(scene.positions, float)
         nearest = np.min(np.hypot(*(zones[:, None, :] - sites[None]).transpose(2, 0, 1)), axis=1)
         if (nearest > MAX_ZONE_DISTANCE_KM).any():
-            far = zones[np.argmax(nearest)]
             raise CLIError(
-                f"--zone {far[0]:g},{far[1]:g} lies {nearest.max():,.0f} km from the nearest radar, beyond any "
-                f"radar's reach ({MAX_ZONE_DISTANCE_KM:g} km): give the zone in km on the scenario's plane"
+                f"--zone {args.zone[int(np.argmax(nearest))]} lies {nearest.max():,.0f} km from the nearest "
+                f"radar, beyond any radar's reach ({MAX_ZONE_DISTANCE_KM:g} km): give the zone in km on the scenario's plane"
+                + ("" if plane is None else ", or as LAT,LONdeg")
             )
         found = None
     else:
@@ -245,7 +270,7 @@ def run(args) -> int:
         return 0
     print(
         f"Calibration flight over {scenario.name}: {len(zones)} zones, {plan.total_distance:.1f} km, "
-        f"{plan.total_time / 60:.1f} min at {args.speed:g} kt, FL{args.flight_level:g}"
+        f"{plan.total_time / 60:.1f} min at {speed / KNOT_KM_S:.0f} kt, FL{args.flight_level:g}"
     )
     for i, name in enumerate(plan.leg_names):
         bought = []

@@ -15,6 +15,7 @@ from .common import (
     parse_box,
     seed_key,
     setup_x64,
+    speed_option,
     staged,
 )
 
@@ -83,7 +84,10 @@ def add_parser(sub) -> None:
         help="flight time of each aircraft, s (default: 600)",
     )
     simp.add_argument(
-        "--speed", type=float, default=0.23, metavar="KM_S", help="ground speed, km/s (default: 0.23)"
+        "--speed",
+        default="0.23",
+        metavar="SPEED",
+        help="ground speed, km/s, or with its unit: 450kt, 830km/h, 230m/s (default: 0.23 km/s)",
     )
     simp.add_argument(
         "--region",
@@ -115,7 +119,13 @@ def add_parser(sub) -> None:
         ("--gain", "NAME=PPM", "range gain, parts per million (others 0)"),
         ("--time-bias", "NAME=S", "time-stamp offset, seconds: the radar stamps its plots S late (others 0)"),
     ):
-        simp.add_argument(option, action="append", default=[], metavar=meta, help=f"true {what}; repeatable")
+        simp.add_argument(
+            option,
+            action="append",
+            default=[],
+            metavar=meta,
+            help=f"true {what}, or with a unit of its kind (A=20ms, A=3arcmin, A=0.02km); repeatable",
+        )
     simp.add_argument(
         "--outliers",
         type=float,
@@ -148,15 +158,21 @@ def add_parser(sub) -> None:
 
 def _true_biases(args, scene, key) -> dict:
     """{kind: (M,)} library units from --bias, --range-bias, --gain, --time-bias (azimuth
-    biases not given are drawn from N(0, 0.1°))."""
+    biases not given are drawn from N(0, 0.1°)). A value is a number in the option's unit, or
+    written with a unit of its kind, as a traffic target is (A=20ms, A=3arcmin, A=0.02km)."""
     import math
+    import re
 
     import jax
 
     from .._biases import KINDS
+    from .._traffic import TARGET_UNITS
 
     values = {kind: np.zeros(scene.num_radars) for kind in KINDS}
     values["azimuth"] = np.radians(0.1) * np.asarray(jax.random.normal(key, (scene.num_radars,)), np.float64)
+    number_unit = re.compile(
+        r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?nan|[+-]?inf)\s*([A-Za-z]*)\s*$"
+    )
     for option, kind, items in (
         ("--bias", "azimuth", args.bias),
         ("--range-bias", "range", args.range_bias),
@@ -164,6 +180,7 @@ def _true_biases(args, scene, key) -> dict:
         ("--time-bias", "time", args.time_bias),
     ):
         unit = {"azimuth": "degrees", "range": "metres", "gain": "ppm", "time": "seconds"}[kind]
+        units = [u for u, (k, _) in TARGET_UNITS.items() if k == kind]
         given = set()
         for item in items:
             name, sep, text = item.partition("=")
@@ -174,16 +191,26 @@ def _true_biases(args, scene, key) -> dict:
                 raise CLIError(
                     f"{option} {item!r}: expected NAME=VALUE ({unit}) with NAME one of {', '.join(scene.names)}"
                 )
-            try:
-                value = float(text)
-            except ValueError:
-                raise CLIError(f"{option} {item!r}: {text!r} is not a number of {unit}") from None
+            match = number_unit.match(text)
+            if match is None:
+                raise CLIError(
+                    f"{option} {item!r}: {text!r} is not a number of {unit} (or one with its unit: "
+                    f"{', '.join(units)})"
+                )
+            value, written = float(match.group(1)), match.group(2)
             if not math.isfinite(value):
                 raise CLIError(f"{option} {item!r}: the value must be a finite number of {unit}")
             k = scene.index(name)
-            values[kind][k] = value if kind == "time" else KINDS[kind].from_display(value)
-            if kind == "azimuth":
+            if written:
+                if written not in TARGET_UNITS or TARGET_UNITS[written][0] != kind:
+                    raise CLIError(
+                        f"{option} {item!r}: {written!r} is not a unit of {kind} biases: {', '.join(units)}"
+                    )
+                values[kind][k] = value * TARGET_UNITS[written][1]
+            elif kind == "azimuth":
                 values[kind][k] = math.radians(value)
+            else:
+                values[kind][k] = value if kind == "time" else KINDS[kind].from_display(value)
     return values
 
 
@@ -243,7 +270,7 @@ def run_simulate(args) -> int:
     scene = scenario.scene
     count_option(args.aircraft, "--aircraft")
     bounded_option(args.duration, "--duration", 1.0, 7 * 86400.0, "s", "a scan to a week")
-    bounded_option(args.speed, "--speed", 0.01, 1.0, "km/s", "a helicopter to Mach 3")
+    speed = speed_option(args.speed, "--speed", "km/s", 0.01, 1.0, "a helicopter to Mach 3")
     if args.max_range is not None:
         bounded_option(args.max_range, "--max-range", 1.0, 2000.0, "km", "what a surveillance radar reaches")
         scene = scene.replace(max_range=np.full(scene.num_radars, args.max_range))
@@ -301,9 +328,7 @@ def run_simulate(args) -> int:
         start = np.array([box[0] + u[0] * (box[1] - box[0]), box[2] + u[1] * (box[3] - box[2])])
         heading = 2 * math.pi * u[2]
         tracks.append(
-            Track.straight(
-                start, args.speed * np.array([math.sin(heading), math.cos(heading)]), args.duration
-            )
+            Track.straight(start, speed * np.array([math.sin(heading), math.cos(heading)]), args.duration)
         )
     altitude = altitude_km(args.flight_level)
     plots, truth = simulate(

@@ -30,7 +30,9 @@ from pathlib import Path
 
 import numpy as np
 
-KNOT_KM_S = 1.852 / 3600  # km/s per knot
+from .._units import SPEED_UNITS
+
+KNOT_KM_S = SPEED_UNITS["kt"]  # km/s per knot
 FLIGHT_LEVEL_KM = 100 * 0.3048 / 1000  # km per flight level (100 ft)
 CSV_COLUMNS = ("waypoint", "x_km", "y_km", "lat_deg", "lon_deg", "leg", "eta_s")
 # What the traffic of one route can be, at the file's edge: (least, most, why). Beyond them a

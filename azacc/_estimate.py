@@ -33,7 +33,7 @@ import numpy as np
 
 from ._biases import KINDS, bias_kinds, display_unit, kind_index, to_display
 from ._chunks import holder_for
-from ._identifiability import explain
+from ._identifiability import explain, variance_shares
 from ._measurement import polar, residuals, true_instant
 from ._memory import check_memory
 from ._plots import Plots
@@ -394,6 +394,10 @@ class BiasEstimate:
 
 
 MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
+# A chunk whose share of every bias's variance is below this adds nothing (`ChunkReport`): of the
+# azimuth biases, a chunk of one-radar legs leaves rounding (about 1e-15); of range offsets, which
+# bend a straight leg, such a chunk still gives a little (1e-5 of it in the tests' archive).
+NO_SHARE = 1e-6
 MAX_CHI2_PER_DOF = 10.0  # beyond it a fit is refused (estimate_biases' max_chi2_per_dof)
 MAX_GAP_S = 300.0
 STEP_TOLERANCE = 1e-10  # converged: a step below this fraction of every bias's σ (_solve)  # a longer gap between an aircraft's plots starts a new track (track_pieces)
@@ -614,13 +618,25 @@ def estimate_biases(
 @dataclasses.dataclass(frozen=True)
 class ChunkReport:
     """One chunk's part in an estimate: `label` (its file, or None for plots given in memory),
-    `plots` (its plots), `used` (those fitted), `outlier_rows` (the rows, frames or records of
-    its plots rejected, as `Plots.row` numbers them, else their indices)."""
+    `plots` (its plots), `used` (those fitted: kept by the gates, each on its leg), `outlier_rows`
+    (the rows, frames or records of its plots rejected, as `Plots.row` numbers them, else their
+    indices), and `share` (q, M): its part of each bias's variance, kind-major
+    (`variance_shares`: the chunks' shares sum to 1).
+
+    A chunk can be fitted and add nothing: where one radar alone sees each of its legs, a radar's
+    azimuth bias, gain and time offset move a straight leg into another straight leg, and the legs
+    absorb them. `informative` says whether it adds more than `NO_SHARE` to some bias."""
 
     label: str | None
     plots: int
     used: int
     outlier_rows: np.ndarray
+    share: np.ndarray | None = None
+
+    @property
+    def informative(self) -> bool:
+        """Whether the chunk's plots add information on some bias (its share beyond `NO_SHARE`)."""
+        return self.share is None or bool(np.nanmax(self.share, initial=0.0) > NO_SHARE)
 
 
 @dataclasses.dataclass
@@ -1167,6 +1183,10 @@ def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_p
     scales = np.asarray(fit.scales, np.float64)
     bias_cov = cov * np.outer(scales, scales)
     estimate = np.asarray(b, np.float64) * scales
+    # What each chunk's plots add to every bias, after its legs are eliminated: its share of the
+    # variance (0 for a chunk whose every leg one radar alone saw: those plots fit their legs only).
+    zero = np.zeros_like(info)
+    shares = variance_shares(cov, [zero if f is None else f["c"] - f["t"] for f in finals])
     n_k = sum(f["used"] for f, *_ in reports)
     squares = sum(f["squares"] for f, *_ in reports)
     rms = np.sqrt(squares / np.maximum(n_k, 1))
@@ -1226,8 +1246,9 @@ def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_p
                 s["size"],
                 0 if f is None else f["plots_used"],
                 np.zeros(0, int) if f is None else f["outlier_rows"],
+                share.reshape(len(kinds), -1),
             )
-            for f, s in zip(finals, summaries)
+            for f, s, share in zip(finals, summaries, shares)
         ),
     )
 

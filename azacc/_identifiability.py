@@ -81,6 +81,19 @@ def _in_span(null: np.ndarray, direction: np.ndarray, tol: float = 1e-6) -> bool
     return bool(np.linalg.norm(direction - null @ (null.T @ direction)) < tol)
 
 
+def variance_shares(covariance, parts) -> np.ndarray:
+    """Each part's share of every parameter's variance, (parts, n): (P I_f P)_ii / P_ii, with
+    P = (Σ_f I_f)⁻¹ the `covariance` (n, n) and I_f the `parts` (parts, n, n) of its information
+    (a route's flights, an archive's files). The shares sum to 1 over the parts (Σ_f P I_f P =
+    P), and a part whose information is null (a file whose every track one radar alone saw, for
+    azimuth biases) has share 0. NaN where P_ii is not a positive finite number."""
+    cov = np.asarray(covariance, np.float64)
+    part = np.einsum("ia,rab,ib->ri", cov, np.asarray(parts, np.float64), cov)
+    diag = np.diag(cov)
+    positive = np.isfinite(diag) & (diag > 0)
+    return np.where(positive, part / np.where(positive, diag, 1.0), np.nan)
+
+
 def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray, float]:
     """The reasons, the null space and the smallest scaled eigenvalue of a bias information
     (qM, qM) with the diagonal `scale` (qM,) of the information before the tracks' elimination."""

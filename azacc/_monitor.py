@@ -76,7 +76,8 @@ class Monitoring:
     - `names`, `kinds`: the radars and kinds; `starts` (W,) s: each window's start; `window` s.
     - `values`, `std`: (W, qM) kind-major estimates and σ's, library units; NaN where a window
       gave no estimate of that radar (`failures` {window: why} when it gave none at all).
-    - `plots`: (W,) the plots each window's fit used.
+    - `plots`: (W,) the plots each window's fit used, of the files that add bias information
+      (`ChunkReport.informative`: not those whose legs one radar alone saw).
     - `false_alarm`: α, the chance that a steady bias raises an alarm over the whole archive;
       `threshold`: the |z| it sets; `changes`: the biases that moved, in time order.
     """
@@ -250,7 +251,7 @@ def monitor(
                 for k, name in enumerate(est.names):
                     values[w, j * m + scene.names.index(name)] = est.value(kind)[k]
                     std[w, j * m + scene.names.index(name)] = est.std_of(kind)[k]
-            plots[w] = int(est.plots_used.sum())
+            plots[w] = sum(c.used for c in est.chunks if c.informative)  # not those fitting their legs only
         if progress is not None:
             progress(w + 1, count)
     if len(failures) == count:

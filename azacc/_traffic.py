@@ -32,7 +32,7 @@ import numpy as np
 
 from ._biases import KINDS, bias_kinds, display_unit, to_display
 from ._covariance import SINGULAR_RTOL
-from ._identifiability import explain
+from ._identifiability import explain, variance_shares
 from ._routes import per_leg_information
 from ._scene import Scene
 from ._sensors import Reference
@@ -431,13 +431,12 @@ def time_to_target(
     variance = np.where(estimable, np.maximum(np.diag(cov), 0), np.inf)
     sigma = np.sqrt(variance).reshape(q, m)
     hours = {kind: (sigma[kinds.index(kind)] / value) ** 2 for kind, value in targets.items()}
-    # Each route's part of each estimable bias's variance: (P I_f P)_ii / P_ii.
-    part = np.einsum("ia,rab,ib->ri", cov, info.contributions, cov)
+    # Each route's part of each estimable bias's variance (`variance_shares`), else of its information.
     diag_info = np.einsum("rii->ri", info.contributions)
     total = diag_info.sum(0)
     fallback = np.where(total > 0, diag_info / np.where(total > 0, total, 1), 0)
     positive_var = estimable & (np.diag(cov) > 0)
-    share = np.where(positive_var, part / np.where(positive_var, np.diag(cov), 1), fallback)
+    share = np.where(positive_var, variance_shares(cov, info.contributions), fallback)
     share = share.reshape(-1, q, m)
     weakest = {}
     for j, kind in enumerate(kinds):

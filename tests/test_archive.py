@@ -104,6 +104,57 @@ def test_a_chunk_of_one_radar_adds_its_legs(archive, scene):
     _assert_same(azacc.estimate_biases(chunks, scene, biases=KINDS, leg_duration=300.0), whole)
 
 
+def test_each_chunk_reports_its_share_of_every_bias(archive, scene):
+    """A chunk whose aircraft one radar alone saw is fitted but adds no azimuth information (a
+    rotated straight leg is a straight leg): its share is 0, it is not `informative`, and the σ's
+    are those without it. The shares sum to 1 and agree with the pieces' own informations."""
+    _, _, pieces, lone = archive
+    kinds = ("azimuth",)
+    est = azacc.estimate_biases([*pieces, lone], scene, biases=kinds, leg_duration=300.0)
+    assert [c.informative for c in est.chunks] == [True, True, True, False]
+    assert est.chunks[3].used == len(lone) - est.chunks[3].outlier_rows.size > 0  # fitted all the same
+    assert np.abs(est.chunks[3].share).max() < 1e-12
+    np.testing.assert_allclose(sum(c.share for c in est.chunks), 1.0, atol=1e-12)
+    without = azacc.estimate_biases(pieces, scene, biases=kinds, leg_duration=300.0)
+    np.testing.assert_allclose(est.std, without.std, rtol=1e-9)
+    # An independent reference: each piece's information from its own fit, I_f = P_f⁻¹, and the
+    # shares (P I_f P)_ii / P_ii of their sum. The pieces' fits are linearised at their own
+    # estimates (within a σ of the joint one), which moves the shares by well under 1e-2.
+    infos = [
+        np.linalg.inv(azacc.estimate_biases(p, scene, biases=kinds, leg_duration=300.0).covariance)
+        for p in pieces
+    ]
+    joint = np.linalg.inv(sum(infos))
+    for chunk, info in zip(est.chunks, infos):
+        reference = np.diag(joint @ info @ joint) / np.diag(joint)
+        np.testing.assert_allclose(chunk.share.ravel(), reference, atol=1e-2)
+    # Range offsets bend a straight leg: the lone radar's plots then say a little about them.
+    both = azacc.estimate_biases([*pieces, lone], scene, biases=KINDS, leg_duration=300.0)
+    assert both.chunks[3].informative and 1e-6 < both.chunks[3].share[1, 0] < 1e-2
+    np.testing.assert_allclose(sum(c.share for c in both.chunks), 1.0, atol=1e-12)
+
+
+def test_cli_says_which_files_add_no_bias_information(archive, scene, tmp_path, capsys):
+    from azacc.cli import main
+
+    _, _, pieces, lone = archive
+    for i, p in enumerate([*pieces, lone]):
+        p.to_csv(tmp_path / f"day{i}.csv")
+    names = [str(tmp_path / f"day{i}.csv") for i in range(4)]
+    listed = _cli_json(capsys, ["estimate", *names, "--json"])
+    assert [f["informative"] for f in listed["files"]] == [True, True, True, False]
+    assert max(listed["files"][3]["share"]["azimuth"].values()) < 1e-12
+    assert sum(f["share"]["azimuth"]["A"] for f in listed["files"]) == pytest.approx(1.0, abs=1e-12)
+    assert main(["estimate", *names]) == 0
+    out = capsys.readouterr().out
+    used = [f["used"] for f in listed["files"]]
+    assert f"biases from {sum(used[:3]):,} plots in 3 of 4 files" in out
+    assert f"; {used[3]:,} plots of 1 file fit only their own legs" in out
+    (line,) = [row for row in out.splitlines() if row.startswith(f"  {names[3]}: ")]
+    assert line.endswith("adds no bias information (its legs absorb it: one radar alone saw each)")
+    assert all("no bias information" not in row for row in out.splitlines() if names[0] in row)
+
+
 def test_plot_files_are_read_as_chunks(archive, scene, tmp_path):
     """Files named by a glob, read one at a time: the estimate of the same plots read in memory,
     outliers by file and row."""
@@ -173,7 +224,8 @@ def test_cli_estimates_an_archive_of_files(archive, scene, tmp_path, capsys):
 
     assert main(["estimate", *names, "--biases", "azimuth,range", "--leg-duration", "300"]) == 0
     out = capsys.readouterr().out
-    assert "in 3 files" in out and all(f"{n}: " in out for n in names)
+    assert "in 3 of 3 files" in out and all(f"{n}: " in out for n in names)
+    assert "no bias information" not in out and "fit only their own legs" not in out
 
 
 @pytest.mark.slow

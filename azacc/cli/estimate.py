@@ -271,15 +271,32 @@ def _estimate_archive(args, scenario, files, options) -> int:
     _write_corrections(args, result, scenario, label)
     _write_report(args, result, None, scenario, None, label)
     per_file = [
-        {"file": c.label, "plots": c.plots, "used": c.used, "outlier_rows": [int(r) for r in c.outlier_rows]}
+        {
+            "file": c.label,
+            "plots": c.plots,
+            "used": c.used,
+            "outlier_rows": [int(r) for r in c.outlier_rows],
+            "informative": c.informative,
+            "share": {
+                kind: {name: max(float(c.share[j, k]), 0.0) for k, name in enumerate(result.names)}
+                for j, kind in enumerate(result.kinds)
+            },
+        }
         for c in result.chunks
     ]
     if args.json:
         print(json.dumps({**_json_summary(result), "files": per_file}))
         return 0
+    useful = [c for c in result.chunks if c.used and c.informative]
+    idle = [c for c in result.chunks if c.used and not c.informative]
     print(
-        f"{scenario.name}: biases from {int(result.plots_used.sum()):,} plots in {len(files)} files "
-        f"({len(result.legs):,} straight legs)"
+        f"{scenario.name}: biases from {sum(c.used for c in useful):,} plots in {len(useful)} of {len(files)} "
+        f"files ({len(result.legs):,} straight legs)"
+        + (
+            f"; {sum(c.used for c in idle):,} plots of {len(idle)} file{'s' * (len(idle) > 1)} fit only their own legs"
+            if idle
+            else ""
+        )
     )
     _print_table(result, result.plots_used)
     for entry in per_file:
@@ -288,6 +305,11 @@ def _estimate_archive(args, scenario, files, options) -> int:
         print(
             f"  {entry['file']}: {entry['plots']:,} plots, {entry['used']:,} fitted, {len(rows)} outliers"
             + (f" (rows {shown})" if rows else "")
+            + (
+                "; adds no bias information (its legs absorb it: one radar alone saw each)"
+                if entry["used"] and not entry["informative"]
+                else ""
+            )
         )
     _print_fit(result)
     return 0

@@ -39,6 +39,7 @@ from ._memory import check_memory
 from ._plots import Plots
 from ._scene import Scene
 from ._shapes import bucket
+from ._units import value_and_sigma
 
 V_SCALE = 100.0  # velocities are solved for in km per 100 s, biases in their kinds' scales: O(1) unknowns
 
@@ -372,7 +373,9 @@ class BiasEstimate:
         shown = ", ".join(
             f"{name}: "
             + ", ".join(
-                f"{kind} {v[kind]['bias']:+.4g} ± {v[kind]['std']:.2g} {v[kind]['unit']}"
+                "{} {} ± {} {}".format(
+                    kind, *value_and_sigma(v[kind]["bias"], v[kind]["std"]), v[kind]["unit"]
+                )
                 for kind in self.kinds
             )
             for name, v in self.as_dict()["radars"].items()

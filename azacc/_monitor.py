@@ -21,6 +21,7 @@ import numpy as np
 from ._biases import display_unit, kind_index, to_display
 from ._chunks import holder_for
 from ._plots import Plots
+from ._units import value_and_sigma
 
 MAX_WINDOWS = 100_000  # more windows than this is a window of seconds, not of tracks
 
@@ -136,7 +137,13 @@ class Monitoring:
 
     def __repr__(self) -> str:
         moved = "; ".join(
-            f"{c.radar} {c.kind} {to_display(c.kind, c.step):+.3g} {display_unit(c.kind)} in window {c.window}"
+            "{} {} {} ± {} {} in window {}".format(
+                c.radar,
+                c.kind,
+                *value_and_sigma(float(to_display(c.kind, c.step)), float(to_display(c.kind, c.std))),
+                display_unit(c.kind),
+                c.window,
+            )
             for c in self.changes
         )
         return (

@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from ._biases import display_unit, to_display
+from ._units import value_and_sigma
 
 __all__ = ["registration_report"]
 
@@ -81,7 +82,12 @@ def _radar_table(estimate, plots, scene, sac_sic) -> str:
         r = scene.index(name)
         pair = sac_sic[r] if sac_sic and sac_sic[r] is not None else None
         cells = "".join(
-            f"<td>{to_display(kind, estimate.value(kind)[k]):+.4g} ± {to_display(kind, estimate.std_of(kind)[k]):.2g}</td>"
+            "<td>{} ± {}</td>".format(
+                *value_and_sigma(
+                    float(to_display(kind, estimate.value(kind)[k])),
+                    float(to_display(kind, estimate.std_of(kind)[k])),
+                )
+            )
             for kind in kinds
         )
         if per_plot:

@@ -5,6 +5,7 @@ azimuth bias steps on day 12."""
 import dataclasses
 import json
 import math
+import re
 
 import jax
 import numpy as np
@@ -55,6 +56,45 @@ def test_missing_windows_are_skipped_and_thresholds_checked():
     assert [(b, j) for b, j, *_ in alarms] == [(2, 0)]  # window 2 against window 0
     with pytest.raises(ValueError, match="false_alarm"):
         change_threshold(1.5, 3)
+
+
+@pytest.mark.parametrize(
+    "value, sigma, shown",
+    [
+        (0.123456, 0.0021, ("+0.1235", "0.0021")),
+        (0.123456, 0.0999, ("+0.12", "0.10")),  # σ rounds up to 0.10: still two digits, two places
+        (-0.5, 0.25, ("-0.50", "0.25")),
+        (1234.5, 560.0, ("+1230", "560")),
+        (12.3456789, 0.00021, ("+12.34568", "0.00021")),
+        (3.0, math.inf, ("+3", "inf")),
+    ],
+)
+def test_a_value_and_its_sigma_show_the_same_places(value, sigma, shown):
+    from azacc._units import value_and_sigma
+
+    assert value_and_sigma(value, sigma) == shown
+
+
+def test_the_monitoring_summary_writes_a_step_to_its_sigmas_places():
+    from azacc._monitor import Change, Monitoring
+
+    change = Change("B", "azimuth", 2, 2 * DAY, math.radians(0.050021), math.radians(0.000704), 70.9)
+    text = repr(
+        Monitoring(
+            ("A", "B"),
+            ("azimuth",),
+            np.arange(4) * DAY,
+            DAY,
+            np.zeros((4, 2)),
+            np.ones((4, 2)),
+            np.zeros(4, int),
+            {},
+            1e-3,
+            3.9,
+            (change,),
+        )
+    )
+    assert "B azimuth +0.05002 ± 0.00070 deg in window 2" in text  # was +0.05 beside 0.0007
 
 
 @pytest.fixture(scope="module")
@@ -139,6 +179,10 @@ def test_cli_monitor_json_and_figure(month, tmp_path, capsys):
     doc = json.loads(capsys.readouterr().out)
     assert len(doc["windows"]) == 4 and fig.stat().st_size > 10_000
     assert [(c["radar"], c["window"]) for c in doc["changes"]] == [("B", 2)]
+    assert main(["monitor", str(tmp_path / "day*.csv"), "--window", "1d", "--figure", str(fig)]) == 0
+    (line,) = [row for row in capsys.readouterr().out.splitlines() if " moved " in row]
+    step, sigma = re.search(r"moved [+-]\d+\.(\d+) ± \d+\.(\d+) deg", line).groups()
+    assert len(step) == len(sigma)  # the step to its σ's two significant digits
     assert main(["monitor", str(tmp_path / "day1*.csv"), "--window", "0h"]) == 2
 
 

@@ -47,9 +47,16 @@ def test_the_report_holds_the_estimates_numbers(fitted, page):
     _, _, est = fitted
     for k, name in enumerate(est.names):
         row = re.search(rf"<tr><td>{name}</td>.*?</tr>", page).group(0)
-        for kind in KINDS:  # each bias ± σ as the estimate gives it, in the display unit
+        cells = re.findall(r"<td>([+-]\d+(?:\.(\d+))?) ± (\d+(?:\.\d+)?)</td>", row)
+        assert len(cells) == len(KINDS)
+        for kind, (shown, decimals, sigma) in zip(KINDS, cells):
+            # each bias ± σ in the display unit: σ to two significant digits, the value to its place
             value, std = to_display(kind, est.value(kind)[k]), to_display(kind, est.std_of(kind)[k])
-            assert f"{value:+.4g} ± {std:.2g}" in row
+            place = 10.0 ** -len(decimals)
+            assert sigma.count(".") == (len(decimals) > 0) and len(sigma.partition(".")[2]) == len(decimals)
+            assert abs(float(sigma) - std) <= place / 2 * (1 + 1e-9)
+            assert 10 <= float(sigma) / place < 100  # two significant digits
+            assert abs(float(shown) - value) <= place / 2 * (1 + 1e-9)
         assert f"{int(est.plots_used[k]):,}" in row
     assert f"χ²/dof = {est.chi2 / est.dof:.3f}" in page
     assert f"{est.reference.used:,} of {est.reference.reports:,} reports fitted" in page

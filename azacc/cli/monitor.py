@@ -3,6 +3,7 @@
 import math
 import re
 
+from .._units import value_and_sigma
 from .common import (
     CLIError,
     Progress,
@@ -115,8 +116,9 @@ def run(args) -> int:
     )
     for c in result.changes:
         d = c.as_dict()
+        step, std = value_and_sigma(d["step"], d["std"])
         print(
-            f"  {c.radar} {c.kind}: moved {d['step']:+.4g} ± {d['std']:.2g} {d['unit']} (z = {c.z:+.1f}) "
+            f"  {c.radar} {c.kind}: moved {step} ± {std} {d['unit']} (z = {c.z:+.1f}) "
             f"into window {c.window} (from {c.start:g} s)"
         )
     if not result.changes:

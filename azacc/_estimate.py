@@ -34,6 +34,7 @@ import numpy as np
 from ._biases import KINDS, bias_kinds, display_unit, kind_index, to_display
 from ._chunks import holder_for
 from ._identifiability import explain, variance_shares
+from ._limits import check_count
 from ._measurement import polar, residuals, true_instant
 from ._memory import check_memory
 from ._plots import Plots
@@ -602,6 +603,7 @@ def estimate_biases(
     a reference sensor), or naming the rows when the fit fails.
     """
     kinds = bias_kinds(biases)
+    max_rounds, max_steps = check_count(max_rounds, "max_rounds"), check_count(max_steps, "max_steps")
     if not 0 < gate_probability < 1:
         raise ValueError("gate_probability must lie in (0, 1)")
     if leg_duration is not None and not (math.isfinite(leg_duration) and leg_duration > 0):

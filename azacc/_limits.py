@@ -1,10 +1,10 @@
 """How many of a thing a request may ask for: counts beyond which a call would run for hours or
 exhaust memory rather than answer, each with what to do instead.
 
-One table for the library and the command line: the design optimisers' starts and steps, a
-campaign's zones, a flight's headings, a leg's quadrature nodes, a map's colour levels, a
-simulation's aircraft. Each public function checks its counts here before any work or
-compilation (`check_count`); the CLI reads the same bounds (`cli.common.count_option`). Memory
+One table for the library and the command line: the design optimisers' starts and steps, the
+estimator's rounds and steps, a campaign's zones, a flight's headings, a leg's quadrature nodes,
+a map's colour levels, a simulation's aircraft. Each public function checks its counts here
+before any work or compilation (`check_count`); the CLI reads the same bounds (`cli.common.count_option`). Memory
 that depends on more than one count (a map's points times its radars) is `check_memory`'s.
 """
 
@@ -17,6 +17,7 @@ COUNT_LIMITS: dict[str, tuple[int, str]] = {
         "more starts rarely find a better optimum; try other random starts (another key or seed)",
     ),
     "max_steps": (100_000, "a start that has not converged by then will not"),
+    "max_rounds": (100, "the χ² gate settles in a few rounds; more change nothing"),
     "zones": (50, "plan the campaign in parts, by region"),
     "headings": (360, "directions half a degree apart give practically the same legs"),
     "nodes": (1024, "Gauss–Legendre converges exponentially: 16 nodes per piece reach rounding"),

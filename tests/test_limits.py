@@ -80,6 +80,23 @@ def test_the_library_refuses_huge_counts_before_any_work(call, match):
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize(
+    "options, match",
+    [
+        (dict(max_rounds=0), "^max_rounds must be a whole number ≥ 1; got 0"),  # was an UnboundLocalError
+        (dict(max_rounds=10**6), "^max_rounds 1,000,000 is more than .*the χ² gate settles"),
+        (dict(max_steps=2.5), "^max_steps must be a whole number ≥ 1; got 2.5"),  # was a TypeError
+        (dict(max_steps=10**9), "^max_steps 1,000,000,000 is more than"),
+    ],
+)
+def test_the_estimator_bounds_its_rounds_and_steps(options, match):
+    plots = azacc.Plots(
+        np.zeros(8), np.zeros(8, int), np.ones(8), np.zeros(8), np.zeros(8, int), ("A", "B", "C"), ("a",)
+    )
+    with pytest.raises(ValueError, match=match):
+        azacc.estimate_biases(plots, scene(), **options)
+
+
 def test_plot_map_bounds_its_levels_before_drawing():
     pytest.importorskip("matplotlib")
     from azacc.plotting import plot_map

@@ -44,6 +44,7 @@ from ._constraints import box_to_unconstrained, check_bounds, halton, unconstrai
 from ._covariance import Coverage, horizon_range, visibility
 from ._design import DEFAULT_TRANSITION_KM
 from ._information import covariance_from_information, pooled_information, request
+from ._limits import check_count
 from ._objectives import DEFAULT_P, aggregate_values
 from ._optimise import ProgressFn, multistart_minimise
 from ._requests import Registration, criterion_of
@@ -112,6 +113,7 @@ class ZonesResult:
     - `steps_per_start`: steps of both stages; each start reports the stage with the better exact
       value (its zones, value, success and reason).
     - `best_start`: the index of the reported start; `seconds`: wall time.
+    - `names`: the radars' names, in the scene's order.
     """
 
     zones: np.ndarray
@@ -133,6 +135,7 @@ class ZonesResult:
     best_start: int
     seconds: float
     reasons: tuple[str, ...] = ()
+    names: tuple[str, ...] = ()
 
     def sigmas(self) -> dict[str, np.ndarray]:
         """{kind: (M,) standard deviation of every radar's bias of that kind}, library units
@@ -141,9 +144,10 @@ class ZonesResult:
         diag = np.diagonal(self.covariance)
         return {kind: np.sqrt(diag[j * m : (j + 1) * m]) for j, kind in enumerate(self.kinds)}
 
-    def weakest(self, kind: str | None = None) -> int:
-        """The index of the radar whose bias of `kind` (default: the criterion's) is worst known."""
-        return int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))
+    def weakest(self, kind: str | None = None) -> str:
+        """The name of the radar whose bias of `kind` (default: the criterion's) is worst known
+        (as `TrafficForecast.weakest` names it; `names.index` gives its index)."""
+        return self.names[int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))]
 
 
 def zones_request(scene: Scene, kinds: tuple[str, ...], criterion, radar) -> tuple[int, bool, int | None]:
@@ -349,12 +353,6 @@ def start_quotas(count: int, starts: int) -> tuple[int, ...]:
     return starts - 2 * share, share, share
 
 
-def _check_count(value, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a whole number ≥ 1; got {value!r}")
-    return int(value)
-
-
 def _stage_progress(progress, stage: int, stages: int):
     """`progress` of one stage of several, as steps of the whole run and the surrogate itself
     (the solver's value is its log)."""
@@ -434,9 +432,9 @@ def optimise_zones(
     """
     started = time.perf_counter()
     b = check_bounds(bounds)
-    count = _check_count(count, "count")
-    starts = _check_count(starts, "starts")
-    max_steps = _check_count(max_steps, "max_steps")
+    count = check_count(count, "count", "zones")
+    starts = check_count(starts, "starts")
+    max_steps = check_count(max_steps, "max_steps")
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     kind, worst, k = zones_request(scene, kinds, criterion, radar)
     if velocity is not None and velocity.shape not in ((2,), (count, 2)):
@@ -585,6 +583,7 @@ def optimise_zones(
         best_start=best,
         seconds=time.perf_counter() - started,
         reasons=tuple(reasons),
+        names=tuple(scene.names),
     )
 
 

@@ -21,6 +21,7 @@ import numpy as np
 from ._biases import display_unit, kind_index, to_display
 from ._chunks import holder_for
 from ._plots import Plots
+from ._units import value_and_sigma
 
 MAX_WINDOWS = 100_000  # more windows than this is a window of seconds, not of tracks
 
@@ -76,7 +77,8 @@ class Monitoring:
     - `names`, `kinds`: the radars and kinds; `starts` (W,) s: each window's start; `window` s.
     - `values`, `std`: (W, qM) kind-major estimates and σ's, library units; NaN where a window
       gave no estimate of that radar (`failures` {window: why} when it gave none at all).
-    - `plots`: (W,) the plots each window's fit used.
+    - `plots`: (W,) the plots each window's fit used, of the files that add bias information
+      (`ChunkReport.informative`: not those whose legs one radar alone saw).
     - `false_alarm`: α, the chance that a steady bias raises an alarm over the whole archive;
       `threshold`: the |z| it sets; `changes`: the biases that moved, in time order.
     """
@@ -135,7 +137,13 @@ class Monitoring:
 
     def __repr__(self) -> str:
         moved = "; ".join(
-            f"{c.radar} {c.kind} {to_display(c.kind, c.step):+.3g} {display_unit(c.kind)} in window {c.window}"
+            "{} {} {} ± {} {} in window {}".format(
+                c.radar,
+                c.kind,
+                *value_and_sigma(float(to_display(c.kind, c.step)), float(to_display(c.kind, c.std))),
+                display_unit(c.kind),
+                c.window,
+            )
             for c in self.changes
         )
         return (
@@ -250,7 +258,7 @@ def monitor(
                 for k, name in enumerate(est.names):
                     values[w, j * m + scene.names.index(name)] = est.value(kind)[k]
                     std[w, j * m + scene.names.index(name)] = est.std_of(kind)[k]
-            plots[w] = int(est.plots_used.sum())
+            plots[w] = sum(c.used for c in est.chunks if c.informative)  # not those fitting their legs only
         if progress is not None:
             progress(w + 1, count)
     if len(failures) == count:

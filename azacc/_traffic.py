@@ -32,11 +32,12 @@ import numpy as np
 
 from ._biases import KINDS, bias_kinds, display_unit, to_display
 from ._covariance import SINGULAR_RTOL
-from ._identifiability import explain
+from ._identifiability import explain, variance_shares
 from ._routes import per_leg_information
 from ._scene import Scene
 from ._sensors import Reference
 from ._units import ANGLE_UNITS
+from .io.routes import MAX_FLIGHTS_PER_HOUR
 
 # Units a target may carry: unit -> (kind, factor to library units): the angle units of the
 # edges for azimuth, each other kind's display unit (m, ppm, ms) and its library unit (km, s).
@@ -118,8 +119,11 @@ def _route_fields(route, index: int):
     if waypoints.ndim != 2 or waypoints.shape[0] < 2 or waypoints.shape[1] != 2:
         raise ValueError(f"route {name!r}: waypoints must have shape (W ≥ 2, 2) km, got {waypoints.shape}")
     flights = float(route.flights_per_hour)
-    if not (math.isfinite(flights) and flights >= 0):
-        raise ValueError(f"route {name!r}: flights_per_hour must be finite and ≥ 0, got {flights:g}")
+    if not (math.isfinite(flights) and 0 <= flights <= MAX_FLIGHTS_PER_HOUR):
+        raise ValueError(
+            f"route {name!r}: flights_per_hour must be finite, ≥ 0 and at most {MAX_FLIGHTS_PER_HOUR:g} "
+            f"(one aircraft a second: no route carries more), got {flights:g}"
+        )
     altitude = getattr(route, "altitude_km", None)
     return name, waypoints, flights, route.speed_km_s, None if altitude is None else float(altitude)
 
@@ -231,8 +235,15 @@ def traffic_information(
     scale = np.zeros(qm)
     seen = np.zeros(scene.num_radars, bool)
     for i, flights, info, s, sees in _flights(scene, fields, rates, kinds, reference):
-        contributions[i] = flights * np.asarray(info, np.float64)
-        scale += flights * np.asarray(s, np.float64)
+        with np.errstate(over="ignore", invalid="ignore"):
+            contributions[i] = flights * np.asarray(info, np.float64)
+            scale += flights * np.asarray(s, np.float64)
+        if not (np.isfinite(contributions[i]).all() and np.isfinite(scale).all()):
+            raise ValueError(
+                f"route {names[i]!r}: one hour of its traffic ({flights:g} flights at {fields[i][3]:g} km/s) "
+                "carries more information than float64 holds: far outside any traffic; check its "
+                "flights_per_hour and speed"
+            )
         seen |= np.asarray(sees)
     return TrafficInformation(
         kinds,
@@ -420,13 +431,12 @@ def time_to_target(
     variance = np.where(estimable, np.maximum(np.diag(cov), 0), np.inf)
     sigma = np.sqrt(variance).reshape(q, m)
     hours = {kind: (sigma[kinds.index(kind)] / value) ** 2 for kind, value in targets.items()}
-    # Each route's part of each estimable bias's variance: (P I_f P)_ii / P_ii.
-    part = np.einsum("ia,rab,ib->ri", cov, info.contributions, cov)
+    # Each route's part of each estimable bias's variance (`variance_shares`), else of its information.
     diag_info = np.einsum("rii->ri", info.contributions)
     total = diag_info.sum(0)
     fallback = np.where(total > 0, diag_info / np.where(total > 0, total, 1), 0)
     positive_var = estimable & (np.diag(cov) > 0)
-    share = np.where(positive_var, part / np.where(positive_var, np.diag(cov), 1), fallback)
+    share = np.where(positive_var, variance_shares(cov, info.contributions), fallback)
     share = share.reshape(-1, q, m)
     weakest = {}
     for j, kind in enumerate(kinds):

@@ -139,17 +139,17 @@ class Coverage(_CoverageFields):
         return isinstance(self.transition, jax.Array) or float(self.transition) > 0
 
     def __new__(cls, altitude=None, transition=0.0):
-        # Numbers and concrete arrays are checked; a tracer, or the placeholder JAX puts in a
-        # pytree while it transforms one (Coverage is a pytree where its width is traced), is not.
-        if _concrete(altitude):
-            if np.ndim(altitude) != 0:
-                raise ValueError(
-                    f"altitude must be one number of km for every radar (the target's), got shape {np.shape(altitude)}"
-                )
-            if not (np.isfinite(altitude) and altitude >= 0):
-                raise ValueError(
-                    f"altitude must be a finite number of km ≥ 0 (the target's), got {float(altitude):g}"
-                )
+        # Numbers and concrete arrays are checked (a traced altitude by its shape); the placeholder
+        # JAX puts in a pytree while it transforms one (Coverage is a pytree where its width is
+        # traced) is not.
+        if (isinstance(altitude, jax.core.Tracer) or _concrete(altitude)) and jnp.ndim(altitude) != 0:
+            raise ValueError(
+                f"altitude must be one number of km for every radar (the target's), got shape {jnp.shape(altitude)}"
+            )
+        if _concrete(altitude) and not (np.isfinite(altitude) and altitude >= 0):
+            raise ValueError(
+                f"altitude must be a finite number of km ≥ 0 (the target's), got {float(altitude):g}"
+            )
         if isinstance(transition, jax.Array) and _concrete(transition):
             if np.ndim(transition) != 0 or not (np.isfinite(transition) and transition > 0):
                 raise ValueError(
@@ -165,10 +165,14 @@ class Coverage(_CoverageFields):
 
 
 def _concrete(value) -> bool:
-    """Whether `value` is a number or an array with values to check (not None, not a tracer)."""
-    if isinstance(value, jax.core.Tracer):
+    """Whether `value` holds numbers to check: a number, a sequence of them or an array, not None,
+    not a tracer, nor a placeholder object of JAX's."""
+    if value is None or isinstance(value, jax.core.Tracer):
         return False
-    return isinstance(value, (int, float, np.number, np.ndarray, jax.Array)) and not isinstance(value, bool)
+    try:
+        return np.asarray(value).dtype.kind in "biuf"
+    except (TypeError, ValueError):
+        return False
 
 
 def horizon_range(scene: Scene, altitude) -> Array:

@@ -95,6 +95,16 @@ def launch(args) -> int:
     return 0 if diff < 1e-12 else 1
 
 
+def missing_zarr() -> str | None:
+    """Why the map cannot be written (its store needs zarr), checked before any process starts:
+    without it, process 0 fails and the others wait for it until the coordinator times out."""
+    try:
+        import zarr  # noqa: F401
+    except ImportError:
+        return "this example writes a Zarr store, which needs zarr: pip install 'azacc[zarr]'"
+    return None
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--processes", type=int, help="start this many local processes and check the result")
@@ -105,6 +115,10 @@ def main() -> int:
     p.add_argument("--step", type=float, default=1.0, help="grid step, km")
     p.add_argument("--tile-points", type=int, default=1 << 16)
     args = p.parse_args()
+    reason = missing_zarr()
+    if reason is not None:
+        print(f"{p.prog}: {reason}", file=sys.stderr)
+        return 2
     if args.processes:
         start = time.perf_counter()
         code = launch(args)

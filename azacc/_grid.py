@@ -84,6 +84,17 @@ class GridMap:
         """Where fewer than `needs` radars see the point (no estimate), or None without coverage."""
         return None if self.visible is None else self.visible < self.needs
 
+    def unseen(self, radar: int | str | None = None) -> np.ndarray | None:
+        """Where the criterion (J, or J_k of `radar`) is +inf because a radar it counts does not
+        see the point, beyond `too_few`: the coverage, not the geometry. None without coverage;
+        nowhere for J over the radars in view, which counts only those that see."""
+        if self.visible is None:
+            return None
+        infinite = ~np.isfinite(self.criterion(radar))
+        if radar is None and self.in_view:
+            return np.zeros_like(infinite)
+        return infinite & (self.visible < len(self.names)) & ~self.too_few()
+
     def criterion(self, radar: int | str | None = None) -> np.ndarray:
         """J (radar=None; over the radars in view if `in_view`, else over all radars) or J_k of one
         radar (index or name), shape (ny, nx), rad."""

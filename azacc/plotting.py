@@ -57,7 +57,9 @@ def plot_map(
 
     Colour levels run from the minimum to the `upper_percentile` of the finite values (the
     criterion grows without bound near a radar; higher values share the top colour). Points where
-    the criterion is infinite (degenerate geometry) are left grey, with a legend entry.
+    the criterion is infinite are left grey, with a legend entry for the cause: seen by too few
+    radars (hatched), not seen by a radar the criterion counts (dotted, `GridMap.unseen`), or the
+    geometry.
 
     **Arguments:**
 
@@ -88,8 +90,12 @@ def plot_map(
     values = to_display(grid.kind, grid.criterion(radar), unit)
     unit = display_unit(grid.kind, unit)
     finite = np.isfinite(values)
+    unseen = grid.unseen(radar)
     if not finite.any():
-        raise ValueError("the criterion is infinite over the whole map (degenerate geometry)")
+        cause = "degenerate geometry"
+        if unseen is not None and unseen.any():
+            cause = "no point is seen by every radar it counts: the coverage; J_view counts those in view"
+        raise ValueError(f"the criterion is infinite over the whole map ({cause})")
     low = values[finite].min()
     top = values[finite].max()
     if vmax is not None:
@@ -147,8 +153,14 @@ def plot_map(
         ax.contourf(grid.x, grid.y, few.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"])
         what = "seen by no radar" if grid.needs == 1 else f"seen by < {grid.needs} radars"
         handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label=what))
-    # A legend entry for infinite points only where they cover enough of the map to be seen.
-    if np.mean(~(finite | (few if few is not None else False))) > 1e-3:
+    # Legend entries for infinite points only where they cover enough of the map to be seen.
+    if unseen is not None and np.mean(unseen) > 1e-3:
+        ax.contourf(grid.x, grid.y, unseen.astype(float), levels=[0.5, 1.5], colors="none", hatches=["..."])
+        handles.append(
+            Patch(facecolor="0.75", edgecolor="0.2", hatch="...", label="∞ (a radar does not see it)")
+        )
+    explained = finite | (few if few is not None else False) | (unseen if unseen is not None else False)
+    if np.mean(~explained) > 1e-3:
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))
     ax.legend(
         handles=handles,

@@ -317,3 +317,35 @@ def test_grid_records_in_view_and_culls_the_honest_J_exactly(transition):
         np.testing.assert_allclose(dense.J, direct, rtol=1e-12)
     plan = grid_plan(scene, x, y, 64, Coverage(None, 0.0), None, True, None)
     assert plan.views is not None  # the sharp maps above were really culled
+
+
+def test_a_map_names_the_coverage_not_the_geometry_where_a_radar_does_not_see():
+    import matplotlib.pyplot as plt
+
+    from azacc.plotting import plot_map
+
+    west = azacc.scenarios.builtin("west_siberia")
+    x, y = np.linspace(-250, 350, 41), np.linspace(-250, 450, 41)
+    honest = azacc.evaluate_grid(west.scene, x, y, per_radar=False, altitude=9.144)
+    m = west.scene.num_radars
+    unseen = honest.unseen()
+    # The honest J is +inf exactly where some radar does not see (beyond the hatched points):
+    # there and only there, it is coverage; nowhere is it the geometry.
+    expected = ~np.isfinite(honest.J) & (honest.visible < m) & ~honest.too_few()
+    np.testing.assert_array_equal(unseen, expected)
+    assert unseen.mean() > 0.3 and np.all(np.isfinite(honest.J) | honest.too_few() | unseen)
+    in_view = azacc.evaluate_grid(west.scene, x, y, per_radar=False, altitude=9.144, in_view=True)
+    assert not in_view.unseen().any()
+    labels = [t.get_text() for t in plot_map(honest).axes[0].get_legend().get_texts()]
+    assert "∞ (a radar does not see it)" in labels and "∞ (degenerate geometry)" not in labels
+    plt.close("all")
+    # Without coverage, infinite points are the geometry's: radars on one line see none of it.
+    line = azacc.Scene(
+        positions=[[0.0, 0.0], [100.0, 0.0]], sigma_range=[0.05, 0.05], sigma_azimuth=[1e-3, 1e-3], n=[10, 10]
+    )
+    grid = azacc.evaluate_grid(line, np.linspace(-50, 150, 41), np.linspace(-100, 100, 41), per_radar=False)
+    assert grid.unseen() is None
+    fig = plot_map(grid)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert np.mean(~np.isfinite(grid.J)) > 1e-3 and "∞ (degenerate geometry)" in labels
+    plt.close("all")

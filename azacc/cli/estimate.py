@@ -1,7 +1,6 @@
 """`azacc estimate`: the radars' biases from a plot file (CSV, or an ASTERIX recording)."""
 
 import dataclasses
-import json
 import math
 from pathlib import Path
 
@@ -17,6 +16,7 @@ from .common import (
     fit_progress,
     kinds_of,
     load_scenario_arg,
+    print_json,
     setup_x64,
     staged,
     udp_destinations,
@@ -149,7 +149,7 @@ def run_estimate(args) -> int:
         }
         if recording is not None:  # rows are the records' byte offsets
             summary["recording"] = recording.as_dict()
-        print(json.dumps(summary))
+        print_json(summary)
         return 0
     used = result.plot_leg >= 0
     counts = {n: int(np.sum(used & (plots.radar == scene.index(n)))) for n in result.names}
@@ -285,7 +285,7 @@ def _estimate_archive(args, scenario, files, options) -> int:
         for c in result.chunks
     ]
     if args.json:
-        print(json.dumps({**_json_summary(result), "files": per_file}))
+        print_json({**_json_summary(result), "files": per_file})
         return 0
     useful = [c for c in result.chunks if c.used and c.informative]
     idle = [c for c in result.chunks if c.used and not c.informative]

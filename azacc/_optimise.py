@@ -76,7 +76,7 @@ QUICK_COMPILE = {"xla_backend_optimization_level": 0}
 
 def _first_step_evaluates(solver) -> bool:
     """optimistix's quasi-Newton solvers spend their first step evaluating the start and accept
-    it: after it, the state holds f(y0) at y0 (pinned by tests/test_design.py). The driver then
+    it: after it, the state holds f(y0) at y0 (pinned by tests/test_honest.py). The driver then
     takes the history's first row from that step rather than compiling the objective alone."""
     return isinstance(solver, optx.AbstractQuasiNewton)
 

@@ -69,6 +69,7 @@ _EXPORTS = {
     "simulate": "._simulate",
     "simulate_reports": "._simulate",
     "site_landscape": "._design",
+    "landscape_axes": "._design",
     "SitesResult": "._design",
     "slant_range": "._earth",
     "stack_scenes": "._sweep",
@@ -131,6 +132,7 @@ if TYPE_CHECKING:
     from ._design import ZoneResult as ZoneResult
     from ._design import optimise_sites as optimise_sites
     from ._design import optimise_zone as optimise_zone
+    from ._design import landscape_axes as landscape_axes
     from ._design import site_landscape as site_landscape
     from ._earth import ground_range as ground_range
     from ._earth import slant_range as slant_range

@@ -684,6 +684,30 @@ def _feasible(scene: Scene, idx, sites, min_separation, polygon) -> bool:
     return polygon is None or bool(_inside(sites, polygon).all())
 
 
+def landscape_axes(bounds, region, count: int = 81) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y) km: `count` (or a few more) candidate sites per axis over `bounds`, none on a line of
+    the region's points.
+
+    A radar exactly on a point of the region has an infinite criterion there (its own azimuth is
+    undefined), so a landscape whose nodes fall on the region's lattice is +inf at isolated nodes
+    that no optimiser visits. Each axis takes the first count (from `count` up) whose nodes stay
+    at least 5 % of a step away from every coordinate of the region.
+    """
+    bounds = check_bounds(bounds)
+    region = np.asarray(region, dtype=np.float64).reshape(-1, 2)
+
+    def axis(lo, hi, avoid):
+        avoid = np.unique(avoid)
+        for n in range(count, count + 64):
+            nodes = np.linspace(lo, hi, n)
+            gap = np.abs(nodes[:, None] - avoid[None, :]).min(initial=np.inf)
+            if gap >= 0.05 * (hi - lo) / max(n - 1, 1):
+                return nodes
+        return np.linspace(lo, hi, count)  # a region dense enough to meet every count: no choice
+
+    return axis(bounds[0], bounds[1], region[:, 0]), axis(bounds[2], bounds[3], region[:, 1])
+
+
 @eqx.filter_jit
 def _landscape(problem: _SitesProblem, candidates):
     def one(site):

@@ -13,6 +13,7 @@ from matplotlib.patches import Patch
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
 from ._biases import display_unit, to_display
+from ._constraints import polygon_signed_distance
 from ._grid import GridMap
 from ._limits import check_count
 
@@ -51,6 +52,7 @@ def plot_map(
     vmax: float | None = None,
     label: str | None = None,
     plane=None,
+    allowed=None,
     ax: Axes | None = None,
 ) -> Figure:
     """Filled contours of J (or J_k of `radar`) with the radars marked and named.
@@ -75,6 +77,8 @@ def plot_map(
     - `label`: the quantity's name on the colour bar (default: the criterion's).
     - `plane`: a `TangentPlane` (geodetic scenarios): draws a latitude/longitude graticule over
       the km axes (`draw_graticule`).
+    - `allowed`: (ny, nx) booleans, where the best point may lie (a design's constraints): the
+      star marks the best allowed node, "best allowed point" in the legend. None: anywhere.
     - `ax`: axes to draw into; a new figure by default.
 
     **Returns:**
@@ -141,11 +145,12 @@ def plot_map(
             color="white",
             bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
         )
-    bx, by, _ = grid.best(radar)
-    if not flat:  # on a constant map the "best" point is rounding noise
+    best = _best_point(grid, values, allowed)
+    if best is not None and not flat:  # on a constant map the "best" point is rounding noise
         # Drawn above everything and unclipped, so that a best point on the map's edge shows whole.
+        what = "best point" if allowed is None or np.all(allowed) else "best allowed point"
         ax.plot(
-            [bx], [by], "*", color="white", mec="black", ms=16, label="best point", clip_on=False, zorder=5
+            [best[0]], [best[1]], "*", color="white", mec="black", ms=16, label=what, clip_on=False, zorder=5
         )
     handles, _labels = ax.get_legend_handles_labels()
     few = grid.too_few()
@@ -178,6 +183,21 @@ def plot_map(
     if plane is not None:
         draw_graticule(ax, plane)
     return fig
+
+
+def _best_point(grid: GridMap, values: np.ndarray, allowed) -> tuple[float, float] | None:
+    """(x, y) km of the smallest finite value where `allowed` (everywhere when None); None when
+    no allowed node is finite."""
+    ok = np.isfinite(values)
+    if allowed is not None:
+        allowed = np.asarray(allowed, dtype=bool)
+        if allowed.shape != values.shape:
+            raise ValueError(f"allowed has shape {allowed.shape}; the map's is {values.shape} (ny, nx)")
+        ok &= allowed
+    if not ok.any():
+        return None
+    iy, ix = np.unravel_index(np.argmin(np.where(ok, values, np.inf)), values.shape)
+    return float(grid.x[ix]), float(grid.y[iy])
 
 
 def _graticule_step(span_deg: float) -> float:
@@ -308,7 +328,23 @@ def plot_design(
     - `polygon`: (V, 2) km allowed polygon (dotted outline).
     - `zone_points`: (S, 2) km, the points the starts of a zone optimisation converged to.
     """
-    fig = plot_map(grid, radar, unit=unit, title=title, label=label, ax=ax)
+    allowed = None
+    if bounds is not None or polygon is not None:
+        nodes = np.stack(np.meshgrid(grid.x, grid.y), -1)
+        allowed = np.ones(nodes.shape[:2], dtype=bool)
+        if bounds is not None:
+            x0, x1, y0, y1 = bounds
+            allowed &= (
+                (nodes[..., 0] >= x0) & (nodes[..., 0] <= x1) & (nodes[..., 1] >= y0) & (nodes[..., 1] <= y1)
+            )
+        if polygon is not None:
+            allowed &= (
+                np.asarray(polygon_signed_distance(nodes.reshape(-1, 2), np.asarray(polygon))).reshape(
+                    allowed.shape
+                )
+                <= 1e-9
+            )
+    fig = plot_map(grid, radar, unit=unit, title=title, label=label, allowed=allowed, ax=ax)
     ax = fig.axes[0] if ax is None else ax
 
     def outline(box, **style):
@@ -337,7 +373,7 @@ def plot_design(
         labels=labels,
         loc="upper center",
         bbox_to_anchor=(0.5, -0.07),
-        ncols=min(4, len(handles)),
+        ncols=min(3, len(handles)),
         frameon=False,
     )
     return fig

@@ -274,3 +274,46 @@ def test_multistart_reads_the_solvers_value_and_keeps_failure_reasons(scene):
     np.testing.assert_allclose(out.value, [fn(v, jnp.array([0.5, 0.5])) for v in out.y], rtol=1e-12)
     short = multistart_minimise(fn, jnp.array([[30.0, 20.0]]), jnp.array([0.5, 0.5]), max_steps=2, segment=1)
     assert short.reasons == ("not converged within max_steps = 2",) and not bool(short.success[0])
+
+
+def test_landscape_axes_keep_off_the_region_lattice(five):
+    # The guide's siting map: 81 nodes over the box put a node on every region point of a 10 km
+    # lattice, where the moved radar sits on a point of the region and the mean is +inf.
+    region = np.stack(np.meshgrid(np.arange(50, 251, 10.0), np.arange(100, 401, 10.0)), -1).reshape(-1, 2)
+    naive = np.linspace(BOX[0], BOX[1], 81), np.linspace(BOX[2], BOX[3], 81)
+    assert (naive[0][60], naive[1][28]) == (200.0, 110.0)  # a point of the region
+    assert np.isposinf(azacc.site_landscape(five, "E", naive[0][60:61], naive[1][28:29], region)).all()
+    xs, ys = azacc.landscape_axes(BOX, region)
+    assert xs.size >= 81 and ys.size >= 81
+    assert (xs[0], xs[-1], ys[0], ys[-1]) == BOX
+    for nodes, coords in ((xs, region[:, 0]), (ys, region[:, 1])):
+        step = nodes[1] - nodes[0]
+        assert np.abs(nodes[:, None] - coords[None, :]).min() >= 0.05 * step
+    # Where the region's points lie, the landscape is finite at every node now.
+    inside = (xs >= 40) & (xs <= 260), (ys >= 90) & (ys <= 410)
+    assert np.isfinite(azacc.site_landscape(five, "E", xs[inside[0]][::4], ys[inside[1]][::4], region)).all()
+
+
+def test_design_map_stars_the_best_allowed_point(five):
+    from azacc.plotting import plot_design
+
+    region = _region(50, 250, 100, 400, 6)
+    xs, ys = np.linspace(-100, 300, 41), np.linspace(-100, 500, 61)
+    values = azacc.site_landscape(five, "E", xs, ys, region)
+    grid = azacc.GridMap(xs, ys, values, None, five.names, np.asarray(five.positions))
+    triangle = np.array([[0.0, 0.0], [300.0, 0.0], [300.0, 500.0]])
+    cx, cy = np.meshgrid(xs, ys)
+    inside = (cy >= 0) & (cx <= 300) & (cy <= 500 * cx / 300)  # the triangle, written out
+    iy, ix = np.unravel_index(np.argmin(np.where(inside, values, np.inf)), values.shape)
+    free = grid.best()
+    assert not inside[list(ys).index(free[1]), list(xs).index(free[0])]  # the free best is excluded
+
+    def star(fig):
+        (line,) = [h for h in fig.axes[0].get_lines() if h.get_marker() == "*"]
+        return tuple(np.ravel(line.get_data())), line.get_label()
+
+    assert star(plot_design(grid, polygon=triangle)) == ((xs[ix], ys[iy]), "best allowed point")
+    assert star(plot_design(grid)) == ((free[0], free[1]), "best point")
+    import matplotlib.pyplot as plt
+
+    plt.close("all")

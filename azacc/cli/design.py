@@ -297,7 +297,7 @@ def run_sites(args) -> int:
     import dataclasses
     from pathlib import Path
 
-    from .._design import optimise_sites, site_landscape
+    from .._design import landscape_axes, optimise_sites, site_landscape
     from .._grid import GridMap, evaluate_grid
     from .._scenario import write_scenario
     from ..plotting import plot_convergence, plot_design
@@ -366,7 +366,7 @@ def run_sites(args) -> int:
     if not result.message:  # nothing finite to draw otherwise
         if len(result.movable) == 1:
             # One movable radar: the map shows the objective itself against that radar's site.
-            xs, ys = np.linspace(bounds[0], bounds[1], 81), np.linspace(bounds[2], bounds[3], 81)
+            xs, ys = landscape_axes(bounds, region)
             values = site_landscape(
                 scene,
                 result.movable[0],

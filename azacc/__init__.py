@@ -130,9 +130,9 @@ if TYPE_CHECKING:
     from ._criteria import background_k as background_k
     from ._design import SitesResult as SitesResult
     from ._design import ZoneResult as ZoneResult
+    from ._design import landscape_axes as landscape_axes
     from ._design import optimise_sites as optimise_sites
     from ._design import optimise_zone as optimise_zone
-    from ._design import landscape_axes as landscape_axes
     from ._design import site_landscape as site_landscape
     from ._earth import ground_range as ground_range
     from ._earth import slant_range as slant_range

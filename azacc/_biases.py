@@ -38,6 +38,8 @@ class BiasKind:
     - `plausible`: the largest magnitude any real radar's bias of this kind has, library units,
       with room to spare (a value beyond it is a unit mistake or a typing error, refused).
     - `needs_velocity`: the column depends on the aircraft's velocity.
+    - `file_unit` and `file_factor`: its unit in the JSON the commands write and in a bare number
+      an option takes (deg, m, ppm, s), and the keys there (`file_key`: "time_s", "time_std_s").
     """
 
     name: str
@@ -49,10 +51,24 @@ class BiasKind:
     meaning: str
     plausible: float
     needs_velocity: bool = False
+    file_unit: str = dataclasses.field(kw_only=True)
+    file_factor: float = dataclasses.field(kw_only=True)
 
     def to_display(self, value):
         """A library value (or array) in the display unit."""
         return value * self.display_factor
+
+    def to_file(self, value):
+        """A library value (or array) in the file unit."""
+        return value * self.file_factor
+
+    def file_key(self, std: bool = False) -> str:
+        """The JSON key of a value of this kind, or of its 1σ: "range_m", "range_std_m"."""
+        return f"{self.name}_std_{self.file_unit}" if std else f"{self.name}_{self.file_unit}"
+
+    def heading(self, angle_unit: str = "deg") -> str:
+        """A table's column heading: the kind and its display unit ("time, ms")."""
+        return f"{self.name}, {angle_unit if self.unit == 'rad' else self.display_unit}"
 
     def from_display(self, value):
         """A value in the display unit, in library units."""
@@ -85,9 +101,33 @@ KINDS: dict[str, BiasKind] = {
         _azimuth_column,
         "reports azimuths too large (clockwise)",
         math.radians(10.0),
+        file_unit="deg",
+        file_factor=180 / math.pi,
     ),
-    "range": BiasKind("range", "km", "m", 1e3, 1e-2, _range_column, "reports ranges too long", 10.0),
-    "gain": BiasKind("gain", "1", "ppm", 1e6, 1e-5, _gain_column, "reports range (1 + g) r", 0.05),
+    "range": BiasKind(
+        "range",
+        "km",
+        "m",
+        1e3,
+        1e-2,
+        _range_column,
+        "reports ranges too long",
+        10.0,
+        file_unit="m",
+        file_factor=1e3,
+    ),
+    "gain": BiasKind(
+        "gain",
+        "1",
+        "ppm",
+        1e6,
+        1e-5,
+        _gain_column,
+        "reports range (1 + g) r",
+        0.05,
+        file_unit="ppm",
+        file_factor=1e6,
+    ),
     "time": BiasKind(
         "time",
         "s",
@@ -98,6 +138,8 @@ KINDS: dict[str, BiasKind] = {
         "stamps plots late: the plot stamped t shows the aircraft at t − τ",
         60.0,
         needs_velocity=True,
+        file_unit="s",
+        file_factor=1.0,
     ),
 }
 

@@ -439,7 +439,7 @@ def test_estimate_from_an_independently_encoded_recording(tmp_path, capsys):
     assert 0.8 < result["chi2_per_dof"] < 1.25
     for k, name in enumerate(scene.names):
         b = result["biases"][name]
-        assert abs(b["bias_deg"] - math.degrees(truth[k])) < 4.5 * b["std_deg"], (name, b)
+        assert abs(b["azimuth_deg"] - math.degrees(truth[k])) < 4.5 * b["azimuth_std_deg"], (name, b)
     assert main(["estimate", str(path)]) == 0
     out = capsys.readouterr().out
     assert out.startswith("recording.ast: ASTERIX,") and "4 of unknown SAC/SIC skipped (5/5 ×4)" in out

@@ -346,11 +346,11 @@ def test_simulate_then_estimate_recovers_the_biases(tmp_path, capsys):
     assert result["kinds"] == ["azimuth"] and 0.8 < result["chi2_per_dof"] < 1.25
     assert result["reference"] is None  # a CSV file holds no ADS-B reports
     for name, b in result["biases"].items():
-        assert set(b) == {"bias_deg", "std_deg"}
-        assert abs(b["bias_deg"] - truth["biases_deg"][name]) < 4.5 * b["std_deg"]
+        assert set(b) == {"azimuth_deg", "azimuth_std_deg"}
+        assert abs(b["azimuth_deg"] - truth["biases_deg"][name]) < 4.5 * b["azimuth_std_deg"]
     assert main(["estimate", str(plots)]) == 0
     table = capsys.readouterr().out
-    assert "outliers rejected:" in table and "bias, deg" in table
+    assert "outliers rejected:" in table and "azimuth, deg" in table
     rejected = re.search(r"outliers rejected: (\d+)", table).group(1)
     assert int(rejected) >= len(truth["outlier_rows"])
 
@@ -390,12 +390,12 @@ def test_bad_plot_file_one_line_exit_2(tmp_path, capsys, case):
     [
         (["simulate", "--aircraft", "0"], "--aircraft must be a whole number ≥ 1"),
         (["simulate", "--p-detect", "1.5"], "p_detect of radar 'A' must lie in (0, 1]"),
-        (["simulate", "--bias", "Z=1"], "expected NAME=VALUE (degrees) with NAME one of A, B, C, D"),
-        (["simulate", "--bias", "A=big"], "'big' is not a number of degrees"),
+        (["simulate", "--bias", "Z=1"], "expected NAME=VALUE (deg) with NAME one of A, B, C, D"),
+        (["simulate", "--bias", "A=big"], "'big' is not a number (deg, or with its unit"),
         (["simulate", "--out", "p.txt"], "--out must name a .csv file"),
         (["estimate", "nofile.csv"], "no such plot file"),
         (["estimate", "p.csv", "--gate", "2"], "--gate must lie in (0, 1)"),
-        (["simulate", "--bias", "A=nan"], "the value must be a finite number of degrees"),
+        (["simulate", "--bias", "A=nan"], "the value must be a finite number (deg)"),
         (["estimate", "."], "is a directory, not a plot file"),
     ],
 )

@@ -308,7 +308,7 @@ def test_estimate_then_correct_then_estimate_finds_no_bias(tmp_path, capsys):
     assert main(["estimate", str(fixed), "--json", "--biases", "azimuth,range"]) == 0
     again = json.loads(capsys.readouterr().out)
     for name, b in again["biases"].items():
-        assert abs(b["bias_deg"]) < 4 * b["std_deg"], (name, b)
+        assert abs(b["azimuth_deg"]) < 4 * b["azimuth_std_deg"], (name, b)
         assert abs(b["range_m"]) < 4 * b["range_std_m"], (name, b)
 
 

@@ -39,7 +39,7 @@ def test_corrections_file_carries_every_bias_with_its_sigma_unit_and_sac_sic(tmp
         entry = doc["radars"][name]
         assert (entry["sac"], entry["sic"]) == built.sac_sic[k]
         assert entry["azimuth"]["unit"] == "deg" and entry["range"]["unit"] == "m"
-        assert entry["azimuth"]["bias"] == pytest.approx(printed["biases"][name]["bias_deg"], rel=1e-12)
+        assert entry["azimuth"]["bias"] == pytest.approx(printed["biases"][name]["azimuth_deg"], rel=1e-12)
         assert entry["range"]["std"] == pytest.approx(printed["biases"][name]["range_std_m"], rel=1e-12)
         assert entry["plots"] > 0
     assert doc["chi2_per_dof"] == pytest.approx(printed["chi2_per_dof"])

@@ -202,7 +202,7 @@ def test_estimate_json_prints_the_documented_keys(shell_sessions):
     # The keys the estimation guide documents for `azacc estimate --json` are the keys it prints.
     page = DOCS / "guides" / "estimate-biases.md"
     keys = {
-        "azimuth": {"bias_deg", "std_deg"},
+        "azimuth": {"azimuth_deg", "azimuth_std_deg"},
         "range": {"range_m", "range_std_m"},
         "gain": {"gain_ppm", "gain_std_ppm"},
         "time": {"time_s", "time_std_s"},

@@ -60,7 +60,7 @@ def test_simulate_every_kind_then_estimate_them(tmp_path, capsys):
     args += ["--range-bias", "A=150", "--gain", "B=100", "--bias", "C=0.05", "--time-bias", "D=0.2"]
     assert main(args) == 0
     text = capsys.readouterr().out
-    assert "true range, m" in text and "true gain, ppm" in text and "true time, s" in text
+    assert "true range, m" in text and "true gain, ppm" in text and "true time, ms" in text
     truth = json.loads((tmp_path / "plots.truth.json").read_text())["biases"]
     assert truth["A"]["range_m"] == pytest.approx(150) and truth["B"]["gain_ppm"] == pytest.approx(100)
     assert truth["D"]["time_s"] == pytest.approx(0.2) and truth["C"]["azimuth_deg"] == pytest.approx(0.05)
@@ -68,10 +68,10 @@ def test_simulate_every_kind_then_estimate_them(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     assert result["kinds"] == ["azimuth", "range", "gain"]
     for name, b in result["biases"].items():
-        assert set(b) == {"bias_deg", "std_deg", "range_m", "range_std_m", "gain_ppm", "gain_std_ppm"}
+        assert set(b) == {"azimuth_deg", "azimuth_std_deg", "range_m", "range_std_m", "gain_ppm", "gain_std_ppm"}
         # Radar D's 0.2 s time offset is left out of the model: a 46 m shift along track at most,
         # far below its plots' σ: still within 5σ.
-        assert abs(b["bias_deg"] - truth[name]["azimuth_deg"]) < 5 * b["std_deg"]
+        assert abs(b["azimuth_deg"] - truth[name]["azimuth_deg"]) < 5 * b["azimuth_std_deg"]
         assert abs(b["range_m"] - truth[name]["range_m"]) < 5 * b["range_std_m"]
         assert abs(b["gain_ppm"] - truth[name]["gain_ppm"]) < 5 * b["gain_std_ppm"]
     assert main(["estimate", str(plots), "--biases", "azimuth,range,gain"]) == 0

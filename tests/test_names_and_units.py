@@ -187,11 +187,47 @@ def test_simulate_takes_speeds_and_bias_values_with_their_units(tmp_path, capsys
             "--bias 'A=5ppm': 'ppm' is not a unit of azimuth biases: rad, mrad, deg, arcmin",
         ),
         (["--gain", "A=5parsecs"], "--gain 'A=5parsecs': 'parsecs' is not a unit of gain biases: ppm"),
-        (["--range-bias", "A=lots"], "--range-bias 'A=lots': 'lots' is not a number of metres"),
+        (["--range-bias", "A=lots"], "--range-bias 'A=lots': 'lots' is not a number (m, or with its unit"),
         (["--speed", "450"], "--speed must lie in 0.01–1 km/s (a helicopter to Mach 3), got 450; for 450 kt"),
     ],
 )
 def test_simulate_unit_errors_are_one_line(tmp_path, capsys, monkeypatch, args, message):
     monkeypatch.chdir(tmp_path)
     assert message in one_line_error(capsys, "simulate", *args)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    "values, km_s",
+    [
+        (["0.2", "0"], (0.2, 0.0)),
+        (["450kt", "0"], (450 * KT, 0.0)),
+        (["0", "-0.23"], (0.0, -0.23)),
+        (["830km/h", "230m/s"], (830 / 3600, 0.23)),
+    ],
+)
+def test_velocity_components_take_a_speed_unit_like_every_speed(values, km_s):
+    import argparse
+
+    from azacc.cli.common import velocity_arg
+
+    assert velocity_arg(argparse.Namespace(velocity=values)) == pytest.approx(km_s, rel=1e-14)
+    assert velocity_arg(argparse.Namespace(velocity=None)) is None
+
+
+@pytest.mark.parametrize(
+    "values, message",
+    [
+        (["450", "0"], "--velocity: a speed of 450 km/s is beyond any aircraft's"),
+        (["0.8", "0.8"], "--velocity: a speed of 1.131 km/s is beyond any aircraft's"),
+        (["abc", "0"], "--velocity: VX must be a speed, a number in km/s or with its unit"),
+        (["0", "3parsec/s"], "--velocity: VY must be a speed"),
+        (["nan", "0"], "--velocity: VX must be finite"),
+        (["0", "inf"], "--velocity: VY must be finite"),
+    ],
+)
+def test_velocity_errors_are_one_line_before_any_work(tmp_path, capsys, monkeypatch, values, message):
+    monkeypatch.chdir(tmp_path)
+    err = one_line_error(capsys, "map", "--biases", "azimuth,time", "--velocity", *values, "--step", "50")
+    assert message in err
     assert list(tmp_path.iterdir()) == []

@@ -31,9 +31,9 @@ def add_kind_options(p) -> None:
     p.add_argument(
         "--velocity",
         nargs=2,
-        type=float,
         metavar=("VX", "VY"),
-        help='the aircraft\'s velocity, km/s (needed with the "time" kind)',
+        help="the aircraft's velocity east and north, km/s, or each with its unit (450kt 0, "
+        '0 230m/s; needed with the "time" kind)',
     )
     p.add_argument(
         "--no-reference", action="store_true", help="ignore the scenario's [[reference]] sensor (ADS-B)"
@@ -407,7 +407,7 @@ def registration_arg(args, scenario, kinds):
         raise CLIError('--biases with "time" needs the aircraft\'s velocity: give --velocity VX VY (km/s)')
     reference = None if args.no_reference else scenario.reference
     try:
-        return Registration(kinds, velocity=args.velocity, reference=reference)
+        return Registration(kinds, velocity=velocity_arg(args), reference=reference)
     except ValueError as e:
         raise CLIError(f"--velocity: {e}") from None
 
@@ -534,6 +534,38 @@ def speed_option(text, name: str, unit: str, lo: float, hi: float, what: str) ->
         hint = f"; for {number:g} {meant[0]}, write {name} {number:g}{meant[0]}" if meant else ""
         raise CLIError(f"{name} must lie in {lo:g}–{hi:g} {unit} ({what}), got {text}{hint}")
     return value * SPEED_UNITS[unit]
+
+
+MAX_AIRCRAFT_SPEED_KM_S = 1.0  # Mach 3: the fastest an aircraft a radar registers on flies
+
+
+def velocity_arg(args) -> tuple[float, float] | None:
+    """--velocity VX VY as km/s: each component a signed number in km/s or with its unit
+    (`SPEED_UNITS`: 450kt, -230m/s), so that it reads like every other speed option."""
+    from .._units import SPEED_UNITS
+
+    if args.velocity is None:
+        return None
+    components = []
+    for text, axis in zip(args.velocity, ("VX", "VY")):
+        match = _SPEED.match(str(text))
+        written = "" if match is None else match.group(2)
+        if match is None or (written and written not in SPEED_UNITS):
+            raise CLIError(
+                f"--velocity: {axis} must be a speed, a number in km/s or with its unit "
+                f"({', '.join(SPEED_UNITS)}), got {text!r}"
+            )
+        value = float(match.group(1)) * SPEED_UNITS[written or "km/s"]
+        if not np.isfinite(value):
+            raise CLIError(f"--velocity: {axis} must be finite, got {text!r}")
+        components.append(value)
+    speed = float(np.hypot(*components))
+    if speed > MAX_AIRCRAFT_SPEED_KM_S:
+        raise CLIError(
+            f"--velocity: a speed of {speed:.4g} km/s is beyond any aircraft's (Mach 3, "
+            f"{MAX_AIRCRAFT_SPEED_KM_S:g} km/s): the components are km/s unless written with their unit (450kt)"
+        )
+    return components[0], components[1]
 
 
 def seed_key(seed):

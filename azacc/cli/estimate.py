@@ -6,6 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .._biases import KINDS, to_display
+from .._units import value_and_sigma
 from .common import (
     CLIError,
     add_cluster_options,
@@ -49,8 +51,8 @@ def add_parser(sub) -> None:
     est.add_argument(
         "--json",
         action="store_true",
-        help='print {"biases": {"NAME": {"bias_deg": ..., "std_deg": ..., "range_m": ..., "range_std_m": ...}}} '
-        "with the keys of the kinds estimated (gain_ppm, time_s …)",
+        help='print {"biases": {"NAME": {"azimuth_deg": ..., "azimuth_std_deg": ..., "range_m": ..., '
+        '"range_std_m": ...}}} with the keys of the kinds estimated (gain_ppm, time_s …), and the fit',
     )
     est.add_argument(
         "--gate",
@@ -170,23 +172,13 @@ def run_estimate(args) -> int:
     return 0
 
 
-# Library units to the file format's: degrees, metres, ppm, seconds.
-EDGE = {"azimuth": math.degrees, "range": lambda v: 1e3 * v, "gain": lambda v: 1e6 * v, "time": float}
-KEYS = {
-    "azimuth": ("bias_deg", "std_deg"),
-    "range": ("range_m", "range_std_m"),
-    "gain": ("gain_ppm", "gain_std_ppm"),
-    "time": ("time_s", "time_std_s"),
-}
-HEADS = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
-
-
 def _json_summary(result) -> dict:
     table = {n: {} for n in result.names}
     for kind in result.kinds:
+        spec = KINDS[kind]
         for k, n in enumerate(result.names):
-            table[n][KEYS[kind][0]] = EDGE[kind](float(result.value(kind)[k]))
-            table[n][KEYS[kind][1]] = EDGE[kind](float(result.std_of(kind)[k]))
+            table[n][spec.file_key()] = float(spec.to_file(result.value(kind)[k]))
+            table[n][spec.file_key(std=True)] = float(spec.to_file(result.std_of(kind)[k]))
     return {
         "biases": table,
         "kinds": list(result.kinds),
@@ -223,12 +215,17 @@ def _write_report(args, result, plots, scenario, recording, source) -> None:
 def _print_table(result, counts) -> None:
     print(
         f"  {'radar':<8}"
-        + "".join(f"{HEADS[kind]:>12}{'± 1σ':>9}" for kind in result.kinds)
+        + "".join(f"{KINDS[kind].heading():>14}{'± 1σ':>9}" for kind in result.kinds)
         + f"{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}"
     )
     for k, name in enumerate(result.names):
         cells = "".join(
-            f"{EDGE[kind](result.value(kind)[k]):>+12.4f}{EDGE[kind](result.std_of(kind)[k]):>9.4f}"
+            "{:>14}{:>9}".format(
+                *value_and_sigma(
+                    float(to_display(kind, result.value(kind)[k])),
+                    float(to_display(kind, result.std_of(kind)[k])),
+                )
+            )
             for kind in result.kinds
         )
         print(f"  {name:<8}{cells}{counts[k]:>7}{result.rms_range[k]:>11.2f}{result.rms_azimuth[k]:>13.2f}")

@@ -5,6 +5,7 @@ from pathlib import Path
 import numpy as np
 
 from .common import (
+    MAX_AIRCRAFT_SPEED_KM_S,
     CLIError,
     altitude_km,
     bounded_option,
@@ -179,7 +180,7 @@ def _true_biases(args, scene, key) -> dict:
         ("--gain", "gain", args.gain),
         ("--time-bias", "time", args.time_bias),
     ):
-        unit = {"azimuth": "degrees", "range": "metres", "gain": "ppm", "time": "seconds"}[kind]
+        unit = KINDS[kind].file_unit  # a bare number's
         units = [u for u, (k, _) in TARGET_UNITS.items() if k == kind]
         given = set()
         for item in items:
@@ -194,12 +195,12 @@ def _true_biases(args, scene, key) -> dict:
             match = number_unit.match(text)
             if match is None:
                 raise CLIError(
-                    f"{option} {item!r}: {text!r} is not a number of {unit} (or one with its unit: "
+                    f"{option} {item!r}: {text!r} is not a number ({unit}, or with its unit: "
                     f"{', '.join(units)})"
                 )
             value, written = float(match.group(1)), match.group(2)
             if not math.isfinite(value):
-                raise CLIError(f"{option} {item!r}: the value must be a finite number of {unit}")
+                raise CLIError(f"{option} {item!r}: the value must be a finite number ({unit})")
             k = scene.index(name)
             if written:
                 if written not in TARGET_UNITS or TARGET_UNITS[written][0] != kind:
@@ -207,10 +208,8 @@ def _true_biases(args, scene, key) -> dict:
                         f"{option} {item!r}: {written!r} is not a unit of {kind} biases: {', '.join(units)}"
                     )
                 values[kind][k] = value * TARGET_UNITS[written][1]
-            elif kind == "azimuth":
-                values[kind][k] = math.radians(value)
             else:
-                values[kind][k] = value if kind == "time" else KINDS[kind].from_display(value)
+                values[kind][k] = value / KINDS[kind].file_factor
     return values
 
 
@@ -262,7 +261,7 @@ def run_simulate(args) -> int:
     setup_x64()
     import jax
 
-    from .._biases import KINDS
+    from .._biases import KINDS, to_display
     from .._simulate import simulate
     from .._tracks import Track
 
@@ -270,7 +269,9 @@ def run_simulate(args) -> int:
     scene = scenario.scene
     count_option(args.aircraft, "--aircraft")
     bounded_option(args.duration, "--duration", 1.0, 7 * 86400.0, "s", "a scan to a week")
-    speed = speed_option(args.speed, "--speed", "km/s", 0.01, 1.0, "a helicopter to Mach 3")
+    speed = speed_option(
+        args.speed, "--speed", "km/s", 0.01, MAX_AIRCRAFT_SPEED_KM_S, "a helicopter to Mach 3"
+    )
     if args.max_range is not None:
         bounded_option(args.max_range, "--max-range", 1.0, 2000.0, "km", "what a surveillance radar reaches")
         scene = scene.replace(max_range=np.full(scene.num_radars, args.max_range))
@@ -357,10 +358,6 @@ def run_simulate(args) -> int:
     counts = np.bincount(plots.radar, minlength=scene.num_radars)
     shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]
 
-    def edge(kind, v):
-        return math.degrees(v) if kind == "azimuth" else (v if kind == "time" else KINDS[kind].to_display(v))
-
-    keys = {"azimuth": "azimuth_deg", "range": "range_m", "gain": "gain_ppm", "time": "time_s"}
     try:
         if fmt == "asterix":
             from ..io.asterix import write_recording
@@ -387,7 +384,7 @@ def run_simulate(args) -> int:
             "seed": args.seed,
             "biases_deg": {n: math.degrees(b) for n, b in zip(scene.names, values["azimuth"])},
             "biases": {
-                n: {keys[kind]: float(edge(kind, values[kind][k])) for kind in KINDS}
+                n: {spec.file_key(): float(spec.to_file(values[kind][k])) for kind, spec in KINDS.items()}
                 for k, n in enumerate(scene.names)
             },
             "scan_period_s": dict(zip(scene.names, map(float, sensors.scan_period))),
@@ -426,12 +423,14 @@ def run_simulate(args) -> int:
     print(
         f"{scenario.name}: {len(plots):,} plots of {args.aircraft} aircraft over {args.duration:g} s (seed {args.seed})"
     )
-    heads = {"azimuth": "bias, deg", "range": "range, m", "gain": "gain, ppm", "time": "time, s"}
-    print(f"  {'radar':<8}{'plots':>7}{'scan, s':>9}" + "".join(f"{'true ' + heads[k]:>17}" for k in shown))
+    print(
+        f"  {'radar':<8}{'plots':>7}{'scan, s':>9}"
+        + "".join(f"{'true ' + KINDS[k].heading():>19}" for k in shown)
+    )
     for k, name in enumerate(scene.names):
         print(
             f"  {name:<8}{counts[k]:>7}{sensors.scan_period[k]:>9.3g}"
-            + "".join(f"{edge(kind, values[kind][k]):>+17.4f}" for kind in shown)
+            + "".join(f"{to_display(kind, values[kind][k]):>+19.4f}" for kind in shown)
         )
     if args.outliers > 0:
         print(f"  {int(truth.outlier.sum())} gross outliers")

@@ -19,6 +19,7 @@ from .common import (
     seed_key,
     setup_x64,
     step_progress,
+    velocity_arg,
 )
 
 
@@ -119,7 +120,7 @@ def run(args) -> int:
                 kinds,
                 args.criterion,
                 args.radar,
-                args.velocity,
+                velocity_arg(args),
                 reference,
                 weights=args.weights,
                 key=seed_key(args.seed),

@@ -3,7 +3,7 @@ exhaust memory rather than answer, each with what to do instead.
 
 One table for the library and the command line: the design optimisers' starts and steps, the
 estimator's rounds and steps, a campaign's zones, a flight's headings, a leg's quadrature nodes,
-a map's colour levels, a simulation's aircraft. Each public function checks its counts here
+a map's colour levels, a simulation's aircraft, a Monte Carlo's trials. Each public function checks its counts here
 before any work or compilation (`check_count`); the CLI reads the same bounds (`cli.common.count_option`). Memory
 that depends on more than one count (a map's points times its radars) is `check_memory`'s.
 """
@@ -23,6 +23,10 @@ COUNT_LIMITS: dict[str, tuple[int, str]] = {
     "nodes": (1024, "Gauss–Legendre converges exponentially: 16 nodes per piece reach rounding"),
     "levels": (1000, "a colour map shows no more levels than that"),
     "aircraft": (1_000_000, "simulate in parts, with different seeds"),
+    "trials": (
+        1_000_000,
+        "a Monte Carlo RMSE's relative standard error is about 1/√(2 trials): 0.07 % at 10⁶ already",
+    ),
 }
 
 

@@ -63,6 +63,11 @@ class LegInformation(NamedTuple):
     seen: Array
 
 
+# No route on the Earth runs farther from a tangent plane's origin than its circumference; beyond
+# it a waypoint is a unit slip (m for km), and the leg integrals would overflow to NaN.
+MAX_WAYPOINT_KM = 40_000.0
+
+
 def scan_rates(scans, num_radars: int | None = None) -> np.ndarray:
     """Plot rates ρ_k = P_d,k / T_k (plots/s) of rotating radars.
 
@@ -99,7 +104,12 @@ def _checked(scene: Scene, waypoints, speed, rates, biases, reference, altitude,
         raise ValueError(f"rates must be a scalar or ({m},), one per radar, plots/s; got shape {rates.shape}")
     rates = jnp.broadcast_to(rates, (m,))
     for what, value, rule, ok in (
-        ("waypoints", waypoints, "finite (km)", lambda v: np.isfinite(v).all()),
+        (
+            "waypoints",
+            waypoints,
+            f"finite, within {MAX_WAYPOINT_KM:,g} km of the plane's origin (the Earth's circumference)",
+            lambda v: np.all(np.abs(v) <= MAX_WAYPOINT_KM),
+        ),
         ("speed", speed, "finite and > 0 km/s", lambda v: np.all(np.isfinite(v) & (v > 0))),
         ("rates", rates, "finite and ≥ 0 plots/s", lambda v: np.all(np.isfinite(v) & (v >= 0))),
     ):

@@ -12,7 +12,9 @@ import optimistix as optx
 
 from ._estimate import V_SCALE, TrackProblem, bias_scales, track_residuals
 from ._information import bias_covariance
+from ._limits import check_count
 from ._measurement import polar
+from ._memory import check_memory
 from ._scene import Scene
 from ._schedule import bias_covariance_schedule
 from ._segment import DEFAULT_DELTA, DEFAULT_EPSILON, gls_segment, small_region
@@ -163,8 +165,9 @@ def validate(
 
     A `Validation`; `.table()` prints it.
     """
-    if not (isinstance(trials, int) and trials >= 2):
+    if isinstance(trials, (int, np.integer)) and not isinstance(trials, bool) and trials < 2:
         raise ValueError(f"validate: trials must be an integer ≥ 2 (an RMSE needs samples), got {trials!r}")
+    trials = check_count(trials, "trials")
     if estimator not in ("segment", "track"):
         raise ValueError(f"estimator must be 'segment' or 'track'; got {estimator!r}")
     zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))
@@ -185,6 +188,13 @@ def validate(
         silent = [scene.names[k] for k in range(m) if not np.any(radar == k)]
         if silent:
             raise ValueError(f"radar {silent[0]!r} never sees the segment at zone {tuple(zone)}: lengthen it")
+        # Every trial holds its plots' polar measurements, marks and residuals at once (vmapped):
+        # about 16 float64 a plot (3 KB a trial of 48 plots measured), and the GLS normal equations of 4 + M unknowns.
+        check_memory(
+            trials * (16 * times.size + (4 + m) ** 2) * 8.0,
+            f"validate with {trials:,} trials of {times.size:,} plots at zone {tuple(map(float, zone))}",
+            "use fewer trials (an RMSE's relative standard error is about 1/√(2 trials)) or a shorter segment",
+        )
         true = track.position(times)
         tau = times - times.mean()
         cov = np.asarray(bias_covariance_schedule(scene, zone, times, radar))

@@ -278,3 +278,19 @@ def test_with_a_reference_one_radar_in_view_is_enough():
     assert np.array_equal(with_reference.too_few(), with_reference.visible == 0)
     assert np.array_equal(plain.too_few(), plain.visible < 2) and not plain.reference
     assert with_reference.reference and with_reference.needs == 1
+
+
+@pytest.mark.parametrize("far", [1e300, 1e20, 4.0001e4])
+def test_a_waypoint_beyond_the_earth_is_refused_not_nan(far):
+    from azacc._traffic import hourly_information
+    from azacc.io.routes import Route
+
+    scene = azacc.scenarios.novosibirsk()
+    route = Route("far", np.array([[0.0, 0.0], [far, 0.0]]), 10.0, 0.2, None)
+    with pytest.raises(ValueError, match=r"^route 'far': waypoints must be finite, within 40,000 km"):
+        hourly_information(scene, [route], np.full(4, 0.2))
+    with pytest.raises(ValueError, match=r"^waypoints must be finite, within 40,000 km"):
+        azacc.leg_information(scene, [0.0, 0.0], [far, 0.0], 0.2, 0.2)
+    # At the bound itself: a long leg, and finite information.
+    edge = Route("edge", np.array([[0.0, 0.0], [4e4, 0.0]]), 10.0, 0.2, None)
+    assert np.isfinite(np.asarray(hourly_information(scene, [edge], np.full(4, 0.2)))).all()

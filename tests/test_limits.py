@@ -1,6 +1,7 @@
 """Counts a request may ask for (hardening, round 2, class 6): one table, `azacc._limits`, read by
 the library's entry points before any work and by the CLI's count options."""
 
+import jax
 import numpy as np
 import pytest
 
@@ -95,6 +96,29 @@ def test_the_estimator_bounds_its_rounds_and_steps(options, match):
     )
     with pytest.raises(ValueError, match=match):
         azacc.estimate_biases(plots, scene(), **options)
+
+
+@pytest.mark.parametrize(
+    "trials, match",
+    [
+        (10**7, r"^trials 10,000,000 is more than .*1/√\(2 trials\)"),
+        (1, r"^validate: trials must be an integer ≥ 2"),
+        (2.5, r"^trials must be a whole number ≥ 1; got 2.5"),
+        (True, r"^trials must be a whole number"),
+    ],
+)
+def test_validate_bounds_its_trials_before_any_work(trials, match):
+    with pytest.raises(ValueError, match=match):
+        azacc.validate(scene(), [[100.0, 200.0]], key=jax.random.key(0), trials=trials)
+
+
+def test_validate_refuses_trials_beyond_memory_with_one_line(monkeypatch):
+    import azacc._memory
+
+    # 10⁶ trials of one zone's ~48 plots: over 6 GB by the stated estimate, with 1 GB available.
+    monkeypatch.setattr(azacc._memory, "available_bytes", lambda: 2**30)
+    with pytest.raises(ValueError, match=r"^validate with 1,000,000 trials of \d+ plots at zone .*fewer trials"):
+        azacc.validate(scene(), [[100.0, 200.0]], key=jax.random.key(0), trials=10**6)
 
 
 def test_plot_map_bounds_its_levels_before_drawing():

@@ -626,7 +626,8 @@ class ChunkReport:
     `plots` (its plots), `used` (those fitted: kept by the gates, each on its leg), `outlier_rows`
     (the rows, frames or records of its plots rejected, as `Plots.row` numbers them, else their
     indices), and `share` (q, M): its part of each bias's variance, kind-major
-    (`variance_shares`: the chunks' shares sum to 1).
+    (`variance_shares`: the chunks' shares sum to 1); `radar_used` (M,): its plots fitted per
+    radar.
 
     A chunk can be fitted and add nothing: where one radar alone sees each of its legs, a radar's
     azimuth bias, gain and time offset move a straight leg into another straight leg, and the legs
@@ -637,6 +638,7 @@ class ChunkReport:
     used: int
     outlier_rows: np.ndarray
     share: np.ndarray | None = None
+    radar_used: np.ndarray | None = None
 
     @property
     def informative(self) -> bool:
@@ -1252,6 +1254,7 @@ def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_p
                 0 if f is None else f["plots_used"],
                 np.zeros(0, int) if f is None else f["outlier_rows"],
                 share.reshape(len(kinds), -1),
+                np.zeros(len(names), int) if f is None else f["used"],
             )
             for f, s, share in zip(finals, summaries, shares)
         ),

@@ -114,6 +114,8 @@ def test_each_chunk_reports_its_share_of_every_bias(archive, scene):
     assert [c.informative for c in est.chunks] == [True, True, True, False]
     assert est.chunks[3].used == len(lone) - est.chunks[3].outlier_rows.size > 0  # fitted all the same
     assert np.abs(est.chunks[3].share).max() < 1e-12
+    assert [int(c.radar_used.sum()) for c in est.chunks] == [c.used for c in est.chunks]
+    np.testing.assert_array_equal(sum(c.radar_used for c in est.chunks), est.plots_used)
     np.testing.assert_allclose(sum(c.share for c in est.chunks), 1.0, atol=1e-12)
     without = azacc.estimate_biases(pieces, scene, biases=kinds, leg_duration=300.0)
     np.testing.assert_allclose(est.std, without.std, rtol=1e-9)
@@ -150,6 +152,9 @@ def test_cli_says_which_files_add_no_bias_information(archive, scene, tmp_path, 
     used = [f["used"] for f in listed["files"]]
     assert f"biases from {sum(used[:3]):,} plots in 3 of 4 files" in out
     assert f"; {used[3]:,} plots of 1 file fit only their own legs" in out
+    # The table's plots column counts the plots the biases come from, as the line above does.
+    rows = [row.split() for row in out.splitlines() if row.split()[:1] in ([n] for n in scene.names)]
+    assert sum(int(row[3]) for row in rows) == sum(used[:3])
     (line,) = [row for row in out.splitlines() if row.startswith(f"  {names[3]}: ")]
     assert line.endswith("adds no bias information (its legs absorb it: one radar alone saw each)")
     assert all("no bias information" not in row for row in out.splitlines() if names[0] in row)

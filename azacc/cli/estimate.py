@@ -295,7 +295,8 @@ def _estimate_archive(args, scenario, files, options) -> int:
             else ""
         )
     )
-    _print_table(result, result.plots_used)
+    # The plots column counts what the biases come from: the files that add information.
+    _print_table(result, sum((c.radar_used for c in useful), np.zeros(len(result.names), int)))
     for entry in per_file:
         rows = entry["outlier_rows"]
         shown = ", ".join(map(str, rows[:10])) + (" …" if len(rows) > 10 else "")

@@ -31,7 +31,23 @@ __all__ = [
     "plot_residuals",
     "plot_traffic",
     "plot_zones",
+    "set_title",
 ]
+
+
+def set_title(ax: Axes, text: str) -> None:
+    """The axes title, wrapped at word boundaries to the axes' width, so that a long one (a
+    criterion, a scenario's name, a schedule) is never clipped at the figure's edges."""
+    import textwrap
+
+    fig = ax.figure
+    # The axes' width before the layout has run understates it: take its share of the figure,
+    # at least 80 % (a map beside its colour bar), as the room the centred title has.
+    width_pt = max(ax.get_position().width, 0.8) * fig.get_figwidth() * 72
+    size = plt.rcParams["axes.titlesize"]
+    size = size if isinstance(size, (int, float)) else 12.0 * {"large": 1.2, "x-large": 1.44}.get(size, 1.0)
+    chars = max(20, int(width_pt / (0.55 * size)))  # a proportional font's mean advance: ~0.55 em
+    ax.set_title("\n".join(textwrap.wrap(str(text), chars)) if len(str(text)) > chars else text)
 
 
 def criterion_label(radar: str | None, kind: str = "azimuth") -> str:
@@ -179,7 +195,7 @@ def plot_map(
     ax.set_aspect("equal")
     ax.set_xlabel("x (east), km")
     ax.set_ylabel("y (north), km")
-    ax.set_title(title if title is not None else criterion_label(name))
+    set_title(ax, title if title is not None else criterion_label(name))
     if plane is not None:
         draw_graticule(ax, plane)
     return fig
@@ -299,7 +315,7 @@ def plot_difference(
     ax.set_aspect("equal")
     ax.set_xlabel("x (east), km")
     ax.set_ylabel("y (north), km")
-    ax.set_title(title if title is not None else f"{criterion_label(name)}: real schedule against balanced")
+    set_title(ax, title if title is not None else f"{criterion_label(name)}: real schedule against balanced")
     return fig
 
 
@@ -509,7 +525,7 @@ def plot_traffic(
         if kind in forecast.hours:
             hours = float(forecast.hours[kind][k])
             title += f", target in {hours:.3g} h" if np.isfinite(hours) else ", target never reached"
-    ax.set_title(title)
+    set_title(ax, title)
     return fig
 
 
@@ -597,7 +613,7 @@ def plot_flight(
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=3, frameon=False)
     if title is None:
         title = "Calibration flight"
-    ax.set_title(f"{title}: {plan.total_distance:.0f} km, {plan.total_time / 60:.0f} min")
+    set_title(ax, f"{title}: {plan.total_distance:.0f} km, {plan.total_time / 60:.0f} min")
     return fig
 
 
@@ -693,7 +709,7 @@ def plot_zones(
     ax.set_aspect("equal")
     ax.set_xlabel("x (east), km")
     ax.set_ylabel("y (north), km")
-    ax.set_title(title if title is not None else f"{len(zones)} observation zones")
+    set_title(ax, title if title is not None else f"{len(zones)} observation zones")
     if plane is not None:
         draw_graticule(ax, plane)
     handles, labels = ax.get_legend_handles_labels()

@@ -62,3 +62,22 @@ def test_bad_files_name_the_row_or_column(tmp_path, text, match):
 def test_missing_file(tmp_path):
     with pytest.raises(azacc.PlotFileError, match="no such plot file"):
         azacc.read_plots(tmp_path / "none.csv", NAMES)
+
+
+def test_a_long_title_is_wrapped_inside_the_figure():
+    import matplotlib.pyplot as plt
+
+    from azacc.plotting import plot_map
+
+    scene = azacc.scenarios.novosibirsk()
+    grid = azacc.evaluate_grid(scene, np.linspace(-100, 300, 21), np.linspace(-100, 450, 21))
+    title = "J_view (over the radars in view), West Siberia (illustrative): balanced schedules, eq. (8), FL300"
+    fig = plot_map(grid, title=title)
+    fig.canvas.draw()
+    text = fig.axes[0].title
+    box, frame = text.get_window_extent(), fig.bbox
+    assert text.get_text().replace("\n", " ") == title and "\n" in text.get_text()
+    assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and box.y1 <= frame.y1
+    short = plot_map(grid, title="J")
+    assert short.axes[0].title.get_text() == "J"
+    plt.close("all")

@@ -219,7 +219,7 @@ def test_cli_estimates_an_archive_of_files(archive, scene, tmp_path, capsys):
     globbed = _cli_json(capsys, ["estimate", str(tmp_path / "day*.csv"), *options])
     assert listed == globbed
     for k, n in enumerate(scene.names):
-        assert listed["biases"][n]["bias_deg"] == pytest.approx(
+        assert listed["biases"][n]["azimuth_deg"] == pytest.approx(
             math.degrees(library.value("azimuth")[k]), rel=1e-12
         )
         assert listed["biases"][n]["range_m"] == pytest.approx(1e3 * library.value("range")[k], rel=1e-9)

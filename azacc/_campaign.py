@@ -48,6 +48,7 @@ from ._limits import check_count
 from ._objectives import DEFAULT_P, aggregate_values
 from ._optimise import ProgressFn, multistart_minimise
 from ._requests import Registration, criterion_of
+from ._results import ShortRepr
 from ._scene import Scene
 from ._sensors import Reference
 
@@ -89,8 +90,8 @@ def inset_coverage(scene: Scene, altitude, margin: float) -> Scene:
     return scene.replace(max_range=high.astype(scene.dtype), min_range=low.astype(scene.dtype))
 
 
-@dataclasses.dataclass(frozen=True)
-class ZonesResult:
+@dataclasses.dataclass(frozen=True, repr=False)
+class ZonesResult(ShortRepr):
     """Outcome of `optimise_zones`.
 
     - `zones`: (count, 2) km, the best zones found; `value`: the exact criterion of the pooled

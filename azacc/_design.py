@@ -45,6 +45,7 @@ from ._objectives import (
 )
 from ._optimise import ProgressFn, multistart_minimise, pad_starts, start_bucket
 from ._requests import Registration, Solver, select_solver
+from ._results import ShortRepr
 from ._scene import Scene
 
 # Quadratic penalty weight, per km² of constraint violation, on the objective normalised to ~1.
@@ -53,8 +54,8 @@ _PENALTY = 1e3
 _FEASIBILITY_TOL_KM = 1e-3
 
 
-@dataclasses.dataclass(frozen=True)
-class ZoneResult:
+@dataclasses.dataclass(frozen=True, repr=False)
+class ZoneResult(ShortRepr):
     """Outcome of `optimise_zone`.
 
     - `point`: (2,) km, the best point found; `value`: the criterion there, rad.
@@ -91,8 +92,8 @@ class ZoneResult:
     message: str = ""
 
 
-@dataclasses.dataclass(frozen=True)
-class SitesResult:
+@dataclasses.dataclass(frozen=True, repr=False)
+class SitesResult(ShortRepr):
     """Outcome of `optimise_sites`.
 
     - `scene`: the optimised Scene (movable radars moved); `value`: its aggregate, rad (the true

@@ -38,6 +38,7 @@ from ._limits import check_count
 from ._measurement import polar, residuals, true_instant
 from ._memory import check_memory
 from ._plots import Plots
+from ._results import ShortRepr
 from ._scene import Scene
 from ._shapes import bucket
 from ._units import value_and_sigma
@@ -258,8 +259,8 @@ def _residual_kernel(legs, b, p: TrackProblem):
     return plot_residuals(legs, values, p), reports
 
 
-@dataclasses.dataclass(frozen=True)
-class ReferenceFit:
+@dataclasses.dataclass(frozen=True, repr=False)
+class ReferenceFit(ShortRepr):
     """What the reference reports (ADS-B) did in a fit: `reports` given, `used` fitted,
     `unmatched` left out because no radar track of their aircraft spans their instant,
     `outliers` (indices into the reports given, over the chunks in order) rejected by the robust
@@ -620,8 +621,8 @@ def estimate_biases(
                          max_rounds, max_steps, progress, max_chi2_per_dof)  # fmt: skip
 
 
-@dataclasses.dataclass(frozen=True)
-class ChunkReport:
+@dataclasses.dataclass(frozen=True, repr=False)
+class ChunkReport(ShortRepr):
     """One chunk's part in an estimate: `label` (its file, or None for plots given in memory),
     `plots` (its plots), `used` (those fitted: kept by the gates, each on its leg), `outlier_rows`
     (the rows, frames or records of its plots rejected, as `Plots.row` numbers them, else their

@@ -17,6 +17,7 @@ import numpy as np
 
 from ._biases import bias_kinds
 from ._limits import check_count
+from ._results import ShortRepr
 from ._routes import (
     DEFAULT_NODES,
     LegInformation,
@@ -31,8 +32,8 @@ EXACT_TOUR_MAX = 8  # zones up to which the tour is exact (all permutations)
 DEFAULT_RATE = 0.2  # plots/s: a 5 s scan with P_d = 1, where no rates are given
 
 
-@dataclasses.dataclass(frozen=True)
-class FlightPlan:
+@dataclasses.dataclass(frozen=True, repr=False)
+class FlightPlan(ShortRepr):
     """A calibration flight, legs in flying order.
 
     - `waypoints`: (W, 2) km on the plane, in flying order (the base first and last, if given).

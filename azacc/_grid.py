@@ -24,6 +24,7 @@ from ._geodesy import TangentPlane
 from ._information import kind_trace, kind_variances
 from ._memory import check_memory
 from ._requests import Registration, Solver, registration_of, select_solver
+from ._results import ShortRepr
 from ._scene import Scene
 from ._schedule import scans_variances
 from ._sensors import Scans, check_scans
@@ -33,8 +34,8 @@ from ._units import from_rad
 DEFAULT_TILE_POINTS = 1 << 20
 
 
-@dataclasses.dataclass(frozen=True)
-class GridMap:
+@dataclasses.dataclass(frozen=True, repr=False)
+class GridMap(ShortRepr):
     """J (and optionally J_k) on a grid; arrays are NumPy, indexed [iy, ix].
 
     **Fields:**

@@ -21,12 +21,13 @@ import numpy as np
 from ._biases import parameter_names
 from ._covariance import SINGULAR_RTOL, Coverage, as_points
 from ._information import pooled_information, request
+from ._results import ShortRepr
 from ._scene import Scene
 from ._sensors import Reference
 
 
-@dataclasses.dataclass(frozen=True)
-class Identifiability:
+@dataclasses.dataclass(frozen=True, repr=False)
+class Identifiability(ShortRepr):
     """Whether a set of bias kinds can be estimated, and what cannot be told apart.
 
     - `identifiable`: True when every bias is estimable.

@@ -21,13 +21,14 @@ import numpy as np
 from ._biases import display_unit, kind_index, to_display
 from ._chunks import holder_for
 from ._plots import Plots
+from ._results import ShortRepr
 from ._units import value_and_sigma
 
 MAX_WINDOWS = 100_000  # more windows than this is a window of seconds, not of tracks
 
 
-@dataclasses.dataclass(frozen=True)
-class TimeSlice:
+@dataclasses.dataclass(frozen=True, repr=False)
+class TimeSlice(ShortRepr):
     """The plots of `source` (`Plots`, or a callable that reads them, such as a `PlotFile`) with
     time stamps in [start, stop) s, and its reference reports of that time: a window's share of
     a file, read when called."""

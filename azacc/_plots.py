@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from ._reports import Reports
+from ._results import ShortRepr
 
 REQUIRED = ("time_s", "radar", "range_m", "azimuth_deg")
 _NUMBER = re.compile(r"^[+-]?((\d+\.?\d*|\.\d+)([eE][+-]?\d+)?|inf|infinity|nan)$", re.IGNORECASE)
@@ -31,8 +32,8 @@ class PlotFileError(ValueError):
     """A plot file that cannot be read; the message names the file, the row or the column."""
 
 
-@dataclasses.dataclass(frozen=True)
-class Plots:
+@dataclasses.dataclass(frozen=True, repr=False)
+class Plots(ShortRepr):
     """Measurements, one row each (NumPy arrays of equal length).
 
     - `time`: s; `radar`: radar index into `names`; `range`: km; `azimuth`: rad, clockwise from

@@ -15,6 +15,8 @@ import math
 
 import numpy as np
 
+from ._results import ShortRepr
+
 # NACp → the 95 % bound on the horizontal position error (EPU), m (RTCA DO-260B, table 2-14);
 # NACp 0 (unknown, ≥ 10 NM) has no bound.
 NACP_EPU_M = {
@@ -45,8 +47,8 @@ def sigma_from_nacp(nacp) -> np.ndarray:
     return table[np.clip(nacp, 0, 15)]
 
 
-@dataclasses.dataclass(frozen=True)
-class Reports:
+@dataclasses.dataclass(frozen=True, repr=False)
+class Reports(ShortRepr):
     """Reference reports, one row each (NumPy arrays of equal length).
 
     - `time` (N,) s, on the same clock as the plots they go with; `aircraft` (N,) an index into

@@ -11,6 +11,7 @@ import numpy as np
 
 from ._covariance import frozen_geometry
 from ._plots import Plots
+from ._results import ShortRepr
 from ._scene import Scene
 
 # Small-region thresholds (docs/model.md): relative range change ε and direction change δ, per radar.
@@ -18,8 +19,8 @@ DEFAULT_EPSILON = 0.05
 DEFAULT_DELTA = 0.05
 
 
-@dataclasses.dataclass(frozen=True)
-class SegmentEstimate:
+@dataclasses.dataclass(frozen=True, repr=False)
+class SegmentEstimate(ShortRepr):
     """GLS of one short straight segment, eq. (5), linearised at `centre` (eq. 2).
 
     - `biases` (M,) rad and their `covariance` (M, M) rad², P_λλ of eq. (5) for these instants;

@@ -10,12 +10,13 @@ from ._covariance import Coverage
 from ._design import sites_objective, visible_counts
 from ._objectives import check_aggregate, check_region, criterion_values, design_request
 from ._requests import Registration
+from ._results import ShortRepr
 from ._scene import Scene
 from ._units import to_rad
 
 
-@dataclasses.dataclass(frozen=True)
-class Sensitivities:
+@dataclasses.dataclass(frozen=True, repr=False)
+class Sensitivities(ShortRepr):
     """The aggregate of J over a region and its derivatives with respect to every radar field.
 
     - `value`: the aggregate, in the library unit of the criterion's `kind` (rad for azimuth);

@@ -20,6 +20,7 @@ from ._earth import horizon
 from ._measurement import biased, polar
 from ._plots import Plots
 from ._reports import Reports
+from ._results import ShortRepr
 from ._scene import Scene
 from ._sensors import Scans
 from ._shapes import bucket
@@ -28,8 +29,8 @@ from ._tracks import Track
 TWO_PI = 2 * math.pi
 
 
-@dataclasses.dataclass(frozen=True)
-class Truth:
+@dataclasses.dataclass(frozen=True, repr=False)
+class Truth(ShortRepr):
     """What the simulation knows: the true azimuth biases (M,) rad; per plot the true position
     (N, 2) km at its true instant and whether it was made a gross outlier; the tracks; and
     `kinds`, every kind's true biases {kind: (M,)} in library units (rad, km, 1, s)."""

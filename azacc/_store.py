@@ -17,12 +17,13 @@ from ._biases import display_unit, to_display
 from ._covariance import Coverage
 from ._grid import DEFAULT_TILE_POINTS, check_axes, evaluate_tiles, grid_plan, map_registration, prepare_scans
 from ._requests import Registration
+from ._results import ShortRepr
 from ._scene import Scene
 from ._sensors import Scans
 
 
-@dataclasses.dataclass(frozen=True)
-class StreamedGrid:
+@dataclasses.dataclass(frozen=True, repr=False)
+class StreamedGrid(ShortRepr):
     """What `stream_grid` wrote: the store's `path`, the grid `shape` (ny, nx), the `unit` of the
     criteria, the tiles this process wrote, and the best point among them (x km, y km, value in
     `unit`). Open the numbers with `xarray.open_zarr(path)` (variables J, J_k, visible; coordinates

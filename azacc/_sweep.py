@@ -26,6 +26,7 @@ from ._objectives import (
     region_objective,
 )
 from ._requests import Registration
+from ._results import ShortRepr
 from ._scene import Scene
 from ._sharding import batch_sharding, place
 
@@ -57,8 +58,8 @@ def stack_scenes(scenes: Sequence[Scene]) -> Scene:
     return jax.tree.map(lambda *a: jnp.stack(a), *scenes)
 
 
-@dataclasses.dataclass(frozen=True)
-class Sweep:
+@dataclasses.dataclass(frozen=True, repr=False)
+class Sweep(ShortRepr):
     """A sweep of one radar's field: `values` (K,) or (K, 2) in the library's units (km, rad),
     `objective` (K,), the aggregate of the criterion over the region for each, in the library unit
     of its `kind` (rad for azimuth); `baseline` the scene's own; `label` the criterion's name."""

@@ -33,6 +33,7 @@ import numpy as np
 from ._biases import KINDS, bias_kinds, display_unit, to_display
 from ._covariance import SINGULAR_RTOL
 from ._identifiability import explain, variance_shares
+from ._results import ShortRepr
 from ._routes import per_leg_information
 from ._scene import Scene
 from ._sensors import Reference
@@ -174,8 +175,8 @@ def flight_information(
     )
 
 
-@dataclasses.dataclass(frozen=True)
-class TrafficInformation:
+@dataclasses.dataclass(frozen=True, repr=False)
+class TrafficInformation(ShortRepr):
     """The bias information of one hour of traffic, and what each route brings to it.
 
     - `kinds`, `names`: the bias kinds and radars; parameters kind-major (j·M + k).
@@ -301,8 +302,8 @@ def _flights(scene: Scene, fields, rates, kinds, reference):
         yield i, flights, info, scale, seen
 
 
-@dataclasses.dataclass(frozen=True)
-class TrafficForecast:
+@dataclasses.dataclass(frozen=True, repr=False)
+class TrafficForecast(ShortRepr):
     """How long the traffic takes to bring every radar's biases below their targets.
 
     - `kinds`, `names`, `route_names`: as `TrafficInformation`.

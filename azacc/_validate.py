@@ -15,6 +15,7 @@ from ._information import bias_covariance
 from ._limits import check_count
 from ._measurement import polar
 from ._memory import check_memory
+from ._results import ShortRepr
 from ._scene import Scene
 from ._schedule import bias_covariance_schedule
 from ._segment import DEFAULT_DELTA, DEFAULT_EPSILON, gls_segment, small_region
@@ -23,8 +24,8 @@ from ._simulate import detection_times
 from ._tracks import Track
 
 
-@dataclasses.dataclass(frozen=True)
-class Validation:
+@dataclasses.dataclass(frozen=True, repr=False)
+class Validation(ShortRepr):
     """Monte Carlo RMSE of the bias estimates at each zone, against the model.
 
     Per zone (leading axis Z): `rmse` (Z,) rad of the whole bias vector and `rmse_k` (Z, M) per

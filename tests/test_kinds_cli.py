@@ -68,7 +68,14 @@ def test_simulate_every_kind_then_estimate_them(tmp_path, capsys):
     result = json.loads(capsys.readouterr().out)
     assert result["kinds"] == ["azimuth", "range", "gain"]
     for name, b in result["biases"].items():
-        assert set(b) == {"azimuth_deg", "azimuth_std_deg", "range_m", "range_std_m", "gain_ppm", "gain_std_ppm"}
+        assert set(b) == {
+            "azimuth_deg",
+            "azimuth_std_deg",
+            "range_m",
+            "range_std_m",
+            "gain_ppm",
+            "gain_std_ppm",
+        }
         # Radar D's 0.2 s time offset is left out of the model: a 46 m shift along track at most,
         # far below its plots' σ: still within 5σ.
         assert abs(b["azimuth_deg"] - truth[name]["azimuth_deg"]) < 5 * b["azimuth_std_deg"]

@@ -117,7 +117,9 @@ def test_validate_refuses_trials_beyond_memory_with_one_line(monkeypatch):
 
     # 10⁶ trials of one zone's ~48 plots: over 6 GB by the stated estimate, with 1 GB available.
     monkeypatch.setattr(azacc._memory, "available_bytes", lambda: 2**30)
-    with pytest.raises(ValueError, match=r"^validate with 1,000,000 trials of \d+ plots at zone .*fewer trials"):
+    with pytest.raises(
+        ValueError, match=r"^validate with 1,000,000 trials of \d+ plots at zone .*fewer trials"
+    ):
         azacc.validate(scene(), [[100.0, 200.0]], key=jax.random.key(0), trials=10**6)
 
 

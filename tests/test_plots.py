@@ -71,7 +71,9 @@ def test_a_long_title_is_wrapped_inside_the_figure():
 
     scene = azacc.scenarios.novosibirsk()
     grid = azacc.evaluate_grid(scene, np.linspace(-100, 300, 21), np.linspace(-100, 450, 21))
-    title = "J_view (over the radars in view), West Siberia (illustrative): balanced schedules, eq. (8), FL300"
+    title = (
+        "J_view (over the radars in view), West Siberia (illustrative): balanced schedules, eq. (8), FL300"
+    )
     fig = plot_map(grid, title=title)
     fig.canvas.draw()
     text = fig.axes[0].title

@@ -51,3 +51,18 @@ def test_no_private_names_cross_modules():
 def test_modules_import_alone():
     for path in sorted((ROOT / "azacc").glob("_*.py")):
         importlib.import_module(f"azacc.{path.stem}")
+
+
+def test_the_api_layout_page_lists_every_module_of_the_package():
+    """docs/api/index.md's package layout is tested against the code: every module and
+    subpackage of azacc/ is named there, and nothing that does not exist."""
+    root = Path(__file__).resolve().parents[1]
+    page = (root / "docs" / "api" / "index.md").read_text(encoding="utf-8")
+    layout = page.split("## Package layout", 1)[1]
+    listed = set(re.findall(r"^      (\S+\.py|\S+/)", layout, flags=re.M))
+    package = root / "azacc"
+    present = {p.name for p in package.glob("*.py")} | {
+        p.name + "/" for p in package.iterdir() if p.is_dir() and (p / "__init__.py").exists()
+    }
+    assert present - listed == set(), f"modules missing from the layout page: {sorted(present - listed)}"
+    assert listed - present == set(), f"the layout page names what does not exist: {sorted(listed - present)}"

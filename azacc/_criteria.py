@@ -135,3 +135,14 @@ def background(scene: Scene) -> Float[Array, ""]:
 def background_k(scene: Scene) -> Float[Array, " radars"]:
     """The floor of each J_k, σ_A,k / sqrt(n_k), rad (eq. 6)."""
     return jnp.sqrt(background_variance(scene))
+
+
+def background_floor(scene: Scene, registration: Registration | None = None, radar=None) -> float | None:
+    """The floor (eq. 6) that no geometry beats, rad, of J (`radar` None) or of J_k of `radar`
+    (a name or an index), where one bounds the question: azimuth biases of radars alone, the
+    closed form's. None for other kinds or beside a reference sensor, which have no such floor."""
+    if select_solver(registration_of(registration)) is not Solver.CLOSED_FORM:
+        return None
+    if radar is None:
+        return float(background(scene))
+    return float(background_k(scene)[scene.index(radar)])

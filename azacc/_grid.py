@@ -21,6 +21,7 @@ from ._covariance import (
 from ._criteria import total_variance
 from ._culling import box_distances, reach, view_scene
 from ._geodesy import TangentPlane
+from ._identifiability import identifiability
 from ._information import kind_trace, kind_variances
 from ._memory import check_memory
 from ._requests import Registration, Solver, registration_of, select_solver
@@ -95,6 +96,44 @@ class GridMap(ShortRepr):
         if radar is None and self.in_view:
             return np.zeros_like(infinite)
         return infinite & (self.visible < len(self.names)) & ~self.too_few()
+
+    def why_infinite(self, radar: int | str | None = None) -> str | None:
+        """Why the criterion (J, or J_k of `radar`) is +inf at every point of the map, in the
+        user's terms: the coverage first, then the geometry of the radars and the points. None
+        where some point is finite."""
+        if np.isfinite(self.criterion(radar)).any():
+            return None
+        m = len(self.names)
+        if self.visible is not None:
+            if radar is None and not self.in_view and np.all(self.visible < m):
+                return (
+                    f"no point of this map is seen by all {m} radars, so J (every radar's bias) is +inf "
+                    "everywhere: map J over the radars in view (in_view=True; azacc map --criterion J_view, "
+                    "a one-zone view), or plan a campaign of several zones (optimise_zones; azacc optimise "
+                    "zones --count N)"
+                )
+            if radar is None and np.all(self.visible < self.needs):
+                return (
+                    f"no point of it is seen by {'a radar' if self.needs == 1 else 'two radars'} — the radars' "
+                    "coverage (max_range_km, min_range_km, or the radar horizon at the flight level) does not "
+                    "overlap over this region"
+                )
+            if radar is not None:
+                return f"radar {radar!r} sees none of it, or no other radar sees what it sees (its coverage)"
+        pos = np.asarray(self.positions, np.float64)
+        span = float(np.max(np.ptp(pos, axis=0)))
+        far = float(max(np.abs(self.x).max(), np.abs(self.y).max()))
+        if far > 1e150 or span > 1e150:
+            return f"its points or the radars lie {max(far, span):.3g} km from the origin, beyond the range of float64 sums"
+        if span > 40_000:
+            return (
+                f"the radars lie {span:.3g} km apart on the tangent plane, more than the Earth's circumference — "
+                "the plane's tangent point is far from the sites (give a [plane] table near them)"
+            )
+        centred = pos - pos.mean(0)
+        if np.linalg.matrix_rank(centred, tol=1e-9 * max(span, 1.0)) < 2:
+            return "the radars stand on one line, and every point of the region is collinear with them"
+        return "the radars and the region are degenerate (every point is on a radar or collinear with the radars)"
 
     def criterion(self, radar: int | str | None = None) -> np.ndarray:
         """J (radar=None; over the radars in view if `in_view`, else over all radars) or J_k of one
@@ -458,6 +497,35 @@ def prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, tran
     )
     check_scans(period, scans.window, p_detect)
     return (period, jnp.asarray(scans.window, dtype), phase, p_detect)
+
+
+def explain_infinite(
+    scene: Scene,
+    grid: GridMap,
+    radar: int | str | None = None,
+    *,
+    registration: Registration | None = None,
+    altitude=None,
+) -> str | None:
+    """Why `grid` (of `scene`, for `registration`) is +inf at every point, as one sentence, or
+    None where some point is finite: the coverage; then, for a question beyond the closed form's, what the plots
+    of one zone cannot tell apart (`identifiability` at the map's centre); then the geometry
+    (`GridMap.why_infinite`)."""
+    if np.isfinite(grid.criterion(radar)).any():
+        return None
+    reason = grid.why_infinite(radar)
+    if grid.visible is not None and reason.startswith("no point of this map is seen by all"):
+        return reason
+    registration = registration_of(registration)
+    if select_solver(registration) is not Solver.CLOSED_FORM:
+        centre = [float(grid.x[0] + grid.x[-1]) / 2, float(grid.y[0] + grid.y[-1]) / 2]
+        report = identifiability(scene, [centre], altitude=altitude, registration=registration)
+        if not report.identifiable:
+            return (
+                f"{', '.join(registration.kinds)} cannot be estimated from one zone anywhere on this map: "
+                + "; ".join(report.reasons)
+            )
+    return "the criterion is infinite everywhere on this map: " + reason
 
 
 def evaluate_grid(

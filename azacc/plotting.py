@@ -112,10 +112,7 @@ def plot_map(
     finite = np.isfinite(values)
     unseen = grid.unseen(radar)
     if not finite.any():
-        cause = "degenerate geometry"
-        if unseen is not None and unseen.any():
-            cause = "no point is seen by every radar it counts: the coverage; J_view counts those in view"
-        raise ValueError(f"the criterion is infinite over the whole map ({cause})")
+        raise ValueError(f"the criterion is infinite over the whole map: {grid.why_infinite(radar)}")
     low = values[finite].min()
     top = values[finite].max()
     if vmax is not None:

@@ -163,10 +163,9 @@ def _seen_text(seen_by: int, radars: int, scene) -> str:
 
 def run_zone(args) -> int:
     setup_x64()
-    from .._criteria import background, background_k
+    from .._criteria import background_floor
     from .._design import optimise_zone
     from .._grid import evaluate_grid
-    from .._requests import Solver, select_solver
     from .._units import from_rad
     from ..plotting import plot_convergence, plot_design
 
@@ -194,11 +193,7 @@ def run_zone(args) -> int:
         )
     label = question.label()
     unit = args.unit
-    # The background floor (eq. 6) is the closed form's: it bounds the azimuth criteria of radars
-    # alone; the other kinds, or a reference sensor, have no such floor.
-    floor = None
-    if select_solver(question.registration) is Solver.CLOSED_FORM:
-        floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
+    floor = background_floor(scene, question.registration, radar)
     x, y = (float(v) for v in result.point)
     figures = []
     if not result.message:  # nothing finite to draw otherwise

@@ -119,9 +119,8 @@ def add_parser(sub) -> None:
 def run_map(args) -> int:
     setup_x64()
     from .._biases import display_unit, to_display
-    from .._criteria import background, background_k
-    from .._grid import evaluate_grid
-    from .._requests import Solver, select_solver
+    from .._criteria import background_floor
+    from .._grid import evaluate_grid, explain_infinite
     from .._units import from_rad
     from ..plotting import plot_map
 
@@ -131,7 +130,6 @@ def run_map(args) -> int:
     radar, kind, in_view = parse_criterion(args.criterion, scene.names, kinds)
     registration = registration_arg(args, scenario, kinds)
     reference = registration.reference
-    general = select_solver(registration) is not Solver.CLOSED_FORM
     xmin, xmax, ymin, ymax = args.region if args.region is not None else default_box(scenario)
     step = (
         args.step
@@ -177,30 +175,12 @@ def run_map(args) -> int:
     values = grid.criterion(radar)
     finite = np.isfinite(values)
     m = scene.num_radars
-    if not finite.any() and radar is None and not in_view and grid.visible is not None:
-        if np.all(grid.visible < m):
-            raise CLIError(
-                f"no point of this map is seen by all {m} radars, so J (every radar's bias) is +inf "
-                "everywhere: map J over the radars in view with --criterion J_view (a one-zone view), "
-                "or plan a campaign of several zones with azacc optimise zones --count N"
-            )
-    if not finite.any():
-        if general:
-            from .._identifiability import identifiability
-
-            centre = [(xmin + xmax) / 2, (ymin + ymax) / 2]
-            report = identifiability(scene, [centre], altitude=altitude, registration=registration)
-            if not report.identifiable:
-                raise CLIError(
-                    f"{', '.join(kinds)} cannot be estimated from one zone anywhere on this map: "
-                    + "; ".join(report.reasons)
-                )
-        raise CLIError(
-            "the criterion is infinite everywhere on this map: " + why_infinite(scene, grid, x, y, radar)
-        )
+    reason = explain_infinite(scene, grid, radar, registration=registration, altitude=altitude)
+    if reason is not None:
+        raise CLIError(reason)
     label = criterion_name(radar, kind, in_view)
     unit = display_unit(kind, args.unit)
-    floor = float(background(scene) if radar is None else background_k(scene)[scene.index(radar)])
+    floor = background_floor(scene, registration, radar)
     bx, by, best = grid.best(radar)
     iy, ix = np.unravel_index(np.argmax(np.where(finite, values, -np.inf)), values.shape)
     worst = float(values[iy, ix])
@@ -256,7 +236,7 @@ def run_map(args) -> int:
         f"  max {label}: {format_value(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km"
         + latlon_text(scenario, float(x[ix]), float(y[iy]))
     )
-    if general:
+    if floor is None:
         say(
             f"  biases estimated together: {', '.join(kinds)}"
             + (
@@ -298,8 +278,8 @@ def run_map(args) -> int:
             f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
             f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}"
         )
-    if general:
-        pass  # the floor (8) is that of azimuth biases alone
+    if floor is None:
+        pass  # the floor (6) is that of azimuth biases of radars alone
     elif grid.visible is None or not in_view:
         say(
             f"  background floor: {format_value(from_rad(floor, unit), unit)} "
@@ -354,7 +334,7 @@ def run_map(args) -> int:
                     "at_km": [float(x[ix]), float(y[iy])],
                     "at_lat_lon": latlon_json(scenario, float(x[ix]), float(y[iy])),
                 },
-                "floor": None if general else float(from_rad(floor, unit)),
+                "floor": None if floor is None else float(from_rad(floor, unit)),
                 "best_seen_by": None if grid.visible is None else int(grid.visible[iy_b, ix_b]),
                 "radars": scene.num_radars,
                 "infinite_points": int(np.count_nonzero(~np.isfinite(values))),
@@ -366,30 +346,3 @@ def run_map(args) -> int:
     else:
         print("\n".join(lines))
     return 0
-
-
-def why_infinite(scene, grid, x, y, radar) -> str:
-    """The likeliest reason a map is infinite everywhere, in the user's terms."""
-    pos = np.asarray(scene.positions, np.float64)
-    if grid.visible is not None:
-        seen = grid.visible if radar is None else None
-        if seen is not None and np.all(seen < 2):
-            return (
-                "no point of it is seen by two radars — the radars' coverage (max_range_km, min_range_km, "
-                "or the radar horizon at --flight-level) does not overlap over this region"
-            )
-        if radar is not None:
-            return f"radar {radar!r} sees none of it, or no other radar sees what it sees (its coverage)"
-    span = float(np.max(np.ptp(pos, axis=0)))
-    far = float(max(np.abs(x).max(), np.abs(y).max()))
-    if far > 1e150 or span > 1e150:
-        return f"its points or the radars lie {max(far, span):.3g} km from the origin, beyond the range of float64 sums"
-    if span > 40_000:
-        return (
-            f"the radars lie {span:.3g} km apart on the tangent plane, more than the Earth's circumference — "
-            "the plane's tangent point is far from the sites (give a [plane] table near them)"
-        )
-    centred = pos - pos.mean(0)
-    if np.linalg.matrix_rank(centred, tol=1e-9 * max(span, 1.0)) < 2:
-        return "the radars stand on one line, and every point of the region is collinear with them"
-    return "the radars and the region are degenerate (every point is on a radar or collinear with the radars)"

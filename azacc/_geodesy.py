@@ -53,6 +53,16 @@ class TangentPlane:
         lon, lat = self._transformers[1].transform(points[..., 0], points[..., 1])
         return np.asarray(lat), np.asarray(lon)
 
+    def latlon(self, x: float, y: float) -> list[float]:
+        """[lat, lon] degrees (WGS84, longitude in [-180, 180)) of the point (x, y) km."""
+        lat, lon = self.to_geodetic(np.array([x, y], dtype=float))
+        return [float(lat), (float(lon) + 180) % 360 - 180]
+
+    def latlon_text(self, x: float, y: float) -> str:
+        """ "55.0100° N 82.6500° E": the point (x, y) km in words."""
+        lat, lon = self.latlon(x, y)
+        return f"{abs(lat):.4f}° {'N' if lat >= 0 else 'S'} {abs(lon):.4f}° {'E' if lon >= 0 else 'W'}"
+
     @classmethod
     def centred_on(cls, lat_deg, lon_deg) -> "TangentPlane":
         """The plane tangent at the centroid of the given sites (mean of their unit vectors)."""

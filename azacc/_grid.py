@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import KINDS
+from ._biases import KINDS, display_unit, to_display
 from ._covariance import (
     Coverage,
     criteria_flat,
@@ -24,7 +24,7 @@ from ._geodesy import TangentPlane
 from ._identifiability import identifiability
 from ._information import kind_trace, kind_variances
 from ._memory import check_memory
-from ._requests import Registration, Solver, registration_of, select_solver
+from ._requests import Registration, Solver, criterion_label, registration_of, select_solver
 from ._results import ShortRepr
 from ._scene import Scene
 from ._schedule import scans_variances
@@ -96,6 +96,98 @@ class GridMap(ShortRepr):
         if radar is None and self.in_view:
             return np.zeros_like(infinite)
         return infinite & (self.visible < len(self.names)) & ~self.too_few()
+
+    def label(self, radar: int | str | None = None) -> str:
+        """The criterion's name: "J", "J_view", "J_k (radar NAME)", the kind named unless azimuth."""
+        name = self.names[radar] if isinstance(radar, (int, np.integer)) else radar
+        return criterion_label(name, self.kind, self.in_view)
+
+    def _extremes(self, radar):
+        values = self.criterion(radar)
+        finite = np.isfinite(values)
+        lo = np.unravel_index(np.argmin(np.where(finite, values, np.inf)), values.shape)
+        hi = np.unravel_index(np.argmax(np.where(finite, values, -np.inf)), values.shape)
+        return values, finite, lo, hi
+
+    def _point(self, iy, ix, value, unit: str) -> dict:
+        x, y = float(self.x[ix]), float(self.y[iy])
+        return {
+            "value": float(to_display(self.kind, value, unit)),
+            "at_km": [x, y],
+            "at_lat_lon": None if self.plane is None else self.plane.latlon(x, y),
+        }
+
+    def as_dict(self, radar: int | str | None = None, unit: str = "deg") -> dict:
+        """The map's numbers as JSON-ready data, the criterion in its display unit (`unit` for
+        azimuth maps; m, ppm or ms otherwise): the smallest and largest finite values and where
+        (km, and lat/lon on a geodetic plane), how many radars see the best point, how many points
+        are infinite."""
+        values, finite, lo, hi = self._extremes(radar)
+        return {
+            "criterion": self.label(radar),
+            "kind": self.kind,
+            "biases": list(self.biases),
+            "unit": display_unit(self.kind, unit),
+            "in_view": self.in_view,
+            "min": self._point(*lo, values[lo], unit) if finite.any() else None,
+            "max": self._point(*hi, values[hi], unit) if finite.any() else None,
+            "best_seen_by": None if self.visible is None or not finite.any() else int(self.visible[lo]),
+            "radars": len(self.names),
+            "infinite_points": int(np.count_nonzero(~finite)),
+        }
+
+    def summary(self, radar: int | str | None = None, unit: str = "deg") -> list[str]:
+        """The map in lines of text, each indented two spaces: what the criterion counts, its
+        smallest and largest values and where, the share of the map within 1 % of the best, and
+        where and why it is infinite (the coverage, too few radars, the geometry)."""
+        values, finite, lo, hi = self._extremes(radar)
+        label, m, shown = self.label(radar), len(self.names), display_unit(self.kind, unit)
+        if not finite.any():
+            return [f"  {label} is +inf everywhere: {self.why_infinite(radar)}"]
+        lines = []
+        if self.in_view:
+            lines.append(
+                f"  criterion {label}: J over the radars in view of each point (a one-zone view; the others' "
+                "biases are not estimated there)"
+            )
+        elif radar is None and self.visible is not None:
+            lines.append(
+                f"  criterion {label}: every radar's bias (+inf where a radar does not see the point)"
+            )
+        for what, (iy, ix) in (("min", lo), ("max", hi)):
+            point = self._point(iy, ix, values[iy, ix], unit)
+            x, y = point["at_km"]
+            where = "" if self.plane is None else ", " + self.plane.latlon_text(x, y)
+            lines.append(f"  {what} {label}: {point['value']:.4g} {shown} at ({x:g}, {y:g}) km{where}")
+        zone = finite & (values <= 1.01 * values[lo])
+        lines.append(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
+        explained = finite.copy()
+        if self.visible is not None:
+            seen_best = int(self.visible[lo])
+            if seen_best < m:
+                lines.append(
+                    f"  note: best point seen by {seen_best} of {m} radars — {label} there counts only them; "
+                    "the others' biases are not estimated from it"
+                )
+            few = self.too_few()
+            what = "seen by no radar" if self.needs == 1 else "seen by fewer than two radars"
+            lines.append(f"  {what} (no estimate, hatched): {100 * few.mean():.1f} % of the map")
+            explained |= few
+        unseen = None
+        if self.visible is not None and radar is None and not self.in_view:
+            unseen = self.visible < m  # said on its own line
+            explained |= unseen
+        if not explained.all():
+            lines.append(
+                f"  {np.count_nonzero(~explained)} point(s) with {label} = inf (on a radar, collinear geometry, "
+                "or the radar does not see them), drawn grey"
+            )
+        if unseen is not None and unseen.any():
+            lines.append(
+                f"  not seen by all {m} radars ({label} = inf there, drawn grey): {100 * unseen.mean():.1f} % of "
+                "the map; J_view (in_view=True, --criterion J_view) maps J over the radars in view"
+            )
+        return lines
 
     def why_infinite(self, radar: int | str | None = None) -> str | None:
         """Why the criterion (J, or J_k of `radar`) is +inf at every point of the map, in the

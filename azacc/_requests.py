@@ -222,3 +222,12 @@ def select_solver(registration: Registration, schedule: str = "balanced") -> Sol
     if azimuth_alone and registration.reference is None:
         return Solver.CLOSED_FORM
     return Solver.WOODBURY
+
+
+def criterion_label(radar: str | None, kind: str = "azimuth", in_view: bool = False) -> str:
+    """A criterion's name for titles, colour bars and summaries: "J", "J_view" (J over the radars
+    in view), "J_k (radar NAME)"; the kind named unless azimuth ("J (range)")."""
+    if radar is not None:
+        return f"J_k (radar {radar})" if kind == "azimuth" else f"J_k (radar {radar}, {kind})"
+    name = "J_view" if in_view else "J"
+    return name if kind == "azimuth" else f"{name} ({kind})"

@@ -16,6 +16,7 @@ from ._biases import display_unit, to_display
 from ._constraints import polygon_signed_distance
 from ._grid import GridMap
 from ._limits import check_count
+from ._requests import criterion_label
 
 __all__ = [
     "criterion_label",
@@ -48,13 +49,6 @@ def set_title(ax: Axes, text: str) -> None:
     size = size if isinstance(size, (int, float)) else 12.0 * {"large": 1.2, "x-large": 1.44}.get(size, 1.0)
     chars = max(20, int(width_pt / (0.55 * size)))  # a proportional font's mean advance: ~0.55 em
     ax.set_title("\n".join(textwrap.wrap(str(text), chars)) if len(str(text)) > chars else text)
-
-
-def criterion_label(radar: str | None, kind: str = "azimuth") -> str:
-    """ "J" or "J_k (radar NAME)" for titles and colour bars; the kind named unless azimuth."""
-    if kind == "azimuth":
-        return "J" if radar is None else f"J_k (radar {radar})"
-    return f"J ({kind})" if radar is None else f"J_k (radar {radar}, {kind})"
 
 
 def plot_map(

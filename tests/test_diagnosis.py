@@ -1,6 +1,7 @@
 """Why a map is infinite and which floor bounds a criterion: library answers that every command
 reads (issue 20: the CLI repeated them)."""
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -68,3 +69,56 @@ def test_the_cli_makes_no_library_decision_on_solvers_or_identifiability():
         text = path.read_text(encoding="utf-8")
         for name in ("select_solver", "Solver.", "identifiability(", "background_k("):
             assert name not in text, f"{path.name} uses {name}: a library decision"
+
+
+def test_a_map_summarises_itself_in_its_unit(scene):
+    grid = azacc.evaluate_grid(scene, X, Y)
+    bx, by, best = grid.best()
+    data = grid.as_dict(unit="arcmin")
+    assert data["min"] == {
+        "value": pytest.approx(np.degrees(best) * 60, rel=1e-13),
+        "at_km": [bx, by],
+        "at_lat_lon": None,
+    }
+    assert data["max"]["value"] == pytest.approx(
+        np.degrees(np.nanmax(np.where(np.isfinite(grid.J), grid.J, np.nan))) * 60
+    )
+    assert (
+        data["unit"] == "arcmin"
+        and data["criterion"] == "J"
+        and data["infinite_points"] == np.count_nonzero(~np.isfinite(grid.J)) == 1
+    )  # radar A at (0, 0)
+    lines = grid.summary(unit="arcmin")
+    assert lines[0] == f"  min J: {np.degrees(best) * 60:.4g} arcmin at ({bx:g}, {by:g}) km"
+    assert all(line.startswith("  ") for line in lines)
+    # A range map speaks in metres, and names its kind.
+    ranged = azacc.evaluate_grid(
+        scene,
+        X,
+        Y,
+        registration=azacc.Registration(("azimuth", "range"), reference=azacc.Reference(0.03, 100.0)),
+        kind="range",
+    )
+    rb = ranged.best()
+    assert ranged.as_dict()["unit"] == "m" and ranged.as_dict()["min"]["value"] == pytest.approx(
+        1e3 * rb[2], rel=1e-13
+    )
+    assert ranged.summary()[0].startswith(f"  min J (range): {1e3 * rb[2]:.4g} m at")
+
+
+def test_a_geodetic_map_places_its_extremes_on_the_earth():
+    scenario = azacc.scenarios.builtin("west_siberia")
+    grid = azacc.evaluate_grid(scenario.scene, np.linspace(-100, 200, 7), np.linspace(-100, 250, 8))
+    grid = dataclasses.replace(grid, plane=scenario.plane)
+    bx, by, _ = grid.best()
+    lat, lon = scenario.plane.to_geodetic(np.array([bx, by]))
+    np.testing.assert_allclose(grid.as_dict()["min"]["at_lat_lon"], [float(lat), float(lon)], rtol=1e-12)
+    (line,) = [t for t in grid.summary() if t.startswith("  min J:")]
+    assert line.endswith(f"km, {abs(float(lat)):.4f}° N {abs(float(lon)):.4f}° E")
+
+
+def test_an_infinite_map_summarises_why(scene):
+    line = scene.replace(positions=np.array([[0.0, 0.0], [100.0, 0.0], [200.0, 0.0], [300.0, 0.0]]))
+    grid = azacc.evaluate_grid(line, np.array([50.0, 150.0]), np.array([0.0]))
+    assert grid.summary() == ["  J is +inf everywhere: " + grid.why_infinite()]
+    assert grid.as_dict()["min"] is None and grid.as_dict()["infinite_points"] == 2

@@ -198,29 +198,20 @@ def criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...])
 
 
 def criterion_name(radar: str | None, kind: str = "azimuth", in_view: bool = False) -> str:
-    """The criterion's name in summaries: "J", "J_view" (J over the radars in view), "J_k (radar
-    NAME)"; the kind named unless azimuth."""
-    from ..plotting import criterion_label
+    """The criterion's name in summaries (`azacc._requests.criterion_label`)."""
+    from .._requests import criterion_label
 
-    label = criterion_label(radar, kind)
-    return "J_view" + label.removeprefix("J") if (in_view and radar is None) else label
+    return criterion_label(radar, kind, in_view)
 
 
 def latlon_text(scenario, x: float, y: float) -> str:
     """ ", 55.0100° N 82.6500° E" for a point (km) of a geodetic scenario; "" for a plane one."""
-    if scenario.plane is None:
-        return ""
-    lat, lon = scenario.plane.to_geodetic(np.array([x, y], dtype=float))
-    lat, lon = float(lat), (float(lon) + 180) % 360 - 180
-    return f", {abs(lat):.4f}° {'N' if lat >= 0 else 'S'} {abs(lon):.4f}° {'E' if lon >= 0 else 'W'}"
+    return "" if scenario.plane is None else ", " + scenario.plane.latlon_text(x, y)
 
 
 def latlon_json(scenario, x: float, y: float) -> list[float] | None:
     """[lat, lon] degrees (WGS84) of a point (km) of a geodetic scenario; None for a plane one."""
-    if scenario.plane is None:
-        return None
-    lat, lon = scenario.plane.to_geodetic(np.array([x, y], dtype=float))
-    return [float(lat), (float(lon) + 180) % 360 - 180]
+    return None if scenario.plane is None else scenario.plane.latlon(x, y)
 
 
 class Progress:

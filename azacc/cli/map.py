@@ -20,8 +20,6 @@ from .common import (
     format_value,
     grid_progress,
     kinds_of,
-    latlon_json,
-    latlon_text,
     load_scenario_arg,
     nice_step,
     parse_criterion,
@@ -118,7 +116,7 @@ def add_parser(sub) -> None:
 
 def run_map(args) -> int:
     setup_x64()
-    from .._biases import display_unit, to_display
+    from .._biases import display_unit
     from .._criteria import background_floor
     from .._grid import evaluate_grid, explain_infinite
     from .._units import from_rad
@@ -174,17 +172,15 @@ def run_map(args) -> int:
     elapsed = time.perf_counter() - start
     values = grid.criterion(radar)
     finite = np.isfinite(values)
-    m = scene.num_radars
     reason = explain_infinite(scene, grid, radar, registration=registration, altitude=altitude)
     if reason is not None:
         raise CLIError(reason)
     label = criterion_name(radar, kind, in_view)
     unit = display_unit(kind, args.unit)
     floor = background_floor(scene, registration, radar)
-    bx, by, best = grid.best(radar)
-    iy, ix = np.unravel_index(np.argmax(np.where(finite, values, -np.inf)), values.shape)
-    worst = float(values[iy, ix])
-    zone = finite & (values <= 1.01 * best)
+    best = float(np.min(values[finite]))
+    # The map knows its scenario and plane: the file it is saved to and its summary name them.
+    grid = dataclasses.replace(grid, scenario=scenario.name, plane=scenario.plane)
 
     title = f"{label}{' (over the radars in view)' if in_view else ''}, {scenario.name}: " + (
         "real scan schedule, eq. (5)" if scans else "balanced schedules, eq. (8)"
@@ -209,33 +205,17 @@ def run_map(args) -> int:
     if args.save_grid:
         # evaluate_grid records the altitude and the schedule; the file also names the scenario
         # and, for a geodetic one, its tangent plane (lat/lon of the points, the CF grid mapping).
-        described = dataclasses.replace(grid, scenario=scenario.name, plane=scenario.plane)
         try:
-            described.save(staged(args.save_grid), unit=unit)
+            grid.save(staged(args.save_grid), unit=unit)
         except OSError as e:
             raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
 
-    lines: list[str] = []
-    say = lines.append
-    say(
+    lines = [
         f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
-        f"step {step:g} km ({total:,} points, {elapsed:.2f} s)"
-    )
-    if in_view:
-        say(
-            f"  criterion {label}: J over the radars in view of each point (a one-zone view; the others' "
-            "biases are not estimated there)"
-        )
-    elif radar is None and grid.visible is not None:
-        say(f"  criterion {label}: every radar's bias (+inf where a radar does not see the point)")
-    say(
-        f"  min {label}: {format_value(to_display(kind, best, unit), unit)} at ({bx:g}, {by:g}) km"
-        + latlon_text(scenario, bx, by)
-    )
-    say(
-        f"  max {label}: {format_value(to_display(kind, worst, unit), unit)} at ({x[ix]:g}, {y[iy]:g}) km"
-        + latlon_text(scenario, float(x[ix]), float(y[iy]))
-    )
+        f"step {step:g} km ({total:,} points, {elapsed:.2f} s)",
+        *grid.summary(radar, args.unit),
+    ]
+    say = lines.append
     if floor is None:
         say(
             f"  biases estimated together: {', '.join(kinds)}"
@@ -245,15 +225,6 @@ def run_map(args) -> int:
                 else ""
             )
         )
-    say(f"  best zone: {label} within 1 % of its min over {100 * zone.mean():.1f} % of the map")
-    if grid.visible is not None:
-        iy_b, ix_b = np.unravel_index(np.argmin(np.where(finite, values, np.inf)), values.shape)
-        seen_best = int(grid.visible[iy_b, ix_b])
-        if seen_best < m:
-            say(
-                f"  note: best point seen by {seen_best} of {m} radars — {label} there counts only them; "
-                "the others' biases are not estimated from it"
-            )
     if scans is not None:
         from ..plotting import plot_difference
 
@@ -290,54 +261,18 @@ def run_map(args) -> int:
             f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} ({label} counts "
             "only the radars that see a point, so it may lie below)"
         )
-    few = grid.too_few()
-    if few is not None:
-        what = "seen by no radar" if grid.needs == 1 else "seen by fewer than two radars"
-        say(f"  {what} (no estimate, hatched): {100 * few.mean():.1f} % of the map")
-        finite = finite | few
-    unseen = None
-    if grid.visible is not None and radar is None and not in_view:
-        unseen = grid.visible < m  # said on its own line
-        finite = finite | unseen
-    if not finite.all():
-        say(
-            f"  {np.count_nonzero(~finite)} point(s) with {label} = inf (on a radar, collinear geometry, "
-            "or the radar does not see them), drawn grey"
-        )
-    if unseen is not None and unseen.any():
-        say(
-            f"  not seen by all {m} radars ({label} = inf there, drawn grey): {100 * unseen.mean():.1f} % of "
-            "the map; --criterion J_view maps J over the radars in view"
-        )
     say(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
     if args.json:
-        iy_b, ix_b = np.unravel_index(np.argmin(np.where(np.isfinite(values), values, np.inf)), values.shape)
         print_json(
             {
                 "scenario": scenario.name,
-                "criterion": label,
-                "kind": kind,
+                **grid.as_dict(radar, args.unit),
                 "biases": list(kinds),
-                "unit": unit,
                 "region_km": [xmin, xmax, ymin, ymax],
                 "step_km": step,
                 "points": total,
                 "seconds": elapsed,
-                "in_view": in_view,
-                "min": {
-                    "value": float(to_display(kind, best, unit)),
-                    "at_km": [bx, by],
-                    "at_lat_lon": latlon_json(scenario, bx, by),
-                },
-                "max": {
-                    "value": float(to_display(kind, worst, unit)),
-                    "at_km": [float(x[ix]), float(y[iy])],
-                    "at_lat_lon": latlon_json(scenario, float(x[ix]), float(y[iy])),
-                },
                 "floor": None if floor is None else float(from_rad(floor, unit)),
-                "best_seen_by": None if grid.visible is None else int(grid.visible[iy_b, ix_b]),
-                "radars": scene.num_radars,
-                "infinite_points": int(np.count_nonzero(~np.isfinite(values))),
                 "figure": str(out),
                 "grid": args.save_grid,
                 "summary": lines,

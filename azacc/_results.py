@@ -23,27 +23,35 @@ def _array(value) -> str:
     return f"{kind}{bits}[{','.join(map(str, a.shape))}]"
 
 
-def short(value) -> str:
-    """One field's value as `ShortRepr` shows it."""
-    if isinstance(value, (bool, np.bool_)) or value is None:
-        return repr(bool(value) if isinstance(value, np.bool_) else value)
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        return f"{float(value):.6g}"
-    if isinstance(value, str):
-        return repr(value if len(value) <= 80 else value[:77] + "…")
-    if hasattr(value, "shape") and hasattr(value, "dtype"):  # NumPy and JAX arrays
-        return _array(value)
+def _container(value) -> str:
     if isinstance(value, dict):
         if len(value) > INLINE:
             return f"{{{len(value)} entries}}"
         return "{" + ", ".join(f"{k!r}: {short(v)}" for k, v in value.items()) + "}"
-    if isinstance(value, (tuple, list)):
-        if len(value) > 2 * INLINE:
-            return f"({len(value)} items)" if isinstance(value, tuple) else f"[{len(value)} items]"
-        inner = ", ".join(short(v) for v in value)
-        return f"({inner}{',' * (len(value) == 1)})" if isinstance(value, tuple) else f"[{inner}]"
+    if len(value) > 2 * INLINE:
+        return f"({len(value)} items)" if isinstance(value, tuple) else f"[{len(value)} items]"
+    inner = ", ".join(short(v) for v in value)
+    return f"({inner}{',' * (len(value) == 1)})" if isinstance(value, tuple) else f"[{inner}]"
+
+
+def _scalar(value) -> str:
+    if isinstance(value, (bool, np.bool_)) or value is None:
+        return repr(None if value is None else bool(value))
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return f"{float(value):.6g}"
+    return repr(value if len(value) <= 80 else value[:77] + "…")  # a str
+
+
+def short(value) -> str:
+    """One field's value as `ShortRepr` shows it."""
+    if value is None or isinstance(value, (bool, int, float, str, np.bool_, np.number)):
+        return _scalar(value)
+    if hasattr(value, "shape") and hasattr(value, "dtype"):  # NumPy and JAX arrays
+        return _array(value)
+    if isinstance(value, (dict, tuple, list)):
+        return _container(value)
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return f"{type(value).__name__}(…)"
     text = repr(value)

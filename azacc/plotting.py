@@ -310,6 +310,21 @@ def plot_difference(
     return fig
 
 
+def _allowed_nodes(grid: GridMap, bounds, polygon) -> np.ndarray | None:
+    """(ny, nx) the map's nodes inside the box `bounds` and the `polygon` (None: no constraint)."""
+    if bounds is None and polygon is None:
+        return None
+    nx, ny = np.meshgrid(grid.x, grid.y)
+    allowed = np.ones(nx.shape, dtype=bool)
+    if bounds is not None:
+        x0, x1, y0, y1 = bounds
+        allowed &= (nx >= x0) & (nx <= x1) & (ny >= y0) & (ny <= y1)
+    if polygon is not None:
+        distance = np.asarray(polygon_signed_distance(np.stack([nx, ny], -1), np.asarray(polygon)))
+        allowed &= distance <= 1e-9
+    return allowed
+
+
 def plot_design(
     grid: GridMap,
     *,
@@ -335,22 +350,7 @@ def plot_design(
     - `polygon`: (V, 2) km allowed polygon (dotted outline).
     - `zone_points`: (S, 2) km, the points the starts of a zone optimisation converged to.
     """
-    allowed = None
-    if bounds is not None or polygon is not None:
-        nodes = np.stack(np.meshgrid(grid.x, grid.y), -1)
-        allowed = np.ones(nodes.shape[:2], dtype=bool)
-        if bounds is not None:
-            x0, x1, y0, y1 = bounds
-            allowed &= (
-                (nodes[..., 0] >= x0) & (nodes[..., 0] <= x1) & (nodes[..., 1] >= y0) & (nodes[..., 1] <= y1)
-            )
-        if polygon is not None:
-            allowed &= (
-                np.asarray(polygon_signed_distance(nodes.reshape(-1, 2), np.asarray(polygon))).reshape(
-                    allowed.shape
-                )
-                <= 1e-9
-            )
+    allowed = _allowed_nodes(grid, bounds, polygon)
     fig = plot_map(grid, radar, unit=unit, title=title, label=label, allowed=allowed, ax=ax)
     ax = fig.axes[0] if ax is None else ax
 

@@ -1060,11 +1060,19 @@ def _estimate(chunks, summaries, scene, kinds, leg_duration, gate_probability, m
         scene.names[k]: "no plots" if not present[k] else "no plots of an aircraft with a leg"
         for k in np.flatnonzero(~seen)
     }
-    if seen.sum() < 2:  # a `Scene` has two radars at least, reference reports or not
+    referenced = any(s.get("reports", 0) for s in summaries)
+    if seen.sum() < (1 if referenced else 2):  # beside reference reports, one radar suffices
         detail = "; ".join(f"{n}: {why}" for n, why in unestimated.items())
         left = "".join(f"; left out: {why} ({index.size:,} plots)" for why, index in skipped.items())
         cause = "".join(f"; {c}" for c in causes)
-        raise ValueError(f"the biases need plots from at least two radars, and {detail}{left}{cause}")
+        if seen.sum() == 1:  # one radar, no reference: nothing ties its biases down
+            (alone,) = [n for n, s in zip(scene.names, seen) if s]
+            raise ValueError(
+                f"radar {alone!r} alone cannot tell its biases from its tracks: it needs a second radar "
+                f"that sees the same aircraft, or reference reports (ADS-B, CAT021){left}{cause}"
+            )
+        need = "one radar" if referenced else "two radars (or one beside reference reports)"
+        raise ValueError(f"the biases need plots from at least {need}, and {detail}{left}{cause}")
     if not seen.all():
         scene = scene.radars(np.flatnonzero(seen))
         chunks.map(_restrict, np.cumsum(seen) - 1)

@@ -174,8 +174,8 @@ class GridMap(ShortRepr):
             lines.append(f"  {what} (no estimate, hatched): {100 * few.mean():.1f} % of the map")
             explained |= few
         unseen = None
-        if self.visible is not None and radar is None and not self.in_view:
-            unseen = self.visible < m  # said on its own line
+        if self.visible is not None and radar is None and not self.in_view and m > self.needs:
+            unseen = self.visible < m  # said on its own line (with `needs` radars, it is too_few)
             explained |= unseen
         if not explained.all():
             lines.append(
@@ -196,6 +196,11 @@ class GridMap(ShortRepr):
         if np.isfinite(self.criterion(radar)).any():
             return None
         m = len(self.names)
+        if m < self.needs:
+            return (
+                f"one radar alone ({self.names[0]}) cannot tell its biases from the tracks: add a reference "
+                "sensor (ADS-B: a [[reference]] table in the scenario, reference= in the model)"
+            )
         if self.visible is not None:
             if radar is None and not self.in_view and np.all(self.visible < m):
                 return (

@@ -246,11 +246,13 @@ def parse_scenario(data: dict, source: str) -> Scenario:
             raise ScenarioError(f"{source}: key {key!r} must be a string")
     radars = data.get("radar")
     if radars is None:
-        raise ScenarioError(f"{source}: no [[radar]] tables; a scenario needs at least two radars")
+        raise ScenarioError(
+            f"{source}: no [[radar]] tables; a scenario needs at least one radar (two without a reference sensor)"
+        )
     if not isinstance(radars, list) or not all(isinstance(r, dict) for r in radars):
         raise ScenarioError(f"{source}: 'radar' must be an array of tables, written [[radar]]")
-    if len(radars) < 2:
-        raise ScenarioError(f"{source}: {len(radars)} [[radar]] table(s); biases need at least two radars")
+    if len(radars) < 1:
+        raise ScenarioError(f"{source}: no [[radar]] tables; a scenario needs at least one radar")
     names: dict[str, int] = {}
     pairs: dict[tuple[int, int], int] = {}
     for i, radar in enumerate(radars, start=1):

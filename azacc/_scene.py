@@ -44,7 +44,7 @@ class Scene(eqx.Module):
       Real values are allowed (an expected count, e.g. window / scan period × P_detect).
     - `names`: one distinct name per radar (static). Default: "R1", "R2", ….
 
-    Shapes, M ≥ 2 and names are checked at construction. Values (finite, σ > 0, n > 0) are
+    Shapes, M ≥ 1 (one radar is estimated against a reference sensor) and names are checked at construction. Values (finite, σ > 0, n > 0) are
     checked when they are concrete; inside `jax.jit`/`jax.grad` tracing they cannot be, and it is
     the caller's job to pass valid values there.
 
@@ -107,8 +107,8 @@ class Scene(eqx.Module):
 
     def __check_init__(self):
         m = self.positions.shape[0]
-        if m < 2:
-            raise ValueError(f"Scene: at least two radars are needed to estimate azimuth biases, got {m}")
+        if m < 1:
+            raise ValueError("Scene: give at least one radar (two without a reference sensor)")
         for field in ("sigma_range", "sigma_azimuth", "n"):
             shape = getattr(self, field).shape
             if shape != (m,):

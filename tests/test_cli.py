@@ -93,10 +93,6 @@ BAD_FILES = {
         "key 'sigma_azimuth_deg' must be a number > 0",
     ),
     "duplicate name": (two_radars(name='"A"'), "duplicate radar name 'A'"),
-    "one radar": (
-        'name = "x"\n' + two_radars().split("[[radar]]")[1].join(["[[radar]]", ""]),
-        "biases need at least two radars",
-    ),
     "not toml": ("[[radar]\n", "not valid TOML"),
 }
 

@@ -72,9 +72,11 @@ def test_a_radar_without_usable_plots_is_reported_and_the_others_estimated(scene
         assert np.abs(z).max() < 5
 
 
-def test_fewer_than_two_radars_with_plots_is_a_clear_error(scene, plots):
+def test_one_radar_with_plots_and_no_reference_is_a_clear_error(scene, plots):
     one = plots.select(plots.radar == 0)
-    with pytest.raises(ValueError, match="at least two radars, and B: no plots; C: no plots; D: no plots"):
+    with pytest.raises(
+        ValueError, match=r"^radar 'A' alone cannot tell its biases from its tracks: it needs a second"
+    ):
         azacc.estimate_biases(one, scene, leg_duration=300.0)
 
 

@@ -73,11 +73,7 @@ def test_user_file_units(tmp_path):
         (two_radars(name='"A"'), r"radar #2 \('A'\): duplicate radar name 'A' \(also radar #1\)"),
         (two_radars(name='""'), r"radar #2: key 'name' must be a non-empty string"),
         (two_radars(colour='"red"'), r"radar #2 \('B'\): unknown key 'colour'; allowed: name, x_km"),
-        (
-            'name = "x"\n' + RADAR.format(name="A", x=0.0),
-            r"1 \[\[radar\]\] table\(s\); biases need at least two radars",
-        ),
-        ('name = "x"\n', r"no \[\[radar\]\] tables"),
+        ('name = "x"\n', r"no \[\[radar\]\] tables; a scenario needs at least one radar"),
         ("radar = 3\n", r"'radar' must be an array of tables"),
         ('nmae = "x"\n', r"unknown top-level key 'nmae'"),
         ("this is not toml", r"not valid TOML"),

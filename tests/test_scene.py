@@ -30,8 +30,8 @@ def test_defaults_and_fields():
     "changes, match",
     [
         (
-            dict(positions=[[0.0, 0.0]], sigma_range=[0.1], sigma_azimuth=[1e-3], n=[1.0]),
-            "at least two radars",
+            dict(positions=np.zeros((0, 2)), sigma_range=[], sigma_azimuth=[], n=[]),
+            "at least one radar",
         ),
         (dict(positions=[0.0, 1.0, 2.0]), r"positions must have shape \(M, 2\)"),
         (dict(sigma_range=[0.1, 0.1]), r"sigma_range must have shape \(3,\)"),

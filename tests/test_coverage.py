@@ -349,3 +349,28 @@ def test_a_map_names_the_coverage_not_the_geometry_where_a_radar_does_not_see():
     labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
     assert np.mean(~np.isfinite(grid.J)) > 1e-3 and "∞ (degenerate geometry)" in labels
     plt.close("all")
+
+
+def test_the_default_map_box_holds_every_point_two_radars_see(tmp_path):
+    from azacc.cli.common import default_box
+
+    path = tmp_path / "cov.toml"
+    radars = [("A", 0.0, 0.0, 200.0), ("B", 150.0, 0.0, 400.0), ("C", 50.0, 120.0, 150.0)]
+    path.write_text(
+        'name = "cov"\n'
+        + "".join(
+            f'[[radar]]\nname = "{n}"\nx_km = {x}\ny_km = {y}\nsigma_range_m = 50.0\n'
+            f"sigma_azimuth_deg = 0.05\nn = 60\nmax_range_km = {r}\n"
+            for n, x, y, r in radars
+        )
+    )
+    scenario = azacc.read_scenario(path)
+    x0, x1, y0, y1 = default_box(scenario)
+    # Brute force: the points of a wide grid that two radars reach, by distance written here.
+    xs, ys = np.meshgrid(np.linspace(-700, 700, 281), np.linspace(-700, 700, 281))
+    seen = sum(np.hypot(xs - x, ys - y) <= r for _, x, y, r in radars)
+    inside = (xs >= x0) & (xs <= x1) & (ys >= y0) & (ys <= y1)
+    assert np.all(inside[seen >= 2])
+    twice = (xs[seen >= 2].min(), xs[seen >= 2].max(), ys[seen >= 2].min(), ys[seen >= 2].max())
+    # No wider than the overlap's box, rounded out to 10 km (and the grid's 5 km step).
+    assert twice[0] - 15 <= x0 and x1 <= twice[1] + 15 and twice[2] - 15 <= y0 and y1 <= twice[3] + 15

@@ -162,7 +162,7 @@ def test_a_window_without_an_estimate_is_reported(scene, month):
     """A window whose plots come from one radar gives no estimate; it is named, not fatal."""
     lone = month[1].select(month[1].radar == 0)
     result = azacc.monitor([month[0], lone, month[2]], scene, window=DAY)
-    assert list(result.failures) == [1] and "two radars" in result.failures[1]
+    assert list(result.failures) == [1] and "needs a second radar" in result.failures[1]
     assert np.all(np.isnan(result.values[1])) and np.all(np.isfinite(result.values[[0, 2]]))
 
 
@@ -189,7 +189,7 @@ def test_cli_monitor_json_and_figure(month, tmp_path, capsys):
 def test_windows_that_cannot_hold_tracks_are_refused(scene, month):
     with pytest.raises(ValueError, match="at most 100,000"):
         azacc.monitor(month[:3], scene, window=1.0)
-    with pytest.raises(ValueError, match=r"no window of 86400 s gave an estimate.*two radars"):
+    with pytest.raises(ValueError, match=r"no window of 86400 s gave an estimate.*needs a second radar"):
         azacc.monitor([month[1].select(month[1].radar == 0)], scene)
     with pytest.raises(ValueError, match="origin must be a finite"):
         azacc.monitor(month[:1], scene, origin=math.nan)

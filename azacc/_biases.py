@@ -220,6 +220,20 @@ def to_display(kind: str, value, angle_unit: str = "deg"):
     return from_rad(value, angle_unit) if kind == "azimuth" else KINDS[kind].to_display(value)
 
 
+def criterion_unit(kind: str, unit: str | None):
+    """(unit, conversion from library units) for a criterion of `kind` written to a file: an
+    angle unit for azimuth (default rad), else the kind's display unit (and no other)."""
+    from ._units import from_rad
+
+    if kind == "azimuth":
+        unit = "rad" if unit is None else unit
+        return unit, lambda v: from_rad(v, unit)
+    k = KINDS[kind]
+    if unit not in (None, k.display_unit):
+        raise ValueError(f"a map of {kind} biases is written in {k.display_unit}, not {unit!r}")
+    return k.display_unit, k.to_display
+
+
 def from_display(kind: str, value, unit: str):
     """A value of `kind` given in `unit` (any angle unit for azimuth, else the kind's display
     unit) in library units; `ValueError` naming the allowed units for another."""

@@ -10,7 +10,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import KINDS, display_unit, to_display
+from ._biases import criterion_unit, display_unit, to_display
 from ._covariance import (
     Coverage,
     criteria_flat,
@@ -30,7 +30,6 @@ from ._scene import Scene
 from ._schedule import scans_variances
 from ._sensors import Scans, check_scans
 from ._sharding import batch_sharding, constrain, shard_count
-from ._units import from_rad
 
 DEFAULT_TILE_POINTS = 1 << 20
 
@@ -288,17 +287,6 @@ class GridMap(ShortRepr):
             unit=np.array(unit),
         )
         return path
-
-
-def criterion_unit(kind: str, unit: str | None):
-    """(unit, conversion from library units) for a criterion of `kind`."""
-    if kind == "azimuth":
-        unit = "rad" if unit is None else unit
-        return unit, lambda v: from_rad(v, unit)
-    k = KINDS[kind]
-    if unit not in (None, k.display_unit):
-        raise ValueError(f"a map of {kind} biases is written in {k.display_unit}, not {unit!r}")
-    return k.display_unit, k.to_display
 
 
 def _tile_points(xpad, ypad, c0, r0, width: int, rows: int, sharding):

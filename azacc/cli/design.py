@@ -2,7 +2,6 @@
 
 import numpy as np
 
-from . import zones
 from .common import (
     CRITERIA_HELP,
     CLIError,
@@ -28,6 +27,8 @@ from .common import (
     staged,
     step_progress,
 )
+from .zones import add_parser as add_zones_parser
+from .zones import run as run_zones
 
 
 def add_parser(sub) -> None:
@@ -46,7 +47,7 @@ def add_parser(sub) -> None:
         help="the point of a box where J (or J_k) is smallest",
         description="Find where J, or one radar's J_k, is smallest inside a box.",
     )
-    zones.add_parser(osub)
+    add_zones_parser(osub)
     sites = osub.add_parser(
         "sites",
         help="move radars so that J over a region is smallest",
@@ -544,7 +545,7 @@ def run_sensitivities(args) -> int:
 
 
 def run_optimise(args) -> int:
-    targets = {"zone": run_zone, "zones": zones.run, "sites": run_sites}
+    targets = {"zone": run_zone, "zones": run_zones, "sites": run_sites}
     if args.target is None:
         raise CLIError(f"say what to optimise: {', '.join(f'azacc optimise {t}' for t in targets)}")
     return targets[args.target](args)

@@ -71,7 +71,7 @@ def to_dataset(grid, unit: str | None = None):
     """The `GridMap` `grid` as an `xarray.Dataset`, criteria in `unit` (default rad for azimuth
     maps, the kind's display unit m, ppm or ms otherwise), coordinates in km."""
     from .. import __version__
-    from .._grid import criterion_unit
+    from .._biases import criterion_unit
 
     xr = _xarray()
     unit, convert = criterion_unit(grid.kind, unit)

@@ -44,14 +44,14 @@ _EXPORTS = {
     "optimise_zone": "._design",
     "PlotFileError": "._plots",
     "Plots": "._plots",
-    "read_plots": "._plots",
+    "read_plots": ".io.plotfiles",
     "ChunkReport": "._estimate",
     "ReferenceFit": "._estimate",
     "monitor": "._monitor",
     "Monitoring": "._monitor",
     "TimeSlice": "._monitor",
-    "PlotFile": "._plots",
-    "plot_files": "._plots",
+    "PlotFile": ".io.plotfiles",
+    "plot_files": ".io.plotfiles",
     "region_objective": "._objectives",
     "Scans": "._sensors",
     "ScenarioError": "._scenario",
@@ -155,11 +155,8 @@ if TYPE_CHECKING:
     from ._monitor import TimeSlice as TimeSlice
     from ._monitor import monitor as monitor
     from ._objectives import region_objective as region_objective
-    from ._plots import PlotFile as PlotFile
     from ._plots import PlotFileError as PlotFileError
     from ._plots import Plots as Plots
-    from ._plots import plot_files as plot_files
-    from ._plots import read_plots as read_plots
     from ._reports import Reports as Reports
     from ._requests import Criterion as Criterion
     from ._requests import Registration as Registration
@@ -200,3 +197,6 @@ if TYPE_CHECKING:
     from ._units import to_rad as to_rad
     from ._validate import Validation as Validation
     from ._validate import validate as validate
+    from .io.plotfiles import PlotFile as PlotFile
+    from .io.plotfiles import plot_files as plot_files
+    from .io.plotfiles import read_plots as read_plots

@@ -85,7 +85,7 @@ def add_parser(sub) -> None:
 def run_estimate(args) -> int:
     setup_x64()
     from .._estimate import MAX_CHI2_PER_DOF, estimate_biases
-    from .._plots import is_url, plot_files, read_plot_file
+    from ..io.plotfiles import is_url, plot_files, read_plot_file
 
     if args.corrections is not None:  # outputs first, before any input is read
         if Path(args.corrections).suffix.lower() != ".json":

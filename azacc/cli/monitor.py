@@ -78,7 +78,7 @@ def run(args) -> int:
     figure = figure_path(args.figure, "--figure")
     setup_x64()
     from .._monitor import monitor
-    from .._plots import plot_files
+    from ..io.plotfiles import plot_files
     from ..plotting import plot_monitoring
 
     scenario = load_scenario_arg(args.scenario)

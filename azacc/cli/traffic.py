@@ -112,8 +112,8 @@ def routes_of(args, scenario):
     if args.leg_duration is not None and not (math.isfinite(args.leg_duration) and args.leg_duration > 0):
         raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
     if _is_plot_file(path):
-        from .._plots import read_plot_file
         from .._traffic import routes_from_plots
+        from ..io.plotfiles import read_plot_file
 
         plots, recording = read_plot_file(
             path, scenario.scene.names, sensors=scenario, destinations=udp_destinations(args)

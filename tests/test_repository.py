@@ -66,3 +66,34 @@ def test_the_api_layout_page_lists_every_module_of_the_package():
     }
     assert present - listed == set(), f"modules missing from the layout page: {sorted(present - listed)}"
     assert listed - present == set(), f"the layout page names what does not exist: {sorted(listed - present)}"
+
+
+def test_no_import_circles_in_the_package():
+    """No module imports, at any level (lazy imports in functions included), a module that
+    imports it back, directly or through others: the layers run one way."""
+    import ast
+
+    root = Path(__file__).resolve().parents[1] / "azacc"
+    modules = {}
+    for path in root.rglob("*.py"):
+        name = ".".join(("azacc", *path.relative_to(root).with_suffix("").parts)).removesuffix(".__init__")
+        modules[name] = path
+    edges = {name: set() for name in modules}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                target = f"{base}.{node.module}" if node.module else base
+                for candidate in (target, *(f"{target}.{a.name}" for a in node.names)):
+                    if candidate in modules and candidate not in (name, "azacc"):
+                        edges[name].add(candidate)
+
+    def reaches(start, goal, seen):
+        for nxt in edges[start] - seen:
+            if nxt == goal or reaches(nxt, goal, seen | {nxt}):
+                return True
+        return False
+
+    circles = sorted(f"{a} <-> {b}" for a in edges for b in edges[a] if a < b and reaches(b, a, {b}))
+    assert circles == [], circles

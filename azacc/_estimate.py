@@ -1060,7 +1060,7 @@ def _estimate(chunks, summaries, scene, kinds, leg_duration, gate_probability, m
         scene.names[k]: "no plots" if not present[k] else "no plots of an aircraft with a leg"
         for k in np.flatnonzero(~seen)
     }
-    referenced = any(s.get("reports", 0) for s in summaries)
+    referenced = any(s["reports"] for s in summaries)
     if seen.sum() < (1 if referenced else 2):  # beside reference reports, one radar suffices
         detail = "; ".join(f"{n}: {why}" for n, why in unestimated.items())
         left = "".join(f"; left out: {why} ({index.size:,} plots)" for why, index in skipped.items())

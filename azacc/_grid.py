@@ -188,6 +188,18 @@ class GridMap(ShortRepr):
             )
         return lines
 
+    def _seen_by_none_of_all(self, radar) -> str | None:
+        """The honest J's own cause, a full sentence: no point is seen by every radar it counts."""
+        m = len(self.names)
+        if self.visible is None or radar is not None or self.in_view or not np.all(self.visible < m):
+            return None
+        return (
+            f"no point of this map is seen by all {m} radars, so J (every radar's bias) is +inf "
+            "everywhere: map J over the radars in view (in_view=True; azacc map --criterion J_view, "
+            "a one-zone view), or plan a campaign of several zones (optimise_zones; azacc optimise "
+            "zones --count N)"
+        )
+
     def why_infinite(self, radar: int | str | None = None) -> str | None:
         """Why the criterion (J, or J_k of `radar`) is +inf at every point of the map, in the
         user's terms: the coverage first, then the geometry of the radars and the points. None
@@ -200,14 +212,10 @@ class GridMap(ShortRepr):
                 f"one radar alone ({self.names[0]}) cannot tell its biases from the tracks: add a reference "
                 "sensor (ADS-B: a [[reference]] table in the scenario, reference= in the model)"
             )
+        unseen = self._seen_by_none_of_all(radar)
+        if unseen is not None:
+            return unseen
         if self.visible is not None:
-            if radar is None and not self.in_view and np.all(self.visible < m):
-                return (
-                    f"no point of this map is seen by all {m} radars, so J (every radar's bias) is +inf "
-                    "everywhere: map J over the radars in view (in_view=True; azacc map --criterion J_view, "
-                    "a one-zone view), or plan a campaign of several zones (optimise_zones; azacc optimise "
-                    "zones --count N)"
-                )
             if radar is None and np.all(self.visible < self.needs):
                 return (
                     f"no point of it is seen by {'a radar' if self.needs == 1 else 'two radars'} — the radars' "
@@ -244,10 +252,16 @@ class GridMap(ShortRepr):
             return self.J_k[..., self.names.index(radar)]
         return self.J_k[..., int(radar)]
 
-    def best(self, radar: int | str | None = None) -> tuple[float, float, float]:
+    def best(self, radar: int | str | None = None, allowed=None) -> tuple[float, float, float]:
         """(x km, y km, value rad) of the grid point where the criterion (`criterion(radar)`, with
-        this map's `in_view`) is smallest."""
+        this map's `in_view`) is smallest; with `allowed` ((ny, nx) booleans, a design's
+        constraints), the smallest among the allowed points (value +inf where none is finite)."""
         values = self.criterion(radar)
+        if allowed is not None:
+            allowed = np.asarray(allowed, dtype=bool)
+            if allowed.shape != values.shape:
+                raise ValueError(f"allowed has shape {allowed.shape}; the map's is {values.shape} (ny, nx)")
+            values = np.where(allowed, values, np.inf)
         iy, ix = np.unravel_index(np.argmin(values), values.shape)
         return float(self.x[ix]), float(self.y[iy]), float(values[iy, ix])
 
@@ -598,9 +612,10 @@ def explain_infinite(
     (`GridMap.why_infinite`)."""
     if np.isfinite(grid.criterion(radar)).any():
         return None
+    unseen = grid._seen_by_none_of_all(radar)
+    if unseen is not None and len(grid.names) >= grid.needs:  # the coverage, whatever the kinds
+        return unseen
     reason = grid.why_infinite(radar)
-    if grid.visible is not None and reason.startswith("no point of this map is seen by all"):
-        return reason
     registration = registration_of(registration)
     if select_solver(registration) is not Solver.CLOSED_FORM:
         centre = [float(grid.x[0] + grid.x[-1]) / 2, float(grid.y[0] + grid.y[-1]) / 2]

@@ -152,13 +152,11 @@ def plot_map(
             color="white",
             bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
         )
-    best = _best_point(grid, values, allowed)
-    if best is not None and not flat:  # on a constant map the "best" point is rounding noise
+    bx, by, best = grid.best(radar, allowed)
+    if np.isfinite(best) and not flat:  # on a constant map the "best" point is rounding noise
         # Drawn above everything and unclipped, so that a best point on the map's edge shows whole.
         what = "best point" if allowed is None or np.all(allowed) else "best allowed point"
-        ax.plot(
-            [best[0]], [best[1]], "*", color="white", mec="black", ms=16, label=what, clip_on=False, zorder=5
-        )
+        ax.plot([bx], [by], "*", color="white", mec="black", ms=16, label=what, clip_on=False, zorder=5)
     handles, _labels = ax.get_legend_handles_labels()
     few = grid.too_few()
     if few is not None and few.any():
@@ -190,21 +188,6 @@ def plot_map(
     if plane is not None:
         draw_graticule(ax, plane)
     return fig
-
-
-def _best_point(grid: GridMap, values: np.ndarray, allowed) -> tuple[float, float] | None:
-    """(x, y) km of the smallest finite value where `allowed` (everywhere when None); None when
-    no allowed node is finite."""
-    ok = np.isfinite(values)
-    if allowed is not None:
-        allowed = np.asarray(allowed, dtype=bool)
-        if allowed.shape != values.shape:
-            raise ValueError(f"allowed has shape {allowed.shape}; the map's is {values.shape} (ny, nx)")
-        ok &= allowed
-    if not ok.any():
-        return None
-    iy, ix = np.unravel_index(np.argmin(np.where(ok, values, np.inf)), values.shape)
-    return float(grid.x[ix]), float(grid.y[iy])
 
 
 def _graticule_step(span_deg: float) -> float:

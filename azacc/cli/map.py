@@ -178,7 +178,7 @@ def run_map(args) -> int:
     label = criterion_name(radar, kind, in_view)
     unit = display_unit(kind, args.unit)
     floor = background_floor(scene, registration, radar)
-    best = float(np.min(values[finite]))
+    best = grid.best(radar)[2]
     # The map knows its scenario and plane: the file it is saved to and its summary name them.
     grid = dataclasses.replace(grid, scenario=scenario.name, plane=scenario.plane)
 

@@ -253,6 +253,27 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         raise ScenarioError(f"{source}: 'radar' must be an array of tables, written [[radar]]")
     if len(radars) < 1:
         raise ScenarioError(f"{source}: no [[radar]] tables; a scenario needs at least one radar")
+    _check_radars(radars, source)
+    plane = _plane(data, radars, source)
+    scene = _scene(radars, plane)
+    return Scenario(
+        scene,
+        data.get("name", Path(source).stem),
+        data.get("description", ""),
+        map=_parse_table(data, "map", _MAP_KEYS, source, scene.names),
+        study=_parse_table(data, "study", _STUDY_KEYS, source, scene.names),
+        plane=plane,
+        heights_m=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64),
+        scans=_scans(radars),
+        sensors=_sensors(radars),
+        reference=_reference(data, source, radars),
+        sac_sic=tuple((r["sac"], r["sic"]) if "sac" in r else None for r in radars),
+    )
+
+
+def _check_radars(radars: list, source: str) -> None:
+    """Each [[radar]] table checked (`_check_radar`), its σ's looked at, and names and SAC/SIC
+    pairs unique across the tables."""
     names: dict[str, int] = {}
     pairs: dict[tuple[int, int], int] = {}
     for i, radar in enumerate(radars, start=1):
@@ -274,7 +295,10 @@ def parse_scenario(data: dict, source: str) -> Scenario:
                     f"#{pairs[pair]}'s; each radar needs its own SAC/SIC pair"
                 )
             pairs[pair] = i
-    plane = _plane(data, radars, source)
+
+
+def _scene(radars: list, plane) -> Scene:
+    """The `Scene` of checked [[radar]] tables, in km and rad, sites on `plane` where geodetic."""
     positions = np.array(
         [
             [r["x_km"], r["y_km"]] if "x_km" in r else plane.to_plane(r["lat_deg"], r["lon_deg"])
@@ -296,7 +320,7 @@ def parse_scenario(data: dict, source: str) -> Scenario:
         # naming the file and key (`_warn_implausible_sigmas`): the Scene's copy, in km and rad
         # and without the file, would say the same thing a second time, and less well.
         warnings.simplefilter("ignore", PlausibilityWarning)
-        scene = Scene(
+        return Scene(
             height=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64) / 1000,
             **coverage,
             positions=positions,
@@ -305,19 +329,6 @@ def parse_scenario(data: dict, source: str) -> Scenario:
             n=np.array(counts, dtype=np.float64),
             names=[r["name"] for r in radars],
         )
-    return Scenario(
-        scene,
-        data.get("name", Path(source).stem),
-        data.get("description", ""),
-        map=_parse_table(data, "map", _MAP_KEYS, source, scene.names),
-        study=_parse_table(data, "study", _STUDY_KEYS, source, scene.names),
-        plane=plane,
-        heights_m=np.array([r.get("height_m", 0.0) for r in radars], dtype=np.float64),
-        scans=_scans(radars),
-        sensors=_sensors(radars),
-        reference=_reference(data, source, radars),
-        sac_sic=tuple((r["sac"], r["sic"]) if "sac" in r else None for r in radars),
-    )
 
 
 _REFERENCE_KEYS = {
@@ -341,26 +352,8 @@ def _reference(data: dict, source: str, radars: list):
     weight = 0.0
     for i, table in enumerate(tables, start=1):
         where = f"{source}: reference #{i}"
-        for key, value in table.items():
-            if key not in _REFERENCE_KEYS:
-                raise ScenarioError(f"{where}: unknown key {key!r}; allowed: {', '.join(_REFERENCE_KEYS)}")
-            rule, ok = _REFERENCE_KEYS[key]
-            if not ok(value):
-                raise ScenarioError(f"{where}: key {key!r} must be {rule}, got {value!r}")
-        if "sigma_position_m" not in table:
-            raise ScenarioError(f"{where}: missing key 'sigma_position_m' (position error, metres)")
-        if "n" in table and "rate_hz" in table:
-            raise ScenarioError(f"{where}: give either n, or rate_hz (with a window), not both")
-        if "n" in table:
-            n = table["n"]
-        elif "rate_hz" in table:
-            windows = {r["window_s"] for r in radars if "window_s" in r}
-            window = table.get("window_s", windows.pop() if len(windows) == 1 else None)
-            if window is None:
-                raise ScenarioError(f"{where}: rate_hz needs window_s (the radars give no single window_s)")
-            n = table["rate_hz"] * window
-        else:
-            raise ScenarioError(f"{where}: missing key 'n' (reports in the window), or give rate_hz")
+        _check_keys(table, _REFERENCE_KEYS, where, required={"sigma_position_m": "position error, metres"})
+        n = _reference_count(table, where, radars)
         try:
             Reference.checked(table["sigma_position_m"] / 1000, n)
         except ValueError as e:
@@ -370,6 +363,37 @@ def _reference(data: dict, source: str, radars: list):
         return Reference(tables[0]["sigma_position_m"] / 1000, n)
     # Several: one sensor carrying their summed information n/σ² (σ 1 km, that many reports).
     return Reference(1.0, weight)
+
+
+def _reference_count(table: dict, where: str, radars: list) -> float:
+    """A [[reference]] table's report count: its `n`, or `rate_hz` × the window (its own
+    `window_s`, else the radars' one `window_s`)."""
+    if "n" in table and "rate_hz" in table:
+        raise ScenarioError(f"{where}: give either n, or rate_hz (with a window), not both")
+    if "n" in table:
+        return table["n"]
+    if "rate_hz" not in table:
+        raise ScenarioError(f"{where}: missing key 'n' (reports in the window), or give rate_hz")
+    windows = {r["window_s"] for r in radars if "window_s" in r}
+    window = table.get("window_s", windows.pop() if len(windows) == 1 else None)
+    if window is None:
+        raise ScenarioError(f"{where}: rate_hz needs window_s (the radars give no single window_s)")
+    return table["rate_hz"] * window
+
+
+def _check_keys(table: dict, rules: dict, where: str, required: dict) -> None:
+    """Every key of `table` known to `rules` (key -> (what it must be, test)) and passing its
+    test, and every key of `required` (key -> what it holds) present."""
+    for key in table:
+        if key not in rules:
+            raise ScenarioError(f"{where}: unknown key {key!r}; allowed: {', '.join(rules)}")
+    for key, holds in required.items():
+        if key not in table:
+            raise ScenarioError(f"{where}: missing key {key!r} ({holds})")
+    for key, value in table.items():
+        rule, ok = rules[key]
+        if not ok(value):
+            raise ScenarioError(f"{where}: key {key!r} must be {rule}, got {value!r}")
 
 
 def _sensors(radars):
@@ -397,13 +421,21 @@ def _check_radar(radar: dict, where: str) -> None:
     unknown = sorted(set(radar) - set(_RADAR_KEYS))
     if unknown:
         raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(_RADAR_KEYS)}")
-    for key in _REQUIRED:
-        if key not in radar:
-            raise ScenarioError(f"{where}: missing key {key!r} ({_RADAR_KEYS[key][0]})")
-    for key, value in radar.items():
-        rule, ok = _RADAR_KEYS[key]
-        if not ok(value):
-            raise ScenarioError(f"{where}: key {key!r} must be {rule}, got {value!r}")
+    _check_keys(radar, _RADAR_KEYS, where, required={key: _RADAR_KEYS[key][0] for key in _REQUIRED})
+    _check_position_keys(radar, where)
+    for key, other in (("sac", "sic"), ("sic", "sac")):
+        if key in radar and other not in radar:
+            raise ScenarioError(f"{where}: key {key!r} needs {other!r} too (the ASTERIX SAC/SIC pair)")
+    if radar.get("max_range_km", math.inf) <= radar.get("min_range_km", 0.0):
+        raise ScenarioError(
+            f"{where}: max_range_km {radar['max_range_km']:g} must be above min_range_km "
+            f"{radar.get('min_range_km', 0.0):g}"
+        )
+    _check_count_keys(radar, where)
+
+
+def _check_position_keys(radar: dict, where: str) -> None:
+    """One whole position: x_km and y_km, or lat_deg and lon_deg."""
     planar, geodetic = {"x_km", "y_km"} & set(radar), {"lat_deg", "lon_deg"} & set(radar)
     if planar and geodetic:
         raise ScenarioError(f"{where}: give either x_km and y_km, or lat_deg and lon_deg, not both")
@@ -416,19 +448,15 @@ def _check_radar(radar: dict, where: str) -> None:
         raise ScenarioError(
             f"{where}: missing position: give x_km and y_km (km on the plane), or lat_deg and lon_deg (WGS84)"
         )
-    for key, other in (("sac", "sic"), ("sic", "sac")):
-        if key in radar and other not in radar:
-            raise ScenarioError(f"{where}: key {key!r} needs {other!r} too (the ASTERIX SAC/SIC pair)")
+
+
+def _check_count_keys(radar: dict, where: str) -> None:
+    """One way of counting the measurements: n, or scan_period_s and window_s (and p_detect)."""
     timing = {"scan_period_s", "window_s", "p_detect"} & set(radar)
     if "phase_s" in radar and "scan_period_s" not in radar:
         raise ScenarioError(f"{where}: key 'phase_s' needs 'scan_period_s' too")
     if "n" in radar and timing:
         raise ScenarioError(f"{where}: give either n, or scan_period_s and window_s (and p_detect), not both")
-    if radar.get("max_range_km", math.inf) <= radar.get("min_range_km", 0.0):
-        raise ScenarioError(
-            f"{where}: max_range_km {radar['max_range_km']:g} must be above min_range_km "
-            f"{radar.get('min_range_km', 0.0):g}"
-        )
     if "n" not in radar and not {"scan_period_s", "window_s"} <= timing:
         raise ScenarioError(
             f"{where}: missing key 'n' (measurements in the window), or give "
@@ -553,20 +581,32 @@ def scenario_tables(scenario: Scenario) -> dict:
     Radars are counted by `scan_period_s`, `window_s`, `p_detect` and `phase_s` when the scenario
     has a real schedule (`scenario.scans`) that gives their `n`, else by `n`.
     """
+    data: dict = {"name": scenario.name}
+    if scenario.description:
+        data["description"] = scenario.description
+    if scenario.plane is not None:
+        data["plane"] = {"lat_deg": float(scenario.plane.lat_deg), "lon_deg": float(scenario.plane.lon_deg)}
+    data["radar"] = _radar_tables(scenario)
+    if scenario.reference is not None:
+        data["reference"] = [
+            {
+                "sigma_position_m": float(scenario.reference.sigma_position) * 1000,
+                "n": float(scenario.reference.n),
+            }
+        ]
+    for table in ("map", "study"):
+        if getattr(scenario, table):
+            data[table] = dict(getattr(scenario, table))
+    return data
+
+
+def _radar_tables(scenario: Scenario) -> list[dict]:
+    """One [[radar]] table per radar of `scenario` (see `scenario_tables`)."""
     scene = scenario.scene
     pos = np.asarray(scene.positions, dtype=np.float64)
-    m = scene.num_radars
     if scenario.plane is not None:
         lat, lon = scenario.plane.to_geodetic(pos)
-    scans = scenario.scans
-    if scans is not None:
-        period, phase, p_detect = (
-            np.broadcast_to(np.asarray(v, np.float64), (m,))
-            for v in (scans.scan_period, scans.phase, scans.p_detect)
-        )
-        counted = np.allclose(scans.window / period * p_detect, np.asarray(scene.n), rtol=1e-12, atol=0)
-        if not counted:
-            scans = None
+    timing = _scan_timing(scenario)
     heights = np.asarray(scene.height, np.float64) * 1000
     radars = []
     for k, name in enumerate(scene.names):
@@ -582,37 +622,36 @@ def scenario_tables(scenario: Scenario) -> dict:
             radar["height_m"] = float(heights[k])
         radar["sigma_range_m"] = float(scene.sigma_range[k]) * 1000
         radar["sigma_azimuth_deg"] = math.degrees(float(scene.sigma_azimuth[k]))
-        if scans is not None:
-            radar["scan_period_s"] = float(period[k])
-            radar["window_s"] = float(scans.window)
-            if phase[k] != 0:
-                radar["phase_s"] = float(phase[k])
-            radar["p_detect"] = float(p_detect[k])
-        else:
-            radar["n"] = float(scene.n[k])
+        radar.update(timing[k] if timing else {"n": float(scene.n[k])})
         if scene.coverage:
             if np.isfinite(float(scene.max_range[k])):
                 radar["max_range_km"] = float(scene.max_range[k])
             if float(scene.min_range[k]) > 0:
                 radar["min_range_km"] = float(scene.min_range[k])
         radars.append(radar)
-    data: dict = {"name": scenario.name}
-    if scenario.description:
-        data["description"] = scenario.description
-    if scenario.plane is not None:
-        data["plane"] = {"lat_deg": float(scenario.plane.lat_deg), "lon_deg": float(scenario.plane.lon_deg)}
-    data["radar"] = radars
-    if scenario.reference is not None:
-        data["reference"] = [
-            {
-                "sigma_position_m": float(scenario.reference.sigma_position) * 1000,
-                "n": float(scenario.reference.n),
-            }
-        ]
-    for table in ("map", "study"):
-        if getattr(scenario, table):
-            data[table] = dict(getattr(scenario, table))
-    return data
+    return radars
+
+
+def _scan_timing(scenario: Scenario) -> list[dict] | None:
+    """Each radar's scan_period_s, window_s, phase_s (when not 0) and p_detect, when the
+    scenario's real schedule counts its radars' `n`; else None (the radars are written by `n`)."""
+    scans, scene = scenario.scans, scenario.scene
+    if scans is None:
+        return None
+    period, phase, p_detect = (
+        np.broadcast_to(np.asarray(v, np.float64), (scene.num_radars,))
+        for v in (scans.scan_period, scans.phase, scans.p_detect)
+    )
+    if not np.allclose(scans.window / period * p_detect, np.asarray(scene.n), rtol=1e-12, atol=0):
+        return None
+    timing = []
+    for k in range(scene.num_radars):
+        radar = {"scan_period_s": float(period[k]), "window_s": float(scans.window)}
+        if phase[k] != 0:
+            radar["phase_s"] = float(phase[k])
+        radar["p_detect"] = float(p_detect[k])
+        timing.append(radar)
+    return timing
 
 
 def write_scenario(scenario: Scenario, path: str | Path) -> Path:

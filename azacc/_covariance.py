@@ -184,6 +184,17 @@ def horizon_range(scene: Scene, altitude) -> Array:
     return horizon(scene.height, jnp.asarray(altitude, scene.dtype))
 
 
+def coverage_edges(scene: Scene, cover: Coverage | None) -> tuple[Array, Array]:
+    """The annulus each radar sees, `(lo, hi)`, (M,) km each: its `min_range`, and the nearer of
+    its `max_range` and its horizon at the cover's altitude (inf: unlimited). Sharp edges; a
+    smooth cover blurs them by its `transition` (`visibility`). The one home of the coverage's
+    edges: the kernels, legs, culling, the campaign's inset and the plots read them here."""
+    hi = scene.max_range
+    if cover is not None and cover.altitude is not None:
+        hi = jnp.minimum(hi, horizon_range(scene, cover.altitude))
+    return scene.min_range, hi
+
+
 def visibility(scene: Scene, k, r2, cover: Coverage | None):
     """v_k ∈ [0, 1] at squared ranges r2, or None where every radar sees everywhere.
 
@@ -193,10 +204,7 @@ def visibility(scene: Scene, k, r2, cover: Coverage | None):
     """
     if cover is None or (not scene.coverage and cover.altitude is None):
         return None
-    limit = scene.max_range[k]
-    if cover.altitude is not None:
-        limit = jnp.minimum(limit, horizon_range(scene, cover.altitude)[k])
-    lo = scene.min_range[k]
+    lo, limit = (edge[k] for edge in coverage_edges(scene, cover))
     if not cover.smooth:
         return ((r2 <= limit * limit) & (r2 >= lo * lo)).astype(r2.dtype)
     r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
@@ -300,12 +308,8 @@ class KernelRadars(NamedTuple):
 
 def kernel_radars(scene: Scene, cover: Coverage | None) -> KernelRadars:
     """The per-radar inputs of the kernels, differentiable in every Scene field they depend on."""
-    hi = scene.max_range
-    if cover is not None and cover.altitude is not None:
-        hi = jnp.minimum(hi, horizon_range(scene, cover.altitude))
-    return KernelRadars(
-        scene.positions, _range_weights(scene), background_variance(scene), scene.min_range, hi
-    )
+    lo, hi = coverage_edges(scene, cover)
+    return KernelRadars(scene.positions, _range_weights(scene), background_variance(scene), lo, hi)
 
 
 def _edges(cover: Coverage | None, scene: Scene):

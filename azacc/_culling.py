@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._covariance import Coverage, criteria_flat, horizon_range
+from ._covariance import Coverage, coverage_edges, criteria_flat
 from ._scene import Scene
 
 # Below this many points per tile the per-tile overhead outweighs what culling saves.
@@ -26,10 +26,7 @@ def reach(scene: Scene, cover: Coverage) -> np.ndarray:
     """How far each radar can see, (M,) km (inf: unlimited): its maximum range, the radar horizon
     at the cover's altitude, plus 40 transition widths (where a smooth edge has fallen below
     e⁻⁴⁰, under float64 rounding)."""
-    limit = np.asarray(scene.max_range, np.float64)
-    if cover.altitude is not None:
-        limit = np.minimum(limit, np.asarray(horizon_range(scene, cover.altitude), np.float64))
-    return limit + 40 * cover.transition
+    return np.asarray(coverage_edges(scene, cover)[1], np.float64) + 40 * cover.transition
 
 
 def view_scene(scene: Scene, view) -> Scene:

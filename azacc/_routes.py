@@ -35,7 +35,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._biases import KINDS, bias_kinds
-from ._covariance import horizon_range, on_radar_r2
+from ._covariance import Coverage, coverage_edges, on_radar_r2
 from ._custom_types import Array, ArrayLike, Float
 from ._information import covariance_from_information
 from ._limits import check_count
@@ -152,10 +152,7 @@ def _leg_blocks(scene: Scene, start, end, speed, rates, kinds, reference, altitu
     c = offset @ across
     b = jnp.maximum(jnp.abs(c), _CLOSEST_FLOOR_KM)
 
-    hi = scene.max_range
-    if altitude is not None:
-        hi = jnp.minimum(hi, horizon_range(scene, altitude))
-    lo = scene.min_range
+    lo, hi = coverage_edges(scene, Coverage(altitude))
     breaks = jnp.sort(
         jnp.stack(
             [

@@ -4,6 +4,8 @@ A new figure is made with pyplot, so that it shows inline in notebooks and with 
 pass `ax` to draw into a figure of your own.
 """
 
+from typing import NamedTuple
+
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib import patheffects
@@ -51,6 +53,74 @@ def set_title(ax: Axes, text: str) -> None:
     ax.set_title("\n".join(textwrap.wrap(str(text), chars)) if len(str(text)) > chars else text)
 
 
+def _figure(ax: Axes | None, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
+    """A new figure of `figsize` inches with its axes, or the figure of the caller's `ax`."""
+    if ax is None:
+        return plt.subplots(figsize=figsize, layout="constrained")
+    return ax.figure, ax
+
+
+# A radar's name over a map's colours: white on a dark box. On plain axes: black, unboxed.
+_BOXED = dict(color="white", bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0))
+
+
+def _name_radars(ax: Axes, positions, names, *, boxed: bool = True, stack: float = 0.0) -> None:
+    """Each radar's name beside its site. `stack` > 0 (km): the names of radars that share a site
+    (closer than `stack`) are stacked downwards instead of drawn over each other."""
+    positions = np.asarray(positions, np.float64)
+    for k, ((px, py), name) in enumerate(zip(positions, names)):
+        near = int((np.hypot(*(positions[:k] - (px, py)).T) < stack).sum()) if stack > 0 else 0
+        ax.annotate(
+            name,
+            (px, py),
+            xytext=(6, 6 - 18 * near),
+            textcoords="offset points",
+            fontsize=11,
+            fontweight="bold",
+            **(_BOXED if boxed else {}),
+        )
+
+
+def _circles(ax: Axes, positions, radii, styles) -> None:
+    """A circle of each finite radius > 0 in `radii` (km) about its radar's site in `positions`;
+    `styles[k]`: the `plot` keywords of radar k's circle."""
+    angle = np.linspace(0, 2 * np.pi, 181)
+    for (px, py), radius, style in zip(np.asarray(positions, np.float64), radii, styles):
+        if np.isfinite(radius) and radius > 0:
+            ax.plot(px + radius * np.sin(angle), py + radius * np.cos(angle), **style)
+
+
+def _coverage_limit(scene, altitude) -> np.ndarray:
+    """(M,) km, how far each radar sees a target at `altitude` km (None: its instrumented range)."""
+    from ._covariance import Coverage, coverage_edges
+
+    return np.asarray(coverage_edges(scene, Coverage(altitude))[1], np.float64)
+
+
+def _fit_to(ax: Axes, points) -> None:
+    """Axis limits around every point of `points` (N, 2) km, with a margin."""
+    lo, hi = np.min(points, 0), np.max(points, 0)
+    pad = 0.08 * float(np.max(hi - lo)) + 10
+    ax.set_xlim(lo[0] - pad, hi[0] + pad)
+    ax.set_ylim(lo[1] - pad, hi[1] + pad)
+
+
+def _plane_axes(ax: Axes, plane, color: str = "white") -> None:
+    """Equal km axes, labelled east and north, with the `plane`'s graticule (None: none)."""
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (east), km")
+    ax.set_ylabel("y (north), km")
+    if plane is not None:
+        draw_graticule(ax, plane, color=color)
+
+
+def _legend_below(ax: Axes, handles=None, ncols: int | None = None) -> None:
+    """The legend in one band under the axes (`handles`: default the axes' labelled artists)."""
+    handles = ax.get_legend_handles_labels()[0] if handles is None else handles
+    ncols = (len(handles) if len(handles) <= 3 else 2) if ncols is None else ncols
+    ax.legend(handles=handles, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=ncols, frameon=False)
+
+
 def plot_map(
     grid: GridMap,
     radar: str | int | None = None,
@@ -96,74 +166,90 @@ def plot_map(
     The matplotlib `Figure`.
     """
     levels = check_count(levels, "levels")
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
-    else:
-        fig = ax.figure
+    fig, ax = _figure(ax, (7.5, 8.0))
     name = grid.names[radar] if isinstance(radar, int) else radar
     values = to_display(grid.kind, grid.criterion(radar), unit)
     unit = display_unit(grid.kind, unit)
     finite = np.isfinite(values)
-    unseen = grid.unseen(radar)
     if not finite.any():
         raise ValueError(f"the criterion is infinite over the whole map: {grid.why_infinite(radar)}")
-    low = values[finite].min()
-    top = values[finite].max()
-    if vmax is not None:
-        if not (np.isfinite(vmax) and vmax > low):
-            raise ValueError(
-                f"vmax must be a number above the map's minimum {low:.4g} {display_unit(grid.kind, unit)}"
-            )
-        high, clipped = vmax, f"clipped at {vmax:.4g}"
-    else:
-        high = np.percentile(values[finite], upper_percentile)
-        clipped = f"clipped at its {upper_percentile:g}th percentile"
-    flat = high <= low * (1 + 1e-6) or top <= low * (1 + 1e-9)
-    high = max(high, low * (1 + 1e-6) + 1e-300)
+    scale = _ColourScale.of(values[finite], vmax, upper_percentile, unit)
     ax.set_facecolor("0.75")
     contours = ax.contourf(
         grid.x,
         grid.y,
         np.ma.masked_invalid(values),
-        levels=np.linspace(low, high, levels + 1),
+        levels=np.linspace(scale.low, scale.high, levels + 1),
         cmap="viridis",
         extend="max",
     )
-    ticks = [t for t in MaxNLocator(7).tick_values(low, high) if low <= t <= high]
-    if flat or len({f"{t:.4g}" for t in ticks}) < len(ticks):
-        ticks = [low]  # a (nearly) constant map: one tick, not seven equal labels
-    cbar = fig.colorbar(contours, ax=ax, shrink=0.85, ticks=ticks, format=FormatStrFormatter("%.4g"))
-    text = f"{label or criterion_label(name, grid.kind)}, {unit}"
-    if top > high and not flat:
-        text += f" (scale {clipped}; max {top:.4g})"
-    cbar.set_label(text)
+    cbar = fig.colorbar(contours, ax=ax, shrink=0.85, ticks=scale.ticks(), format=FormatStrFormatter("%.4g"))
+    cbar.set_label(scale.label(f"{label or criterion_label(name, grid.kind)}, {unit}"))
     ax.plot(grid.positions[:, 0], grid.positions[:, 1], "^", color="red", mec="black", ms=9, label="radar")
     span = max(grid.x[-1] - grid.x[0], grid.y[-1] - grid.y[0])
-    for k, ((px, py), radar_name) in enumerate(zip(grid.positions, grid.names)):
-        # Stack the labels of radars that share a site (closer than 3 % of the map) downwards.
-        near = np.hypot(*(grid.positions[:k] - (px, py)).T) < 0.03 * span
-        ax.annotate(
-            radar_name,
-            (px, py),
-            xytext=(6, 6 - 18 * int(near.sum())),
-            textcoords="offset points",
-            fontsize=11,
-            fontweight="bold",
-            color="white",
-            bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
-        )
+    _name_radars(ax, grid.positions, grid.names, stack=0.03 * span)
     bx, by, best = grid.best(radar, allowed)
-    if np.isfinite(best) and not flat:  # on a constant map the "best" point is rounding noise
+    if np.isfinite(best) and not scale.flat:  # on a constant map the "best" point is rounding noise
         # Drawn above everything and unclipped, so that a best point on the map's edge shows whole.
         what = "best point" if allowed is None or np.all(allowed) else "best allowed point"
         ax.plot([bx], [by], "*", color="white", mec="black", ms=16, label=what, clip_on=False, zorder=5)
-    handles, _labels = ax.get_legend_handles_labels()
+    handles = ax.get_legend_handles_labels()[0] + _mark_infinite(ax, grid, radar, finite)
+    _legend_below(ax, handles)
+    ax.set_xlim(grid.x[0], grid.x[-1])
+    ax.set_ylim(grid.y[0], grid.y[-1])
+    _plane_axes(ax, plane)
+    set_title(ax, title if title is not None else criterion_label(name))
+    return fig
+
+
+class _ColourScale(NamedTuple):
+    """A map's colour scale, display units: from the minimum `low` to `high` (the percentile or
+    the caller's `vmax`), `top` the maximum, `flat` a (nearly) constant map, `clipped` how the
+    top was chosen."""
+
+    low: float
+    high: float
+    top: float
+    flat: bool
+    clipped: str
+
+    @classmethod
+    def of(cls, finite: np.ndarray, vmax, upper_percentile: float, unit: str) -> "_ColourScale":
+        low, top = float(finite.min()), float(finite.max())
+        if vmax is not None:
+            if not (np.isfinite(vmax) and vmax > low):
+                raise ValueError(f"vmax must be a number above the map's minimum {low:.4g} {unit}")
+            high, clipped = float(vmax), f"clipped at {vmax:.4g}"
+        else:
+            high = float(np.percentile(finite, upper_percentile))
+            clipped = f"clipped at its {upper_percentile:g}th percentile"
+        flat = high <= low * (1 + 1e-6) or top <= low * (1 + 1e-9)
+        return cls(low, max(high, low * (1 + 1e-6) + 1e-300), top, flat, clipped)
+
+    def ticks(self) -> list[float]:
+        ticks = [t for t in MaxNLocator(7).tick_values(self.low, self.high) if self.low <= t <= self.high]
+        if self.flat or len({f"{t:.4g}" for t in ticks}) < len(ticks):
+            return [self.low]  # a (nearly) constant map: one tick, not seven equal labels
+        return ticks
+
+    def label(self, text: str) -> str:
+        """The colour bar's label `text`, with the clipping said where values lie above it."""
+        return text + (
+            f" (scale {self.clipped}; max {self.top:.4g})" if self.top > self.high and not self.flat else ""
+        )
+
+
+def _mark_infinite(ax: Axes, grid: GridMap, radar, finite: np.ndarray) -> list:
+    """Hatch the map's infinite points by cause and return their legend entries: seen by too
+    few radars, not seen by a radar the criterion counts, the geometry (each shown only where it
+    covers more than 0.1 % of the map)."""
+    handles = []
     few = grid.too_few()
     if few is not None and few.any():
         ax.contourf(grid.x, grid.y, few.astype(float), levels=[0.5, 1.5], colors="none", hatches=["///"])
         what = "seen by no radar" if grid.needs == 1 else f"seen by < {grid.needs} radars"
         handles.append(Patch(facecolor="0.75", edgecolor="0.2", hatch="///", label=what))
-    # Legend entries for infinite points only where they cover enough of the map to be seen.
+    unseen = grid.unseen(radar)
     if unseen is not None and np.mean(unseen) > 1e-3:
         ax.contourf(grid.x, grid.y, unseen.astype(float), levels=[0.5, 1.5], colors="none", hatches=["..."])
         handles.append(
@@ -172,22 +258,7 @@ def plot_map(
     explained = finite | (few if few is not None else False) | (unseen if unseen is not None else False)
     if np.mean(~explained) > 1e-3:
         handles.append(Patch(facecolor="0.75", edgecolor="0.4", label="∞ (degenerate geometry)"))
-    ax.legend(
-        handles=handles,
-        loc="upper center",
-        bbox_to_anchor=(0.5, -0.07),
-        ncols=len(handles) if len(handles) <= 3 else 2,
-        frameon=False,
-    )
-    ax.set_xlim(grid.x[0], grid.x[-1])
-    ax.set_ylim(grid.y[0], grid.y[-1])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (east), km")
-    ax.set_ylabel("y (north), km")
-    set_title(ax, title if title is not None else criterion_label(name))
-    if plane is not None:
-        draw_graticule(ax, plane)
-    return fig
+    return handles
 
 
 def _graticule_step(span_deg: float) -> float:
@@ -262,10 +333,7 @@ def plot_difference(
     """Relative difference exact / reference − 1 of J (or J_k), in %, on a diverging colour scale
     symmetric about 0: for example the real scan schedule (eq. 5) against the balanced closed
     form (8). Points where either is infinite are grey."""
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
-    else:
-        fig = ax.figure
+    fig, ax = _figure(ax, (7.5, 8.0))
     a, b = exact.criterion(radar), reference.criterion(radar)
     both = np.isfinite(a) & np.isfinite(b)
     if not both.any():
@@ -280,15 +348,10 @@ def plot_difference(
     cbar = fig.colorbar(mesh, ax=ax, shrink=0.85, extend="both")
     cbar.set_label(f"{criterion_label(name)}: exact / closed form − 1, %")
     ax.plot(exact.positions[:, 0], exact.positions[:, 1], "^", color="red", mec="black", ms=9)
-    for (px, py), radar_name in zip(exact.positions, exact.names):
-        ax.annotate(
-            radar_name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold"
-        )
+    _name_radars(ax, exact.positions, exact.names, boxed=False)
     ax.set_xlim(exact.x[0], exact.x[-1])
     ax.set_ylim(exact.y[0], exact.y[-1])
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (east), km")
-    ax.set_ylabel("y (north), km")
+    _plane_axes(ax, None)
     set_title(ax, title if title is not None else f"{criterion_label(name)}: real schedule against balanced")
     return fig
 
@@ -380,10 +443,7 @@ def plot_convergence(
     - `label`: the objective's name; `best`: the index of the reported start (drawn bold).
     - `ax`: axes to draw into; a new figure by default.
     """
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7, 4.5), layout="constrained")
-    else:
-        fig = ax.figure
+    fig, ax = _figure(ax, (7, 4.5))
     history = np.asarray(history, dtype=np.float64)
     finite = np.isfinite(history)
     target = np.min(history[finite]) if finite.any() else 1.0
@@ -428,10 +488,6 @@ def plot_traffic(
     - `title`: the axes title (default: the radar, its σ after 1 h and the hours to the target).
     - `ax`: axes to draw into; a new figure by default.
     """
-    from matplotlib.collections import LineCollection
-
-    from ._covariance import horizon_range
-
     kind = forecast.kinds[0] if kind is None else kind
     if kind not in forecast.kinds:
         raise ValueError(f"kind {kind!r} is not in the forecast (kinds: {', '.join(forecast.kinds)})")
@@ -442,11 +498,31 @@ def plot_traffic(
     routes = list(routes)
     if len(routes) != len(forecast.route_names):
         raise ValueError(f"{len(routes)} routes given, the forecast has {len(forecast.route_names)}")
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(8.0, 7.5), layout="constrained")
-    else:
-        fig = ax.figure
-    share = 100 * np.asarray(forecast.share[:, j, k], np.float64)
+    fig, ax = _figure(ax, (8.0, 7.5))
+    cbar = _draw_routes(fig, ax, routes, 100 * np.asarray(forecast.share[:, j, k], np.float64))
+    cbar.set_label(f"share of radar {radar}'s {kind} information, %")
+    pos = np.asarray(scene.positions, np.float64)
+    altitudes = [r.altitude_km for r in routes if getattr(r, "altitude_km", None) is not None]
+    # The horizon at the lowest flight level drawn, where it is nearer.
+    limit = _coverage_limit(scene, min(altitudes) if altitudes else None)
+    chosen = np.arange(len(pos)) == k
+    _circles(
+        ax, pos, limit, [dict(color="C3" if c else "0.55", lw=1.4 if c else 0.8, ls="--") for c in chosen]
+    )
+    for (px, py), c in zip(pos, chosen):
+        ax.plot(px, py, "^", color="red" if c else "white", mec="black", ms=10 if c else 8)
+    _name_radars(ax, pos, scene.names, boxed=False)
+    _fit_to(ax, np.vstack([pos] + [np.asarray(r.waypoints, np.float64) for r in routes]))
+    _plane_axes(ax, plane, "0.4")
+    set_title(ax, _traffic_title(forecast, kind, radar, unit) if title is None else title)
+    return fig
+
+
+def _draw_routes(fig: Figure, ax: Axes, routes, share):
+    """The routes coloured by `share` (R,) % with a colour bar (returned), wider the more flights
+    an hour, and an arrow at each route's end for the direction of flight."""
+    from matplotlib.collections import LineCollection
+
     flights = np.array([float(r.flights_per_hour) for r in routes])
     widths = 1.0 + 3.0 * flights / max(float(flights.max()), 1e-300)
     segments, colours, lws = [], [], []
@@ -459,48 +535,22 @@ def plot_traffic(
     lines.set_array(np.asarray(colours))
     lines.set_clim(0, max(float(np.max(share)), 1e-9))
     ax.add_collection(lines)
-    cbar = fig.colorbar(lines, ax=ax, shrink=0.85)
-    cbar.set_label(f"share of radar {radar}'s {kind} information, %")
-    for route in routes:  # the direction of flight
+    for route in routes:
         w = np.asarray(route.waypoints, np.float64)
         ax.annotate("", w[-1], w[-1] - 0.04 * (w[-1] - w[-2]), arrowprops=dict(arrowstyle="-|>", color="0.3"))
-    pos = np.asarray(scene.positions, np.float64)
-    altitudes = [r.altitude_km for r in routes if getattr(r, "altitude_km", None) is not None]
-    limit = np.asarray(scene.max_range, np.float64)
-    if altitudes:  # the horizon at the lowest flight level drawn, where it is nearer
-        limit = np.minimum(limit, np.asarray(horizon_range(scene, min(altitudes)), np.float64))
-    circle = np.linspace(0, 2 * np.pi, 181)
-    for i, ((px, py), name) in enumerate(zip(pos, scene.names)):
-        chosen = i == k
-        if np.isfinite(limit[i]):
-            ax.plot(
-                px + limit[i] * np.sin(circle),
-                py + limit[i] * np.cos(circle),
-                color="C3" if chosen else "0.55",
-                lw=1.4 if chosen else 0.8,
-                ls="--",
-            )
-        ax.plot(px, py, "^", color="red" if chosen else "white", mec="black", ms=10 if chosen else 8)
-        ax.annotate(name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold")
-    everything = np.vstack([pos] + [np.asarray(r.waypoints, np.float64) for r in routes])
-    lo, hi = everything.min(0), everything.max(0)
-    pad = 0.08 * float(np.max(hi - lo)) + 10
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_aspect("equal")
-    if plane is not None:
-        draw_graticule(ax, plane, color="0.4")
-    ax.set_xlabel("x (east), km")
-    ax.set_ylabel("y (north), km")
-    if title is None:
-        sigma = float(to_display(kind, forecast.sigma_1h[j, k], unit))
-        shown = f"{sigma:.3g} {display_unit(kind, unit)}" if np.isfinite(sigma) else "not estimable"
-        title = f"Radar {radar}, {kind}: σ after 1 h {shown}"
-        if kind in forecast.hours:
-            hours = float(forecast.hours[kind][k])
-            title += f", target in {hours:.3g} h" if np.isfinite(hours) else ", target never reached"
-    set_title(ax, title)
-    return fig
+    return fig.colorbar(lines, ax=ax, shrink=0.85)
+
+
+def _traffic_title(forecast, kind: str, radar: str, unit: str) -> str:
+    """The radar, its σ after an hour of the traffic, and the hours to the forecast's target."""
+    j, k = forecast.kinds.index(kind), forecast.names.index(radar)
+    sigma = float(to_display(kind, forecast.sigma_1h[j, k], unit))
+    shown = f"{sigma:.3g} {display_unit(kind, unit)}" if np.isfinite(sigma) else "not estimable"
+    title = f"Radar {radar}, {kind}: σ after 1 h {shown}"
+    if kind in forecast.hours:
+        hours = float(forecast.hours[kind][k])
+        title += f", target in {hours:.3g} h" if np.isfinite(hours) else ", target never reached"
+    return title
 
 
 def plot_flight(
@@ -524,37 +574,32 @@ def plot_flight(
     - `title`: the axes title (default: the plan's distance and time).
     - `ax`: axes to draw into; a new figure by default.
     """
-    from ._covariance import horizon_range
-
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(8.0, 7.5), layout="constrained")
-    else:
-        fig = ax.figure
-    altitude = plan.altitude if altitude is None else altitude
+    fig, ax = _figure(ax, (8.0, 7.5))
     pos = np.asarray(scene.positions, np.float64)
-    limit = np.asarray(scene.max_range, np.float64)
-    if altitude is not None:
-        limit = np.minimum(limit, np.asarray(horizon_range(scene, altitude), np.float64))
-    blind = np.asarray(scene.min_range, np.float64)
-    circle = np.linspace(0, 2 * np.pi, 181)
-    covered = False
-    for i, ((px, py), name) in enumerate(zip(pos, scene.names)):
-        for radius in (limit[i], blind[i]):
-            if np.isfinite(radius) and radius > 0:
-                ax.plot(
-                    px + radius * np.sin(circle),
-                    py + radius * np.cos(circle),
-                    color="C2",
-                    lw=0.9,
-                    alpha=0.8,
-                    label=None if covered else "coverage edge",
-                )
-                covered = True
-        ax.plot(px, py, "^", color="white", mec="black", ms=9, label="radar" if i == 0 else None)
-        ax.annotate(name, (px, py), xytext=(6, 6), textcoords="offset points", fontsize=11, fontweight="bold")
+    limit = _coverage_limit(scene, plan.altitude if altitude is None else altitude)
+    edge = dict(color="C2", lw=0.9, alpha=0.8)
+    for radii in (limit, np.asarray(scene.min_range, np.float64)):
+        _circles(ax, pos, radii, [edge] * len(pos))
+    if ax.lines:
+        ax.lines[0].set_label("coverage edge")
+    ax.plot(*pos.T, "^", color="white", mec="black", ms=9, label="radar")
+    _name_radars(ax, pos, scene.names, boxed=False)
     w = np.asarray(plan.waypoints, np.float64)
+    _draw_legs(ax, w, plan.leg_names)
+    _fit_to(ax, np.vstack([pos, w]))
+    _plane_axes(ax, plane, "0.4")
+    _legend_below(ax, ncols=3)
+    set_title(
+        ax, f"{title or 'Calibration flight'}: {plan.total_distance:.0f} km, {plan.total_time / 60:.0f} min"
+    )
+    return fig
+
+
+def _draw_legs(ax: Axes, w: np.ndarray, leg_names) -> None:
+    """The flight's legs between the waypoints `w` (L + 1, 2) km: zone legs bold, transits dashed,
+    an arrow midway along each, the waypoints numbered in flying order."""
     labelled = set()
-    for i, name in enumerate(plan.leg_names):
+    for i, name in enumerate(leg_names):
         zone = name != "transit"
         label = "zone leg" if zone else "transit"
         ax.plot(
@@ -574,21 +619,6 @@ def plot_flight(
     for i, (x, y) in enumerate(w):
         ax.annotate(str(i), (x, y), xytext=(4, -10), textcoords="offset points", fontsize=8, color="0.2")
     ax.plot(*w.T, "o", color="0.2", ms=3)
-    everything = np.vstack([pos, w])
-    lo, hi = everything.min(0), everything.max(0)
-    pad = 0.08 * float(np.max(hi - lo)) + 10
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(lo[1] - pad, hi[1] + pad)
-    ax.set_aspect("equal")
-    if plane is not None:
-        draw_graticule(ax, plane, color="0.4")
-    ax.set_xlabel("x (east), km")
-    ax.set_ylabel("y (north), km")
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=3, frameon=False)
-    if title is None:
-        title = "Calibration flight"
-    set_title(ax, f"{title}: {plan.total_distance:.0f} km, {plan.total_time / 60:.0f} min")
-    return fig
 
 
 def plot_zones(
@@ -622,51 +652,23 @@ def plot_zones(
 
     The matplotlib `Figure`.
     """
-    from ._covariance import horizon_range
-
     if seen is None:
         seen = getattr(zones, "seen", None)
-    zones = getattr(zones, "zones", zones)
-    positions, names = np.asarray(scene.positions, dtype=float), scene.names
-    limits = None
-    if scene.coverage or altitude is not None:
-        limits = np.asarray(scene.max_range, dtype=float)
-        if altitude is not None:
-            limits = np.minimum(limits, np.asarray(horizon_range(scene, altitude), dtype=float))
-    if ax is None:
-        fig, ax = plt.subplots(figsize=(7.5, 8.0), layout="constrained")
-    else:
-        fig = ax.figure
-    zones = np.asarray(zones, dtype=float).reshape(-1, 2)
+    zones = np.asarray(getattr(zones, "zones", zones), dtype=float).reshape(-1, 2)
+    positions = np.asarray(scene.positions, dtype=float)
+    fig, ax = _figure(ax, (7.5, 8.0))
     ax.set_facecolor("0.2")
-    angle = np.linspace(0, 2 * np.pi, 181)
-    if limits is not None:
-        for k, radius in enumerate(np.asarray(limits, dtype=float)):
-            if np.isfinite(radius):
-                ax.plot(
-                    positions[k, 0] + radius * np.sin(angle),
-                    positions[k, 1] + radius * np.cos(angle),
-                    color=f"C{k % 10}",
-                    lw=1,
-                    ls="--",
-                    label="coverage" if k == 0 else None,
-                )
+    if scene.coverage or altitude is not None:
+        styles = [dict(color=f"C{k % 10}", lw=1, ls="--") for k in range(len(positions))]
+        _circles(ax, positions, _coverage_limit(scene, altitude), styles)
+        if ax.lines:
+            ax.lines[0].set_label("coverage")
     if seen is not None:
         for z, row in enumerate(np.asarray(seen, bool)):
             for k in np.flatnonzero(row):
                 ax.plot(*np.stack([zones[z], positions[k]]).T, color=f"C{k % 10}", lw=0.6, alpha=0.6)
     ax.plot(*positions.T, "^", color="red", mec="black", ms=9, label="radar", zorder=4)
-    for (px, py), name in zip(positions, names):
-        ax.annotate(
-            name,
-            (px, py),
-            xytext=(6, 6),
-            textcoords="offset points",
-            fontsize=11,
-            fontweight="bold",
-            color="white",
-            bbox=dict(boxstyle="round,pad=0.2", fc="black", alpha=0.6, lw=0),
-        )
+    _name_radars(ax, positions, scene.names)
     ax.plot(*zones.T, "*", color="yellow", mec="black", ms=18, label="zone", zorder=5, clip_on=False)
     for z, (zx, zy) in enumerate(zones):
         ax.annotate(
@@ -680,14 +682,11 @@ def plot_zones(
         pad = 0.03 * max(x1 - x0, y1 - y0)
         ax.set_xlim(x0 - pad, x1 + pad)
         ax.set_ylim(y0 - pad, y1 + pad)
-    ax.set_aspect("equal")
-    ax.set_xlabel("x (east), km")
-    ax.set_ylabel("y (north), km")
+    _plane_axes(ax, None)
     set_title(ax, title if title is not None else f"{len(zones)} observation zones")
     if plane is not None:
         draw_graticule(ax, plane)
-    handles, labels = ax.get_legend_handles_labels()
-    ax.legend(handles, labels, loc="upper center", bbox_to_anchor=(0.5, -0.07), ncols=4, frameon=False)
+    _legend_below(ax, ncols=4)
     return fig
 
 

@@ -97,21 +97,42 @@ def variance_shares(covariance, parts) -> np.ndarray:
 
 def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray, float]:
     """The reasons, the null space and the smallest scaled eigenvalue of a bias information
-    (qM, qM) with the diagonal `scale` (qM,) of the information before the tracks' elimination."""
+    (qM, qM) with the diagonal `scale` (qM,) of the information before the tracks' elimination.
+
+    Each reason explains some directions of the null space, in this order: radars that see
+    nothing shared, kinds one radar cannot tell apart, a common time offset, and whatever is left
+    (a common translation, or a named combination)."""
     # Rounding of the dtype the information was computed in sets the noise floor: read it first.
     floor = 1e3 * float(np.finfo(np.asarray(info).dtype).eps)
     info, scale = np.asarray(info, np.float64), np.asarray(scale, np.float64)
     m, q = len(names), len(kinds)
     tol = SINGULAR_RTOL * q * m * np.finfo(np.float64).eps if rtol is None else rtol
     null, smallest = _null_space(info, scale, max(tol, floor))
-    reasons = []
-    index = {(kind, k): j * m + k for j, kind in enumerate(kinds) for k in range(m)}
-    explained = []
-    blind = []
+    reasons, explained = _radar_reasons(null, scale, kinds, names)
+    common = _common_time_offset(scale, kinds, m)
+    if common is not None and _in_span(null, common, 1e-4):
+        reasons.append(
+            "a common time offset: the same time offset of every radar moves all plots along the "
+            "track, which the track's timing absorbs — add a reference sensor (ADS-B: reference= in the "
+            "model, a recording's CAT021 reports in estimation); radar plots alone never fix it (estimate "
+            'the others without "time")'
+        )
+        explained.append(common)
+    reasons += _unexplained_reasons(null, explained, kinds, names)
+    if null.shape[1] and not reasons:
+        reasons.append("the bias information is singular")
+    return reasons, null, smallest
+
+
+def _radar_reasons(null, scale, kinds, names) -> tuple[list[str], list[np.ndarray]]:
+    """The reasons of single radars — those that see nothing shared, and the kinds one radar
+    cannot tell apart — and the null-space directions they explain."""
+    m, q = len(names), len(kinds)
+    explained, blind = [], []
     alike: dict[tuple[str, ...], list[str]] = {}  # kinds a radar cannot tell apart -> radars
     for k, name in enumerate(names):
         own = np.zeros(q * m, bool)
-        own[[index[(kind, k)] for kind in kinds]] = True
+        own[[j * m + k for j in range(q)]] = True
         if np.all(scale[own] <= 0) or all(_in_span(null, np.eye(q * m)[i]) for i in np.flatnonzero(own)):
             blind.append(name)
             explained += [np.eye(q * m)[i] for i in np.flatnonzero(own)]
@@ -119,43 +140,51 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
         basis = _supported_on(null, own)
         if basis.shape[1]:
             weight = np.linalg.norm(basis, axis=1)
-            alike.setdefault(tuple(kind for kind in kinds if weight[index[(kind, k)]] > 1e-3), []).append(
-                name
-            )
+            alike.setdefault(
+                tuple(kind for j, kind in enumerate(kinds) if weight[j * m + k] > 1e-3), []
+            ).append(name)
             explained += list(basis.T)
+    reasons = []
     if blind:
-        who = f"radar {blind[0]!r}" if len(blind) == 1 else "radars " + ", ".join(map(repr, blind))
         reasons.append(
-            f"{who}: no bias can be told apart from the tracks — "
+            f"{_radars(blind)}: no bias can be told apart from the tracks — "
             + ("it sees" if len(blind) == 1 else "they see")
             + " no zone, or no aircraft that another radar (or a reference sensor) sees too"
         )
     for group, who in alike.items():
-        who = f"radar {who[0]!r}" if len(who) == 1 else "radars " + ", ".join(map(repr, who))
         if set(group) == {"range", "gain"}:
             reasons.append(
-                f"{who}: range offset and range gain cannot be told apart — every zone seen lies at one "
-                "range from the radar; add a zone at another range"
+                f"{_radars(who)}: range offset and range gain cannot be told apart — every zone seen lies "
+                "at one range from the radar; add a zone at another range"
             )
         else:
             reasons.append(
-                f"{who}: the {_and(group)} biases cannot be told apart — they move the radar's plots "
-                "alike at every zone it sees; add zones at other ranges and directions"
+                f"{_radars(who)}: the {_and(group)} biases cannot be told apart — they move the radar's "
+                "plots alike at every zone it sees; add zones at other ranges and directions"
                 + (", or on other headings" if "time" in group else "")
             )
-    if "time" in kinds:
-        common = np.zeros(q * m)
-        common[[index[("time", k)] for k in range(m)]] = np.sqrt(np.where(scale > 0, scale, 0))[
-            [index[("time", k)] for k in range(m)]
-        ]
-        if np.any(common) and _in_span(null, common, 1e-4):
-            reasons.append(
-                "a common time offset: the same time offset of every radar moves all plots along the "
-                "track, which the track's timing absorbs — add a reference sensor (ADS-B: reference= in the "
-                "model, a recording's CAT021 reports in estimation); radar plots alone never fix it (estimate "
-                'the others without "time")'
-            )
-            explained.append(common)
+    return reasons, explained
+
+
+def _radars(names: list[str]) -> str:
+    return f"radar {names[0]!r}" if len(names) == 1 else "radars " + ", ".join(map(repr, names))
+
+
+def _common_time_offset(scale, kinds, m: int) -> np.ndarray | None:
+    """The direction (qM,) of one time offset shared by every radar, in the scaled coordinates;
+    None where time is not asked or no radar's time offset has information."""
+    if "time" not in kinds:
+        return None
+    common = np.zeros(len(kinds) * m)
+    time = [kinds.index("time") * m + k for k in range(m)]
+    common[time] = np.sqrt(np.where(scale > 0, scale, 0))[time]
+    return common if np.any(common) else None
+
+
+def _unexplained_reasons(null, explained, kinds, names) -> list[str]:
+    """The reason for the null space's directions that `explained` does not span: a common
+    translation where it moves several radars, else the combination of biases it holds."""
+    m, q = len(names), len(kinds)
     if explained:
         basis = np.linalg.qr(np.column_stack(explained))[0]
         rest = null - basis @ (basis.T @ null)
@@ -163,27 +192,21 @@ def explain(info, scale, kinds, names, rtol=None) -> tuple[list[str], np.ndarray
         rest = null
     u, sv, _ = np.linalg.svd(rest, full_matrices=False) if rest.size else (None, np.zeros(0), None)
     rest = u[:, sv > 1e-6] if sv.size else np.zeros((q * m, 0))
-    if rest.shape[1]:
-        weight = np.linalg.norm(rest, axis=1).reshape(q, m)
-        involved = [kinds[j] for j in range(q) if weight[j].max() > 1e-3]
-        radars = int(np.sum(weight.max(0) > 1e-3))
-        if radars >= 2:
-            # What the track's position absorbs: shifts that move every radar's plots alike.
-            reasons.append(
-                f"a common translation ({rest.shape[1]} direction{'s' if rest.shape[1] > 1 else ''}): "
-                f"the {_and(involved)} biases of all radars can shift every plot by one vector, which "
-                "the track's position absorbs — pool zones seen from different directions (and ranges), or "
-                "add a reference sensor (ADS-B)"
-            )
-        else:
-            params = parameter_names(tuple(kinds), tuple(names))
-            top = [i for i in np.argsort(-weight.T.reshape(-1)) if weight.T.reshape(-1)[i] > 1e-3][:4]
-            reasons.append(
-                f"a combination of {', '.join(params[i] for i in top)} cannot be seen by the plots"
-            )
-    if null.shape[1] and not reasons:
-        reasons.append("the bias information is singular")
-    return reasons, null, smallest
+    if not rest.shape[1]:
+        return []
+    weight = np.linalg.norm(rest, axis=1).reshape(q, m)
+    involved = [kinds[j] for j in range(q) if weight[j].max() > 1e-3]
+    if int(np.sum(weight.max(0) > 1e-3)) >= 2:
+        # What the track's position absorbs: shifts that move every radar's plots alike.
+        return [
+            f"a common translation ({rest.shape[1]} direction{'s' if rest.shape[1] > 1 else ''}): "
+            f"the {_and(involved)} biases of all radars can shift every plot by one vector, which "
+            "the track's position absorbs — pool zones seen from different directions (and ranges), or "
+            "add a reference sensor (ADS-B)"
+        ]
+    params = parameter_names(tuple(kinds), tuple(names))
+    top = [i for i in np.argsort(-weight.T.reshape(-1)) if weight.T.reshape(-1)[i] > 1e-3][:4]
+    return [f"a combination of {', '.join(params[i] for i in top)} cannot be seen by the plots"]
 
 
 def identifiability(

@@ -69,6 +69,35 @@ def _check_replaceable(path: Path) -> None:
         )
 
 
+def _create_store(zarr, path: Path, scene: Scene, x, y, chunks, *, unit, attrs, per_radar, visible) -> None:
+    """A new map store at `path`: the axes written, J (and J_k, the radars' names, the number of
+    radars that see each point where `visible`) empty in tiles of `chunks`, the map's `attrs`.
+
+    Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every xarray
+    and zarr reader opens without warnings."""
+    root = zarr.open_group(str(path), mode="w", zarr_format=2)
+    root.attrs.update(title=TITLE, radar_names=list(scene.names), unit=unit, **attrs)
+
+    def array(name, dims, shape, dtype, chunk=None, fill=None, units=None):
+        arr = root.create_array(name, shape=shape, chunks=chunk or shape, dtype=dtype, fill_value=fill)
+        arr.attrs["_ARRAY_DIMENSIONS"] = list(dims)
+        if units:
+            arr.attrs["units"] = units
+        return arr
+
+    m = scene.num_radars
+    array("x", ("x",), x.shape, "f8", units="km")[:] = x
+    array("y", ("y",), y.shape, "f8", units="km")[:] = y
+    array("J", ("y", "x"), (y.size, x.size), "f8", chunks, np.nan, unit)
+    if per_radar:
+        array("J_k", ("y", "x", "radar"), (y.size, x.size, m), "f8", chunks + (m,), np.nan, unit)
+        names = np.array(scene.names)
+        array("radar", ("radar",), names.shape, names.dtype)[:] = names
+    if visible:
+        array("visible", ("y", "x"), (y.size, x.size), "i4", chunks, -1)
+    zarr.consolidate_metadata(str(path))
+
+
 def stream_grid(
     scene: Scene,
     x,
@@ -111,7 +140,6 @@ def stream_grid(
     if part is not None and not (isinstance(part, tuple) and len(part) == 2 and 0 <= part[0] < part[1]):
         raise ValueError(f"part must be (index, count) with 0 ≤ index < count, got {part!r}")
     path = Path(path)
-    m = scene.num_radars
     cover = Coverage(altitude, transition)
     with_coverage = scene.coverage or altitude is not None
     registration = map_registration(registration, None, None, None, scans)
@@ -124,35 +152,22 @@ def stream_grid(
     chunks = (min(plan.rows, y.size), min(plan.width, x.size))
     if create:
         _check_replaceable(path)
-        # Zarr format 2 with xarray's `_ARRAY_DIMENSIONS` and consolidated metadata: what every
-        # xarray and zarr reader opens without warnings.
-        root = zarr.open_group(str(path), mode="w", zarr_format=2)
-        root.attrs.update(
-            title=TITLE,
-            radar_names=list(scene.names),
+        _create_store(
+            zarr,
+            path,
+            scene,
+            x,
+            y,
+            chunks,
             unit=unit,
-            criterion="J over the radars in view" if in_view else "J over all radars",
-            biases=list(registration.kinds),
-            kind=registration.kinds[j_kind],
+            attrs=dict(
+                criterion="J over the radars in view" if in_view else "J over all radars",
+                biases=list(registration.kinds),
+                kind=mapped,
+            ),
+            per_radar=per_radar,
+            visible=with_coverage,
         )
-
-        def array(name, dims, shape, dtype, chunk=None, fill=None, units=None):
-            arr = root.create_array(name, shape=shape, chunks=chunk or shape, dtype=dtype, fill_value=fill)
-            arr.attrs["_ARRAY_DIMENSIONS"] = list(dims)
-            if units:
-                arr.attrs["units"] = units
-            return arr
-
-        array("x", ("x",), x.shape, "f8", units="km")[:] = x
-        array("y", ("y",), y.shape, "f8", units="km")[:] = y
-        array("J", ("y", "x"), (y.size, x.size), "f8", chunks, np.nan, unit)
-        if per_radar:
-            array("J_k", ("y", "x", "radar"), (y.size, x.size, m), "f8", chunks + (m,), np.nan, unit)
-            names = np.array(scene.names)
-            array("radar", ("radar",), names.shape, names.dtype)[:] = names
-        if with_coverage:
-            array("visible", ("y", "x"), (y.size, x.size), "i4", chunks, -1)
-        zarr.consolidate_metadata(str(path))
     root = zarr.open_group(str(path), mode="r+")
     total = x.size * y.size
     done, count = 0, 0

@@ -134,6 +134,68 @@ def _trials_track(keys, scene, true, tau, radar, biases, state0):
     return jax.vmap(one)(keys)
 
 
+def _segment_schedule(scene: Scene, track, sensors: Scans, zone) -> tuple[np.ndarray, np.ndarray]:
+    """The instants (N,) s at which each radar detects the segment `track`, and which radar (N,)."""
+    pos = np.asarray(scene.positions, dtype=np.float64)
+    times, radar = [], []
+    for k in range(scene.num_radars):
+        t = detection_times(track, pos[k], sensors.scan_period[k], sensors.phase[k], -np.inf, np.inf)
+        times.append(t)
+        radar.append(np.full(t.size, k))
+    times, radar = np.concatenate(times), np.concatenate(radar)
+    silent = [scene.names[k] for k in range(scene.num_radars) if not np.any(radar == k)]
+    if silent:
+        raise ValueError(f"radar {silent[0]!r} never sees the segment at zone {tuple(zone)}: lengthen it")
+    return times, radar
+
+
+def _trial_errors(estimator: str, keys, scene: Scene, zone, true, times, radar, biases):
+    """The estimation errors (trials, M) rad of `estimator` over the trials of `keys`, and how
+    many trials failed to converge (left out of the errors)."""
+    dtype = scene.dtype
+    tau = times - times.mean()
+    args = (
+        keys,
+        scene,
+        jnp.asarray(true, dtype),
+        jnp.asarray(tau, dtype),
+        jnp.asarray(radar),
+        jnp.asarray(biases, dtype),
+    )
+    if estimator == "segment":
+        return np.asarray(_trials_segment(*args, jnp.asarray(zone, dtype))), 0
+    a = np.column_stack([np.ones_like(tau), tau])
+    coef = np.linalg.lstsq(a, true, rcond=None)[0]
+    state0 = jnp.asarray([coef[0, 0], coef[0, 1], coef[1, 0], coef[1, 1]], dtype)
+    err, ok = (np.asarray(v) for v in _trials_track(*args, state0))
+    return err[ok], int(np.sum(~ok))
+
+
+def _zone_row(scene: Scene, zone, true, times, radar, err, failed: int) -> dict:
+    """One zone's line of a `Validation`: the RMSEs of `err`, J of the real schedule and of the
+    balanced closed form, the ratio's standard error, the small-region test, the counts."""
+    cov = np.asarray(bias_covariance_schedule(scene, zone, times, radar))
+    counts = np.bincount(radar, minlength=scene.num_radars).astype(float)
+    closed = np.asarray(bias_covariance(scene.replace(n=counts), zone))
+    # ratio² = mean|e|² / tr P has standard error sqrt(2 tr P²) / (tr P √R); the ratio half of it.
+    finite = np.all(np.isfinite(cov)) and np.trace(cov) > 0 and len(err) > 0
+    se = 0.5 * np.sqrt(2 * np.trace(cov @ cov)) / np.trace(cov) / math.sqrt(len(err)) if finite else np.nan
+    eps, delta = small_region(scene, true, zone)
+    return dict(
+        rmse=np.sqrt(np.mean(np.sum(err**2, -1))),
+        rmse_k=np.sqrt(np.mean(err**2, 0)),
+        Js=np.sqrt(np.trace(cov)),
+        Jks=np.sqrt(np.diag(cov)),
+        J=np.sqrt(np.trace(closed)),
+        Jk=np.sqrt(np.diag(closed)),
+        se=se,
+        eps=eps,
+        delta=delta,
+        n=times.size,
+        failed=failed,
+    )
+
+
 def validate(
     scene: Scene,
     zones,
@@ -173,68 +235,24 @@ def validate(
         raise ValueError(f"estimator must be 'segment' or 'track'; got {estimator!r}")
     zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))
     sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(scene.num_radars)
-    m = scene.num_radars
-    biases = np.full(m, math.radians(0.1)) if biases is None else np.asarray(biases, dtype=np.float64)
-    dtype = scene.dtype
-    pos = np.asarray(scene.positions, dtype=np.float64)
-    out = {k: [] for k in ("rmse", "rmse_k", "Js", "Jks", "J", "Jk", "se", "eps", "delta", "n", "failed")}
+    biases = (
+        np.full(scene.num_radars, math.radians(0.1)) if biases is None else np.asarray(biases, np.float64)
+    )
+    rows = []
     for z, zone in enumerate(zones):
         track = _segment_track(zone, duration, speed, heading_deg, turn_deg)
-        times, radar = [], []
-        for k in range(m):
-            t = detection_times(track, pos[k], sensors.scan_period[k], sensors.phase[k], -np.inf, np.inf)
-            times.append(t)
-            radar.append(np.full(t.size, k))
-        times, radar = np.concatenate(times), np.concatenate(radar)
-        silent = [scene.names[k] for k in range(m) if not np.any(radar == k)]
-        if silent:
-            raise ValueError(f"radar {silent[0]!r} never sees the segment at zone {tuple(zone)}: lengthen it")
+        times, radar = _segment_schedule(scene, track, sensors, zone)
         # Every trial holds its plots' polar measurements, marks and residuals at once (vmapped):
         # about 16 float64 a plot (3 KB a trial of 48 plots measured), and the GLS normal equations of 4 + M unknowns.
         check_memory(
-            trials * (16 * times.size + (4 + m) ** 2) * 8.0,
+            trials * (16 * times.size + (4 + scene.num_radars) ** 2) * 8.0,
             f"validate with {trials:,} trials of {times.size:,} plots at zone {tuple(map(float, zone))}",
             "use fewer trials (an RMSE's relative standard error is about 1/√(2 trials)) or a shorter segment",
         )
-        true = track.position(times)
-        tau = times - times.mean()
-        cov = np.asarray(bias_covariance_schedule(scene, zone, times, radar))
-        counts = np.bincount(radar, minlength=m).astype(float)
-        closed = np.asarray(bias_covariance(scene.replace(n=counts), zone))
         keys = jr.split(jr.fold_in(key, z), trials)
-        args = (
-            keys,
-            scene,
-            jnp.asarray(true, dtype),
-            jnp.asarray(tau, dtype),
-            jnp.asarray(radar),
-            jnp.asarray(biases, dtype),
-        )
-        if estimator == "segment":
-            err = np.asarray(_trials_segment(*args, jnp.asarray(zone, dtype)))
-            failed = 0
-        else:
-            a = np.column_stack([np.ones_like(tau), tau])
-            coef = np.linalg.lstsq(a, true, rcond=None)[0]
-            state0 = jnp.asarray([coef[0, 0], coef[0, 1], coef[1, 0], coef[1, 1]], dtype)
-            err, ok = (np.asarray(v) for v in _trials_track(*args, state0))
-            err, failed = err[ok], int(np.sum(~ok))
-        out["failed"].append(failed)
-        out["rmse"].append(np.sqrt(np.mean(np.sum(err**2, -1))))
-        out["rmse_k"].append(np.sqrt(np.mean(err**2, 0)))
-        out["Js"].append(np.sqrt(np.trace(cov)))
-        out["Jks"].append(np.sqrt(np.diag(cov)))
-        out["J"].append(np.sqrt(np.trace(closed)))
-        out["Jk"].append(np.sqrt(np.diag(closed)))
-        # ratio² = mean|e|² / tr P has standard error sqrt(2 tr P²) / (tr P √R); the ratio half of it.
-        finite = np.all(np.isfinite(cov)) and np.trace(cov) > 0 and len(err) > 0
-        out["se"].append(
-            0.5 * np.sqrt(2 * np.trace(cov @ cov)) / np.trace(cov) / math.sqrt(len(err)) if finite else np.nan
-        )
-        eps, delta = small_region(scene, true, zone)
-        out["eps"].append(eps)
-        out["delta"].append(delta)
-        out["n"].append(times.size)
+        err, failed = _trial_errors(estimator, keys, scene, zone, track.position(times), times, radar, biases)
+        rows.append(_zone_row(scene, zone, track.position(times), times, radar, err, failed))
+    out = {name: [row[name] for row in rows] for name in rows[0]}
     rmse, rmse_k = np.array(out["rmse"]), np.array(out["rmse_k"])
     js, jks = np.array(out["Js"]), np.array(out["Jks"])
     eps, delta = np.array(out["eps"]), np.array(out["delta"])

@@ -518,26 +518,14 @@ def evaluate_tiles(
     def launch(t):
         r0, c0 = plan.tiles[t]
         base = (scene, xpad, ypad, jnp.asarray(c0), jnp.asarray(r0), width, rows)
+        if solver is Solver.CLOSED_FORM:
+            return _launch_closed_form(base, plan, t, cover, per_radar, with_coverage, in_view)
         if solver is Solver.WOODBURY:
             j, jk = _tile_general(*base, registration, kind, cover, plan.sharding, in_view)
-            vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
-            return j, jk if per_radar else None, vis
-        if scans is not None:
-            j, jk = _tile_scans(*base, scans, registration, kind, cover, plan.sharding, in_view)
-            vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
-            return j, jk if per_radar else None, vis
-        view = None if plan.views is None else (jnp.asarray(plan.views[0][t]), jnp.asarray(plan.views[1][t]))
-        args = base + (cover, view, plan.sharding)
-        if view is not None and not in_view:
-            # The honest J, sharp edges: every culled tile lacks a radar that sees none of it.
-            j = np.full((rows, width), np.inf, dtype)
         else:
-            j = _tile_J(*args, in_view)
-        return (
-            j,
-            _tile_J_k(*args) if per_radar else None,
-            _tile_visible(*args) if with_coverage else None,
-        )
+            j, jk = _tile_scans(*base, scans, registration, kind, cover, plan.sharding, in_view)
+        vis = _tile_visible(*base, cover, None, plan.sharding) if with_coverage else None
+        return j, jk if per_radar else None, vis
 
     pending = launch(order[0])
     for i, t in enumerate(order):
@@ -546,18 +534,38 @@ def evaluate_tiles(
             pending = launch(order[i + 1])
         r0, c0 = plan.tiles[t]
         nr, nc = min(rows, y.size - r0), min(width, x.size - c0)
-        j = np.asarray(result[0])[:nr, :nc]
-        jk = None
-        if per_radar:
-            part_k = np.asarray(result[1])[:nr, :nc]
-            if plan.views is None:
-                jk = part_k
-            else:  # back to all M radars: those out of view of the whole tile see none of it
-                index, active = plan.views[0][t], plan.views[1][t]
-                jk = np.full((nr, nc, m), np.inf, dtype)
-                jk[..., index[active]] = part_k[..., active]
-        vis = np.asarray(result[2])[:nr, :nc] if with_coverage else None
+        j, jk, vis = (None if r is None else np.asarray(r)[:nr, :nc] for r in result)
+        if jk is not None and plan.views is not None:
+            jk = _all_radars(jk, plan.views[0][t], plan.views[1][t], m)
         yield r0, c0, j, jk, vis
+
+
+def _launch_closed_form(
+    base, plan: _Plan, t: int, cover, per_radar: bool, with_coverage: bool, in_view: bool
+):
+    """Dispatch the closed form's programs on tile `t` of `plan`: (J, J_k or None, visible or
+    None), J_k over the tile's view where the plan culls."""
+    rows, width = base[-1], base[-2]
+    view = None if plan.views is None else (jnp.asarray(plan.views[0][t]), jnp.asarray(plan.views[1][t]))
+    args = base + (cover, view, plan.sharding)
+    if view is not None and not in_view:
+        # The honest J, sharp edges: every culled tile lacks a radar that sees none of it.
+        j = np.full((rows, width), np.inf, base[0].dtype)
+    else:
+        j = _tile_J(*args, in_view)
+    return (
+        j,
+        _tile_J_k(*args) if per_radar else None,
+        _tile_visible(*args) if with_coverage else None,
+    )
+
+
+def _all_radars(part_k: np.ndarray, index: np.ndarray, active: np.ndarray, m: int) -> np.ndarray:
+    """J_k of a culled tile's view (rows, cols, L) back to all `m` radars: those out of view of the
+    whole tile see none of it (+inf)."""
+    jk = np.full(part_k.shape[:2] + (m,), np.inf, part_k.dtype)
+    jk[..., index[active]] = part_k[..., active]
+    return jk
 
 
 def check_axes(x, y, tile_points):

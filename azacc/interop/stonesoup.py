@@ -182,6 +182,31 @@ def _radar_of(model, detection, scene: Scene, sites_km, per: float, tolerance_km
     return k
 
 
+def _detection_row(
+    det, CartesianToBearingRange, scene, sites, per, tolerance_km, rotation, aircraft
+) -> tuple:
+    """One detection as (timestamp, radar index, aircraft, ground range km, bearing rad), its
+    measurement model checked: a bearing-range one, timed, neither rolled nor pitched."""
+    model = det.measurement_model
+    if not isinstance(model, CartesianToBearingRange):
+        raise ValueError(
+            f"a detection at {det.timestamp} has measurement model {type(model).__name__}; "
+            "azacc reads CartesianToBearingRange (bearing, range) detections"
+        )
+    if det.timestamp is None:
+        raise ValueError("a detection has no timestamp; azacc's plots need the instant of each")
+    roll, pitch, yaw = (float(v) for v in np.asarray(model.rotation_offset, np.float64).ravel()[:3])
+    if roll != 0 or pitch != 0:
+        raise ValueError(
+            f"a detection's model is rolled or pitched (rotation_offset {roll:g}, {pitch:g}, {yaw:g} rad); "
+            "the bearing-range model is 2-D: only a yaw is allowed"
+        )
+    k = _radar_of(model, det, scene, sites, per, tolerance_km)
+    bearing = float(det.state_vector[0, 0]) + (yaw if rotation == "known" else 0.0)
+    who = str(aircraft(det)) if aircraft is not None else _aircraft_of(det)
+    return det.timestamp, k, who, float(det.state_vector[1, 0]) * per, bearing
+
+
 def plots_from_detections(
     detections: Iterable,
     scene: Scene,
@@ -217,28 +242,10 @@ def plots_from_detections(
     if not detections:
         raise ValueError("no detections")
     sites = np.asarray(scene.positions, np.float64)
-    rows = []
-    for det in detections:
-        model = det.measurement_model
-        if not isinstance(model, CartesianToBearingRange):
-            raise ValueError(
-                f"a detection at {det.timestamp} has measurement model {type(model).__name__}; "
-                "azacc reads CartesianToBearingRange (bearing, range) detections"
-            )
-        if det.timestamp is None:
-            raise ValueError("a detection has no timestamp; azacc's plots need the instant of each")
-        roll, pitch, yaw = (float(v) for v in np.asarray(model.rotation_offset, np.float64).ravel()[:3])
-        if roll != 0 or pitch != 0:
-            raise ValueError(
-                f"a detection's model is rolled or pitched (rotation_offset {roll:g}, {pitch:g}, {yaw:g} rad); "
-                "the bearing-range model is 2-D: only a yaw is allowed"
-            )
-        k = _radar_of(model, det, scene, sites, per, tolerance_km)
-        bearing = float(det.state_vector[0, 0])
-        if rotation == "known":
-            bearing += yaw
-        who = str(aircraft(det)) if aircraft is not None else _aircraft_of(det)
-        rows.append((det.timestamp, k, who, float(det.state_vector[1, 0]) * per, bearing))
+    rows = [
+        _detection_row(det, CartesianToBearingRange, scene, sites, per, tolerance_km, rotation, aircraft)
+        for det in detections
+    ]
     if is_set:
         rows.sort(key=lambda r: (r[0], r[1], r[2], r[3], r[4]))
     if epoch is None:

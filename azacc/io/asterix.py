@@ -95,7 +95,7 @@ import numpy as np
 from .._plots import PlotFileError, Plots
 from .._reports import MIN_NACP, NACP_EPU_M, Reports, sigma_from_nacp
 from .capture import Capture, capture_format, destinations_of, extract
-from .errors import DecodeError
+from .errors import DecodeError, open_plot_file, reading
 
 NM_KM = 1.852
 FL_KM = 100 * 0.3048 / 1000  # one flight level (100 ft), km
@@ -396,25 +396,29 @@ def _layout(uap, key: bytes, offset: int, category: int):
     return fixed, (tuple(steps) if variable else None), where, before
 
 
-def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, category: int) -> int:
-    """The octets of the variable-length item that starts at `p`."""
-    if kind == _FX:
-        q, last = p, (p + size - 1 if size else -1)
-        while buf[q] & 1 and q != last:
-            q += 1
-        return q + 1 - p
-    if kind == _REP:
-        return 1 + size * buf[p]
-    if kind == _EXPLICIT:
-        if buf[p] < 1:
-            raise DecodeError(record, f"CAT{category:03d} record: item I{category:03d}/{item} has length 0")
-        return buf[p]
-    q, subfields = p, []  # a compound: its primary part, then the subfields it announces
+def _fx_octets(buf: bytes, p: int, most: int = 0) -> int:
+    """The octets of the FX-extended item that starts at `p`, at most `most` (0: no limit)."""
+    q, last = p, (p + most - 1 if most else -1)
+    while buf[q] & 1 and q != last:
+        q += 1
+    return q + 1 - p
+
+
+def _announced(buf: bytes, p: int) -> tuple[list, int]:
+    """The subfields (0-based) that the primary part of a compound item at `p` announces, and
+    the offset after that primary part."""
+    q, subfields = p, []
     while True:
         subfields.extend(7 * (q - p) + j for j in range(7) if buf[q] & (0x80 >> j))
         q += 1
         if not buf[q - 1] & 1:
-            break
+            return subfields, q
+
+
+def _compound_octets(buf: bytes, p: int, size, item: str, record: int, category: int) -> int:
+    """The octets of the compound item that starts at `p` (`size`: its subfields, as in the
+    UAP): its primary part, then the subfields it announces."""
+    subfields, q = _announced(buf, p)
     n = q - p
     for j in subfields:
         sub = size[j] if j < len(size) else None
@@ -429,46 +433,34 @@ def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, categ
         elif sub[0] == "rep":
             n += 1 + sub[1] * buf[p + n]
         else:  # FX-extended octets
-            q = p + n
-            while buf[q] & 1:
-                q += 1
-            n = q + 1 - p
+            n += _fx_octets(buf, p + n)
     return n
+
+
+def _variable(buf: bytes, p: int, kind: int, size, item: str, record: int, category: int) -> int:
+    """The octets of the variable-length item that starts at `p`."""
+    if kind == _FX:
+        return _fx_octets(buf, p, size)
+    if kind == _REP:
+        return 1 + size * buf[p]
+    if kind == _EXPLICIT:
+        if buf[p] < 1:
+            raise DecodeError(record, f"CAT{category:03d} record: item I{category:03d}/{item} has length 0")
+        return buf[p]
+    return _compound_octets(buf, p, size, item, record, category)
 
 
 def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, starts: array) -> None:
     """Append (record offset << 16 | layout id) to `starts` for every record of the datablock
     whose records span [pos, end). `uaps`: the category's UAP, or CAT001's two (plot, track),
     chosen by each record's I001/020 TYP bit (a layout is then keyed by its FSPEC and TYP)."""
-    get, append = layouts.get, starts.append
-    uap, chosen = uaps[0], len(uaps) > 1
+    append, chosen = starts.append, len(uaps) > 1
     first = pos
     try:
         while pos < end:
-            f = pos
-            while buf[f] & 1:
-                f += 1
-                if f >= end:
-                    raise DecodeError(
-                        pos, f"CAT{category:03d} record: its FSPEC runs past the end of its datablock"
-                    )
-            key = buf[pos : f + 1]
-            if chosen:  # I001/020 (FRN 2) follows I001/010 (FRN 1, 2 octets) when present
-                typ = buf[f + 1 + 2 * (key[0] >> 7)] >> 7 if key[0] & 0x40 else 0
-                key, uap = key + bytes([typ]), uaps[typ]
-            layout = get(key)
-            if layout is None:
-                if len(layouts) > 0xFFFF:
-                    raise DecodeError(pos, f"CAT{category:03d}: more than 65,536 different FSPECs")
-                fspec = key[:-1] if chosen else key
-                layout = layouts[key] = (len(layouts), *_layout(uap, fspec, pos, category))
-            lid, fixed, steps, _, _ = layout
-            if steps is None:
-                nxt = pos + fixed
-            else:
-                nxt = f + 1
-                for kind, size, item in steps:
-                    nxt += size if kind == _FIXED else _variable(buf, nxt, kind, size, item, pos, category)
+            f = _fspec_end(buf, pos, end, category)
+            lid, fixed, steps, _, _ = _record_layout(buf, pos, f, uaps, category, layouts)
+            nxt = _record_end(buf, pos, f, fixed, steps, category)
             if nxt > end:
                 raise DecodeError(
                     pos, f"CAT{category:03d} record: its items run past the end of its datablock (byte {end})"
@@ -489,48 +481,99 @@ def _walk(buf: bytes, pos: int, end: int, uaps, category: int, layouts: dict, st
         raise DecodeError(pos, f"CAT{category:03d} record: its items run past the end of the file") from None
 
 
-def _marks(buf: bytes, pos: int, at: int, steps) -> tuple[list, list]:
-    """The octets that tell the length of the record at `pos` (its FSPEC ends before `at`; its
-    layout's `steps`): (their offsets in the record, the bits of each that count). A record
-    alike in these to one that was walked has its layout and its length."""
-    offsets, masks = list(range(at - pos)), [0xFF] * (at - pos)  # the FSPEC
+def _fspec_end(buf: bytes, pos: int, end: int, category: int) -> int:
+    """The offset of the last octet of the FSPEC of the record at `pos` (its datablock ends at
+    `end`)."""
+    f = pos
+    while buf[f] & 1:
+        f += 1
+        if f >= end:
+            raise DecodeError(pos, f"CAT{category:03d} record: its FSPEC runs past the end of its datablock")
+    return f
 
-    def fx(q: int, most: int = 0) -> int:  # the FX bits of octets from q (at most `most`)
+
+def _record_layout(buf: bytes, pos: int, f: int, uaps, category: int, layouts: dict) -> tuple:
+    """The layout (its id, then `_layout`'s) of the record at `pos`, whose FSPEC ends at `f`,
+    from `layouts` ({key: layout}) or made and added there. `uaps` as `_walk`'s."""
+    key, uap = buf[pos : f + 1], uaps[0]
+    if len(uaps) > 1:  # I001/020 (FRN 2) follows I001/010 (FRN 1, 2 octets) when present
+        typ = buf[f + 1 + 2 * (key[0] >> 7)] >> 7 if key[0] & 0x40 else 0
+        key, uap = key + bytes([typ]), uaps[typ]
+    layout = layouts.get(key)
+    if layout is None:
+        if len(layouts) > 0xFFFF:
+            raise DecodeError(pos, f"CAT{category:03d}: more than 65,536 different FSPECs")
+        fspec = key[:-1] if len(uaps) > 1 else key
+        layout = layouts[key] = (len(layouts), *_layout(uap, fspec, pos, category))
+    return layout
+
+
+def _record_end(buf: bytes, pos: int, f: int, fixed: int, steps, category: int) -> int:
+    """The offset after the record at `pos` (its FSPEC ends at `f`; `fixed`, `steps`: its
+    layout's)."""
+    if steps is None:
+        return pos + fixed
+    nxt = f + 1
+    for kind, size, item in steps:
+        nxt += size if kind == _FIXED else _variable(buf, nxt, kind, size, item, pos, category)
+    return nxt
+
+
+class _Marks:
+    """The octets that tell the length of the record at `pos`, gathered: their offsets in the
+    record, and the bits of each that count."""
+
+    def __init__(self, pos: int, at: int):
+        self.pos = pos
+        self.offsets, self.masks = list(range(at - pos)), [0xFF] * (at - pos)  # the FSPEC
+
+    def add(self, q: int, mask: int) -> None:
+        self.offsets.append(q - self.pos)
+        self.masks.append(mask)
+
+    def fx(self, buf: bytes, q: int, most: int = 0) -> int:
+        """The FX bits of the octets from `q` (at most `most`); returns the offset after them."""
         last = q + most - 1 if most else -1
         while True:
-            offsets.append(q - pos)
-            masks.append(0x01)
+            self.add(q, 0x01)
             if not buf[q] & 1 or q == last:
                 return q + 1
             q += 1
 
+    def compound(self, buf: bytes, at: int, size) -> None:
+        """A compound item's primary part, then what tells the lengths of its subfields."""
+        q = self.fx(buf, at)
+        for r in range(at, q):
+            self.add(r, 0xFE)
+        for j in _announced(buf, at)[0]:
+            sub = size[j]
+            if not isinstance(sub, tuple):
+                q += sub
+            elif sub[0] == "rep":
+                self.add(q, 0xFF)
+                q += 1 + sub[1] * buf[q]
+            else:
+                q = self.fx(buf, q)
+
+
+def _marks(buf: bytes, pos: int, at: int, steps) -> tuple[list, list]:
+    """The octets that tell the length of the record at `pos` (its FSPEC ends before `at`; its
+    layout's `steps`): (their offsets in the record, the bits of each that count). A record
+    alike in these to one that was walked has its layout and its length."""
+    marks = _Marks(pos, at)
     for kind, size, item in steps or ():
         if kind == _FIXED:
             at += size
             continue
         n = _variable(buf, at, kind, size, item, pos, 0)
         if kind == _FX:
-            fx(at, size)
-        elif kind != _COMPOUND:  # a repetition's count, an explicit length
-            offsets.append(at - pos)
-            masks.append(0xFF)
-        else:  # its primary part, then what tells the lengths of its subfields
-            q = fx(at)
-            offsets.extend(range(at - pos, q - pos))
-            masks.extend([0xFE] * (q - at))
-            subfields = [7 * (r - at) + j for r in range(at, q) for j in range(7) if buf[r] & (0x80 >> j)]
-            for j in subfields:
-                sub = size[j]
-                if not isinstance(sub, tuple):
-                    q += sub
-                elif sub[0] == "rep":
-                    offsets.append(q - pos)
-                    masks.append(0xFF)
-                    q += 1 + sub[1] * buf[q]
-                else:
-                    q = fx(q)
+            marks.fx(buf, at, size)
+        elif kind == _COMPOUND:  # its primary part, then what tells the lengths of its subfields
+            marks.compound(buf, at, size)
+        else:  # a repetition's count, an explicit length
+            marks.add(at, 0xFF)
         at += n
-    return offsets, masks
+    return marks.offsets, marks.masks
 
 
 def _alike(buf: bytes, pos: int, end: int, length: int, marks) -> bool:
@@ -604,31 +647,11 @@ def _fields(b: np.ndarray, starts: array, layouts: dict, items, uap) -> tuple:
     packed = np.frombuffer(starts, np.int64) if len(starts) else np.zeros(0, np.int64)
     rec, lid = packed >> 16, packed & 0xFFFF
     kinds = {item: (kind, size) for table in uap for item, kind, size in table if kind not in (None, _FIXED)}
-    needed, todo = [], list(items)
-    while todo:  # the items asked for and every variable item before one of them
-        item = todo.pop()
-        if item not in needed:
-            needed.append(item)
-            todo.extend(v for _, (_, _, _, _, before) in layouts.items() for v in before.get(item, ()))
+    needed = _needed(items, layouts)
     variables = [v for v in needed if v in kinds]
-    base = np.full((max(len(layouts), 1), len(needed)), -1, np.int64)
-    after = np.zeros((max(len(layouts), 1), len(needed), max(len(variables), 1)), bool)
-    for _, (k, _, _, where, before) in layouts.items():
-        base[k] = [where.get(item, -1) for item in needed]
-        for i, item in enumerate(needed):
-            for v in before.get(item, ()):
-                after[k, i, variables.index(v)] = True
+    base, after = _layout_tables(layouts, needed, variables)
     offsets, lengths = {}, np.zeros((rec.size, max(len(variables), 1)), np.int64)
-    order, pending = [], list(needed)
-    while pending:  # each item once the lengths of the variable items before it are known
-        ready = next(
-            x
-            for x in pending
-            if all(variables[j] in order for j in np.flatnonzero(after[:, needed.index(x)].any(0)))
-        )
-        order.append(ready)
-        pending.remove(ready)
-    for item in order:
+    for item in _in_order(needed, variables, after):
         i = needed.index(item)
         r = base[lid, i] if rec.size else np.zeros(0, np.int64)
         has = r >= 0
@@ -638,23 +661,68 @@ def _fields(b: np.ndarray, starts: array, layouts: dict, items, uap) -> tuple:
         o = np.where(has, rec + r + np.sum(after[lid, i] * lengths, -1), -1)
         offsets[item] = o
         if item in kinds:
-            kind, size = kinds[item]
-            at0 = np.where(has, o, 0)
-            if kind == _FX:
-                n = _fx_length(b, at0, size)
-            elif kind == _REP:
-                n = 1 + size * b[at0].astype(np.int64)
-            elif kind == _EXPLICIT:
-                n = b[at0].astype(np.int64)
-            elif len(size) <= 7 and all(sub == 1 for sub in size):
-                # a compound of 1-octet subfields (I048/130), announced by its first octet
-                n = _fx_length(b, at0) + _POPCOUNT[b[at0] & 0xFE]
-            else:  # any other compound, record by record (the walk has checked them)
-                view = memoryview(b)
-                n = np.zeros(rec.size, np.int64)
-                n[has] = [_variable(view, int(p), kind, size, item, 0, 0) for p in o[has]]
+            n = _lengths(b, o, has, item, *kinds[item])
             lengths[:, variables.index(item)] = np.where(has, n, 0)
     return rec, {item: offsets[item] for item in items}
+
+
+def _needed(items, layouts: dict) -> list:
+    """The items asked for and every variable item before one of them in some layout."""
+    needed, todo = [], list(items)
+    while todo:
+        item = todo.pop()
+        if item not in needed:
+            needed.append(item)
+            todo.extend(v for _, (_, _, _, _, before) in layouts.items() for v in before.get(item, ()))
+    return needed
+
+
+def _layout_tables(layouts: dict, needed: list, variables: list) -> tuple[np.ndarray, np.ndarray]:
+    """(base (layouts, items): each `needed` item's offset in the records of each layout, less
+    the lengths of the variable items before it, -1 where absent; after (layouts, items,
+    variables): whether each of `variables` comes before the item in the layout)."""
+    base = np.full((max(len(layouts), 1), len(needed)), -1, np.int64)
+    after = np.zeros((max(len(layouts), 1), len(needed), max(len(variables), 1)), bool)
+    for _, (k, _, _, where, before) in layouts.items():
+        base[k] = [where.get(item, -1) for item in needed]
+        for i, item in enumerate(needed):
+            for v in before.get(item, ()):
+                after[k, i, variables.index(v)] = True
+    return base, after
+
+
+def _in_order(needed: list, variables: list, after: np.ndarray) -> list:
+    """The `needed` items, each once the lengths of the variable items before it are known."""
+    order, pending = [], list(needed)
+    while pending:
+        ready = next(
+            x
+            for x in pending
+            if all(variables[j] in order for j in np.flatnonzero(after[:, needed.index(x)].any(0)))
+        )
+        order.append(ready)
+        pending.remove(ready)
+    return order
+
+
+def _lengths(b: np.ndarray, o: np.ndarray, has: np.ndarray, item: str, kind: int, size) -> np.ndarray:
+    """(N,) the octets of the variable item `item` (`kind`, `size` of its UAP) at offsets `o`,
+    where `has`."""
+    at = np.where(has, o, 0)
+    if kind == _FX:
+        return _fx_length(b, at, size)
+    if kind == _REP:
+        return 1 + size * b[at].astype(np.int64)
+    if kind == _EXPLICIT:
+        return b[at].astype(np.int64)
+    if len(size) <= 7 and all(sub == 1 for sub in size):
+        # a compound of 1-octet subfields (I048/130), announced by its first octet
+        return _fx_length(b, at) + _POPCOUNT[b[at] & 0xFE]
+    # any other compound, record by record (the walk has checked them)
+    view = memoryview(b)
+    n = np.zeros(o.size, np.int64)
+    n[has] = [_variable(view, int(p), kind, size, item, 0, 0) for p in o[has]]
+    return n
 
 
 def _source_lookup(sources: dict) -> np.ndarray:
@@ -879,14 +947,8 @@ def read_recording(
         raise PlotFileError(f"{path}: {e}") from None
     if data is not None:
         return _decode(path, data, names, source_index, destinations)
-    try:
-        buf = path.read_bytes()
-    except FileNotFoundError:
-        raise PlotFileError(f"{path}: no such plot file") from None
-    except IsADirectoryError:
-        raise PlotFileError(f"{path}: is a directory, not a plot file") from None
-    except OSError as e:
-        raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
+    with open_plot_file(path) as f, reading(path):
+        buf = f.read()
     return _decode(path, buf, names, source_index, destinations)
 
 
@@ -937,51 +999,113 @@ def _read(
     b = np.frombuffer(buf, np.uint8)
     rec48, o48 = _fields(b, starts[48], layouts[48], _READ048, _UAPS[48])
     rec01, o01 = _fields(b, starts[1], layouts[1], _READ001, _UAPS[1])
-    service = [_fields(b, starts[c], layouts[c], _SERVICE, _UAPS[c]) for c in (34, 2)]
-    rec_s = np.concatenate([r for r, _ in service])
-    o_s = {item: np.concatenate([o[item] for _, o in service]) for item in _SERVICE}
-    lookup = _source_lookup(source_index)
-    day = int(DAY_S * 128)
-
-    def radar_name(sid) -> str:
-        """The scenario's name of a SAC/SIC word, else "SAC/SIC"."""
-        k = int(lookup[sid])
-        return names[k] if k >= 0 else f"{sid >> 8}/{sid & 0xFF}"
-
-    # Full times of day (I048/140, I034/030, I002/030, and CAT021's I021/071, else /073, else
-    # /077), unwrapped together in file order: ADS-B reports and plots on one clock.
+    rec_s, o_s = _service_fields(b, starts, layouts)
     rec21, o21 = _fields(b, starts[21], layouts[21], _READ021, _UAPS[21])
-    t21 = np.where(o21["071"] >= 0, o21["071"], np.where(o21["073"] >= 0, o21["073"], o21["077"]))
-    tod48, tod_s, tod21 = _uint(b, o48["140"], 3), _uint(b, o_s["030"], 3), _uint(b, t21, 3)
-    has48, has_s, has21 = o48["140"] >= 0, o_s["030"] >= 0, t21 >= 0
-    days, midnights = _unwrap_days(
-        np.concatenate([rec48[has48], rec_s[has_s], rec21[has21]]),
-        np.concatenate([tod48[has48], tod_s[has_s], tod21[has21]]),
+    lookup = _source_lookup(source_index)
+    ((ticks48, has48), (ticks_s, has_s), (ticks21, has21)), midnights = _clock(
+        b, [(rec48, o48["140"]), (rec_s, o_s["030"]), (rec21, _time021(o21))]
     )
-    split = np.cumsum([has48.sum(), has_s.sum()])
-    ticks48 = np.zeros(rec48.size, np.int64)  # 1/128 s since the midnight before the first record
-    ticks48[has48] = tod48[has48] + days[: split[0]] * day
-    ticks_s = np.zeros(rec_s.size, np.int64)
-    ticks_s[has_s] = tod_s[has_s] + days[split[0] : split[1]] * day
-    ticks21 = np.zeros(rec21.size, np.int64)
-    ticks21[has21] = tod21[has21] + days[split[1] :] * day
     sid_s = np.where(o_s["010"] >= 0, _uint(b, o_s["010"], 2), -1)
+    ticks01, has01 = _complete_cat001(b, rec01, o01, rec_s[has_s], sid_s[has_s], ticks_s[has_s])
+    north_markers, scan_periods, sector_messages = _service_messages(
+        b, o_s, sid_s, ticks_s, has_s, lambda sid: _radar_name(sid, lookup, names)
+    )
+    table = _plot_records(b, (rec48, o48, ticks48, has48), (rec01, o01, ticks01, has01))
+    radar, identity, keep, unknown_sources, incomplete = _usable(b, table, lookup)
+    adsb = _reports(b, rec21, o21, ticks21, has21)
+    plots = _plots_of(b, table, names, radar, identity, keep, incomplete, None if adsb is None else adsb[0])
+    recording = Recording(
+        path,
+        plots,
+        len(buf),
+        blocks,
+        int(rec48.size),
+        unknown_sources,
+        {what: tuple(int(x) for x in v) for what, v in incomplete.items()},
+        skipped,
+        north_markers,
+        scan_periods,
+        midnights,
+        0 if plots.duplicates is None else int(plots.duplicates.size),
+        sector_messages,
+        capture,
+        int(rec01.size),
+        cat021_records=int(rec21.size),
+        adsb_skipped={} if adsb is None else adsb[1],
+        adsb_sources={} if adsb is None else adsb[2],
+        callsigns={} if adsb is None else adsb[3],
+    )
+    if len(plots) == 0:
+        raise PlotFileError(
+            f"{path}: no CAT048 or CAT001 plots of the scenario's radars ({recording.summary()})"
+        )
+    return recording
 
-    # CAT001's I001/141 holds the time of day modulo 512 s: completed by its radar's service
-    # message (CAT002, or CAT034) before it in the file, else the first one after it.
+
+def _service_fields(b: np.ndarray, starts: dict, layouts: dict) -> tuple:
+    """(record offsets (N,), {item: offsets (N,)}) of the service messages, CAT034's then
+    CAT002's, for the items `_SERVICE`."""
+    service = [_fields(b, starts[c], layouts[c], _SERVICE, _UAPS[c]) for c in (34, 2)]
+    rec = np.concatenate([r for r, _ in service])
+    return rec, {item: np.concatenate([o[item] for _, o in service]) for item in _SERVICE}
+
+
+def _time021(o21: dict) -> np.ndarray:
+    """The offsets of each CAT021 record's time: I021/071, else /073, else /077 (-1: none)."""
+    return np.where(o21["071"] >= 0, o21["071"], np.where(o21["073"] >= 0, o21["073"], o21["077"]))
+
+
+def _clock(b: np.ndarray, timed: list) -> tuple[list, int]:
+    """Full times of day (3 octets, 1/128 s) of several kinds of record, unwrapped together in
+    file order (`_unwrap_days`), so that plots, service messages and ADS-B reports stay on one
+    clock through midnight. `timed`: [(record offsets (N,), offsets of their times (N,), -1 where
+    absent)]. Returns ([(ticks (N,), 1/128 s since the midnight before the first record, 0 where
+    absent; whether each has a time (N,))], midnights crossed)."""
+    tods = [(rec, _uint(b, o, 3), o >= 0) for rec, o in timed]
+    days, midnights = _unwrap_days(
+        np.concatenate([rec[has] for rec, _, has in tods]),
+        np.concatenate([tod[has] for _, tod, has in tods]),
+    )
+    out, at = [], 0
+    for rec, tod, has in tods:
+        ticks = np.zeros(rec.size, np.int64)
+        n = int(has.sum())
+        ticks[has] = tod[has] + days[at : at + n] * int(DAY_S * 128)
+        out.append((ticks, has))
+        at += n
+    return out, midnights
+
+
+def _complete_cat001(b: np.ndarray, rec01, o01: dict, rec_s, sid_s, ticks_s) -> tuple:
+    """CAT001's times: I001/141 holds the time of day modulo 512 s, completed by its radar's
+    service message (CAT002, or CAT034; those with a time: offsets `rec_s`, SAC/SIC words
+    `sid_s`, times `ticks_s`) before it in the file, else the first one after it. Returns
+    (ticks (N,), 1/128 s; whether each record has a time (N,))."""
     sid01, has141 = _uint(b, o01["010"], 2), (o01["141"] >= 0) & (o01["010"] >= 0)
     truncated = _uint(b, o01["141"], 2)
     has01, ticks01 = np.zeros(rec01.size, bool), np.zeros(rec01.size, np.int64)
     for sid in np.unique(sid01[has141]):
-        mine, theirs = has141 & (sid01 == sid), has_s & (sid_s == sid)
+        mine, theirs = has141 & (sid01 == sid), sid_s == sid
         if theirs.any():
             order = np.argsort(rec_s[theirs], kind="stable")
             full = ticks_s[theirs][order]
             reference = full[np.clip(np.searchsorted(rec_s[theirs][order], rec01[mine]) - 1, 0, None)]
             ticks01[mine] = complete_truncated(truncated[mine], reference)
             has01[mine] = True
+    return ticks01, has01
 
-    # Service messages (I034/000, I002/000 = 1 north marker, 2 sector crossing): scan periods.
+
+def _radar_name(sid, lookup: np.ndarray, names: tuple) -> str:
+    """The scenario's name of a SAC/SIC word (`lookup`: `_source_lookup`), else "SAC/SIC"."""
+    k = int(lookup[sid])
+    return names[k] if k >= 0 else f"{sid >> 8}/{sid & 0xFF}"
+
+
+def _service_messages(b: np.ndarray, o_s: dict, sid_s, ticks_s, has_s, radar_name) -> tuple:
+    """The service messages (I034/000, I002/000 = 1 north marker, 2 sector crossing) of each
+    radar (SAC/SIC words `sid_s`, -1 without I034/010; times `ticks_s` where `has_s`; named by
+    `radar_name`): ({radar: north markers}, {radar: scan period s}, {radar: sector messages}).
+    The scan period is the median I034/041 where given, else the markers' median spacing."""
     north_markers, scan_periods, sector_messages = {}, {}, {}
     message = np.where((sid_s >= 0) & (o_s["000"] >= 0), _uint(b, o_s["000"], 1), 0)
     for sid, n in zip(*np.unique(sid_s[message == 2], return_counts=True)):
@@ -998,44 +1122,66 @@ def _read(
             scan_periods[name] = float(np.median(period[given])) / 128
         elif times.size >= 2:
             scan_periods[name] = float(np.median(np.diff(times))) / 128
+    return north_markers, scan_periods, sector_messages
 
-    # The plots of both categories as one table; which records make plots, and why the others
-    # do not (named by each category's items).
-    cat = np.repeat([48, 1], [rec48.size, rec01.size])
-    rec = np.concatenate([rec48, rec01])
 
+@dataclasses.dataclass(frozen=True)
+class _PlotRecords:
+    """The plot records of CAT048 and CAT001 as one table (N,): each record's category (48 or
+    1), byte offset `rec`, item offsets `o` ({item: (N,)}, -1 where absent; named by CAT048's
+    items), time `ticks` (1/128 s since the first midnight) where `has_t`, whether it carries a
+    time item (`stamped`), RHO (`rho256`, 1/256 NM) and THETA (360°/2¹⁶)."""
+
+    cat: np.ndarray
+    rec: np.ndarray
+    o: dict
+    has_t: np.ndarray
+    ticks: np.ndarray
+    stamped: np.ndarray
+    rho256: np.ndarray
+    theta: np.ndarray
+
+    def note(self, incomplete: dict, bad: np.ndarray, what48: str, what01: str) -> None:
+        """Add the offsets of the records `bad` to `incomplete`, under `what48` for CAT048's,
+        `what01` for CAT001's, each list sorted."""
+        for what, c in ((what48, 48), (what01, 1)):
+            sel = bad & (self.cat == c)
+            if sel.any():
+                incomplete[what] = np.sort(
+                    np.concatenate([incomplete.get(what, np.zeros(0, np.int64)), self.rec[sel]])
+                )
+
+
+def _plot_records(b: np.ndarray, cat048: tuple, cat001: tuple) -> _PlotRecords:
+    """The `_PlotRecords` of CAT048 and CAT001, each given as (record offsets, {item: offsets},
+    ticks, whether each has a time)."""
+    rec48, o48, ticks48, has48 = cat048
+    rec01, o01, ticks01, has01 = cat001
     absent = np.full(rec01.size, -1, np.int64)  # CAT001 has no I001/220
     o = {
         item: np.concatenate([o48[item], o01.get(item, absent)])
         for item in ("010", "040", "070", "090", "161", "220")
     }
-    has_t = np.concatenate([has48, has01])
-    ticks = np.concatenate([ticks48, ticks01])
-    stamped = np.concatenate([has48, o01["141"] >= 0])  # carries a time item
-    rho256 = np.concatenate([_uint(b, o48["040"], 2), 2 * _uint(b, o01["040"], 2)])  # 1/256 NM
-    theta = _uint(b, o["040"] + 2 * (o["040"] >= 0), 2)
-    incomplete: dict[str, np.ndarray] = {}
+    return _PlotRecords(
+        cat=np.repeat([48, 1], [rec48.size, rec01.size]),
+        rec=np.concatenate([rec48, rec01]),
+        o=o,
+        has_t=np.concatenate([has48, has01]),
+        ticks=np.concatenate([ticks48, ticks01]),
+        stamped=np.concatenate([has48, o01["141"] >= 0]),
+        rho256=np.concatenate([_uint(b, o48["040"], 2), 2 * _uint(b, o01["040"], 2)]),
+        theta=_uint(b, o["040"] + 2 * (o["040"] >= 0), 2),
+    )
 
-    def note(bad, what48: str, what01: str) -> None:
-        for what, c in ((what48, 48), (what01, 1)):
-            sel = bad & (cat == c)
-            if sel.any():
-                incomplete[what] = np.sort(
-                    np.concatenate([incomplete.get(what, np.zeros(0, np.int64)), rec[sel]])
-                )
 
-    has_source = o["010"] >= 0
-    sid = _uint(b, o["010"], 2)
-    radar = np.where(has_source, lookup[sid], -1)
-    unknown = has_source & (radar < 0)
-    pairs, counts = np.unique(sid[unknown], return_counts=True)
-    unknown_sources = {(int(p) >> 8, int(p) & 0xFF): int(n) for p, n in zip(pairs, counts)}
-    keep = radar >= 0
+def _identity(b: np.ndarray, o: dict, radar: np.ndarray) -> np.ndarray:
+    """(N,) each plot's aircraft as a key (`_aircraft_name` reads it): its I048/220 address,
+    else its radar's I048/161 track number, else a valid I048/070 Mode 3/A code; -1 for none."""
     address = _uint(b, o["220"], 3)
     track = _uint(b, o["161"], 2) & 0x0FFF
     mode_a = _uint(b, o["070"], 2)
     valid_a = (o["070"] >= 0) & ((mode_a & 0xC000) == 0)
-    identity = np.where(
+    return np.where(
         o["220"] >= 0,
         (1 << 40) | address,
         np.where(
@@ -1044,69 +1190,96 @@ def _read(
             np.where(valid_a, (3 << 40) | (mode_a & 0x0FFF), -1),
         ),
     )
+
+
+def _aircraft_name(key, names: tuple) -> str:
+    """The label of an aircraft key of `_identity`: six hex digits, "RADAR/track N" or "A" and
+    four octal digits."""
+    kind, value = int(key) >> 40, int(key) & ((1 << 40) - 1)
+    if kind == 1:
+        return f"{value:06X}"
+    if kind == 2:
+        return f"{names[value >> 12]}/track {value & 0x0FFF}"
+    return f"A{value:04o}"
+
+
+def _usable(b: np.ndarray, t: _PlotRecords, lookup: np.ndarray) -> tuple:
+    """Which plot records make plots: (radar index (N,), -1 for none; aircraft key (N,),
+    `_identity`; keep (N,); {(SAC, SIC): records} of unknown radars; {what is missing: offsets}
+    of the records skipped for it)."""
+    has_source = t.o["010"] >= 0
+    sid = _uint(b, t.o["010"], 2)
+    radar = np.where(has_source, lookup[sid], -1)
+    unknown = has_source & (radar < 0)
+    pairs, counts = np.unique(sid[unknown], return_counts=True)
+    unknown_sources = {(int(p) >> 8, int(p) & 0xFF): int(n) for p, n in zip(pairs, counts)}
+    keep = radar >= 0
+    identity = _identity(b, t.o, radar)
+    incomplete: dict[str, np.ndarray] = {}
     for bad, what48, what01 in (
         (~has_source, "I048/010", "I001/010"),
-        (keep & ~stamped, "I048/140", "I001/141"),
-        (keep & stamped & ~has_t, "", "time of day (no CAT002 of its radar)"),
-        (keep & has_t & (o["040"] < 0), "I048/040", "I001/040"),
-        (keep & has_t & (o["040"] >= 0) & (identity < 0), "identity", "identity"),
+        (keep & ~t.stamped, "I048/140", "I001/141"),
+        (keep & t.stamped & ~t.has_t, "", "time of day (no CAT002 of its radar)"),
+        (keep & t.has_t & (t.o["040"] < 0), "I048/040", "I001/040"),
+        (keep & t.has_t & (t.o["040"] >= 0) & (identity < 0), "identity", "identity"),
     ):
-        note(bad, what48, what01)
+        t.note(incomplete, bad, what48, what01)
         keep &= ~bad
-    fl_word = _uint(b, o["090"], 2)
-    has_fl = (o["090"] >= 0) & ((fl_word & 0xC000) == 0)
+    return radar, identity, keep, unknown_sources, incomplete
+
+
+def _fill_flight_levels(t: _PlotRecords, kept, aircraft, has_fl, fl, incomplete: dict) -> tuple:
+    """Flight levels (FL, NaN where unknown) of the plots `kept` (indices into `t`; aircraft
+    numbers `aircraft`; `has_fl` where known) filled from the same aircraft's plots,
+    interpolated in time; the plots still without one are dropped and noted in `incomplete`.
+    Returns (flight levels, aircraft, kept)."""
+    t_kept = t.ticks[kept] / 128
+    for a in np.unique(aircraft[~has_fl]):
+        mine = aircraft == a
+        known = mine & has_fl
+        if known.any():
+            order = np.argsort(t_kept[known], kind="stable")
+            fill = mine & ~has_fl
+            fl[fill] = np.interp(t_kept[fill], t_kept[known][order], fl[known][order])
+    missing = np.isnan(fl)
+    if missing.any():
+        dropped = np.zeros(t.rec.size, bool)
+        dropped[kept[missing]] = True
+        t.note(incomplete, dropped, "flight level", "flight level")
+        fl, aircraft, kept = fl[~missing], aircraft[~missing], kept[~missing]
+    return fl, aircraft, kept
+
+
+def _plots_of(b, t: _PlotRecords, names, radar, identity, keep, incomplete: dict, reference) -> Plots:
+    """The `Plots` of the records `keep` of `t` (I048/090 the altitude, filled in or the plot
+    dropped into `incomplete`; aircraft numbered in order of first appearance, as the CSV reader
+    does), exact copies of earlier plots dropped into `Plots.duplicates`."""
+    fl_word = _uint(b, t.o["090"], 2)
+    has_fl = (t.o["090"] >= 0) & ((fl_word & 0xC000) == 0)
     quarter_fl = np.where(fl_word & 0x2000, (fl_word & 0x3FFF) - 0x4000, fl_word & 0x3FFF)
-
-    # Aircraft, numbered in order of first appearance (as the CSV reader does).
     aircraft, ids = _numbered(identity[keep])
-
-    def name_of(key) -> str:
-        kind, value = int(key) >> 40, int(key) & ((1 << 40) - 1)
-        if kind == 1:
-            return f"{value:06X}"
-        if kind == 2:
-            return f"{names[value >> 12]}/track {value & 0x0FFF}"
-        return f"A{value:04o}"
-
-    aircraft_ids = tuple(name_of(key) for key in ids)
+    aircraft_ids = tuple(_aircraft_name(key, names) for key in ids)
     kept = np.flatnonzero(keep)
     altitude = None
     if has_fl[kept].any():
         fl = np.where(has_fl[kept], quarter_fl[kept] / 4.0, np.nan)
-        if not has_fl[kept].all():  # from the same aircraft's plots, interpolated in time
-            t_kept = ticks[kept] / 128
-            for a in np.unique(aircraft[~has_fl[kept]]):
-                mine = aircraft == a
-                known = mine & has_fl[kept]
-                if known.any():
-                    order = np.argsort(t_kept[known], kind="stable")
-                    fill = mine & ~has_fl[kept]
-                    fl[fill] = np.interp(t_kept[fill], t_kept[known][order], fl[known][order])
-            missing = np.isnan(fl)
-            if missing.any():
-                dropped = np.zeros(rec.size, bool)
-                dropped[kept[missing]] = True
-                note(dropped, "flight level", "flight level")
-                keep[kept[missing]] = False
-                fl, aircraft = fl[~missing], aircraft[~missing]
-                kept = kept[~missing]
+        if not has_fl[kept].all():
+            fl, aircraft, kept = _fill_flight_levels(t, kept, aircraft, has_fl[kept], fl, incomplete)
         altitude = fl * FL_KM
     # Renumber the aircraft when some were dropped with their plots.
     used, aircraft = np.unique(aircraft, return_inverse=True)
     aircraft_ids = tuple(aircraft_ids[i] for i in used)
     aircraft = aircraft.ravel()
-
-    rho, theta = rho256[kept], theta[kept]
-    columns = [ticks[kept], radar[kept], rho, theta, aircraft]
+    rho, theta = t.rho256[kept], t.theta[kept]
+    columns = [t.ticks[kept], radar[kept], rho, theta, aircraft]
     if altitude is not None:
         columns.append(quarter_fl[kept] if has_fl[kept].all() else np.round(altitude * 1e6).astype(np.int64))
     repeat = _copies(columns)
-    offsets = rec[kept]
+    offsets = t.rec[kept]
     duplicates = offsets[repeat]
     unique = ~repeat
-    adsb = _reports(b, rec21, o21, ticks21, has21)
-    plots = Plots(
-        ticks[kept][unique] / 128,
+    return Plots(
+        t.ticks[kept][unique] / 128,
         radar[kept][unique],
         rho[unique] / 256 * NM_KM,
         (theta[unique] / 65536) * (2 * math.pi),
@@ -1116,34 +1289,8 @@ def _read(
         offsets[unique],
         None if altitude is None else altitude[unique],
         duplicates if duplicates.size else None,
-        None if adsb is None else adsb[0],
+        reference,
     )
-    recording = Recording(
-        path,
-        plots,
-        len(buf),
-        blocks,
-        int(rec48.size),
-        unknown_sources,
-        {what: tuple(int(x) for x in v) for what, v in incomplete.items()},
-        skipped,
-        north_markers,
-        scan_periods,
-        midnights,
-        int(duplicates.size),
-        sector_messages,
-        capture,
-        int(rec01.size),
-        cat021_records=int(rec21.size),
-        adsb_skipped={} if adsb is None else adsb[1],
-        adsb_sources={} if adsb is None else adsb[2],
-        callsigns={} if adsb is None else adsb[3],
-    )
-    if len(plots) == 0:
-        raise PlotFileError(
-            f"{path}: no CAT048 or CAT001 plots of the scenario's radars ({recording.summary()})"
-        )
-    return recording
 
 
 _HEX_DIGITS = set("0123456789ABCDEFabcdef")

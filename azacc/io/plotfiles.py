@@ -9,6 +9,7 @@ import numpy as np
 
 from .._plots import PlotFileError, Plots, read_csv
 from .asterix import is_asterix, read_recording
+from .errors import open_plot_file, reading
 
 
 def read_plots(path: str | Path, names, *, sensors=None, destinations=()) -> Plots:
@@ -155,22 +156,12 @@ def read_plot_file(path: str | Path, names, *, sensors=None, destinations=()):
     works)."""
     path = Path(path)
     names = tuple(names)
-    try:
-        f = path.open("rb")
-    except FileNotFoundError:
-        raise PlotFileError(f"{path}: no such plot file") from None
-    except IsADirectoryError:
-        raise PlotFileError(f"{path}: is a directory, not a plot file") from None
-    except OSError as e:
-        raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
-    with f:
-        try:
+    with open_plot_file(path) as f:
+        with reading(path):
             head = f.peek(4096)[:4096]
             if is_asterix(head, path.suffix):
                 recording = read_recording(path, names, sensors, data=f.read(), destinations=destinations)
                 return recording.plots, recording
-        except OSError as e:
-            raise PlotFileError(f"{path}: cannot read: {e.strerror}") from None
         if destinations:
             raise PlotFileError(
                 f"{path}: destinations select the datagrams of a packet capture; this is a CSV file"

@@ -1503,17 +1503,42 @@ def encode_recording(
     what `encode_reports` refuses.
     """
     names = tuple(plots.names)
-    index = _sources(sensors, names)
-    pair_of = {k: pair for pair, k in index.items()}
-    missing = sorted({names[k] for k in np.unique(plots.radar) if k not in pair_of})
-    if missing:
-        raise ValueError(
-            f"no SAC/SIC for radar(s) {', '.join(missing)}: ASTERIX names each radar by its SAC/SIC"
-        )
+    pair_of = _radar_pairs(sensors, names, plots.radar)
     if reports is not None and adsb_source is None:
         raise ValueError("reports need the SAC/SIC of their ground station: adsb_source=(sac, sic)")
     book = _address_book(plots.aircraft_ids, () if reports is None else reports.aircraft_ids)
     sac_sic = np.array([pair_of.get(k, (0, 0)) for k in range(len(names))], np.int64).reshape(-1, 2)
+    rows048 = _plot_rows(plots, sac_sic, book)
+    rows034, t34 = np.zeros((0, 9), np.uint8), np.zeros(0)
+    if scans is not None and len(plots):
+        rows034, t34 = _north_marker_rows(plots, scans.per_radar(len(names)), sorted(pair_of), sac_sic)
+    tables = [
+        (34, rows034, np.full(t34.size, rows034.shape[1]), t34),
+        (48, rows048, np.full(len(plots), rows048.shape[1]), np.asarray(plots.time, np.float64)),
+    ]
+    if reports is not None:
+        rows021, lengths021 = _report_rows(reports, *adsb_source, book)
+        tables.append((21, rows021, lengths021, np.asarray(reports.time, np.float64)))
+    data, offsets, starts, times = _datablocks(tables, block_records)
+    return data, offsets[1], starts, times
+
+
+def _radar_pairs(sensors, names: tuple, radar) -> dict:
+    """{radar index: (SAC, SIC)} from `sensors` (as `encode_recording`'s); `ValueError` for a
+    radar of the plots (indices `radar`) without one."""
+    pair_of = {k: pair for pair, k in _sources(sensors, names).items()}
+    missing = sorted({names[k] for k in np.unique(radar) if k not in pair_of})
+    if missing:
+        raise ValueError(
+            f"no SAC/SIC for radar(s) {', '.join(missing)}: ASTERIX names each radar by its SAC/SIC"
+        )
+    return pair_of
+
+
+def _plot_rows(plots: Plots, sac_sic: np.ndarray, book: dict) -> np.ndarray:
+    """(N, 12 or 14) the octets of the CAT048 records of `plots`: I048/010 (`sac_sic`, (M, 2)
+    per radar), /140, /040, /090 when the plots carry altitudes, /220 (addresses from `book`).
+    `ValueError` for a range beyond 256 NM or a flight level beyond ±2048 FL."""
     n = len(plots)
     rho = np.round(np.asarray(plots.range, np.float64) / NM_KM * 256).astype(np.int64)
     bad = np.flatnonzero((rho < 0) | (rho > 0xFFFF))
@@ -1541,42 +1566,36 @@ def encode_recording(
             raise ValueError("a flight level beyond ±2048 FL, the most I048/090 can carry")
         fields.append(_bytes(quarter & 0x3FFF, 2))
     fields.append(_bytes(_addresses(plots, book), 3))
-    rows048 = np.concatenate(fields, -1) if n else np.zeros((0, 14), np.uint8)
+    return np.concatenate(fields, -1) if n else np.zeros((0, 14), np.uint8)
 
-    rows034, t34 = np.zeros((0, 9), np.uint8), np.zeros(0)
-    if scans is not None and n:
-        scans = scans.per_radar(len(names))
-        lo, hi = float(np.min(plots.time)), float(np.max(plots.time))
-        marks, radars = [], []
-        for k in sorted(pair_of):
-            period, phase = float(scans.scan_period[k]), float(scans.phase[k])
-            if not 0 < period < 512:
-                raise ValueError(f"radar {names[k]!r}: scan period {period:g} s beyond I034/041's 512 s")
-            j = np.arange(math.ceil((lo - phase) / period), math.floor((hi - phase) / period) + 1)
-            marks.append(phase + j * period)
-            radars.append(np.full(j.size, k))
-        t34 = np.concatenate(marks) if marks else np.zeros(0)
-        k34 = np.concatenate(radars).astype(np.int64) if radars else np.zeros(0, np.int64)
-        period = np.round(np.asarray(scans.scan_period, np.float64)[k34] * 128).astype(np.int64)
-        rows034 = np.concatenate(
-            [
-                np.full((t34.size, 1), 0x80 | 0x40 | 0x20 | 0x08, np.uint8),
-                sac_sic[k34].astype(np.uint8),
-                np.ones((t34.size, 1), np.uint8),
-                _bytes(np.round(t34 * 128).astype(np.int64) % int(DAY_S * 128), 3),
-                _bytes(period, 2),
-            ],
-            -1,
-        )
-    tables = [
-        (34, rows034, np.full(t34.size, rows034.shape[1]), t34),
-        (48, rows048, np.full(n, rows048.shape[1]), np.asarray(plots.time, np.float64)),
-    ]
-    if reports is not None:
-        rows021, lengths021 = _report_rows(reports, *adsb_source, book)
-        tables.append((21, rows021, lengths021, np.asarray(reports.time, np.float64)))
-    data, offsets, starts, times = _datablocks(tables, block_records)
-    return data, offsets[1], starts, times
+
+def _north_marker_rows(plots: Plots, scans, radars: list, sac_sic: np.ndarray) -> tuple:
+    """The CAT034 north markers of `radars` (indices, with `scans` per radar) over the span of
+    the plots, one per scan at phase + j × period: ((K, 9) octets of I034/010, /000 = 1, /030,
+    /041; their times s (K,)). `ValueError` for a scan period beyond I034/041's 512 s."""
+    lo, hi = float(np.min(plots.time)), float(np.max(plots.time))
+    marks, which = [], []
+    for k in radars:
+        period, phase = float(scans.scan_period[k]), float(scans.phase[k])
+        if not 0 < period < 512:
+            raise ValueError(f"radar {plots.names[k]!r}: scan period {period:g} s beyond I034/041's 512 s")
+        j = np.arange(math.ceil((lo - phase) / period), math.floor((hi - phase) / period) + 1)
+        marks.append(phase + j * period)
+        which.append(np.full(j.size, k))
+    t34 = np.concatenate(marks) if marks else np.zeros(0)
+    k34 = np.concatenate(which).astype(np.int64) if which else np.zeros(0, np.int64)
+    period = np.round(np.asarray(scans.scan_period, np.float64)[k34] * 128).astype(np.int64)
+    rows = np.concatenate(
+        [
+            np.full((t34.size, 1), 0x80 | 0x40 | 0x20 | 0x08, np.uint8),
+            sac_sic[k34].astype(np.uint8),
+            np.ones((t34.size, 1), np.uint8),
+            _bytes(np.round(t34 * 128).astype(np.int64) % int(DAY_S * 128), 3),
+            _bytes(period, 2),
+        ],
+        -1,
+    )
+    return rows, t34
 
 
 def correct_records(data: bytes, biases: dict, sources: dict) -> tuple[bytes, dict]:

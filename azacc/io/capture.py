@@ -265,73 +265,106 @@ def _pcapng_packets(buf: bytes, tally):
     """`_pcap_packets` of a pcapng file: its blocks walked here, each decoded by dpkt's block
     classes (every interface keeps its own link type and time resolution)."""
     import dpkt
-    from dpkt import pcapng
 
     if len(buf) < 28:
         raise DecodeError(0, f"a pcapng section header is at least 28 bytes, the file has {len(buf)}")
-    pos, frame, little, size = 0, 0, True, len(buf)
-    interfaces: list = []
+    pos, frame, size = 0, 0, len(buf)
+    section = _PcapngSection()
     while pos < size:
         if size - pos < 12:
             return _cut_short(tally, pos, size)
-        if buf[pos : pos + 4] == _PCAPNG_MAGIC:  # a section header: byte order, new interfaces
+        kind, length = section.block_header(buf, pos)
+        if pos + length > size:
+            return _cut_short(tally, pos, size)
+        read = _PCAPNG_BLOCKS.get(kind)
+        try:
+            packet = None if read is None else read[1](section, buf, pos, length, kind)
+        except (dpkt.Error, IndexError, struct.error, ValueError, OverflowError) as e:
+            if isinstance(e, DecodeError):
+                raise
+            raise DecodeError(
+                pos, f"pcapng {read[0]} block that cannot be decoded ({type(e).__name__}: {e})"
+            ) from None
+        if packet is not None:
+            frame += 1
+            yield frame, *packet
+        pos += length
+
+
+class _PcapngSection:
+    """The state of a pcapng file's current section while its blocks are read: its byte order,
+    and its interfaces (link type, time stamps' divisor to seconds, their offset s)."""
+
+    def __init__(self):
+        self.little, self.interfaces = True, []
+
+    def block_header(self, buf: bytes, pos: int) -> tuple[int, int]:
+        """(type, length) of the block at `pos`; a section header sets the byte order and
+        forgets the interfaces. `DecodeError` for a length no block can have."""
+        if buf[pos : pos + 4] == _PCAPNG_MAGIC:
             bom = buf[pos + 8 : pos + 12]
             if bom not in (b"\x4d\x3c\x2b\x1a", b"\x1a\x2b\x3c\x4d"):
                 raise DecodeError(pos, "pcapng section header with an unknown byte-order magic")
-            little, interfaces = bom == b"\x4d\x3c\x2b\x1a", []
-        kind, length = struct.unpack_from("<II" if little else ">II", buf, pos)
+            self.little, self.interfaces = bom == b"\x4d\x3c\x2b\x1a", []
+        kind, length = struct.unpack_from("<II" if self.little else ">II", buf, pos)
         if length < 12 or length % 4 or length > MAX_PACKET + 64 * 1024:
             raise DecodeError(
                 pos,
                 f"pcapng block of type {kind:#x} with length {length:,} (not a multiple of 4 in 12..{MAX_PACKET + 65536:,})",
             )
-        if pos + length > size:
-            return _cut_short(tally, pos, size)
+        return kind, length
+
+    def interface(self, buf: bytes, pos: int, length: int, kind: int) -> None:
+        """An interface description block: its link type, time resolution and offset."""
+        from dpkt import pcapng
+
         block = buf[pos : pos + length]
-        try:
-            if kind == 1:  # interface description
-                idb = (pcapng.InterfaceDescriptionBlockLE if little else pcapng.InterfaceDescriptionBlock)(
-                    block
-                )
-                divisor, offset = 1e6, 0
-                for opt in idb.opts:
-                    if opt.code == pcapng.PCAPNG_OPT_IF_TSRESOL:
-                        value = opt.data[0]
-                        divisor = float((2 if value & 0x80 else 10) ** (value & 0x7F))
-                    elif opt.code == pcapng.PCAPNG_OPT_IF_TSOFFSET:
-                        offset = struct.unpack("<q" if little else ">q", opt.data[:8])[0]
-                interfaces.append((idb.linktype, divisor, offset))
-            elif kind in (2, 6):  # (obsolete) packet block, enhanced packet block
-                cls = {
-                    (6, True): pcapng.EnhancedPacketBlockLE,
-                    (6, False): pcapng.EnhancedPacketBlock,
-                    (2, True): pcapng.PacketBlockLE,
-                    (2, False): pcapng.PacketBlock,
-                }[kind, little]
-                packet = cls(block)
-                iface = packet.iface_id if kind == 6 else packet.iface_id & 0xFFFF
-                if iface >= len(interfaces):
-                    raise DecodeError(
-                        pos, f"pcapng packet of interface {iface}, but {len(interfaces)} are described"
-                    )
-                frame += 1
-                link, divisor, offset = interfaces[iface]
-                t = offset + ((packet.ts_high << 32) | packet.ts_low) / divisor
-                yield frame, t, link, packet.pkt_data, pos + 28
-            elif kind == 3:  # simple packet block: interface 0, no time stamp
-                if not interfaces:
-                    raise DecodeError(pos, "pcapng simple packet block before any interface is described")
-                frame += 1
-                (original,) = struct.unpack_from("<I" if little else ">I", buf, pos + 8)
-                yield frame, None, interfaces[0][0], block[12 : 12 + min(original, length - 16)], pos + 12
-        except (dpkt.Error, IndexError, struct.error, ValueError, OverflowError) as e:
-            if isinstance(e, DecodeError):
-                raise
-            what = {1: "interface description", 2: "packet", 6: "enhanced packet", 3: "simple packet"}[kind]
+        idb = (pcapng.InterfaceDescriptionBlockLE if self.little else pcapng.InterfaceDescriptionBlock)(block)
+        divisor, offset = 1e6, 0
+        for opt in idb.opts:
+            if opt.code == pcapng.PCAPNG_OPT_IF_TSRESOL:
+                value = opt.data[0]
+                divisor = float((2 if value & 0x80 else 10) ** (value & 0x7F))
+            elif opt.code == pcapng.PCAPNG_OPT_IF_TSOFFSET:
+                offset = struct.unpack("<q" if self.little else ">q", opt.data[:8])[0]
+        self.interfaces.append((idb.linktype, divisor, offset))
+
+    def packet(self, buf: bytes, pos: int, length: int, kind: int) -> tuple:
+        """An (obsolete, type 2) packet block or an enhanced packet block (type 6): (time s,
+        link type, bytes, their offset in the file)."""
+        from dpkt import pcapng
+
+        cls = {
+            (6, True): pcapng.EnhancedPacketBlockLE,
+            (6, False): pcapng.EnhancedPacketBlock,
+            (2, True): pcapng.PacketBlockLE,
+            (2, False): pcapng.PacketBlock,
+        }[kind, self.little]
+        packet = cls(buf[pos : pos + length])
+        iface = packet.iface_id if kind == 6 else packet.iface_id & 0xFFFF
+        if iface >= len(self.interfaces):
             raise DecodeError(
-                pos, f"pcapng {what} block that cannot be decoded ({type(e).__name__}: {e})"
-            ) from None
-        pos += length
+                pos, f"pcapng packet of interface {iface}, but {len(self.interfaces)} are described"
+            )
+        link, divisor, offset = self.interfaces[iface]
+        t = offset + ((packet.ts_high << 32) | packet.ts_low) / divisor
+        return t, link, packet.pkt_data, pos + 28
+
+    def simple_packet(self, buf: bytes, pos: int, length: int, kind: int) -> tuple:
+        """A simple packet block: interface 0, no time stamp (None)."""
+        if not self.interfaces:
+            raise DecodeError(pos, "pcapng simple packet block before any interface is described")
+        (original,) = struct.unpack_from("<I" if self.little else ">I", buf, pos + 8)
+        return None, self.interfaces[0][0], buf[pos + 12 : pos + 12 + min(original, length - 16)], pos + 12
+
+
+# The pcapng blocks read, by type: (name, reader); the others are skipped.
+_PCAPNG_BLOCKS = {
+    1: ("interface description", _PcapngSection.interface),
+    2: ("packet", _PcapngSection.packet),
+    6: ("enhanced packet", _PcapngSection.packet),
+    3: ("simple packet", _PcapngSection.simple_packet),
+}
 
 
 class _Reassembly:
@@ -419,18 +452,27 @@ def _plain_udp(link: int, data: bytes):
     )
 
 
+def _fragment(ip):
+    """(datagram key, offset in bytes, whether more fragments follow) of an IP packet that is a
+    fragment (IPv4 MF or offset, or an IPv6 fragment header), else None."""
+    import dpkt
+
+    if isinstance(ip, dpkt.ip.IP):
+        if ip.mf or ip.offset:
+            return (4, ip.src, ip.dst, ip.id, ip.p), ip.offset * 8, bool(ip.mf)  # 8-octet units
+        return None
+    if (header := ip.extension_hdrs.get(44)) is not None:
+        return (6, ip.src, ip.dst, header.id), header.frag_off * 8, bool(header.m_flag)
+    return None
+
+
 def _udp(ip, reassembly: _Reassembly):
     """(destination address, port, payload, -1 when reassembled from fragments else None) of an
     IP packet's UDP datagram; a string saying what it is instead; None while a fragmented
     datagram is incomplete."""
     import dpkt
 
-    fragment = None  # (datagram key, offset in bytes, more fragments follow)
-    if isinstance(ip, dpkt.ip.IP):
-        if ip.mf or ip.offset:
-            fragment = (4, ip.src, ip.dst, ip.id, ip.p), ip.offset * 8, bool(ip.mf)  # 8-octet units
-    elif (header := ip.extension_hdrs.get(44)) is not None:
-        fragment = (6, ip.src, ip.dst, header.id), header.frag_off * 8, bool(header.m_flag)
+    fragment = _fragment(ip)
     udp = ip.data
     if fragment is not None:
         whole = reassembly.add(*fragment, ip.data if isinstance(ip.data, bytes) else bytes(ip.data))

@@ -279,16 +279,7 @@ def _float(text, where, column):
 
 
 def _read_csv(path: Path, plane, defaults) -> list[Route]:
-    with path.open(newline="", encoding="utf-8-sig") as f:
-        reader = csv.DictReader(f)
-        try:
-            rows = list(reader)
-        except csv.Error as e:  # a cell over the csv module's limit (128 KiB), a NUL byte, …
-            raise ValueError(
-                f"{path}, line {reader.line_num}: not a CSV row a route file can hold ({e})"
-            ) from None
-        except UnicodeDecodeError:
-            raise ValueError(f"{path}: not a text (UTF-8 CSV) file") from None
+    rows = _csv_rows(path)
     columns = set(rows[0]) if rows else set()
     has_xy = {"x_km", "y_km"} <= columns
     has_ll = {"lat_deg", "lon_deg"} <= columns
@@ -300,21 +291,8 @@ def _read_csv(path: Path, plane, defaults) -> list[Route]:
     for i, row in enumerate(rows):
         where = f"{path}, row {i + 2}"
         name = (row.get("route") or "").strip() or path.stem
-        lat, lon = (row.get("lat_deg") or "").strip(), (row.get("lon_deg") or "").strip()
-        x, y = (row.get("x_km") or "").strip(), (row.get("y_km") or "").strip()
-        if plane is not None and lat and lon:
-            point = plane.to_plane(_float(lat, where, "lat_deg"), _float(lon, where, "lon_deg"))
-        elif x and y:
-            point = np.array([_float(x, where, "x_km"), _float(y, where, "y_km")])
-        elif lat and lon:
-            raise ValueError(
-                f"{where}: the waypoint is given in lat_deg, lon_deg only, and no tangent plane "
-                "was given: use a geodetic scenario (or give x_km, y_km)"
-            )
-        else:
-            raise ValueError(f"{where}: the waypoint has neither x_km, y_km nor lat_deg, lon_deg")
         route = routes.setdefault(name, {"points": [], "values": {}})
-        route["points"].append(point)
+        route["points"].append(_waypoint(row, plane, where))
         for key in ("flights_per_hour", "speed_kt", "flight_level"):
             text = (row.get(key) or "").strip()
             if text:
@@ -324,63 +302,108 @@ def _read_csv(path: Path, plane, defaults) -> list[Route]:
     return [_route(n, r["points"], r["values"], defaults, str(path)) for n, r in routes.items()]
 
 
+def _csv_rows(path: Path) -> list[dict]:
+    """The rows of the route CSV file `path`, {column: cell}; `ValueError` for a file that is
+    not UTF-8 CSV."""
+    with path.open(newline="", encoding="utf-8-sig") as f:
+        reader = csv.DictReader(f)
+        try:
+            return list(reader)
+        except csv.Error as e:  # a cell over the csv module's limit (128 KiB), a NUL byte, …
+            raise ValueError(
+                f"{path}, line {reader.line_num}: not a CSV row a route file can hold ({e})"
+            ) from None
+        except UnicodeDecodeError:
+            raise ValueError(f"{path}: not a text (UTF-8 CSV) file") from None
+
+
+def _waypoint(row: dict, plane, where: str) -> np.ndarray:
+    """(2,) km on the plane: the waypoint of a route CSV row, from lat_deg, lon_deg when there is
+    a tangent `plane`, else from x_km, y_km; `ValueError` (at `where`) for neither."""
+    lat, lon = (row.get("lat_deg") or "").strip(), (row.get("lon_deg") or "").strip()
+    x, y = (row.get("x_km") or "").strip(), (row.get("y_km") or "").strip()
+    if plane is not None and lat and lon:
+        return plane.to_plane(_float(lat, where, "lat_deg"), _float(lon, where, "lon_deg"))
+    if x and y:
+        return np.array([_float(x, where, "x_km"), _float(y, where, "y_km")])
+    if lat and lon:
+        raise ValueError(
+            f"{where}: the waypoint is given in lat_deg, lon_deg only, and no tangent plane "
+            "was given: use a geodetic scenario (or give x_km, y_km)"
+        )
+    raise ValueError(f"{where}: the waypoint has neither x_km, y_km nor lat_deg, lon_deg")
+
+
 def _read_geojson(path: Path, plane, defaults) -> list[Route]:
+    data = _json(path)
+    if plane is None:
+        raise ValueError(
+            f"{path}: GeoJSON routes are in WGS-84 lon/lat, and this scenario has no tangent plane "
+            "(radars in x_km, y_km): give the routes as CSV with x_km, y_km, or use a geodetic scenario"
+        )
+    routes = []
+    for i, feature in enumerate(_features(path, data)):
+        if feature is None:
+            continue
+        route = _feature_route(feature, f"{path}, feature {i}", plane, defaults, len(routes) + 1)
+        if route is not None:
+            routes.append(route)
+    if not routes:
+        raise ValueError(f"{path}: no LineString feature (a route is a LineString of [lon, lat] positions)")
+    return routes
+
+
+def _json(path: Path):
+    """The JSON value of the file `path`; `ValueError` for one that is not JSON."""
     try:
-        data = json.loads(path.read_text())
+        return json.loads(path.read_text())
     except json.JSONDecodeError as e:
         raise ValueError(f"{path}: not valid JSON: {e}") from None
     except RecursionError:
         raise ValueError(f"{path}: nested too deeply to be GeoJSON") from None
     except UnicodeDecodeError:
         raise ValueError(f"{path}: not a UTF-8 text file, so not GeoJSON") from None
-    if plane is None:
-        raise ValueError(
-            f"{path}: GeoJSON routes are in WGS-84 lon/lat, and this scenario has no tangent plane "
-            "(radars in x_km, y_km): give the routes as CSV with x_km, y_km, or use a geodetic scenario"
-        )
+
+
+def _features(path: Path, data) -> list:
+    """The features of a GeoJSON value: a FeatureCollection's, a Feature, or a geometry as one
+    feature without properties."""
     if not isinstance(data, dict):
         raise ValueError(f"{path}: GeoJSON must be an object (FeatureCollection, Feature or geometry)")
     if data.get("type") == "FeatureCollection":
         features = data.get("features", [])
         if not isinstance(features, list):
             raise ValueError(f"{path}: a FeatureCollection's 'features' must be a list of features")
-    elif data.get("type") == "Feature":
-        features = [data]
-    else:
-        features = [{"type": "Feature", "geometry": data, "properties": {}}]
-    routes = []
-    for i, feature in enumerate(features):
-        where = f"{path}, feature {i}"
-        if feature is None:
-            continue
-        if not isinstance(feature, dict):
-            raise ValueError(f"{where}: a feature must be an object with 'geometry' and 'properties'")
-        geometry = feature.get("geometry") or {}
-        props = feature.get("properties") or {}
-        for key, value in (("geometry", geometry), ("properties", props)):
-            if not isinstance(value, dict):
-                raise ValueError(f"{where}: '{key}' must be an object, got {type(value).__name__}")
-        if geometry.get("type") != "LineString":
-            continue
-        name = str(props.get("name") or f"route {len(routes) + 1}")
-        try:
-            lonlat = np.asarray([c[:2] for c in geometry["coordinates"]], dtype=np.float64)
-        except (KeyError, TypeError, ValueError, IndexError):
-            raise ValueError(
-                f"{where}: a LineString needs coordinates [[lon, lat], ...] in degrees"
-            ) from None
-        if lonlat.ndim != 2 or lonlat.shape[1] != 2 or lonlat.shape[0] < 2:
-            raise ValueError(f"{where}: route {name!r} needs at least 2 positions [lon, lat] in degrees")
-        if not np.isfinite(lonlat).all() or (np.abs(lonlat[:, 1]) > 90).any():
-            raise ValueError(
-                f"{where}: route {name!r} has a position outside [-180, 360] × [-90, 90] degrees"
-            )
-        points = plane.to_plane(lonlat[:, 1], lonlat[:, 0])
-        values = {k: [props[k]] for k in ("flights_per_hour", "speed_kt", "flight_level") if k in props}
-        routes.append(_route(name, points, values, defaults, where))
-    if not routes:
-        raise ValueError(f"{path}: no LineString feature (a route is a LineString of [lon, lat] positions)")
-    return routes
+        return features
+    if data.get("type") == "Feature":
+        return [data]
+    return [{"type": "Feature", "geometry": data, "properties": {}}]
+
+
+def _feature_route(feature, where: str, plane, defaults, number: int) -> Route | None:
+    """The `Route` of a GeoJSON feature (named by its `name` property, else "route `number`"),
+    None for a feature that is not a LineString; `ValueError` (at `where`) for a malformed one."""
+    if not isinstance(feature, dict):
+        raise ValueError(f"{where}: a feature must be an object with 'geometry' and 'properties'")
+    geometry = feature.get("geometry") or {}
+    props = feature.get("properties") or {}
+    for key, value in (("geometry", geometry), ("properties", props)):
+        if not isinstance(value, dict):
+            raise ValueError(f"{where}: '{key}' must be an object, got {type(value).__name__}")
+    if geometry.get("type") != "LineString":
+        return None
+    name = str(props.get("name") or f"route {number}")
+    try:
+        lonlat = np.asarray([c[:2] for c in geometry["coordinates"]], dtype=np.float64)
+    except (KeyError, TypeError, ValueError, IndexError):
+        raise ValueError(f"{where}: a LineString needs coordinates [[lon, lat], ...] in degrees") from None
+    if lonlat.ndim != 2 or lonlat.shape[1] != 2 or lonlat.shape[0] < 2:
+        raise ValueError(f"{where}: route {name!r} needs at least 2 positions [lon, lat] in degrees")
+    if not np.isfinite(lonlat).all() or (np.abs(lonlat[:, 1]) > 90).any():
+        raise ValueError(f"{where}: route {name!r} has a position outside [-180, 360] × [-90, 90] degrees")
+    points = plane.to_plane(lonlat[:, 1], lonlat[:, 0])
+    values = {k: [props[k]] for k in ("flights_per_hour", "speed_kt", "flight_level") if k in props}
+    return _route(name, points, values, defaults, where)
 
 
 def read_routes(

@@ -70,37 +70,38 @@ def grid_mapping(plane) -> dict:
 def to_dataset(grid, unit: str | None = None):
     """The `GridMap` `grid` as an `xarray.Dataset`, criteria in `unit` (default rad for azimuth
     maps, the kind's display unit m, ppm or ms otherwise), coordinates in km."""
-    from .. import __version__
     from .._biases import criterion_unit
 
     xr = _xarray()
     unit, convert = criterion_unit(grid.kind, unit)
+    return xr.Dataset(
+        _variables(grid, unit, convert), coords=_coordinates(grid), attrs=_attributes(grid, unit)
+    )
+
+
+_X_ATTRS = {
+    "units": "km",
+    "standard_name": "projection_x_coordinate",
+    "long_name": "x (east) on the tangent plane",
+    "axis": "X",
+}
+_Y_ATTRS = {
+    "units": "km",
+    "standard_name": "projection_y_coordinate",
+    "long_name": "y (north) on the tangent plane",
+    "axis": "Y",
+}
+
+
+def _coordinates(grid) -> dict:
+    """The dataset's coordinates: x, y (km), the radars and their sites, and on a tangent plane
+    lat, lon (degrees) and the grid mapping `crs`."""
     x = np.asarray(grid.x, np.float64)
     y = np.asarray(grid.y, np.float64)
     positions = np.asarray(grid.positions, np.float64)
-    kind = grid.kind
-    mapped = {"grid_mapping": "crs"} if grid.plane is not None else {}
     coords = {
-        "x": (
-            "x",
-            x,
-            {
-                "units": "km",
-                "standard_name": "projection_x_coordinate",
-                "long_name": "x (east) on the tangent plane",
-                "axis": "X",
-            },
-        ),
-        "y": (
-            "y",
-            y,
-            {
-                "units": "km",
-                "standard_name": "projection_y_coordinate",
-                "long_name": "y (north) on the tangent plane",
-                "axis": "Y",
-            },
-        ),
+        "x": ("x", x, dict(_X_ATTRS)),
+        "y": ("y", y, dict(_Y_ATTRS)),
         "radar": ("radar", np.array(grid.names, dtype=str), {"long_name": "radar name"}),
         "radar_x": ("radar", positions[:, 0], {"units": "km", "long_name": "radar site, x (east)"}),
         "radar_y": ("radar", positions[:, 1], {"units": "km", "long_name": "radar site, y (north)"}),
@@ -118,6 +119,14 @@ def to_dataset(grid, unit: str | None = None):
             {"units": "degrees_east", "standard_name": "longitude", "long_name": "longitude (WGS84)"},
         )
         coords["crs"] = ((), np.int32(0), grid_mapping(grid.plane))
+    return coords
+
+
+def _variables(grid, unit: str, convert) -> dict:
+    """The dataset's data variables: J, and J_k and visible where the map has them, criteria in
+    `unit` (`convert`: from library units)."""
+    kind = grid.kind
+    mapped = {"grid_mapping": "crs"} if grid.plane is not None else {}
     data = {
         "J": (
             ("y", "x"),
@@ -147,6 +156,14 @@ def to_dataset(grid, unit: str | None = None):
             np.asarray(grid.visible, np.int32),
             {"units": "1", "long_name": "number of radars that see the point", **mapped},
         )
+    return data
+
+
+def _attributes(grid, unit: str) -> dict:
+    """The dataset's global attributes: CF conventions, azacc's version, the radars, the
+    criterion, and the scenario, schedule, altitude and tangent point where known."""
+    from .. import __version__
+
     attrs = {
         "title": TITLE,
         "Conventions": "CF-1.8",
@@ -167,7 +184,7 @@ def to_dataset(grid, unit: str | None = None):
     if grid.plane is not None:
         attrs["tangent_point_lat_deg"] = float(grid.plane.lat_deg)
         attrs["tangent_point_lon_deg"] = float(grid.plane.lon_deg)
-    return xr.Dataset(data, coords=coords, attrs=attrs)
+    return attrs
 
 
 def netcdf_engine(engine: str | None = None) -> str:

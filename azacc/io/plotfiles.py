@@ -106,48 +106,53 @@ def plot_files(
     fsspec and the protocol's package installed), each pattern's matches sorted by name. A
     `PlotFileError` for a pattern that matches nothing or a path that is not a file. `sensors`
     (a `Scenario` or {(SAC, SIC): name}), `destinations`, `altitude` and `reference` as `PlotFile`."""
-    import glob
-
     if isinstance(paths, (str, Path)):
         paths = [paths]
     files = []
     named: dict[str, str] = {}
-
-    def add(path):
-        key = str(path) if is_url(path) else str(Path(path).resolve())
-        if key in named:  # its plots would count twice, and the σ's shrink by √2
-            raise PlotFileError(
-                f"{path}: named twice (as {named[key]!r} and {str(pattern)!r}); give each file once"
-            )
-        named[key] = str(pattern)
-        files.append(PlotFile(path, tuple(names), sensors, tuple(destinations), altitude, reference))
-
     for pattern in map(str, paths):
-        if is_url(pattern):
-            fsspec = _fsspec()
-            try:
-                fs, _, found = fsspec.get_fs_token_paths(pattern)
-            except (OSError, ValueError, ImportError) as e:
-                raise PlotFileError(f"{pattern}: cannot open: {e}") from None
-            found = sorted(p for p in found if not fs.isdir(p))
-            if not found:
-                raise PlotFileError(f"{pattern}: matches no file")
-            for p in found:
-                add(fs.unstrip_protocol(p))
-            continue
-        if glob.has_magic(pattern):
-            matches = sorted(glob.glob(pattern, recursive=True))
-            if not matches:
-                raise PlotFileError(f"{pattern}: matches no file")
-        else:
-            matches = [pattern]
-        for match in matches:
-            if Path(match).is_dir():
-                raise PlotFileError(f"{match}: is a directory, not a plot file")
-            if not Path(match).exists():
-                raise PlotFileError(f"{match}: no such plot file")
-            add(Path(match))
+        for path in _url_matches(pattern) if is_url(pattern) else _local_matches(pattern):
+            key = str(path) if is_url(path) else str(Path(path).resolve())
+            if key in named:  # its plots would count twice, and the σ's shrink by √2
+                raise PlotFileError(
+                    f"{path}: named twice (as {named[key]!r} and {pattern!r}); give each file once"
+                )
+            named[key] = pattern
+            files.append(PlotFile(path, tuple(names), sensors, tuple(destinations), altitude, reference))
     return files
+
+
+def _url_matches(pattern: str):
+    """The files (URLs) of an fsspec URL pattern, sorted; `PlotFileError` for none."""
+    fsspec = _fsspec()
+    try:
+        fs, _, found = fsspec.get_fs_token_paths(pattern)
+    except (OSError, ValueError, ImportError) as e:
+        raise PlotFileError(f"{pattern}: cannot open: {e}") from None
+    found = sorted(p for p in found if not fs.isdir(p))
+    if not found:
+        raise PlotFileError(f"{pattern}: matches no file")
+    for p in found:
+        yield fs.unstrip_protocol(p)
+
+
+def _local_matches(pattern: str):
+    """The files (`Path`s) of a local path or glob pattern, sorted, each checked as it comes:
+    `PlotFileError` for a pattern that matches nothing, a directory, a missing file."""
+    import glob
+
+    if glob.has_magic(pattern):
+        matches = sorted(glob.glob(pattern, recursive=True))
+        if not matches:
+            raise PlotFileError(f"{pattern}: matches no file")
+    else:
+        matches = [pattern]
+    for match in matches:
+        if Path(match).is_dir():
+            raise PlotFileError(f"{match}: is a directory, not a plot file")
+        if not Path(match).exists():
+            raise PlotFileError(f"{match}: no such plot file")
+        yield Path(match)
 
 
 def read_plot_file(path: str | Path, names, *, sensors=None, destinations=()):

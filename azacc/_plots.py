@@ -157,63 +157,12 @@ def read_csv(path: Path, f, names) -> Plots:
 
 
 def _parse(path: Path, reader, names) -> Plots:
-    try:
-        header = [h.strip() for h in next(reader)]
-    except StopIteration:
-        raise PlotFileError(
-            f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]"
-        ) from None
-    for i, h in enumerate(header):
-        if h in header[:i]:
-            raise PlotFileError(
-                f"{path}: column {h!r} appears twice (columns {header.index(h) + 1} and {i + 1}); "
-                "each column must be named once"
-            )
-    for col in REQUIRED:
-        if col not in header:
-            raise PlotFileError(f"{path}: missing column {col!r}; the header has {', '.join(header)}")
-    unknown = [h for h in header if h not in REQUIRED + OPTIONAL]
-    if unknown:
-        raise PlotFileError(
-            f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}"
-        )
+    header = _header(path, reader)
     col = {h: header.index(h) for h in header}
-    index = {n: k for k, n in enumerate(names)}
-    times, radars, ranges, azimuths, aircraft, lines, altitudes = [], [], [], [], [], [], []
-    aircraft_ids: dict[str, int] = {}
-    for line, row in enumerate(reader, start=2):
-        if not row or all(not c.strip() for c in row):
-            continue
-        if len(row) != len(header):
-            raise PlotFileError(f"{path}, row {line}: {len(row)} cells, the header has {len(header)}")
-        values = {}
-        for name in ("time_s", "range_m", "azimuth_deg") + (("altitude_m",) if "altitude_m" in col else ()):
-            cell = row[col[name]].strip()
-            if not _NUMBER.match(cell):  # float() alone would take "1_000"
-                raise PlotFileError(f"{path}, row {line}: column {name!r} is not a number: {cell!r}")
-            v = float(cell)
-            if not math.isfinite(v):
-                raise PlotFileError(f"{path}, row {line}: column {name!r} must be finite, got {cell!r}")
-            values[name] = v
-        if values["range_m"] < 0:
-            raise PlotFileError(f"{path}, row {line}: range_m must be ≥ 0, got {values['range_m']:g}")
-        if values.get("altitude_m", 0.0) < 0:
-            raise PlotFileError(f"{path}, row {line}: altitude_m must be ≥ 0, got {values['altitude_m']:g}")
-        radar = row[col["radar"]].strip()
-        if radar not in index:
-            raise PlotFileError(
-                f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}"
-            )
-        ac = row[col["aircraft"]].strip() if "aircraft" in col else "1"
-        times.append(values["time_s"])
-        radars.append(index[radar])
-        ranges.append(values["range_m"] / 1000)
-        azimuths.append(math.radians(values["azimuth_deg"]) % (2 * math.pi))
-        aircraft.append(aircraft_ids.setdefault(ac, len(aircraft_ids)))
-        lines.append(line)
-        altitudes.append(values.get("altitude_m", 0.0) / 1000)
-    if not times:
+    rows, aircraft_ids = _rows(path, reader, header, col, names)
+    if not rows:
         raise PlotFileError(f"{path}: no plots after the header")
+    times, radars, ranges, azimuths, aircraft, lines, altitudes = (list(v) for v in zip(*rows))
     keys = list(zip(times, radars, ranges, azimuths, aircraft, altitudes))
     first: dict = {}
     unique = np.array([first.setdefault(key, i) == i for i, key in enumerate(keys)])
@@ -235,3 +184,81 @@ def _parse(path: Path, reader, names) -> Plots:
         np.asarray(altitudes) if "altitude_m" in col else None,
         duplicates if duplicates.size else None,
     )
+
+
+def _header(path: Path, reader) -> list[str]:
+    """The columns of a plot CSV file's header, checked: each named once, the `REQUIRED` ones
+    present, none beyond `REQUIRED` and `OPTIONAL`."""
+    try:
+        header = [h.strip() for h in next(reader)]
+    except StopIteration:
+        raise PlotFileError(
+            f"{path}: empty file; expected a header {','.join(REQUIRED)}[,aircraft]"
+        ) from None
+    for i, h in enumerate(header):
+        if h in header[:i]:
+            raise PlotFileError(
+                f"{path}: column {h!r} appears twice (columns {header.index(h) + 1} and {i + 1}); "
+                "each column must be named once"
+            )
+    for col in REQUIRED:
+        if col not in header:
+            raise PlotFileError(f"{path}: missing column {col!r}; the header has {', '.join(header)}")
+    unknown = [h for h in header if h not in REQUIRED + OPTIONAL]
+    if unknown:
+        raise PlotFileError(
+            f"{path}: unknown column {unknown[0]!r}; allowed: {', '.join(REQUIRED + OPTIONAL)}"
+        )
+    return header
+
+
+def _rows(path: Path, reader, header: list, col: dict, names) -> tuple[list, dict]:
+    """The plots of the rows after the header, blank rows skipped: ([(time s, radar index,
+    range km, azimuth rad in [0, 2π), aircraft number, line, altitude km)], {aircraft id: its
+    number}, numbered in order of first appearance; aircraft "1" without an aircraft column)."""
+    index = {n: k for k, n in enumerate(names)}
+    numeric = ("time_s", "range_m", "azimuth_deg") + (("altitude_m",) if "altitude_m" in col else ())
+    rows, aircraft_ids = [], {}
+    for line, row in enumerate(reader, start=2):
+        if not row or all(not c.strip() for c in row):
+            continue
+        if len(row) != len(header):
+            raise PlotFileError(f"{path}, row {line}: {len(row)} cells, the header has {len(header)}")
+        values = _numbers(path, line, row, col, numeric)
+        radar = row[col["radar"]].strip()
+        if radar not in index:
+            raise PlotFileError(
+                f"{path}, row {line}: unknown radar {radar!r}; the scenario has {', '.join(names)}"
+            )
+        ac = row[col["aircraft"]].strip() if "aircraft" in col else "1"
+        rows.append(
+            (
+                values["time_s"],
+                index[radar],
+                values["range_m"] / 1000,
+                math.radians(values["azimuth_deg"]) % (2 * math.pi),
+                aircraft_ids.setdefault(ac, len(aircraft_ids)),
+                line,
+                values.get("altitude_m", 0.0) / 1000,
+            )
+        )
+    return rows, aircraft_ids
+
+
+def _numbers(path: Path, line: int, row: list, col: dict, numeric: tuple) -> dict:
+    """{column: value} of the `numeric` cells of the row at `line`, checked: numbers, finite, a
+    range and an altitude ≥ 0."""
+    values = {}
+    for name in numeric:
+        cell = row[col[name]].strip()
+        if not _NUMBER.match(cell):  # float() alone would take "1_000"
+            raise PlotFileError(f"{path}, row {line}: column {name!r} is not a number: {cell!r}")
+        v = float(cell)
+        if not math.isfinite(v):
+            raise PlotFileError(f"{path}, row {line}: column {name!r} must be finite, got {cell!r}")
+        values[name] = v
+    if values["range_m"] < 0:
+        raise PlotFileError(f"{path}, row {line}: range_m must be ≥ 0, got {values['range_m']:g}")
+    if values.get("altitude_m", 0.0) < 0:
+        raise PlotFileError(f"{path}, row {line}: altitude_m must be ≥ 0, got {values['altitude_m']:g}")
+    return values

@@ -840,41 +840,25 @@ def _reports(b: np.ndarray, rec: np.ndarray, o: dict, ticks: np.ndarray, has_t: 
     sid = _uint(b, o["010"], 2)
     pairs, counts = np.unique(sid[o["010"] >= 0], return_counts=True)
     sources = {(int(p) >> 8, int(p) & 0xFF): int(n) for p, n in zip(pairs, counts)}
-
-    def extension(item: str) -> np.ndarray:
-        """The offsets of the second octet of an FX item, -1 where it has none."""
-        at = o[item]
-        more = (at >= 0) & (b[np.where(at >= 0, at, 0)] & 1).astype(bool)
-        return np.where(more, at + 1, -1)
-
-    descriptor = extension("040")  # I021/040's first extension: DCR GBS SIM TST SAA CL FX
+    descriptor = _extension(b, o["040"])  # I021/040's first extension: DCR GBS SIM TST SAA CL FX
     flagged = (descriptor >= 0) & (_uint(b, descriptor, 1) & 0x30 != 0)
     has_address = o["080"] >= 0
     address = _uint(b, o["080"], 3)
-    high, low = o["131"] >= 0, o["130"] >= 0
-    lat = np.where(high, _int(b, o["131"], 4), 128 * _int(b, o["130"], 3))  # LAT_LSB_DEG
-    lon = np.where(
-        high,
-        _int(b, np.where(high, o["131"] + 4, -1), 4),
-        128 * _int(b, np.where(low, o["130"] + 3, -1), 3),
-    )
-    placed = (high | low) & (np.abs(lat) <= 1 << 29) & (np.abs(lon) <= 1 << 30)  # ±90°, ±180°
-    quality = extension("090")  # I021/090's first extension: NICbaro SIL NACp FX
+    lat, lon, placed = _adsb_positions(b, o)
+    quality = _extension(b, o["090"])  # I021/090's first extension: NICbaro SIL NACp FX
     nacp = np.where(quality >= 0, _uint(b, quality, 1) >> 1 & 0x0F, -1)
     known = (nacp >= 0) & (nacp <= max(NACP_EPU_M))  # 12..15 are reserved
-    keep = np.ones(rec.size, bool)
-    skipped = {}
-    for bad, why in (
-        (flagged, "simulated or test"),
-        (~has_address, "no address"),
-        (~has_t, "no time"),
-        (~placed, "no position"),
-        (~known, "no NACp"),
-        (nacp < MIN_NACP, "low NACp"),
-    ):
-        if (keep & bad).any():
-            skipped[why] = int((keep & bad).sum())
-        keep &= ~bad
+    keep, skipped = _screened(
+        rec.size,
+        (
+            (flagged, "simulated or test"),
+            (~has_address, "no address"),
+            (~has_t, "no time"),
+            (~placed, "no position"),
+            (~known, "no NACp"),
+            (nacp < MIN_NACP, "low NACp"),
+        ),
+    )
     height, fl = _int(b, o["140"], 2), _int(b, o["145"], 2)
     has_height = (o["140"] >= 0) & (height != _GREATER_THAN)
     has_fl = o["145"] >= 0
@@ -903,16 +887,53 @@ def _reports(b: np.ndarray, rec: np.ndarray, o: dict, ticks: np.ndarray, has_t: 
         altitude,
         rec[kept],
     )
-    named = has_address & (o["170"] >= 0) & ~flagged
+    return reports, skipped, sources, _callsigns(b, o, address, has_address & (o["170"] >= 0) & ~flagged)
+
+
+def _extension(b: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The offsets of the second octet of the FX items at `at`, -1 where one has none."""
+    more = (at >= 0) & (b[np.where(at >= 0, at, 0)] & 1).astype(bool)
+    return np.where(more, at + 1, -1)
+
+
+def _adsb_positions(b: np.ndarray, o: dict) -> tuple:
+    """(latitude, longitude (N,) in LAT_LSB_DEG, whether each is a position within ±90°, ±180°)
+    of CAT021 records: I021/131, else I021/130."""
+    high, low = o["131"] >= 0, o["130"] >= 0
+    lat = np.where(high, _int(b, o["131"], 4), 128 * _int(b, o["130"], 3))  # LAT_LSB_DEG
+    lon = np.where(
+        high,
+        _int(b, np.where(high, o["131"] + 4, -1), 4),
+        128 * _int(b, np.where(low, o["130"] + 3, -1), 3),
+    )
+    placed = (high | low) & (np.abs(lat) <= 1 << 29) & (np.abs(lon) <= 1 << 30)  # ±90°, ±180°
+    return lat, lon, placed
+
+
+def _screened(n: int, reasons) -> tuple[np.ndarray, dict]:
+    """(which of `n` records are kept (N,), {reason: records left out}): `reasons` are (bad
+    (N,), reason), each record counted under its first."""
+    keep = np.ones(n, bool)
+    skipped = {}
+    for bad, why in reasons:
+        if (keep & bad).any():
+            skipped[why] = int((keep & bad).sum())
+        keep &= ~bad
+    return keep, skipped
+
+
+def _callsigns(b: np.ndarray, o: dict, address: np.ndarray, named: np.ndarray) -> dict:
+    """{address: callsign}: each aircraft's last I021/170 callsign in the file, of the records
+    `named`."""
     callsigns = {}
-    if named.any():  # each aircraft's last callsign in the file
+    if named.any():
         code = _uint(b, o["170"], 6)[named][::-1]
         who, last = np.unique(address[named][::-1], return_index=True)
         for a, c in zip(who, code[last]):
             text = _callsign(int(c))
             if text:
                 callsigns[f"{a:06X}"] = text
-    return reports, skipped, sources, callsigns
+    return callsigns
 
 
 def read_recording(

@@ -41,14 +41,26 @@ def open_plot_file(path: Path) -> BinaryIO:
 
 
 def cannot_read(path: Path, error: OSError) -> PlotFileError:
-    """The `PlotFileError` of the plot file `path` that could not be read for `error`."""
+    """The error of a plot file that could not be read.
+
+    Arguments:
+        path: the file.
+        error: why it could not be read (its `strerror` is the reason given).
+
+    Returns:
+        The `PlotFileError` "PATH: cannot read: REASON", for the caller to raise.
+    """
     return PlotFileError(f"{path}: cannot read: {error.strerror}")
 
 
 @contextlib.contextmanager
 def reading(path: Path):
     """A context in which an `OSError` (reading the plot file `path`) becomes `cannot_read`'s
-    `PlotFileError`."""
+    `PlotFileError`; other exceptions pass through.
+
+    Arguments:
+        path: the file being read, named in the error.
+    """
     try:
         yield
     except OSError as e:

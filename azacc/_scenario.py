@@ -61,9 +61,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ._biases import KINDS
-from ._geodesy import RadarSites, TangentPlane
-from ._scene import (
+from ._engine.biases import KINDS
+from ._engine.geodesy import RadarSites, TangentPlane
+from ._engine.scene import (
     MIN_PLAUSIBLE_SIGMA_AZIMUTH_RAD,
     MIN_PLAUSIBLE_SIGMA_RANGE_KM,
     PLAUSIBLE_SIGMA_AZIMUTH_RAD,
@@ -342,7 +342,7 @@ _REFERENCE_KEYS = {
 
 def _reference(data: dict, source: str, radars: list):
     """The [[reference]] tables as one `Reference` (their informations add), or None."""
-    from ._sensors import Reference
+    from ._engine.sensors import Reference
 
     tables = data.get("reference")
     if tables is None:
@@ -397,7 +397,7 @@ def _check_keys(table: dict, rules: dict, where: str, required: dict) -> None:
 
 
 def _sensors(radars):
-    from ._sensors import Scans
+    from ._engine.sensors import Scans
 
     if not any("scan_period_s" in r for r in radars):
         return None

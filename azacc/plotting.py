@@ -14,11 +14,11 @@ from matplotlib.figure import Figure
 from matplotlib.patches import Patch
 from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
-from ._biases import display_unit, to_display
-from ._constraints import polygon_signed_distance
-from ._grid import GridMap
+from ._design.constraints import polygon_signed_distance
+from ._engine.biases import display_unit, to_display
+from ._engine.requests import criterion_label
 from ._limits import check_count
-from ._requests import criterion_label
+from ._maps.grid import GridMap
 
 __all__ = [
     "criterion_label",
@@ -92,7 +92,7 @@ def _circles(ax: Axes, positions, radii, styles) -> None:
 
 def _coverage_limit(scene, altitude) -> np.ndarray:
     """(M,) km, how far each radar sees a target at `altitude` km (None: its instrumented range)."""
-    from ._covariance import Coverage, coverage_edges
+    from ._engine.covariance import Coverage, coverage_edges
 
     return np.asarray(coverage_edges(scene, Coverage(altitude))[1], np.float64)
 
@@ -480,7 +480,7 @@ def plot_traffic(
     - `scene`: the radars (sites; `max_range` and antenna heights for the coverage circles).
     - `routes`: the routes of the forecast (`waypoints` (W, 2) km, `flights_per_hour`,
       `altitude_km`); line widths grow with the flights per hour.
-    - `forecast`: a `TrafficForecast` (`azacc._traffic.time_to_target`) of these routes.
+    - `forecast`: a `TrafficForecast` (`azacc._design.traffic.time_to_target`) of these routes.
     - `radar`: the radar whose information is shown (default: the weakest for `kind`).
     - `kind`: the bias kind (default: the forecast's first).
     - `plane`: a `TangentPlane`, to draw parallels and meridians; None for km axes only.
@@ -568,7 +568,7 @@ def plot_flight(
     **Arguments:**
 
     - `scene`: the radars (sites; `max_range`, `min_range` and antenna heights for coverage).
-    - `plan`: a `FlightPlan` (`azacc._flight.plan_flight`).
+    - `plan`: a `FlightPlan` (`azacc._design.flight.plan_flight`).
     - `altitude`: the flight altitude, km, for the radar horizon (default: the plan's).
     - `plane`: a `TangentPlane`, to draw parallels and meridians; None for km axes only.
     - `title`: the axes title (default: the plan's distance and time).

@@ -17,7 +17,7 @@ import math
 
 import numpy as np
 
-from ._biases import display_unit, to_display
+from ._engine.biases import display_unit, to_display
 from ._units import value_and_sigma
 
 __all__ = ["registration_report"]

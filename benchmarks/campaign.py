@@ -45,9 +45,9 @@ import numpy as np
 from _timing import median_time
 
 import azacc
-from azacc._campaign import optimise_zones
-from azacc._covariance import Coverage
-from azacc._information import covariance_from_information, zone_information
+from azacc._design.campaign import optimise_zones
+from azacc._engine.covariance import Coverage
+from azacc._engine.information import covariance_from_information, zone_information
 
 BOX = (-60.0, 260.0, -60.0, 420.0)
 KINDS = ("azimuth", "range")

@@ -47,9 +47,9 @@ import jax.numpy as jnp
 import numpy as np
 
 import azacc
-from azacc import _schedule
-from azacc._covariance import Coverage, diagonal_flat, frozen_geometry
-from azacc._information import (
+from azacc._engine import schedule as _schedule
+from azacc._engine.covariance import Coverage, diagonal_flat, frozen_geometry
+from azacc._engine.information import (
     covariance_from_information,
     kind_variances,
     woodbury_blocks,

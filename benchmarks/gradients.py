@@ -26,7 +26,7 @@ import numpy as np
 from siting import problem
 
 import azacc
-from azacc._covariance import Coverage, trace_flat
+from azacc._engine.covariance import Coverage, trace_flat
 
 
 def national(coverage: bool, m: int = 50, seed: int = 0):
@@ -132,7 +132,7 @@ def sites_table(repeats: int):
     """The region objective as `optimise_sites` evaluates it (tiles that keep only the radars in
     reach, and a reverse pass over the moving radars alone) against the whole scene at every point
     (the custom adjoint over every radar): mean J over the radars in view, two sites."""
-    from azacc._culling import region_tiles, tiled_criterion
+    from azacc._maps.culling import region_tiles, tiled_criterion
 
     scene, region = national(True)
     cover = Coverage(None, 2.0)  # optimise_sites' smooth edges (DEFAULT_TRANSITION_KM)

@@ -34,7 +34,7 @@ import scipy.optimize
 from _timing import median_time
 
 import azacc
-from azacc._constraints import halton
+from azacc._design.constraints import halton
 
 BOX = (-100.0, 300.0, -100.0, 500.0)
 

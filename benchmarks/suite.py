@@ -80,7 +80,7 @@ def section_radars(quick: bool, rows: list):
             f()
             t, _ = median_time(f, 3)
             run[cull] = pts / t
-        plan = azacc._grid._plan(scene, x, y, 1 << 16, azacc._covariance.Coverage(), True, None)
+        plan = azacc._maps.grid._plan(scene, x, y, 1 << 16, azacc._engine.covariance.Coverage(), True, None)
         in_view = m if plan.views is None else plan.views[0].shape[1]
         print(
             f"{m:>5} {pts:>10,} {run[False]:>13.3g} {run[True]:>13.3g} {in_view:>12} {run[True] / run[False]:>12.2f}"

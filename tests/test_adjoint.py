@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._covariance import Coverage, criteria_flat
+from azacc._engine.covariance import Coverage, criteria_flat
 
 from .helpers import assert_gradient_matches, conditioning, random_points, random_scene, visibilities
 
@@ -285,7 +285,7 @@ def test_public_J_gradient_uses_the_adjoint_and_agrees_with_plain(rng):
 
     def mean_j(s, custom):
         x, y = jnp.asarray(region[:, 0]), jnp.asarray(region[:, 1])
-        from azacc._covariance import trace_flat
+        from azacc._engine.covariance import trace_flat
 
         t = trace_flat(s, x, y, Coverage(None, 20.0), True, custom=custom)
         return jnp.mean(jnp.sqrt(t))

@@ -13,7 +13,7 @@ import pytest
 import scipy.stats
 
 import azacc
-from azacc._reports import sigma_from_nacp
+from azacc._estimation.reports import sigma_from_nacp
 from azacc.io.asterix import encode_recording
 from azacc.io.capture import write_capture
 

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._campaign import optimise_zones, zones_criterion, zones_seen
+from azacc._design.campaign import optimise_zones, zones_criterion, zones_seen
 
 FL300_KM = 300 * 100 * 0.3048 / 1000  # 9.144 km
 
@@ -383,8 +383,8 @@ def test_cli_errors(argv, match):
 
 
 def test_halton_starts_are_consecutive_sets():
-    from azacc._campaign import zone_starts
-    from azacc._constraints import halton
+    from azacc._design.campaign import zone_starts
+    from azacc._design.constraints import halton
 
     starts = zone_starts((0.0, 10.0, -5.0, 5.0), 3, 4, None)
     expected = np.array([0.0, -5.0]) + np.array([10.0, 10.0]) * halton(12, 2)

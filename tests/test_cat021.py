@@ -20,7 +20,7 @@ import pytest
 
 import azacc
 from azacc import PlotFileError
-from azacc._reports import MIN_NACP, Reports, sigma_from_nacp
+from azacc._estimation.reports import MIN_NACP, Reports, sigma_from_nacp
 from azacc.io.asterix import (
     DAY_S,
     FL_KM,

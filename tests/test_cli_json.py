@@ -97,7 +97,7 @@ def test_map_honest_infinite_everywhere_suggests_j_view_or_a_campaign(tmp_path, 
 
 @pytest.mark.slow
 def test_optimise_zone_honest_on_a_coverage_network(tmp_path, capsys, monkeypatch):
-    from azacc._design import visible_counts
+    from azacc._design.siting import visible_counts
 
     monkeypatch.chdir(tmp_path)
     scenario, scene, altitude = _west()

@@ -103,7 +103,7 @@ def changed_outside_fields(old: bytes, new: bytes) -> np.ndarray:
 
 def test_the_biases_are_removed_and_every_other_byte_kept(tmp_path):
     data, _, _, truth = recording()
-    from azacc._corrections import Corrections
+    from azacc._estimation.corrections import Corrections
 
     corrections = Corrections.read(corrections_file(tmp_path))
     fixed, counts = correct_records(data, corrections.biases, corrections.by_source())
@@ -233,7 +233,7 @@ def test_a_file_that_is_not_corrections_is_named(tmp_path, capsys, change, messa
 def test_a_bad_entry_names_the_radar_and_the_key(tmp_path, radar, kind, bias, unit, message):
     """Bad units, non-finite and implausible values (a range offset of 10⁶ km, a gain of −100 %,
     an azimuth of 10³⁰⁰ degrees) are refused, naming the file, the radar and the key."""
-    from azacc._corrections import Corrections
+    from azacc._estimation.corrections import Corrections
 
     path = corrections_file(tmp_path, {radar: {kind: 0.0}})
     text = (
@@ -251,7 +251,7 @@ def test_a_bad_entry_names_the_radar_and_the_key(tmp_path, radar, kind, bias, un
 
 
 def test_a_directory_is_not_a_corrections_file(tmp_path):
-    from azacc._corrections import Corrections
+    from azacc._estimation.corrections import Corrections
 
     with pytest.raises(ValueError, match="is a directory, not a corrections file"):
         Corrections.read(tmp_path)
@@ -315,7 +315,7 @@ def test_estimate_then_correct_then_estimate_finds_no_bias(tmp_path, capsys):
 def test_cat001_plots_are_corrected_at_their_own_resolution(tmp_path):
     """CAT001: RHO in 1/128 NM and the truncated time I001/141 (modulo 512 s), corrected as
     CAT048's are; the CAT002 markers untouched."""
-    from azacc._corrections import Corrections
+    from azacc._estimation.corrections import Corrections
 
     from .test_cat001 import marker002, plot001
 

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._covariance import Coverage, criteria_flat
-from azacc._culling import bisect, region_tiles, tiled_criterion
+from azacc._engine.covariance import Coverage, criteria_flat
+from azacc._maps.culling import bisect, region_tiles, tiled_criterion
 
 from .helpers import conditioning, random_points, random_scene
 

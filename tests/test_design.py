@@ -250,7 +250,7 @@ def test_multistart_reads_the_solvers_value_and_keeps_failure_reasons(scene):
     # pinned here against the objective itself, so that an optimistix change is caught.
     import optimistix as optx
 
-    from azacc._optimise import multistart_minimise
+    from azacc._design.optimise import multistart_minimise
 
     def fn(y, args):
         return jnp.sum((y - args) ** 2) + jnp.sum(y**4)

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._criteria import background_floor
-from azacc._grid import explain_infinite
+from azacc._engine.criteria import background_floor
+from azacc._maps.grid import explain_infinite
 
 X, Y = np.linspace(-100, 300, 9), np.linspace(-100, 400, 11)
 

@@ -10,7 +10,7 @@ import pytest
 import scipy.stats
 
 import azacc
-from azacc._segment import gls_segment, small_region
+from azacc._estimation.segment import gls_segment, small_region
 
 from .helpers import gls_matrices
 
@@ -124,7 +124,7 @@ def test_track_estimator_rejects_gross_outliers(scene):
 
 
 def test_legs_with_too_few_plots_are_merged(scene):
-    from azacc._estimate import legs_of
+    from azacc._estimation.estimate import legs_of
 
     # Aircraft 0: pieces of 6, 1 and 1 plots; aircraft 1: pieces of 2 then 6 (a small first piece).
     time = np.array([0, 1, 2, 3, 4, 5, 10.5, 20.5, 0, 1, 10, 11, 12, 13, 14, 15.0])

@@ -15,9 +15,9 @@ import pyproj
 import pytest
 
 import azacc
-from azacc._flight import plan_flight, shortest_tour, tour_length
-from azacc._geodesy import TangentPlane
-from azacc._routes import leg_information, path_covariance, path_information, scan_rates
+from azacc._design.flight import plan_flight, shortest_tour, tour_length
+from azacc._engine.geodesy import TangentPlane
+from azacc._engine.routes import leg_information, path_covariance, path_information, scan_rates
 from azacc.cli.common import CLIError
 from azacc.cli.flight import add_parser, run
 from azacc.io.routes import read_routes, write_route_csv, write_route_geojson
@@ -545,7 +545,7 @@ def test_plan_flight_command_finds_zones_through_optimise_zones(tmp_path, capsys
     # The wiring of --zones N: optimise_zones is called with the scenario's scene, the bounds,
     # N, the kinds and the altitude, and its .zones are flown (a stub here: the optimiser has its
     # own tests).
-    import azacc._campaign
+    import azacc._design.campaign
 
     calls = {}
 
@@ -556,7 +556,7 @@ def test_plan_flight_command_finds_zones_through_optimise_zones(tmp_path, capsys
         calls.update(bounds=bounds, count=count, biases=biases, altitude=kw["altitude"])
         return Found()
 
-    monkeypatch.setattr(azacc._campaign, "optimise_zones", stub)
+    monkeypatch.setattr(azacc._design.campaign, "optimise_zones", stub)
     parser = argparse.ArgumentParser(prog="azacc")
     add_parser(parser.add_subparsers(dest="command"))
     args = parser.parse_args(

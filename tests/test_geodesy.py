@@ -7,7 +7,7 @@ import pytest
 from pyproj import Geod
 
 import azacc
-from azacc._geodesy import TangentPlane
+from azacc._engine.geodesy import TangentPlane
 from azacc._scenario import read_scenario
 
 from .test_scenario import write

@@ -209,7 +209,7 @@ def test_smooth_coverage_weighs_variances_alike_on_both_paths(scene):
 
 
 def test_robust_start_with_tied_instants_and_first_kind_default(scene):
-    from azacc._estimate import robust_lines
+    from azacc._estimation.estimate import robust_lines
 
     tau = np.array([-3.0, 1.0, 1.0, 1.0, 1.0, 5.0])
     truth = np.array([50.0, 60.0, -0.1, 0.3])
@@ -282,7 +282,7 @@ def test_with_a_reference_one_radar_in_view_is_enough():
 
 @pytest.mark.parametrize("far", [1e300, 1e20, 4.0001e4])
 def test_a_waypoint_beyond_the_earth_is_refused_not_nan(far):
-    from azacc._traffic import hourly_information
+    from azacc._design.traffic import hourly_information
     from azacc.io.routes import Route
 
     scene = azacc.scenarios.novosibirsk()

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._design import visible_counts
-from azacc._optimise import multistart_minimise, start_bucket
+from azacc._design.optimise import multistart_minimise, start_bucket
+from azacc._design.siting import visible_counts
 
 FL300_KM = 300 * 100 * 0.3048 / 1000  # 9.144 km
 WEST_BOX = (-250.0, 350.0, -250.0, 450.0)  # west_siberia's [map] region

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._constraints import halton
+from azacc._design.constraints import halton
 from azacc._limits import COUNT_LIMITS, check_count
 
 from .helpers import one_line_error

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._monitor import change_threshold, detect_changes
+from azacc._estimation.monitor import change_threshold, detect_changes
 
 DAY = 86400.0
 STEP_DAY, STEP = 12, math.radians(0.05)
@@ -76,7 +76,7 @@ def test_a_value_and_its_sigma_show_the_same_places(value, sigma, shown):
 
 
 def test_the_monitoring_summary_writes_a_step_to_its_sigmas_places():
-    from azacc._monitor import Change, Monitoring
+    from azacc._estimation.monitor import Change, Monitoring
 
     change = Change("B", "azimuth", 2, 2 * DAY, math.radians(0.050021), math.radians(0.000704), 70.9)
     text = repr(

@@ -58,7 +58,7 @@ def test_zones_progress_reports_a_positive_surrogate_over_all_stages():
     import jax
 
     import azacc
-    from azacc._campaign import optimise_zones
+    from azacc._design.campaign import optimise_zones
 
     scene = azacc.Scene(
         positions=[[0.0, 0.0], [150.0, 20.0], [40.0, 200.0]],

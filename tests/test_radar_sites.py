@@ -11,9 +11,9 @@ from pyproj import Geod
 
 import azacc
 from azacc import RadarSites, TangentPlane
-from azacc._plots import Plots
-from azacc._simulate import simulate
-from azacc._tracks import Track
+from azacc._estimation.plots import Plots
+from azacc._estimation.simulate import simulate
+from azacc._estimation.tracks import Track
 
 A_WGS84 = 6378.137  # km
 F_WGS84 = 1 / 298.257223563

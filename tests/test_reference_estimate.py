@@ -13,7 +13,7 @@ import pytest
 import scipy.stats
 
 import azacc
-from azacc._estimate import associate
+from azacc._estimation.estimate import associate
 
 from .helpers import literal_crlb
 

@@ -15,7 +15,7 @@ import pytest
 
 import azacc
 from azacc import cli
-from azacc._biases import to_display
+from azacc._engine.biases import to_display
 from azacc.report import registration_report
 
 KINDS = ("azimuth", "range", "time")

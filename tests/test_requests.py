@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._requests import Solver, criterion_of, select_solver
+from azacc._engine.requests import Solver, criterion_of, select_solver
 
 from .test_registration import REF
 
@@ -157,7 +157,8 @@ def test_no_module_but_the_selector_compares_kind_tuples():
     hits = [
         str(path.relative_to(ROOT))
         for path in sorted((ROOT / "azacc").rglob("*.py"))
-        if pattern.search(path.read_text()) and path.name != "_requests.py"
+        if pattern.search(path.read_text())
+        and path.relative_to(ROOT).as_posix() != "azacc/_engine/requests.py"
     ]
     assert hits == []
 

@@ -10,7 +10,7 @@ import optimistix as optx
 import pytest
 
 import azacc
-from azacc._estimate import V_SCALE, TrackProblem, bias_scales, legs_of, track_residuals
+from azacc._estimation.estimate import V_SCALE, TrackProblem, bias_scales, legs_of, track_residuals
 
 from .test_estimate import BIASES, _traffic
 

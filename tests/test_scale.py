@@ -113,8 +113,8 @@ def test_radars_in_view_tiles_equal_the_dense_evaluation(rng, altitude, transiti
     kw = dict(altitude=altitude, transition=transition, tile_points=16 * 16, in_view=True)
     culled = azacc.evaluate_grid(scene, x, y, cull=True, **kw)
     dense = azacc.evaluate_grid(scene, x, y, cull=False, **kw)
-    plan = azacc._grid._plan(
-        scene, x, y, 16 * 16, azacc._covariance.Coverage(altitude, transition), True, None
+    plan = azacc._maps.grid._plan(
+        scene, x, y, 16 * 16, azacc._engine.covariance.Coverage(altitude, transition), True, None
     )
     assert plan.views is not None and plan.views[0].shape[1] < scene.num_radars / 2  # really fewer radars
     np.testing.assert_array_equal(culled.visible, dense.visible)
@@ -201,8 +201,8 @@ _SHARDED = textwrap.dedent(
     import json, jax, numpy as np
     jax.config.update("jax_enable_x64", True)
     import azacc
-    from azacc._covariance import Coverage
-    from azacc._grid import _plan, _tile_J
+    from azacc._engine.covariance import Coverage
+    from azacc._maps.grid import _plan, _tile_J
     devices = jax.devices()
     assert len(devices) == 4, devices
     one = devices[:1]

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc import _schedule
-from azacc._covariance import Coverage
+from azacc._engine import schedule as _schedule
+from azacc._engine.covariance import Coverage
 from azacc.cli import main
 
 from .helpers import (

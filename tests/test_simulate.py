@@ -8,7 +8,7 @@ import pytest
 import scipy.stats
 
 import azacc
-from azacc._simulate import azimuth_of, detection_times
+from azacc._estimation.simulate import azimuth_of, detection_times
 
 KEY = jax.random.key(3)
 

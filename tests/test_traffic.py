@@ -16,7 +16,7 @@ import pytest
 from scipy import stats
 
 import azacc
-from azacc._traffic import (
+from azacc._design.traffic import (
     hourly_information,
     parse_target,
     parse_targets,
@@ -506,7 +506,7 @@ def test_float32_scene_agrees_with_float64():
 
 
 def test_the_example_routes_reach_every_west_siberia_radar():
-    from azacc._routes import scan_rates
+    from azacc._engine.routes import scan_rates
     from azacc.io.routes import read_routes
 
     scenario = azacc.scenarios.builtin("west_siberia")

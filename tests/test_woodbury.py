@@ -1,4 +1,4 @@
-"""The O(M) Woodbury paths (`_information.woodbury_solve`, `azacc/_schedule.py`) against dense
+"""The O(M) Woodbury paths (`_information.woodbury_solve`, `azacc/_engine/schedule.py`) against dense
 references written here: eq. (5) literal, one Jacobian row pair per measurement with the kinds'
 extra columns and the full (4 + qM) information inverted; and the balanced Schur complement
 I = F_ββ − G F⁻¹ Gᵀ by `jnp.linalg.solve`, with the documented identifiability test applied to it.
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc import _schedule
-from azacc._covariance import Coverage
-from azacc._information import covariance_from_information, kind_variances, zone_information
+from azacc._engine import schedule as _schedule
+from azacc._engine.covariance import Coverage
+from azacc._engine.information import covariance_from_information, kind_variances, zone_information
 
 from .helpers import assert_gradient_matches, random_points, random_scene, rounded_scenes, scan_instants_at
 
@@ -484,7 +484,7 @@ def test_stacked_layout_equals_the_fused_passes(rng, kinds):
     variances, +inf at the same points (on a radar, beyond coverage, a degenerate set)."""
     from functools import partial
 
-    from azacc._information import fused_woodbury, stacked_woodbury, zone_block
+    from azacc._engine.information import fused_woodbury, stacked_woodbury, zone_block
 
     m = 5
     base = random_scene(rng, m)

@@ -23,19 +23,19 @@ ROOT = Path(__file__).resolve().parent.parent
 # name: (file, the exact source text, its defective replacement, what the defect is)
 MUTATIONS = {
     "eq8-sign": (
-        "azacc/_covariance.py",
+        "azacc/_engine/covariance.py",
         "fl + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det",
         "fl + (kyy * gyy - 2 * kxy * gxy + kxx * gxx) / det",
         "a sign in eq. (8)'s quadratic form b_kᵀ K⁻¹ b_k",
     ),
     "range-column": (
-        "azacc/_biases.py",
+        "azacc/_engine/biases.py",
         "def _range_column(r, e1, e2, velocity):\n    return e1",
         "def _range_column(r, e1, e2, velocity):\n    return 0 * e1",
         "the range-offset kind's column dropped",
     ),
     "adjoint-term": (
-        "azacc/_covariance.py",
+        "azacc/_engine/covariance.py",
         "(ci * kxx, 2 * ci * kxy, ci * kyy)",
         "(ci * kxx, 0 * ci * kxy, ci * kyy)",
         "one term of the closed form's custom adjoint",
@@ -47,13 +47,13 @@ MUTATIONS = {
         "the LSB of ASTERIX I048/040 ρ",
     ),
     "identifiability-threshold": (
-        "azacc/_covariance.py",
+        "azacc/_engine/covariance.py",
         "\nSINGULAR_RTOL = 16\n",
         "\nSINGULAR_RTOL = 160\n",
         "the identifiability threshold 10 × too large",
     ),
     "coverage-edge": (
-        "azacc/_covariance.py",
+        "azacc/_engine/covariance.py",
         "return ((r2 <= limit * limit) & (r2 >= lo * lo)).astype(r2.dtype)",
         "return ((r2 <= (limit + 5.0) ** 2) & (r2 >= lo * lo)).astype(r2.dtype)",
         "the coverage edge shifted by 5 km",

@@ -41,7 +41,7 @@ def add_kind_options(p) -> None:
 
 
 def kinds_of(args, scenario) -> tuple[str, ...]:
-    from .._biases import bias_kinds
+    from .._engine.biases import bias_kinds
 
     try:
         return bias_kinds(args.biases if args.biases is not None else scenario.biases)
@@ -174,7 +174,7 @@ def parse_criterion(
 ) -> tuple[str | None, str, bool]:
     """(radar or None, kind, in_view) of --criterion J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME,
     read by the library's one parser (`Criterion.parse`)."""
-    from .._requests import Criterion
+    from .._engine.requests import Criterion
 
     try:
         crit = Criterion.parse(criterion)
@@ -198,8 +198,8 @@ def criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...])
 
 
 def criterion_name(radar: str | None, kind: str = "azimuth", in_view: bool = False) -> str:
-    """The criterion's name in summaries (`azacc._requests.criterion_label`)."""
-    from .._requests import criterion_label
+    """The criterion's name in summaries (`azacc._engine.requests.criterion_label`)."""
+    from .._engine.requests import criterion_label
 
     return criterion_label(radar, kind, in_view)
 
@@ -366,7 +366,7 @@ def pick(option, study: dict, key: str, default=None):
 
 
 def parse_box(values, name: str) -> tuple[float, float, float, float]:
-    from .._constraints import check_bounds
+    from .._design.constraints import check_bounds
 
     try:
         return tuple(float(v) for v in check_bounds(values, name))
@@ -405,7 +405,7 @@ def study_criterion(args, scenario) -> str | None:
 def registration_arg(args, scenario, kinds):
     """The `Registration` of --biases (`kinds`), --velocity and --no-reference (else the
     scenario's [[reference]] sensor)."""
-    from .._requests import Registration
+    from .._engine.requests import Registration
 
     if "time" in kinds and args.velocity is None:
         raise CLIError('--biases with "time" needs the aircraft\'s velocity: give --velocity VX VY (km/s)')
@@ -433,7 +433,7 @@ class DesignQuestion:
     @property
     def library_unit(self) -> str:
         """The criterion's library unit as JSON keys spell it: rad, km, ratio (gain) or s."""
-        from .._biases import KINDS
+        from .._engine.biases import KINDS
 
         return (
             "rad"
@@ -443,14 +443,14 @@ class DesignQuestion:
 
     def text(self, value: float, unit: str) -> str:
         """A value of the criterion in its display unit (`unit` for azimuth)."""
-        from .._biases import display_unit, to_display
+        from .._engine.biases import display_unit, to_display
 
         return format_value(float(to_display(self.kind, value, unit)), display_unit(self.kind, unit))
 
     def as_dict(self, value: float, unit: str, key: str = "value") -> dict:
         """JSON entries of a value: in library units (`KEY_rad` for azimuth, as before), and in
         the display unit (`KEY_deg`, `KEY_m`, `KEY_ppm`, `KEY_ms`)."""
-        from .._biases import display_unit, to_display
+        from .._engine.biases import display_unit, to_display
 
         library = self.library_unit
         shown = display_unit(self.kind, unit)

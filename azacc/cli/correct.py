@@ -28,7 +28,7 @@ def add_parser(sub) -> None:
 
 
 def run(args) -> int:
-    from .._corrections import Corrections
+    from .._estimation.corrections import Corrections
     from ..io.asterix import correct_records, is_asterix
     from ..io.capture import capture_format, patch_capture
     from ..io.errors import DecodeError

@@ -164,9 +164,9 @@ def _seen_text(seen_by: int, radars: int, scene) -> str:
 
 def run_zone(args) -> int:
     setup_x64()
-    from .._criteria import background_floor
-    from .._design import optimise_zone
-    from .._grid import evaluate_grid
+    from .._design.siting import optimise_zone
+    from .._engine.criteria import background_floor
+    from .._maps.grid import evaluate_grid
     from .._units import from_rad
     from ..plotting import plot_convergence, plot_design
 
@@ -293,8 +293,8 @@ def run_sites(args) -> int:
     import dataclasses
     from pathlib import Path
 
-    from .._design import landscape_axes, optimise_sites, site_landscape
-    from .._grid import GridMap, evaluate_grid
+    from .._design.siting import landscape_axes, optimise_sites, site_landscape
+    from .._maps.grid import GridMap, evaluate_grid
     from .._scenario import write_scenario
     from ..plotting import plot_convergence, plot_design
 
@@ -490,7 +490,7 @@ def run_sites(args) -> int:
 
 def run_sensitivities(args) -> int:
     setup_x64()
-    from .._sensitivity import sensitivities
+    from .._design.sensitivity import sensitivities
 
     scenario = load_scenario_arg(args.scenario)
     question = design_request(args, scenario)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._biases import KINDS, to_display
+from .._engine.biases import KINDS, to_display
 from .._units import value_and_sigma
 from .common import (
     CLIError,
@@ -84,7 +84,7 @@ def add_parser(sub) -> None:
 
 def run_estimate(args) -> int:
     setup_x64()
-    from .._estimate import MAX_CHI2_PER_DOF, estimate_biases
+    from .._estimation.estimate import MAX_CHI2_PER_DOF, estimate_biases
     from ..io.plotfiles import is_url, plot_files, read_plot_file
 
     if args.corrections is not None:  # outputs first, before any input is read
@@ -195,7 +195,7 @@ def _write_corrections(args, result, scenario, source) -> None:
         return
     import json
 
-    from .._corrections import corrections_document
+    from .._estimation.corrections import corrections_document
 
     document = corrections_document(result, scenario, source, result.span)
     staged(args.corrections).write_text(json.dumps(document, indent=1) + "\n", encoding="utf-8")
@@ -254,8 +254,8 @@ def _print_fit(result) -> None:
 def _estimate_archive(args, scenario, files, options) -> int:
     """Several files: one fit with each file a chunk, read where it is held (this process, one at a
     time, or a Dask cluster's workers); the files' outliers by file."""
-    from .._estimate import estimate_biases
-    from .._plots import PlotFileError
+    from .._estimation.estimate import estimate_biases
+    from .._estimation.plots import PlotFileError
 
     label = f"{files[0].path} … ({len(files)} files)" if len(files) > 1 else str(files[0].path)
     try:

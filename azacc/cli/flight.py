@@ -130,8 +130,8 @@ def _point(text: str, option: str, plane, default: str) -> np.ndarray:
 def _rates_and_reference(scenario):
     """Plot rates from the scenario's scans (5 s where a radar gives none), and its reference sensor
     as a rate (n over the window), or None where the scenario has no window."""
-    from .._routes import scan_rates
-    from .._sensors import Reference
+    from .._engine.routes import scan_rates
+    from .._engine.sensors import Reference
 
     scene = scenario.scene
     rates = None if scenario.sensors is None else scan_rates(scenario.sensors, scene.num_radars)
@@ -145,8 +145,8 @@ def _rates_and_reference(scenario):
 def run(args) -> int:
     """Run `azacc plan-flight`; returns the exit status."""
     setup_x64()
-    from .._biases import display_unit, to_display
-    from .._flight import plan_flight
+    from .._design.flight import plan_flight
+    from .._engine.biases import display_unit, to_display
     from ..io.routes import flight_plan_paths, flight_plan_prefix, write_flight_plan
 
     scenario = load_scenario_arg(args.scenario)
@@ -179,7 +179,7 @@ def run(args) -> int:
     else:
         count = count_option(args.zones, "--zones")
         bounds = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")
-        from .._campaign import optimise_zones
+        from .._design.campaign import optimise_zones
 
         velocity = (
             (0.0, speed) if "time" in kinds else None

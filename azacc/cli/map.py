@@ -116,9 +116,9 @@ def add_parser(sub) -> None:
 
 def run_map(args) -> int:
     setup_x64()
-    from .._biases import display_unit
-    from .._criteria import background_floor
-    from .._grid import evaluate_grid, explain_infinite
+    from .._engine.biases import display_unit
+    from .._engine.criteria import background_floor
+    from .._maps.grid import evaluate_grid, explain_infinite
     from .._units import from_rad
     from ..plotting import plot_map
 

@@ -77,7 +77,7 @@ def run(args) -> int:
         raise CLIError(f"--origin must be a finite time, s, got {args.origin:g}")
     figure = figure_path(args.figure, "--figure")
     setup_x64()
-    from .._monitor import monitor
+    from .._estimation.monitor import monitor
     from ..io.plotfiles import plot_files
     from ..plotting import plot_monitoring
 

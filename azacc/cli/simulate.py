@@ -166,8 +166,8 @@ def _true_biases(args, scene, key) -> dict:
 
     import jax
 
-    from .._biases import KINDS
-    from .._traffic import TARGET_UNITS
+    from .._design.traffic import TARGET_UNITS
+    from .._engine.biases import KINDS
 
     values = {kind: np.zeros(scene.num_radars) for kind in KINDS}
     values["azimuth"] = np.radians(0.1) * np.asarray(jax.random.normal(key, (scene.num_radars,)), np.float64)
@@ -215,7 +215,7 @@ def _true_biases(args, scene, key) -> dict:
 
 def _sensors_of(args, scenario):
     """The radars' scans: the scenario's, with --scan-period and --p-detect overriding."""
-    from .._sensors import Scans
+    from .._engine.sensors import Scans
 
     scene = scenario.scene
     base = scenario.sensors
@@ -261,9 +261,9 @@ def run_simulate(args) -> int:
     setup_x64()
     import jax
 
-    from .._biases import KINDS, to_display
-    from .._simulate import simulate
-    from .._tracks import Track
+    from .._engine.biases import KINDS, to_display
+    from .._estimation.simulate import simulate
+    from .._estimation.tracks import Track
 
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
@@ -289,7 +289,7 @@ def run_simulate(args) -> int:
         scene = scene.replace(max_range=np.minimum(np.asarray(scene.max_range, np.float64), RHO_MAX_KM - 10))
     adsb_source = None
     if args.adsb is not None:
-        from .._reports import MIN_NACP, NACP_EPU_M
+        from .._estimation.reports import MIN_NACP, NACP_EPU_M
 
         if not MIN_NACP <= args.adsb <= max(NACP_EPU_M):
             raise CLIError(f"--adsb must be a NACp from {MIN_NACP} to {max(NACP_EPU_M)}, got {args.adsb}")
@@ -344,8 +344,8 @@ def run_simulate(args) -> int:
     )
     reports = None
     if adsb_source is not None:
-        from .._reports import sigma_from_nacp
-        from .._simulate import simulate_reports
+        from .._estimation.reports import sigma_from_nacp
+        from .._estimation.simulate import simulate_reports
 
         reports = simulate_reports(jax.random.fold_in(key, 21), tracks, sigma=float(sigma_from_nacp(args.adsb)),
                                    altitude=altitude, sites=scenario.sites)  # fmt: skip

@@ -112,7 +112,7 @@ def routes_of(args, scenario):
     if args.leg_duration is not None and not (math.isfinite(args.leg_duration) and args.leg_duration > 0):
         raise CLIError(f"--leg-duration must be a positive number of seconds, got {args.leg_duration:g}")
     if _is_plot_file(path):
-        from .._traffic import routes_from_plots
+        from .._design.traffic import routes_from_plots
         from ..io.plotfiles import read_plot_file
 
         plots, recording = read_plot_file(
@@ -153,9 +153,9 @@ def run(args) -> int:
     setup_x64()
     import numpy as np
 
-    from .._biases import display_unit, to_display
-    from .._routes import scan_rates
-    from .._traffic import check_targets, parse_targets, time_to_target, traffic_information
+    from .._design.traffic import check_targets, parse_targets, time_to_target, traffic_information
+    from .._engine.biases import display_unit, to_display
+    from .._engine.routes import scan_rates
 
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene
@@ -166,12 +166,12 @@ def run(args) -> int:
         raise CLIError(f"--target: {e}") from None
     out = None if args.plot is None else figure_path(args.plot, "--plot")
     routes, source = routes_of(args, scenario)
-    from .._sensors import Scans
+    from .._engine.sensors import Scans
 
     scans = scenario.sensors if scenario.sensors is not None else Scans.make(scene)
     reference = None
     if args.reference is not None:
-        from .._sensors import Reference
+        from .._engine.sensors import Reference
 
         sigma_m, rate_hz = args.reference
         if not (math.isfinite(sigma_m) and sigma_m > 0 and math.isfinite(rate_hz) and rate_hz > 0):

@@ -92,8 +92,8 @@ def _criterion_label(result, names) -> str:
 def run(args) -> int:
     """Run `azacc optimise zones` with the parsed `args`; returns the exit status."""
     setup_x64()
-    from .._biases import KINDS, display_unit, to_display
-    from .._campaign import optimise_zones
+    from .._design.campaign import optimise_zones
+    from .._engine.biases import KINDS, display_unit, to_display
 
     scenario = load_scenario_arg(args.scenario)
     scene = scenario.scene

@@ -25,8 +25,8 @@ from collections.abc import Callable, Iterable, Sequence
 
 import numpy as np
 
-from .._plots import Plots
-from .._scene import Scene
+from .._engine.scene import Scene
+from .._estimation.plots import Plots
 
 LENGTH_UNITS = {"m": 1e-3, "km": 1.0}  # km per unit
 DEFAULT_EPOCH = datetime.datetime(2000, 1, 1)  # naive, as Stone Soup's examples' timestamps

@@ -49,7 +49,7 @@ From every CAT021 record, of any ground station:
 - I021/131 high-resolution position (180°/2³⁰), else I021/130 (180°/2²³): latitude, longitude;
 - I021/140 geometric height (6.25 ft), else I021/145 flight level (1/4 FL): the altitude,
   carried, not fitted (NaN in a report with neither);
-- I021/090 NACp (its first extension): each report's σ, `azacc._reports.sigma_from_nacp` (the
+- I021/090 NACp (its first extension): each report's σ, `azacc._estimation.reports.sigma_from_nacp` (the
   NACp table's source and the 95 % radius convention are given there); reports below
   `MIN_NACP`, or without a NACp, are left out;
 - I021/170 the callsign, kept in the account (`Recording.callsigns`).
@@ -92,8 +92,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .._plots import PlotFileError, Plots
-from .._reports import MIN_NACP, NACP_EPU_M, Reports, sigma_from_nacp
+from .._estimation.plots import PlotFileError, Plots
+from .._estimation.reports import MIN_NACP, NACP_EPU_M, Reports, sigma_from_nacp
 from .capture import Capture, capture_format, destinations_of, extract
 from .errors import DecodeError, open_plot_file, reading
 
@@ -1353,7 +1353,7 @@ def _bytes(values: np.ndarray, octets: int) -> np.ndarray:
 
 def nacp_of_sigma(sigma) -> np.ndarray:
     """The NACp (I021/090) of reports of σ `sigma` km per axis (array): the largest category
-    whose σ (`azacc._reports.sigma_from_nacp`, its EPU / 2.448) is at least `sigma`, so that a
+    whose σ (`azacc._estimation.reports.sigma_from_nacp`, its EPU / 2.448) is at least `sigma`, so that a
     report never claims more accuracy than it has and a σ of the table reads back exactly; 0
     ("unknown", which the reader leaves out) beyond NACp 1's 7.6 km."""
     table = sigma_from_nacp(np.arange(1, max(NACP_EPU_M) + 1))  # decreasing with the category
@@ -1623,14 +1623,14 @@ def correct_records(data: bytes, biases: dict, sources: dict) -> tuple[bytes, di
     """ASTERIX datablocks `data` with each CAT048 and CAT001 record of a radar in `sources`
     ({(SAC, SIC): index into the (M,) arrays of `biases`}, {kind: library units}) corrected in
     place: I048/040 or I001/040 RHO and THETA to what the radar would report without its
-    azimuth, range and gain biases (`azacc._measurement.unbiased`), and I048/140 or I001/141
+    azimuth, range and gain biases (`azacc._engine.measurement.unbiased`), and I048/140 or I001/141
     moved back by its time offset; every other byte kept. RHO is rounded to its LSB (1/256 NM,
     CAT001 1/128 NM) and clipped to what it can carry.
 
     Returns (the corrected bytes, {(SAC, SIC): plot records} of every radar in `data`, those of
     `sources` corrected); raises `DecodeError` for data that is not a sequence of datablocks.
     """
-    from .._measurement import unbiased
+    from .._engine.measurement import unbiased
 
     layouts: dict = {}
     starts, _, _ = _read_blocks(data, layouts)

@@ -7,7 +7,7 @@ import contextlib
 from pathlib import Path
 from typing import BinaryIO
 
-from .._plots import PlotFileError
+from .._estimation.plots import PlotFileError
 
 
 class DecodeError(ValueError):

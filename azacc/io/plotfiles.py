@@ -1,4 +1,4 @@
-"""Plot files of every format, read by their content: CSV (`azacc._plots`), ASTERIX datablocks
+"""Plot files of every format, read by their content: CSV (`azacc._estimation.plots`), ASTERIX datablocks
 and pcap/pcapng captures of ASTERIX over UDP (`azacc.io.asterix`); local paths, glob patterns
 and fsspec URLs; the files of an archive as chunks read where they are held (`PlotFile`)."""
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._plots import PlotFileError, Plots, read_csv
+from .._estimation.plots import PlotFileError, Plots, read_csv
 from .asterix import is_asterix, read_recording
 from .errors import open_plot_file, reading
 

@@ -7,7 +7,7 @@ Written files:
   leaves the waypoint, empty on the last), `eta_s` (time of arrival from the first waypoint, s).
 - GeoJSON (RFC 7946, WGS-84 lon/lat): a LineString feature for the route and one Point feature
   per waypoint carrying the CSV's columns as properties. Only for geodetic scenarios (those with
-  a tangent plane, `azacc._geodesy.TangentPlane`): a plane scenario has no lon/lat.
+  a tangent plane, `azacc._engine.geodesy.TangentPlane`): a plane scenario has no lon/lat.
 
 Route files read (`read_routes`), for the traffic commands:
 

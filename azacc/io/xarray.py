@@ -70,7 +70,7 @@ def grid_mapping(plane) -> dict:
 def to_dataset(grid, unit: str | None = None):
     """The `GridMap` `grid` as an `xarray.Dataset`, criteria in `unit` (default rad for azimuth
     maps, the kind's display unit m, ppm or ms otherwise), coordinates in km."""
-    from .._biases import criterion_unit
+    from .._engine.biases import criterion_unit
 
     xr = _xarray()
     unit, convert = criterion_unit(grid.kind, unit)

@@ -5,8 +5,8 @@ from importlib.resources import as_file, files
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from .._engine.scene import Scene
     from .._scenario import Scenario
-    from .._scene import Scene
 
 __all__ = ["builtin", "listing", "names", "novosibirsk"]
 

@@ -1,0 +1,1 @@
+"""Design: optimisers over zones, sites and flights, campaign planning, sensitivities and sweeps."""

@@ -1,0 +1,655 @@
+"""A calibration campaign: several observation zones at once, their informations pooled.
+
+On a network no single zone serves every radar, and with the registration kinds pooling is a
+necessity (a gain is identifiable only from zones at different ranges from its radar, range
+offsets only from more than one zone: `docs/model.md`, section 8). `optimise_zones` places
+`count` zones in a box so that a criterion of the pooled covariance P = (Σ_z w_z I(x_z))⁻¹ is
+smallest.
+
+The exact criterion is +inf wherever the pooled set is not identifiable (a radar that sees no
+zone, range offset and gain of a radar seen from one range only, …): no gradient there. The
+optimiser therefore works on a finite, smooth surrogate, on smooth visibility edges:
+
+    log c_ε + log(1 + η tr(S_ε⁻¹)) + Σ_k log(1 + η / Σ_z w_z v_zk)
+
+- c_ε is the criterion computed from the regularised information I + ε D, D = diag of the pooled
+  Σ_z w_z n_k C_kᵀ W_k C_k (what each bias would carry if the tracks were known), a prior of
+  relative weight ε = `REGULARISATION` on every bias;
+- S_ε = D^(-1/2) I D^(-1/2) + ε 1 is the scaled information of the identifiability test
+  (`_information`): tr(S_ε⁻¹), the test's own statistic, is about 1/ε along a degeneracy, so the
+  middle term is a barrier of height log(η/ε) there and about η tr(S⁻¹) (10⁻⁴) at a sound design;
+- v_zk is radar k's smooth visibility at zone z: a radar that no zone sees costs about
+  log(η / v), which falls linearly as the nearest zone approaches its coverage (with coverage only).
+
+The smooth edges are centred `EDGE_INSET` widths inside the sharp ones (`inset_coverage`), so
+that the optimiser cannot lean on a radar's half-visibility just outside its coverage; a second
+stage continues every start on edges `REFINE` times sharper, for zones that belong near an edge.
+
+A criterion restricted to one kind or one radar would otherwise be blind to a degeneracy
+elsewhere, which makes the exact value +inf all the same. Values are always reported exactly:
+sharp coverage, no regularisation, +inf where the set is not identifiable; the reported start
+is the one with the best exact value.
+"""
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._engine.biases import kind_index
+from .._engine.covariance import Coverage, horizon_range, visibility
+from .._engine.information import covariance_from_information, pooled_information, request
+from .._engine.requests import Registration, criterion_of
+from .._engine.scene import Scene
+from .._engine.sensors import Reference
+from .._limits import check_count
+from .._results import ShortRepr
+from .constraints import box_to_unconstrained, check_bounds, halton, unconstrained_to_box
+from .objectives import DEFAULT_P, aggregate_values
+from .optimise import ProgressFn, multistart_minimise
+from .siting import DEFAULT_TRANSITION_KM
+
+# Relative weight of the prior on every bias in the optimiser's surrogate (float64; float32 uses
+# 1024 ε, above its rounding noise). The surrogate's variances exceed the exact ones by about
+# ε / λ, λ the eigenvalue of the scaled information along them: negligible once identifiable.
+REGULARISATION = 1e-10
+# Weight of the surrogate's identifiability and coverage barriers (module docstring). The
+# identifiability barrier's height is log(1 + η/ε): 9.2 in float64, but only 0.008 in float32
+# (ε = 1024 ε₃₂ there), where degenerate starts are left to the exact ranking of the results.
+BARRIER = 1e-6
+# Candidate start sets screened per start (`optimise_zones`).
+SCREENED = 8
+# Nodes per side of the lattice of coincident candidate sets (`candidate_families`).
+COINCIDENT_GRID = 48
+# With coverage, the second stage's edges are this many times sharper than the first's.
+REFINE = 8.0
+# The optimiser's smooth visibility edges lie this many transition widths inside the sharp ones.
+EDGE_INSET = 4.0
+
+
+def inset_coverage(scene: Scene, altitude, margin: float) -> Scene:
+    """The scene with its coverage (instrumented range, and the horizon at `altitude` km) shrunk
+    by `margin` km at both edges, for the optimiser's smooth visibility (used with altitude None).
+
+    A logistic edge centred on the sharp one gives a zone just outside the coverage a visibility
+    of about one half, and pooled zones exploit it: a radar "seen" a little from a second range
+    has its range offset and gain told apart, which the sharp coverage denies (+inf). Centred
+    `margin` = 4 widths inside, the smooth visibility is below 2 % outside the coverage, and the
+    optimiser prefers zones that the radars certainly see."""
+    limit = np.asarray(scene.max_range, dtype=np.float64)
+    if altitude is not None:
+        limit = np.minimum(limit, np.asarray(horizon_range(scene, altitude), dtype=np.float64))
+    low = np.asarray(scene.min_range, dtype=np.float64)
+    middle = np.where(np.isfinite(limit), (low + limit) / 2, np.inf)
+    high = np.where(np.isfinite(limit), np.maximum(limit - margin, middle), np.inf)
+    low = np.where(low > 0, np.minimum(low + margin, middle), 0.0)
+    low = np.minimum(low, np.nextafter(high, 0))
+    return scene.replace(max_range=high.astype(scene.dtype), min_range=low.astype(scene.dtype))
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class ZonesResult(ShortRepr):
+    """Outcome of `optimise_zones`.
+
+    - `zones`: (count, 2) km, the best zones found; `value`: the exact criterion of the pooled
+      covariance there, in the kind's library unit (rad, km, 1, s); +inf where no start found an
+      identifiable campaign.
+    - `covariance`: (qM, qM) the exact pooled covariance at `zones`, kind-major, library units.
+    - `kinds`: the bias kinds estimated; `kind`: the criterion's kind; `worst`: the criterion is
+      the worst radar's J_k of that kind; `radar`: the index of the radar whose J_k was
+      minimised, or None.
+    - `weights`: (count,) the zones' count multipliers.
+    - `seen`: (count, M) whether radar k sees zone z (sharp coverage; all True without coverage).
+    - `success`: the best start converged and its exact value is finite; `steps`: its steps.
+    - `zones_per_start` (starts, count, 2) km, `values` (exact), `successes`, `steps_per_start`,
+      `reasons` ("converged", or why the start failed): the same for every start.
+    - `history`: (rows, starts) exp of the optimiser's surrogate after each step: the
+      regularised, smooth-coverage criterion times the barriers' factors (module docstring), in
+      the kind's library unit, close to the criterion at an identifiable campaign; with coverage
+      the two stages' histories (`max_steps` + 1 rows at most each) one after the other; +inf
+      where the surrogate exceeds the float range (zones far from a radar's sharp edge).
+    - `steps_per_start`: steps of both stages; each start reports the stage with the better exact
+      value (its zones, value, success and reason).
+    - `best_start`: the index of the reported start; `seconds`: wall time.
+    - `names`: the radars' names, in the scene's order.
+    """
+
+    zones: np.ndarray
+    value: float
+    covariance: np.ndarray
+    kinds: tuple[str, ...]
+    kind: str
+    worst: bool
+    radar: int | None
+    weights: np.ndarray
+    seen: np.ndarray
+    success: bool
+    steps: int
+    zones_per_start: np.ndarray
+    values: np.ndarray
+    successes: np.ndarray
+    steps_per_start: np.ndarray
+    history: np.ndarray
+    best_start: int
+    seconds: float
+    reasons: tuple[str, ...] = ()
+    names: tuple[str, ...] = ()
+
+    def sigmas(self) -> dict[str, np.ndarray]:
+        """{kind: (M,) standard deviation of every radar's bias of that kind}, library units
+        (+inf for a radar that no zone shows, or everywhere when the set is not identifiable)."""
+        m = self.covariance.shape[0] // len(self.kinds)
+        diag = np.diagonal(self.covariance)
+        return {kind: np.sqrt(diag[j * m : (j + 1) * m]) for j, kind in enumerate(self.kinds)}
+
+    def weakest(self, kind: str | None = None) -> str:
+        """The name of the radar whose bias of `kind` (default: the criterion's) is worst known
+        (as `TrafficForecast.weakest` names it; `names.index` gives its index)."""
+        return self.names[int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))]
+
+
+def zones_request(scene: Scene, kinds: tuple[str, ...], criterion, radar) -> tuple[int, bool, int | None]:
+    """(the criterion's kind index among `kinds`, worst radar?, J_k radar index or None)."""
+    crit = criterion_of(criterion, radar)
+    if crit.in_view:
+        raise ValueError(
+            "a campaign's criterion is over all radars (each zone is seen by those in view of it): "
+            "use J, J_k=RADAR or worst, not J_view"
+        )
+    return kind_index(kinds, crit.kind), crit.worst, crit.radar_index(scene)
+
+
+class _ZonesProblem(eqx.Module):
+    scene: Scene  # the radars, as reported
+    smooth_scene: Scene  # the optimiser's: coverage inset by `EDGE_INSET` transitions (see `inset_coverage`)
+    bounds: jax.Array
+    weights: jax.Array
+    velocity: jax.Array | None
+    reference: Reference | None
+    regularisation: float = eqx.field(static=True)
+    kinds: tuple[str, ...] = eqx.field(static=True)
+    kind: int = eqx.field(static=True)
+    worst: bool = eqx.field(static=True)
+    radar: int | None = eqx.field(static=True)
+    p: float = eqx.field(static=True)
+    # The optimiser's (smooth edges): a leaf, its width traced, so that both stages (and any
+    # width) run one compiled program.
+    cover: Coverage
+    report_cover: Coverage = eqx.field(static=True)  # the reported values' (sharp)
+
+
+def pick_criterion(
+    variances,
+    kind: int,
+    num_radars: int,
+    worst: bool,
+    radar: int | None,
+    *,
+    smooth: bool,
+    p: float = DEFAULT_P,
+):
+    """The criterion from the diagonal (..., qM) of a covariance: √(trace of the kind's block),
+    one radar's J_k, or the worst radar's (max; the power mean of order `p` when smooth)."""
+    block = variances[..., kind * num_radars : (kind + 1) * num_radars]
+    if radar is not None:
+        return jnp.sqrt(block[..., radar])
+    if worst:
+        sigmas = jnp.sqrt(block)
+        if smooth:
+            return jax.vmap(lambda s: aggregate_values(s, None, "max", smooth=True, p=p))(
+                sigmas.reshape(-1, num_radars)
+            ).reshape(sigmas.shape[:-1])
+        return jnp.max(sigmas, -1)
+    return jnp.sqrt(jnp.sum(block, -1))
+
+
+def _surrogate(info, scale, regularisation: float, num_kinds: int):
+    """(diag((I + ε D)⁻¹), tr(S_ε⁻¹)) with D = diag(scale), computed on the scaled
+    S_ε = D^(-1/2) I D^(-1/2) + ε 1 (unit-free, diagonal ≤ 1 + ε), always positive definite. D is
+    floored at ε_machine times its largest entry of the same kind, so that a bias nobody sees keeps
+    a finite variance."""
+    eps = jnp.finfo(info.dtype).eps
+    blocks = scale.reshape(num_kinds, -1)
+    floor = eps * jnp.max(blocks, -1, keepdims=True) + jnp.finfo(info.dtype).tiny
+    d = jnp.where(blocks > floor, blocks, floor).reshape(-1)
+    root = 1 / jnp.sqrt(d)
+    s = info * root[:, None] * root[None, :]
+    s = (s + s.T) / 2 + regularisation * jnp.eye(s.shape[0], dtype=s.dtype)
+    factor = jax.scipy.linalg.cho_factor(s)
+    inverse = jax.scipy.linalg.cho_solve(factor, jnp.eye(s.shape[0], dtype=s.dtype))
+    return jnp.diagonal(inverse) / d, jnp.trace(inverse)
+
+
+def _zones_fn(u, problem: _ZonesProblem):
+    """The optimiser's objective, the surrogate of the module docstring at the zones of `u`."""
+    zones = unconstrained_to_box(u, problem.bounds)
+    scene = problem.smooth_scene
+    info, scale, _, _ = pooled_information(
+        scene, zones, problem.kinds, problem.velocity, problem.reference, problem.cover, problem.weights
+    )
+    variances, spread = _surrogate(info, scale, problem.regularisation, len(problem.kinds))
+    value = pick_criterion(
+        variances, problem.kind, scene.num_radars, problem.worst, problem.radar, smooth=True, p=problem.p
+    )
+    objective = jnp.log(value) + jnp.log1p(BARRIER * spread)
+    for k in range(scene.num_radars):
+        r2 = jnp.sum((zones - scene.positions[k]) ** 2, -1)
+        v = visibility(scene, k, r2, problem.cover)
+        if v is not None:
+            objective = objective + jnp.log1p(
+                BARRIER / (jnp.sum(problem.weights * v) + jnp.finfo(v.dtype).tiny)
+            )
+    return objective
+
+
+@eqx.filter_jit
+def _surrogates(u, problem: _ZonesProblem):
+    return jax.vmap(_zones_fn, in_axes=(0, None))(u, problem)
+
+
+@eqx.filter_jit
+def _exact(zones, problem: _ZonesProblem):
+    """The exact pooled covariance (S, qM, qM) and criterion (S,) at every start's zones (S, Z, 2)."""
+
+    def one(z):
+        return pooled_information(
+            problem.scene,
+            z,
+            problem.kinds,
+            problem.velocity,
+            problem.reference,
+            problem.report_cover,
+            problem.weights,
+        )
+
+    info, scale, seen, at = jax.vmap(one)(zones)
+    cov = covariance_from_information(info, scale, seen, at, problem.scene.num_radars)
+    value = pick_criterion(
+        jnp.diagonal(cov, axis1=-2, axis2=-1),
+        problem.kind,
+        problem.scene.num_radars,
+        problem.worst,
+        problem.radar,
+        smooth=False,
+    )
+    return cov, value
+
+
+def zone_starts(bounds, count: int, starts: int, key) -> np.ndarray:
+    """(starts, count, 2) km: start s holds the Halton points s·count … s·count + count − 1 of the
+    box (consecutive points of a low-discrepancy sequence, so every start's zones spread over the
+    box; deterministic), or uniform draws from the `jax.random` key `key`."""
+    b = np.asarray(bounds, dtype=np.float64)
+    if key is None:
+        unit = halton(starts * count, 2).reshape(starts, count, 2)
+    else:
+        unit = np.asarray(jax.random.uniform(key, (starts, count, 2), dtype=jnp.float32), dtype=np.float64)
+    lo, hi = b[[0, 2]], b[[1, 3]]
+    return lo + (hi - lo) * unit
+
+
+def candidate_families(bounds, count: int, size: int, key) -> tuple[np.ndarray, ...]:
+    """Candidate start sets (·, count, 2) km of three families: `size` spread sets
+    (`zone_starts`); coincident sets, every zone at one node of a `COINCIDENT_GRID`² grid over
+    the box, edges included (a zone observed `count` times, which spread starts never reach: the
+    optimum of many scenes; a lattice, because that optimum often lies on an edge); and the
+    spread sets with each one's zone nearest an edge moved onto it. One family for one zone."""
+    spread = zone_starts(bounds, count, size, key)
+    if count == 1:
+        return (spread,)
+    b = np.asarray(bounds, dtype=np.float64)
+    x, y = np.linspace(b[0], b[1], COINCIDENT_GRID), np.linspace(b[2], b[3], COINCIDENT_GRID)
+    nodes = np.stack(np.meshgrid(x, y), -1).reshape(-1, 1, 2)
+    coincident = np.repeat(nodes, count, axis=1)
+    gaps = np.stack(
+        [spread[..., 0] - b[0], b[1] - spread[..., 0], spread[..., 1] - b[2], b[3] - spread[..., 1]], -1
+    )
+    rows = np.arange(size)
+    z = np.argmin(gaps.min(-1), -1)  # per set, its zone nearest an edge, and that edge
+    side = np.argmin(gaps[rows, z], -1)
+    edges = spread.copy()
+    edges[rows, z, side // 2] = b[side]
+    return spread, coincident, edges
+
+
+def _in_chunks(f, x, size: int) -> np.ndarray:
+    """f over the leading axis of `x` in chunks of `size` (the last one padded with copies of
+    its first row), so that one compiled shape serves any number of rows."""
+    out = []
+    for start in range(0, x.shape[0], size):
+        chunk = x[start : start + size]
+        pad = size - chunk.shape[0]
+        if pad:
+            chunk = jnp.concatenate([chunk, jnp.repeat(chunk[:1], pad, axis=0)])
+        out.append(np.asarray(f(chunk))[: size - pad])
+    return np.concatenate(out)
+
+
+def distinct_best(candidates, order, quota: int, bounds) -> np.ndarray:
+    """The indices of `quota` candidate sets, best first in `order`, each farther than an eighth
+    of the box's diagonal (RMS over its zones, taken in sorted order) from those chosen before
+    it, so that the starts explore several basins; the next best fill any shortfall."""
+    b = np.asarray(bounds, dtype=np.float64)
+    apart = np.hypot(b[1] - b[0], b[3] - b[2]) / 8
+    keys = np.sort(candidates.view(np.complex128)[..., 0], -1)  # zones as x + iy, order-free
+    chosen: list[int] = []
+    for i in order:
+        if len(chosen) == quota:
+            break
+        if all(np.sqrt(np.mean(np.abs(keys[i] - keys[j]) ** 2)) > apart for j in chosen):
+            chosen.append(int(i))
+    rest = [int(i) for i in order if i not in chosen]
+    return np.array(chosen + rest[: quota - len(chosen)], dtype=np.int64)
+
+
+def start_quotas(count: int, starts: int) -> tuple[int, ...]:
+    """How many of `starts` come from each of `candidate_families`: a quarter each coincident
+    and on the boundary once there are four starts, the rest spread."""
+    if count == 1:
+        return (starts,)
+    share = starts // 4
+    return starts - 2 * share, share, share
+
+
+def _stage_progress(progress, stage: int, stages: int):
+    """`progress` of one stage of several, as steps of the whole run and the surrogate itself
+    (the solver's value is its log)."""
+
+    def report(steps, total, best_log):
+        with np.errstate(over="ignore"):
+            progress(stage * total + steps, stages * total, float(np.exp(best_log)))
+
+    return report
+
+
+def optimise_zones(
+    scene: Scene,
+    bounds,
+    count: int,
+    biases=None,
+    criterion=None,
+    radar: int | str | None = None,
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    registration: Registration | None = None,
+    weights=None,
+    starts: int = 16,
+    key: jax.Array | None = None,
+    initial_zones=None,
+    max_steps: int = 200,
+    altitude=None,
+    transition: float | None = None,
+    progress: ProgressFn | None = None,
+    devices=None,
+) -> ZonesResult:
+    """The `count` observation zones in a box whose pooled informations estimate the biases best.
+
+    Each zone is flown by its own straight track; the zones share the biases, so their bias
+    informations add (`pooled_covariance`). A radar that sees no zone has an unestimated bias:
+    its variances, and any criterion over all radars, are +inf.
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `bounds`: (xmin, xmax, ymin, ymax) km, the box every zone lies in.
+    - `count`: the number of zones, ≥ 1.
+    - `biases`: the kinds estimated together ("azimuth", "range", "gain", "time", or one
+      comma-separated string).
+    - `criterion`: a `Criterion` or its text: J (default; "J:KIND" or a kind's name alone for
+      another kind than the first): √(tr P) over that kind's block, all radars; "worst" or
+      "worst:KIND": the largest J_k of the kind over the radars (optimised through the smooth
+      power mean of `DEFAULT_P`, reported exactly); "J_k[:KIND]=RADAR": one radar's.
+    - `radar`: a radar's index or name: its own J_k of the criterion's kind instead.
+    - `registration`: a `Registration` holding `biases`, `velocity` and `reference` (give one
+      form or the other).
+    - `velocity`: the aircraft's velocity, km/s, (2,) for every zone or (count, 2) one per zone;
+      needed for "time".
+    - `reference`: a `Reference` sensor (ADS-B) reporting over every zone, or None.
+    - `weights`: (count,) count multipliers, > 0 (a zone flown twice as long counts 2); default 1.
+    - `starts`: number of starts: Halton sets of `count` zones (deterministic) or, with `key`
+      (a `jax.random` key), uniform draws: the `starts` best by the optimiser's surrogate of
+      `SCREENED` × `starts` such sets.
+    - `initial_zones`: (starts, count, 2) km, explicit starts in the box instead (`starts` and
+      `key` are then unused).
+    - `max_steps`: BFGS steps per start.
+    - `altitude`: target altitude, km, for the radar horizon (None: no horizon limit).
+    - `transition`: width of the smooth visibility edges the optimiser works on, km (default
+      `DEFAULT_TRANSITION_KM` with coverage, else 0), centred `EDGE_INSET` widths inside the
+      sharp edges; with coverage a second stage continues every start on edges `REFINE` times
+      sharper. Values are reported with sharp coverage.
+    - `progress`: called as `progress(steps, max_steps, best_surrogate)` after every segment of
+      steps, `steps` counted over all stages (at most `max_steps` per stage, one stage per
+      edge width); the surrogate (> 0) is the smoothed pooled criterion times its barriers.
+    - `devices`: split the starts over these devices (default: `jax.local_devices()`).
+
+    **Returns:**
+
+    A `ZonesResult`: `.zones` (count, 2) km and `.value`, the exact criterion there (rad, km, 1
+    or s, the kind's library unit).
+    """
+    started = time.perf_counter()
+    b = check_bounds(bounds)
+    count = check_count(count, "count", "zones")
+    starts = check_count(starts, "starts")
+    max_steps = check_count(max_steps, "max_steps")
+    kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
+    kind, worst, k = zones_request(scene, kinds, criterion, radar)
+    if velocity is not None and velocity.shape not in ((2,), (count, 2)):
+        raise ValueError(
+            f"velocity must have shape (2,) for every zone or ({count}, 2), one per zone, km/s; got {velocity.shape}"
+        )
+    dtype = scene.dtype
+    if weights is None:
+        w = np.ones(count)
+    else:
+        w = np.asarray(weights, dtype=np.float64)
+        if w.shape != (count,) or not (np.isfinite(w).all() and (w > 0).all()):
+            raise ValueError(
+                f"weights must be {count} finite count multipliers > 0, one per zone; got {np.asarray(weights)!r}"
+            )
+    if transition is None:
+        transition = DEFAULT_TRANSITION_KM if (scene.coverage or altitude is not None) else 0.0
+    if not (np.isfinite(transition) and transition >= 0):
+        raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
+    if altitude is not None and not (np.isfinite(altitude) and altitude >= 0):
+        raise ValueError(f"altitude must be a finite height ≥ 0 km; got {altitude}")
+    eps = float(jnp.finfo(dtype).eps)
+    covered = scene.coverage or altitude is not None
+    # With coverage, a second stage on edges `REFINE` times sharper (and nearer the sharp ones)
+    # recovers what the first stage's inset edges cost zones that belong near a coverage edge.
+    widths = (
+        [float(transition), float(transition) / REFINE] if covered and transition > 0 else [float(transition)]
+    )
+
+    def stage_problem(width):
+        if covered and width > 0:
+            smooth_scene = inset_coverage(scene, altitude, EDGE_INSET * width)
+            cover = Coverage(None, jnp.asarray(width, dtype))
+        else:
+            smooth_scene, cover = scene, Coverage(altitude, width)
+        return _ZonesProblem(
+            scene=scene,
+            smooth_scene=smooth_scene,
+            bounds=jnp.asarray(b, dtype),
+            weights=jnp.asarray(w, dtype),
+            velocity=velocity,
+            reference=reference,
+            regularisation=max(REGULARISATION, 1024 * eps),
+            kinds=kinds,
+            kind=kind,
+            worst=worst,
+            radar=k,
+            p=DEFAULT_P,
+            cover=cover,
+            report_cover=Coverage(altitude, 0.0),
+        )
+
+    problem = stage_problem(widths[0])
+    if initial_zones is None:
+        # Start from the best of 8× as many candidate sets of each family: by their exact value,
+        # then (where that is +inf, not identifiable) by the surrogate, which is flat far from
+        # identifiable until a zone nears the coverage that would cure it.
+        families = candidate_families(b, count, SCREENED * starts, key)
+        # Evaluated in chunks of the shapes compiled anyway (the screened sets' surrogate, and
+        # the exact values of `starts` sets after the solve): no program compiled for this alone.
+        candidates = jnp.asarray(np.concatenate(families), dtype)
+        exact = _in_chunks(lambda z: _exact(z, problem)[1], candidates, starts)
+        surrogate = _in_chunks(
+            lambda z: _surrogates(box_to_unconstrained(z, problem.bounds), problem),
+            candidates,
+            SCREENED * starts,
+        )
+        x0, at = [], 0
+        for family, quota in zip(families, start_quotas(count, starts)):
+            mine = slice(at, at + len(family))
+            at += len(family)
+            order = np.lexsort((surrogate[mine], exact[mine]))
+            x0.append(family[distinct_best(family, order, quota, b)])
+        x0 = np.concatenate(x0)
+    else:
+        x0 = np.asarray(initial_zones, dtype=np.float64)
+        if x0.ndim == 2:
+            x0 = x0[None]
+        if x0.ndim != 3 or x0.shape[1:] != (count, 2) or not np.isfinite(x0).all():
+            raise ValueError(
+                f"initial_zones must be finite, of shape (starts, {count}, 2) or ({count}, 2), km; "
+                f"got shape {np.shape(initial_zones)}"
+            )
+        lo, hi = b[[0, 2]], b[[1, 3]]
+        if not ((x0 >= lo) & (x0 <= hi)).all():
+            raise ValueError(f"initial_zones must lie in the bounds {tuple(b.tolist())} km")
+    u = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
+    histories, zones, cov, values, surrogate = [], None, None, None, None
+    successes = steps = reasons = None
+    for stage, width in enumerate(widths):
+        problem = stage_problem(width) if stage else problem
+        solved = multistart_minimise(
+            _zones_fn,
+            u,
+            problem,
+            max_steps=max_steps,
+            progress=None if progress is None else _stage_progress(progress, stage, len(widths)),
+            devices=devices,
+            cheap=True,
+        )
+        u = jnp.asarray(solved.y)
+        stage_zones = unconstrained_to_box(u, problem.bounds)
+        stage_cov, stage_values = (np.asarray(a) for a in _exact(stage_zones, problem))
+        stage_zones = np.asarray(stage_zones)
+        with np.errstate(over="ignore"):  # a surrogate beyond the float range is +inf there
+            histories.append(np.exp(np.asarray(solved.history)))
+        if stage == 0:
+            zones, cov, values, surrogate = stage_zones, stage_cov, stage_values, np.asarray(solved.value)
+            successes, steps, reasons = (
+                np.asarray(solved.success),
+                np.asarray(solved.steps),
+                list(solved.reasons),
+            )
+            continue
+        # Per start, the stage with the better exact value (the sharper one on a tie).
+        better = stage_values <= values
+        zones = np.where(better[:, None, None], stage_zones, zones)
+        cov = np.where(better[:, None, None], stage_cov, cov)
+        values = np.where(better, stage_values, values)
+        surrogate = np.where(better, np.asarray(solved.value), surrogate)
+        successes = np.where(better, np.asarray(solved.success), successes)
+        steps = steps + np.asarray(solved.steps)
+        reasons = [r if b else old for r, b, old in zip(solved.reasons, better, reasons)]
+    finite = np.isfinite(values)
+    if finite.any():
+        best = int(np.argmin(np.where(finite, values, np.inf)))
+    else:  # nothing identifiable: the start nearest to it by the surrogate
+        best = int(np.argmin(np.where(np.isfinite(surrogate), surrogate, np.inf)))
+    return ZonesResult(
+        zones=zones[best],
+        value=float(values[best]),
+        covariance=cov[best],
+        kinds=kinds,
+        kind=kinds[kind],
+        worst=worst,
+        radar=k,
+        weights=w,
+        seen=zones_seen(scene, zones[best], altitude),
+        success=bool(successes[best]) and bool(finite[best]),
+        steps=int(steps[best]),
+        zones_per_start=zones,
+        values=values,
+        successes=successes,
+        steps_per_start=steps,
+        history=np.concatenate(histories),
+        best_start=best,
+        seconds=time.perf_counter() - started,
+        reasons=tuple(reasons),
+        names=tuple(scene.names),
+    )
+
+
+def zones_criterion(
+    scene: Scene,
+    zones,
+    biases=None,
+    criterion=None,
+    radar: int | str | None = None,
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    registration: Registration | None = None,
+    weights=None,
+    altitude=None,
+) -> float:
+    """The exact criterion of `optimise_zones` at given zones (sharp coverage).
+
+    **Arguments:** as `optimise_zones`, with `zones` (Z, 2) km.
+
+    **Returns:**
+
+    The criterion, in the kind's library unit (rad, km, 1, s); +inf where the pooled set is not
+    identifiable or a radar the criterion covers sees no zone.
+    """
+    kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
+    kind, worst, k = zones_request(scene, kinds, criterion, radar)
+    zones = jnp.asarray(zones).astype(scene.dtype)
+    if zones.ndim != 2 or zones.shape[-1] != 2 or zones.shape[0] == 0:
+        raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1; got {zones.shape}")
+    count = zones.shape[0]
+    w = jnp.ones(count, scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
+    if w.shape != (count,):
+        raise ValueError(f"weights must have shape ({count},), one per zone; got {w.shape}")
+    problem = _ZonesProblem(
+        scene=scene,
+        smooth_scene=scene,
+        bounds=jnp.zeros(4, scene.dtype),
+        weights=w,
+        velocity=velocity,
+        reference=reference,
+        regularisation=REGULARISATION,
+        kinds=kinds,
+        kind=kind,
+        worst=worst,
+        radar=k,
+        p=DEFAULT_P,
+        cover=Coverage(altitude, 0.0),
+        report_cover=Coverage(altitude, 0.0),
+    )
+    _, value = _exact(zones[None], problem)
+    return float(value[0])
+
+
+def zones_seen(scene: Scene, zones, altitude=None) -> np.ndarray:
+    """(Z, M) bool: whether radar k sees zone z (sharp coverage: instrumented range, and the
+    horizon at `altitude` km; everywhere when the scene has no coverage and `altitude` is None).
+
+    **Arguments:** `scene`; `zones` (Z, 2) km; `altitude`, km or None.
+    """
+    zones = jnp.asarray(zones).astype(scene.dtype).reshape(-1, 2)
+    cover = Coverage(altitude, 0.0)
+    out = np.ones((zones.shape[0], scene.num_radars), bool)
+    for k in range(scene.num_radars):
+        v = visibility(scene, k, jnp.sum((zones - scene.positions[k]) ** 2, -1), cover)
+        if v is not None:
+            out[:, k] = np.asarray(v) > 0
+    return out

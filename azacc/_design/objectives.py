@@ -1,0 +1,171 @@
+"""Objectives over a region of interest: weighted mean or worst case of J or J_k."""
+
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import logsumexp
+
+from .._custom_types import Array, ArrayLike, Float
+from .._engine.biases import KINDS
+from .._engine.covariance import Coverage
+from .._engine.criteria import J, J_k, background, background_k
+from .._engine.requests import Registration, criterion_of, registration_of
+from .._engine.scene import Scene
+
+AGGREGATES = ("mean", "max")
+# Exponent of the smooth worst case (a weighted power mean). It lies between w̃*^(1/p) times the
+# true maximum and the maximum, w̃* the normalised weight of the worst point (or of all points
+# within a whisker of it): 0.93 at w̃* = 1 % for p = 64.
+DEFAULT_P = 64.0
+
+
+def check_region(region, weights=None):
+    """Validate a region (P, 2) km and optional weights (P,); returns them as arrays."""
+    region = jnp.asarray(region)
+    if region.ndim != 2 or region.shape[-1] != 2 or region.shape[0] == 0:
+        raise ValueError(
+            f"region must be a non-empty array of points of shape (P, 2), km; got shape {region.shape}"
+        )
+    if weights is not None:
+        weights = jnp.asarray(weights)
+        if weights.shape != region.shape[:1]:
+            raise ValueError(
+                f"weights must have shape ({region.shape[0]},), one per region point; got {weights.shape}"
+            )
+        w = np.asarray(weights)
+        if not (np.isfinite(w).all() and (w >= 0).all() and w.sum() > 0):
+            raise ValueError("weights must be finite, ≥ 0 and not all zero")
+    return region, weights
+
+
+def check_aggregate(aggregate: str) -> str:
+    if aggregate not in AGGREGATES:
+        raise ValueError(f"aggregate must be one of {', '.join(AGGREGATES)}; got {aggregate!r}")
+    return aggregate
+
+
+def design_request(scene: Scene, registration, criterion, radar, in_view: bool):
+    """(registration, J_k radar index or None, the criterion's kind, in_view) of a design call:
+    `registration` (None: azimuth biases alone) and the criterion, as `criterion_of` reads it
+    (`criterion`, or `radar=` and `in_view=`). The worst radar is a campaign's criterion."""
+    registration = registration_of(registration)
+    crit = criterion_of(criterion, radar, in_view)
+    if crit.worst:
+        raise ValueError(
+            "criterion 'worst' (the worst radar's J_k) is a campaign's (optimise_zones); here use J, "
+            "J_view or J_k=RADAR"
+        )
+    return registration, crit.radar_index(scene), crit.kind_in(registration), crit.in_view
+
+
+def criterion_values(
+    scene: Scene,
+    points,
+    radar,
+    cover: Coverage | None = None,
+    in_view: bool = False,
+    registration: Registration | None = None,
+    kind: str | None = None,
+) -> Array:
+    """J (radar=None) or J_k of radar index `radar` at `points`, in the kind's library unit.
+
+    **Arguments:**
+
+    - `scene`: the radars; `points`: (..., 2) km.
+    - `radar`: None for J, or a radar's index: a Python int or an integer array (traced under jit,
+      so that one compilation serves every radar).
+    - `cover`: coverage, as for `J` (default: none).
+    - `in_view`: for J only: False (default) for the honest J over all radars (+inf where a radar
+      does not see the point), True for J over the radars in view. J_k ignores it.
+    - `registration`, `kind`: what is estimated together and the kind the criterion measures
+      (default: azimuth biases alone; the first kind).
+
+    **Returns:**
+
+    The criterion, shape `points.shape[:-1]`, in the kind's library unit (rad for azimuth).
+    """
+    cover = Coverage() if cover is None else cover
+    coverage = dict(
+        altitude=cover.altitude, transition=cover.transition, registration=registration, kind=kind
+    )
+    if radar is None:
+        return J(scene, points, in_view=in_view, **coverage)
+    return J_k(scene, points, **coverage)[..., radar]
+
+
+def criterion_floor(scene: Scene, radar, kind: str = "azimuth") -> Array:
+    """A fixed scale of the criterion for normalising objectives (`radar`: None for J, else an
+    index, Python or traced): the background floor (eq. 6) for azimuth; for another kind its
+    typical size (`BiasKind.solver_scale`), times √M for J."""
+    if kind != "azimuth":
+        scale = KINDS[kind].solver_scale * (scene.num_radars**0.5 if radar is None else 1.0)
+        return jnp.asarray(scale, scene.dtype)
+    return background(scene) if radar is None else background_k(scene)[radar]
+
+
+def aggregate_values(
+    values, weights=None, aggregate: str = "mean", *, smooth: bool = False, p: float = DEFAULT_P
+):
+    """Weighted mean, worst case, or smooth worst case (weighted power mean of order p) of `values`."""
+    w = jnp.ones_like(values) if weights is None else jnp.asarray(weights).astype(values.dtype)
+    w = w / jnp.sum(w)
+    if aggregate == "mean":
+        return jnp.sum(w * values)
+    if not smooth:
+        return jnp.max(jnp.where(w > 0, values, -jnp.inf))
+    # (Σ w v^p)^(1/p) in the log domain: no overflow for any p. An infinite value (a point on a
+    # radar) makes it infinite; the double where keeps the gradient finite.
+    used = w > 0
+    infinite = jnp.any(used & ~jnp.isfinite(values))
+    safe = jnp.where(used & jnp.isfinite(values), values, 1)
+    logs = jnp.where(used, p * jnp.log(safe), -jnp.inf)
+    return jnp.where(infinite, jnp.inf, jnp.exp(logsumexp(logs, b=w) / p))
+
+
+def region_objective(
+    scene: Scene,
+    region: Float[ArrayLike, "points 2"],
+    weights: Float[ArrayLike, " points"] | None = None,
+    *,
+    aggregate: str = "mean",
+    radar: int | str | None = None,
+    smooth: bool = False,
+    p: float = DEFAULT_P,
+    altitude=None,
+    transition: float = 0.0,
+    in_view: bool = False,
+    registration: Registration | None = None,
+    criterion=None,
+) -> Float[Array, ""]:
+    """The aggregate of J (or J_k of one radar) over a region of interest.
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `region`: points of the region of interest, shape (P, 2), km.
+    - `weights`: traffic weights, shape (P,), ≥ 0 (normalised here); default uniform.
+    - `aggregate`: "mean" (weighted mean) or "max" (worst case over points of non-zero weight).
+    - `radar`: None for J, or a radar's index or name for its J_k.
+    - `smooth`: with "max", use the smooth surrogate (Σ w̃ J^p)^(1/p), w̃ = w / Σ w, which is
+      differentiable everywhere and lies between w̃*^(1/p) times the true maximum and the
+      maximum, w̃* the normalised weight of the worst point (see `DEFAULT_P`). The optimisers use
+      it; report the true maximum.
+    - `p`: order of the smooth worst case (default 64).
+    - `altitude`, `transition`: coverage, as for `J`.
+    - `in_view`: False (default) aggregates the honest J over all radars: +inf when any radar
+      does not see a point of the region (its bias is not estimated there). True aggregates J
+      over the radars in view of each point, a one-zone view that ignores the others.
+    - `registration`: what is estimated together (a `Registration`: kinds, velocity, reference
+      sensor); default azimuth biases alone.
+    - `criterion`: a `Criterion` or its text ("J", "J:range", "J_view", "J_k:gain=NAME"), instead
+      of `radar` and `in_view`; its kind must be among the registration's.
+
+    **Returns:**
+
+    The aggregate, in the kind's library unit (rad for azimuth); differentiable with respect to
+    every field of `scene` and to `region`.
+    """
+    region, weights = check_region(region, weights)
+    check_aggregate(aggregate)
+    registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
+    values = criterion_values(scene, region, k, Coverage(altitude, transition), in_view, registration, kind)
+    return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)

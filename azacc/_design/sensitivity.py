@@ -1,0 +1,197 @@
+"""Sensitivities: which radar upgrade or move pays off most for a region of interest."""
+
+import dataclasses
+
+import jax
+import numpy as np
+
+from .._engine.biases import display_unit, to_display
+from .._engine.covariance import Coverage
+from .._engine.requests import Registration
+from .._engine.scene import Scene
+from .._results import ShortRepr
+from .._units import to_rad
+from .objectives import check_aggregate, check_region, criterion_values, design_request
+from .siting import sites_objective, visible_counts
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class Sensitivities(ShortRepr):
+    """The aggregate of J over a region and its derivatives with respect to every radar field.
+
+    - `value`: the aggregate, in the library unit of the criterion's `kind` (rad for azimuth);
+      `gradient`: a `Scene` of derivatives (that unit per km for positions and sigma_range, per
+      rad for sigma_azimuth, per measurement for n).
+    - `halve_sigma_azimuth`, `halve_sigma_range`, `double_n`: (M,) the aggregate recomputed (not
+      linearised) with that change to one radar at a time, same unit.
+    - `kind`: the bias kind the criterion measures.
+    """
+
+    names: tuple[str, ...]
+    label: str
+    value: float
+    gradient: Scene
+    halve_sigma_azimuth: np.ndarray
+    halve_sigma_range: np.ndarray
+    double_n: np.ndarray
+    kind: str = "azimuth"
+
+    def table(self, unit: str = "arcmin") -> str:
+        """A table a person can read, in `unit` ("deg", "arcmin", "mrad" or "rad") for azimuth,
+        else in the kind's display unit (m, ppm, ms)."""
+
+        def shown(value):  # the criterion's value in its display unit
+            return to_display(self.kind, value, unit)
+
+        shown_unit = display_unit(self.kind, unit)
+        g = self.gradient
+        d_sr = shown(np.asarray(g.sigma_range) * 0.01)  # per 10 m
+        d_sa = shown(np.asarray(g.sigma_azimuth) * to_rad(0.01, "deg"))  # per 0.01°
+        d_n = shown(np.asarray(g.n))
+        d_pos = np.asarray(g.positions)
+        slope = shown(np.hypot(d_pos[:, 0], d_pos[:, 1]))
+        # Moving against the gradient lowers the aggregate; bearing clockwise from north.
+        bearing = np.degrees(np.arctan2(-d_pos[:, 0], -d_pos[:, 1])) % 360
+
+        def pct(v):
+            return [f"{100 * (x / self.value - 1):+.2f} %" for x in v]
+
+        head = (
+            f"{self.label} = {shown(self.value):.5g} {shown_unit}. Effect on it of a change to one radar:\n"
+            f"{'radar':<8}{'σ_range +10 m':>14}{'σ_az +0.01°':>13}{'n +1':>12}{'move 1 km':>11}"
+            f"{'toward':>8}{'halve σ_az':>12}{'halve σ_r':>11}{'double n':>10}"
+        )
+        rows = [head]
+        for k, name in enumerate(self.names):
+            rows.append(
+                f"{name:<8}{d_sr[k]:>+14.3g}{d_sa[k]:>+13.3g}{d_n[k]:>+12.3g}{-slope[k]:>+11.3g}{bearing[k]:>7.0f}°"
+                f"{pct(self.halve_sigma_azimuth)[k]:>12}{pct(self.halve_sigma_range)[k]:>11}{pct(self.double_n)[k]:>10}"
+            )
+        rows.append(
+            f"(first four columns: change in {shown_unit}, linearised; last three: recomputed, relative)"
+        )
+        best = self.best_upgrade()
+        rows.append(
+            f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %."
+        )
+        return "\n".join(rows)
+
+    def best_upgrade(self) -> tuple[str, str, float]:
+        """(what, radar name, % decrease) of the most effective of the recomputed upgrades."""
+        options = {
+            "halving σ_azimuth": self.halve_sigma_azimuth,
+            "halving σ_range": self.halve_sigma_range,
+            "doubling n": self.double_n,
+        }
+        what, values = min(options.items(), key=lambda kv: kv[1].min())
+        k = int(np.argmin(values))
+        return what, self.names[k], 100 * (1 - values[k] / self.value)
+
+
+def sensitivities(
+    scene: Scene,
+    region,
+    weights=None,
+    aggregate: str = "mean",
+    *,
+    radar: int | str | None = None,
+    altitude=None,
+    transition: float = 0.0,
+    in_view: bool = False,
+    registration: Registration | None = None,
+    criterion=None,
+) -> Sensitivities:
+    """Gradient of the aggregate of J (or J_k) over a region with respect to every radar field.
+
+    **Arguments:**
+
+    - `scene`: the radars; `region`: (P, 2) km; `weights`: (P,) traffic weights or None.
+    - `aggregate`: "mean" or "max" (the true maximum; its gradient is that at the worst point).
+    - `radar`: None for J, or a radar's index or name for its J_k.
+    - `altitude`, `transition`: coverage, as for `J`; a transition width > 0 gives derivatives
+      with respect to the coverage limits too.
+    - `in_view`: for J: False (default) for the honest J over all radars (infinite, hence an
+      error, where a radar does not see a region point); True for J over the radars in view.
+    - `registration`: what is estimated together (a `Registration`: kinds, velocity, reference
+      sensor; default azimuth biases alone); `criterion`: a `Criterion` or its text instead of
+      `radar` and `in_view` (for example "J:gain", the accuracy of the gain biases).
+
+    **Returns:**
+
+    `Sensitivities`, with `.table()` for people and `.gradient` (a `Scene`) for programs.
+    """
+    region, weights = check_region(region, weights)
+    region = region.astype(scene.dtype)
+    check_aggregate(aggregate)
+    registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
+
+    @jax.jit
+    def f(s):
+        return sites_objective(
+            s,
+            region,
+            weights,
+            aggregate=aggregate,
+            radar=k,
+            cover=Coverage(altitude, transition),
+            in_view=in_view,
+            registration=registration,
+            kind=kind,
+        )
+
+    value, gradient = jax.value_and_grad(f)(scene)
+    if not np.isfinite(float(value)):
+        cover = Coverage(altitude, transition)
+        j = np.asarray(criterion_values(scene, region, k, cover, in_view, registration, kind))
+        bad = np.flatnonzero(~np.isfinite(j))
+        seen = visible_counts(scene, np.asarray(region), altitude)
+        m = scene.num_radars
+        if k is None and not in_view and np.any(seen[bad] < m):
+            unseen = int(np.count_nonzero(seen < m))
+            raise ValueError(
+                f"the region's {aggregate} of J is infinite: {unseen} of its {len(seen)} points are not "
+                f"seen by all {m} radars, and the honest J counts every radar's bias (+inf where a radar "
+                "does not see); shrink the region to where every radar sees, or take J over the radars "
+                "in view (in_view=True, --criterion J_view)"
+            )
+        pos = np.asarray(scene.positions)
+        near = [
+            f"({region[i, 0]:g}, {region[i, 1]:g}) km"
+            + (
+                f", on radar {scene.names[int(np.argmin(np.hypot(*(pos - np.asarray(region[i])).T)))]!r}"
+                if np.min(np.hypot(*(pos - np.asarray(region[i])).T)) < 1e-6
+                else ""
+            )
+            for i in bad[:3]
+        ]
+        raise ValueError(
+            f"the region's {aggregate} of J is infinite: J is infinite at {bad.size} of its points "
+            f"({'; '.join(near)}{' …' if bad.size > 3 else ''}) — on a radar, seen by fewer than two "
+            "radars, or collinear with them; move the region off those points"
+        )
+    m = scene.num_radars
+
+    def what_if(field, factor):
+        out = np.empty(m)
+        base = np.asarray(getattr(scene, field))
+        for j in range(m):
+            changed = base.copy()
+            changed[j] *= factor
+            out[j] = float(f(scene.replace(**{field: changed})))
+        return out
+
+    label = (
+        ("mean" if aggregate == "mean" else "worst-case")
+        + ((" J_view" if in_view else " J") if k is None else f" J_k ({scene.names[k]})")
+        + ("" if kind == "azimuth" else f" of the {kind} biases")
+    )
+    return Sensitivities(
+        names=scene.names,
+        label=label,
+        value=float(value),
+        gradient=gradient,
+        halve_sigma_azimuth=what_if("sigma_azimuth", 0.5),
+        halve_sigma_range=what_if("sigma_range", 0.5),
+        double_n=what_if("n", 2.0),
+        kind=kind,
+    )

@@ -1,0 +1,233 @@
+"""The question asked of the accuracy model, as types: what is estimated (`Registration`), which
+criterion is read from its covariance (`Criterion`, with the one parser of its text form), and
+the one place that chooses the solver for a question (`select_solver`).
+
+Every public function that computes accuracy takes these objects (the older keyword arguments
+`biases=`, `velocity=`, `reference=` build a `Registration` through `registration_of`). A
+combination the model cannot answer is refused here, where the request is built.
+"""
+
+import dataclasses
+import enum
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .biases import KINDS, bias_kinds, kind_index
+from .sensors import Reference
+
+
+class Registration(eqx.Module):
+    """What a registration estimates: the bias kinds (together), the aircraft's velocity (needed
+    by "time"), and a reference sensor (ADS-B) that sees the same aircraft.
+
+    **Arguments:**
+
+    - `biases`: the kinds estimated together, names among "azimuth", "range", "gain", "time" (a
+      sequence, or one comma-separated string); default azimuth alone.
+    - `velocity`: the aircraft's velocity (vx, vy) km/s: (2,) for every zone, or broadcastable to
+      the zones; required with "time" (a time offset moves a plot along the track), unused
+      otherwise.
+    - `reference`: a `Reference` sensor, or None.
+
+    Checked when built: an unknown or repeated kind, "time" without a velocity, a velocity of the
+    wrong shape or not finite, and a reference that is not a `Reference` are a `ValueError`.
+
+    It is a JAX pytree (an equinox module): the kinds are static, the velocity and the
+    reference's numbers are leaves, so gradients flow into them.
+    """
+
+    kinds: tuple[str, ...] = eqx.field(static=True)
+    velocity: jax.Array | None
+    reference: Reference | None
+
+    def __init__(self, biases=("azimuth",), *, velocity=None, reference=None):
+        kinds = bias_kinds(biases)
+        if velocity is None and any(KINDS[k].needs_velocity for k in kinds):
+            raise ValueError(
+                'bias kind "time" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s '
+                "(one for all zones, or one per zone)"
+            )
+        if velocity is not None:
+            if not isinstance(velocity, jax.core.Tracer):
+                velocity = (
+                    np.asarray(velocity, dtype=np.float64)
+                    if not isinstance(velocity, jax.Array)
+                    else velocity
+                )
+                if not bool(np.all(np.isfinite(np.asarray(velocity)))):
+                    raise ValueError(
+                        f"velocity must be finite, (vx, vy) in km/s, got {np.asarray(velocity).tolist()}"
+                    )
+            if jnp.ndim(velocity) < 1 or jnp.shape(velocity)[-1] != 2:
+                raise ValueError(
+                    f"velocity must have shape (..., 2), (vx, vy) in km/s, got {jnp.shape(velocity)}"
+                )
+        if reference is not None:
+            if not isinstance(reference, Reference):
+                raise ValueError(f"reference must be an azacc.Reference, got {type(reference).__name__}")
+            Reference.checked(*reference)
+        self.kinds = kinds
+        self.velocity = velocity
+        self.reference = reference
+
+    def velocity_in(self, dtype):
+        """The velocity as an array of `dtype` (the scene's), or None."""
+        return None if self.velocity is None else jnp.asarray(self.velocity).astype(dtype)
+
+    def index(self, kind: str | None) -> int:
+        """The position of `kind` among the kinds (None: the first), or a `ValueError`."""
+        return kind_index(self.kinds, kind)
+
+    def __repr__(self) -> str:
+        parts = [", ".join(self.kinds)]
+        if self.velocity is not None:
+            parts.append(f"velocity {np.asarray(self.velocity).shape}")
+        if self.reference is not None:
+            parts.append(f"reference σ {1000 * float(self.reference.sigma_position):g} m")
+        return f"Registration({'; '.join(parts)})"
+
+
+def registration_of(registration=None, biases=None, velocity=None, reference=None) -> Registration:
+    """The `Registration` of a call: `registration` itself, or one built from the keyword
+    arguments `biases`, `velocity`, `reference` (never both)."""
+    if registration is not None:
+        if not isinstance(registration, Registration):
+            raise ValueError(f"registration must be an azacc.Registration, got {type(registration).__name__}")
+        if biases is not None or velocity is not None or reference is not None:
+            raise ValueError(
+                "give either registration= or biases=/velocity=/reference=, not both "
+                "(the registration already holds them)"
+            )
+        return registration
+    return Registration(("azimuth",) if biases is None else biases, velocity=velocity, reference=reference)
+
+
+# ----- the criterion ------------------------------------------------------------------------------
+
+CRITERIA = ("J", "J_view", "J_k", "worst")
+CRITERION_GRAMMAR = "J[:KIND], J_view[:KIND], J_k[:KIND]=RADAR, worst[:KIND] or a kind's name"
+
+
+@dataclasses.dataclass(frozen=True)
+class Criterion:
+    """Which accuracy is read from the covariance of the bias estimates.
+
+    - `of`: "J" (√ of the trace of the kind's block over all radars: +inf where any radar does
+      not see), "J_view" (the same over the radars in view of each point), "J_k" (one radar's
+      standard deviation), or "worst" (the largest radar's; a smooth power mean where an
+      optimiser needs gradients).
+    - `kind`: the bias kind it measures; None for the first kind estimated.
+    - `radar`: for "J_k", the radar's name or index.
+
+    `Criterion.parse(text)` reads the one text form shared by the library, scenario files and the
+    command line: `J`, `J:range`, `J_view`, `J_k=NAME`, `J_k:gain=NAME`, `worst`, `worst:time`, or a
+    kind's name alone (J of that kind).
+    """
+
+    of: str = "J"
+    kind: str | None = None
+    radar: str | int | None = None
+
+    def __post_init__(self):
+        if self.of not in CRITERIA:
+            raise ValueError(f"criterion must be one of {', '.join(CRITERIA)}; got {self.of!r}")
+        if (self.of == "J_k") != (self.radar is not None):
+            raise ValueError("criterion J_k names one radar (J_k=NAME), and only J_k names a radar")
+        if self.kind is not None and self.kind not in KINDS:
+            raise ValueError(f"criterion: unknown bias kind {self.kind!r}; allowed: {', '.join(KINDS)}")
+
+    @classmethod
+    def parse(cls, text) -> "Criterion":
+        """The criterion of a text (see the class), a `Criterion` (returned as is) or None (J)."""
+        if text is None:
+            return cls()
+        if isinstance(text, Criterion):
+            return text
+        if not isinstance(text, str):
+            raise ValueError(f"criterion must be {CRITERION_GRAMMAR}; got {text!r}")
+        head, eq, radar = text.strip().partition("=")
+        of, colon, kind = head.partition(":")
+        if of in KINDS and not colon and not eq:
+            return cls("J", of)
+        if of not in CRITERIA or (colon and not kind) or (of == "J_k") != bool(eq) or (eq and not radar):
+            raise ValueError(f"criterion must be {CRITERION_GRAMMAR}; got {text!r}")
+        return cls(of, kind or None, radar or None)
+
+    @property
+    def in_view(self) -> bool:
+        return self.of == "J_view"
+
+    @property
+    def worst(self) -> bool:
+        return self.of == "worst"
+
+    def kind_in(self, registration: Registration) -> str:
+        """The kind measured, checked to be among those `registration` estimates."""
+        return registration.kinds[registration.index(self.kind)]
+
+    def radar_index(self, scene) -> int | None:
+        """The index of the J_k radar in `scene` (None for the others), or a `ValueError`."""
+        return None if self.radar is None else scene.index(self.radar)
+
+    def __str__(self) -> str:
+        text = self.of + (f":{self.kind}" if self.kind is not None else "")
+        return text + (f"={self.radar}" if self.radar is not None else "")
+
+
+def criterion_of(criterion=None, radar=None, in_view: bool = False) -> Criterion:
+    """The `Criterion` of a call: `criterion` (a Criterion or its text), with the older keyword
+    arguments `radar=` (J_k of that radar, of the criterion's kind) and `in_view=` (J over the
+    radars in view)."""
+    crit = Criterion.parse(criterion)
+    if radar is not None:
+        if crit.of != "J" or in_view:
+            what = "names its radar" if crit.of == "J_k" else "is over several radars"
+            raise ValueError(f"criterion {crit} {what}: do not also name radar={radar!r}")
+        return Criterion("J_k", crit.kind, radar)
+    if in_view:
+        if crit.of not in ("J", "J_view"):
+            raise ValueError(f"in_view=True asks for J over the radars in view, not {crit}")
+        return Criterion("J_view", crit.kind)
+    return crit
+
+
+# ----- the one solver selector --------------------------------------------------------------------
+
+
+class Solver(enum.Enum):
+    """The solvers of the bias covariance. Every fast path is a special case of the general one,
+    tested equal to it."""
+
+    CLOSED_FORM = "closed form (8): azimuth biases alone, balanced schedules, custom adjoint"
+    WOODBURY = "Woodbury over the radars' q × q blocks, any kinds and a reference, O(M q²)"
+    SCAN_AZIMUTH = "the scan-azimuth kernel: real schedules, azimuth biases alone"
+    SCAN_WOODBURY = "Woodbury over the radars' blocks of real schedules, any kinds"
+
+
+SCHEDULES = ("balanced", "scans")
+
+
+def select_solver(registration: Registration, schedule: str = "balanced") -> Solver:
+    """The solver for a question: the one place that looks at which kinds are asked."""
+    if schedule not in SCHEDULES:
+        raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}; got {schedule!r}")
+    azimuth_alone = registration.kinds == ("azimuth",)
+    if schedule == "scans":
+        if registration.reference is not None:
+            raise ValueError("real-schedule (scans) accuracy takes no reference sensor yet")
+        return Solver.SCAN_AZIMUTH if azimuth_alone else Solver.SCAN_WOODBURY
+    if azimuth_alone and registration.reference is None:
+        return Solver.CLOSED_FORM
+    return Solver.WOODBURY
+
+
+def criterion_label(radar: str | None, kind: str = "azimuth", in_view: bool = False) -> str:
+    """A criterion's name for titles, colour bars and summaries: "J", "J_view" (J over the radars
+    in view), "J_k (radar NAME)"; the kind named unless azimuth ("J (range)")."""
+    if radar is not None:
+        return f"J_k (radar {radar})" if kind == "azimuth" else f"J_k (radar {radar}, {kind})"
+    name = "J_view" if in_view else "J"
+    return name if kind == "azimuth" else f"{name} ({kind})"

@@ -1,0 +1,1 @@
+"""Estimation: plots and reference reports, the simulator, the estimators, corrections and monitoring."""

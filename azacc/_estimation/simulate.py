@@ -1,0 +1,264 @@
+"""Simulated radar plots: the nonlinear measurement equation (1) (`_measurement`), with every kind
+of bias, on rotating radars.
+
+Radar k rotates with period T_k; its beam points north at the instants φ_k + j T_k and sweeps
+clockwise, so it sees a target at azimuth a at φ_k + (j + a / 2π) T_k. It detects with
+probability P_d,k where it sees (the scene's minimum and maximum range, and the radar horizon
+at the aircraft's altitude), and reports eq. (1) plus random errors σ_r,k, σ_A,k, stamping the
+plot τ_k late. All randomness comes from the explicit `jax.random` key.
+"""
+
+import dataclasses
+import math
+
+import jax
+import jax.random as jr
+import numpy as np
+
+from .._engine.biases import bias_values
+from .._engine.earth import horizon
+from .._engine.measurement import biased, polar
+from .._engine.scene import Scene
+from .._engine.sensors import Scans
+from .._results import ShortRepr
+from .._shapes import bucket
+from .plots import Plots
+from .reports import Reports
+from .tracks import Track
+
+TWO_PI = 2 * math.pi
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class Truth(ShortRepr):
+    """What the simulation knows: the true azimuth biases (M,) rad; per plot the true position
+    (N, 2) km at its true instant and whether it was made a gross outlier; the tracks; and
+    `kinds`, every kind's true biases {kind: (M,)} in library units (rad, km, 1, s)."""
+
+    biases: np.ndarray
+    positions: np.ndarray
+    outlier: np.ndarray
+    tracks: tuple[Track, ...]
+    kinds: dict = dataclasses.field(default_factory=dict)
+
+
+def _draw(sample, key, shape) -> np.ndarray:
+    """`sample(key, shape)` as a float64 NumPy array, drawn at a bucketed length (`_shapes.bucket`)
+    and cut to `shape[0]`: one compiled program per bucket rather than one per count of
+    detections. JAX's partitionable threefry (the default) makes a draw the prefix of a longer
+    one, so the numbers are those of a draw of `shape` itself."""
+    n = shape[0]
+    return np.asarray(sample(key, (bucket(n),) + tuple(shape[1:])), np.float64)[:n]
+
+
+def azimuth_of(d) -> np.ndarray:
+    """Azimuth of offsets d (..., 2) = (east, north): clockwise from north, in [0, 2π)."""
+    return np.arctan2(d[..., 0], d[..., 1]) % TWO_PI
+
+
+def detection_times(
+    track: Track, site, period: float, phase: float, t_start: float, t_end: float, azimuth=None
+) -> np.ndarray:
+    """Instants at which a clockwise-sweeping radar at `site` sees the aircraft, within both spans.
+
+    The beam has swept g(t) = (t − φ)/T − α(t)/2π times past the target, α the target's azimuth
+    unwrapped along the track; detections are the instants where g is an integer. Unwrapping
+    keeps a target that crosses north from being seen twice, or missed, in one scan. (g
+    increases as long as the beam outruns the target's angular motion, i.e. beyond a few hundred
+    metres from the radar.) `azimuth`: the radar's azimuth (rad) of points (N, 2) on the plane,
+    by default the grid azimuth from `site` (a geodetic radar sweeps from its own north:
+    `RadarSites.measure`).
+    """
+    if azimuth is None:
+        azimuth = lambda points: azimuth_of(points - site)  # noqa: E731
+    lo, hi = max(track.start, t_start), min(track.end, t_end)
+    if hi < lo:
+        return np.zeros(0)
+    ts = np.linspace(lo, hi, max(2, math.ceil((hi - lo) / (period / 8)) + 1))
+    alpha = np.unwrap(azimuth(track.position(ts)))
+    g = (ts - phase) / period - alpha / TWO_PI
+    j = np.arange(math.ceil(g[0]), math.floor(g[-1]) + 1)
+    t = np.interp(j, g, ts)
+    for _ in range(3):  # refine on the exact azimuth, on the branch of the unwrapped samples
+        exact = azimuth(track.position(t))
+        a = exact + TWO_PI * np.round((np.interp(t, ts, alpha) - exact) / TWO_PI)
+        t = phase + period * (j + a / TWO_PI)
+    return t[(t >= lo) & (t <= hi)]
+
+
+def simulate(
+    key: jax.Array,
+    scene: Scene,
+    tracks,
+    biases,
+    sensors: Scans | None = None,
+    *,
+    t_start: float = -np.inf,
+    t_end: float = np.inf,
+    outlier_probability: float = 0.0,
+    outlier_range_km: float = 2.0,
+    outlier_azimuth_deg: float = 2.0,
+    altitude=None,
+    sites=None,
+) -> tuple[Plots, Truth]:
+    """Simulate the plots of every radar of `scene` on every track.
+
+    **Arguments:**
+
+    - `key`: a `jax.random` key; the only source of randomness.
+    - `scene`: the radars (positions, σ_range, σ_azimuth and coverage: minimum and maximum range,
+      antenna heights for the horizon; `n` is not used: counts follow from the scans).
+    - `tracks`: a `Track` or a sequence of them (one per aircraft).
+    - `biases`: the radars' true biases: an (M,) array of azimuth biases (rad), or a mapping
+      {kind: (M,) or scalar} of any of "azimuth" (rad), "range" (km), "gain" (1), "time" (s).
+    - `sensors`: the radars' `Scans` (scan periods, phases, detection probabilities; default 5 s
+      scans, phase 0, always detected).
+    - `t_start`, `t_end`: only plots detected within this window, s.
+    - `outlier_probability`: chance that a plot is a gross error, offset by 1–2 × `outlier_range_km`
+      in range and 1–2 × `outlier_azimuth_deg` in azimuth, random signs.
+    - `altitude`: the aircraft's altitude, km (one value, or one per track): the radars then
+      measure slant ranges from their antenna heights (`scene.height`) over the curved Earth
+      (`azacc.slant_range`), see only within the radar horizon, and the plots carry the
+      altitude. None: ranges on the plane, no horizon.
+    - `sites`: the radars' `RadarSites` for a geodetic scene: each radar then measures from its
+      own site and north on the ellipsoid, exactly (slant ranges with `altitude`, geodesic
+      distances without), as a real radar writes its plots; None: eq. (1) on the plane.
+
+    **Returns:**
+
+    `(plots, truth)`, the plots sorted by their time stamps.
+    """
+    tracks = (tracks,) if isinstance(tracks, Track) else tuple(tracks)
+    m = scene.num_radars
+    sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(m)
+    values = bias_values(biases, m, scene.names)
+    if not 0 <= outlier_probability < 1:
+        raise ValueError("outlier_probability must lie in [0, 1)")
+    pos = np.asarray(scene.positions, dtype=np.float64)
+    rows_t, rows_k, rows_a = [], [], []
+    for ac, track in enumerate(tracks):
+        for k in range(m):
+            azimuth = None if sites is None else _sweep_azimuth(sites, k)
+            t = detection_times(
+                track, pos[k], sensors.scan_period[k], sensors.phase[k], t_start, t_end, azimuth
+            )
+            rows_t.append(t)
+            rows_k.append(np.full(t.size, k))
+            rows_a.append(np.full(t.size, ac))
+    t = np.concatenate(rows_t)
+    k = np.concatenate(rows_k).astype(int)
+    ac = np.concatenate(rows_a).astype(int)
+    true = np.empty((t.size, 2))
+    for a, track in enumerate(tracks):
+        true[ac == a] = track.position(t[ac == a])
+    ground = np.hypot(*(true - pos[k]).T)
+
+    kd, kr, ka, ko, ks = jr.split(key, 5)
+    n = t.size
+    alt = None
+    limit = np.asarray(scene.max_range, np.float64)[k]
+    if altitude is not None:
+        alt = np.broadcast_to(np.asarray(altitude, np.float64), (len(tracks),))
+        if not (np.isfinite(alt).all() and (alt >= 0).all()):
+            raise ValueError("altitude must be finite and ≥ 0 km")
+        alt = alt[ac]
+        limit = np.minimum(limit, horizon(np.asarray(scene.height, np.float64)[k], alt))
+    sees = (ground >= np.asarray(scene.min_range, np.float64)[k]) & (ground <= limit)
+    detected = _draw(jr.uniform, kd, (n,)) < sensors.p_detect[k]
+    heights = np.asarray(scene.height, np.float64)
+    if sites is None:
+        rng, az = polar(true, k, pos, heights, alt, values)
+    else:
+        rng, az = biased(*sites.measure(k, true, alt), k, values)
+    w = _draw(jr.normal, kr, (n, 2))
+    rng = rng + np.asarray(scene.sigma_range, dtype=np.float64)[k] * w[:, 0]
+    az = az + np.asarray(scene.sigma_azimuth, dtype=np.float64)[k] * w[:, 1]
+    outlier = _draw(jr.uniform, ko, (n,)) < outlier_probability
+    mag = 1 + _draw(jr.uniform, ka, (n, 2))
+    sign = np.where(_draw(lambda key, shape: jr.bernoulli(key, 0.5, shape), ks, (n, 2)), 1.0, -1.0)
+    rng = rng + outlier * sign[:, 0] * mag[:, 0] * outlier_range_km
+    az = az + outlier * sign[:, 1] * mag[:, 1] * math.radians(outlier_azimuth_deg)
+    stamp = t + values["time"][k]  # a radar τ_k late stamps the plot of instant t as t + τ_k
+    keep = sees & detected
+    order = np.argsort(stamp[keep], kind="stable")
+
+    def pick(a):
+        return a[keep][order]
+
+    plots = Plots(
+        pick(stamp),
+        pick(k),
+        np.maximum(pick(rng), 0.0),
+        pick(az) % TWO_PI,
+        pick(ac),
+        scene.names,
+        tuple(str(i + 1) for i in range(len(tracks))),
+        altitude=None if altitude is None else pick(alt),
+    )
+    return plots, Truth(values["azimuth"].copy(), pick(true), pick(outlier), tracks, values)
+
+
+def simulate_reports(
+    key: jax.Array,
+    tracks,
+    *,
+    sigma: float = 0.01,
+    period: float = 1.0,
+    p_detect: float = 1.0,
+    t_start: float = -np.inf,
+    t_end: float = np.inf,
+    altitude=None,
+    sites=None,
+) -> Reports:
+    """Simulate reference reports (ADS-B) of every track: what `Plots.reference` holds.
+
+    Each aircraft reports its position every `period` s from a random phase, with probability
+    `p_detect` of each report reaching the ground, and an error of `sigma` km per axis (east,
+    north; NACp 10 is about 4 m, NACp 8 about 38 m: `azacc.Reports`' table). The aircraft are
+    named as `simulate` names them ("1", "2", …, one per track in order), so the reports go with
+    the plots of the same tracks. With `sites` (a geodetic scene's `RadarSites`) the positions
+    are WGS-84 latitude and longitude on the sites' tangent plane, as CAT021 carries them; else
+    x, y km on the plane. `altitude` (km, one or one per track) is carried, not fitted.
+    """
+    tracks = (tracks,) if isinstance(tracks, Track) else tuple(tracks)
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma must be finite and > 0 km, got {sigma:g}")
+    if not (math.isfinite(period) and period > 0):
+        raise ValueError(f"period must be finite and > 0 s, got {period:g}")
+    if not 0 < p_detect <= 1:
+        raise ValueError(f"p_detect must lie in (0, 1], got {p_detect:g}")
+    k_phase, k_keep, k_noise = jr.split(key, 3)
+    phases = np.asarray(jr.uniform(k_phase, (len(tracks),)), np.float64) * period
+    times, aircraft = [], []
+    for a, track in enumerate(tracks):
+        lo, hi = max(track.start, t_start), min(track.end, t_end)
+        if hi < lo:
+            continue
+        t0 = track.start + phases[a]
+        t = t0 + period * np.arange(math.ceil((lo - t0) / period), math.floor((hi - t0) / period) + 1)
+        times.append(t)
+        aircraft.append(np.full(t.size, a))
+    t = np.concatenate(times) if times else np.zeros(0)
+    ac = np.concatenate(aircraft).astype(int) if aircraft else np.zeros(0, int)
+    keep = _draw(jr.uniform, k_keep, (t.size,)) < p_detect
+    t, ac = t[keep], ac[keep]
+    true = np.empty((t.size, 2))
+    for a, track in enumerate(tracks):
+        true[ac == a] = track.position(t[ac == a])
+    xy = true + sigma * _draw(jr.normal, k_noise, (t.size, 2))
+    order = np.argsort(t, kind="stable")
+    t, ac, xy = t[order], ac[order], xy[order]
+    alt = None
+    if altitude is not None:
+        alt = np.broadcast_to(np.asarray(altitude, np.float64), (len(tracks),))[ac]
+    ids = tuple(str(i + 1) for i in range(len(tracks)))
+    if sites is None:
+        return Reports(t, ac, ids, xy, np.full(t.size, float(sigma)), "plane", alt)
+    lat, lon = sites.plane.to_geodetic(xy)
+    position = np.stack([np.atleast_1d(lat), np.atleast_1d(lon)], -1).reshape(-1, 2)
+    return Reports(t, ac, ids, position, np.full(t.size, float(sigma)), "wgs84", alt)
+
+
+def _sweep_azimuth(sites, k: int):
+    """Radar k's own azimuth of points on the plane (the geodesic's, from its north)."""
+    return lambda points: sites.measure(np.full(len(points), k), points)[1]

@@ -1,0 +1,1 @@
+"""Maps: the model evaluated over grids, tile by tile (culling, streaming to a store)."""

@@ -48,9 +48,66 @@ def test_no_private_names_cross_modules():
     assert not offenders, offenders
 
 
+def private_modules() -> dict[str, Path]:
+    """azacc's private modules, top level and in the layer subpackages: dotted name -> path."""
+    package = ROOT / "azacc"
+    paths = [*package.glob("_*.py"), *package.glob("_*/*.py")]
+    return {
+        ".".join(("azacc", *p.relative_to(package).with_suffix("").parts)).removesuffix(".__init__"): p
+        for p in sorted(paths)
+        if p.name != "__init__.py" or p.parent != package
+    }
+
+
 def test_modules_import_alone():
-    for path in sorted((ROOT / "azacc").glob("_*.py")):
-        importlib.import_module(f"azacc.{path.stem}")
+    for name in private_modules():
+        importlib.import_module(name)
+
+
+# What each layer may import (besides itself); every other layer may import anything.
+FOUNDATION = "foundation"
+LAYERS = {
+    FOUNDATION: set(),
+    "_engine": {FOUNDATION},
+    "_maps": {FOUNDATION, "_engine"},
+    "_estimation": {FOUNDATION, "_engine"},
+    "_scenario": {FOUNDATION, "_engine"},
+    "io": {FOUNDATION, "_engine", "_estimation"},
+    "_design": {FOUNDATION, "_engine", "_maps", "_estimation", "io"},
+}
+# The one import against the grain, lazy: a GridMap writes itself through io.xarray.
+AGAINST_THE_GRAIN = {("azacc._maps.grid", "azacc.io.xarray")}
+
+
+def layer_of(module: str) -> str:
+    part = module.split(".")[1] if module.count(".") else ""
+    if part in LAYERS:
+        return part
+    return FOUNDATION if part.startswith("_") and part != "__init__" else "edge"
+
+
+def test_each_layer_imports_only_the_layers_beneath_it():
+    """The layers of docs/api/index.md: the model never imports maps, estimation or design;
+    maps and estimation never import each other or design; lazy imports included."""
+    import ast
+
+    offenders = []
+    for path in (ROOT / "azacc").rglob("*.py"):
+        name = ".".join(("azacc", *path.relative_to(ROOT / "azacc").with_suffix("").parts)).removesuffix(
+            ".__init__"
+        )
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        mine = layer_of(name)
+        if mine == "edge":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom) and node.level and node.module:
+                base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package
+                target = f"{base}.{node.module}"
+                theirs = layer_of(target)
+                if theirs != mine and theirs not in LAYERS[mine] and (name, target) not in AGAINST_THE_GRAIN:
+                    offenders.append(f"{name} ({mine}) imports {target} ({theirs})")
+    assert not offenders, offenders
 
 
 def test_the_api_layout_page_lists_every_module_of_the_package():

@@ -123,6 +123,16 @@ def test_the_api_layout_page_lists_every_module_of_the_package():
     }
     assert present - listed == set(), f"modules missing from the layout page: {sorted(present - listed)}"
     assert listed - present == set(), f"the layout page names what does not exist: {sorted(listed - present)}"
+    # Each layer subpackage's modules, listed beneath it one level deeper.
+    for block in re.findall(
+        r"^      (_\w+)/.*\n((?:        .*\n|                       .*\n)*)", layout, flags=re.M
+    ):
+        name, body = block
+        listed = set(re.findall(r"^        (\S+\.py)", body, flags=re.M))
+        present = {p.name for p in (package / name).glob("*.py")} - {"__init__.py"}
+        assert listed == present, (
+            f"{name}/: listed {sorted(listed - present)}, missing {sorted(present - listed)}"
+        )
 
 
 def test_no_import_circles_in_the_package():

@@ -35,6 +35,7 @@ NACP_EPU_M = {
 # A circular normal error with σ per axis has its 95 % radius at √(−2 ln 0.05) σ ≈ 2.448 σ.
 EPU_PER_SIGMA = math.sqrt(-2 * math.log(0.05))
 MIN_NACP = 8  # reports of a lower NACp (EPU ≥ 185 m) are left out: they add nothing a radar lacks
+ADSB_SOURCE = (0, 200)  # the SAC/SIC of the ADS-B ground station simulated reports come from, unless told
 
 
 def sigma_from_nacp(nacp) -> np.ndarray:

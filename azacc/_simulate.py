@@ -15,11 +15,12 @@ import jax
 import jax.random as jr
 import numpy as np
 
-from ._biases import bias_values
+from ._biases import KINDS, bias_values, to_display
 from ._earth import horizon
 from ._measurement import biased, polar
+from ._memory import check_memory
 from ._plots import Plots
-from ._reports import Reports
+from ._reports import ADSB_SOURCE, MIN_NACP, NACP_EPU_M, Reports, sigma_from_nacp
 from ._results import ShortRepr
 from ._scene import Scene
 from ._sensors import Scans
@@ -262,3 +263,240 @@ def simulate_reports(
 def _sweep_azimuth(sites, k: int):
     """Radar k's own azimuth of points on the plane (the geodesic's, from its north)."""
     return lambda points: sites.measure(np.full(len(points), k), points)[1]
+
+
+# Random traffic (`simulate_traffic`, `azacc simulate`): what is drawn where the caller gives nothing.
+AZIMUTH_BIAS_SPREAD = math.radians(0.1)  # rad: azimuth biases not given are drawn from N(0, this)
+DEFAULT_SCAN_PERIOD = 5.0  # s, for radars whose scans no scenario gives
+DEFAULT_P_DETECT = 0.9
+BYTES_PER_CANDIDATE = 40 * 8  # the simulator's arrays per candidate detection, a few copies of them
+
+
+def draw_biases(key: jax.Array, num_radars: int, given=None) -> dict[str, np.ndarray]:
+    """Every kind's true biases {kind: (M,)} in library units (rad, km, 1, s) for a simulation.
+
+    **Arguments:**
+
+    - `key`: a `jax.random` key, for the azimuth biases not given.
+    - `num_radars`: M.
+    - `given`: {kind: {radar index: value in library units}}, the biases the caller fixes.
+
+    **Returns:**
+
+    The azimuth biases not given drawn from N(0, `AZIMUTH_BIAS_SPREAD`), the other kinds 0 where
+    not given.
+    """
+    values = {kind: np.zeros(num_radars) for kind in KINDS}
+    values["azimuth"] = AZIMUTH_BIAS_SPREAD * np.asarray(jr.normal(key, (num_radars,)), np.float64)
+    for kind, entries in (given or {}).items():
+        for k, value in entries.items():
+            values[kind][k] = value
+    return values
+
+
+def simulation_scans(scene: Scene, base: Scans | None = None, *, scan_period=None, p_detect=None) -> Scans:
+    """The radars' scans for a simulation: `base` (a scenario's, or None), with `scan_period` (s)
+    and `p_detect` overriding; without either, 5 s scans detected with probability 0.9. Radars
+    do not start their scans together: unless `base` gives the phases (and no `scan_period`
+    replaces its periods), they are spread over one period. A `ValueError` names a bad value."""
+    if scan_period is None:
+        scan_period = DEFAULT_SCAN_PERIOD if base is None else base.scan_period
+        keep_phase = base is not None
+    else:
+        keep_phase = False
+    if p_detect is None:
+        p_detect = DEFAULT_P_DETECT if base is None else base.p_detect
+    if keep_phase:
+        phase = base.phase
+    else:
+        phase = np.asarray(scan_period) * np.arange(scene.num_radars) / scene.num_radars
+    return Scans.make(scene, scan_period=scan_period, phase=phase, p_detect=p_detect)
+
+
+@dataclasses.dataclass(frozen=True)
+class RandomTraffic:
+    """Random straight traffic: `aircraft` tracks, each starting at a uniform point of `box`
+    (xmin, xmax, ymin, ymax) km on a uniform heading, flying `speed` km/s for `duration` s; the
+    plots and reports stamped from `start` s on (the tracks themselves start at 0)."""
+
+    aircraft: int
+    box: tuple[float, float, float, float]
+    speed: float
+    duration: float
+    start: float = 0.0
+
+    def tracks(self, key: jax.Array) -> list[Track]:
+        """The tracks drawn with `key` (a `jax.random` key), one per aircraft."""
+        box = self.box
+        draws = np.asarray(jr.uniform(key, (self.aircraft, 3)))
+        tracks = []
+        for u in draws:
+            start = np.array([box[0] + u[0] * (box[1] - box[0]), box[2] + u[1] * (box[3] - box[2])])
+            heading = TWO_PI * u[2]
+            velocity = self.speed * np.array([math.sin(heading), math.cos(heading)])
+            tracks.append(Track.straight(start, velocity, self.duration))
+        return tracks
+
+    def check_memory(self, num_radars: int, sensors: Scans, fix: str) -> None:
+        """A `ValueError` (saying `fix`) when simulating the traffic would not fit in memory."""
+        expected = self.aircraft * num_radars * self.duration / float(np.min(sensors.scan_period))
+        check_memory(expected * BYTES_PER_CANDIDATE, f"simulating about {expected:,.0f} plots", fix)
+
+
+def check_nacp(nacp: int, name: str = "nacp") -> None:
+    """A `ValueError` unless ADS-B reports of NACp `nacp` are ones the estimator uses (8 to 11);
+    `name`: what the message calls the value."""
+    if not MIN_NACP <= nacp <= max(NACP_EPU_M):
+        raise ValueError(f"{name} must be a NACp from {MIN_NACP} to {max(NACP_EPU_M)}, got {nacp}")
+
+
+@dataclasses.dataclass(frozen=True, repr=False)
+class TrafficSimulation(ShortRepr):
+    """What `simulate_traffic` made: the `plots` and their `truth` (`Truth`: every kind's true
+    biases, the tracks, which plots are gross outliers), the radars' `sensors`, the `traffic`
+    asked, and the ADS-B `reports` (None without; of NACp `nacp`, from the ground station
+    `adsb_source` SAC/SIC). `names`: the radars'."""
+
+    names: tuple[str, ...]
+    plots: Plots
+    truth: Truth
+    sensors: Scans
+    traffic: RandomTraffic
+    outlier_probability: float = 0.0
+    reports: Reports | None = None
+    nacp: int | None = None
+    adsb_source: tuple[int, int] = ADSB_SOURCE
+
+    def plots_per_radar(self) -> np.ndarray:
+        """(M,) the plots of each radar."""
+        return np.bincount(self.plots.radar, minlength=len(self.names))
+
+    def truth_document(self, seed: int, outlier_rows) -> dict:
+        """The truth as JSON-ready data (the truth file beside the plots).
+
+        **Arguments:**
+
+        - `seed`: the seed the simulation's key was made from, recorded.
+        - `outlier_rows`: each gross outlier's row in the plots file (its line, or its record's
+          byte offset, or its frame), as the file's reader numbers it.
+
+        **Returns:**
+
+        `seed`; `biases_deg` (the azimuth biases, degrees) and `biases` (per radar every kind
+        in its file unit); `scan_period_s` per radar; `outlier_rows`; `adsb` (the reports' count,
+        NACp and SAC/SIC, or None); and `tracks`: per aircraft its `times_s` (from `start`) and
+        `points_km`.
+        """
+        values, start = self.truth.kinds, self.traffic.start
+        return {
+            "seed": seed,
+            "biases_deg": {n: math.degrees(b) for n, b in zip(self.names, values["azimuth"])},
+            "biases": {
+                n: {spec.file_key(): float(spec.to_file(values[kind][k])) for kind, spec in KINDS.items()}
+                for k, n in enumerate(self.names)
+            },
+            "scan_period_s": dict(zip(self.names, map(float, self.sensors.scan_period))),
+            "outlier_rows": [int(r) for r in outlier_rows],
+            "adsb": None
+            if self.reports is None
+            else {"reports": len(self.reports), "nacp": self.nacp, "sac_sic": list(self.adsb_source)},
+            "tracks": [
+                {
+                    "aircraft": str(i + 1),
+                    "times_s": (t.times + start).tolist(),
+                    "points_km": t.points.tolist(),
+                }
+                for i, t in enumerate(self.truth.tracks)
+            ],
+        }
+
+    def counts(self) -> dict:
+        """{"plots": all plots, "plots_per_radar": {name: its plots}}, JSON-ready."""
+        counts = self.plots_per_radar()
+        return {"plots": len(self.plots), "plots_per_radar": {n: int(c) for n, c in zip(self.names, counts)}}
+
+    def summary(self, name: str, seed: int) -> str:
+        """A few lines of text: the plots of scenario `name` (simulated from `seed`), per radar
+        its plots, scan period and true biases (azimuth, and every other kind not 0), the gross
+        outliers and the ADS-B reports."""
+        values, sensors, traffic = self.truth.kinds, self.sensors, self.traffic
+        counts = self.plots_per_radar()
+        shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]
+        lines = [
+            f"{name}: {len(self.plots):,} plots of {traffic.aircraft} aircraft over {traffic.duration:g} s "
+            f"(seed {seed})",
+            f"  {'radar':<8}{'plots':>7}{'scan, s':>9}"
+            + "".join(f"{'true ' + KINDS[k].heading():>19}" for k in shown),
+        ]
+        for k, radar in enumerate(self.names):
+            lines.append(
+                f"  {radar:<8}{counts[k]:>7}{sensors.scan_period[k]:>9.3g}"
+                + "".join(f"{to_display(kind, values[kind][k]):>+19.4f}" for kind in shown)
+            )
+        if self.outlier_probability > 0:
+            lines.append(f"  {int(self.truth.outlier.sum())} gross outliers")
+        if self.reports is not None:
+            sac, sic = self.adsb_source
+            lines.append(
+                f"  {len(self.reports):,} ADS-B reports (CAT021, NACp {self.nacp}, SAC/SIC {sac}/{sic})"
+            )
+        return "\n".join(lines)
+
+
+def simulate_traffic(
+    key: jax.Array,
+    scene: Scene,
+    traffic: RandomTraffic,
+    sensors: Scans,
+    *,
+    biases=None,
+    outlier_probability: float = 0.0,
+    altitude: float | None = None,
+    sites=None,
+    nacp: int | None = None,
+    adsb_source: tuple[int, int] = ADSB_SOURCE,
+) -> TrafficSimulation:
+    """Simulate the plots of random straight traffic, and its ADS-B reports.
+
+    **Arguments:**
+
+    - `key`: a `jax.random` key, the only source of randomness: split into the biases' key, the
+      tracks' and the plots'; the reports' is folded from it.
+    - `scene`, `sensors`: the radars and their `Scans`.
+    - `traffic`: the `RandomTraffic` to draw.
+    - `biases`: {kind: {radar index: value}} the true biases fixed, library units (rad, km, 1,
+      s); the others drawn (`draw_biases`).
+    - `outlier_probability`, `altitude` (km), `sites`: as `simulate` takes them.
+    - `nacp`: the aircraft also broadcast ADS-B with the position errors of this NACp (8 to 11;
+      None: no reports), from the ground station `adsb_source` (SAC, SIC).
+
+    **Returns:**
+
+    A `TrafficSimulation`, its plots and reports stamped from `traffic.start` s.
+    """
+    if nacp is not None:
+        check_nacp(nacp)
+    k_bias, k_tracks, k_sim = jr.split(key, 3)
+    values = draw_biases(k_bias, scene.num_radars, biases)
+    tracks = traffic.tracks(k_tracks)
+    plots, truth = simulate(
+        k_sim,
+        scene,
+        tracks,
+        values,
+        sensors,
+        outlier_probability=outlier_probability,
+        altitude=altitude,
+        sites=sites,
+    )
+    reports = None
+    if nacp is not None:
+        sigma = float(sigma_from_nacp(nacp))
+        reports = simulate_reports(jr.fold_in(key, 21), tracks, sigma=sigma, altitude=altitude, sites=sites)
+    if traffic.start:
+        plots = dataclasses.replace(plots, time=plots.time + traffic.start)
+        if reports is not None:
+            reports = dataclasses.replace(reports, time=reports.time + traffic.start)
+    return TrafficSimulation(
+        scene.names, plots, truth, sensors, traffic, outlier_probability, reports, nacp, adsb_source
+    )

@@ -283,6 +283,14 @@ class ReferenceFit(ShortRepr):
             "rms_north": float(self.rms[1]),
         }
 
+    def summary(self) -> str:
+        """One line: the reports fitted, rejected and unmatched, and their RMS normalised residuals."""
+        return (
+            f"ADS-B reference: {self.used:,} of {self.reports:,} reports fitted, {self.outliers.size:,} "
+            f"rejected, {self.unmatched:,} outside every radar track; RMS normalised residual "
+            f"{self.rms[0]:.2f} east, {self.rms[1]:.2f} north (≈ 1 when the σ's from NACp are right)"
+        )
+
 
 @dataclasses.dataclass(frozen=True)
 class BiasEstimate:
@@ -371,6 +379,115 @@ class BiasEstimate:
             "reference": None if self.reference is None else self.reference.as_dict(),
         }
 
+    def summary_dict(self) -> dict:
+        """The estimate as `azacc estimate --json` prints it: `biases` per radar each kind's value
+        and σ in the kind's file unit (`azimuth_deg`, `azimuth_std_deg`, `range_m`, …), the
+        `kinds`, `chi2_per_dof`, `warnings`, `skipped` (plots per reason), `unestimated` (radar:
+        why) and the `reference` fit (or None)."""
+        table = {n: {} for n in self.names}
+        for kind in self.kinds:
+            spec = KINDS[kind]
+            for k, n in enumerate(self.names):
+                table[n][spec.file_key()] = float(spec.to_file(self.value(kind)[k]))
+                table[n][spec.file_key(std=True)] = float(spec.to_file(self.std_of(kind)[k]))
+        return {
+            "biases": table,
+            "kinds": list(self.kinds),
+            "chi2_per_dof": self.chi2 / max(self.dof, 1),
+            "warnings": list(self.warnings),
+            "skipped": {why: int(index.size) for why, index in self.skipped.items()},
+            "unestimated": dict(self.unestimated),
+            "reference": None if self.reference is None else self.reference.as_dict(),
+        }
+
+    def table(self, plot_counts) -> str:
+        """The per-radar table, two-space indented: each kind's bias ± 1σ in its display unit,
+        the plots (`plot_counts` (M,), as the caller counts them), the RMS normalised residuals;
+        then the radars not estimated and the plots skipped, a line each."""
+        lines = [
+            f"  {'radar':<8}"
+            + "".join(f"{KINDS[kind].heading():>14}{'± 1σ':>9}" for kind in self.kinds)
+            + f"{'plots':>7}{'RMS range':>11}{'RMS azimuth':>13}"
+        ]
+        for k, name in enumerate(self.names):
+            cells = "".join(
+                "{:>14}{:>9}".format(
+                    *value_and_sigma(
+                        float(to_display(kind, self.value(kind)[k])),
+                        float(to_display(kind, self.std_of(kind)[k])),
+                    )
+                )
+                for kind in self.kinds
+            )
+            lines.append(
+                f"  {name:<8}{cells}{plot_counts[k]:>7}{self.rms_range[k]:>11.2f}{self.rms_azimuth[k]:>13.2f}"
+            )
+        lines += [f"  {name:<8}not estimated: {why}" for name, why in self.unestimated.items()]
+        lines += [f"  skipped: {why}: {index.size:,} plots" for why, index in self.skipped.items()]
+        return "\n".join(lines)
+
+    def fit_summary(self) -> str:
+        """The fit's lines, two-space indented: the reference reports, the warnings, χ²/dof and
+        convergence."""
+        lines = [] if self.reference is None else [f"  {self.reference.summary()}"]
+        lines += [f"  warning: {warning}" for warning in self.warnings]
+        lines.append(
+            f"  χ²/dof = {self.chi2 / max(self.dof, 1):.3f} (RMS columns: normalised residuals, ≈ 1 when the "
+            f"σ's are right); {'converged' if self.converged else 'NOT converged'} in {self.steps} steps, "
+            f"{self.rounds} round(s)"
+        )
+        return "\n".join(lines)
+
+    def outlier_rows(self, plots: Plots) -> np.ndarray:
+        """The rows (or frames, records) of the outliers in `plots`' file, else their indices."""
+        return plots.row[self.outliers] if plots.row is not None else self.outliers
+
+    def summary(self, name: str, plots: Plots, where: str = "rows") -> str:
+        """The estimate from one plot file as text: a line of what it comes from (scenario `name`),
+        the table (`table`), the outliers and the exact duplicates dropped (their first ten rows,
+        `where` naming how they count: "rows", or "records at bytes" …), and the fit (`fit_summary`).
+
+        **Arguments:**
+
+        - `name`: the scenario's name.
+        - `plots`: the plots the estimate is of (those given to `estimate_biases`).
+        - `where`: what the plots' rows are.
+        """
+        used = self.plot_leg >= 0
+        counts = [int(np.sum(used & (plots.radar == plots.names.index(n)))) for n in self.names]
+        rows = self.outlier_rows(plots)
+        lines = [
+            f"{name}: biases from {int(used.sum()):,} plots of {np.unique(plots.aircraft[used]).size} aircraft "
+            f"({int(self.plot_leg.max()) + 1} straight legs)",
+            self.table(counts),
+            f"  outliers rejected: {rows.size}" + (f" ({where} {_first_ten(rows)})" if rows.size else ""),
+        ]
+        if plots.duplicates is not None:
+            lines.append(
+                f"  exact duplicate plots dropped: {plots.duplicates.size} ({where} {_first_ten(plots.duplicates)})"
+            )
+        lines.append(self.fit_summary())
+        return "\n".join(lines)
+
+    def archive_summary(self, name: str, files: int) -> str:
+        """The estimate from an archive of `files` files (a chunk each) as text: a line of what it
+        comes from (scenario `name`), the table (its plots column: the plots of the files that add
+        information), a line per file (`ChunkReport.summary`), and the fit (`fit_summary`)."""
+        useful = [c for c in self.chunks if c.used and c.informative]
+        idle = [c for c in self.chunks if c.used and not c.informative]
+        head = (
+            f"{name}: biases from {sum(c.used for c in useful):,} plots in {len(useful)} of {files} "
+            f"files ({len(self.legs):,} straight legs)"
+        )
+        if idle:
+            head += (
+                f"; {sum(c.used for c in idle):,} plots of {len(idle)} file{'s' * (len(idle) > 1)} fit only "
+                "their own legs"
+            )
+        counts = sum((c.radar_used for c in useful), np.zeros(len(self.names), int))
+        lines = [head, self.table(counts), *(f"  {c.summary()}" for c in self.chunks), self.fit_summary()]
+        return "\n".join(lines)
+
     def __repr__(self) -> str:
         shown = ", ".join(
             f"{name}: "
@@ -396,6 +513,11 @@ class BiasEstimate:
     def std_of(self, kind: str | None = None) -> np.ndarray:
         """One kind's standard deviations (M,), library units (default: the first kind)."""
         return self._block(kind, self.std)
+
+
+def _first_ten(rows) -> str:
+    """The first ten of `rows`, comma-separated, with " …" after them when there are more."""
+    return ", ".join(map(str, rows[:10])) + (" …" if len(rows) > 10 else "")
 
 
 MIN_LEG_PLOTS = 4  # a straight leg has four unknowns
@@ -646,6 +768,33 @@ class ChunkReport(ShortRepr):
         """Whether the chunk's plots add information on some bias (its share beyond `NO_SHARE`)."""
         return self.share is None or bool(np.nanmax(self.share, initial=0.0) > NO_SHARE)
 
+    def as_dict(self, names, kinds) -> dict:
+        """The chunk's part as JSON-ready data: `file` (its label), `plots`, `used`,
+        `outlier_rows`, `informative`, and `share` {kind: {radar: its share of the variance}} of
+        the radars `names` and the `kinds` of the estimate (shares below 0 from rounding as 0)."""
+        return {
+            "file": self.label,
+            "plots": self.plots,
+            "used": self.used,
+            "outlier_rows": [int(r) for r in self.outlier_rows],
+            "informative": self.informative,
+            "share": {
+                kind: {name: max(float(self.share[j, k]), 0.0) for k, name in enumerate(names)}
+                for j, kind in enumerate(kinds)
+            },
+        }
+
+    def summary(self) -> str:
+        """One line: the chunk's plots, those fitted, its outliers (the first ten rows), and whether
+        it adds no bias information."""
+        rows = self.outlier_rows
+        line = f"{self.label}: {self.plots:,} plots, {self.used:,} fitted, {len(rows)} outliers"
+        if len(rows):
+            line += f" (rows {_first_ten(rows)})"
+        if self.used and not self.informative:
+            line += "; adds no bias information (its legs absorb it: one radar alone saw each)"
+        return line
+
 
 @dataclasses.dataclass
 class LegChunk:
@@ -748,17 +897,7 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     """A chunk's state from its source: the plots read (a callable source is read here, on the
     worker that holds the chunk), placed on the plane, cut into tracks and legs, each leg started
     by a robust line. Returns (chunk or None, what the estimate needs to know of it)."""
-    if np.dtype(scene.dtype).name != dtype:  # a scene pickled to a process whose JAX lacks x64
-        raise ValueError(
-            f"the scene is {dtype}, but this process runs JAX in {np.dtype(scene.dtype).name}: start the "
-            "Dask workers with JAX_ENABLE_X64=1 in their environment (or estimate in float32)"
-        )
-    given = source if isinstance(source, Plots) else source()
-    label = None if isinstance(source, Plots) else str(getattr(source, "path", source))
-    if tuple(given.names) != tuple(scene.names):
-        raise ValueError(
-            f"{label + ': ' if label else ''}the plots name radars {given.names}, the scene {scene.names}"
-        )
+    given, label = _read_source(source, scene, dtype)
     m = scene.num_radars
     n_reports = 0 if given.reference is None else len(given.reference)
     if not len(given):  # a file or a window's slice without plots: nothing to add
@@ -795,13 +934,7 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     # later or shared by several aircraft, and radars that saw none of the rest: left out and
     # reported, never fatal to the other radars' estimates.
     index = np.flatnonzero(usable)
-    # Each track is an "aircraft" of the fit: legs never join plots of two tracks.
-    ids, track = np.unique(track[usable], return_inverse=True)
-    of_aircraft = np.zeros(ids.size, int)
-    of_aircraft[track] = plots.aircraft[usable]
-    plots = dataclasses.replace(
-        plots.select(usable), aircraft=track, aircraft_ids=tuple(str(i) for i in range(ids.size))
-    )
+    plots, of_aircraft = _tracks_as_aircraft(plots, track, usable)
     leg = legs_of(plots, leg_duration)
     n_legs = int(leg.max()) + 1
     reference = plots.reference
@@ -811,15 +944,68 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
         else associate(reference, given.aircraft_ids, of_aircraft, plots, leg)
     )
     summary["reports_matched"] = int(ref_index.size)
-    n, n_ref = len(plots), ref_index.size
+    _check_chunk_memory(scene, n_kinds, len(plots), ref_index.size, n_legs, label)
+    reported = None if reference is None or not ref_index.size else reference.select(ref_index)
+    chunk = _start_chunk(plots, reported, leg, n_legs, scene, ref_leg)
+    chunk.leg_aircraft = of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][_firsts(leg)]]
+    chunk.index, chunk.label = index, label
+    if reported is not None:
+        chunk.ref_index = ref_index
+    return chunk, summary
+
+
+def _read_source(source, scene: Scene, dtype: str) -> tuple[Plots, str | None]:
+    """A chunk's plots (a callable source read here) and its label (None for plots in memory),
+    refused where they or this process do not go with the scene."""
+    if np.dtype(scene.dtype).name != dtype:  # a scene pickled to a process whose JAX lacks x64
+        raise ValueError(
+            f"the scene is {dtype}, but this process runs JAX in {np.dtype(scene.dtype).name}: start the "
+            "Dask workers with JAX_ENABLE_X64=1 in their environment (or estimate in float32)"
+        )
+    given = source if isinstance(source, Plots) else source()
+    label = None if isinstance(source, Plots) else str(getattr(source, "path", source))
+    if tuple(given.names) != tuple(scene.names):
+        raise ValueError(
+            f"{label + ': ' if label else ''}the plots name radars {given.names}, the scene {scene.names}"
+        )
+    return given, label
+
+
+def _tracks_as_aircraft(plots: Plots, track, usable) -> tuple[Plots, np.ndarray]:
+    """The usable plots with each track an "aircraft" of the fit (legs never join plots of two
+    tracks), and each track's aircraft in `plots`."""
+    ids, track = np.unique(track[usable], return_inverse=True)
+    of_aircraft = np.zeros(ids.size, int)
+    of_aircraft[track] = plots.aircraft[usable]
+    plots = dataclasses.replace(
+        plots.select(usable), aircraft=track, aircraft_ids=tuple(str(i) for i in range(ids.size))
+    )
+    return plots, of_aircraft
+
+
+def _check_chunk_memory(scene: Scene, n_kinds: int, n: int, n_ref: int, n_legs: int, label) -> None:
+    """A `ValueError` where a chunk of `n` plots, `n_ref` reports and `n_legs` legs would not fit."""
+    m = scene.num_radars
     check_memory(  # per row its residual and Jacobian rows, per (leg, radar) a coupling block; temporaries
         (bucket(n) * 2 * (4 + n_kinds) + bucket(n_ref) * 2 * 4 + bucket(n_legs) * m * 4 * n_kinds)
         * np.dtype(scene.dtype).itemsize
         * 6,
-        f"estimating {n_kinds * m} biases from {len(plots):,} plots{' of ' + label if label else ''}",
+        f"estimating {n_kinds * m} biases from {n:,} plots{' of ' + label if label else ''}",
         "estimate the recording in parts (a sequence of files or time slices, each a chunk: "
         "estimate_biases([...]), azacc estimate FILE FILE ...), or fewer kinds at once",
     )
+
+
+def _firsts(leg) -> np.ndarray:
+    """Where each leg starts in the plots sorted by leg."""
+    return np.r_[True, np.diff(np.sort(leg)) > 0]
+
+
+def _start_chunk(plots: Plots, reported, leg, n_legs: int, scene: Scene, ref_leg) -> LegChunk:
+    """The chunk of `plots` (and the `reported` reports, or None, on their legs `ref_leg`) on
+    legs `leg`, each leg started by a robust line through its marks and reports together (reports
+    are marks of their own), the gross plots and reports left out (weight 0)."""
+    n = len(plots)
     counts = np.bincount(leg, minlength=n_legs)
     t_ref = np.bincount(leg, plots.time, minlength=n_legs) / counts
     tau = plots.time - t_ref[leg]
@@ -827,10 +1013,6 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     floor = 3 * np.hypot(
         np.asarray(scene.sigma_range)[plots.radar], plots.range * np.asarray(scene.sigma_azimuth)[plots.radar]
     )
-    first = np.r_[True, np.diff(np.sort(leg)) > 0]
-    leg_aircraft = of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][first]]
-    # The robust start fits each leg's marks and reports together (reports are marks of their own).
-    reported = None if reference is None or not n_ref else reference.select(ref_index)
     ref_tau = None if reported is None else reported.time - t_ref[ref_leg]
     both = (marks, tau, leg, floor)
     if reported is not None:
@@ -854,19 +1036,18 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
         n_legs=n_legs,
         legs=_pad(legs0, bucket(n_legs), 0.0),
         t_ref=t_ref,
-        leg_aircraft=leg_aircraft,
-        index=index,
+        leg_aircraft=np.zeros(0, int),
+        index=np.zeros(0, int),
         rows=None if plots.row is None else plots.row,
-        label=label,
     )
     if reported is not None:
-        r = bucket(n_ref)
-        chunk.n_ref, chunk.ref_index = n_ref, ref_index
+        r = bucket(len(reported))
+        chunk.n_ref = len(reported)
         chunk.ref_tau, chunk.ref_leg = _pad(ref_tau, r, 0.0), _pad(ref_leg, r, 0)
         chunk.ref_position, chunk.ref_sigma = _pad(reported.position, r, 0.0), _pad(reported.sigma, r, 1.0)
         chunk.ref_weight = _pad((~gross[n:]).astype(float), r, 0.0)
         chunk.ref_rows = reported.row
-    return chunk, summary
+    return chunk
 
 
 def _latest(group_a, time_a, group_b, time_b) -> np.ndarray:
@@ -1218,21 +1399,7 @@ def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_p
         residuals = np.zeros((s["size"], 2), f["residuals"].dtype)
         residuals[f["index"]] = f["residuals"]
     ground = any(s["ground"] for s in summaries)
-    reference = None
-    if any(s["reports"] for s in summaries):
-        report_offsets = np.r_[0, np.cumsum([s["reports"] for s in summaries])[:-1]]
-        fitted = [
-            (f["reference"], o) for f, o in zip(finals, report_offsets) if f is not None and f["reference"]
-        ]
-        used = sum(r["used"] for r, _ in fitted)
-        squares = sum((r["squares"] for r, _ in fitted), np.zeros(2))
-        reference = ReferenceFit(
-            reports=int(sum(s["reports"] for s in summaries)),
-            used=int(used),
-            unmatched=int(sum(s["reports"] - s["reports_matched"] for s in summaries)),
-            outliers=np.concatenate([np.zeros(0, int)] + [r["outliers"] + o for r, o in fitted]),
-            rms=np.sqrt(squares / max(used, 1)),
-        )
+    reference = _reference_fit(finals, summaries) if any(s["reports"] for s in summaries) else None
     return BiasEstimate(
         names=names,
         biases=estimate,
@@ -1267,6 +1434,21 @@ def _assemble(finals, summaries, offsets, fit: _Fit, b, ok, steps, rounds, per_p
             )
             for f, s, share in zip(finals, summaries, shares)
         ),
+    )
+
+
+def _reference_fit(finals, summaries) -> ReferenceFit:
+    """What the reference reports did, over the chunks' final reports."""
+    report_offsets = np.r_[0, np.cumsum([s["reports"] for s in summaries])[:-1]]
+    fitted = [(f["reference"], o) for f, o in zip(finals, report_offsets) if f is not None and f["reference"]]
+    used = sum(r["used"] for r, _ in fitted)
+    squares = sum((r["squares"] for r, _ in fitted), np.zeros(2))
+    return ReferenceFit(
+        reports=int(sum(s["reports"] for s in summaries)),
+        used=int(used),
+        unmatched=int(sum(s["reports"] - s["reports_matched"] for s in summaries)),
+        outliers=np.concatenate([np.zeros(0, int)] + [r["outliers"] + o for r, o in fitted]),
+        rms=np.sqrt(squares / max(used, 1)),
     )
 
 

@@ -69,47 +69,19 @@ class Corrections:
 
     @classmethod
     def from_document(cls, document, path=None) -> "Corrections":
+        """The corrections of a parsed corrections file's `document` (read from `path`, named in
+        the messages); `ValueError` naming the radar and the key for anything that is not one."""
         where = f"{path}: " if path is not None else ""
-        if not isinstance(document, dict) or document.get("format") != FORMAT:
-            raise ValueError(f'{where}not a corrections file (its "format" is not {FORMAT!r})')
-        if document.get("version") != VERSION:
-            raise ValueError(
-                f"{where}corrections version {document.get('version')!r}; this azacc reads {VERSION}"
-            )
-        radars = document.get("radars")
-        if not isinstance(radars, dict) or not radars:
-            raise ValueError(f'{where}"radars" must map each radar\'s name to its biases')
+        radars = _radars_of(document, where)
         names, pairs, values = [], [], {kind: [] for kind in KINDS}
         for name, entry in radars.items():
             at = f"{where}radar {name!r}: "
             if not isinstance(entry, dict):
                 raise ValueError(f"{at}expected an object of biases, got {type(entry).__name__}")
-            pair = None
-            if "sac" in entry or "sic" in entry:
-                pair = (entry.get("sac"), entry.get("sic"))
-                if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in pair):
-                    raise ValueError(f'{at}"sac" and "sic" must both be integers in [0, 255], got {pair}')
+            pairs.append(_source_of(entry, at))
             for kind in KINDS:
-                item = entry.get(kind)
-                if item is None:
-                    values[kind].append(0.0)
-                    continue
-                bias = item.get("bias") if isinstance(item, dict) else None
-                if not isinstance(bias, (int, float)) or isinstance(bias, bool) or not math.isfinite(bias):
-                    raise ValueError(f'{at}"{kind}" needs a finite "bias", got {item!r}')
-                try:
-                    value = float(from_display(kind, bias, item.get("unit", "")))
-                except ValueError as e:
-                    raise ValueError(f'{at}"{kind}": {e}') from None
-                spec = KINDS[kind]
-                if not abs(value) <= spec.plausible:
-                    raise ValueError(
-                        f'{at}"{kind}" bias {bias:g} {item.get("unit")} is beyond any radar\'s (at most '
-                        f"±{to_display(kind, spec.plausible):g} {display_unit(kind)}): check the value and its unit"
-                    )
-                values[kind].append(value)
+                values[kind].append(_bias_of(kind, entry.get(kind), at))
             names.append(name)
-            pairs.append(pair)
         seen = [p for p in pairs if p is not None]
         if len(set(seen)) < len(seen):
             raise ValueError(f"{where}two radars share a SAC/SIC")
@@ -119,3 +91,158 @@ class Corrections:
     def by_source(self) -> dict:
         """{(SAC, SIC): radar index} of the radars that give them."""
         return {pair: k for k, pair in enumerate(self.sac_sic) if pair is not None}
+
+    def sources(self) -> dict:
+        """{(SAC, SIC): radar index} (`by_source`), a `ValueError` where no radar gives them:
+        ASTERIX names radars by SAC/SIC, so such a file corrects no recording."""
+        sources = self.by_source()
+        if not sources:
+            raise ValueError(
+                f"{'' if self.path is None else f'{self.path}: '}no radar gives its sac and sic; ASTERIX names radars by SAC/SIC "
+                "(give the scenario's radars sac and sic, and estimate again)"
+            )
+        return sources
+
+
+@dataclasses.dataclass(frozen=True)
+class CorrectedRecording:
+    """What `correct_recording` did: the `corrections` applied, `records` {(SAC, SIC): plot
+    records} of every radar in the recording (each path's copy counted in a capture), `capture`
+    (the capture's format, or None for raw ASTERIX datablocks) and `account` (the capture's:
+    `fragmented` datagrams left as they were, `cut_short_at_byte`, …; None without a capture)."""
+
+    corrections: Corrections
+    records: dict
+    capture: str | None = None
+    account: dict | None = None
+
+    def radars(self) -> list[dict]:
+        """Per radar of the recording, by SAC/SIC: `sac`, `sic`, `radar` (its name in the
+        corrections, or None), `records` and whether they were `corrected`."""
+        sources = self.corrections.by_source()
+        return [
+            {
+                "sac": sac,
+                "sic": sic,
+                "radar": self.corrections.names[sources[sac, sic]] if (sac, sic) in sources else None,
+                "records": n,
+                "corrected": (sac, sic) in sources,
+            }
+            for (sac, sic), n in sorted(self.records.items())
+        ]
+
+    def as_dict(self, recording, out) -> dict:
+        """JSON-ready: the `recording` read and the file written (`out`), `radars` and `capture`."""
+        return {
+            "recording": str(recording),
+            "out": str(out),
+            "radars": self.radars(),
+            "capture": self.account,
+        }
+
+    def summary(self, recording, out) -> str:
+        """Text: `recording` → `out` and what it holds, a line per radar (its plot records
+        corrected or left), what of a capture was left as it was, and the kinds removed."""
+        what = "ASTERIX datablocks" if self.capture is None else f"{self.capture} capture"
+        lines = [f"{Path(recording).name} → {out}: {what}"]
+        every = "" if self.capture is None else " (each path's copy counted)"
+        for r in self.radars():
+            who = f"{r['sac']}/{r['sic']}" + (f" ({r['radar']})" if r["radar"] else "")
+            state = "corrected" if r["corrected"] else "left as they were (not in the corrections file)"
+            lines.append(f"  {who}: {r['records']:,} plot records{every} {state}")
+        account = self.account
+        if account and account["fragmented"]:
+            lines.append(
+                f"  {account['fragmented']:,} datagrams reassembled from IP fragments left as they were"
+            )
+        if account and account["cut_short_at_byte"] is not None:
+            lines.append(
+                f"  the capture is cut short at byte {account['cut_short_at_byte']:,}: what follows is copied "
+                "as it was"
+            )
+        lines.append(f"  biases removed: {', '.join(self.corrections.biases) or 'none (every bias is 0)'}")
+        return "\n".join(lines)
+
+
+def correct_recording(data: bytes, corrections: Corrections) -> tuple[bytes, CorrectedRecording]:
+    """A recording with its radars' biases removed (`azacc.io.asterix.correct_records`).
+
+    **Arguments:**
+
+    - `data`: the recording, ASTERIX datablocks or a pcap/pcapng capture of them (every path's
+      copy corrected, the UDP checksums updated).
+    - `corrections`: the biases to remove, its radars matched by SAC/SIC.
+
+    **Returns:**
+
+    (the corrected bytes, a `CorrectedRecording`). Raises `azacc.io.errors.DecodeError` for data
+    that is not ASTERIX, and `ValueError` where the recording has no plot record, or none of a
+    radar of the corrections.
+    """
+    from .io.asterix import correct_records
+    from .io.capture import capture_format, patch_capture
+
+    sources = corrections.sources()
+    records: dict = {}
+
+    def fix(datablocks: bytes) -> bytes:
+        fixed, seen = correct_records(datablocks, corrections.biases, sources)
+        records.update(seen)
+        return fixed
+
+    capture = capture_format(data[:4])
+    corrected, account = (fix(data), None) if capture is None else patch_capture(data, fix)
+    if not records:
+        raise ValueError("no CAT048 or CAT001 plot record to correct")
+    if not set(records) & set(sources):
+        seen = ", ".join(f"{a}/{b}" for a, b in sorted(records))
+        wanted = ", ".join(f"{a}/{b}" for a, b in sorted(sources))
+        raise ValueError(
+            f"none of the radars of {corrections.path} ({wanted}) is in the recording, whose plots come "
+            f"from SAC/SIC {seen}"
+        )
+    return corrected, CorrectedRecording(corrections, records, capture, account)
+
+
+def _radars_of(document, where: str) -> dict:
+    """The document's "radars", once its format and version are checked."""
+    if not isinstance(document, dict) or document.get("format") != FORMAT:
+        raise ValueError(f'{where}not a corrections file (its "format" is not {FORMAT!r})')
+    if document.get("version") != VERSION:
+        raise ValueError(
+            f"{where}corrections version {document.get('version')!r}; this azacc reads {VERSION}"
+        )
+    radars = document.get("radars")
+    if not isinstance(radars, dict) or not radars:
+        raise ValueError(f'{where}"radars" must map each radar\'s name to its biases')
+    return radars
+
+
+def _source_of(entry: dict, at: str) -> tuple[int, int] | None:
+    """A radar entry's (SAC, SIC), or None where it gives neither."""
+    if "sac" not in entry and "sic" not in entry:
+        return None
+    pair = (entry.get("sac"), entry.get("sic"))
+    if not all(isinstance(v, int) and not isinstance(v, bool) and 0 <= v <= 255 for v in pair):
+        raise ValueError(f'{at}"sac" and "sic" must both be integers in [0, 255], got {pair}')
+    return pair
+
+
+def _bias_of(kind: str, item, at: str) -> float:
+    """One kind's bias of a radar entry in library units (0 where the entry lacks the kind)."""
+    if item is None:
+        return 0.0
+    bias = item.get("bias") if isinstance(item, dict) else None
+    if not isinstance(bias, (int, float)) or isinstance(bias, bool) or not math.isfinite(bias):
+        raise ValueError(f'{at}"{kind}" needs a finite "bias", got {item!r}')
+    try:
+        value = float(from_display(kind, bias, item.get("unit", "")))
+    except ValueError as e:
+        raise ValueError(f'{at}"{kind}": {e}') from None
+    spec = KINDS[kind]
+    if not abs(value) <= spec.plausible:
+        raise ValueError(
+            f'{at}"{kind}" bias {bias:g} {item.get("unit")} is beyond any radar\'s (at most '
+            f"±{to_display(kind, spec.plausible):g} {display_unit(kind)}): check the value and its unit"
+        )
+    return value

@@ -27,21 +27,10 @@ def add_parser(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the account of what was corrected as JSON")
 
 
-def run(args) -> int:
-    from .._corrections import Corrections
-    from ..io.asterix import correct_records, is_asterix
-    from ..io.capture import capture_format, patch_capture
-    from ..io.errors import DecodeError
+def _read_recording(path: Path) -> bytes:
+    """The recording's bytes, refused where it is no ASTERIX recording or capture."""
+    from ..io.asterix import is_asterix
 
-    out = claim_output(args.out, "--out")
-    corrections = Corrections.read(args.corrections)
-    sources = corrections.by_source()
-    if not sources:
-        raise CLIError(
-            f"{args.corrections}: no radar gives its sac and sic; ASTERIX names radars by SAC/SIC "
-            "(give the scenario's radars sac and sic, and estimate again)"
-        )
-    path = Path(args.recording)
     try:
         data = path.read_bytes()
     except IsADirectoryError:
@@ -52,53 +41,27 @@ def run(args) -> int:
         raise CLIError(
             f"{path}: a text (CSV) plot file; `azacc correct` takes ASTERIX recordings and packet captures"
         )
-    counts: dict = {}
+    return data
 
-    def fix(datablocks: bytes) -> bytes:
-        fixed, seen = correct_records(datablocks, corrections.biases, sources)
-        counts.update(seen)
-        return fixed
 
-    capture = capture_format(data[:4])
+def run(args) -> int:
+    from .._corrections import Corrections, correct_recording
+    from ..io.errors import DecodeError
+
+    out = claim_output(args.out, "--out")
+    corrections = Corrections.read(args.corrections)
+    corrections.sources()  # a file without SAC/SIC is refused before the recording is read
+    path = Path(args.recording)
+    data = _read_recording(path)
     try:
-        corrected, account = (fix(data), None) if capture is None else patch_capture(data, fix)
+        corrected, done = correct_recording(data, corrections)
     except DecodeError as e:
         raise CLIError(f"{path}, byte {e.offset}: {e.message}") from None
-    if not counts:
-        raise CLIError(f"{path}: no CAT048 or CAT001 plot record to correct")
-    if not set(counts) & set(sources):
-        seen = ", ".join(f"{a}/{b}" for a, b in sorted(counts))
-        wanted = ", ".join(f"{a}/{b}" for a, b in sorted(sources))
-        raise CLIError(
-            f"{path}: none of the radars of {args.corrections} ({wanted}) is in the recording, whose "
-            f"plots come from SAC/SIC {seen}"
-        )
+    except ValueError as e:
+        raise CLIError(f"{path}: {e}") from None
     staged(out).write_bytes(corrected)
-    radars = [
-        {
-            "sac": sac,
-            "sic": sic,
-            "radar": corrections.names[sources[sac, sic]] if (sac, sic) in sources else None,
-            "records": n,
-            "corrected": (sac, sic) in sources,
-        }
-        for (sac, sic), n in sorted(counts.items())
-    ]
     if args.json:
-        print_json({"recording": str(path), "out": str(out), "radars": radars, "capture": account})
-        return 0
-    print(f"{path.name} → {out}: " + ("ASTERIX datablocks" if capture is None else f"{capture} capture"))
-    every = "" if capture is None else " (each path's copy counted)"
-    for r in radars:
-        who = f"{r['sac']}/{r['sic']}" + (f" ({r['radar']})" if r["radar"] else "")
-        state = "corrected" if r["corrected"] else "left as they were (not in the corrections file)"
-        print(f"  {who}: {r['records']:,} plot records{every} {state}")
-    if account and account["fragmented"]:
-        print(f"  {account['fragmented']:,} datagrams reassembled from IP fragments left as they were")
-    if account and account["cut_short_at_byte"] is not None:
-        print(
-            f"  the capture is cut short at byte {account['cut_short_at_byte']:,}: what follows is copied as it was"
-        )
-    kinds = ", ".join(corrections.biases) or "none (every bias is 0)"
-    print(f"  biases removed: {kinds}")
+        print_json(done.as_dict(path, out))
+    else:
+        print(done.summary(path, out))
     return 0

@@ -132,7 +132,16 @@ class CorrectedRecording:
         ]
 
     def as_dict(self, recording, out) -> dict:
-        """JSON-ready: the `recording` read and the file written (`out`), `radars` and `capture`."""
+        """The account as JSON-ready data.
+
+        **Arguments:**
+
+        - `recording`, `out`: the paths of the recording read and of the corrected one written.
+
+        **Returns:**
+
+        `recording`, `out`, `radars` (`radars()`) and `capture` (the capture's account, or None).
+        """
         return {
             "recording": str(recording),
             "out": str(out),
@@ -141,8 +150,18 @@ class CorrectedRecording:
         }
 
     def summary(self, recording, out) -> str:
-        """Text: `recording` → `out` and what it holds, a line per radar (its plot records
-        corrected or left), what of a capture was left as it was, and the kinds removed."""
+        """The account as text, two-space indented after its first line.
+
+        **Arguments:**
+
+        - `recording`, `out`: the paths of the recording read and of the corrected one written.
+
+        **Returns:**
+
+        The recording's name → `out` and what it holds; a line per radar (its plot records,
+        corrected or left as they were); what of a capture was copied as it was; the kinds
+        removed.
+        """
         what = "ASTERIX datablocks" if self.capture is None else f"{self.capture} capture"
         lines = [f"{Path(recording).name} → {out}: {what}"]
         every = "" if self.capture is None else " (each path's copy counted)"

@@ -401,9 +401,19 @@ class BiasEstimate:
         }
 
     def table(self, plot_counts) -> str:
-        """The per-radar table, two-space indented: each kind's bias ± 1σ in its display unit,
-        the plots (`plot_counts` (M,), as the caller counts them), the RMS normalised residuals;
-        then the radars not estimated and the plots skipped, a line each."""
+        """The per-radar table as text, two-space indented.
+
+        **Arguments:**
+
+        - `plot_counts`: (M,) the plots column, one count per radar of `names` (the plots fitted,
+          as the caller counts them).
+
+        **Returns:**
+
+        A heading and a line per radar: each kind's bias ± 1σ in its display unit (deg, m, ppm,
+        ms; the value to the σ's precision), the plots, the RMS normalised residuals of range and
+        azimuth; then a line per radar not estimated and per reason plots were skipped.
+        """
         lines = [
             f"  {'radar':<8}"
             + "".join(f"{KINDS[kind].heading():>14}{'± 1σ':>9}" for kind in self.kinds)
@@ -470,9 +480,19 @@ class BiasEstimate:
         return "\n".join(lines)
 
     def archive_summary(self, name: str, files: int) -> str:
-        """The estimate from an archive of `files` files (a chunk each) as text: a line of what it
-        comes from (scenario `name`), the table (its plots column: the plots of the files that add
-        information), a line per file (`ChunkReport.summary`), and the fit (`fit_summary`)."""
+        """The estimate from an archive, a chunk per file, as text.
+
+        **Arguments:**
+
+        - `name`: the scenario's name; `files`: the files the archive holds.
+
+        **Returns:**
+
+        A line of what the biases come from (the plots of the files that add information, and
+        those of files that fit only their own legs), the table (`table`, its plots column
+        counting the informative files' plots), a line per file (`ChunkReport.summary`), and the
+        fit (`fit_summary`).
+        """
         useful = [c for c in self.chunks if c.used and c.informative]
         idle = [c for c in self.chunks if c.used and not c.informative]
         head = (
@@ -769,9 +789,17 @@ class ChunkReport(ShortRepr):
         return self.share is None or bool(np.nanmax(self.share, initial=0.0) > NO_SHARE)
 
     def as_dict(self, names, kinds) -> dict:
-        """The chunk's part as JSON-ready data: `file` (its label), `plots`, `used`,
-        `outlier_rows`, `informative`, and `share` {kind: {radar: its share of the variance}} of
-        the radars `names` and the `kinds` of the estimate (shares below 0 from rounding as 0)."""
+        """The chunk's part as JSON-ready data.
+
+        **Arguments:**
+
+        - `names`, `kinds`: the estimate's radars and kinds (the axes of `share`).
+
+        **Returns:**
+
+        `file` (its label), `plots`, `used`, `outlier_rows`, `informative`, and `share` {kind:
+        {radar: its share of the bias's variance, 0 to 1}} (a share below 0 from rounding as 0).
+        """
         return {
             "file": self.label,
             "plots": self.plots,
@@ -945,12 +973,14 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     )
     summary["reports_matched"] = int(ref_index.size)
     _check_chunk_memory(scene, n_kinds, len(plots), ref_index.size, n_legs, label)
-    reported = None if reference is None or not ref_index.size else reference.select(ref_index)
-    chunk = _start_chunk(plots, reported, leg, n_legs, scene, ref_leg)
-    chunk.leg_aircraft = of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][_firsts(leg)]]
-    chunk.index, chunk.label = index, label
-    if reported is not None:
-        chunk.ref_index = ref_index
+    reported = (
+        None if reference is None or not ref_index.size else (reference.select(ref_index), ref_leg, ref_index)
+    )
+    first = np.r_[True, np.diff(np.sort(leg)) > 0]
+    leg_aircraft = of_aircraft[plots.aircraft[np.argsort(leg, kind="stable")][first]]
+    chunk = _start_chunk(
+        plots, leg, n_legs, scene, reported, index=index, leg_aircraft=leg_aircraft, label=label
+    )
     return chunk, summary
 
 
@@ -996,15 +1026,15 @@ def _check_chunk_memory(scene: Scene, n_kinds: int, n: int, n_ref: int, n_legs: 
     )
 
 
-def _firsts(leg) -> np.ndarray:
-    """Where each leg starts in the plots sorted by leg."""
-    return np.r_[True, np.diff(np.sort(leg)) > 0]
-
-
-def _start_chunk(plots: Plots, reported, leg, n_legs: int, scene: Scene, ref_leg) -> LegChunk:
-    """The chunk of `plots` (and the `reported` reports, or None, on their legs `ref_leg`) on
-    legs `leg`, each leg started by a robust line through its marks and reports together (reports
-    are marks of their own), the gross plots and reports left out (weight 0)."""
+def _start_chunk(
+    plots: Plots, leg, n_legs: int, scene: Scene, reported, *, index, leg_aircraft, label
+) -> LegChunk:
+    """The chunk of `plots` on legs `leg`, each leg started by a robust line through its marks
+    and reports together (reports are marks of their own), the gross plots and reports left out
+    (weight 0). `reported`: (the reports, their legs, their indices in the source's reports),
+    or None; `index`, `leg_aircraft`, `label`: the chunk's (`LegChunk`)."""
+    if reported is not None:
+        reported, ref_leg, ref_index = reported
     n = len(plots)
     counts = np.bincount(leg, minlength=n_legs)
     t_ref = np.bincount(leg, plots.time, minlength=n_legs) / counts
@@ -1036,13 +1066,14 @@ def _start_chunk(plots: Plots, reported, leg, n_legs: int, scene: Scene, ref_leg
         n_legs=n_legs,
         legs=_pad(legs0, bucket(n_legs), 0.0),
         t_ref=t_ref,
-        leg_aircraft=np.zeros(0, int),
-        index=np.zeros(0, int),
+        leg_aircraft=leg_aircraft,
+        index=index,
         rows=None if plots.row is None else plots.row,
+        label=label,
     )
     if reported is not None:
         r = bucket(len(reported))
-        chunk.n_ref = len(reported)
+        chunk.n_ref, chunk.ref_index = len(reported), ref_index
         chunk.ref_tau, chunk.ref_leg = _pad(ref_tau, r, 0.0), _pad(ref_leg, r, 0)
         chunk.ref_position, chunk.ref_sigma = _pad(reported.position, r, 0.0), _pad(reported.sigma, r, 1.0)
         chunk.ref_weight = _pad((~gross[n:]).astype(float), r, 0.0)

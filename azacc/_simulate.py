@@ -295,10 +295,22 @@ def draw_biases(key: jax.Array, num_radars: int, given=None) -> dict[str, np.nda
 
 
 def simulation_scans(scene: Scene, base: Scans | None = None, *, scan_period=None, p_detect=None) -> Scans:
-    """The radars' scans for a simulation: `base` (a scenario's, or None), with `scan_period` (s)
-    and `p_detect` overriding; without either, 5 s scans detected with probability 0.9. Radars
-    do not start their scans together: unless `base` gives the phases (and no `scan_period`
-    replaces its periods), they are spread over one period. A `ValueError` names a bad value."""
+    """The radars' scans for a simulation.
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `base`: their scans as a scenario gives them, or None (5 s scans, detected with
+      probability 0.9).
+    - `scan_period`: every radar's scan period, s, replacing `base`'s (None: `base`'s).
+    - `p_detect`: every radar's detection probability, replacing `base`'s (None: `base`'s).
+
+    **Returns:**
+
+    The `Scans`. Radars do not start their scans together: unless `base` gives the phases (and
+    no `scan_period` replaces its periods), they are spread over one period. A `ValueError`
+    names a radar's bad value.
+    """
     if scan_period is None:
         scan_period = DEFAULT_SCAN_PERIOD if base is None else base.scan_period
         keep_phase = base is not None
@@ -326,7 +338,8 @@ class RandomTraffic:
     start: float = 0.0
 
     def tracks(self, key: jax.Array) -> list[Track]:
-        """The tracks drawn with `key` (a `jax.random` key), one per aircraft."""
+        """The tracks drawn with `key` (a `jax.random` key): a list of `Track`s, one per
+        aircraft, from 0 to `duration` s, positions km."""
         box = self.box
         draws = np.asarray(jr.uniform(key, (self.aircraft, 3)))
         tracks = []
@@ -338,7 +351,14 @@ class RandomTraffic:
         return tracks
 
     def check_memory(self, num_radars: int, sensors: Scans, fix: str) -> None:
-        """A `ValueError` (saying `fix`) when simulating the traffic would not fit in memory."""
+        """A `ValueError` when simulating the traffic would not fit in memory.
+
+        **Arguments:**
+
+        - `num_radars`: the radars that see it.
+        - `sensors`: their `Scans` (the shortest scan period, s, bounds the plots).
+        - `fix`: what the message tells the user to change.
+        """
         expected = self.aircraft * num_radars * self.duration / float(np.min(sensors.scan_period))
         check_memory(expected * BYTES_PER_CANDIDATE, f"simulating about {expected:,.0f} plots", fix)
 
@@ -416,9 +436,18 @@ class TrafficSimulation(ShortRepr):
         return {"plots": len(self.plots), "plots_per_radar": {n: int(c) for n, c in zip(self.names, counts)}}
 
     def summary(self, name: str, seed: int) -> str:
-        """A few lines of text: the plots of scenario `name` (simulated from `seed`), per radar
-        its plots, scan period and true biases (azimuth, and every other kind not 0), the gross
-        outliers and the ADS-B reports."""
+        """The simulation as text, two-space indented after its first line.
+
+        **Arguments:**
+
+        - `name`: the scenario's name; `seed`: the seed the key was made from.
+
+        **Returns:**
+
+        Lines: the plots, aircraft and duration; per radar its plots, scan period (s) and true
+        biases in their display units (azimuth, and every other kind not 0 for some radar); the
+        gross outliers (when any could be drawn) and the ADS-B reports (when simulated).
+        """
         values, sensors, traffic = self.truth.kinds, self.sensors, self.traffic
         counts = self.plots_per_radar()
         shown = [k for k in KINDS if k == "azimuth" or np.any(values[k] != 0)]

@@ -1,6 +1,7 @@
 """The results behind `azacc simulate`, `estimate` and `correct` speak for themselves: their text
 summaries and JSON, asserted value by value (the commands only print them)."""
 
+import json
 import math
 
 import jax.random as jr
@@ -368,3 +369,40 @@ def test_corrections_from_document_names_the_radar_and_key(tmp_path):
         Corrections.from_document({**doc, "version": 2})
     with pytest.raises(ValueError, match="two radars share a SAC/SIC"):
         Corrections.from_document({**doc, "radars": {"A": {"sac": 1, "sic": 1}, "B": {"sac": 1, "sic": 1}}})
+
+
+def test_simulate_adsb_on_the_command_line(tmp_path, capsys):
+    """`azacc simulate --adsb`: the reports in the capture's truth, their line in the summary, and
+    the option's checks (the NACp range, a format that carries CAT021)."""
+    from azacc.cli import main
+
+    out = tmp_path / "w.pcap"
+    args = [
+        "simulate",
+        "--scenario",
+        "west_siberia",
+        "--out",
+        str(out),
+        "--aircraft",
+        "2",
+        "--duration",
+        "100",
+    ]
+    assert main([*args, "--flight-level", "300", "--adsb", "9", "--adsb-source", "3/4", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    truth = json.loads(out.with_suffix(".truth.json").read_text())
+    assert (
+        printed["adsb"] == truth["adsb"] and truth["adsb"]["nacp"] == 9 and truth["adsb"]["sac_sic"] == [3, 4]
+    )
+    assert truth["adsb"]["reports"] > 100  # two aircraft, about a report a second each
+    assert printed["plots_file"] == str(out) and printed["plots"] == sum(printed["plots_per_radar"].values())
+    assert main([*args, "--flight-level", "300", "--adsb", "9"]) == 0
+    text = capsys.readouterr().out.splitlines()
+    assert text[-2].startswith("  ") and text[-2].endswith("ADS-B reports (CAT021, NACp 9, SAC/SIC 0/200)")
+    assert text[-1] == f"  plots written to {out}, truth to {out.with_suffix('.truth.json')}"
+    assert main([*args, "--adsb", "12"]) == 2
+    assert "--adsb must be a NACp from 8 to 11, got 12" in capsys.readouterr().err
+    assert (
+        main(["simulate", "--scenario", "west_siberia", "--out", str(tmp_path / "w.csv"), "--adsb", "9"]) == 2
+    )
+    assert "give --format asterix or pcap" in capsys.readouterr().err

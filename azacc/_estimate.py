@@ -929,10 +929,19 @@ def _prepare(source, scene: Scene, sites, n_kinds: int, leg_duration, max_gap, d
     m = scene.num_radars
     n_reports = 0 if given.reference is None else len(given.reference)
     if not len(given):  # a file or a window's slice without plots: nothing to add
-        return None, {"size": 0, "aircraft": len(given.aircraft_ids), "seen": np.zeros(m, int),
-                      "present": np.zeros(m, int), "left_out": {}, "causes": [], "label": label,
-                      "ground": given.altitude is None, "time": None, "reports": n_reports,
-                      "reports_matched": 0}  # fmt: skip
+        return None, {
+            "size": 0,
+            "aircraft": len(given.aircraft_ids),
+            "seen": np.zeros(m, int),
+            "present": np.zeros(m, int),
+            "left_out": {},
+            "causes": [],
+            "label": label,
+            "ground": given.altitude is None,
+            "time": None,
+            "reports": n_reports,
+            "reports_matched": 0,
+        }
     if sites is None and given.reference is not None and given.reference.frame != "plane":
         raise ValueError(
             f"{label + ': ' if label else ''}the reference reports are WGS-84 positions, and the scene is a "
@@ -1046,8 +1055,12 @@ def _start_chunk(
     ref_tau = None if reported is None else reported.time - t_ref[ref_leg]
     both = (marks, tau, leg, floor)
     if reported is not None:
-        both = (np.concatenate([marks, reported.position]), np.r_[tau, ref_tau], np.r_[leg, ref_leg],
-                np.r_[floor, 3 * reported.sigma])  # fmt: skip
+        both = (
+            np.concatenate([marks, reported.position]),
+            np.r_[tau, ref_tau],
+            np.r_[leg, ref_leg],
+            np.r_[floor, 3 * reported.sigma],
+        )
     with np.errstate(over="ignore", invalid="ignore"):
         lines, gross = robust_lines(
             np.nan_to_num(both[0], posinf=1e300, neginf=-1e300), *both[1:3], n_legs, both[3]

@@ -11,7 +11,7 @@ import pytest
 import azacc
 from azacc._engine.biases import KINDS
 from azacc._engine.sensors import Scans
-from azacc._estimation.corrections import CorrectedRecording, Corrections
+from azacc._estimation.corrections import Corrections
 from azacc._estimation.estimate import BiasEstimate, ChunkReport, ReferenceFit
 from azacc._estimation.plots import Plots
 from azacc._estimation.simulate import (
@@ -23,6 +23,7 @@ from azacc._estimation.simulate import (
     simulate_traffic,
     simulation_scans,
 )
+from azacc.io.correct import CorrectedRecording
 
 
 @pytest.fixture

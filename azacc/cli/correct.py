@@ -45,7 +45,8 @@ def _read_recording(path: Path) -> bytes:
 
 
 def run(args) -> int:
-    from .._estimation.corrections import Corrections, correct_recording
+    from .._estimation.corrections import Corrections
+    from ..io.correct import correct_recording
     from ..io.errors import DecodeError
 
     out = claim_output(args.out, "--out")

@@ -39,7 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import kind_index
+from ._biases import KINDS, display_unit, kind_index, to_display
 from ._constraints import box_to_unconstrained, check_bounds, halton, unconstrained_to_box
 from ._covariance import Coverage, horizon_range, visibility
 from ._design import DEFAULT_TRANSITION_KM
@@ -149,6 +149,110 @@ class ZonesResult(ShortRepr):
         """The name of the radar whose bias of `kind` (default: the criterion's) is worst known
         (as `TrafficForecast.weakest` names it; `names.index` gives its index)."""
         return self.names[int(np.argmax(self.sigmas()[self.kind if kind is None else kind]))]
+
+    def label(self) -> str:
+        """The criterion in words: "J (azimuth, all radars)", "worst radar's σ range" or
+        "σ gain of B"."""
+        if self.radar is not None:
+            return f"σ {self.kind} of {self.names[self.radar]}"
+        if self.worst:
+            return f"worst radar's σ {self.kind}"
+        return f"J ({self.kind}, all radars)"
+
+    def zones_lat_lon(self, plane=None) -> np.ndarray | None:
+        """(count, 2) the zones' latitude and longitude, degrees, on the geodetic `plane` (a
+        `TangentPlane`), or None without one."""
+        if plane is None:
+            return None
+        lat, lon = plane.to_geodetic(self.zones)
+        return np.stack([lat, lon], -1)
+
+    def outcome(self) -> str:
+        """The starts in words: "16 starts, converged 15/16, identifiable 16/16, 2.31 s"."""
+        starts = len(self.values)
+        return (
+            f"{starts} starts, converged {int(self.successes.sum())}/{starts}, identifiable "
+            f"{int(np.isfinite(self.values).sum())}/{starts}, {self.seconds:.2f} s"
+        )
+
+    def as_dict(self, plane=None) -> dict:
+        """JSON-ready: the criterion, the zones (km, and degrees on a geodetic `plane`), who sees
+        each, the value and every radar's σ of every kind in library and display units, the
+        weakest radar, convergence and every start's zones, value and reason."""
+        names, sigmas = self.names, self.sigmas()
+        latlon = self.zones_lat_lon(plane)
+
+        def sigma(kind, i):
+            return {
+                "value": float(sigmas[kind][i]),
+                "unit": KINDS[kind].unit,
+                "display": float(to_display(kind, sigmas[kind][i])),
+                "display_unit": display_unit(kind),
+            }
+
+        return {
+            "biases": list(self.kinds),
+            "criterion": {
+                "kind": self.kind,
+                "worst": self.worst,
+                "radar": None if self.radar is None else names[self.radar],
+                "label": self.label(),
+            },
+            "zones_km": self.zones.tolist(),
+            "zones_lat_lon_deg": None if latlon is None else latlon.tolist(),
+            "weights": self.weights.tolist(),
+            "seen_by": [[names[k] for k in np.flatnonzero(row)] for row in self.seen],
+            "value": float(self.value),
+            "value_unit": KINDS[self.kind].unit,
+            "value_display": float(to_display(self.kind, self.value)),
+            "display_unit": display_unit(self.kind),
+            "sigmas": {name: {k: sigma(k, i) for k in self.kinds} for i, name in enumerate(names)},
+            "weakest_radar": self.weakest(),
+            "converged": bool(self.success),
+            "steps": int(self.steps),
+            "seconds": float(self.seconds),
+            "starts": [
+                {"zones_km": z.tolist(), "value": float(v), "reason": r}
+                for z, v, r in zip(self.zones_per_start, self.values, self.reasons)
+            ],
+        }
+
+    def summary(self, plane=None) -> list[str]:
+        """The campaign in lines of text, each indented two spaces: every zone (km, and degrees
+        on a geodetic `plane`) with its weight and the radars that see it, the criterion's value
+        (or why it is +inf), a table of every radar's σ of every kind (display units), and the
+        weakest radar."""
+        names, sigmas, kind = self.names, self.sigmas(), self.kind
+        latlon = self.zones_lat_lon(plane)
+        label, unit = self.label(), display_unit(kind)
+        lines = []
+        for z, (x, y) in enumerate(self.zones):
+            place = "" if latlon is None else f"  {latlon[z, 0]:.4f}°N {latlon[z, 1]:.4f}°E"
+            seen = ", ".join(names[k] for k in np.flatnonzero(self.seen[z])) or "no radar"
+            lines.append(
+                f"  zone {z + 1}: ({x:.1f}, {y:.1f}) km{place}  weight {self.weights[z]:g}, seen by {seen}"
+            )
+        if np.isfinite(self.value):
+            lines.append(
+                f"  {label} = {float(to_display(kind, self.value)):.4g} {unit} "
+                f"({'converged' if self.success else 'NOT converged'}, {self.steps} steps)"
+            )
+        else:
+            lines.append(
+                f"  {label} = inf: no start found an identifiable campaign (a radar sees no zone, or its "
+                "kinds cannot be told apart); try more --count, --starts, or a larger --bounds"
+            )
+        header = "".join(f"{f'σ {k}, {display_unit(k)}':>18}" for k in self.kinds)
+        lines.append(f"  {'radar':<8}{header}")
+        for i, name in enumerate(names):
+            row = "".join(f"{to_display(k, sigmas[k][i]):>18.4g}" for k in self.kinds)
+            lines.append(f"  {name:<8}{row}")
+        weak = names.index(self.weakest())
+        lines.append(
+            f"  weakest radar for {kind}: {names[weak]} "
+            f"(σ {float(to_display(kind, sigmas[kind][weak])):.4g} {unit})"
+        )
+        return lines
 
 
 def zones_request(scene: Scene, kinds: tuple[str, ...], criterion, radar) -> tuple[int, bool, int | None]:
@@ -438,11 +542,82 @@ def optimise_zones(
     max_steps = check_count(max_steps, "max_steps")
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     kind, worst, k = zones_request(scene, kinds, criterion, radar)
+    w, widths = _checked_settings(scene, count, velocity, weights, transition, altitude)
+    regularisation = max(REGULARISATION, 1024 * float(jnp.finfo(scene.dtype).eps))
+    problem = _zones_problem(
+        scene, b, w, velocity, reference, kinds, (kind, worst, k), altitude, regularisation
+    )
+    first = _at_width(problem, widths[0], altitude)
+    if initial_zones is None:
+        x0 = _screened_starts(first, b, count, starts, key)
+    else:
+        x0 = _checked_initial_zones(initial_zones, count, b)
+    run = _solve_stages(first, problem, widths, x0, altitude, max_steps, progress, devices)
+    best = run.best()
+    return ZonesResult(
+        zones=run.zones[best],
+        value=float(run.values[best]),
+        covariance=run.cov[best],
+        kinds=kinds,
+        kind=kinds[kind],
+        worst=worst,
+        radar=k,
+        weights=w,
+        seen=zones_seen(scene, run.zones[best], altitude),
+        success=bool(run.successes[best]) and bool(np.isfinite(run.values[best])),
+        steps=int(run.steps[best]),
+        zones_per_start=run.zones,
+        values=run.values,
+        successes=run.successes,
+        steps_per_start=run.steps,
+        history=np.concatenate(run.histories),
+        best_start=best,
+        seconds=time.perf_counter() - started,
+        reasons=tuple(run.reasons),
+        names=tuple(scene.names),
+    )
+
+
+def _zones_problem(
+    scene: Scene,
+    bounds,
+    weights,
+    velocity,
+    reference,
+    kinds,
+    criterion,
+    altitude,
+    regularisation=REGULARISATION,
+) -> _ZonesProblem:
+    """The problem of `optimise_zones` and `zones_criterion`, `criterion` = (kind index, worst?,
+    radar index or None) as `zones_request` gives it; its optimiser's edges sharp until
+    `_at_width` sets them."""
+    kind, worst, radar = criterion
+    return _ZonesProblem(
+        scene=scene,
+        smooth_scene=scene,
+        bounds=jnp.asarray(bounds, scene.dtype),
+        weights=jnp.asarray(weights, scene.dtype),
+        velocity=velocity,
+        reference=reference,
+        regularisation=regularisation,
+        kinds=kinds,
+        kind=kind,
+        worst=worst,
+        radar=radar,
+        p=DEFAULT_P,
+        cover=Coverage(altitude, 0.0),
+        report_cover=Coverage(altitude, 0.0),
+    )
+
+
+def _checked_settings(scene: Scene, count: int, velocity, weights, transition, altitude):
+    """`optimise_zones`' checked (weights (count,), edge widths of its stages in km), or a
+    `ValueError` that says which argument to change."""
     if velocity is not None and velocity.shape not in ((2,), (count, 2)):
         raise ValueError(
             f"velocity must have shape (2,) for every zone or ({count}, 2), one per zone, km/s; got {velocity.shape}"
         )
-    dtype = scene.dtype
     if weights is None:
         w = np.ones(count)
     else:
@@ -451,141 +626,147 @@ def optimise_zones(
             raise ValueError(
                 f"weights must be {count} finite count multipliers > 0, one per zone; got {np.asarray(weights)!r}"
             )
+    covered = scene.coverage or altitude is not None
     if transition is None:
-        transition = DEFAULT_TRANSITION_KM if (scene.coverage or altitude is not None) else 0.0
+        transition = DEFAULT_TRANSITION_KM if covered else 0.0
     if not (np.isfinite(transition) and transition >= 0):
         raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
     if altitude is not None and not (np.isfinite(altitude) and altitude >= 0):
         raise ValueError(f"altitude must be a finite height ≥ 0 km; got {altitude}")
-    eps = float(jnp.finfo(dtype).eps)
-    covered = scene.coverage or altitude is not None
     # With coverage, a second stage on edges `REFINE` times sharper (and nearer the sharp ones)
     # recovers what the first stage's inset edges cost zones that belong near a coverage edge.
-    widths = (
-        [float(transition), float(transition) / REFINE] if covered and transition > 0 else [float(transition)]
-    )
+    if covered and transition > 0:
+        return w, [float(transition), float(transition) / REFINE]
+    return w, [float(transition)]
 
-    def stage_problem(width):
-        if covered and width > 0:
-            smooth_scene = inset_coverage(scene, altitude, EDGE_INSET * width)
-            cover = Coverage(None, jnp.asarray(width, dtype))
-        else:
-            smooth_scene, cover = scene, Coverage(altitude, width)
-        return _ZonesProblem(
-            scene=scene,
-            smooth_scene=smooth_scene,
-            bounds=jnp.asarray(b, dtype),
-            weights=jnp.asarray(w, dtype),
-            velocity=velocity,
-            reference=reference,
-            regularisation=max(REGULARISATION, 1024 * eps),
-            kinds=kinds,
-            kind=kind,
-            worst=worst,
-            radar=k,
-            p=DEFAULT_P,
-            cover=cover,
-            report_cover=Coverage(altitude, 0.0),
-        )
 
-    problem = stage_problem(widths[0])
-    if initial_zones is None:
-        # Start from the best of 8× as many candidate sets of each family: by their exact value,
-        # then (where that is +inf, not identifiable) by the surrogate, which is flat far from
-        # identifiable until a zone nears the coverage that would cure it.
-        families = candidate_families(b, count, SCREENED * starts, key)
-        # Evaluated in chunks of the shapes compiled anyway (the screened sets' surrogate, and
-        # the exact values of `starts` sets after the solve): no program compiled for this alone.
-        candidates = jnp.asarray(np.concatenate(families), dtype)
-        exact = _in_chunks(lambda z: _exact(z, problem)[1], candidates, starts)
-        surrogate = _in_chunks(
-            lambda z: _surrogates(box_to_unconstrained(z, problem.bounds), problem),
-            candidates,
-            SCREENED * starts,
-        )
-        x0, at = [], 0
-        for family, quota in zip(families, start_quotas(count, starts)):
-            mine = slice(at, at + len(family))
-            at += len(family)
-            order = np.lexsort((surrogate[mine], exact[mine]))
-            x0.append(family[distinct_best(family, order, quota, b)])
-        x0 = np.concatenate(x0)
+def _at_width(problem: _ZonesProblem, width: float, altitude) -> _ZonesProblem:
+    """`problem` with the optimiser's smooth visibility edges `width` km wide: with coverage,
+    centred `EDGE_INSET` widths inside the sharp edges (`inset_coverage`)."""
+    scene = problem.scene
+    if (scene.coverage or altitude is not None) and width > 0:
+        smooth_scene = inset_coverage(scene, altitude, EDGE_INSET * width)
+        cover = Coverage(None, jnp.asarray(width, scene.dtype))
     else:
-        x0 = np.asarray(initial_zones, dtype=np.float64)
-        if x0.ndim == 2:
-            x0 = x0[None]
-        if x0.ndim != 3 or x0.shape[1:] != (count, 2) or not np.isfinite(x0).all():
-            raise ValueError(
-                f"initial_zones must be finite, of shape (starts, {count}, 2) or ({count}, 2), km; "
-                f"got shape {np.shape(initial_zones)}"
-            )
-        lo, hi = b[[0, 2]], b[[1, 3]]
-        if not ((x0 >= lo) & (x0 <= hi)).all():
-            raise ValueError(f"initial_zones must lie in the bounds {tuple(b.tolist())} km")
-    u = box_to_unconstrained(jnp.asarray(x0, dtype), problem.bounds)
-    histories, zones, cov, values, surrogate = [], None, None, None, None
-    successes = steps = reasons = None
+        smooth_scene, cover = scene, Coverage(altitude, width)
+    return dataclasses.replace(problem, smooth_scene=smooth_scene, cover=cover)
+
+
+def _screened_starts(problem: _ZonesProblem, b, count: int, starts: int, key) -> np.ndarray:
+    """(starts, count, 2) km: the best of `SCREENED` × as many candidate sets of each family
+    (`candidate_families`, `start_quotas`), by their exact value, then (where that is +inf, not
+    identifiable) by the surrogate, which is flat far from identifiable until a zone nears the
+    coverage that would cure it; spread apart (`distinct_best`)."""
+    families = candidate_families(b, count, SCREENED * starts, key)
+    # Evaluated in chunks of the shapes compiled anyway (the screened sets' surrogate, and
+    # the exact values of `starts` sets after the solve): no program compiled for this alone.
+    candidates = jnp.asarray(np.concatenate(families), problem.scene.dtype)
+    exact = _in_chunks(lambda z: _exact(z, problem)[1], candidates, starts)
+    surrogate = _in_chunks(
+        lambda z: _surrogates(box_to_unconstrained(z, problem.bounds), problem),
+        candidates,
+        SCREENED * starts,
+    )
+    x0, at = [], 0
+    for family, quota in zip(families, start_quotas(count, starts)):
+        mine = slice(at, at + len(family))
+        at += len(family)
+        order = np.lexsort((surrogate[mine], exact[mine]))
+        x0.append(family[distinct_best(family, order, quota, b)])
+    return np.concatenate(x0)
+
+
+def _checked_initial_zones(initial_zones, count: int, b) -> np.ndarray:
+    """`initial_zones` as (starts, count, 2) km, or a `ValueError` if not finite or not in the box."""
+    x0 = np.asarray(initial_zones, dtype=np.float64)
+    if x0.ndim == 2:
+        x0 = x0[None]
+    if x0.ndim != 3 or x0.shape[1:] != (count, 2) or not np.isfinite(x0).all():
+        raise ValueError(
+            f"initial_zones must be finite, of shape (starts, {count}, 2) or ({count}, 2), km; "
+            f"got shape {np.shape(initial_zones)}"
+        )
+    lo, hi = b[[0, 2]], b[[1, 3]]
+    if not ((x0 >= lo) & (x0 <= hi)).all():
+        raise ValueError(f"initial_zones must lie in the bounds {tuple(b.tolist())} km")
+    return x0
+
+
+@dataclasses.dataclass
+class _StageRun:
+    """Per start, the outcome of the stages so far: zones (S, Z, 2) km, exact covariances and
+    values, the surrogate, success, steps (all stages), reasons; and every stage's history."""
+
+    zones: np.ndarray
+    cov: np.ndarray
+    values: np.ndarray
+    surrogate: np.ndarray
+    successes: np.ndarray
+    steps: np.ndarray
+    reasons: list
+    histories: list
+
+    def keep_better(self, other: "_StageRun") -> "_StageRun":
+        """Per start, the stage with the better exact value (`other`, the sharper, on a tie);
+        steps and histories of both."""
+        better = other.values <= self.values
+
+        def pick(new, old):
+            return np.where(better.reshape(better.shape + (1,) * (new.ndim - 1)), new, old)
+
+        return _StageRun(
+            zones=pick(other.zones, self.zones),
+            cov=pick(other.cov, self.cov),
+            values=pick(other.values, self.values),
+            surrogate=pick(other.surrogate, self.surrogate),
+            successes=pick(other.successes, self.successes),
+            steps=self.steps + other.steps,
+            reasons=[r if b else old for r, b, old in zip(other.reasons, better, self.reasons)],
+            histories=self.histories + other.histories,
+        )
+
+    def best(self) -> int:
+        """The reported start: the best exact value, or where nothing is identifiable, the start
+        nearest to it by the surrogate."""
+        finite = np.isfinite(self.values)
+        if finite.any():
+            return int(np.argmin(np.where(finite, self.values, np.inf)))
+        return int(np.argmin(np.where(np.isfinite(self.surrogate), self.surrogate, np.inf)))
+
+
+def _solve_stages(first, problem, widths, x0, altitude, max_steps, progress, devices) -> _StageRun:
+    """Minimise the surrogate from every start `x0` (S, Z, 2) km on each edge width of `widths`
+    in turn (`first`: `problem` at the first width), each stage continuing the last."""
+    u = box_to_unconstrained(jnp.asarray(x0, problem.scene.dtype), problem.bounds)
+    run = None
     for stage, width in enumerate(widths):
-        problem = stage_problem(width) if stage else problem
+        stage_problem = first if stage == 0 else _at_width(problem, width, altitude)
         solved = multistart_minimise(
             _zones_fn,
             u,
-            problem,
+            stage_problem,
             max_steps=max_steps,
             progress=None if progress is None else _stage_progress(progress, stage, len(widths)),
             devices=devices,
             cheap=True,
         )
         u = jnp.asarray(solved.y)
-        stage_zones = unconstrained_to_box(u, problem.bounds)
-        stage_cov, stage_values = (np.asarray(a) for a in _exact(stage_zones, problem))
-        stage_zones = np.asarray(stage_zones)
+        zones = unconstrained_to_box(u, stage_problem.bounds)
+        cov, values = (np.asarray(a) for a in _exact(zones, stage_problem))
         with np.errstate(over="ignore"):  # a surrogate beyond the float range is +inf there
-            histories.append(np.exp(np.asarray(solved.history)))
-        if stage == 0:
-            zones, cov, values, surrogate = stage_zones, stage_cov, stage_values, np.asarray(solved.value)
-            successes, steps, reasons = (
-                np.asarray(solved.success),
-                np.asarray(solved.steps),
-                list(solved.reasons),
-            )
-            continue
-        # Per start, the stage with the better exact value (the sharper one on a tie).
-        better = stage_values <= values
-        zones = np.where(better[:, None, None], stage_zones, zones)
-        cov = np.where(better[:, None, None], stage_cov, cov)
-        values = np.where(better, stage_values, values)
-        surrogate = np.where(better, np.asarray(solved.value), surrogate)
-        successes = np.where(better, np.asarray(solved.success), successes)
-        steps = steps + np.asarray(solved.steps)
-        reasons = [r if b else old for r, b, old in zip(solved.reasons, better, reasons)]
-    finite = np.isfinite(values)
-    if finite.any():
-        best = int(np.argmin(np.where(finite, values, np.inf)))
-    else:  # nothing identifiable: the start nearest to it by the surrogate
-        best = int(np.argmin(np.where(np.isfinite(surrogate), surrogate, np.inf)))
-    return ZonesResult(
-        zones=zones[best],
-        value=float(values[best]),
-        covariance=cov[best],
-        kinds=kinds,
-        kind=kinds[kind],
-        worst=worst,
-        radar=k,
-        weights=w,
-        seen=zones_seen(scene, zones[best], altitude),
-        success=bool(successes[best]) and bool(finite[best]),
-        steps=int(steps[best]),
-        zones_per_start=zones,
-        values=values,
-        successes=successes,
-        steps_per_start=steps,
-        history=np.concatenate(histories),
-        best_start=best,
-        seconds=time.perf_counter() - started,
-        reasons=tuple(reasons),
-        names=tuple(scene.names),
-    )
+            history = np.exp(np.asarray(solved.history))
+        this = _StageRun(
+            zones=np.asarray(zones),
+            cov=cov,
+            values=values,
+            surrogate=np.asarray(solved.value),
+            successes=np.asarray(solved.success),
+            steps=np.asarray(solved.steps),
+            reasons=list(solved.reasons),
+            histories=[history],
+        )
+        run = this if run is None else run.keep_better(this)
+    return run
 
 
 def zones_criterion(
@@ -619,22 +800,7 @@ def zones_criterion(
     w = jnp.ones(count, scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
     if w.shape != (count,):
         raise ValueError(f"weights must have shape ({count},), one per zone; got {w.shape}")
-    problem = _ZonesProblem(
-        scene=scene,
-        smooth_scene=scene,
-        bounds=jnp.zeros(4, scene.dtype),
-        weights=w,
-        velocity=velocity,
-        reference=reference,
-        regularisation=REGULARISATION,
-        kinds=kinds,
-        kind=kind,
-        worst=worst,
-        radar=k,
-        p=DEFAULT_P,
-        cover=Coverage(altitude, 0.0),
-        report_cover=Coverage(altitude, 0.0),
-    )
+    problem = _zones_problem(scene, np.zeros(4), w, velocity, reference, kinds, (kind, worst, k), altitude)
     _, value = _exact(zones[None], problem)
     return float(value[0])
 

@@ -1,7 +1,5 @@
 """`azacc optimise zones`: several observation zones at once, a calibration campaign."""
 
-import numpy as np
-
 from .common import (
     CLIError,
     add_kind_options,
@@ -9,7 +7,6 @@ from .common import (
     count_option,
     default_box,
     figure_path,
-    format_value,
     kinds_of,
     load_scenario_arg,
     parse_box,
@@ -81,18 +78,35 @@ def add_parser(osub) -> None:
     )
 
 
-def _criterion_label(result, names) -> str:
-    if result.radar is not None:
-        return f"σ {result.kind} of {names[result.radar]}"
-    if result.worst:
-        return f"worst radar's σ {result.kind}"
-    return f"J ({result.kind}, all radars)"
+def _search_options(args) -> dict:
+    """The optimiser's settings given on the command line (the library's defaults otherwise)."""
+    options = {}
+    if args.starts is not None:
+        options["starts"] = count_option(args.starts, "--starts")
+    if args.max_steps is not None:
+        options["max_steps"] = count_option(args.max_steps, "--max-steps")
+    return options
+
+
+def _level(args) -> str:
+    return "" if args.flight_level is None else f", FL{args.flight_level:g}"
+
+
+def _plot(args, scenario, result, box, altitude, path) -> list[str]:
+    """Draw the zones over the radars into `path` (None: no figure); the files written."""
+    if path is None:
+        return []
+    from ..plotting import plot_zones
+
+    title = f"{len(result.zones)} zones for {result.label()}, {scenario.name}{_level(args)}"
+    fig = plot_zones(scenario.scene, result, altitude=altitude, bounds=box, plane=scenario.plane, title=title)
+    save_figure(fig, path, "--plot")
+    return [str(path)]
 
 
 def run(args) -> int:
     """Run `azacc optimise zones` with the parsed `args`; returns the exit status."""
     setup_x64()
-    from .._biases import KINDS, display_unit, to_display
     from .._campaign import optimise_zones
 
     scenario = load_scenario_arg(args.scenario)
@@ -105,11 +119,7 @@ def run(args) -> int:
     box = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")
     altitude = altitude_km(args.flight_level)
     plot = None if args.plot is None else figure_path(args.plot, "--plot")
-    options = {}
-    if args.starts is not None:
-        options["starts"] = count_option(args.starts, "--starts")
-    if args.max_steps is not None:
-        options["max_steps"] = count_option(args.max_steps, "--max-steps")
+    options = _search_options(args)
     progress = step_progress("surrogate", "")
     try:
         with progress:
@@ -130,107 +140,16 @@ def run(args) -> int:
             )
     except ValueError as e:
         raise CLIError(str(e)) from None
-    names = scene.names
-    kind = result.kind
-    unit = display_unit(kind)
-    sigmas = result.sigmas()
-    weak = names.index(result.weakest())
-    latlon = None
-    if scenario.plane is not None:
-        lat, lon = scenario.plane.to_geodetic(result.zones)
-        latlon = np.stack([lat, lon], -1)
-    label = _criterion_label(result, names)
-    figures = []
-    if plot is not None:
-        from ..plotting import plot_zones
-
-        title = f"{count} zones for {label}, {scenario.name}"
-        if args.flight_level is not None:
-            title += f", FL{args.flight_level:g}"
-        fig = plot_zones(
-            scene,
-            result,
-            altitude=altitude,
-            bounds=box,
-            plane=scenario.plane,
-            title=title,
-        )
-        save_figure(fig, plot, "--plot")
-        figures.append(str(plot))
+    figures = _plot(args, scenario, result, box, altitude, plot)
     if args.json:
-        print_json(
-            {
-                "scenario": scenario.name,
-                "biases": list(result.kinds),
-                "criterion": {
-                    "kind": kind,
-                    "worst": result.worst,
-                    "radar": None if result.radar is None else names[result.radar],
-                    "label": label,
-                },
-                "zones_km": result.zones.tolist(),
-                "zones_lat_lon_deg": None if latlon is None else latlon.tolist(),
-                "weights": result.weights.tolist(),
-                "seen_by": [[names[k] for k in np.flatnonzero(row)] for row in result.seen],
-                "value": float(result.value),
-                "value_unit": KINDS[kind].unit,
-                "value_display": float(to_display(kind, result.value)),
-                "display_unit": unit,
-                "sigmas": {
-                    name: {
-                        k: {
-                            "value": float(sigmas[k][i]),
-                            "unit": KINDS[k].unit,
-                            "display": float(to_display(k, sigmas[k][i])),
-                            "display_unit": display_unit(k),
-                        }
-                        for k in result.kinds
-                    }
-                    for i, name in enumerate(names)
-                },
-                "weakest_radar": names[weak],
-                "converged": bool(result.success),
-                "steps": int(result.steps),
-                "seconds": float(result.seconds),
-                "starts": [
-                    {"zones_km": z.tolist(), "value": float(v), "reason": r}
-                    for z, v, r in zip(result.zones_per_start, result.values, result.reasons)
-                ],
-                "figures": figures,
-            }
-        )
+        print_json({"scenario": scenario.name, **result.as_dict(scenario.plane), "figures": figures})
         return 0
     where = f"x {box[0]:g}..{box[1]:g} km, y {box[2]:g}..{box[3]:g} km"
-    level = "" if args.flight_level is None else f", FL{args.flight_level:g}"
-    starts = len(result.values)
     print(
-        f"{scenario.name}: {count} zones for {label}, biases {', '.join(result.kinds)}, in {where}{level} "
-        f"({starts} starts, converged {int(result.successes.sum())}/{starts}, identifiable "
-        f"{int(np.isfinite(result.values).sum())}/{starts}, {result.seconds:.2f} s)"
+        f"{scenario.name}: {count} zones for {result.label()}, biases {', '.join(result.kinds)}, "
+        f"in {where}{_level(args)} ({result.outcome()})"
     )
-    for z, (x, y) in enumerate(result.zones):
-        place = "" if latlon is None else f"  {latlon[z, 0]:.4f}°N {latlon[z, 1]:.4f}°E"
-        seen = ", ".join(names[k] for k in np.flatnonzero(result.seen[z])) or "no radar"
-        print(f"  zone {z + 1}: ({x:.1f}, {y:.1f}) km{place}  weight {result.weights[z]:g}, seen by {seen}")
-    if np.isfinite(result.value):
-        print(
-            f"  {label} = {format_value(float(to_display(kind, result.value)), unit)} "
-            f"({'converged' if result.success else 'NOT converged'}, {result.steps} steps)"
-        )
-    else:
-        print(
-            f"  {label} = inf: no start found an identifiable campaign (a radar sees no zone, or its "
-            "kinds cannot be told apart); try more --count, --starts, or a larger --bounds"
-        )
-    header = "".join(f"{f'σ {k}, {display_unit(k)}':>18}" for k in result.kinds)
-    print(f"  {'radar':<8}{header}")
-    for i, name in enumerate(names):
-        row = "".join(f"{to_display(k, sigmas[k][i]):>18.4g}" for k in result.kinds)
-        print(f"  {name:<8}{row}")
-    print(
-        f"  weakest radar for {kind}: {names[weak]} "
-        f"(σ {format_value(float(to_display(kind, sigmas[kind][weak])), unit)})"
-    )
+    print("\n".join(result.summary(scenario.plane)))
     if figures:
         print(f"  map written to {figures[0]}")
     return 0

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from ._biases import bias_kinds
+from ._biases import bias_kinds, display_unit, to_display
 from ._limits import check_count
 from ._results import ShortRepr
 from ._routes import (
@@ -70,6 +70,87 @@ class FlightPlan(ShortRepr):
     speed: float
     altitude: float | None
     leg_length: float
+    zones: np.ndarray | None = None
+
+    def _shown(self, kind: str, value, angle_unit: str) -> float:
+        return float(to_display(kind, float(value), angle_unit))
+
+    def _per_radar(self, kind: str, values, angle_unit: str) -> dict:
+        return {r: self._shown(kind, values[k], angle_unit) for k, r in enumerate(self.names)}
+
+    def as_dict(self, angle_unit: str = "deg", plane=None) -> dict:
+        """JSON-ready: the kinds and their display units (`angle_unit` for azimuth), speed km/s,
+        altitude km, the zones (km), the order and headings (deg), the waypoints (km, and degrees
+        on a geodetic `plane`, else null), every leg's distance km, duration s and what it buys
+        each radar (display units; null where infinite), the totals and every radar's σ."""
+        lat, lon = (None, None) if plane is None else plane.to_geodetic(self.waypoints)
+        return {
+            "biases": list(self.kinds),
+            "units": {kind: display_unit(kind, angle_unit) for kind in self.kinds},
+            "speed_km_s": self.speed,
+            "altitude_km": self.altitude,
+            "zones_km": None if self.zones is None else self.zones.tolist(),
+            "order": [int(z) for z in self.order],
+            "headings_deg": [float(h) for h in self.headings],
+            "waypoints": [
+                {
+                    "x_km": float(x),
+                    "y_km": float(y),
+                    "lat_deg": None if lat is None else float(lat[i]),
+                    "lon_deg": None if lon is None else float(lon[i]),
+                }
+                for i, (x, y) in enumerate(self.waypoints)
+            ],
+            "legs": [
+                {
+                    "name": name,
+                    "zone": int(self.zone_of_leg[i]) if self.zone_of_leg[i] >= 0 else None,
+                    "distance_km": float(self.distances[i]),
+                    "duration_s": float(self.durations[i]),
+                    "gains": {
+                        kind: self._per_radar(kind, self.gains[i, j], angle_unit)
+                        for j, kind in enumerate(self.kinds)
+                    },
+                }
+                for i, name in enumerate(self.leg_names)
+            ],
+            "total_distance_km": self.total_distance,
+            "total_time_s": self.total_time,
+            "sigma": {
+                kind: self._per_radar(kind, self.sigma[j], angle_unit) for j, kind in enumerate(self.kinds)
+            },
+        }
+
+    def leg_text(self, i: int, angle_unit: str = "deg") -> str:
+        """Leg `i` in words: its name, km, minutes, and per kind the radar it helps most and by
+        how much (σ without it − σ with it, display units; "essential" where the plan cannot
+        estimate that bias without it)."""
+        bought = []
+        for j, kind in enumerate(self.kinds):
+            k = int(np.argmax(self.gains[i, j]))
+            value = self.gains[i, j, k]
+            if value > 0:
+                unit = display_unit(kind, angle_unit)
+                text = (
+                    "essential"
+                    if not np.isfinite(value)
+                    else f"−{self._shown(kind, value, angle_unit):.3g} {unit}"
+                )
+                bought.append(f"{kind} {self.names[k]} {text}")
+        what = ("; buys most: " + ", ".join(bought)) if bought else ""
+        name = self.leg_names[i]
+        return f"{i + 1:2d}. {name:9s} {self.distances[i]:7.1f} km {self.durations[i] / 60:6.1f} min{what}"
+
+    def summary(self, angle_unit: str = "deg") -> list[str]:
+        """The plan in lines of text: every leg (`leg_text`, indented two spaces), then per kind
+        every radar's σ from the whole plan (display units, `angle_unit` for azimuth)."""
+        lines = [f"  {self.leg_text(i, angle_unit)}" for i in range(len(self.leg_names))]
+        for j, kind in enumerate(self.kinds):
+            values = ", ".join(
+                f"{r} {self._shown(kind, self.sigma[j, k], angle_unit):.3g}" for k, r in enumerate(self.names)
+            )
+            lines.append(f"σ {kind} ({display_unit(kind, angle_unit)}): {values}")
+        return lines
 
 
 def _distances(points: np.ndarray) -> np.ndarray:
@@ -122,17 +203,30 @@ def shortest_tour(points, start=None, closed: bool = False) -> np.ndarray:
     dist = _distances(nodes)
     offset = 1 if fixed else 0
     if z <= EXACT_TOUR_MAX:
-        perms = np.array(list(itertools.permutations(range(offset, z + offset))), int)
-        seqs = np.concatenate([np.zeros((len(perms), 1), int), perms], 1) if fixed else perms
-        cost = np.sum(dist[seqs[:, :-1], seqs[:, 1:]], 1)
-        if closed:
-            cost = cost + dist[seqs[:, -1], seqs[:, 0]]
-        best = seqs[int(np.argmin(cost))]
-        return best[offset:] - offset
-    firsts = [0] if fixed else range(z)
+        best = _exact_tour(dist, fixed, closed)
+    else:
+        best = _two_opt(dist, _nearest_neighbour_tour(dist, fixed, closed), fixed, closed)
+    return best[offset:] - offset
+
+
+def _exact_tour(dist, fixed: bool, closed: bool) -> np.ndarray:
+    """The shortest node sequence over the matrix `dist`, of every permutation (node 0 first if
+    `fixed`)."""
+    offset = 1 if fixed else 0
+    perms = np.array(list(itertools.permutations(range(offset, len(dist)))), int)
+    seqs = np.concatenate([np.zeros((len(perms), 1), int), perms], 1) if fixed else perms
+    cost = np.sum(dist[seqs[:, :-1], seqs[:, 1:]], 1)
+    if closed:
+        cost = cost + dist[seqs[:, -1], seqs[:, 0]]
+    return seqs[int(np.argmin(cost))]
+
+
+def _nearest_neighbour_tour(dist, fixed: bool, closed: bool) -> np.ndarray:
+    """The shortest nearest-neighbour node sequence over `dist`, from node 0 if `fixed`, else
+    from whichever first node makes it shortest."""
     best, best_cost = None, np.inf
-    for first in firsts:
-        seq, left = [first], set(range(len(nodes))) - {first}
+    for first in [0] if fixed else range(len(dist)):
+        seq, left = [first], set(range(len(dist))) - {first}
         while left:
             nxt = min(left, key=lambda j: dist[seq[-1], j])
             seq.append(nxt)
@@ -141,17 +235,24 @@ def shortest_tour(points, start=None, closed: bool = False) -> np.ndarray:
         cost = _sequence_cost(dist, seq, fixed, closed)
         if cost < best_cost:
             best, best_cost = seq, cost
+    return best
+
+
+def _two_opt(dist, best: np.ndarray, fixed: bool, closed: bool) -> np.ndarray:
+    """`best` improved by reversing stretches (node 0 kept first if `fixed`) until no reversal
+    shortens it."""
+    best_cost = _sequence_cost(dist, best, fixed, closed)
     improved = True
     while improved:
         improved = False
-        for i in range(offset, len(best) - 1):
+        for i in range(1 if fixed else 0, len(best) - 1):
             for j in range(i + 1, len(best)):
                 trial = best.copy()
                 trial[i : j + 1] = best[i : j + 1][::-1]
                 cost = _sequence_cost(dist, trial, fixed, closed)
                 if cost < best_cost - 1e-12 * max(best_cost, 1):
                     best, best_cost, improved = trial, cost, True
-    return best[offset:] - offset
+    return best
 
 
 def _scaled_logdet(info: np.ndarray, scale: np.ndarray) -> float:
@@ -266,63 +367,18 @@ def plan_flight(
     A `FlightPlan`.
     """
     kinds = bias_kinds(biases)
-    zones = np.asarray(zones, dtype=np.float64)
-    if zones.ndim != 2 or zones.shape[1] != 2 or zones.shape[0] < 1:
-        raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1, got {zones.shape}")
-    if not np.isfinite(zones).all():
-        raise ValueError("zones must be finite (km)")
-    check_count(zones.shape[0], "zones")
-    speed = float(speed)
-    if not (np.isfinite(speed) and speed > 0):
-        raise ValueError(f"speed must be finite and > 0 km/s, got {speed:g}")
-    leg_length = float(leg_length)
-    if not (np.isfinite(leg_length) and leg_length > 0):
-        raise ValueError(f"leg_length must be finite and > 0 km, got {leg_length:g}")
-    headings = check_count(headings, "headings")
-    if base is not None:
-        base = np.asarray(base, dtype=np.float64)
-        if base.shape != (2,) or not np.isfinite(base).all():
-            raise ValueError(f"base must be a finite (x, y) in km, got {base.tolist()}")
+    zones, speed, leg_length, headings, base = _checked_plan(zones, speed, leg_length, headings, base)
     rates = DEFAULT_RATE if rates is None else rates
     common = dict(biases=kinds, reference=reference, altitude=altitude, nodes=nodes)
-
-    z = zones.shape[0]
-    angles = np.arange(headings) * np.pi / headings  # clockwise from north
-    unit = np.stack([np.sin(angles), np.cos(angles)], -1)  # (H, 2)
-    half = leg_length / 2 * unit
-    starts = (zones[:, None, :] - half[None]).reshape(-1, 2)
-    ends = (zones[:, None, :] + half[None]).reshape(-1, 2)
-    trial = segments_information(scene, starts, ends, speed, rates, **common)
-    qm = trial.info.shape[-1]
-    pick = _choose_headings(
-        np.asarray(trial.info).reshape(z, headings, qm, qm), np.asarray(trial.scale).reshape(z, headings, qm)
-    )
-
+    half, pick = _zone_legs(scene, zones, speed, rates, leg_length, headings, common)
     closed = base is not None and return_to_base
     order = shortest_tour(zones, base, closed=closed)
     entries = zones[order] - half[pick[order]]
     exits = zones[order] + half[pick[order]]
     flip = _orientations(entries, exits, base, base if closed else None)
     entries, exits = np.where(flip[:, None], exits, entries), np.where(flip[:, None], entries, exits)
-
-    points, names, zone_of_leg = [], [], []
-    if base is not None:
-        points.append(base)
-    for i, zone in enumerate(order):
-        if points and np.any(points[-1] != entries[i]):  # no transit where one leg ends at the next's start
-            names.append("transit")
-            zone_of_leg.append(-1)
-        if not points or np.any(points[-1] != entries[i]):
-            points.append(entries[i])
-        points.append(exits[i])
-        names.append(f"zone {zone + 1}")
-        zone_of_leg.append(int(zone))
-    if closed and np.any(points[-1] != base):
-        points.append(base)
-        names.append("transit")
-        zone_of_leg.append(-1)
-    waypoints = np.array(points)
-    direction = np.zeros(z)
+    waypoints, names, zone_of_leg = _waypoints(order, entries, exits, base, closed)
+    direction = np.zeros(len(zones))
     step = exits - entries
     direction[order] = np.degrees(np.arctan2(step[:, 0], step[:, 1])) % 360
 
@@ -353,4 +409,67 @@ def plan_flight(
         speed=speed,
         altitude=None if altitude is None else float(altitude),
         leg_length=leg_length,
+        zones=zones,
     )
+
+
+def _checked_plan(zones, speed, leg_length, headings, base):
+    """`plan_flight`'s (zones (Z, 2) km, speed km/s, leg_length km, headings, base (2,) km or
+    None), checked, or a `ValueError` that says which argument to change."""
+    zones = np.asarray(zones, dtype=np.float64)
+    if zones.ndim != 2 or zones.shape[1] != 2 or zones.shape[0] < 1:
+        raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1, got {zones.shape}")
+    if not np.isfinite(zones).all():
+        raise ValueError("zones must be finite (km)")
+    check_count(zones.shape[0], "zones")
+    speed = float(speed)
+    if not (np.isfinite(speed) and speed > 0):
+        raise ValueError(f"speed must be finite and > 0 km/s, got {speed:g}")
+    leg_length = float(leg_length)
+    if not (np.isfinite(leg_length) and leg_length > 0):
+        raise ValueError(f"leg_length must be finite and > 0 km, got {leg_length:g}")
+    headings = check_count(headings, "headings")
+    if base is not None:
+        base = np.asarray(base, dtype=np.float64)
+        if base.shape != (2,) or not np.isfinite(base).all():
+            raise ValueError(f"base must be a finite (x, y) in km, got {base.tolist()}")
+    return zones, speed, leg_length, headings, base
+
+
+def _zone_legs(scene, zones, speed, rates, leg_length: float, headings: int, common):
+    """(half (H, 2) km: half a zone leg along each of `headings` directions evenly spaced over
+    180° clockwise from north; (Z,) the direction chosen per zone, `_choose_headings`)."""
+    angles = np.arange(headings) * np.pi / headings  # clockwise from north
+    unit = np.stack([np.sin(angles), np.cos(angles)], -1)  # (H, 2)
+    half = leg_length / 2 * unit
+    starts = (zones[:, None, :] - half[None]).reshape(-1, 2)
+    ends = (zones[:, None, :] + half[None]).reshape(-1, 2)
+    trial = segments_information(scene, starts, ends, speed, rates, **common)
+    z, qm = zones.shape[0], trial.info.shape[-1]
+    pick = _choose_headings(
+        np.asarray(trial.info).reshape(z, headings, qm, qm), np.asarray(trial.scale).reshape(z, headings, qm)
+    )
+    return half, pick
+
+
+def _waypoints(order, entries, exits, base, closed: bool):
+    """(waypoints (W, 2) km, leg names, (L,) zone of each leg or −1): the zone legs from
+    `entries` to `exits` in flying order, with transits between them where one does not end at
+    the next's start, from `base` (and back to it when `closed`) if given."""
+    points, names, zone_of_leg = [], [], []
+    if base is not None:
+        points.append(base)
+    for i, zone in enumerate(order):
+        if points and np.any(points[-1] != entries[i]):  # no transit where one leg ends at the next's start
+            names.append("transit")
+            zone_of_leg.append(-1)
+        if not points or np.any(points[-1] != entries[i]):
+            points.append(entries[i])
+        points.append(exits[i])
+        names.append(f"zone {zone + 1}")
+        zone_of_leg.append(int(zone))
+    if closed and np.any(points[-1] != base):
+        points.append(base)
+        names.append("transit")
+        zone_of_leg.append(-1)
+    return np.array(points), names, zone_of_leg

@@ -142,128 +142,92 @@ def _rates_and_reference(scenario):
     return rates, reference
 
 
+def _given_zones(args, scene, plane) -> np.ndarray:
+    """(Z, 2) km, the --zone centres, each within a radar's reach."""
+    zones = np.array([_point(z, "--zone", plane, "km") for z in args.zone])
+    sites = np.asarray(scene.positions, float)
+    nearest = np.min(np.hypot(*(zones[:, None, :] - sites[None]).transpose(2, 0, 1)), axis=1)
+    if (nearest > MAX_ZONE_DISTANCE_KM).any():
+        raise CLIError(
+            f"--zone {args.zone[int(np.argmax(nearest))]} lies {nearest.max():,.0f} km from the nearest "
+            f"radar, beyond any radar's reach ({MAX_ZONE_DISTANCE_KM:g} km): give the zone in km on the scenario's plane"
+            + ("" if plane is None else ", or as LAT,LONdeg")
+        )
+    return zones
+
+
+def _found_zones(args, scenario, kinds, speed, altitude, reference):
+    """The --zones N zones that `optimise_zones` finds in --bounds: its `ZonesResult`."""
+    from .._campaign import optimise_zones
+
+    count = count_option(args.zones, "--zones")
+    bounds = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")
+    velocity = (0.0, speed) if "time" in kinds else None  # the zones' search needs one; legs use their own
+    with step_progress("surrogate", "") as progress:
+        return optimise_zones(
+            scenario.scene,
+            bounds,
+            count,
+            biases=kinds,
+            velocity=velocity,
+            reference=reference,
+            altitude=altitude,
+            progress=progress,
+        )
+
+
+def _write(plan, prefix, written, plane, plot, scenario, altitude) -> list[str]:
+    """Write the plan's route files (claimed as `written`) and its figure `plot` (or None); the
+    files written."""
+    from ..io.routes import write_flight_plan
+
+    temporary = [staged(p) for p in written]  # PREFIX.csv (and .geojson) in one staging directory
+    write_flight_plan(temporary[0].with_name(prefix.name), plan, plane)
+    files = [str(f) for f in written]
+    if plot is not None:
+        from ..plotting import plot_flight
+
+        title = f"Calibration flight, {scenario.name}"
+        save_figure(
+            plot_flight(scenario.scene, plan, altitude=altitude, plane=plane, title=title), plot, "--plot"
+        )
+        files.append(str(plot))
+    return files
+
+
 def run(args) -> int:
     """Run `azacc plan-flight`; returns the exit status."""
     setup_x64()
-    from .._biases import display_unit, to_display
     from .._flight import plan_flight
-    from ..io.routes import flight_plan_paths, flight_plan_prefix, write_flight_plan
+    from ..io.routes import flight_plan_paths, flight_plan_prefix
 
     scenario = load_scenario_arg(args.scenario)
     scene, plane = scenario.scene, scenario.plane
     kinds = kinds_of(args, scenario)
     altitude = altitude_km(args.flight_level)
     speed = speed_option(args.speed, "--speed", "kt", 60.0, 1200.0, "a calibration aircraft's")
-    out = None if args.plot is None else figure_path(args.plot, "--plot")  # refused before any work
+    plot = None if args.plot is None else figure_path(args.plot, "--plot")  # refused before any work
     prefix = flight_plan_prefix(args.out)
     written = [claim_output(p, "--out") for p in flight_plan_paths(prefix, plane)]
     rates, reference = _rates_and_reference(scenario)
     if args.no_reference:
         reference = None
-    base = None
-    if args.base is not None:
-        base = _point(args.base, "--base", plane, "km" if plane is None else "deg")
+    base = None if args.base is None else _point(args.base, "--base", plane, "km" if plane is None else "deg")
     if (args.zones is None) == (args.zone is None):
         raise CLIError("give either --zones N (find them) or --zone X,Y (repeated), not both nor neither")
-    if args.zone is not None:
-        zones = np.array([_point(z, "--zone", plane, "km") for z in args.zone])
-        sites = np.asarray(scene.positions, float)
-        nearest = np.min(np.hypot(*(zones[:, None, :] - sites[None]).transpose(2, 0, 1)), axis=1)
-        if (nearest > MAX_ZONE_DISTANCE_KM).any():
-            raise CLIError(
-                f"--zone {args.zone[int(np.argmax(nearest))]} lies {nearest.max():,.0f} km from the nearest "
-                f"radar, beyond any radar's reach ({MAX_ZONE_DISTANCE_KM:g} km): give the zone in km on the scenario's plane"
-                + ("" if plane is None else ", or as LAT,LONdeg")
-            )
-        found = None
-    else:
-        count = count_option(args.zones, "--zones")
-        bounds = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")
-        from .._campaign import optimise_zones
-
-        velocity = (
-            (0.0, speed) if "time" in kinds else None
-        )  # the zones' search needs one; legs use their own
-        with step_progress("surrogate", "") as progress:
-            found = optimise_zones(
-                scene,
-                bounds,
-                count,
-                biases=kinds,
-                velocity=velocity,
-                reference=reference,
-                altitude=altitude,
-                progress=progress,
-            )
-        zones = np.asarray(found.zones, float)
+    found = None if args.zone is not None else _found_zones(args, scenario, kinds, speed, altitude, reference)
+    zones = _given_zones(args, scene, plane) if found is None else np.asarray(found.zones, float)
+    options = {} if args.leg_length is None else {"leg_length": args.leg_length}
     plan = plan_flight(
-        scene,
-        zones,
-        speed,
-        altitude,
-        base=base,
-        rates=rates,
-        biases=kinds,
-        reference=reference,
-        **({} if args.leg_length is None else {"leg_length": args.leg_length}),
+        scene, zones, speed, altitude, base=base, rates=rates, biases=kinds, reference=reference, **options
     )
-    temporary = [staged(p) for p in written]  # PREFIX.csv (and .geojson) in one staging directory
-    write_flight_plan(temporary[0].with_name(prefix.name), plan, plane)
-    files = [str(f) for f in written]
-    if args.plot is not None:
-        from ..plotting import plot_flight
-
-        fig = plot_flight(
-            scene, plan, altitude=altitude, plane=plane, title=f"Calibration flight, {scenario.name}"
-        )
-        save_figure(fig, out, "--plot")
-        files.append(str(out))
-    units = {kind: display_unit(kind, args.unit) for kind in kinds}
-
-    def shown(kind, value):
-        return float(to_display(kind, float(value), args.unit))
-
+    files = _write(plan, prefix, written, plane, plot, scenario, altitude)
     if args.json:
-        lat, lon = (None, None) if plane is None else plane.to_geodetic(plan.waypoints)
         print_json(
             {
                 "scenario": scenario.name,
-                "biases": list(kinds),
-                "units": units,
-                "speed_km_s": speed,
-                "altitude_km": altitude,
-                "zones_km": zones.tolist(),
+                **plan.as_dict(args.unit, plane),
                 "zones_found": found is not None,
-                "order": [int(z) for z in plan.order],
-                "headings_deg": [float(h) for h in plan.headings],
-                "waypoints": [
-                    {
-                        "x_km": float(x),
-                        "y_km": float(y),
-                        "lat_deg": None if lat is None else float(lat[i]),
-                        "lon_deg": None if lon is None else float(lon[i]),
-                    }
-                    for i, (x, y) in enumerate(plan.waypoints)
-                ],
-                "legs": [
-                    {
-                        "name": name,
-                        "zone": int(plan.zone_of_leg[i]) if plan.zone_of_leg[i] >= 0 else None,
-                        "distance_km": float(plan.distances[i]),
-                        "duration_s": float(plan.durations[i]),
-                        "gains": {
-                            kind: {r: shown(kind, plan.gains[i, j, k]) for k, r in enumerate(plan.names)}
-                            for j, kind in enumerate(kinds)
-                        },
-                    }
-                    for i, name in enumerate(plan.leg_names)
-                ],
-                "total_distance_km": plan.total_distance,
-                "total_time_s": plan.total_time,
-                "sigma": {
-                    kind: {r: shown(kind, plan.sigma[j, k]) for k, r in enumerate(plan.names)}
-                    for j, kind in enumerate(kinds)
-                },
                 "files": files,
             }
         )
@@ -272,18 +236,6 @@ def run(args) -> int:
         f"Calibration flight over {scenario.name}: {len(zones)} zones, {plan.total_distance:.1f} km, "
         f"{plan.total_time / 60:.1f} min at {speed / KNOT_KM_S:.0f} kt, FL{args.flight_level:g}"
     )
-    for i, name in enumerate(plan.leg_names):
-        bought = []
-        for j, kind in enumerate(kinds):
-            k = int(np.argmax(plan.gains[i, j]))
-            value = plan.gains[i, j, k]
-            if value > 0:
-                text = "essential" if not np.isfinite(value) else f"−{shown(kind, value):.3g} {units[kind]}"
-                bought.append(f"{kind} {plan.names[k]} {text}")
-        what = ("; buys most: " + ", ".join(bought)) if bought else ""
-        print(f"  {i + 1:2d}. {name:9s} {plan.distances[i]:7.1f} km {plan.durations[i] / 60:6.1f} min{what}")
-    for j, kind in enumerate(kinds):
-        values = ", ".join(f"{r} {shown(kind, plan.sigma[j, k]):.3g}" for k, r in enumerate(plan.names))
-        print(f"σ {kind} ({units[kind]}): {values}")
+    print("\n".join(plan.summary(args.unit)))
     print("wrote " + ", ".join(files))
     return 0

@@ -373,6 +373,57 @@ class TrafficForecast(ShortRepr):
             "reasons": list(self.reasons),
         }
 
+    def row_text(self, j: int, k: int) -> str:
+        """Kind `j` of radar `k` as a row of `summary`'s table: σ after one hour, the target and
+        the time to it (display units; "—" without a target), and the route that gives most of
+        its information."""
+        kind, unit = self.kinds[j], display_unit(self.kinds[j])
+        sigma = float(to_display(kind, self.sigma_1h[j, k]))
+        sigma_text = f"{sigma:.4g} {unit}" if math.isfinite(sigma) else "not estimable"
+        target = f"{float(to_display(kind, self.targets[kind])):.4g} {unit}" if kind in self.targets else "—"
+        hours = hours_text(float(self.hours[kind][k])) if kind in self.targets else "—"
+        share = self.share[:, j, k]
+        main = (
+            f"{self.route_names[int(share.argmax())]} ({100 * share.max():.0f} %)"
+            if share.max() > 0 and math.isfinite(sigma)
+            else "—"
+        )
+        return f"  {self.names[k]:<8}{kind:<9}{sigma_text:>16}{target:>12}{hours:>17}  {main}"
+
+    def summary(self) -> list[str]:
+        """The forecast in lines of text, each indented two spaces: a table of every radar's σ
+        after one hour per kind, the target and the time to it, and the main route; then the
+        weakest radar per kind, and why some biases can never be estimated."""
+        lines = [
+            f"  {'radar':<8}{'kind':<9}{'σ after 1 h':>16}{'target':>12}{'hours to target':>17}  main route"
+        ]
+        lines += [self.row_text(j, k) for j in range(len(self.kinds)) for k in range(len(self.names))]
+        for kind, name in self.weakest.items():
+            k = self.names.index(name)
+            if not np.isfinite(self.sigma_1h[self.kinds.index(kind)]).any():
+                lines.append(f"  {kind}: no radar's bias can be estimated from this traffic")
+            elif kind in self.targets:
+                lines.append(
+                    f"  weakest for {kind}: {name}, {hours_text(float(self.hours[kind][k]))} to the target"
+                )
+            else:
+                lines.append(f"  weakest for {kind}: {name}")
+        lines += [f"  never: {reason}" for reason in self.reasons]
+        return lines
+
+
+def hours_text(hours: float) -> str:
+    """A time to target, `hours`, in the unit a reader takes in: s, min, h or days (never
+    "0.00588 h"); "never" where infinite."""
+    if not math.isfinite(hours):
+        return "never"
+    seconds = hours * 3600
+    if seconds < 90:
+        return f"{seconds:.3g} s"
+    if seconds < 5400:
+        return f"{seconds / 60:.3g} min"
+    return f"{hours:.3g} h" if hours < 72 else f"{hours / 24:.3g} days"
+
 
 def _estimable_covariance(info, scale, seen_param, kinds, names, eps):
     """P = I⁺ restricted to the estimable parameters, and which those are, and the reasons why

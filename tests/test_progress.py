@@ -79,9 +79,9 @@ def test_zones_progress_reports_a_positive_surrogate_over_all_stages():
 
 
 def test_times_to_target_read_in_a_sensible_unit():
-    from azacc.cli.traffic import _hours_text
+    from azacc._traffic import hours_text
 
-    assert [_hours_text(h) for h in (0.00588, 0.5, 3.0, 200.0, np.inf)] == [
+    assert [hours_text(h) for h in (0.00588, 0.5, 3.0, 200.0, np.inf)] == [
         "21.2 s",
         "30 min",
         "3 h",

@@ -136,25 +136,26 @@ def routes_of(args, scenario):
     return routes, "routes"
 
 
-def _hours_text(hours: float) -> str:
-    """A time to target in the unit a reader takes in: s, min, h or days (never "0.00588 h")."""
-    if not math.isfinite(hours):
-        return "never"
-    seconds = hours * 3600
-    if seconds < 90:
-        return f"{seconds:.3g} s"
-    if seconds < 5400:
-        return f"{seconds / 60:.3g} min"
-    return f"{hours:.3g} h" if hours < 72 else f"{hours / 24:.3g} days"
+def _reference(args):
+    """The --reference sensor (σ m, rate /s) as a `Reference` (km, reports per second), or None."""
+    if args.reference is None:
+        return None
+    from .._sensors import Reference
+
+    sigma_m, rate_hz = args.reference
+    if not (math.isfinite(sigma_m) and sigma_m > 0 and math.isfinite(rate_hz) and rate_hz > 0):
+        raise CLIError(
+            f"--reference: σ (m) and the rate (reports per second) must be finite and > 0, got "
+            f"{sigma_m:g} m and {rate_hz:g} /s"
+        )
+    return Reference.checked(sigma_m / 1000, rate_hz)
 
 
 def run(args) -> int:
     """Run `azacc traffic` with parsed `args`; the exit status."""
     setup_x64()
-    import numpy as np
-
-    from .._biases import display_unit, to_display
     from .._routes import scan_rates
+    from .._sensors import Scans
     from .._traffic import check_targets, parse_targets, time_to_target, traffic_information
 
     scenario = load_scenario_arg(args.scenario)
@@ -166,68 +167,29 @@ def run(args) -> int:
         raise CLIError(f"--target: {e}") from None
     out = None if args.plot is None else figure_path(args.plot, "--plot")
     routes, source = routes_of(args, scenario)
-    from .._sensors import Scans
-
     scans = scenario.sensors if scenario.sensors is not None else Scans.make(scene)
-    reference = None
-    if args.reference is not None:
-        from .._sensors import Reference
-
-        sigma_m, rate_hz = args.reference
-        if not (math.isfinite(sigma_m) and sigma_m > 0 and math.isfinite(rate_hz) and rate_hz > 0):
-            raise CLIError(
-                f"--reference: σ (m) and the rate (reports per second) must be finite and > 0, got "
-                f"{sigma_m:g} m and {rate_hz:g} /s"
-            )
-        reference = Reference.checked(sigma_m / 1000, rate_hz)
-    info = traffic_information(scene, routes, scan_rates(scans, scene.num_radars), kinds, reference)
+    info = traffic_information(scene, routes, scan_rates(scans, scene.num_radars), kinds, _reference(args))
     forecast = time_to_target(info, targets)
     if out is not None:
         from ..plotting import plot_traffic
 
         save_figure(plot_traffic(scene, routes, forecast, plane=scenario.plane), out, "--plot")
+    flights = sum(float(r.flights_per_hour) for r in routes)
     if args.json:
         summary = forecast.as_dict()
         summary.update(scenario=scenario.name, routes_file=str(args.routes), source=source)
         summary["reference"] = (
             None if args.reference is None else {"sigma_m": args.reference[0], "rate_hz": args.reference[1]}
         )
-        summary["flights_per_hour"] = sum(float(r.flights_per_hour) for r in routes)
+        summary["flights_per_hour"] = flights
         print_json(summary)
         return 0
-    flights = sum(float(r.flights_per_hour) for r in routes)
     origin = "tracks of the plot file" if source == "plots" else "routes"
     print(
         f"{scenario.name}: {len(routes)} {origin}, {flights:.3g} flights per hour; biases "
         f"{', '.join(kinds)} (σ after t hours = σ(1 h)/√t)"
     )
-    print(f"  {'radar':<8}{'kind':<9}{'σ after 1 h':>16}{'target':>12}{'hours to target':>17}  main route")
-    for j, kind in enumerate(kinds):
-        unit = display_unit(kind)
-        for k, name in enumerate(scene.names):
-            sigma = float(to_display(kind, forecast.sigma_1h[j, k]))
-            sigma_text = f"{sigma:.4g} {unit}" if math.isfinite(sigma) else "not estimable"
-            target = f"{float(to_display(kind, targets[kind])):.4g} {unit}" if kind in targets else "—"
-            hours = _hours_text(float(forecast.hours[kind][k])) if kind in targets else "—"
-            share = forecast.share[:, j, k]
-            main = (
-                f"{forecast.route_names[int(share.argmax())]} ({100 * share.max():.0f} %)"
-                if share.max() > 0 and math.isfinite(sigma)
-                else "—"
-            )
-            print(f"  {name:<8}{kind:<9}{sigma_text:>16}{target:>12}{hours:>17}  {main}")
-    for kind, name in forecast.weakest.items():
-        k = scene.names.index(name)
-        if not np.isfinite(forecast.sigma_1h[kinds.index(kind)]).any():
-            print(f"  {kind}: no radar's bias can be estimated from this traffic")
-        elif kind in targets:
-            print(
-                f"  weakest for {kind}: {name}, {_hours_text(float(forecast.hours[kind][k]))} to the target"
-            )
-        else:
-            print(f"  weakest for {kind}: {name}")
-    for reason in forecast.reasons:
-        print(f"  never: {reason}")
+    print("\n".join(forecast.summary()))
     if out is not None:
         print(f"  wrote {out}")
     return 0

@@ -136,6 +136,28 @@ class Monitoring:
             "windows": windows,
         }
 
+    def summary(self) -> list[str]:
+        """The changes and the failures in lines of text, each indented two spaces: every bias
+        that moved (display units, with its z and the window it moved into), or that none did;
+        the first ten windows without an estimate and why, and how many more."""
+        lines = []
+        for c in self.changes:
+            d = c.as_dict()
+            step, std = value_and_sigma(d["step"], d["std"])
+            lines.append(
+                f"  {c.radar} {c.kind}: moved {step} ± {std} {d['unit']} (z = {c.z:+.1f}) "
+                f"into window {c.window} (from {c.start:g} s)"
+            )
+        if not self.changes:
+            lines.append("  no bias moved")
+        for w, why in list(self.failures.items())[:10]:
+            lines.append(f"  window {w} (from {self.starts[w]:g} s): no estimate — {why}")
+        if len(self.failures) > 10:
+            lines.append(
+                f"  … and {len(self.failures) - 10} more windows without an estimate (--json lists them)"
+            )
+        return lines
+
     def __repr__(self) -> str:
         moved = "; ".join(
             "{} {} {} ± {} {} in window {}".format(
@@ -224,20 +246,7 @@ def monitor(
     sources = [sources] if isinstance(sources, Plots) else list(sources)
     with holder_for(len(sources), client, spill=False) as spans_of:
         spans = spans_of.start(_span, sources)
-    known = [s for s in spans if s is not None]
-    if not known:
-        raise ValueError("the archive holds no plots")
-    first = min(s[0] for s in known)
-    last = max(s[1] for s in known)
-    origin = math.floor(first / window) * window if origin is None else float(origin)
-    if origin > first:
-        raise ValueError(f"origin {origin:g} s lies after the first plot ({first:g} s)")
-    count = math.floor((last - origin) / window) + 1
-    if count > MAX_WINDOWS:
-        raise ValueError(
-            f"{count:,} windows of {window:g} s over the archive's {last - first:,.0f} s: at most {MAX_WINDOWS:,}; "
-            "a window must hold whole tracks (hours or days, not seconds)"
-        )
+    origin, count = _window_count(spans, window, origin)
     m, qm = scene.num_radars, len(kinds) * scene.num_radars
     values = np.full((count, qm), np.nan)
     std = np.full((count, qm), np.nan)
@@ -255,10 +264,7 @@ def monitor(
         except ValueError as e:
             failures[w] = str(e)
         else:
-            for j, kind in enumerate(kinds):
-                for k, name in enumerate(est.names):
-                    values[w, j * m + scene.names.index(name)] = est.value(kind)[k]
-                    std[w, j * m + scene.names.index(name)] = est.std_of(kind)[k]
+            values[w], std[w] = _window_row(est, scene.names, kinds)
             plots[w] = sum(c.used for c in est.chunks if c.informative)  # not those fitting their legs only
         if progress is not None:
             progress(w + 1, count)
@@ -274,5 +280,49 @@ def monitor(
         Change(scene.names[j % m], kinds[j // m], b, float(starts[b]), step, sd, z)
         for b, j, step, sd, z in alarms
     )
-    return Monitoring(scene.names, kinds, starts, float(window), values, std, plots, failures, false_alarm,
-                      threshold, changes)  # fmt: skip
+    return Monitoring(
+        scene.names,
+        kinds,
+        starts,
+        float(window),
+        values,
+        std,
+        plots,
+        failures,
+        false_alarm,
+        threshold,
+        changes,
+    )
+
+
+def _window_count(spans, window: float, origin: float | None) -> tuple[float, int]:
+    """(where the windows start, s; how many there are) over the files' time `spans` (s, or
+    None for an empty file), or a `ValueError` that says what to change."""
+    known = [s for s in spans if s is not None]
+    if not known:
+        raise ValueError("the archive holds no plots")
+    first = min(s[0] for s in known)
+    last = max(s[1] for s in known)
+    origin = math.floor(first / window) * window if origin is None else float(origin)
+    if origin > first:
+        raise ValueError(f"origin {origin:g} s lies after the first plot ({first:g} s)")
+    count = math.floor((last - origin) / window) + 1
+    if count > MAX_WINDOWS:
+        raise ValueError(
+            f"{count:,} windows of {window:g} s over the archive's {last - first:,.0f} s: at most {MAX_WINDOWS:,}; "
+            "a window must hold whole tracks (hours or days, not seconds)"
+        )
+    return origin, count
+
+
+def _window_row(est, names, kinds) -> tuple[np.ndarray, np.ndarray]:
+    """One window's (values, std) (qM,), kind-major in the order of `names`, library units, from
+    its `BiasEstimate` `est` (which may name the radars in another order, or fewer: NaN there)."""
+    m = len(names)
+    values = np.full(len(kinds) * m, np.nan)
+    std = np.full(len(kinds) * m, np.nan)
+    for j, kind in enumerate(kinds):
+        for k, name in enumerate(est.names):
+            values[j * m + names.index(name)] = est.value(kind)[k]
+            std[j * m + names.index(name)] = est.std_of(kind)[k]
+    return values, std

@@ -3,7 +3,6 @@
 import math
 import re
 
-from .._units import value_and_sigma
 from .common import (
     CLIError,
     Progress,
@@ -114,18 +113,6 @@ def run(args) -> int:
         f"{len(result.failures)} without an estimate; alarms at |z| > {result.threshold:.2f} "
         f"(false-alarm rate {args.false_alarm:g} over the archive)"
     )
-    for c in result.changes:
-        d = c.as_dict()
-        step, std = value_and_sigma(d["step"], d["std"])
-        print(
-            f"  {c.radar} {c.kind}: moved {step} ± {std} {d['unit']} (z = {c.z:+.1f}) "
-            f"into window {c.window} (from {c.start:g} s)"
-        )
-    if not result.changes:
-        print("  no bias moved")
-    for w, why in list(result.failures.items())[:10]:
-        print(f"  window {w} (from {result.starts[w]:g} s): no estimate — {why}")
-    if len(result.failures) > 10:
-        print(f"  … and {len(result.failures) - 10} more windows without an estimate (--json lists them)")
+    print("\n".join(result.summary()))
     print(f"  figure: {figure}")
     return 0

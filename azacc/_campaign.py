@@ -552,7 +552,7 @@ def optimise_zones(
         x0 = _screened_starts(first, b, count, starts, key)
     else:
         x0 = _checked_initial_zones(initial_zones, count, b)
-    run = _solve_stages(first, problem, widths, x0, altitude, max_steps, progress, devices)
+    run = _solve_stages(problem, widths, x0, altitude, max_steps, progress, devices)
     best = run.best()
     return ZonesResult(
         zones=run.zones[best],
@@ -734,13 +734,13 @@ class _StageRun:
         return int(np.argmin(np.where(np.isfinite(self.surrogate), self.surrogate, np.inf)))
 
 
-def _solve_stages(first, problem, widths, x0, altitude, max_steps, progress, devices) -> _StageRun:
-    """Minimise the surrogate from every start `x0` (S, Z, 2) km on each edge width of `widths`
-    in turn (`first`: `problem` at the first width), each stage continuing the last."""
+def _solve_stages(problem, widths, x0, altitude, max_steps, progress, devices) -> _StageRun:
+    """Minimise the surrogate of `problem` from every start `x0` (S, Z, 2) km on each edge width
+    of `widths` (km) in turn, each stage continuing the last."""
     u = box_to_unconstrained(jnp.asarray(x0, problem.scene.dtype), problem.bounds)
     run = None
     for stage, width in enumerate(widths):
-        stage_problem = first if stage == 0 else _at_width(problem, width, altitude)
+        stage_problem = _at_width(problem, width, altitude)
         solved = multistart_minimise(
             _zones_fn,
             u,

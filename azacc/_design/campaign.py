@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import KINDS, display_unit, kind_index, to_display
-from .._engine.covariance import Coverage, horizon_range, visibility
+from .._engine.covariance import Coverage, coverage_edges, visibility
 from .._engine.information import covariance_from_information, pooled_information, request
 from .._engine.requests import Registration, criterion_of
 from .._engine.scene import Scene
@@ -79,10 +79,7 @@ def inset_coverage(scene: Scene, altitude, margin: float) -> Scene:
     has its range offset and gain told apart, which the sharp coverage denies (+inf). Centred
     `margin` = 4 widths inside, the smooth visibility is below 2 % outside the coverage, and the
     optimiser prefers zones that the radars certainly see."""
-    limit = np.asarray(scene.max_range, dtype=np.float64)
-    if altitude is not None:
-        limit = np.minimum(limit, np.asarray(horizon_range(scene, altitude), dtype=np.float64))
-    low = np.asarray(scene.min_range, dtype=np.float64)
+    low, limit = (np.asarray(edge, dtype=np.float64) for edge in coverage_edges(scene, Coverage(altitude)))
     middle = np.where(np.isfinite(limit), (low + limit) / 2, np.inf)
     high = np.where(np.isfinite(limit), np.maximum(limit - margin, middle), np.inf)
     low = np.where(low > 0, np.minimum(low + margin, middle), 0.0)

@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from ._biases import KINDS, display_unit, to_display
 from ._constraints import (
     box_to_unconstrained,
     check_bounds,
@@ -32,7 +33,9 @@ from ._constraints import (
     unconstrained_to_box,
 )
 from ._covariance import Coverage, visibility
+from ._criteria import background_floor
 from ._culling import RegionTiles, region_tiles, tiled_criterion
+from ._geodesy import TangentPlane
 from ._limits import check_count
 from ._objectives import (
     DEFAULT_P,
@@ -44,7 +47,7 @@ from ._objectives import (
     design_request,
 )
 from ._optimise import ProgressFn, multistart_minimise, pad_starts, start_bucket
-from ._requests import Registration, Solver, select_solver
+from ._requests import Registration, Solver, criterion_label, select_solver
 from ._results import ShortRepr
 from ._scene import Scene
 
@@ -52,6 +55,45 @@ from ._scene import Scene
 _PENALTY = 1e3
 # Tolerances of the exact feasibility check after optimisation, km.
 _FEASIBILITY_TOL_KM = 1e-3
+
+
+def json_unit(kind: str) -> str:
+    """The library unit of a criterion of `kind` as JSON keys spell it: rad (azimuth), km (range),
+    ratio (gain) or s (time)."""
+    return "rad" if kind == "azimuth" else {"1": "ratio"}.get(KINDS[kind].unit, KINDS[kind].unit)
+
+
+def value_entries(kind: str, value: float, unit: str = "deg", key: str = "value") -> dict:
+    """JSON entries of one criterion value.
+
+    **Arguments:**
+
+    - `kind`: the bias kind the criterion measures; `value`: in its library unit (rad, km, 1, s).
+    - `unit`: the angle unit azimuth values are shown in (deg, arcmin, ...).
+    - `key`: the entries' stem.
+
+    **Returns:**
+
+    `{KEY_<library unit>: value, KEY_<display unit>: value shown}`, e.g. `value_rad` and
+    `value_deg` for azimuth, `value_km` and `value_m` for range.
+    """
+    return {
+        f"{key}_{json_unit(kind)}": float(value),
+        f"{key}_{display_unit(kind, unit)}": float(to_display(kind, value, unit)),
+    }
+
+
+def value_text(kind: str, value: float, unit: str = "deg") -> str:
+    """A criterion value (library unit of `kind`) as text in its display unit: "0.1234 deg"."""
+    return f"{float(to_display(kind, value, unit)):.4g} {display_unit(kind, unit)}"
+
+
+def _latlon_text(plane: TangentPlane | None, x: float, y: float) -> str:
+    return "" if plane is None else ", " + plane.latlon_text(x, y)
+
+
+def _latlon(plane: TangentPlane | None, x: float, y: float) -> list[float] | None:
+    return None if plane is None else plane.latlon(x, y)
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
@@ -71,6 +113,15 @@ class ZoneResult(ShortRepr):
       `radars`: how many the scene has.
     - `message`: "" when the point is a finite optimum; else why not, in words (for example, that
       no point of the box is seen by every radar).
+    - `names`: the radars' names; `kind`: the kind the criterion measures; `biases`: the kinds
+      estimated together; `reference`: whether a reference sensor reports beside the radars;
+      `coverage`: whether the scene limits the radars' instrumented range (`Scene.coverage`).
+    - `floor`: the background floor (eq. 6) of the criterion, rad, or None where none bounds it
+      (other kinds, a reference sensor).
+    - `bounds`: (xmin, xmax, ymin, ymax) km, the box searched.
+    - `plane`: the `TangentPlane` of a geodetic scenario (latitude and longitude of the points in
+      `summary` and `as_dict`), or None; `optimise_zone` leaves it None, the caller who knows the
+      scenario sets it (`dataclasses.replace`).
     """
 
     point: np.ndarray
@@ -90,6 +141,107 @@ class ZoneResult(ShortRepr):
     seen_by: int = 0
     radars: int = 0
     message: str = ""
+    names: tuple[str, ...] = ()
+    kind: str = "azimuth"
+    biases: tuple[str, ...] = ("azimuth",)
+    reference: bool = False
+    coverage: bool = False
+    floor: float | None = None
+    bounds: np.ndarray | None = None
+    plane: TangentPlane | None = None
+
+    @property
+    def label(self) -> str:
+        """The criterion's name: "J", "J_view", "J_k (radar NAME)", the kind named unless azimuth."""
+        return criterion_label(
+            None if self.radar is None else self.names[self.radar], self.kind, self.in_view
+        )
+
+    def _floor_relation(self, unit: str) -> str:
+        """How the value compares with the background floor, or what is estimated without one."""
+        if self.floor is None:
+            return f"biases {', '.join(self.biases)}" + ("; reference sensor" if self.reference else "")
+        floor = value_text(self.kind, self.floor, unit)
+        excess = 100 * (self.value / self.floor - 1)
+        if self.in_view and self.seen_by < self.radars:
+            return (
+                f"{excess:+.2f} % against the floor of all radars {floor}: {self.label} counts only the "
+                f"{self.seen_by} radars that see it"
+            )
+        return f"{excess:.2f} % above the floor {floor}"
+
+    def summary(self, unit: str = "deg") -> list[str]:
+        """The result in lines of text, each indented two spaces: the best point (km, and lat/lon
+        on a geodetic plane), how many radars see it, the criterion there in its display unit
+        (`unit` for azimuth) against the background floor, and whether it converged; or why there
+        is no zone.
+
+        **Arguments:**
+
+        - `unit`: the angle unit azimuth values are shown in (deg, arcmin, ...).
+
+        **Returns:**
+
+        A list of lines.
+        """
+        if self.message:
+            lines = [f"  no zone: {self.message}"]
+            if self.radar is None and not self.in_view:
+                lines.append(
+                    "  (--criterion J_view finds the best zone for the radars that see it, ignoring the others)"
+                )
+            return lines
+        x, y = (float(v) for v in self.point)
+        seen = (
+            f"; seen by {self.seen_by} of {self.radars} radars"
+            if self.coverage or self.seen_by < self.radars
+            else ""
+        )
+        return [
+            f"  best point: ({x:.1f}, {y:.1f}) km{_latlon_text(self.plane, x, y)}{seen}, "
+            f"{self.label} = {value_text(self.kind, self.value, unit)} ({self._floor_relation(unit)}; "
+            f"{self.steps} steps, {'converged' if self.success else 'NOT converged'})"
+        ]
+
+    def as_dict(self, unit: str = "deg") -> dict:
+        """The result as JSON-ready data: the best point (km, lat/lon on a geodetic plane), the
+        criterion, its value in library units and in its display unit (`unit` for azimuth), the
+        floor (rad), convergence, coverage, and every start's end point, value and reason.
+
+        **Arguments:**
+
+        - `unit`: the angle unit azimuth values are shown in (deg, arcmin, ...).
+
+        **Returns:**
+
+        A dict of JSON types.
+        """
+        x, y = (float(v) for v in self.point)
+        starts = [
+            {
+                "point_km": [float(a), float(b)],
+                "point_lat_lon": _latlon(self.plane, float(a), float(b)),
+                **value_entries(self.kind, v, unit),
+                "reason": r,
+            }
+            for (a, b), v, r in zip(np.asarray(self.points), np.asarray(self.values), self.reasons)
+        ]
+        return {
+            "point_km": [x, y],
+            "point_lat_lon": _latlon(self.plane, x, y),
+            "criterion": self.label,
+            "kind": self.kind,
+            "biases": list(self.biases),
+            "in_view": self.in_view,
+            **value_entries(self.kind, self.value, unit),
+            "floor_rad": self.floor,
+            "converged": bool(self.success),
+            "seen_by": self.seen_by,
+            "radars": self.radars,
+            "message": self.message,
+            "steps": int(self.steps),
+            "starts": starts,
+        }
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
@@ -108,6 +260,10 @@ class SitesResult(ShortRepr):
     - `in_view`: as for `ZoneResult`; `unseen_points`: at the reported sites, how many region
       points some radar does not see (the honest J is +inf there); `message`: "" or why the
       result is not a finite optimum, in words.
+    - `initial_sites`: (movable, 2) km, the movable radars' sites in the input scene.
+    - `radar`: None for J, else the index of the radar whose J_k was aggregated; `aggregate`:
+      "mean" or "max"; `kind`, `biases`: as for `ZoneResult`.
+    - `plane`: as for `ZoneResult` (set by the caller who knows the scenario).
     """
 
     scene: Scene
@@ -127,6 +283,102 @@ class SitesResult(ShortRepr):
     in_view: bool = False
     unseen_points: int = 0
     message: str = ""
+    initial_sites: np.ndarray | None = None
+    radar: int | None = None
+    aggregate: str = "mean"
+    kind: str = "azimuth"
+    biases: tuple[str, ...] = ("azimuth",)
+    plane: TangentPlane | None = None
+
+    @property
+    def label(self) -> str:
+        """The objective's name: "mean J", "worst-case J_k (radar NAME)", ..."""
+        radar = None if self.radar is None else self.scene.names[self.radar]
+        aggregate = "mean" if self.aggregate == "mean" else "worst-case"
+        return f"{aggregate} {criterion_label(radar, self.kind, self.in_view)}"
+
+    def _moves(self):
+        """(name, from (2,) km, to (2,) km) of every movable radar."""
+        new = np.asarray(self.scene.positions)[list(self.movable)]
+        return [(self.scene.names[k], a, b) for k, a, b in zip(self.movable, self.initial_sites, new)]
+
+    def summary(self, unit: str = "deg") -> list[str]:
+        """The result in lines of text, each indented two spaces: a table of the moved radars
+        (from, to, distance; lat/lon on a geodetic plane), the objective before and after in its
+        display unit (`unit` for azimuth), how many starts converged and were feasible; or why
+        there is no finite optimum.
+
+        **Arguments:**
+
+        - `unit`: the angle unit azimuth values are shown in (deg, arcmin, ...).
+
+        **Returns:**
+
+        A list of lines.
+        """
+        lines = [f"  {'radar':<8}{'from (x, y) km':>20}{'to (x, y) km':>22}{'moved':>11}"]
+        for name, a, b in self._moves():
+            lines.append(
+                f"  {name:<8}{f'({a[0]:.1f}, {a[1]:.1f})':>20}{f'({b[0]:.1f}, {b[1]:.1f})':>22}"
+                f"{np.hypot(*(b - a)):>8.1f} km"
+            )
+            if self.plane is not None:
+                lines.append(f"  {'':<8}{self.plane.latlon_text(*a):>20}{self.plane.latlon_text(*b):>22}")
+        if np.isfinite(self.initial_value):
+            change = f"({100 * (self.value / self.initial_value - 1):+.2f} %)"
+        else:
+            change = (
+                "(infinite at the initial sites: a radar on a region point, degenerate geometry, or region "
+                "points that some radar does not see)"
+            )
+        before, after = (value_text(self.kind, v, unit) for v in (self.initial_value, self.value))
+        starts = len(self.values)
+        lines += [
+            f"  {self.label}: {before} -> {after} {change}",
+            f"  starts converged {int(self.successes.sum())}/{starts}, feasible {int(self.feasible.sum())}/"
+            f"{starts}; reported start {'converged' if self.success else 'did NOT converge'}; "
+            f"{self.seconds:.2f} s",
+        ]
+        if self.message:
+            lines.append(f"  no finite optimum: {self.message}")
+        return lines
+
+    def as_dict(self, unit: str = "deg") -> dict:
+        """The result as JSON-ready data: the criterion, each moved radar's sites (km, lat/lon on
+        a geodetic plane), the objective before and after in library units and in its display
+        unit (`unit` for azimuth), convergence, feasibility, reasons and unseen points.
+
+        **Arguments:**
+
+        - `unit`: the angle unit azimuth values are shown in (deg, arcmin, ...).
+
+        **Returns:**
+
+        A dict of JSON types.
+        """
+        moved = {
+            name: {
+                "from_km": a.tolist(),
+                "to_km": b.tolist(),
+                "from_lat_lon": _latlon(self.plane, *a),
+                "to_lat_lon": _latlon(self.plane, *b),
+            }
+            for name, a, b in self._moves()
+        }
+        return {
+            "criterion": self.label,
+            "kind": self.kind,
+            "biases": list(self.biases),
+            "in_view": self.in_view,
+            "moved": moved,
+            **value_entries(self.kind, self.initial_value, unit, "initial_value"),
+            **value_entries(self.kind, self.value, unit),
+            "converged": bool(self.success),
+            "feasible_starts": int(self.feasible.sum()),
+            "reasons": list(self.reasons),
+            "unseen_points": self.unseen_points,
+            "message": self.message,
+        }
 
 
 def _traced_index(k: int | None):
@@ -253,23 +505,10 @@ def optimise_zone(
         devices=devices,
         cheap=True,  # one point per start
     )
-    floor = float(problem.floor)
     points, values = solved.where, solved.values
     finite = np.isfinite(values)
     best = int(np.argmin(np.where(finite, values, np.inf)))
-    message = ""
-    if not finite.any():
-        m = scene.num_radars
-        if k is None and not in_view and not _box_seen_by_all(scene, b, altitude):
-            message = (
-                f"no point of the box is seen by all {m} radars: a campaign needs several zones "
-                "(azacc optimise zones)"
-            )
-        else:
-            message = (
-                "the criterion is infinite at every start's end point (on a radar, collinear with "
-                "the radars, or not seen by the radars it needs): try more starts or another box"
-            )
+    message = "" if finite.any() else _zone_message(scene, b, altitude, honest=k is None and not in_view)
     return ZoneResult(
         point=points[best],
         value=float(values[best]),
@@ -280,7 +519,7 @@ def optimise_zone(
         successes=np.asarray(solved.success) & finite,
         reasons=solved.reasons,
         steps_per_start=np.asarray(solved.steps),
-        history=_unlog(solved.history, floor),
+        history=_unlog(solved.history, float(problem.floor)),
         radar=k,
         best_start=best,
         seconds=time.perf_counter() - started,
@@ -288,6 +527,27 @@ def optimise_zone(
         seen_by=int(visible_counts(scene, points[best], altitude)),
         radars=scene.num_radars,
         message=message,
+        names=tuple(scene.names),
+        kind=kind,
+        biases=tuple(registration.kinds),
+        reference=registration.reference is not None,
+        coverage=bool(scene.coverage),
+        floor=background_floor(scene, registration, k),
+        bounds=b,
+    )
+
+
+def _zone_message(scene: Scene, bounds, altitude, honest: bool) -> str:
+    """Why the criterion is infinite at every start's end point, in words; `honest`: whether the
+    criterion is the honest J over all radars."""
+    if honest and not _box_seen_by_all(scene, bounds, altitude):
+        return (
+            f"no point of the box is seen by all {scene.num_radars} radars: a campaign needs several "
+            "zones (azacc optimise zones)"
+        )
+    return (
+        "the criterion is infinite at every start's end point (on a radar, collinear with "
+        "the radars, or not seen by the radars it needs): try more starts or another box"
     )
 
 
@@ -399,75 +659,44 @@ def optimise_sites(
         raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation}")
     polygon = None if allowed is None else check_polygon(allowed)
     smooth_cover, report_cover = _covers(scene, altitude, transition)
-    dtype = scene.dtype
-    problem = _SitesProblem(
-        scene=scene,
-        region=region.astype(dtype),
-        weights=weights,
-        bounds=jnp.asarray(b, dtype),
-        polygon=None if polygon is None else jnp.asarray(polygon, dtype),
-        floor=criterion_floor(scene, k, kind),
-        radar=_traced_index(k),
-        registration=registration,
-        kind=kind,
-        idx=idx,
-        aggregate=aggregate,
-        p=float(p),
-        min_separation=float(min_separation),
-        cover=report_cover,
-        smooth_cover=smooth_cover,
-        in_view=bool(in_view),
+    problem = _sites_problem(
+        scene,
+        idx,
+        b,
+        region,
+        weights,
+        polygon,
+        registration,
+        k,
+        kind,
+        aggregate,
+        float(p),
+        float(min_separation),
+    )
+    problem = dataclasses.replace(
+        problem, cover=report_cover, smooth_cover=smooth_cover, in_view=bool(in_view)
     )
     problem = _culled(problem, weights)
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     count = len(x0)
     bucket = start_bucket(count)  # padded here: one shape, one compilation, per bucket
-    u0 = box_to_unconstrained(jnp.asarray(pad_starts(x0, bucket), dtype), problem.bounds)
+    u0 = box_to_unconstrained(jnp.asarray(pad_starts(x0, bucket), scene.dtype), problem.bounds)
     solved = _solve(
         _sites_fn, _sites_report, problem, u0, count, max_steps=max_steps, progress=progress, devices=devices
     )
     sites, values = solved.where, solved.values  # sites (S, n_mov, 2) km
-    floor = float(problem.floor)
     feasible = np.array([_feasible(scene, idx, s, min_separation, polygon) for s in sites])
-    ranked = np.where(feasible & np.isfinite(values), values, np.inf)
-    best = int(np.argmin(ranked))
+    best = int(np.argmin(np.where(feasible & np.isfinite(values), values, np.inf)))
     positions = np.asarray(scene.positions).copy()
     positions[list(idx)] = sites[best]
     best_scene = scene.replace(positions=positions)
-    initial = float(
-        sites_objective(
-            scene,
-            region,
-            weights,
-            aggregate=aggregate,
-            radar=k,
-            cover=report_cover,
-            in_view=in_view,
-            registration=registration,
-            kind=kind,
-        )
-    )
-    m = scene.num_radars
-    seen = visible_counts(best_scene, np.asarray(region), altitude)
-    used = np.ones(len(seen), bool) if weights is None else np.asarray(weights) > 0
-    unseen = int(np.count_nonzero(used & (seen < m)))
-    message = ""
-    if not np.isfinite(values[best]):
-        if k is None and not in_view and unseen:
-            message = (
-                f"{unseen} of the region's {int(used.sum())} points are not seen by all {m} radars at "
-                "every start's sites, so the honest J is infinite there: shrink the region to where "
-                "every radar sees, or take J over the radars in view (in_view=True, --criterion J_view)"
-            )
-        else:
-            message = (
-                "the aggregate is infinite at every start's sites (a radar on a region point, "
-                "collinear geometry, or region points that the radars it needs do not see)"
-            )
+    unseen, used = _unseen_points(best_scene, region, weights, altitude)
+    honest = k is None and not in_view
+    message = "" if np.isfinite(values[best]) else _sites_message(unseen, used, scene.num_radars, honest)
     return SitesResult(
         scene=best_scene,
         value=float(values[best]),
-        initial_value=initial,
+        initial_value=_reported_aggregate(problem, scene, region, weights, k),
         success=bool(solved.success[best] and feasible[best] and np.isfinite(values[best])),
         movable=idx,
         sites=sites,
@@ -476,12 +705,81 @@ def optimise_sites(
         reasons=solved.reasons,
         feasible=feasible,
         steps=np.asarray(solved.steps),
-        history=_unlog(solved.history, floor),
+        history=_unlog(solved.history, float(problem.floor)),
         best_start=best,
         seconds=time.perf_counter() - started,
         in_view=bool(in_view),
         unseen_points=unseen,
         message=message,
+        initial_sites=np.asarray(scene.positions)[list(idx)],
+        radar=k,
+        aggregate=aggregate,
+        kind=kind,
+        biases=tuple(registration.kinds),
+    )
+
+
+def _sites_problem(
+    scene: Scene, idx, bounds, region, weights, polygon, registration, k, kind, aggregate, p, min_separation
+) -> "_SitesProblem":
+    """The `_SitesProblem` of `optimise_sites`' checked arguments, before its coverage and view
+    are set and its region is culled (`_culled`)."""
+    dtype = scene.dtype
+    return _SitesProblem(
+        scene=scene,
+        region=region.astype(dtype),
+        weights=weights,
+        bounds=jnp.asarray(bounds, dtype),
+        polygon=None if polygon is None else jnp.asarray(polygon, dtype),
+        floor=criterion_floor(scene, k, kind),
+        radar=_traced_index(k),
+        registration=registration,
+        kind=kind,
+        idx=idx,
+        aggregate=aggregate,
+        p=p,
+        min_separation=min_separation,
+    )
+
+
+def _reported_aggregate(problem: "_SitesProblem", scene: Scene, region, weights, k) -> float:
+    """The aggregate that `optimise_sites` reports (sharp coverage, no surrogate) of `problem`'s
+    question for `scene`, over the whole region (no tiles), rad."""
+    return float(
+        sites_objective(
+            scene,
+            region,
+            weights,
+            aggregate=problem.aggregate,
+            radar=k,
+            cover=problem.cover,
+            in_view=problem.in_view,
+            registration=problem.registration,
+            kind=problem.kind,
+        )
+    )
+
+
+def _unseen_points(scene: Scene, region, weights, altitude) -> tuple[int, int]:
+    """(how many of the region's used points some radar of `scene` does not see, how many points
+    are used: every point, or those of positive weight)."""
+    seen = visible_counts(scene, np.asarray(region), altitude)
+    used = np.ones(len(seen), bool) if weights is None else np.asarray(weights) > 0
+    return int(np.count_nonzero(used & (seen < scene.num_radars))), int(used.sum())
+
+
+def _sites_message(unseen: int, used: int, radars: int, honest: bool) -> str:
+    """Why the aggregate is infinite at every start's sites, in words; `honest`: whether the
+    criterion is the honest J over all radars."""
+    if honest and unseen:
+        return (
+            f"{unseen} of the region's {used} points are not seen by all {radars} radars at "
+            "every start's sites, so the honest J is infinite there: shrink the region to where "
+            "every radar sees, or take J over the radars in view (in_view=True, --criterion J_view)"
+        )
+    return (
+        "the aggregate is infinite at every start's sites (a radar on a region point, "
+        "collinear geometry, or region points that the radars it needs do not see)"
     )
 
 

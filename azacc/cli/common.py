@@ -433,30 +433,22 @@ class DesignQuestion:
     @property
     def library_unit(self) -> str:
         """The criterion's library unit as JSON keys spell it: rad, km, ratio (gain) or s."""
-        from .._biases import KINDS
+        from .._design import json_unit
 
-        return (
-            "rad"
-            if self.kind == "azimuth"
-            else {"1": "ratio"}.get(KINDS[self.kind].unit, KINDS[self.kind].unit)
-        )
+        return json_unit(self.kind)
 
     def text(self, value: float, unit: str) -> str:
         """A value of the criterion in its display unit (`unit` for azimuth)."""
-        from .._biases import display_unit, to_display
+        from .._design import value_text
 
-        return format_value(float(to_display(self.kind, value, unit)), display_unit(self.kind, unit))
+        return value_text(self.kind, value, unit)
 
     def as_dict(self, value: float, unit: str, key: str = "value") -> dict:
         """JSON entries of a value: in library units (`KEY_rad` for azimuth, as before), and in
         the display unit (`KEY_deg`, `KEY_m`, `KEY_ppm`, `KEY_ms`)."""
-        from .._biases import display_unit, to_display
+        from .._design import value_entries
 
-        library = self.library_unit
-        shown = display_unit(self.kind, unit)
-        out = {f"{key}_{library}": float(value)}
-        out[f"{key}_{shown}"] = float(to_display(self.kind, value, unit))
-        return out
+        return value_entries(self.kind, value, unit, key)
 
 
 def design_request(args, scenario) -> DesignQuestion:

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._units import from_rad
 from .common import (
     CLIError,
     add_kind_options,
@@ -33,14 +34,21 @@ from .common import (
 
 def add_parser(sub) -> None:
     """Add this command's options to the `azacc` parser."""
-    from .._units import ANGLE_UNITS
-
     m = sub.add_parser(
         "map",
         help="map J or J_k over a region and write a PNG",
         description="Map J (or J_k of one radar) over a region, write a PNG and print a summary. "
         "With no options: the paper's Fig. 2 (Novosibirsk scenario).",
     )
+    _add_what_options(m)
+    _add_how_options(m)
+    add_kind_options(m)
+
+
+def _add_what_options(m) -> None:
+    """What to map: the scenario, the figure, the criterion and its unit, the region and step."""
+    from .._units import ANGLE_UNITS
+
     m.add_argument(
         "--scenario",
         metavar="FILE.toml",
@@ -76,6 +84,10 @@ def add_parser(sub) -> None:
         metavar="KM",
         help="grid spacing, km (default: [map] step_km, else about 1/500 of the extent)",
     )
+
+
+def _add_how_options(m) -> None:
+    """How to map it: the schedule, the horizon, the drawing, the files and the JSON."""
     m.add_argument(
         "--schedule",
         choices=["balanced", "exact"],
@@ -111,23 +123,34 @@ def add_parser(sub) -> None:
     m.add_argument(
         "--json", action="store_true", help="print the summary as JSON (values in the criterion's unit)"
     )
-    add_kind_options(m)
 
 
-def run_map(args) -> int:
-    setup_x64()
-    from .._biases import display_unit
-    from .._criteria import background_floor
-    from .._grid import evaluate_grid, explain_infinite
-    from .._units import from_rad
-    from ..plotting import plot_map
+@dataclasses.dataclass(frozen=True)
+class MapRequest:
+    """What `azacc map` was asked, its options read and checked: the criterion (`radar` name or
+    None, `kind`, `in_view`) and what is estimated (`kinds`, `registration`), the grid (`box`
+    km, `step` km, axes `x`, `y` km), the coverage's `altitude` km, and the real `scans` of
+    --schedule exact (else None)."""
 
-    scenario = load_scenario_arg(args.scenario)
-    scene = scenario.scene
+    kinds: tuple
+    radar: str | None
+    kind: str
+    in_view: bool
+    registration: object
+    box: tuple
+    step: float
+    x: np.ndarray
+    y: np.ndarray
+    altitude: float | None = None
+    scans: object = None
+
+
+def _map_request(args, scenario) -> MapRequest:
+    """The criterion and the grid of the options (else the scenario's [map] table, else the
+    radars' extent)."""
     kinds = kinds_of(args, scenario)
-    radar, kind, in_view = parse_criterion(args.criterion, scene.names, kinds)
+    radar, kind, in_view = parse_criterion(args.criterion, scenario.scene.names, kinds)
     registration = registration_arg(args, scenario, kinds)
-    reference = registration.reference
     xmin, xmax, ymin, ymax = args.region if args.region is not None else default_box(scenario)
     step = (
         args.step
@@ -138,8 +161,11 @@ def run_map(args) -> int:
         raise CLIError(f"--step must be a positive number of km, got {step:g}")
     x = axis_lines(xmin, xmax, step, "x")
     y = axis_lines(ymin, ymax, step, "y")
-    out = figure_path(args.out)
-    levels = count_option(args.levels, "--levels")
+    return MapRequest(tuple(kinds), radar, kind, in_view, registration, (xmin, xmax, ymin, ymax), step, x, y)
+
+
+def _claim_outputs(args, out: Path) -> None:
+    """--save-grid and the difference map of --schedule exact, checked before the work."""
     if args.save_grid and Path(args.save_grid).suffix not in (".npz", ".nc"):
         raise CLIError(f"--save-grid must end in .npz or .nc, got {args.save_grid}")
     if args.save_grid and Path(args.save_grid).suffix == ".nc":
@@ -150,40 +176,91 @@ def run_map(args) -> int:
     if args.save_grid:
         claim_output(args.save_grid, "--save-grid")
     if args.schedule == "exact":
-        claim_output(out.with_name(out.stem + "_difference.png"), "--out (its difference map)")
+        claim_output(_difference_path(out), "--out (its difference map)")
 
-    total = x.size * y.size
+
+def _difference_path(out: Path) -> Path:
+    return out.with_name(out.stem + "_difference.png")
+
+
+def run_map(args) -> int:
+    setup_x64()
+    from .._biases import display_unit
+    from .._criteria import background_floor
+    from .._grid import explain_infinite
+
+    scenario = load_scenario_arg(args.scenario)
+    request = _map_request(args, scenario)
+    out = figure_path(args.out)
+    levels = count_option(args.levels, "--levels")
+    _claim_outputs(args, out)
     start = time.perf_counter()
-    altitude = altitude_km(args.flight_level)
-    scans = scenario.require_scans() if args.schedule == "exact" else None
-    with grid_progress() as progress:
-        grid = evaluate_grid(
-            scene,
-            x,
-            y,
-            per_radar=radar is not None or bool(args.save_grid),
-            altitude=altitude,
-            scans=scans,
-            progress=progress,
-            registration=registration,
-            kind=kind,
-            in_view=in_view,
-        )
+    request = dataclasses.replace(
+        request,
+        altitude=altitude_km(args.flight_level),
+        scans=scenario.require_scans() if args.schedule == "exact" else None,
+    )
+    radar = request.radar
+    grid = _evaluate(scenario, request, per_radar=radar is not None or bool(args.save_grid))
     elapsed = time.perf_counter() - start
-    values = grid.criterion(radar)
-    finite = np.isfinite(values)
-    reason = explain_infinite(scene, grid, radar, registration=registration, altitude=altitude)
+    reason = explain_infinite(
+        scenario.scene, grid, radar, registration=request.registration, altitude=request.altitude
+    )
     if reason is not None:
         raise CLIError(reason)
-    label = criterion_name(radar, kind, in_view)
-    unit = display_unit(kind, args.unit)
-    floor = background_floor(scene, registration, radar)
-    best = grid.best(radar)[2]
+    unit = display_unit(request.kind, args.unit)
     # The map knows its scenario and plane: the file it is saved to and its summary name them.
     grid = dataclasses.replace(grid, scenario=scenario.name, plane=scenario.plane)
+    _write_map(args, scenario, request, grid, unit, levels, out)
+    floor = background_floor(scenario.scene, request.registration, radar)
+    lines = _summary_lines(args, scenario, request, grid, floor, unit, out, elapsed)
+    if args.json:
+        print_json(
+            {
+                "scenario": scenario.name,
+                **grid.as_dict(radar, args.unit),
+                "biases": list(request.kinds),
+                "region_km": list(request.box),
+                "step_km": request.step,
+                "points": request.x.size * request.y.size,
+                "seconds": elapsed,
+                "floor": None if floor is None else float(from_rad(floor, unit)),
+                "figure": str(out),
+                "grid": args.save_grid,
+                "summary": lines,
+            }
+        )
+    else:
+        print("\n".join(lines))
+    return 0
 
-    title = f"{label}{' (over the radars in view)' if in_view else ''}, {scenario.name}: " + (
-        "real scan schedule, eq. (5)" if scans else "balanced schedules, eq. (8)"
+
+def _evaluate(scenario, request: MapRequest, per_radar: bool):
+    """The map of `request` over its grid, with progress on stderr."""
+    from .._grid import evaluate_grid
+
+    with grid_progress() as progress:
+        return evaluate_grid(
+            scenario.scene,
+            request.x,
+            request.y,
+            per_radar=per_radar,
+            altitude=request.altitude,
+            scans=request.scans,
+            progress=progress,
+            registration=request.registration,
+            kind=request.kind,
+            in_view=request.in_view,
+        )
+
+
+def _write_map(args, scenario, request: MapRequest, grid, unit: str, levels: int, out: Path) -> None:
+    """The map's figure to --out and, with --save-grid, its numbers."""
+    from ..plotting import plot_map
+
+    label = criterion_name(request.radar, request.kind, request.in_view)
+    title = f"{label}{' (over the radars in view)' if request.in_view else ''}, {scenario.name}: " + (
+        "real scan schedule, eq. (5)" if request.scans else "balanced schedules, eq. (8)"
     )
     if args.flight_level is not None:
         title += f", FL{args.flight_level:g}"
@@ -191,7 +268,7 @@ def run_map(args) -> int:
     save_figure(
         plot_map(
             grid,
-            radar,
+            request.radar,
             unit=unit,
             title=title,
             plane=scenario.plane if graticule else None,
@@ -210,74 +287,79 @@ def run_map(args) -> int:
         except OSError as e:
             raise CLIError(f"--save-grid: cannot write {args.save_grid}: {e.strerror}") from None
 
+
+def _summary_lines(args, scenario, request: MapRequest, grid, floor, unit: str, out: Path, elapsed: float):
+    """The summary: the header, the map's own (`GridMap.summary`), what is estimated, the exact
+    schedule's difference, the background floor, the files written."""
+    label = criterion_name(request.radar, request.kind, request.in_view)
+    xmin, xmax, ymin, ymax = request.box
     lines = [
         f"{scenario.name}: {label} over x {xmin:g}..{xmax:g} km, y {ymin:g}..{ymax:g} km, "
-        f"step {step:g} km ({total:,} points, {elapsed:.2f} s)",
-        *grid.summary(radar, args.unit),
+        f"step {request.step:g} km ({request.x.size * request.y.size:,} points, {elapsed:.2f} s)",
+        *grid.summary(request.radar, args.unit),
     ]
-    say = lines.append
+    reference = request.registration.reference
     if floor is None:
-        say(
-            f"  biases estimated together: {', '.join(kinds)}"
+        lines.append(
+            f"  biases estimated together: {', '.join(request.kinds)}"
             + (
                 f"; reference sensor: σ {1000 * reference.sigma_position:g} m, {reference.n:g} reports"
                 if reference
                 else ""
             )
         )
-    if scans is not None:
-        from ..plotting import plot_difference
+    if request.scans is not None:
+        lines.append(_exact_difference(scenario, request, grid, label, out))
+    if floor is not None:
+        lines.append(_floor_line(grid, request, floor, unit, label))
+    lines.append(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
+    return lines
 
-        closed_grid = evaluate_grid(
-            scene, x, y, per_radar=radar is not None, altitude=altitude, in_view=in_view
-        )
-        closed = closed_grid.criterion(radar)
-        both = finite & np.isfinite(closed)
-        diff = np.abs(values[both] / closed[both] - 1)
-        diff_out = out.with_name(out.stem + "_difference.png")
-        save_figure(
-            plot_difference(
-                grid,
-                closed_grid,
-                radar,
-                title=f"{label}, {scenario.name}: real schedule (5) against balanced (8)",
-            ),
-            diff_out,
-            "--out",
-        )
-        say(
-            f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
-            f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}"
-        )
-    if floor is None:
-        pass  # the floor (6) is that of azimuth biases of radars alone
-    elif grid.visible is None or not in_view:
-        say(
+
+def _exact_difference(scenario, request: MapRequest, grid, label: str, out: Path) -> str:
+    """Map the exact schedule's criterion against the balanced closed form (8) to the difference
+    figure beside --out; the summary's line of how far they differ."""
+    from .._grid import evaluate_grid
+    from ..plotting import plot_difference
+
+    radar = request.radar
+    closed_grid = evaluate_grid(
+        scenario.scene,
+        request.x,
+        request.y,
+        per_radar=radar is not None,
+        altitude=request.altitude,
+        in_view=request.in_view,
+    )
+    values, closed = grid.criterion(radar), closed_grid.criterion(radar)
+    both = np.isfinite(values) & np.isfinite(closed)
+    diff = np.abs(values[both] / closed[both] - 1)
+    diff_out = _difference_path(out)
+    save_figure(
+        plot_difference(
+            grid,
+            closed_grid,
+            radar,
+            title=f"{label}, {scenario.name}: real schedule (5) against balanced (8)",
+        ),
+        diff_out,
+        "--out",
+    )
+    return (
+        f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
+        f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}"
+    )
+
+
+def _floor_line(grid, request: MapRequest, floor: float, unit: str, label: str) -> str:
+    """The background floor (6) of azimuth biases of radars alone, against the map's best value."""
+    if grid.visible is None or not request.in_view:
+        best = grid.best(request.radar)[2]
+        return (
             f"  background floor: {format_value(from_rad(floor, unit), unit)} "
             f"(min is {100 * (best / floor - 1):.2f} % above it)"
         )
-    else:
-        say(
-            f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} ({label} counts "
-            "only the radars that see a point, so it may lie below)"
-        )
-    say(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
-    if args.json:
-        print_json(
-            {
-                "scenario": scenario.name,
-                **grid.as_dict(radar, args.unit),
-                "biases": list(kinds),
-                "region_km": [xmin, xmax, ymin, ymax],
-                "step_km": step,
-                "points": total,
-                "seconds": elapsed,
-                "floor": None if floor is None else float(from_rad(floor, unit)),
-                "figure": str(out),
-                "grid": args.save_grid,
-                "summary": lines,
-            }
-        )
-    else:
-        print("\n".join(lines))
-    return 0
+    return (
+        f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} ({label} counts "
+        "only the radars that see a point, so it may lie below)"
+    )

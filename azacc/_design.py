@@ -659,24 +659,11 @@ def optimise_sites(
         raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation}")
     polygon = None if allowed is None else check_polygon(allowed)
     smooth_cover, report_cover = _covers(scene, altitude, transition)
-    problem = _sites_problem(
-        scene,
-        idx,
-        b,
-        region,
-        weights,
-        polygon,
-        registration,
-        k,
-        kind,
-        aggregate,
-        float(p),
-        float(min_separation),
+    options = dict(
+        aggregate=aggregate, p=float(p), min_separation=float(min_separation), in_view=bool(in_view)
     )
-    problem = dataclasses.replace(
-        problem, cover=report_cover, smooth_cover=smooth_cover, in_view=bool(in_view)
-    )
-    problem = _culled(problem, weights)
+    options.update(cover=report_cover, smooth_cover=smooth_cover)
+    problem = _sites_problem(scene, idx, b, region, weights, (registration, k, kind), polygon, **options)
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     count = len(x0)
     bucket = start_bucket(count)  # padded here: one shape, one compilation, per bucket
@@ -720,12 +707,14 @@ def optimise_sites(
 
 
 def _sites_problem(
-    scene: Scene, idx, bounds, region, weights, polygon, registration, k, kind, aggregate, p, min_separation
+    scene: Scene, idx, bounds, region, weights, question, polygon=None, **fields
 ) -> "_SitesProblem":
-    """The `_SitesProblem` of `optimise_sites`' checked arguments, before its coverage and view
-    are set and its region is culled (`_culled`)."""
+    """The culled (`_culled`) `_SitesProblem` of checked arguments (`optimise_sites`,
+    `site_landscape`): `question` is (registration, radar index or None, kind), `fields` the
+    problem's static fields (aggregate, p, min_separation, cover, smooth_cover, in_view)."""
+    registration, k, kind = question
     dtype = scene.dtype
-    return _SitesProblem(
+    problem = _SitesProblem(
         scene=scene,
         region=region.astype(dtype),
         weights=weights,
@@ -736,10 +725,9 @@ def _sites_problem(
         registration=registration,
         kind=kind,
         idx=idx,
-        aggregate=aggregate,
-        p=p,
-        min_separation=min_separation,
+        **fields,
     )
+    return _culled(problem, weights)
 
 
 def _reported_aggregate(problem: "_SitesProblem", scene: Scene, region, weights, k) -> float:
@@ -1048,24 +1036,8 @@ def site_landscape(
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     bounds = np.array([x.min(), x.max(), y.min(), y.max()])  # unused by place_sites
-    dtype = scene.dtype
-    problem = _SitesProblem(
-        scene=scene,
-        region=region.astype(dtype),
-        weights=weights,
-        bounds=jnp.asarray(bounds, dtype),
-        polygon=None,
-        floor=criterion_floor(scene, k, kind),
-        radar=_traced_index(k),
-        registration=registration,
-        kind=kind,
-        idx=(idx,),
-        aggregate=aggregate,
-        p=DEFAULT_P,
-        min_separation=0.0,
-        cover=Coverage(altitude, 0.0),
-        in_view=bool(in_view),
-    )
-    problem = _culled(problem, weights)
-    candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), dtype)
+    options = dict(aggregate=aggregate, p=DEFAULT_P, min_separation=0.0, in_view=bool(in_view))
+    options.update(cover=Coverage(altitude, 0.0))
+    problem = _sites_problem(scene, (idx,), bounds, region, weights, (registration, k, kind), **options)
+    candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), scene.dtype)
     return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

@@ -63,6 +63,24 @@ def test_a_question_one_zone_cannot_answer_is_named_by_its_kinds(scene):
     )
 
 
+def test_a_zone_search_one_zone_cannot_answer_says_why_not_the_geometry(scene):
+    """optimise_zone for azimuth + range without a reference sensor: every start is +inf, and the
+    message names the common translation (as the map's does), not the geometry."""
+    result = azacc.optimise_zone(
+        scene,
+        (0.0, 300.0, 0.0, 300.0),
+        starts=2,
+        max_steps=2,
+        registration=azacc.Registration(("azimuth", "range")),
+        criterion="J:range",
+    )
+    assert not np.isfinite(result.value)
+    assert result.message.startswith(
+        "azimuth, range cannot be estimated from one zone anywhere in the box: a common translation"
+    )
+    assert "collinear" not in result.message
+
+
 def test_the_cli_makes_no_library_decision_on_solvers_or_identifiability():
     cli = Path(azacc.__file__).parent / "cli"
     for path in cli.glob("*.py"):

@@ -26,6 +26,7 @@ from .._engine.biases import KINDS, display_unit, to_display
 from .._engine.covariance import Coverage, visibility
 from .._engine.criteria import background_floor
 from .._engine.geodesy import TangentPlane
+from .._engine.identifiability import one_zone_reason
 from .._engine.requests import Registration, Solver, criterion_label, select_solver
 from .._engine.scene import Scene
 from .._limits import check_count
@@ -508,7 +509,11 @@ def optimise_zone(
     points, values = solved.where, solved.values
     finite = np.isfinite(values)
     best = int(np.argmin(np.where(finite, values, np.inf)))
-    message = "" if finite.any() else _zone_message(scene, b, altitude, honest=k is None and not in_view)
+    message = (
+        ""
+        if finite.any()
+        else _zone_message(scene, b, altitude, registration, honest=k is None and not in_view)
+    )
     return ZoneResult(
         point=points[best],
         value=float(values[best]),
@@ -537,15 +542,17 @@ def optimise_zone(
     )
 
 
-def _zone_message(scene: Scene, bounds, altitude, honest: bool) -> str:
-    """Why the criterion is infinite at every start's end point, in words; `honest`: whether the
-    criterion is the honest J over all radars."""
+def _zone_message(scene: Scene, bounds, altitude, registration, honest: bool) -> str:
+    """Why the criterion is infinite at every start's end point, in words: the coverage (where
+    `honest`, the honest J over all radars), what one zone cannot tell apart, or the geometry."""
     if honest and not _box_seen_by_all(scene, bounds, altitude):
         return (
             f"no point of the box is seen by all {scene.num_radars} radars: a campaign needs several "
             "zones (azacc optimise zones)"
         )
-    return (
+    centre = [(bounds[0] + bounds[1]) / 2, (bounds[2] + bounds[3]) / 2]
+    one_zone = one_zone_reason(scene, centre, registration, "in the box", altitude)
+    return one_zone or (
         "the criterion is infinite at every start's end point (on a radar, collinear with "
         "the radars, or not seen by the radars it needs): try more starts or another box"
     )

@@ -243,3 +243,24 @@ def identifiability(
     return Identifiability(
         not reasons, tuple(reasons), tuple(parameter_names(kinds, scene.names)), null, smallest
     )
+
+
+def one_zone_reason(scene: Scene, point, registration, where: str, altitude=None) -> str | None:
+    """Why no single zone can answer `registration`'s question, as one sentence, or None.
+
+    The closed form's question (azimuth alone, no reference sensor) is answered by one zone
+    wherever the geometry allows, so None. Beyond it, what one zone's plots cannot tell apart does
+    not depend on where the zone is (a common translation, range against gain, a common time
+    offset): `identifiability` at `point` (2,) km says it for every point. `where` names the
+    place searched ("on this map", "in the box")."""
+    from .requests import Solver, select_solver
+
+    if select_solver(registration) is Solver.CLOSED_FORM:
+        return None
+    report = identifiability(scene, [point], altitude=altitude, registration=registration)
+    if report.identifiable:
+        return None
+    return (
+        f"{', '.join(registration.kinds)} cannot be estimated from one zone anywhere {where}: "
+        + "; ".join(report.reasons)
+    )

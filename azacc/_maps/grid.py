@@ -20,7 +20,7 @@ from .._engine.covariance import (
 )
 from .._engine.criteria import total_variance
 from .._engine.geodesy import TangentPlane
-from .._engine.identifiability import identifiability
+from .._engine.identifiability import one_zone_reason
 from .._engine.information import kind_trace, kind_variances
 from .._engine.requests import Registration, Solver, criterion_label, registration_of, select_solver
 from .._engine.scene import Scene
@@ -623,17 +623,9 @@ def explain_infinite(
     unseen = grid._seen_by_none_of_all(radar)
     if unseen is not None and len(grid.names) >= grid.needs:  # the coverage, whatever the kinds
         return unseen
-    reason = grid.why_infinite(radar)
-    registration = registration_of(registration)
-    if select_solver(registration) is not Solver.CLOSED_FORM:
-        centre = [float(grid.x[0] + grid.x[-1]) / 2, float(grid.y[0] + grid.y[-1]) / 2]
-        report = identifiability(scene, [centre], altitude=altitude, registration=registration)
-        if not report.identifiable:
-            return (
-                f"{', '.join(registration.kinds)} cannot be estimated from one zone anywhere on this map: "
-                + "; ".join(report.reasons)
-            )
-    return "the criterion is infinite everywhere on this map: " + reason
+    centre = [float(grid.x[0] + grid.x[-1]) / 2, float(grid.y[0] + grid.y[-1]) / 2]
+    one_zone = one_zone_reason(scene, centre, registration_of(registration), "on this map", altitude)
+    return one_zone or "the criterion is infinite everywhere on this map: " + grid.why_infinite(radar)
 
 
 def evaluate_grid(

@@ -231,3 +231,40 @@ def test_velocity_errors_are_one_line_before_any_work(tmp_path, capsys, monkeypa
     err = one_line_error(capsys, "map", "--biases", "azimuth,time", "--velocity", *values, "--step", "50")
     assert message in err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_each_kind_enters_eq1_as_it_declares_in_eq1s_order():
+    """biased/unbiased against eq. (1) written here: ρ = (1 + g) ρ0 + b, a = a0 + Δ; time leaves
+    the plot as it is (it acts on the instant); unbiased undoes biased."""
+    from azacc._engine.measurement import biased, unbiased
+
+    rng0, az0 = np.array([50.0, 120.0, 300.0]), np.array([0.1, -2.0, 3.0])
+    radar = np.array([0, 1, 1])
+    biases = {
+        "azimuth": np.array([1e-3, -2e-3]),
+        "range": np.array([0.05, -0.02]),
+        "gain": np.array([2e-4, -1e-4]),
+        "time": np.array([0.5, -0.3]),
+    }
+    rng, az = biased(rng0, az0, radar, biases)
+    np.testing.assert_allclose(rng, (1 + biases["gain"][radar]) * rng0 + biases["range"][radar], rtol=1e-15)
+    np.testing.assert_allclose(az, az0 + biases["azimuth"][radar], rtol=1e-15)
+    back = unbiased(rng, az, radar, biases)
+    np.testing.assert_allclose(back[0], rng0, rtol=1e-14)
+    np.testing.assert_allclose(back[1], az0, rtol=1e-14)
+    only_time = biased(rng0, az0, radar, {"time": biases["time"]})
+    np.testing.assert_array_equal(only_time[0], rng0)
+    np.testing.assert_array_equal(only_time[1], az0)
+
+
+def test_the_simulate_options_of_the_true_biases_come_from_the_kinds():
+    from azacc._engine.biases import KINDS
+    from azacc.cli.simulate import BIAS_OPTIONS
+
+    assert [kind for kind, _, _ in BIAS_OPTIONS.values()] == list(KINDS)
+    assert BIAS_OPTIONS["--bias"] == (
+        "azimuth",
+        "NAME=DEG",
+        "azimuth bias, degrees (others are drawn from N(0, 0.1°))",
+    )
+    assert BIAS_OPTIONS["--gain"] == ("gain", "NAME=PPM", "range gain, parts per million (others 0)")

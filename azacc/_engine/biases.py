@@ -40,6 +40,13 @@ class BiasKind:
     - `needs_velocity`: the column depends on the aircraft's velocity.
     - `file_unit` and `file_factor`: its unit in the JSON the commands write and in a bare number
       an option takes (deg, m, ppm, s), and the keys there (`file_key`: "time_s", "time_std_s").
+    - `enters`: how eq. (1) puts a bias of this kind on a noise-free plot, (range km, azimuth rad,
+      bias) -> (range, azimuth), and `leaves` its inverse; None for a kind that acts on the plot's
+      instant instead (time: `measurement.true_instant`). `stage`: the order in which eq. (1)
+      applies the kinds (the gain scales the true range before the offset is added).
+    - `option` and `described`: the command-line option that sets a simulation's true value
+      (`azacc simulate --range-bias A=30`) and what it is, in its file unit; `simulated_spread`
+      (library units): a simulation draws the biases not given from N(0, this), 0 where they are 0.
     """
 
     name: str
@@ -53,6 +60,12 @@ class BiasKind:
     needs_velocity: bool = False
     file_unit: str = dataclasses.field(kw_only=True)
     file_factor: float = dataclasses.field(kw_only=True)
+    enters: Callable | None = dataclasses.field(kw_only=True)
+    leaves: Callable | None = dataclasses.field(kw_only=True)
+    stage: int = dataclasses.field(kw_only=True)
+    option: str = dataclasses.field(kw_only=True)
+    described: str = dataclasses.field(kw_only=True)
+    simulated_spread: float = dataclasses.field(default=0.0, kw_only=True)
 
     def to_display(self, value):
         """A library value (or array) in the display unit."""
@@ -103,6 +116,12 @@ KINDS: dict[str, BiasKind] = {
         math.radians(10.0),
         file_unit="deg",
         file_factor=180 / math.pi,
+        enters=lambda rng, azimuth, b: (rng, azimuth + b),
+        leaves=lambda rng, azimuth, b: (rng, azimuth - b),
+        stage=2,
+        option="--bias",
+        described="azimuth bias, degrees",
+        simulated_spread=math.radians(0.1),
     ),
     "range": BiasKind(
         "range",
@@ -115,6 +134,11 @@ KINDS: dict[str, BiasKind] = {
         10.0,
         file_unit="m",
         file_factor=1e3,
+        enters=lambda rng, azimuth, b: (rng + b, azimuth),
+        leaves=lambda rng, azimuth, b: (rng - b, azimuth),
+        stage=1,
+        option="--range-bias",
+        described="range offset, metres",
     ),
     "gain": BiasKind(
         "gain",
@@ -127,6 +151,11 @@ KINDS: dict[str, BiasKind] = {
         0.05,
         file_unit="ppm",
         file_factor=1e6,
+        enters=lambda rng, azimuth, g: (rng * (1 + g), azimuth),
+        leaves=lambda rng, azimuth, g: (rng / (1 + g), azimuth),
+        stage=0,
+        option="--gain",
+        described="range gain, parts per million",
     ),
     "time": BiasKind(
         "time",
@@ -140,6 +169,11 @@ KINDS: dict[str, BiasKind] = {
         needs_velocity=True,
         file_unit="s",
         file_factor=1.0,
+        enters=None,
+        leaves=None,
+        stage=3,
+        option="--time-bias",
+        described="time-stamp offset, seconds: the radar stamps its plots S late",
     ),
 }
 
@@ -244,3 +278,13 @@ def from_display(kind: str, value, unit: str):
     if unit != KINDS[kind].display_unit:
         raise ValueError(f"a {kind} bias is given in {KINDS[kind].display_unit}, not {unit!r}")
     return KINDS[kind].from_display(value)
+
+
+def simulated_default(kind: BiasKind) -> str:
+    """What a simulation takes for the biases of `kind` not given, in words."""
+    if not kind.simulated_spread:
+        return "others 0"
+    spread = f"{kind.to_file(kind.simulated_spread):g}" + (
+        "°" if kind.file_unit == "deg" else f" {kind.file_unit}"
+    )
+    return f"others are drawn from N(0, {spread})"

@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from .biases import KINDS
 from .earth import array_namespace, slant_range
 
 
@@ -49,27 +50,18 @@ def polar(positions, radar, sites, heights=None, altitude=None, biases=None):
 
 def biased(rng, azimuth, radar, biases=None):
     """Eq. (1)'s biases on noise-free ranges (km) and azimuths (rad) of radars `radar` (N,):
-    `biases` {kind: (M,) library units}, as in `polar` ("time" acts on the instant)."""
-    biases = {} if biases is None else biases
-    if "gain" in biases:
-        rng = rng * (1 + biases["gain"][radar])
-    if "range" in biases:
-        rng = rng + biases["range"][radar]
-    if "azimuth" in biases:
-        azimuth = azimuth + biases["azimuth"][radar]
+    `biases` {kind: (M,) library units}, as in `polar` ("time" acts on the instant). Each kind
+    enters as it declares (`BiasKind.enters`), in eq. (1)'s order (`BiasKind.stage`)."""
+    for kind in sorted((KINDS[k] for k in biases or {} if KINDS[k].enters), key=lambda k: k.stage):
+        rng, azimuth = kind.enters(rng, azimuth, biases[kind.name][radar])
     return rng, azimuth
 
 
 def unbiased(rng, azimuth, radar, biases=None):
     """The inverse of `biased`: what radars `radar` would report without `biases` ({kind: (M,)
     library units}), from what they reported (ranges km, azimuths rad, not wrapped)."""
-    biases = {} if biases is None else biases
-    if "range" in biases:
-        rng = rng - biases["range"][radar]
-    if "gain" in biases:
-        rng = rng / (1 + biases["gain"][radar])
-    if "azimuth" in biases:
-        azimuth = azimuth - biases["azimuth"][radar]
+    for kind in sorted((KINDS[k] for k in biases or {} if KINDS[k].leaves), key=lambda k: -k.stage):
+        rng, azimuth = kind.leaves(rng, azimuth, biases[kind.name][radar])
     return rng, azimuth
 
 

@@ -266,7 +266,7 @@ def _sweep_azimuth(sites, k: int):
 
 
 # Random traffic (`simulate_traffic`, `azacc simulate`): what is drawn where the caller gives nothing.
-AZIMUTH_BIAS_SPREAD = math.radians(0.1)  # rad: azimuth biases not given are drawn from N(0, this)
+AZIMUTH_BIAS_SPREAD = KINDS["azimuth"].simulated_spread  # rad: azimuth biases not given ~ N(0, this)
 DEFAULT_SCAN_PERIOD = 5.0  # s, for radars whose scans no scenario gives
 DEFAULT_P_DETECT = 0.9
 BYTES_PER_CANDIDATE = 40 * 8  # the simulator's arrays per candidate detection, a few copies of them
@@ -283,11 +283,14 @@ def draw_biases(key: jax.Array, num_radars: int, given=None) -> dict[str, np.nda
 
     **Returns:**
 
-    The azimuth biases not given drawn from N(0, `AZIMUTH_BIAS_SPREAD`), the other kinds 0 where
-    not given.
+    The biases not given of each kind drawn from N(0, its `simulated_spread`: azimuth 0.1°), 0
+    for the kinds without one.
     """
     values = {kind: np.zeros(num_radars) for kind in KINDS}
-    values["azimuth"] = AZIMUTH_BIAS_SPREAD * np.asarray(jr.normal(key, (num_radars,)), np.float64)
+    drawn = [kind for kind in KINDS.values() if kind.simulated_spread > 0]
+    keys = [key] if len(drawn) == 1 else list(jr.split(key, len(drawn)))
+    for kind, part in zip(drawn, keys):
+        values[kind.name] = kind.simulated_spread * np.asarray(jr.normal(part, (num_radars,)), np.float64)
     for kind, entries in (given or {}).items():
         for k, value in entries.items():
             values[kind][k] = value

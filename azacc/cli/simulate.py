@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._engine.biases import KINDS, simulated_default
 from .._estimation.reports import ADSB_SOURCE
 from .common import (
     MAX_AIRCRAFT_SPEED_KM_S,
@@ -23,15 +24,14 @@ from .common import (
 )
 
 # option -> (the kind of bias, its metavar, what it is)
+# The options of the true biases, one per kind, as the kind declares them.
 BIAS_OPTIONS = {
-    "--bias": ("azimuth", "NAME=DEG", "azimuth bias, degrees (others are drawn from N(0, 0.1°))"),
-    "--range-bias": ("range", "NAME=M", "range offset, metres (others 0)"),
-    "--gain": ("gain", "NAME=PPM", "range gain, parts per million (others 0)"),
-    "--time-bias": (
-        "time",
-        "NAME=S",
-        "time-stamp offset, seconds: the radar stamps its plots S late (others 0)",
-    ),
+    kind.option: (
+        kind.name,
+        f"NAME={kind.file_unit.upper()}",
+        f"{kind.described} ({simulated_default(kind)})",
+    )
+    for kind in KINDS.values()
 }
 
 

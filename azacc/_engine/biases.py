@@ -280,6 +280,11 @@ def from_display(kind: str, value, unit: str):
     return KINDS[kind].from_display(value)
 
 
+def needing_velocity(kinds) -> tuple[str, ...]:
+    """The kinds of `kinds` whose column depends on the aircraft's velocity (`needs_velocity`)."""
+    return tuple(k for k in kinds if KINDS[k].needs_velocity)
+
+
 def simulated_default(kind: BiasKind) -> str:
     """What a simulation takes for the biases of `kind` not given, in words."""
     if not kind.simulated_spread:

@@ -15,7 +15,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .biases import KINDS, bias_kinds, kind_index
+from .biases import KINDS, bias_kinds, kind_index, needing_velocity
 from .sensors import Reference
 
 
@@ -45,9 +45,9 @@ class Registration(eqx.Module):
 
     def __init__(self, biases=("azimuth",), *, velocity=None, reference=None):
         kinds = bias_kinds(biases)
-        if velocity is None and any(KINDS[k].needs_velocity for k in kinds):
+        if velocity is None and needing_velocity(kinds):
             raise ValueError(
-                'bias kind "time" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s '
+                f'bias kind "{needing_velocity(kinds)[0]}" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s '
                 "(one for all zones, or one per zone)"
             )
         if velocity is not None:

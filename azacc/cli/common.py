@@ -405,10 +405,13 @@ def study_criterion(args, scenario) -> str | None:
 def registration_arg(args, scenario, kinds):
     """The `Registration` of --biases (`kinds`), --velocity and --no-reference (else the
     scenario's [[reference]] sensor)."""
+    from .._engine.biases import needing_velocity
     from .._engine.requests import Registration
 
-    if "time" in kinds and args.velocity is None:
-        raise CLIError('--biases with "time" needs the aircraft\'s velocity: give --velocity VX VY (km/s)')
+    if args.velocity is None and needing_velocity(kinds):
+        raise CLIError(
+            f'--biases with "{needing_velocity(kinds)[0]}" needs the aircraft\'s velocity: give --velocity VX VY (km/s)'
+        )
     reference = None if args.no_reference else scenario.reference
     try:
         return Registration(kinds, velocity=velocity_arg(args), reference=reference)

@@ -159,10 +159,13 @@ def _given_zones(args, scene, plane) -> np.ndarray:
 def _found_zones(args, scenario, kinds, speed, altitude, reference):
     """The --zones N zones that `optimise_zones` finds in --bounds: its `ZonesResult`."""
     from .._design.campaign import optimise_zones
+    from .._engine.biases import needing_velocity
 
     count = count_option(args.zones, "--zones")
     bounds = parse_box(pick(args.bounds, scenario.study, "bounds", default_box(scenario)), "--bounds")
-    velocity = (0.0, speed) if "time" in kinds else None  # the zones' search needs one; legs use their own
+    velocity = (
+        (0.0, speed) if needing_velocity(kinds) else None
+    )  # the zones' search needs one; legs use their own
     with step_progress("surrogate", "") as progress:
         return optimise_zones(
             scenario.scene,

@@ -170,3 +170,43 @@ def test_optimise_sites_and_zone_record_what_their_summaries_need():
     zone = azacc.optimise_zone(scene, (-100, 300, -100, 500), "C", starts=2, max_steps=5)
     assert zone.floor == pytest.approx(background_floor(scene, None, "C"), rel=1e-12)
     assert zone.label == "J_k (radar C)" and zone.names == ("A", "B", "C", "D") and not zone.coverage
+
+
+@pytest.mark.parametrize("kind, u", [("azimuth", "rad"), ("gain", "ratio")])
+def test_sensitivities_write_their_own_json_in_the_library_unit(kind, u):
+    """A hand-built `Sensitivities`: every key names the kind's library unit, every value is the
+    field's, and the best upgrade is the largest recomputed decrease."""
+    from types import SimpleNamespace
+
+    from azacc._design.sensitivity import Sensitivities
+
+    # A gradient is a Scene of derivatives (jax.grad builds it unchecked: n's may be negative).
+    gradient = SimpleNamespace(
+        positions=np.array([[1.0, 2.0], [3.0, 4.0]]),
+        sigma_range=np.array([0.5, 0.25]),
+        sigma_azimuth=np.array([7.0, 8.0]),
+        n=np.array([-1e-3, -2e-3]),
+    )
+    result = Sensitivities(
+        names=("A", "B"),
+        label="mean J",
+        value=1.0,
+        gradient=gradient,
+        halve_sigma_azimuth=np.array([0.9, 0.6]),
+        halve_sigma_range=np.array([0.95, 0.97]),
+        double_n=np.array([0.8, 0.85]),
+        kind=kind,
+    )
+    out = result.as_dict()
+    azimuth_key = "d_value_d_sigma_azimuth" + ("" if u == "rad" else f"_{u}_per_rad")
+    assert out["per_radar"]["B"] == {
+        f"d_value_d_sigma_range_{u}_per_km": 0.25,
+        azimuth_key: 8.0,
+        f"d_value_d_n_{u}": -2e-3,
+        f"d_value_d_position_{u}_per_km": [3.0, 4.0],
+        f"halve_sigma_azimuth_{u}": 0.6,
+        f"halve_sigma_range_{u}": 0.97,
+        f"double_n_{u}": 0.85,
+    }
+    assert out["best_upgrade"]["radar"] == "B" and out["best_upgrade"]["change"] == "halving σ_azimuth"
+    assert out["best_upgrade"]["decrease_percent"] == pytest.approx(40.0)

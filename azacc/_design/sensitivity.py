@@ -12,7 +12,7 @@ from .._engine.scene import Scene
 from .._results import ShortRepr
 from .._units import to_rad
 from .objectives import check_aggregate, check_region, criterion_values, design_request
-from .siting import sites_objective, visible_counts
+from .siting import json_unit, sites_objective, visible_counts
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
@@ -75,6 +75,32 @@ class Sensitivities(ShortRepr):
             f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %."
         )
         return "\n".join(rows)
+
+    def as_dict(self) -> dict:
+        """The sensitivities as JSON-ready data, in library units named in the keys (`json_unit`:
+        rad for azimuth, km, ratio or s): `per_radar` {radar: the derivatives with respect to its
+        σ_range (per km), σ_azimuth (per rad), n and position (per km), and the criterion after
+        halving each σ or doubling n}, and `best_upgrade` {`change`, `radar`,
+        `decrease_percent`}."""
+        u = json_unit(self.kind)
+        g = self.gradient
+        what, who, pct = self.best_upgrade()
+        per_radar = {
+            name: {
+                f"d_value_d_sigma_range_{u}_per_km": float(g.sigma_range[k]),
+                f"d_value_d_sigma_azimuth{'' if u == 'rad' else f'_{u}_per_rad'}": float(g.sigma_azimuth[k]),
+                f"d_value_d_n_{u}": float(g.n[k]),
+                f"d_value_d_position_{u}_per_km": [float(v) for v in g.positions[k]],
+                f"halve_sigma_azimuth_{u}": float(self.halve_sigma_azimuth[k]),
+                f"halve_sigma_range_{u}": float(self.halve_sigma_range[k]),
+                f"double_n_{u}": float(self.double_n[k]),
+            }
+            for k, name in enumerate(self.names)
+        }
+        return {
+            "per_radar": per_radar,
+            "best_upgrade": {"change": what, "radar": who, "decrease_percent": pct},
+        }
 
     def best_upgrade(self) -> tuple[str, str, float]:
         """(what, radar name, % decrease) of the most effective of the recomputed upgrades."""

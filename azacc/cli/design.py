@@ -430,11 +430,8 @@ def run_sensitivities(args) -> int:
         registration=question.registration,
         criterion=question.criterion,
     )
-    u = question.library_unit  # the JSON keys' unit: rad for azimuth, as before; km, ratio or s
     centre = ((region_box[0] + region_box[1]) / 2, (region_box[2] + region_box[3]) / 2)
     if args.json:
-        g = result.gradient
-        what, who, pct = result.best_upgrade()
         print_json(
             {
                 "criterion": result.label,
@@ -444,21 +441,7 @@ def run_sensitivities(args) -> int:
                 "region_km": list(region_box),
                 "region_centre_lat_lon": latlon_json(scenario, *centre),
                 **question.as_dict(result.value, args.unit),
-                "per_radar": {
-                    name: {
-                        f"d_value_d_sigma_range_{u}_per_km": float(g.sigma_range[k]),
-                        f"d_value_d_sigma_azimuth{'' if u == 'rad' else f'_{u}_per_rad'}": float(
-                            g.sigma_azimuth[k]
-                        ),
-                        f"d_value_d_n_{u}": float(g.n[k]),
-                        f"d_value_d_position_{u}_per_km": [float(v) for v in g.positions[k]],
-                        f"halve_sigma_azimuth_{u}": float(result.halve_sigma_azimuth[k]),
-                        f"halve_sigma_range_{u}": float(result.halve_sigma_range[k]),
-                        f"double_n_{u}": float(result.double_n[k]),
-                    }
-                    for k, name in enumerate(result.names)
-                },
-                "best_upgrade": {"change": what, "radar": who, "decrease_percent": pct},
+                **result.as_dict(),
             }
         )
         return 0

@@ -384,9 +384,9 @@ def _reference_count(table: dict, where: str, radars: list) -> float:
 def _check_keys(table: dict, rules: dict, where: str, required: dict) -> None:
     """Every key of `table` known to `rules` (key -> (what it must be, test)) and passing its
     test, and every key of `required` (key -> what it holds) present."""
-    for key in table:
-        if key not in rules:
-            raise ScenarioError(f"{where}: unknown key {key!r}; allowed: {', '.join(rules)}")
+    unknown = sorted(set(table) - set(rules))
+    if unknown:
+        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(rules)}")
     for key, holds in required.items():
         if key not in table:
             raise ScenarioError(f"{where}: missing key {key!r} ({holds})")
@@ -418,9 +418,6 @@ def _scans(radars):
 
 
 def _check_radar(radar: dict, where: str) -> None:
-    unknown = sorted(set(radar) - set(_RADAR_KEYS))
-    if unknown:
-        raise ScenarioError(f"{where}: unknown key {unknown[0]!r}; allowed: {', '.join(_RADAR_KEYS)}")
     _check_keys(radar, _RADAR_KEYS, where, required={key: _RADAR_KEYS[key][0] for key in _REQUIRED})
     _check_position_keys(radar, where)
     for key, other in (("sac", "sic"), ("sic", "sac")):

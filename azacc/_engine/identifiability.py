@@ -22,6 +22,7 @@ from .._results import ShortRepr
 from .biases import parameter_names
 from .covariance import SINGULAR_RTOL, Coverage, as_points
 from .information import pooled_information, request
+from .requests import Solver, select_solver
 from .scene import Scene
 from .sensors import Reference
 
@@ -253,8 +254,6 @@ def one_zone_reason(scene: Scene, point, registration, where: str, altitude=None
     not depend on where the zone is (a common translation, range against gain, a common time
     offset): `identifiability` at `point` (2,) km says it for every point. `where` names the
     place searched ("on this map", "in the box")."""
-    from .requests import Solver, select_solver
-
     if select_solver(registration) is Solver.CLOSED_FORM:
         return None
     report = identifiability(scene, [point], altitude=altitude, registration=registration)

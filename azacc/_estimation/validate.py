@@ -249,9 +249,9 @@ def validate(
             f"validate with {trials:,} trials of {times.size:,} plots at zone {tuple(map(float, zone))}",
             "use fewer trials (an RMSE's relative standard error is about 1/√(2 trials)) or a shorter segment",
         )
-        keys = jr.split(jr.fold_in(key, z), trials)
-        err, failed = _trial_errors(estimator, keys, scene, zone, track.position(times), times, radar, biases)
-        rows.append(_zone_row(scene, zone, track.position(times), times, radar, err, failed))
+        keys, true = jr.split(jr.fold_in(key, z), trials), track.position(times)
+        err, failed = _trial_errors(estimator, keys, scene, zone, true, times, radar, biases)
+        rows.append(_zone_row(scene, zone, true, times, radar, err, failed))
     out = {name: [row[name] for row in rows] for name in rows[0]}
     rmse, rmse_k = np.array(out["rmse"]), np.array(out["rmse_k"])
     js, jks = np.array(out["Js"]), np.array(out["Jks"])

@@ -545,7 +545,7 @@ def _launch_closed_form(
 ):
     """Dispatch the closed form's programs on tile `t` of `plan`: (J, J_k or None, visible or
     None), J_k over the tile's view where the plan culls."""
-    rows, width = base[-1], base[-2]
+    rows, width = plan.rows, plan.width
     view = None if plan.views is None else (jnp.asarray(plan.views[0][t]), jnp.asarray(plan.views[1][t]))
     args = base + (cover, view, plan.sharding)
     if view is not None and not in_view:

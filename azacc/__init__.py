@@ -31,7 +31,7 @@ _EXPORTS = {
     "from_rad": "._units",
     "GridMap": "._maps.grid",
     "ground_range": "._engine.earth",
-    "horizon_range": "._engine.covariance",
+    "horizon_range": "._engine.coverage",
     "identifiability": "._engine.identifiability",
     "Identifiability": "._engine.identifiability",
     "BiasKind": "._engine.biases",
@@ -141,7 +141,7 @@ if TYPE_CHECKING:
     from ._design.traffic import traffic_information as traffic_information
     from ._engine.biases import KINDS as KINDS
     from ._engine.biases import BiasKind as BiasKind
-    from ._engine.covariance import horizon_range as horizon_range
+    from ._engine.coverage import horizon_range as horizon_range
     from ._engine.criteria import J as J
     from ._engine.criteria import J_k as J_k
     from ._engine.criteria import background as background

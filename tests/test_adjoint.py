@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._engine.covariance import Coverage, criteria_flat
+from azacc._engine.covariance import criteria_flat
+from azacc._engine.coverage import Coverage
 
 from .helpers import assert_gradient_matches, conditioning, random_points, random_scene, visibilities
 

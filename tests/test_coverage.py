@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._engine.covariance import Coverage
+from azacc._engine.coverage import Coverage
 from azacc._maps.grid import grid_plan
 
 from .helpers import assert_gradient_matches, random_points, random_scene
@@ -100,7 +100,7 @@ def test_smooth_visibility_is_differentiable_and_tends_to_sharp(in_view):
 
 
 def test_a_traced_edge_width_is_the_same_visibility_and_one_program():
-    from azacc._engine.covariance import visibility
+    from azacc._engine.coverage import visibility
 
     rng = np.random.default_rng(5)
     scene = _covered(rng, 3)

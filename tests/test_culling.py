@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._engine.covariance import Coverage, criteria_flat
+from azacc._engine.covariance import criteria_flat
+from azacc._engine.coverage import Coverage
 from azacc._maps.culling import bisect, region_tiles, tiled_criterion
 
 from .helpers import conditioning, random_points, random_scene

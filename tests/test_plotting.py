@@ -13,7 +13,7 @@ import pytest
 
 import azacc
 from azacc import plotting
-from azacc._engine.covariance import horizon_range
+from azacc._engine.coverage import horizon_range
 
 
 @pytest.fixture(autouse=True)

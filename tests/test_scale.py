@@ -201,7 +201,7 @@ _SHARDED = textwrap.dedent(
     import json, jax, numpy as np
     jax.config.update("jax_enable_x64", True)
     import azacc
-    from azacc._engine.covariance import Coverage
+    from azacc._engine.coverage import Coverage
     from azacc._maps.grid import _plan, _tile_J
     devices = jax.devices()
     assert len(devices) == 4, devices

@@ -9,7 +9,7 @@ import pytest
 
 import azacc
 from azacc._engine import schedule as _schedule
-from azacc._engine.covariance import Coverage
+from azacc._engine.coverage import Coverage
 from azacc.cli import main
 
 from .helpers import (

@@ -11,7 +11,7 @@ import pytest
 
 import azacc
 from azacc._engine import schedule as _schedule
-from azacc._engine.covariance import Coverage
+from azacc._engine.coverage import Coverage
 from azacc._engine.information import covariance_from_information, kind_variances, zone_information
 
 from .helpers import assert_gradient_matches, random_points, random_scene, rounded_scenes, scan_instants_at

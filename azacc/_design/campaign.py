@@ -40,7 +40,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import KINDS, display_unit, kind_index, to_display
-from .._engine.covariance import Coverage, coverage_edges, visibility
+from .._engine.coverage import Coverage, coverage_edges, visibility
 from .._engine.information import covariance_from_information, pooled_information, request
 from .._engine.requests import Registration, criterion_of
 from .._engine.scene import Scene

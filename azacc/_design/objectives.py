@@ -6,7 +6,7 @@ from jax.scipy.special import logsumexp
 
 from .._custom_types import Array, ArrayLike, Float
 from .._engine.biases import KINDS
-from .._engine.covariance import Coverage
+from .._engine.coverage import Coverage
 from .._engine.criteria import J, J_k, background, background_k
 from .._engine.requests import Registration, criterion_of, registration_of
 from .._engine.scene import Scene

@@ -6,7 +6,7 @@ import jax
 import numpy as np
 
 from .._engine.biases import display_unit, to_display
-from .._engine.covariance import Coverage
+from .._engine.coverage import Coverage
 from .._engine.requests import Registration
 from .._engine.scene import Scene
 from .._results import ShortRepr

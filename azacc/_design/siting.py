@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import KINDS, display_unit, to_display
-from .._engine.covariance import Coverage, visibility
+from .._engine.coverage import Coverage, visibility
 from .._engine.criteria import background_floor
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason

@@ -4,7 +4,8 @@ import equinox as eqx
 import jax.numpy as jnp
 
 from .._custom_types import Array, ArrayLike, Float
-from .covariance import Coverage, background_variance, diagonal_flat, flatten_points, trace_flat
+from .covariance import background_variance, diagonal_flat, flatten_points, trace_flat
+from .coverage import Coverage
 from .information import kind_trace, kind_variances
 from .requests import Registration, Solver, registration_of, select_solver
 from .scene import Scene

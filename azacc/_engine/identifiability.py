@@ -20,7 +20,8 @@ import numpy as np
 
 from .._results import ShortRepr
 from .biases import parameter_names
-from .covariance import SINGULAR_RTOL, Coverage, as_points
+from .covariance import SINGULAR_RTOL, as_points
+from .coverage import Coverage
 from .information import pooled_information, request
 from .requests import Solver, select_solver
 from .scene import Scene

@@ -38,15 +38,8 @@ import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float
 from .biases import KINDS
-from .covariance import (
-    SINGULAR_RTOL,
-    Coverage,
-    as_points,
-    closed_form_covariance,
-    on_radar_r2,
-    radar_loop,
-    visibility,
-)
+from .covariance import SINGULAR_RTOL, as_points, closed_form_covariance, on_radar_r2, radar_loop
+from .coverage import Coverage, visibility
 from .requests import Registration, Solver, registration_of, select_solver
 from .scene import Scene
 from .sensors import Reference

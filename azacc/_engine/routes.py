@@ -37,7 +37,8 @@ import numpy as np
 from .._custom_types import Array, ArrayLike, Float
 from .._limits import check_count
 from .biases import KINDS, bias_kinds
-from .covariance import Coverage, coverage_edges, on_radar_r2
+from .covariance import on_radar_r2
+from .coverage import Coverage, coverage_edges
 from .information import covariance_from_information
 from .scene import Scene
 from .sensors import Reference

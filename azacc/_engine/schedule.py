@@ -24,7 +24,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float, Int
-from .covariance import SINGULAR_RTOL, Coverage, as_points, on_radar_r2, radar_loop, visibility
+from .covariance import SINGULAR_RTOL, as_points, on_radar_r2, radar_loop
+from .coverage import Coverage, visibility
 from .information import (
     clip_zone,
     radar_geometry,

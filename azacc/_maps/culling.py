@@ -15,7 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._engine.covariance import Coverage, coverage_edges, criteria_flat
+from .._engine.covariance import criteria_flat
+from .._engine.coverage import Coverage, coverage_edges
 from .._engine.scene import Scene
 
 # Below this many points per tile the per-tile overhead outweighs what culling saves.

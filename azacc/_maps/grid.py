@@ -11,13 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import criterion_unit, display_unit, to_display
-from .._engine.covariance import (
-    Coverage,
-    criteria_flat,
-    radar_loop,
-    trace_flat,
-    visibility,
-)
+from .._engine.covariance import criteria_flat, radar_loop, trace_flat
+from .._engine.coverage import Coverage, visibility
 from .._engine.criteria import total_variance
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason

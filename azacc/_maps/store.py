@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from .._engine.biases import display_unit, to_display
-from .._engine.covariance import Coverage
+from .._engine.coverage import Coverage
 from .._engine.requests import Registration
 from .._engine.scene import Scene
 from .._engine.sensors import Scans

@@ -1,0 +1,113 @@
+"""Where the radars see: the `Coverage` of a network (the target's altitude for the horizon, the
+width of smooth visibility edges), its edges and the visibility v_k of eq. (8)."""
+
+import math
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._custom_types import Array
+from .earth import horizon
+from .scene import Scene
+
+
+class _CoverageFields(NamedTuple):
+    altitude: float | None = None
+    transition: float = 0.0
+
+
+class Coverage(_CoverageFields):
+    """Where the radars see: target `altitude` (km above the surface, one for every radar; None:
+    no horizon limit), and the `transition` width (km) of a smooth visibility edge (0: sharp).
+    Checked when built: a negative, non-finite or per-radar altitude and a negative or
+    non-finite width are a `ValueError` (a traced altitude, under `jax.grad`, is not checked).
+
+    A width given as a JAX scalar is smooth whatever its value (it must be > 0) and is traced,
+    so that one compiled program of `visibility` serves every width (the campaign optimiser's
+    stages); the closed form's kernels take a Python number only (their edge mode is static)."""
+
+    __slots__ = ()
+
+    @property
+    def smooth(self) -> bool:
+        """Whether the visibility edges are logistic steps (a width > 0, or a traced width)."""
+        return isinstance(self.transition, jax.Array) or float(self.transition) > 0
+
+    def __new__(cls, altitude=None, transition=0.0):
+        # Numbers and concrete arrays are checked (a traced altitude by its shape); the placeholder
+        # JAX puts in a pytree while it transforms one (Coverage is a pytree where its width is
+        # traced) is not.
+        if (isinstance(altitude, jax.core.Tracer) or _concrete(altitude)) and jnp.ndim(altitude) != 0:
+            raise ValueError(
+                f"altitude must be one number of km for every radar (the target's), got shape {jnp.shape(altitude)}"
+            )
+        if _concrete(altitude) and not (np.isfinite(altitude) and altitude >= 0):
+            raise ValueError(
+                f"altitude must be a finite number of km ≥ 0 (the target's), got {float(altitude):g}"
+            )
+        if isinstance(transition, jax.Array) and _concrete(transition):
+            if np.ndim(transition) != 0 or not (np.isfinite(transition) and transition > 0):
+                raise ValueError(
+                    f"a transition given as an array must be one finite edge width > 0 km, got {transition}"
+                )
+        elif _concrete(transition) and not (
+            np.ndim(transition) == 0 and math.isfinite(float(transition)) and float(transition) >= 0
+        ):
+            raise ValueError(
+                f"transition must be a finite edge width ≥ 0 km (0: sharp edges), got {transition}"
+            )
+        return super().__new__(cls, altitude, transition)
+
+
+def _concrete(value) -> bool:
+    """Whether `value` holds numbers to check: a number, a sequence of them or an array, not None,
+    not a tracer, nor a placeholder object of JAX's."""
+    if value is None or isinstance(value, jax.core.Tracer):
+        return False
+    try:
+        return np.asarray(value).dtype.kind in "biuf"
+    except (TypeError, ValueError):
+        return False
+
+
+def horizon_range(scene: Scene, altitude) -> Array:
+    """Radar horizon, (M,) km: √(2kRh_radar) + √(2kRh_target), k = 4/3, R = 6371 km.
+
+    Its derivative with respect to a height of exactly 0 (a radar on the ground, a target on
+    the surface) is infinite; gradients take it as 0 there, so that they stay finite (to move a
+    height off 0 by gradients, start from a small positive one)."""
+    return horizon(scene.height, jnp.asarray(altitude, scene.dtype))
+
+
+def coverage_edges(scene: Scene, cover: Coverage | None) -> tuple[Array, Array]:
+    """The annulus each radar sees, `(lo, hi)`, (M,) km each: its `min_range`, and the nearer of
+    its `max_range` and its horizon at the cover's altitude (inf: unlimited). Sharp edges; a
+    smooth cover blurs them by its `transition` (`visibility`). The one home of the coverage's
+    edges: the kernels, legs, culling, the campaign's inset and the plots read them here."""
+    hi = scene.max_range
+    if cover is not None and cover.altitude is not None:
+        hi = jnp.minimum(hi, horizon_range(scene, cover.altitude))
+    return scene.min_range, hi
+
+
+def visibility(scene: Scene, k, r2, cover: Coverage | None):
+    """v_k ∈ [0, 1] at squared ranges r2, or None where every radar sees everywhere.
+
+    Radar k sees a point at range r when min_range ≤ r ≤ min(max_range, horizon). Sharp by
+    default; with `transition` w > 0 each edge is a logistic step of width w (km), so that
+    gradients exist for the optimisers.
+    """
+    if cover is None or (not scene.coverage and cover.altitude is None):
+        return None
+    lo, limit = (edge[k] for edge in coverage_edges(scene, cover))
+    if not cover.smooth:
+        return ((r2 <= limit * limit) & (r2 >= lo * lo)).astype(r2.dtype)
+    r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
+    w = cover.transition
+    near = jnp.where(lo > 0, jax.nn.sigmoid((r - lo) / w), 1)
+    far = jnp.where(
+        jnp.isfinite(limit), jax.nn.sigmoid((jnp.where(jnp.isfinite(limit), limit, 0) - r) / w), 1
+    )
+    return near * far

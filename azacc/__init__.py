@@ -15,13 +15,16 @@ from typing import TYPE_CHECKING
 _EXPORTS = {
     "background": "._engine.criteria",
     "background_k": "._engine.criteria",
-    "bias_covariance": "._engine.information",
+    "bias_covariance": "._engine.criteria",
     "bias_information": "._engine.information",
     "pooled_covariance": "._engine.information",
     "Reference": "._engine.sensors",
     "Reports": "._estimation.reports",
     "Registration": "._engine.requests",
     "Criterion": "._engine.requests",
+    "Coverage": "._engine.coverage",
+    "Balanced": "._engine.requests",
+    "Instants": "._engine.requests",
     "bias_covariance_scans": "._engine.schedule",
     "bias_covariance_schedule": "._engine.schedule",
     "BiasEstimate": "._estimation.estimate",
@@ -141,21 +144,24 @@ if TYPE_CHECKING:
     from ._design.traffic import traffic_information as traffic_information
     from ._engine.biases import KINDS as KINDS
     from ._engine.biases import BiasKind as BiasKind
+    from ._engine.coverage import Coverage as Coverage
     from ._engine.coverage import horizon_range as horizon_range
     from ._engine.criteria import J as J
     from ._engine.criteria import J_k as J_k
     from ._engine.criteria import background as background
     from ._engine.criteria import background_k as background_k
+    from ._engine.criteria import bias_covariance as bias_covariance
     from ._engine.earth import ground_range as ground_range
     from ._engine.earth import slant_range as slant_range
     from ._engine.geodesy import RadarSites as RadarSites
     from ._engine.geodesy import TangentPlane as TangentPlane
     from ._engine.identifiability import Identifiability as Identifiability
     from ._engine.identifiability import identifiability as identifiability
-    from ._engine.information import bias_covariance as bias_covariance
     from ._engine.information import bias_information as bias_information
     from ._engine.information import pooled_covariance as pooled_covariance
+    from ._engine.requests import Balanced as Balanced
     from ._engine.requests import Criterion as Criterion
+    from ._engine.requests import Instants as Instants
     from ._engine.requests import Registration as Registration
     from ._engine.routes import leg_information as leg_information
     from ._engine.routes import path_information as path_information

@@ -146,10 +146,19 @@ def test_the_selector():
     assert select_solver(azacc.Registration()) is Solver.CLOSED_FORM
     assert select_solver(azacc.Registration(reference=REF)) is Solver.WOODBURY
     assert select_solver(azacc.Registration("range")) is Solver.WOODBURY
-    assert select_solver(azacc.Registration(), "scans") is Solver.SCAN_AZIMUTH
-    assert select_solver(azacc.Registration("gain"), "scans") is Solver.SCAN_WOODBURY
-    with pytest.raises(ValueError, match="reference"):
-        select_solver(azacc.Registration(reference=REF), "scans")
+    scans = azacc.Scans(5.0, 600.0)
+    instants = azacc.Instants(np.arange(6.0), np.arange(6) % 3)
+    assert select_solver(azacc.Registration(), azacc.Balanced()) is Solver.CLOSED_FORM
+    assert select_solver(azacc.Registration(), scans) is Solver.SCAN_AZIMUTH
+    assert select_solver(azacc.Registration("gain"), scans) is Solver.SCAN_WOODBURY
+    assert select_solver(azacc.Registration(), instants) is Solver.SCAN_WOODBURY
+    for schedule in (scans, instants):
+        with pytest.raises(ValueError, match="takes no reference sensor"):
+            select_solver(azacc.Registration(reference=REF), schedule)
+    with pytest.raises(ValueError, match="needs its observation window"):
+        select_solver(azacc.Registration(), azacc.Scans(5.0))
+    with pytest.raises(ValueError, match=r"schedule must be azacc\.Balanced"):
+        select_solver(azacc.Registration(), "scans")
 
 
 def test_no_module_but_the_selector_compares_kind_tuples():
@@ -353,3 +362,114 @@ def test_a_registration_is_a_pytree_gradients_flow_into_its_velocity(scene):
     assert float(azacc.J(scene, REGION[0], registration=reg)) == pytest.approx(
         literal_J(fields_of(scene), REGION[0], ("time",), "time", None, REF, (0.2, -0.1)), rel=1e-9
     )
+
+
+# ------------------------------------------------- the coverage and the schedule, as types
+
+LOW = 1.0  # km: a horizon of √(2 · 4/3 · 6371 km · 1 km) ≈ 130 km, so that REGION's far points are unseen
+COVERAGE_CALLS = {
+    "J": lambda s, **c: azacc.J(s, REGION, in_view=True, **c),
+    "J_k": lambda s, **c: azacc.J_k(s, REGION, registration=GAIN, **c),
+    "bias_covariance": lambda s, **c: azacc.bias_covariance(s, REGION, registration=GAIN, **c),
+    "bias_information": lambda s, **c: azacc.bias_information(s, REGION, registration=GAIN, **c),
+    "pooled_covariance": lambda s, **c: azacc.pooled_covariance(s, REGION, registration=GAIN, **c),
+    "region_objective": lambda s, **c: azacc.region_objective(s, REGION, in_view=True, **c),
+    "sensitivities": lambda s, **c: azacc.sensitivities(s, REGION, in_view=True, **c).value,
+    "sweep": lambda s, **c: azacc.sweep(s, REGION, "n", "B", [20.0, 80.0], criterion="J_view", **c).objective,
+    "evaluate_grid": lambda s, **c: (
+        azacc.evaluate_grid(s, [40.0, 90.0, 140.0], [30.0, 80.0], in_view=True, **c).J
+    ),
+}
+
+
+@pytest.mark.parametrize("name", sorted(COVERAGE_CALLS))
+def test_every_accuracy_function_takes_one_coverage(scene, name):
+    """`coverage=Coverage(...)` is the question's coverage wherever `altitude=`/`transition=` are:
+    the same answer, which differs from the answer without coverage (so it reached the model)."""
+    call = COVERAGE_CALLS[name]
+    typed = np.asarray(call(scene, coverage=azacc.Coverage(LOW, 4.0)))
+    loose = np.asarray(call(scene, altitude=LOW, transition=4.0))
+    np.testing.assert_array_equal(typed, loose)
+    without = np.nan_to_num(np.asarray(call(scene)), posinf=1e300)
+    assert not np.allclose(np.nan_to_num(typed, posinf=1e300), without, rtol=1e-6, atol=0)
+
+
+BOTH_FORMS = {
+    **COVERAGE_CALLS,
+    "identifiability": lambda s, **c: azacc.identifiability(s, REGION, **c),
+    "bias_covariance_scans": lambda s, **c: azacc.bias_covariance_scans(s, REGION, 5.0, 600.0, **c),
+    "stream_grid": lambda s, **c: azacc.stream_grid(s, [0.0, 1.0], [0.0, 1.0], "unused.zarr", **c),
+    "site_landscape": lambda s, **c: azacc.site_landscape(s, "C", [50.0, 60.0], [170.0], REGION, **c),
+    "optimise_zone": lambda s, **c: azacc.optimise_zone(s, (0.0, 100.0, 0.0, 100.0), **c),
+    "optimise_sites": lambda s, **c: azacc.optimise_sites(s, "C", (0.0, 100.0, 100.0, 200.0), REGION, **c),
+    "optimise_zones": lambda s, **c: azacc.optimise_zones(s, (0.0, 100.0, 0.0, 100.0), 2, **c),
+}
+
+
+@pytest.mark.parametrize("name", sorted(BOTH_FORMS))
+def test_coverage_given_in_both_forms_is_refused_before_any_work(scene, name):
+    with pytest.raises(ValueError, match="give either coverage= or altitude="):
+        BOTH_FORMS[name](scene, coverage=azacc.Coverage(LOW), altitude=LOW)
+    with pytest.raises(ValueError, match=r"coverage must be an azacc\.Coverage"):
+        BOTH_FORMS[name](scene, coverage=(LOW, 0.0))
+
+
+@pytest.mark.slow
+def test_the_optimisers_take_one_coverage(scene):
+    """The optimisers' coverage: its altitude is the question's; its width, where it has one, the
+    smoothing the optimiser works on (default `DEFAULT_TRANSITION_KM`, as with `altitude=`)."""
+    box = (0.0, 100.0, 0.0, 100.0)
+    for coverage, loose in (
+        (azacc.Coverage(LOW), dict(altitude=LOW)),
+        (azacc.Coverage(LOW, 3.0), dict(altitude=LOW, transition=3.0)),
+    ):
+        typed = azacc.optimise_zone(scene, box, starts=2, max_steps=8, in_view=True, coverage=coverage)
+        plain = azacc.optimise_zone(scene, box, starts=2, max_steps=8, in_view=True, **loose)
+        np.testing.assert_array_equal(typed.points, plain.points)
+    typed = azacc.optimise_zones(scene, box, 2, starts=2, max_steps=8, coverage=azacc.Coverage(LOW, 3.0))
+    plain = azacc.optimise_zones(scene, box, 2, starts=2, max_steps=8, altitude=LOW, transition=3.0)
+    np.testing.assert_array_equal(typed.zones, plain.zones)
+    with pytest.raises(ValueError, match="give either coverage= or altitude="):
+        azacc.optimise_zone(scene, box, coverage=azacc.Coverage(LOW, 3.0), transition=2.0)
+
+
+def test_bias_covariance_answers_every_schedule(scene):
+    """One entry for every schedule: `schedule=` gives what the schedule's own function gives."""
+    rng = np.random.default_rng(3)
+    times, radar = rng.uniform(0.0, 600.0, 90), np.arange(90) % 3
+    kinds = ("azimuth", "range")
+    np.testing.assert_array_equal(
+        azacc.bias_covariance(scene, REGION, kinds, schedule=azacc.Instants(times, radar)),
+        azacc.bias_covariance_schedule(scene, REGION, times, radar, biases=kinds),
+    )
+    scans = azacc.Scans([4.0, 5.0, 12.0], 600.0, phase=[0.0, 1.0, 2.5])
+    np.testing.assert_array_equal(
+        azacc.bias_covariance(scene, REGION, kinds, schedule=scans, coverage=azacc.Coverage(3.0)),
+        azacc.bias_covariance_scans(scene, REGION, *scans[:2], phase=scans.phase, biases=kinds, altitude=3.0),
+    )
+    np.testing.assert_array_equal(
+        azacc.bias_covariance(scene, REGION, kinds, schedule=azacc.Balanced()),
+        azacc.bias_covariance(scene, REGION, kinds),
+    )
+    with pytest.raises(ValueError, match="takes no coverage"):
+        azacc.bias_covariance(scene, REGION, schedule=azacc.Instants(times, radar), altitude=3.0)
+    with pytest.raises(ValueError, match="sharp coverage edges only"):
+        azacc.bias_covariance(scene, REGION, schedule=scans, altitude=3.0, transition=1.0)
+    with pytest.raises(ValueError, match="takes no reference sensor"):
+        azacc.bias_covariance(scene, REGION, reference=REF, schedule=scans)
+
+
+def test_maps_take_the_schedule_as_a_type(scene, tmp_path):
+    x, y = [40.0, 90.0, 140.0], [30.0, 80.0]
+    scans = azacc.Scans([4.0, 5.0, 12.0], 600.0)
+    typed = azacc.evaluate_grid(scene, x, y, schedule=scans)
+    assert typed.schedule == "exact"
+    np.testing.assert_array_equal(typed.J, azacc.evaluate_grid(scene, x, y, scans=scans).J)
+    streamed = azacc.stream_grid(scene, x, y, tmp_path / "m.zarr", schedule=scans)
+    assert streamed.best[2] == pytest.approx(np.nanmin(typed.J), rel=1e-12)
+    with pytest.raises(ValueError, match="explicit instants belong to one zone"):
+        azacc.evaluate_grid(scene, x, y, schedule=azacc.Instants([0.0, 1.0], [0, 1]))
+    with pytest.raises(ValueError, match="give either schedule= or scans="):
+        azacc.evaluate_grid(scene, x, y, schedule=scans, scans=scans)
+    with pytest.raises(ValueError, match="needs its observation window"):
+        azacc.stream_grid(scene, x, y, tmp_path / "n.zarr", schedule=azacc.Scans(5.0))

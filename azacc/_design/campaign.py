@@ -48,9 +48,8 @@ from .._engine.sensors import Reference
 from .._limits import check_count
 from .._results import ShortRepr
 from .constraints import box_to_unconstrained, check_bounds, halton, unconstrained_to_box
-from .objectives import DEFAULT_P, aggregate_values
+from .objectives import DEFAULT_P, aggregate_values, optimiser_coverage
 from .optimise import ProgressFn, multistart_minimise
-from .siting import DEFAULT_TRANSITION_KM
 
 # Relative weight of the prior on every bias in the optimiser's surrogate (float64; float32 uses
 # 1024 ε, above its rounding noise). The surrogate's variances exceed the exact ones by about
@@ -482,6 +481,7 @@ def optimise_zones(
     key: jax.Array | None = None,
     initial_zones=None,
     max_steps: int = 200,
+    coverage: Coverage | None = None,
     altitude=None,
     transition: float | None = None,
     progress: ProgressFn | None = None,
@@ -517,9 +517,10 @@ def optimise_zones(
     - `initial_zones`: (starts, count, 2) km, explicit starts in the box instead (`starts` and
       `key` are then unused).
     - `max_steps`: BFGS steps per start.
-    - `altitude`: target altitude, km, for the radar horizon (None: no horizon limit).
-    - `transition`: width of the smooth visibility edges the optimiser works on, km (default
-      `DEFAULT_TRANSITION_KM` with coverage, else 0), centred `EDGE_INSET` widths inside the
+    - `coverage` (or `altitude`, km): where the radars see (see `J`; None: the scene's range
+      limits, no horizon).
+    - `transition`: width of the smooth visibility edges the optimiser works on, km (the
+      coverage's own where it has one; default `DEFAULT_TRANSITION_KM` with coverage, else 0), centred `EDGE_INSET` widths inside the
       sharp edges; with coverage a second stage continues every start on edges `REFINE` times
       sharper. Values are reported with sharp coverage.
     - `progress`: called as `progress(steps, max_steps, best_surrogate)` after every segment of
@@ -539,6 +540,7 @@ def optimise_zones(
     max_steps = check_count(max_steps, "max_steps")
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     kind, worst, k = zones_request(scene, kinds, criterion, radar)
+    altitude, transition = optimiser_coverage(scene, coverage, altitude, transition)
     w, widths = _checked_settings(scene, count, velocity, weights, transition, altitude)
     regularisation = max(REGULARISATION, 1024 * float(jnp.finfo(scene.dtype).eps))
     problem = _zones_problem(
@@ -610,7 +612,8 @@ def _zones_problem(
 
 def _checked_settings(scene: Scene, count: int, velocity, weights, transition, altitude):
     """`optimise_zones`' checked (weights (count,), edge widths of its stages in km), or a
-    `ValueError` that says which argument to change."""
+    `ValueError` that says which argument to change; `transition` and `altitude` come checked
+    from `optimiser_coverage`."""
     if velocity is not None and velocity.shape not in ((2,), (count, 2)):
         raise ValueError(
             f"velocity must have shape (2,) for every zone or ({count}, 2), one per zone, km/s; got {velocity.shape}"
@@ -624,12 +627,6 @@ def _checked_settings(scene: Scene, count: int, velocity, weights, transition, a
                 f"weights must be {count} finite count multipliers > 0, one per zone; got {np.asarray(weights)!r}"
             )
     covered = scene.coverage or altitude is not None
-    if transition is None:
-        transition = DEFAULT_TRANSITION_KM if covered else 0.0
-    if not (np.isfinite(transition) and transition >= 0):
-        raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
-    if altitude is not None and not (np.isfinite(altitude) and altitude >= 0):
-        raise ValueError(f"altitude must be a finite height ≥ 0 km; got {altitude}")
     # With coverage, a second stage on edges `REFINE` times sharper (and nearer the sharp ones)
     # recovers what the first stage's inset edges cost zones that belong near a coverage edge.
     if covered and transition > 0:

@@ -6,7 +6,7 @@ from jax.scipy.special import logsumexp
 
 from .._custom_types import Array, ArrayLike, Float
 from .._engine.biases import KINDS
-from .._engine.coverage import Coverage
+from .._engine.coverage import Coverage, coverage_of
 from .._engine.criteria import J, J_k, background, background_k
 from .._engine.requests import Registration, criterion_of, registration_of
 from .._engine.scene import Scene
@@ -57,6 +57,30 @@ def design_request(scene: Scene, registration, criterion, radar, in_view: bool):
     return registration, crit.radar_index(scene), crit.kind_in(registration), crit.in_view
 
 
+# Width of the smooth visibility edges on which the optimisers work when there is coverage, km.
+DEFAULT_TRANSITION_KM = 2.0
+
+
+def optimiser_coverage(scene: Scene, coverage: Coverage | None, altitude, transition) -> tuple[object, float]:
+    """(altitude, smoothing width km) of an optimiser's call. The question's coverage is sharp:
+    reported values use sharp edges; the optimiser works on edges smoothed by a width, the
+    `coverage`'s transition where it has one, else `transition` (default `DEFAULT_TRANSITION_KM`
+    where there is coverage, 0 without). `coverage=` with `altitude=` is refused (as everywhere);
+    with `transition=` it is refused only where the coverage names its own width."""
+    if coverage is not None:
+        coverage_of(coverage, altitude)  # the type, and not both forms
+        if coverage.smooth:
+            coverage_of(coverage, None, transition)
+            transition = coverage.transition
+        altitude = coverage.altitude
+    if transition is None:
+        transition = DEFAULT_TRANSITION_KM if (scene.coverage or altitude is not None) else 0.0
+    if not (np.ndim(transition) == 0 and np.isfinite(transition) and transition >= 0):
+        raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
+    Coverage(altitude)  # the altitude, checked
+    return altitude, float(transition)
+
+
 def criterion_values(
     scene: Scene,
     points,
@@ -83,13 +107,10 @@ def criterion_values(
 
     The criterion, shape `points.shape[:-1]`, in the kind's library unit (rad for azimuth).
     """
-    cover = Coverage() if cover is None else cover
-    coverage = dict(
-        altitude=cover.altitude, transition=cover.transition, registration=registration, kind=kind
-    )
+    question = dict(coverage=Coverage() if cover is None else cover, registration=registration, kind=kind)
     if radar is None:
-        return J(scene, points, in_view=in_view, **coverage)
-    return J_k(scene, points, **coverage)[..., radar]
+        return J(scene, points, in_view=in_view, **question)
+    return J_k(scene, points, **question)[..., radar]
 
 
 def criterion_floor(scene: Scene, radar, kind: str = "azimuth") -> Array:
@@ -130,8 +151,9 @@ def region_objective(
     radar: int | str | None = None,
     smooth: bool = False,
     p: float = DEFAULT_P,
+    coverage: Coverage | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     in_view: bool = False,
     registration: Registration | None = None,
     criterion=None,
@@ -150,7 +172,7 @@ def region_objective(
       maximum, w̃* the normalised weight of the worst point (see `DEFAULT_P`). The optimisers use
       it; report the true maximum.
     - `p`: order of the smooth worst case (default 64).
-    - `altitude`, `transition`: coverage, as for `J`.
+    - `coverage` (or `altitude`, `transition`): where the radars see, as for `J`.
     - `in_view`: False (default) aggregates the honest J over all radars: +inf when any radar
       does not see a point of the region (its bias is not estimated there). True aggregates J
       over the radars in view of each point, a one-zone view that ignores the others.
@@ -167,5 +189,6 @@ def region_objective(
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
-    values = criterion_values(scene, region, k, Coverage(altitude, transition), in_view, registration, kind)
+    cover = coverage_of(coverage, altitude, transition)
+    values = criterion_values(scene, region, k, cover, in_view, registration, kind)
     return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)

@@ -6,7 +6,7 @@ import jax
 import numpy as np
 
 from .._engine.biases import display_unit, to_display
-from .._engine.coverage import Coverage
+from .._engine.coverage import Coverage, coverage_of
 from .._engine.requests import Registration
 from .._engine.scene import Scene
 from .._results import ShortRepr
@@ -121,8 +121,9 @@ def sensitivities(
     aggregate: str = "mean",
     *,
     radar: int | str | None = None,
+    coverage: Coverage | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     in_view: bool = False,
     registration: Registration | None = None,
     criterion=None,
@@ -134,8 +135,8 @@ def sensitivities(
     - `scene`: the radars; `region`: (P, 2) km; `weights`: (P,) traffic weights or None.
     - `aggregate`: "mean" or "max" (the true maximum; its gradient is that at the worst point).
     - `radar`: None for J, or a radar's index or name for its J_k.
-    - `altitude`, `transition`: coverage, as for `J`; a transition width > 0 gives derivatives
-      with respect to the coverage limits too.
+    - `coverage` (or `altitude`, `transition`): where the radars see, as for `J`; a transition
+      width > 0 gives derivatives with respect to the coverage limits too.
     - `in_view`: for J: False (default) for the honest J over all radars (infinite, hence an
       error, where a radar does not see a region point); True for J over the radars in view.
     - `registration`: what is estimated together (a `Registration`: kinds, velocity, reference
@@ -150,6 +151,7 @@ def sensitivities(
     region = region.astype(scene.dtype)
     check_aggregate(aggregate)
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
+    cover = coverage_of(coverage, altitude, transition)
 
     @jax.jit
     def f(s):
@@ -159,7 +161,7 @@ def sensitivities(
             weights,
             aggregate=aggregate,
             radar=k,
-            cover=Coverage(altitude, transition),
+            cover=cover,
             in_view=in_view,
             registration=registration,
             kind=kind,
@@ -167,10 +169,9 @@ def sensitivities(
 
     value, gradient = jax.value_and_grad(f)(scene)
     if not np.isfinite(float(value)):
-        cover = Coverage(altitude, transition)
         j = np.asarray(criterion_values(scene, region, k, cover, in_view, registration, kind))
         bad = np.flatnonzero(~np.isfinite(j))
-        seen = visible_counts(scene, np.asarray(region), altitude)
+        seen = visible_counts(scene, np.asarray(region), cover.altitude)
         m = scene.num_radars
         if k is None and not in_view and np.any(seen[bad] < m):
             unseen = int(np.count_nonzero(seen < m))

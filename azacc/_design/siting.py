@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import KINDS, display_unit, to_display
-from .._engine.coverage import Coverage, visibility
+from .._engine.coverage import Coverage, coverage_of, visibility
 from .._engine.criteria import background_floor
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
@@ -49,6 +49,7 @@ from .objectives import (
     criterion_floor,
     criterion_values,
     design_request,
+    optimiser_coverage,
 )
 from .optimise import ProgressFn, multistart_minimise, pad_starts, start_bucket
 
@@ -435,6 +436,7 @@ def optimise_zone(
     starts: int = 16,
     key: jax.Array | None = None,
     max_steps: int = 100,
+    coverage: Coverage | None = None,
     altitude=None,
     transition: float | None = None,
     in_view: bool = False,
@@ -454,9 +456,10 @@ def optimise_zone(
     - `starts`: number of starts (Halton points of the box, or uniform draws from `key`).
     - `key`: a `jax.random` key for random starts; None for deterministic ones.
     - `max_steps`: BFGS steps per start.
-    - `altitude`, `transition`: coverage (see `J`). With coverage the optimiser works on smooth
-      visibility edges of width `transition` (default `DEFAULT_TRANSITION_KM`) so that gradients
-      exist; values are reported with sharp coverage. A smooth edge raises J inside it too, so an
+    - `coverage` (or `altitude`, `transition`): where the radars see (see `J`). With coverage
+      the optimiser works on smooth visibility edges of width `transition` (the coverage's own
+      where it has one; default `DEFAULT_TRANSITION_KM`) so that gradients exist; values are
+      reported with sharp coverage. A smooth edge raises J inside it too, so an
       optimum on a coverage edge (frequent for the honest J) is found a few widths inside it, at
       a sharp J no higher than the smooth J's minimum.
     - `in_view`: for J: False (default) minimises the honest J over all radars, +inf wherever a
@@ -479,7 +482,8 @@ def optimise_zone(
     b = check_bounds(bounds)
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
     dtype = scene.dtype
-    smooth_cover, report_cover = _covers(scene, altitude, transition)
+    smooth_cover, report_cover = _covers(scene, coverage, altitude, transition)
+    altitude = report_cover.altitude
     problem = _ZoneProblem(
         scene,
         jnp.asarray(b, dtype),
@@ -551,24 +555,17 @@ def _zone_message(scene: Scene, bounds, altitude, registration, honest: bool) ->
             "zones (azacc optimise zones)"
         )
     centre = [(bounds[0] + bounds[1]) / 2, (bounds[2] + bounds[3]) / 2]
-    one_zone = one_zone_reason(scene, centre, registration, "in the box", altitude)
+    one_zone = one_zone_reason(scene, centre, registration, "in the box", Coverage(altitude))
     return one_zone or (
         "the criterion is infinite at every start's end point (on a radar, collinear with "
         "the radars, or not seen by the radars it needs): try more starts or another box"
     )
 
 
-# Width of the smooth visibility edges on which the optimisers work when there is coverage, km.
-DEFAULT_TRANSITION_KM = 2.0
-
-
-def _covers(scene: Scene, altitude, transition) -> tuple[Coverage, Coverage]:
-    """(coverage to optimise on, coverage to report with)."""
-    if transition is None:
-        transition = DEFAULT_TRANSITION_KM if (scene.coverage or altitude is not None) else 0.0
-    if not (transition >= 0 and np.isfinite(transition)):
-        raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
-    return Coverage(altitude, float(transition)), Coverage(altitude, 0.0)
+def _covers(scene: Scene, coverage, altitude, transition) -> tuple[Coverage, Coverage]:
+    """(coverage to optimise on, coverage to report with): `optimiser_coverage`."""
+    altitude, transition = optimiser_coverage(scene, coverage, altitude, transition)
+    return Coverage(altitude, transition), Coverage(altitude, 0.0)
 
 
 def _movable_indices(scene: Scene, movable) -> tuple[int, ...]:
@@ -616,6 +613,7 @@ def optimise_sites(
     key: jax.Array | None = None,
     max_steps: int = 200,
     p: float = DEFAULT_P,
+    coverage: Coverage | None = None,
     altitude=None,
     transition: float | None = None,
     in_view: bool = False,
@@ -665,7 +663,8 @@ def optimise_sites(
     if not (np.isfinite(min_separation) and min_separation >= 0):
         raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation}")
     polygon = None if allowed is None else check_polygon(allowed)
-    smooth_cover, report_cover = _covers(scene, altitude, transition)
+    smooth_cover, report_cover = _covers(scene, coverage, altitude, transition)
+    altitude = report_cover.altitude
     options = dict(
         aggregate=aggregate, p=float(p), min_separation=float(min_separation), in_view=bool(in_view)
     )
@@ -1020,6 +1019,7 @@ def site_landscape(
     aggregate: str = "mean",
     *,
     radar: int | str | None = None,
+    coverage: Coverage | None = None,
     altitude=None,
     in_view: bool = False,
     registration: Registration | None = None,
@@ -1029,8 +1029,9 @@ def site_landscape(
 
     This is exhaustive search: what `optimise_sites` avoids, and what checks it.
 
-    **Arguments:** as `optimise_sites` (`in_view`, `registration`, `criterion` included), with `x`
-    (nx,) and `y` (ny,) km the candidate sites of the radar `movable`.
+    **Arguments:** as `optimise_sites` (`coverage` or `altitude`, `in_view`, `registration`,
+    `criterion` included; values with sharp edges, as `optimise_sites` reports them), with `x` (nx,) and `y` (ny,) km the candidate sites of
+    the radar `movable`.
 
     **Returns:**
 
@@ -1044,7 +1045,7 @@ def site_landscape(
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     bounds = np.array([x.min(), x.max(), y.min(), y.max()])  # unused by place_sites
     options = dict(aggregate=aggregate, p=DEFAULT_P, min_separation=0.0, in_view=bool(in_view))
-    options.update(cover=Coverage(altitude, 0.0))
+    options.update(cover=Coverage(coverage_of(coverage, altitude).altitude, 0.0))  # values as reported: sharp
     problem = _sites_problem(scene, (idx,), bounds, region, weights, (registration, k, kind), **options)
     candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), scene.dtype)
     return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import display_unit, to_display
-from .._engine.coverage import Coverage
+from .._engine.coverage import Coverage, coverage_of
 from .._engine.requests import Registration
 from .._engine.scene import Scene
 from .._results import ShortRepr
@@ -118,8 +118,9 @@ def sweep(
     *,
     weights=None,
     aggregate: str = "mean",
+    coverage: Coverage | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     devices: Sequence[jax.Device] | None = None,
     registration: Registration | None = None,
     criterion=None,
@@ -128,8 +129,8 @@ def sweep(
 
     **Arguments:**
 
-    - `scene`, `region` (P, 2) km, `weights`, `aggregate` ("mean" or "max"), `altitude`,
-      `transition`: as for `region_objective`.
+    - `scene`, `region` (P, 2) km, `weights`, `aggregate` ("mean" or "max"), `coverage` (or
+      `altitude`, `transition`): as for `region_objective`.
     - `field`: "position" (values (K, 2) km: candidate sites), "sigma_range" (km),
       "sigma_azimuth" (rad), "n", "max_range", "min_range", "height" (km).
     - `radar`: the radar changed, by index or name.
@@ -178,7 +179,7 @@ def sweep(
     question = (kr, in_view, registration, kind)
     sharding = batch_sharding(devices)
     batch = place(jnp.asarray(values, scene.dtype), sharding)
-    cover = Coverage(altitude, transition)
+    cover = coverage_of(coverage, altitude, transition)
     objective = np.asarray(
         _sweep(scene, attr, k, batch, region.astype(scene.dtype), weights, aggregate, cover, question)
     )
@@ -188,8 +189,7 @@ def sweep(
             region,
             weights,
             aggregate=aggregate,
-            altitude=altitude,
-            transition=transition,
+            coverage=cover,
             registration=registration,
             criterion=criterion,
         )

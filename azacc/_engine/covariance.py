@@ -650,7 +650,7 @@ def flatten_points(scene: Scene, points):
 
 
 def closed_form_covariance(
-    scene: Scene, points: Float[ArrayLike, "*batch 2"], *, altitude=None, transition: float = 0.0
+    scene: Scene, points: Float[ArrayLike, "*batch 2"], cover: Coverage | None = None
 ) -> Float[Array, "*batch radars radars"]:
     """Covariance P_λλ of the GLS bias estimates for balanced schedules, eq. (8).
 
@@ -661,7 +661,7 @@ def closed_form_covariance(
 
     - `scene`: the radars.
     - `points`: observation-zone centres x*, shape (..., 2), km.
-    - `altitude`, `transition`: coverage (see `J`).
+    - `cover`: where the radars see, a `Coverage` (see `J`); None: the scene's range limits.
 
     **Returns:**
 
@@ -670,7 +670,7 @@ def closed_form_covariance(
     are 0 but for P_kk = +inf.
     """
     batch, x, y = flatten_points(scene, points)
-    cover = Coverage(altitude, transition)
+    cover = Coverage() if cover is None else cover
     kxx, kxy, kyy, at = _position_information(scene, x, y, cover)
     singular, det = _singular(kxx, kxy, kyy, at)
     dx = clip_far(x)[:, None] - scene.positions[:, 0]

@@ -9,7 +9,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array
-from .earth import horizon
+from .earth import array_namespace, horizon
 from .scene import Scene
 
 
@@ -86,10 +86,8 @@ def coverage_edges(scene: Scene, cover: Coverage | None) -> tuple[Array, Array]:
     its `max_range` and its horizon at the cover's altitude (inf: unlimited). Sharp edges; a
     smooth cover blurs them by its `transition` (`visibility`). The one home of the coverage's
     edges: the kernels, legs, culling, the campaign's inset and the plots read them here."""
-    hi = scene.max_range
-    if cover is not None and cover.altitude is not None:
-        hi = jnp.minimum(hi, horizon_range(scene, cover.altitude))
-    return scene.min_range, hi
+    altitude = None if cover is None or cover.altitude is None else jnp.asarray(cover.altitude, scene.dtype)
+    return sight_limits(scene.min_range, scene.max_range, scene.height, altitude)
 
 
 def visibility(scene: Scene, k, r2, cover: Coverage | None):
@@ -111,3 +109,28 @@ def visibility(scene: Scene, k, r2, cover: Coverage | None):
         jnp.isfinite(limit), jax.nn.sigmoid((jnp.where(jnp.isfinite(limit), limit, 0) - r) / w), 1
     )
     return near * far
+
+
+def coverage_of(coverage: Coverage | None = None, altitude=None, transition=None) -> Coverage:
+    """The `Coverage` of a call: `coverage` itself, or one built from the keyword arguments
+    `altitude` and `transition` (never both)."""
+    if coverage is not None:
+        if not isinstance(coverage, Coverage):
+            raise ValueError(f"coverage must be an azacc.Coverage, got {type(coverage).__name__}")
+        if altitude is not None or transition is not None:
+            raise ValueError(
+                "give either coverage= or altitude=/transition=, not both (the coverage already holds them)"
+            )
+        return coverage
+    return Coverage(altitude, 0.0 if transition is None else transition)
+
+
+def sight_limits(min_range, max_range, height, altitude):
+    """The one formula of where a radar sees, `(lo, hi)` km: its `min_range`, and the nearer of its
+    `max_range` and its horizon for a target at `altitude` (None: no horizon). NumPy or JAX arrays,
+    broadcast together: one radar per element and one altitude per element (the simulator's
+    aircraft), or the (M,) radars of a scene at one altitude (`coverage_edges`)."""
+    if altitude is None:
+        return min_range, max_range
+    xp = array_namespace(max_range, height, altitude)
+    return min_range, xp.minimum(max_range, horizon(height, altitude))

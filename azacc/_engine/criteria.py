@@ -1,18 +1,20 @@
-"""The paper's accuracy criteria J(x*) and J_k(x*), and the background floor."""
+"""The model's answers: the covariance of the bias estimates for any schedule (`bias_covariance`),
+the paper's accuracy criteria J(x*) and J_k(x*), and the background floor."""
 
 import equinox as eqx
 import jax.numpy as jnp
 
 from .._custom_types import Array, ArrayLike, Float
 from .covariance import background_variance, diagonal_flat, flatten_points, trace_flat
-from .coverage import Coverage
-from .information import kind_trace, kind_variances
-from .requests import Registration, Solver, registration_of, select_solver
+from .coverage import Coverage, coverage_of
+from .information import balanced_covariance, kind_trace, kind_variances
+from .requests import Instants, Registration, Schedule, Solver, registration_of, schedule_of, select_solver
 from .scene import Scene
-from .sensors import Reference
+from .schedule import bias_covariance_scans, bias_covariance_schedule
+from .sensors import Reference, Scans
 
 
-def _general(scene, points, registration: Registration, kind, altitude, transition):
+def _general(scene, points, registration: Registration, kind, cover: Coverage):
     """(batch, variances (N, M) of the criterion's kind, J's weights), or None for the closed form."""
     j = registration.index(kind)
     if select_solver(registration) is Solver.CLOSED_FORM:
@@ -21,8 +23,79 @@ def _general(scene, points, registration: Registration, kind, altitude, transiti
     velocity = registration.velocity_in(scene.dtype)
     if velocity is not None:
         velocity = jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
-    cover = Coverage(altitude, transition)
     return batch, *kind_variances(scene, x, y, registration.kinds, j, velocity, registration.reference, cover)
+
+
+def bias_covariance(
+    scene: Scene,
+    points: Float[ArrayLike, "*batch 2"],
+    biases=None,
+    velocity=None,
+    reference: Reference | None = None,
+    *,
+    coverage: Coverage | None = None,
+    schedule: Schedule | None = None,
+    altitude=None,
+    transition: float | None = None,
+    registration: Registration | None = None,
+) -> Float[Array, "*batch qm qm"]:
+    """Covariance of the GLS bias estimates at observation zones, for any schedule.
+
+    On the balanced schedule (eq. 7, the default), with azimuth biases alone and no reference
+    sensor, this is the closed form (8), P_λλ = diag(σ_A,k² / n_k) + B K⁻¹ Bᵀ, O(M) per point;
+    otherwise the inverse of the bias information of eq. (5) with one column per (kind, radar).
+    A real schedule (the radars' `Scans` over a window, or explicit `Instants`) is eq. (5) with
+    its instants, the track's velocity estimated too (`bias_covariance_scans`,
+    `bias_covariance_schedule`).
+
+    **Arguments:**
+
+    - `scene`: the radars.
+    - `points`: observation-zone centres x*, shape (..., 2), km.
+    - `biases`: the kinds estimated, a sequence of "azimuth", "range", "gain", "time" (or one
+      comma-separated string); default azimuth only.
+    - `velocity`: the aircraft's velocity, km/s, (2,) or broadcastable to `points`; needed for
+      "time" (a time offset moves a plot along the track), unused otherwise.
+    - `reference`: a `Reference` sensor (ADS-B) observing the same zones, or None (balanced
+      schedules only).
+    - `coverage` (or `altitude`, `transition`): where the radars see (see `J`); sharp edges with
+      `Scans`; none with `Instants` (the schedule says which radar measures when).
+    - `schedule`: `Balanced()` (default), a `Scans` with its `window`, or `Instants(times, radar)`.
+    - `registration`: a `Registration` holding `biases`, `velocity` and `reference` (give one
+      form or the other).
+
+    **Returns:**
+
+    P, shape `points.shape[:-1] + (qM, qM)`, parameters kind-major (all radars' first kind,
+    then all radars' second kind, …), in rad, km, 1, s (and their products). +inf everywhere
+    where the biases are not identifiable (on a radar, collinear geometry, a degeneracy of the
+    kinds: see `identifiability`); with coverage, a radar that does not see the point has +inf
+    variances (zero covariances on the balanced schedule, +inf rows and columns on scans), and
+    the rest is the covariance of the radars that see it.
+    """
+    registration = registration_of(registration, biases, velocity, reference)
+    cover = coverage_of(coverage, altitude, transition)
+    schedule = schedule_of(schedule)
+    select_solver(registration, schedule)  # refuses what the schedule cannot answer
+    if isinstance(schedule, Scans):
+        period, window, phase, p_detect = schedule
+        return bias_covariance_scans(
+            scene,
+            points,
+            period,
+            window,
+            phase=phase,
+            p_detect=p_detect,
+            coverage=cover,
+            registration=registration,
+        )
+    if isinstance(schedule, Instants):
+        if cover != Coverage():
+            raise ValueError(
+                "an explicit schedule (Instants) says which radar measures when: it takes no coverage"
+            )
+        return bias_covariance_schedule(scene, points, *schedule, registration=registration)
+    return balanced_covariance(scene, points, registration, cover)
 
 
 @eqx.filter_jit
@@ -30,8 +103,9 @@ def J(
     scene: Scene,
     points: Float[ArrayLike, "*batch 2"],
     *,
+    coverage: Coverage | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     biases=None,
     kind: str | None = None,
     velocity=None,
@@ -45,8 +119,10 @@ def J(
 
     - `scene`: the radars.
     - `points`: observation-zone centres x*, shape (..., 2), km.
-    - `altitude`: the target's altitude, km, for the radar horizon; None for no horizon limit.
-    - `transition`: width of the visibility edges, km; 0 (default) for sharp coverage.
+    - `coverage`: where the radars see (a `Coverage`: the target's altitude for the radar
+      horizon, the width of smooth visibility edges); default the scene's range limits alone,
+      sharp. `altitude` (km; None: no horizon limit), `transition` (km; 0: sharp): the same as
+      keyword arguments (give one form or the other).
     - `registration`: what is estimated together (a `Registration`: the kinds, the aircraft's
       velocity for "time", a reference sensor); default azimuth biases alone. `biases`,
       `velocity`, `reference`: the same as keyword arguments (give one form or the other).
@@ -71,14 +147,14 @@ def J(
     (`woodbury_blocks`). Both are reverse mode only: `jax.jvp`/`jax.jacfwd` of J raise.
     """
     registration = registration_of(registration, biases, velocity, reference)
-    general = _general(scene, points, registration, kind, altitude, transition)
+    cover = coverage_of(coverage, altitude, transition)
+    general = _general(scene, points, registration, kind, cover)
     if general is not None:
         batch, variances, weights = general
         if in_view:
             return jnp.sqrt(kind_trace(variances, weights)).reshape(batch)
         return jnp.sqrt(total_variance(variances)).reshape(batch)
     batch, x, y = flatten_points(scene, points)
-    cover = Coverage(altitude, transition)
     return jnp.sqrt(trace_flat(scene, x, y, cover, in_view)).reshape(batch)
 
 
@@ -94,8 +170,9 @@ def J_k(
     scene: Scene,
     points: Float[ArrayLike, "*batch 2"],
     *,
+    coverage: Coverage | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     biases=None,
     kind: str | None = None,
     velocity=None,
@@ -112,17 +189,18 @@ def J_k(
     **Returns:**
 
     J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k² without coverage. +inf at
-    degenerate points, and where radar k does not see the point. `altitude`, `transition`,
+    degenerate points, and where radar k does not see the point. `coverage` (or `altitude`, `transition`),
     `registration` (or `biases`, `velocity`, `reference`), `kind`: as `J` (J_k of one kind, in its library unit).
     Derivatives as for `J` (reverse mode only).
     """
     registration = registration_of(registration, biases, velocity, reference)
-    general = _general(scene, points, registration, kind, altitude, transition)
+    cover = coverage_of(coverage, altitude, transition)
+    general = _general(scene, points, registration, kind, cover)
     if general is not None:
         batch, variances, _ = general
         return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
     batch, x, y = flatten_points(scene, points)
-    variances = diagonal_flat(scene, x, y, Coverage(altitude, transition))
+    variances = diagonal_flat(scene, x, y, cover)
     return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
 
 

@@ -21,7 +21,7 @@ import numpy as np
 from .._results import ShortRepr
 from .biases import parameter_names
 from .covariance import SINGULAR_RTOL, as_points
-from .coverage import Coverage
+from .coverage import Coverage, coverage_of
 from .information import pooled_information, request
 from .requests import Solver, select_solver
 from .scene import Scene
@@ -219,13 +219,14 @@ def identifiability(
     reference: Reference | None = None,
     *,
     weights=None,
+    coverage: Coverage | None = None,
     altitude=None,
     registration=None,
 ) -> Identifiability:
     """Which biases zones flown by separate tracks can estimate, and what they cannot tell apart.
 
     **Arguments:** as `pooled_covariance` (`zones` (Z, 2) km, or one zone (2,); a `registration`
-    instead of `biases`, `velocity`, `reference`).
+    instead of `biases`, `velocity`, `reference`; a `coverage` instead of `altitude`).
 
     **Returns:**
 
@@ -234,7 +235,9 @@ def identifiability(
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     zones = as_points(scene, zones).reshape(-1, 2)
     w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
-    info, scale, _, _ = pooled_information(scene, zones, kinds, velocity, reference, Coverage(altitude), w)
+    info, scale, _, _ = pooled_information(
+        scene, zones, kinds, velocity, reference, coverage_of(coverage, altitude), w
+    )
     reasons, null, smallest = explain(
         np.asarray(info),
         np.asarray(scale),
@@ -247,7 +250,9 @@ def identifiability(
     )
 
 
-def one_zone_reason(scene: Scene, point, registration, where: str, altitude=None) -> str | None:
+def one_zone_reason(
+    scene: Scene, point, registration, where: str, cover: Coverage | None = None
+) -> str | None:
     """Why no single zone can answer `registration`'s question, as one sentence, or None.
 
     The closed form's question (azimuth alone, no reference sensor) is answered by one zone
@@ -257,7 +262,7 @@ def one_zone_reason(scene: Scene, point, registration, where: str, altitude=None
     place searched ("on this map", "in the box")."""
     if select_solver(registration) is Solver.CLOSED_FORM:
         return None
-    report = identifiability(scene, [point], altitude=altitude, registration=registration)
+    report = identifiability(scene, [point], coverage=cover, registration=registration)
     if report.identifiable:
         return None
     return (

@@ -39,7 +39,7 @@ import numpy as np
 from .._custom_types import Array, ArrayLike, Float
 from .biases import KINDS
 from .covariance import SINGULAR_RTOL, as_points, closed_form_covariance, on_radar_r2, radar_loop
-from .coverage import Coverage, visibility
+from .coverage import Coverage, coverage_of, visibility
 from .requests import Registration, Solver, registration_of, select_solver
 from .scene import Scene
 from .sensors import Reference
@@ -514,50 +514,15 @@ def _information(scene, points, kinds, velocity, reference, cover):
     return info.reshape(batch + (qm, qm))
 
 
-def bias_covariance(
-    scene: Scene,
-    points: Float[ArrayLike, "*batch 2"],
-    biases=None,
-    velocity=None,
-    reference: Reference | None = None,
-    *,
-    altitude=None,
-    transition: float = 0.0,
-    registration: Registration | None = None,
-) -> Float[Array, "*batch qm qm"]:
-    """Covariance of the GLS bias estimates at observation zones, balanced schedules (eq. 7).
-
-    With azimuth biases alone and no reference sensor this is the closed form (8),
-    P_λλ = diag(σ_A,k² / n_k) + B K⁻¹ Bᵀ, O(M) per point; otherwise the inverse of the bias
-    information of eq. (5) with one column per (kind, radar) (see the module docstring).
-
-    **Arguments:**
-
-    - `scene`: the radars.
-    - `points`: observation-zone centres x*, shape (..., 2), km.
-    - `biases`: the kinds estimated, a sequence of "azimuth", "range", "gain", "time" (or one
-      comma-separated string); default azimuth only.
-    - `velocity`: the aircraft's velocity, km/s, (2,) or broadcastable to `points`; needed for
-      "time" (a time offset moves a plot along the track), unused otherwise.
-    - `reference`: a `Reference` sensor (ADS-B) observing the same zones, or None.
-    - `altitude`, `transition`: coverage (see `J`).
-    - `registration`: a `Registration` holding `biases`, `velocity` and `reference` (give one
-      form or the other).
-
-    **Returns:**
-
-    P, shape `points.shape[:-1] + (qM, qM)`, parameters kind-major (all radars' first kind,
-    then all radars' second kind, …), in rad, km, 1, s (and their products). +inf everywhere
-    where the biases are not identifiable (on a radar, collinear geometry, a degeneracy of the
-    kinds: see `identifiability`); with coverage, a radar that does not see the point has +inf
-    variances and zero covariances, and the rest is the covariance of the radars that see it.
-    """
-    registration = registration_of(registration, biases, velocity, reference)
+def balanced_covariance(scene: Scene, points, registration: Registration, cover: Coverage):
+    """`bias_covariance` for a balanced schedule (eq. 7): the closed form (8) for azimuth biases
+    alone without a reference, else the inverse of the information of eq. (5), one column per
+    (kind, radar), by the Woodbury solve (see the module docstring)."""
     if select_solver(registration) is Solver.CLOSED_FORM:
-        return closed_form_covariance(scene, points, altitude=altitude, transition=transition)
+        return closed_form_covariance(scene, points, cover)
     kinds, velocity, reference = request(scene, registration)
     points = as_points(scene, points)
-    return _general_covariance(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
+    return _general_covariance(scene, points, kinds, velocity, reference, cover)
 
 
 def bias_information(
@@ -567,8 +532,9 @@ def bias_information(
     velocity=None,
     reference: Reference | None = None,
     *,
+    coverage: Coverage | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     registration: Registration | None = None,
 ) -> Float[Array, "*batch qm qm"]:
     """The bias information I(x*) of a zone (its track eliminated), balanced schedules.
@@ -582,7 +548,9 @@ def bias_information(
     """
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     points = as_points(scene, points)
-    return _information(scene, points, kinds, velocity, reference, Coverage(altitude, transition))
+    return _information(
+        scene, points, kinds, velocity, reference, coverage_of(coverage, altitude, transition)
+    )
 
 
 def pooled_covariance(
@@ -593,8 +561,9 @@ def pooled_covariance(
     reference: Reference | None = None,
     *,
     weights=None,
+    coverage: Coverage | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """Covariance of the bias estimates from several zones, each flown by its own track.
@@ -603,7 +572,7 @@ def pooled_covariance(
 
     **Arguments:**
 
-    - `scene`, `biases`, `reference`, `altitude`, `transition`: as `bias_covariance`; the
+    - `scene`, `biases`, `reference`, `coverage` (or `altitude`, `transition`): as `bias_covariance`; the
       reference sensor reports over every zone.
     - `zones`: (Z, 2) km, the zones' centres.
     - `velocity`: (2,) km/s for every zone, or (Z, 2) one per zone (needed for "time").
@@ -624,7 +593,7 @@ def pooled_covariance(
         raise ValueError(f"weights must have shape ({zones.shape[0]},), one per zone, got {w.shape}")
     if not isinstance(w, jax.core.Tracer) and not bool(jnp.all(jnp.isfinite(w) & (w >= 0))):
         raise ValueError(f"weights must be finite counts ≥ 0 (a zone flown twice as long counts 2), got {w}")
-    return _pooled(scene, zones, kinds, velocity, reference, Coverage(altitude, transition), w)
+    return _pooled(scene, zones, kinds, velocity, reference, coverage_of(coverage, altitude, transition), w)
 
 
 @eqx.filter_jit

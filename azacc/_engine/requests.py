@@ -1,14 +1,19 @@
 """The question asked of the accuracy model, as types: what is estimated (`Registration`), which
-criterion is read from its covariance (`Criterion`, with the one parser of its text form), and
-the one place that chooses the solver for a question (`select_solver`).
+criterion is read from its covariance (`Criterion`, with the one parser of its text form), when
+the radars measure (the schedule: `Balanced`, `Scans`, `Instants`), and the one place that
+chooses the solver for a question (`select_solver`). Where the radars see is the fourth part of
+the question, `Coverage` (in `coverage`, beside visibility, which it parameterises).
 
 Every public function that computes accuracy takes these objects (the older keyword arguments
-`biases=`, `velocity=`, `reference=` build a `Registration` through `registration_of`). A
-combination the model cannot answer is refused here, where the request is built.
+`biases=`, `velocity=`, `reference=` build a `Registration` through `registration_of`;
+`altitude=`, `transition=` a `Coverage` through `coverage_of`; `scans=` a schedule through
+`schedule_of`). A combination the model cannot answer is refused here, where the request is
+built.
 """
 
 import dataclasses
 import enum
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -16,7 +21,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .biases import KINDS, bias_kinds, kind_index, needing_velocity
-from .sensors import Reference
+from .sensors import Reference, Scans
 
 
 class Registration(eqx.Module):
@@ -194,6 +199,61 @@ def criterion_of(criterion=None, radar=None, in_view: bool = False) -> Criterion
     return crit
 
 
+# ----- the schedule -------------------------------------------------------------------------------
+
+
+class Balanced(NamedTuple):
+    """The balanced schedule of eq. (7), the default: every radar's n_k measurements (the scene's
+    `n`) have the same mean instant, so the track's velocity decouples from the biases and, for
+    azimuth biases alone, P has the closed form (8)."""
+
+    def __repr__(self) -> str:
+        return "Balanced()"
+
+
+class Instants(NamedTuple):
+    """An explicit schedule of one zone, eq. (5): measurement instants `times` (N,) s and the
+    index of the radar making each, `radar` (N,) integers in 0..M-1 (checked against the scene
+    where it is used: `bias_covariance_schedule`)."""
+
+    times: object
+    radar: object
+
+    def __repr__(self) -> str:
+        return f"Instants({np.size(self.times)} measurements)"
+
+
+# The schedules a question can name: balanced (eq. 7), rotating radars' scans over a window, and
+# explicit instants (both eq. 5).
+Schedule = Balanced | Scans | Instants
+
+
+def schedule_of(schedule: Schedule | None = None, scans: Scans | None = None) -> Schedule:
+    """The schedule of a call: `schedule` itself (`Balanced()`, a `Scans` with its window, or
+    `Instants`), or the older keyword `scans=` (never both); default `Balanced()`."""
+    if scans is not None:
+        if schedule is not None:
+            raise ValueError("give either schedule= or scans=, not both (scans= is a schedule)")
+        schedule = scans
+    if schedule is None:
+        return Balanced()
+    if not isinstance(schedule, (Balanced, Scans, Instants)):
+        raise ValueError(
+            f"schedule must be azacc.Balanced(), an azacc.Scans (with its window) or azacc.Instants; "
+            f"got {type(schedule).__name__}"
+        )
+    if isinstance(schedule, Scans) and schedule.window is None:
+        raise ValueError(
+            "a Scans schedule for the model needs its observation window: Scans(..., window=SECONDS)"
+        )
+    return schedule
+
+
+def schedule_name(schedule: Schedule) -> str:
+    """How results record a schedule: "balanced" (eq. 7), or "exact" (eq. 5: scans, instants)."""
+    return "balanced" if isinstance(schedule, Balanced) else "exact"
+
+
 # ----- the one solver selector --------------------------------------------------------------------
 
 
@@ -204,21 +264,23 @@ class Solver(enum.Enum):
     CLOSED_FORM = "closed form (8): azimuth biases alone, balanced schedules, custom adjoint"
     WOODBURY = "Woodbury over the radars' q × q blocks, any kinds and a reference, O(M q²)"
     SCAN_AZIMUTH = "the scan-azimuth kernel: real schedules, azimuth biases alone"
-    SCAN_WOODBURY = "Woodbury over the radars' blocks of real schedules, any kinds"
+    SCAN_WOODBURY = "Woodbury over the radars' blocks of real schedules (scans, instants), any kinds"
 
 
-SCHEDULES = ("balanced", "scans")
-
-
-def select_solver(registration: Registration, schedule: str = "balanced") -> Solver:
-    """The solver for a question: the one place that looks at which kinds are asked."""
-    if schedule not in SCHEDULES:
-        raise ValueError(f"schedule must be one of {', '.join(SCHEDULES)}; got {schedule!r}")
+def select_solver(registration: Registration, schedule: Schedule | None = None) -> Solver:
+    """The solver for a question (default schedule: balanced): the one place that looks at which
+    kinds are asked. Refuses what the model cannot answer: a reference sensor with a real
+    schedule."""
+    schedule = schedule_of(schedule)
     azimuth_alone = registration.kinds == ("azimuth",)
-    if schedule == "scans":
+    if not isinstance(schedule, Balanced):
         if registration.reference is not None:
-            raise ValueError("real-schedule (scans) accuracy takes no reference sensor yet")
-        return Solver.SCAN_AZIMUTH if azimuth_alone else Solver.SCAN_WOODBURY
+            raise ValueError(
+                "real-schedule accuracy (scans, explicit instants) takes no reference sensor yet"
+            )
+        if isinstance(schedule, Scans) and azimuth_alone:
+            return Solver.SCAN_AZIMUTH
+        return Solver.SCAN_WOODBURY
     if azimuth_alone and registration.reference is None:
         return Solver.CLOSED_FORM
     return Solver.WOODBURY

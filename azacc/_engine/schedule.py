@@ -25,7 +25,7 @@ import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float, Int
 from .covariance import SINGULAR_RTOL, as_points, on_radar_r2, radar_loop
-from .coverage import Coverage, visibility
+from .coverage import Coverage, coverage_of, visibility
 from .information import (
     clip_zone,
     radar_geometry,
@@ -33,9 +33,9 @@ from .information import (
     woodbury_blocks,
     woodbury_solve,
 )
-from .requests import Registration, Solver, registration_of, select_solver
+from .requests import Instants, Registration, Solver, registration_of, select_solver
 from .scene import Scene
-from .sensors import check_scans
+from .sensors import Scans, check_scans
 
 
 def schedule_moments(scene: Scene, times, radar):
@@ -240,16 +240,16 @@ def bias_covariance_schedule(
     +inf everywhere at degenerate points (on a radar, a radar without measurements, or an
     unidentifiable geometry or set of kinds).
     """
-    kinds, velocity = _schedule_request(scene, registration, biases, velocity)
+    kinds, velocity = _schedule_request(scene, registration, biases, velocity, Instants(times, radar))
     points = as_points(scene, points)
     times, radar = check_schedule(scene, times, radar)
     return _schedule_covariance(scene, points, times, radar, kinds, velocity)
 
 
-def _schedule_request(scene: Scene, registration, biases, velocity):
+def _schedule_request(scene: Scene, registration, biases, velocity, schedule):
     """(kinds, velocity) of a real-schedule call: its `Registration`, refused with a reference."""
     registration = registration_of(registration, biases, velocity)
-    select_solver(registration, "scans")  # refuses what real schedules cannot answer
+    select_solver(registration, schedule)  # refuses what real schedules cannot answer
     return registration.kinds, registration.velocity_in(scene.dtype)
 
 
@@ -272,6 +272,7 @@ def bias_covariance_scans(
     *,
     phase: Float[ArrayLike, " radars"] = 0.0,
     p_detect: Float[ArrayLike, " radars"] = 1.0,
+    coverage: Coverage | None = None,
     altitude=None,
     biases=None,
     velocity=None,
@@ -291,9 +292,10 @@ def bias_covariance_scans(
     - `scan_period`: (M,) s; `window`: the observation window, s; `phase`: (M,) s, the instant
       each radar's beam points north; `p_detect`: (M,) detection probabilities (expected
       information).
-    - `altitude`: the target's altitude, km, for the radar horizon (with the scene's range
+    - `coverage`: where the radars see, a `Coverage` with sharp edges (transition 0); or
+      `altitude`, the target's altitude, km, for the radar horizon (with the scene's range
       limits): only the radars that see a point measure there; the rows and columns of the
-      others are +inf, and the rest is P of the radars that see it (sharp edges).
+      others are +inf, and the rest is P of the radars that see it.
     - `biases`, `velocity`: the kinds estimated and the aircraft's velocity (km/s, for "time"),
       as `bias_covariance_schedule`; or a `registration` holding them.
 
@@ -302,7 +304,8 @@ def bias_covariance_scans(
     P, shape `points.shape[:-1] + (qM, qM)`, kind-major, library units; +inf at degenerate
     points and where fewer than two radars see the point.
     """
-    kinds, velocity = _schedule_request(scene, registration, biases, velocity)
+    kinds, velocity = _schedule_request(scene, registration, biases, velocity, Scans(scan_period, window))
+    cover = sharp_coverage(coverage_of(coverage, altitude))
     points = as_points(scene, points)
     m = scene.num_radars
     dtype = scene.dtype
@@ -315,10 +318,19 @@ def bias_covariance_scans(
         jnp.asarray(window, dtype),
         args[1],
         args[2],
-        Coverage(altitude),
+        cover,
         kinds,
         velocity,
     )
+
+
+def sharp_coverage(cover: Coverage) -> Coverage:
+    """`cover`, checked to have sharp edges: a real schedule's radars see a point or do not."""
+    if cover.smooth:
+        raise ValueError(
+            "real-schedule accuracy (scans) takes sharp coverage edges only: transition must be 0"
+        )
+    return cover
 
 
 def _scan_solve(scene, points, scan_period, window, phase, p_detect, cover, kinds, velocity, full):
@@ -495,7 +507,7 @@ def scans_variances(scene, points, scan_period, window, phase, p_detect, cover=N
     a point, and everywhere at degenerate points (and where fewer than two radars see it).
     """
     registration = Registration() if registration is None else registration
-    solver = select_solver(registration, "scans")
+    solver = select_solver(registration, Scans(scan_period, window, phase, p_detect))
     kinds = registration.kinds
     x, y, vel = _flat(points, registration.velocity_in(scene.dtype))
     with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)

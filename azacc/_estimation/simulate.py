@@ -16,7 +16,7 @@ import jax.random as jr
 import numpy as np
 
 from .._engine.biases import KINDS, bias_values, to_display
-from .._engine.earth import horizon
+from .._engine.coverage import sight_limits
 from .._engine.measurement import biased, polar
 from .._engine.scene import Scene
 from .._engine.sensors import Scans
@@ -157,14 +157,15 @@ def simulate(
     kd, kr, ka, ko, ks = jr.split(key, 5)
     n = t.size
     alt = None
-    limit = np.asarray(scene.max_range, np.float64)[k]
     if altitude is not None:
         alt = np.broadcast_to(np.asarray(altitude, np.float64), (len(tracks),))
         if not (np.isfinite(alt).all() and (alt >= 0).all()):
             raise ValueError("altitude must be finite and ≥ 0 km")
         alt = alt[ac]
-        limit = np.minimum(limit, horizon(np.asarray(scene.height, np.float64)[k], alt))
-    sees = (ground >= np.asarray(scene.min_range, np.float64)[k]) & (ground <= limit)
+    lo, hi = sight_limits(
+        *(np.asarray(v, np.float64)[k] for v in (scene.min_range, scene.max_range, scene.height)), alt
+    )
+    sees = (ground >= lo) & (ground <= hi)
     detected = _draw(jr.uniform, kd, (n,)) < sensors.p_detect[k]
     heights = np.asarray(scene.height, np.float64)
     if sites is None:

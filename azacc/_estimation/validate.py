@@ -10,7 +10,7 @@ import jax.random as jr
 import numpy as np
 import optimistix as optx
 
-from .._engine.information import bias_covariance
+from .._engine.criteria import bias_covariance
 from .._engine.measurement import polar
 from .._engine.scene import Scene
 from .._engine.schedule import bias_covariance_schedule

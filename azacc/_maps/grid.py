@@ -12,14 +12,24 @@ import numpy as np
 
 from .._engine.biases import criterion_unit, display_unit, to_display
 from .._engine.covariance import criteria_flat, radar_loop, trace_flat
-from .._engine.coverage import Coverage, visibility
+from .._engine.coverage import Coverage, coverage_of, visibility
 from .._engine.criteria import total_variance
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
 from .._engine.information import kind_trace, kind_variances
-from .._engine.requests import Registration, Solver, criterion_label, registration_of, select_solver
+from .._engine.requests import (
+    Instants,
+    Registration,
+    Schedule,
+    Solver,
+    criterion_label,
+    registration_of,
+    schedule_name,
+    schedule_of,
+    select_solver,
+)
 from .._engine.scene import Scene
-from .._engine.schedule import scans_variances
+from .._engine.schedule import scans_variances, sharp_coverage
 from .._engine.sensors import Scans, check_scans
 from .._memory import check_memory
 from .._results import ShortRepr
@@ -464,7 +474,7 @@ def grid_plan(
     points (q the kinds estimated), at least 1024.
     """
     registration = Registration() if registration is None else registration
-    solver = select_solver(registration, "balanced" if scans is None else "scans")
+    solver = select_solver(registration, scans)
     with_coverage = scene.coverage or cover.altitude is not None
     smooth_honest = not in_view and cover.transition != 0
     cull = cull and with_coverage and solver is Solver.CLOSED_FORM and not smooth_honest
@@ -495,7 +505,7 @@ def evaluate_tiles(
     of several). `registration` (default azimuth alone) and `kind` (the index of the criterion's
     kind in it) choose the solver (`select_solver`); `in_view`: which J, as for `J`."""
     registration = Registration() if registration is None else registration
-    solver = select_solver(registration, "balanced" if scans is None else "scans")
+    solver = select_solver(registration, scans)
     dtype = scene.dtype
     m = scene.num_radars
     with_coverage = scene.coverage or cover.altitude is not None
@@ -575,30 +585,36 @@ def check_axes(x, y, tile_points):
     return x, y
 
 
-def map_registration(registration, biases, velocity, reference, scans) -> Registration:
-    """The `Registration` of a map, checked: one velocity for the whole map; with `scans`, what
-    real schedules can answer (`select_solver`)."""
+def map_registration(registration, biases, velocity, reference, schedule: Schedule) -> Registration:
+    """The `Registration` of a map, checked: one velocity for the whole map; a schedule every point
+    shares (balanced, or the radars' scans), and what it can answer (`select_solver`)."""
     registration = registration_of(registration, biases, velocity, reference)
     if registration.velocity is not None and jnp.shape(registration.velocity) != (2,):
         raise ValueError(
             f"a map takes one velocity (vx, vy) km/s, got shape {jnp.shape(registration.velocity)}"
         )
-    select_solver(registration, "balanced" if scans is None else "scans")
+    if isinstance(schedule, Instants):
+        raise ValueError(
+            "a map's schedule is balanced or the radars' scans (Scans, with a window): explicit "
+            "instants belong to one zone: bias_covariance(schedule=Instants(times, radar))"
+        )
+    select_solver(registration, schedule)
     return registration
 
 
-def prepare_scans(scene: Scene, scans: "Scans | None", with_coverage: bool, transition: float):
-    if scans is None:
+def prepare_scans(scene: Scene, schedule: Schedule, cover: Coverage) -> Scans | None:
+    """The scans of a map's schedule as checked arrays of the scene's dtype, or None (balanced)."""
+    if not isinstance(schedule, Scans):
         return None
-    if with_coverage and transition != 0:
-        raise ValueError("real-schedule maps (scans) take sharp coverage edges only: transition must be 0")
+    if scene.coverage or cover.altitude is not None:
+        sharp_coverage(cover)
     dtype = scene.dtype
     period, phase, p_detect = (
         jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
-        for v in (scans.scan_period, scans.phase, scans.p_detect)
+        for v in (schedule.scan_period, schedule.phase, schedule.p_detect)
     )
-    check_scans(period, scans.window, p_detect)
-    return (period, jnp.asarray(scans.window, dtype), phase, p_detect)
+    check_scans(period, schedule.window, p_detect)
+    return Scans(period, jnp.asarray(schedule.window, dtype), phase, p_detect)
 
 
 def explain_infinite(
@@ -619,7 +635,9 @@ def explain_infinite(
     if unseen is not None and len(grid.names) >= grid.needs:  # the coverage, whatever the kinds
         return unseen
     centre = [float(grid.x[0] + grid.x[-1]) / 2, float(grid.y[0] + grid.y[-1]) / 2]
-    one_zone = one_zone_reason(scene, centre, registration_of(registration), "on this map", altitude)
+    one_zone = one_zone_reason(
+        scene, centre, registration_of(registration), "on this map", Coverage(altitude)
+    )
     return one_zone or "the criterion is infinite everywhere on this map: " + grid.why_infinite(radar)
 
 
@@ -630,8 +648,10 @@ def evaluate_grid(
     *,
     per_radar: bool = True,
     tile_points: int = DEFAULT_TILE_POINTS,
+    coverage: Coverage | None = None,
+    schedule: Schedule | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     scans: Scans | None = None,
     cull: bool = True,
     devices=None,
@@ -655,9 +675,10 @@ def evaluate_grid(
     - `scene`: the radars; `x`, `y`: 1-D axes, km.
     - `per_radar`: also compute J_k (default True); False is faster and M+1 times smaller.
     - `tile_points`: points per tile (default 2**20).
-    - `altitude`, `transition`: coverage, as for `J` (altitude in km).
-    - `scans`: evaluate eq. (5) for the real schedule of rotating radars (`Scans`) instead of the
-      balanced closed form (8); a 4 × 4 solve per point, O(M), 3.5–5× the closed form's time
+    - `coverage` (or `altitude` km, `transition` km): where the radars see, as for `J`.
+    - `schedule`: `Balanced()` (default, eq. 7), or the real schedule of rotating radars, a
+      `Scans` with its window (`scans=` is the same): eq. (5) instead of the balanced closed
+      form (8); a 4 × 4 solve per point, O(M), 3.5–5× the closed form's time
       (benchmarks/general_paths.py); sharp coverage edges; any kinds, no reference sensor.
     - `cull`: with coverage, each (square) tile considers only the radars that can see some of
       it (within `reach`), so the cost grows with the radars in view, not with M; exact (radars
@@ -682,12 +703,13 @@ def evaluate_grid(
     x, y = check_axes(x, y, tile_points)
     dtype = scene.dtype
     m = scene.num_radars
-    cover = Coverage(altitude, transition)
-    with_coverage = scene.coverage or altitude is not None
-    registration = map_registration(registration, biases, velocity, reference, scans)
+    cover = coverage_of(coverage, altitude, transition)
+    schedule = schedule_of(schedule, scans)
+    with_coverage = scene.coverage or cover.altitude is not None
+    registration = map_registration(registration, biases, velocity, reference, schedule)
     kinds = registration.kinds
     j = registration.index(kind)
-    scans = prepare_scans(scene, scans, with_coverage, transition)
+    scans = prepare_scans(scene, schedule, cover)
     per_point = np.dtype(dtype).itemsize * (1 + (m if per_radar else 0)) + (4 if with_coverage else 0)
     check_memory(
         per_point * x.size * y.size,
@@ -730,8 +752,8 @@ def evaluate_grid(
         out_v,
         kinds,
         kinds[j],
-        altitude=None if altitude is None else float(altitude),
-        schedule="balanced" if scans is None else "exact",
+        altitude=None if cover.altitude is None else float(cover.altitude),
+        schedule=schedule_name(schedule),
         in_view=bool(in_view),
         reference=registration.reference is not None,
     )

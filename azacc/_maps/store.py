@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from .._engine.biases import display_unit, to_display
-from .._engine.coverage import Coverage
-from .._engine.requests import Registration
+from .._engine.coverage import Coverage, coverage_of
+from .._engine.requests import Registration, Schedule, schedule_of
 from .._engine.scene import Scene
 from .._engine.sensors import Scans
 from .._results import ShortRepr
@@ -107,8 +107,10 @@ def stream_grid(
     per_radar: bool = False,
     unit: str = "rad",
     tile_points: int = DEFAULT_TILE_POINTS,
+    coverage: Coverage | None = None,
+    schedule: Schedule | None = None,
     altitude=None,
-    transition: float = 0.0,
+    transition: float | None = None,
     in_view: bool = False,
     scans: Scans | None = None,
     cull: bool = True,
@@ -121,8 +123,9 @@ def stream_grid(
 ) -> StreamedGrid:
     """Evaluate J (and J_k) on the mesh of `x`, `y` tile by tile into the Zarr store `path`.
 
-    Arguments as for `evaluate_grid` (`in_view`: J over the radars in view instead of all
-    radars; `registration` and `kind`: the kinds estimated and the one mapped), plus:
+    Arguments as for `evaluate_grid` (`coverage`, `schedule`; `in_view`: J over the radars in
+    view instead of all radars; `registration` and `kind`: the kinds estimated and the one
+    mapped), plus:
 
     - `path`: the store (a directory, conventionally `*.zarr`); replaced when `create` if it is
       an earlier map store or an empty directory, refused (`ValueError`) if it is anything else.
@@ -140,15 +143,16 @@ def stream_grid(
     if part is not None and not (isinstance(part, tuple) and len(part) == 2 and 0 <= part[0] < part[1]):
         raise ValueError(f"part must be (index, count) with 0 ≤ index < count, got {part!r}")
     path = Path(path)
-    cover = Coverage(altitude, transition)
-    with_coverage = scene.coverage or altitude is not None
-    registration = map_registration(registration, None, None, None, scans)
+    cover = coverage_of(coverage, altitude, transition)
+    schedule = schedule_of(schedule, scans)
+    with_coverage = scene.coverage or cover.altitude is not None
+    registration = map_registration(registration, None, None, None, schedule)
     j_kind = registration.index(kind)
     mapped = registration.kinds[j_kind]
     shown = functools.partial(to_display, mapped, angle_unit=unit)
     unit = display_unit(mapped, unit)
-    prepared = prepare_scans(scene, scans, with_coverage, transition)
-    plan = grid_plan(scene, x, y, tile_points, cover, scans, cull, devices, in_view, registration)
+    prepared = prepare_scans(scene, schedule, cover)
+    plan = grid_plan(scene, x, y, tile_points, cover, prepared, cull, devices, in_view, registration)
     chunks = (min(plan.rows, y.size), min(plan.width, x.size))
     if create:
         _check_replaceable(path)

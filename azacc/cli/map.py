@@ -129,8 +129,9 @@ def _add_how_options(m) -> None:
 class MapRequest:
     """What `azacc map` was asked, its options read and checked: the criterion (`radar` name or
     None, `kind`, `in_view`) and what is estimated (`kinds`, `registration`), the grid (`box`
-    km, `step` km, axes `x`, `y` km), the coverage's `altitude` km, and the real `scans` of
-    --schedule exact (else None)."""
+    km, `step` km, axes `x`, `y` km), where the radars see (`coverage`, a `Coverage`: the
+    horizon at --flight-level) and when they measure (`schedule`: `Balanced()`, or the
+    scenario's `Scans` for --schedule exact)."""
 
     kinds: tuple
     radar: str | None
@@ -141,8 +142,15 @@ class MapRequest:
     step: float
     x: np.ndarray
     y: np.ndarray
-    altitude: float | None = None
-    scans: object = None
+    coverage: object = None
+    schedule: object = None
+
+    @property
+    def exact(self) -> bool:
+        """Whether the schedule is the radars' real scans (eq. 5), not the balanced one."""
+        from .._engine.sensors import Scans
+
+        return isinstance(self.schedule, Scans)
 
 
 def _map_request(args, scenario) -> MapRequest:
@@ -186,7 +194,9 @@ def _difference_path(out: Path) -> Path:
 def run_map(args) -> int:
     setup_x64()
     from .._engine.biases import display_unit
+    from .._engine.coverage import Coverage
     from .._engine.criteria import background_floor
+    from .._engine.requests import Balanced
     from .._maps.grid import explain_infinite
 
     scenario = load_scenario_arg(args.scenario)
@@ -197,14 +207,14 @@ def run_map(args) -> int:
     start = time.perf_counter()
     request = dataclasses.replace(
         request,
-        altitude=altitude_km(args.flight_level),
-        scans=scenario.require_scans() if args.schedule == "exact" else None,
+        coverage=Coverage(altitude_km(args.flight_level)),
+        schedule=scenario.require_scans() if args.schedule == "exact" else Balanced(),
     )
     radar = request.radar
     grid = _evaluate(scenario, request, per_radar=radar is not None or bool(args.save_grid))
     elapsed = time.perf_counter() - start
     reason = explain_infinite(
-        scenario.scene, grid, radar, registration=request.registration, altitude=request.altitude
+        scenario.scene, grid, radar, registration=request.registration, altitude=request.coverage.altitude
     )
     if reason is not None:
         raise CLIError(reason)
@@ -245,8 +255,8 @@ def _evaluate(scenario, request: MapRequest, per_radar: bool):
             request.x,
             request.y,
             per_radar=per_radar,
-            altitude=request.altitude,
-            scans=request.scans,
+            coverage=request.coverage,
+            schedule=request.schedule,
             progress=progress,
             registration=request.registration,
             kind=request.kind,
@@ -260,7 +270,7 @@ def _write_map(args, scenario, request: MapRequest, grid, unit: str, levels: int
 
     label = criterion_name(request.radar, request.kind, request.in_view)
     title = f"{label}{' (over the radars in view)' if request.in_view else ''}, {scenario.name}: " + (
-        "real scan schedule, eq. (5)" if request.scans else "balanced schedules, eq. (8)"
+        "real scan schedule, eq. (5)" if request.exact else "balanced schedules, eq. (8)"
     )
     if args.flight_level is not None:
         title += f", FL{args.flight_level:g}"
@@ -308,7 +318,7 @@ def _summary_lines(args, scenario, request: MapRequest, grid, floor, unit: str, 
                 else ""
             )
         )
-    if request.scans is not None:
+    if request.exact:
         lines.append(_exact_difference(scenario, request, grid, label, out))
     if floor is not None:
         lines.append(_floor_line(grid, request, floor, unit, label))
@@ -328,7 +338,7 @@ def _exact_difference(scenario, request: MapRequest, grid, label: str, out: Path
         request.x,
         request.y,
         per_radar=radar is not None,
-        altitude=request.altitude,
+        coverage=request.coverage,
         in_view=request.in_view,
     )
     values, closed = grid.criterion(radar), closed_grid.criterion(radar)

@@ -473,3 +473,31 @@ def test_maps_take_the_schedule_as_a_type(scene, tmp_path):
         azacc.evaluate_grid(scene, x, y, schedule=scans, scans=scans)
     with pytest.raises(ValueError, match="needs its observation window"):
         azacc.stream_grid(scene, x, y, tmp_path / "n.zarr", schedule=azacc.Scans(5.0))
+
+
+def test_flown_legs_flights_and_traffic_take_the_registration(scene):
+    """A flown track's velocity is its own: the legs, the flight plan and the traffic take a
+    `Registration` without one (or `velocity="track"`), and give what `biases=`/`reference=` give."""
+    flown = azacc.Registration(("azimuth", "time"), velocity="track", reference=REF)
+    assert flown.along_track and flown.velocity is None
+    leg = ((20.0, 40.0), (120.0, 90.0), 0.2, 0.2)
+    np.testing.assert_array_equal(
+        azacc.leg_information(scene, *leg, registration=flown),
+        azacc.leg_information(scene, *leg, ("azimuth", "time"), REF),
+    )
+    route = np.array([[20.0, 40.0], [120.0, 90.0], [60.0, 150.0]])
+    np.testing.assert_array_equal(
+        azacc.path_information(
+            scene, route, 0.2, 0.2, registration=azacc.Registration("range", reference=REF)
+        ),
+        azacc.path_information(scene, route, 0.2, 0.2, "range", REF),
+    )
+    with pytest.raises(ValueError, match="velocity is its own"):
+        azacc.leg_information(scene, *leg, registration=azacc.Registration("time", velocity=(0.2, 0.0)))
+    with pytest.raises(ValueError, match="give either registration= or"):
+        azacc.path_information(scene, route, 0.2, 0.2, "range", registration=azacc.Registration("range"))
+    # A zone's question needs the aircraft's velocity for "time": refused, with what to give.
+    with pytest.raises(ValueError, match=r"needs the aircraft's: Registration\(\.\.\., velocity="):
+        azacc.bias_covariance(scene, REGION, registration=flown)
+    with pytest.raises(ValueError, match='or "track"'):
+        azacc.Registration("time", velocity="along")

@@ -15,7 +15,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._engine.biases import bias_kinds, display_unit, to_display
+from .._engine.biases import display_unit, to_display
+from .._engine.requests import Registration, flown_registration
 from .._engine.routes import (
     DEFAULT_NODES,
     LegInformation,
@@ -322,12 +323,14 @@ def plan_flight(
     altitude,
     base=None,
     rates=None,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
     leg_length: float = 50.0,
     headings: int = 6,
     return_to_base: bool = True,
     nodes: int = DEFAULT_NODES,
+    *,
+    registration: Registration | None = None,
 ) -> FlightPlan:
     """Plan a calibration flight through observation zones.
 
@@ -356,7 +359,8 @@ def plan_flight(
     - `base`: (2,) km, the airport, or None.
     - `rates`: plot rates, (M,) or a scalar, plots/s (`scan_rates(scans)`); default 0.2 (a 5 s
       scan, P_d = 1).
-    - `biases`, `reference`: as `leg_information` (the reference's `n` is a rate, reports/s).
+    - `biases`, `reference`: as `leg_information` (the reference's `n` is a rate, reports/s); or
+      a `registration` holding them (without a velocity: each leg's is its own).
     - `leg_length`: km flown through each zone (> 0).
     - `headings`: how many directions to try per zone (≥ 1).
     - `return_to_base`: fly back to `base` at the end (ignored without a base).
@@ -366,10 +370,11 @@ def plan_flight(
 
     A `FlightPlan`.
     """
-    kinds = bias_kinds(biases)
+    registration = flown_registration(registration, biases, reference)
+    kinds = registration.kinds
     zones, speed, leg_length, headings, base = _checked_plan(zones, speed, leg_length, headings, base)
     rates = DEFAULT_RATE if rates is None else rates
-    common = dict(biases=kinds, reference=reference, altitude=altitude, nodes=nodes)
+    common = dict(altitude=altitude, nodes=nodes, registration=registration)
     half, pick = _zone_legs(scene, zones, speed, rates, leg_length, headings, common)
     closed = base is not None and return_to_base
     order = shortest_tour(zones, base, closed=closed)

@@ -30,9 +30,10 @@ from collections.abc import Iterable, Mapping, Sequence
 import jax.numpy as jnp
 import numpy as np
 
-from .._engine.biases import KINDS, bias_kinds, display_unit, to_display
+from .._engine.biases import KINDS, display_unit, to_display
 from .._engine.covariance import SINGULAR_RTOL
 from .._engine.identifiability import explain, variance_shares
+from .._engine.requests import Registration, flown_registration
 from .._engine.routes import per_leg_information
 from .._engine.scene import Scene
 from .._engine.sensors import Reference
@@ -203,8 +204,10 @@ def traffic_information(
     scene: Scene,
     routes: Sequence,
     rates,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
+    *,
+    registration: Registration | None = None,
 ) -> TrafficInformation:
     """The expected bias information of one hour of traffic along `routes`.
 
@@ -219,13 +222,15 @@ def traffic_information(
       `azacc.io.routes.Route` or those of `routes_from_plots`.
     - `rates`: plots per second of every radar while it sees an aircraft, (M,) or one value
       (`scan_rates(scans)`: P_d,k / T_k).
-    - `biases`, `reference`: as `flight_information`.
+    - `biases`, `reference`: as `flight_information`; or a `registration` holding them (without
+      a velocity: each flight's is its own).
 
     **Returns:**
 
     A `TrafficInformation`.
     """
-    kinds = bias_kinds(biases)
+    registration = flown_registration(registration, biases, reference)
+    kinds, reference = registration.kinds, registration.reference
     routes = list(routes)
     if not routes:
         raise ValueError("routes: give at least one route")
@@ -262,8 +267,10 @@ def hourly_information(
     scene: Scene,
     routes: Sequence,
     rates,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
+    *,
+    registration: Registration | None = None,
 ):
     """I₁ = Σ_f ν_f I_f, the bias information of one hour of traffic, as a JAX array:
     differentiable with respect to the scene (e.g. `jax.grad` of a radar's σ(1 h) =
@@ -276,7 +283,8 @@ def hourly_information(
     I₁ (qM, qM), the scene's dtype, kind-major, in the inverse squares of the kinds' library
     units per hour.
     """
-    kinds = bias_kinds(biases)
+    registration = flown_registration(registration, biases, reference)
+    kinds, reference = registration.kinds, registration.reference
     fields = [_route_fields(route, i) for i, route in enumerate(routes)]
     if not fields:
         raise ValueError("routes: give at least one route")

@@ -34,7 +34,8 @@ class Registration(eqx.Module):
       sequence, or one comma-separated string); default azimuth alone.
     - `velocity`: the aircraft's velocity (vx, vy) km/s: (2,) for every zone, or broadcastable to
       the zones; required with "time" (a time offset moves a plot along the track), unused
-      otherwise.
+      otherwise. `velocity="track"`: each flown track's own (legs, flights, traffic, where the
+      velocity is the leg's); a zone's question then refuses "time".
     - `reference`: a `Reference` sensor, or None.
 
     Checked when built: an unknown or repeated kind, "time" without a velocity, a velocity of the
@@ -47,10 +48,18 @@ class Registration(eqx.Module):
     kinds: tuple[str, ...] = eqx.field(static=True)
     velocity: jax.Array | None
     reference: Reference | None
+    along_track: bool = eqx.field(static=True)
 
     def __init__(self, biases=("azimuth",), *, velocity=None, reference=None):
         kinds = bias_kinds(biases)
-        if velocity is None and needing_velocity(kinds):
+        self.along_track = isinstance(velocity, str)
+        if self.along_track:
+            if velocity != "track":
+                raise ValueError(
+                    f'velocity must be (vx, vy) km/s, or "track" (each flown track\'s own), got {velocity!r}'
+                )
+            velocity = None
+        elif velocity is None and needing_velocity(kinds):
             raise ValueError(
                 f'bias kind "{needing_velocity(kinds)[0]}" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s '
                 "(one for all zones, or one per zone)"
@@ -79,7 +88,13 @@ class Registration(eqx.Module):
         self.reference = reference
 
     def velocity_in(self, dtype):
-        """The velocity as an array of `dtype` (the scene's), or None."""
+        """The velocity of a zone's question as an array of `dtype` (the scene's), or None; a
+        `ValueError` where a kind needs it and the registration takes each track's own."""
+        if self.along_track and needing_velocity(self.kinds):
+            raise ValueError(
+                f"this registration takes each flown track's velocity (velocity=\"track\"), but a zone's "
+                f'"{needing_velocity(self.kinds)[0]}" bias needs the aircraft\'s: Registration(..., velocity=(vx, vy)) km/s'
+            )
         return None if self.velocity is None else jnp.asarray(self.velocity).astype(dtype)
 
     def index(self, kind: str | None) -> int:
@@ -90,6 +105,8 @@ class Registration(eqx.Module):
         parts = [", ".join(self.kinds)]
         if self.velocity is not None:
             parts.append(f"velocity {np.asarray(self.velocity).shape}")
+        if self.along_track:
+            parts.append("each track's velocity")
         if self.reference is not None:
             parts.append(f"reference σ {1000 * float(self.reference.sigma_position):g} m")
         return f"Registration({'; '.join(parts)})"
@@ -108,6 +125,21 @@ def registration_of(registration=None, biases=None, velocity=None, reference=Non
             )
         return registration
     return Registration(("azimuth",) if biases is None else biases, velocity=velocity, reference=reference)
+
+
+def flown_registration(registration=None, biases=None, reference=None) -> Registration:
+    """The `Registration` of flown legs, flights and traffic, where each track's velocity is its
+    own: `registration` itself (without a velocity of its own), or one built from `biases` and
+    `reference` (never both)."""
+    if registration is None:
+        return Registration(("azimuth",) if biases is None else biases, velocity="track", reference=reference)
+    registration = registration_of(registration, biases, None, reference)
+    if registration.velocity is not None:
+        raise ValueError(
+            "a flown track's velocity is its own (along the leg, at its speed): build the "
+            'Registration without one, or with velocity="track"'
+        )
+    return registration
 
 
 # ----- the criterion ------------------------------------------------------------------------------

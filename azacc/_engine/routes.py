@@ -36,10 +36,11 @@ import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float
 from .._limits import check_count
-from .biases import KINDS, bias_kinds
+from .biases import KINDS
 from .covariance import on_radar_r2
 from .coverage import Coverage, coverage_edges
 from .information import covariance_from_information
+from .requests import Registration, flown_registration
 from .scene import Scene
 from .sensors import Reference
 
@@ -86,8 +87,11 @@ def scan_rates(scans, num_radars: int | None = None) -> np.ndarray:
     return np.asarray(per.p_detect, float) / np.asarray(per.scan_period, float)
 
 
-def _checked(scene: Scene, waypoints, speed, rates, biases, reference, altitude, nodes, legs=None):
-    kinds = bias_kinds(biases)
+def _checked(
+    scene: Scene, waypoints, speed, rates, biases, reference, altitude, nodes, legs=None, registration=None
+):
+    registration = flown_registration(registration, biases, reference)
+    kinds, reference = registration.kinds, registration.reference
     dtype = scene.dtype
     waypoints = jnp.asarray(waypoints).astype(dtype)
     if waypoints.ndim != 2 or waypoints.shape[-1] != 2 or waypoints.shape[0] < 2:
@@ -248,10 +252,12 @@ def segments_information(
     ends: Float[ArrayLike, "legs 2"],
     speed,
     rates,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
     altitude=None,
     nodes: int = DEFAULT_NODES,
+    *,
+    registration: Registration | None = None,
 ) -> LegInformation:
     """The information of separate straight legs (not joined into one path), each its own track.
 
@@ -269,7 +275,7 @@ def segments_information(
         )
     both = jnp.concatenate([starts, ends])
     both, speed, rates, kinds, reference, altitude, nodes = _checked(
-        scene, both, speed, rates, biases, reference, altitude, nodes, legs=starts.shape[0]
+        scene, both, speed, rates, biases, reference, altitude, nodes, starts.shape[0], registration
     )
     n = starts.shape[0]
     return _legs(scene, both[:n], both[n:], speed, rates, kinds, reference, altitude, nodes)
@@ -280,10 +286,12 @@ def per_leg_information(
     waypoints: Float[ArrayLike, "waypoints 2"],
     speed,
     rates,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
     altitude=None,
     nodes: int = DEFAULT_NODES,
+    *,
+    registration: Registration | None = None,
 ) -> LegInformation:
     """The bias information of every leg of a polyline, each leg its own track.
 
@@ -293,7 +301,7 @@ def per_leg_information(
 
     A `LegInformation`: `info` (L, qM, qM), `scale` (L, qM), `seen` (L, M), L = W − 1 legs.
     """
-    args = _checked(scene, waypoints, speed, rates, biases, reference, altitude, nodes)
+    args = _checked(scene, waypoints, speed, rates, biases, reference, altitude, nodes, None, registration)
     waypoints, speed, rates, kinds, reference, altitude, nodes = args
     return _legs(scene, waypoints[:-1], waypoints[1:], speed, rates, kinds, reference, altitude, nodes)
 
@@ -304,10 +312,12 @@ def leg_information(
     end: Float[ArrayLike, "2"],
     speed,
     rates,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
     altitude=None,
     nodes: int = DEFAULT_NODES,
+    *,
+    registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """The bias information of one straight leg flown at constant speed, its track eliminated.
 
@@ -321,9 +331,12 @@ def leg_information(
     - `start`, `end`: the leg's ends, (2,) km on the plane.
     - `speed`: ground speed, km/s (> 0).
     - `rates`: plot rates, (M,) or a scalar, plots/s (P_d,k / T_k: `scan_rates(scans)`).
-    - `biases`: the kinds estimated (as `bias_covariance`); "time" uses the leg's own velocity.
+    - `biases`: the kinds estimated (as `bias_covariance`; default azimuth alone); "time" uses
+      the leg's own velocity.
     - `reference`: a `Reference` sensor reporting all along the leg, or None; its `n` is read here
       as a **rate**, reports/s (ADS-B: about 0.5–2 /s), and `sigma_position` in km.
+    - `registration`: a `Registration` holding `biases` and `reference` instead, without a
+      velocity (or with `velocity="track"`): a flown leg's is its own.
     - `altitude`: the aircraft's altitude, km (the radar horizon); None: no horizon limit.
     - `nodes`: Gauss–Legendre nodes per piece of the leg (static).
 
@@ -333,7 +346,10 @@ def leg_information(
     radar sees the leg. Informations of separately flown legs (and zones) add.
     """
     points = jnp.stack([jnp.asarray(start), jnp.asarray(end)])
-    return per_leg_information(scene, points, speed, rates, biases, reference, altitude, nodes).info[0]
+    legs = per_leg_information(
+        scene, points, speed, rates, biases, reference, altitude, nodes, registration=registration
+    )
+    return legs.info[0]
 
 
 def path_information(
@@ -341,10 +357,12 @@ def path_information(
     waypoints: Float[ArrayLike, "waypoints 2"],
     speed,
     rates,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
     altitude=None,
     nodes: int = DEFAULT_NODES,
+    *,
+    registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """The bias information of a polyline flown leg by leg, each leg its own track (the aircraft
     turns between legs): the sum of the legs' `leg_information`.
@@ -361,7 +379,10 @@ def path_information(
     I, (qM, qM), kind-major, library units.
     """
     return jnp.sum(
-        per_leg_information(scene, waypoints, speed, rates, biases, reference, altitude, nodes).info, 0
+        per_leg_information(
+            scene, waypoints, speed, rates, biases, reference, altitude, nodes, registration=registration
+        ).info,
+        0,
     )
 
 
@@ -370,11 +391,13 @@ def path_covariance(
     waypoints: Float[ArrayLike, "waypoints 2"],
     speed,
     rates,
-    biases=("azimuth",),
+    biases=None,
     reference: Reference | None = None,
     altitude=None,
     nodes: int = DEFAULT_NODES,
     extra: Float[ArrayLike, "qm qm"] | None = None,
+    *,
+    registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """The covariance of the bias estimates from a flown path: `path_information` inverted with
     the library's identifiability test (+inf everywhere where the biases are not identifiable;
@@ -387,7 +410,9 @@ def path_covariance(
 
     P, (qM, qM), kind-major, library units.
     """
-    legs = per_leg_information(scene, waypoints, speed, rates, biases, reference, altitude, nodes)
+    legs = per_leg_information(
+        scene, waypoints, speed, rates, biases, reference, altitude, nodes, registration=registration
+    )
     return covariance_of_legs(scene, legs, extra)
 
 

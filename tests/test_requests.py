@@ -501,3 +501,14 @@ def test_flown_legs_flights_and_traffic_take_the_registration(scene):
         azacc.bias_covariance(scene, REGION, registration=flown)
     with pytest.raises(ValueError, match='or "track"'):
         azacc.Registration("time", velocity="along")
+
+
+def test_flown_legs_take_a_sharp_coverage(scene):
+    leg = ((20.0, 40.0), (200.0, 90.0), 0.2, 0.2)
+    typed = azacc.leg_information(scene, *leg, coverage=azacc.Coverage(LOW))
+    np.testing.assert_array_equal(typed, azacc.leg_information(scene, *leg, altitude=LOW))
+    assert not np.allclose(typed, azacc.leg_information(scene, *leg), rtol=1e-6, atol=0)
+    with pytest.raises(ValueError, match="between the coverage's sharp edges"):
+        azacc.leg_information(scene, *leg, coverage=azacc.Coverage(LOW, 2.0))
+    with pytest.raises(ValueError, match="give either coverage= or altitude="):
+        azacc.path_information(scene, np.array(leg[:2]), 0.2, 0.2, altitude=LOW, coverage=azacc.Coverage(LOW))

@@ -38,7 +38,7 @@ from .._custom_types import Array, ArrayLike, Float
 from .._limits import check_count
 from .biases import KINDS
 from .covariance import on_radar_r2
-from .coverage import Coverage, coverage_edges
+from .coverage import Coverage, coverage_edges, coverage_of
 from .information import covariance_from_information
 from .requests import Registration, flown_registration
 from .scene import Scene
@@ -88,7 +88,17 @@ def scan_rates(scans, num_radars: int | None = None) -> np.ndarray:
 
 
 def _checked(
-    scene: Scene, waypoints, speed, rates, biases, reference, altitude, nodes, legs=None, registration=None
+    scene: Scene,
+    waypoints,
+    speed,
+    rates,
+    biases,
+    reference,
+    altitude,
+    nodes,
+    legs=None,
+    registration=None,
+    coverage=None,
 ):
     registration = flown_registration(registration, biases, reference)
     kinds, reference = registration.kinds, registration.reference
@@ -124,6 +134,13 @@ def _checked(
         if not isinstance(reference, Reference):
             raise ValueError(f"reference must be an azacc.Reference, got {type(reference).__name__}")
         reference = Reference.checked(*reference)
+    if coverage is not None:
+        coverage = coverage_of(coverage, altitude)
+        if coverage.smooth:
+            raise ValueError(
+                "flown legs integrate between the coverage's sharp edges: its transition must be 0"
+            )
+        altitude = coverage.altitude
     if altitude is not None:
         if not isinstance(altitude, jax.core.Tracer) and not (np.isfinite(altitude) and altitude >= 0):
             raise ValueError(
@@ -257,6 +274,7 @@ def segments_information(
     altitude=None,
     nodes: int = DEFAULT_NODES,
     *,
+    coverage: Coverage | None = None,
     registration: Registration | None = None,
 ) -> LegInformation:
     """The information of separate straight legs (not joined into one path), each its own track.
@@ -275,7 +293,7 @@ def segments_information(
         )
     both = jnp.concatenate([starts, ends])
     both, speed, rates, kinds, reference, altitude, nodes = _checked(
-        scene, both, speed, rates, biases, reference, altitude, nodes, starts.shape[0], registration
+        scene, both, speed, rates, biases, reference, altitude, nodes, starts.shape[0], registration, coverage
     )
     n = starts.shape[0]
     return _legs(scene, both[:n], both[n:], speed, rates, kinds, reference, altitude, nodes)
@@ -291,6 +309,7 @@ def per_leg_information(
     altitude=None,
     nodes: int = DEFAULT_NODES,
     *,
+    coverage: Coverage | None = None,
     registration: Registration | None = None,
 ) -> LegInformation:
     """The bias information of every leg of a polyline, each leg its own track.
@@ -301,7 +320,9 @@ def per_leg_information(
 
     A `LegInformation`: `info` (L, qM, qM), `scale` (L, qM), `seen` (L, M), L = W − 1 legs.
     """
-    args = _checked(scene, waypoints, speed, rates, biases, reference, altitude, nodes, None, registration)
+    args = _checked(
+        scene, waypoints, speed, rates, biases, reference, altitude, nodes, None, registration, coverage
+    )
     waypoints, speed, rates, kinds, reference, altitude, nodes = args
     return _legs(scene, waypoints[:-1], waypoints[1:], speed, rates, kinds, reference, altitude, nodes)
 
@@ -317,6 +338,7 @@ def leg_information(
     altitude=None,
     nodes: int = DEFAULT_NODES,
     *,
+    coverage: Coverage | None = None,
     registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """The bias information of one straight leg flown at constant speed, its track eliminated.
@@ -337,7 +359,8 @@ def leg_information(
       as a **rate**, reports/s (ADS-B: about 0.5–2 /s), and `sigma_position` in km.
     - `registration`: a `Registration` holding `biases` and `reference` instead, without a
       velocity (or with `velocity="track"`): a flown leg's is its own.
-    - `altitude`: the aircraft's altitude, km (the radar horizon); None: no horizon limit.
+    - `altitude`: the aircraft's altitude, km (the radar horizon); None: no horizon limit. Or
+      `coverage`, a `Coverage` with sharp edges (the legs are integrated between them).
     - `nodes`: Gauss–Legendre nodes per piece of the leg (static).
 
     **Returns:**
@@ -347,7 +370,16 @@ def leg_information(
     """
     points = jnp.stack([jnp.asarray(start), jnp.asarray(end)])
     legs = per_leg_information(
-        scene, points, speed, rates, biases, reference, altitude, nodes, registration=registration
+        scene,
+        points,
+        speed,
+        rates,
+        biases,
+        reference,
+        altitude,
+        nodes,
+        coverage=coverage,
+        registration=registration,
     )
     return legs.info[0]
 
@@ -362,6 +394,7 @@ def path_information(
     altitude=None,
     nodes: int = DEFAULT_NODES,
     *,
+    coverage: Coverage | None = None,
     registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """The bias information of a polyline flown leg by leg, each leg its own track (the aircraft
@@ -380,7 +413,16 @@ def path_information(
     """
     return jnp.sum(
         per_leg_information(
-            scene, waypoints, speed, rates, biases, reference, altitude, nodes, registration=registration
+            scene,
+            waypoints,
+            speed,
+            rates,
+            biases,
+            reference,
+            altitude,
+            nodes,
+            coverage=coverage,
+            registration=registration,
         ).info,
         0,
     )
@@ -397,6 +439,7 @@ def path_covariance(
     nodes: int = DEFAULT_NODES,
     extra: Float[ArrayLike, "qm qm"] | None = None,
     *,
+    coverage: Coverage | None = None,
     registration: Registration | None = None,
 ) -> Float[Array, "qm qm"]:
     """The covariance of the bias estimates from a flown path: `path_information` inverted with
@@ -411,7 +454,16 @@ def path_covariance(
     P, (qM, qM), kind-major, library units.
     """
     legs = per_leg_information(
-        scene, waypoints, speed, rates, biases, reference, altitude, nodes, registration=registration
+        scene,
+        waypoints,
+        speed,
+        rates,
+        biases,
+        reference,
+        altitude,
+        nodes,
+        coverage=coverage,
+        registration=registration,
     )
     return covariance_of_legs(scene, legs, extra)
 

@@ -70,6 +70,9 @@ _EXPORTS = {
     "sensitivities": "._design.sensitivity",
     "Sensors": "._engine.sensors",
     "simulate": "._estimation.simulate",
+    "simulate_traffic": "._estimation.simulate",
+    "RandomTraffic": "._estimation.simulate",
+    "TrafficSimulation": "._estimation.simulate",
     "simulate_reports": "._estimation.simulate",
     "site_landscape": "._design.siting",
     "landscape_axes": "._design.siting",
@@ -186,9 +189,12 @@ if TYPE_CHECKING:
     from ._estimation.reports import Reports as Reports
     from ._estimation.segment import SegmentEstimate as SegmentEstimate
     from ._estimation.segment import estimate_segment as estimate_segment
+    from ._estimation.simulate import RandomTraffic as RandomTraffic
+    from ._estimation.simulate import TrafficSimulation as TrafficSimulation
     from ._estimation.simulate import Truth as Truth
     from ._estimation.simulate import simulate as simulate
     from ._estimation.simulate import simulate_reports as simulate_reports
+    from ._estimation.simulate import simulate_traffic as simulate_traffic
     from ._estimation.tracks import Track as Track
     from ._estimation.validate import Validation as Validation
     from ._estimation.validate import validate as validate

@@ -86,7 +86,7 @@ def test_traffic_simulation_is_simulate_with_its_keys_and_renders_its_truth(scen
     traffic = RandomTraffic(3, (0.0, 100.0, 100.0, 200.0), 0.23, 200.0, start=1000.0)
     sensors = simulation_scans(scene)
     given = {"azimuth": {0: math.radians(0.05)}, "range": {1: 0.03}}
-    sim = simulate_traffic(key, scene, traffic, sensors, biases=given, outlier_probability=0.05)
+    sim = simulate_traffic(key, scene, traffic, sensors, true_biases=given, outlier_probability=0.05)
     # The same plots as `simulate` with the keys it documents, stamped from `start`.
     k_bias, k_tracks, k_sim = jr.split(key, 3)
     values = draw_biases(k_bias, 4, given)

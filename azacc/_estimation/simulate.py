@@ -91,7 +91,7 @@ def simulate(
     key: jax.Array,
     scene: Scene,
     tracks,
-    biases,
+    true_biases,
     sensors: Scans | None = None,
     *,
     t_start: float = -np.inf,
@@ -110,8 +110,10 @@ def simulate(
     - `scene`: the radars (positions, σ_range, σ_azimuth and coverage: minimum and maximum range,
       antenna heights for the horizon; `n` is not used: counts follow from the scans).
     - `tracks`: a `Track` or a sequence of them (one per aircraft).
-    - `biases`: the radars' true biases: an (M,) array of azimuth biases (rad), or a mapping
-      {kind: (M,) or scalar} of any of "azimuth" (rad), "range" (km), "gain" (1), "time" (s).
+    - `true_biases`: the radars' true biases (what the plots carry; named apart from the kinds
+      an estimator is asked for, `biases=` elsewhere): an (M,) array of azimuth biases (rad), or
+      a mapping {kind: (M,) or scalar} of any of "azimuth" (rad), "range" (km), "gain" (1),
+      "time" (s).
     - `sensors`: the radars' `Scans` (scan periods, phases, detection probabilities; default 5 s
       scans, phase 0, always detected).
     - `t_start`, `t_end`: only plots detected within this window, s.
@@ -132,7 +134,7 @@ def simulate(
     tracks = (tracks,) if isinstance(tracks, Track) else tuple(tracks)
     m = scene.num_radars
     sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(m)
-    values = bias_values(biases, m, scene.names)
+    values = bias_values(true_biases, m, scene.names)
     if not 0 <= outlier_probability < 1:
         raise ValueError("outlier_probability must lie in [0, 1)")
     pos = np.asarray(scene.positions, dtype=np.float64)
@@ -482,7 +484,7 @@ def simulate_traffic(
     traffic: RandomTraffic,
     sensors: Scans,
     *,
-    biases=None,
+    true_biases=None,
     outlier_probability: float = 0.0,
     altitude: float | None = None,
     sites=None,
@@ -497,8 +499,8 @@ def simulate_traffic(
       tracks' and the plots'; the reports' is folded from it.
     - `scene`, `sensors`: the radars and their `Scans`.
     - `traffic`: the `RandomTraffic` to draw.
-    - `biases`: {kind: {radar index: value}} the true biases fixed, library units (rad, km, 1,
-      s); the others drawn (`draw_biases`).
+    - `true_biases`: {kind: {radar index: value}} the true biases fixed, library units (rad, km,
+      1, s); the others drawn (`draw_biases`).
     - `outlier_probability`, `altitude` (km), `sites`: as `simulate` takes them.
     - `nacp`: the aircraft also broadcast ADS-B with the position errors of this NACp (8 to 11;
       None: no reports), from the ground station `adsb_source` (SAC, SIC).
@@ -510,7 +512,7 @@ def simulate_traffic(
     if nacp is not None:
         check_nacp(nacp)
     k_bias, k_tracks, k_sim = jr.split(key, 3)
-    values = draw_biases(k_bias, scene.num_radars, biases)
+    values = draw_biases(k_bias, scene.num_radars, true_biases)
     tracks = traffic.tracks(k_tracks)
     plots, truth = simulate(
         k_sim,

@@ -208,7 +208,7 @@ def validate(
     heading_deg: float = 45.0,
     turn_deg: float = 0.0,
     sensors: Scans | None = None,
-    biases=None,
+    true_biases=None,
 ) -> Validation:
     """Monte Carlo: simulate a segment through each zone, estimate the biases, compare with J.
 
@@ -222,7 +222,7 @@ def validate(
       a turn midway (the estimators still assume a straight segment: a departure from the model).
     - `sensors`: scan periods and phases (default 5 s, phase 0). Every scan detects: `p_detect`
       and `max_range` are not used, so that all trials share one schedule and one J.
-    - `biases`: the true biases (M,) rad (default 0.1° for every radar).
+    - `true_biases`: the radars' true azimuth biases (M,) rad (default 0.1° for every radar).
 
     **Returns:**
 
@@ -236,7 +236,9 @@ def validate(
     zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))
     sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(scene.num_radars)
     biases = (
-        np.full(scene.num_radars, math.radians(0.1)) if biases is None else np.asarray(biases, np.float64)
+        np.full(scene.num_radars, math.radians(0.1))
+        if true_biases is None
+        else np.asarray(true_biases, np.float64)
     )
     rows = []
     for z, zone in enumerate(zones):

@@ -392,7 +392,7 @@ def run_simulate(args) -> int:
         scene,
         traffic,
         sensors,
-        biases=_given_biases(args, scene),
+        true_biases=_given_biases(args, scene),
         outlier_probability=args.outliers,
         altitude=altitude_km(args.flight_level),
         sites=scenario.sites,

@@ -67,3 +67,24 @@ def test_save_npz_and_netcdf_round_trip(scene, tmp_path):
         assert f.radar_names == b"A,B,C,D"
     with pytest.raises(ValueError, match=r"use \.npz or \.nc"):
         grid.save(tmp_path / "g.csv")
+
+
+def test_the_floor_line_is_the_maps_own():
+    """`GridMap.floor_line`: the background floor (6) against the map's best, in the unit asked;
+    over the radars in view (with coverage) it says the floor may lie above the values."""
+    scene = azacc.Scene(
+        positions=np.array([[0.0, 0.0], [120.0, 10.0], [40.0, 110.0]]),
+        sigma_range=np.full(3, 0.06),
+        sigma_azimuth=np.radians(np.full(3, 0.06)),
+        n=np.full(3, 40.0),
+    )
+    floor = float(azacc.background(scene))
+    grid = azacc.evaluate_grid(scene, np.linspace(20.0, 100.0, 5), np.linspace(20.0, 90.0, 4))
+    best = float(np.min(grid.J))
+    assert grid.floor_line(floor, unit="arcmin") == (
+        f"  background floor: {np.degrees(floor) * 60:.4g} arcmin (min is {100 * (best / floor - 1):.2f} % above it)"
+    )
+    seen = azacc.evaluate_grid(scene, [20.0, 60.0], [20.0, 60.0], altitude=1.0, in_view=True)
+    assert seen.floor_line(floor).startswith(
+        f"  background floor of all radars: {np.degrees(floor):.4g} deg (J_view"
+    )

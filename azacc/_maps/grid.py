@@ -34,6 +34,7 @@ from .._engine.sensors import Scans, check_scans
 from .._memory import check_memory
 from .._results import ShortRepr
 from .._sharding import batch_sharding, constrain, shard_count
+from .._units import from_rad
 from .culling import box_distances, reach, view_scene
 
 DEFAULT_TILE_POINTS = 1 << 20
@@ -139,6 +140,18 @@ class GridMap(ShortRepr):
             "radars": len(self.names),
             "infinite_points": int(np.count_nonzero(~finite)),
         }
+
+    def floor_line(self, floor: float, radar: int | str | None = None, unit: str = "deg") -> str:
+        """The background floor (eq. 6) of the radars' azimuth biases, `floor` rad, against the
+        map's best value, in the angle `unit`: one line, indented as `summary`'s."""
+        shown = f"{float(from_rad(floor, unit)):.4g} {unit}"
+        if self.visible is None or not self.in_view:
+            best = self.best(radar)[2]
+            return f"  background floor: {shown} (min is {100 * (best / floor - 1):.2f} % above it)"
+        return (
+            f"  background floor of all radars: {shown} ({self.label(radar)} counts only the radars "
+            "that see a point, so it may lie below)"
+        )
 
     def summary(self, radar: int | str | None = None, unit: str = "deg") -> list[str]:
         """The map in lines of text, each indented two spaces: what the criterion counts, its

@@ -18,7 +18,6 @@ from .common import (
     criterion_name,
     default_box,
     figure_path,
-    format_value,
     grid_progress,
     kinds_of,
     load_scenario_arg,
@@ -321,7 +320,7 @@ def _summary_lines(args, scenario, request: MapRequest, grid, floor, unit: str, 
     if request.exact:
         lines.append(_exact_difference(scenario, request, grid, label, out))
     if floor is not None:
-        lines.append(_floor_line(grid, request, floor, unit, label))
+        lines.append(grid.floor_line(floor, request.radar, unit))
     lines.append(f"  map written to {out}" + (f", grid to {args.save_grid}" if args.save_grid else ""))
     return lines
 
@@ -358,18 +357,4 @@ def _exact_difference(scenario, request: MapRequest, grid, label: str, out: Path
     return (
         f"  exact schedule against the balanced closed form (8): differs by at most {100 * diff.max():.3g} % "
         f"(median {100 * np.median(diff):.2g} %); difference map written to {diff_out}"
-    )
-
-
-def _floor_line(grid, request: MapRequest, floor: float, unit: str, label: str) -> str:
-    """The background floor (6) of azimuth biases of radars alone, against the map's best value."""
-    if grid.visible is None or not request.in_view:
-        best = grid.best(request.radar)[2]
-        return (
-            f"  background floor: {format_value(from_rad(floor, unit), unit)} "
-            f"(min is {100 * (best / floor - 1):.2f} % above it)"
-        )
-    return (
-        f"  background floor of all radars: {format_value(from_rad(floor, unit), unit)} ({label} counts "
-        "only the radars that see a point, so it may lie below)"
     )

@@ -19,8 +19,19 @@ class _CoverageFields(NamedTuple):
 
 
 class Coverage(_CoverageFields):
-    """Where the radars see: target `altitude` (km above the surface, one for every radar; None:
-    no horizon limit), and the `transition` width (km) of a smooth visibility edge (0: sharp).
+    """Where the radars see: one part of the question every accuracy function is asked, as
+    `coverage=` (the keywords `altitude=`, `transition=` build the same).
+
+    **Arguments:**
+
+    - `altitude`: the target's altitude, km above the surface, one for every radar: the radar
+      horizon √(2kRh_radar) + √(2kRh_target) limits each radar's range, with the scene's
+      `max_range` and `min_range`. None (default): no horizon limit.
+    - `transition`: the width, km, of smooth (logistic) visibility edges, so that gradients
+      exist across them; 0 (default): sharp edges. The optimisers work on smooth edges and
+      report with sharp ones (`optimise_zone`); real schedules and flown legs take sharp edges
+      only.
+
     Checked when built: a negative, non-finite or per-radar altitude and a negative or
     non-finite width are a `ValueError` (a traced altitude, under `jax.grad`, is not checked).
 

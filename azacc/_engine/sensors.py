@@ -17,6 +17,8 @@ class Scans(NamedTuple):
     schedules; None where only the simulator uses the scans), phases (M,) s (when each beam
     points north) and detection probabilities (M,). Scalars apply to every radar.
 
+    As the schedule of the model's question (`schedule=` of `bias_covariance`, `evaluate_grid`,
+    `stream_grid`: eq. (5) at the instants the beams sweep a zone) it needs its `window`.
     `Scans.make(scene, ...)` broadcasts and checks them; `Sensors` is the same class under the
     simulator's former name.
     """

@@ -89,8 +89,15 @@ def clip_far(v):
     singularity test, and never NaN; its gradients are finite. A clip costs nothing in the fused
     kernels (a test and a select on the offsets cost 7× there).
     """
-    limit = float(np.sqrt(np.finfo(v.dtype).max) / 8)
+    limit = far_limit(v.dtype)
     return jnp.clip(v, -limit, limit)
+
+
+def far_limit(dtype, power: int = 2) -> float:
+    """The far-point clip's bound, km: the `power`-th root of the largest float / 8, so that a
+    product of `power` coordinates or ranges never overflows (`clip_far`: squared ranges; the
+    information of several kinds: `power` 4)."""
+    return float(np.finfo(dtype).max ** (1 / power) / 8)
 
 
 def _offsets(scene: Scene, k, x, y):
@@ -534,7 +541,7 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
         return reduce(carry, k, ex, ey, rows)
 
     gx, gy, per_radar = radar_loop(m, body2, (gx, gy, per_radar), unroll=False)
-    limit = float(np.sqrt(np.finfo(x.dtype).max) / 8)
+    limit = far_limit(x.dtype)
     gx = jnp.where(jnp.abs(x) <= limit, gx, 0)  # the clip of far points passes no gradient
     gy = jnp.where(jnp.abs(y) <= limit, gy, 0)
     d_radars = KernelRadars(*(per_radar[:, :2],) + tuple(per_radar[:, j] for j in range(2, 6)))

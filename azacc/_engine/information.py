@@ -38,7 +38,7 @@ import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float
 from .biases import KINDS
-from .covariance import SINGULAR_RTOL, as_points, closed_form_covariance, on_radar_r2, radar_loop
+from .covariance import SINGULAR_RTOL, as_points, closed_form_covariance, far_limit, on_radar_r2, radar_loop
 from .coverage import Coverage, coverage_of, visibility
 from .requests import Registration, Solver, registration_of, select_solver
 from .scene import Scene
@@ -255,7 +255,7 @@ def clip_zone(x):
     """Zone coordinates clipped where every zone is far beyond any radar: the information holds
     products of up to four ranges (r e₂ columns through G F⁻¹ Gᵀ), so at the fourth root of the
     largest float / 8 (1e76 km in float64, 2e9 km in float32)."""
-    limit = float(np.finfo(x.dtype).max ** 0.25 / 8)
+    limit = far_limit(x.dtype, 4)
     return jnp.clip(x, -limit, limit)
 
 

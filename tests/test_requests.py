@@ -416,21 +416,73 @@ def test_coverage_given_in_both_forms_is_refused_before_any_work(scene, name):
 
 @pytest.mark.slow
 def test_the_optimisers_take_one_coverage(scene):
-    """The optimisers' coverage: its altitude is the question's; its width, where it has one, the
-    smoothing the optimiser works on (default `DEFAULT_TRANSITION_KM`, as with `altitude=`)."""
+    """The optimisers' question has a sharp coverage (values are reported with it); the smooth
+    edges they work on are their own setting, `transition=` (default `DEFAULT_TRANSITION_KM`)."""
     box = (0.0, 100.0, 0.0, 100.0)
-    for coverage, loose in (
-        (azacc.Coverage(LOW), dict(altitude=LOW)),
-        (azacc.Coverage(LOW, 3.0), dict(altitude=LOW, transition=3.0)),
-    ):
-        typed = azacc.optimise_zone(scene, box, starts=2, max_steps=8, in_view=True, coverage=coverage)
-        plain = azacc.optimise_zone(scene, box, starts=2, max_steps=8, in_view=True, **loose)
+    cover = azacc.Coverage(LOW)
+    for width in ({}, {"transition": 0.0}, {"transition": 3.0}):
+        typed = azacc.optimise_zone(scene, box, starts=2, max_steps=8, in_view=True, coverage=cover, **width)
+        plain = azacc.optimise_zone(scene, box, starts=2, max_steps=8, in_view=True, altitude=LOW, **width)
         np.testing.assert_array_equal(typed.points, plain.points)
-    typed = azacc.optimise_zones(scene, box, 2, starts=2, max_steps=8, coverage=azacc.Coverage(LOW, 3.0))
+    typed = azacc.optimise_zones(scene, box, 2, starts=2, max_steps=8, coverage=cover, transition=3.0)
     plain = azacc.optimise_zones(scene, box, 2, starts=2, max_steps=8, altitude=LOW, transition=3.0)
     np.testing.assert_array_equal(typed.zones, plain.zones)
-    with pytest.raises(ValueError, match="give either coverage= or altitude="):
-        azacc.optimise_zone(scene, box, coverage=azacc.Coverage(LOW, 3.0), transition=2.0)
+
+
+def test_a_design_question_has_a_sharp_coverage(scene):
+    box = (0.0, 100.0, 0.0, 100.0)
+    for call in (
+        lambda c: azacc.optimise_zone(scene, box, coverage=c),
+        lambda c: azacc.optimise_zones(scene, box, 2, coverage=c),
+        lambda c: azacc.optimise_sites(scene, "C", (0.0, 100.0, 100.0, 200.0), REGION, coverage=c),
+        lambda c: azacc.site_landscape(scene, "C", [50.0], [170.0], REGION, coverage=c),
+    ):
+        with pytest.raises(ValueError, match="a design question's coverage is sharp"):
+            call(azacc.Coverage(LOW, 2.0))
+
+
+def test_coverage_checks_what_it_is_built_with():
+    for args, what in (
+        (("9",), "altitude"),
+        ((True,), "altitude"),
+        ((object(),), "altitude"),
+        ((-1.0,), "altitude"),
+        ((9.0, None), "transition"),
+        ((9.0, "2"), "transition"),
+        ((9.0, float("nan")), "transition"),
+    ):
+        with pytest.raises(ValueError, match=f"^{what} must be"):
+            azacc.Coverage(*args)
+    with pytest.raises(ValueError, match="altitude must be a finite number"):
+        azacc.Coverage(9.0)._replace(altitude=-5.0)
+    assert repr(azacc.Coverage(9.144, 2.0)) == "Coverage(altitude=9.144, transition=2)"
+    # JAX rebuilds it from its leaves (tracers, placeholders) unchecked, and it stays a Coverage.
+    rebuilt = jax.tree_util.tree_map(lambda v: v, azacc.Coverage(9.0, 1.0))
+    assert isinstance(rebuilt, azacc.Coverage) and rebuilt == (9.0, 1.0)
+
+
+def test_a_coverage_traced_through_jit_is_refused_with_what_to_do(scene):
+    with pytest.raises(ValueError, match="close over the Coverage instead"):
+        jax.jit(lambda c: azacc.J(scene, REGION, coverage=c))(azacc.Coverage(LOW))
+    # Its altitude may be traced: closed over, the width stays a number.
+    traced = jax.jit(lambda a: azacc.J(scene, REGION, coverage=azacc.Coverage(a, 2.0)))(LOW)
+    np.testing.assert_allclose(traced, azacc.J(scene, REGION, coverage=azacc.Coverage(LOW, 2.0)), rtol=1e-12)
+
+
+def test_bad_schedules_name_the_setting(scene):
+    cases = (
+        (azacc.Scans([5.0, 5.0], 600.0), "scan_period must be one value or 3 values"),
+        (azacc.Scans(5.0, "600"), "window must be one number of seconds"),
+        (azacc.Scans("5", 600.0), "scan_period must be numbers"),
+        (azacc.Instants([], []), "needs at least one measurement"),
+        (azacc.Instants(None, None), "times must be a 1-D array of numbers"),
+        (azacc.Instants([0.0, 1.0], [0.5, 1.0]), "radar must hold integer radar indices"),
+    )
+    for schedule, message in cases:
+        with pytest.raises(ValueError, match=message):
+            azacc.bias_covariance(scene, REGION, schedule=schedule)
+    with pytest.raises(ValueError, match="scan_period must be one value or 3 values"):
+        azacc.evaluate_grid(scene, [0.0, 50.0], [0.0, 50.0], schedule=azacc.Scans([5.0, 5.0], 600.0))
 
 
 def test_bias_covariance_answers_every_schedule(scene):

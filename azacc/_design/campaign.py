@@ -518,9 +518,10 @@ def optimise_zones(
       `key` are then unused).
     - `max_steps`: BFGS steps per start.
     - `coverage` (or `altitude`, km): where the radars see (see `J`; None: the scene's range
-      limits, no horizon).
-    - `transition`: width of the smooth visibility edges the optimiser works on, km (the
-      coverage's own where it has one; default `DEFAULT_TRANSITION_KM` with coverage, else 0), centred `EDGE_INSET` widths inside the
+      limits, no horizon), with sharp edges: values are reported with them.
+    - `transition`: the optimiser's own setting, not part of the question: the width of the
+      smooth visibility edges it works on, km (default `DEFAULT_TRANSITION_KM`, 2 km, with
+      coverage, else 0), centred `EDGE_INSET` widths inside the
       sharp edges; with coverage a second stage continues every start on edges `REFINE` times
       sharper. Values are reported with sharp coverage.
     - `progress`: called as `progress(steps, max_steps, best_surrogate)` after every segment of

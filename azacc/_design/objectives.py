@@ -61,24 +61,37 @@ def design_request(scene: Scene, registration, criterion, radar, in_view: bool):
 DEFAULT_TRANSITION_KM = 2.0
 
 
+def sharp_question(coverage: Coverage | None, altitude):
+    """The altitude of a design question's coverage (`coverage`, or `altitude`; never both): sharp,
+    as its values are reported. A smooth coverage is refused: the width an optimiser works on is
+    its own setting (`transition=`), not part of the question."""
+    if coverage is None:
+        return Coverage(altitude).altitude
+    coverage_of(coverage, altitude)  # the type, and not both forms
+    if coverage.smooth:
+        raise ValueError(
+            "a design question's coverage is sharp (its values are reported with sharp edges): give "
+            "Coverage(altitude), and an optimiser's smoothing width as its transition= argument"
+        )
+    return coverage.altitude
+
+
 def optimiser_coverage(scene: Scene, coverage: Coverage | None, altitude, transition) -> tuple[object, float]:
-    """(altitude, smoothing width km) of an optimiser's call. The question's coverage is sharp:
-    reported values use sharp edges; the optimiser works on edges smoothed by a width, the
-    `coverage`'s transition where it has one, else `transition` (default `DEFAULT_TRANSITION_KM`
-    where there is coverage, 0 without). `coverage=` with `altitude=` is refused (as everywhere);
-    with `transition=` it is refused only where the coverage names its own width."""
-    if coverage is not None:
-        coverage_of(coverage, altitude)  # the type, and not both forms
-        if coverage.smooth:
-            coverage_of(coverage, None, transition)
-            transition = coverage.transition
-        altitude = coverage.altitude
+    """(altitude, smoothing width km) of an optimiser's call: the question's sharp coverage
+    (`sharp_question`), and the width of the smooth edges the optimiser works on, `transition`
+    (default `DEFAULT_TRANSITION_KM`, 2 km, where there is coverage; 0 without)."""
+    altitude = sharp_question(coverage, altitude)
     if transition is None:
         transition = DEFAULT_TRANSITION_KM if (scene.coverage or altitude is not None) else 0.0
-    if not (np.ndim(transition) == 0 and np.isfinite(transition) and transition >= 0):
-        raise ValueError(f"transition must be a width ≥ 0 km; got {transition}")
-    Coverage(altitude)  # the altitude, checked
+    if _text_or_none(transition) or not (
+        np.ndim(transition) == 0 and np.isfinite(transition) and transition >= 0
+    ):
+        raise ValueError(f"transition must be a width ≥ 0 km; got {transition!r}")
     return altitude, float(transition)
+
+
+def _text_or_none(value) -> bool:
+    return isinstance(value, (str, bytes, bool)) or value is None
 
 
 def criterion_values(

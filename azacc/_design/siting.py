@@ -23,7 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import KINDS, display_unit, to_display
-from .._engine.coverage import Coverage, coverage_of, visibility
+from .._engine.coverage import Coverage, visibility
 from .._engine.criteria import background_floor
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
@@ -50,6 +50,7 @@ from .objectives import (
     criterion_values,
     design_request,
     optimiser_coverage,
+    sharp_question,
 )
 from .optimise import ProgressFn, multistart_minimise, pad_starts, start_bucket
 
@@ -456,10 +457,11 @@ def optimise_zone(
     - `starts`: number of starts (Halton points of the box, or uniform draws from `key`).
     - `key`: a `jax.random` key for random starts; None for deterministic ones.
     - `max_steps`: BFGS steps per start.
-    - `coverage` (or `altitude`, `transition`): where the radars see (see `J`). With coverage
-      the optimiser works on smooth visibility edges of width `transition` (the coverage's own
-      where it has one; default `DEFAULT_TRANSITION_KM`) so that gradients exist; values are
-      reported with sharp coverage. A smooth edge raises J inside it too, so an
+    - `coverage` (or `altitude`): where the radars see (see `J`), with sharp edges: values are
+      reported with them.
+    - `transition`: the optimiser's own setting, not part of the question: with coverage it
+      works on smooth visibility edges this wide, km (default `DEFAULT_TRANSITION_KM`, 2 km), so
+      that gradients exist. A smooth edge raises J inside it too, so an
       optimum on a coverage edge (frequent for the honest J) is found a few widths inside it, at
       a sharp J no higher than the smooth J's minimum.
     - `in_view`: for J: False (default) minimises the honest J over all radars, +inf wherever a
@@ -640,7 +642,7 @@ def optimise_sites(
       airport's grounds), or None.
     - `starts`, `key`: number of starts; Halton points of the box (and the scene's own sites as
       the first start when they are feasible) or, with a `jax.random` key, uniform draws.
-    - `max_steps`: BFGS steps per start. `altitude`, `transition`, `progress`: as for
+    - `max_steps`: BFGS steps per start. `coverage` (or `altitude`), `transition`, `progress`: as for
       `optimise_zone`.
     - `in_view`: for J: False (default) aggregates the honest J over all radars, +inf at a region
       point that some radar does not see (the result then says so: success False, `message`);
@@ -1030,7 +1032,7 @@ def site_landscape(
     This is exhaustive search: what `optimise_sites` avoids, and what checks it.
 
     **Arguments:** as `optimise_sites` (`coverage` or `altitude`, `in_view`, `registration`,
-    `criterion` included; values with sharp edges, as `optimise_sites` reports them), with `x` (nx,) and `y` (ny,) km the candidate sites of
+    `criterion` included; a sharp coverage, as `optimise_sites` reports its values), with `x` (nx,) and `y` (ny,) km the candidate sites of
     the radar `movable`.
 
     **Returns:**
@@ -1045,7 +1047,7 @@ def site_landscape(
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     bounds = np.array([x.min(), x.max(), y.min(), y.max()])  # unused by place_sites
     options = dict(aggregate=aggregate, p=DEFAULT_P, min_separation=0.0, in_view=bool(in_view))
-    options.update(cover=Coverage(coverage_of(coverage, altitude).altitude, 0.0))  # values as reported: sharp
+    options.update(cover=Coverage(sharp_question(coverage, altitude), 0.0))
     problem = _sites_problem(scene, (idx,), bounds, region, weights, (registration, k, kind), **options)
     candidates = jnp.asarray(np.stack(np.meshgrid(x, y), -1).reshape(-1, 2), scene.dtype)
     return np.asarray(_landscape(problem, candidates)).reshape(y.size, x.size)

@@ -223,7 +223,11 @@ def _edges(cover: Coverage | None, scene: Scene):
     if cover is None or (not scene.coverage and cover.altitude is None):
         return None
     if isinstance(cover.transition, jax.core.Tracer):
-        raise TypeError("the closed form's edge width is static: give transition as a number of km")
+        raise ValueError(
+            "the coverage's transition is traced here (a Coverage passed through jax.jit, or its width "
+            "a JAX array): J, J_k and maps of azimuth biases need it as a Python number of km; close "
+            "over the Coverage instead (its altitude may be traced)"
+        )
     return float(cover.transition)
 
 

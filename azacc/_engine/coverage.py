@@ -47,9 +47,13 @@ class Coverage(_CoverageFields):
         return isinstance(self.transition, jax.Array) or float(self.transition) > 0
 
     def __new__(cls, altitude=None, transition=0.0):
-        # Numbers and concrete arrays are checked (a traced altitude by its shape); the placeholder
-        # JAX puts in a pytree while it transforms one (Coverage is a pytree where its width is
-        # traced) is not.
+        # Built by a caller: checked. (JAX rebuilds a Coverage from its leaves — tracers, or the
+        # placeholders of its transforms — through `_unflatten`, unchecked.) A traced altitude is
+        # checked by its shape.
+        if _text_or_flag(altitude) or (altitude is not None and _unknown(altitude)):
+            raise ValueError(f"altitude must be a number of km ≥ 0 (the target's) or None, got {altitude!r}")
+        if transition is None or _text_or_flag(transition) or _unknown(transition):
+            raise ValueError(f"transition must be a number of km ≥ 0 (0: sharp edges), got {transition!r}")
         if (isinstance(altitude, jax.core.Tracer) or _concrete(altitude)) and jnp.ndim(altitude) != 0:
             raise ValueError(
                 f"altitude must be one number of km for every radar (the target's), got shape {jnp.shape(altitude)}"
@@ -71,6 +75,16 @@ class Coverage(_CoverageFields):
             )
         return super().__new__(cls, altitude, transition)
 
+    @classmethod
+    def _make(cls, iterable):  # `_replace` and copies are checked as a new one is
+        return cls(*iterable)
+
+    def __repr__(self) -> str:
+        def shown(v):
+            return f"{float(v):g}" if _concrete(v) else ("traced" if v is not None else "None")
+
+        return f"Coverage(altitude={shown(self.altitude)}, transition={shown(self.transition)})"
+
 
 def _concrete(value) -> bool:
     """Whether `value` holds numbers to check: a number, a sequence of them or an array, not None,
@@ -81,6 +95,26 @@ def _concrete(value) -> bool:
         return np.asarray(value).dtype.kind in "biuf"
     except (TypeError, ValueError):
         return False
+
+
+def _text_or_flag(value) -> bool:
+    """A string or a bool where a number of km belongs (numpy's would take them)."""
+    return isinstance(value, (str, bytes, bool, np.bool_))
+
+
+def _unknown(value) -> bool:
+    """Neither a number, an array nor a tracer (None is handled apart)."""
+    if isinstance(value, (jax.core.Tracer, jax.Array, np.ndarray, int, float, np.number, list, tuple)):
+        return False
+    return not _concrete(value)
+
+
+def _unflatten(_, leaves) -> Coverage:
+    return tuple.__new__(Coverage, leaves)
+
+
+# A pytree of its two fields (the width traced where it is a JAX scalar), rebuilt unchecked.
+jax.tree_util.register_pytree_node(Coverage, lambda c: (tuple(c), None), _unflatten)
 
 
 def horizon_range(scene: Scene, altitude) -> Array:

@@ -135,9 +135,13 @@ def flown_registration(registration=None, biases=None, reference=None) -> Regist
         return Registration(("azimuth",) if biases is None else biases, velocity="track", reference=reference)
     registration = registration_of(registration, biases, None, reference)
     if registration.velocity is not None:
+        how = (
+            'with velocity="track"'
+            if needing_velocity(registration.kinds)
+            else 'without one (or velocity="track")'
+        )
         raise ValueError(
-            "a flown track's velocity is its own (along the leg, at its speed): build the "
-            'Registration without one, or with velocity="track"'
+            f"a flown track's velocity is its own (along the leg, at its speed): build the Registration {how}"
         )
     return registration
 

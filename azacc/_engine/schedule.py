@@ -52,8 +52,13 @@ def schedule_moments(scene: Scene, times, radar):
 def check_schedule(scene: Scene, times, radar):
     """Times and radar indices checked: shapes always; values when concrete (ValueError), else at
     run time (eqx.error_if). Returns them as arrays, times in the scene's dtype."""
+    for name, value in (("times", times), ("radar", radar)):
+        if not isinstance(value, jax.core.Tracer) and not _numbers(value):
+            raise ValueError(f"{name} must be a 1-D array of numbers (one per measurement), got {value!r}")
     times = jnp.asarray(times)
     radar = jnp.asarray(radar)
+    if times.size == 0:
+        raise ValueError("an explicit schedule needs at least one measurement (times and radar are empty)")
     if times.ndim != 1 or radar.shape != times.shape:
         raise ValueError(
             f"times and radar must be 1-D arrays of equal length (one entry per measurement), "
@@ -307,21 +312,43 @@ def bias_covariance_scans(
     kinds, velocity = _schedule_request(scene, registration, biases, velocity, Scans(scan_period, window))
     cover = sharp_coverage(coverage_of(coverage, altitude))
     points = as_points(scene, points)
+    period, window, phase, p_detect = scan_arrays(scene, Scans(scan_period, window, phase, p_detect))
+    return scans_covariance(scene, points, period, window, phase, p_detect, cover, kinds, velocity)
+
+
+def scan_arrays(scene: Scene, scans: Scans) -> Scans:
+    """The model's `scans` as (M,) arrays of the scene's dtype and its window, checked: each
+    setting numbers, one value or one per radar; the window a number of seconds (`check_scans`
+    for the values). A `ValueError` names the setting and what is allowed."""
     m = scene.num_radars
-    dtype = scene.dtype
-    args = [jnp.broadcast_to(jnp.asarray(v).astype(dtype), (m,)) for v in (scan_period, phase, p_detect)]
-    check_scans(args[0], window, args[2])
-    return scans_covariance(
-        scene,
-        points,
-        args[0],
-        jnp.asarray(window, dtype),
-        args[1],
-        args[2],
-        cover,
-        kinds,
-        velocity,
-    )
+    arrays = []
+    for name in ("scan_period", "phase", "p_detect"):
+        value = getattr(scans, name)
+        if not isinstance(value, jax.core.Tracer) and not _numbers(value):
+            raise ValueError(
+                f"Scans: {name} must be numbers, one value or {m} (one per radar); got {value!r}"
+            )
+        shape = jnp.shape(value) if isinstance(value, jax.Array) else np.shape(value)
+        if shape not in ((), (1,), (m,)):
+            raise ValueError(
+                f"Scans: {name} must be one value or {m} values (one per radar), got shape {shape}"
+            )
+        arrays.append(jnp.broadcast_to(jnp.asarray(value).astype(scene.dtype), (m,)))
+    window = scans.window
+    if not isinstance(window, jax.core.Tracer) and not (_numbers(window) and np.ndim(window) == 0):
+        raise ValueError(f"Scans: window must be one number of seconds > 0, got {window!r}")
+    check_scans(arrays[0], window, arrays[2])
+    return Scans(arrays[0], jnp.asarray(window, scene.dtype), arrays[1], arrays[2])
+
+
+def _numbers(value) -> bool:
+    """Integers or floats (a number, a sequence of them, an array), not text nor flags."""
+    if isinstance(value, (str, bytes, bool)) or value is None:
+        return False
+    try:
+        return np.asarray(value).dtype.kind in "iuf"
+    except (TypeError, ValueError):
+        return False
 
 
 def sharp_coverage(cover: Coverage) -> Coverage:

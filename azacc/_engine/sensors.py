@@ -48,6 +48,20 @@ class Scans(NamedTuple):
             check_scans(period, window, p_d)
         return cls(period, None if window is None else float(window), ph, p_d)
 
+    def __repr__(self) -> str:
+        def span(value, unit):
+            if isinstance(value, jax.core.Tracer):
+                return "traced"
+            v = np.asarray(value, dtype=np.float64).ravel()
+            lo, hi = (float(v.min()), float(v.max())) if v.size else (math.nan, math.nan)
+            return f"{lo:g}{unit}" if lo == hi else f"{lo:g}–{hi:g}{unit}"
+
+        window = "none" if self.window is None else span(self.window, " s")
+        return (
+            f"Scans(scan periods {span(self.scan_period, ' s')}, window {window}, "
+            f"phases {span(self.phase, ' s')}, P_d {span(self.p_detect, '')})"
+        )
+
     def per_radar(self, m: int) -> "Scans":
         """The settings as (M,) float64 NumPy arrays (scalars broadcast)."""
         period, phase, p_d = (

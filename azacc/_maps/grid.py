@@ -29,8 +29,8 @@ from .._engine.requests import (
     select_solver,
 )
 from .._engine.scene import Scene
-from .._engine.schedule import scans_variances, sharp_coverage
-from .._engine.sensors import Scans, check_scans
+from .._engine.schedule import scan_arrays, scans_variances, sharp_coverage
+from .._engine.sensors import Scans
 from .._memory import check_memory
 from .._results import ShortRepr
 from .._sharding import batch_sharding, constrain, shard_count
@@ -621,13 +621,7 @@ def prepare_scans(scene: Scene, schedule: Schedule, cover: Coverage) -> Scans | 
         return None
     if scene.coverage or cover.altitude is not None:
         sharp_coverage(cover)
-    dtype = scene.dtype
-    period, phase, p_detect = (
-        jnp.broadcast_to(jnp.asarray(v).astype(dtype), (scene.num_radars,))
-        for v in (schedule.scan_period, schedule.phase, schedule.p_detect)
-    )
-    check_scans(period, schedule.window, p_detect)
-    return Scans(period, jnp.asarray(schedule.window, dtype), phase, p_detect)
+    return scan_arrays(scene, schedule)
 
 
 def explain_infinite(
@@ -676,7 +670,7 @@ def evaluate_grid(
     in_view: bool = False,
     registration: Registration | None = None,
 ) -> GridMap:
-    """J and J_k (balanced schedules, eq. 8) on the mesh of the axes `x` and `y`.
+    """J and J_k on the mesh of the axes `x` and `y`: balanced schedules (eq. 8) or the radars' scans (eq. 5).
 
     The mesh is evaluated in tiles of about `tile_points` points, so device memory stays bounded
     however large the grid; tiles are computed on the device while the previous one is copied

@@ -96,3 +96,24 @@ def test_validation_table_never_prints_nan():
     table = v.table()
     assert "nan" not in table.lower() and table.count("J = ∞") == 2
     assert np.isnan(v.ratio[:2]).all() and np.isfinite(v.ratio[2])
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.float64])
+def test_a_radar_past_its_smooth_edge_counts_out_alike_on_every_path(dtype):
+    """Far outside a smooth edge v_k underflows to below 1/√(max float) (float32 first): every
+    solver then counts the radar out (+inf variance, `unseen_log`), and the gradients of the
+    radars that see stay finite — the general path's too (it made NaN in float32 before)."""
+    scene = jax.tree.map(
+        lambda a: a.astype(dtype) if hasattr(a, "astype") else a, azacc.scenarios.novosibirsk()
+    )
+    point = np.array([[400.0, 400.0]], dtype)  # radar A's v: 1e-23 (float32 floor 5e-20), B's 0
+    general = dict(biases=("azimuth", "range"), reference=azacc.Reference(0.03, 40))
+    closed = azacc.J_k(scene, point, altitude=9.0, transition=2.0)[0]
+    variances = azacc.J_k(scene, point, altitude=9.0, transition=2.0, **general)[0]
+    np.testing.assert_array_equal(np.isinf(variances), np.isinf(closed))
+    assert np.all(np.isfinite(closed[2:])) and np.isinf(closed[:2]).all() == (dtype == np.float32)
+
+    def f(a):
+        return azacc.J(scene, point, altitude=a, transition=2.0, in_view=True, **general).sum()
+
+    assert np.isfinite(jax.grad(f)(jnp.asarray(9.0, dtype)))

@@ -28,7 +28,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float
-from .coverage import Coverage, coverage_edges, visibility
+from .coverage import Coverage, coverage_edges, seen_by, unseen_log, visibility
 from .scene import Scene
 
 # Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
@@ -255,7 +255,7 @@ def _visibility_terms(radars: KernelRadars, k, r2, edges, with_slopes: bool = Fa
     zf = (jnp.where(has_hi, hi, 0) - r) / edges
     v = jnp.where(has_lo, jax.nn.sigmoid(zn), 1) * jnp.where(has_hi, jax.nn.sigmoid(zf), 1)
     s = jnp.where(has_lo, jax.nn.softplus(-zn), 0) + jnp.where(has_hi, jax.nn.softplus(-zf), 0)
-    unseen = s >= float(np.log(np.finfo(r2.dtype).max) / 2)
+    unseen = s >= unseen_log(r2.dtype)
     inv_v = jnp.exp(jnp.where(unseen, 0, s))
     if not with_slopes:
         return v, inv_v, unseen, None
@@ -699,7 +699,7 @@ def closed_form_covariance(
     vis = [visibility(scene, k, r2[:, k], cover) for k in range(scene.num_radars)]
     if vis[0] is not None:
         vis = jnp.stack(vis, -1)
-        seen = vis > 0
+        seen = seen_by(vis)
         both = seen[:, :, None] & seen[:, None, :]
         floor = jnp.diag(background_variance(scene)) / jnp.where(seen, vis, 1)[:, :, None]
         cov = jnp.where(both, floor + geometric / det[:, None, None], 0)

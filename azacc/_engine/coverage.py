@@ -156,6 +156,19 @@ def visibility(scene: Scene, k, r2, cover: Coverage | None):
     return near * far
 
 
+def unseen_log(dtype) -> float:
+    """The one threshold of "radar k does not see" on a smooth edge: −ln v_k ≥ ln(max float) / 2,
+    v_k below 1e-154 in float64 and 5e-20 in float32. Beyond it σ_A,k² / (v_k n_k) is meaningless
+    and its derivative overflows; every solver counts the radar out there."""
+    return float(np.log(np.finfo(dtype).max) / 2)
+
+
+def seen_by(vis):
+    """Where a radar of visibility `vis` (`visibility`) counts as seeing: v_k above the
+    `unseen_log` threshold (with sharp edges: v_k = 1)."""
+    return vis > math.exp(-unseen_log(vis.dtype))
+
+
 def coverage_of(coverage: Coverage | None = None, altitude=None, transition=None) -> Coverage:
     """The `Coverage` of a call: `coverage` itself, or one built from the keyword arguments
     `altitude` and `transition` (never both)."""

@@ -39,7 +39,7 @@ import numpy as np
 from .._custom_types import Array, ArrayLike, Float
 from .biases import KINDS
 from .covariance import SINGULAR_RTOL, as_points, closed_form_covariance, far_limit, on_radar_r2, radar_loop
-from .coverage import Coverage, coverage_of, visibility
+from .coverage import Coverage, coverage_of, seen_by, visibility
 from .requests import Registration, Solver, registration_of, select_solver
 from .scene import Scene
 from .sensors import Reference
@@ -243,7 +243,8 @@ def zone_block(k, args, kinds, transition):
     seen = jnp.ones(x.shape, bool)
     vis = visibility(scene, k, r2, cover)
     if vis is not None:
-        counts, seen = counts * vis, vis > 0
+        seen = seen_by(vis)
+        counts = counts * jnp.where(seen, vis, 0)
     wc = [[counts * (w[i][0] * c[0][j] + w[i][1] * c[1][j]) for j in range(q)] for i in range(2)]
     a = [[c[0][i] * wc[0][j] + c[1][i] * wc[1][j] for j in range(q)] for i in range(q)]
     u = [[wc[0][i], wc[1][i]] for i in range(q)]

@@ -39,7 +39,6 @@ import numpy as np
 from .._custom_types import Array, ArrayLike, Float
 from .biases import KINDS
 from .covariance import (
-    SINGULAR_RTOL,
     Coverage,
     as_points,
     closed_form_covariance,
@@ -47,6 +46,7 @@ from .covariance import (
     radar_loop,
     visibility,
 )
+from .elimination import eliminate, singular_threshold, spd_inverse, spd_inverses
 from .requests import Registration, Solver, registration_of, select_solver
 from .scene import Scene
 from .sensors import Reference
@@ -175,11 +175,11 @@ def fused_woodbury(block, m: int, f_extra, degenerate):
         a_s = [[jnp.where(seen, a[i][j] * d[i] * d[j], float(i == j)) for j in range(q)] for i in range(q)]
         u_s = [[jnp.where(seen, u[i][j] * d[i], 0) for j in range(p)] for i in range(q)]
         dtype = d[0].dtype
-        threshold = SINGULAR_RTOL * q * m * jnp.finfo(dtype).eps
-        trial = _spd_inverse([[sg(v) for v in row] for row in a_s])
+        threshold = singular_threshold(q * m, dtype)
+        trial = spd_inverse([[sg(v) for v in row] for row in a_s])
         ok = ~seen | (1 / sum(trial[i][i] for i in range(q)) > threshold)
         a_s = [[jnp.where(ok, a_s[i][j], float(i == j)) for j in range(q)] for i in range(q)]
-        a_inv = _spd_inverse(a_s)
+        a_inv = spd_inverse(a_s)
         z = _matmul(a_inv, u_s)
         return a_inv, z, u_s, f, d, seen, at | missing | ~ok
 
@@ -206,12 +206,12 @@ def fused_woodbury(block, m: int, f_extra, degenerate):
     e = [jnp.where(f_acc[i][i] > 0, f_acc[i][i], 1) ** -0.5 for i in range(p)]
     f_s = [[f_acc[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
     t_s = [[f_s[i][j] - t_acc[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]
-    threshold = SINGULAR_RTOL * q * m * jnp.finfo(f_s[0][0].dtype).eps
-    trial = _spd_inverse([[sg(v) for v in row] for row in t_s])
+    threshold = singular_threshold(q * m, f_s[0][0].dtype)
+    trial = spd_inverse([[sg(v) for v in row] for row in t_s])
     inner_ok = 1 / sum(trial[i][j] * sg(f_s[j][i]) for i in range(p) for j in range(p)) > threshold
     bad = bad | ~inner_ok | ~any_seen
     t_s = [[jnp.where(bad, float(i == j), t_s[i][j]) for j in range(p)] for i in range(p)]
-    t_inv = _spd_inverse(t_s)
+    t_inv = spd_inverse(t_s)
     t_inv = [[t_inv[i][j] * e[i] * e[j] for j in range(p)] for i in range(p)]  # T⁻¹ in D-scaled units
 
     def second(k):
@@ -293,14 +293,7 @@ def zone_information(scene: Scene, x, y, kinds, velocity, reference, cover: Cove
     n, m, q, _ = a.shape
     f_bb = jnp.einsum("nmjp,mk->njmpk", a, jnp.eye(m, dtype=a.dtype)).reshape(n, q * m, q * m)
     g = jnp.swapaxes(u, 1, 2).reshape(n, q * m, 2)  # row j*M + k: (n_k W_k C_k[:, j])ᵀ
-    det = f[:, 0, 0] * f[:, 1, 1] - f[:, 0, 1] * f[:, 1, 0]
-    ok = det > 0
-    det = jnp.where(ok, det, 1)
-    f_inv = jnp.stack(
-        [jnp.stack([f[:, 1, 1], -f[:, 0, 1]], -1), jnp.stack([-f[:, 1, 0], f[:, 0, 0]], -1)], -2
-    )
-    f_inv = jnp.where(ok[:, None, None], f_inv / det[:, None, None], 0)
-    info = f_bb - jnp.einsum("nia,nab,njb->nij", g, f_inv, g)
+    info = eliminate(f_bb, g, f)  # x_0 eliminated (eq. 6); a zone nobody sees keeps F_ββ = 0
     scale = jnp.diagonal(f_bb, axis1=-2, axis2=-1)
     return info, scale, seen, at
 
@@ -318,7 +311,6 @@ def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
     positive = scale > 0
     d = 1 / jnp.sqrt(jnp.where(positive, scale, 1))
     s = jnp.where(out, eye, info * d[:, :, None] * d[:, None, :])
-    eps = jnp.finfo(info.dtype).eps
     no_information = jnp.any(~unseen & ~positive, -1)
 
     def invert(s):
@@ -331,7 +323,7 @@ def covariance_from_information(info, scale, seen, degenerate, num_radars: int):
     # carries no NaN into the gradients of the others, or into their own.
     trial = invert(jax.lax.stop_gradient(s))
     lowest = 1 / jnp.trace(trial, axis1=-2, axis2=-1)
-    bad = degenerate | no_information | ~(lowest > SINGULAR_RTOL * qm * eps)
+    bad = degenerate | no_information | ~(lowest > singular_threshold(qm, info.dtype))
     bad = bad | ~jnp.all(jnp.isfinite(trial), (-2, -1)) | jnp.all(unseen, -1)
     inverse = invert(jnp.where(bad[:, None, None], eye, s))
     cov = inverse * d[:, :, None] * d[:, None, :]
@@ -354,31 +346,6 @@ def _transpose(a):
     return [list(row) for row in zip(*a)]
 
 
-def _spd_inverse(a):
-    """Inverse of a small symmetric positive definite matrix (nested list, n ≤ 4) by an unrolled
-    Cholesky factorisation. A matrix that is not positive definite gives NaN."""
-    n = len(a)
-    low = [[None] * n for _ in range(n)]
-    for j in range(n):
-        low[j][j] = jnp.sqrt(a[j][j] - sum(low[j][k] * low[j][k] for k in range(j)))
-        for i in range(j + 1, n):
-            low[i][j] = (a[i][j] - sum(low[i][k] * low[j][k] for k in range(j))) / low[j][j]
-    inv = [[None] * n for _ in range(n)]  # L⁻¹, lower triangular
-    for i in range(n):
-        inv[i][i] = 1 / low[i][i]
-        for j in range(i):
-            inv[i][j] = -sum(low[i][k] * inv[k][j] for k in range(j, i)) / low[i][i]
-    return [[sum(inv[k][i] * inv[k][j] for k in range(max(i, j), n)) for j in range(n)] for i in range(n)]
-
-
-def _spd_inverses(s):
-    """Inverses of symmetric positive definite matrices (..., n, n), n ≤ 4, by the unrolled
-    Cholesky of `_spd_inverse` on their entries; NaN where a matrix is not positive definite."""
-    n = s.shape[-1]
-    inverse = _spd_inverse([[s[..., i, j] for j in range(n)] for i in range(n)])
-    return jnp.stack([jnp.stack(row, -1) for row in inverse], -2)
-
-
 def woodbury_arrays(a, u, f, seen, degenerate):
     """`woodbury_solve`'s diagonal with the radars on a leading axis: `a` (M, N, q, q), `u`
     (M, N, q, p), `f` (N, p, p), `seen` (M, N) bool, `degenerate` (N,) bool. A compact program
@@ -389,7 +356,7 @@ def woodbury_arrays(a, u, f, seen, degenerate):
     (M, N, q, p), T̃⁻¹ (N, p, p), D (M, N, q), the unidentifiable points (N,)) for the full
     covariance."""
     m, _, q, p = u.shape
-    threshold = SINGULAR_RTOL * q * m * jnp.finfo(a.dtype).eps
+    threshold = singular_threshold(q * m, a.dtype)
     sg = jax.lax.stop_gradient
     diag_a = jnp.diagonal(a, axis1=-2, axis2=-1)
     d = jnp.where(diag_a > 0, diag_a, 1) ** -0.5  # (M, N, q)
@@ -403,9 +370,9 @@ def woodbury_arrays(a, u, f, seen, degenerate):
     f_s = f * e[:, :, None] * e[:, None, :]
 
     def parts(a_s, u_s, f_s):
-        a_inv = _spd_inverses(a_s)
+        a_inv = spd_inverses(a_s)
         z = a_inv @ u_s
-        t_inv = _spd_inverses(f_s - jnp.sum(jnp.where(sees, jnp.swapaxes(u_s, -1, -2) @ z, 0), 0))
+        t_inv = spd_inverses(f_s - jnp.sum(jnp.where(sees, jnp.swapaxes(u_s, -1, -2) @ z, 0), 0))
         diag = jnp.diagonal(a_inv, axis1=-2, axis2=-1) + jnp.sum((z @ t_inv[None]) * z, -1)
         return a_inv, z, t_inv, diag
 

@@ -38,6 +38,7 @@ from .._custom_types import Array, ArrayLike, Float
 from .._limits import check_count
 from .biases import KINDS, bias_kinds
 from .covariance import Coverage, coverage_edges, on_radar_r2
+from .elimination import eliminate
 from .information import covariance_from_information
 from .scene import Scene
 from .sensors import Reference
@@ -215,19 +216,9 @@ def _leg_blocks(scene: Scene, start, end, speed, rates, kinds, reference, altitu
     f_bb = jnp.einsum("mjl,mk->jmlk", a_kk, jnp.eye(m, dtype=dtype)).reshape(q * m, q * m)
     f_tb = jnp.transpose(jnp.concatenate([g0, g1], 1), (1, 2, 0)).reshape(4, q * m)  # kind-major
 
-    # Equilibrate F_θθ (its entries span t⁰ … t²), then eliminate the track by Cholesky; a leg no
-    # radar sees has F_θθ = 0 and F_θβ = 0, and its information is 0.
-    diag = jnp.diagonal(f_tt)
-    positive = diag > 0
-    scale = jnp.where(positive, 1 / jnp.sqrt(jnp.where(positive, diag, 1)), 0)
-    f_s = f_tt * scale[:, None] * scale[None, :]
-    eye4 = jnp.eye(4, dtype=dtype)
-    f_s = jnp.where(positive[:, None] & positive[None, :], f_s, eye4)
-    f_s = f_s + 16 * jnp.finfo(dtype).eps * eye4
-    b_s = f_tb * scale[:, None]
-    factor = jax.scipy.linalg.cho_factor(f_s)
-    info = f_bb - b_s.T @ jax.scipy.linalg.cho_solve(factor, b_s)
-    info = (info + info.T) / 2
+    # θ = (x_0, v) eliminated (eq. 6) by the one rule of `eliminate` (F_θθ's entries span t⁰ … t²:
+    # it equilibrates them); a leg no radar sees has F_θθ = 0 and F_θβ = 0, and its information is 0.
+    info = eliminate(f_bb, f_tb.T, f_tt)
     seen = jnp.sum(jnp.where(vis, s1 - s0, 0), -1) > 0
     seen = seen & (rates > 0)
     return info, jnp.diagonal(f_bb), seen

@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.biases import KINDS, bias_kinds, display_unit, kind_index, to_display
+from .._engine.elimination import track_factor
 from .._engine.identifiability import explain, variance_shares
 from .._engine.measurement import polar, residuals, true_instant
 from .._engine.scene import Scene
@@ -197,16 +198,7 @@ def _jacobians(legs, b, p: TrackProblem):
 
 # Every chunk's arrays are padded to a bucket size (`_shapes.bucket`) so that chunks of similar
 # sizes, and recordings of similar sizes, share one compiled program (padding: weight-0 copies of
-# a plot, and legs without plots, which the ridge leaves alone).
-
-
-def _ridged(a, mu):
-    """The per-leg blocks damped by μ (Marquardt: their diagonals) plus a ridge of ε·trace; a leg
-    with no plot in use (padding) becomes the identity, which the couplings' zeros leave inert."""
-    eye = jnp.eye(4, dtype=a.dtype)
-    trace = jnp.trace(a, axis1=-2, axis2=-1)[:, None, None]
-    damped = a + mu * (a * eye) + jnp.finfo(a.dtype).eps * trace * eye
-    return jnp.where(trace > 0, damped, eye)
+# a plot, and legs without plots, which the elimination leaves out).
 
 
 @eqx.filter_jit
@@ -216,10 +208,11 @@ def _reduce_kernel(legs, b, mu, p: TrackProblem, n_legs: int):
     Σ BᵀA_d⁻¹B, g_b, Σ BᵀA_d⁻¹g, and the cost Σ r². With μ = 0, C − Σ BᵀA⁻¹B is the reduced bias
     information."""
     cost, a, bb, c, gl, gb = _normal_equations((legs, b), p, n_legs)
-    a_d = _ridged(a, mu)
-    solve = jax.vmap(jnp.linalg.solve)
-    ainv_b = solve(a_d, bb)
-    ainv_g = solve(a_d, gl[..., None])[..., 0]
+    # The legs' blocks damped by μ (Marquardt: μ diag A) and factored by the one rule of the
+    # track's elimination (`track_factor`: equilibrated, a leg without plots in use — padding —
+    # left out, lifted where singular); at μ = 0, C − Σ BᵀA⁻¹B is `eliminate`'s information.
+    solved = track_factor(a, mu).solve(jnp.concatenate([bb, gl[..., None]], -1))
+    ainv_b, ainv_g = solved[..., :-1], solved[..., -1]
     t = jnp.einsum("lia,lib->ab", bb, ainv_b)
     u = jnp.einsum("lia,li->a", bb, ainv_g)
     return ainv_g, ainv_b, c, t, gb, u, cost

@@ -4,7 +4,7 @@ covariance with its identifiability test.
 At a zone x* with frozen geometry (r_k, e_1k, e_2k, W_k = (D_k D_kᵀ)⁻¹) radar k's plots move by
 C_k β, C_k the 2 × qM block of its columns (`_biases`). For balanced schedules (eq. 7) the
 velocity decouples from the biases, and eliminating the zone's track position x_0 by the Schur
-complement (eq. 6) leaves the bias information
+complement (eq. 6, `eliminate`: the one rule of `elimination`) leaves the bias information
 
     I(x*) = F_ββ − G F⁻¹ Gᵀ,   F_ββ = Σ_k n_k C_kᵀ W_k C_k,   G = Σ_k n_k C_kᵀ W_k,
     F = Σ_k n_k W_k + (n_ref / σ_ref²) I₂   (the reference sensor, if any).
@@ -413,6 +413,13 @@ def woodbury_solve(a, u, f, seen, degenerate, *, full: bool = False):
     their eigenvalues below 1, S is singular exactly when a seen radar's own block Ã_k or the
     p × p matrix F̃^(-1/2) T̃ F̃^(-1/2) is; both are tested with the same threshold (1/tr(Ã_k⁻¹),
     1/tr(T̃⁻¹ F̃)), guarding the diagonal where a factorisation is rounding noise.
+
+    This is the elimination of the track (eq. 6) by another algebra than `eliminate`'s, on
+    purpose: forming the qM × qM information and inverting it is O(M³) per point, the Woodbury
+    form O(M). The p × p matrix it inverts is T, the track with the biases free, not F_θθ, and a
+    singular T means unidentifiable biases (+inf), where `eliminate` lifts an undetermined track.
+    It shares the rule's equilibration by the diagonals, its threshold (`singular_threshold`)
+    and its small inverses (`spd_inverses`).
 
     **Arguments:**
 

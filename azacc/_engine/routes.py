@@ -7,8 +7,9 @@ is eq. (5) with the per-plot geometry,
     F = Σ_i [H_i | C_k(i)(x_i)]ᵀ W_k(i)(x_i) [H_i | C_k(i)(x_i)],     H_i = [I₂, t_i I₂],
 
 over the plots of every radar, the track θ = (x_0, v) of the leg then eliminated by the Schur
-complement (eq. 6): I = F_ββ − F_βθ F_θθ⁻¹ F_θβ. Radar k measures at a rate ρ_k = P_d,k / T_k
-plots/s while it sees the aircraft, so the sum becomes ∫ ρ_k v_k(t) (…) dt over the leg.
+complement (eq. 6, `eliminate`): I = F_ββ − F_βθ F_θθ⁻¹ F_θβ. Radar k measures at a rate
+ρ_k = P_d,k / T_k plots/s while it sees the aircraft, so the sum becomes ∫ ρ_k v_k(t) (…) dt over
+the leg.
 
 The integral is taken per radar, over the part of the leg that radar sees. Its coverage edges
 (the circles r = min_range and r = min(max_range, horizon)) cross the leg's line where

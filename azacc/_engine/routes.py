@@ -7,8 +7,9 @@ is eq. (5) with the per-plot geometry,
     F = Σ_i [H_i | C_k(i)(x_i)]ᵀ W_k(i)(x_i) [H_i | C_k(i)(x_i)],     H_i = [I₂, t_i I₂],
 
 over the plots of every radar, the track θ = (x_0, v) of the leg then eliminated by the Schur
-complement (eq. 6): I = F_ββ − F_βθ F_θθ⁻¹ F_θβ. Radar k measures at a rate ρ_k = P_d,k / T_k
-plots/s while it sees the aircraft, so the sum becomes ∫ ρ_k v_k(t) (…) dt over the leg.
+complement (eq. 6, `eliminate`): I = F_ββ − F_βθ F_θθ⁻¹ F_θβ. Radar k measures at a rate
+ρ_k = P_d,k / T_k plots/s while it sees the aircraft, so the sum becomes ∫ ρ_k v_k(t) (…) dt over
+the leg.
 
 The integral is taken per radar, over the part of the leg that radar sees. Its coverage edges
 (the circles r = min_range and r = min(max_range, horizon)) cross the leg's line where
@@ -39,6 +40,7 @@ from .._limits import check_count
 from .biases import KINDS
 from .covariance import on_radar_r2
 from .coverage import Coverage, coverage_edges, coverage_of
+from .elimination import eliminate
 from .information import covariance_from_information
 from .requests import Registration, flown_registration
 from .scene import Scene
@@ -237,19 +239,9 @@ def _leg_blocks(scene: Scene, start, end, speed, rates, kinds, reference, altitu
     f_bb = jnp.einsum("mjl,mk->jmlk", a_kk, jnp.eye(m, dtype=dtype)).reshape(q * m, q * m)
     f_tb = jnp.transpose(jnp.concatenate([g0, g1], 1), (1, 2, 0)).reshape(4, q * m)  # kind-major
 
-    # Equilibrate F_θθ (its entries span t⁰ … t²), then eliminate the track by Cholesky; a leg no
-    # radar sees has F_θθ = 0 and F_θβ = 0, and its information is 0.
-    diag = jnp.diagonal(f_tt)
-    positive = diag > 0
-    scale = jnp.where(positive, 1 / jnp.sqrt(jnp.where(positive, diag, 1)), 0)
-    f_s = f_tt * scale[:, None] * scale[None, :]
-    eye4 = jnp.eye(4, dtype=dtype)
-    f_s = jnp.where(positive[:, None] & positive[None, :], f_s, eye4)
-    f_s = f_s + 16 * jnp.finfo(dtype).eps * eye4
-    b_s = f_tb * scale[:, None]
-    factor = jax.scipy.linalg.cho_factor(f_s)
-    info = f_bb - b_s.T @ jax.scipy.linalg.cho_solve(factor, b_s)
-    info = (info + info.T) / 2
+    # θ = (x_0, v) eliminated (eq. 6) by the one rule of `eliminate` (F_θθ's entries span t⁰ … t²:
+    # it equilibrates them); a leg no radar sees has F_θθ = 0 and F_θβ = 0, and its information is 0.
+    info = eliminate(f_bb, f_tb.T, f_tt)
     seen = jnp.sum(jnp.where(vis, s1 - s0, 0), -1) > 0
     seen = seen & (rates > 0)
     return info, jnp.diagonal(f_bb), seen

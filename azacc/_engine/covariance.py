@@ -29,6 +29,7 @@ import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float
 from .coverage import Coverage, coverage_edges, seen_by, unseen_log, visibility
+from .measurement import line_of_sight, plot_information
 from .scene import Scene
 
 # Radar loops up to this length are unrolled (one fused kernel); longer ones use fori_loop.
@@ -721,13 +722,8 @@ def frozen_geometry(scene: Scene, point, seen=None):
     if seen is not None:
         at_radar = at_radar & seen
     r = jnp.sqrt(jnp.where(at_radar, 1, r2))
-    e1 = d / r[:, None]
-    e2 = jnp.stack([e1[:, 1], -e1[:, 0]], axis=-1)
-    # (D_k D_kᵀ)⁻¹ = e1 e1ᵀ / σ_r² + e2 e2ᵀ / (r σ_A)²
-    w = (
-        e1[:, :, None] * e1[:, None, :] / scene.sigma_range[:, None, None] ** 2
-        + e2[:, :, None] * e2[:, None, :] / (r * scene.sigma_azimuth)[:, None, None] ** 2
-    )
+    e1, e2 = line_of_sight(d, r)
+    w = plot_information(e1, e2, r, scene.sigma_range, scene.sigma_azimuth)
     return r, e1, e2, w, jnp.any(at_radar)
 
 

@@ -41,6 +41,7 @@ from .biases import KINDS
 from .covariance import as_points, closed_form_covariance, far_limit, on_radar_r2, radar_loop
 from .coverage import Coverage, coverage_of, seen_by, visibility
 from .elimination import eliminate, singular_threshold, spd_inverse, spd_inverses
+from .measurement import line_of_sight, plot_information
 from .requests import Registration, Solver, registration_of, select_solver
 from .scene import Scene
 from .sensors import Reference
@@ -269,14 +270,9 @@ def radar_geometry(scene: Scene, k, x, y, kinds, velocity):
     r2 = dx * dx + dy * dy
     at = r2 <= on_radar_r2(scene, k)
     r = jnp.sqrt(jnp.where(at, 1, r2))
-    e1 = jnp.stack([dx / r, dy / r], -1)
-    e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
-    range_w = 1 / scene.sigma_range[k] ** 2
-    azimuth_w = 1 / (r * scene.sigma_azimuth[k]) ** 2
-    w = [
-        [range_w * e1[..., i] * e1[..., j] + azimuth_w * e2[..., i] * e2[..., j] for j in range(2)]
-        for i in range(2)
-    ]
+    e1, e2 = line_of_sight(jnp.stack([dx, dy], -1), r)
+    plot = plot_information(e1, e2, r, scene.sigma_range[k], scene.sigma_azimuth[k])
+    w = [[plot[..., i, j] for j in range(2)] for i in range(2)]
     cols = [KINDS[kind].column(r, e1, e2, velocity) for kind in kinds]
     return w, [[col[..., i] for col in cols] for i in range(2)], r2, at
 

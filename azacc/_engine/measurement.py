@@ -65,6 +65,30 @@ def unbiased(rng, azimuth, radar, biases=None):
     return rng, azimuth
 
 
+def line_of_sight(d, r):
+    """The unit vectors of eq. (2) at offsets `d` (..., 2) km from a radar, of ranges `r` (...,)
+    (made safe by the caller where d is 0): e₁ along the line of sight, e₂ = e₁ turned clockwise
+    by 90°, the direction of increasing azimuth."""
+    xp = array_namespace(d, r)
+    e1 = d / r[..., None]
+    return e1, xp.stack([e1[..., 1], -e1[..., 0]], -1)
+
+
+def plot_information(e1, e2, r, sigma_range, sigma_azimuth):
+    """(D_k D_kᵀ)⁻¹ of eq. (5), what one plot tells of the position: e₁e₁ᵀ / σ_r² + e₂e₂ᵀ /
+    (r σ_A)², (..., 2, 2): the range error along the line of sight, the azimuth's r σ_A across it.
+    `e1`, `e2` (..., 2) and `r`, `sigma_range`, `sigma_azimuth` broadcast over the leading axes."""
+    xp = array_namespace(e1, r)
+
+    def outer(a):
+        return a[..., :, None] * a[..., None, :]
+
+    return (
+        outer(e1) / (xp.asarray(sigma_range) ** 2)[..., None, None]
+        + outer(e2) / ((r * sigma_azimuth) ** 2)[..., None, None]
+    )
+
+
 def wrap_angle(a):
     """An angle difference wrapped into [−π, π)."""
     xp = array_namespace(a)

@@ -42,6 +42,7 @@ from .covariance import on_radar_r2
 from .coverage import Coverage, coverage_edges, coverage_of
 from .elimination import eliminate
 from .information import covariance_from_information
+from .measurement import line_of_sight, plot_information
 from .requests import Registration, flown_registration
 from .scene import Scene
 from .sensors import Reference
@@ -214,13 +215,8 @@ def _leg_blocks(scene: Scene, start, end, speed, rates, kinds, reference, altitu
     at_radar = r2 <= on
     weight = jnp.where(at_radar, 0, weight)
     r = jnp.sqrt(jnp.where(at_radar, 1, r2))
-    e1 = d / r[..., None]
-    e2 = jnp.stack([e1[..., 1], -e1[..., 0]], -1)
-    outer = lambda a: a[..., :, None] * a[..., None, :]  # noqa: E731
-    w = (
-        outer(e1) / (scene.sigma_range**2)[:, None, None, None, None]
-        + outer(e2) / ((r * scene.sigma_azimuth[:, None, None]) ** 2)[..., None, None]
-    )
+    e1, e2 = line_of_sight(d, r)
+    w = plot_information(e1, e2, r, scene.sigma_range[:, None, None], scene.sigma_azimuth[:, None, None])
     velocity = jnp.broadcast_to(along * speed, e1.shape)
     cols = jnp.stack([KINDS[kind].column(r, e1, e2, velocity) for kind in kinds], -1)  # (M, 6, n, 2, q)
     wc = jnp.einsum("mpnab,mpnbq->mpnaq", w, cols)

@@ -4,9 +4,15 @@ second (the same arguments, compiled).
 
     python benchmarks/first_calls.py                       # this checkout
     python benchmarks/first_calls.py --compare ../before   # and another checkout, alternating
+    python benchmarks/first_calls.py --repeats 3           # medians of three processes each
+    python benchmarks/first_calls.py --programs 5          # and each case's five costliest programs
 
 With `--compare` each case runs in both trees in turn (fresh processes, the same machine state),
 so the two columns are comparable; the machine is shared, so read ratios, not absolute figures.
+
+Where the first call's time goes, from JAX's monitoring events (`jax.monitoring`): how many
+programs XLA compiled, and the seconds spent tracing them to jaxprs, lowering them to MLIR and
+compiling them in XLA; the rest of the first call is running them and Python.
 """
 
 import argparse
@@ -17,6 +23,8 @@ import sys
 import tempfile
 import time
 
+import numpy as np
+
 CASES = [
     "grad_J_kinds",
     "zone",
@@ -26,6 +34,8 @@ CASES = [
     "zones_gain",
     "zones_cover",
     "plan_flight",
+    "guide_sites",
+    "guide_worst",
 ]
 
 SETUP = """
@@ -65,6 +75,11 @@ CALLS = {
     # a campaign on a coverage network (two stages of smooth edges), the campaign guide's
     "zones_cover": lambda: azacc.optimise_zones(siberia.scene, siberia.map["region"], 2, biases=kinds,
                                                 altitude=9.144, starts=8),
+    # the siting guide's call as written: a separation and an allowed polygon
+    "guide_sites": lambda: azacc.optimise_sites(new, "E", box, region, aggregate="mean", min_separation=20.0,
+                                                allowed=[[0, 0], [300, 0], [300, 500]], starts=8),
+    # the campaign guide's second campaign: the worst radar's gain
+    "guide_worst": lambda: azacc.optimise_zones(scene, box, 3, biases=kinds, criterion="worst:gain", starts=8),
     "plan_flight": lambda: azacc.plan_flight(scene, [[60.0, 90.0], [120.0, 150.0], [20.0, 120.0]],
                                              250 * 1.852 / 3600, altitude=9.144, base=(0.0, 0.0),
                                              rates=0.2, biases=kinds),
@@ -72,12 +87,32 @@ CALLS = {
 """
 
 RUN = """
-import json, sys, time
+import collections, json, sys, time
+from jax import monitoring
+from jax._src import dispatch  # the events' names (not public API; 0.4.x to 0.10 agree)
 {setup}
+EVENTS = {{dispatch.JAXPR_TRACE_EVENT: "trace", dispatch.JAXPR_TO_MLIR_MODULE_EVENT: "lower",
+          dispatch.BACKEND_COMPILE_EVENT: "compile"}}
+spent = collections.Counter()
+programs = collections.Counter()
+times = collections.Counter()
+compiled = []
+
+def listen(event, duration, **kwargs):
+    if event in EVENTS:
+        spent[EVENTS[event]] += duration
+        if EVENTS[event] == "compile":
+            compiled.append(duration)
+            programs[kwargs.get("fun_name", "?")] += duration
+            times[kwargs.get("fun_name", "?")] += 1
+
+monitoring.register_event_duration_secs_listener(listen)
 call = CALLS[sys.argv[1]]
 t = time.perf_counter(); call(); first = time.perf_counter() - t
+count = len(compiled)
 t = time.perf_counter(); call(); second = time.perf_counter() - t
-print(json.dumps({{"first": first, "second": second}}))
+print(json.dumps({{"first": first, "second": second, "programs": count, "recompiled": len(compiled) - count,
+                  **spent, "costliest": [(n, s, times[n]) for n, s in programs.most_common()]}}))
 """
 
 
@@ -101,19 +136,46 @@ def run(case: str, tree: str | None) -> dict:
     return result
 
 
+COLUMNS = ("first", "second", "programs", "trace", "lower", "compile")
+
+
+def median(values):
+    return float(np.median(values))
+
+
 def main():
     parser = argparse.ArgumentParser()
     parser.add_argument("--compare", help="another checkout to time beside this one")
     parser.add_argument("--cases", nargs="+", default=CASES, choices=CASES)
+    parser.add_argument("--repeats", type=int, default=1, help="processes per case and tree (medians)")
+    parser.add_argument("--programs", type=int, default=0, help="list each case's costliest programs")
     args = parser.parse_args()
     trees = [None] if args.compare is None else [args.compare, None]
-    names = {None: "this", args.compare: "compare"}
-    print("fresh process each, persistent compilation cache off; seconds")
-    header = "".join(f"  {names[t]:>7} first  second" for t in trees)
-    print(f"{'case':<14}{header}")
+    names = {None: "this"} if args.compare is None else {args.compare: "compare", None: "this"}
+    print(
+        f"fresh process each, persistent compilation cache off; seconds, medians of {args.repeats};\n"
+        "programs: XLA compilations in the first call; trace/lower/compile: JAX's and XLA's seconds in it"
+    )
+    header = "".join(f"  {names[t]:>7}: first second programs  trace  lower compile" for t in trees)
+    print(f"{'case':<12}{header}")
     for case in args.cases:
-        row = [run(case, tree) for tree in trees]
-        print(f"{case:<14}" + "".join(f"  {r['first']:13.1f} {r['second']:7.2f}" for r in row), flush=True)
+        runs = {tree: [] for tree in trees}
+        for _ in range(args.repeats):  # alternating the trees, so that both see the same machine
+            for tree in trees:
+                runs[tree].append(run(case, tree))
+        cells = []
+        for tree in trees:
+            m = {c: median([r.get(c, 0.0) for r in runs[tree]]) for c in COLUMNS}
+            cells.append(
+                f"  {'':>7}  {m['first']:5.1f} {m['second']:6.2f} {m['programs']:8.0f}"
+                f" {m['trace']:6.1f} {m['lower']:6.1f} {m['compile']:7.1f}"
+            )
+            if any(r["recompiled"] for r in runs[tree]):
+                cells[-1] += " (the second call compiled again)"
+        print(f"{case:<12}" + "".join(cells), flush=True)
+        for tree in trees:
+            for name, seconds, times in runs[tree][-1]["costliest"][: args.programs]:
+                print(f"    {names[tree]:>7} {seconds:6.2f} s  {times} × {name}", flush=True)
 
 
 if __name__ == "__main__":

@@ -417,14 +417,15 @@ def candidate_families(bounds, count: int, size: int, key) -> tuple[np.ndarray, 
 
 
 def _in_chunks(f, x, size: int) -> np.ndarray:
-    """f over the leading axis of `x` in chunks of `size` (the last one padded with copies of
-    its first row), so that one compiled shape serves any number of rows."""
+    """f over the leading axis of `x` (NumPy) in chunks of `size` (the last one padded with
+    copies of its first row), so that one compiled shape serves any number of rows; the chunks
+    are cut in NumPy, so that no program is compiled for them."""
     out = []
     for start in range(0, x.shape[0], size):
         chunk = x[start : start + size]
         pad = size - chunk.shape[0]
         if pad:
-            chunk = jnp.concatenate([chunk, jnp.repeat(chunk[:1], pad, axis=0)])
+            chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
         out.append(np.asarray(f(chunk))[: size - pad])
     return np.concatenate(out)
 
@@ -657,11 +658,12 @@ def _screened_starts(problem: _ZonesProblem, b, count: int, starts: int, key) ->
     families = candidate_families(b, count, SCREENED * starts, key)
     # Evaluated in chunks of the shapes compiled anyway (the screened sets' surrogate, and
     # the exact values of `starts` sets after the solve): no program compiled for this alone.
-    candidates = jnp.asarray(np.concatenate(families), problem.scene.dtype)
+    dtype = problem.scene.dtype
+    candidates = np.concatenate(families).astype(dtype)
     exact = _in_chunks(lambda z: _exact(z, problem)[1], candidates, starts)
     surrogate = _in_chunks(
-        lambda z: _surrogates(box_to_unconstrained(z, problem.bounds), problem),
-        candidates,
+        lambda u: _surrogates(u, problem),
+        box_to_unconstrained(candidates, np.asarray(b, dtype)),
         SCREENED * starts,
     )
     x0, at = [], 0
@@ -734,7 +736,10 @@ class _StageRun:
 def _solve_stages(problem, widths, x0, altitude, max_steps, progress, devices) -> _StageRun:
     """Minimise the surrogate of `problem` from every start `x0` (S, Z, 2) km on each edge width
     of `widths` (km) in turn, each stage continuing the last."""
-    u = box_to_unconstrained(jnp.asarray(x0, problem.scene.dtype), problem.bounds)
+    # The box's change of variables in NumPy on the host (no program of its own).
+    dtype = problem.scene.dtype
+    bounds = np.asarray(problem.bounds)
+    u = box_to_unconstrained(np.asarray(x0, dtype), bounds)
     run = None
     for stage, width in enumerate(widths):
         stage_problem = _at_width(problem, width, altitude)
@@ -747,8 +752,8 @@ def _solve_stages(problem, widths, x0, altitude, max_steps, progress, devices) -
             devices=devices,
             cheap=True,
         )
-        u = jnp.asarray(solved.y)
-        zones = unconstrained_to_box(u, stage_problem.bounds)
+        u = np.asarray(solved.y)
+        zones = unconstrained_to_box(u, bounds)
         cov, values = (np.asarray(a) for a in _exact(zones, stage_problem))
         with np.errstate(over="ignore"):  # a surrogate beyond the float range is +inf there
             history = np.exp(np.asarray(solved.history))
@@ -808,11 +813,13 @@ def zones_seen(scene: Scene, zones, altitude=None) -> np.ndarray:
 
     **Arguments:** `scene`; `zones` (Z, 2) km; `altitude`, km or None.
     """
-    zones = jnp.asarray(zones).astype(scene.dtype).reshape(-1, 2)
+    zones = np.asarray(zones, scene.dtype).reshape(-1, 2)
+    positions = np.asarray(scene.positions)
     cover = Coverage(altitude, 0.0)
     out = np.ones((zones.shape[0], scene.num_radars), bool)
-    for k in range(scene.num_radars):
-        v = visibility(scene, k, jnp.sum((zones - scene.positions[k]) ** 2, -1), cover)
+    for k in range(scene.num_radars):  # the ranges in NumPy: eager jax.numpy compiles per operation
+        r2 = jnp.asarray(np.sum((zones - positions[k]) ** 2, -1))
+        v = visibility(scene, k, r2, cover)
         if v is not None:
             out[:, k] = np.asarray(v) > 0
     return out

@@ -10,6 +10,14 @@ import jax.numpy as jnp
 import numpy as np
 
 
+def _namespace(*arrays):
+    """NumPy where every argument is a NumPy array or number (host-side work: the starts, the
+    end points, a feasibility check), else jax.numpy. Eager jax.numpy on the host compiles one
+    small program per operation and shape, which a first call waits for (benchmarks/first_calls.py);
+    NumPy compiles nothing. The formulas below are written once for both."""
+    return np if all(isinstance(a, (np.ndarray, np.generic, float, int)) for a in arrays) else jnp
+
+
 def check_bounds(bounds, name: str = "bounds") -> np.ndarray:
     """(xmin, xmax, ymin, ymax) km as an array, with xmin < xmax and ymin < ymax."""
     b = np.asarray(bounds, dtype=np.float64)
@@ -21,18 +29,22 @@ def check_bounds(bounds, name: str = "bounds") -> np.ndarray:
 
 
 def box_to_unconstrained(points, bounds):
-    centre, half = _centre_half(bounds)
-    return jnp.arcsin(jnp.clip((points - centre) / half, -1, 1))
+    """u with x = c + h sin(u) (see the module docstring); NumPy for NumPy arguments."""
+    xp = _namespace(points, bounds)
+    centre, half = _centre_half(bounds, xp)
+    return xp.arcsin(xp.clip((points - centre) / half, -1, 1))
 
 
 def unconstrained_to_box(u, bounds):
-    centre, half = _centre_half(bounds)
-    return centre + half * jnp.sin(u)
+    """x = c + h sin(u) in the box `bounds`; NumPy for NumPy arguments."""
+    xp = _namespace(u, bounds)
+    centre, half = _centre_half(bounds, xp)
+    return centre + half * xp.sin(u)
 
 
-def _centre_half(bounds):
-    b = jnp.asarray(bounds)
-    lo, hi = b[jnp.array([0, 2])], b[jnp.array([1, 3])]
+def _centre_half(bounds, xp):
+    b = xp.asarray(bounds)
+    lo, hi = b[np.array([0, 2])], b[np.array([1, 3])]
     return (lo + hi) / 2, (hi - lo) / 2
 
 
@@ -56,24 +68,25 @@ def polygon_signed_distance(points, vertices):
     """Distance from `points` (..., 2) to the polygon's boundary, negative inside, km.
 
     The polygon is closed implicitly (last vertex to first) and may be concave; inside is decided
-    by the even-odd rule.
+    by the even-odd rule. NumPy for NumPy arguments.
     """
+    xp = _namespace(points, vertices)
     a = vertices
-    b = jnp.roll(vertices, -1, axis=0)
+    b = xp.roll(vertices, -1, axis=0)
     p = points[..., None, :]
     ab = b - a
-    length2 = jnp.sum(ab * ab, -1)
-    t = jnp.clip(jnp.sum((p - a) * ab, -1) / jnp.where(length2 > 0, length2, 1), 0, 1)
+    length2 = xp.sum(ab * ab, -1)
+    t = xp.clip(xp.sum((p - a) * ab, -1) / xp.where(length2 > 0, length2, 1), 0, 1)
     nearest = a + t[..., None] * ab
-    d2 = jnp.sum((p - nearest) ** 2, -1)
-    dist = jnp.sqrt(jnp.min(d2, axis=-1) + 1e-30)
+    d2 = xp.sum((p - nearest) ** 2, -1)
+    dist = xp.sqrt(xp.min(d2, axis=-1) + 1e-30)
     # Even-odd rule: count edges crossed by a ray towards +x.
     py = points[..., None, 1]
     px = points[..., None, 0]
     straddles = (a[:, 1] > py) != (b[:, 1] > py)
-    x_cross = a[:, 0] + (py - a[:, 1]) * ab[:, 0] / jnp.where(ab[:, 1] == 0, 1, ab[:, 1])
-    inside = jnp.sum(straddles & (px < x_cross), -1) % 2 == 1
-    return jnp.where(inside, -dist, dist)
+    x_cross = a[:, 0] + (py - a[:, 1]) * ab[:, 0] / xp.where(ab[:, 1] == 0, 1, ab[:, 1])
+    inside = xp.sum(straddles & (px < x_cross), -1) % 2 == 1
+    return xp.where(inside, -dist, dist)
 
 
 def separation_violation(positions, movable, min_separation):

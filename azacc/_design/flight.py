@@ -20,7 +20,6 @@ from .._engine.routes import (
     DEFAULT_NODES,
     LegInformation,
     covariance_of_legs,
-    per_leg_information,
     segments_information,
 )
 from .._engine.scene import Scene
@@ -370,6 +369,11 @@ def plan_flight(
     zones, speed, leg_length, headings, base = _checked_plan(zones, speed, leg_length, headings, base)
     rates = DEFAULT_RATE if rates is None else rates
     common = dict(biases=kinds, reference=reference, altitude=altitude, nodes=nodes)
+    # The headings' trial legs and the plan's legs on one shape, so that their information is one
+    # compiled program: Z × `headings` trial legs, and at most 2Z + 1 legs in the plan (a transit
+    # before each zone leg and one back to base).
+    count = max(len(zones) * headings, 2 * len(zones) + 1)
+    common.update(count=count)
     half, pick = _zone_legs(scene, zones, speed, rates, leg_length, headings, common)
     closed = base is not None and return_to_base
     order = shortest_tour(zones, base, closed=closed)
@@ -382,7 +386,7 @@ def plan_flight(
     step = exits - entries
     direction[order] = np.degrees(np.arctan2(step[:, 0], step[:, 1])) % 360
 
-    legs = per_leg_information(scene, waypoints, speed, rates, **common)
+    legs = _padded_legs(scene, waypoints[:-1], waypoints[1:], speed, rates, **common)
     covs = np.asarray(_leave_one_out(scene, legs))
     sigma = np.sqrt(np.diagonal(covs, axis1=-2, axis2=-1))  # (1 + L, qM)
     q, m = len(kinds), scene.num_radars
@@ -444,12 +448,22 @@ def _zone_legs(scene, zones, speed, rates, leg_length: float, headings: int, com
     half = leg_length / 2 * unit
     starts = (zones[:, None, :] - half[None]).reshape(-1, 2)
     ends = (zones[:, None, :] + half[None]).reshape(-1, 2)
-    trial = segments_information(scene, starts, ends, speed, rates, **common)
+    trial = _padded_legs(scene, starts, ends, speed, rates, **common)
     z, qm = zones.shape[0], trial.info.shape[-1]
     pick = _choose_headings(
         np.asarray(trial.info).reshape(z, headings, qm, qm), np.asarray(trial.scale).reshape(z, headings, qm)
     )
     return half, pick
+
+
+def _padded_legs(scene, starts, ends, speed, rates, count: int, **common) -> LegInformation:
+    """`segments_information` of the legs `starts` → `ends` (L, 2) km, L ≤ `count`, evaluated on
+    `count` legs (the first repeated) so that every call of a plan compiles one program; the
+    padding is cut off in NumPy (slicing device arrays would compile per length)."""
+    n = len(starts)
+    padded = [np.concatenate([a, np.repeat(a[:1], count - n, 0)]) for a in (starts, ends)]
+    legs = segments_information(scene, *padded, speed, rates, **common)
+    return LegInformation(*(np.asarray(a)[:n] for a in legs))
 
 
 def _waypoints(order, entries, exits, base, closed: bool):

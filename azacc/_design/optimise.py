@@ -159,7 +159,7 @@ def multistart_minimise(
     carry = _init(fn, solver, y0, jnp.asarray(np.arange(bucket) < count), args)
     history = [] if _first_step_evaluates(solver) else [np.asarray(carry[5])[:count]]
     done_steps = 0
-    while done_steps < max_steps and not bool(np.all(carry[2])):
+    while done_steps < max_steps and not np.asarray(carry[2]).all():  # on the host: no program
         carry, fs = _run_segment[cheap](fn, solver, carry, args, segment)
         fs = np.asarray(fs)[:, :count]
         if not history:  # the first step's value is the start's (`_first_step_evaluates`)

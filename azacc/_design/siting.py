@@ -493,13 +493,14 @@ def optimise_zone(
     )
     # Padded here (the driver freezes and drops the copies), so that every step below works on one
     # shape per bucket of start counts, and compiles once for all of them.
+    # The starts in NumPy (eager jax.numpy here would compile a program per operation).
     bucket = start_bucket(starts)
-    x0 = jnp.asarray(pad_starts(_lattice_starts(b, starts, key), bucket), dtype)
+    x0 = pad_starts(_lattice_starts(b, starts, key), bucket).astype(dtype)
     solved = _solve(
         _zone_fn,
         _zone_report,
         problem,
-        box_to_unconstrained(x0, problem.bounds),
+        box_to_unconstrained(x0, b.astype(dtype)),
         starts,
         max_steps=max_steps,
         progress=progress,
@@ -674,7 +675,7 @@ def optimise_sites(
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     count = len(x0)
     bucket = start_bucket(count)  # padded here: one shape, one compilation, per bucket
-    u0 = box_to_unconstrained(jnp.asarray(pad_starts(x0, bucket), scene.dtype), problem.bounds)
+    u0 = box_to_unconstrained(pad_starts(x0, bucket).astype(scene.dtype), b.astype(scene.dtype))
     solved = _solve(
         _sites_fn, _sites_report, problem, u0, count, max_steps=max_steps, progress=progress, devices=devices
     )
@@ -690,7 +691,7 @@ def optimise_sites(
     return SitesResult(
         scene=best_scene,
         value=float(values[best]),
-        initial_value=_reported_aggregate(problem, scene, region, weights, k),
+        initial_value=_reported_aggregate(problem, scene, region, weights),
         success=bool(solved.success[best] and feasible[best] and np.isfinite(values[best])),
         movable=idx,
         sites=sites,
@@ -737,21 +738,26 @@ def _sites_problem(
     return _culled(problem, weights)
 
 
-def _reported_aggregate(problem: "_SitesProblem", scene: Scene, region, weights, k) -> float:
+def _reported_aggregate(problem: "_SitesProblem", scene: Scene, region, weights) -> float:
     """The aggregate that `optimise_sites` reports (sharp coverage, no surrogate) of `problem`'s
-    question for `scene`, over the whole region (no tiles), rad."""
-    return float(
-        sites_objective(
-            scene,
-            region,
-            weights,
-            aggregate=problem.aggregate,
-            radar=k,
-            cover=problem.cover,
-            in_view=problem.in_view,
-            registration=problem.registration,
-            kind=problem.kind,
-        )
+    question for `scene`, over the whole region (no tiles), rad; the criterion's radar is the
+    problem's traced index, so one program serves every radar."""
+    return float(_whole_region_aggregate(problem, scene, region, weights))
+
+
+# One program (J and its aggregate), not J's and one per eager operation of the aggregate.
+@eqx.filter_jit
+def _whole_region_aggregate(problem: "_SitesProblem", scene: Scene, region, weights):
+    return sites_objective(
+        scene,
+        region,
+        weights,
+        aggregate=problem.aggregate,
+        radar=problem.radar,
+        cover=problem.cover,
+        in_view=problem.in_view,
+        registration=problem.registration,
+        kind=problem.kind,
     )
 
 
@@ -961,9 +967,9 @@ def _site_starts(scene: Scene, idx, bounds, polygon, min_separation: float, star
 
 
 def _inside(points, polygon) -> np.ndarray:
-    return (
-        np.asarray(polygon_signed_distance(jnp.asarray(points), jnp.asarray(polygon))) <= _FEASIBILITY_TOL_KM
-    )
+    """Whether each point (..., 2) km lies in the polygon, to the feasibility tolerance (NumPy)."""
+    points, polygon = np.asarray(points, np.float64), np.asarray(polygon, np.float64)
+    return polygon_signed_distance(points, polygon) <= _FEASIBILITY_TOL_KM
 
 
 def _feasible(scene: Scene, idx, sites, min_separation, polygon) -> bool:

@@ -39,6 +39,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, kind_index, to_display
 from .._engine.covariance import Coverage, coverage_edges, visibility
 from .._engine.information import covariance_from_information, pooled_information, request
@@ -346,12 +347,12 @@ def _zones_fn(u, problem: _ZonesProblem):
     return objective
 
 
-@eqx.filter_jit
+@quick_jit  # a few chunks per call
 def _surrogates(u, problem: _ZonesProblem):
     return jax.vmap(_zones_fn, in_axes=(0, None))(u, problem)
 
 
-@eqx.filter_jit
+@quick_jit  # a few chunks per call
 def _exact(zones, problem: _ZonesProblem):
     """The exact pooled covariance (S, qM, qM) and criterion (S,) at every start's zones (S, Z, 2)."""
 

@@ -10,11 +10,11 @@ cost each radar (leave-one-out).
 import dataclasses
 import itertools
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compilation import quick_jit
 from .._engine.biases import bias_kinds, display_unit, to_display
 from .._engine.routes import (
     DEFAULT_NODES,
@@ -307,7 +307,7 @@ def _orientations(entries, exits, start, end) -> np.ndarray:
     return choice
 
 
-@eqx.filter_jit
+@quick_jit  # runs once per plan
 def _leave_one_out(scene, legs: LegInformation):
     n = legs.info.shape[0]
     masks = jnp.concatenate([jnp.ones((1, n), bool), ~jnp.eye(n, dtype=bool)])

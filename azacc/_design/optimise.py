@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._compilation import quick_jit
 from .._sharding import batch_sharding, place
 
 ProgressFn = Callable[[int, int, float], None]
@@ -68,10 +69,9 @@ def pad_starts(y0, bucket: int) -> np.ndarray:
 
 
 # A cheap objective (a few points per start: the zone and campaign optimisers) makes the BFGS
-# segment's run time small beside its compilation: that program is then compiled with LLVM's
-# optimisation off, about 40 % less XLA compilation for 2–3× its (small) run time. Siting, whose
-# objective is a region per start, keeps XLA's default, as do maps, criteria and estimators.
-QUICK_COMPILE = {"xla_backend_optimization_level": 0}
+# segment's run time small beside its compilation: that program is then compiled for compile time
+# (`QUICK_COMPILE`), as is the starts' initial state, which runs once. Siting, whose objective is
+# a region per start, keeps XLA's default for its segment.
 
 
 def _first_step_evaluates(solver) -> bool:
@@ -81,7 +81,7 @@ def _first_step_evaluates(solver) -> bool:
     return isinstance(solver, optx.AbstractQuasiNewton)
 
 
-@eqx.filter_jit
+@quick_jit  # runs once per solve
 def _init(fn, solver, y0, active, args):
     f_struct = jax.ShapeDtypeStruct((), y0.dtype)
 
@@ -116,10 +116,7 @@ def _segment(fn, solver, carry, args, segment: int):
     return jax.lax.scan(body, carry, None, length=segment)
 
 
-_run_segment = {
-    False: eqx.filter_jit(_segment),
-    True: eqx.filter_jit(_segment, compiler_options=QUICK_COMPILE),
-}
+_run_segment = {False: eqx.filter_jit(_segment), True: quick_jit(_segment)}
 
 
 def multistart_minimise(

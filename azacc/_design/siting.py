@@ -22,6 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, to_display
 from .._engine.covariance import Coverage, visibility
 from .._engine.criteria import background_floor
@@ -745,8 +746,9 @@ def _reported_aggregate(problem: "_SitesProblem", scene: Scene, region, weights)
     return float(_whole_region_aggregate(problem, scene, region, weights))
 
 
-# One program (J and its aggregate), not J's and one per eager operation of the aggregate.
-@eqx.filter_jit
+# One program (J and its aggregate), not J's and one per eager operation of the aggregate; it
+# runs once per call.
+@quick_jit
 def _whole_region_aggregate(problem: "_SitesProblem", scene: Scene, region, weights):
     return sites_objective(
         scene,
@@ -843,7 +845,7 @@ def _zone_fn(u, problem: _ZoneProblem):
     return jnp.log(value / problem.floor)
 
 
-@eqx.filter_jit
+@quick_jit  # runs once per call
 def _zone_report(u, problem: _ZoneProblem):
     """(points km, the criterion there with sharp coverage, rad) of every start."""
     points = unconstrained_to_box(u, problem.bounds)
@@ -935,7 +937,7 @@ def _sites_fn(u, problem: _SitesProblem):
     return objective + _PENALTY * problem.penalties(moved.positions)
 
 
-@eqx.filter_jit
+@quick_jit  # runs once per call
 def _sites_report(u, problem: _SitesProblem):
     """(sites km, the true aggregate there: no surrogate, no penalty, rad) of every start."""
     values = jax.vmap(lambda v: problem.aggregate_of(problem.place(v), smooth=False))(u)

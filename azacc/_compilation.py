@@ -1,0 +1,26 @@
+"""How a program is compiled when its compilation, not its run, is what a user waits for.
+
+XLA:CPU's default pipeline optimises for run time: LLVM at level 2 and, since jaxlib 0.5, MLIR
+fusion emitters. For a program that runs once or a few times per call (a design optimiser's
+report, a campaign's screening, a flight's legs) or whose every run is short (the BFGS segment of
+an objective of a few points per start), that pipeline is most of the first call
+(benchmarks/first_calls.py). `QUICK_COMPILE` turns LLVM's optimisation off and takes XLA:CPU's
+older loop emitters instead of the fusion emitters: the campaign guide's BFGS segment compiled in
+2.4 s of CPU instead of 6.5 s (level 0 alone) or 9.6 s (the default), and ran in 26 ms instead of
+21 and 16; a flight's legs in 0.6 s instead of 3.6 s, at the same run time. A region objective's
+segment, which runs hundreds of steps over thousands of points, keeps the default (its run was
+7× slower quick).
+
+Both options are XLA debug options that every backend accepts; the emitters' one only means
+something on the CPU.
+"""
+
+import equinox as eqx
+
+QUICK_COMPILE = {"xla_backend_optimization_level": 0, "xla_cpu_use_fusion_emitters": False}
+
+
+def quick_jit(fn):
+    """`eqx.filter_jit(fn)` compiled for compile time (`QUICK_COMPILE`): for programs whose run
+    time is small beside their compilation."""
+    return eqx.filter_jit(fn, compiler_options=QUICK_COMPILE)

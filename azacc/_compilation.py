@@ -7,9 +7,12 @@ an objective of a few points per start), that pipeline is most of the first call
 (benchmarks/first_calls.py). `QUICK_COMPILE` turns LLVM's optimisation off and takes XLA:CPU's
 older loop emitters instead of the fusion emitters: the campaign guide's BFGS segment compiled in
 2.4 s of CPU instead of 6.5 s (level 0 alone) or 9.6 s (the default), and ran in 26 ms instead of
-21 and 16; a flight's legs in 0.6 s instead of 3.6 s, at the same run time. A region objective's
-segment, which runs hundreds of steps over thousands of points, keeps the default (its run was
-7× slower quick).
+21 and 16. A region objective's segment, which runs hundreds of steps over thousands of points,
+keeps the default (its run was 7× slower quick).
+
+JAX takes compiler options on top-level programs only: `quick_jit` is for the design layer's own
+programs, which are never traced inside a user's transformation; the engine's kernels (a leg's
+information, the criteria), which users jit and differentiate, keep `eqx.filter_jit`.
 
 Both options are XLA debug options that every backend accepts; the emitters' one only means
 something on the CPU.

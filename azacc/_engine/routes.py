@@ -29,11 +29,11 @@ their informations add.
 
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from .._compilation import quick_jit
 from .._custom_types import Array, ArrayLike, Float
 from .._limits import check_count
 from .biases import KINDS, bias_kinds
@@ -233,9 +233,7 @@ def _leg_blocks(scene: Scene, start, end, speed, rates, kinds, reference, altitu
     return info, jnp.diagonal(f_bb), seen
 
 
-# A few legs per call, each M × 6 pieces × `nodes` nodes: compiled for compile time (3.6 s of
-# CPU at XLA's default for the flight guide's legs, 0.6 s quick, the same run time).
-@quick_jit
+@eqx.filter_jit
 def _legs(scene, starts, ends, speed, rates, kinds, reference, altitude, nodes):
     def one(start, end, v):
         return _leg_blocks(scene, start, end, v, rates, kinds, reference, altitude, nodes)
@@ -404,7 +402,7 @@ def covariance_of_legs(scene: Scene, legs: LegInformation, extra=None, mask=None
     return _covariance_of_legs(scene, legs, extra, mask)
 
 
-@quick_jit  # one small inversion per call
+@eqx.filter_jit
 def _covariance_of_legs(scene: Scene, legs: LegInformation, extra, mask) -> Array:
     w = mask.astype(legs.info.dtype)
     info = jnp.einsum("l,lij->ij", w, legs.info)

@@ -20,7 +20,12 @@ something on the CPU.
 
 import equinox as eqx
 
-QUICK_COMPILE = {"xla_backend_optimization_level": 0, "xla_cpu_use_fusion_emitters": False}
+# XLA:CPU's loop emitters instead of its fusion emitters, LLVM at its default level: a region
+# objective's BFGS segment compiled in 4.1 s of CPU instead of 5.4 (the siting guide's closed
+# form; it ran 62 ms a segment instead of 32) and in 9.4 s instead of 16.5 (azimuth + gain with
+# ADS-B, the general path; 1.63 s a segment instead of 1.54).
+LOOP_EMITTERS = {"xla_cpu_use_fusion_emitters": False}
+QUICK_COMPILE = {"xla_backend_optimization_level": 0, **LOOP_EMITTERS}
 
 
 def quick_jit(fn):

@@ -20,7 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
-from .._compilation import quick_jit
+from .._compilation import LOOP_EMITTERS, quick_jit
 from .._sharding import batch_sharding, place
 
 ProgressFn = Callable[[int, int, float], None]
@@ -71,7 +71,8 @@ def pad_starts(y0, bucket: int) -> np.ndarray:
 # A cheap objective (a few points per start: the zone and campaign optimisers) makes the BFGS
 # segment's run time small beside its compilation: that program is then compiled for compile time
 # (`QUICK_COMPILE`), as is the starts' initial state, which runs once. Siting, whose objective is
-# a region per start, keeps XLA's default for its segment.
+# a region per start, keeps LLVM's default level for its segment, with XLA:CPU's loop emitters
+# (`LOOP_EMITTERS`), which compile it in about half the time for a run a few per cent to 2× longer.
 
 
 def _first_step_evaluates(solver) -> bool:
@@ -116,7 +117,7 @@ def _segment(fn, solver, carry, args, segment: int):
     return jax.lax.scan(body, carry, None, length=segment)
 
 
-_run_segment = {False: eqx.filter_jit(_segment), True: quick_jit(_segment)}
+_run_segment = {False: eqx.filter_jit(_segment, compiler_options=LOOP_EMITTERS), True: quick_jit(_segment)}
 
 
 def multistart_minimise(

@@ -39,8 +39,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, kind_index, to_display
-from .._engine.coverage import Coverage, coverage_edges, visibility
+from .._engine.coverage import Coverage, coverage_edges, seen_at, visibility
 from .._engine.information import covariance_from_information, pooled_information, request
 from .._engine.requests import Registration, criterion_of
 from .._engine.scene import Scene
@@ -345,12 +346,12 @@ def _zones_fn(u, problem: _ZonesProblem):
     return objective
 
 
-@eqx.filter_jit
+@quick_jit  # a few chunks per call
 def _surrogates(u, problem: _ZonesProblem):
     return jax.vmap(_zones_fn, in_axes=(0, None))(u, problem)
 
 
-@eqx.filter_jit
+@quick_jit  # a few chunks per call
 def _exact(zones, problem: _ZonesProblem):
     """The exact pooled covariance (S, qM, qM) and criterion (S,) at every start's zones (S, Z, 2)."""
 
@@ -416,14 +417,15 @@ def candidate_families(bounds, count: int, size: int, key) -> tuple[np.ndarray, 
 
 
 def _in_chunks(f, x, size: int) -> np.ndarray:
-    """f over the leading axis of `x` in chunks of `size` (the last one padded with copies of
-    its first row), so that one compiled shape serves any number of rows."""
+    """f over the leading axis of `x` (NumPy) in chunks of `size` (the last one padded with
+    copies of its first row), so that one compiled shape serves any number of rows; the chunks
+    are cut in NumPy, so that no program is compiled for them."""
     out = []
     for start in range(0, x.shape[0], size):
         chunk = x[start : start + size]
         pad = size - chunk.shape[0]
         if pad:
-            chunk = jnp.concatenate([chunk, jnp.repeat(chunk[:1], pad, axis=0)])
+            chunk = np.concatenate([chunk, np.repeat(chunk[:1], pad, axis=0)])
         out.append(np.asarray(f(chunk))[: size - pad])
     return np.concatenate(out)
 
@@ -655,11 +657,12 @@ def _screened_starts(problem: _ZonesProblem, b, count: int, starts: int, key) ->
     families = candidate_families(b, count, SCREENED * starts, key)
     # Evaluated in chunks of the shapes compiled anyway (the screened sets' surrogate, and
     # the exact values of `starts` sets after the solve): no program compiled for this alone.
-    candidates = jnp.asarray(np.concatenate(families), problem.scene.dtype)
+    dtype = problem.scene.dtype
+    candidates = np.concatenate(families).astype(dtype)
     exact = _in_chunks(lambda z: _exact(z, problem)[1], candidates, starts)
     surrogate = _in_chunks(
-        lambda z: _surrogates(box_to_unconstrained(z, problem.bounds), problem),
-        candidates,
+        lambda u: _surrogates(u, problem),
+        box_to_unconstrained(candidates, np.asarray(b, dtype)),
         SCREENED * starts,
     )
     x0, at = [], 0
@@ -732,7 +735,10 @@ class _StageRun:
 def _solve_stages(problem, widths, x0, altitude, max_steps, progress, devices) -> _StageRun:
     """Minimise the surrogate of `problem` from every start `x0` (S, Z, 2) km on each edge width
     of `widths` (km) in turn, each stage continuing the last."""
-    u = box_to_unconstrained(jnp.asarray(x0, problem.scene.dtype), problem.bounds)
+    # The box's change of variables in NumPy on the host (no program of its own).
+    dtype = problem.scene.dtype
+    bounds = np.asarray(problem.bounds)
+    u = box_to_unconstrained(np.asarray(x0, dtype), bounds)
     run = None
     for stage, width in enumerate(widths):
         stage_problem = _at_width(problem, width, altitude)
@@ -745,8 +751,8 @@ def _solve_stages(problem, widths, x0, altitude, max_steps, progress, devices) -
             devices=devices,
             cheap=True,
         )
-        u = jnp.asarray(solved.y)
-        zones = unconstrained_to_box(u, stage_problem.bounds)
+        u = np.asarray(solved.y)
+        zones = unconstrained_to_box(u, bounds)
         cov, values = (np.asarray(a) for a in _exact(zones, stage_problem))
         with np.errstate(over="ignore"):  # a surrogate beyond the float range is +inf there
             history = np.exp(np.asarray(solved.history))
@@ -806,11 +812,4 @@ def zones_seen(scene: Scene, zones, altitude=None) -> np.ndarray:
 
     **Arguments:** `scene`; `zones` (Z, 2) km; `altitude`, km or None.
     """
-    zones = jnp.asarray(zones).astype(scene.dtype).reshape(-1, 2)
-    cover = Coverage(altitude, 0.0)
-    out = np.ones((zones.shape[0], scene.num_radars), bool)
-    for k in range(scene.num_radars):
-        v = visibility(scene, k, jnp.sum((zones - scene.positions[k]) ** 2, -1), cover)
-        if v is not None:
-            out[:, k] = np.asarray(v) > 0
-    return out
+    return seen_at(scene, np.asarray(zones).reshape(-1, 2), Coverage(altitude))

@@ -20,6 +20,7 @@ import jax.numpy as jnp
 import numpy as np
 import optimistix as optx
 
+from .._compilation import LOOP_EMITTERS, quick_jit
 from .._sharding import batch_sharding, place
 
 ProgressFn = Callable[[int, int, float], None]
@@ -68,10 +69,10 @@ def pad_starts(y0, bucket: int) -> np.ndarray:
 
 
 # A cheap objective (a few points per start: the zone and campaign optimisers) makes the BFGS
-# segment's run time small beside its compilation: that program is then compiled with LLVM's
-# optimisation off, about 40 % less XLA compilation for 2–3× its (small) run time. Siting, whose
-# objective is a region per start, keeps XLA's default, as do maps, criteria and estimators.
-QUICK_COMPILE = {"xla_backend_optimization_level": 0}
+# segment's run time small beside its compilation: that program is then compiled for compile time
+# (`QUICK_COMPILE`), as is the starts' initial state, which runs once. Siting, whose objective is
+# a region per start, keeps LLVM's default level for its segment, with XLA:CPU's loop emitters
+# (`LOOP_EMITTERS`), which compile it in about half the time for a run a few per cent to 2× longer.
 
 
 def _first_step_evaluates(solver) -> bool:
@@ -81,7 +82,7 @@ def _first_step_evaluates(solver) -> bool:
     return isinstance(solver, optx.AbstractQuasiNewton)
 
 
-@eqx.filter_jit
+@quick_jit  # runs once per solve
 def _init(fn, solver, y0, active, args):
     f_struct = jax.ShapeDtypeStruct((), y0.dtype)
 
@@ -116,10 +117,7 @@ def _segment(fn, solver, carry, args, segment: int):
     return jax.lax.scan(body, carry, None, length=segment)
 
 
-_run_segment = {
-    False: eqx.filter_jit(_segment),
-    True: eqx.filter_jit(_segment, compiler_options=QUICK_COMPILE),
-}
+_run_segment = {False: eqx.filter_jit(_segment, compiler_options=LOOP_EMITTERS), True: quick_jit(_segment)}
 
 
 def multistart_minimise(
@@ -159,7 +157,7 @@ def multistart_minimise(
     carry = _init(fn, solver, y0, jnp.asarray(np.arange(bucket) < count), args)
     history = [] if _first_step_evaluates(solver) else [np.asarray(carry[5])[:count]]
     done_steps = 0
-    while done_steps < max_steps and not bool(np.all(carry[2])):
+    while done_steps < max_steps and not np.asarray(carry[2]).all():  # on the host: no program
         carry, fs = _run_segment[cheap](fn, solver, carry, args, segment)
         fs = np.asarray(fs)[:, :count]
         if not history:  # the first step's value is the start's (`_first_step_evaluates`)

@@ -22,8 +22,9 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, to_display
-from .._engine.coverage import Coverage, visibility
+from .._engine.coverage import Coverage, seen_at
 from .._engine.criteria import background_floor
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
@@ -401,15 +402,7 @@ def visible_counts(scene: Scene, points, altitude=None) -> np.ndarray:
 
     Integer counts, shape `points.shape[:-1]`: M everywhere for a scene without coverage.
     """
-    points = np.asarray(points, dtype=np.float64)
-    cover = Coverage(altitude, 0.0)
-    pos = np.asarray(scene.positions, dtype=np.float64)
-    count = np.zeros(points.shape[:-1], dtype=int)
-    for k in range(scene.num_radars):
-        r2 = jnp.asarray(np.sum((points - pos[k]) ** 2, axis=-1), scene.dtype)
-        v = visibility(scene, k, r2, cover)
-        count += 1 if v is None else (np.asarray(v) > 0).astype(int)
-    return count
+    return seen_at(scene, points, Coverage(altitude)).sum(-1)
 
 
 def _box_seen_by_all(scene: Scene, bounds, altitude) -> bool:
@@ -499,13 +492,14 @@ def optimise_zone(
     )
     # Padded here (the driver freezes and drops the copies), so that every step below works on one
     # shape per bucket of start counts, and compiles once for all of them.
+    # The starts in NumPy (eager jax.numpy here would compile a program per operation).
     bucket = start_bucket(starts)
-    x0 = jnp.asarray(pad_starts(_lattice_starts(b, starts, key), bucket), dtype)
+    x0 = pad_starts(_lattice_starts(b, starts, key), bucket).astype(dtype)
     solved = _solve(
         _zone_fn,
         _zone_report,
         problem,
-        box_to_unconstrained(x0, problem.bounds),
+        box_to_unconstrained(x0, b.astype(dtype)),
         starts,
         max_steps=max_steps,
         progress=progress,
@@ -675,7 +669,7 @@ def optimise_sites(
     x0 = _site_starts(scene, idx, b, polygon, float(min_separation), starts, key)
     count = len(x0)
     bucket = start_bucket(count)  # padded here: one shape, one compilation, per bucket
-    u0 = box_to_unconstrained(jnp.asarray(pad_starts(x0, bucket), scene.dtype), problem.bounds)
+    u0 = box_to_unconstrained(pad_starts(x0, bucket).astype(scene.dtype), b.astype(scene.dtype))
     solved = _solve(
         _sites_fn, _sites_report, problem, u0, count, max_steps=max_steps, progress=progress, devices=devices
     )
@@ -691,7 +685,7 @@ def optimise_sites(
     return SitesResult(
         scene=best_scene,
         value=float(values[best]),
-        initial_value=_reported_aggregate(problem, scene, region, weights, k),
+        initial_value=_reported_aggregate(problem, scene, region, weights),
         success=bool(solved.success[best] and feasible[best] and np.isfinite(values[best])),
         movable=idx,
         sites=sites,
@@ -738,21 +732,27 @@ def _sites_problem(
     return _culled(problem, weights)
 
 
-def _reported_aggregate(problem: "_SitesProblem", scene: Scene, region, weights, k) -> float:
+def _reported_aggregate(problem: "_SitesProblem", scene: Scene, region, weights) -> float:
     """The aggregate that `optimise_sites` reports (sharp coverage, no surrogate) of `problem`'s
-    question for `scene`, over the whole region (no tiles), rad."""
-    return float(
-        sites_objective(
-            scene,
-            region,
-            weights,
-            aggregate=problem.aggregate,
-            radar=k,
-            cover=problem.cover,
-            in_view=problem.in_view,
-            registration=problem.registration,
-            kind=problem.kind,
-        )
+    question for `scene`, over the whole region (no tiles), rad; the criterion's radar is the
+    problem's traced index, so one program serves every radar."""
+    return float(_whole_region_aggregate(problem, scene, region, weights))
+
+
+# One program (J and its aggregate), not J's and one per eager operation of the aggregate; it
+# runs once per call.
+@quick_jit
+def _whole_region_aggregate(problem: "_SitesProblem", scene: Scene, region, weights):
+    return sites_objective(
+        scene,
+        region,
+        weights,
+        aggregate=problem.aggregate,
+        radar=problem.radar,
+        cover=problem.cover,
+        in_view=problem.in_view,
+        registration=problem.registration,
+        kind=problem.kind,
     )
 
 
@@ -838,7 +838,7 @@ def _zone_fn(u, problem: _ZoneProblem):
     return jnp.log(value / problem.floor)
 
 
-@eqx.filter_jit
+@quick_jit  # runs once per call
 def _zone_report(u, problem: _ZoneProblem):
     """(points km, the criterion there with sharp coverage, rad) of every start."""
     points = unconstrained_to_box(u, problem.bounds)
@@ -930,7 +930,7 @@ def _sites_fn(u, problem: _SitesProblem):
     return objective + _PENALTY * problem.penalties(moved.positions)
 
 
-@eqx.filter_jit
+@quick_jit  # runs once per call
 def _sites_report(u, problem: _SitesProblem):
     """(sites km, the true aggregate there: no surrogate, no penalty, rad) of every start."""
     values = jax.vmap(lambda v: problem.aggregate_of(problem.place(v), smooth=False))(u)
@@ -962,9 +962,9 @@ def _site_starts(scene: Scene, idx, bounds, polygon, min_separation: float, star
 
 
 def _inside(points, polygon) -> np.ndarray:
-    return (
-        np.asarray(polygon_signed_distance(jnp.asarray(points), jnp.asarray(polygon))) <= _FEASIBILITY_TOL_KM
-    )
+    """Whether each point (..., 2) km lies in the polygon, to the feasibility tolerance (NumPy)."""
+    points, polygon = np.asarray(points, np.float64), np.asarray(polygon, np.float64)
+    return polygon_signed_distance(points, polygon) <= _FEASIBILITY_TOL_KM
 
 
 def _feasible(scene: Scene, idx, sites, min_separation, polygon) -> bool:

@@ -156,6 +156,21 @@ def visibility(scene: Scene, k, r2, cover: Coverage | None):
     return near * far
 
 
+def seen_at(scene: Scene, points, cover: Coverage | None = None) -> np.ndarray:
+    """(..., M) bool: whether each radar sees each of `points` (..., 2) km, with the sharp edges
+    of `cover` (`coverage_edges`); True everywhere without coverage. NumPy on the host, in the
+    scene's dtype: for reports and counts, no program compiled."""
+    points = np.asarray(points, scene.dtype)
+    r2 = np.sum((points[..., None, :] - np.asarray(scene.positions)) ** 2, -1)
+    if cover is None or (not scene.coverage and cover.altitude is None):
+        return np.ones(r2.shape, bool)
+    altitude = None if cover.altitude is None else np.asarray(cover.altitude, scene.dtype)
+    lo, hi = sight_limits(
+        *(np.asarray(v) for v in (scene.min_range, scene.max_range, scene.height)), altitude
+    )
+    return (r2 >= lo * lo) & (r2 <= hi * hi)
+
+
 def unseen_log(dtype) -> float:
     """The one threshold of "radar k does not see" on a smooth edge: −ln v_k ≥ ln(max float) / 2,
     v_k below 1e-154 in float64 and 5e-20 in float32. Beyond it σ_A,k² / (v_k n_k) is meaningless

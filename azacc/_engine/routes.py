@@ -90,6 +90,23 @@ def scan_rates(scans, num_radars: int | None = None) -> np.ndarray:
     return np.asarray(per.p_detect, float) / np.asarray(per.scan_period, float)
 
 
+def _flown_altitude(coverage, altitude):
+    """The aircraft's altitude km (or None) of a leg's `coverage` (sharp) or `altitude`, checked."""
+    if coverage is not None:
+        coverage = coverage_of(coverage, altitude)
+        if coverage.smooth:
+            raise ValueError(
+                "flown legs integrate between the coverage's sharp edges: its transition must be 0"
+            )
+        altitude = coverage.altitude
+    if altitude is not None:
+        if not isinstance(altitude, jax.core.Tracer) and not (np.isfinite(altitude) and altitude >= 0):
+            raise ValueError(
+                f"altitude must be finite and ≥ 0 km (the flight level's height), got {altitude}"
+            )
+    return altitude
+
+
 def _checked(
     scene: Scene,
     waypoints,
@@ -133,22 +150,9 @@ def _checked(
     ):
         if not isinstance(value, jax.core.Tracer) and not ok(np.asarray(value)):
             raise ValueError(f"{what} must be {rule}, got {np.asarray(value).tolist()}")
-    if reference is not None:
-        if not isinstance(reference, Reference):
-            raise ValueError(f"reference must be an azacc.Reference, got {type(reference).__name__}")
+    if reference is not None:  # checked by the Registration: its numbers as floats
         reference = Reference.checked(*reference)
-    if coverage is not None:
-        coverage = coverage_of(coverage, altitude)
-        if coverage.smooth:
-            raise ValueError(
-                "flown legs integrate between the coverage's sharp edges: its transition must be 0"
-            )
-        altitude = coverage.altitude
-    if altitude is not None:
-        if not isinstance(altitude, jax.core.Tracer) and not (np.isfinite(altitude) and altitude >= 0):
-            raise ValueError(
-                f"altitude must be finite and ≥ 0 km (the flight level's height), got {altitude}"
-            )
+    altitude = _flown_altitude(coverage, altitude)
     return waypoints, speed, rates, kinds, reference, altitude, check_count(nodes, "nodes")
 
 

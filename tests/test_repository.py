@@ -164,3 +164,17 @@ def test_no_import_circles_in_the_package():
 
     circles = sorted(f"{a} <-> {b}" for a in edges for b in edges[a] if a < b and reaches(b, a, {b}))
     assert circles == [], circles
+
+
+def test_every_seeded_defect_still_finds_its_source_text():
+    """tools/mutation_check.py seeds each defect by replacing an exact piece of source: a move or
+    a rewrite of that piece would silently leave the defect unseeded (the coverage edge's did,
+    when visibility moved to `_engine/coverage.py`)."""
+    import importlib.util
+
+    root = Path(__file__).resolve().parents[1]
+    spec = importlib.util.spec_from_file_location("mutation_check", root / "tools" / "mutation_check.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    for name, (path, source, _, _) in module.MUTATIONS.items():
+        assert (root / path).read_text(encoding="utf-8").count(source) == 1, f"mutation {name}: {path}"

@@ -53,7 +53,7 @@ MUTATIONS = {
         "the identifiability threshold 10 × too large",
     ),
     "coverage-edge": (
-        "azacc/_engine/covariance.py",
+        "azacc/_engine/coverage.py",
         "return ((r2 <= limit * limit) & (r2 >= lo * lo)).astype(r2.dtype)",
         "return ((r2 <= (limit + 5.0) ** 2) & (r2 >= lo * lo)).astype(r2.dtype)",
         "the coverage edge shifted by 5 km",

@@ -140,3 +140,36 @@ def test_far_field_limit_lies_above_the_floor():
     floor = float(azacc.background(scene))
     assert np.all(j > 1.2 * floor)
     assert abs(j[2] / j[1] - 1) < abs(j[1] / j[0] - 1) < 1e-2
+
+
+def test_the_singularity_threshold_is_16_eps():
+    """K counts as singular when det K ≤ 16 ε (tr K)² (docs/model.md): a point almost on the line
+    of two radars, at det K / (tr K)² = 50 ε, is finite and equals eq. (8) written here; at 5 ε it
+    is +inf. (A threshold 10 × off moves the first point to +inf.)"""
+    eps = np.finfo(np.float64).eps
+    scene = azacc.Scene(
+        positions=np.array([[0.0, 0.0], [100.0, 0.0]]),
+        sigma_range=np.full(2, 0.05),
+        sigma_azimuth=np.radians(np.full(2, 0.05)),
+        n=np.full(2, 40.0),
+    )
+
+    def offset_for(ratio):  # K is diagonal there: det / tr² = k_yy k_xx / (k_xx + k_yy)²
+        return 50.0 * np.sqrt(ratio * eps)  # k_yy / k_xx = (d / 50)² to first order
+
+    for ratio, finite in ((50.0, True), (5.0, False)):
+        point = np.array([50.0, offset_for(ratio)])
+        j = float(azacc.J(scene, point))
+        assert np.isfinite(j) == finite
+        if finite:
+            k = np.zeros((2, 2))
+            rows = []
+            for p in np.asarray(scene.positions):
+                d = point - p
+                r = np.hypot(*d)
+                e1 = d / r
+                k += 40.0 / 0.05**2 * np.outer(e1, e1)
+                rows.append(np.array([e1[1], -e1[0]]) / r)
+            b = np.array(rows)
+            literal = np.diag(np.radians(0.05) ** 2 / np.full(2, 40.0)) + b @ np.linalg.inv(k) @ b.T
+            np.testing.assert_allclose(j, np.sqrt(np.trace(literal)), rtol=1e-6)

@@ -5,6 +5,8 @@ import importlib
 import re
 from pathlib import Path
 
+import pytest
+
 import azacc
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -169,8 +171,13 @@ def test_no_import_circles_in_the_package():
 def test_every_seeded_defect_still_finds_its_source_text():
     """tools/mutation_check.py seeds each defect by replacing an exact piece of source: a move or
     a rewrite of that piece would silently leave the defect unseeded (the coverage edge's did,
-    when visibility moved to `_engine/coverage.py`)."""
+    when visibility moved to `_engine/coverage.py`). Skipped while the check itself runs: the
+    seeded file then holds the defect, not the text."""
     import importlib.util
+    import os
+
+    if os.environ.get("AZACC_MUTATION_CHECK"):
+        pytest.skip("tools/mutation_check.py is running: the source holds a seeded defect")
 
     root = Path(__file__).resolve().parents[1]
     spec = importlib.util.spec_from_file_location("mutation_check", root / "tools" / "mutation_check.py")

@@ -12,6 +12,7 @@ Prints one line per mutation (caught or MISSED, the first failing test, the time
 if any was missed.
 """
 
+import os
 import re
 import subprocess
 import sys
@@ -89,6 +90,7 @@ def run(name: str) -> bool:
             cwd=ROOT,
             capture_output=True,
             text=True,
+            env={**os.environ, "AZACC_MUTATION_CHECK": name},  # the source-text test steps aside
         )
     finally:
         file.write_text(source, encoding="utf-8")

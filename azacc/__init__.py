@@ -21,7 +21,7 @@ _EXPORTS = {
     "Reference": "._engine.sensors",
     "Reports": "._estimation.reports",
     "Registration": "._engine.requests",
-    "Criterion": "._engine.requests",
+    "Criterion": "._engine.criterion",
     "Coverage": "._engine.coverage",
     "Balanced": "._engine.requests",
     "Instants": "._engine.requests",
@@ -154,6 +154,7 @@ if TYPE_CHECKING:
     from ._engine.criteria import background as background
     from ._engine.criteria import background_k as background_k
     from ._engine.criteria import bias_covariance as bias_covariance
+    from ._engine.criterion import Criterion as Criterion
     from ._engine.earth import ground_range as ground_range
     from ._engine.earth import slant_range as slant_range
     from ._engine.geodesy import RadarSites as RadarSites
@@ -163,7 +164,6 @@ if TYPE_CHECKING:
     from ._engine.information import bias_information as bias_information
     from ._engine.information import pooled_covariance as pooled_covariance
     from ._engine.requests import Balanced as Balanced
-    from ._engine.requests import Criterion as Criterion
     from ._engine.requests import Instants as Instants
     from ._engine.requests import Registration as Registration
     from ._engine.routes import leg_information as leg_information

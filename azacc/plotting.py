@@ -16,7 +16,7 @@ from matplotlib.ticker import FormatStrFormatter, MaxNLocator
 
 from ._design.constraints import polygon_signed_distance
 from ._engine.biases import display_unit, to_display
-from ._engine.requests import criterion_label
+from ._engine.criterion import criterion_label
 from ._limits import check_count
 from ._maps.grid import GridMap
 

@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._engine.requests import Solver, criterion_of, select_solver
+from azacc._engine.criterion import criterion_of
+from azacc._engine.requests import Solver, select_solver
 
 from .test_registration import REF
 

@@ -42,8 +42,9 @@ import numpy as np
 from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, kind_index, to_display
 from .._engine.coverage import Coverage, coverage_edges, seen_at, visibility
+from .._engine.criterion import criterion_of
 from .._engine.information import covariance_from_information, pooled_information, request
-from .._engine.requests import Registration, criterion_of
+from .._engine.requests import Registration
 from .._engine.scene import Scene
 from .._engine.sensors import Reference
 from .._limits import check_count

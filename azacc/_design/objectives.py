@@ -8,7 +8,8 @@ from .._custom_types import Array, ArrayLike, Float
 from .._engine.biases import KINDS
 from .._engine.coverage import Coverage, coverage_of
 from .._engine.criteria import J, J_k, background, background_k
-from .._engine.requests import Registration, criterion_of, registration_of
+from .._engine.criterion import criterion_of
+from .._engine.requests import Registration, registration_of
 from .._engine.scene import Scene
 
 AGGREGATES = ("mean", "max")

@@ -26,9 +26,10 @@ from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, to_display
 from .._engine.coverage import Coverage, seen_at
 from .._engine.criteria import background_floor
+from .._engine.criterion import criterion_label
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
-from .._engine.requests import Registration, Solver, criterion_label, select_solver
+from .._engine.requests import Registration, Solver, select_solver
 from .._engine.scene import Scene
 from .._limits import check_count
 from .._maps.culling import RegionTiles, region_tiles, tiled_criterion

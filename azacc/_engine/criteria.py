@@ -7,7 +7,8 @@ import jax.numpy as jnp
 from .._custom_types import Array, ArrayLike, Float
 from .covariance import background_variance, diagonal_flat, flatten_points, trace_flat
 from .coverage import Coverage, coverage_of
-from .information import balanced_covariance, kind_trace, kind_variances
+from .criterion import kind_trace, total_variance
+from .information import balanced_covariance, kind_variances
 from .requests import Instants, Registration, Schedule, Solver, registration_of, schedule_of, select_solver
 from .scene import Scene
 from .schedule import bias_covariance_scans, bias_covariance_schedule
@@ -156,13 +157,6 @@ def J(
         return jnp.sqrt(total_variance(variances)).reshape(batch)
     batch, x, y = flatten_points(scene, points)
     return jnp.sqrt(trace_flat(scene, x, y, cover, in_view)).reshape(batch)
-
-
-def total_variance(variances):
-    """Σ_k P_kk over all M radars (N, M) → (N,): +inf where any is +inf (no NaN gradients)."""
-    finite = jnp.isfinite(variances)
-    total = jnp.sum(jnp.where(finite, variances, 0), -1)
-    return jnp.where(jnp.all(finite, -1), total, jnp.inf)
 
 
 @eqx.filter_jit

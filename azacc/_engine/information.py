@@ -607,13 +607,3 @@ def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover
     ]
     weights = jnp.ones_like(variances) if vis[0] is None else jnp.stack(vis, -1) ** 2
     return variances, weights
-
-
-def kind_trace(variances, weights=None):
-    """J² of one kind from its variances (N, M): Σ_k w_k P_kk over the radars with a finite variance
-    (those that see the point; w_k = v_k², the visibility squared, as the closed form weighs them);
-    +inf where none has."""
-    finite = jnp.isfinite(variances)
-    weights = jnp.ones_like(variances) if weights is None else weights
-    total = jnp.sum(jnp.where(finite, weights * jnp.where(finite, variances, 0), 0), -1)
-    return jnp.where(jnp.any(finite, -1), total, jnp.inf)

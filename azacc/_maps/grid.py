@@ -13,16 +13,15 @@ import numpy as np
 from .._engine.biases import criterion_unit, display_unit, to_display
 from .._engine.covariance import criteria_flat, radar_loop, trace_flat
 from .._engine.coverage import Coverage, coverage_of, visibility
-from .._engine.criteria import total_variance
+from .._engine.criterion import criterion_label, kind_trace, total_variance
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
-from .._engine.information import kind_trace, kind_variances
+from .._engine.information import kind_variances
 from .._engine.requests import (
     Instants,
     Registration,
     Schedule,
     Solver,
-    criterion_label,
     registration_of,
     schedule_name,
     schedule_of,

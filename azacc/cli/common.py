@@ -174,7 +174,7 @@ def parse_criterion(
 ) -> tuple[str | None, str, bool]:
     """(radar or None, kind, in_view) of --criterion J[:KIND], J_view[:KIND] or J_k[:KIND]=NAME,
     read by the library's one parser (`Criterion.parse`)."""
-    from .._engine.requests import Criterion
+    from .._engine.criterion import Criterion
 
     try:
         crit = Criterion.parse(criterion)
@@ -198,8 +198,8 @@ def criterion_of(criterion: str, names: tuple[str, ...], kinds: tuple[str, ...])
 
 
 def criterion_name(radar: str | None, kind: str = "azimuth", in_view: bool = False) -> str:
-    """The criterion's name in summaries (`azacc._engine.requests.criterion_label`)."""
-    from .._engine.requests import criterion_label
+    """The criterion's name in summaries (`azacc._engine.criterion.criterion_label`)."""
+    from .._engine.criterion import criterion_label
 
     return criterion_label(radar, kind, in_view)
 

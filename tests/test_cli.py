@@ -267,9 +267,16 @@ def test_sensitivities_command(capsys):
         (["optimise", "sites", "--movable", "D", "--region-step", "-1"], "--region-step must be a positive"),
         (
             ["optimise", "sites", "--movable", "D", "--allowed-polygon", "0", "0", "1"],
-            "at least three vertices",
+            "--allowed-polygon takes its vertices as x y pairs",
         ),
-        (["optimise", "sites", "--movable", "D", "--min-separation", "-5"], "--min-separation"),
+        (
+            ["optimise", "sites", "--movable", "D", "--allowed-polygon", "0", "0", "1", "1"],
+            "--allowed-polygon: an allowed polygon needs at least three distinct",
+        ),
+        (
+            ["optimise", "sites", "--movable", "D", "--min-separation", "-5"],
+            "--min-separation: min_separation must be",
+        ),
         (["optimise"], "say what to optimise"),
     ],
 )

@@ -48,6 +48,15 @@ def _centre_half(bounds, xp):
     return (lo + hi) / 2, (hi - lo) / 2
 
 
+def check_separation(min_separation) -> float:
+    """The least distance between a moved radar and any other, km: a finite number ≥ 0."""
+    if isinstance(min_separation, (str, bytes, bool)) or not (
+        np.ndim(min_separation) == 0 and np.isfinite(min_separation) and min_separation >= 0
+    ):
+        raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation!r}")
+    return float(min_separation)
+
+
 def check_polygon(vertices) -> np.ndarray:
     """Vertices (V, 2) km; a repeated closing vertex and repeated consecutive vertices are dropped."""
     v = np.asarray(vertices, dtype=np.float64)

@@ -280,25 +280,32 @@ def _zone_figures(result, scenario, question, request: dict, unit: str, out: Pat
 def _sites_arguments(args, scenario, question) -> tuple[dict, tuple]:
     """The keyword arguments of `optimise_sites` from the options (else [study]), and the region's
     box (xmin, xmax, ymin, ymax) km."""
-    study, names = scenario.study, scenario.scene.names
+    study = scenario.study
     request = _search_arguments(args, scenario, question, starts=32, max_steps=200)
     movable = pick(args.movable, study, "movable", [])
     if not movable:
         raise CLIError(
             "nothing is movable: name the radars that may move with --movable NAME (or [study] movable)"
         )
-    for name in movable:
-        if name not in names:
-            raise CLIError(f"--movable: unknown radar {name!r}; the scenario has {', '.join(names)}")
     region_box, region = region_axes(args, scenario, default_box(scenario))
-    min_sep = float(pick(args.min_separation, study, "min_separation_km", 0.0))
-    if not (np.isfinite(min_sep) and min_sep >= 0):
-        raise CLIError(f"--min-separation must be a distance ≥ 0 km, got {min_sep:g}")
+    min_sep = pick(args.min_separation, study, "min_separation_km", 0.0)
     polygon = pick(args.allowed_polygon, study, "allowed_polygon")
     if polygon is not None:
-        polygon = np.asarray(polygon, dtype=float).reshape(-1, 2) if len(np.ravel(polygon)) % 2 == 0 else None
-        if polygon is None or len(polygon) < 3:
-            raise CLIError("--allowed-polygon needs at least three vertices given as x y pairs (km)")
+        if len(np.ravel(polygon)) % 2:
+            raise CLIError("--allowed-polygon takes its vertices as x y pairs (km): an even count of numbers")
+        polygon = np.reshape(np.asarray(polygon, dtype=float), (-1, 2))
+    # The library's checks, named by the option.
+    from .._design.constraints import check_polygon, check_separation
+
+    for option, check in (
+        ("--movable", lambda: [scenario.scene.index(name) for name in movable]),
+        ("--min-separation", lambda: check_separation(min_sep)),
+        ("--allowed-polygon", lambda: polygon is None or check_polygon(polygon)),
+    ):
+        try:
+            check()
+        except ValueError as e:
+            raise CLIError(f"{option}: {e}") from None
     aggregate = pick(args.aggregate, study, "aggregate", "mean")
     request.update(
         movable=movable, region=region, aggregate=aggregate, min_separation=min_sep, allowed=polygon

@@ -42,7 +42,7 @@ import numpy as np
 from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, kind_index, to_display
 from .._engine.coverage import Coverage, coverage_edges, seen_at, visibility
-from .._engine.criterion import criterion_of
+from .._engine.criterion import DEFAULT_P, Criterion, criterion_of
 from .._engine.information import covariance_from_information, pooled_information, request
 from .._engine.requests import Registration
 from .._engine.scene import Scene
@@ -50,7 +50,7 @@ from .._engine.sensors import Reference
 from .._limits import check_count
 from .._results import ShortRepr
 from .constraints import box_to_unconstrained, check_bounds, halton, unconstrained_to_box
-from .objectives import DEFAULT_P, aggregate_values, optimiser_coverage
+from .objectives import optimiser_coverage
 from .optimise import ProgressFn, multistart_minimise
 
 # Relative weight of the prior on every bias in the optimiser's surrogate (float64; float32 uses
@@ -253,15 +253,15 @@ class ZonesResult(ShortRepr):
         return lines
 
 
-def zones_request(scene: Scene, kinds: tuple[str, ...], criterion, radar) -> tuple[int, bool, int | None]:
-    """(the criterion's kind index among `kinds`, worst radar?, J_k radar index or None)."""
+def zones_request(scene: Scene, kinds: tuple[str, ...], criterion, radar) -> tuple[int, Criterion]:
+    """(the criterion's kind index among `kinds`, the `Criterion` with its J_k radar as an index)."""
     crit = criterion_of(criterion, radar)
     if crit.in_view:
         raise ValueError(
             "a campaign's criterion is over all radars (each zone is seen by those in view of it): "
             "use J, J_k=RADAR or worst, not J_view"
         )
-    return kind_index(kinds, crit.kind), crit.worst, crit.radar_index(scene)
+    return kind_index(kinds, crit.kind), dataclasses.replace(crit, radar=crit.radar_index(scene))
 
 
 class _ZonesProblem(eqx.Module):
@@ -274,8 +274,7 @@ class _ZonesProblem(eqx.Module):
     regularisation: float = eqx.field(static=True)
     kinds: tuple[str, ...] = eqx.field(static=True)
     kind: int = eqx.field(static=True)
-    worst: bool = eqx.field(static=True)
-    radar: int | None = eqx.field(static=True)
+    criterion: Criterion = eqx.field(static=True)  # its J_k radar an index
     p: float = eqx.field(static=True)
     # The optimiser's (smooth edges): a leaf, its width traced, so that both stages (and any
     # width) run one compiled program.
@@ -284,28 +283,13 @@ class _ZonesProblem(eqx.Module):
 
 
 def pick_criterion(
-    variances,
-    kind: int,
-    num_radars: int,
-    worst: bool,
-    radar: int | None,
-    *,
-    smooth: bool,
-    p: float = DEFAULT_P,
+    variances, kind: int, num_radars: int, criterion: Criterion, *, smooth: bool, p: float = DEFAULT_P
 ):
-    """The criterion from the diagonal (..., qM) of a covariance: √(trace of the kind's block),
-    one radar's J_k, or the worst radar's (max; the power mean of order `p` when smooth)."""
+    """`criterion` (its J_k radar an index) from the diagonal (..., qM) of a covariance, read from
+    the block of the kind of index `kind` (`Criterion.evaluate`; the worst radar's as a power mean
+    of order `p` when smooth)."""
     block = variances[..., kind * num_radars : (kind + 1) * num_radars]
-    if radar is not None:
-        return jnp.sqrt(block[..., radar])
-    if worst:
-        sigmas = jnp.sqrt(block)
-        if smooth:
-            return jax.vmap(lambda s: aggregate_values(s, None, "max", smooth=True, p=p))(
-                sigmas.reshape(-1, num_radars)
-            ).reshape(sigmas.shape[:-1])
-        return jnp.max(sigmas, -1)
-    return jnp.sqrt(jnp.sum(block, -1))
+    return criterion.evaluate(block, radar=criterion.radar, smooth=smooth, p=p)
 
 
 def _surrogate(info, scale, regularisation: float, num_kinds: int):
@@ -334,7 +318,7 @@ def _zones_fn(u, problem: _ZonesProblem):
     )
     variances, spread = _surrogate(info, scale, problem.regularisation, len(problem.kinds))
     value = pick_criterion(
-        variances, problem.kind, scene.num_radars, problem.worst, problem.radar, smooth=True, p=problem.p
+        variances, problem.kind, scene.num_radars, problem.criterion, smooth=True, p=problem.p
     )
     objective = jnp.log(value) + jnp.log1p(BARRIER * spread)
     for k in range(scene.num_radars):
@@ -373,8 +357,7 @@ def _exact(zones, problem: _ZonesProblem):
         jnp.diagonal(cov, axis1=-2, axis2=-1),
         problem.kind,
         problem.scene.num_radars,
-        problem.worst,
-        problem.radar,
+        problem.criterion,
         smooth=False,
     )
     return cov, value
@@ -543,13 +526,11 @@ def optimise_zones(
     starts = check_count(starts, "starts")
     max_steps = check_count(max_steps, "max_steps")
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
-    kind, worst, k = zones_request(scene, kinds, criterion, radar)
+    kind, crit = zones_request(scene, kinds, criterion, radar)
     altitude, transition = optimiser_coverage(scene, coverage, altitude, transition)
     w, widths = _checked_settings(scene, count, velocity, weights, transition, altitude)
     regularisation = max(REGULARISATION, 1024 * float(jnp.finfo(scene.dtype).eps))
-    problem = _zones_problem(
-        scene, b, w, velocity, reference, kinds, (kind, worst, k), altitude, regularisation
-    )
+    problem = _zones_problem(scene, b, w, velocity, reference, kinds, (kind, crit), altitude, regularisation)
     first = _at_width(problem, widths[0], altitude)
     if initial_zones is None:
         x0 = _screened_starts(first, b, count, starts, key)
@@ -563,8 +544,8 @@ def optimise_zones(
         covariance=run.cov[best],
         kinds=kinds,
         kind=kinds[kind],
-        worst=worst,
-        radar=k,
+        worst=crit.worst,
+        radar=crit.radar,
         weights=w,
         seen=zones_seen(scene, run.zones[best], altitude),
         success=bool(run.successes[best]) and bool(np.isfinite(run.values[best])),
@@ -592,10 +573,10 @@ def _zones_problem(
     altitude,
     regularisation=REGULARISATION,
 ) -> _ZonesProblem:
-    """The problem of `optimise_zones` and `zones_criterion`, `criterion` = (kind index, worst?,
-    radar index or None) as `zones_request` gives it; its optimiser's edges sharp until
-    `_at_width` sets them."""
-    kind, worst, radar = criterion
+    """The problem of `optimise_zones` and `zones_criterion`, `criterion` = (kind index,
+    `Criterion`) as `zones_request` gives it; its optimiser's edges sharp until `_at_width` sets
+    them."""
+    kind, crit = criterion
     return _ZonesProblem(
         scene=scene,
         smooth_scene=scene,
@@ -606,8 +587,7 @@ def _zones_problem(
         regularisation=regularisation,
         kinds=kinds,
         kind=kind,
-        worst=worst,
-        radar=radar,
+        criterion=crit,
         p=DEFAULT_P,
         cover=Coverage(altitude, 0.0),
         report_cover=Coverage(altitude, 0.0),
@@ -794,7 +774,7 @@ def zones_criterion(
     identifiable or a radar the criterion covers sees no zone.
     """
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
-    kind, worst, k = zones_request(scene, kinds, criterion, radar)
+    kind, crit = zones_request(scene, kinds, criterion, radar)
     zones = jnp.asarray(zones).astype(scene.dtype)
     if zones.ndim != 2 or zones.shape[-1] != 2 or zones.shape[0] == 0:
         raise ValueError(f"zones must have shape (Z, 2) km with Z ≥ 1; got {zones.shape}")
@@ -802,7 +782,7 @@ def zones_criterion(
     w = jnp.ones(count, scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
     if w.shape != (count,):
         raise ValueError(f"weights must have shape ({count},), one per zone; got {w.shape}")
-    problem = _zones_problem(scene, np.zeros(4), w, velocity, reference, kinds, (kind, worst, k), altitude)
+    problem = _zones_problem(scene, np.zeros(4), w, velocity, reference, kinds, (kind, crit), altitude)
     _, value = _exact(zones[None], problem)
     return float(value[0])
 

@@ -1,22 +1,19 @@
 """Objectives over a region of interest: weighted mean or worst case of J or J_k."""
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
-from jax.scipy.special import logsumexp
 
 from .._custom_types import Array, ArrayLike, Float
 from .._engine.biases import KINDS
 from .._engine.coverage import Coverage, coverage_of
-from .._engine.criteria import J, J_k, background, background_k
-from .._engine.criterion import criterion_of
-from .._engine.requests import Registration, registration_of
+from .._engine.criteria import BALANCED, background, background_k, criterion_at
+from .._engine.criterion import DEFAULT_P, Criterion, criterion_of, power_mean
+from .._engine.requests import Registration, Schedule, registration_of
 from .._engine.scene import Scene
+from .._engine.schedule import checked_schedule
 
 AGGREGATES = ("mean", "max")
-# Exponent of the smooth worst case (a weighted power mean). It lies between w̃*^(1/p) times the
-# true maximum and the maximum, w̃* the normalised weight of the worst point (or of all points
-# within a whisker of it): 0.93 at w̃* = 1 % for p = 64.
-DEFAULT_P = 64.0
 
 
 def check_region(region, weights=None):
@@ -95,6 +92,7 @@ def _text_or_none(value) -> bool:
     return isinstance(value, (str, bytes, bool)) or value is None
 
 
+@eqx.filter_jit
 def criterion_values(
     scene: Scene,
     points,
@@ -103,6 +101,7 @@ def criterion_values(
     in_view: bool = False,
     registration: Registration | None = None,
     kind: str | None = None,
+    schedule: Schedule = BALANCED,
 ) -> Array:
     """J (radar=None) or J_k of radar index `radar` at `points`, in the kind's library unit.
 
@@ -116,15 +115,23 @@ def criterion_values(
       does not see the point), True for J over the radars in view. J_k ignores it.
     - `registration`, `kind`: what is estimated together and the kind the criterion measures
       (default: azimuth biases alone; the first kind).
+    - `schedule`: when the radars measure, checked (`checked_schedule`); default balanced.
 
     **Returns:**
 
     The criterion, shape `points.shape[:-1]`, in the kind's library unit (rad for azimuth).
     """
-    question = dict(coverage=Coverage() if cover is None else cover, registration=registration, kind=kind)
-    if radar is None:
-        return J(scene, points, in_view=in_view, **question)
-    return J_k(scene, points, **question)[..., radar]
+    # Under this jit the J_k radar's index is traced: one program for every radar.
+    criterion = Criterion.over_radars(in_view, kind) if radar is None else Criterion("J_k", kind, radar)
+    return criterion_at(
+        scene,
+        points,
+        criterion,
+        registration_of(registration),
+        Coverage() if cover is None else cover,
+        schedule,
+        radar=radar,
+    )
 
 
 def criterion_floor(scene: Scene, radar, kind: str = "azimuth") -> Array:
@@ -141,19 +148,13 @@ def aggregate_values(
     values, weights=None, aggregate: str = "mean", *, smooth: bool = False, p: float = DEFAULT_P
 ):
     """Weighted mean, worst case, or smooth worst case (weighted power mean of order p) of `values`."""
+    if smooth and aggregate == "max":
+        return power_mean(values, weights, p=p)
     w = jnp.ones_like(values) if weights is None else jnp.asarray(weights).astype(values.dtype)
     w = w / jnp.sum(w)
     if aggregate == "mean":
         return jnp.sum(w * values)
-    if not smooth:
-        return jnp.max(jnp.where(w > 0, values, -jnp.inf))
-    # (Σ w v^p)^(1/p) in the log domain: no overflow for any p. An infinite value (a point on a
-    # radar) makes it infinite; the double where keeps the gradient finite.
-    used = w > 0
-    infinite = jnp.any(used & ~jnp.isfinite(values))
-    safe = jnp.where(used & jnp.isfinite(values), values, 1)
-    logs = jnp.where(used, p * jnp.log(safe), -jnp.inf)
-    return jnp.where(infinite, jnp.inf, jnp.exp(logsumexp(logs, b=w) / p))
+    return jnp.max(jnp.where(w > 0, values, -jnp.inf))
 
 
 def region_objective(
@@ -171,6 +172,7 @@ def region_objective(
     in_view: bool = False,
     registration: Registration | None = None,
     criterion=None,
+    schedule: Schedule | None = None,
 ) -> Float[Array, ""]:
     """The aggregate of J (or J_k of one radar) over a region of interest.
 
@@ -194,6 +196,8 @@ def region_objective(
       sensor); default azimuth biases alone.
     - `criterion`: a `Criterion` or its text ("J", "J:range", "J_view", "J_k:gain=NAME"), instead
       of `radar` and `in_view`; its kind must be among the registration's.
+    - `schedule`: when the radars measure, as for `J`: `Balanced()` (default), the radars' `Scans`
+      with their window (sharp coverage), or `Instants` (no coverage).
 
     **Returns:**
 
@@ -204,5 +208,6 @@ def region_objective(
     check_aggregate(aggregate)
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
     cover = coverage_of(coverage, altitude, transition)
-    values = criterion_values(scene, region, k, cover, in_view, registration, kind)
+    schedule = checked_schedule(scene, registration, cover, schedule)
+    values = criterion_values(scene, region, k, cover, in_view, registration, kind, schedule)
     return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)

@@ -7,8 +7,9 @@ import numpy as np
 
 from .._engine.biases import display_unit, to_display
 from .._engine.coverage import Coverage, coverage_of
-from .._engine.requests import Registration
+from .._engine.requests import Registration, Schedule
 from .._engine.scene import Scene
+from .._engine.schedule import checked_schedule
 from .._results import ShortRepr
 from .._units import to_rad
 from .objectives import check_aggregate, check_region, criterion_values, design_request
@@ -127,6 +128,7 @@ def sensitivities(
     in_view: bool = False,
     registration: Registration | None = None,
     criterion=None,
+    schedule: Schedule | None = None,
 ) -> Sensitivities:
     """Gradient of the aggregate of J (or J_k) over a region with respect to every radar field.
 
@@ -142,6 +144,7 @@ def sensitivities(
     - `registration`: what is estimated together (a `Registration`: kinds, velocity, reference
       sensor; default azimuth biases alone); `criterion`: a `Criterion` or its text instead of
       `radar` and `in_view` (for example "J:gain", the accuracy of the gain biases).
+    - `schedule`: when the radars measure, as for `J` (balanced, the radars' `Scans`, `Instants`).
 
     **Returns:**
 
@@ -152,6 +155,7 @@ def sensitivities(
     check_aggregate(aggregate)
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
     cover = coverage_of(coverage, altitude, transition)
+    schedule = checked_schedule(scene, registration, cover, schedule)
 
     @jax.jit
     def f(s):
@@ -165,11 +169,12 @@ def sensitivities(
             in_view=in_view,
             registration=registration,
             kind=kind,
+            schedule=schedule,
         )
 
     value, gradient = jax.value_and_grad(f)(scene)
     if not np.isfinite(float(value)):
-        j = np.asarray(criterion_values(scene, region, k, cover, in_view, registration, kind))
+        j = np.asarray(criterion_values(scene, region, k, cover, in_view, registration, kind, schedule))
         bad = np.flatnonzero(~np.isfinite(j))
         seen = visible_counts(scene, np.asarray(region), cover.altitude)
         m = scene.num_radars

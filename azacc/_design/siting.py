@@ -25,11 +25,11 @@ import numpy as np
 from .._compilation import quick_jit
 from .._engine.biases import KINDS, display_unit, to_display
 from .._engine.coverage import Coverage, seen_at
-from .._engine.criteria import background_floor
+from .._engine.criteria import BALANCED, background_floor
 from .._engine.criterion import criterion_label
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
-from .._engine.requests import Registration, Solver, select_solver
+from .._engine.requests import Registration, Schedule, Solver, select_solver
 from .._engine.scene import Scene
 from .._limits import check_count
 from .._maps.culling import RegionTiles, region_tiles, tiled_criterion
@@ -38,6 +38,7 @@ from .constraints import (
     box_to_unconstrained,
     check_bounds,
     check_polygon,
+    check_separation,
     halton,
     polygon_signed_distance,
     separation_violation,
@@ -587,11 +588,13 @@ def sites_objective(
     in_view: bool = False,
     registration: Registration | None = None,
     kind: str | None = None,
+    schedule: Schedule = BALANCED,
 ):
     """The aggregate that `optimise_sites` minimises (smooth=True) and reports (smooth=False):
     of J (radar None; over all radars, or over those in view with `in_view`) or of J_k of the
-    radar index `radar` (an int or a traced integer array), of `kind` of `registration`."""
-    values = criterion_values(scene, region, radar, cover, in_view, registration, kind)
+    radar index `radar` (an int or a traced integer array), of `kind` of `registration`, on the
+    checked `schedule` (`checked_schedule`; the optimisers' is balanced)."""
+    values = criterion_values(scene, region, radar, cover, in_view, registration, kind, schedule)
     return aggregate_values(values, weights, aggregate, smooth=smooth, p=p)
 
 
@@ -657,8 +660,7 @@ def optimise_sites(
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
     registration, k, kind, in_view = design_request(scene, registration, criterion, radar, in_view)
-    if not (np.isfinite(min_separation) and min_separation >= 0):
-        raise ValueError(f"min_separation must be a finite distance ≥ 0 km; got {min_separation}")
+    min_separation = check_separation(min_separation)
     polygon = None if allowed is None else check_polygon(allowed)
     smooth_cover, report_cover = _covers(scene, coverage, altitude, transition)
     altitude = report_cover.altitude

@@ -17,8 +17,9 @@ import numpy as np
 
 from .._engine.biases import display_unit, to_display
 from .._engine.coverage import Coverage, coverage_of
-from .._engine.requests import Registration
+from .._engine.requests import Registration, Schedule
 from .._engine.scene import Scene
+from .._engine.schedule import checked_schedule
 from .._results import ShortRepr
 from .._sharding import batch_sharding, place
 from .objectives import (
@@ -98,12 +99,12 @@ class Sweep(ShortRepr):
 def _sweep(
     scene: Scene, attr: str, k: int, values, region, weights, aggregate: str, cover: Coverage, question
 ):
-    radar, in_view, registration, kind = question
+    radar, in_view, registration, kind, schedule = question
 
     def one(v):
         column = getattr(scene, attr)
         changed = eqx.tree_at(lambda s: getattr(s, attr), scene, column.at[k].set(v))
-        values = criterion_values(changed, region, radar, cover, in_view, registration, kind)
+        values = criterion_values(changed, region, radar, cover, in_view, registration, kind, schedule)
         return aggregate_values(values, weights, aggregate)
 
     return jax.vmap(one)(values)
@@ -124,6 +125,7 @@ def sweep(
     devices: Sequence[jax.Device] | None = None,
     registration: Registration | None = None,
     criterion=None,
+    schedule: Schedule | None = None,
 ) -> Sweep:
     """The region objective (aggregate of J over `region`) for each value of one radar's field.
 
@@ -138,8 +140,8 @@ def sweep(
     - `devices`: split the K scenes over these devices (default: `jax.local_devices()`); K need
       not divide evenly (then the batch is replicated).
     - `registration`, `criterion`: what is estimated together and the criterion aggregated (a
-      `Criterion` or its text: J (default), J:KIND, J_view, J_k[:KIND]=RADAR), as for
-      `region_objective`.
+      `Criterion` or its text: J (default), J:KIND, J_view, J_k[:KIND]=RADAR), and `schedule`
+      (balanced, scans or instants), as for `region_objective`.
 
     **Returns:**
 
@@ -176,10 +178,10 @@ def sweep(
     region, weights = check_region(region, weights)
     check_aggregate(aggregate)
     registration, kr, kind, in_view = design_request(scene, registration, criterion, None, False)
-    question = (kr, in_view, registration, kind)
+    cover = coverage_of(coverage, altitude, transition)
+    question = (kr, in_view, registration, kind, checked_schedule(scene, registration, cover, schedule))
     sharding = batch_sharding(devices)
     batch = place(jnp.asarray(values, scene.dtype), sharding)
-    cover = coverage_of(coverage, altitude, transition)
     objective = np.asarray(
         _sweep(scene, attr, k, batch, region.astype(scene.dtype), weights, aggregate, cover, question)
     )
@@ -192,6 +194,7 @@ def sweep(
             coverage=cover,
             registration=registration,
             criterion=criterion,
+            schedule=schedule,
         )
     )
     label = "J_view" if in_view else ("J" if kr is None else f"J_k ({scene.names[kr]})")

@@ -7,24 +7,77 @@ import jax.numpy as jnp
 from .._custom_types import Array, ArrayLike, Float
 from .covariance import background_variance, diagonal_flat, flatten_points, trace_flat
 from .coverage import Coverage, coverage_of
-from .criterion import kind_trace, total_variance
-from .information import balanced_covariance, kind_variances
-from .requests import Instants, Registration, Schedule, Solver, registration_of, schedule_of, select_solver
+from .criterion import DEFAULT_P, Criterion
+from .information import balanced_covariance, kind_variances, view_weights
+from .requests import (
+    Balanced,
+    Instants,
+    Registration,
+    Schedule,
+    Solver,
+    registration_of,
+    schedule_of,
+    select_solver,
+)
 from .scene import Scene
-from .schedule import bias_covariance_scans, bias_covariance_schedule
+from .schedule import bias_covariance_scans, bias_covariance_schedule, checked_schedule, scans_variances
 from .sensors import Reference, Scans
 
+BALANCED = Balanced()  # the default schedule (eq. 7)
 
-def _general(scene, points, registration: Registration, kind, cover: Coverage):
-    """(batch, variances (N, M) of the criterion's kind, J's weights), or None for the closed form."""
+
+def kind_variances_at(
+    scene: Scene, points, registration: Registration, kind, cover: Coverage, schedule: Schedule = BALANCED
+):
+    """(batch, the variances (N, M) of `kind` of every radar at the N flattened `points`, the
+    weights (N, M) J over the radars in view gives them, or None where they are all 1), by the
+    solver `select_solver` picks: on the balanced schedule the closed form's diagonal or the
+    Woodbury solve; on scans their O(M) variances; on explicit instants the diagonal of eq. (5).
+    `schedule` comes checked (`checked_schedule`)."""
     j = registration.index(kind)
-    if select_solver(registration) is Solver.CLOSED_FORM:
-        return None
+    m = scene.num_radars
+    if isinstance(schedule, Scans):
+        variances = scans_variances(scene, points, *schedule, cover, registration)
+        batch = variances.shape[:-1]
+        return batch, variances.reshape(-1, variances.shape[-1])[:, j * m : (j + 1) * m], None
+    if isinstance(schedule, Instants):
+        cov = bias_covariance_schedule(scene, points, *schedule, registration=registration)
+        diagonal = jnp.diagonal(cov, axis1=-2, axis2=-1)
+        return diagonal.shape[:-1], diagonal.reshape(-1, diagonal.shape[-1])[:, j * m : (j + 1) * m], None
     batch, x, y = flatten_points(scene, points)
+    if select_solver(registration) is Solver.CLOSED_FORM:
+        return batch, diagonal_flat(scene, x, y, cover), view_weights(scene, x, y, cover)
     velocity = registration.velocity_in(scene.dtype)
     if velocity is not None:
         velocity = jnp.broadcast_to(velocity, batch + (2,)).reshape(-1, 2)
     return batch, *kind_variances(scene, x, y, registration.kinds, j, velocity, registration.reference, cover)
+
+
+@eqx.filter_jit
+def criterion_at(
+    scene: Scene,
+    points,
+    criterion: Criterion,
+    registration: Registration,
+    cover: Coverage,
+    schedule: Schedule = BALANCED,
+    *,
+    radar=None,
+    smooth: bool = False,
+    p: float = DEFAULT_P,
+):
+    """The `criterion` at `points` (..., 2), shape (...): its `evaluate` (`radar`, `smooth`, `p`
+    as there) of the per-radar variances of `kind_variances_at`, except J and J_view on the
+    balanced closed form, which its kernel sums itself (`trace_flat`: one pass, its own adjoint).
+    `schedule` comes checked (`checked_schedule`)."""
+    closed_form = select_solver(registration, schedule) is Solver.CLOSED_FORM
+    if criterion.of in ("J", "J_view") and closed_form:
+        batch, x, y = flatten_points(scene, points)
+        return jnp.sqrt(trace_flat(scene, x, y, cover, criterion.in_view)).reshape(batch)
+    batch, variances, weights = kind_variances_at(
+        scene, points, registration, criterion.kind, cover, schedule
+    )
+    return criterion.evaluate(variances, weights, radar=radar, smooth=smooth, p=p).reshape(batch)
 
 
 def bias_covariance(
@@ -91,20 +144,17 @@ def bias_covariance(
             registration=registration,
         )
     if isinstance(schedule, Instants):
-        if cover != Coverage():
-            raise ValueError(
-                "an explicit schedule (Instants) says which radar measures when: it takes no coverage"
-            )
+        checked_schedule(scene, registration, cover, schedule)  # refuses coverage
         return bias_covariance_schedule(scene, points, *schedule, registration=registration)
     return balanced_covariance(scene, points, registration, cover)
 
 
-@eqx.filter_jit
 def J(
     scene: Scene,
     points: Float[ArrayLike, "*batch 2"],
     *,
     coverage: Coverage | None = None,
+    schedule: Schedule | None = None,
     altitude=None,
     transition: float | None = None,
     biases=None,
@@ -114,7 +164,7 @@ def J(
     in_view: bool = False,
     registration: Registration | None = None,
 ) -> Float[Array, "*batch"]:
-    """Overall accuracy of all bias estimates, J(x*) = sqrt(tr P_λλ(x*)), for balanced schedules.
+    """Overall accuracy of all bias estimates, J(x*) = sqrt(tr P_λλ(x*)), for any schedule.
 
     **Arguments:**
 
@@ -124,6 +174,9 @@ def J(
       horizon, the width of smooth visibility edges); default the scene's range limits alone,
       sharp. `altitude` (km; None: no horizon limit), `transition` (km; 0: sharp): the same as
       keyword arguments (give one form or the other).
+    - `schedule`: when the radars measure: `Balanced()` (default, eq. 7), the radars' `Scans`
+      with their `window` (sharp coverage), or `Instants(times, radar)` (no coverage), as for
+      `bias_covariance`.
     - `registration`: what is estimated together (a `Registration`: the kinds, the aircraft's
       velocity for "time", a reference sensor); default azimuth biases alone. `biases`,
       `velocity`, `reference`: the same as keyword arguments (give one form or the other).
@@ -149,22 +202,16 @@ def J(
     """
     registration = registration_of(registration, biases, velocity, reference)
     cover = coverage_of(coverage, altitude, transition)
-    general = _general(scene, points, registration, kind, cover)
-    if general is not None:
-        batch, variances, weights = general
-        if in_view:
-            return jnp.sqrt(kind_trace(variances, weights)).reshape(batch)
-        return jnp.sqrt(total_variance(variances)).reshape(batch)
-    batch, x, y = flatten_points(scene, points)
-    return jnp.sqrt(trace_flat(scene, x, y, cover, in_view)).reshape(batch)
+    schedule = checked_schedule(scene, registration, cover, schedule)
+    return criterion_at(scene, points, Criterion.over_radars(in_view, kind), registration, cover, schedule)
 
 
-@eqx.filter_jit
 def J_k(
     scene: Scene,
     points: Float[ArrayLike, "*batch 2"],
     *,
     coverage: Coverage | None = None,
+    schedule: Schedule | None = None,
     altitude=None,
     transition: float | None = None,
     biases=None,
@@ -173,7 +220,7 @@ def J_k(
     reference: Reference | None = None,
     registration: Registration | None = None,
 ) -> Float[Array, "*batch radars"]:
-    """Accuracy of each radar's bias estimate, J_k(x*) = sqrt(P_λλ,kk(x*)), balanced schedules.
+    """Accuracy of each radar's bias estimate, J_k(x*) = sqrt(P_λλ,kk(x*)), for any schedule.
 
     **Arguments:**
 
@@ -183,18 +230,19 @@ def J_k(
     **Returns:**
 
     J_k, shape `points.shape[:-1] + (M,)`, rad; J² = Σ_k J_k² without coverage. +inf at
-    degenerate points, and where radar k does not see the point. `coverage` (or `altitude`, `transition`),
+    degenerate points, and where radar k does not see the point. `coverage` (or `altitude`, `transition`), `schedule`,
     `registration` (or `biases`, `velocity`, `reference`), `kind`: as `J` (J_k of one kind, in its library unit).
     Derivatives as for `J` (reverse mode only).
     """
     registration = registration_of(registration, biases, velocity, reference)
     cover = coverage_of(coverage, altitude, transition)
-    general = _general(scene, points, registration, kind, cover)
-    if general is not None:
-        batch, variances, _ = general
-        return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
-    batch, x, y = flatten_points(scene, points)
-    variances = diagonal_flat(scene, x, y, cover)
+    schedule = checked_schedule(scene, registration, cover, schedule)
+    return _J_k(scene, points, registration, kind, cover, schedule)
+
+
+@eqx.filter_jit
+def _J_k(scene: Scene, points, registration: Registration, kind, cover: Coverage, schedule: Schedule):
+    batch, variances, _ = kind_variances_at(scene, points, registration, kind, cover, schedule)
     return jnp.sqrt(variances).reshape(batch + (scene.num_radars,))
 
 

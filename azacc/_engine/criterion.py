@@ -1,15 +1,28 @@
 """The criterion: which accuracy is read from the covariance of the bias estimates (`Criterion`,
 with the one parser of its text form shared by the library, the scenario files and the command
-line), its name in words, and its one evaluation from a kind's per-radar variances."""
+line), its name in words, and its one evaluation from a kind's per-radar variances
+(`Criterion.evaluate`).
+
+A new criterion is this module and its tests: a name in `CRITERIA` (the parser reads it), its
+reduction in `Criterion.evaluate`, its words in `criterion_label`. Every consumer — `J` and the
+design questions (`criteria.criterion_at`), the maps' tiles, the campaign's pooled covariance —
+reads the per-radar variances its solver produces and calls `evaluate`; only J and J_view on the
+closed form (8) are fused into that solver's kernel (`trace_flat`, with its own adjoint).
+"""
 
 import dataclasses
 
 import jax.numpy as jnp
+from jax.scipy.special import logsumexp
 
 from .biases import KINDS
 from .requests import Registration
 
 CRITERIA = ("J", "J_view", "J_k", "worst")
+# Exponent of the smooth worst case (a weighted power mean). It lies between w̃*^(1/p) times the
+# true maximum and the maximum, w̃* the normalised weight of the worst point (or of all points
+# within a whisker of it): 0.93 at w̃* = 1 % for p = 64.
+DEFAULT_P = 64.0
 CRITERION_GRAMMAR = "J[:KIND], J_view[:KIND], J_k[:KIND]=RADAR, worst[:KIND] or a kind's name"
 
 
@@ -74,6 +87,35 @@ class Criterion:
         """The index of the J_k radar in `scene` (None for the others), or a `ValueError`."""
         return None if self.radar is None else scene.index(self.radar)
 
+    @classmethod
+    def over_radars(cls, in_view: bool = False, kind: str | None = None) -> "Criterion":
+        """J of `kind` over all radars, or over the radars in view (`in_view`)."""
+        return cls("J_view" if in_view else "J", kind)
+
+    def evaluate(self, variances, weights=None, *, radar=None, smooth: bool = False, p: float = DEFAULT_P):
+        """The criterion from the variances (..., M) of its kind, one per radar (+inf where a
+        radar's bias is not estimated), in the kind's library unit; shape (...):
+
+        - "J": √(Σ_k P_kk) over all radars, +inf where any is +inf;
+        - "J_view": √(Σ_k w_k P_kk) over the radars with a finite variance (those in view;
+          `weights` w_k = v_k², the visibility squared, as the closed form weighs them; default
+          1), +inf where none has;
+        - "J_k": √P_kk of the radar of index `radar` (`radar_index`; a traced integer too, so
+          that one compiled program serves every radar);
+        - "worst": the largest √P_kk; with `smooth`, the power mean of order `p` of the √P_kk
+          (`power_mean`), which an optimiser can differentiate.
+        """
+        if self.of == "J":
+            return jnp.sqrt(total_variance(variances))
+        if self.of == "J_view":
+            return jnp.sqrt(kind_trace(variances, weights))
+        if self.of == "J_k":
+            if radar is None:
+                raise ValueError(f"criterion {self} needs its radar's index (Criterion.radar_index)")
+            return jnp.sqrt(jnp.take(variances, radar, axis=-1))
+        sigmas = jnp.sqrt(variances)
+        return power_mean(sigmas, p=p) if smooth else jnp.max(sigmas, -1)
+
     def __str__(self) -> str:
         text = self.of + (f":{self.kind}" if self.kind is not None else "")
         return text + (f"={self.radar}" if self.radar is not None else "")
@@ -120,3 +162,21 @@ def kind_trace(variances, weights=None):
     weights = jnp.ones_like(variances) if weights is None else weights
     total = jnp.sum(jnp.where(finite, weights * jnp.where(finite, variances, 0), 0), -1)
     return jnp.where(jnp.any(finite, -1), total, jnp.inf)
+
+
+def power_mean(values, weights=None, *, p: float = DEFAULT_P):
+    """(Σ w̃ v^p)^(1/p) over the last axis, w̃ = w / Σ w (default uniform): the smooth worst case
+    of `values` ≥ 0, differentiable everywhere; between w̃*^(1/p) times the maximum and the
+    maximum (see `DEFAULT_P`). In the log domain (no overflow for any p); an infinite value makes
+    it infinite, and the double `where` keeps the gradient finite."""
+    w = (
+        jnp.ones_like(values)
+        if weights is None
+        else jnp.broadcast_to(jnp.asarray(weights, values.dtype), values.shape)
+    )
+    w = w / jnp.sum(w, -1, keepdims=True)
+    used = w > 0
+    infinite = jnp.any(used & ~jnp.isfinite(values), -1)
+    safe = jnp.where(used & jnp.isfinite(values), values, 1)
+    logs = jnp.where(used, p * jnp.log(safe), -jnp.inf)
+    return jnp.where(infinite, jnp.inf, jnp.exp(logsumexp(logs, axis=-1, b=w) / p))

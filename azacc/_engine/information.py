@@ -600,10 +600,16 @@ def kind_variances(scene: Scene, x, y, kinds, j: int, velocity, reference, cover
     block = functools.partial(zone_block, kinds=kinds, transition=None if cover is None else cover.transition)
     args = (scene, clip_zone(x), clip_zone(y), vel, None if cover is None else cover.altitude)
     variances = woodbury_blocks(block, scene.num_radars, args, extra, jnp.zeros(n, bool))[j].T
-    m = scene.num_radars
+    return variances, view_weights(scene, x, y, cover)
+
+
+def view_weights(scene: Scene, x, y, cover):
+    """The weights (N, M) that J over the radars in view gives each radar's variance at flat points
+    x, y: v_k², the visibility squared, as the closed form weighs them (1 without coverage)."""
     vis = [
         visibility(scene, k, (x - scene.positions[k, 0]) ** 2 + (y - scene.positions[k, 1]) ** 2, cover)
-        for k in range(m)
+        for k in range(scene.num_radars)
     ]
-    weights = jnp.ones_like(variances) if vis[0] is None else jnp.stack(vis, -1) ** 2
-    return variances, weights
+    if vis[0] is None:
+        return jnp.ones(x.shape + (scene.num_radars,), x.dtype)
+    return jnp.stack(vis, -1) ** 2

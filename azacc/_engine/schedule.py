@@ -33,7 +33,7 @@ from .information import (
     woodbury_blocks,
     woodbury_solve,
 )
-from .requests import Instants, Registration, Solver, registration_of, select_solver
+from .requests import Instants, Registration, Schedule, Solver, registration_of, schedule_of, select_solver
 from .scene import Scene
 from .sensors import Scans, check_scans
 
@@ -349,6 +349,26 @@ def _numbers(value) -> bool:
         return np.asarray(value).dtype.kind in "iuf"
     except (TypeError, ValueError):
         return False
+
+
+def checked_schedule(scene: Scene, registration: Registration, cover: Coverage, schedule) -> Schedule:
+    """The schedule of a question (`schedule_of`), checked against the scene, the registration
+    and the coverage before any work: what `select_solver` refuses; a `Scans` as (M,) arrays
+    (`scan_arrays`) with sharp coverage; `Instants` checked (`check_schedule`), without coverage
+    (the schedule says which radar measures when)."""
+    schedule = schedule_of(schedule)
+    select_solver(registration, schedule)
+    if isinstance(schedule, Scans):
+        if scene.coverage or cover.altitude is not None:
+            sharp_coverage(cover)
+        return scan_arrays(scene, schedule)
+    if isinstance(schedule, Instants):
+        if cover != Coverage():
+            raise ValueError(
+                "an explicit schedule (Instants) says which radar measures when: it takes no coverage"
+            )
+        return Instants(*check_schedule(scene, *schedule))
+    return schedule
 
 
 def sharp_coverage(cover: Coverage) -> Coverage:

@@ -13,7 +13,7 @@ import numpy as np
 from .._engine.biases import criterion_unit, display_unit, to_display
 from .._engine.covariance import criteria_flat, radar_loop, trace_flat
 from .._engine.coverage import Coverage, coverage_of, visibility
-from .._engine.criterion import criterion_label, kind_trace, total_variance
+from .._engine.criterion import Criterion, criterion_label
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
 from .._engine.information import kind_variances
@@ -28,7 +28,7 @@ from .._engine.requests import (
     select_solver,
 )
 from .._engine.scene import Scene
-from .._engine.schedule import scan_arrays, scans_variances, sharp_coverage
+from .._engine.schedule import checked_schedule, scans_variances
 from .._engine.sensors import Scans
 from .._memory import check_memory
 from .._results import ShortRepr
@@ -369,8 +369,7 @@ def _tile_general(
     var, weights = kind_variances(
         scene, px, py, registration.kinds, j, velocity, registration.reference, cover
     )
-    j2 = kind_trace(var, weights) if in_view else total_variance(var)
-    j_map = jnp.sqrt(j2).reshape(rows, width)
+    j_map = Criterion.over_radars(in_view).evaluate(var, weights).reshape(rows, width)
     return j_map, jnp.sqrt(var).reshape(rows, width, scene.num_radars)
 
 
@@ -393,13 +392,9 @@ def _tile_scans(
     px, py = _tile_points(xpad, ypad, c0, r0, width, rows, sharding)
     m = scene.num_radars
     var = scans_variances(scene, jnp.stack([px, py], -1), *scans, cover, registration)  # O(M) per point
-    var = var[:, j * m : (j + 1) * m]  # the criterion's kind
-    seen = jnp.isfinite(var)
-    if in_view:
-        j2 = jnp.where(jnp.sum(seen, -1) >= 2, jnp.sum(jnp.where(seen, var, 0), -1), jnp.inf)
-    else:
-        j2 = total_variance(var)
-    return jnp.sqrt(j2).reshape(rows, width), jnp.sqrt(var).reshape(rows, width, scene.num_radars)
+    var = var[:, j * m : (j + 1) * m]  # the criterion's kind; sharp edges: every weight 1
+    j_map = Criterion.over_radars(in_view).evaluate(var).reshape(rows, width)
+    return j_map, jnp.sqrt(var).reshape(rows, width, scene.num_radars)
 
 
 @eqx.filter_jit
@@ -618,9 +613,7 @@ def prepare_scans(scene: Scene, schedule: Schedule, cover: Coverage) -> Scans | 
     """The scans of a map's schedule as checked arrays of the scene's dtype, or None (balanced)."""
     if not isinstance(schedule, Scans):
         return None
-    if scene.coverage or cover.altitude is not None:
-        sharp_coverage(cover)
-    return scan_arrays(scene, schedule)
+    return checked_schedule(scene, Registration(), cover, schedule)
 
 
 def explain_infinite(

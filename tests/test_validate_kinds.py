@@ -28,8 +28,8 @@ def _reaches_j(v, j=0):
     """RMSE / J of kind j is 1 within 4 of its standard errors (derived, as `ratio_se`, from
     Var|e|² = 2 tr P² for Gaussian errors: at 400 trials about 0.029, so the tolerance is ±0.12).
     Two-sided 4σ: a false alarm about once in 16,000 runs; a 20 % departure (6.9σ) is caught with
-    probability 0.998, a 10 % one (3.4σ) only with 0.3 — the slow tier's 2,000 trials catch that
-    (0.96)."""
+    probability 0.998, a 10 % one (3.4σ) only with 0.3 — the slow tier's 2,000 trials (σ about
+    0.013: 7.7σ) catch that with probability 0.9999."""
     assert v.small_region[0] and v.failed[0] == 0
     assert abs(v.ratio_per_kind[0, j] - 1) < 4 * v.ratio_se_per_kind[0, j]
 

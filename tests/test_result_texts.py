@@ -1,4 +1,4 @@
-"""The campaign, flight, traffic and monitoring results own their text and JSON: each method
+"""The campaign, flight, traffic, sweep and monitoring results own their text and JSON: each method
 checked on a result built by hand, against numbers worked out here (no optimisation, no fit)."""
 
 import math
@@ -8,6 +8,7 @@ import pytest
 
 from azacc._design.campaign import ZonesResult
 from azacc._design.flight import FlightPlan
+from azacc._design.sweep import Sweep
 from azacc._design.traffic import TrafficForecast, hours_text
 from azacc._estimation.monitor import Change, Monitoring
 
@@ -219,3 +220,28 @@ def test_monitoring_summary_lists_changes_and_failures():
     assert many[-1] == "  … and 2 more windows without an estimate (--json lists them)"
     steady = Monitoring(**{**monitoring().__dict__, "changes": ()})
     assert steady.summary() == ["  no bias moved"]
+
+
+def sweep_result(objective) -> Sweep:
+    # σ_range of radar B at 30, 50, 100 m; the objective in km (a range criterion).
+    return Sweep(
+        "sigma_range", "B", np.array([0.03, 0.05, 0.1]), np.asarray(objective), 0.004, "mean", "range", "J"
+    )
+
+
+def test_sweep_summary_and_as_dict_in_library_and_display_units():
+    s = sweep_result([0.003, 0.004, 0.006])
+    text = s.summary()
+    # best 30 m: 3 m against the scene's 4 m, -25 %.
+    assert "best 30 m" in text and "3 m" in text and "-25.00%" in text and "4 m" in text
+    d = s.as_dict()
+    assert d["best"] == {"value": 0.03, "objective_km": 0.003, "objective_m": 3.0}
+    assert d["baseline"] == {"objective_km": 0.004, "objective_m": 4.0}
+    assert [v["objective_m"] for v in d["values"]] == [3.0, 4.0, 6.0]
+
+
+def test_sweep_says_why_when_every_value_is_infinite():
+    s = sweep_result([np.inf, np.inf, np.inf])
+    assert "infinite for every value" in s.summary()
+    d = s.as_dict()
+    assert d["best"] is None and d["values"][0]["objective_km"] is None

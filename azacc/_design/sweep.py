@@ -17,6 +17,7 @@ import numpy as np
 
 from .._engine.biases import display_unit, to_display
 from .._engine.coverage import Coverage, coverage_of
+from .._engine.criterion import criterion_label
 from .._engine.requests import Registration, Schedule
 from .._engine.scene import Scene
 from .._engine.schedule import checked_schedule
@@ -30,6 +31,7 @@ from .objectives import (
     design_request,
     region_objective,
 )
+from .siting import value_entries, value_text
 
 # field -> (Scene attribute, unit shown in tables, factor from the library's unit to it)
 FIELDS = {
@@ -93,6 +95,52 @@ class Sweep(ShortRepr):
                 f"{text:>24}  {to_display(self.kind, f, unit):>14.5g}  {100 * (f / self.baseline - 1):>+7.2f}%"
             )
         return "\n".join(lines)
+
+    def summary(self, unit: str = "deg") -> str:
+        """The sweep in a line or two: the best value against the scene's own, in the criterion's
+        display unit; why no value is finite, when none is."""
+        _, shown, factor = FIELDS[self.field]
+        head = f"Sweep of {self.field} of radar {self.radar} ({len(self.values)} values): {self.aggregate} {self.label}"
+        if not np.any(np.isfinite(self.objective)):
+            return (
+                f"{head} is infinite for every value: the region is not seen by enough radars, or "
+                "one zone cannot tell the kinds apart (identifiability); shrink the region or take J_view"
+            )
+        value, best = self.best
+        text = (
+            f"({value[0] * factor:.1f}, {value[1] * factor:.1f})"
+            if np.ndim(value)
+            else f"{float(value) * factor:.4g}"
+        )
+        change = 100 * (best / self.baseline - 1) if np.isfinite(self.baseline) else float("nan")
+        return (
+            f"{head}: best {text}{' ' + shown if shown else ''}, {value_text(self.kind, best, unit)} "
+            f"({change:+.2f}% against the scene's {value_text(self.kind, self.baseline, unit)})"
+        )
+
+    def as_dict(self, unit: str = "deg") -> dict:
+        """JSON-ready: the field and radar, each value in library units with its objective (library
+        and display units; null where infinite), the baseline and the best value."""
+
+        def entries(value):
+            return {
+                k: (v if np.isfinite(v) else None)
+                for k, v in value_entries(self.kind, value, unit, "objective").items()
+            }
+
+        finite = np.any(np.isfinite(self.objective))
+        return {
+            "field": self.field,
+            "radar": self.radar,
+            "aggregate": self.aggregate,
+            "criterion": self.label,
+            "kind": self.kind,
+            "values": [
+                {"value": np.asarray(v).tolist(), **entries(f)} for v, f in zip(self.values, self.objective)
+            ],
+            "baseline": entries(self.baseline),
+            "best": {"value": np.asarray(self.best[0]).tolist(), **entries(self.best[1])} if finite else None,
+        }
 
 
 @eqx.filter_jit
@@ -197,5 +245,7 @@ def sweep(
             schedule=schedule,
         )
     )
-    label = "J_view" if in_view else ("J" if kr is None else f"J_k ({scene.names[kr]})")
+    label = criterion_label(
+        None if kr is None else scene.names[kr], "azimuth", in_view
+    )  # the unit shows the kind
     return Sweep(field, scene.names[k], values, objective, baseline, aggregate, kind, label)

@@ -55,8 +55,8 @@ MUTATIONS = {
     ),
     "coverage-edge": (
         "azacc/_engine/coverage.py",
-        "return ((r2 <= limit * limit) & (r2 >= lo * lo)).astype(r2.dtype)",
-        "return ((r2 <= (limit + 5.0) ** 2) & (r2 >= lo * lo)).astype(r2.dtype)",
+        "return (r2 <= hi * hi) & (r2 >= lo * lo)",
+        "return (r2 <= (hi + 5.0) ** 2) & (r2 >= lo * lo)",
         "the coverage edge shifted by 5 km",
     ),
 }

@@ -1,5 +1,6 @@
-"""The closed form (8) of the azimuth-bias covariance P_λλ (docs/model.md, eqs. (6) and (8)),
-coverage, and the frozen geometry of a zone.
+"""The closed form (8) of the azimuth-bias covariance P_λλ (docs/model.md, eqs. (6) and (8)) and
+the frozen geometry of a zone. Where the radars see is the coverage model's (`_engine.coverage`):
+the kernels read its visibility terms, never its formula.
 
 The closed form holds for balanced schedules (eq. 7): O(M) per point with no M×M inverse. Its
 kernels work on flat arrays of points and loop over radars, accumulating a few per-point scalars;
@@ -28,7 +29,15 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._custom_types import Array, ArrayLike, Float
-from .coverage import Coverage, coverage_edges, seen_by, unseen_log, visibility
+from .coverage import (
+    AbstractCoverage,
+    Coverage,
+    CoverageModel,
+    VisibilityTerms,
+    seen_by,
+    sight_of,
+    visibility,
+)
 from .measurement import line_of_sight, plot_information
 from .scene import Scene
 
@@ -123,21 +132,6 @@ def _singular(kxx, kxy, kyy, at_radar):
     return singular, jnp.where(singular, 1, det)
 
 
-def inverse_visibility(scene: Scene, k, r2, cover: Coverage | None):
-    """(1 / v_k made safe, 'radar k does not see'), or None where every radar sees everywhere.
-
-    With a smooth edge 1 / v_k = (1 + e^−z_near)(1 + e^−z_far) = exp(s_k), s_k = Σ softplus(−z):
-    exact where v_k itself has underflowed, with a derivative bounded by its value. A radar counts
-    as not seeing where s_k ≥ ln(max float) / 2 (v_k below 1e-154 in float64, 1e-19 in float32):
-    there σ_A,k² / (v_k n_k) would be meaningless, and its derivative could overflow.
-    """
-    edges = _edges(cover, scene)
-    if edges is None:
-        return None
-    _, inv_v, unseen, _ = _visibility_terms(kernel_radars(scene, cover), k, r2, edges)
-    return inv_v, unseen
-
-
 def _position_information(scene: Scene, x, y, cover: Coverage | None = None):
     """K of eq. (8), the information on the position carried by the ranges of the radars that see
     each point (weights v_k n_k / σ_r,k²)."""
@@ -146,7 +140,7 @@ def _position_information(scene: Scene, x, y, cover: Coverage | None = None):
     def body(k, carry):
         kxx, kxy, kyy, at = carry
         dx, dy, inv_r2, at_k = _offsets(scene, k, x, y)
-        v = visibility(scene, k, dx * dx + dy * dy, cover)
+        v = visibility(scene, k, dx * dx + dy * dy, cover, dx, dy)
         a = w[k] * inv_r2 if v is None else v * w[k] * inv_r2
         at_k = at_k if v is None else at_k & (v > 0)
         return kxx + a * dx * dx, kxy + a * dx * dy, kyy + a * dy * dy, at | at_k
@@ -171,7 +165,7 @@ def trace_flat(
 
     - `in_view=False` (the honest J): J² = Σ_k P_kk over all radars, P_kk = σ_A,k²/(v_k n_k) +
       b_kᵀ K⁻¹ b_k (g_k = 1); +inf where some radar does not see the point (see
-      `inverse_visibility` for smooth edges);
+      `VisibilityTerms` for smooth edges);
     - `in_view=True`: J over the radars that see the point, Σ_k v_k² P_kk = Σ_k v_k σ_A,k²/n_k +
       v_k² b_kᵀ K⁻¹ b_k (g_k = v_k²).
 
@@ -185,7 +179,7 @@ def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None, *, custom: 
     """The diagonal of P_λλ at flat points x, y by eq. (8), shape x.shape + (M,).
 
     With coverage, P_kk = σ_A,k² / (v_k n_k) + b_kᵀ K⁻¹ b_k: +inf where radar k does not see
-    (`inverse_visibility`). Derivatives as for `trace_flat`.
+    (`VisibilityTerms`). Derivatives as for `trace_flat`.
     """
     return criteria_flat(scene, x, y, cover, trace=False, custom=custom)[1]
 
@@ -197,39 +191,44 @@ def diagonal_flat(scene: Scene, x, y, cover: Coverage | None = None, *, custom: 
 # over the points as its own fusion with a copy of the elementwise work. The adjoint below is two
 # sweeps of the same loop instead: per point, the adjoints of the accumulated sums (K, G and the
 # floor sum); per radar, one stacked reduction over the points of the few quantities the kernel
-# reads of it (position, n/σ_r², σ_A²/n, the two visibility edges). Those per-radar quantities are
+# reads of it (position, n/σ_r², σ_A²/n, the coverage model's edges). Those per-radar quantities are
 # computed from the Scene by plain JAX outside the custom VJP, so cotangents reach every Scene field.
 
 
 class KernelRadars(NamedTuple):
     """What the closed form reads of each radar: `positions` (M, 2) km, `weight` n/σ_r² (M,)
-    1/km², `floor` σ_A²/n (M,) rad², and the visibility edges `lo` = min_range and `hi` =
-    min(max_range, horizon) (M,) km."""
+    1/km², `floor` σ_A²/n (M,) rad², and `edges`, the coverage model's per-radar parameters (a
+    tuple of (M,) arrays; the annulus: min_range and min(max_range, horizon), km; none without
+    coverage)."""
 
     positions: Array
     weight: Array
     floor: Array
-    lo: Array
-    hi: Array
+    edges: tuple = ()
 
 
-def kernel_radars(scene: Scene, cover: Coverage | None) -> KernelRadars:
-    """The per-radar inputs of the kernels, differentiable in every Scene field they depend on."""
-    lo, hi = coverage_edges(scene, cover)
-    return KernelRadars(scene.positions, _range_weights(scene), background_variance(scene), lo, hi)
-
-
-def _edges(cover: Coverage | None, scene: Scene):
-    """The static edge mode: None (no coverage), 0.0 (sharp) or the transition width (km)."""
-    if cover is None or (not scene.coverage and cover.altitude is None):
-        return None
-    if isinstance(cover.transition, jax.core.Tracer):
+def kernel_radars(scene: Scene, cover: AbstractCoverage | None) -> tuple[KernelRadars, CoverageModel | None]:
+    """The per-radar inputs of the kernels, differentiable in every Scene field they depend on,
+    and the coverage model they read the visibility of (static; None: every radar sees
+    everywhere)."""
+    sight = sight_of(scene, cover)
+    radars = KernelRadars(scene.positions, _range_weights(scene), background_variance(scene))
+    if sight is None:
+        return radars, None
+    try:
+        hash(sight.model)
+    except TypeError:
         raise ValueError(
             "the coverage's transition is traced here (a Coverage passed through jax.jit, or its width "
             "a JAX array): J, J_k and maps of azimuth biases need it as a Python number of km; close "
             "over the Coverage instead (its altitude may be traced)"
-        )
-    return float(cover.transition)
+        ) from None
+    return radars._replace(edges=tuple(sight.edges)), sight.model
+
+
+def _leaves(radars: KernelRadars) -> tuple:
+    """The kernels' per-radar inputs in the order of their reduction columns (positions first)."""
+    return (radars.positions, radars.weight, radars.floor, *radars.edges)
 
 
 def _geometry(radars: KernelRadars, k, x, y):
@@ -243,51 +242,36 @@ def _geometry(radars: KernelRadars, k, x, y):
     return dx, dy, r2, 1 / jnp.where(at, 1, r2), at
 
 
-def _visibility_terms(radars: KernelRadars, k, r2, edges, with_slopes: bool = False):
-    """(v, 1/v made safe, unseen) of radar k, and with `with_slopes` the derivatives of ln v with
-    respect to r, lo and hi (None with sharp edges: no gradient flows through a step)."""
-    lo, hi = radars.lo[k], radars.hi[k]
-    if edges == 0:
-        v = ((r2 <= hi * hi) & (r2 >= lo * lo)).astype(r2.dtype)
-        return v, jnp.ones_like(r2), v <= 0, None
-    r = jnp.sqrt(r2 + jnp.finfo(r2.dtype).tiny)
-    has_lo, has_hi = lo > 0, jnp.isfinite(hi)
-    zn = (r - lo) / edges
-    zf = (jnp.where(has_hi, hi, 0) - r) / edges
-    v = jnp.where(has_lo, jax.nn.sigmoid(zn), 1) * jnp.where(has_hi, jax.nn.sigmoid(zf), 1)
-    s = jnp.where(has_lo, jax.nn.softplus(-zn), 0) + jnp.where(has_hi, jax.nn.softplus(-zf), 0)
-    unseen = s >= unseen_log(r2.dtype)
-    inv_v = jnp.exp(jnp.where(unseen, 0, s))
-    if not with_slopes:
-        return v, inv_v, unseen, None
-    cn = jnp.where(has_lo, jax.nn.sigmoid(-zn), 0) / edges  # (1 − near) / w
-    cf = jnp.where(has_hi, jax.nn.sigmoid(-zf), 0) / edges  # (1 − far) / w
-    return v, inv_v, unseen, (r, cn - cf, -cn, cf)
+def _visibility(
+    radars: KernelRadars, k, dx, dy, r2, model: CoverageModel, slopes: bool = False
+) -> VisibilityTerms:
+    """Radar k's visibility terms at the points, from the coverage model."""
+    return model.terms(tuple(edge[k] for edge in radars.edges), dx, dy, r2, slopes)
 
 
-def _terms(radars: KernelRadars, k, r2, inv_r2, edges, in_view):
+def _terms(radars: KernelRadars, k, dx, dy, r2, inv_r2, model, in_view):
     """Radar k's weights at the points: a (on (dx, dy)(dx, dy)ᵀ in K), g (on u uᵀ in G), f (its
     share of the floor sum), whether J's point is lost ('at'), and v, 1/v, unseen."""
     w, floor = radars.weight[k], radars.floor[k]
-    if edges is None:
+    if model is None:
         one = jnp.ones_like(r2)
         return w * inv_r2, one, floor * one, None, (one, one, jnp.zeros(r2.shape, bool))
-    v, inv_v, unseen = _visibility_terms(radars, k, r2, edges)[:3]
+    v, inv_v, unseen, _ = _visibility(radars, k, dx, dy, r2, model)
     if in_view:
         return v * w * inv_r2, v * v, v * floor, v > 0, (v, inv_v, unseen)
     return v * w * inv_r2, jnp.ones_like(r2), floor * inv_v, None, (v, inv_v, unseen)
 
 
-def _sums(radars: KernelRadars, x, y, edges, in_view, with_g: bool = True, unroll: bool | None = None):
+def _sums(radars: KernelRadars, x, y, model, in_view, with_g: bool = True, unroll: bool | None = None):
     """One sweep: K, G and the floor sum at the points, 'at' for J (lost points) and for J_k."""
     m = radars.positions.shape[0]
 
     def body(k, carry):
         kxx, kxy, kyy, gxx, gxy, gyy, fl, at_j, at_d = carry
         dx, dy, r2, inv_r2, at_k = _geometry(radars, k, x, y)
-        a, g, f, keep, (v, _, unseen) = _terms(radars, k, r2, inv_r2, edges, in_view)
-        at_d = at_d | (at_k if edges is None else at_k & (v > 0))
-        if edges is None:
+        a, g, f, keep, (v, _, unseen) = _terms(radars, k, dx, dy, r2, inv_r2, model, in_view)
+        at_d = at_d | (at_k if model is None else at_k & (v > 0))
+        if model is None:
             at_j = at_j | at_k
         elif in_view:
             at_j = at_j | (at_k & keep)
@@ -310,7 +294,7 @@ def _trace_value(sums):
     return jnp.where(singular, jnp.inf, fl + (kyy * gyy + 2 * kxy * gxy + kxx * gxx) / det)
 
 
-def _diagonal_value(radars, x, y, sums, edges):
+def _diagonal_value(radars, x, y, sums, model):
     kxx, kxy, kyy, *_, at_d = sums
     singular, det = _singular(kxx, kxy, kyy, at_d)
     m = radars.positions.shape[0]
@@ -319,9 +303,9 @@ def _diagonal_value(radars, x, y, sums, edges):
         dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
         ux, uy = dx * inv_r2, dy * inv_r2
         q = kyy * uy * uy + 2 * kxy * ux * uy + kxx * ux * ux
-        if edges is None:
+        if model is None:
             return radars.floor[k] + q / det
-        _, inv_v, unseen, _ = _visibility_terms(radars, k, r2, edges)
+        _, inv_v, unseen, _ = _visibility(radars, k, dx, dy, r2, model)
         return jnp.where(unseen, jnp.inf, radars.floor[k] * inv_v + q / det)
 
     # Mapped, not an unrolled stack: on 10⁶-point J and J_k maps the stack of M rows took 1.1×
@@ -330,13 +314,13 @@ def _diagonal_value(radars, x, y, sums, edges):
     return jnp.where(singular, jnp.inf, stacked)  # (M, N): one row per radar
 
 
-def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want, unroll=None):
+def _criteria_plain(radars: KernelRadars, x, y, model, in_view, want, unroll=None):
     """(J², J_k² (N, M)) as `want` = (trace?, diagonal?) asks, each None when not asked: plain
     JAX, differentiated by ordinary autodiff (the reference of the custom adjoint)."""
     want_t, want_d = want
-    sums = _sums(radars, x, y, edges, in_view, with_g=want_t, unroll=unroll)
+    sums = _sums(radars, x, y, model, in_view, with_g=want_t, unroll=unroll)
     trace = _trace_value(sums) if want_t else None
-    diagonal = _diagonal_value(radars, x, y, sums, edges) if want_d else None
+    diagonal = _diagonal_value(radars, x, y, sums, model) if want_d else None
     return trace, diagonal
 
 
@@ -344,21 +328,23 @@ def _criteria_plain(radars: KernelRadars, x, y, edges, in_view, want, unroll=Non
 # stops it at the others'), or None. When nothing else is differentiated the reverse pass then
 # sweeps only those radars: siting two radars costs the per-point adjoints and two radars' rows.
 @functools.partial(jax.custom_vjp, nondiff_argnums=(3, 4, 5, 6, 7))
-def _criteria_custom(radars: KernelRadars, x, y, edges, in_view, want, moving, unroll):
-    return _criteria_plain(radars, x, y, edges, in_view, want, unroll)
+def _criteria_custom(radars: KernelRadars, x, y, model, in_view, want, moving, unroll):
+    return _criteria_plain(radars, x, y, model, in_view, want, unroll)
 
 
-def _criteria_fwd(radars, x, y, edges, in_view, want, moving, unroll):
+def _criteria_fwd(radars, x, y, model, in_view, want, moving, unroll):
     # symbolic_zeros: each input says whether it is perturbed, so the reverse pass reduces only
     # what is asked for (moving two sites needs no reduction for σ's or edges, nor the points').
-    need = tuple(() if leaf.perturbed else None for leaf in radars)
-    need = (need[0], need[0], *need[1:], () if x.perturbed or y.perturbed else None)
-    radars = KernelRadars(*(leaf.value for leaf in radars))
+    # Columns: the positions' two, the weight, the floor, the coverage model's edges; the points.
+    need = tuple(() if leaf.perturbed else None for leaf in _leaves(radars))
+    need = (need[0], *need, () if x.perturbed or y.perturbed else None)
+    value = lambda leaf: leaf.value  # noqa: E731
+    radars = KernelRadars(*map(value, radars[:3]), tuple(map(value, radars.edges)))
     x, y = x.value, y.value
     want_t, want_d = want
-    sums = _sums(radars, x, y, edges, in_view, with_g=want_t, unroll=unroll)
+    sums = _sums(radars, x, y, model, in_view, with_g=want_t, unroll=unroll)
     trace = _trace_value(sums) if want_t else None
-    diagonal = _diagonal_value(radars, x, y, sums, edges) if want_d else None
+    diagonal = _diagonal_value(radars, x, y, sums, model) if want_d else None
     return (trace, diagonal), (radars, x, y, sums, diagonal, need)
 
 
@@ -366,11 +352,11 @@ def _needs(residuals, cotangents, want):
     """(columns of the per-radar reductions wanted, points' gradient wanted, want) for a reverse
     pass: `want` narrowed to the outputs whose cotangent is not symbolically zero."""
     need = residuals[-1]
-    cols = {j for j in range(6) if need[j] is not None}
+    cols = {j for j in range(len(need) - 1) if need[j] is not None}
     live = tuple(
         w and not isinstance(ct, jax.custom_derivatives.SymbolicZero) for w, ct in zip(want, cotangents)
     )
-    return cols, need[6] is not None, live
+    return cols, need[-1] is not None, live
 
 
 # K's adjoint. Each output is a quadratic form bᵀ K⁻¹ b (b = rot(u), as in eq. (8)), whose
@@ -445,11 +431,10 @@ def _point_terms(want, residuals, cotangents):
     return c, cmat, gadj, inverse, inv_det_d, ct_d
 
 
-def _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, edges):
+def _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, model):
     """Sweep 1 for radar k, J_k² = floor_k / v_k + q_k / det K against its cotangent ck: its share
     of C, the offsets' adjoints (ex, ey) and the rows of its other inputs {column: per point}."""
     kxx, kxy, kyy = sums[:3]
-    smooth = edges is not None and edges != 0
     dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
     ux, uy = dx * inv_r2, dy * inv_r2
     share, hx, hy = _diagonal_share(ck, kxx, kxy, kyy, ux, uy, inv_det_d)
@@ -457,26 +442,24 @@ def _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, edges):
     ex = hx * (inv_r2 - 2 * ux * ux) - hy * 2 * ux * uy
     ey = hy * (inv_r2 - 2 * uy * uy) - hx * 2 * ux * uy
     rows = {}
-    if edges is None:
+    if model is None:
         rows[3] = ck
     else:
-        _, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+        _, inv_v, _, slopes = _visibility(radars, k, dx, dy, r2, model, slopes=True)
         rows[3] = ck * inv_v
-        if smooth:
-            r, dr, dlo, dhi = slopes
+        if slopes is not None:
+            gx, gy, ge = slopes
             dlog = -ck * radars.floor[k] * inv_v  # d(floor / v) / d ln v
-            radial = dlog * dr / r
-            ex, ey = ex + radial * dx, ey + radial * dy
-            rows[4], rows[5] = dlog * dlo, dlog * dhi
+            ex, ey = ex + dlog * gx, ey + dlog * gy
+            rows.update({4 + j: dlog * g for j, g in enumerate(ge)})
     return share, ex, ey, rows
 
 
-def _sum_rows(radars, k, x, y, terms, edges, in_view, want_t):
+def _sum_rows(radars, k, x, y, terms, model, in_view, want_t):
     """Sweep 2 for radar k: its terms of K, G and the floor sum against their per-point adjoints
     (`terms` from `_point_terms`, C complete): the offsets' adjoints (ex, ey) and the rows of its
     other inputs {column: per point}."""
     c, cmat, (bxx, bxy, byy), inverse = terms[:4]
-    smooth = edges is not None and edges != 0
     dx, dy, r2, inv_r2, _ = _geometry(radars, k, x, y)
     w, floor = radars.weight[k], radars.floor[k]
     sk, skx, sky = _weight_adjoint(inverse, cmat, dx, dy)  # K's adjoint against d dᵀ
@@ -484,10 +467,10 @@ def _sum_rows(radars, k, x, y, terms, edges, in_view, want_t):
     sg = bxx * ux * ux + bxy * ux * uy + byy * uy * uy  # G's adjoint against u uᵀ
     sgx = (2 * bxx * ux + bxy * uy) * inv_r2
     sgy = (bxy * ux + 2 * byy * uy) * inv_r2
-    if edges is None:
+    if model is None:
         v, g, f_coef, slopes = 1, 1, c, None
     else:
-        v, inv_v, _, slopes = _visibility_terms(radars, k, r2, edges, smooth)
+        v, inv_v, _, slopes = _visibility(radars, k, dx, dy, r2, model, slopes=True)
         g, f_coef = (v * v, c * v) if in_view else (1, c * inv_v)
     kk = w * inv_r2  # K's term is v w (dx, dy)(dx, dy)ᵀ / r²
     ex = v * kk * (skx - 2 * sk * ux) + g * (sgx - 4 * sg * ux)
@@ -496,16 +479,15 @@ def _sum_rows(radars, k, x, y, terms, edges, in_view, want_t):
     if want_t:
         rows[3] = f_coef
     if slopes is not None:
-        r, dr, dlo, dhi = slopes
+        gx, gy, ge = slopes
         # d(term) / d ln v: K's and G's terms scale as v and g, the floor as v (in view) or 1/v.
         dlog = v * kk * sk + (2 * g * sg + f_coef * floor if in_view else -f_coef * floor)
-        radial = dlog * dr / r
-        ex, ey = ex + radial * dx, ey + radial * dy
-        rows[4], rows[5] = dlog * dlo, dlog * dhi
+        ex, ey = ex + dlog * gx, ey + dlog * gy
+        rows.update({4 + j: dlog * g for j, g in enumerate(ge)})
     return ex, ey, rows
 
 
-def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
+def _criteria_bwd_loop(model, in_view, want, residuals, cotangents):
     """The reverse pass: per point the adjoints of the sums, then a loop over the radars (rolled:
     XLA:CPU runs it 1.5–3× faster than unrolled or mapped, which materialise (radars, points)
     rows) reducing each radar's rows over the points, only for the inputs perturbed."""
@@ -516,7 +498,8 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
     c, cmat, gadj, inverse, inv_det_d, ct_d = terms
     zero = jnp.zeros_like(x)
     gx = gy = zero
-    per_radar = jnp.zeros((m, 6), x.dtype)  # d/d(px, py, weight, floor, lo, hi)
+    n_edges = len(radars.edges)
+    per_radar = jnp.zeros((m, 4 + n_edges), x.dtype)  # d/d(px, py, weight, floor, *edges)
 
     def reduce(carry, k, ex, ey, rows):
         """Add radar k's reductions over the points (`rows`: column → per point) and its
@@ -535,25 +518,26 @@ def _criteria_bwd_loop(edges, in_view, want, residuals, cotangents):
 
         def body1(k, carry):
             cmat, rest = carry
-            share, ex, ey, rows = _diagonal_rows(radars, k, ct_d[k], x, y, sums, inv_det_d, edges)
+            share, ex, ey, rows = _diagonal_rows(radars, k, ct_d[k], x, y, sums, inv_det_d, model)
             return tuple(cj + sj for cj, sj in zip(cmat, share)), reduce(rest, k, ex, ey, rows)
 
         cmat, (gx, gy, per_radar) = radar_loop(m, body1, (cmat, (gx, gy, per_radar)), unroll=False)
         terms = (c, cmat, gadj, inverse)
 
     def body2(k, carry):
-        ex, ey, rows = _sum_rows(radars, k, x, y, terms, edges, in_view, want_t)
+        ex, ey, rows = _sum_rows(radars, k, x, y, terms, model, in_view, want_t)
         return reduce(carry, k, ex, ey, rows)
 
     gx, gy, per_radar = radar_loop(m, body2, (gx, gy, per_radar), unroll=False)
     limit = far_limit(x.dtype)
     gx = jnp.where(jnp.abs(x) <= limit, gx, 0)  # the clip of far points passes no gradient
     gy = jnp.where(jnp.abs(y) <= limit, gy, 0)
-    d_radars = KernelRadars(*(per_radar[:, :2],) + tuple(per_radar[:, j] for j in range(2, 6)))
+    edges = tuple(per_radar[:, 4 + j] for j in range(n_edges))
+    d_radars = KernelRadars(per_radar[:, :2], per_radar[:, 2], per_radar[:, 3], edges)
     return d_radars, gx, gy
 
 
-def _criteria_bwd_moving(edges, in_view, want, residuals, cotangents, only):
+def _criteria_bwd_moving(model, in_view, want, residuals, cotangents, only):
     """The reverse pass when only the positions of the radars `only` are differentiated: sweep 1
     (J_k) maps over every radar for its share of C, sweep 2 over the radars `only` alone, each
     reducing its two position columns over the points."""
@@ -567,21 +551,22 @@ def _criteria_bwd_moving(edges, in_view, want, residuals, cotangents, only):
     if want_d:
 
         def sweep1(k, ck):
-            share, ex, ey, _ = _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, edges)
+            share, ex, ey, _ = _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, model)
             return share, ex, ey
 
         share, ex, ey = jax.vmap(sweep1)(jnp.arange(m), ct_d)
         cmat = tuple(cj + jnp.sum(sj, 0) for cj, sj in zip(cmat, share))
         ex, ey = ex[ks], ey[ks]
     terms = (c, cmat, gadj, inverse)
-    ex2, ey2 = jax.vmap(lambda k: _sum_rows(radars, k, x, y, terms, edges, in_view, want_t)[:2])(ks)
+    ex2, ey2 = jax.vmap(lambda k: _sum_rows(radars, k, x, y, terms, model, in_view, want_t)[:2])(ks)
     totals = jnp.stack([-jnp.sum(ex + ex2, -1), -jnp.sum(ey + ey2, -1)], -1)
     zeros = jnp.zeros(m, x.dtype)
     positions = jnp.zeros((m, 2), x.dtype).at[ks].set(totals)
-    return KernelRadars(positions, zeros, zeros, zeros, zeros), jnp.zeros_like(x), jnp.zeros_like(y)
+    edges = tuple(zeros for _ in radars.edges)
+    return KernelRadars(positions, zeros, zeros, edges), jnp.zeros_like(x), jnp.zeros_like(y)
 
 
-def _criteria_bwd(edges, in_view, want, moving, unroll, residuals, cotangents):
+def _criteria_bwd(model, in_view, want, moving, unroll, residuals, cotangents):
     # Where only the `moving` radars' positions are differentiated, sweep 2 maps over those alone
     # (sweep 1, for J_k, still over all: mapped, so not beyond _UNROLL_MAX radars). `unroll`
     # concerns the forward only: the general reverse pass always loops.
@@ -589,8 +574,8 @@ def _criteria_bwd(edges, in_view, want, moving, unroll, residuals, cotangents):
     m = residuals[0].positions.shape[0]
     cols, need_xy, (_, want_d) = _needs(residuals, cotangents, want)
     if moving is not None and cols <= {0, 1} and not need_xy and (m <= _UNROLL_MAX or not want_d):
-        return _criteria_bwd_moving(edges, in_view, want, residuals, cotangents, moving)
-    return _criteria_bwd_loop(edges, in_view, want, residuals, cotangents)
+        return _criteria_bwd_moving(model, in_view, want, residuals, cotangents, moving)
+    return _criteria_bwd_loop(model, in_view, want, residuals, cotangents)
 
 
 _criteria_custom.defvjp(_criteria_fwd, _criteria_bwd, symbolic_zeros=True)
@@ -637,8 +622,7 @@ def criteria_flat(
     (J² (N,) rad², J_k² (N, M) or (M, N) rad²), +inf where degenerate or unseen, as `trace_flat` and
     `diagonal_flat`; gradients finite where the value is, zero from infinite points.
     """
-    radars = kernel_radars(scene, cover)
-    edges = _edges(cover, scene)
+    radars, model = kernel_radars(scene, cover)
     want = (bool(trace), bool(diagonal))
     if moving is not None:
         moving = tuple(sorted({int(k) for k in moving}))
@@ -647,9 +631,9 @@ def criteria_flat(
         p = radars.positions
         radars = radars._replace(positions=jnp.where(free[:, None], p, jax.lax.stop_gradient(p)))
     if custom:
-        trace, rows = _criteria_custom(radars, x, y, edges, bool(in_view), want, moving, unroll)
+        trace, rows = _criteria_custom(radars, x, y, model, bool(in_view), want, moving, unroll)
     else:
-        trace, rows = _criteria_plain(radars, x, y, edges, bool(in_view), want, unroll)
+        trace, rows = _criteria_plain(radars, x, y, model, bool(in_view), want, unroll)
     if radars_first or rows is None:
         return trace, rows
     return trace, rows.T
@@ -697,7 +681,7 @@ def closed_form_covariance(
     bxl, byl = bx[:, None, :], by[:, None, :]
     geometric = kyy_ * bxk * bxl - kxy_ * (bxk * byl + byk * bxl) + kxx_ * byk * byl
     cov = jnp.diag(background_variance(scene)) + geometric / det[:, None, None]
-    vis = [visibility(scene, k, r2[:, k], cover) for k in range(scene.num_radars)]
+    vis = [visibility(scene, k, r2[:, k], cover, dx[:, k], dy[:, k]) for k in range(scene.num_radars)]
     if vis[0] is not None:
         vis = jnp.stack(vis, -1)
         seen = seen_by(vis)

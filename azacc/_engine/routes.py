@@ -11,11 +11,11 @@ complement (eq. 6, `eliminate`): I = F_ββ − F_βθ F_θθ⁻¹ F_θβ. Radar
 ρ_k = P_d,k / T_k plots/s while it sees the aircraft, so the sum becomes ∫ ρ_k v_k(t) (…) dt over
 the leg.
 
-The integral is taken per radar, over the part of the leg that radar sees. Its coverage edges
-(the circles r = min_range and r = min(max_range, horizon)) cross the leg's line where
-(s − s_ca)² = R² − c², s the distance along the leg, s_ca the point of closest approach and c
-the signed distance of the line from the radar: the leg is split there, in closed form, and at
-s_ca. On each piece the integrand is smooth but, for a radar close to the line, peaked (the
+The integral is taken per radar, over the part of the leg that radar sees: the coverage model
+cuts the leg where the radar's sharp visibility changes (`line_pieces`; for the annulus, where the
+circles r = min_range and r = min(max_range, horizon) cross the leg's line, in closed form) and
+says which pieces it sees; the leg is also split at s_ca, the point of closest approach (s the
+distance along the leg, c the signed distance of the line from the radar). On each piece the integrand is smooth but, for a radar close to the line, peaked (the
 cross-range weight falls as 1/r²): the substitution s = s_ca + b sinh u (b = |c|, r = b cosh u)
 flattens it, and Gauss–Legendre in u then converges exponentially (16 nodes per piece reach
 rounding on realistic legs; the tests check this against a plot-by-plot sum). Per radar the
@@ -39,7 +39,7 @@ from .._custom_types import Array, ArrayLike, Float
 from .._limits import check_count
 from .biases import KINDS
 from .covariance import on_radar_r2
-from .coverage import Coverage, coverage_edges, coverage_of
+from .coverage import Coverage, coverage_of, line_pieces, line_through
 from .elimination import eliminate
 from .information import covariance_from_information
 from .measurement import line_of_sight, plot_information
@@ -156,49 +156,16 @@ def _checked(
     return waypoints, speed, rates, kinds, reference, altitude, check_count(nodes, "nodes")
 
 
-def _crossings(s_ca, c, radius, length):
-    """Where the leg's line meets the circle of `radius` about each radar, clipped to [0, length];
-    s_ca (a harmless extra split) where it does not."""
-    disc = radius * radius - c * c
-    meets = jnp.isfinite(radius) & (disc > 0)
-    h = jnp.sqrt(jnp.where(meets, disc, 1))  # double-where: finite gradients where it does not meet
-    h = jnp.where(meets, h, 0)
-    return jnp.clip(s_ca - h, 0, length), jnp.clip(s_ca + h, 0, length)
-
-
 def _leg_blocks(scene: Scene, start, end, speed, rates, kinds, reference, altitude, nodes: int):
     """One leg's bias information (qM, qM), diag F_ββ (qM,), and which radars see it (M,)."""
     dtype = scene.dtype
     m, q = scene.num_radars, len(kinds)
-    delta = end - start
-    length2 = jnp.sum(delta * delta)
-    moves = length2 > 0
-    length = jnp.where(moves, jnp.sqrt(jnp.where(moves, length2, 1)), 0)
-    along = jnp.where(moves, delta / jnp.where(moves, length, 1), jnp.array([0.0, 1.0], dtype))
-    across = jnp.stack([along[1], -along[0]])
-    offset = start - scene.positions  # (M, 2), the leg's start seen from each radar
-    s_ca = -offset @ along
-    c = offset @ across
-    b = jnp.maximum(jnp.abs(c), _CLOSEST_FLOOR_KM)
+    line = line_through(scene, start, end)
+    offset, along, length, s_ca = line.offset, line.along, line.length, line.closest
+    b = jnp.maximum(jnp.abs(line.across), _CLOSEST_FLOOR_KM)
 
-    lo, hi = coverage_edges(scene, Coverage(altitude))
-    breaks = jnp.sort(
-        jnp.stack(
-            [
-                jnp.zeros_like(s_ca),
-                jnp.broadcast_to(length, s_ca.shape),
-                jnp.clip(s_ca, 0, length),
-                *_crossings(s_ca, c, hi, length),
-                *_crossings(s_ca, c, lo, length),
-            ],
-            -1,
-        ),
-        -1,
-    )  # (M, 7)
-    s0, s1 = breaks[:, :-1], breaks[:, 1:]  # (M, 6) pieces, visibility constant on each
-    mid = (s0 + s1) / 2 - s_ca[:, None]
-    r2_mid = mid * mid + (c * c)[:, None]
-    vis = (r2_mid <= (hi * hi)[:, None]) & (r2_mid >= (lo * lo)[:, None])
+    # (M, P) pieces, visibility constant on each (the annulus: P = 6), split at s_ca too.
+    s0, s1, vis = line_pieces(Coverage(altitude).sight(scene), line, (jnp.clip(s_ca, 0, length),))
 
     x_gl, w_gl = np.polynomial.legendre.leggauss(nodes)
     x_gl, w_gl = jnp.asarray(x_gl, dtype), jnp.asarray(w_gl, dtype)

@@ -92,9 +92,9 @@ def _circles(ax: Axes, positions, radii, styles) -> None:
 
 def _coverage_limit(scene, altitude) -> np.ndarray:
     """(M,) km, how far each radar sees a target at `altitude` km (None: its instrumented range)."""
-    from ._engine.coverage import Coverage, coverage_edges
+    from ._engine.coverage import Coverage, reach
 
-    return np.asarray(coverage_edges(scene, Coverage(altitude))[1], np.float64)
+    return reach(scene, Coverage(altitude))
 
 
 def _fit_to(ax: Axes, points) -> None:

@@ -16,7 +16,7 @@ import jax.random as jr
 import numpy as np
 
 from .._engine.biases import KINDS, bias_values, to_display
-from .._engine.coverage import sight_limits
+from .._engine.coverage import seen_from
 from .._engine.measurement import biased, polar
 from .._engine.scene import Scene
 from .._engine.sensors import Scans
@@ -154,7 +154,6 @@ def simulate(
     true = np.empty((t.size, 2))
     for a, track in enumerate(tracks):
         true[ac == a] = track.position(t[ac == a])
-    ground = np.hypot(*(true - pos[k]).T)
 
     kd, kr, ka, ko, ks = jr.split(key, 5)
     n = t.size
@@ -164,10 +163,7 @@ def simulate(
         if not (np.isfinite(alt).all() and (alt >= 0).all()):
             raise ValueError("altitude must be finite and ≥ 0 km")
         alt = alt[ac]
-    lo, hi = sight_limits(
-        *(np.asarray(v, np.float64)[k] for v in (scene.min_range, scene.max_range, scene.height)), alt
-    )
-    sees = (ground >= lo) & (ground <= hi)
+    sees = seen_from(scene, k, true - pos[k], alt)
     detected = _draw(jr.uniform, kd, (n,)) < sensors.p_detect[k]
     heights = np.asarray(scene.height, np.float64)
     if sites is None:

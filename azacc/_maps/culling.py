@@ -16,18 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._engine.covariance import criteria_flat
-from .._engine.coverage import Coverage, coverage_edges
+from .._engine.coverage import Coverage, reach
 from .._engine.scene import Scene
 
 # Below this many points per tile the per-tile overhead outweighs what culling saves.
 MIN_TILE_POINTS = 64
-
-
-def reach(scene: Scene, cover: Coverage) -> np.ndarray:
-    """How far each radar can see, (M,) km (inf: unlimited): its maximum range, the radar horizon
-    at the cover's altitude, plus 40 transition widths (where a smooth edge has fallen below
-    e⁻⁴⁰, under float64 rounding)."""
-    return np.asarray(coverage_edges(scene, cover)[1], np.float64) + 40 * cover.transition
 
 
 def view_scene(scene: Scene, view) -> Scene:

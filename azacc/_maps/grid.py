@@ -12,7 +12,7 @@ import numpy as np
 
 from .._engine.biases import criterion_unit, display_unit, to_display
 from .._engine.covariance import criteria_flat, radar_loop, trace_flat
-from .._engine.coverage import Coverage, coverage_of, visibility
+from .._engine.coverage import Coverage, coverage_of, reach, visibility
 from .._engine.criteria import total_variance
 from .._engine.geodesy import TangentPlane
 from .._engine.identifiability import one_zone_reason
@@ -35,7 +35,7 @@ from .._memory import check_memory
 from .._results import ShortRepr
 from .._sharding import batch_sharding, constrain, shard_count
 from .._units import from_rad
-from .culling import box_distances, reach, view_scene
+from .culling import box_distances, view_scene
 
 DEFAULT_TILE_POINTS = 1 << 20
 

@@ -1,5 +1,5 @@
 """The coverage model's interface (`azacc._engine.coverage`): the annulus's visibility slopes
-against finite differences of ln v, a line's pieces against points sampled along it, reach
+(its pullback of ln v) against finite differences of ln v, a line's pieces against points sampled along it, reach
 against the visibility there, and a second model written in the test, which the closed form's
 kernels and their custom adjoint take without a change."""
 
@@ -48,7 +48,8 @@ def test_annulus_slopes_are_the_derivatives_of_ln_v():
     terms = model.terms(
         (jnp.asarray(lo), jnp.asarray(hi)), dx, dy, jnp.asarray(dx * dx + dy * dy), slopes=True
     )
-    gx, gy, glo, ghi = (np.asarray(g) for g in (*terms.slopes[:2], *terms.slopes[2]))
+    gx, gy, (glo, ghi) = terms.pullback(1.0)  # a unit cotangent: the slopes themselves
+    gx, gy, glo, ghi = (np.asarray(g) for g in (gx, gy, glo, ghi))
     h = 1e-5  # central differences: error O(h²) ≈ 1e-10 against slopes of order 1/w
     fd = [
         (log_v(dx + h, dy, lo, hi) - log_v(dx - h, dy, lo, hi)) / (2 * h),
@@ -70,7 +71,7 @@ def test_sharp_annulus_has_no_slopes_and_counts_v_zero_unseen():
     )
     np.testing.assert_array_equal(terms.v, [0, 1, 1, 0])
     np.testing.assert_array_equal(terms.unseen, [True, False, False, True])
-    assert terms.slopes is None and isinstance(terms, VisibilityTerms)
+    assert terms.pullback is None and isinstance(terms, VisibilityTerms)
 
 
 @pytest.mark.parametrize("altitude", [None, 3.0])
@@ -132,7 +133,7 @@ class _Disc(CoverageModel):
         if not slopes:
             return terms
         c = jax.nn.sigmoid(-z) / self.width
-        return terms._replace(slopes=(-c / r * dx, -c / r * dy, (c,)))
+        return terms._replace(pullback=lambda g: (-g * c / r * dx, -g * c / r * dy, (g * c,)))
 
     def crossings(self, edges, line):
         raise NotImplementedError

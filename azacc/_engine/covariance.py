@@ -445,13 +445,12 @@ def _diagonal_rows(radars, k, ck, x, y, sums, inv_det_d, model):
     if model is None:
         rows[3] = ck
     else:
-        _, inv_v, _, slopes = _visibility(radars, k, dx, dy, r2, model, slopes=True)
+        _, inv_v, _, pullback = _visibility(radars, k, dx, dy, r2, model, slopes=True)
         rows[3] = ck * inv_v
-        if slopes is not None:
-            gx, gy, ge = slopes
-            dlog = -ck * radars.floor[k] * inv_v  # d(floor / v) / d ln v
-            ex, ey = ex + dlog * gx, ey + dlog * gy
-            rows.update({4 + j: dlog * g for j, g in enumerate(ge)})
+        if pullback is not None:
+            gx, gy, ge = pullback(-ck * radars.floor[k] * inv_v)  # d(floor / v) / d ln v
+            ex, ey = ex + gx, ey + gy
+            rows.update({4 + j: g for j, g in enumerate(ge)})
     return share, ex, ey, rows
 
 
@@ -468,9 +467,9 @@ def _sum_rows(radars, k, x, y, terms, model, in_view, want_t):
     sgx = (2 * bxx * ux + bxy * uy) * inv_r2
     sgy = (bxy * ux + 2 * byy * uy) * inv_r2
     if model is None:
-        v, g, f_coef, slopes = 1, 1, c, None
+        v, g, f_coef, pullback = 1, 1, c, None
     else:
-        v, inv_v, _, slopes = _visibility(radars, k, dx, dy, r2, model, slopes=True)
+        v, inv_v, _, pullback = _visibility(radars, k, dx, dy, r2, model, slopes=True)
         g, f_coef = (v * v, c * v) if in_view else (1, c * inv_v)
     kk = w * inv_r2  # K's term is v w (dx, dy)(dx, dy)ᵀ / r²
     ex = v * kk * (skx - 2 * sk * ux) + g * (sgx - 4 * sg * ux)
@@ -478,12 +477,12 @@ def _sum_rows(radars, k, x, y, terms, model, in_view, want_t):
     rows = {2: v * inv_r2 * sk}
     if want_t:
         rows[3] = f_coef
-    if slopes is not None:
-        gx, gy, ge = slopes
+    if pullback is not None:
         # d(term) / d ln v: K's and G's terms scale as v and g, the floor as v (in view) or 1/v.
         dlog = v * kk * sk + (2 * g * sg + f_coef * floor if in_view else -f_coef * floor)
-        ex, ey = ex + dlog * gx, ey + dlog * gy
-        rows.update({4 + j: dlog * g for j, g in enumerate(ge)})
+        gx, gy, ge = pullback(dlog)
+        ex, ey = ex + gx, ey + gy
+        rows.update({4 + j: e for j, e in enumerate(ge)})
     return ex, ey, rows
 
 

@@ -13,6 +13,7 @@ of width w — is its first implementation, `Annulus`, chosen by `Coverage.sight
 import abc
 import dataclasses
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import jax
@@ -46,7 +47,7 @@ class CoverageModel(abc.ABC):
 
     @abc.abstractmethod
     def terms(self, edges, dx, dy, r2, slopes: bool = False) -> "VisibilityTerms":
-        """v_k at the points, 1 / v_k made safe, "unseen", and with `slopes` the derivatives of
+        """v_k at the points, 1 / v_k made safe, "unseen", and with `slopes` the pullback of
         ln v_k (JAX)."""
 
     def visibility(self, edges, dx, dy, r2):
@@ -75,15 +76,16 @@ class VisibilityTerms(NamedTuple):
     - `inverse`: 1 / v_k made safe: exact where v_k has underflowed; 1 where `unseen`.
     - `unseen`: where the radar counts as not seeing (smooth edges: the `unseen_log` threshold;
       sharp ones: v_k = 0).
-    - `slopes`: None (sharp edges: no gradient flows through a step), or `(gx, gy, ge)`: the
-      derivatives of ln v_k with respect to the offsets dx, dy and (a tuple) to each of the
-      radar's `edges`, per point.
+    - `pullback`: None (sharp edges: no gradient flows through a step), or a function taking a
+      cotangent c of ln v_k per point to `(c ∂ln v/∂dx, c ∂ln v/∂dy, (c ∂ln v/∂e_j for each of
+      the radar's edges e_j))`, per point. (A pullback, not the slopes themselves, so that XLA
+      fuses the slopes with their cotangent: forming them apart made the adjoint 2× slower.)
     """
 
     v: Array
     inverse: Array
     unseen: Array
-    slopes: tuple | None = None
+    pullback: Callable | None = None
 
 
 class Line(NamedTuple):
@@ -157,8 +159,12 @@ class Annulus(CoverageModel):
             return VisibilityTerms(v, inverse, unseen)
         cn = jnp.where(has_lo, jax.nn.sigmoid(-zn), 0) / w  # (1 − near) / w
         cf = jnp.where(has_hi, jax.nn.sigmoid(-zf), 0) / w  # (1 − far) / w
-        radial = (cn - cf) / r  # d ln v / dr, over r: the offsets' share is radial · (dx, dy)
-        return VisibilityTerms(v, inverse, unseen, (radial * dx, radial * dy, (-cn, cf)))
+
+        def pullback(c):
+            radial = c * (cn - cf) / r  # c d ln v / dr, over r: the offsets' share is radial · (dx, dy)
+            return radial * dx, radial * dy, (c * -cn, c * cf)
+
+        return VisibilityTerms(v, inverse, unseen, pullback)
 
     def crossings(self, edges, line: Line):
         lo, hi = edges

@@ -233,7 +233,7 @@ def test_sweep_of_a_range_study_equals_eq5(scene):
         changed = [f.copy() for f in fields]
         changed[1][2] = v
         assert got == pytest.approx(literal_mean(changed, REGION, reg.kinds, "range", 0, REF), rel=1e-9)
-    assert " m" in sw.table() and "J_k (A)" in sw.table()
+    assert " m" in sw.table() and "J_k (radar A)" in sw.table()
 
 
 def test_worst_is_refused_where_one_zone_is_asked(scene):

@@ -28,6 +28,9 @@ from .simulate import detection_times
 from .tracks import Track
 
 DEFAULT_AZIMUTH_BIAS = math.radians(0.1)  # rad, every radar's true azimuth bias unless given
+# The kinds each estimator estimates: the segment's GLS (eq. 5) azimuth biases alone, the
+# track's nonlinear least squares every kind.
+ESTIMATES = {"segment": ("azimuth",), "track": tuple(KINDS)}
 
 
 def _first_kind(name: str, doc: str) -> property:
@@ -413,7 +416,7 @@ def validate(
     if isinstance(trials, (int, np.integer)) and not isinstance(trials, bool) and trials < 2:
         raise ValueError(f"validate: trials must be an integer ≥ 2 (an RMSE needs samples), got {trials!r}")
     trials = check_count(trials, "trials")
-    if estimator not in ("segment", "track"):
+    if estimator not in ESTIMATES:
         raise ValueError(f"estimator must be 'segment' or 'track'; got {estimator!r}")
     registration = flown_registration(registration)
     kinds = registration.kinds
@@ -422,11 +425,11 @@ def validate(
             "validate takes no reference sensor: its bound, J of the simulated instants (eq. 5), takes "
             "none yet; give the Registration without one"
         )
-    if estimator == "segment" and kinds != ("azimuth",):
-        others = ", ".join(kind for kind in kinds if kind != "azimuth")
+    others = [kind for kind in kinds if kind not in ESTIMATES[estimator]]
+    if others:
         raise ValueError(
-            f"estimator 'segment' (the GLS of eq. 5) estimates azimuth biases alone, not {others}: "
-            "use estimator='track'"
+            f"estimator {estimator!r} (the GLS of eq. 5) estimates azimuth biases alone, not "
+            f"{', '.join(others)}: use estimator='track'"
         )
     zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))
     sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(scene.num_radars)

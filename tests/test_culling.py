@@ -166,3 +166,18 @@ def test_moving_reverse_pass_equals_the_full_one(rng, m, want):
     np.testing.assert_allclose(
         fast[list(moving)], every[list(moving)], rtol=1e-11, atol=1e-13 * np.abs(every).max()
     )
+
+
+def test_seen_box_is_where_two_radars_can_see():
+    from azacc._maps.culling import seen_box
+
+    # Radars at x = 0 (reach 100 km) and x = 300 (reach 250 km): two see only within the smaller
+    # disc, x −100..100, y −100..100; beside a reference one suffices: both discs.
+    scene = azacc.Scene(
+        [[0.0, 0.0], [300.0, 0.0]], [0.05, 0.05], np.radians([0.05, 0.05]), [10, 10], max_range=[100.0, 250.0]
+    )
+    assert seen_box(scene) == (-100.0, 100.0, -100.0, 100.0)
+    assert seen_box(scene, reference=True) == (-100.0, 550.0, -250.0, 250.0)
+    # Without coverage: the extent padded by a quarter (at least 50 km), rounded out to 10 km.
+    plain = azacc.Scene([[0.0, 0.0], [300.0, 10.0]], [0.05, 0.05], np.radians([0.05, 0.05]), [10, 10])
+    assert seen_box(plain) == (-80.0, 380.0, -80.0, 90.0)

@@ -156,3 +156,25 @@ def tiled_criterion(
         return jnp.sqrt(rows[slot])
 
     return jax.vmap(one)(points, tiles.index, tiles.active)
+
+
+def seen_box(scene: Scene, reference: bool = False) -> tuple[float, float, float, float]:
+    """(xmin, xmax, ymin, ymax) km where a map or a search is worth making: with coverage, the box
+    of every point that two radars (one beside a reference sensor, `reference`) can see, so that
+    the best point lies inside it, not on its edge; else the radars' extent padded by a quarter
+    (at least 50 km). Rounded out to 10 km."""
+    pos = np.asarray(scene.positions, float)
+    lo, hi = pos.min(0), pos.max(0)
+    pad = max(50.0, 0.25 * float(np.max(hi - lo)))
+    lo, hi = lo - pad, hi + pad
+    far = reach(scene, Coverage())
+    if scene.coverage and np.isfinite(far).all():
+        # A point two radars see lies in the smaller of their discs: in the discs of all radars
+        # but the farthest-reaching one (beside a reference sensor, one radar suffices: all).
+        keep = np.ones(len(pos), bool)
+        if not reference and len(pos) > 1:
+            keep[np.argmax(far)] = False
+        lo = (pos[keep] - far[keep, None]).min(0)
+        hi = (pos[keep] + far[keep, None]).max(0)
+    lo, hi = np.floor(lo / 10) * 10, np.ceil(hi / 10) * 10
+    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])

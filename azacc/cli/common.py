@@ -375,27 +375,13 @@ def parse_box(values, name: str) -> tuple[float, float, float, float]:
 
 
 def default_box(scenario) -> tuple[float, float, float, float]:
-    """The [map] region; else, with coverage, the box of every point that two radars (one beside
-    a reference sensor) can see, so that the best point lies inside it, not on its edge; else the
-    radars' extent padded by a quarter (at least 50 km). Rounded out to 10 km."""
+    """The [map] region; else where two radars (one beside the reference sensor) can see
+    (`seen_box`)."""
     if "region" in scenario.map:
         return tuple(float(v) for v in scenario.map["region"])
-    scene = scenario.scene
-    pos = np.asarray(scene.positions, float)
-    lo, hi = pos.min(0), pos.max(0)
-    pad = max(50.0, 0.25 * float(np.max(hi - lo)))
-    lo, hi = lo - pad, hi + pad
-    reach = np.asarray(scene.max_range, float)
-    if scene.coverage and np.isfinite(reach).all():
-        # A point two radars see lies in the smaller of their discs: in the discs of all radars
-        # but the farthest-reaching one (beside a reference sensor, one radar suffices: all).
-        keep = np.ones(len(pos), bool)
-        if scenario.reference is None and len(pos) > 1:
-            keep[np.argmax(reach)] = False
-        lo = (pos[keep] - reach[keep, None]).min(0)
-        hi = (pos[keep] + reach[keep, None]).max(0)
-    lo, hi = np.floor(lo / 10) * 10, np.ceil(hi / 10) * 10
-    return float(lo[0]), float(hi[0]), float(lo[1]), float(hi[1])
+    from .._maps.culling import seen_box
+
+    return seen_box(scenario.scene, reference=scenario.reference is not None)
 
 
 def study_criterion(args, scenario) -> str | None:

@@ -241,6 +241,16 @@ class AbstractCoverage:
         `host` NumPy ones, computed on the host)."""
         raise NotImplementedError
 
+    @property
+    def smooth(self) -> bool:
+        """Whether its edges are differentiable (smooth), or a radar sees a point or does not."""
+        raise NotImplementedError
+
+    def sharp(self) -> "AbstractCoverage":
+        """The same coverage with sharp edges: what real schedules, flown legs and reported values
+        take."""
+        raise NotImplementedError
+
 
 class Coverage(_CoverageFields, AbstractCoverage):
     """Where the radars see: one part of the question every accuracy function is asked, as
@@ -301,6 +311,9 @@ class Coverage(_CoverageFields, AbstractCoverage):
 
     def sees_everywhere(self, scene: Scene) -> bool:
         return not scene.coverage and self.altitude is None
+
+    def sharp(self) -> "Coverage":
+        return self._replace(transition=0.0)
 
     def sight(self, scene: Scene, host: bool = False) -> Sight:
         """The annulus: edges (`coverage_edges`) and the logistic width `transition`."""

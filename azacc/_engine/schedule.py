@@ -385,7 +385,7 @@ def _scan_solve(scene, points, scan_period, window, phase, p_detect, cover, kind
     with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
     seen = None
     if with_coverage:
-        sharp = cover._replace(transition=0.0)
+        sharp = cover.sharp()
         r2 = [
             (x - scene.positions[k, 0]) ** 2 + (y - scene.positions[k, 1]) ** 2
             for k in range(scene.num_radars)
@@ -558,7 +558,7 @@ def scans_variances(scene, points, scan_period, window, phase, p_detect, cover=N
     kinds = registration.kinds
     x, y, vel = _flat(points, registration.velocity_in(scene.dtype))
     with_coverage = cover is not None and (scene.coverage or cover.altitude is not None)
-    sharp = cover._replace(transition=0.0) if with_coverage else None
+    sharp = cover.sharp() if with_coverage else None
     degenerate = jnp.zeros(x.shape, bool)
     if with_coverage:
 

@@ -26,7 +26,8 @@ import numpy as np
 from siting import problem
 
 import azacc
-from azacc._engine.covariance import Coverage, trace_flat
+from azacc._engine.covariance import trace_flat
+from azacc._engine.coverage import Coverage
 
 
 def national(coverage: bool, m: int = 50, seed: int = 0):
@@ -57,6 +58,8 @@ def cases():
         ("50 radars, 250 km coverage, 120×120, two sites", covered, big, cover, [0, 1]),
         ("50 radars, no coverage, 120×120, two sites", open_, big, None, [0, 1]),
         ("50 radars, 250 km coverage, 120×120, every field", covered, big, cover, None),
+        # The optimisers' smooth edges (2 km): the adjoint's slopes of ln v.
+        ("50 radars, 250 km smooth coverage, 120×120, two sites", covered, big, Coverage(None, 2.0), [0, 1]),
     ]
 
 

@@ -392,7 +392,7 @@ def test_bad_plot_file_one_line_exit_2(tmp_path, capsys, case):
     "args, message",
     [
         (["simulate", "--aircraft", "0"], "--aircraft must be a whole number ≥ 1"),
-        (["simulate", "--p-detect", "1.5"], "p_detect of radar 'A' must lie in (0, 1]"),
+        (["simulate", "--p-detect", "1.5"], "p_detect of radar 'A' must be a probability in (0, 1]"),
         (["simulate", "--bias", "Z=1"], "expected NAME=VALUE (deg) with NAME one of A, B, C, D"),
         (["simulate", "--bias", "A=big"], "'big' is not a number (deg, or with its unit"),
         (["simulate", "--out", "p.txt"], "--out must name a .csv file"),

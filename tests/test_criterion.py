@@ -180,8 +180,9 @@ def test_studies_on_scans_equal_finite_differences_and_their_points():
 def test_real_schedules_refuse_what_they_cannot_answer():
     scene = _scene().replace(max_range=np.full(4, 300.0))
     points = np.array([[40.0, 30.0]])
-    with pytest.raises(ValueError, match="sharp coverage"):
-        azacc.J(scene, points, schedule=azacc.Scans(4.0, window=60.0), transition=2.0)
+    for with_ranges in (scene, _scene()):  # the same refusal with or without range limits
+        with pytest.raises(ValueError, match="sharp coverage"):
+            azacc.J(with_ranges, points, schedule=azacc.Scans(4.0, window=60.0), transition=2.0)
     with pytest.raises(ValueError, match="takes no coverage"):
         azacc.J_k(scene, points[0], schedule=azacc.Instants([0.0, 1.0], [0, 1]), altitude=9.0)
     with pytest.raises(ValueError, match="reference sensor"):

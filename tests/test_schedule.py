@@ -112,10 +112,16 @@ def test_grid_of_scans_matches_pointwise(rng):
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(scan_period=[5.0, -1.0], window=300.0), "scan periods and the window must be > 0"),
+        (dict(scan_period=[5.0, -1.0], window=300.0), "scan_period of radar 'R2' must be a finite number"),
+        (dict(scan_period=[5.0, np.nan], window=300.0), "scan_period of radar 'R2'"),
         (
             dict(scan_period=[5.0, 10.0], window=300.0, p_detect=[1.0, 0.0]),
-            r"detection probabilities in \(0, 1\]",
+            r"p_detect of radar 'R2' must be a probability in \(0, 1\]",
+        ),
+        (dict(scan_period=5.0, window=np.inf), "window must be a finite number of seconds"),
+        (
+            dict(scan_period=5.0, window=300.0, phase=[0.0, np.nan]),
+            "phase of radar 'R2' must be a finite number",
         ),
         (dict(scan_period=[5.0, 400.0], window=300.0), "at least one scan of every radar"),
     ],

@@ -337,7 +337,7 @@ def scan_arrays(scene: Scene, scans: Scans) -> Scans:
     window = scans.window
     if not isinstance(window, jax.core.Tracer) and not (_numbers(window) and np.ndim(window) == 0):
         raise ValueError(f"Scans: window must be one number of seconds > 0, got {window!r}")
-    check_scans(arrays[0], window, arrays[2])
+    check_scans(arrays[0], window, arrays[2], arrays[1], scene.names)
     return Scans(arrays[0], jnp.asarray(window, scene.dtype), arrays[1], arrays[2])
 
 
@@ -359,8 +359,7 @@ def checked_schedule(scene: Scene, registration: Registration, cover: Coverage, 
     schedule = schedule_of(schedule)
     select_solver(registration, schedule)
     if isinstance(schedule, Scans):
-        if scene.coverage or cover.altitude is not None:
-            sharp_coverage(cover)
+        sharp_coverage(cover)
         return scan_arrays(scene, schedule)
     if isinstance(schedule, Instants):
         if cover != Coverage():

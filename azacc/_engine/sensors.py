@@ -37,15 +37,7 @@ class Scans(NamedTuple):
             np.broadcast_to(np.asarray(v, dtype=np.float64), (m,)).copy()
             for v in (scan_period, phase, p_detect)
         )
-        for k, name in enumerate(scene.names):
-            if not (np.isfinite(period[k]) and period[k] > 0):
-                raise ValueError(f"Scans: scan_period of radar {name!r} must be > 0 s, got {period[k]:g}")
-            if not (0 < p_d[k] <= 1):
-                raise ValueError(f"Scans: p_detect of radar {name!r} must lie in (0, 1], got {p_d[k]:g}")
-            if not np.isfinite(ph[k]):
-                raise ValueError(f"Scans: phase of radar {name!r} must be finite (s)")
-        if window is not None:
-            check_scans(period, window, p_d)
+        check_scans(period, window, p_d, ph, scene.names)
         return cls(period, None if window is None else float(window), ph, p_d)
 
     def __repr__(self) -> str:
@@ -74,15 +66,29 @@ class Scans(NamedTuple):
 Sensors = Scans
 
 
-def check_scans(scan_period, window, p_detect) -> None:
-    """Scan periods and window > 0 s, the window holding a scan of every radar, P_d in (0, 1];
-    checked when the values are concrete (ValueError)."""
-    if any(isinstance(v, jax.core.Tracer) for v in (scan_period, window, p_detect)):
+def check_scans(scan_period, window, p_detect, phase=0.0, names=None) -> None:
+    """Scan periods finite and > 0 s, P_d in (0, 1], phases finite, and the window (unless None)
+    finite, > 0 s and holding a scan of every radar; checked when the values are concrete (a
+    ValueError naming the setting and the first radar that breaks it, by its name in `names`)."""
+    if any(isinstance(v, jax.core.Tracer) for v in (scan_period, window, p_detect, phase)):
         return
-    period, p_d = np.asarray(scan_period), np.asarray(p_detect)
-    if window is None or np.any(period <= 0) or not np.all((p_d > 0) & (p_d <= 1)) or not window > 0:
-        raise ValueError("scan periods and the window must be > 0 s, detection probabilities in (0, 1]")
-    if np.any(np.floor(window / period) < 1):
+    settings = {"scan_period": scan_period, "p_detect": p_detect, "phase": phase}
+    rules = {
+        "scan_period": (lambda v: np.isfinite(v) & (v > 0), "a finite number of seconds > 0"),
+        "p_detect": (lambda v: (v > 0) & (v <= 1), "a probability in (0, 1]"),
+        "phase": (np.isfinite, "a finite number of seconds"),
+    }
+    for name, (ok, rule) in rules.items():
+        values = np.atleast_1d(np.asarray(settings[name], dtype=np.float64))
+        bad = np.flatnonzero(~ok(values))
+        if bad.size:
+            who = repr(names[bad[0]]) if names is not None and values.size == len(names) else bad[0]
+            raise ValueError(f"Scans: {name} of radar {who} must be {rule}, got {values[bad[0]]:g}")
+    if window is None:
+        return
+    if not (np.isfinite(window) and window > 0):
+        raise ValueError(f"Scans: window must be a finite number of seconds > 0, got {window!r}")
+    if np.any(np.floor(window / np.asarray(scan_period)) < 1):
         raise ValueError("the window must hold at least one scan of every radar")
 
 

@@ -35,7 +35,7 @@ def test_each_criterion_equals_its_literal_formula(rng):
     }
     for of, expected in literal.items():
         crit = Criterion(of, radar="B" if of == "J_k" else None)
-        got = np.asarray(crit.evaluate(jnp.asarray(v), jnp.asarray(w), radar=3))
+        got = np.asarray(crit.evaluate(jnp.asarray(v), jnp.asarray(w), radar=3 if of == "J_k" else None))
         np.testing.assert_allclose(got, expected, rtol=1e-15, err_msg=of)
 
 
@@ -47,6 +47,11 @@ def test_J_k_takes_a_traced_radar_index(rng):
         np.testing.assert_allclose(f(k), np.sqrt(v[:, k]), rtol=1e-15)
     with pytest.raises(ValueError, match="radar_index"):
         crit.evaluate(v)
+    with pytest.raises(ValueError, match="out of range for 6 radars"):
+        crit.evaluate(v, radar=7)
+    with pytest.raises(ValueError, match="takes no radar index"):
+        Criterion("J").evaluate(v, radar=1)
+    np.testing.assert_allclose(Criterion("J_k", radar=2).evaluate(v), np.sqrt(v[:, 2]), rtol=1e-15)
 
 
 def test_the_smooth_worst_case_lies_within_its_bound_and_keeps_finite_gradients(rng):

@@ -12,6 +12,7 @@ closed form (8) are fused into that solver's kernel (`trace_flat`, with its own 
 
 import dataclasses
 
+import jax
 import jax.numpy as jnp
 from jax.scipy.special import logsumexp
 
@@ -101,17 +102,26 @@ class Criterion:
           `weights` w_k = v_k², the visibility squared, as the closed form weighs them; default
           1), +inf where none has;
         - "J_k": √P_kk of the radar of index `radar` (`radar_index`; a traced integer too, so
-          that one compiled program serves every radar);
+          that one compiled program serves every radar; default the criterion's own radar where
+          it is an index);
         - "worst": the largest √P_kk; with `smooth`, the power mean of order `p` of the √P_kk
           (`power_mean`), which an optimiser can differentiate.
         """
+        if radar is not None and self.of != "J_k":
+            raise ValueError(f"criterion {self} is not one radar's: it takes no radar index")
         if self.of == "J":
             return jnp.sqrt(total_variance(variances))
         if self.of == "J_view":
             return jnp.sqrt(kind_trace(variances, weights))
         if self.of == "J_k":
-            if radar is None:
-                raise ValueError(f"criterion {self} needs its radar's index (Criterion.radar_index)")
+            radar = self.radar if radar is None else radar
+            if isinstance(radar, str):
+                raise ValueError(
+                    f"criterion {self} names its radar: give its index (Criterion.radar_index(scene))"
+                )
+            m = jnp.shape(variances)[-1]
+            if not isinstance(radar, jax.core.Tracer) and not -m <= int(radar) < m:
+                raise ValueError(f"criterion {self}: radar index {int(radar)} out of range for {m} radars")
             return jnp.sqrt(jnp.take(variances, radar, axis=-1))
         sigmas = jnp.sqrt(variances)
         return power_mean(sigmas, p=p) if smooth else jnp.max(sigmas, -1)

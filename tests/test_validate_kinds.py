@@ -201,3 +201,28 @@ def test_what_validate_cannot_answer_is_refused_by_name(scene):
         _validate(scene, estimator="track", registration=azacc.Registration("time", velocity=(0.2, 0.1)))
     with pytest.raises(ValueError, match=r"registration must be an azacc\.Registration, got str"):
         _validate(scene, registration="range")
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        (dict(true_biases="0.1"), r"azimuth biases must be numbers \(rad\): one value or 4"),
+        (dict(true_biases=[0.001] * 3), r"azimuth biases must be one value or 4 .* got shape \(3,\)"),
+        (
+            dict(
+                estimator="track", registration=azacc.Registration("range"), true_biases={"range": [0.1, 0.2]}
+            ),
+            r"range biases must be one value or 4 .* got shape \(2,\)",
+        ),
+        (dict(zones=[]), r"zones must be finite \(Z, 2\) km"),
+        (dict(zones=[1.0, 2.0, 3.0]), r"zones must be finite \(Z, 2\) km"),
+        (dict(zones=[[np.nan, 1.0]]), r"zones must be finite \(Z, 2\) km"),
+        (dict(duration=-60.0), "duration must be a finite number > 0"),
+        (dict(speed="fast"), "speed must be a finite number > 0"),
+        (dict(heading_deg=np.inf), "heading_deg must be a finite number"),
+    ],
+)
+def test_bad_inputs_are_named_before_any_work(scene, kwargs, match):
+    zones = kwargs.pop("zones", ZONE)
+    with pytest.raises(ValueError, match=match):
+        azacc.validate(scene, zones, key=jax.random.key(0), trials=5, **kwargs)

@@ -223,7 +223,20 @@ def bias_values(values, num_radars: int, names: tuple[str, ...] | None = None) -
         values = {"azimuth": values}
     out = {}
     for kind in KINDS:
-        v = np.broadcast_to(np.asarray(values.get(kind, 0.0), dtype=np.float64), (num_radars,)).copy()
+        given = values.get(kind, 0.0)
+        try:
+            if isinstance(given, (str, bytes, bool)):
+                raise TypeError
+            v = np.asarray(given, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"{kind} biases must be numbers ({KINDS[kind].unit}): one value or {num_radars} (one per radar); got {given!r}"
+            ) from None
+        if v.shape not in ((), (1,), (num_radars,)):
+            raise ValueError(
+                f"{kind} biases must be one value or {num_radars} (one per radar, {KINDS[kind].unit}); got shape {v.shape}"
+            )
+        v = np.broadcast_to(v, (num_radars,)).copy()
         if not np.isfinite(v).all():
             raise ValueError(f"{kind} biases must be finite ({KINDS[kind].unit})")
         spec = KINDS[kind]

@@ -121,6 +121,8 @@ class Validation(ShortRepr):
                     note = "  (J = ∞: the radars cannot tell the biases apart here; no ratio)"
                 elif not np.isfinite(self.rmse_per_kind[z, j]):
                     note = "  (every trial's fit failed)"
+                elif self.failed[z] and j == 0:
+                    note = f"  ({self.failed[z]:,} of {self.trials:,} fits failed: the RMSE is of the others)"
                 head = (
                     f"{f'({x:.0f}, {y:.0f})':>18} {self.n_plots[z]:>6} {_shown(self.epsilon[z], 7, 3)} "
                     f"{_shown(self.delta[z], 7, 3)} "
@@ -432,6 +434,21 @@ def validate(
             f"{', '.join(others)}: use estimator='track'"
         )
     zones = np.atleast_2d(np.asarray(zones, dtype=np.float64))
+    if zones.ndim != 2 or zones.shape[-1] != 2 or zones.shape[0] == 0 or not np.isfinite(zones).all():
+        raise ValueError(f"validate: zones must be finite (Z, 2) km, Z ≥ 1; got shape {zones.shape}")
+    for name, value, rule in (
+        ("duration", duration, lambda v: v > 0),
+        ("speed", speed, lambda v: v > 0),
+        ("heading_deg", heading_deg, lambda v: True),
+        ("turn_deg", turn_deg, lambda v: True),
+    ):
+        if (
+            isinstance(value, (str, bytes, bool))
+            or np.ndim(value) != 0
+            or not (np.isfinite(value) and rule(value))
+        ):
+            what = "a finite number > 0" if name in ("duration", "speed") else "a finite number"
+            raise ValueError(f"validate: {name} must be {what}; got {value!r}")
     sensors = (Scans.make(scene) if sensors is None else sensors).per_radar(scene.num_radars)
     values = _true_values(true_biases, scene, kinds)
     q = len(kinds)

@@ -56,7 +56,7 @@ def test_simulation_scans_defaults_overrides_and_phases(scene):
     respread = simulation_scans(scene, base, scan_period=8.0)
     np.testing.assert_allclose(respread.phase, [0, 2, 4, 6])
     np.testing.assert_array_equal(respread.p_detect, 0.8)
-    with pytest.raises(ValueError, match="p_detect of radar 'A' must lie in"):
+    with pytest.raises(ValueError, match="p_detect of radar 'A' must be a probability in"):
         simulation_scans(scene, p_detect=1.5)
 
 

@@ -102,7 +102,7 @@ def test_tracks():
 
 def test_bad_simulation_input(scene):
     track = azacc.Track.straight([30.0, 40.0], [0.1, 0.2], 300.0)
-    with pytest.raises(ValueError, match="p_detect of radar 'B' must lie in"):
+    with pytest.raises(ValueError, match="p_detect of radar 'B' must be a probability in"):
         azacc.Sensors.make(scene, p_detect=[1.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="scan_period of radar 'A'"):
         azacc.Sensors.make(scene, scan_period=0.0)

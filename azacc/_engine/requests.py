@@ -23,6 +23,19 @@ from .biases import bias_kinds, kind_index, needing_velocity
 from .sensors import Reference, Scans
 
 
+class VelocityNeeded(ValueError):
+    """A registration of a kind that only a moving target shows (`kind`, "time") was asked
+    without the aircraft's velocity. Its message is the library's; a command line words it for
+    its own options."""
+
+    def __init__(self, kind: str):
+        self.kind = kind
+        super().__init__(
+            f'bias kind "{kind}" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s (one for '
+            'all zones, or one per zone), or velocity="track" for flown tracks'
+        )
+
+
 class Registration(eqx.Module):
     """What a registration estimates: the bias kinds (together), the aircraft's velocity (needed
     by "time"), and a reference sensor (ADS-B) that sees the same aircraft.
@@ -59,10 +72,7 @@ class Registration(eqx.Module):
                 )
             velocity = None
         elif velocity is None and needing_velocity(kinds):
-            raise ValueError(
-                f'bias kind "{needing_velocity(kinds)[0]}" needs the aircraft\'s velocity: pass velocity=(vx, vy) km/s '
-                "(one for all zones, or one per zone)"
-            )
+            raise VelocityNeeded(needing_velocity(kinds)[0])
         if velocity is not None:
             if not isinstance(velocity, jax.core.Tracer):
                 velocity = (

@@ -391,14 +391,17 @@ def study_criterion(args, scenario) -> str | None:
 def registration_arg(args, scenario, kinds):
     """The `Registration` of --biases (`kinds`), --velocity and --no-reference (else the
     scenario's [[reference]] sensor)."""
-    from .._engine.requests import Registration
+    from .._engine.requests import Registration, VelocityNeeded
 
     reference = None if args.no_reference else scenario.reference
-    velocity = velocity_arg(args)
     try:
-        return Registration(kinds, velocity=velocity, reference=reference)
-    except ValueError as e:  # the library's decision, named by the option
-        raise CLIError(f"--{'biases' if velocity is None else 'velocity'}: {e} (--velocity VX VY)") from None
+        return Registration(kinds, velocity=velocity_arg(args), reference=reference)
+    except VelocityNeeded as e:  # the library's decision, in this command's words
+        raise CLIError(
+            f'--biases with "{e.kind}" needs the aircraft\'s velocity: give --velocity VX VY (km/s)'
+        ) from None
+    except ValueError as e:
+        raise CLIError(f"--velocity: {e}") from None
 
 
 @dataclasses.dataclass(frozen=True)

@@ -173,6 +173,10 @@ def test_studies_on_scans_equal_finite_differences_and_their_points():
                 - objective(scene.replace(positions=pos - step))
             ) / (2 * h)
     np.testing.assert_allclose(gradient, fd, rtol=1e-5, atol=1e-7 * np.abs(fd).max())
+    table = azacc.sensitivities(scene, region, schedule=schedule).table()
+    assert "n does not enter" in table and "doubling n" not in table
+    with pytest.raises(ValueError, match="n does not enter a real schedule"):
+        azacc.sweep(scene, region, "n", 0, [10.0, 20.0], schedule=schedule)
     values = [0.03, 0.1]
     swept = azacc.sweep(scene, region, "sigma_range", 0, values, schedule=schedule).objective
     for value, got in zip(values, swept):

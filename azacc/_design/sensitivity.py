@@ -7,7 +7,8 @@ import numpy as np
 
 from .._engine.biases import display_unit, to_display
 from .._engine.coverage import Coverage, coverage_of
-from .._engine.requests import Registration, Schedule
+from .._engine.identifiability import one_zone_reason
+from .._engine.requests import Registration, Schedule, schedule_name
 from .._engine.scene import Scene
 from .._engine.schedule import checked_schedule
 from .._results import ShortRepr
@@ -26,6 +27,8 @@ class Sensitivities(ShortRepr):
     - `halve_sigma_azimuth`, `halve_sigma_range`, `double_n`: (M,) the aggregate recomputed (not
       linearised) with that change to one radar at a time, same unit.
     - `kind`: the bias kind the criterion measures.
+    - `schedule`: "balanced" (eq. 7), or "exact" (scans, instants), whose counts come from the
+      schedule: there `n` does not enter, and its columns are left out.
     """
 
     names: tuple[str, ...]
@@ -36,6 +39,7 @@ class Sensitivities(ShortRepr):
     halve_sigma_range: np.ndarray
     double_n: np.ndarray
     kind: str = "azimuth"
+    schedule: str = "balanced"
 
     def table(self, unit: str = "arcmin") -> str:
         """A table a person can read, in `unit` ("deg", "arcmin", "mrad" or "rad") for azimuth,
@@ -63,14 +67,20 @@ class Sensitivities(ShortRepr):
             f"{'toward':>8}{'halve σ_az':>12}{'halve σ_r':>11}{'double n':>10}"
         )
         rows = [head]
+        counted = self.schedule == "balanced"
         for k, name in enumerate(self.names):
             rows.append(
-                f"{name:<8}{d_sr[k]:>+14.3g}{d_sa[k]:>+13.3g}{d_n[k]:>+12.3g}{-slope[k]:>+11.3g}{bearing[k]:>7.0f}°"
-                f"{pct(self.halve_sigma_azimuth)[k]:>12}{pct(self.halve_sigma_range)[k]:>11}{pct(self.double_n)[k]:>10}"
+                f"{name:<8}{d_sr[k]:>+14.3g}{d_sa[k]:>+13.3g}"
+                + (f"{d_n[k]:>+12.3g}" if counted else f"{'—':>12}")
+                + f"{-slope[k]:>+11.3g}{bearing[k]:>7.0f}°"
+                f"{pct(self.halve_sigma_azimuth)[k]:>12}{pct(self.halve_sigma_range)[k]:>11}"
+                + (f"{pct(self.double_n)[k]:>10}" if counted else f"{'—':>10}")
             )
         rows.append(
             f"(first four columns: change in {shown_unit}, linearised; last three: recomputed, relative)"
         )
+        if not counted:
+            rows.append("(a real schedule: its scans or instants give the counts, so n does not enter)")
         best = self.best_upgrade()
         rows.append(
             f"Best single upgrade: {best[0]} of radar {best[1]} lowers {self.label} by {best[2]:.2f} %."
@@ -84,17 +94,18 @@ class Sensitivities(ShortRepr):
         halving each σ or doubling n}, and `best_upgrade` {`change`, `radar`,
         `decrease_percent`}."""
         u = json_unit(self.kind)
+        counted = self.schedule == "balanced"  # else n does not enter: null
         g = self.gradient
         what, who, pct = self.best_upgrade()
         per_radar = {
             name: {
                 f"d_value_d_sigma_range_{u}_per_km": float(g.sigma_range[k]),
                 f"d_value_d_sigma_azimuth{'' if u == 'rad' else f'_{u}_per_rad'}": float(g.sigma_azimuth[k]),
-                f"d_value_d_n_{u}": float(g.n[k]),
+                f"d_value_d_n_{u}": float(g.n[k]) if counted else None,
                 f"d_value_d_position_{u}_per_km": [float(v) for v in g.positions[k]],
                 f"halve_sigma_azimuth_{u}": float(self.halve_sigma_azimuth[k]),
                 f"halve_sigma_range_{u}": float(self.halve_sigma_range[k]),
-                f"double_n_{u}": float(self.double_n[k]),
+                f"double_n_{u}": float(self.double_n[k]) if counted else None,
             }
             for k, name in enumerate(self.names)
         }
@@ -108,8 +119,9 @@ class Sensitivities(ShortRepr):
         options = {
             "halving σ_azimuth": self.halve_sigma_azimuth,
             "halving σ_range": self.halve_sigma_range,
-            "doubling n": self.double_n,
         }
+        if self.schedule == "balanced":  # on a real schedule n does not enter
+            options["doubling n"] = self.double_n
         what, values = min(options.items(), key=lambda kv: kv[1].min())
         k = int(np.argmin(values))
         return what, self.names[k], 100 * (1 - values[k] / self.value)
@@ -176,6 +188,11 @@ def sensitivities(
     if not np.isfinite(float(value)):
         j = np.asarray(criterion_values(scene, region, k, cover, in_view, registration, kind, schedule))
         bad = np.flatnonzero(~np.isfinite(j))
+        reason = one_zone_reason(
+            scene, np.asarray(region)[bad[0]], registration, "in the region", cover.sharp()
+        )
+        if reason is not None:  # a degeneracy of the kinds: no region helps
+            raise ValueError(f"the region's {aggregate} of J is infinite: {reason}")
         seen = visible_counts(scene, np.asarray(region), cover.altitude)
         m = scene.num_radars
         if k is None and not in_view and np.any(seen[bad] < m):
@@ -226,4 +243,5 @@ def sensitivities(
         halve_sigma_range=what_if("sigma_range", 0.5),
         double_n=what_if("n", 2.0),
         kind=kind,
+        schedule=schedule_name(schedule),
     )

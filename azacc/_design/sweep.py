@@ -18,7 +18,7 @@ import numpy as np
 from .._engine.biases import display_unit, to_display
 from .._engine.coverage import Coverage, coverage_of
 from .._engine.criterion import criterion_label
-from .._engine.requests import Registration, Schedule
+from .._engine.requests import Registration, Schedule, schedule_name
 from .._engine.scene import Scene
 from .._engine.schedule import checked_schedule
 from .._results import ShortRepr
@@ -227,7 +227,13 @@ def sweep(
     check_aggregate(aggregate)
     registration, kr, kind, in_view = design_request(scene, registration, criterion, None, False)
     cover = coverage_of(coverage, altitude, transition)
-    question = (kr, in_view, registration, kind, checked_schedule(scene, registration, cover, schedule))
+    checked = checked_schedule(scene, registration, cover, schedule)
+    if field == "n" and schedule_name(checked) != "balanced":
+        raise ValueError(
+            "sweep: n does not enter a real schedule (its scans or instants give the counts); sweep "
+            "the scans' settings instead, or n on the balanced schedule"
+        )
+    question = (kr, in_view, registration, kind, checked)
     sharding = batch_sharding(devices)
     batch = place(jnp.asarray(values, scene.dtype), sharding)
     objective = np.asarray(

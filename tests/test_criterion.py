@@ -203,3 +203,16 @@ def test_real_schedules_refuse_what_they_cannot_answer():
         )
     with pytest.raises(ValueError, match="scan_period"):
         azacc.sweep(scene, points, "n", 0, [10.0], schedule=azacc.Scans([4.0, 4.0], window=60.0))
+
+
+def test_a_design_question_takes_a_traced_radar_index(rng):
+    """The optimisers trace the J_k radar's index (one program for every radar): the criterion
+    built under the trace must not become a static argument."""
+    from azacc._design.objectives import criterion_values
+
+    scene = random_scene(rng, 4)
+    points = rng.uniform(-200, 200, (5, 2))
+    f = jax.jit(lambda k: criterion_values(scene, points, k, azacc.Coverage()))
+    jk = np.asarray(azacc.J_k(scene, points))
+    for k in range(4):
+        np.testing.assert_allclose(f(k), jk[:, k], rtol=1e-13)

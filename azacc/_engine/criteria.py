@@ -53,7 +53,6 @@ def kind_variances_at(
     return batch, *kind_variances(scene, x, y, registration.kinds, j, velocity, registration.reference, cover)
 
 
-@eqx.filter_jit
 def criterion_at(
     scene: Scene,
     points,
@@ -69,7 +68,8 @@ def criterion_at(
     """The `criterion` at `points` (..., 2), shape (...): its `evaluate` (`radar`, `smooth`, `p`
     as there) of the per-radar variances of `kind_variances_at`, except J and J_view on the
     balanced closed form, which its kernel sums itself (`trace_flat`: one pass, its own adjoint).
-    `schedule` comes checked (`checked_schedule`)."""
+    `schedule` comes checked (`checked_schedule`). Traced by its callers' programs (`J`'s, the
+    design questions'), so that a J_k criterion's radar index may be traced."""
     closed_form = select_solver(registration, schedule) is Solver.CLOSED_FORM
     if criterion.of in ("J", "J_view") and closed_form:
         batch, x, y = flatten_points(scene, points)
@@ -203,7 +203,10 @@ def J(
     registration = registration_of(registration, biases, velocity, reference)
     cover = coverage_of(coverage, altitude, transition)
     schedule = checked_schedule(scene, registration, cover, schedule)
-    return criterion_at(scene, points, Criterion.over_radars(in_view, kind), registration, cover, schedule)
+    return _J(scene, points, Criterion.over_radars(in_view, kind), registration, cover, schedule)
+
+
+_J = eqx.filter_jit(criterion_at)  # J's program: the criterion, registration and schedule static or leaves
 
 
 def J_k(

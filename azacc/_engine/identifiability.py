@@ -15,6 +15,7 @@ Whatever is left is reported as the parameters it involves.
 
 import dataclasses
 
+import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
@@ -26,6 +27,10 @@ from .information import pooled_information, request
 from .requests import Solver, select_solver
 from .scene import Scene
 from .sensors import Reference
+
+# Compiled as one program: run eagerly, its few hundred operations were compiled one by one
+# (about 150 programs, 20 s of a cold `azacc map` whose map is +inf everywhere).
+_pooled_information = eqx.filter_jit(pooled_information)
 
 
 @dataclasses.dataclass(frozen=True, repr=False)
@@ -235,7 +240,7 @@ def identifiability(
     kinds, velocity, reference = request(scene, registration, biases, velocity, reference)
     zones = as_points(scene, zones).reshape(-1, 2)
     w = jnp.ones(zones.shape[0], scene.dtype) if weights is None else jnp.asarray(weights).astype(scene.dtype)
-    info, scale, _, _ = pooled_information(
+    info, scale, _, _ = _pooled_information(
         scene, zones, kinds, velocity, reference, coverage_of(coverage, altitude), w
     )
     reasons, null, smallest = explain(

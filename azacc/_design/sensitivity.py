@@ -2,6 +2,7 @@
 
 import dataclasses
 
+import equinox as eqx
 import jax
 import numpy as np
 
@@ -115,6 +116,19 @@ class Sensitivities(ShortRepr):
         return what, self.names[k], 100 * (1 - values[k] / self.value)
 
 
+# Module-level programs, the question's settings static: a second call with the same question
+# (the same shapes) reuses them. A function jitted inside `sensitivities` was a new one per call,
+# and compiled again every time.
+@eqx.filter_jit
+def _objective(scene: Scene, region, weights, question: dict):
+    return sites_objective(scene, region, weights, **question)
+
+
+@eqx.filter_jit
+def _gradient(scene: Scene, region, weights, question: dict):
+    return jax.grad(lambda s: sites_objective(s, region, weights, **question))(scene)
+
+
 def sensitivities(
     scene: Scene,
     region,
@@ -157,22 +171,20 @@ def sensitivities(
     cover = coverage_of(coverage, altitude, transition)
     schedule = checked_schedule(scene, registration, cover, schedule)
 
-    @jax.jit
-    def f(s):
-        return sites_objective(
-            s,
-            region,
-            weights,
-            aggregate=aggregate,
-            radar=k,
-            cover=cover,
-            in_view=in_view,
-            registration=registration,
-            kind=kind,
-            schedule=schedule,
-        )
+    question = dict(
+        aggregate=aggregate,
+        radar=k,
+        cover=cover,
+        in_view=in_view,
+        registration=registration,
+        kind=kind,
+        schedule=schedule,
+    )
 
-    value, gradient = jax.value_and_grad(f)(scene)
+    def f(s):
+        return _objective(s, region, weights, question)
+
+    value = f(scene)
     if not np.isfinite(float(value)):
         j = np.asarray(criterion_values(scene, region, k, cover, in_view, registration, kind, schedule))
         bad = np.flatnonzero(~np.isfinite(j))
@@ -201,6 +213,7 @@ def sensitivities(
             f"({'; '.join(near)}{' …' if bad.size > 3 else ''}) — on a radar, seen by fewer than two "
             "radars, or collinear with them; move the region off those points"
         )
+    gradient = _gradient(scene, region, weights, question)
     m = scene.num_radars
 
     def what_if(field, factor):

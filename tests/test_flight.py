@@ -230,7 +230,9 @@ def test_path_information_is_the_sum_of_its_legs_and_the_reference_adds_to_the_t
         leg_information(scene, w[i], w[i + 1], 0.2, RATES, ("azimuth", "gain"), altitude=6.0) for i in (0, 2)
     ]
     _close(total, legs[0] + legs[1], 1e-13)  # rounding (the off-diagonal entries are differences)
-    zero = leg_information(scene, w[1], w[2], 0.2, RATES, ("azimuth", "gain"))
+    # At the legs' altitude, so that their compiled program serves it (a leg of length 0 has no
+    # information whatever the horizon).
+    zero = leg_information(scene, w[1], w[2], 0.2, RATES, ("azimuth", "gain"), altitude=6.0)
     assert np.all(np.asarray(zero) == 0)
     ref = azacc.Reference(0.03, 1.0)  # 30 m, one report a second
     dense = dense_information(scene, w[0], w[1], 0.2, RATES, ("azimuth", "range"), 0.25, 6.0, ref)

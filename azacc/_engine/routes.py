@@ -153,6 +153,9 @@ def _checked(
     if reference is not None:  # checked by the Registration: its numbers as floats
         reference = Reference.checked(*reference)
     altitude = _flown_altitude(coverage, altitude)
+    # An array, not a Python float (which `eqx.filter_jit` would hold static): one compiled
+    # program of the legs for every flight level.
+    altitude = None if altitude is None else jnp.asarray(altitude).astype(dtype)
     return waypoints, speed, rates, kinds, reference, altitude, check_count(nodes, "nodes")
 
 

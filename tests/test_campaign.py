@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import azacc
-from azacc._design.campaign import optimise_zones, zones_criterion, zones_seen
+from azacc._design.campaign import optimise_zones, zone_starts, zones_criterion, zones_seen
 
 FL300_KM = 300 * 100 * 0.3048 / 1000  # 9.144 km
 
@@ -179,7 +179,8 @@ def test_weights_count_as_repeated_zones(novosibirsk):
     assert weighted == pytest.approx(zones_criterion(novosibirsk, [a, a, b], KINDS_AR), rel=1e-12)
     assert weighted == plain_expected(novosibirsk, [a, b], KINDS_AR, weights=[2, 1])
     assert weighted < zones_criterion(novosibirsk, [a, b], KINDS_AR)
-    result = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, weights=[3.0, 1.0], starts=8)
+    # 16 starts, as `two_zones`: the weights are traced, so its compiled programs serve this too.
+    result = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, weights=[3.0, 1.0], starts=16)
     np.testing.assert_array_equal(result.weights, [3.0, 1.0])
     assert result.value == plain_expected(novosibirsk, result.zones, KINDS_AR, weights=[3, 1])
 
@@ -226,9 +227,10 @@ def test_a_start_that_misses_a_radar_is_never_best_with_a_finite_value(siberia):
     good = np.array([[40.0, 110.0], [140.0, 25.0]])
     assert not plain_zone_information(scene, blind[0], ("azimuth",), FL300_KM)[1][klp]
     assert not plain_zone_information(scene, blind[1], ("azimuth",), FL300_KM)[1][klp]
-    result = optimise_zones(
-        scene, box, 2, altitude=FL300_KM, initial_zones=np.stack([blind, good]), max_steps=20
-    )
+    # Four starts (two blind to KLP, two that see it), as many as `lost` below: one compiled
+    # program serves both runs.
+    initial = np.stack([blind, good, blind[::-1], good[::-1]])
+    result = optimise_zones(scene, box, 2, altitude=FL300_KM, initial_zones=initial, max_steps=20)
     for zones, value in zip(result.zones_per_start, result.values):
         seen = zones_seen(scene, zones, FL300_KM).any(0)
         assert np.isfinite(value) == seen.all()
@@ -281,12 +283,17 @@ def test_float32(novosibirsk):
 @pytest.mark.slow
 def test_a_start_on_a_radar_gives_no_nan(novosibirsk):
     """A zone exactly on radar A (the criterion +inf there) is a finite, NaN-free start: the
-    optimiser leaves it and reports an exact, finite value."""
-    start = np.array([[[0.0, 0.0], [150.0, 200.0]]])
-    assert zones_criterion(novosibirsk, start[0], KINDS_AR) == math.inf
-    result = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, initial_zones=start, max_steps=60)
-    assert np.isfinite(result.history).all() and np.isfinite(result.zones).all()
-    assert np.isfinite(result.value)
+    optimiser leaves it and reports an exact, finite value. The start on the radar is run beside
+    three Halton starts (four, as `test_float32`'s, whose compiled programs serve this too; the
+    starts are independent) and asserted on by itself."""
+    start = np.array([[0.0, 0.0], [150.0, 200.0]])
+    assert zones_criterion(novosibirsk, start, KINDS_AR) == math.inf
+    others = zone_starts(NOVOSIBIRSK_BOX, 2, 3, None)
+    initial = np.concatenate([start[None], others])
+    result = optimise_zones(novosibirsk, NOVOSIBIRSK_BOX, 2, KINDS_AR, initial_zones=initial, max_steps=60)
+    assert np.isfinite(result.history).all() and np.isfinite(result.zones_per_start).all()
+    assert np.isfinite(result.values[0])
+    assert result.values[0] == plain_expected(novosibirsk, result.zones_per_start[0], KINDS_AR)
     assert result.value == plain_expected(novosibirsk, result.zones, KINDS_AR)
 
 
@@ -342,15 +349,19 @@ def _cli(argv):
 
 @pytest.mark.slow
 def test_cli_json(siberia, tmp_path, capsys):
+    """The JSON and the text of one question (two kinds, the worst radar's azimuth σ), so that
+    the second call runs the programs the first compiled."""
     figure = tmp_path / "zones.png"
     argv = ["--scenario", "west_siberia", "--count", "2", "--flight-level", "300", "--starts", "4"]
-    assert _cli([*argv, "--json", "--criterion", "worst", "--plot", str(figure)]) == 0
+    argv += ["--biases", "azimuth,range", "--criterion", "worst"]
+    assert _cli([*argv, "--json", "--plot", str(figure)]) == 0
     out = json.loads(capsys.readouterr().out)
     scene = siberia.scene
     zones = np.array(out["zones_km"])
     assert zones.shape == (2, 2)
-    value = zones_criterion(scene, zones, criterion="worst", altitude=FL300_KM)
-    assert out["value"] == pytest.approx(value, rel=1e-12)
+    value = zones_criterion(scene, zones, KINDS_AR, criterion="worst", altitude=FL300_KM)
+    assert np.isfinite(value) and out["value"] == pytest.approx(value, rel=1e-12)
+    assert out["biases"] == list(KINDS_AR)
     assert out["value_display"] == pytest.approx(math.degrees(value), rel=1e-12)
     assert out["display_unit"] == "deg" and out["criterion"]["worst"]
     sigma = {name: out["sigmas"][name]["azimuth"]["value"] for name in scene.names}
@@ -361,7 +372,7 @@ def test_cli_json(siberia, tmp_path, capsys):
     seen = zones_seen(scene, zones, FL300_KM)
     assert out["seen_by"] == [[scene.names[k] for k in np.flatnonzero(row)] for row in seen]
     assert len(out["starts"]) == 4 and figure.exists() and out["figures"] == [str(figure)]
-    assert _cli([*argv, "--biases", "azimuth,range"]) == 0
+    assert _cli(argv) == 0
     text = capsys.readouterr().out
     assert "zone 2:" in text and "σ range, m" in text and "weakest radar for azimuth" in text
 
@@ -396,7 +407,8 @@ def test_halton_starts_are_consecutive_sets():
 def test_cli_through_azacc_main(novosibirsk, capsys):
     from azacc.cli import main
 
-    argv = ["optimise", "zones", "--count", "2", "--biases", "azimuth,range", "--starts", "2", "--json"]
+    # Four starts, as `test_float32`'s on the same scene and question: its programs serve this.
+    argv = ["optimise", "zones", "--count", "2", "--biases", "azimuth,range", "--starts", "4", "--json"]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     value = zones_criterion(novosibirsk, np.array(out["zones_km"]), KINDS_AR)

@@ -111,7 +111,9 @@ def test_closed_polygon_is_accepted(five):
 
 @pytest.mark.slow
 def test_optimise_sites_one_new_radar_matches_brute_force(five):
-    region = _region(50, 250, 100, 400, 15)
+    # The region and starts of `test_constraints_separation_and_polygon`'s free run: one compiled
+    # program serves both.
+    region = _region(50, 250, 100, 400, 8)
     result = azacc.optimise_sites(five, "E", BOX, region, starts=16)
     xs, ys = np.linspace(BOX[0], BOX[1], 161), np.linspace(BOX[2], BOX[3], 241)
     brute = azacc.site_landscape(five, "E", xs, ys, region).min()
@@ -157,7 +159,7 @@ def test_optimise_two_sites_matches_brute_force(scene):
 @pytest.mark.slow
 def test_constraints_separation_and_polygon(five):
     region = _region(50, 250, 100, 400, 8)
-    free = azacc.optimise_sites(five, "E", BOX, region, starts=8)
+    free = azacc.optimise_sites(five, "E", BOX, region, starts=16)  # as the test above
     # A polygon that excludes the free optimum (on the west edge) and a separation from D.
     polygon = np.array([[100.0, -50.0], [300.0, -50.0], [300.0, 450.0], [100.0, 450.0]])
     result = azacc.optimise_sites(five, "E", BOX, region, allowed=polygon, min_separation=30.0, starts=8)

@@ -180,10 +180,9 @@ def test_studies_on_scans_equal_finite_differences_and_their_points():
     values = [0.03, 0.1]
     swept = azacc.sweep(scene, region, "sigma_range", 0, values, schedule=schedule).objective
     for value, got in zip(values, swept):
-        changed = scene.replace(sigma_range=np.asarray(scene.sigma_range).copy())
         sigma = np.asarray(scene.sigma_range).copy()
         sigma[0] = value
-        assert got == pytest.approx(objective(scene.replace(sigma_range=sigma)), rel=1e-12), changed
+        assert got == pytest.approx(objective(scene.replace(sigma_range=sigma)), rel=1e-12)
 
 
 def test_real_schedules_refuse_what_they_cannot_answer():
